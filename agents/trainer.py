@@ -1,0 +1,257 @@
+"""The PPO / outer-PPO trainer: pure functions of one agent, vmapped over agents.
+
+``make_trainer(env, static)`` returns a :class:`Trainer` of three pure per-agent functions:
+
+  init(key, hp) -> TrainState
+  advance(state) -> (state, Evaluation)       one evaluation interval: iters_per_eval PPO
+                                              iterations, then an absolute evaluation
+  final(state) -> final return []             the best parameters on final_eval_episodes
+
+All float hyperparameters are in ``TrainState.hp`` (traced), so one compiled program trains any
+batch of (configuration, seed) pairs; the four methods differ only in the outer values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from agents import losses, outer
+from agents.config import HParams, StaticConfig
+from agents.distributions import ActionHead, CategoricalHead, TanhGaussianHead
+from agents.envs.types import Box, Env, EnvStep
+from agents.networks import ActorCritic, make_networks
+
+
+class Transition(NamedTuple):
+    """One rollout step, [T, N, ...] once stacked."""
+
+    obs: jax.Array
+    raw_action: jax.Array
+    log_prob: jax.Array
+    value: jax.Array
+    reward: jax.Array  # scaled by reward_scale
+    terminated: jax.Array
+    done: jax.Array
+    next_obs: jax.Array
+    action_mask: jax.Array
+
+
+class Metrics(NamedTuple):
+    """Training metrics of one iteration (means over its minibatch updates)."""
+
+    actor_loss: jax.Array
+    value_loss: jax.Array
+    entropy: jax.Array
+    approx_kl: jax.Array
+
+
+class TrainState(NamedTuple):
+    """The whole state of one agent: a pytree that can be saved and restored."""
+
+    params: ActorCritic
+    actor_opt: Any
+    critic_opt: Any
+    outer: outer.OuterState
+    env: EnvStep  # batched over num_envs
+    key: jax.Array
+    iteration: jax.Array  # int32 [] iterations done
+    hp: HParams
+    best_actor: Any
+    best_return: jax.Array  # float32 [], -inf before the first finite evaluation
+    diverged: jax.Array  # bool [], parameters or losses became NaN/inf
+
+
+class Evaluation(NamedTuple):
+    """Result of one segment for one agent."""
+
+    step: jax.Array  # int32 [] env steps so far
+    mean_return: jax.Array  # float32 [] mean over eval_episodes (NaN when diverged)
+    diverged: jax.Array  # bool []
+    metrics: Metrics  # of the segment's last iteration
+
+
+@dataclass(frozen=True)
+class Trainer:
+    init: Callable[[jax.Array, HParams], TrainState]
+    advance: Callable[[TrainState], tuple[TrainState, Evaluation]]
+    final: Callable[[TrainState], jax.Array]
+    static: StaticConfig
+    env: Env
+
+
+def _head(env: Env) -> ActionHead:
+    space = env.action_space
+    if isinstance(space, Box):
+        return TanhGaussianHead(space.dim, space.low, space.high)
+    return CategoricalHead(space.n)
+
+
+def _tx(max_grad_norm: jax.Array) -> optax.GradientTransformation:
+    # Adam (eps 1e-5) after global-norm clipping; the annealed learning rate is applied after.
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.scale_by_adam(eps=1e-5))
+
+
+def _all_finite(tree: Any) -> jax.Array:
+    leaves = jax.tree.leaves(tree)
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+def make_trainer(env: Env, static: StaticConfig) -> Trainer:
+    """Build the pure per-agent functions for ``env`` and ``static`` (see module docstring)."""
+    head = _head(env)
+    actor_net, critic_net = make_networks(static.hidden, head.out_size)
+    n_env, t_len = static.num_envs, static.rollout_length
+    n_mb, mb_size = static.minibatches, static.minibatch_size
+    obs_dim = env.obs_shape
+
+    def policy(actor_params, obs):
+        return actor_net.apply(actor_params, obs)
+
+    def value_fn(critic_params, obs):
+        return critic_net.apply(critic_params, obs)[..., 0]
+
+    # ----------------------------------------------------------------- evaluation
+    def evaluate(actor_params, key, episodes: int) -> jax.Array:
+        """Mean undiscounted return of ``episodes`` episodes with sampled actions."""
+        key, k_reset = jax.random.split(key)
+        start = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+
+        class Carry(NamedTuple):
+            env: EnvStep
+            key: jax.Array
+            ret: jax.Array
+            done: jax.Array
+            t: jax.Array
+
+        def cond(c: Carry):
+            return jnp.logical_and(~jnp.all(c.done), c.t <= env.time_limit)
+
+        def body(c: Carry):
+            key, k_act, k_env = jax.random.split(c.key, 3)
+            raw, _ = head.sample(k_act, policy(actor_params, c.env.obs), c.env.action_mask)
+            nxt = jax.vmap(env.step)(jax.random.split(k_env, episodes), c.env.state, head.env_action(raw))
+            ret = c.ret + jnp.where(c.done, 0.0, nxt.reward)
+            done = c.done | nxt.terminated | nxt.truncated
+            return Carry(nxt, key, ret, done, c.t + 1)
+
+        c0 = Carry(start, key, jnp.zeros((episodes,)), jnp.zeros((episodes,), bool), jnp.zeros((), jnp.int32))
+        return jax.lax.while_loop(cond, body, c0).ret.mean()
+
+    # ----------------------------------------------------------------- init
+    def init(key: jax.Array, hp: HParams) -> TrainState:
+        key, k_a, k_c, k_env = jax.random.split(key, 4)
+        dummy = jnp.zeros(obs_dim, jnp.float32)
+        params = ActorCritic(actor_net.init(k_a, dummy), critic_net.init(k_c, dummy))
+        env_state = jax.vmap(env.reset)(jax.random.split(k_env, n_env))
+        return TrainState(
+            params=params,
+            actor_opt=_tx(hp.max_grad_norm).init(params.actor),
+            critic_opt=_tx(hp.max_grad_norm).init(params.critic),
+            outer=outer.init(params),
+            env=env_state,
+            key=key,
+            iteration=jnp.zeros((), jnp.int32),
+            hp=hp,
+            best_actor=params.actor,
+            best_return=jnp.array(-jnp.inf, jnp.float32),
+            diverged=jnp.zeros((), bool),
+        )
+
+    # ----------------------------------------------------------------- one PPO iteration
+    def rollout(params: ActorCritic, env_state: EnvStep, key, hp: HParams):
+        def step(carry, _):
+            es, key = carry
+            key, k_act, k_env = jax.random.split(key, 3)
+            raw, logp = head.sample(k_act, policy(params.actor, es.obs), es.action_mask)
+            value = value_fn(params.critic, es.obs)
+            nxt = jax.vmap(env.step)(jax.random.split(k_env, n_env), es.state, head.env_action(raw))
+            tr = Transition(
+                es.obs, raw, logp, value, nxt.reward * hp.reward_scale, nxt.terminated,
+                nxt.terminated | nxt.truncated, nxt.next_obs, es.action_mask,
+            )
+            return (nxt, key), tr
+
+        (env_state, _), traj = jax.lax.scan(step, (env_state, key), None, length=t_len)
+        return env_state, traj
+
+    def actor_loss(actor_params, mb: Transition, adv, hp: HParams):
+        out = policy(actor_params, mb.obs)
+        logp = head.log_prob(out, mb.raw_action, mb.action_mask)
+        loss, info = losses.clipped_surrogate(logp, mb.log_prob, adv, hp.clip_eps)
+        entropy = head.entropy(out, mb.action_mask).mean()
+        return loss - hp.ent_coef * entropy, (entropy, info["approx_kl"])
+
+    def critic_loss(critic_params, mb: Transition, targets, hp: HParams):
+        loss, _ = losses.clipped_value_loss(value_fn(critic_params, mb.obs), mb.value, targets, hp.clip_eps)
+        return loss
+
+    def iteration(state: TrainState, _) -> tuple[TrainState, Metrics]:
+        hp = state.hp
+        key, k_roll, k_perm = jax.random.split(state.key, 3)
+        theta = state.params
+        env_state, traj = rollout(theta, state.env, k_roll, hp)
+        next_values = value_fn(theta.critic, traj.next_obs)
+        adv, targets = losses.gae(traj.reward, traj.value, next_values, traj.terminated, traj.done, hp.gamma, hp.gae_lambda)
+
+        flat = jax.tree.map(lambda x: x.reshape((n_env * t_len,) + x.shape[2:]), (traj, adv, targets))
+        tx = _tx(hp.max_grad_norm)
+        updates_done = state.iteration * (static.num_epochs * n_mb)
+
+        def epoch(carry, k):
+            def minibatch(carry, mb_idx):
+                params, a_opt, c_opt, count = carry
+                mb, mb_adv, mb_targets = jax.tree.map(lambda x: x[mb_idx], flat)
+                mb_adv = losses.standardise(mb_adv)
+                frac = 1.0 - count.astype(jnp.float32) / static.total_updates
+                (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv, hp)
+                c_loss, c_grad = jax.value_and_grad(critic_loss)(params.critic, mb, mb_targets, hp)
+                a_upd, a_opt = tx.update(a_grad, a_opt)
+                c_upd, c_opt = tx.update(c_grad, c_opt)
+                actor = optax.apply_updates(params.actor, jax.tree.map(lambda u: -hp.actor_lr * frac * u, a_upd))
+                critic = optax.apply_updates(params.critic, jax.tree.map(lambda u: -hp.critic_lr * frac * u, c_upd))
+                return (ActorCritic(actor, critic), a_opt, c_opt, count + 1), Metrics(a_loss, c_loss, ent, kl)
+
+            perm = jax.random.permutation(k, n_env * t_len)[: n_mb * mb_size].reshape(n_mb, mb_size)
+            return jax.lax.scan(minibatch, carry, perm)
+
+        start = outer.inner_start(theta, state.outer, hp.outer)
+        carry0 = (start, state.actor_opt, state.critic_opt, updates_done)
+        (theta_star, a_opt, c_opt, _), metrics = jax.lax.scan(
+            epoch, carry0, jax.random.split(k_perm, static.num_epochs)
+        )
+        new_params, new_outer = outer.update(theta, theta_star, state.outer, hp.outer)
+        metrics = jax.tree.map(jnp.mean, metrics)
+        finite = _all_finite(new_params) & _all_finite(metrics)
+        state = state._replace(
+            params=new_params, actor_opt=a_opt, critic_opt=c_opt, outer=new_outer, env=env_state,
+            key=key, iteration=state.iteration + 1, diverged=state.diverged | ~finite,
+        )
+        return state, metrics
+
+    # ----------------------------------------------------------------- segments
+    def advance(state: TrainState) -> tuple[TrainState, Evaluation]:
+        state, metrics = jax.lax.scan(iteration, state, None, length=static.iters_per_eval)
+        key, k_eval = jax.random.split(state.key)
+        ret = evaluate(state.params.actor, k_eval, static.eval_episodes)
+        diverged = state.diverged | ~jnp.isfinite(ret)
+        better = (ret > state.best_return) & ~diverged
+        best_actor = jax.tree.map(lambda new, old: jnp.where(better, new, old), state.params.actor, state.best_actor)
+        state = state._replace(
+            key=key, best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return), diverged=diverged
+        )
+        step = state.iteration * static.batch_size
+        ev = Evaluation(step, jnp.where(diverged, jnp.nan, ret), diverged, jax.tree.map(lambda m: m[-1], metrics))
+        return state, ev
+
+    def final(state: TrainState) -> jax.Array:
+        chunk = static.eval_episodes if static.final_eval_episodes % static.eval_episodes == 0 else static.final_eval_episodes
+        keys = jax.random.split(jax.random.fold_in(state.key, 1), static.final_eval_episodes // chunk)
+        rets = jax.lax.map(lambda k: evaluate(state.best_actor, k, chunk), keys)
+        return jnp.where(state.diverged, jnp.nan, rets.mean())
+
+    return Trainer(init, advance, final, static, env)

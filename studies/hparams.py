@@ -1,0 +1,150 @@
+"""The hyperparameter table: every name used by the CLI, the database and the reports.
+
+Search spaces and validation are data here, not code paths. ``static`` settings decide shapes
+(one compiled program per distinct static configuration); the others are traced float arrays, so
+one compiled program trains a whole batch of configurations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+Kind = Literal["int", "float", "bool", "choice"]
+
+
+@dataclass(frozen=True)
+class HParamSpec:
+    """One hyperparameter: its type, whether it is static, its valid range and its meaning.
+
+    ``low``/``high`` bound valid values (inclusive unless ``low_open``/``high_open``).
+    ``suites`` restricts a setting to tasks of those suites (None: every task).
+    """
+
+    name: str
+    kind: Kind
+    static: bool
+    default: Any
+    help: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    suites: tuple[str, ...] | None = None
+
+    def describe_range(self) -> str:
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "choice":
+            return "one of " + ", ".join(self.choices)
+        lo = "(" if self.low_open else "["
+        hi = ")" if self.high_open else "]"
+        return f"{self.kind} in {lo}{self.low:g}, {self.high:g}{hi}"
+
+    def parse(self, text: str) -> Any:
+        """Parse a CLI string; raises ValueError naming the allowed values."""
+        if self.kind == "bool":
+            low = text.strip().lower()
+            if low in ("true", "1", "yes", "on"):
+                return True
+            if low in ("false", "0", "no", "off"):
+                return False
+            raise ValueError(f"{self.name}={text!r} is not a boolean; allowed: true or false")
+        if self.kind == "choice":
+            return self.validate(text.strip())
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"{self.name}={text!r} is not a number; allowed: {self.describe_range()}") from None
+        if self.kind == "int":
+            if value != int(value):
+                raise ValueError(f"{self.name}={text!r} is not an integer; allowed: {self.describe_range()}")
+            value = int(value)
+        return self.validate(value)
+
+    def validate(self, value: Any) -> Any:
+        """Return ``value`` converted to this spec's type, or raise ValueError."""
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise ValueError(f"{self.name}={value!r} is not a boolean; allowed: true or false")
+            return value
+        if self.kind == "choice":
+            if value not in self.choices:
+                raise ValueError(f"{self.name}={value!r} is not allowed; allowed: {self.describe_range()}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{self.name}={value!r} is not a number; allowed: {self.describe_range()}")
+        if self.kind == "int":
+            if value != int(value):
+                raise ValueError(f"{self.name}={value!r} is not an integer; allowed: {self.describe_range()}")
+            value = int(value)
+        else:
+            value = float(value)
+        bad_low = value <= self.low if self.low_open else value < self.low
+        bad_high = value >= self.high if self.high_open else value > self.high
+        if bad_low or bad_high or value != value:
+            raise ValueError(f"{self.name}={value!r} is out of range; allowed: {self.describe_range()}")
+        return value
+
+
+def _int(name: str, default: int, low: int, high: int, help: str) -> HParamSpec:
+    return HParamSpec(name, "int", True, default, help, low, high)
+
+
+def _float(name: str, default: float, low: float, high: float, help: str, **kw: Any) -> HParamSpec:
+    return HParamSpec(name, "float", False, default, help, low, high, **kw)
+
+
+# Defaults here are generic library defaults; tasks override them (studies.tasks) and
+# `--hparams paper` replaces them with the paper's tuned values (studies.reference).
+HPARAMS: tuple[HParamSpec, ...] = (
+    # --- base PPO: shape-determining (static) ---
+    _int("num_envs", 64, 1, 16384, "parallel environments per agent (paper sweep: 2^6..2^10)"),
+    _int("rollout_length", 64, 1, 4096, "environment steps per rollout (paper sweep: 2^2..2^8)"),
+    _int("num_epochs", 4, 1, 256, "passes over each rollout in the inner loop (paper sweep: 1..16)"),
+    _int("num_minibatches", 8, 1, 4096, "minibatches per epoch (paper sweep: 2^0..2^6)"),
+    # --- base PPO: traced floats ---
+    _float("actor_lr", 3e-4, 0.0, 1.0, "actor Adam learning rate, annealed linearly to 0 (paper: 1e-5..1e-3)", low_open=True),
+    _float("critic_lr", 3e-4, 0.0, 1.0, "critic Adam learning rate, annealed linearly to 0 (paper: 1e-5..1e-3)", low_open=True),
+    _float("gamma", 0.99, 0.0, 1.0, "discount factor (paper sweep: 0.9..1.0)"),
+    _float("gae_lambda", 0.95, 0.0, 1.0, "GAE lambda (paper sweep: 0..1)"),
+    _float("clip_eps", 0.2, 0.0, 10.0, "PPO clip epsilon, also the value clip (paper sweep: 0.1..0.5)", low_open=True),
+    _float("max_grad_norm", 0.5, 0.0, 1000.0, "global-norm gradient clipping (paper sweep: 0.1..5)", low_open=True),
+    _float("reward_scale", 1.0, 0.0, 10000.0, "training rewards are multiplied by this (paper sweep: 0.1..100)", low_open=True),
+    _float("ent_coef", 0.001, 0.0, 1.0, "entropy bonus coefficient (not swept; the paper's library default 0.001)"),
+    # --- outer-PPO: traced floats (baseline values: 1, 0, 0, 0) ---
+    _float("outer_lr", 1.0, 0.0, 100.0, "outer learning rate sigma (baseline 1)", low_open=True),
+    _float("outer_momentum", 0.0, 0.0, 1.0, "outer Nesterov momentum mu (baseline 0)", high_open=True),
+    _float("bias_lr", 0.0, 0.0, 100.0, "biased-initialization step alpha (baseline 0)"),
+    _float("bias_momentum", 0.0, 0.0, 1.0, "biased-initialization momentum (damped average)", high_open=True),
+    # --- network (static) ---
+    _int("num_layers", 2, 1, 16, "hidden layers of the actor and of the critic MLP (task default)"),
+    _int("hidden_size", 256, 1, 8192, "units per hidden layer, SiLU activations (task default)"),
+    # --- environment options (static) ---
+    HParamSpec("backend", "choice", True, "spring", "Brax physics backend", choices=("spring", "generalized", "positional", "mjx"), suites=("brax",)),
+    HParamSpec("action_masks", "bool", True, True, "apply Jumanji action masks to the policy (false: as the paper's library)", suites=("jumanji",)),
+)
+
+BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
+
+BASE_NAMES: tuple[str, ...] = (
+    "num_envs", "rollout_length", "num_epochs", "num_minibatches", "actor_lr", "critic_lr",
+    "gamma", "gae_lambda", "clip_eps", "max_grad_norm", "reward_scale",
+)
+OUTER_NAMES: tuple[str, ...] = ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum")
+TRACED_NAMES: tuple[str, ...] = tuple(h.name for h in HPARAMS if not h.static)
+BASELINE_OUTER: dict[str, float] = {"outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0}
+
+
+def spec(name: str) -> HParamSpec:
+    """The spec for ``name``; raises KeyError with the allowed names."""
+    try:
+        return BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown hyperparameter {name!r}; allowed: {', '.join(BY_NAME)}") from None
+
+
+def applicable(suite: str) -> tuple[HParamSpec, ...]:
+    """The hyperparameters that apply to a task of ``suite``."""
+    return tuple(h for h in HPARAMS if h.suites is None or suite in h.suites)

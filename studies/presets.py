@@ -1,0 +1,44 @@
+"""Budget presets: how long agents train and how they are evaluated.
+
+``paper`` is the paper's protocol (1e7 transitions, 20 intermediate evaluations of 128 episodes,
+1280 final episodes). ``quick`` fits the CPU demo and manual runs; ``smoke`` is for tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Training and evaluation budget of one agent.
+
+    total_timesteps: environment transitions per agent (iterations = floor(total / batch)).
+    num_evals: intermediate absolute evaluations during training.
+    eval_episodes: episodes per intermediate evaluation.
+    final_eval_episodes: episodes of the final evaluation of the best parameters.
+    grid_stride: grid resolution for sweeps (1: every point of the paper's grids).
+    """
+
+    name: str
+    total_timesteps: int
+    num_evals: int
+    eval_episodes: int
+    final_eval_episodes: int
+    grid_stride: int = 1
+    description: str = ""
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset("paper", 10_000_000, 20, 128, 1280, 1, "the paper's protocol"),
+    "quick": Preset("quick", 300_000, 10, 32, 128, 1, "CPU demo and manual runs (minutes)"),
+    "smoke": Preset("smoke", 4_096, 2, 4, 8, 1, "tests (seconds)"),
+}
+
+
+def get(name: str) -> Preset:
+    """The preset called ``name``; raises KeyError naming the allowed presets."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r}; allowed: {', '.join(PRESETS)}") from None

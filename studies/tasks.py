@@ -1,0 +1,92 @@
+"""The task registry: the paper's 14 tasks plus the ``cartpole`` sanity task.
+
+Declarative only (no JAX): which environment backs each task, its suite, its default network and
+its time limit. ``agents.envs`` turns a TaskSpec into a runnable environment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+Suite = Literal["brax", "jumanji", "minatar", "sanity"]
+SUITES: tuple[str, ...] = ("brax", "jumanji", "minatar")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task.
+
+    name: the task name used everywhere (CLI, database, reports).
+    suite: 'brax' | 'jumanji' | 'minatar', or 'sanity' for cartpole (outside the suites).
+    source: which adapter builds it: 'gymnax' | 'brax' | 'jumanji'.
+    env_id: the id in that library.
+    time_limit: episode length in steps at which episodes are truncated (not terminated).
+    num_layers, hidden_size: default MLP for actor and critic (SiLU).
+    defaults: task-specific overrides of the library hyperparameter defaults.
+    """
+
+    name: str
+    suite: Suite
+    source: Literal["gymnax", "brax", "jumanji"]
+    env_id: str
+    time_limit: int
+    num_layers: int
+    hidden_size: int
+    defaults: dict[str, Any] = field(default_factory=dict)
+    note: str = ""
+
+    @property
+    def continuous(self) -> bool:
+        return self.source == "brax"
+
+
+def _minatar(name: str, env_id: str, time_limit: int = 1000) -> TaskSpec:
+    return TaskSpec(name, "minatar", "gymnax", env_id, time_limit, 2, 256)
+
+
+def _brax(name: str) -> TaskSpec:
+    return TaskSpec(name, "brax", "brax", name, 1000, 4, 256)
+
+
+def _jumanji(name: str, env_id: str, time_limit: int) -> TaskSpec:
+    return TaskSpec(name, "jumanji", "jumanji", env_id, time_limit, 2, 256)
+
+
+TASKS: dict[str, TaskSpec] = {
+    t.name: t
+    for t in (
+        TaskSpec(
+            "cartpole", "sanity", "gymnax", "CartPole-v1", 500, 2, 64,
+            defaults={"num_envs": 16, "rollout_length": 64, "num_minibatches": 4, "num_epochs": 4,
+                      "actor_lr": 1e-3, "critic_lr": 1e-3, "max_grad_norm": 0.5, "ent_coef": 0.01},
+            note="sanity task, outside the suites",
+        ),
+        _minatar("asterix", "Asterix-MinAtar"),
+        _minatar("breakout", "Breakout-MinAtar"),
+        _minatar("freeway", "Freeway-MinAtar", 2500),
+        _minatar("space_invaders", "SpaceInvaders-MinAtar"),
+        _brax("ant"),
+        _brax("halfcheetah"),
+        _brax("hopper"),
+        _brax("humanoid"),
+        _brax("humanoidstandup"),
+        _brax("walker2d"),
+        _jumanji("game_2048", "Game2048-v1", 4000),
+        _jumanji("snake", "Snake-v1", 4000),
+        _jumanji("rubiks_cube", "RubiksCube-v0", 200),
+        _jumanji("maze", "Maze-v0", 100),
+    )
+}
+
+
+def get(name: str) -> TaskSpec:
+    """The task called ``name``; raises KeyError naming the allowed tasks."""
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise KeyError(f"unknown task {name!r}; allowed: {', '.join(TASKS)}") from None
+
+
+def in_suite(suite: str) -> tuple[TaskSpec, ...]:
+    return tuple(t for t in TASKS.values() if t.suite == suite)
