@@ -1,0 +1,326 @@
+"""Storage URLs, validation and engines for the results database (DESIGN.md, "Storage").
+
+Everything here fails with :class:`StorageError` and a one-line message naming what is wrong and
+what is allowed, before anything is written: an existing file is read (its 16-byte header) but
+never modified by a failed open.
+
+SQLite keeps its default rollback journal (not WAL: a WAL database is three files, which makes
+exporting and sharing one file fragile) and waits up to 60 s for a lock held by another
+connection, e.g. Optuna's own engine on the same file.
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import time
+from pathlib import Path
+from typing import Any
+from urllib.parse import quote
+
+from sqlalchemy import Engine, create_engine, event, inspect, select
+from sqlalchemy.engine import URL, Connection, make_url
+from sqlalchemy.exc import ArgumentError, SQLAlchemyError
+from sqlalchemy.pool import NullPool, StaticPool
+
+from db.models import (
+    EVALUATION_COLUMNS,
+    EVALUATIONS_TABLE,
+    RESULTS_TABLES,
+    RUN_COLUMNS,
+    RUNS_TABLE,
+    SCHEMA_META_TABLE,
+    SCHEMA_VERSION,
+    Base,
+    SchemaMeta,
+)
+
+ENV_VAR = "SWEEPER_STORAGE"
+DEFAULT_PATH = Path("data") / "sweeps.db"
+ALLOWED_SCHEMES: tuple[str, ...] = ("sqlite", "postgresql", "postgresql+psycopg2")
+SQLITE_HEADER = b"SQLite format 3\x00"
+SQLITE_TIMEOUT_S = 60.0
+POSTGRES_CONNECT_TIMEOUT_S = 10
+
+_ALLOWED_TEXT = "sqlite:///PATH, postgresql://USER:PASSWORD@HOST/DB, postgresql+psycopg2://... or a file path"
+
+
+class StorageError(Exception):
+    """The results storage cannot be used; the message is one line saying why and what is allowed."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(one_line(message))
+
+
+def one_line(text: object, limit: int = 400) -> str:
+    """Collapse whitespace (driver messages span lines) and cut very long messages."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def describe_error(exc: BaseException) -> str:
+    """The driver's own message of a SQLAlchemy error, on one line, without the SQL and links."""
+    orig = getattr(exc, "orig", None)
+    text = str(orig) if orig is not None else str(exc).split("\n[SQL:")[0].split("\n(Background")[0]
+    return one_line(f"{type(orig or exc).__name__}: {text}")
+
+
+def resolve_url(url: str | None) -> str:
+    """The storage URL to use.
+
+    ``None`` means the ``SWEEPER_STORAGE`` environment variable when set (and non-empty), else
+    ``sqlite:///<cwd>/data/sweeps.db`` (absolute; its directory is created). A plain filesystem
+    path (no ``://``) becomes ``sqlite:///<absolute path>``. ``postgresql://`` becomes
+    ``postgresql+psycopg2://``: SQLAlchemy 2.1 maps the bare scheme to psycopg 3, while the
+    project's ``postgres`` extra installs psycopg2; pass the resolved URL to Optuna too. Other
+    URLs are returned unchanged.
+    """
+    if url is None:
+        url = os.environ.get(ENV_VAR, "").strip() or None
+    if url is None:
+        path = (Path.cwd() / DEFAULT_PATH).absolute()
+        _make_parent(path)
+        return f"sqlite:///{path}"
+    url = url.strip()
+    if not url:
+        raise StorageError(f"empty storage URL; allowed: {_ALLOWED_TEXT}")
+    if "://" not in url:
+        return f"sqlite:///{Path(url).expanduser().absolute()}"
+    if url.startswith("postgresql://"):
+        # SQLAlchemy 2.1 maps a bare postgresql:// to psycopg 3; the project ships psycopg2.
+        return "postgresql+psycopg2://" + url[len("postgresql://") :]
+    return url
+
+
+def parse_url(url: str) -> URL:
+    """Parse and check the scheme; raises StorageError for anything but the allowed schemes."""
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        raise StorageError(f"{url!r} is not a database URL; allowed: {_ALLOWED_TEXT}") from None
+    if parsed.drivername not in ALLOWED_SCHEMES:
+        raise StorageError(
+            f"unsupported storage URL scheme {parsed.drivername!r} in {display_url(parsed)}; "
+            f"allowed schemes: {', '.join(ALLOWED_SCHEMES)}"
+        )
+    return parsed
+
+
+def display_url(url: URL | str) -> str:
+    """The URL with any password masked, for messages and reprs."""
+    if isinstance(url, str):
+        try:
+            url = make_url(url)
+        except ArgumentError:
+            return url
+    return url.render_as_string(hide_password=True)
+
+
+def is_memory(parsed: URL) -> bool:
+    return parsed.drivername == "sqlite" and parsed.database in (None, "", ":memory:")
+
+
+def sqlite_path(parsed: URL) -> Path | None:
+    """The absolute file path of an SQLite URL (None for in-memory or non-SQLite URLs)."""
+    if parsed.drivername != "sqlite" or is_memory(parsed):
+        return None
+    return Path(parsed.database).expanduser().absolute()  # type: ignore[arg-type]
+
+
+def _make_parent(path: Path) -> None:
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StorageError(
+            f"cannot create directory {parent} for the database {path.name}: {exc.strerror or exc}; "
+            "use a path in a writable directory"
+        ) from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise StorageError(f"directory {parent} is not writable; use a path in a writable directory")
+
+
+def check_sqlite_file(path: Path, *, create: bool, readonly: bool = False) -> bool:
+    """Validate an SQLite database path without modifying anything; True if it already exists.
+
+    An existing file must start with the SQLite header (an empty file counts as a new database).
+    A missing file is an error unless ``create``, in which case its directory is created.
+    """
+    if path.is_dir():
+        raise StorageError(f"{path} is a directory, not an SQLite database file; give a file path")
+    if path.exists():
+        try:
+            with path.open("rb") as fh:
+                header = fh.read(len(SQLITE_HEADER))
+        except OSError as exc:
+            raise StorageError(f"cannot read {path}: {exc.strerror or exc}") from None
+        if header and header != SQLITE_HEADER:
+            raise StorageError(
+                f"{path} exists but is not an SQLite database (its header is not 'SQLite format 3'); "
+                "give an SQLite file or a new path"
+            )
+        if not readonly and not os.access(path, os.W_OK):
+            raise StorageError(f"{path} is not writable; give a writable SQLite file or a new path")
+        return True
+    if not create:
+        raise StorageError(f"{path} does not exist; give an existing results database (or create it)")
+    _make_parent(path)
+    return False
+
+
+def _enable_sqlite_foreign_keys(engine: Engine) -> None:
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection: Any, _record: Any) -> None:
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.close()
+
+
+def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> Engine:
+    """An engine for ``url`` after validating it (no schema work, nothing written yet).
+
+    ``readonly`` (SQLite only) opens the file with ``mode=ro``: it can then never be modified.
+    """
+    parsed = parse_url(url)
+    if parsed.drivername == "sqlite":
+        if parsed.query:
+            raise StorageError(
+                f"SQLite URL options ({', '.join(parsed.query)}) are not supported in {url}; "
+                "use sqlite:///PATH"
+            )
+        if is_memory(parsed):
+            if not create:
+                raise StorageError("an in-memory SQLite database is always new; open it with create=True")
+            engine = create_engine(
+                "sqlite://", poolclass=StaticPool, connect_args={"check_same_thread": False}
+            )
+        else:
+            path = sqlite_path(parsed)
+            assert path is not None
+            check_sqlite_file(path, create=create, readonly=readonly)
+            if readonly:
+                uri = f"file:{quote(str(path))}?mode=ro"
+                engine = create_engine(
+                    "sqlite://",
+                    poolclass=NullPool,
+                    creator=lambda: sqlite3.connect(
+                        uri, uri=True, timeout=SQLITE_TIMEOUT_S, check_same_thread=False
+                    ),
+                )
+            else:
+                engine = create_engine(
+                    URL.create("sqlite", database=str(path)),
+                    connect_args={"timeout": SQLITE_TIMEOUT_S, "check_same_thread": False},
+                )
+        _enable_sqlite_foreign_keys(engine)
+        return engine
+    if readonly:
+        raise StorageError(f"read-only opening is for SQLite files only, not {display_url(parsed)}")
+    if parsed.drivername == "postgresql":
+        parsed = parsed.set(drivername="postgresql+psycopg2")
+    try:
+        return create_engine(
+            parsed,
+            pool_pre_ping=True,
+            connect_args={"connect_timeout": POSTGRES_CONNECT_TIMEOUT_S},
+        )
+    except ImportError as exc:
+        raise StorageError(
+            f"PostgreSQL storage {display_url(parsed)} needs the psycopg2 driver ({exc}); "
+            "install it with pip install 'outer-ppo-sweeper[postgres]' or use sqlite:///PATH"
+        ) from None
+
+
+def engine_label(engine: Engine) -> str:
+    """How to name an engine's database in messages: the file path or the masked URL."""
+    url = engine.url
+    if url.drivername.startswith("sqlite"):
+        return url.database or "in-memory SQLite database"
+    return display_url(url)
+
+
+def has_runs_table(engine: Engine) -> bool:
+    """True if the database has a ``runs`` table (False for, e.g., a plain Optuna storage)."""
+    try:
+        with engine.connect() as conn:
+            return inspect(conn).has_table(RUNS_TABLE)
+    except SQLAlchemyError as exc:
+        raise StorageError(f"cannot read {engine_label(engine)}: {describe_error(exc)}") from None
+
+
+def _check_version(conn: Connection, label: str) -> str | None:
+    value = conn.execute(select(SchemaMeta.value).where(SchemaMeta.key == "schema_version")).scalar()
+    if value is None:
+        return None
+    try:
+        found = int(value)
+    except ValueError:
+        raise StorageError(
+            f"{label} records results schema_version {value!r}, not a number; "
+            f"this code supports version {SCHEMA_VERSION}"
+        ) from None
+    if found > int(SCHEMA_VERSION):
+        raise StorageError(
+            f"{label} has results schema_version {found}, newer than this code supports "
+            f"({SCHEMA_VERSION}); upgrade outer-ppo-sweeper to read it"
+        )
+    return value
+
+
+def _check_columns(conn: Connection, tables: set[str], label: str) -> None:
+    insp = inspect(conn)
+    for table, expected in ((RUNS_TABLE, RUN_COLUMNS), (EVALUATIONS_TABLE, EVALUATION_COLUMNS)):
+        if table not in tables:
+            continue
+        found = {c["name"] for c in insp.get_columns(table)}
+        missing = [c for c in expected if c not in found]
+        if missing:
+            raise StorageError(
+                f"{label} has a table {table!r} that is not a results table (missing columns "
+                f"{', '.join(missing)}); use another database file or URL"
+            )
+
+
+def prepare_schema(engine: Engine, *, create: bool) -> None:
+    """Check the results tables and schema version; create what is missing if ``create``.
+
+    Without ``create`` nothing is written and missing results tables are an error. Creation is
+    retried a few times so that workers starting together on a new database do not trip over
+    each other's ``CREATE TABLE``.
+    """
+    label = engine_label(engine)
+    attempts = 3
+    for attempt in range(attempts):
+        connected = False
+        try:
+            with engine.begin() as conn:
+                connected = True
+                _prepare(conn, label, create=create)
+            return
+        except StorageError:
+            raise
+        except SQLAlchemyError as exc:
+            # Not connecting (unreachable server, unopenable file) is final; a failed CREATE may
+            # be a race with another worker creating the same tables: look again.
+            if not connected or attempt == attempts - 1:
+                raise StorageError(f"cannot open results database {label}: {describe_error(exc)}") from None
+            time.sleep(0.2 * (attempt + 1))
+
+
+def _prepare(conn: Connection, label: str, *, create: bool) -> None:
+    tables = set(inspect(conn).get_table_names())
+    version = _check_version(conn, label) if SCHEMA_META_TABLE in tables else None
+    _check_columns(conn, tables, label)
+    missing = [t for t in RESULTS_TABLES if t not in tables]
+    if not create:
+        needed = [t for t in (RUNS_TABLE, EVALUATIONS_TABLE) if t in missing]
+        if needed:
+            raise StorageError(
+                f"{label} has no results tables ({', '.join(needed)}); "
+                "open it with create=True to add them, or give a results database"
+            )
+        return
+    if missing:
+        Base.metadata.create_all(conn, checkfirst=True)
+    if version is None:
+        conn.execute(SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION))
