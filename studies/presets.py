@@ -17,7 +17,9 @@ class Preset:
     num_evals: intermediate absolute evaluations during training.
     eval_episodes: episodes per intermediate evaluation.
     final_eval_episodes: episodes of the final evaluation of the best parameters.
-    grid_stride: grid resolution for sweeps (1: every point of the paper's grids).
+    grid_stride: grid resolution for sweeps (1: every point of the paper's grids; k: every k-th
+      value along each axis).
+    pipeline_*: what `sweeper pipeline` runs by default with this preset.
     """
 
     name: str
@@ -27,6 +29,9 @@ class Preset:
     final_eval_episodes: int
     grid_stride: int = 1
     description: str = ""
+    pipeline_trials: int | None = None  # `sweeper pipeline` defaults (None: the paper's 600 / 500 / 64)
+    pipeline_freeze_at: int | None = None
+    pipeline_final_seeds: int | None = None
 
 
 PRESETS: dict[str, Preset] = {

@@ -53,6 +53,121 @@ def tasks() -> None:
     run_tasks()
 
 
+STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
+
+
+@app.command()
+def baseline(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    trials: int = typer.Option(600, "--trials", help="target number of COMPLETE trials (re-running resumes, never exceeds it)"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    seed: int = typer.Option(0, "--seed", help="TPE sampler seed (also seeds the agents' seeds)"),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every trial, e.g. hidden_size=64"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial."""
+    from sweeper import sweep_cmds
+
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet)
+
+
+@app.command()
+def grid(
+    method: str = typer.Argument(..., help="outer-lr (40 points) | outer-nesterov (90) | biased-init (100)"),
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    freeze_at: int = typer.Option(500, "--freeze-at", help="base = best of the first N completed baseline trials"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    chunk: int = typer.Option(40, "--chunk", help="grid points trained together in one compiled program (x4 seeds)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point."""
+    from sweeper import sweep_cmds
+
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet)
+
+
+@app.command()
+def final(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    method: str = typer.Option("all", "--method", help=METHOD_HELP + " | all"),
+    seeds: int = typer.Option(64, "--seeds", help="fresh agents per method (seeds disjoint from tuning seeds)"),
+    trials: int = typer.Option(600, "--trials", help="baseline final = best of the first N completed baseline trials"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Train each method's best configuration with fresh seeds (phase 'final')."""
+    from sweeper import sweep_cmds
+
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet)
+
+
+@app.command()
+def pipeline(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
+    freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
+    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program"),
+    seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
+    from sweeper import sweep_cmds
+
+    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet)
+
+
+@app.command()
+def status(storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP)) -> None:
+    """Per study: trials complete / running / failed against the target, best value, ETA."""
+    from sweeper.status_cmd import run_status
+
+    run_status(storage)
+
+
+@app.command("export")
+def export_(
+    out: str = typer.Argument(..., help="new SQLite file to write"),
+    task: List[str] = typer.Option([], "--task", help="only these tasks (repeatable; default all)"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+) -> None:
+    """Write one SQLite file with the Optuna studies and the results tables, to share."""
+    from sweeper.transfer_cmd import run_export
+
+    run_export(out, task, storage)
+
+
+@app.command("import")
+def import_(
+    path: str = typer.Argument(..., help="a file made by `sweeper export`, or a plain Optuna SQLite storage"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+) -> None:
+    """Merge a shared sweep file into the current storage (importing twice adds nothing)."""
+    from sweeper.transfer_cmd import run_import
+
+    run_import(path, storage)
+
+
+@app.command()
+def report(
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    out: str = typer.Option("reports", "--out", help="output directory"),
+    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task | paper: the paper's published bounds"),
+    reps: int = typer.Option(2000, "--reps", help="bootstrap repetitions for confidence intervals"),
+    seed: int = typer.Option(0, "--seed", help="bootstrap random seed"),
+) -> None:
+    """The paper's analysis (rliable aggregates, probability of improvement, profiles, sensitivity, tables)."""
+    from sweeper.report_cmd import run_report
+
+    run_report(storage, out, bounds, reps, seed)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: user errors print one line and exit with code 2, without a traceback."""
     try:

@@ -1,0 +1,76 @@
+"""The baseline search space (the paper's Table "Sweep ranges") and the outer-PPO grids, as data."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+Scale = Literal["pow2", "int", "log", "uniform"]
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One searched hyperparameter. For 'pow2', low/high are exponents: values 2^low..2^high."""
+
+    name: str
+    scale: Scale
+    low: float
+    high: float
+
+
+BASELINE_SPACE: tuple[Dimension, ...] = (
+    Dimension("num_envs", "pow2", 6, 10),
+    Dimension("rollout_length", "pow2", 2, 8),
+    Dimension("num_epochs", "int", 1, 16),
+    Dimension("num_minibatches", "pow2", 0, 6),
+    Dimension("actor_lr", "log", 1e-5, 1e-3),
+    Dimension("critic_lr", "log", 1e-5, 1e-3),
+    Dimension("gamma", "uniform", 0.9, 1.0),
+    Dimension("gae_lambda", "uniform", 0.0, 1.0),
+    Dimension("clip_eps", "uniform", 0.1, 0.5),
+    Dimension("max_grad_norm", "uniform", 0.1, 5.0),
+    Dimension("reward_scale", "log", 0.1, 100.0),
+)
+
+
+def space_signature(space: tuple[Dimension, ...] = BASELINE_SPACE) -> list[dict]:
+    """A JSON-able description stored with each study, to refuse resuming with another space."""
+    return [asdict(d) for d in space]
+
+
+def decimals(start_tenths: int, stop_tenths: int) -> tuple[float, ...]:
+    """start/10, ..., stop/10 inclusive, as the floats nearest the decimals (0.3, never 0.30000000000000004)."""
+    return tuple(round(k / 10, 1) for k in range(start_tenths, stop_tenths + 1))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The outer-PPO grid of one method: the product of ``axes`` (name -> values)."""
+
+    method: str
+    axes: tuple[tuple[str, tuple[float, ...]], ...]
+
+    def points(self, stride: int = 1) -> list[dict[str, float]]:
+        """Every grid point (first axis slowest); ``stride`` > 1 keeps every stride-th value per axis."""
+        pts: list[dict[str, float]] = [{}]
+        for name, values in self.axes:
+            pts = [dict(p, **{name: v}) for p in pts for v in values[::stride]]
+        return pts
+
+    def bounds(self, name: str) -> tuple[float, float]:
+        values = dict(self.axes)[name]
+        return min(values), max(values)
+
+
+GRIDS: dict[str, Grid] = {
+    "outer-lr": Grid("outer-lr", (("outer_lr", decimals(1, 40)),)),
+    "outer-nesterov": Grid("outer-nesterov", (("outer_lr", decimals(1, 10)), ("outer_momentum", decimals(1, 9)))),
+    "biased-init": Grid("biased-init", (("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9)))),
+}
+
+TUNING_SEED_RANGE = (0, 10_000)  # inclusive, as the paper
+FINAL_SEED_START = 1_000_000  # final seeds are FINAL_SEED_START + i: disjoint from every tuning seed
+SEEDS_PER_TRIAL = 4
+FINAL_SEEDS = 64
+FREEZE_AT = 500
+BASELINE_TRIALS = 600

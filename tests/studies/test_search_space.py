@@ -1,0 +1,22 @@
+from studies.search_space import BASELINE_SPACE, GRIDS, decimals
+
+
+def test_grids_sizes_and_exact_values():
+    assert len(GRIDS["outer-lr"].points()) == 40
+    assert len(GRIDS["outer-nesterov"].points()) == 90
+    assert len(GRIDS["biased-init"].points()) == 100
+    lr = [p["outer_lr"] for p in GRIDS["outer-lr"].points()]
+    assert lr[0] == 0.1 and lr[2] == 0.3 and lr[-1] == 4.0
+    assert all(repr(v) == f"{v:.1f}" for v in lr)
+    bi = GRIDS["biased-init"].points()
+    assert {p["bias_momentum"] for p in bi} == set(decimals(0, 9))
+    assert min(p["bias_lr"] for p in bi) == 0.1
+
+
+def test_space_matches_paper_table():
+    by = {d.name: d for d in BASELINE_SPACE}
+    assert (by["num_envs"].low, by["num_envs"].high) == (6, 10)
+    assert (by["rollout_length"].low, by["rollout_length"].high) == (2, 8)
+    assert (by["num_minibatches"].low, by["num_minibatches"].high) == (0, 6)
+    assert by["reward_scale"].scale == "log" and by["reward_scale"].high == 100.0
+    assert len(BASELINE_SPACE) == 11
