@@ -1,17 +1,28 @@
 """Pure-JAX agents: environment adapters, networks, losses, the outer optimizer, the trainer.
 
-XLA:CPU's multi-threaded Eigen pool can wedge (all threads asleep, the result never arrives) on
-the large vmapped programs this package builds; we saw it here on 2 cores, and it is reported
-upstream. On CPU we therefore run Eigen single-threaded and dispatch synchronously, unless
-``SWEEPER_XLA_CPU_MULTITHREAD=1``. Neither setting affects GPU or TPU backends.
+XLA:CPU's runtime can deadlock (every thread asleep, the result never arrives) when it executes
+the large vmapped programs of this package on a small thread pool: we saw it here on 2 cores in
+most breakout runs, with ``--xla_cpu_multi_thread_eigen=false`` or XNNPACK disabled too; a pool
+of one thread never deadlocked. So the CPU client is created with a one-core affinity (its pool
+threads inherit it), and the affinity of the importing thread is restored at once. On a GPU or
+TPU machine the accelerator does the work and this changes nothing that matters. Set
+``SWEEPER_XLA_CPU_THREADS=all`` to let XLA:CPU use every core (at the risk above).
 """
 
 import os as _os
 
-if _os.environ.get("SWEEPER_XLA_CPU_MULTITHREAD", "0") != "1":
-    _flags = _os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_multi_thread_eigen" not in _flags:
-        _os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_multi_thread_eigen=false").strip()
-    import jax as _jax
 
-    _jax.config.update("jax_cpu_enable_async_dispatch", False)
+def _create_cpu_client_single_threaded() -> None:
+    if _os.environ.get("SWEEPER_XLA_CPU_THREADS", "1") == "all" or not hasattr(_os, "sched_setaffinity"):
+        return
+    import jax
+
+    previous = _os.sched_getaffinity(0)
+    try:
+        _os.sched_setaffinity(0, {min(previous)})
+        jax.devices("cpu")  # creates the CPU client (and its thread pool) now
+    finally:
+        _os.sched_setaffinity(0, previous)
+
+
+_create_cpu_client_single_threaded()

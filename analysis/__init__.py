@@ -1,0 +1,48 @@
+"""Analysis of sweep results: the paper's section 5 (aggregates, probability of improvement,
+performance profiles, sample efficiency, sensitivity) and its appendix tables and figures.
+
+Pure pandas / numpy / rliable / matplotlib: no JAX, no SQL, no Optuna. The tables come in as
+DataFrames (the CLI loads them from the results database); ``write_report`` turns them into
+figures, CSV / markdown tables and an offline ``index.html``.
+
+Inputs
+------
+``runs``: one row per trained agent (the results schema of DESIGN.md), columns
+    ``id, study_name, trial_number, task, suite, method, phase, seed, hyperparameters (dict or
+    JSON string), total_timesteps, final_return (float; NaN/None if diverged), status ('ok' |
+    'diverged' | 'failed'), wall_seconds, created_at``.
+    method: 'baseline' | 'outer-lr' | 'outer-nesterov' | 'biased-init'; phase: 'sweep' | 'final' |
+    'adhoc'; suite: 'brax' | 'jumanji' | 'minatar' | 'sanity'. Grid runs of an outer method have
+    phase 'sweep', method = that method and hyperparameters holding outer_lr, outer_momentum,
+    bias_lr, bias_momentum. Baseline sweep runs have method 'baseline', phase 'sweep',
+    study_name '{task}/baseline' and their trial_number.
+``evaluations``: the intermediate evaluations, columns ``run_id, step, mean_return``.
+``trials``: Optuna trials, columns ``study_name, task, method, number, value, state`` (state
+    'COMPLETE' | 'FAIL' | 'RUNNING' | 'PRUNED'); may be empty.
+``reference_bounds``: optional dict task -> (min, max), the paper's published normalisation bounds
+    (``studies.reference.NORMALISATION_BOUNDS``); without it, bounds are observed.
+
+Missing columns are added empty; empty tables are fine everywhere (``analysis.frames``).
+
+Modules (statistics separate from plotting)
+-------------------------------------------
+normalise    per-task min/max bounds and normalised scores; diverged final agents count as 0
+scores       rliable score matrices (num_runs x num_tasks) per suite and method
+stats        aggregates, probability of improvement, profiles, sample efficiency (95% CIs)
+sensitivity  grid-point means for the sensitivity plots; baseline sweep; per-task final curves
+tables       base and optimal outer hyperparameters, metrics table, markdown
+plots        one function per figure
+report       ``write_report``: everything above into a directory
+"""
+
+# (the function ``normalise.normalise`` is not re-exported: it would shadow its module)
+from analysis.normalise import bounds_table
+from analysis.report import ReportSummary, write_report
+from analysis.scores import SuiteScores, all_suite_scores, suite_scores
+from analysis.stats import aggregates, performance_profiles, probability_of_improvement, sample_efficiency
+
+__all__ = [
+    "ReportSummary", "SuiteScores", "aggregates", "all_suite_scores", "bounds_table",
+    "performance_profiles", "probability_of_improvement", "sample_efficiency", "suite_scores",
+    "write_report",
+]

@@ -1,0 +1,307 @@
+"""Figures: one function per figure, each drawing tidy DataFrames from ``analysis.stats`` /
+``analysis.sensitivity`` and saving one PNG.
+
+Matplotlib is used through ``matplotlib.figure.Figure`` (no pyplot, no global backend or state),
+so the functions work headless and never leak open figures. Every method has one colour
+(``METHOD_COLOURS``) in every figure; suites carry their human-readable names.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.ticker import EngFormatter, MaxNLocator
+
+from analysis.names import (GRID_AXES, OUTER_METHODS, PARAM_LABELS, PARAM_SYMBOLS, method_label,
+                            ordered_methods, suite_label)
+from analysis.stats import METRIC_NAMES
+
+# Okabe-Ito colour-blind-safe palette; the baseline is neutral grey.
+METHOD_COLOURS: dict[str, str] = {
+    "baseline": "#4D4D4D",
+    "outer-lr": "#0072B2",
+    "outer-nesterov": "#D55E00",
+    "biased-init": "#009E73",
+}
+METRIC_TITLES: dict[str, str] = {
+    "median": "Median",
+    "iqm": "IQM",
+    "mean": "Mean",
+    "optimality_gap": "Optimality gap (lower is better)",
+}
+STAR_COLOUR = "#FF1F5B"  # stands out on viridis and next to every method colour
+STAR = dict(marker="*", s=280, c=STAR_COLOUR, edgecolors="white", linewidths=1.2, zorder=5)
+DPI = 120
+
+
+def method_colour(method: str) -> str:
+    return METHOD_COLOURS.get(method, "#999999")
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", facecolor="white")
+    return path
+
+
+def _grid(n: int, ncols: int = 3, panel: tuple[float, float] = (4.2, 3.3),
+          extra_height: float = 0.9) -> tuple[Figure, list]:
+    ncols = 2 if n == 4 and ncols > 2 else max(1, min(ncols, n))  # 4 tasks: 2 x 2
+    nrows = math.ceil(n / ncols)
+    width = max(panel[0] * ncols, 7.0)  # room for the suptitle and the legend of a single panel
+    fig = Figure(figsize=(width, panel[1] * nrows + extra_height), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel().tolist()
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
+
+
+def _method_legend(fig: Figure, methods: Sequence[str], extra: Sequence = (), kind: str = "line") -> None:
+    if kind == "patch":
+        handles = [Patch(facecolor=method_colour(m), alpha=0.8, label=method_label(m)) for m in methods]
+    else:
+        handles = [Line2D([], [], color=method_colour(m), lw=2, label=method_label(m)) for m in methods]
+    handles += list(extra)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 5), frameon=False)
+
+
+def _steps_axis(ax) -> None:
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.set_xlabel("Environment steps")
+
+
+# ----------------------------------------------------------------------------- aggregates
+
+def plot_aggregates(metrics: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
+                    path: str | Path) -> Path:
+    """The paper's "Aggregate point estimates": one row per suite, panels median / IQM / mean /
+    optimality gap, a horizontal 95% CI bar per method with the point estimate as a tick.
+
+    ``titles``: suite -> row title (naming the suite, its tasks and the normalisation).
+    """
+    heights = [1.0 + 0.42 * max(1, metrics[metrics["suite"] == s]["method"].nunique()) for s in suites]
+    fig = Figure(figsize=(14, sum(heights) + 0.5), layout="constrained")
+    rows = fig.subfigures(len(suites), 1, height_ratios=heights, squeeze=False).ravel()
+    for sub, suite in zip(rows, suites):
+        data = metrics[metrics["suite"] == suite]
+        methods = ordered_methods(data["method"])[::-1]  # baseline on top
+        axes = sub.subplots(1, len(METRIC_NAMES), sharey=True)
+        for ax, metric in zip(axes, METRIC_NAMES):
+            rows_m = data[data["metric"] == metric].set_index("method")
+            for y, method in enumerate(methods):
+                if method not in rows_m.index:
+                    continue
+                r = rows_m.loc[method]
+                ax.barh(y, r["upper"] - r["lower"], left=r["lower"], height=0.6,
+                        color=method_colour(method), alpha=0.75)
+                ax.vlines(r["point"], y - 0.3, y + 0.3, color="black", lw=2)
+            ax.use_sticky_edges = False  # barh makes each bar's left end sticky: no margin there
+            ax.margins(x=0.12)
+            ax.set_title(METRIC_TITLES[metric], fontsize=10)
+            ax.set_xlabel("Min-max normalised score")
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+            ax.grid(axis="x", alpha=0.3)
+            ax.set_yticks(range(len(methods)), [method_label(m) for m in methods])
+            ax.set_ylim(-0.6, len(methods) - 0.4)
+        sub.suptitle(titles.get(suite, suite_label(suite)), fontsize=11, fontweight="bold")
+    handles = [Patch(facecolor="#BBBBBB", label="95% stratified-bootstrap CI"),
+               Line2D([], [], color="black", lw=2, label="point estimate")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    return _save(fig, path)
+
+
+def plot_probability_of_improvement(poi: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
+                                    path: str | Path) -> Path:
+    """Per suite (one panel each), P(outer method > baseline) per outer method, 95% CI bars."""
+    fig, axes = _grid(len(suites), ncols=3, panel=(4.8, 1.0 + 0.6 * len(OUTER_METHODS)), extra_height=0.4)
+    for ax, suite in zip(axes, suites):
+        data = poi[poi["suite"] == suite].set_index("method")
+        methods = [m for m in ordered_methods(data.index)][::-1]
+        for y, method in enumerate(methods):
+            r = data.loc[method]
+            ax.barh(y, r["upper"] - r["lower"], left=r["lower"], height=0.6, color=method_colour(method), alpha=0.75)
+            ax.vlines(r["point"], y - 0.3, y + 0.3, color="black", lw=2)
+        ax.axvline(0.5, color="black", ls="--", lw=1)
+        labels = [f"{method_label(m)}\n{data.at[m, 'point']:.2f} [{data.at[m, 'lower']:.2f}, {data.at[m, 'upper']:.2f}]"
+                  for m in methods]
+        ax.set_yticks(range(len(methods)), labels)
+        ax.set_ylim(-0.6, len(methods) - 0.4)
+        lo = min(0.4, float(data["lower"].min())) if len(data) else 0.0
+        hi = max(0.6, float(data["upper"].max())) if len(data) else 1.0
+        ax.set_xlim(max(0.0, lo) - 0.03, min(1.0, hi) + 0.03)
+        ax.set_xlabel("P(outer method > baseline)")
+        ax.grid(axis="x", alpha=0.3)
+        ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
+    fig.suptitle("Probability of improvement over PPO (baseline): point [95% CI]; dashed line: "
+                 "no improvement (0.5)", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_performance_profiles(profiles: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
+                              path: str | Path) -> Path:
+    """Per suite, the fraction of (run, task) scores above tau, with 95% CI bands."""
+    fig, axes = _grid(len(suites), ncols=3, panel=(4.4, 3.4))
+    methods = ordered_methods(profiles["method"])
+    for ax, suite in zip(axes, suites):
+        data = profiles[profiles["suite"] == suite]
+        for method in ordered_methods(data["method"]):
+            d = data[data["method"] == method]
+            ax.plot(d["tau"], d["point"], color=method_colour(method), lw=2)
+            ax.fill_between(d["tau"], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.02)
+        ax.set_xlabel("Min-max normalised score τ")
+        ax.set_ylabel("Fraction of runs with score > τ")
+        ax.grid(alpha=0.3)
+        ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
+    fig.suptitle("Performance profiles (score distributions), 95% CI bands", fontsize=11)
+    _method_legend(fig, methods)
+    return _save(fig, path)
+
+
+def plot_sample_efficiency(curves: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
+                           path: str | Path) -> Path:
+    """Per suite, IQM of the normalised intermediate return vs env steps, 95% CI bands."""
+    fig, axes = _grid(len(suites), ncols=3, panel=(4.4, 3.4))
+    methods = ordered_methods(curves["method"])
+    for ax, suite in zip(axes, suites):
+        data = curves[curves["suite"] == suite]
+        for method in ordered_methods(data["method"]):
+            d = data[data["method"] == method].sort_values("eval_index")
+            ax.plot(d["step"], d["point"], color=method_colour(method), lw=2, marker="o", ms=2.5)
+            ax.fill_between(d["step"], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
+        _steps_axis(ax)
+        ax.set_ylabel("IQM normalised return")
+        ax.grid(alpha=0.3)
+        ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
+    fig.suptitle("Sample efficiency of the final agents: IQM over runs and tasks at each intermediate "
+                 "evaluation, 95% CI bands\n(x: mean env step of the evaluation over the suite's tasks)",
+                 fontsize=10)
+    _method_legend(fig, methods)
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------------- sensitivity
+
+def _line_panel(ax, grid: pd.DataFrame, title: str, ylabel: str = "Mean normalised return") -> None:
+    axis = GRID_AXES["outer-lr"][0]
+    d = grid.sort_values(axis)
+    colour = method_colour("outer-lr")
+    ax.plot(d[axis], d["mean"], color=colour, lw=2, marker="o", ms=3)
+    ax.fill_between(d[axis], d["mean"] - d["sem"], d["mean"] + d["sem"], color=colour, alpha=0.25, lw=0)
+    ax.axvline(1.0, color=method_colour("baseline"), ls=":", lw=1.2)
+    best = d.dropna(subset=["mean"])
+    if len(best):
+        b = best.loc[best["mean"].idxmax()]
+        ax.scatter([b[axis]], [b["mean"]], **STAR)
+        title = f"{title}\noptimum σ = {b[axis]:.1f} ({b['mean']:.2f})"
+    ax.set_xlabel(PARAM_LABELS[axis])
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=10)
+
+
+def plot_outer_lr_sensitivity(grids: dict[str, pd.DataFrame], title: str, path: str | Path) -> Path:
+    """Outer-LR: mean normalised return vs sigma (one panel per key of ``grids``: a suite or a
+    task), standard-error band, optimum starred, PPO (sigma = 1) dotted."""
+    fig, axes = _grid(len(grids), ncols=3, panel=(4.4, 3.4))
+    for ax, (name, grid) in zip(axes, grids.items()):
+        _line_panel(ax, grid, name)
+    fig.suptitle(title, fontsize=11)
+    extra = [Line2D([], [], color=method_colour("outer-lr"), lw=2, label="Outer-LR: mean ± standard error"),
+             Line2D([], [], color=method_colour("baseline"), ls=":", label="σ = 1 (PPO)"),
+             Line2D([], [], ls="", marker="*", ms=14, mfc=STAR_COLOUR, mec="white", label="optimum")]
+    fig.legend(handles=extra, loc="outside lower center", ncol=3, frameon=False)
+    return _save(fig, path)
+
+
+def _tick_labels(values: Sequence[float]) -> list[str]:
+    one_decimal = all(abs(v * 10 - round(v * 10)) < 1e-6 for v in values)
+    return [f"{v:.1f}" if one_decimal else f"{v:g}" for v in values]
+
+
+def _heatmap_panel(fig: Figure, ax, matrix: pd.DataFrame, method: str, title: str) -> None:
+    x_name, y_name = GRID_AXES[method]
+    values = matrix.to_numpy(dtype=float)
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="white")
+    masked = np.ma.masked_invalid(values)
+    image = ax.imshow(masked, origin="lower", aspect="auto", cmap=cmap, interpolation="nearest")
+    xs, ys = list(matrix.columns), list(matrix.index)
+    ax.set_xticks(range(len(xs)), _tick_labels(xs), fontsize=8, rotation=90 if len(xs) > 12 else 0)
+    ax.set_yticks(range(len(ys)), _tick_labels(ys), fontsize=8)
+    ax.set_xlabel(PARAM_LABELS[x_name])
+    ax.set_ylabel(PARAM_LABELS[y_name])
+    if np.isfinite(values).any():
+        iy, ix = np.unravel_index(np.nanargmax(values), values.shape)
+        ax.scatter([ix], [iy], **STAR)
+        title = (f"{title}\noptimum {PARAM_SYMBOLS[x_name]} = {_tick_labels(xs)[ix]}, "
+                 f"{PARAM_SYMBOLS[y_name]} = {_tick_labels(ys)[iy]} ({values[iy, ix]:.2f})")
+    cbar = fig.colorbar(image, ax=ax, shrink=0.9)
+    cbar.set_label("Mean normalised return")
+    ax.set_title(title, fontsize=10)
+
+
+def plot_heatmaps(matrices: dict[str, pd.DataFrame], method: str, title: str, path: str | Path) -> Path:
+    """Outer-Nesterov or biased init: one heatmap per key of ``matrices`` (a suite or a task),
+    rows = momentum, columns = learning rate; white cells: not run or every seed diverged;
+    star: optimum."""
+    fig, axes = _grid(len(matrices), ncols=3, panel=(4.8, 4.0))
+    for ax, (name, matrix) in zip(axes, matrices.items()):
+        _heatmap_panel(fig, ax, matrix, method, name)
+    fig.suptitle(title, fontsize=11)
+    handles = [Patch(facecolor="white", edgecolor="grey", label="not run, or every seed diverged"),
+               Line2D([], [], ls="", marker="*", ms=14, mfc=STAR_COLOUR, mec="white", label="optimum")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------------- per task
+
+def plot_baseline_sweep(sweep: pd.DataFrame, tasks: Sequence[str], title: str, path: str | Path) -> Path:
+    """Per task, each baseline trial's value vs its number, and the running best."""
+    fig, axes = _grid(len(tasks), ncols=3, panel=(4.2, 3.2))
+    colour = method_colour("baseline")
+    for ax, task in zip(axes, tasks):
+        d = sweep[sweep["task"] == task].sort_values("number")
+        ax.step(d["number"], d["best_so_far"], where="post", color="#CC79A7", lw=2, zorder=2)
+        ax.scatter(d["number"], d["value"], s=12, color=colour, alpha=0.6, lw=0, zorder=3)
+        ax.set_xlabel("Trial number")
+        ax.set_ylabel("Trial value (mean return)")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{task} ({len(d)} trials, best {d['value'].max():.4g})", fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    handles = [Line2D([], [], ls="", marker="o", color=colour, alpha=0.6, label="trial (mean of its agents)"),
+               Line2D([], [], color="#CC79A7", lw=2, label="best so far")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    return _save(fig, path)
+
+
+def plot_final_curves(curves: pd.DataFrame, tasks: Sequence[str], title: str, path: str | Path) -> Path:
+    """Per task, mean raw evaluation return of the final agents vs env steps, ± 1 std shaded."""
+    fig, axes = _grid(len(tasks), ncols=3, panel=(4.2, 3.2))
+    methods = ordered_methods(curves[curves["task"].isin(list(tasks))]["method"])
+    for ax, task in zip(axes, tasks):
+        data = curves[curves["task"] == task]
+        for method in ordered_methods(data["method"]):
+            d = data[data["method"] == method].sort_values("eval_index")
+            std = d["std"].fillna(0.0)
+            ax.plot(d["step"], d["mean"], color=method_colour(method), lw=2)
+            ax.fill_between(d["step"], d["mean"] - std, d["mean"] + std, color=method_colour(method), alpha=0.15, lw=0)
+        n = int(data["n"].max()) if len(data) else 0
+        _steps_axis(ax)
+        ax.set_ylabel("Evaluation return")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{task} (up to {n} seeds per method)", fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    _method_legend(fig, methods)
+    return _save(fig, path)

@@ -1,0 +1,435 @@
+"""``write_report``: every table and figure of the paper's section 5 and appendices, plus an
+offline ``index.html`` that shows them all.
+
+Partial data (no grids yet, a suite with one task, a method without finals, an empty database)
+yields what can be computed and a list of what is missing; ``write_report`` never raises. Each
+section runs on its own: should one fail unexpectedly, its error is listed in ``missing`` and the
+other sections are still written.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from analysis import normalise as norm
+from analysis import plots, sensitivity, stats, tables
+from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
+from analysis.names import (AGGREGATE_SUITES, BASELINE, OUTER_METHODS, method_label, ordered_suites,
+                            suite_label)
+from analysis.scores import SuiteScores, all_suite_scores
+
+log = logging.getLogger(__name__)
+
+FIGURES_DIR = "figures"
+
+
+@dataclass(frozen=True)
+class ReportSummary:
+    """What ``write_report`` wrote.
+
+    figures / tables: paths of the PNG figures and of the CSV / markdown tables.
+    missing: human-readable messages on what could not be computed and why.
+    notes: warnings and decisions the reader should know (diverged agents counted as 0,
+      degenerate bounds, seed truncation, ...).
+    index: the HTML page showing everything.
+    """
+
+    out_dir: Path
+    index: Path
+    figures: tuple[Path, ...]
+    tables: tuple[Path, ...]
+    missing: tuple[str, ...]
+    notes: tuple[str, ...]
+
+
+@dataclass
+class _Block:
+    kind: str  # 'figure' | 'table' | 'text'
+    caption: str
+    path: Path | None = None
+    frame: pd.DataFrame | None = None
+    links: tuple[Path, ...] = ()
+
+
+@dataclass
+class _Section:
+    title: str
+    intro: str = ""
+    blocks: list[_Block] = field(default_factory=list)
+
+
+class _Writer:
+    """Accumulates files, messages and the HTML sections while the report is built."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.figures: list[Path] = []
+        self.tables: list[Path] = []
+        self.missing: list[str] = []
+        self.notes: list[str] = []
+        self.sections: list[_Section] = []
+
+    def section(self, title: str, intro: str = "") -> _Section:
+        s = _Section(title, intro)
+        self.sections.append(s)
+        return s
+
+    def figure(self, section: _Section, name: str, caption: str,
+               draw: Callable[[Path], Path]) -> None:
+        path = draw(self.out_dir / FIGURES_DIR / name)
+        self.figures.append(path)
+        section.blocks.append(_Block("figure", caption, path=path))
+
+    def table(self, section: _Section | None, stem: str, frame: pd.DataFrame, caption: str,
+              markdown: str | None = None, show: pd.DataFrame | None = None) -> None:
+        csv = self.out_dir / f"{stem}.csv"
+        frame.to_csv(csv, index=False)
+        self.tables.append(csv)
+        links = [csv]
+        if markdown is not None:
+            md = self.out_dir / f"{stem}.md"
+            md.write_text(markdown)
+            self.tables.append(md)
+            links.append(md)
+        if section is not None:
+            section.blocks.append(_Block("table", caption, frame=frame if show is None else show,
+                                         links=tuple(links)))
+
+    def run(self, name: str, step: Callable[[], None]) -> None:
+        try:
+            step()
+        except Exception as exc:  # the report must never raise: record and go on
+            log.exception("report section %s failed", name)
+            self.missing.append(f"error while making the {name}: {type(exc).__name__}: {exc}")
+
+
+def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, trials: pd.DataFrame | None,
+                 out_dir: str | Path, reference_bounds: Mapping[str, tuple[float, float]] | None = None,
+                 reps: int = 2000, seed: int = 0) -> ReportSummary:
+    """Write the full report into ``out_dir`` and return what was written.
+
+    Files (tables at the top level, figures under ``figures/``):
+      index.html                      every figure and table with a caption (offline, no JS/CSS links)
+      bounds.csv / .md                normalisation min/max per task and their source
+      diverged_finals.csv / .md       final agents per suite and method, how many diverged / failed
+      metrics.csv / .md               suite, method, metric, point, lower, upper (95% CIs)
+      performance_profiles.csv, sample_efficiency.csv   the data behind those figures
+      sensitivity_{method}.csv        per task and grid point: mean, sem, seeds, diverged
+      base_hyperparameters.csv / .md  frozen base PPO hyperparameters per task
+      outer_hyperparameters.csv / .md optimal grid point per task and outer method
+      baseline_sweep.csv              baseline trial values in trial order
+      figures/aggregates.png, probability_of_improvement.png, performance_profiles.png,
+        sample_efficiency.png, sensitivity_{method}.png (suite level),
+        sensitivity_{method}_{suite}.png (per task), baseline_sweep_{suite}.png,
+        final_curves_{suite}.png
+
+    reps: bootstrap replications per estimate; seed: fixes every bootstrap.
+    """
+    out = Path(out_dir)
+    w = _Writer(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / FIGURES_DIR).mkdir(exist_ok=True)
+    except OSError as exc:
+        return ReportSummary(out, out / "index.html", (), (), (f"cannot create {out}: {exc}",), ())
+    state: dict = {}
+
+    def prepare() -> None:
+        state["runs"] = coerce_runs(runs)
+        state["evaluations"] = coerce_evaluations(evaluations)
+        state["trials"] = coerce_trials(trials)
+        if not len(state["runs"]):
+            w.missing.append("no runs at all: the database is empty")
+        state["bounds"] = norm.bounds_table(state["runs"], reference_bounds)
+        state["normalised"] = norm.normalise(state["runs"], state["bounds"])
+    w.run("input tables", prepare)
+    if "normalised" not in state:
+        _write_index(w, reps, seed)
+        return _summary(w)
+    rn, bounds = state["normalised"], state["bounds"]
+
+    w.run("normalisation bounds", lambda: _bounds_section(w, rn, bounds))
+    suites: dict[str, SuiteScores] = {}
+    w.run("score matrices", lambda: suites.update(_scores(w, rn)))
+    w.run("aggregate metrics", lambda: _aggregate_section(w, suites, bounds, reps, seed))
+    w.run("performance profiles", lambda: _profile_section(w, suites, bounds, reps, seed))
+    w.run("sample-efficiency curves", lambda: _efficiency_section(w, suites, bounds, rn, state["evaluations"], reps, seed))
+    points: dict[str, pd.DataFrame] = {}
+    w.run("sensitivity plots", lambda: _sensitivity_section(w, rn, bounds, points))
+    w.run("hyperparameter tables", lambda: _hyperparameter_section(w, rn, state["trials"], points))
+    w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"]))
+    w.run("per-task final curves", lambda: _final_curves_section(w, rn, state["evaluations"]))
+    _write_index(w, reps, seed)
+    return _summary(w)
+
+
+def _summary(w: _Writer) -> ReportSummary:
+    return ReportSummary(w.out_dir, w.out_dir / "index.html", tuple(w.figures), tuple(w.tables),
+                         tuple(w.missing), tuple(w.notes))
+
+
+# ----------------------------------------------------------------------------- sections
+
+def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
+    sec = w.section("Normalisation bounds", norm.describe_bounds(bounds))
+    w.notes.extend(norm.bounds_warnings(bounds, rn))
+    w.table(sec, "bounds", bounds, "Min/max final return per task used for normalisation "
+            "(source: 'observed' over num_agents sweep and final agents, or 'reference': the paper's table).",
+            markdown=norm.describe_bounds(bounds) + "\n\n" + tables.markdown_table(bounds, floatfmt="{:.6g}"))
+    diverged = norm.diverged_finals(rn)
+    for row in diverged.itertuples(index=False):
+        if row.diverged:
+            w.notes.append(f"{suite_label(row.suite)} / {method_label(row.method)}: {row.diverged} of "
+                           f"{row.agents} final agents diverged; each counts as its task's minimum (score 0)")
+        if row.failed:
+            w.notes.append(f"{suite_label(row.suite)} / {method_label(row.method)}: {row.failed} final "
+                           "runs failed and are left out")
+    total = int(diverged["diverged"].sum()) if len(diverged) else 0
+    w.table(sec, "diverged_finals", diverged,
+            f"Final agents per suite and method. {total} diverged final agents in all; a diverged final "
+            "agent counts as its task's minimum (normalised 0) in every aggregate. Failed runs are left out.",
+            markdown=tables.markdown_table(diverged))
+
+
+def _scores(w: _Writer, rn: pd.DataFrame) -> dict[str, SuiteScores]:
+    suites = all_suite_scores(rn, AGGREGATE_SUITES)
+    for ss in suites.values():
+        w.missing.extend(ss.missing)
+        w.notes.extend(ss.notes)
+        if not ss.empty and len(ss.tasks) == 1:
+            w.notes.append(f"{suite_label(ss.suite)}: aggregates over a single task ({ss.tasks[0]})")
+    return {s: ss for s, ss in suites.items() if not ss.empty}
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _suite_title(ss: SuiteScores, bounds: pd.DataFrame, short: bool = False) -> str:
+    label = norm.normalisation_label(bounds, ss.tasks)
+    n = len(ss.tasks)
+    tasks = _count(n, "task")
+    if short:
+        return f"{suite_label(ss.suite)}: {tasks} × {ss.num_runs} final seeds\n{label}"
+    return f"{suite_label(ss.suite)}: {tasks} ({', '.join(ss.tasks)}) × {ss.num_runs} final seeds, {label}"
+
+
+def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame,
+                       reps: int, seed: int) -> None:
+    sec = w.section("Aggregate performance", "Per-suite rliable aggregates of the final agents' min/max "
+                    f"normalised scores with 95% stratified-bootstrap confidence intervals ({reps} "
+                    f"replications, seed {seed}). {norm.describe_bounds(bounds)} A diverged final agent "
+                    "scores 0 (its task's minimum). The sanity suite (cartpole) is not aggregated.")
+    agg = stats.aggregates(suites.values(), reps=reps, seed=seed)
+    poi = stats.probability_of_improvement(suites.values(), reps=reps, seed=seed)
+    for suite, ss in suites.items():
+        if BASELINE not in ss.scores:
+            w.missing.append(f"{suite_label(suite)}: no baseline final agents, so no probability of improvement")
+        elif not any(m in ss.scores for m in OUTER_METHODS):
+            w.missing.append(f"{suite_label(suite)}: no outer-method final agents, so no probability of improvement")
+    metrics = tables.metrics_table(agg, poi)
+    if len(agg):
+        order = [s for s in ordered_suites(agg["suite"])]
+        w.figure(sec, "aggregates.png", "Aggregate point estimates (median, IQM, mean, optimality gap) per "
+                 "suite; bars are 95% CIs, ticks the point estimates.",
+                 lambda p: plots.plot_aggregates(agg, order, {s: _suite_title(suites[s], bounds) for s in order}, p))
+    else:
+        w.missing.append("no suite has final agents: no aggregate metrics")
+    if len(poi):
+        order = [s for s in ordered_suites(poi["suite"])]
+        w.figure(sec, "probability_of_improvement.png", "Probability that an outer method's final agent "
+                 "beats a baseline one on a random task of the suite (P(X > Y) + 0.5 P(X = Y), averaged "
+                 "over tasks), 95% CIs.",
+                 lambda p: plots.plot_probability_of_improvement(
+                     poi, order, {s: _suite_title(suites[s], bounds, short=True) for s in order}, p))
+    w.table(sec, "metrics", metrics, "All aggregate metrics (metrics.csv). For probability_of_improvement, "
+            "method is the outer method compared against the baseline.", markdown=tables.metrics_markdown(metrics))
+
+
+def _profile_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame, reps: int, seed: int) -> None:
+    if not suites:
+        return
+    sec = w.section("Performance profiles")
+    prof = stats.performance_profiles(suites.values(), reps=reps, seed=seed)
+    order = ordered_suites(prof["suite"])
+    w.figure(sec, "performance_profiles.png", "Fraction of final runs (all tasks of the suite) whose normalised "
+             "score exceeds τ, with 95% CI bands.",
+             lambda p: plots.plot_performance_profiles(prof, order, {s: _suite_title(suites[s], bounds, short=True)
+                                                                     for s in order}, p))
+    w.table(None, "performance_profiles", prof, "")
+
+
+def _efficiency_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame, rn: pd.DataFrame,
+                        evaluations: pd.DataFrame, reps: int, seed: int) -> None:
+    if not suites:
+        return
+    ev = norm.normalise_evaluations(evaluations, rn, bounds)
+    curves, notes = stats.sample_efficiency(suites.values(), ev, reps=reps, seed=seed)
+    w.notes.extend(notes)
+    for suite in suites:
+        if not (curves["suite"] == suite).any():
+            w.missing.append(f"{suite_label(suite)}: no intermediate evaluations of the final agents, so no "
+                             "sample-efficiency curve")
+    if not len(curves):
+        return
+    sec = w.section("Sample efficiency")
+    order = ordered_suites(curves["suite"])
+    w.figure(sec, "sample_efficiency.png", "IQM of the normalised intermediate evaluation return of the final "
+             "agents at each evaluation (common axis: evaluation index; x is the mean env step of that "
+             "evaluation over the suite's tasks), 95% CI bands.",
+             lambda p: plots.plot_sample_efficiency(curves, order, {s: _suite_title(suites[s], bounds, short=True)
+                                                                    for s in order}, p))
+    w.table(None, "sample_efficiency", curves, "")
+
+
+def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
+                         points: dict[str, pd.DataFrame]) -> None:
+    sec = w.section("Hyperparameter sensitivity", "Phase 'sweep' grid runs of each outer method. A grid point "
+                    "is the mean normalised final return over its seeds with a finite return; suite panels "
+                    "average the per-task means (a point is blank unless every task has it). White cells: not "
+                    "run, or every seed diverged. The star marks the best point.")
+    for method in OUTER_METHODS:
+        pts = sensitivity.grid_points(rn, method)
+        if not len(pts):
+            w.missing.append(f"no {method_label(method)} grid runs yet: no {method_label(method)} sensitivity plots")
+            continue
+        points[method] = pts
+        w.table(None, f"sensitivity_{method}", pts, "")
+        diverged = int(pts["n_diverged"].sum())
+        if diverged:
+            w.notes.append(f"{method_label(method)} grids: {diverged} sweep agents diverged (left out of their "
+                           "grid point's mean; a point whose seeds all diverged is blank)")
+        agg_suites = [s for s in ordered_suites(pts["suite"]) if s in AGGREGATE_SUITES]
+        grids = {s: sensitivity.suite_grid(pts, s, method) for s in agg_suites}
+        label = norm.normalisation_label(bounds, list(pts["task"].unique()))
+        if grids:
+            names = {f"{suite_label(s)} ({_count(pts[pts['suite'] == s]['task'].nunique(), 'task')})": g
+                     for s, g in grids.items()}
+            title = f"{method_label(method)} sensitivity, mean over each suite's tasks ({label})"
+            caption = (f"{method_label(method)}: mean normalised return across each suite's tasks as a function "
+                       "of its grid hyperparameters" + (", standard error shaded." if method == "outer-lr" else "."))
+            _sensitivity_figure(w, sec, method, f"sensitivity_{method}.png", names, title, caption)
+        for suite in ordered_suites(pts["suite"]):
+            sub = pts[pts["suite"] == suite]
+            per_task = {t: sub[sub["task"] == t] for t in sorted(sub["task"].unique())}
+            title = f"{method_label(method)} sweep per task, {suite_label(suite)} ({label})"
+            caption = f"{method_label(method)} grid per task of {suite_label(suite)} (mean of each point's seeds)."
+            _sensitivity_figure(w, sec, method, f"sensitivity_{method}_{suite}.png", per_task, title, caption)
+
+
+def _sensitivity_figure(w: _Writer, sec: _Section, method: str, name: str, grids: dict[str, pd.DataFrame],
+                        title: str, caption: str) -> None:
+    if method == "outer-lr":
+        w.figure(sec, name, caption, lambda p: plots.plot_outer_lr_sensitivity(grids, title, p))
+    else:
+        matrices = {k: sensitivity.heatmap(g, method) for k, g in grids.items()}
+        w.figure(sec, name, caption, lambda p: plots.plot_heatmaps(matrices, method, title, p))
+
+
+def _hyperparameter_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame,
+                            points: dict[str, pd.DataFrame]) -> None:
+    sec = w.section("Hyperparameters")
+    base, notes = tables.base_hyperparameters(rn, trials)
+    w.notes.extend(notes)
+    if not len(base):
+        w.missing.append("no outer grids and no baseline sweep runs: no base hyperparameters")
+    shown = [c for c in ["task", "suite", *tables.BASE_NAMES, "source"] if c in base.columns]
+    w.table(sec, "base_hyperparameters", base, "Frozen base PPO hyperparameters per task (those of the outer "
+            "grids, or of the best of the first 500 baseline trials while there are no grids); the CSV has "
+            "every recorded setting.", markdown=tables.markdown_table(base[shown]), show=base[shown])
+    optimal = tables.optimal_outer(points)
+    w.notes.extend(tables.final_configuration_notes(rn, optimal))
+    w.table(sec, "outer_hyperparameters", optimal, "Optimal grid point per task and outer method (best mean "
+            "final return over the point's seeds; n_seeds finite, n_diverged diverged).",
+            markdown=tables.outer_markdown(optimal) + "\n" + tables.markdown_table(optimal))
+
+
+def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame) -> None:
+    sweep = sensitivity.baseline_sweep(trials, rn)
+    if not len(sweep):
+        w.missing.append("no completed baseline trials: no baseline sweep plots")
+        return
+    sec = w.section("Baseline sweep")
+    w.table(None, "baseline_sweep", sweep, "")
+    for suite in ordered_suites(sweep["suite"].fillna("unknown")):
+        tasks = sorted(sweep.loc[sweep["suite"].fillna("unknown") == suite, "task"].unique())
+        w.figure(sec, f"baseline_sweep_{suite}.png", f"Baseline sweep of {suite_label(suite)}: each point is one "
+                 "trial's value (the mean return of its agents), the line the best so far.",
+                 lambda p, tasks=tasks, suite=suite: plots.plot_baseline_sweep(
+                     sweep, tasks, f"Baseline PPO sweep performance, {suite_label(suite)}", p))
+
+
+def _final_curves_section(w: _Writer, rn: pd.DataFrame, evaluations: pd.DataFrame) -> None:
+    curves = sensitivity.final_curves(rn, evaluations)
+    if not len(curves):
+        w.missing.append("no intermediate evaluations of final agents: no per-task final curves")
+        return
+    sec = w.section("Individual task performance")
+    for suite in ordered_suites(curves["suite"]):
+        tasks = sorted(curves.loc[curves["suite"] == suite, "task"].unique())
+        w.figure(sec, f"final_curves_{suite}.png", f"Final agents of {suite_label(suite)}: mean raw evaluation "
+                 "return over seeds, ± 1 standard deviation shaded.",
+                 lambda p, tasks=tasks, suite=suite: plots.plot_final_curves(
+                     curves, tasks, f"Individual task performance, {suite_label(suite)}: mean over final seeds, "
+                     "± 1 std shaded", p))
+
+
+# ----------------------------------------------------------------------------- HTML
+
+_CSS = """
+body { font-family: sans-serif; max-width: 1400px; margin: 1em auto; padding: 0 1em; color: #222; }
+h1 { border-bottom: 2px solid #444; } h2 { border-bottom: 1px solid #bbb; margin-top: 2em; }
+figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption, .caption { font-size: 0.92em; color: #444; margin: 0.3em 0; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; } th { background: #f0f0f0; }
+.missing li { color: #8a3b00; } .notes li { color: #333; }
+"""
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _write_index(w: _Writer, reps: int, seed: int) -> None:
+    parts = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'><title>Outer-PPO report</title>",
+             f"<style>{_CSS}</style></head><body>", "<h1>Outer-PPO sweep report</h1>",
+             f"<p>{len(w.figures)} figures, {len(w.tables)} tables; bootstrap: {reps} replications, seed {seed}.</p>"]
+    parts.append("<h2>Missing</h2>")
+    if w.missing:
+        parts.append("<ul class='missing'>" + "".join(f"<li>{html.escape(m)}</li>" for m in w.missing) + "</ul>")
+    else:
+        parts.append("<p>Nothing: every section could be computed.</p>")
+    if w.notes:
+        parts.append("<h2>Notes</h2><ul class='notes'>" + "".join(f"<li>{html.escape(n)}</li>" for n in w.notes) + "</ul>")
+    contents = "".join(f"<li><a href='#s{i}'>{html.escape(s.title)}</a></li>" for i, s in enumerate(w.sections))
+    parts.append(f"<h2>Contents</h2><ul>{contents}</ul>")
+    for i, s in enumerate(w.sections):
+        parts.append(f"<h2 id='s{i}'>{html.escape(s.title)}</h2>")
+        if s.intro:
+            parts.append(f"<p>{html.escape(s.intro)}</p>")
+        for b in s.blocks:
+            if b.kind == "figure" and b.path is not None:
+                rel = b.path.relative_to(w.out_dir).as_posix()
+                parts.append(f"<figure><a href='{html.escape(rel)}'><img src='{html.escape(rel)}' "
+                             f"alt='{html.escape(b.caption)}'></a><figcaption>{html.escape(b.caption)}</figcaption></figure>")
+            elif b.kind == "table" and b.frame is not None:
+                links = ", ".join(f"<a href='{html.escape(p.name)}'>{html.escape(p.name)}</a>" for p in b.links)
+                parts.append(f"<p class='caption'>{html.escape(b.caption)} ({links})</p>")
+                if len(b.frame):
+                    parts.append(b.frame.to_html(index=False, na_rep="", float_format=_fmt, border=0))
+                else:
+                    parts.append("<p><em>empty</em></p>")
+    parts.append("</body></html>")
+    try:
+        (w.out_dir / "index.html").write_text("\n".join(parts), encoding="utf-8")
+    except OSError as exc:
+        w.missing.append(f"cannot write index.html: {exc}")

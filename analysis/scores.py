@@ -1,0 +1,109 @@
+"""rliable score matrices per suite: method -> ndarray of shape (num_runs x num_tasks).
+
+Built from the final-phase agents of ``normalise``'d runs (failed runs left out, diverged ones
+already 0). Rules, each reported in ``SuiteScores.missing`` / ``notes``:
+
+* A method without any final agent in the suite is not compared.
+* Only tasks with final agents for every compared method are used; the others are named.
+* Tasks (and methods) may have different numbers of final seeds: every column is truncated to
+  the smallest count in the suite, keeping the agents with the lowest seeds (an order unrelated
+  to their scores), so each method's matrix is rectangular and all methods have the same shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from analysis.frames import coerce_runs
+from analysis.names import AGGREGATE_SUITES, METHODS, method_label, ordered, suite_label
+
+
+@dataclass(frozen=True)
+class SuiteScores:
+    """Score matrices of one suite.
+
+    scores: method -> (num_runs x num_tasks) normalised final scores; columns follow ``tasks``.
+    run_ids: method -> the run id of each entry of ``scores`` (same shape), to fetch evaluations.
+    missing: what could not be compared (methods or tasks without finals).
+    notes: what was done to make the matrices (truncation of seeds).
+    """
+
+    suite: str
+    tasks: tuple[str, ...]
+    scores: Mapping[str, np.ndarray]
+    run_ids: Mapping[str, np.ndarray] = field(default_factory=dict)
+    missing: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        return tuple(self.scores)
+
+    @property
+    def num_runs(self) -> int:
+        return next(iter(self.scores.values())).shape[0] if self.scores else 0
+
+    @property
+    def empty(self) -> bool:
+        return not self.scores or self.num_runs == 0 or not self.tasks
+
+
+def suite_scores(normalised_runs: pd.DataFrame, suite: str,
+                 methods: Iterable[str] = METHODS) -> SuiteScores:
+    """The score matrices of ``suite`` for ``methods`` (those with finals), from ``normalise`` output."""
+    df = coerce_runs(normalised_runs)
+    label = suite_label(suite)
+    finals = df[(df["phase"] == "final") & (df["suite"] == suite) & ~df["failed"]]
+    if "normalised" in finals:
+        finals = finals[finals["normalised"].notna()]
+    else:
+        finals = finals.iloc[0:0]
+    missing: list[str] = []
+    wanted = list(methods)
+    present = [m for m in wanted if (finals["method"] == m).any()]
+    if not present:
+        return SuiteScores(suite, (), {}, {}, (f"{label}: no final agents for any method yet",))
+    for m in wanted:
+        if m not in present:
+            missing.append(f"{label}: no final agents for {method_label(m)}; it is not compared")
+    tasks_of = {m: set(finals.loc[finals["method"] == m, "task"]) for m in present}
+    all_tasks = sorted(set().union(*tasks_of.values()))
+    tasks = [t for t in all_tasks if all(t in tasks_of[m] for m in present)]
+    for t in all_tasks:
+        if t not in tasks:
+            lacking = ", ".join(method_label(m) for m in present if t not in tasks_of[m])
+            missing.append(f"{label}/{t}: no final agents for {lacking}; task left out of the "
+                           f"{label} aggregates")
+    if not tasks:
+        return SuiteScores(suite, (), {}, {}, tuple(missing))
+
+    finals = finals[finals["task"].isin(tasks)].sort_values(["seed", "id"], na_position="last")
+    counts = finals.groupby(["method", "task"]).size()
+    n = int(counts.min())
+    notes: list[str] = []
+    if counts.max() != n:
+        (m_low, t_low) = counts.idxmin()
+        notes.append(f"{label}: final agents per task range from {n} to {int(counts.max())}; every task "
+                     f"is truncated to {n} (lowest seeds kept; fewest: {method_label(m_low)} on {t_low})")
+    scores: dict[str, np.ndarray] = {}
+    ids: dict[str, np.ndarray] = {}
+    for m in ordered(present, tuple(wanted)):
+        cols, id_cols = [], []
+        for t in tasks:
+            group = finals[(finals["method"] == m) & (finals["task"] == t)].iloc[:n]
+            cols.append(group["normalised"].to_numpy(dtype=float))
+            id_cols.append(group["id"].to_numpy(dtype=object))
+        scores[m] = np.stack(cols, axis=1)
+        ids[m] = np.stack(id_cols, axis=1)
+    return SuiteScores(suite, tuple(tasks), scores, ids, tuple(missing), tuple(notes))
+
+
+def all_suite_scores(normalised_runs: pd.DataFrame, suites: Iterable[str] = AGGREGATE_SUITES,
+                     methods: Iterable[str] = METHODS) -> dict[str, SuiteScores]:
+    """``suite_scores`` for each suite (the 'sanity' suite is not aggregated by default)."""
+    methods = tuple(methods)
+    return {s: suite_scores(normalised_runs, s, methods) for s in suites}

@@ -1,0 +1,240 @@
+"""rliable statistics on ``SuiteScores``: aggregates, probability of improvement, performance
+profiles and sample-efficiency curves, each with 95% stratified-bootstrap confidence intervals.
+
+Shapes follow rliable: a score matrix is (num_runs x num_tasks); a sample-efficiency array is
+(num_runs x num_tasks x num_evals).
+
+Speed: the median, mean and optimality gap are rliable's ``metrics`` functions; the IQM and the
+probability of improvement are vectorised equivalents of ``metrics.aggregate_iqm`` (scipy's
+trim_mean) and ``metrics.probability_of_improvement`` (one Mann-Whitney U test per task), which
+cost ~1 ms per call in scipy's wrappers, i.e. minutes for 2000 bootstrap replications of every
+suite; the tests check them against rliable's on random matrices with ties.
+
+Reproducibility: rliable 1.2.0 draws its bootstrap indices from NumPy's *global* RNG
+(``np.random.choice`` in ``StratifiedBootstrap.update_indices``); its ``random_state`` argument
+only reaches arch, which ignores it there and warns that it is deprecated. So every estimate runs
+under ``_seeded``, which seeds the global RNG from (seed, suite, method, purpose) and restores its
+previous state afterwards: results do not depend on which other suites or methods are present,
+nor on anything run before.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import pandas as pd
+from rliable import library as rly
+from rliable import metrics
+
+from analysis.names import BASELINE, OUTER_METHODS, suite_label
+from analysis.scores import SuiteScores
+
+CONFIDENCE = 0.95
+METRIC_NAMES: tuple[str, ...] = ("median", "iqm", "mean", "optimality_gap")
+POI = "probability_of_improvement"
+ESTIMATE_COLUMNS: tuple[str, ...] = ("suite", "method", "metric", "point", "lower", "upper")
+DEFAULT_TAUS = np.linspace(0.0, 1.0, 101)
+
+
+def iqm_columns(values: np.ndarray) -> np.ndarray:
+    """Interquartile mean of each column of a (num_items x k) array: the mean of the sorted
+    column without its lowest and highest int(0.25 * num_items) entries (scipy's trim_mean,
+    which ``metrics.aggregate_iqm`` calls, without its per-call overhead)."""
+    ordered_values = np.sort(np.asarray(values, dtype=float), axis=0)
+    cut = int(0.25 * ordered_values.shape[0])
+    return ordered_values[cut:ordered_values.shape[0] - cut].mean(axis=0)
+
+
+def iqm(scores: np.ndarray) -> float:
+    """``metrics.aggregate_iqm``: the IQM over all runs and tasks of a (num_runs x num_tasks) matrix."""
+    return float(iqm_columns(np.asarray(scores, dtype=float).reshape(-1, 1))[0])
+
+
+def improvement_probability(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """``metrics.probability_of_improvement`` vectorised: per task P(X > Y) + 0.5 P(X = Y) over all
+    pairs of runs (the normalised Mann-Whitney U statistic), averaged over tasks."""
+    x = np.asarray(scores_x, dtype=float)[:, None, :]
+    y = np.asarray(scores_y, dtype=float)[None, :, :]
+    per_task = (x > y).mean(axis=(0, 1)) + 0.5 * (x == y).mean(axis=(0, 1))
+    return float(per_task.mean())
+
+
+def _all_aggregates(scores: np.ndarray) -> np.ndarray:
+    return np.array([
+        metrics.aggregate_median(scores),
+        iqm(scores),
+        metrics.aggregate_mean(scores),
+        metrics.aggregate_optimality_gap(scores, gamma=1.0),
+    ])
+
+
+def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.array([improvement_probability(x, y)])
+
+
+@contextmanager
+def _seeded(seed: int, *keys: str) -> Iterator[None]:
+    """Seed NumPy's global RNG from ``seed`` and ``keys``; restore its state on exit."""
+    entropy = [int(seed)] + [zlib.crc32(k.encode()) for k in keys]
+    state = np.random.get_state()
+    np.random.seed(np.random.SeedSequence(entropy).generate_state(1)[0])
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def interval_estimate(scores: np.ndarray | tuple[np.ndarray, ...], func: Callable[..., np.ndarray],
+                      reps: int, seed: int, *keys: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(point, lower, upper) of ``func`` on ``scores`` with a 95% percentile stratified bootstrap.
+
+    ``scores`` is one (num_runs x num_tasks [x ...]) array, or a tuple of arrays for functions of
+    several independently resampled arrays (probability of improvement).
+    """
+    with _seeded(seed, *keys):
+        points, intervals = rly.get_interval_estimates(
+            {"x": scores}, func, reps=int(reps), confidence_interval_size=CONFIDENCE,
+            method="percentile", task_bootstrap=False)
+    ci = np.asarray(intervals["x"], dtype=float)
+    return np.atleast_1d(np.asarray(points["x"], dtype=float)), ci[0], ci[1]
+
+
+def aggregates(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Median, IQM, mean and optimality gap (gamma = 1) per suite and method.
+
+    Returns DataFrame[suite, method, metric, point, lower, upper]; empty suites are skipped.
+    """
+    rows = []
+    for ss in suites:
+        if ss.empty:
+            continue
+        for method, scores in ss.scores.items():
+            point, lower, upper = interval_estimate(scores, _all_aggregates, reps, seed, ss.suite, method, "aggregates")
+            for i, name in enumerate(METRIC_NAMES):
+                rows.append((ss.suite, method, name, point[i], lower[i], upper[i]))
+    return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
+
+
+def probability_of_improvement(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0,
+                               baseline: str = BASELINE,
+                               methods: Iterable[str] = OUTER_METHODS) -> pd.DataFrame:
+    """P(method > baseline) per suite and outer method, averaged over tasks (rliable's definition:
+    P(X > Y) + 0.5 P(X = Y) per task, from the Mann-Whitney U statistic), with bootstrap CIs
+    resampling each method's runs independently within tasks.
+
+    Returns DataFrame[suite, method, metric, point, lower, upper] with metric
+    'probability_of_improvement'; ``method`` is the outer method compared against ``baseline``.
+    """
+    methods = tuple(methods)
+    rows = []
+    for ss in suites:
+        if ss.empty or baseline not in ss.scores:
+            continue
+        for method in methods:
+            if method not in ss.scores:
+                continue
+            pair = (ss.scores[method], ss.scores[baseline])
+            point, lower, upper = interval_estimate(pair, _poi, reps, seed, ss.suite, method, POI)
+            rows.append((ss.suite, method, POI, point[0], lower[0], upper[0]))
+    return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
+
+
+def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAULT_TAUS,
+                         reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Score distributions: the fraction of (run, task) scores above each threshold tau.
+
+    Same as ``rly.create_performance_profile`` with ``use_score_distribution=True`` (which cannot
+    be seeded, and evaluates thresholds one by one), computed for all taus in one vectorised call.
+    Returns DataFrame[suite, method, tau, point, lower, upper].
+    """
+    taus = np.asarray(taus, dtype=float)
+
+    def profile(scores: np.ndarray) -> np.ndarray:
+        return (scores.reshape(-1, 1) > taus.reshape(1, -1)).mean(axis=0)
+
+    frames = []
+    for ss in suites:
+        if ss.empty:
+            continue
+        for method, scores in ss.scores.items():
+            point, lower, upper = interval_estimate(scores, profile, reps, seed, ss.suite, method, "profile")
+            frames.append(pd.DataFrame({"suite": ss.suite, "method": method, "tau": taus,
+                                        "point": point, "lower": lower, "upper": upper}))
+    if not frames:
+        return pd.DataFrame(columns=["suite", "method", "tau", "point", "lower", "upper"])
+    return pd.concat(frames, ignore_index=True)
+
+
+def evaluation_arrays(ss: SuiteScores, normalised_evaluations: pd.DataFrame
+                      ) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
+    """Per method a (num_runs x num_tasks x num_evals) array of normalised intermediate returns of
+    the agents in ``ss``, the mean env step of each evaluation index, and notes.
+    ``normalised_evaluations``: ``normalise.normalise_evaluations`` output (run_id, step, task,
+    normalised).
+
+    Common axis: the evaluation index 1..K. Tasks of a suite train with different batch sizes,
+    so their evaluation steps differ slightly; the x value of index k is the mean step at that
+    index over every agent of the suite. K is the smallest per-task number of evaluations (a note
+    says so if tasks differ); an agent lacking an evaluation below K counts it as 0 (the task
+    minimum, as a diverged agent).
+    """
+    notes: list[str] = []
+    ev = normalised_evaluations
+    all_ids = np.concatenate([ids.ravel() for ids in ss.run_ids.values()]) if ss.run_ids else np.array([])
+    ev = ev[ev["run_id"].isin(list(all_ids))].sort_values(["run_id", "step"])
+    if not len(ev):
+        return {}, np.array([]), notes
+    ev = ev.assign(index=ev.groupby("run_id").cumcount())
+    per_run = ev.groupby("run_id")["index"].max() + 1
+    task_of = ev.groupby("run_id")["task"].first()
+    per_task = per_run.groupby(task_of).max()
+    k = int(per_task.min())
+    if per_task.max() != k:
+        notes.append(f"tasks have {k} to {int(per_task.max())} intermediate evaluations; the curve "
+                     f"uses the first {k} of each")
+    ev = ev[ev["index"] < k]
+    values = ev.pivot(index="run_id", columns="index", values="normalised")
+    values = values.reindex(columns=range(k))
+    steps = ev.groupby("index")["step"].mean().reindex(range(k)).to_numpy(dtype=float)
+    arrays = {}
+    lacking = 0
+    for method, ids in ss.run_ids.items():
+        flat = values.reindex(list(ids.ravel())).to_numpy(dtype=float)
+        lacking += int(np.isnan(flat).sum())
+        arrays[method] = np.nan_to_num(flat, nan=0.0).reshape(ids.shape + (k,))
+    if lacking:
+        notes.append(f"{lacking} intermediate evaluations of final agents are missing (or have no "
+                     "normalisation bounds) and count as 0")
+    return arrays, steps, notes
+
+
+def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.DataFrame,
+                      reps: int = 2000, seed: int = 0) -> tuple[pd.DataFrame, list[str]]:
+    """IQM of the normalised intermediate evaluation return vs env step, per suite and method.
+
+    The agents are those of the score matrices (same tasks, same truncation). Returns
+    (DataFrame[suite, method, eval_index, step, point, lower, upper], notes).
+    """
+    frames, notes = [], []
+
+    def iqm_per_eval(arr: np.ndarray) -> np.ndarray:
+        n_runs, n_tasks, k = arr.shape
+        return iqm_columns(arr.reshape(n_runs * n_tasks, k))
+
+    for ss in suites:
+        if ss.empty:
+            continue
+        arrays, steps, suite_notes = evaluation_arrays(ss, normalised_evaluations)
+        notes += [f"{suite_label(ss.suite)} sample efficiency: {n}" for n in suite_notes]
+        for method, arr in arrays.items():
+            point, lower, upper = interval_estimate(arr, iqm_per_eval, reps, seed, ss.suite, method, "efficiency")
+            frames.append(pd.DataFrame({"suite": ss.suite, "method": method,
+                                        "eval_index": np.arange(1, len(steps) + 1), "step": steps,
+                                        "point": point, "lower": lower, "upper": upper}))
+    columns = ["suite", "method", "eval_index", "step", "point", "lower", "upper"]
+    if not frames:
+        return pd.DataFrame(columns=columns), notes
+    return pd.concat(frames, ignore_index=True), notes

@@ -1,0 +1,104 @@
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import normalise as norm
+from tests.analysis.synthetic import final_run
+
+
+def _runs():
+    rows = [
+        final_run("ant", "brax", "baseline", 1, 10.0, phase="sweep", run_id=1),
+        final_run("ant", "brax", "outer-lr", 2, 20.0, phase="sweep", run_id=2),
+        final_run("ant", "brax", "outer-lr", 3, None, phase="sweep", run_id=3),      # diverged sweep agent
+        final_run("ant", "brax", "baseline", 4, 30.0, run_id=4),                     # final
+        final_run("ant", "brax", "baseline", 5, None, run_id=5),                     # diverged final agent
+        final_run("ant", "brax", "outer-lr", 6, float("inf"), run_id=6),             # inf: diverged too
+        final_run("ant", "brax", "baseline", 7, 1000.0, phase="adhoc", run_id=7),    # never in the bounds
+        final_run("ant", "brax", "baseline", 8, -1000.0, phase="adhoc", run_id=8),
+        final_run("ant", "brax", "baseline", 9, None, status="failed", run_id=9),    # failed: not an agent
+        final_run("freeway", "minatar", "baseline", 1, 5.0, phase="sweep", run_id=10),
+        final_run("freeway", "minatar", "baseline", 2, 5.0, run_id=11),              # degenerate bounds
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_bounds_are_min_max_over_sweep_and_final_agents_only():
+    bounds = norm.bounds_table(_runs())
+    assert list(bounds.columns) == ["task", "suite", "min", "max", "source", "num_agents"]
+    ant = bounds.set_index("task").loc["ant"]
+    assert (ant["min"], ant["max"]) == (10.0, 30.0)  # adhoc -1000 / 1000 excluded
+    assert ant["source"] == "observed" and ant["num_agents"] == 3
+    assert bounds["task"].tolist() == ["ant", "freeway"]  # suite order: brax before minatar
+
+
+def test_normalise_values_and_diverged_final_counts_as_minimum():
+    runs = _runs()
+    out = norm.normalise(runs, norm.bounds_table(runs)).set_index("id")
+    assert out.loc[1, "normalised"] == 0.0
+    assert out.loc[2, "normalised"] == pytest.approx(0.5)
+    assert out.loc[4, "normalised"] == 1.0
+    assert math.isnan(out.loc[3, "normalised"])            # diverged sweep agent: NaN
+    assert out.loc[5, "normalised"] == 0.0 and out.loc[5, "counted_as_min"]
+    assert out.loc[6, "normalised"] == 0.0 and out.loc[6, "counted_as_min"]
+    assert math.isnan(out.loc[9, "normalised"]) and not out.loc[9, "counted_as_min"]
+    assert out.loc[7, "normalised"] == pytest.approx(49.5)  # adhoc runs are scaled, not bounding
+    assert out.loc[11, "normalised"] == 0.0                 # degenerate bounds: 0
+
+
+def test_diverged_finals_are_counted_per_suite_and_method():
+    runs = _runs()
+    counts = norm.diverged_finals(norm.normalise(runs, norm.bounds_table(runs)))
+    ant = counts.set_index(["suite", "method"])
+    assert ant.loc[("brax", "baseline")].tolist() == [2, 1, 1]  # agents, diverged, failed
+    assert ant.loc[("brax", "outer-lr")].tolist() == [1, 1, 0]
+    assert ant.loc[("minatar", "baseline")].tolist() == [1, 0, 0]
+
+
+def test_reference_bounds_replace_observed_ones_where_given():
+    runs = _runs()
+    bounds = norm.bounds_table(runs, reference={"ant": (0.0, 100.0)}).set_index("task")
+    assert (bounds.loc["ant", "min"], bounds.loc["ant", "max"], bounds.loc["ant", "source"]) == (0.0, 100.0, "reference")
+    assert bounds.loc["freeway", "source"] == "observed"
+    out = norm.normalise(runs, bounds.reset_index()).set_index("id")
+    assert out.loc[4, "normalised"] == pytest.approx(0.3)
+    label = norm.normalisation_label(bounds.reset_index(), ["ant"])
+    assert label == "normalised to the paper's published bounds"
+    assert "observed" in norm.normalisation_label(bounds.reset_index())
+
+
+def test_warnings_name_degenerate_and_exceeded_bounds():
+    runs = _runs()
+    bounds = norm.bounds_table(runs, reference={"ant": (0.0, 25.0)})
+    warnings = norm.bounds_warnings(bounds, norm.normalise(runs, bounds))
+    assert any(w.startswith("freeway: degenerate") for w in warnings)
+    assert any(w.startswith("ant: 1 agents score outside the published bounds") for w in warnings)
+
+
+def test_task_without_finite_returns_has_nan_bounds():
+    runs = pd.DataFrame([final_run("snake", "jumanji", "baseline", 1, None)])
+    bounds = norm.bounds_table(runs)
+    assert np.isnan(bounds["min"].iloc[0]) and np.isnan(bounds["max"].iloc[0])
+    out = norm.normalise(runs, bounds)
+    assert out["normalised"].tolist() == [0.0]
+    assert "no sweep or final agent" in norm.bounds_warnings(bounds)[0]
+
+
+def test_empty_and_json_inputs():
+    assert len(norm.bounds_table(pd.DataFrame())) == 0
+    assert len(norm.normalise(None, norm.bounds_table(None))) == 0
+    row = final_run("ant", "brax", "baseline", 1, 3.0)
+    row["hyperparameters"] = '{"outer_lr": 1.5}'
+    out = norm.normalise(pd.DataFrame([row]), norm.bounds_table(pd.DataFrame([row])))
+    assert out["hyperparameters"].iloc[0] == {"outer_lr": 1.5}
+
+
+def test_normalise_evaluations_uses_final_bounds_and_counts_nan_as_minimum():
+    runs = _runs()
+    bounds = norm.bounds_table(runs)
+    ev = pd.DataFrame({"run_id": [4, 4, 5, 99], "step": [10, 20, 10, 10], "mean_return": [20.0, 40.0, None, 1.0]})
+    out = norm.normalise_evaluations(ev, runs, bounds)
+    assert out["run_id"].tolist() == [4, 4, 5]  # unknown run 99 dropped
+    assert out["normalised"].tolist() == pytest.approx([0.5, 1.5, 0.0])

@@ -1,0 +1,109 @@
+import re
+
+import pandas as pd
+import pytest
+
+from analysis.report import write_report
+from tests.analysis.synthetic import Spec, make_dataset
+
+REPS = 200
+PNG = b"\x89PNG\r\n\x1a\n"
+SUITE_FIGURES = ["aggregates.png", "probability_of_improvement.png", "performance_profiles.png",
+                 "sample_efficiency.png", "sensitivity_outer-lr.png", "sensitivity_outer-nesterov.png",
+                 "sensitivity_biased-init.png"]
+PER_TASK = ["sensitivity_outer-lr_{}.png", "sensitivity_outer-nesterov_{}.png", "sensitivity_biased-init_{}.png",
+            "baseline_sweep_{}.png", "final_curves_{}.png"]
+TABLES = ["bounds.csv", "bounds.md", "diverged_finals.csv", "metrics.csv", "metrics.md",
+          "base_hyperparameters.csv", "base_hyperparameters.md", "outer_hyperparameters.csv",
+          "outer_hyperparameters.md"]
+
+
+def _no_errors(summary):
+    assert not [m for m in summary.missing if m.startswith("error")], summary.missing
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    spec = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)})
+    runs, evaluations, trials = make_dataset(spec)
+    # one diverged final agent: it must count as 0 and be reported
+    idx = runs.index[(runs["phase"] == "final") & (runs["task"] == "ant") & (runs["method"] == "outer-lr")][0]
+    runs.loc[idx, ["final_return", "status"]] = [None, "diverged"]
+    out = tmp_path_factory.mktemp("report")
+    return write_report(runs, evaluations, trials, out, reps=REPS, seed=0), out
+
+
+def test_full_report_writes_every_figure_as_a_png(full):
+    summary, out = full
+    expected = SUITE_FIGURES + [p.format(s) for p in PER_TASK for s in ("brax", "minatar", "sanity")]
+    for name in expected:
+        path = out / "figures" / name
+        assert path in summary.figures, name
+        data = path.read_bytes()
+        assert len(data) > 0 and data.startswith(PNG), name
+    assert len(summary.figures) == len(expected)
+    for name in TABLES:
+        assert (out / name) in summary.tables and (out / name).stat().st_size > 0
+    _no_errors(summary)
+    assert summary.missing == ("Jumanji: no final agents for any method yet",)
+
+
+def test_full_report_metrics_csv(full):
+    _, out = full
+    metrics = pd.read_csv(out / "metrics.csv")
+    assert list(metrics.columns) == ["suite", "method", "metric", "point", "lower", "upper"]
+    assert set(metrics["suite"]) == {"brax", "minatar"}  # sanity is not aggregated
+    assert set(metrics["metric"]) == {"median", "iqm", "mean", "optimality_gap", "probability_of_improvement"}
+    poi = metrics[metrics["metric"] == "probability_of_improvement"]
+    assert sorted(poi["method"]) == sorted(["outer-lr", "outer-nesterov", "biased-init"] * 2)
+    assert ((metrics["lower"] <= metrics["point"] + 1e-9) & (metrics["point"] <= metrics["upper"] + 1e-9)).all()
+
+
+def test_diverged_final_agent_is_reported(full):
+    summary, out = full
+    assert any("Brax / Outer-LR: 1 of 16 final agents diverged" in n for n in summary.notes)
+    diverged = pd.read_csv(out / "diverged_finals.csv").set_index(["suite", "method"])
+    assert diverged.loc[("brax", "outer-lr"), "diverged"] == 1
+
+
+def test_index_html_shows_everything_offline(full):
+    summary, out = full
+    page = (out / "index.html").read_text()
+    for fig in summary.figures:
+        assert f"src='figures/{fig.name}'" in page
+    assert not re.search(r"(src|href)=['\"]https?:", page) and "<script" not in page
+    assert "normalised to task min/max over all agents" in page or "min/max final return" in page
+    assert "<table" in page and "Jumanji: no final agents" in page
+
+
+@pytest.mark.parametrize("case", ["empty", "baseline_sweep_only", "baseline_finals_only", "single_task_suite"])
+def test_partial_data_reports_what_is_missing(case, tmp_path):
+    if case == "empty":
+        runs, evaluations, trials = pd.DataFrame(), pd.DataFrame(), pd.DataFrame()
+    elif case == "baseline_sweep_only":
+        runs, evaluations, trials = make_dataset(Spec(grid_methods=(), final_methods=(), baseline_trials=3))
+    elif case == "baseline_finals_only":
+        runs, evaluations, trials = make_dataset(Spec(grid_methods=(), final_methods=("baseline",),
+                                                      baseline_trials=2, final_seeds=3))
+    else:
+        runs, evaluations, trials = make_dataset(Spec(suites={"jumanji": ("snake",)}, baseline_trials=2,
+                                                      final_seeds=3, sigmas=(1.0, 1.5), nesterov_sigmas=(0.5,),
+                                                      nesterov_mus=(0.1, 0.5), bias_alphas=(0.1,), bias_mus=(0.0,)))
+    summary = write_report(runs, evaluations, trials, tmp_path, reps=50)
+    _no_errors(summary)
+    assert summary.missing
+    assert (tmp_path / "index.html").exists() and (tmp_path / "metrics.csv").exists()
+    page = (tmp_path / "index.html").read_text()
+    for message in summary.missing:
+        assert message.replace("'", "&#x27;") in page
+    if case == "empty":
+        assert summary.figures == () and "no runs at all: the database is empty" in summary.missing
+    if case == "baseline_sweep_only":
+        assert {p.name for p in summary.figures} == {"baseline_sweep_brax.png", "baseline_sweep_minatar.png"}
+        assert any("no Outer-LR grid runs yet" in m for m in summary.missing)
+    if case == "baseline_finals_only":
+        assert any("no outer-method final agents" in m for m in summary.missing)
+        assert (tmp_path / "figures" / "aggregates.png").exists()
+    if case == "single_task_suite":
+        assert any("single task" in n for n in summary.notes)
+        assert (tmp_path / "figures" / "probability_of_improvement.png").exists()

@@ -1,0 +1,54 @@
+import numpy as np
+import pandas as pd
+
+from analysis.normalise import bounds_table, normalise
+from analysis.scores import all_suite_scores, suite_scores
+from tests.analysis.synthetic import final_run
+
+
+def _normalised(rows):
+    runs = pd.DataFrame(rows)
+    return normalise(runs, bounds_table(runs))
+
+
+def test_matrix_shape_and_values_follow_task_order():
+    rows = [final_run(t, "brax", m, s, v, run_id=i)
+            for i, (t, m, s, v) in enumerate([
+                ("ant", "baseline", 1, 0.0), ("ant", "baseline", 2, 10.0),
+                ("hopper", "baseline", 1, 5.0), ("hopper", "baseline", 2, 15.0),
+                ("ant", "outer-lr", 1, 5.0), ("ant", "outer-lr", 2, None),
+                ("hopper", "outer-lr", 1, 10.0), ("hopper", "outer-lr", 2, 10.0)])]
+    ss = suite_scores(_normalised(rows), "brax", ["baseline", "outer-lr"])
+    assert ss.tasks == ("ant", "hopper") and ss.methods == ("baseline", "outer-lr")
+    np.testing.assert_allclose(ss.scores["baseline"], [[0.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_allclose(ss.scores["outer-lr"], [[0.5, 0.5], [0.0, 0.5]])  # diverged -> 0
+    assert ss.run_ids["outer-lr"].shape == (2, 2)
+    assert ss.missing == () and ss.notes == ()
+
+
+def test_unequal_seed_counts_are_truncated_to_the_minimum_and_reported():
+    rows = [final_run("ant", "brax", "baseline", s, float(s)) for s in (3, 1, 2)]
+    rows += [final_run("hopper", "brax", "baseline", s, float(s)) for s in (5, 4)]
+    ss = suite_scores(_normalised(rows), "brax", ["baseline"])
+    assert ss.num_runs == 2
+    np.testing.assert_allclose(ss.scores["baseline"][:, 0], [0.0, 0.5])  # lowest seeds 1, 2 of ant
+    assert len(ss.notes) == 1 and "truncated to 2" in ss.notes[0]
+
+
+def test_tasks_lacking_a_method_are_left_out_and_named():
+    rows = [final_run("ant", "brax", m, 1, 1.0) for m in ("baseline", "outer-lr")]
+    rows += [final_run("hopper", "brax", "baseline", 1, 1.0)]
+    ss = suite_scores(_normalised(rows), "brax", ["baseline", "outer-lr", "biased-init"])
+    assert ss.tasks == ("ant",)
+    assert any("hopper" in m and "Outer-LR" in m for m in ss.missing)
+    assert any("Biased init." in m and "not compared" in m for m in ss.missing)
+
+
+def test_only_final_phase_and_suite_are_used():
+    rows = [final_run("ant", "brax", "baseline", 1, 1.0, phase="sweep"),
+            final_run("breakout", "minatar", "baseline", 1, 1.0),
+            final_run("cartpole", "sanity", "baseline", 1, 1.0)]
+    suites = all_suite_scores(_normalised(rows))
+    assert set(suites) == {"brax", "jumanji", "minatar"}  # no 'sanity' aggregate
+    assert suites["brax"].empty and suites["brax"].missing
+    assert suites["minatar"].tasks == ("breakout",)
