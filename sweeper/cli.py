@@ -16,6 +16,7 @@ app = typer.Typer(
     help="Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX).",
 )
 
+STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 TASK_HELP = "task name (see `sweeper tasks`)"
 METHOD_HELP = "baseline | outer-lr | outer-nesterov | biased-init"
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
@@ -38,11 +39,13 @@ def train(
     ),
     json_path: Optional[str] = typer.Option(None, "--json", help="write the results as JSON to this path"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+    storage: Optional[str] = typer.Option(None, "--storage", help="where the agents are recorded (phase 'adhoc'); " + "default data/sweeps.db or $SWEEPER_STORAGE"),
+    record: bool = typer.Option(True, "--record/--no-record", help="record the agents in the results database"),
 ) -> None:
     """Train N agents of one configuration and print their final absolute returns."""
     from sweeper.train_cmd import run_train
 
-    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet)
+    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record)
 
 
 @app.command()
@@ -53,7 +56,6 @@ def tasks() -> None:
     run_tasks()
 
 
-STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 
 
 @app.command()

@@ -10,7 +10,9 @@ from typing import Sequence
 
 from rich.table import Table
 
+import db
 from studies import reference
+from sweeper.storage import open_storage
 from sweeper import progress, runner
 from sweeper.config import RunConfig, resolve
 from sweeper.errors import UsageError
@@ -24,6 +26,7 @@ def derive_seeds(seed: int, n: int) -> list[int]:
 def run_train(
     task: str, method: str, preset: str, timesteps: int | None, seeds: int, seed: int,
     sets: Sequence[str], hparams: str, json_path: str | None, quiet: bool = False,
+    storage: str | None = None, record: bool = True,
 ) -> dict:
     if seeds <= 0:
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
@@ -34,6 +37,7 @@ def run_train(
         if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
             raise UsageError(f"--json {json_path!r}: directory {parent!r} does not exist or is not writable")
     cfg = resolve(task, method, preset, sets, timesteps, hparams)
+    store = open_storage(storage) if record else None  # validated before training: a bad URL costs nothing
     note = reference.degenerate_note(cfg.task.name, cfg.method) if hparams == "paper" else None
     if note:
         progress.console.print(f"[yellow]warning:[/yellow] {note}")
@@ -54,10 +58,26 @@ def run_train(
         result = runner.train([cfg] * seeds, agent_seeds, on_segment)
     out = summary_dict(cfg, agent_seeds, result)
     print_summary(out)
+    if store is not None:
+        with store:
+            store.results.add_runs(adhoc_records(cfg, agent_seeds, result))
+            progress.console.print(f"recorded {seeds} agent(s) with phase 'adhoc' in {store.results.label}")
     if json_path is not None:
         with open(json_path, "w") as f:
             json.dump(out, f, indent=2)
     return out
+
+
+def adhoc_records(cfg: RunConfig, seeds: list[int], result: runner.BatchResult) -> list[db.RunRecord]:
+    return [
+        db.RunRecord(
+            task=cfg.task.name, suite=cfg.task.suite, method=cfg.method, phase="adhoc", seed=seed,
+            hyperparameters=cfg.hyperparameters(), total_timesteps=result.total_timesteps,
+            final_return=a.final_return, status=a.status, wall_seconds=result.train_seconds,
+            evaluations=tuple(zip(a.eval_steps, a.eval_returns)),
+        )
+        for seed, a in zip(seeds, result.agents)
+    ]
 
 
 def summary_dict(cfg: RunConfig, seeds: list[int], result: runner.BatchResult) -> dict:
