@@ -16,10 +16,21 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup
+
+# The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the quick
+# budget on MinAtar breakout in the default storage (data/sweeps.db), then the report. The demo
+# fixes the four shape settings so every trial shares one compiled program (TPE searches the 7
+# float hyperparameters); the paper-scale run searches all 11 (`--preset paper`).
+DEMO_SETS := --set num_envs=64 --set rollout_length=16 --set num_epochs=4 --set num_minibatches=4
 
 demo: $(STAMP)
-	$(BIN)/sweeper train --task cartpole --preset quick --seeds 4 --json data/demo_cartpole.json
+	$(BIN)/sweeper pipeline --task breakout --preset quick $(DEMO_SETS)
+	$(BIN)/sweeper report --out reports --reps 1000
+	@echo "demo done: open reports/index.html (figures in reports/figures/, tables beside it)"
+
+report: $(STAMP)
+	$(BIN)/sweeper report --out reports
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py

@@ -101,9 +101,9 @@ def _float(name: str, default: float, low: float, high: float, help: str, **kw: 
 HPARAMS: tuple[HParamSpec, ...] = (
     # --- base PPO: shape-determining (static) ---
     _int("num_envs", 64, 1, 16384, "parallel environments per agent (paper sweep: 2^6..2^10)"),
-    _int("rollout_length", 64, 1, 4096, "environment steps per rollout (paper sweep: 2^2..2^8)"),
+    _int("rollout_length", 16, 1, 4096, "environment steps per rollout (paper sweep: 2^2..2^8)"),
     _int("num_epochs", 4, 1, 256, "passes over each rollout in the inner loop (paper sweep: 1..16)"),
-    _int("num_minibatches", 8, 1, 4096, "minibatches per epoch (paper sweep: 2^0..2^6)"),
+    _int("num_minibatches", 4, 1, 4096, "minibatches per epoch (paper sweep: 2^0..2^6)"),
     # --- base PPO: traced floats ---
     _float("actor_lr", 3e-4, 0.0, 1.0, "actor Adam learning rate, annealed linearly to 0 (paper: 1e-5..1e-3)", low_open=True),
     _float("critic_lr", 3e-4, 0.0, 1.0, "critic Adam learning rate, annealed linearly to 0 (paper: 1e-5..1e-3)", low_open=True),

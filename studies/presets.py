@@ -32,11 +32,21 @@ class Preset:
     pipeline_trials: int | None = None  # `sweeper pipeline` defaults (None: the paper's 600 / 500 / 64)
     pipeline_freeze_at: int | None = None
     pipeline_final_seeds: int | None = None
+    task_timesteps: tuple[tuple[str, int], ...] = ()  # per-task overrides of total_timesteps
+
+    def timesteps_for(self, task: str) -> int:
+        """Transitions per agent for ``task`` under this preset."""
+        return dict(self.task_timesteps).get(task, self.total_timesteps)
 
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset("paper", 10_000_000, 20, 128, 1280, 1, "the paper's protocol"),
-    "quick": Preset("quick", 300_000, 10, 32, 128, 1, "CPU demo and manual runs (minutes)"),
+    # quick: sized so `make demo` (a whole pipeline on breakout, then the report) fits in 15 minutes
+    # on 2 CPU cores: 32k steps per agent, grids at every 5th value (8 / 4 / 4 points), 3 baseline
+    # trials, 4 final seeds; cartpole gets enough steps to be solved (return 500) in under a minute.
+    "quick": Preset("quick", 32_768, 8, 16, 64, 5, "CPU demo and manual runs (minutes)",
+                    pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
+                    task_timesteps=(("cartpole", 300_000),)),
     "smoke": Preset("smoke", 4_096, 2, 4, 8, 1, "tests (seconds)"),
 }
 

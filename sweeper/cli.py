@@ -41,11 +41,14 @@ def train(
     quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
     storage: Optional[str] = typer.Option(None, "--storage", help="where the agents are recorded (phase 'adhoc'); " + "default data/sweeps.db or $SWEEPER_STORAGE"),
     record: bool = typer.Option(True, "--record/--no-record", help="record the agents in the results database"),
+    checkpoint: Optional[str] = typer.Option(
+        None, "--checkpoint", help="save the whole training state here after every evaluation interval; "
+        "re-running the same command resumes from it (for long runs that may be preempted)"),
 ) -> None:
     """Train N agents of one configuration and print their final absolute returns."""
     from sweeper.train_cmd import run_train
 
-    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record)
+    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record, checkpoint)
 
 
 @app.command()

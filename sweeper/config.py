@@ -133,7 +133,7 @@ def resolve(
             values[name] = H.BY_NAME[name].validate(value)
         except ValueError as e:
             raise UsageError(str(e)) from None
-    total = preset.total_timesteps if timesteps is None else int(timesteps)
+    total = preset.timesteps_for(task.name) if timesteps is None else int(timesteps)
     if total <= 0:
         raise UsageError(f"--timesteps {total} is not allowed; allowed: a positive integer")
     return RunConfig(task, method, preset, total, values)

@@ -26,16 +26,18 @@ def derive_seeds(seed: int, n: int) -> list[int]:
 def run_train(
     task: str, method: str, preset: str, timesteps: int | None, seeds: int, seed: int,
     sets: Sequence[str], hparams: str, json_path: str | None, quiet: bool = False,
-    storage: str | None = None, record: bool = True,
+    storage: str | None = None, record: bool = True, checkpoint: str | None = None,
 ) -> dict:
     if seeds <= 0:
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
     if seed < 0:
         raise UsageError(f"--seed {seed} is not allowed; allowed: a non-negative integer")
-    if json_path is not None:
-        parent = os.path.dirname(os.path.abspath(json_path))
+    for path, what in ((json_path, "--json"), (checkpoint, "--checkpoint")):
+        if path is None:
+            continue
+        parent = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-            raise UsageError(f"--json {json_path!r}: directory {parent!r} does not exist or is not writable")
+            raise UsageError(f"{what} {path!r}: directory {parent!r} does not exist or is not writable")
     cfg = resolve(task, method, preset, sets, timesteps, hparams)
     store = open_storage(storage) if record else None  # validated before training: a bad URL costs nothing
     note = reference.degenerate_note(cfg.task.name, cfg.method) if hparams == "paper" else None
@@ -55,7 +57,7 @@ def run_train(
             info = f"step {p.step:,}  mean eval return {statistics.fmean(finite):.2f}" if finite else f"step {p.step:,}"
             bars.update(bar, completed=p.segment, description="training", info=info)
 
-        result = runner.train([cfg] * seeds, agent_seeds, on_segment)
+        result = runner.train([cfg] * seeds, agent_seeds, on_segment, checkpoint)
     out = summary_dict(cfg, agent_seeds, result)
     print_summary(out)
     if store is not None:

@@ -9,6 +9,9 @@ from studies import search_space as S
 from studies.hparams import OUTER_NAMES
 from tests.sweeper.conftest import with_sets
 
+# the tests of this module build on each other's storage: one xdist worker runs them in order
+pytestmark = pytest.mark.xdist_group("sweep-protocol")
+
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):

@@ -1,0 +1,103 @@
+"""Learning evidence with the paper's tuned hyperparameters (`--hparams paper`).
+
+For each task, trains ``--seeds`` agents with the paper's base row for ``--timesteps`` steps and
+``--evals`` intermediate evaluations, measures a uniformly random policy (legal actions where
+masked) on the same evaluation protocol, and writes a JSON file and a learning-curve figure.
+
+    .venv/bin/python benchmarks/learning.py --tasks hopper snake breakout --timesteps 1000000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from agents.distributions import CategoricalHead  # noqa: E402
+from agents.envs import Box, make_env  # noqa: E402
+from studies import tasks  # noqa: E402
+from sweeper import runner  # noqa: E402
+from sweeper.config import resolve  # noqa: E402
+
+
+def random_return(task: str, episodes: int, seed: int = 0) -> float:
+    """Mean return of a uniformly random (legal) policy over ``episodes`` episodes."""
+    env = make_env(tasks.get(task))
+
+    def run(key):
+        k0, key = jax.random.split(key)
+        start = jax.vmap(env.reset)(jax.random.split(k0, episodes))
+
+        def body(c):
+            es, key, ret, done, t = c
+            key, ka, ke = jax.random.split(key, 3)
+            if isinstance(env.action_space, Box):
+                a = jax.random.uniform(ka, (episodes, env.action_space.dim), minval=env.action_space.low, maxval=env.action_space.high)
+            else:
+                a, _ = CategoricalHead(env.action_space.n).sample(ka, jnp.zeros((episodes, env.action_space.n)), es.action_mask)
+            nxt = jax.vmap(env.step)(jax.random.split(ke, episodes), es.state, a)
+            return nxt, key, ret + jnp.where(done, 0.0, nxt.reward), done | nxt.terminated | nxt.truncated, t + 1
+
+        def cond(c):
+            return (~jnp.all(c[3])) & (c[4] <= env.time_limit)
+
+        c = (start, key, jnp.zeros(episodes), jnp.zeros(episodes, bool), 0)
+        return jax.lax.while_loop(cond, body, c)[2].mean()
+
+    return float(jax.jit(run)(jax.random.PRNGKey(seed)))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", nargs="+", default=["hopper", "snake", "breakout"])
+    p.add_argument("--timesteps", type=int, default=1_000_000)
+    p.add_argument("--evals", type=int, default=10)
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--out", default="benchmarks/results")
+    args = p.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    results = {}
+    for task in args.tasks:
+        cfg = resolve(task, "baseline", "paper", (), args.timesteps, "paper")
+        cfg = type(cfg)(cfg.task, cfg.method,
+                        type(cfg.preset)(f"learning-{args.evals}", args.timesteps, args.evals, args.episodes, 4 * args.episodes),
+                        args.timesteps, cfg.values)
+        res = runner.train([cfg] * args.seeds, list(range(args.seeds)))
+        results[task] = {
+            "random_return": random_return(task, 4 * args.episodes),
+            "eval_steps": list(res.agents[0].eval_steps),
+            "eval_returns": [list(a.eval_returns) for a in res.agents],
+            "final_returns": [a.final_return for a in res.agents],
+            "steps_per_second": res.steps_per_second,
+            "hyperparameters": cfg.hyperparameters(),
+        }
+        print(f"{task}: random {results[task]['random_return']:.2f}; final {results[task]['final_returns']}; "
+              f"curve {np.round(np.nanmean(np.array(results[task]['eval_returns'], dtype=float), axis=0), 2).tolist()}", flush=True)
+        with open(os.path.join(args.out, "learning.json"), "w") as f:
+            json.dump(results, f, indent=2)
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.4), squeeze=False)
+    for ax, (task, r) in zip(axes[0], results.items()):
+        curves = np.array(r["eval_returns"], dtype=float)
+        for c in curves:
+            ax.plot(r["eval_steps"], c, color="tab:blue", alpha=0.35, lw=1)
+        ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), color="tab:blue", lw=2, label=f"PPO, paper hparams ({len(curves)} seeds)")
+        ax.axhline(r["random_return"], color="tab:red", ls="--", label="random policy")
+        ax.set_title(task)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("mean evaluation return")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "learning.png"), dpi=120)
+
+
+if __name__ == "__main__":
+    main()

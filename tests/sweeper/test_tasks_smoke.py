@@ -1,0 +1,29 @@
+"""Every task trains through the CLI path: 2 seeds, a few thousand steps, tiny network."""
+
+import json
+import math
+
+import pytest
+
+from studies.tasks import TASKS
+from tests.sweeper.conftest import TINY_SETS
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_task_trains_through_cli(cli, tmp_path, task):
+    out = tmp_path / f"{task}.json"
+    args = ["train", "--task", task, "--preset", "smoke", "--timesteps", "2048", "--seeds", "2", "--quiet",
+            "--no-record", "--json", str(out)]
+    for s in TINY_SETS:
+        args += ["--set", s]
+    code, msg = cli(*args)
+    assert code == 0, msg
+    d = json.loads(out.read_text())
+    assert d["task"] == task and d["status"] == ["ok", "ok"]
+    assert all(r is not None and math.isfinite(r) for r in d["final_returns"])
+    assert len(d["eval_steps"]) == 2 and d["eval_steps"][-1] == d["total_timesteps"] == 2048
+    assert all(len(r) == 2 and all(math.isfinite(x) for x in r) for r in d["eval_returns"])
+    if TASKS[task].suite == "brax":
+        assert d["hyperparameters"]["backend"] == "spring"
+    if TASKS[task].suite == "jumanji":
+        assert d["hyperparameters"]["action_masks"] is True
