@@ -1,0 +1,159 @@
+"""Brax adapter: spaces, shapes, truncation vs termination, auto-reset with fresh initial states.
+
+Brax programs take 10-20 s to compile on 2 CPU cores, so each task compiles one rollout and the
+tests share it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from agents.envs import Box, make_env
+from studies.tasks import TASKS
+
+HOPPER_LIMIT = 60
+
+
+@lru_cache(maxsize=None)
+def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):
+    """Uniform random actions in [-1, 1] under jit + vmap + scan.
+
+    Returns (env, first EnvStep, traj) with traj stacked [steps, num_envs, ...]: the step keys,
+    the observation, state and action acted on, and the EnvStep the step returned (its state
+    replaced by the adapter's step counter).
+    """
+    task = TASKS[name]
+    if time_limit is not None:
+        task = dataclasses.replace(task, time_limit=time_limit)
+    env = make_env(task)
+    dim = env.action_space.dim
+
+    def run(key):
+        key, reset_key = jax.random.split(key)
+        first = jax.vmap(env.reset)(jax.random.split(reset_key, num_envs))
+
+        def body(carry, _):
+            es, key = carry
+            key, k_act, k_env = jax.random.split(key, 3)
+            action = jax.random.uniform(k_act, (num_envs, dim), jnp.float32, -1.0, 1.0)
+            step_keys = jax.random.split(k_env, num_envs)
+            nxt = jax.vmap(env.step)(step_keys, es.state, action)
+            out = nxt._replace(state=nxt.state.t)
+            return (nxt, key), {"keys": step_keys, "obs": es.obs, "state": es.state,
+                                "action": action, "nxt": out}
+
+        _, traj = jax.lax.scan(body, (first, key), None, steps)
+        return first._replace(state=first.state.t), traj
+
+    first, traj = jax.jit(run)(jax.random.PRNGKey(0))
+    return env, jax.device_get(first), jax.device_get(traj)
+
+
+def _check_shapes(env, first, traj, obs_dim, act_dim, steps, num_envs):
+    assert env.obs_shape == (obs_dim,)
+    assert env.action_space == Box(act_dim, -1.0, 1.0)
+    assert env.num_actions == 1
+    for o in (first.obs, first.next_obs):
+        assert o.shape == (num_envs, obs_dim) and o.dtype == np.float32 and np.isfinite(o).all()
+    np.testing.assert_array_equal(first.obs, first.next_obs)
+    assert first.reward.shape == (num_envs,) and first.reward.dtype == np.float32
+    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
+    assert first.action_mask.shape == (num_envs, 1) and first.action_mask.all()
+    nxt = traj["nxt"]
+    for o in (nxt.obs, nxt.next_obs):
+        assert o.shape == (steps, num_envs, obs_dim) and o.dtype == np.float32
+        assert np.isfinite(o).all()
+    assert nxt.reward.shape == (steps, num_envs) and nxt.reward.dtype == np.float32
+    assert np.isfinite(nxt.reward).all() and (nxt.reward != 0).any()
+    for flag in (nxt.terminated, nxt.truncated):
+        assert flag.shape == (steps, num_envs) and flag.dtype == np.bool_
+    assert nxt.action_mask.shape == (steps, num_envs, 1) and nxt.action_mask.all()
+
+
+def _episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
+    lengths = np.zeros(terminated.shape, int)
+    current = np.zeros(terminated.shape[1], int)
+    for t in range(terminated.shape[0]):
+        current = current + 1
+        lengths[t] = current
+        current = np.where(terminated[t] | truncated[t], 0, current)
+    return lengths
+
+
+def _hopper():
+    return _rollout("hopper", 8, 150, HOPPER_LIMIT)
+
+
+def test_hopper_shapes_and_dtypes():
+    env, first, traj = _hopper()
+    _check_shapes(env, first, traj, 11, 3, 150, 8)
+    assert env.time_limit == HOPPER_LIMIT and env.encoder == "flatten"
+    assert make_env(TASKS["hopper"]).time_limit == 1000
+
+
+def test_ant_shapes_and_dtypes():
+    env, first, traj = _rollout("ant", 2, 3)
+    _check_shapes(env, first, traj, 27, 8, 3, 2)
+    assert env.time_limit == 1000
+
+
+def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
+    _, _, traj = _hopper()
+    nxt = traj["nxt"]
+    term, trunc = nxt.terminated, nxt.truncated
+    lengths = _episode_lengths(term, trunc)
+    assert not (term & trunc).any()
+    assert lengths.max() <= HOPPER_LIMIT
+    np.testing.assert_array_equal(trunc, (lengths == HOPPER_LIMIT) & ~term)
+    assert trunc.sum() >= 8 and term.any()  # both kinds of episode end happen
+    np.testing.assert_array_equal(nxt.state, np.where(term | trunc, 0, lengths))
+    # Hopper terminates when unhealthy: in the terminal observation (next_obs) the torso height
+    # obs[0] <= 0.7, or the angle |obs[1]| >= 0.2, or a joint angle (obs[2:5]) or velocity
+    # (obs[5:], clipped to +-10 in the observation) is out of range.
+    def unhealthy(o):
+        return ((o[:, 0] <= 0.7) | (np.abs(o[:, 1]) >= 0.2) | (np.abs(o[:, 2:5]) >= 100).any(-1)
+                | (np.abs(o[:, 5:]) >= 10).any(-1))
+
+    assert unhealthy(nxt.next_obs[term]).all()
+    assert not unhealthy(nxt.next_obs[~term]).any()
+
+
+def test_hopper_auto_reset_starts_fresh_episodes():
+    env, first, traj = _hopper()
+    nxt = traj["nxt"]
+    done = nxt.terminated | nxt.truncated
+    np.testing.assert_array_equal(nxt.obs[~done], nxt.next_obs[~done])
+    assert (nxt.obs[done] != nxt.next_obs[done]).any(-1).all()
+    np.testing.assert_array_equal(traj["obs"][1:], nxt.obs[:-1])
+    # The new episode is env.reset with the step's key: a fresh random start every episode,
+    # not the env's first start replayed.
+    expected = jax.jit(jax.vmap(env.reset))(jnp.asarray(traj["keys"][done])).obs
+    np.testing.assert_allclose(nxt.obs[done], np.asarray(expected), rtol=1e-6, atol=1e-6)
+    env_index = np.nonzero(done)[1]
+    assert (nxt.obs[done] != first.obs[env_index]).any(-1).all()
+
+
+def test_termination_on_the_time_limit_step_is_not_a_truncation():
+    env, _, traj = _hopper()
+    nxt = traj["nxt"]
+    i, j = map(int, np.argwhere(nxt.terminated)[0])
+    state = jax.tree.map(lambda x: jnp.asarray(x[i, j]), traj["state"])
+    assert int(state.t) < HOPPER_LIMIT - 1  # it terminated before the limit in the rollout
+    state = state._replace(t=jnp.int32(HOPPER_LIMIT - 1))  # now the same step is the last one
+    key, action = jnp.asarray(traj["keys"][i, j]), jnp.asarray(traj["action"][i, j])
+    out = jax.jit(env.step)(key, state, action)
+    assert bool(out.terminated) and not bool(out.truncated)
+    np.testing.assert_allclose(out.next_obs, nxt.next_obs[i, j], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(out.obs, nxt.obs[i, j], rtol=1e-6, atol=1e-6)
+    assert int(out.state.t) == 0
+
+
+def test_unknown_backend_raises_naming_the_allowed_ones():
+    with pytest.raises(ValueError, match="spring, generalized, positional, mjx"):
+        make_env(TASKS["hopper"], {"backend": "bullet"})

@@ -1,0 +1,330 @@
+"""Jumanji adapter: shapes, encoders, auto-reset and truncation, action masks, fast generators."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jumanji.environments.commons.maze_utils import maze_generation
+from jumanji.environments.logic.rubiks_cube.generator import ScramblingGenerator
+from jumanji.environments.logic.rubiks_cube.utils import flatten_action, rotate_cube
+from jumanji.environments.routing.maze.generator import RandomGenerator
+
+from agents.distributions import CategoricalHead
+from agents.envs import Discrete, make_env
+from agents.envs import jumanji_env as je
+from studies.tasks import TASKS
+
+JUMANJI = ("game_2048", "snake", "rubiks_cube", "maze")
+MASKED = ("game_2048", "snake", "maze")
+EXPECTED = {  # obs size, encoder, actions, time limit
+    "game_2048": (288, "board_one_hot", 4, 4000),
+    "snake": (721, "grid_flatten", 4, 4000),
+    "rubiks_cube": (325, "sticker_one_hot", 18, 200),
+    "maze": (301, "maze_channels", 4, 100),
+}
+
+
+@lru_cache(maxsize=None)
+def _env(name: str, time_limit: int | None = None, masks: bool = True):
+    task = TASKS[name]
+    if time_limit is not None:
+        task = dataclasses.replace(task, time_limit=time_limit)
+    return make_env(task, {"action_masks": masks})
+
+
+@lru_cache(maxsize=None)
+def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None,
+             masks: bool = True, seed: int = 0):
+    """Random masked-categorical rollout (as the trainer samples) under jit + vmap + scan.
+
+    Returns (env, first EnvStep, traj) with traj fields stacked [steps, num_envs, ...]: the
+    observation and mask acted on, the action, and the EnvStep the step returned.
+    """
+    env = _env(name, time_limit, masks)
+    head = CategoricalHead(env.num_actions)
+
+    def run(key):
+        key, reset_key = jax.random.split(key)
+        first = jax.vmap(env.reset)(jax.random.split(reset_key, num_envs))
+
+        def body(carry, _):
+            es, key = carry
+            key, k_logits, k_act, k_env = jax.random.split(key, 4)
+            logits = jax.random.normal(k_logits, (num_envs, env.num_actions))
+            action, _ = jax.vmap(head.sample)(jax.random.split(k_act, num_envs), logits,
+                                              es.action_mask)
+            nxt = jax.vmap(env.step)(jax.random.split(k_env, num_envs), es.state, action)
+            return (nxt, key), {"obs": es.obs, "mask": es.action_mask, "action": action,
+                                "inner_before": es.state.inner, "nxt": nxt}
+
+        _, traj = jax.lax.scan(body, (first, key), None, steps)
+        return first, traj
+
+    first, traj = jax.jit(run)(jax.random.PRNGKey(seed))
+    return env, jax.device_get(first), jax.device_get(traj)
+
+
+def _episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
+    """[T, N] length of the episode so far after each step (counting the step itself)."""
+    lengths = np.zeros(terminated.shape, int)
+    current = np.zeros(terminated.shape[1], int)
+    for t in range(terminated.shape[0]):
+        current = current + 1
+        lengths[t] = current
+        current = np.where(terminated[t] | truncated[t], 0, current)
+    return lengths
+
+
+# --------------------------------------------------------------------------- shapes, encoders
+
+
+@pytest.mark.parametrize("name", JUMANJI)
+def test_spaces_shapes_and_dtypes(name):
+    obs_size, encoder, n, limit = EXPECTED[name]
+    env, first, traj = _rollout(name, 4, 20)
+    assert env.obs_shape == (obs_size,)
+    assert env.encoder == encoder
+    assert env.action_space == Discrete(n)
+    assert env.time_limit == limit
+    for o in (first.obs, first.next_obs):
+        assert o.shape == (4, obs_size) and o.dtype == np.float32 and np.isfinite(o).all()
+    np.testing.assert_array_equal(first.obs, first.next_obs)
+    assert first.reward.shape == (4,) and first.reward.dtype == np.float32
+    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
+    nxt = traj["nxt"]
+    for o in (nxt.obs, nxt.next_obs):
+        assert o.shape == (20, 4, obs_size) and o.dtype == np.float32 and np.isfinite(o).all()
+    assert nxt.reward.shape == (20, 4) and nxt.reward.dtype == np.float32
+    assert np.isfinite(nxt.reward).all()
+    for flag in (nxt.terminated, nxt.truncated):
+        assert flag.shape == (20, 4) and flag.dtype == np.bool_
+    assert nxt.action_mask.shape == (20, 4, n) and nxt.action_mask.dtype == np.bool_
+
+
+@pytest.mark.parametrize("name", JUMANJI)
+def test_encoder_matches_state(name):
+    env, _, traj = _rollout(name, 4, 20)
+    inner, obs = traj["nxt"].state.inner, traj["nxt"].obs
+    limit = env.time_limit
+    if name == "game_2048":
+        onehot = obs.reshape(20, 4, 4, 4, 18)
+        np.testing.assert_array_equal(onehot.sum(-1), 1.0)
+        np.testing.assert_array_equal(onehot.argmax(-1), inner.board)
+        return
+    np.testing.assert_allclose(obs[..., -1], inner.step_count / limit, rtol=1e-6)
+    np.testing.assert_allclose(obs[..., -1] * limit, traj["nxt"].state.t, rtol=1e-6)
+    if name == "snake":
+        grid = obs[..., :-1].reshape(20, 4, 12, 12, 5)
+        np.testing.assert_array_equal(grid[..., 0], inner.body)
+        np.testing.assert_array_equal(grid[..., 1].reshape(20, 4, -1).argmax(-1),
+                                      inner.head_position.row * 12 + inner.head_position.col)
+    elif name == "rubiks_cube":
+        onehot = obs[..., :-1].reshape(20, 4, 6, 3, 3, 6)
+        np.testing.assert_array_equal(onehot.sum(-1), 1.0)
+        np.testing.assert_array_equal(onehot.argmax(-1), inner.cube)
+    else:
+        ch = obs[..., :-1].reshape(20, 4, 10, 10, 3)
+        np.testing.assert_array_equal(ch[..., 0], inner.walls)
+        for c, pos in ((1, inner.agent_position), (2, inner.target_position)):
+            np.testing.assert_array_equal(ch[..., c].sum((-1, -2)), 1.0)
+            np.testing.assert_array_equal(ch[..., c].reshape(20, 4, -1).argmax(-1),
+                                          pos.row * 10 + pos.col)
+
+
+# --------------------------------------------------------------------------- auto-reset
+
+
+@pytest.mark.parametrize("name", JUMANJI)
+def test_truncation_at_time_limit_and_auto_reset(name):
+    limit = 7
+    env, _, traj = _rollout(name, 8, 3 * limit + 2, time_limit=limit)
+    nxt = traj["nxt"]
+    term, trunc = nxt.terminated, nxt.truncated
+    lengths = _episode_lengths(term, trunc)
+    assert not (term & trunc).any()
+    assert lengths.max() <= limit
+    np.testing.assert_array_equal(trunc, (lengths == limit) & ~term)
+    assert trunc.sum() >= 8  # every env truncated at least once (random play rarely ends a game)
+    done = term | trunc
+    # After an episode end the state is a fresh episode: counters at 0, obs re-encoded.
+    np.testing.assert_array_equal(nxt.state.t, np.where(done, 0, lengths))
+    np.testing.assert_array_equal(nxt.state.inner.step_count, np.where(done, 0, lengths))
+    np.testing.assert_array_equal(nxt.obs[~done], nxt.next_obs[~done])
+    assert (nxt.obs[done] != nxt.next_obs[done]).any(axis=-1).all()
+    if name != "game_2048":  # the step-count feature: time limit reached, then a fresh 0
+        np.testing.assert_allclose(nxt.next_obs[trunc][:, -1], 1.0)
+        np.testing.assert_array_equal(nxt.obs[done][:, -1], 0.0)
+    # The next step acts on the fresh observation.
+    np.testing.assert_array_equal(traj["obs"][1:], nxt.obs[:-1])
+
+
+def test_rubiks_cube_own_time_limit_is_a_truncation():
+    """Jumanji ends a RubiksCube episode at 200 steps with a termination; we truncate."""
+    _, _, traj = _rollout("rubiks_cube", 4, 201)
+    nxt = traj["nxt"]
+    assert not nxt.terminated.any()  # random play does not solve a 100-move scramble
+    assert nxt.truncated[199].all() and not nxt.truncated[:199].any()
+    assert not nxt.truncated[200].any()
+
+
+def test_maze_truncates_at_100_and_terminates_at_target():
+    _, _, traj = _rollout("maze", 16, 100)
+    nxt = traj["nxt"]
+    lengths = _episode_lengths(nxt.terminated, nxt.truncated)
+    np.testing.assert_array_equal(nxt.truncated, (lengths == 100) & ~nxt.terminated)
+    assert nxt.truncated.any() and nxt.terminated.any()
+    # A termination is reaching the target: reward 1, agent on the target in next_obs.
+    np.testing.assert_array_equal(nxt.reward, nxt.terminated.astype(np.float32))
+    ch = nxt.next_obs[nxt.terminated][:, :-1].reshape(-1, 10, 10, 3)
+    np.testing.assert_array_equal(ch[..., 1], ch[..., 2])
+
+
+def test_maze_termination_on_the_last_step_is_not_a_truncation():
+    """Reaching the target on step time_limit is a termination, not a truncation."""
+    env = _env("maze")
+    es = jax.jit(env.reset)(jax.random.PRNGKey(5))
+    inner = es.state.inner
+    target = (int(inner.target_position.row), int(inner.target_position.col))
+    walls = np.asarray(inner.walls)
+    moves = [(-1, 0), (0, 1), (1, 0), (0, -1)]  # up, right, down, left
+    for m, (dr, dc) in enumerate(moves):  # a free cell next to the target
+        r, c = target[0] + dr, target[1] + dc
+        if 0 <= r < 10 and 0 <= c < 10 and not walls[r, c]:
+            break
+    inner = inner.replace(
+        agent_position=type(inner.agent_position)(row=jnp.int32(r), col=jnp.int32(c)),
+        action_mask=jnp.ones(4, bool), step_count=jnp.int32(99))
+    state = es.state._replace(inner=inner, t=jnp.int32(99))
+    out = jax.jit(env.step)(jax.random.PRNGKey(6), state, jnp.int32((m + 2) % 4))  # step back
+    assert bool(out.terminated) and not bool(out.truncated)
+    assert float(out.reward) == 1.0
+    assert int(out.state.t) == 0 and int(out.state.inner.step_count) == 0
+    np.testing.assert_allclose(out.next_obs[-1], 1.0)  # step 100 of 100
+
+
+# --------------------------------------------------------------------------- action masks
+
+
+@pytest.mark.parametrize("name", MASKED)
+def test_masked_actions_are_never_taken(name):
+    env, _, traj = _rollout(name, 8, 300)
+    mask, action, nxt = traj["mask"], traj["action"], traj["nxt"]
+    chosen_legal = np.take_along_axis(mask, action[..., None], axis=-1)[..., 0]
+    # A snake can trap itself (no legal move); otherwise the chosen action is always legal.
+    assert (chosen_legal | ~mask.any(-1)).all()
+    assert (~mask).any()  # some actions were illegal, so the mask mattered
+    # The mask is the one jumanji checks legality against.
+    np.testing.assert_array_equal(mask, traj["inner_before"].action_mask)
+    going_on = ~(nxt.terminated | nxt.truncated)
+    if name == "maze":  # a legal move always moves the agent (an illegal one is a no-op)
+        before, after = traj["inner_before"].agent_position, nxt.state.inner.agent_position
+        moved = (before.row != after.row) | (before.col != after.col)
+        assert moved[going_on].all()
+    if name == "game_2048":  # a legal move always changes the board
+        changed = (traj["inner_before"].board != nxt.state.inner.board).any((-1, -2))
+        assert changed[going_on].all()
+    if name == "snake":  # dying needs an illegal move, so only a trapped snake dies
+        trapped = ~mask.any(-1)
+        assert (nxt.terminated <= trapped).all()
+
+
+@pytest.mark.parametrize("name", MASKED)
+def test_action_masks_false_gives_all_true_masks(name):
+    env, first, traj = _rollout(name, 8, 100, masks=False)
+    assert first.action_mask.all()
+    assert traj["mask"].all() and traj["nxt"].action_mask.all()
+    assert (~traj["inner_before"].action_mask).any()  # jumanji's own mask was not all True
+
+
+def test_rubiks_cube_has_no_mask():
+    _, first, traj = _rollout("rubiks_cube", 4, 20)
+    assert first.action_mask.shape == (4, 18) and first.action_mask.all()
+    assert traj["nxt"].action_mask.all()
+
+
+def test_action_masks_option_parsing():
+    env = make_env(TASKS["maze"], {"action_masks": "false"})
+    mask = jax.jit(env.reset)(jax.random.PRNGKey(0)).action_mask
+    assert mask.all()
+    with pytest.raises(ValueError, match="action_masks"):
+        make_env(TASKS["maze"], {"action_masks": "sometimes"})
+
+
+# --------------------------------------------------------------------------- rubiks actions
+
+
+def test_rubiks_cube_action_decoding_covers_all_18_once():
+    table = je.multidiscrete_table([6, 1, 3])
+    assert table.shape == (18, 3)
+    assert sorted(map(tuple, table.tolist())) == list(itertools.product(range(6), range(1),
+                                                                        range(3)))
+    for i, row in enumerate(table):  # our index is jumanji's flattened action
+        assert int(flatten_action(jnp.asarray(row), cube_size=3)) == i
+    env = _env("rubiks_cube")
+    assert env.action_space == Discrete(18)
+
+
+def test_rubiks_cube_step_applies_the_decoded_move():
+    """Stepping with index i applies jumanji's flat move i (compared on a scrambled cube)."""
+    env = _env("rubiks_cube")
+    es = jax.jit(env.reset)(jax.random.PRNGKey(3))
+    actions = jnp.arange(18, dtype=jnp.int32)
+    ours = jax.jit(jax.vmap(env.step, in_axes=(None, None, 0)))(jax.random.PRNGKey(0), es.state,
+                                                                 actions)
+    expected = jax.jit(jax.vmap(rotate_cube, in_axes=(None, 0)))(es.state.inner.cube, actions)
+    np.testing.assert_array_equal(ours.state.inner.cube, expected)
+    assert len({np.asarray(c).tobytes() for c in expected}) == 18  # 18 different moves
+
+
+# --------------------------------------------------------------------------- fast generators
+
+
+def test_fast_scrambling_generator_matches_jumanji():
+    keys = jax.random.split(jax.random.PRNGKey(1), 64)
+    ref = jax.jit(jax.vmap(ScramblingGenerator(3, 100)))(keys)
+    new = jax.jit(jax.vmap(je.FastScramblingGenerator(3, 100)))(keys)
+    np.testing.assert_array_equal(ref.cube, new.cube)
+    assert new.cube.dtype == ref.cube.dtype
+    np.testing.assert_array_equal(ref.key, new.key)
+    np.testing.assert_array_equal(ref.step_count, new.step_count)
+    assert len({np.asarray(c).tobytes() for c in new.cube}) == 64  # distinct scrambles
+
+
+def test_fast_maze_generator_matches_jumanji():
+    keys = jax.random.split(jax.random.PRNGKey(2), 256)
+    ref = jax.jit(jax.vmap(RandomGenerator(10, 10)))(keys)
+    new = jax.jit(jax.vmap(je.FastRandomGenerator(10, 10)))(keys)
+    np.testing.assert_array_equal(ref.walls, new.walls)
+    for a, b in ((ref.agent_position, new.agent_position),
+                 (ref.target_position, new.target_position)):
+        np.testing.assert_array_equal(a.row, b.row)
+        np.testing.assert_array_equal(a.col, b.col)
+    np.testing.assert_array_equal(ref.key, new.key)
+    assert len({np.asarray(w).tobytes() for w in new.walls}) > 200  # mazes differ
+
+
+@pytest.mark.parametrize("width,height", [(10, 10), (7, 9), (12, 5), (2, 2)])
+def test_fast_generate_maze_matches_jumanji_for_other_sizes(width, height):
+    keys = jax.random.split(jax.random.PRNGKey(width * 100 + height), 64)
+    ref = jax.jit(jax.vmap(lambda k: maze_generation.generate_maze(width, height, k)))(keys)
+    new = jax.jit(jax.vmap(lambda k: je.fast_generate_maze(width, height, k)))(keys)
+    np.testing.assert_array_equal(ref, new)
+
+
+def test_max_maze_splits():
+    assert je.max_maze_splits(10, 10) == 17
+    assert je.max_maze_splits(1, 10) == 0
+    assert je.max_maze_splits(2, 2) == 1
+    assert je.max_maze_splits(3, 3) == 1  # one wall leaves two 1-wide chambers
+
+
+def test_unknown_env_id_raises():
+    task = dataclasses.replace(TASKS["maze"], env_id="Sokoban-v0")
+    with pytest.raises(ValueError, match="Maze-v0"):
+        make_env(task)
