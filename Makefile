@@ -34,6 +34,9 @@ report: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/env_throughput.py
+	$(BIN)/python benchmarks/task_throughput.py
+	$(BIN)/python benchmarks/learning.py --tasks hopper snake breakout --timesteps 1000000
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -59,18 +59,40 @@ def _env(task: str, options: tuple) -> Env:
     return make_env(task_registry.get(task), dict(options))
 
 
+@dataclass(frozen=True)
+class _Programs:
+    """The AOT-compiled, vmapped pieces of a trainer for one static config and agent count."""
+
+    init: Callable
+    segment: Callable
+    evaluate: Callable
+    record: Callable
+    final_keys: Callable
+    evaluate_final: Callable
+    compile_seconds: float
+
+
 @functools.lru_cache(maxsize=32)
-def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int):
-    """AOT-compile init / advance / final for ``n_agents`` agents; returns them and compile time."""
-    trainer = make_trainer(_env(task, options), static)
+def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int) -> _Programs:
+    """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured)."""
+    tr = make_trainer(_env(task, options), static)
     t0 = time.perf_counter()
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)
     hp = HParams(*(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields))
-    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
-    state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
-    advance = jax.jit(jax.vmap(trainer.advance), donate_argnums=0).lower(state_shape).compile()
-    final = jax.jit(jax.vmap(trainer.final)).lower(state_shape).compile()
-    return init, advance, final, time.perf_counter() - t0
+    v = jax.vmap
+    init = jax.jit(v(tr.init)).lower(keys, hp).compile()
+    state = jax.eval_shape(v(tr.init), keys, hp)
+    segment = jax.jit(v(tr.segment), donate_argnums=0).lower(state).compile()
+    _, k_eval, metrics = jax.eval_shape(v(tr.segment), state)
+    evaluate = jax.jit(v(tr.evaluate_interval)).lower(state.params.actor, k_eval).compile()
+    ret = jax.eval_shape(v(tr.evaluate_interval), state.params.actor, k_eval)
+    record = jax.jit(v(tr.record), donate_argnums=0).lower(state, ret, metrics).compile()
+    final_keys = jax.jit(v(tr.final_keys)).lower(state).compile()
+    if static.final_eval_episodes % static.eval_episodes == 0:
+        evaluate_final = evaluate  # the same loop: compiled once
+    else:
+        evaluate_final = jax.jit(v(tr.evaluate_final_chunk)).lower(state.params.actor, k_eval).compile()
+    return _Programs(init, segment, evaluate, record, final_keys, evaluate_final, time.perf_counter() - t0)
 
 
 def _to_float(x: float) -> float | None:
@@ -94,17 +116,18 @@ def train_batch(
     if len(hparams) != len(seeds):
         raise ValueError("hparams and seeds must have the same length")
     options = tuple(sorted((env_options or {}).items()))
-    init, advance, final, compile_s = _compiled(task, options, static, len(seeds))
+    prog = _compiled(task, options, static, len(seeds))
     t0 = time.perf_counter()
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
-    state: TrainState = init(keys, HParams.stack(list(hparams)))
+    state: TrainState = prog.init(keys, HParams.stack(list(hparams)))
     done_segments, steps, returns = 0, [], []
     if checkpoint_path is not None:
         restored = ckpt.load(checkpoint_path, state)
         if restored is not None:
             state, done_segments, steps, returns = restored
     for seg in range(done_segments, static.evals):
-        state, ev = advance(state)
+        state, k_eval, metrics = prog.segment(state)
+        state, ev = prog.record(state, prog.evaluate(state.params.actor, k_eval), metrics)
         ev: Evaluation = jax.device_get(ev)
         steps.append(int(np.asarray(ev.step)[0]))
         returns.append(np.asarray(ev.mean_return, dtype=np.float64))
@@ -112,7 +135,9 @@ def train_batch(
             ckpt.save(checkpoint_path, state, seg + 1, steps, returns)
         if on_segment is not None:
             on_segment(SegmentProgress(seg + 1, static.evals, steps[-1], tuple(_to_float(r) for r in returns[-1])))
-    finals = np.asarray(jax.device_get(final(state)), dtype=np.float64)
+    chunk_keys = prog.final_keys(state)  # [A, chunks, 2]
+    chunks = [prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])]
+    finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)
     diverged = np.asarray(jax.device_get(state.diverged))
     train_s = time.perf_counter() - t0
     agents = tuple(
@@ -126,7 +151,7 @@ def train_batch(
         for i, seed in enumerate(seeds)
     )
     total = static.used_timesteps
-    return BatchResult(agents, total, total * len(seeds) / max(train_s, 1e-9), compile_s, train_s)
+    return BatchResult(agents, total, total * len(seeds) / max(train_s, 1e-9), prog.compile_seconds, train_s)
 
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:

@@ -7,6 +7,10 @@
                                               iterations, then an absolute evaluation
   final(state) -> final return []             the best parameters on final_eval_episodes
 
+``advance`` and ``final`` are compositions of smaller pieces (segment, evaluate_interval,
+record, final_keys, evaluate_final_chunk) that ``agents.run`` compiles separately, so the
+evaluation loop is compiled once for the intermediate and the final evaluations.
+
 All float hyperparameters are in ``TrainState.hp`` (traced), so one compiled program trains any
 batch of (configuration, seed) pairs; the four methods differ only in the outer values.
 """
@@ -77,11 +81,21 @@ class Evaluation(NamedTuple):
 
 @dataclass(frozen=True)
 class Trainer:
+    """Pure per-agent functions. ``advance`` = segment, evaluate_interval, record; ``final`` =
+    evaluate_final_chunk of the best parameters over final_keys, averaged. The pieces are exposed
+    so a runner can compile the evaluation loop once and reuse it (compile time is dominated by
+    the environment's step, which each program containing it compiles again)."""
+
     init: Callable[[jax.Array, HParams], TrainState]
     advance: Callable[[TrainState], tuple[TrainState, Evaluation]]
     final: Callable[[TrainState], jax.Array]
     static: StaticConfig
     env: Env
+    segment: Callable[[TrainState], tuple[TrainState, jax.Array, "Metrics"]]
+    evaluate_interval: Callable[[Any, jax.Array], jax.Array]
+    record: Callable[[TrainState, jax.Array, "Metrics"], tuple[TrainState, Evaluation]]
+    final_keys: Callable[[TrainState], jax.Array]
+    evaluate_final_chunk: Callable[[Any, jax.Array], jax.Array]
 
 
 def _head(env: Env) -> ActionHead:
@@ -234,24 +248,39 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         return state, metrics
 
     # ----------------------------------------------------------------- segments
-    def advance(state: TrainState) -> tuple[TrainState, Evaluation]:
+    def segment(state: TrainState) -> tuple[TrainState, jax.Array, Metrics]:
+        """iters_per_eval iterations; returns the state, the key of the evaluation, last metrics."""
         state, metrics = jax.lax.scan(iteration, state, None, length=static.iters_per_eval)
         key, k_eval = jax.random.split(state.key)
-        ret = evaluate(state.params.actor, k_eval, static.eval_episodes)
+        return state._replace(key=key), k_eval, jax.tree.map(lambda m: m[-1], metrics)
+
+    def evaluate_interval(actor_params, key) -> jax.Array:
+        return evaluate(actor_params, key, static.eval_episodes)
+
+    def record(state: TrainState, ret: jax.Array, metrics: Metrics) -> tuple[TrainState, Evaluation]:
+        """Keep the evaluated parameters if they scored best so far; report the evaluation."""
         diverged = state.diverged | ~jnp.isfinite(ret)
         better = (ret > state.best_return) & ~diverged
         best_actor = jax.tree.map(lambda new, old: jnp.where(better, new, old), state.params.actor, state.best_actor)
-        state = state._replace(
-            key=key, best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return), diverged=diverged
-        )
+        state = state._replace(best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return), diverged=diverged)
         step = state.iteration * static.batch_size
-        ev = Evaluation(step, jnp.where(diverged, jnp.nan, ret), diverged, jax.tree.map(lambda m: m[-1], metrics))
-        return state, ev
+        return state, Evaluation(step, jnp.where(diverged, jnp.nan, ret), diverged, metrics)
+
+    def advance(state: TrainState) -> tuple[TrainState, Evaluation]:
+        state, k_eval, metrics = segment(state)
+        return record(state, evaluate_interval(state.params.actor, k_eval), metrics)
+
+    final_chunk = static.eval_episodes if static.final_eval_episodes % static.eval_episodes == 0 else static.final_eval_episodes
+
+    def final_keys(state: TrainState) -> jax.Array:
+        """Keys of the final evaluation, one per chunk of ``final_chunk`` episodes."""
+        return jax.random.split(jax.random.fold_in(state.key, 1), static.final_eval_episodes // final_chunk)
+
+    def evaluate_final_chunk(actor_params, key) -> jax.Array:
+        return evaluate(actor_params, key, final_chunk)
 
     def final(state: TrainState) -> jax.Array:
-        chunk = static.eval_episodes if static.final_eval_episodes % static.eval_episodes == 0 else static.final_eval_episodes
-        keys = jax.random.split(jax.random.fold_in(state.key, 1), static.final_eval_episodes // chunk)
-        rets = jax.lax.map(lambda k: evaluate(state.best_actor, k, chunk), keys)
+        rets = jax.lax.map(lambda k: evaluate_final_chunk(state.best_actor, k), final_keys(state))
         return jnp.where(state.diverged, jnp.nan, rets.mean())
 
-    return Trainer(init, advance, final, static, env)
+    return Trainer(init, advance, final, static, env, segment, evaluate_interval, record, final_keys, evaluate_final_chunk)

@@ -1,0 +1,12 @@
+"""Test-wide settings.
+
+The tests are about plumbing and small learning problems, where XLA's compile time dominates:
+compile at the lowest backend optimisation level (about 2x faster to compile, e.g. 86 s -> 38 s
+for a Brax smoke run here). This must be set before JAX creates its CPU client.
+"""
+
+import os
+
+_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
