@@ -10,3 +10,10 @@ import os
 _FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Start the slowest tests (Brax smoke runs, which compile physics) first, so the two xdist
+    workers finish together instead of one of them ending on a long tail."""
+    slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
+    items.sort(key=lambda item: 0 if item.nodeid.endswith(slow) and "test_tasks_smoke" in item.nodeid else 1)
