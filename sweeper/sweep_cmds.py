@@ -48,7 +48,7 @@ def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int
     with open_storage(storage) as st, _display(f"{task}/baseline trials", quiet) as on:
         study = sweeps.run_baseline(st, task, trials, options, on)
         best = study.best_trial
-        P.console.print(f"{study.study_name}: {len(sweeps._complete(study))} complete trials; best value "
+        P.console.print(f"{study.study_name}: {len(sweeps.complete_trials(study))} complete trials; best value "
                         f"{best.value:.3f} (trial {best.number}); storage {st.results.label}")
 
 

@@ -78,7 +78,7 @@ def _tuning_seeds(base_seed: int, study: str, number: int) -> list[int]:
     return [int(s) for s in np.random.default_rng(entropy).integers(lo, hi + 1, S.SEEDS_PER_TRIAL)]
 
 
-def _complete(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+def complete_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
     return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
 
 
@@ -185,7 +185,7 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
     study.set_user_attr("target", max(trials, study.user_attrs.get("target", 0)))
     reclaim_stale(storage, study, options.stale_seconds)
     while True:
-        done = len(_complete(study))
+        done = len(complete_trials(study))
         running = len(study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))
         progress("trials", {"done": done, "target": trials})
         if done + running >= trials:
@@ -195,7 +195,6 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
             values = suggest_baseline(trial, dict(options.sets))
             cfg = resolve(task, "baseline", options.preset, {**dict(options.sets), **values})
             seeds = _tuning_seeds(options.seed, study.study_name, trial.number)
-            trial.set_user_attr("seeds", seeds)
             trial.set_user_attr("hyperparameters", cfg.hyperparameters())
             _train_trials(storage, study, [trial], [cfg], seeds, progress)
         except BaseException:
@@ -246,7 +245,7 @@ def frozen_base(storage: Storage, task: str, freeze_at: int) -> tuple[optuna.tri
         raise UsageError(f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first")
     if freeze_at <= 0:
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: a positive integer")
-    complete = _complete(study)
+    complete = complete_trials(study)
     if len(complete) < freeze_at:
         raise UsageError(
             f"--freeze-at {freeze_at}: study {study.study_name!r} has only {len(complete)} completed trials; "
@@ -340,14 +339,14 @@ def best_config(storage: Storage, task: str, method: str, baseline_trials: int) 
         study = load_study(storage, study_name(task, "baseline"))
         if study is None:
             raise UsageError(f"no baseline study for task {task!r}; run `sweeper baseline --task {task}` first")
-        complete = _complete(study)[:baseline_trials]
+        complete = complete_trials(study)[:baseline_trials]
         if not complete:
             raise UsageError(f"study {study.study_name!r} has no completed trials")
         best = max(complete, key=lambda t: t.value)
         source = f"best of the first {len(complete)} completed baseline trials: trial {best.number}"
     else:
         study = load_study(storage, study_name(task, method))
-        complete = _complete(study) if study is not None else []
+        complete = complete_trials(study) if study is not None else []
         if not complete:
             raise UsageError(f"no completed {method} grid for task {task!r}; run `sweeper grid {method} --task {task}` first")
         target = study.user_attrs.get("target", len(complete))
