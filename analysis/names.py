@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-METHODS: tuple[str, ...] = ("baseline", "outer-lr", "outer-nesterov", "biased-init")
+from studies.methods import METHODS
+from studies.search_space import GRIDS
+
 OUTER_METHODS: tuple[str, ...] = METHODS[1:]
 BASELINE = "baseline"
 
@@ -26,11 +28,7 @@ METHOD_LABELS: dict[str, str] = {
 }
 
 # The hyperparameters each outer method's grid varies, as (x axis, y axis) for the heatmaps.
-GRID_AXES: dict[str, tuple[str, ...]] = {
-    "outer-lr": ("outer_lr",),
-    "outer-nesterov": ("outer_lr", "outer_momentum"),
-    "biased-init": ("bias_lr", "bias_momentum"),
-}
+GRID_AXES: dict[str, tuple[str, ...]] = {m: tuple(name for name, _ in g.axes) for m, g in GRIDS.items()}
 PARAM_SYMBOLS: dict[str, str] = {
     "outer_lr": "σ",
     "outer_momentum": "μ",
