@@ -55,6 +55,27 @@ def random_return(task: str, episodes: int, seed: int = 0) -> float:
     return float(jax.jit(run)(jax.random.PRNGKey(seed)))
 
 
+def plot(results: dict, path: str) -> None:
+    """One panel per task: each seed's evaluation curve, their mean, and the random policy."""
+    from matplotlib.ticker import FuncFormatter
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.4), squeeze=False)
+    for ax, (task, r) in zip(axes[0], results.items()):
+        curves = np.array(r["eval_returns"], dtype=float)
+        for c in curves:
+            ax.plot(r["eval_steps"], c, color="tab:blue", alpha=0.35, lw=1)
+        ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), color="tab:blue", lw=2, label=f"PPO, paper hparams ({len(curves)} seeds)")
+        ax.axhline(r["random_return"], color="tab:red", ls="--", label="random policy")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1e3:.0f}k"))
+        ax.set_title(task)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("mean evaluation return")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", nargs="+", default=["hopper", "snake", "breakout"])
@@ -63,8 +84,13 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--episodes", type=int, default=32)
     p.add_argument("--out", default="benchmarks/results")
+    p.add_argument("--replot", action="store_true", help="only redraw learning.png from --out's learning.json")
     args = p.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    if args.replot:
+        with open(os.path.join(args.out, "learning.json")) as f:
+            plot(json.load(f), os.path.join(args.out, "learning.png"))
+        return
     results = {}
     for task in args.tasks:
         cfg = resolve(task, "baseline", "paper", (), args.timesteps, "paper")
@@ -84,19 +110,7 @@ def main() -> None:
               f"curve {np.round(np.nanmean(np.array(results[task]['eval_returns'], dtype=float), axis=0), 2).tolist()}", flush=True)
         with open(os.path.join(args.out, "learning.json"), "w") as f:
             json.dump(results, f, indent=2)
-    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.4), squeeze=False)
-    for ax, (task, r) in zip(axes[0], results.items()):
-        curves = np.array(r["eval_returns"], dtype=float)
-        for c in curves:
-            ax.plot(r["eval_steps"], c, color="tab:blue", alpha=0.35, lw=1)
-        ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), color="tab:blue", lw=2, label=f"PPO, paper hparams ({len(curves)} seeds)")
-        ax.axhline(r["random_return"], color="tab:red", ls="--", label="random policy")
-        ax.set_title(task)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("mean evaluation return")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, "learning.png"), dpi=120)
+    plot(results, os.path.join(args.out, "learning.png"))
 
 
 if __name__ == "__main__":
