@@ -97,7 +97,7 @@ def test_base_row_within_paper_sweep_ranges(task):
     row = PAPER_BASE[task]
     assert row["num_envs"] in (64, 128, 256, 512, 1024)
     assert row["rollout_length"] in (4, 8, 16, 32, 64, 128, 256)
-    assert 1 <= row["num_epochs"] <= 16
+    assert row["num_epochs"] in range(1, 17)
     assert row["num_minibatches"] in (1, 2, 4, 8, 16, 32, 64)
     for name in ("actor_lr", "critic_lr"):
         assert 1e-5 <= row[name] <= 1e-3
