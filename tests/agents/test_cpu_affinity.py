@@ -1,0 +1,70 @@
+"""Choosing the core of XLA's CPU pool: least-claimed core, explicit override, the lock."""
+
+import os
+import threading
+
+import pytest
+
+from agents import cpu_affinity
+
+
+def test_least_claimed_takes_fewest_then_lowest():
+    assert cpu_affinity.least_claimed({0: 5, 1: 2, 2: 2}) == 1
+    assert cpu_affinity.least_claimed({3: 0}) == 3
+    with pytest.raises(ValueError):
+        cpu_affinity.least_claimed({})
+
+
+def test_explicit_core_must_be_allowed():
+    assert cpu_affinity.choose_core({0, 1}, {"SWEEPER_XLA_CPU_CORE": "1"}) == 1
+    with pytest.raises(ValueError, match="allowed: 0, 1"):
+        cpu_affinity.choose_core({0, 1}, {"SWEEPER_XLA_CPU_CORE": "7"})
+    with pytest.raises(ValueError, match="allowed"):
+        cpu_affinity.choose_core({0, 1}, {"SWEEPER_XLA_CPU_CORE": "one"})
+
+
+def test_a_single_allowed_core_is_taken_as_is():
+    assert cpu_affinity.choose_core({5}, {}) == 5
+
+
+def test_counts_a_thread_pinned_to_one_core(tmp_path):
+    """A fake /proc holding only this process: pinning one thread adds exactly one to its core."""
+    os.symlink(f"/proc/{os.getpid()}", tmp_path / str(os.getpid()))
+    allowed = os.sched_getaffinity(0)
+    core = max(allowed)
+    before = cpu_affinity.pinned_thread_counts(allowed, proc=str(tmp_path))
+    pinned, release = threading.Event(), threading.Event()
+
+    def pin():
+        os.sched_setaffinity(0, {core})  # this thread only
+        pinned.set()
+        release.wait(10)
+
+    t = threading.Thread(target=pin)
+    t.start()
+    try:
+        assert pinned.wait(10)
+        after = cpu_affinity.pinned_thread_counts(allowed, proc=str(tmp_path))
+    finally:
+        release.set()
+        t.join()
+    assert after[core] == before[core] + 1
+    assert all(after[c] == before[c] for c in allowed if c != core)
+
+
+def test_machine_lock_is_exclusive(tmp_path):
+    import fcntl
+
+    path = str(tmp_path / "lock")
+    with cpu_affinity.machine_lock(path):
+        fd = os.open(path, os.O_RDWR)
+        try:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        finally:
+            os.close(fd)
+    fd = os.open(path, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again
+    finally:
+        os.close(fd)
