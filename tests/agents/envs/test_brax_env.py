@@ -6,7 +6,6 @@ tests share it.
 
 from __future__ import annotations
 
-import dataclasses
 from functools import lru_cache
 
 import jax
@@ -16,43 +15,28 @@ import pytest
 
 from agents.envs import Box, make_env
 from studies.tasks import TASKS
+from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
 
 HOPPER_LIMIT = 60
 
 
 @lru_cache(maxsize=None)
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):
-    """Uniform random actions in [-1, 1] under jit + vmap + scan.
+    """Uniform random actions in [-1, 1].
 
     Returns (env, first EnvStep, traj) with traj stacked [steps, num_envs, ...]: the step keys,
     the observation, state and action acted on, and the EnvStep the step returned (its state
     replaced by the adapter's step counter).
     """
-    task = TASKS[name]
-    if time_limit is not None:
-        task = dataclasses.replace(task, time_limit=time_limit)
-    env = make_env(task)
+    env = env_for(name, time_limit)
     dim = env.action_space.dim
-
-    def run(key):
-        key, reset_key = jax.random.split(key)
-        first = jax.vmap(env.reset)(jax.random.split(reset_key, num_envs))
-
-        def body(carry, _):
-            es, key = carry
-            key, k_act, k_env = jax.random.split(key, 3)
-            action = jax.random.uniform(k_act, (num_envs, dim), jnp.float32, -1.0, 1.0)
-            step_keys = jax.random.split(k_env, num_envs)
-            nxt = jax.vmap(env.step)(step_keys, es.state, action)
-            out = nxt._replace(state=nxt.state.t)
-            return (nxt, key), {"keys": step_keys, "obs": es.obs, "state": es.state,
-                                "action": action, "nxt": out}
-
-        _, traj = jax.lax.scan(body, (first, key), None, steps)
-        return first._replace(state=first.state.t), traj
-
-    first, traj = jax.jit(run)(jax.random.PRNGKey(0))
-    return env, jax.device_get(first), jax.device_get(traj)
+    first, traj = random_rollout(
+        env, num_envs, steps,
+        policy=lambda k, es: jax.random.uniform(k, (num_envs, dim), jnp.float32, -1.0, 1.0),
+        record=lambda es, a, keys, nxt: {"keys": keys, "obs": es.obs, "state": es.state,
+                                         "action": a, "nxt": nxt._replace(state=nxt.state.t)},
+        first_view=lambda es: es._replace(state=es.state.t))
+    return env, first, traj
 
 
 def _check_shapes(env, first, traj, obs_dim, act_dim, steps, num_envs):
@@ -76,16 +60,6 @@ def _check_shapes(env, first, traj, obs_dim, act_dim, steps, num_envs):
     assert nxt.action_mask.shape == (steps, num_envs, 1) and nxt.action_mask.all()
 
 
-def _episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
-    lengths = np.zeros(terminated.shape, int)
-    current = np.zeros(terminated.shape[1], int)
-    for t in range(terminated.shape[0]):
-        current = current + 1
-        lengths[t] = current
-        current = np.where(terminated[t] | truncated[t], 0, current)
-    return lengths
-
-
 def _hopper():
     return _rollout("hopper", 8, 150, HOPPER_LIMIT)
 
@@ -107,7 +81,7 @@ def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
     _, _, traj = _hopper()
     nxt = traj["nxt"]
     term, trunc = nxt.terminated, nxt.truncated
-    lengths = _episode_lengths(term, trunc)
+    lengths = episode_lengths(term, trunc)
     assert not (term & trunc).any()
     assert lengths.max() <= HOPPER_LIMIT
     np.testing.assert_array_equal(trunc, (lengths == HOPPER_LIMIT) & ~term)

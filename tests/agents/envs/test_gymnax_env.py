@@ -2,51 +2,26 @@
 
 from __future__ import annotations
 
-import dataclasses
 from functools import lru_cache
 
 import jax
 import numpy as np
 import pytest
 
-from agents.envs import Discrete, make_env
-from studies.tasks import TASKS
+from agents.envs import Discrete
+from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
 
 
 @lru_cache(maxsize=None)
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):
-    """Uniform random actions under jit + vmap + scan; traj stacked [steps, num_envs, ...]."""
-    task = TASKS[name]
-    if time_limit is not None:
-        task = dataclasses.replace(task, time_limit=time_limit)
-    env = make_env(task)
-
-    def run(key):
-        key, reset_key = jax.random.split(key)
-        first = jax.vmap(env.reset)(jax.random.split(reset_key, num_envs))
-
-        def body(carry, _):
-            es, key = carry
-            key, k_act, k_env = jax.random.split(key, 3)
-            action = jax.random.randint(k_act, (num_envs,), 0, env.num_actions)
-            nxt = jax.vmap(env.step)(jax.random.split(k_env, num_envs), es.state, action)
-            return (nxt, key), {"obs": es.obs, "nxt": nxt._replace(state=())}
-
-        _, traj = jax.lax.scan(body, (first, key), None, steps)
-        return first._replace(state=()), traj
-
-    first, traj = jax.jit(run)(jax.random.PRNGKey(0))
-    return env, jax.device_get(first), jax.device_get(traj)
-
-
-def _episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
-    lengths = np.zeros(terminated.shape, int)
-    current = np.zeros(terminated.shape[1], int)
-    for t in range(terminated.shape[0]):
-        current = current + 1
-        lengths[t] = current
-        current = np.where(terminated[t] | truncated[t], 0, current)
-    return lengths
+    """Uniform random actions; traj stacked [steps, num_envs, ...]: obs acted on, EnvStep returned."""
+    env = env_for(name, time_limit)
+    first, traj = random_rollout(
+        env, num_envs, steps,
+        policy=lambda k, es: jax.random.randint(k, (num_envs,), 0, env.num_actions),
+        record=lambda es, a, keys, nxt: {"obs": es.obs, "nxt": nxt._replace(state=())},
+        first_view=lambda es: es._replace(state=()))
+    return env, first, traj
 
 
 @pytest.mark.parametrize("name,obs_dim,n,limit", [("cartpole", 4, 2, 500),
@@ -87,7 +62,7 @@ def test_cartpole_truncates_at_step_5():
 def test_cartpole_terminates_when_the_pole_falls():
     _, _, traj = _rollout("cartpole", 8, 100)
     nxt = traj["nxt"]
-    lengths = _episode_lengths(nxt.terminated, nxt.truncated)
+    lengths = episode_lengths(nxt.terminated, nxt.truncated)
     assert nxt.terminated.sum() >= 8 and not nxt.truncated.any()
     assert not (nxt.terminated & nxt.truncated).any()
     terminal = nxt.next_obs[nxt.terminated]  # x beyond 2.4 or angle beyond 12 degrees

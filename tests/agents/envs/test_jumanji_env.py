@@ -19,6 +19,7 @@ from agents.distributions import CategoricalHead
 from agents.envs import Discrete, make_env
 from agents.envs import jumanji_env as je
 from studies.tasks import TASKS
+from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
 
 JUMANJI = ("game_2048", "snake", "rubiks_cube", "maze")
 MASKED = ("game_2048", "snake", "maze")
@@ -32,16 +33,13 @@ EXPECTED = {  # obs size, encoder, actions, time limit
 
 @lru_cache(maxsize=None)
 def _env(name: str, time_limit: int | None = None, masks: bool = True):
-    task = TASKS[name]
-    if time_limit is not None:
-        task = dataclasses.replace(task, time_limit=time_limit)
-    return make_env(task, {"action_masks": masks})
+    return env_for(name, time_limit, {"action_masks": masks})
 
 
 @lru_cache(maxsize=None)
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None,
              masks: bool = True, seed: int = 0):
-    """Random masked-categorical rollout (as the trainer samples) under jit + vmap + scan.
+    """Random masked-categorical rollout (as the trainer samples).
 
     Returns (env, first EnvStep, traj) with traj fields stacked [steps, num_envs, ...]: the
     observation and mask acted on, the action, and the EnvStep the step returned.
@@ -49,36 +47,18 @@ def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None
     env = _env(name, time_limit, masks)
     head = CategoricalHead(env.num_actions)
 
-    def run(key):
-        key, reset_key = jax.random.split(key)
-        first = jax.vmap(env.reset)(jax.random.split(reset_key, num_envs))
+    def policy(key, es):
+        k_logits, k_act = jax.random.split(key)
+        logits = jax.random.normal(k_logits, (num_envs, env.num_actions))
+        action, _ = jax.vmap(head.sample)(jax.random.split(k_act, num_envs), logits, es.action_mask)
+        return action
 
-        def body(carry, _):
-            es, key = carry
-            key, k_logits, k_act, k_env = jax.random.split(key, 4)
-            logits = jax.random.normal(k_logits, (num_envs, env.num_actions))
-            action, _ = jax.vmap(head.sample)(jax.random.split(k_act, num_envs), logits,
-                                              es.action_mask)
-            nxt = jax.vmap(env.step)(jax.random.split(k_env, num_envs), es.state, action)
-            return (nxt, key), {"obs": es.obs, "mask": es.action_mask, "action": action,
-                                "inner_before": es.state.inner, "nxt": nxt}
-
-        _, traj = jax.lax.scan(body, (first, key), None, steps)
-        return first, traj
-
-    first, traj = jax.jit(run)(jax.random.PRNGKey(seed))
-    return env, jax.device_get(first), jax.device_get(traj)
-
-
-def _episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
-    """[T, N] length of the episode so far after each step (counting the step itself)."""
-    lengths = np.zeros(terminated.shape, int)
-    current = np.zeros(terminated.shape[1], int)
-    for t in range(terminated.shape[0]):
-        current = current + 1
-        lengths[t] = current
-        current = np.where(terminated[t] | truncated[t], 0, current)
-    return lengths
+    first, traj = random_rollout(
+        env, num_envs, steps, policy,
+        record=lambda es, a, keys, nxt: {"obs": es.obs, "mask": es.action_mask, "action": a,
+                                         "inner_before": es.state.inner, "nxt": nxt},
+        seed=seed)
+    return env, first, traj
 
 
 # --------------------------------------------------------------------------- shapes, encoders
@@ -146,7 +126,7 @@ def test_truncation_at_time_limit_and_auto_reset(name):
     env, _, traj = _rollout(name, 8, 3 * limit + 2, time_limit=limit)
     nxt = traj["nxt"]
     term, trunc = nxt.terminated, nxt.truncated
-    lengths = _episode_lengths(term, trunc)
+    lengths = episode_lengths(term, trunc)
     assert not (term & trunc).any()
     assert lengths.max() <= limit
     np.testing.assert_array_equal(trunc, (lengths == limit) & ~term)
@@ -176,7 +156,7 @@ def test_rubiks_cube_own_time_limit_is_a_truncation():
 def test_maze_truncates_at_100_and_terminates_at_target():
     _, _, traj = _rollout("maze", 16, 100)
     nxt = traj["nxt"]
-    lengths = _episode_lengths(nxt.terminated, nxt.truncated)
+    lengths = episode_lengths(nxt.terminated, nxt.truncated)
     np.testing.assert_array_equal(nxt.truncated, (lengths == 100) & ~nxt.terminated)
     assert nxt.truncated.any() and nxt.terminated.any()
     # A termination is reaching the target: reward 1, agent on the target in next_obs.
