@@ -147,6 +147,15 @@ def plot_probability_of_improvement(poi: pd.DataFrame, suites: Sequence[str], ti
     return _save(fig, path)
 
 
+def _method_bands(ax, data: pd.DataFrame, x: str, order: str | None = None,
+                  marker: str | None = None) -> None:
+    """One line (``point``) with its CI band (``lower``..``upper``) per method of ``data`` vs ``x``."""
+    for method in ordered_methods(data["method"]):
+        d = data[data["method"] == method].sort_values(order or x)
+        ax.plot(d[x], d["point"], color=method_colour(method), lw=2, marker=marker, ms=2.5)
+        ax.fill_between(d[x], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
+
+
 def plot_performance_profiles(profiles: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
                               path: str | Path) -> Path:
     """Per suite, the fraction of (run, task) scores above tau, with 95% CI bands."""
@@ -154,10 +163,7 @@ def plot_performance_profiles(profiles: pd.DataFrame, suites: Sequence[str], tit
     methods = ordered_methods(profiles["method"])
     for ax, suite in zip(axes, suites):
         data = profiles[profiles["suite"] == suite]
-        for method in ordered_methods(data["method"]):
-            d = data[data["method"] == method]
-            ax.plot(d["tau"], d["point"], color=method_colour(method), lw=2)
-            ax.fill_between(d["tau"], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
+        _method_bands(ax, data, "tau")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1.02)
         ax.set_xlabel("Min-max normalised score τ")
@@ -176,10 +182,7 @@ def plot_sample_efficiency(curves: pd.DataFrame, suites: Sequence[str], titles: 
     methods = ordered_methods(curves["method"])
     for ax, suite in zip(axes, suites):
         data = curves[curves["suite"] == suite]
-        for method in ordered_methods(data["method"]):
-            d = data[data["method"] == method].sort_values("eval_index")
-            ax.plot(d["step"], d["point"], color=method_colour(method), lw=2, marker="o", ms=2.5)
-            ax.fill_between(d["step"], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
+        _method_bands(ax, data, "step", order="eval_index", marker="o")
         _steps_axis(ax)
         ax.set_ylabel("IQM normalised return")
         ax.grid(alpha=0.3)
