@@ -36,7 +36,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/env_throughput.py
 	$(BIN)/python benchmarks/task_throughput.py
-	$(BIN)/python benchmarks/learning.py --tasks hopper snake breakout --timesteps 1000000
+	$(BIN)/python benchmarks/learning.py --tasks hopper breakout game_2048 snake --timesteps 1000000 --evals 10 --out benchmarks/results/learning
 
 clean:
 	rm -rf $(VENV) build *.egg-info

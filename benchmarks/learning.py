@@ -4,7 +4,10 @@ For each task, trains ``--seeds`` agents with the paper's base row for ``--times
 ``--evals`` intermediate evaluations, measures a uniformly random policy (legal actions where
 masked) on the same evaluation protocol, and writes a JSON file and a learning-curve figure.
 
-    .venv/bin/python benchmarks/learning.py --tasks hopper snake breakout --timesteps 1000000
+    .venv/bin/python benchmarks/learning.py --tasks hopper breakout game_2048 snake --timesteps 1000000
+
+Results accumulate per task in ``--out``/learning.json (a task run again replaces its entry), so
+tasks can be run one at a time, or in parallel with different ``--out`` folders.
 """
 
 from __future__ import annotations
@@ -25,12 +28,13 @@ from agents.distributions import CategoricalHead  # noqa: E402
 from agents.envs import Box, make_env  # noqa: E402
 from studies import tasks  # noqa: E402
 from sweeper import runner  # noqa: E402
-from sweeper.config import resolve  # noqa: E402
+from sweeper.config import env_options, resolve  # noqa: E402
 
 
-def random_return(task: str, episodes: int, seed: int = 0) -> float:
-    """Mean return of a uniformly random (legal) policy over ``episodes`` episodes."""
-    env = make_env(tasks.get(task))
+def random_return(task: str, episodes: int, options: dict | None = None, seed: int = 0) -> float:
+    """Mean return of a uniformly random policy over ``episodes`` episodes (legal actions only
+    where the env's ``options`` apply action masks, as the trained agent's)."""
+    env = make_env(tasks.get(task), options or {})
 
     def run(key):
         k0, key = jax.random.split(key)
@@ -76,30 +80,72 @@ def plot(results: dict, path: str) -> None:
     plt.close(fig)
 
 
+def plot_compare(task: str, variants: dict[str, dict], path: str) -> None:
+    """One panel: the seed-mean evaluation curve of ``task`` in each variant (label -> results),
+    with each distinct random-policy return as a dashed line."""
+    from matplotlib.ticker import FuncFormatter
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    randoms: dict[float, list[str]] = {}
+    for i, (label, r) in enumerate(variants.items()):
+        curves = np.array(r["eval_returns"], dtype=float)
+        ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), lw=2, marker="o", ms=3,
+                color=plt.cm.tab10(i % 10), label=label)
+        randoms.setdefault(round(r["random_return"], 2), []).append(label)
+    for value, labels in randoms.items():
+        ax.axhline(value, color="grey", ls="--", lw=1)
+        ax.annotate(f"random policy {value:g}", (0.01, value), xycoords=("axes fraction", "data"),
+                    fontsize=7, color="grey", va="bottom")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1e3:.0f}k"))
+    ax.set_title(f"{task}: mean evaluation return (seed mean)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean evaluation return")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", nargs="+", default=["hopper", "snake", "breakout"])
+    p.add_argument("--tasks", nargs="+", default=["hopper", "breakout", "game_2048", "snake"])
     p.add_argument("--timesteps", type=int, default=1_000_000)
     p.add_argument("--evals", type=int, default=10)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--episodes", type=int, default=32)
-    p.add_argument("--out", default="benchmarks/results")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a hyperparameter on top of the paper's row (repeatable), e.g. action_masks=false")
+    p.add_argument("--out", default="benchmarks/results/learning")
     p.add_argument("--replot", action="store_true", help="only redraw learning.png from --out's learning.json")
+    p.add_argument("--compare", nargs="+", metavar="LABEL=JSON",
+                   help="only draw one panel comparing the first of --tasks across result files; writes --out/compare.png")
     args = p.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    if args.compare:
+        variants = {}
+        for item in args.compare:
+            label, _, file = item.partition("=")
+            with open(file) as f:
+                variants[label] = json.load(f)[args.tasks[0]]
+        plot_compare(args.tasks[0], variants, os.path.join(args.out, "compare.png"))
+        return
     if args.replot:
         with open(os.path.join(args.out, "learning.json")) as f:
             plot(json.load(f), os.path.join(args.out, "learning.png"))
         return
+    path = os.path.join(args.out, "learning.json")
     results = {}
+    if os.path.exists(path):  # tasks run separately accumulate in one file (a rerun replaces)
+        with open(path) as f:
+            results = json.load(f)
     for task in args.tasks:
-        cfg = resolve(task, "baseline", "paper", (), args.timesteps, "paper")
+        cfg = resolve(task, "baseline", "paper", args.sets, args.timesteps, "paper")
         cfg = type(cfg)(cfg.task, cfg.method,
                         type(cfg.preset)(f"learning-{args.evals}", args.timesteps, args.evals, args.episodes, 4 * args.episodes),
                         args.timesteps, cfg.values)
         res = runner.train([cfg] * args.seeds, list(range(args.seeds)))
         results[task] = {
-            "random_return": random_return(task, 4 * args.episodes),
+            "random_return": random_return(task, 4 * args.episodes, env_options(cfg)),
             "eval_steps": list(res.agents[0].eval_steps),
             "eval_returns": [list(a.eval_returns) for a in res.agents],
             "final_returns": [a.final_return for a in res.agents],
@@ -108,8 +154,9 @@ def main() -> None:
         }
         print(f"{task}: random {results[task]['random_return']:.2f}; final {results[task]['final_returns']}; "
               f"curve {np.round(np.nanmean(np.array(results[task]['eval_returns'], dtype=float), axis=0), 2).tolist()}", flush=True)
-        with open(os.path.join(args.out, "learning.json"), "w") as f:
+        with open(path + ".tmp", "w") as f:
             json.dump(results, f, indent=2)
+        os.replace(path + ".tmp", path)
     plot(results, os.path.join(args.out, "learning.png"))
 
 
