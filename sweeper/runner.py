@@ -6,14 +6,69 @@ in one compiled program; ``group_static`` decides which ones do.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import platform
+import sys
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
+from agents import compile_cache
 from agents.config import StaticConfig
 from agents.run import AgentResult, BatchResult, SegmentProgress, describe_env, train_batch
 from sweeper.config import RunConfig, env_options, traced_values
 
-__all__ = ["AgentResult", "BatchResult", "SegmentProgress", "describe_env", "static_of", "train", "static_key"]
+__all__ = ["AgentResult", "BatchResult", "SegmentProgress", "compile_cache_dir", "describe_env", "static_of",
+           "train", "static_key"]
+
+CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
+_CACHE_OFF = ("off", "0", "false", "no", "none")
+
+
+def _host_tag(cpuinfo: str = "/proc/cpuinfo") -> str:
+    """``<machine>-<hash of the CPU feature flags>``: hosts with different instruction sets differ."""
+    flags = ""
+    try:
+        with open(cpuinfo) as f:
+            flags = next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        pass
+    return f"{platform.machine() or 'cpu'}-{hashlib.sha256(flags.encode()).hexdigest()[:12]}"
+
+
+def compile_cache_dir(env: Mapping[str, str] | None = None) -> str | None:
+    """Where compiled programs are cached, or None when ``SWEEPER_COMPILE_CACHE`` turns it off.
+
+    ``SWEEPER_COMPILE_CACHE=DIR`` uses DIR as is; ``off`` (or 0/false/no/none) disables; unset,
+    ``$XDG_CACHE_HOME/sweeper/xla/<host tag>`` (default ``~/.cache``), the tag separating CPUs
+    with different instruction sets, so a home directory shared by a cluster stays safe.
+    """
+    env = os.environ if env is None else env
+    value = env.get(CACHE_ENV_VAR, "").strip()
+    if value.lower() in _CACHE_OFF:
+        return None
+    if value:
+        return os.path.abspath(os.path.expanduser(value))
+    base = env.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "sweeper", "xla", _host_tag())
+
+
+_cache_checked = False
+
+
+def _ensure_compile_cache() -> None:
+    """Turn the persistent cache on once per process (a warning, not an error, if it cannot be)."""
+    global _cache_checked
+    if _cache_checked:
+        return
+    _cache_checked = True
+    path = compile_cache_dir()
+    if path is None or compile_cache.enabled_path():
+        return
+    try:
+        compile_cache.enable(path)
+    except OSError as e:
+        print(f"warning: compilation cache off ({CACHE_ENV_VAR}={path}: {e.strerror or e})", file=sys.stderr)
 
 
 def static_of(cfg: RunConfig) -> StaticConfig:
@@ -46,6 +101,7 @@ def train(
     if len(keys) != 1:
         raise ValueError("train() needs configurations that share one static config; group them first")
     cfg = configs[0]
+    _ensure_compile_cache()
     return train_batch(
         cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),
         env_options(cfg), on_segment, checkpoint_path,

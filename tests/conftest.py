@@ -3,6 +3,9 @@
 The tests are about plumbing and small learning problems, where XLA's compile time dominates:
 compile at the lowest backend optimisation level (about 2x faster to compile, e.g. 86 s -> 38 s
 for a Brax smoke run here). This must be set before JAX creates its CPU client.
+
+The persistent compilation cache is off, so every test compiles what it runs and leaves nothing
+in the user's cache; ``tests/sweeper/test_compile_cache.py`` turns it on in subprocesses.
 """
 
 import os
@@ -10,6 +13,7 @@ import os
 _FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+os.environ["SWEEPER_COMPILE_CACHE"] = "off"
 
 
 def pytest_collection_modifyitems(config, items):
