@@ -61,3 +61,33 @@ def episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray
         lengths[t] = current
         current = np.where(terminated[t] | truncated[t], 0, current)
     return lengths
+
+
+def check_step_arrays(first: EnvStep, nxt: EnvStep, steps: int, num_envs: int, obs_dim: int,
+                      mask_dim: int) -> None:
+    """Shapes and dtypes every adapter shares: the reset EnvStep ``first`` (batched [num_envs])
+    and the stacked step outputs ``nxt`` ([steps, num_envs, ...]); finite observations."""
+    for o in (first.obs, first.next_obs):
+        assert o.shape == (num_envs, obs_dim) and o.dtype == np.float32 and np.isfinite(o).all()
+    np.testing.assert_array_equal(first.obs, first.next_obs)
+    assert first.reward.shape == (num_envs,) and first.reward.dtype == np.float32
+    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
+    assert first.action_mask.shape == (num_envs, mask_dim)
+    for o in (nxt.obs, nxt.next_obs):
+        assert o.shape == (steps, num_envs, obs_dim) and o.dtype == np.float32
+        assert np.isfinite(o).all()
+    assert nxt.reward.shape == (steps, num_envs) and nxt.reward.dtype == np.float32
+    for flag in (nxt.terminated, nxt.truncated):
+        assert flag.shape == (steps, num_envs) and flag.dtype == np.bool_
+    assert nxt.action_mask.shape == (steps, num_envs, mask_dim)
+
+
+def check_time_limit(terminated: np.ndarray, truncated: np.ndarray, limit: int) -> np.ndarray:
+    """Episode ends are either terminations or truncations, never both, and an episode is
+    truncated exactly when it reaches ``limit`` steps without terminating. Returns the
+    [T, N] episode lengths (:func:`episode_lengths`)."""
+    lengths = episode_lengths(terminated, truncated)
+    assert not (terminated & truncated).any()
+    assert lengths.max() <= limit
+    np.testing.assert_array_equal(truncated, (lengths == limit) & ~terminated)
+    return lengths

@@ -15,7 +15,7 @@ import pytest
 
 from agents.envs import Box, make_env
 from studies.tasks import TASKS
-from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
+from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
 HOPPER_LIMIT = 60
 
@@ -43,21 +43,10 @@ def _check_shapes(env, first, traj, obs_dim, act_dim, steps, num_envs):
     assert env.obs_shape == (obs_dim,)
     assert env.action_space == Box(act_dim, -1.0, 1.0)
     assert env.num_actions == 1
-    for o in (first.obs, first.next_obs):
-        assert o.shape == (num_envs, obs_dim) and o.dtype == np.float32 and np.isfinite(o).all()
-    np.testing.assert_array_equal(first.obs, first.next_obs)
-    assert first.reward.shape == (num_envs,) and first.reward.dtype == np.float32
-    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
-    assert first.action_mask.shape == (num_envs, 1) and first.action_mask.all()
     nxt = traj["nxt"]
-    for o in (nxt.obs, nxt.next_obs):
-        assert o.shape == (steps, num_envs, obs_dim) and o.dtype == np.float32
-        assert np.isfinite(o).all()
-    assert nxt.reward.shape == (steps, num_envs) and nxt.reward.dtype == np.float32
+    check_step_arrays(first, nxt, steps, num_envs, obs_dim, 1)
+    assert first.action_mask.all() and nxt.action_mask.all()
     assert np.isfinite(nxt.reward).all() and (nxt.reward != 0).any()
-    for flag in (nxt.terminated, nxt.truncated):
-        assert flag.shape == (steps, num_envs) and flag.dtype == np.bool_
-    assert nxt.action_mask.shape == (steps, num_envs, 1) and nxt.action_mask.all()
 
 
 def _hopper():
@@ -81,10 +70,7 @@ def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
     _, _, traj = _hopper()
     nxt = traj["nxt"]
     term, trunc = nxt.terminated, nxt.truncated
-    lengths = episode_lengths(term, trunc)
-    assert not (term & trunc).any()
-    assert lengths.max() <= HOPPER_LIMIT
-    np.testing.assert_array_equal(trunc, (lengths == HOPPER_LIMIT) & ~term)
+    lengths = check_time_limit(term, trunc, HOPPER_LIMIT)
     assert trunc.sum() >= 8 and term.any()  # both kinds of episode end happen
     np.testing.assert_array_equal(nxt.state, np.where(term | trunc, 0, lengths))
     # Hopper terminates when unhealthy: in the terminal observation (next_obs) the torso height

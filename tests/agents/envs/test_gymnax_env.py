@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agents.envs import Discrete
-from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
+from tests.agents.envs.rollout import check_step_arrays, env_for, episode_lengths, random_rollout
 
 
 @lru_cache(maxsize=None)
@@ -31,18 +31,9 @@ def test_spaces_shapes_and_dtypes(name, obs_dim, n, limit):
     assert env.obs_shape == (obs_dim,)
     assert env.action_space == Discrete(n)
     assert env.time_limit == limit and env.encoder == "flatten"
-    for o in (first.obs, first.next_obs):
-        assert o.shape == (4, obs_dim) and o.dtype == np.float32 and np.isfinite(o).all()
-    np.testing.assert_array_equal(first.obs, first.next_obs)
-    assert first.reward.shape == (4,) and first.reward.dtype == np.float32
-    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
     nxt = traj["nxt"]
-    for o in (nxt.obs, nxt.next_obs):
-        assert o.shape == (30, 4, obs_dim) and o.dtype == np.float32 and np.isfinite(o).all()
-    assert nxt.reward.shape == (30, 4) and nxt.reward.dtype == np.float32
-    for flag in (nxt.terminated, nxt.truncated):
-        assert flag.shape == (30, 4) and flag.dtype == np.bool_
-    assert nxt.action_mask.shape == (30, 4, n) and nxt.action_mask.all()
+    check_step_arrays(first, nxt, 30, 4, obs_dim, n)
+    assert nxt.action_mask.all()
 
 
 def test_cartpole_truncates_at_step_5():

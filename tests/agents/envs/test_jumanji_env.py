@@ -19,7 +19,7 @@ from agents.distributions import CategoricalHead
 from agents.envs import Discrete, make_env
 from agents.envs import jumanji_env as je
 from studies.tasks import TASKS
-from tests.agents.envs.rollout import env_for, episode_lengths, random_rollout
+from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
 JUMANJI = ("game_2048", "snake", "rubiks_cube", "maze")
 MASKED = ("game_2048", "snake", "maze")
@@ -72,19 +72,10 @@ def test_spaces_shapes_and_dtypes(name):
     assert env.encoder == encoder
     assert env.action_space == Discrete(n)
     assert env.time_limit == limit
-    for o in (first.obs, first.next_obs):
-        assert o.shape == (4, obs_size) and o.dtype == np.float32 and np.isfinite(o).all()
-    np.testing.assert_array_equal(first.obs, first.next_obs)
-    assert first.reward.shape == (4,) and first.reward.dtype == np.float32
-    assert not first.reward.any() and not first.terminated.any() and not first.truncated.any()
     nxt = traj["nxt"]
-    for o in (nxt.obs, nxt.next_obs):
-        assert o.shape == (20, 4, obs_size) and o.dtype == np.float32 and np.isfinite(o).all()
-    assert nxt.reward.shape == (20, 4) and nxt.reward.dtype == np.float32
+    check_step_arrays(first, nxt, 20, 4, obs_size, n)
     assert np.isfinite(nxt.reward).all()
-    for flag in (nxt.terminated, nxt.truncated):
-        assert flag.shape == (20, 4) and flag.dtype == np.bool_
-    assert nxt.action_mask.shape == (20, 4, n) and nxt.action_mask.dtype == np.bool_
+    assert nxt.action_mask.dtype == np.bool_
 
 
 @pytest.mark.parametrize("name", JUMANJI)
@@ -126,10 +117,7 @@ def test_truncation_at_time_limit_and_auto_reset(name):
     env, _, traj = _rollout(name, 8, 3 * limit + 2, time_limit=limit)
     nxt = traj["nxt"]
     term, trunc = nxt.terminated, nxt.truncated
-    lengths = episode_lengths(term, trunc)
-    assert not (term & trunc).any()
-    assert lengths.max() <= limit
-    np.testing.assert_array_equal(trunc, (lengths == limit) & ~term)
+    lengths = check_time_limit(term, trunc, limit)
     assert trunc.sum() >= 8  # every env truncated at least once (random play rarely ends a game)
     done = term | trunc
     # After an episode end the state is a fresh episode: counters at 0, obs re-encoded.
@@ -156,8 +144,7 @@ def test_rubiks_cube_own_time_limit_is_a_truncation():
 def test_maze_truncates_at_100_and_terminates_at_target():
     _, _, traj = _rollout("maze", 16, 100)
     nxt = traj["nxt"]
-    lengths = episode_lengths(nxt.terminated, nxt.truncated)
-    np.testing.assert_array_equal(nxt.truncated, (lengths == 100) & ~nxt.terminated)
+    check_time_limit(nxt.terminated, nxt.truncated, 100)
     assert nxt.truncated.any() and nxt.terminated.any()
     # A termination is reaching the target: reward 1, agent on the target in next_obs.
     np.testing.assert_array_equal(nxt.reward, nxt.terminated.astype(np.float32))
