@@ -74,7 +74,7 @@ def _method_legend(fig: Figure, methods: Sequence[str], extra: Sequence = (), ki
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 5), frameon=False)
 
 
-def _steps_axis(ax) -> None:
+def steps_axis(ax) -> None:
     ax.xaxis.set_major_formatter(EngFormatter(sep=""))
     ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("Environment steps")
@@ -183,7 +183,7 @@ def plot_sample_efficiency(curves: pd.DataFrame, suites: Sequence[str], titles: 
     for ax, suite in zip(axes, suites):
         data = curves[curves["suite"] == suite]
         _method_bands(ax, data, "step", order="eval_index", marker="o")
-        _steps_axis(ax)
+        steps_axis(ax)
         ax.set_ylabel("IQM normalised return")
         ax.grid(alpha=0.3)
         ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
@@ -301,7 +301,7 @@ def plot_final_curves(curves: pd.DataFrame, tasks: Sequence[str], title: str, pa
             ax.plot(d["step"], d["mean"], color=method_colour(method), lw=2)
             ax.fill_between(d["step"], d["mean"] - std, d["mean"] + std, color=method_colour(method), alpha=0.15, lw=0)
         n = int(data["n"].max()) if len(data) else 0
-        _steps_axis(ax)
+        steps_axis(ax)
         ax.set_ylabel("Evaluation return")
         ax.grid(alpha=0.3)
         ax.set_title(f"{task} (up to {n} seeds per method)", fontsize=10)

@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from agents.distributions import CategoricalHead  # noqa: E402
 from agents.envs import Box, make_env  # noqa: E402
+from analysis.plots import steps_axis  # noqa: E402
 from studies import tasks  # noqa: E402
 from sweeper import runner  # noqa: E402
 from sweeper.config import env_options, resolve  # noqa: E402
@@ -59,10 +60,20 @@ def random_return(task: str, episodes: int, options: dict | None = None, seed: i
     return float(jax.jit(run)(jax.random.PRNGKey(seed)))
 
 
+def _finish(ax, title: str) -> None:
+    steps_axis(ax)
+    ax.set_title(title)
+    ax.set_ylabel("mean evaluation return")
+
+
+def _write(fig, path: str) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot(results: dict, path: str) -> None:
     """One panel per task: each seed's evaluation curve, their mean, and the random policy."""
-    from matplotlib.ticker import FuncFormatter
-
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.4), squeeze=False)
     for ax, (task, r) in zip(axes[0], results.items()):
         curves = np.array(r["eval_returns"], dtype=float)
@@ -70,40 +81,26 @@ def plot(results: dict, path: str) -> None:
             ax.plot(r["eval_steps"], c, color="tab:blue", alpha=0.35, lw=1)
         ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), color="tab:blue", lw=2, label=f"PPO, paper hparams ({len(curves)} seeds)")
         ax.axhline(r["random_return"], color="tab:red", ls="--", label="random policy")
-        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1e3:.0f}k"))
-        ax.set_title(task)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("mean evaluation return")
+        _finish(ax, task)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _write(fig, path)
 
 
 def plot_compare(task: str, variants: dict[str, dict], path: str) -> None:
     """One panel: the seed-mean evaluation curve of ``task`` in each variant (label -> results),
     with each distinct random-policy return as a dashed line."""
-    from matplotlib.ticker import FuncFormatter
-
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    randoms: dict[float, list[str]] = {}
     for i, (label, r) in enumerate(variants.items()):
         curves = np.array(r["eval_returns"], dtype=float)
         ax.plot(r["eval_steps"], np.nanmean(curves, axis=0), lw=2, marker="o", ms=3,
                 color=plt.cm.tab10(i % 10), label=label)
-        randoms.setdefault(round(r["random_return"], 2), []).append(label)
-    for value, labels in randoms.items():
+    for value in sorted({round(r["random_return"], 2) for r in variants.values()}):
         ax.axhline(value, color="grey", ls="--", lw=1)
         ax.annotate(f"random policy {value:g}", (0.01, value), xycoords=("axes fraction", "data"),
                     fontsize=7, color="grey", va="bottom")
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1e3:.0f}k"))
-    ax.set_title(f"{task}: mean evaluation return (seed mean)")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("mean evaluation return")
+    _finish(ax, f"{task}: mean evaluation return (seed mean)")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _write(fig, path)
 
 
 def main() -> None:
@@ -129,11 +126,11 @@ def main() -> None:
                 variants[label] = json.load(f)[args.tasks[0]]
         plot_compare(args.tasks[0], variants, os.path.join(args.out, "compare.png"))
         return
+    path = os.path.join(args.out, "learning.json")
     if args.replot:
-        with open(os.path.join(args.out, "learning.json")) as f:
+        with open(path) as f:
             plot(json.load(f), os.path.join(args.out, "learning.png"))
         return
-    path = os.path.join(args.out, "learning.json")
     results = {}
     if os.path.exists(path):  # tasks run separately accumulate in one file (a rerun replaces)
         with open(path) as f:
