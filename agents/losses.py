@@ -17,6 +17,7 @@ def gae(
     done: jax.Array,
     gamma: jax.Array,
     gae_lambda: jax.Array,
+    dropped: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Generalized advantage estimation over one rollout.
 
@@ -26,11 +27,17 @@ def gae(
     done: bool [T, B], episode ended by termination or truncation: the GAE trace stops there, but
       a truncated step still bootstraps with next_values[t].
     gamma, gae_lambda: float32 [].
+    dropped: bool [T, B] or None, steps whose TD error and advantage are set to 0 (their value
+      target is then their own value): the truncated steps under truncation 'drop', as Stoix's
+      ``batch_truncated_generalized_advantage_estimation`` does with its truncation mask.
     Returns (advantages [T, B], value targets [T, B] = advantages + values).
     """
     not_term = 1.0 - terminated.astype(jnp.float32)
     not_done = 1.0 - done.astype(jnp.float32)
     deltas = rewards + gamma * next_values * not_term - values
+    keep = None if dropped is None else 1.0 - dropped.astype(jnp.float32)
+    if keep is not None:
+        deltas = deltas * keep
 
     def back(carry, xs):
         delta, cont = xs
@@ -38,6 +45,8 @@ def gae(
         return adv, adv
 
     _, adv = jax.lax.scan(back, jnp.zeros_like(deltas[0]), (deltas, not_done), reverse=True)
+    if keep is not None:
+        adv = adv * keep
     return adv, adv + values
 
 

@@ -26,13 +26,20 @@ from studies import tasks as task_registry
 
 @dataclass(frozen=True)
 class AgentResult:
-    """One trained agent. ``final_return`` is None when the agent diverged."""
+    """One trained agent.
+
+    final_return: the final evaluation of its best finite evaluated parameters, also when training
+      diverged later; None only when no evaluation was ever finite.
+    status: 'diverged' when parameters, losses or an evaluation became NaN/inf, else 'ok'.
+    diverged_step: env steps (per agent) when it diverged; None if it did not.
+    """
 
     seed: int
     final_return: float | None
     status: str  # 'ok' | 'diverged'
     eval_steps: tuple[int, ...]
     eval_returns: tuple[float | None, ...]
+    diverged_step: int | None = None
 
 
 @dataclass(frozen=True)
@@ -138,15 +145,18 @@ def train_batch(
     chunk_keys = prog.final_keys(state)  # [A, chunks, 2]
     chunks = [prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])]
     finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)
+    scored = np.isfinite(np.asarray(jax.device_get(state.best_return)))
     diverged = np.asarray(jax.device_get(state.diverged))
+    diverged_at = np.asarray(jax.device_get(state.diverged_step))
     train_s = time.perf_counter() - t0
     agents = tuple(
         AgentResult(
             seed=int(seed),
-            final_return=None if diverged[i] else _to_float(finals[i]),
+            final_return=_to_float(finals[i]) if scored[i] else None,
             status="diverged" if diverged[i] or not math.isfinite(finals[i]) else "ok",
             eval_steps=tuple(steps),
             eval_returns=tuple(_to_float(r[i]) for r in returns),
+            diverged_step=int(diverged_at[i]) if diverged[i] else None,
         )
         for i, seed in enumerate(seeds)
     )

@@ -5,7 +5,9 @@
   init(key, hp) -> TrainState
   advance(state) -> (state, Evaluation)       one evaluation interval: iters_per_eval PPO
                                               iterations, then an absolute evaluation
-  final(state) -> final return []             the best parameters on final_eval_episodes
+  final(state) -> final return []             the best finite evaluated parameters on
+                                              final_eval_episodes, even after a later
+                                              divergence (NaN only if no evaluation was finite)
 
 ``advance`` and ``final`` are compositions of smaller pieces (segment, evaluate_interval,
 record, final_keys, evaluate_final_chunk) that ``agents.run`` compiles separately, so the
@@ -67,7 +69,8 @@ class TrainState(NamedTuple):
     hp: HParams
     best_actor: Any
     best_return: jax.Array  # float32 [], -inf before the first finite evaluation
-    diverged: jax.Array  # bool [], parameters or losses became NaN/inf
+    diverged: jax.Array  # bool [], parameters, losses or an evaluation became NaN/inf
+    diverged_step: jax.Array  # int32 [], env steps when ``diverged`` was first set; -1 before
 
 
 class Evaluation(NamedTuple):
@@ -174,6 +177,7 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
             best_actor=params.actor,
             best_return=jnp.array(-jnp.inf, jnp.float32),
             diverged=jnp.zeros((), bool),
+            diverged_step=jnp.array(-1, jnp.int32),
         )
 
     # ----------------------------------------------------------------- one PPO iteration
@@ -210,7 +214,12 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         theta = state.params
         env_state, traj = rollout(theta, state.env, k_roll, hp)
         next_values = value_fn(theta.critic, traj.next_obs)
-        adv, targets = losses.gae(traj.reward, traj.value, next_values, traj.terminated, traj.done, hp.gamma, hp.gae_lambda)
+        # time-limit ends by the env's truncation mode (agents/envs/types.py)
+        truncated = traj.done & ~traj.terminated
+        no_bootstrap = traj.done if env.truncation == "terminate" else traj.terminated
+        dropped = truncated if env.truncation == "drop" else None
+        adv, targets = losses.gae(traj.reward, traj.value, next_values, no_bootstrap, traj.done, hp.gamma,
+                                  hp.gae_lambda, dropped)
 
         flat = jax.tree.map(lambda x: x.reshape((n_env * t_len,) + x.shape[2:]), (traj, adv, targets))
         tx = _tx(hp.max_grad_norm)
@@ -241,11 +250,18 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         new_params, new_outer = outer.update(theta, theta_star, state.outer, hp.outer)
         metrics = jax.tree.map(jnp.mean, metrics)
         finite = _all_finite(new_params) & _all_finite(metrics)
-        state = state._replace(
+        state = _mark_divergence(state._replace(
             params=new_params, actor_opt=a_opt, critic_opt=c_opt, outer=new_outer, env=env_state,
-            key=key, iteration=state.iteration + 1, diverged=state.diverged | ~finite,
-        )
+            key=key, iteration=state.iteration + 1,
+        ), ~finite)
         return state, metrics
+
+    def _mark_divergence(state: TrainState, bad: jax.Array) -> TrainState:
+        """Set ``diverged`` where ``bad``, recording the step (env steps so far) the first time."""
+        first = bad & ~state.diverged
+        step = state.iteration * static.batch_size
+        return state._replace(diverged=state.diverged | bad,
+                              diverged_step=jnp.where(first, step, state.diverged_step).astype(jnp.int32))
 
     # ----------------------------------------------------------------- segments
     def segment(state: TrainState) -> tuple[TrainState, jax.Array, Metrics]:
@@ -258,13 +274,17 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         return evaluate(actor_params, key, static.eval_episodes)
 
     def record(state: TrainState, ret: jax.Array, metrics: Metrics) -> tuple[TrainState, Evaluation]:
-        """Keep the evaluated parameters if they scored best so far; report the evaluation."""
-        diverged = state.diverged | ~jnp.isfinite(ret)
-        better = (ret > state.best_return) & ~diverged
+        """Keep the evaluated parameters if they scored best so far; report the evaluation.
+
+        Parameters evaluated after a divergence are never kept, so ``best_actor`` stays the best
+        finite parameters evaluated before it ("the best policy identified").
+        """
+        state = _mark_divergence(state, ~jnp.isfinite(ret))
+        better = (ret > state.best_return) & ~state.diverged
         best_actor = jax.tree.map(lambda new, old: jnp.where(better, new, old), state.params.actor, state.best_actor)
-        state = state._replace(best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return), diverged=diverged)
+        state = state._replace(best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return))
         step = state.iteration * static.batch_size
-        return state, Evaluation(step, jnp.where(diverged, jnp.nan, ret), diverged, metrics)
+        return state, Evaluation(step, jnp.where(state.diverged, jnp.nan, ret), state.diverged, metrics)
 
     def advance(state: TrainState) -> tuple[TrainState, Evaluation]:
         state, k_eval, metrics = segment(state)
@@ -280,7 +300,8 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         return evaluate(actor_params, key, final_chunk)
 
     def final(state: TrainState) -> jax.Array:
+        """The final return of the best finite evaluated parameters; NaN if there never were any."""
         rets = jax.lax.map(lambda k: evaluate_final_chunk(state.best_actor, k), final_keys(state))
-        return jnp.where(state.diverged, jnp.nan, rets.mean())
+        return jnp.where(jnp.isfinite(state.best_return), rets.mean(), jnp.nan)
 
     return Trainer(init, advance, final, static, env, segment, evaluate_interval, record, final_keys, evaluate_final_chunk)

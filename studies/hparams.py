@@ -123,7 +123,16 @@ HPARAMS: tuple[HParamSpec, ...] = (
     _int("hidden_size", 256, 1, 8192, "units per hidden layer, SiLU activations (task default)"),
     # --- environment options (static) ---
     HParamSpec("backend", "choice", True, "spring", "Brax physics backend", choices=("spring", "generalized", "positional", "mjx"), suites=("brax",)),
-    HParamSpec("action_masks", "bool", True, True, "apply Jumanji action masks to the policy (false: as the paper's library)", suites=("jumanji",)),
+    # Default false, as the paper's library: Stoix's Jumanji wrapper carried ``action_mask`` in the
+    # observation, but its ff_ppo actor (stoix/networks/base.py ``FeedForwardActor.__call__``) feeds
+    # the head ``CategoricalHead`` (stoix/networks/heads.py), which takes no mask.
+    HParamSpec("action_masks", "bool", True, False, "apply Jumanji action masks to the policy (default false, as the paper's library)", suites=("jumanji",)),
+    # Time limits as the paper's library (Stoix, 2024) handled them; see agents/envs/types.py for
+    # the three modes and the Stoix code each default follows. Brax tasks override it with 'drop'.
+    HParamSpec("truncation", "choice", True, "terminate",
+               "time-limit ends: terminate (no bootstrap; MinAtar, Jumanji default) | drop (zero advantage at the "
+               "truncated step; Brax default) | bootstrap (GAE bootstraps V(next_obs))",
+               choices=("terminate", "drop", "bootstrap")),
 )
 
 BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
@@ -132,6 +141,7 @@ BASE_NAMES: tuple[str, ...] = (
     "num_envs", "rollout_length", "num_epochs", "num_minibatches", "actor_lr", "critic_lr",
     "gamma", "gae_lambda", "clip_eps", "max_grad_norm", "reward_scale",
 )
+TRUNCATION_MODES: tuple[str, ...] = ("terminate", "drop", "bootstrap")
 OUTER_NAMES: tuple[str, ...] = ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum")
 TRACED_NAMES: tuple[str, ...] = tuple(h.name for h in HPARAMS if not h.static)
 BASELINE_OUTER: dict[str, float] = {"outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0}

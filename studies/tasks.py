@@ -46,7 +46,9 @@ def _minatar(name: str, env_id: str, time_limit: int = 1000) -> TaskSpec:
 
 
 def _brax(name: str) -> TaskSpec:
-    return TaskSpec(name, "brax", "brax", name, 1000, 4, 256)
+    # Stoix's Brax wrapper gives a time limit discount 1 (a truncation), and its 2024 ff_ppo masks
+    # the truncated step out of GAE: truncation 'drop' (agents/envs/types.py).
+    return TaskSpec(name, "brax", "brax", name, 1000, 4, 256, defaults={"truncation": "drop"})
 
 
 def _jumanji(name: str, env_id: str, time_limit: int) -> TaskSpec:

@@ -18,6 +18,7 @@ from studies.tasks import TaskSpec
 from sweeper.errors import UsageError
 
 # Keys of a resolved configuration that describe the budget, not a hyperparameter.
+ENV_OPTION_NAMES = ("backend", "action_masks", "truncation")
 BUDGET_KEYS = ("total_timesteps", "num_evals", "eval_episodes", "final_eval_episodes")
 
 
@@ -140,8 +141,8 @@ def resolve(
 
 
 def env_options(cfg: RunConfig) -> dict[str, Any]:
-    """The environment settings (backend, action_masks) that apply to the task."""
-    return {k: cfg.values[k] for k in ("backend", "action_masks") if k in cfg.values}
+    """The environment settings (backend, action_masks, truncation) that apply to the task."""
+    return {k: cfg.values[k] for k in ENV_OPTION_NAMES if k in cfg.values}
 
 
 def traced_values(values: Mapping[str, Any]) -> dict[str, float]:

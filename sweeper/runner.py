@@ -86,6 +86,24 @@ def static_key(cfg: RunConfig) -> tuple:
     return (cfg.task.name, static_of(cfg), tuple(sorted(env_options(cfg).items())))
 
 
+_warned: set[tuple] = set()
+
+
+def warn_unbounded_values(configs: Sequence[RunConfig]) -> None:
+    """Warn once per task and mode on stderr when gamma is 1 and time limits are not terminal.
+
+    With gamma = 1 and truncation 'bootstrap' or 'drop', a policy that never terminates (e.g. a
+    hopper that stays healthy) has no finite value: the critic's targets grow without bound.
+    """
+    for cfg in configs:
+        truncation = env_options(cfg).get("truncation", "terminate")
+        key = (cfg.task.name, truncation)
+        if cfg.values.get("gamma") == 1.0 and truncation != "terminate" and key not in _warned:
+            _warned.add(key)
+            print(f"warning: {cfg.task.name}: gamma 1.0 with truncation={truncation}: a policy that never terminates "
+                  "has no finite value (use gamma < 1 or --set truncation=terminate)", file=sys.stderr)
+
+
 def used_timesteps(cfg: RunConfig) -> int:
     return static_of(cfg).used_timesteps
 
@@ -101,6 +119,7 @@ def train(
     if len(keys) != 1:
         raise ValueError("train() needs configurations that share one static config; group them first")
     cfg = configs[0]
+    warn_unbounded_values(configs)
     _ensure_compile_cache()
     return train_batch(
         cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),

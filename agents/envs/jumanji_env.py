@@ -11,24 +11,25 @@ solved, maze target reached or no move left, 2048 board stuck), counts steps its
 (``JumanjiState.t``) and reports ``truncated`` at ``task.time_limit`` steps (Snake 4000,
 RubiksCube 200, Maze 100, and 4000 imposed on Game2048) unless that step also terminated.
 
-Observation encoders (``Env.encoder``), all flat float32 vectors for the MLP; where jumanji's
-observation has a ``step_count``, it is appended divided by the time limit (the value of a state
-depends on the time left, since time-limit ends are truncations):
+Observation encoders (``Env.encoder``), all flat float32 vectors for the MLP. With truncation
+``drop`` or ``bootstrap`` (time-limit ends are not terminal, so a state's value depends on the time
+left), jumanji's ``step_count`` is appended divided by the time limit, where the observation has
+one; with ``terminate`` (the default, as the paper's library, whose networks read only the board or
+grid) it is not. Sizes below without / with the step count:
 - game_2048 ``board_one_hot``: the 4x4 board of tile exponents (0 = empty) one-hot over 0..17
   (2**17 is the largest tile a 4x4 board can hold), 4*4*18 = 288. No step count (jumanji's
   observation has none).
 - snake ``grid_flatten``: jumanji's 12x12x5 feature grid (body, head, tail, fruit, normalised body
-  order) flattened, plus step_count / 4000: 721.
-- rubiks_cube ``sticker_one_hot``: the 6x3x3 sticker colours one-hot over the 6 colours, plus
-  step_count / 200: 325.
-- maze ``maze_channels``: 10x10x3 channels (walls, agent one-hot, target one-hot) flattened, plus
-  step_count / 100: 301.
+  order) flattened: 720 / 721.
+- rubiks_cube ``sticker_one_hot``: the 6x3x3 sticker colours one-hot over the 6 colours: 324 / 325.
+- maze ``maze_channels``: 10x10x3 channels (walls, agent one-hot, target one-hot) flattened:
+  300 / 301.
 
 Actions and masks
 Game2048, Snake and Maze take one of 4 moves and expose ``action_mask`` in the observation; it is
-returned as ``EnvStep.action_mask`` when ``options['action_masks']`` (default True) is set, and
-all-True otherwise (the paper's library did not apply masks: illegal moves are then no-ops in
-2048 and Maze and kill the snake). RubiksCube's MultiDiscrete action (face 6, depth 1, amount 3)
+returned as ``EnvStep.action_mask`` when ``options['action_masks']`` is true, and all-True
+otherwise: the default, as the paper's library, which did not apply masks (illegal moves are then
+no-ops in 2048 and Maze and kill the snake). RubiksCube's MultiDiscrete action (face 6, depth 1, amount 3)
 is flattened into one categorical of 18 actions, decoded row-major (index = face*3*depth_n +
 depth*3 + amount, jumanji's own ``flatten_action`` order); it has no mask (all True).
 
@@ -229,7 +230,14 @@ def _identity(a: jax.Array) -> jax.Array:
     return jnp.asarray(a, jnp.int32)
 
 
-def _game_2048(time_limit: int) -> _Spec:
+def _with_step_count(features: jax.Array, obs, time_limit: int, on: bool) -> jax.Array:
+    """``features`` with ``step_count / time_limit`` appended when ``on``."""
+    if not on:
+        return features
+    return jnp.concatenate([features, jnp.asarray(obs.step_count, jnp.float32)[None] / time_limit])
+
+
+def _game_2048(time_limit: int, step_count: bool) -> _Spec:
     env = jumanji.make("Game2048-v1")
     size = env.board_size
 
@@ -240,18 +248,17 @@ def _game_2048(time_limit: int) -> _Spec:
                  lambda obs: obs.action_mask, _identity)
 
 
-def _snake(time_limit: int) -> _Spec:
+def _snake(time_limit: int, step_count: bool) -> _Spec:
     env = jumanji.make("Snake-v1", time_limit=time_limit + 1)
     grid = int(np.prod(env.observation_spec.grid.shape))
 
     def encode(obs) -> jax.Array:
-        t = jnp.asarray(obs.step_count, jnp.float32)[None] / time_limit
-        return jnp.concatenate([jnp.asarray(obs.grid, jnp.float32).reshape(-1), t])
+        return _with_step_count(jnp.asarray(obs.grid, jnp.float32).reshape(-1), obs, time_limit, step_count)
 
-    return _Spec(env, "grid_flatten", grid + 1, 4, encode, lambda obs: obs.action_mask, _identity)
+    return _Spec(env, "grid_flatten", grid + step_count, 4, encode, lambda obs: obs.action_mask, _identity)
 
 
-def _rubiks_cube(time_limit: int) -> _Spec:
+def _rubiks_cube(time_limit: int, step_count: bool) -> _Spec:
     default = jumanji.make("RubiksCube-v0")
     generator = FastScramblingGenerator(default.generator.cube_size,
                                         default.generator.num_scrambles_on_reset)
@@ -261,14 +268,13 @@ def _rubiks_cube(time_limit: int) -> _Spec:
 
     def encode(obs) -> jax.Array:
         colours = jax.nn.one_hot(obs.cube, 6, dtype=jnp.float32).reshape(-1)
-        t = jnp.asarray(obs.step_count, jnp.float32)[None] / time_limit
-        return jnp.concatenate([colours, t])
+        return _with_step_count(colours, obs, time_limit, step_count)
 
-    return _Spec(env, "sticker_one_hot", stickers * 6 + 1, int(table.shape[0]), encode, None,
+    return _Spec(env, "sticker_one_hot", stickers * 6 + step_count, int(table.shape[0]), encode, None,
                  lambda a: table[a])
 
 
-def _maze(time_limit: int) -> _Spec:
+def _maze(time_limit: int, step_count: bool) -> _Spec:
     default = jumanji.make("Maze-v0")
     generator = FastRandomGenerator(default.num_rows, default.num_cols)
     env = jumanji.make("Maze-v0", generator=generator, time_limit=time_limit + 1)
@@ -280,14 +286,13 @@ def _maze(time_limit: int) -> _Spec:
         agent = (r == obs.agent_position.row) & (c == obs.agent_position.col)
         target = (r == obs.target_position.row) & (c == obs.target_position.col)
         channels = jnp.stack([obs.walls, agent, target], axis=-1).astype(jnp.float32)
-        t = jnp.asarray(obs.step_count, jnp.float32)[None] / time_limit
-        return jnp.concatenate([channels.reshape(-1), t])
+        return _with_step_count(channels.reshape(-1), obs, time_limit, step_count)
 
-    return _Spec(env, "maze_channels", rows * cols * 3 + 1, 4, encode,
+    return _Spec(env, "maze_channels", rows * cols * 3 + step_count, 4, encode,
                  lambda obs: obs.action_mask, _identity)
 
 
-_BUILDERS: dict[str, Callable[[int], _Spec]] = {
+_BUILDERS: dict[str, Callable[[int, bool], _Spec]] = {
     "Game2048-v1": _game_2048,
     "Snake-v1": _snake,
     "RubiksCube-v0": _rubiks_cube,
@@ -316,9 +321,9 @@ def make(task: TaskSpec, options: dict) -> Env:
     time_limit = int(task.time_limit)
     if time_limit < 1:
         raise ValueError(f"time_limit must be positive, got {time_limit}")
-    spec = _BUILDERS[task.env_id](time_limit)
+    spec = _BUILDERS[task.env_id](time_limit, options.get("truncation", "terminate") != "terminate")
     env = spec.env
-    use_masks = _as_bool(options.get("action_masks", True), "action_masks")
+    use_masks = _as_bool(options.get("action_masks", False), "action_masks")
     all_legal = jnp.ones((spec.num_actions,), dtype=bool)
     false = jnp.zeros((), bool)
 

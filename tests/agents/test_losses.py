@@ -48,6 +48,20 @@ def test_gae_termination_vs_truncation():
     assert float(adv[1, 0]) == pytest.approx(1.0 + 9.0)
 
 
+def test_gae_drop_zeroes_the_truncated_step_and_bootstraps_before_it():
+    # one env: t=0, t=1 go on, t=2 is truncated; gamma 0.5, lambda 1
+    r = jnp.array([[1.0], [2.0], [3.0]])
+    v = jnp.array([[0.5], [1.0], [1.5]])
+    nv = jnp.array([[1.0], [1.5], [9.0]])
+    term = jnp.zeros((3, 1), bool)
+    done = jnp.array([[False], [False], [True]])
+    adv, tgt = losses.gae(r, v, nv, term, done, 0.5, 1.0, dropped=done)
+    a1 = 2 + 0.5 * 1.5 - 1.0  # bootstraps V(obs of the truncated step); the trace stops there
+    a0 = (1 + 0.5 * 1.0 - 0.5) + 0.5 * a1
+    np.testing.assert_allclose(adv[:, 0], [a0, a1, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(tgt[2, 0], 1.5)  # the truncated step's target is its own value
+
+
 def test_gae_matches_naive_loop():
     rng = np.random.default_rng(0)
     T, B = 17, 5

@@ -85,18 +85,42 @@ def test_best_parameters_are_the_evaluated_ones():
     assert np.all(np.isfinite(np.asarray(finals)))
 
 
-def test_divergence_is_reported_not_scored():
+def test_agent_that_never_had_a_finite_evaluation_has_no_score():
     init, advance, final = tiny_trainer()
     state = init(jnp.stack([jax.random.PRNGKey(0)] * 2), HParams.stack([dict(BASE)] * 2))
-    # poison agent 1's critic: NaN losses and parameters must flag it, and only it
+    # poison agent 1's critic: NaN losses and parameters from the first iteration, before any evaluation
     critic = jax.tree.map(lambda x: x.at[1].set(jnp.nan), state.params.critic)
     state = state._replace(params=state.params._replace(critic=critic))
     for _ in range(TINY.evals):
         state, ev = advance(state)
     finals = np.asarray(final(state))
     assert not bool(state.diverged[0]) and bool(state.diverged[1])
+    assert int(state.diverged_step[0]) == -1 and int(state.diverged_step[1]) == TINY.batch_size  # after iteration 1
     assert np.isfinite(finals[0]) and np.isnan(finals[1])
     assert np.isfinite(np.asarray(ev.mean_return)[0]) and np.isnan(np.asarray(ev.mean_return)[1])
+
+
+def test_late_divergence_keeps_the_best_earlier_parameters_and_their_score():
+    init, advance, final = tiny_trainer()
+    state = init(jnp.stack([jax.random.PRNGKey(4)] * 2), HParams.stack([dict(BASE)] * 2))
+    returns = []
+    for _ in range(TINY.evals - 1):
+        state, ev = advance(state)
+        returns.append(np.asarray(ev.mean_return))
+    best_before = jax.tree.map(lambda x: np.asarray(x[1]), state.best_actor)
+    # agent 1 diverges in the last segment: its actor becomes NaN before that segment's first iteration
+    actor = jax.tree.map(lambda x: x.at[1].set(jnp.nan), state.params.actor)
+    state = state._replace(params=state.params._replace(actor=actor))
+    state, ev = advance(state)
+    finals = np.asarray(final(state))
+    assert bool(state.diverged[1]) and not bool(state.diverged[0])
+    iteration_done = (TINY.evals - 1) * TINY.iters_per_eval + 1  # the first iteration of the last segment
+    assert int(state.diverged_step[1]) == iteration_done * TINY.batch_size
+    assert np.isnan(np.asarray(ev.mean_return)[1])
+    assert float(state.best_return[1]) == pytest.approx(max(r[1] for r in returns))
+    kept = jax.tree.map(lambda x: np.asarray(x[1]), state.best_actor)
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(best_before)))
+    assert np.all(np.isfinite(finals))  # the final score is that of the best earlier parameters
 
 
 def test_train_batch_results_and_checkpoint_resume(tmp_path):

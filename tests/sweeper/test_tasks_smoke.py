@@ -23,7 +23,9 @@ def test_task_trains_through_cli(cli, tmp_path, task):
     assert all(r is not None and math.isfinite(r) for r in d["final_returns"])
     assert len(d["eval_steps"]) == 2 and d["eval_steps"][-1] == d["total_timesteps"] == 2048
     assert all(len(r) == 2 and all(math.isfinite(x) for x in r) for r in d["eval_returns"])
+    # the paper library's defaults, recorded with every run
     if TASKS[task].suite == "brax":
         assert d["hyperparameters"]["backend"] == "spring"
     if TASKS[task].suite == "jumanji":
-        assert d["hyperparameters"]["action_masks"] is True
+        assert d["hyperparameters"]["action_masks"] is False
+    assert d["hyperparameters"]["truncation"] == ("drop" if TASKS[task].suite == "brax" else "terminate")

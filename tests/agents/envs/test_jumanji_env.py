@@ -23,7 +23,7 @@ from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_f
 
 JUMANJI = ("game_2048", "snake", "rubiks_cube", "maze")
 MASKED = ("game_2048", "snake", "maze")
-EXPECTED = {  # obs size, encoder, actions, time limit
+EXPECTED = {  # obs size (with the step-count feature of truncation 'bootstrap'), encoder, actions, time limit
     "game_2048": (288, "board_one_hot", 4, 4000),
     "snake": (721, "grid_flatten", 4, 4000),
     "rubiks_cube": (325, "sticker_one_hot", 18, 200),
@@ -32,8 +32,9 @@ EXPECTED = {  # obs size, encoder, actions, time limit
 
 
 @lru_cache(maxsize=None)
-def _env(name: str, time_limit: int | None = None, masks: bool = True):
-    return env_for(name, time_limit, {"action_masks": masks})
+def _env(name: str, time_limit: int | None = None, masks: bool = True, truncation: str = "bootstrap"):
+    """Most tests use truncation 'bootstrap', whose observations carry the step-count feature."""
+    return env_for(name, time_limit, {"action_masks": masks, "truncation": truncation})
 
 
 @lru_cache(maxsize=None)
@@ -106,6 +107,26 @@ def test_encoder_matches_state(name):
             np.testing.assert_array_equal(ch[..., c].sum((-1, -2)), 1.0)
             np.testing.assert_array_equal(ch[..., c].reshape(20, 4, -1).argmax(-1),
                                           pos.row * 10 + pos.col)
+
+
+@pytest.mark.parametrize("name", JUMANJI)
+def test_terminate_mode_has_no_step_count_feature(name):
+    # The default, as the paper's library: the network sees the board / grid only.
+    default = make_env(TASKS[name])
+    assert default.truncation == "terminate"
+    with_count = _env(name)
+    has_count = name != "game_2048"
+    assert default.obs_shape == (EXPECTED[name][0] - has_count,)
+    key = jax.random.PRNGKey(3)
+    a, b = jax.jit(default.reset)(key), jax.jit(with_count.reset)(key)
+    np.testing.assert_array_equal(a.obs, b.obs[: default.obs_shape[0]])
+
+
+def test_masks_are_off_by_default():
+    keys = jax.random.split(jax.random.PRNGKey(0), 16)
+    default = jax.jit(jax.vmap(make_env(TASKS["maze"]).reset))(keys).action_mask
+    masked = jax.jit(jax.vmap(make_env(TASKS["maze"], {"action_masks": True}).reset))(keys).action_mask
+    assert bool(default.all()) and not bool(masked.all())
 
 
 # --------------------------------------------------------------------------- auto-reset
