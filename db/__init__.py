@@ -4,6 +4,7 @@ The results tables (``runs``, ``evaluations``, ``schema_meta``) live next to Opt
 the same database. Everything crosses this package's boundary as plain Python data.
 """
 
+from db.leases import LeaseRow, LeaseStore, WorkerRow
 from db.models import METHODS, PHASES, SCHEMA_VERSION, STATUSES
 from db.results import ResultsDB, RunRecord
 from db.storage import StorageError, resolve_url
@@ -15,6 +16,9 @@ __all__ = [
     "SCHEMA_VERSION",
     "STATUSES",
     "ImportSummary",
+    "LeaseRow",
+    "LeaseStore",
+    "WorkerRow",
     "ResultsDB",
     "RunRecord",
     "StorageError",

@@ -18,6 +18,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     CheckConstraint,
     DateTime,
     BigInteger,
@@ -28,19 +29,30 @@ from sqlalchemy import (
     Integer,
     String,
     TypeDecorator,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = "1"
-"""Version of the results schema written by this code (stored in ``schema_meta``)."""
+SCHEMA_VERSION = "2"
+"""Version of the results schema written by this code (stored in ``schema_meta``).
+
+Version 2 added ``runs.diverged_step``, the unique keys of sweep and final rows, and the
+coordination tables ``workers`` and ``leases``; a version-1 database is upgraded in place when it
+is opened for writing (``db.storage.prepare_schema``), and read as it is otherwise.
+"""
 
 METHODS: tuple[str, ...] = ("baseline", "outer-lr", "outer-nesterov", "biased-init")
 PHASES: tuple[str, ...] = ("sweep", "final", "adhoc")
 STATUSES: tuple[str, ...] = ("ok", "diverged", "failed")
 
+LEASE_KINDS: tuple[str, ...] = ("trial", "grid", "final")
+LEASE_STATES: tuple[str, ...] = ("running", "done")
+
 RUNS_TABLE = "runs"
 EVALUATIONS_TABLE = "evaluations"
 SCHEMA_META_TABLE = "schema_meta"
+WORKERS_TABLE = "workers"
+LEASES_TABLE = "leases"
 
 RUN_COLUMNS: tuple[str, ...] = (
     "id",
@@ -57,7 +69,10 @@ RUN_COLUMNS: tuple[str, ...] = (
     "status",
     "wall_seconds",
     "created_at",
+    "diverged_step",
 )
+V1_RUN_COLUMNS: tuple[str, ...] = RUN_COLUMNS[:-1]
+"""The columns of a version-1 ``runs`` table (``diverged_step`` came with version 2)."""
 EVALUATION_COLUMNS: tuple[str, ...] = ("run_id", "step", "mean_return")
 
 
@@ -103,6 +118,10 @@ class Run(Base):
         Index("ix_runs_task_phase", "task", "phase"),
         Index("ix_runs_phase", "phase"),
         Index("ix_runs_study_trial", "study_name", "trial_number"),
+        # exactly once: one row per (trial, seed) of a sweep, one per seed of a study's finals
+        Index("uq_runs_trial_seed", "study_name", "trial_number", "seed", unique=True),
+        Index("uq_runs_final_seed", "study_name", "seed", unique=True,
+              sqlite_where=text("phase = 'final'"), postgresql_where=text("phase = 'final'")),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -119,6 +138,7 @@ class Run(Base):
     status: Mapped[str] = mapped_column(String, nullable=False)
     wall_seconds: Mapped[float] = mapped_column(Float, nullable=False)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, nullable=False)
+    diverged_step: Mapped[int | None] = mapped_column(BigInteger, nullable=True)
 
     evaluations: Mapped[list[Evaluation]] = relationship(
         back_populates="run",
@@ -151,4 +171,49 @@ class SchemaMeta(Base):
     value: Mapped[str] = mapped_column(String, nullable=False)
 
 
-RESULTS_TABLES: tuple[str, ...] = (RUNS_TABLE, EVALUATIONS_TABLE, SCHEMA_META_TABLE)
+class Worker(Base):
+    """One running sweeper command (the owner of leases), with a heartbeat on the server's clock.
+
+    ``started`` is the process start time as the host's kernel reports it (clock ticks since boot
+    on Linux), so a reused pid is not taken for the same process. Times are seconds since the
+    epoch on the database server's clock (``db.leases.server_epoch``).
+    """
+
+    __tablename__ = WORKERS_TABLE
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    host: Mapped[str] = mapped_column(String, nullable=False)
+    pid: Mapped[int] = mapped_column(Integer, nullable=False)
+    started: Mapped[int | None] = mapped_column(BigInteger, nullable=True)
+    command: Mapped[str] = mapped_column(String, nullable=False)
+    created_at: Mapped[float] = mapped_column(Float, nullable=False)
+    heartbeat: Mapped[float] = mapped_column(Float, nullable=False)
+    stopped: Mapped[bool] = mapped_column(Boolean, nullable=False, default=False)
+
+
+class Lease(Base):
+    """A claim on one unit of sweep work, held by a worker until its results are stored.
+
+    kind 'trial': a baseline trial (item = trial number); 'grid': a grid point (item = grid id,
+    ``trial_number`` the Optuna trial evaluating it); 'final': a final seed (item = seed). State
+    'running' until the results are written, then 'done' in the same transaction as the rows, so
+    a lease that is done is the durable record that its item was evaluated once.
+    """
+
+    __tablename__ = LEASES_TABLE
+    __table_args__ = (
+        CheckConstraint(f"kind IN ({_sql_in(LEASE_KINDS)})", name="ck_leases_kind"),
+        CheckConstraint(f"state IN ({_sql_in(LEASE_STATES)})", name="ck_leases_state"),
+        Index("ix_leases_owner", "owner"),
+    )
+
+    study_name: Mapped[str] = mapped_column(String, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(8), primary_key=True)
+    item: Mapped[int] = mapped_column(BigInteger, primary_key=True, autoincrement=False)
+    owner: Mapped[str] = mapped_column(String(32), nullable=False)
+    state: Mapped[str] = mapped_column(String(8), nullable=False)
+    trial_number: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    claimed_at: Mapped[float] = mapped_column(Float, nullable=False)
+
+
+RESULTS_TABLES: tuple[str, ...] = (RUNS_TABLE, EVALUATIONS_TABLE, SCHEMA_META_TABLE, WORKERS_TABLE, LEASES_TABLE)

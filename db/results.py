@@ -11,7 +11,7 @@ import math
 import operator
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 from sqlalchemy import Engine, delete, func, insert, select
@@ -27,7 +27,12 @@ from db.storage import (
     engine_label,
     prepare_schema,
     resolve_url,
+    run_columns,
+    writing,
 )
+
+if TYPE_CHECKING:
+    from db.leases import LeaseStore
 
 CHUNK = 500
 """Ids per ``IN (...)`` clause: well under every SQLite build's bound-parameter limit."""
@@ -89,7 +94,9 @@ class RunRecord:
     ``hyperparameters`` becomes a plain JSON-compatible dict (tuples become lists),
     ``evaluations`` a tuple of ``(step, mean_return)``; ``created_at`` must be timezone-aware
     and is converted to UTC (None: the time of ``add_runs``). A non-finite ``final_return`` or
-    ``mean_return`` is kept here but stored as NULL (the agent diverged).
+    ``mean_return`` is kept here but stored as NULL. ``final_return`` is the score of the best
+    finite evaluated parameters, also for an agent with status 'diverged' (``diverged_step``: the
+    env steps when it diverged); it is None only when no evaluation was ever finite.
     """
 
     study_name: str | None = None
@@ -106,6 +113,7 @@ class RunRecord:
     wall_seconds: float
     created_at: dt.datetime | None = None
     evaluations: Evaluations = ()
+    diverged_step: int | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -121,6 +129,8 @@ class RunRecord:
         if self.trial_number is not None:
             set_(self, "trial_number", _as_int("trial_number", self.trial_number))
         set_(self, "seed", _as_int("seed", self.seed))
+        if self.diverged_step is not None:
+            set_(self, "diverged_step", _as_int("diverged_step", self.diverged_step))
         set_(self, "total_timesteps", _as_int("total_timesteps", self.total_timesteps))
         if self.final_return is not None:
             set_(self, "final_return", _as_float("final_return", self.final_return))
@@ -170,6 +180,7 @@ class RunRecord:
             "status": self.status,
             "wall_seconds": self.wall_seconds,
             "created_at": self.created_at or now,
+            "diverged_step": self.diverged_step,
         }
 
 
@@ -211,6 +222,13 @@ class ResultsDB:
     url: str
     _engine: Engine = field(repr=False, compare=False)
     _sessions: sessionmaker[Session] = field(repr=False, compare=False)
+    _run_columns: tuple[str, ...] = field(default=RUN_COLUMNS, repr=False, compare=False)
+    _writes: sessionmaker[Session] | None = field(default=None, repr=False, compare=False)
+    """Sessions for write transactions (BEGIN IMMEDIATE on SQLite); ``_sessions`` when None."""
+
+    @property
+    def _write_sessions(self) -> sessionmaker[Session]:
+        return self._writes or self._sessions
 
     @classmethod
     def open(cls, url: str | None = None, create: bool = True) -> ResultsDB:
@@ -223,10 +241,16 @@ class ResultsDB:
         engine = create_results_engine(resolved, create=create)
         try:
             prepare_schema(engine, create=create)
+            with engine.connect() as conn:
+                columns = run_columns(conn)
+        except SQLAlchemyError as exc:
+            engine.dispose()
+            raise StorageError(f"cannot read {engine_label(engine)}: {describe_error(exc)}") from None
         except BaseException:
             engine.dispose()
             raise
-        return cls(resolved, engine, sessionmaker(engine, expire_on_commit=False))
+        return cls(resolved, engine, sessionmaker(engine, expire_on_commit=False), columns,
+                   sessionmaker(writing(engine), expire_on_commit=False))
 
     def close(self) -> None:
         self._engine.dispose()
@@ -239,6 +263,12 @@ class ResultsDB:
 
     def __repr__(self) -> str:
         return f"ResultsDB({display_url(self.url)!r})"
+
+    def leases(self) -> "LeaseStore":
+        """The coordination tables (workers, leases) of this database."""
+        from db.leases import LeaseStore
+
+        return LeaseStore(self._engine)
 
     @property
     def label(self) -> str:
@@ -261,7 +291,7 @@ class ResultsDB:
             return []
         now = dt.datetime.now(dt.timezone.utc)
         try:
-            with self._sessions.begin() as session:
+            with self._write_sessions.begin() as session:
                 return insert_runs(session, [r.row(now) for r in records], [r.evaluations for r in records])
         except SQLAlchemyError as exc:
             raise StorageError(
@@ -278,7 +308,7 @@ class ResultsDB:
             return 0
         deleted = 0
         try:
-            with self._sessions.begin() as session:
+            with self._write_sessions.begin() as session:
                 for chunk in chunks(numbers):
                     ids = select(Run.id).where(Run.study_name == study_name, Run.trial_number.in_(chunk))
                     session.execute(
@@ -308,7 +338,7 @@ class ResultsDB:
         ``hyperparameters`` holds a dict per row; ``final_return`` is NaN for NULL (diverged);
         ``trial_number`` is a nullable Int64; ``created_at`` is UTC.
         """
-        stmt = select(*(Run.__table__.c[name] for name in RUN_COLUMNS)).order_by(Run.id)
+        stmt = select(*(Run.__table__.c[name] for name in self._run_columns)).order_by(Run.id)
         if task is not None:
             stmt = stmt.where(Run.task == task)
         if phase is not None:
@@ -318,7 +348,7 @@ class ResultsDB:
         if method is not None:
             stmt = stmt.where(Run.method == method)
         rows = self._read(lambda s: [tuple(r) for r in s.execute(stmt)])
-        frame = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
+        frame = pd.DataFrame(rows, columns=list(self._run_columns)).reindex(columns=list(RUN_COLUMNS))
         frame = frame.astype(
             {
                 "id": "int64",
@@ -327,6 +357,7 @@ class ResultsDB:
                 "total_timesteps": "int64",
                 "final_return": "float64",
                 "wall_seconds": "float64",
+                "diverged_step": "Int64",
             }
         )
         frame["created_at"] = pd.to_datetime(frame["created_at"], utc=True)

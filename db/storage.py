@@ -18,7 +18,10 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from sqlalchemy import Engine, create_engine, event, inspect, select
+import contextlib
+from collections.abc import Iterator
+
+from sqlalchemy import Engine, create_engine, event, func, inspect, select, text, update
 from sqlalchemy.engine import URL, Connection, make_url
 from sqlalchemy.exc import ArgumentError, SQLAlchemyError
 from sqlalchemy.pool import NullPool, StaticPool
@@ -31,7 +34,9 @@ from db.models import (
     RUNS_TABLE,
     SCHEMA_META_TABLE,
     SCHEMA_VERSION,
+    V1_RUN_COLUMNS,
     Base,
+    Run,
     SchemaMeta,
 )
 
@@ -168,12 +173,31 @@ def check_sqlite_file(path: Path, *, create: bool, readonly: bool = False) -> bo
     return False
 
 
-def _enable_sqlite_foreign_keys(engine: Engine) -> None:
+IMMEDIATE = "sweeper_immediate"
+"""Execution option: an SQLite transaction that takes the write lock at BEGIN (``writing``)."""
+
+
+def _sqlite_transactions(engine: Engine) -> None:
+    """Foreign keys on, and real transactions: pysqlite by itself emits no BEGIN before a SELECT or
+    DDL, so a schema change or a read-then-write would not be atomic. SQLAlchemy's documented
+    recipe: let SQLAlchemy emit BEGIN (IMMEDIATE where the ``IMMEDIATE`` option is set, so a
+    transaction that reads before it writes never fails to upgrade its lock)."""
+
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Connection) -> None:
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(IMMEDIATE) else "BEGIN")
+
+
+def writing(engine: Engine) -> Engine:
+    """``engine`` for write transactions: on SQLite they BEGIN IMMEDIATE (nothing elsewhere)."""
+    return engine.execution_options(**{IMMEDIATE: True}) if engine.dialect.name == "sqlite" else engine
 
 
 def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> Engine:
@@ -212,7 +236,7 @@ def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> 
                     URL.create("sqlite", database=str(path)),
                     connect_args={"timeout": SQLITE_TIMEOUT_S, "check_same_thread": False},
                 )
-        _enable_sqlite_foreign_keys(engine)
+        _sqlite_transactions(engine)
         return engine
     if readonly:
         raise StorageError(f"read-only opening is for SQLite files only, not {display_url(parsed)}")
@@ -267,9 +291,15 @@ def _check_version(conn: Connection, label: str) -> str | None:
     return value
 
 
+def run_columns(conn: Connection) -> tuple[str, ...]:
+    """The columns of ``runs`` this database has: RUN_COLUMNS, less those a version-1 table lacks."""
+    found = {c["name"] for c in inspect(conn).get_columns(RUNS_TABLE)}
+    return tuple(c for c in RUN_COLUMNS if c in found)
+
+
 def _check_columns(conn: Connection, tables: set[str], label: str) -> None:
     insp = inspect(conn)
-    for table, expected in ((RUNS_TABLE, RUN_COLUMNS), (EVALUATIONS_TABLE, EVALUATION_COLUMNS)):
+    for table, expected in ((RUNS_TABLE, V1_RUN_COLUMNS), (EVALUATIONS_TABLE, EVALUATION_COLUMNS)):
         if table not in tables:
             continue
         found = {c["name"] for c in insp.get_columns(table)}
@@ -281,19 +311,43 @@ def _check_columns(conn: Connection, tables: set[str], label: str) -> None:
             )
 
 
+SCHEMA_LOCK_KEY = 0x5357_4545_5045_52  # "SWEEPER": the PostgreSQL advisory lock of schema work
+
+
+@contextlib.contextmanager
+def schema_lock(engine: Engine) -> Iterator[None]:
+    """Serialise schema creation across processes: a PostgreSQL advisory lock (nothing on SQLite,
+    where creation is retried instead, and where sweep commands hold a file lock)."""
+    if engine.dialect.name != "postgresql":
+        yield
+        return
+    with engine.connect() as conn:
+        conn.execute(select(func.pg_advisory_lock(SCHEMA_LOCK_KEY)))
+        conn.commit()
+        try:
+            yield
+        finally:
+            conn.execute(select(func.pg_advisory_unlock(SCHEMA_LOCK_KEY)))
+            conn.commit()
+
+
 def prepare_schema(engine: Engine, *, create: bool) -> None:
     """Check the results tables and schema version; create what is missing if ``create``.
 
-    Without ``create`` nothing is written and missing results tables are an error. Creation is
-    retried a few times so that workers starting together on a new database do not trip over
-    each other's ``CREATE TABLE``.
+    Without ``create`` nothing is written and missing results tables are an error. With it, a
+    version-1 database is upgraded (``_upgrade``). Creation runs under :func:`schema_lock` and is
+    retried, so that workers starting together on a new database do not trip over each other's
+    ``CREATE TABLE``.
     """
     label = engine_label(engine)
-    attempts = 3
+    attempts = 6
     for attempt in range(attempts):
         connected = False
         try:
-            with engine.begin() as conn:
+            with contextlib.ExitStack() as stack:
+                if create:
+                    stack.enter_context(schema_lock(engine))
+                conn = stack.enter_context((writing(engine) if create else engine).begin())
                 connected = True
                 _prepare(conn, label, create=create)
             return
@@ -307,6 +361,32 @@ def prepare_schema(engine: Engine, *, create: bool) -> None:
             time.sleep(0.2 * (attempt + 1))
 
 
+def _upgrade(conn: Connection, version: str | None, label: str) -> None:
+    """Bring a version-1 results schema to this code's version, in the caller's transaction.
+
+    Adds ``runs.diverged_step`` and the unique keys of sweep and final rows (the new tables come
+    from ``create_all``). Rows that break a unique key (the same seed stored twice for one trial or
+    one study's finals, which version 1 did not prevent) make the upgrade fail, writing nothing.
+    """
+    if "diverged_step" not in run_columns(conn):
+        conn.execute(text(f"ALTER TABLE {RUNS_TABLE} ADD COLUMN diverged_step BIGINT"))
+    try:
+        with conn.begin_nested():
+            for index in Run.__table__.indexes:
+                if index.unique:
+                    index.create(conn, checkfirst=True)
+    except SQLAlchemyError as exc:
+        raise StorageError(
+            f"{label} (results schema version {version or 1}) cannot be upgraded to version {SCHEMA_VERSION}: "
+            f"some seeds are stored twice for one trial or one study's finals ({describe_error(exc)}); "
+            "remove the duplicate rows or use a new storage"
+        ) from None
+    if version is None:
+        conn.execute(SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION))
+    else:
+        conn.execute(update(SchemaMeta).where(SchemaMeta.key == "schema_version").values(value=SCHEMA_VERSION))
+
+
 def _prepare(conn: Connection, label: str, *, create: bool) -> None:
     tables = set(inspect(conn).get_table_names())
     version = _check_version(conn, label) if SCHEMA_META_TABLE in tables else None
@@ -316,11 +396,14 @@ def _prepare(conn: Connection, label: str, *, create: bool) -> None:
         needed = [t for t in (RUNS_TABLE, EVALUATIONS_TABLE) if t in missing]
         if needed:
             raise StorageError(
-                f"{label} has no results tables ({', '.join(needed)}); "
-                "open it with create=True to add them, or give a results database"
+                f"{label} has no results tables ({', '.join(needed)}) yet; a sweep command "
+                "(`sweeper baseline`, `sweeper pipeline`, `sweeper train`) creates them"
             )
         return
+    had_runs = RUNS_TABLE in tables
     if missing:
         Base.metadata.create_all(conn, checkfirst=True)
-    if version is None:
+    if had_runs and version != SCHEMA_VERSION:
+        _upgrade(conn, version, label)
+    elif version is None:
         conn.execute(SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION))

@@ -32,6 +32,7 @@ from db.storage import (
     parse_url,
     prepare_schema,
     resolve_url,
+    run_columns,
     sqlite_path,
 )
 
@@ -104,11 +105,11 @@ def _is_file_of(db: ResultsDB, path: Path) -> bool:
 
 
 def _iter_runs(
-    read: Session, where: Sequence[ColumnElement[bool]]
+    read: Session, where: Sequence[ColumnElement[bool]], columns: Sequence[str] = RUN_COLUMNS
 ) -> Iterator[tuple[list[dict[str, Any]], dict[int, list[tuple[int, float | None]]]]]:
-    """Runs (as dicts of every column) and their evaluations, in chunks, ordered by id."""
+    """Runs (as dicts of ``columns``, those the source has) and their evaluations, in chunks, ordered by id."""
     ids = list(read.execute(select(Run.id).where(*where).order_by(Run.id)).scalars())
-    run_cols = [Run.__table__.c[name] for name in RUN_COLUMNS]
+    run_cols = [Run.__table__.c[name] for name in columns]
     eval_cols = [Evaluation.__table__.c[name] for name in EVALUATION_COLUMNS]
     for chunk in chunks(ids):
         rows = [dict(r._mapping) for r in read.execute(select(*run_cols).where(Run.id.in_(chunk)).order_by(Run.id))]
@@ -142,8 +143,8 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
             where = [] if tasks is None else [Run.task.in_(list(tasks))]
             copied = 0
             try:
-                with src._sessions() as read, dst._sessions.begin() as write:
-                    for rows, evals in _iter_runs(read, where):
+                with src._sessions() as read, dst._write_sessions.begin() as write:
+                    for rows, evals in _iter_runs(read, where, src._run_columns):
                         insert_runs(write, rows, [evals[r["id"]] for r in rows])
                         copied += len(rows)
             except SQLAlchemyError as exc:
@@ -174,16 +175,18 @@ def import_results(src_path: str, dst: ResultsDB) -> ImportSummary:
         if not has_runs_table(engine):
             return ImportSummary(added=0, skipped=0, missing_results_tables=True)
         prepare_schema(engine, create=False)
+        with engine.connect() as conn:
+            src_columns = run_columns(conn)
         key_cols = [Run.__table__.c[name] for name in NATURAL_KEY_COLUMNS]
         added = skipped = 0
         try:
-            with Session(engine) as read, dst._sessions.begin() as write:
+            with Session(engine) as read, dst._write_sessions.begin() as write:
                 tasks = list(read.execute(select(Run.task).distinct()).scalars())
                 existing: Counter[tuple[Any, ...]] = Counter()
                 for chunk in chunks(tasks):
                     for r in write.execute(select(*key_cols).where(Run.task.in_(chunk))):
                         existing[natural_key(r._mapping)] += 1
-                for rows, evals in _iter_runs(read, []):
+                for rows, evals in _iter_runs(read, [], src_columns):
                     new = []
                     for row in rows:
                         key = natural_key(row)

@@ -21,3 +21,27 @@ def pytest_collection_modifyitems(config, items):
     workers finish together instead of one of them ending on a long tail."""
     slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
     items.sort(key=lambda item: 0 if item.nodeid.endswith(slow) and "test_tasks_smoke" in item.nodeid else 1)
+
+
+import shutil  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """A real PostgreSQL server of this test process (``tests/postgres.py``)."""
+    from tests.postgres import start_server
+
+    server = start_server()
+    yield server
+    server.stop()
+    shutil.rmtree(server.data, ignore_errors=True)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def storage_url(request, tmp_path):
+    """A new, empty storage: an SQLite file, then a fresh database on the PostgreSQL server."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'sweeps.db'}"
+    return request.getfixturevalue("postgres").create_database()

@@ -28,7 +28,7 @@ def test_round_trip_of_runs_and_evaluations(results_db: ResultsDB, make_record: 
     frame = results_db.runs_frame()
     assert list(frame.columns) == [
         "id", "study_name", "trial_number", "task", "suite", "method", "phase", "seed",
-        "hyperparameters", "total_timesteps", "final_return", "status", "wall_seconds", "created_at",
+        "hyperparameters", "total_timesteps", "final_return", "status", "wall_seconds", "created_at", "diverged_step",
     ]
     assert frame["id"].tolist() == ids
     for rec, (_, row) in zip(records, frame.iterrows(), strict=True):

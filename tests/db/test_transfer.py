@@ -88,22 +88,36 @@ def test_importing_twice_adds_nothing(results_db: ResultsDB, make_record: Record
 def test_import_distinguishes_runs_by_hyperparameters_and_created_at(
     results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
 ) -> None:
-    results_db.add_runs([make_record(seed=1)])
+    adhoc = dict(study_name=None, trial_number=None, phase="adhoc")  # no unique key: only the natural key decides
+    results_db.add_runs([make_record(seed=1, **adhoc)])
     exported = tmp_path / "export.db"
     export_results(results_db, str(exported))
     with ResultsDB.open(str(tmp_path / "dst.db")) as dst:
-        base = make_record(seed=1)
+        base = make_record(seed=1, **adhoc)
         dst.add_runs([
-            make_record(seed=1, hyperparameters={**base.hyperparameters, "gamma": 0.98}),
-            make_record(seed=1, created_at=base.created_at.replace(microsecond=0)),
+            make_record(seed=1, hyperparameters={**base.hyperparameters, "gamma": 0.98}, **adhoc),
+            make_record(seed=1, created_at=base.created_at.replace(microsecond=0), **adhoc),
         ])
         assert import_results(str(exported), dst).added == 1
         # the same hyperparameters in another key order are the same run
-        dst.add_runs([make_record(seed=2, hyperparameters=dict(reversed(list(base.hyperparameters.items()))))])
-        results_db.add_runs([make_record(seed=2)])
+        dst.add_runs([make_record(seed=2, hyperparameters=dict(reversed(list(base.hyperparameters.items()))), **adhoc)])
+        results_db.add_runs([make_record(seed=2, **adhoc)])
         again = tmp_path / "again.db"
         export_results(results_db, str(again))
         assert import_results(str(again), dst) == ImportSummary(added=0, skipped=2)
+
+
+def test_import_of_another_run_on_a_stored_trial_seed_writes_nothing(
+    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
+) -> None:
+    results_db.add_runs([make_record(seed=1), make_record(seed=3)])
+    exported = tmp_path / "export.db"
+    export_results(results_db, str(exported))
+    with ResultsDB.open(str(tmp_path / "dst.db")) as dst:
+        dst.add_runs([make_record(seed=1, hyperparameters={"gamma": 0.5})])  # the same trial and seed, other content
+        with pytest.raises(StorageError, match="nothing written"):
+            import_results(str(exported), dst)
+        assert dst.count_runs() == 1
 
 
 def test_import_of_a_plain_optuna_storage_reports_missing_tables(results_db: ResultsDB, tmp_path: Path) -> None:

@@ -1,0 +1,297 @@
+"""Coordination tables: workers (owners with a heartbeat) and leases (claims on sweep work).
+
+Exactly-once rests on three statements, each one transaction:
+
+* :meth:`LeaseStore.claim` inserts lease rows; the primary key (study, kind, item) lets one
+  worker have an item, whoever else tries at the same moment.
+* :meth:`LeaseStore.commit` marks the worker's running leases 'done' and inserts their result rows
+  together, only if every lease is still the worker's (a reclaimed lease writes nothing).
+* :meth:`LeaseStore.reclaim` deletes the running leases of a dead owner, so a later claim can
+  take the item again; a done lease is never deleted, so a stored item is never evaluated again.
+
+All times are seconds since the epoch on the database server's clock (:class:`server_epoch`), so
+machines with skewed clocks agree on how old a heartbeat is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import threading
+import uuid
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import Engine, Float, and_, delete, func, insert, select, update
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
+from sqlalchemy.ext.compiler import compiles
+from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.sql.functions import FunctionElement
+
+from db.models import LEASE_KINDS, Lease, Worker
+from db.results import RunRecord, chunks, insert_runs
+from db.storage import StorageError, describe_error, engine_label, writing
+
+
+class server_epoch(FunctionElement[float]):
+    """Seconds since the epoch on the database server's clock, as a float (millisecond or better)."""
+
+    type = Float()
+    inherit_cache = True
+
+
+@compiles(server_epoch, "postgresql")
+def _pg_epoch(element: server_epoch, compiler: Any, **kw: Any) -> str:
+    return "EXTRACT(EPOCH FROM clock_timestamp())"  # the wall clock now, not the transaction's start
+
+
+@compiles(server_epoch, "sqlite")
+def _sqlite_epoch(element: server_epoch, compiler: Any, **kw: Any) -> str:
+    return "((julianday('now') - 2440587.5) * 86400.0)"
+
+
+@dataclass(frozen=True)
+class WorkerRow:
+    """A worker as stored: identity, liveness facts (server clock) and whether it stopped cleanly."""
+
+    id: str
+    host: str
+    pid: int
+    started: int | None
+    command: str
+    heartbeat: float
+    stopped: bool
+
+
+@dataclass(frozen=True)
+class LeaseRow:
+    study_name: str
+    kind: str
+    item: int
+    owner: str
+    state: str  # 'running' | 'done'
+    trial_number: int | None
+
+
+def _check_kind(kind: str) -> str:
+    if kind not in LEASE_KINDS:
+        raise ValueError(f"lease kind {kind!r} is not allowed; allowed: {', '.join(LEASE_KINDS)}")
+    return kind
+
+
+_local_locks: dict[tuple[str, str], threading.RLock] = {}
+_local_guard = threading.Lock()
+
+
+class LeaseStore:
+    """Workers and leases in the results database (shares the ResultsDB's engine)."""
+
+    def __init__(self, engine: Engine) -> None:
+        self._engine = engine
+        self._read = sessionmaker(engine)
+        self._write = sessionmaker(writing(engine))
+
+    @property
+    def label(self) -> str:
+        return engine_label(self._engine)
+
+    def _run(self, what: str, fn: Any, write: bool = True) -> Any:
+        try:
+            with (self._write if write else self._read).begin() as session:
+                return fn(session)
+        except SQLAlchemyError as exc:
+            raise StorageError(f"could not {what} in {self.label}: {describe_error(exc)}") from None
+
+    # -- clock and locks ---------------------------------------------------------------------
+
+    def now(self) -> float:
+        """The database server's clock (seconds since the epoch)."""
+        return float(self._run("read the server clock", lambda s: s.execute(select(server_epoch())).scalar_one(), False))
+
+    @contextlib.contextmanager
+    def study_lock(self, study_name: str) -> Iterator[None]:
+        """Serialise a section across every worker of ``study_name``.
+
+        PostgreSQL: a transaction-level advisory lock held on a connection of its own (other
+        connections keep writing). SQLite: a lock of this process, since sweep commands hold the
+        database file exclusively (``sweeper.leases.sqlite_file_lock``).
+        """
+        if self._engine.dialect.name != "postgresql":
+            key = (str(self._engine.url), study_name)
+            with _local_guard:
+                lock = _local_locks.setdefault(key, threading.RLock())
+            with lock:
+                yield
+            return
+        try:
+            conn = self._engine.connect()
+            trans = conn.begin()
+            conn.execute(select(func.pg_advisory_xact_lock(func.hashtextextended(study_name, 0))))
+        except SQLAlchemyError as exc:
+            raise StorageError(f"could not lock study {study_name!r} in {self.label}: {describe_error(exc)}") from None
+        try:
+            yield
+        finally:
+            with contextlib.suppress(SQLAlchemyError):
+                trans.rollback()
+            with contextlib.suppress(SQLAlchemyError):
+                conn.close()
+
+    # -- workers -----------------------------------------------------------------------------
+
+    def register(self, host: str, pid: int, started: int | None, command: str) -> str:
+        """Record a new worker; returns its id."""
+        worker_id = uuid.uuid4().hex
+
+        def fn(s: Session) -> None:
+            now = s.execute(select(server_epoch())).scalar_one()
+            s.execute(insert(Worker).values(id=worker_id, host=host, pid=pid, started=started, command=command[:500],
+                                            created_at=now, heartbeat=now, stopped=False))
+
+        self._run("register a worker", fn)
+        return worker_id
+
+    def heartbeat(self, worker_id: str) -> None:
+        self._run("write a heartbeat", lambda s: s.execute(
+            update(Worker).where(Worker.id == worker_id).values(heartbeat=server_epoch())))
+
+    def stop(self, worker_id: str) -> None:
+        """Mark a worker stopped (its running leases, if any are left, are free to reclaim)."""
+        self._run("stop a worker", lambda s: s.execute(update(Worker).where(Worker.id == worker_id).values(stopped=True)))
+
+    def workers(self, ids: Iterable[str]) -> dict[str, WorkerRow]:
+        wanted = sorted(set(ids))
+
+        def fn(s: Session) -> dict[str, WorkerRow]:
+            out = {}
+            for chunk in chunks(wanted):
+                for r in s.execute(select(Worker).where(Worker.id.in_(chunk))).scalars():
+                    out[r.id] = WorkerRow(r.id, r.host, r.pid, r.started, r.command, r.heartbeat, r.stopped)
+            return out
+
+        return self._run("read workers", fn, False)
+
+    # -- leases ------------------------------------------------------------------------------
+
+    def leases(self, study_name: str, kind: str) -> list[LeaseRow]:
+        _check_kind(kind)
+
+        def fn(s: Session) -> list[LeaseRow]:
+            stmt = select(Lease).where(Lease.study_name == study_name, Lease.kind == kind).order_by(Lease.item)
+            return [LeaseRow(r.study_name, r.kind, r.item, r.owner, r.state, r.trial_number) for r in s.execute(stmt).scalars()]
+
+        return self._run("read leases", fn, False)
+
+    def claim(self, study_name: str, kind: str, items: Sequence[int], owner: str) -> list[int]:
+        """Claim ``items`` for ``owner``; returns those it got (others hold the rest), in order.
+
+        Each item is its own insert under a savepoint: a key that exists already, whoever made it
+        and whenever, only skips that item.
+        """
+        _check_kind(kind)
+
+        def fn(s: Session) -> list[int]:
+            now = s.execute(select(server_epoch())).scalar_one()
+            got = []
+            for item in items:
+                try:
+                    with s.begin_nested():
+                        s.execute(insert(Lease).values(study_name=study_name, kind=kind, item=int(item), owner=owner,
+                                                       state="running", claimed_at=now))
+                    got.append(int(item))
+                except IntegrityError:
+                    pass
+            return got
+
+        return self._run("claim work", fn)
+
+    def set_trial_number(self, study_name: str, kind: str, item: int, owner: str, number: int) -> None:
+        self._run("record a lease's trial", lambda s: s.execute(
+            update(Lease).where(Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item == item,
+                                Lease.owner == owner).values(trial_number=number)))
+
+    def adopt_done(self, study_name: str, kind: str, items: dict[int, int | None]) -> int:
+        """Record items evaluated without a lease (older versions, imports) as done; returns how many."""
+        _check_kind(kind)
+
+        def fn(s: Session) -> int:
+            now = s.execute(select(server_epoch())).scalar_one()
+            added = 0
+            for item, number in sorted(items.items()):
+                try:
+                    with s.begin_nested():
+                        s.execute(insert(Lease).values(study_name=study_name, kind=kind, item=int(item), owner="adopted",
+                                                       state="done", trial_number=number, claimed_at=now))
+                    added += 1
+                except IntegrityError:
+                    pass
+            return added
+
+        return self._run("adopt finished work", fn)
+
+    def release(self, study_name: str, kind: str, items: Sequence[int], owner: str) -> list[LeaseRow]:
+        """Delete ``owner``'s running leases on ``items`` (interrupted or failed work); returns them."""
+        return self._delete_running(study_name, kind, items, owner, "release leases")
+
+    def reclaim(self, study_name: str, kind: str, owner: str) -> list[LeaseRow]:
+        """Delete every running lease of the (dead) ``owner`` in this study; returns what it freed.
+
+        Concurrent reclaimers of the same owner each get the leases they deleted, never the same one.
+        """
+        return self._delete_running(study_name, kind, None, owner, "reclaim leases")
+
+    def _delete_running(self, study_name: str, kind: str, items: Sequence[int] | None, owner: str,
+                        what: str) -> list[LeaseRow]:
+        _check_kind(kind)
+
+        def fn(s: Session) -> list[LeaseRow]:
+            cond = [Lease.study_name == study_name, Lease.kind == kind, Lease.owner == owner, Lease.state == "running"]
+            groups = [None] if items is None else list(chunks(sorted({int(i) for i in items})))
+            freed = []
+            for chunk in groups:
+                where = and_(*cond, *(() if chunk is None else (Lease.item.in_(chunk),)))
+                rows = s.execute(select(Lease).where(where).with_for_update()).scalars().all()
+                found = [LeaseRow(r.study_name, r.kind, r.item, r.owner, r.state, r.trial_number) for r in rows]
+                if found:
+                    s.execute(delete(Lease).where(where, Lease.item.in_([r.item for r in found])))
+                freed += found
+            return freed
+
+        return self._run(what, fn)
+
+    def commit(self, study_name: str, kind: str, items: Sequence[int], owner: str,
+               records: Sequence[RunRecord]) -> bool:
+        """Store ``records`` and mark ``owner``'s leases on ``items`` done, in one transaction.
+
+        Returns False, writing nothing, when any of the leases is no longer ``owner``'s running
+        lease (it was reclaimed after its owner was taken for dead). Raises StorageError when the
+        database refuses the write (then nothing is written either).
+        """
+        _check_kind(kind)
+        wanted = sorted({int(i) for i in items})
+        now = dt.datetime.now(dt.timezone.utc)
+        try:
+            with self._write.begin() as s:
+                changed = 0
+                for chunk in chunks(wanted):
+                    changed += s.execute(
+                        update(Lease)
+                        .where(Lease.study_name == study_name, Lease.kind == kind, Lease.item.in_(chunk),
+                               Lease.owner == owner, Lease.state == "running")
+                        .values(state="done")
+                    ).rowcount
+                if changed != len(wanted):
+                    raise _NotYours()
+                insert_runs(s, [r.row(now) for r in records], [r.evaluations for r in records])
+            return True
+        except _NotYours:
+            return False
+        except SQLAlchemyError as exc:
+            raise StorageError(
+                f"could not store {len(records)} runs in {self.label} (nothing written): {describe_error(exc)}"
+            ) from None
+
+
+class _NotYours(Exception):
+    """Raised inside :meth:`LeaseStore.commit` to roll back when a lease was reclaimed."""
