@@ -51,6 +51,10 @@ def _sqlite_epoch(element: server_epoch, compiler: Any, **kw: Any) -> str:
     return "((julianday('now') - 2440587.5) * 86400.0)"
 
 
+LeaseKey = tuple[str, str, int]
+"""(study_name, kind, item): what one lease is on."""
+
+
 @dataclass(frozen=True)
 class WorkerRow:
     """A worker as stored: identity, liveness facts (server clock) and whether it stopped cleanly."""
@@ -230,57 +234,59 @@ class LeaseStore:
 
         return self._run("adopt finished work", fn)
 
-    def release(self, study_name: str, kind: str, items: Sequence[int], owner: str) -> list[LeaseRow]:
-        """Delete ``owner``'s running leases on ``items`` (interrupted or failed work); returns them."""
-        return self._delete_running(study_name, kind, items, owner, "release leases")
+    def release(self, keys: Sequence[LeaseKey], owner: str) -> list[LeaseRow]:
+        """Delete ``owner``'s running leases on ``keys`` (interrupted or failed work); returns them."""
+        return self._delete_running(keys, owner, "release leases")
 
     def reclaim(self, study_name: str, kind: str, owner: str) -> list[LeaseRow]:
         """Delete every running lease of the (dead) ``owner`` in this study; returns what it freed.
 
         Concurrent reclaimers of the same owner each get the leases they deleted, never the same one.
         """
-        return self._delete_running(study_name, kind, None, owner, "reclaim leases")
+        mine = [(r.study_name, r.kind, r.item) for r in self.leases(study_name, kind)
+                if r.owner == owner and r.state == "running"]
+        return self._delete_running(mine, owner, "reclaim leases")
 
-    def _delete_running(self, study_name: str, kind: str, items: Sequence[int] | None, owner: str,
-                        what: str) -> list[LeaseRow]:
-        _check_kind(kind)
+    def transfer(self, keys: Sequence[LeaseKey], old_owner: str, new_owner: str) -> bool:
+        """Give ``old_owner``'s running leases on ``keys`` to ``new_owner``: all of them, or none
+        (False) when any is no longer ``old_owner``'s."""
+        try:
+            with self._write.begin() as s:
+                moved = sum(s.execute(update(Lease).where(_key(k), Lease.owner == old_owner, Lease.state == "running")
+                                      .values(owner=new_owner)).rowcount for k in keys)
+                if moved != len(set(keys)):
+                    raise _NotYours()
+            return True
+        except _NotYours:
+            return False
+        except SQLAlchemyError as exc:
+            raise StorageError(f"could not take over leases in {self.label}: {describe_error(exc)}") from None
 
+    def _delete_running(self, keys: Sequence[LeaseKey], owner: str, what: str) -> list[LeaseRow]:
         def fn(s: Session) -> list[LeaseRow]:
-            cond = [Lease.study_name == study_name, Lease.kind == kind, Lease.owner == owner, Lease.state == "running"]
-            groups = [None] if items is None else list(chunks(sorted({int(i) for i in items})))
             freed = []
-            for chunk in groups:
-                where = and_(*cond, *(() if chunk is None else (Lease.item.in_(chunk),)))
-                rows = s.execute(select(Lease).where(where).with_for_update()).scalars().all()
-                found = [LeaseRow(r.study_name, r.kind, r.item, r.owner, r.state, r.trial_number) for r in rows]
-                if found:
-                    s.execute(delete(Lease).where(where, Lease.item.in_([r.item for r in found])))
-                freed += found
+            for k in sorted(set(keys)):
+                cond = (_key(k), Lease.owner == owner, Lease.state == "running")
+                row = s.execute(select(Lease).where(*cond).with_for_update()).scalar_one_or_none()
+                if row is not None and s.execute(delete(Lease).where(*cond)).rowcount:
+                    freed.append(LeaseRow(row.study_name, row.kind, row.item, row.owner, row.state, row.trial_number))
             return freed
 
         return self._run(what, fn)
 
-    def commit(self, study_name: str, kind: str, items: Sequence[int], owner: str,
-               records: Sequence[RunRecord]) -> bool:
-        """Store ``records`` and mark ``owner``'s leases on ``items`` done, in one transaction.
+    def commit(self, keys: Sequence[LeaseKey], owner: str, records: Sequence[RunRecord]) -> bool:
+        """Store ``records`` and mark ``owner``'s leases on ``keys`` done, in one transaction.
 
         Returns False, writing nothing, when any of the leases is no longer ``owner``'s running
         lease (it was reclaimed after its owner was taken for dead). Raises StorageError when the
         database refuses the write (then nothing is written either).
         """
-        _check_kind(kind)
-        wanted = sorted({int(i) for i in items})
+        wanted = sorted(set(keys))
         now = dt.datetime.now(dt.timezone.utc)
         try:
             with self._write.begin() as s:
-                changed = 0
-                for chunk in chunks(wanted):
-                    changed += s.execute(
-                        update(Lease)
-                        .where(Lease.study_name == study_name, Lease.kind == kind, Lease.item.in_(chunk),
-                               Lease.owner == owner, Lease.state == "running")
-                        .values(state="done")
-                    ).rowcount
+                changed = sum(s.execute(update(Lease).where(_key(k), Lease.owner == owner, Lease.state == "running")
+                                        .values(state="done")).rowcount for k in wanted)
                 if changed != len(wanted):
                     raise _NotYours()
                 insert_runs(s, [r.row(now) for r in records], [r.evaluations for r in records])
@@ -291,6 +297,11 @@ class LeaseStore:
             raise StorageError(
                 f"could not store {len(records)} runs in {self.label} (nothing written): {describe_error(exc)}"
             ) from None
+
+
+def _key(key: LeaseKey) -> Any:
+    study_name, kind, item = key
+    return and_(Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item == int(item))
 
 
 class _NotYours(Exception):

@@ -28,6 +28,7 @@ from db.storage import (
     prepare_schema,
     resolve_url,
     run_columns,
+    schema_lock,
     writing,
 )
 
@@ -264,6 +265,10 @@ class ResultsDB:
     def __repr__(self) -> str:
         return f"ResultsDB({display_url(self.url)!r})"
 
+    def schema_lock(self) -> Any:
+        """A context manager serialising schema creation across processes (``db.storage.schema_lock``)."""
+        return schema_lock(self._engine)
+
     def leases(self) -> "LeaseStore":
         """The coordination tables (workers, leases) of this database."""
         from db.leases import LeaseStore
@@ -395,6 +400,26 @@ class ResultsDB:
         if phase is not None:
             stmt = stmt.where(Run.phase == phase)
         return int(self._read(lambda s: s.execute(stmt).scalar_one()))
+
+    def trial_finals(self, study_name: str, trial_numbers: Iterable[int]) -> dict[int, list[float | None]]:
+        """Per trial number of ``study_name``: its rows' final returns (None for NULL), by seed."""
+        numbers = sorted({operator.index(t) for t in trial_numbers})
+
+        def fetch(s: Session) -> dict[int, list[float | None]]:
+            out: dict[int, list[float | None]] = {n: [] for n in numbers}
+            for chunk in chunks(numbers):
+                stmt = (select(Run.trial_number, Run.final_return)
+                        .where(Run.study_name == study_name, Run.trial_number.in_(chunk)).order_by(Run.seed))
+                for number, final in s.execute(stmt):
+                    out[number].append(final)
+            return out
+
+        return self._read(fetch)
+
+    def final_seeds(self, study_name: str) -> set[int]:
+        """The seeds of the final agents stored for ``study_name``."""
+        stmt = select(Run.seed).where(Run.study_name == study_name, Run.phase == "final")
+        return set(self._read(lambda s: [int(x) for x in s.execute(stmt).scalars()]))
 
     def seeds(self, task: str, phase: str | None = None) -> set[int]:
         """Every seed recorded for ``task`` (in ``phase``, if given)."""

@@ -43,6 +43,12 @@ def decimals(start_tenths: int, stop_tenths: int) -> tuple[float, ...]:
     return tuple(round(k / 10, 1) for k in range(start_tenths, stop_tenths + 1))
 
 
+ZERO_AXES: tuple[str, ...] = ("outer_momentum", "bias_lr")
+"""Axes that ``--with-zero`` starts at 0.0: the paper's table of optima has maze Nesterov mu = 0.0
+and breakout biased-init alpha = 0.0, outside the text's grids. (sigma = 0 is no update at all, and
+the bias momentum axis starts at 0.0 already.)"""
+
+
 @dataclass(frozen=True)
 class Grid:
     """The outer-PPO grid of one method: the product of ``axes`` (name -> values)."""
@@ -50,15 +56,20 @@ class Grid:
     method: str
     axes: tuple[tuple[str, tuple[float, ...]], ...]
 
-    def points(self, stride: int = 1) -> list[dict[str, float]]:
+    def values(self, name: str, with_zero: bool = False) -> tuple[float, ...]:
+        """The values of axis ``name``; with ``with_zero``, 0.0 first on the ZERO_AXES."""
+        values = dict(self.axes)[name]
+        return (0.0, *values) if with_zero and name in ZERO_AXES and 0.0 not in values else values
+
+    def points(self, stride: int = 1, with_zero: bool = False) -> list[dict[str, float]]:
         """Every grid point (first axis slowest); ``stride`` > 1 keeps every stride-th value per axis."""
         pts: list[dict[str, float]] = [{}]
-        for name, values in self.axes:
-            pts = [dict(p, **{name: v}) for p in pts for v in values[::stride]]
+        for name, _ in self.axes:
+            pts = [dict(p, **{name: v}) for p in pts for v in self.values(name, with_zero)[::stride]]
         return pts
 
-    def bounds(self, name: str) -> tuple[float, float]:
-        values = dict(self.axes)[name]
+    def bounds(self, name: str, with_zero: bool = False) -> tuple[float, float]:
+        values = self.values(name, with_zero)
         return min(values), max(values)
 
 

@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from sweeper.errors import UsageError
+from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
     add_completion=False,
@@ -69,12 +69,18 @@ def baseline(
     preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed (also seeds the agents' seeds)"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every trial, e.g. hidden_size=64"),
+    max_failures: Optional[int] = typer.Option(
+        None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
+        "default: the target"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
-    """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial."""
+    """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
+
+    Run the same command on several machines against one PostgreSQL --storage to share the work;
+    together they stop at exactly --trials COMPLETE trials."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet)
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures)
 
 
 @app.command()
@@ -85,12 +91,19 @@ def grid(
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
     chunk: int = typer.Option(40, "--chunk", help="grid points trained together in one compiled program (x4 seeds)"),
+    seed: Optional[int] = typer.Option(None, "--seed", help="seeds the points' agent seeds (default: the baseline study's --seed)"),
+    with_zero: bool = typer.Option(
+        False, "--with-zero", help="start the Nesterov momentum and bias learning-rate axes at 0.0 (the paper's table "
+        "of optima has two such points); recorded with the study"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
-    """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point."""
+    """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
+
+    Every point is evaluated exactly once, however many workers share the storage; the command
+    returns when the whole grid is done."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet)
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet, seed, with_zero)
 
 
 @app.command()
@@ -101,12 +114,16 @@ def final(
     trials: int = typer.Option(600, "--trials", help="baseline final = best of the first N completed baseline trials"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
-    """Train each method's best configuration with fresh seeds (phase 'final')."""
+    """Train each method's best configuration with fresh seeds (phase 'final').
+
+    Seeds are claimed one by one, so concurrent commands split them; the configuration is stored
+    with the study, and topping finals up with another one is refused."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet)
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet, allow_partial)
 
 
 @app.command()
@@ -120,12 +137,14 @@ def pipeline(
     chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program"),
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
+    max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
+    with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet)
+    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero)
 
 
 @app.command()
@@ -174,12 +193,20 @@ def report(
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: user errors print one line and exit with code 2, without a traceback."""
+    """Entry point: one line and an exit code, no traceback, for user errors (2), sweeps that cannot
+    go on (1) and SIGINT / SIGTERM (128 + the signal, after releasing running work)."""
+    install_signal_handlers()
     try:
         app(args=argv, standalone_mode=True)
     except UsageError as e:
         typer.echo(f"error: {e}", err=True)
         sys.exit(2)
+    except SweepError as e:
+        typer.echo(f"error: {e}", err=True)
+        sys.exit(1)
+    except Interrupted as e:
+        typer.echo(f"interrupted by {e}: running work released; re-run the command to continue", err=True)
+        sys.exit(128 + e.signum)
 
 
 if __name__ == "__main__":

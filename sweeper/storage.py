@@ -7,7 +7,8 @@ path, a file that is not a database or an unreachable server is a :class:`UsageE
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import optuna
 from sqlalchemy.exc import SQLAlchemyError
@@ -17,12 +18,22 @@ from sweeper.errors import UsageError
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
+CREATE_ATTEMPTS = 6
+
 
 @dataclass
 class Storage:
     url: str
-    results: db.ResultsDB
-    optuna: optuna.storages.BaseStorage
+    results: db.ResultsDB = field(repr=False)
+    optuna: optuna.storages.BaseStorage = field(repr=False)
+    leases: db.LeaseStore = field(repr=False)
+
+    def __repr__(self) -> str:
+        return f"Storage({db.storage.display_url(self.url)!r})"
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.url.startswith("sqlite")
 
     def close(self) -> None:
         self.results.close()
@@ -41,13 +52,21 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     except db.StorageError as e:
         raise UsageError(f"storage: {e}") from None
     resolved = results.url
-    kwargs = {"connect_args": {"timeout": 60}} if resolved.startswith("sqlite") else {}
-    try:
-        storage = optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
-    except (SQLAlchemyError, ValueError, RuntimeError) as e:
-        results.close()
-        raise UsageError(f"storage {results.label}: Optuna cannot use it: {' '.join(str(e).split())[:300]}") from None
-    return Storage(resolved, results, storage)
+    # PostgreSQL: test pooled connections before use, so a connection the server dropped (a restart,
+    # pg_terminate_backend) is replaced instead of failing the next heartbeat or tell.
+    kwargs = {"connect_args": {"timeout": 60}} if resolved.startswith("sqlite") else {"pool_pre_ping": True}
+    for attempt in range(CREATE_ATTEMPTS):
+        try:
+            # workers starting together on a new database create Optuna's tables one at a time
+            with results.schema_lock():
+                storage = optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
+            break
+        except (SQLAlchemyError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
+            if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
+                results.close()
+                raise UsageError(f"storage {results.label}: Optuna cannot use it: {' '.join(str(e).split())[:300]}") from None
+            time.sleep(0.3 * (attempt + 1))
+    return Storage(resolved, results, storage, results.leases())
 
 
 def study_names(storage: Storage) -> list[str]:

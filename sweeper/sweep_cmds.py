@@ -7,9 +7,12 @@ from typing import Iterator, Sequence
 
 from sweeper import progress as P
 from sweeper import sweeps
+from sweeper.baseline import check_target
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
-from sweeper.storage import open_storage
+from sweeper.grids import grid_of
+from sweeper.leases import Worker
+from sweeper.storage import Storage, open_storage
 
 
 @contextlib.contextmanager
@@ -21,10 +24,12 @@ def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
 
         def on(event: str, f: dict) -> None:
             if event == "trials":
-                bars.update(outer, total=f["target"], completed=f["done"])
+                running = f" ({f['running']} running)" if f.get("running") else ""
+                bars.update(outer, total=f["target"], completed=f["done"], info=running)
+            elif event == "waiting":
+                bars.update(outer, info=f.get("reason") or "waiting for other workers' trials")
             elif event == "batch":
-                what = f"{f['agents']} agents" + (f", {f['trials']} trial(s)" if "trials" in f else f", {', '.join(f['methods'])}")
-                bars.reset(inner, total=f["segments"], visible=True, info=f"{what} (compiling)")
+                bars.reset(inner, total=f["segments"], visible=True, info=f"{f['label']}: {f['agents']} agents (compiling)")
             elif event == "segment":
                 finite = [r for r in f["returns"] if r is not None]
                 best = f"  best eval {max(finite):.2f}" if finite else ""
@@ -35,58 +40,81 @@ def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
         yield on
 
 
-def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str]) -> sweeps.SweepOptions:
+def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str],
+                   max_failures: int | None = None) -> sweeps.SweepOptions:
     t = get_task(task)
     get_preset(preset)
-    return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(parse_sets(sets, t).items())))
+    return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(parse_sets(sets, t).items())),
+                               max_failures=max_failures)
 
 
-def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], quiet: bool) -> None:
-    options = _sweep_options(task, preset, seed, sets)
-    if trials <= 0:
-        raise UsageError(f"--trials {trials} is not allowed; allowed: a positive integer")
-    with open_storage(storage) as st, _display(f"{task}/baseline trials", quiet) as on:
-        study = sweeps.run_baseline(st, task, trials, options, on)
-        best = study.best_trial
-        P.console.print(f"{study.study_name}: {len(sweeps.complete_trials(study))} complete trials; best value "
-                        f"{best.value:.3f} (trial {best.number}); storage {st.results.label}")
+@contextlib.contextmanager
+def _storage(url: str | None, command: str) -> Iterator[tuple[Storage, Worker]]:
+    """Open the storage, say which one it is (the default depends on the current directory), and
+    hold it for this sweep command (``sweeps.session``)."""
+    with open_storage(url) as st:
+        P.console.print(f"storage: {st.results.label}", highlight=False)
+        with sweeps.session(st, command) as worker:
+            yield st, worker
 
 
-def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: int, quiet: bool) -> None:
+def _best_line(study) -> str:
+    complete = sweeps.complete_trials(study)
+    if not complete:
+        return f"{study.study_name}: no complete trial"
+    best = max(complete, key=lambda t: t.value)
+    return f"{study.study_name}: {len(complete)} complete trials; best value {best.value:.3f} (trial {best.number})"
+
+
+def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], quiet: bool,
+             max_failures: int | None = None) -> None:
+    options = _sweep_options(task, preset, seed, sets, max_failures)
+    check_target(trials)
+    with _storage(storage, f"baseline --task {task}") as (st, worker), _display(f"{task}/baseline trials", quiet) as on:
+        study = sweeps.run_baseline(st, task, trials, options, on, worker)
+        P.console.print(_best_line(study), highlight=False)
+
+
+def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: int, quiet: bool,
+         seed: int | None = None, with_zero: bool = False) -> None:
     get_task(task)
-    with open_storage(storage) as st, _display(f"{task}/{method} grid points", quiet) as on:
-        study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, progress=on)
-        best = study.best_trial
-        point = {k: best.params[k] for k in best.params}
-        P.console.print(f"{study.study_name}: best grid point {point} with value {best.value:.3f}")
+    grid_of(method)
+    with _storage(storage, f"grid {method} --task {task}") as (st, worker), \
+            _display(f"{task}/{method} grid points", quiet) as on:
+        study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker)
+        P.console.print(_best_line(study), highlight=False)
 
 
-def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, quiet: bool) -> None:
+def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, quiet: bool,
+          allow_partial: bool = False) -> None:
     get_task(task)
     methods = sweeps.methods_arg(method)
-    with open_storage(storage) as st, _display(f"{task} finals", quiet) as on:
-        added = sweeps.run_final(st, task, methods, seeds, trials, preset, on)
-        P.console.print(f"{task}: final agents added per method: {added}")
+    with _storage(storage, f"final --task {task}") as (st, worker), _display(f"{task} finals", quiet) as on:
+        added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker)
+        P.console.print(f"{task}: final agents added per method: {added}", highlight=False)
 
 
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
-             chunk: int, seed: int, sets: Sequence[str], quiet: bool) -> None:
+             chunk: int, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
+             with_zero: bool = False) -> None:
     """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
     from studies import search_space as S
 
-    options = _sweep_options(task, preset, seed, sets)
+    options = _sweep_options(task, preset, seed, sets, max_failures)
     p = get_preset(preset)
-    trials = trials or p.pipeline_trials or S.BASELINE_TRIALS
+    trials = check_target(trials or p.pipeline_trials or S.BASELINE_TRIALS)
     freeze_at = freeze_at or p.pipeline_freeze_at or S.FREEZE_AT
     seeds = seeds or p.pipeline_final_seeds or S.FINAL_SEEDS
     if not 0 < freeze_at <= trials:
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
-    with open_storage(storage) as st:
+    with _storage(storage, f"pipeline --task {task}") as (st, worker):
         with _display(f"{task}/baseline trials", quiet) as on:
-            sweeps.run_baseline(st, task, trials, options, on)
+            sweeps.run_baseline(st, task, trials, options, on, worker)
         for method in S.GRIDS:
             with _display(f"{task}/{method} grid points", quiet) as on:
-                sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, progress=on)
+                sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker)
         with _display(f"{task} finals", quiet) as on:
-            added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, on)
-        P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; storage {st.results.label}")
+            added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
+                                     worker=worker)
+        P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
+                        f"storage {st.results.label}", highlight=False)

@@ -38,10 +38,11 @@ def test_claims_are_exclusive_and_commit_checks_ownership(store, make_record):
     assert leases.claim("s/baseline", "final", [1, 2, 3], a) == [1, 2, 3]
     assert leases.claim("s/baseline", "final", [2, 3, 4], b) == [4]
     rec = lambda seed: make_record(study_name="s/baseline", trial_number=None, phase="final", seed=seed)  # noqa: E731
+    key = lambda *items: [("s/baseline", "final", i) for i in items]  # noqa: E731
     # b cannot store a's items; nothing is written
-    assert not leases.commit("s/baseline", "final", [1, 4], b, [rec(1), rec(4)])
+    assert not leases.commit(key(1, 4), b, [rec(1), rec(4)])
     assert store.count_runs() == 0
-    assert leases.commit("s/baseline", "final", [1, 2], a, [rec(1), rec(2)])
+    assert leases.commit(key(1, 2), a, [rec(1), rec(2)])
     assert store.count_runs() == 2
     states = {(r.item, r.owner, r.state) for r in leases.leases("s/baseline", "final")}
     assert states == {(1, a, "done"), (2, a, "done"), (3, a, "running"), (4, b, "running")}
@@ -50,8 +51,12 @@ def test_claims_are_exclusive_and_commit_checks_ownership(store, make_record):
     assert [r.item for r in freed] == [3]
     assert leases.claim("s/baseline", "final", [1, 2, 3], b) == [3]
     # a reclaimed lease no longer lets its old owner write
-    assert not leases.commit("s/baseline", "final", [3], a, [rec(3)])
-    assert leases.release("s/baseline", "final", [3, 4], b) and leases.leases("s/baseline", "final")[-1].item == 2
+    assert not leases.commit(key(3), a, [rec(3)])
+    # a take-over is all or nothing
+    c = leases.register("h", 3, None, "x")
+    assert not leases.transfer(key(3, 1), b, c) and leases.transfer(key(3, 4), b, c)
+    assert [r.item for r in leases.release(key(3, 4), c)] == [3, 4]
+    assert [r.item for r in leases.leases("s/baseline", "final")] == [1, 2]
 
 
 def test_concurrent_claims_give_every_item_to_exactly_one_worker(store):

@@ -1,0 +1,156 @@
+"""The baseline stage: Optuna TPE over the paper's search space until N trials are COMPLETE.
+
+Exactly N: a worker asks for a new trial only under the study lock and only while COMPLETE plus
+RUNNING trials are fewer than the target, so concurrent workers never overshoot it; a trial that
+FAILs frees its place, and a worker whose last trials are others' waits for them (reclaiming dead
+owners) instead of leaving the target short. Each trial's sampling randomness is derived from
+(study seed, trial number) and its 4 agent seeds from (study seed, study, trial number).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import optuna
+from optuna.trial import TrialState
+
+from studies import search_space as S
+from sweeper import optuna_studies as O
+from sweeper import runner
+from sweeper.config import get_preset, get_task, resolve
+from sweeper.errors import SweepError, UsageError
+from sweeper.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
+from sweeper.leases import Worker
+from sweeper.settle import fail, settle
+from sweeper.storage import Storage
+
+MAX_TRIALS = 1_000_000
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    preset: str
+    seed: int = 0
+    sets: tuple[tuple[str, object], ...] = ()  # fixed values; a fixed searched dimension is not searched
+    max_failures: int | None = None  # FAILed trials (no finite evaluation) before the sweep stops; None: the target
+
+
+def base_attrs(task: str, options: SweepOptions) -> dict:
+    return {"task": task, "preset": options.preset, "sets": [list(s) for s in options.sets]}
+
+
+def tuning_seeds(base_seed: int, study: str, number: int) -> list[int]:
+    """The agent seeds of trial (or grid point) ``number``: SEEDS_PER_TRIAL distinct seeds from the
+    tuning range, drawn without replacement from (seed, number, study name)."""
+    lo, hi = S.TUNING_SEED_RANGE
+    rng = np.random.default_rng([base_seed, number] + [ord(c) for c in study])
+    return sorted(int(s) for s in rng.choice(hi - lo + 1, size=S.SEEDS_PER_TRIAL, replace=False) + lo)
+
+
+def searched(fixed: dict) -> tuple[S.Dimension, ...]:
+    """The search space less the dimensions fixed with ``--set`` (fixed values are not searched)."""
+    return tuple(d for d in S.BASELINE_SPACE if d.name not in fixed)
+
+
+def suggest_baseline(trial: optuna.Trial, fixed: dict) -> dict:
+    """Sample the paper's search space (less ``fixed`` dimensions); returns hyperparameter values."""
+    values = {}
+    for d in searched(fixed):
+        if d.scale == "pow2":
+            values[d.name] = 2 ** trial.suggest_int(f"log2_{d.name}", int(d.low), int(d.high))
+        elif d.scale == "int":
+            values[d.name] = trial.suggest_int(d.name, int(d.low), int(d.high))
+        else:
+            values[d.name] = trial.suggest_float(d.name, d.low, d.high, log=d.scale == "log")
+    return values
+
+
+def check_target(trials: int, flag: str = "--trials") -> int:
+    if not 0 < trials <= MAX_TRIALS:
+        raise UsageError(f"{flag} {trials} is not allowed; allowed: 1..{MAX_TRIALS:,}")
+    return trials
+
+
+class BaselineStage:
+    """``{task}/baseline`` toward ``target`` COMPLETE trials (a Stage of ``sweeper.jobs``)."""
+
+    def __init__(self, storage: Storage, worker: Worker, task: str, target: int, options: SweepOptions,
+                 progress: Progress = noop) -> None:
+        get_task(task)
+        get_preset(options.preset)
+        self.storage, self.worker, self.task, self.options = storage, worker, task, options
+        self.target = check_target(target)
+        self.max_failures = options.max_failures if options.max_failures is not None else self.target
+        if self.max_failures <= 0:
+            raise UsageError(f"--max-failures {self.max_failures} is not allowed; allowed: a positive integer")
+        self.fixed = dict(options.sets)
+        name = O.study_name(task, "baseline")
+        existing = O.load_study(storage, name)
+        tpe_args = O.recorded_tpe_args(existing)
+        attrs = dict(base_attrs(task, options), method="baseline", search_space=S.space_signature(searched(self.fixed)),
+                     optuna_version=optuna.__version__, seed=options.seed)
+        self.study = O.open_study(storage, name, O.tpe_sampler(options.seed, tpe_args),
+                                  dict(attrs, sampler=O.sampler_record(options.seed, tpe_args)) if existing is None
+                                  else attrs)
+        self.study.set_user_attr("target", self.target)  # the latest command's: a target can be lowered
+        self.progress = progress
+
+    # -- counts -----------------------------------------------------------------------------
+    def _counts(self) -> dict[str, int]:
+        trials = self.study.get_trials(deepcopy=False)
+        return {
+            "done": sum(t.state == TrialState.COMPLETE for t in trials),
+            "running": sum(t.state == TrialState.RUNNING for t in trials),
+            "diverged": sum(t.state == TrialState.FAIL and t.user_attrs.get("failure") == NO_FINITE_EVALUATION
+                            for t in trials),
+        }
+
+    def report(self) -> dict:
+        return dict(self._counts(), target=self.target)
+
+    def done(self) -> bool:
+        return self._counts()["done"] >= self.target
+
+    def reclaim(self) -> None:
+        settle(self.storage, self.worker, self.study, "trial")
+
+    # -- work -------------------------------------------------------------------------------
+    def next_job(self, slots: int) -> Job | None:
+        name = self.study.study_name
+        with self.storage.leases.study_lock(name):
+            counts = self._counts()
+            if counts["done"] + counts["running"] >= self.target:
+                return None
+            if counts["diverged"] >= self.max_failures:
+                raise SweepError(
+                    f"{name}: {counts['diverged']} trials failed (an agent never had a finite evaluation), the cap "
+                    f"(--max-failures {self.max_failures}); {counts['done']}/{self.target} complete. Check the "
+                    "search space and the --set values, or raise --max-failures")
+            trial = O.with_retries("asking for a trial", self.study.ask)
+            self.storage.leases.claim(name, "trial", [trial.number], self.worker.id)
+            self.storage.leases.set_trial_number(name, "trial", trial.number, self.worker.id, trial.number)
+            try:
+                values = suggest_baseline(trial, self.fixed)
+                cfg = resolve(self.task, "baseline", self.options.preset, {**self.fixed, **values})
+            except BaseException:
+                self.storage.leases.release([(name, "trial", trial.number)], self.worker.id)
+                fail(self.storage, self.study, trial.number, "invalid configuration")
+                raise
+            seeds = tuning_seeds(self.options.seed, name, trial.number)
+            trial.set_user_attr("hyperparameters", cfg.hyperparameters())
+            trial.set_user_attr("seeds", seeds)
+            trial.set_user_attr("owner", self.worker.id)
+        unit = Unit((name, "trial", trial.number), trial.number, range(len(seeds)))
+        return Job("sweep", [cfg] * len(seeds), seeds, [unit], label=f"{name} trial {trial.number}")
+
+    def finish(self, job: Job, result: runner.BatchResult) -> None:
+        if store(self.storage, self.worker, job, result):
+            (unit,) = job.units
+            value = trial_value([a.final_return for a in result.agents])
+            O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION)
+
+    def abort(self, job: Job, reason: str) -> None:
+        for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
+            if self.storage.leases.release([unit.key], self.worker.id):
+                fail(self.storage, self.study, unit.trial_number, reason)

@@ -1,0 +1,184 @@
+"""The final stage: each method's chosen configuration trained with fresh seeds, exactly once.
+
+Seeds are ``FINAL_SEED_START + i`` (disjoint from every tuning seed) and leased one by one
+(``db.leases``, kind 'final'), so concurrent ``final`` commands split them instead of each
+training all of them. The configuration a method's finals use is stored with its study
+(``final_config``) by the first command; a later command that would top them up with another
+configuration is refused. An outer method's finals wait for a grid that other workers are still
+finishing, and refuse a grid with unclaimed points unless ``allow_partial``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import optuna
+
+from studies import hparams as H
+from studies import search_space as S
+from sweeper import optuna_studies as O
+from sweeper import runner
+from sweeper.config import RunConfig, get_method, get_task, resolve
+from sweeper.errors import UsageError
+from sweeper.freeze import baseline_study, settled_best
+from sweeper.grids import chunk_size, grid_status
+from sweeper.jobs import POLL_SECONDS, Job, Progress, Unit, noop, store
+from sweeper.leases import Worker
+from sweeper.settle import settle
+from sweeper.storage import Storage
+
+
+@dataclass
+class Plan:
+    method: str
+    study: str
+    cfg: RunConfig
+    seeds: list[int]
+    source: str
+
+
+def _same(a: dict, b: dict) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(json.loads(json.dumps(b)), sort_keys=True)
+
+
+class FinalStage:
+    """Final agents of ``methods`` on ``task`` (a Stage of ``sweeper.jobs``)."""
+
+    def __init__(self, storage: Storage, worker: Worker, task: str, methods: Sequence[str], seeds: int,
+                 baseline_trials: int, preset: str | None = None, allow_partial: bool = False,
+                 chunk: int | None = None, progress: Progress = noop) -> None:
+        get_task(task)
+        for m in methods:
+            get_method(m)
+        if seeds <= 0:
+            raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+        if chunk is not None and chunk <= 0:
+            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+        self.storage, self.worker, self.task, self.chunk = storage, worker, task, chunk
+        self.allow_partial, self.progress = allow_partial, progress
+        base = baseline_study(storage, task)
+        base_preset = base.user_attrs["preset"]
+        if preset is not None and preset != base_preset:
+            raise UsageError(f"--preset {preset!r}: the baseline study of {task!r} used preset {base_preset!r}; finals inherit it")
+        wanted = [S.FINAL_SEED_START + i for i in range(seeds)]
+        self.plans: list[Plan] = []
+        self.added = {m: 0 for m in methods}
+        for m in methods:
+            trial, source, study = self._chosen(m, base, baseline_trials)
+            hp = trial.user_attrs["hyperparameters"]
+            cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
+            plan = Plan(m, study.study_name, cfg, wanted, source)
+            self._record(study, plan)
+            self._adopt(plan)
+            self.plans.append(plan)
+            have = len(self._done(plan))
+            progress("plan", {"method": m, "source": source, "have": have, "todo": len(wanted) - have})
+
+    # -- configurations ---------------------------------------------------------------------
+    def _chosen(self, method: str, base: optuna.Study,
+                baseline_trials: int) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+        if method == "baseline":
+            best = settled_best(self.storage, self.worker, base, baseline_trials, strict=False, progress=self.progress)
+            n = len(O.complete_trials(base))
+            return best, f"best of the first {min(baseline_trials, n)} completed baseline trials: trial {best.number}", base
+        study = O.load_study(self.storage, O.study_name(self.task, method))
+        if study is None:
+            raise UsageError(f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first")
+        while True:
+            done, held, target = grid_status(self.storage, self.task, method)
+            if done >= target or (self.allow_partial and not held):
+                break
+            if not held:
+                raise UsageError(
+                    f"the {method} grid of {self.task!r} has {done}/{target} points; finish it with "
+                    f"`sweeper grid {method} --task {self.task}`, or pass --allow-partial to use what is there")
+            self.progress("waiting", {"reason": f"{study.study_name}: {held} grid points still training"})
+            time.sleep(POLL_SECONDS)
+            settle(self.storage, self.worker, study, "grid")
+        complete = [t for t in O.complete_trials(study) if "grid_id" in t.user_attrs]
+        if not complete:
+            raise UsageError(f"the {method} grid of {self.task!r} has no completed point")
+        best = max(complete, key=lambda t: t.value)
+        return best, f"best of {len(complete)}/{target} grid points: trial {best.number}", study
+
+    def _record(self, study: optuna.Study, plan: Plan) -> None:
+        """Store the finals' configuration once; refuse to top finals up with another one."""
+        record = {"hyperparameters": plan.cfg.hyperparameters(), "source": plan.source}
+        with self.storage.leases.study_lock(study.study_name):
+            stored = study.user_attrs.get("final_config")
+            if stored is not None and not _same(stored["hyperparameters"], record["hyperparameters"]):
+                if self.storage.leases.leases(plan.study, "final") or self.storage.results.final_seeds(plan.study):
+                    raise UsageError(
+                        f"{plan.study}: its final agents were trained with the configuration of {stored['source']}; "
+                        f"this command would use {plan.source}. Top them up with the same choice (the same --trials "
+                        "and grid), or use another --storage")
+            if stored is None or not _same(stored["hyperparameters"], record["hyperparameters"]):
+                study.set_user_attr("final_config", record)
+
+    def _adopt(self, plan: Plan) -> None:
+        """Final rows stored without a lease (version 1 of this code, imports) count as done."""
+        leased = {lease.item for lease in self.storage.leases.leases(plan.study, "final")}
+        rows = self.storage.results.final_seeds(plan.study) - leased
+        if rows:
+            self.storage.leases.adopt_done(plan.study, "final", {s: None for s in rows})
+
+    # -- counts -----------------------------------------------------------------------------
+    def _leases(self, plan: Plan) -> dict[int, str]:
+        return {lease.item: lease.state for lease in self.storage.leases.leases(plan.study, "final")}
+
+    def _done(self, plan: Plan) -> set[int]:
+        return {s for s, state in self._leases(plan).items() if state == "done"} & set(plan.seeds)
+
+    def report(self) -> dict:
+        done = sum(len(self._done(p)) for p in self.plans)
+        return {"done": done, "target": sum(len(p.seeds) for p in self.plans)}
+
+    def done(self) -> bool:
+        return all(len(self._done(p)) == len(p.seeds) for p in self.plans)
+
+    def reclaim(self) -> None:
+        for plan in self.plans:
+            leases = self.storage.leases.leases(plan.study, "final")
+            for owner in self.worker.dead({lease.owner for lease in leases if lease.state == "running"}):
+                self.storage.leases.reclaim(plan.study, "final", owner)
+
+    # -- work -------------------------------------------------------------------------------
+    def next_job(self, slots: int) -> Job | None:
+        groups: dict[tuple, list[Plan]] = {}
+        for plan in self.plans:
+            groups.setdefault(runner.static_key(plan.cfg), []).append(plan)
+        for group in groups.values():
+            free = []
+            for plan in group:
+                leased = self._leases(plan)
+                free += [(plan, s) for s in plan.seeds if s not in leased]
+            if not free:
+                continue
+            take = free[:chunk_size(len(free), self.chunk or len(free), slots)]
+            units, cfgs, seeds = [], [], []
+            for plan in group:
+                mine = self.storage.leases.claim(plan.study, "final", [s for p, s in take if p is plan], self.worker.id)
+                for s in mine:
+                    units.append(Unit((plan.study, "final", s), None, range(len(seeds), len(seeds) + 1)))
+                    cfgs.append(plan.cfg)
+                    seeds.append(s)
+            if units:
+                methods = sorted({u.key[0] for u in units})
+                return Job("final", cfgs, seeds, units, label=f"{self.task} finals ({', '.join(methods)}): "
+                           f"{len(seeds)} agents", extra={"methods": methods})
+        return None
+
+    def finish(self, job: Job, result: runner.BatchResult) -> None:
+        if store(self.storage, self.worker, job, result):
+            for unit in job.units:
+                self.added[self.cfg_method(unit.key[0])] += 1
+
+    def cfg_method(self, study: str) -> str:
+        return next(p.method for p in self.plans if p.study == study)
+
+    def abort(self, job: Job, reason: str) -> None:
+        self.storage.leases.release(job.keys, self.worker.id)
+

@@ -1,0 +1,83 @@
+"""Choosing from the baseline: the frozen base of the grids and the baseline's final configuration.
+
+"The best of the first N COMPLETE trials in trial-number order" is only settled once no trial
+numbered below the N-th complete one is still RUNNING: with parallel workers a lower-numbered trial
+can complete later and change the set. These functions wait for that (reclaiming dead owners on
+the way). The frozen base, once chosen, is stored with the baseline study (``frozen_base``:
+freeze point -> trial number) and read back on every resume, so it never moves.
+"""
+
+from __future__ import annotations
+
+import time
+
+import optuna
+from optuna.trial import TrialState
+
+from studies import hparams as H
+from sweeper import optuna_studies as O
+from sweeper.errors import UsageError
+from sweeper.jobs import POLL_SECONDS, Progress, noop
+from sweeper.leases import Worker
+from sweeper.settle import settle
+from sweeper.storage import Storage
+
+
+def baseline_study(storage: Storage, task: str) -> optuna.Study:
+    study = O.load_study(storage, O.study_name(task, "baseline"))
+    if study is None:
+        raise UsageError(f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first")
+    return study
+
+
+def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, *, strict: bool,
+                 progress: Progress = noop, poll_seconds: float = POLL_SECONDS) -> optuna.trial.FrozenTrial:
+    """The best of the first ``n`` COMPLETE trials, once that set can no longer change.
+
+    ``strict``: fewer than ``n`` COMPLETE (and RUNNING) trials is an error; otherwise the best of
+    all trials is taken once none is RUNNING.
+    """
+    while True:
+        trials = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
+        complete = [t for t in trials if t.state == TrialState.COMPLETE]
+        running = [t for t in trials if t.state == TrialState.RUNNING]
+        if len(complete) >= n:
+            cutoff = complete[n - 1].number
+            if not any(t.number < cutoff for t in running):
+                return max(complete[:n], key=lambda t: t.value)
+        elif strict and len(complete) + len(running) < n:
+            raise UsageError(
+                f"{n}: study {study.study_name!r} has only {len(complete)} completed trials"
+                f"{f' and {len(running)} running' if running else ''}; allowed: 1..{len(complete)} "
+                "(or run more baseline trials)")
+        elif not strict and not running:
+            if not complete:
+                raise UsageError(f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first")
+            return max(complete, key=lambda t: t.value)
+        progress("waiting", {"reason": f"{study.study_name}: trials still running below the choice point"})
+        time.sleep(poll_seconds)
+        settle(storage, worker, study, "trial")
+
+
+def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,
+                progress: Progress = noop) -> tuple[optuna.trial.FrozenTrial, optuna.Study]:
+    """The grids' base: the best of the first ``freeze_at`` COMPLETE baseline trials, chosen once."""
+    study = baseline_study(storage, task)
+    if freeze_at <= 0:
+        raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: a positive integer")
+    key = str(freeze_at)
+    stored = (study.user_attrs.get("frozen_base") or {}).get(key)
+    if stored is None:
+        best = settled_best(storage, worker, study, freeze_at, strict=True, progress=progress)
+        with storage.leases.study_lock(study.study_name):
+            frozen = dict(study.user_attrs.get("frozen_base") or {})
+            stored = frozen.setdefault(key, best.number)
+            study.set_user_attr("frozen_base", frozen)
+    return O.trials_by_number(study)[int(stored)], study
+
+
+def base_overrides(trial: optuna.trial.FrozenTrial) -> dict:
+    """The base values of a baseline trial (every non-outer, non-budget hyperparameter it used)."""
+    hp = trial.user_attrs["hyperparameters"]
+    names = {h.name for h in H.HPARAMS} - set(H.OUTER_NAMES)
+    return {k: v for k, v in hp.items() if k in names}

@@ -1,0 +1,159 @@
+"""The grid stage: every point of an outer method's grid on the frozen base, exactly once.
+
+Points are leased by grid id (``db.leases``, kind 'grid'), never queued: a worker claims free
+points, creates one RUNNING Optuna trial per point (params fixed to the point), trains them
+together, and stores rows and 'done' leases in one transaction. A point whose agents never had a
+finite evaluation is FAIL in Optuna but done all the same, so a resume never trains it again.
+A worker with nothing left to claim waits for the points others hold, reclaiming dead owners, so
+the command returns only on a complete grid. Points that share the base's static config train
+together, ``chunk`` points (x 4 seeds) per compiled program.
+"""
+
+from __future__ import annotations
+
+import math
+
+import optuna
+from optuna.distributions import FloatDistribution
+from optuna.trial import TrialState
+
+from studies import search_space as S
+from sweeper import optuna_studies as O
+from sweeper import runner
+from sweeper.baseline import tuning_seeds
+from sweeper.config import get_preset, get_task, resolve
+from sweeper.errors import UsageError
+from sweeper.freeze import base_overrides, frozen_base
+from sweeper.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
+from sweeper.leases import Worker
+from sweeper.settle import fail, settle
+from sweeper.storage import Storage
+
+LEGACY_DONE_FAILURES = (NO_FINITE_EVALUATION, "diverged")  # "diverged": how version 1 marked such points
+
+
+def grid_of(method: str) -> S.Grid:
+    if method not in S.GRIDS:
+        raise UsageError(f"unknown grid method {method!r}; allowed: {', '.join(S.GRIDS)}")
+    return S.GRIDS[method]
+
+
+def chunk_size(free: int, chunk: int, slots: int) -> int:
+    """Points for the next job: balanced chunks of at most ``chunk``, split over ``slots`` workers."""
+    jobs = min(free, max(math.ceil(free / chunk), slots))
+    return math.ceil(free / max(jobs, 1))
+
+
+class GridStage:
+    """``{task}/{method}`` on the frozen base (a Stage of ``sweeper.jobs``)."""
+
+    def __init__(self, storage: Storage, worker: Worker, task: str, method: str, freeze_at: int,
+                 preset: str | None, chunk: int, seed: int | None = None, with_zero: bool = False,
+                 progress: Progress = noop) -> None:
+        get_task(task)
+        self.grid = grid_of(method)
+        if chunk <= 0:
+            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+        self.storage, self.worker, self.task, self.method, self.chunk = storage, worker, task, method, chunk
+        best, base_study = frozen_base(storage, worker, task, freeze_at, progress)
+        self.preset = base_study.user_attrs["preset"]
+        if preset is not None and preset != self.preset:
+            raise UsageError(f"--preset {preset!r}: the baseline study of {task!r} used preset {self.preset!r}; grids inherit it")
+        self.seed = int(base_study.user_attrs.get("seed", 0)) if seed is None else seed
+        stride = get_preset(self.preset).grid_stride
+        self.points = self.grid.points(stride, with_zero)
+        self.with_zero = with_zero
+        attrs = {"task": task, "method": method, "preset": self.preset, "freeze_at": freeze_at,
+                 "base_trial": best.number, "base": base_overrides(best), "grid": [list(a) for a in self.grid.axes],
+                 "grid_stride": stride, "with_zero": with_zero, "sets": base_study.user_attrs.get("sets", []),
+                 "seed": self.seed}
+        self.study = O.open_study(storage, O.study_name(task, method), optuna.samplers.RandomSampler(seed=self.seed),
+                                  attrs)
+        self.study.set_user_attr("target", len(self.points))
+        self.base = {**dict(tuple(s) for s in attrs["sets"]), **base_overrides(best)}
+        self.distributions = {name: FloatDistribution(*self.grid.bounds(name, with_zero)) for name, _ in self.grid.axes}
+        self._adopt()
+
+    def _adopt(self) -> None:
+        """Points evaluated without a lease (by version 1 of this code, or imported) count as done;
+        version 1's queued points are retired (points are leased now, not queued)."""
+        name = self.study.study_name
+        with self.storage.leases.study_lock(name):
+            leased = {lease.item for lease in self.storage.leases.leases(name, "grid")}
+            done = {}
+            for t in self.study.get_trials(deepcopy=False):
+                gid = t.user_attrs.get("grid_id")
+                finished = t.state == TrialState.COMPLETE or (
+                    t.state == TrialState.FAIL and t.user_attrs.get("failure") in LEGACY_DONE_FAILURES)
+                if gid is not None and gid not in leased and finished:
+                    done.setdefault(int(gid), t.number)
+                if t.state == TrialState.WAITING:
+                    O.tell(self.storage, self.study, t.number, None, "superseded: grid points are leased, not queued")
+            if done:
+                self.storage.leases.adopt_done(name, "grid", done)
+
+    # -- counts -----------------------------------------------------------------------------
+    def report(self) -> dict:
+        leases = self.storage.leases.leases(self.study.study_name, "grid")
+        return {"done": sum(lease.state == "done" for lease in leases),
+                "running": sum(lease.state == "running" for lease in leases), "target": len(self.points)}
+
+    def done(self) -> bool:
+        leases = self.storage.leases.leases(self.study.study_name, "grid")
+        return {lease.item for lease in leases if lease.state == "done"} >= set(range(len(self.points)))
+
+    def reclaim(self) -> None:
+        settle(self.storage, self.worker, self.study, "grid")
+
+    # -- work -------------------------------------------------------------------------------
+    def next_job(self, slots: int) -> Job | None:
+        name = self.study.study_name
+        units, cfgs, seeds = [], [], []
+        with self.storage.leases.study_lock(name):
+            leased = {lease.item for lease in self.storage.leases.leases(name, "grid")}
+            free = [gid for gid in range(len(self.points)) if gid not in leased]
+            if not free:
+                return None
+            got = self.storage.leases.claim(name, "grid", free[:chunk_size(len(free), self.chunk, slots)], self.worker.id)
+            try:
+                for gid in got:
+                    point = self.points[gid]
+                    cfg = resolve(self.task, self.method, self.preset, {**self.base, **point})
+                    point_seeds = tuning_seeds(self.seed, name, gid)
+                    number = O.create_running_trial(
+                        self.storage, self.study, point, self.distributions,
+                        {"grid_id": gid, "hyperparameters": cfg.hyperparameters(), "seeds": point_seeds,
+                         "owner": self.worker.id})
+                    self.storage.leases.set_trial_number(name, "grid", gid, self.worker.id, number)
+                    units.append(Unit((name, "grid", gid), number, range(len(seeds), len(seeds) + len(point_seeds))))
+                    cfgs += [cfg] * len(point_seeds)
+                    seeds += point_seeds
+            except BaseException:
+                self.storage.leases.release([(name, "grid", gid) for gid in got], self.worker.id)
+                for unit in units:
+                    fail(self.storage, self.study, unit.trial_number, "invalid configuration")
+                raise
+        if not units:
+            return None
+        return Job("sweep", cfgs, seeds, units, label=f"{name}: {len(units)} point(s)")
+
+    def finish(self, job: Job, result: runner.BatchResult) -> None:
+        if store(self.storage, self.worker, job, result):
+            for unit in job.units:
+                value = trial_value([result.agents[i].final_return for i in unit.agents])
+                O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION)
+
+    def abort(self, job: Job, reason: str) -> None:
+        for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
+            if self.storage.leases.release([unit.key], self.worker.id):
+                fail(self.storage, self.study, unit.trial_number, reason)
+
+
+def grid_status(storage: Storage, task: str, method: str) -> tuple[int, int, int]:
+    """(points done, points held by workers, points in the grid) of a stored grid study."""
+    study = O.load_study(storage, O.study_name(task, method))
+    if study is None:
+        return 0, 0, 0
+    leases = storage.leases.leases(study.study_name, "grid")
+    target = int(study.user_attrs.get("target", 0))
+    return sum(lease.state == "done" for lease in leases), sum(lease.state == "running" for lease in leases), target

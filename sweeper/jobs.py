@@ -1,0 +1,200 @@
+"""Units of sweep work and the loop that runs a stage's work to its end.
+
+A :class:`Job` is one compiled program's worth of agents: one baseline trial, a chunk of grid
+points, or a batch of final seeds, each *unit* of it (a trial, a point, a seed) under a lease of
+this worker. :func:`drive` asks the stage for jobs while an executor has free slots, stores each
+job's results as soon as it finishes, and waits, reclaiming dead owners' work, when other workers
+hold what is left; it returns when the stage is done.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import db
+from sweeper import pending, runner
+from sweeper.config import RunConfig
+from sweeper.errors import SweepError
+from sweeper.leases import Worker
+from sweeper.storage import Storage
+
+Progress = Callable[[str, dict], None]  # event name, fields
+POLL_SECONDS = 2.0
+RECLAIM_SECONDS = 30.0
+WRITE_RETRIES = 6
+NO_FINITE_EVALUATION = "an agent never had a finite evaluation"
+
+
+def noop(event: str, fields: dict) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One leased item of a job and the agents that evaluate it (``agents`` indexes the batch)."""
+
+    key: db.leases.LeaseKey  # (study_name, kind, item)
+    trial_number: int | None  # the Optuna trial (baseline, grid), None for finals
+    agents: range
+
+
+@dataclass
+class Job:
+    """Agents that train in one program (they share a static config), and the units they serve."""
+
+    phase: str  # 'sweep' | 'final'
+    cfgs: list[RunConfig]
+    seeds: list[int]
+    units: list[Unit]
+    label: str = ""
+    extra: dict = field(default_factory=dict)  # stage-specific facts (e.g. methods of a finals job)
+
+    @property
+    def keys(self) -> list[db.leases.LeaseKey]:
+        return [u.key for u in self.units]
+
+    def records(self, result: runner.BatchResult) -> list[db.RunRecord]:
+        out = []
+        for unit in self.units:
+            for i in unit.agents:
+                cfg, agent = self.cfgs[i], result.agents[i]
+                out.append(db.RunRecord(
+                    study_name=unit.key[0], trial_number=unit.trial_number, task=cfg.task.name, suite=cfg.task.suite,
+                    method=cfg.method, phase=self.phase, seed=self.seeds[i], hyperparameters=cfg.hyperparameters(),
+                    total_timesteps=result.total_timesteps, final_return=agent.final_return, status=agent.status,
+                    wall_seconds=result.train_seconds, evaluations=tuple(zip(agent.eval_steps, agent.eval_returns)),
+                    diverged_step=agent.diverged_step,
+                ))
+        return out
+
+
+def trial_value(finals: Sequence[float | None]) -> float | None:
+    """A trial's value: the mean of its agents' final returns; None (the trial FAILs) when an agent
+    never had a finite evaluation (its final return is None)."""
+    if not finals or any(f is None for f in finals):
+        return None
+    return statistics.fmean(finals)
+
+
+def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult) -> bool:
+    """Write a finished job's rows under its leases; False if a lease was reclaimed meanwhile.
+
+    A database that refuses the write is retried with backoff; if it keeps refusing, the rows are
+    kept in a local file (``sweeper.pending``) that the next command on this storage stores, and
+    SweepError says so: trained results are never thrown away on a write error.
+    """
+    records = job.records(result)
+    error: db.StorageError | None = None
+    for attempt in range(WRITE_RETRIES):
+        try:
+            ok = storage.leases.commit(job.keys, worker.id, records)
+            if not ok:
+                print(f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
+                      "for dead); the work is done again by whoever holds it now", file=sys.stderr)
+            return ok
+        except db.StorageError as e:
+            error = e
+            if attempt < WRITE_RETRIES - 1:
+                print(f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr)
+                time.sleep(min(2.0 ** attempt, 30.0))
+    path = pending.save(storage.url, worker.id, job.keys, records)
+    raise SweepError(f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({error}); "
+                     f"they are kept in {path}: re-run the command to store them")
+
+
+class Stage(Protocol):
+    """One stage of the protocol (baseline, a grid, the finals) as seen by :func:`drive`."""
+
+    def reclaim(self) -> None: ...  # free dead owners' work, heal trials whose rows were stored
+    def next_job(self, slots: int) -> Job | None: ...  # claim new work, or None (done, or others hold it)
+    def finish(self, job: Job, result: runner.BatchResult) -> None: ...  # store and tell
+    def abort(self, job: Job, reason: str) -> None: ...  # release the job's leases and trials
+    def done(self) -> bool: ...
+    def report(self) -> dict: ...  # progress fields: done, target
+
+
+class Executor(Protocol):
+    def free(self) -> int: ...
+    def submit(self, job: Job) -> None: ...
+    def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]: ...
+    def running(self) -> list[Job]: ...
+
+
+class InlineExecutor:
+    """Trains one job at a time in this process (``--workers 1``)."""
+
+    def __init__(self, progress: Progress = noop) -> None:
+        self._job: Job | None = None
+        self._progress = progress
+
+    def free(self) -> int:
+        return 0 if self._job is not None else 1
+
+    def submit(self, job: Job) -> None:
+        assert self._job is None
+        self._job = job
+
+    def running(self) -> list[Job]:
+        return [self._job] if self._job is not None else []
+
+    def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]:
+        job = self._job
+        if job is None:
+            return []
+
+        def on_segment(p: runner.SegmentProgress) -> None:
+            self._progress("segment", {"segment": p.segment, "segments": p.segments, "step": p.step,
+                                       "returns": p.mean_returns})
+
+        self._progress("batch", {"agents": len(job.seeds), "label": job.label,
+                                 "segments": runner.static_of(job.cfgs[0]).evals})
+        try:
+            outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment)
+        except Exception as e:  # noqa: BLE001 - handed to the stage, which releases the job and re-raises
+            outcome = e
+        self._job = None
+        return [(job, outcome)]
+
+
+def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seconds: float = POLL_SECONDS,
+          reclaim_seconds: float = RECLAIM_SECONDS) -> None:
+    """Run ``stage`` until it is done (see module docstring). On any exception, including
+    SIGINT/SIGTERM, the running jobs are aborted (their leases released) before it propagates."""
+    last_reclaim = -float("inf")
+    try:
+        while True:
+            if time.monotonic() - last_reclaim >= reclaim_seconds:
+                stage.reclaim()
+                last_reclaim = time.monotonic()
+            progress("trials", stage.report())
+            while executor.free() > 0:
+                job = stage.next_job(executor.free())
+                if job is None:
+                    break
+                executor.submit(job)
+            if not executor.running():
+                if stage.done():
+                    progress("trials", stage.report())
+                    return
+                progress("waiting", stage.report())  # the rest is held by other workers
+                time.sleep(poll_seconds)
+                last_reclaim = -float("inf")
+                continue
+            for job, outcome in executor.wait(poll_seconds):
+                if isinstance(outcome, Exception):
+                    stage.abort(job, f"training failed: {type(outcome).__name__}")
+                    raise outcome
+                stage.finish(job, outcome)
+                progress("told", {"label": job.label})
+    except BaseException as e:
+        reason = f"interrupted ({e})" if not isinstance(e, Exception) else f"stopped ({type(e).__name__})"
+        for job in executor.running():
+            try:
+                stage.abort(job, reason)
+            except Exception as abort_error:  # noqa: BLE001 - the original error matters more
+                print(f"warning: could not release {job.label}: {abort_error}", file=sys.stderr)
+        raise

@@ -1,0 +1,207 @@
+"""Optuna studies of the sweeps: names, creation with recorded attributes, the per-trial seeded
+TPE sampler, and trial state changes that tolerate other workers and database blips.
+
+Only public Optuna API is used (``optuna.samplers.BaseSampler``, ``Study.tell`` with a trial
+number, ``BaseStorage.create_new_trial`` with a template trial).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import sys
+import time
+import uuid
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import optuna
+from optuna.distributions import BaseDistribution
+from optuna.trial import FrozenTrial, TrialState
+
+from sweeper.errors import UsageError
+from sweeper.storage import Storage
+
+# TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
+# with a constant liar for new studies so that parallel workers, which ask while others' trials
+# are RUNNING, do not all propose the same point. Studies record these and keep what they recorded.
+TPE_ARGS: dict[str, Any] = dict(n_startup_trials=10, n_ei_candidates=24, multivariate=False, constant_liar=True)
+TPE_ARG_NAMES = tuple(TPE_ARGS)
+RETRIES = 6  # tell and result writes: 1 + 2 + 4 + ... seconds, about a minute in all
+
+
+def study_name(task: str, method: str) -> str:
+    return f"{task}/{method}"
+
+
+def trial_seed(seed: int, number: int) -> int:
+    """The sampling seed of trial ``number`` of a study seeded with ``seed``."""
+    return int(np.random.SeedSequence([int(seed), int(number)]).generate_state(1)[0])
+
+
+class PerTrialSampler(optuna.samplers.BaseSampler):
+    """A sampler whose randomness for trial n is a fresh TPE seeded with (study seed, n).
+
+    A TPESampler seeded once per process makes every worker (and every resumed command) draw the
+    same start-up points: the k-th ask of each process replays the same random stream. Seeding by
+    trial number keeps a study reproducible (trial n's draw depends only on the seed, n and the
+    trials finished before it) while parallel workers, who get different trial numbers from the
+    storage, draw different points. TPE itself is stateless apart from its random stream: its
+    model is rebuilt from the storage's trials at every ask.
+    """
+
+    def __init__(self, seed: int, make: Callable[[int], optuna.samplers.BaseSampler]) -> None:
+        self._seed = int(seed)
+        self._make = make
+        self._current: tuple[int, optuna.samplers.BaseSampler] | None = None
+
+    def _for(self, trial: FrozenTrial) -> optuna.samplers.BaseSampler:
+        if self._current is None or self._current[0] != trial.number:
+            self._current = (trial.number, self._make(trial_seed(self._seed, trial.number)))
+        return self._current[1]
+
+    def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, BaseDistribution]:
+        return self._for(trial).infer_relative_search_space(study, trial)
+
+    def sample_relative(self, study: optuna.Study, trial: FrozenTrial,
+                        search_space: dict[str, BaseDistribution]) -> dict[str, Any]:
+        return self._for(trial).sample_relative(study, trial, search_space)
+
+    def sample_independent(self, study: optuna.Study, trial: FrozenTrial, param_name: str,
+                           param_distribution: BaseDistribution) -> Any:
+        return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
+
+    def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        self._for(trial).before_trial(study, trial)
+
+    def after_trial(self, study: optuna.Study, trial: FrozenTrial, state: TrialState,
+                    values: Sequence[float] | None) -> None:
+        self._for(trial).after_trial(study, trial, state, values)
+
+    def reseed_rng(self) -> None:  # the randomness is a function of the trial number by design
+        pass
+
+
+def tpe_sampler(seed: int, args: dict[str, Any]) -> PerTrialSampler:
+    """The baseline sampler: TPE with ``args`` (a subset of TPE_ARG_NAMES), seeded per trial."""
+    import warnings
+
+    def make(s: int) -> optuna.samplers.BaseSampler:
+        with warnings.catch_warnings():  # constant_liar is "experimental": say it once in the docs, not per trial
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.samplers.TPESampler(seed=s, **args)
+
+    return PerTrialSampler(seed, make)
+
+
+def sampler_record(seed: int, args: dict[str, Any]) -> dict[str, Any]:
+    """How a study records its sampler (``user_attrs['sampler']``)."""
+    return {"name": "TPESampler", "seed": int(seed), "seeding": "per-trial", **args}
+
+
+def recorded_tpe_args(study: optuna.Study | None) -> dict[str, Any]:
+    """The TPE arguments a study recorded (studies made before constant_liar keep theirs)."""
+    rec = (study.user_attrs.get("sampler") or {}) if study is not None else {}
+    return {k: rec[k] for k in TPE_ARG_NAMES if k in rec} or dict(TPE_ARGS)
+
+
+# --------------------------------------------------------------------------- studies
+def _check_attrs(study: optuna.Study, expected: dict) -> None:
+    attrs = study.user_attrs
+    expected = json.loads(json.dumps(expected))  # compare as stored (tuples become lists)
+    for key, value in expected.items():
+        if key in attrs and attrs[key] != value:
+            raise UsageError(
+                f"study {study.study_name!r} exists with {key}={attrs[key]!r}, not {value!r}; "
+                f"use another --storage or the study's own {key}"
+            )
+
+
+def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler, attrs: dict) -> optuna.Study:
+    """Create or load study ``name``; its recorded ``attrs`` must match (else UsageError).
+
+    A new study records ``attrs`` and a ``uuid`` (its identity across shared files), under the
+    study's lock so that workers starting together agree.
+    """
+    with storage.leases.study_lock(name):
+        study = optuna.create_study(study_name=name, storage=storage.optuna, sampler=sampler,
+                                    direction="maximize", load_if_exists=True)
+        _check_attrs(study, attrs)
+        for key, value in {**attrs, "uuid": None}.items():
+            if key not in study.user_attrs:
+                study.set_user_attr(key, uuid.uuid4().hex if key == "uuid" else value)
+    return study
+
+
+def load_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study | None:
+    try:
+        return optuna.load_study(study_name=name, storage=storage.optuna, sampler=sampler)
+    except KeyError:
+        return None
+
+
+def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
+    return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
+
+
+def trials_by_number(study: optuna.Study) -> dict[int, FrozenTrial]:
+    return {t.number: t for t in study.get_trials(deepcopy=False)}
+
+
+def create_running_trial(storage: Storage, study: optuna.Study, params: dict[str, float],
+                         distributions: dict[str, BaseDistribution], user_attrs: dict[str, Any]) -> int:
+    """A new RUNNING trial with fixed ``params`` (a grid point); returns its number."""
+    template = FrozenTrial(
+        number=-1, state=TrialState.RUNNING, value=None, values=None,
+        datetime_start=dt.datetime.now(), datetime_complete=None, params=dict(params),
+        distributions=dict(distributions), user_attrs=dict(user_attrs), system_attrs={},
+        intermediate_values={}, trial_id=-1,
+    )
+    trial_id = storage.optuna.create_new_trial(_study_id(storage, study), template_trial=template)
+    return storage.optuna.get_trial_number_from_id(trial_id)
+
+
+def _study_id(storage: Storage, study: optuna.Study) -> int:
+    return storage.optuna.get_study_id_from_name(study.study_name)
+
+
+def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> Any:
+    """Call ``fn``, retrying a database blip (Optuna's StorageInternalError) with backoff."""
+    for attempt in range(retries):
+        try:
+            return fn()
+        except optuna.exceptions.StorageInternalError as e:
+            if attempt == retries - 1:
+                raise
+            print(f"warning: {what} failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
+            time.sleep(min(2.0 ** attempt, 30.0))
+    raise AssertionError("unreachable")
+
+
+def tell(storage: Storage, study: optuna.Study, number: int, value: float | None, failure: str | None = None) -> bool:
+    """Finish trial ``number``: COMPLETE with ``value``, or FAIL with ``failure`` recorded.
+
+    Returns False when the trial was already finished (another worker reclaimed or healed it):
+    never an error. Retries database blips.
+    """
+    def go() -> bool:
+        try:
+            trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
+            if storage.optuna.get_trial(trial_id).state.is_finished():
+                return False
+            if failure is not None:
+                storage.optuna.set_trial_user_attr(trial_id, "failure", failure)
+                study.tell(number, state=TrialState.FAIL, skip_if_finished=True)
+            else:
+                study.tell(number, value, skip_if_finished=True)
+            return True
+        except optuna.exceptions.UpdateFinishedTrialError:
+            return False
+
+    return with_retries(f"telling trial {number} of {study.study_name}", go)
+
+
+def set_trial_attrs(storage: Storage, study: optuna.Study, number: int, attrs: dict[str, Any]) -> None:
+    trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
+    for key, value in attrs.items():
+        storage.optuna.set_trial_user_attr(trial_id, key, value)

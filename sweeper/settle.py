@@ -1,0 +1,78 @@
+"""Crash recovery of trial-backed work (baseline trials, grid points), run under the study lock.
+
+A RUNNING Optuna trial is settled when its owner is dead (``sweeper.leases``):
+
+* its lease is 'done': the rows were stored but the owner died before telling Optuna, so the trial
+  is *healed*: told COMPLETE (or FAIL) with the value its stored rows give;
+* its lease is 'running': the work is lost; the lease is deleted (a grid point becomes free
+  again), the trial is told FAIL, and any rows of it are deleted;
+* it has no lease at all (its creator died between creating it and leasing it, or an older
+  version of this code left it): healed if its rows are all there, else failed.
+
+Leases and trials change together only under the study lock, so a live worker's half-made claim
+is never taken for an orphan.
+"""
+
+from __future__ import annotations
+
+import optuna
+from optuna.trial import TrialState
+
+from sweeper import optuna_studies as O
+from sweeper.jobs import NO_FINITE_EVALUATION, trial_value
+from sweeper.leases import Worker
+from sweeper.storage import Storage
+
+
+def heal(storage: Storage, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> bool:
+    """Tell ``trial`` from its stored rows; False (nothing told) when its rows are incomplete."""
+    seeds = trial.user_attrs.get("seeds") or []
+    finals = storage.results.trial_finals(study.study_name, [trial.number])[trial.number]
+    if not seeds or len(finals) != len(seeds):
+        return False
+    value = trial_value(finals)
+    O.tell(storage, study, trial.number, value, None if value is not None else NO_FINITE_EVALUATION)
+    return True
+
+
+def fail(storage: Storage, study: optuna.Study, number: int, reason: str) -> None:
+    """FAIL trial ``number`` (tolerating a trial already finished) and delete its rows."""
+    O.tell(storage, study, number, None, reason)
+    storage.results.delete_runs(study.study_name, [number])
+
+
+def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> int:
+    """Settle the study's RUNNING trials of dead owners (module docstring); returns how many.
+
+    ``kind``: the lease kind of the study's work, 'trial' (baseline) or 'grid'. Also deletes dead
+    owners' running leases whose trial is gone, so their items can be claimed again.
+    """
+    name = study.study_name
+    settled = 0
+    with storage.leases.study_lock(name):
+        leases = storage.leases.leases(name, kind)
+        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        dead = worker.dead({lease.owner for lease in leases if lease.owner != "adopted"})
+        by_trial = {lease.trial_number: lease for lease in leases if lease.trial_number is not None}
+        for trial in running:
+            lease = by_trial.get(trial.number)
+            if lease is not None and lease.owner not in dead:
+                continue
+            settled += 1
+            if lease is not None and lease.state == "running":
+                storage.leases.release([(name, kind, lease.item)], lease.owner)
+                fail(storage, study, trial.number, "worker stopped (reclaimed)")
+            elif not heal(storage, study, trial):
+                if lease is None:
+                    fail(storage, study, trial.number, "worker stopped before it leased the trial")
+                else:
+                    fail(storage, study, trial.number, "stored rows incomplete")
+            elif lease is None and kind == "grid" and "grid_id" in trial.user_attrs:
+                storage.leases.adopt_done(name, kind, {int(trial.user_attrs["grid_id"]): trial.number})
+        running_numbers = {t.number for t in running}
+        for lease in leases:  # dead owners' claims whose trial never started or is finished already
+            if lease.owner in dead and lease.state == "running" and lease.trial_number not in running_numbers:
+                storage.leases.release([(name, kind, lease.item)], lease.owner)
+                if lease.trial_number is not None:
+                    storage.results.delete_runs(name, [lease.trial_number])
+    return settled
