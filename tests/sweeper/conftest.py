@@ -16,10 +16,12 @@ def cli():
 
         result = runner.invoke(app, list(args), catch_exceptions=True)
         if result.exception is not None and not isinstance(result.exception, SystemExit):
-            from sweeper.errors import UsageError
+            from sweeper.errors import SweepError, UsageError
 
-            if isinstance(result.exception, UsageError):
+            if isinstance(result.exception, UsageError):  # as main() turns them into exit codes
                 return 2, str(result.exception)
+            if isinstance(result.exception, SweepError):
+                return 1, str(result.exception)
             raise result.exception
         return result.exit_code, result.output
 

@@ -1,0 +1,66 @@
+"""An instant stand-in for ``sweeper.runner.train``, for race and recovery tests.
+
+Agents get made-up but deterministic results: the final return is a function of the configuration
+and the seed, so distinct configurations and seeds are visible in the rows. Environment variables
+shape it (they reach subprocesses too):
+
+* ``FAKE_TRAIN_SECONDS``: wall time of one batch (spread over its segments, which report
+  progress), default 0;
+* ``FAKE_NO_SCORE_ABOVE``: agents whose ``outer_lr`` exceeds this never have a finite
+  evaluation (final return None, status 'diverged');
+* ``FAKE_NO_SCORE``: ``1`` makes every agent so.
+
+``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+
+from agents.run import AgentResult, BatchResult
+
+
+def _score(values: dict, seed: int) -> float:
+    digest = hashlib.sha256((json.dumps(values, sort_keys=True) + str(seed)).encode()).digest()
+    return int.from_bytes(digest[:4], "little") / 2**32 * 100.0
+
+
+def fake_train(configs, seeds, on_segment=None, checkpoint_path=None) -> BatchResult:
+    from sweeper import runner
+
+    static = runner.static_of(configs[0])
+    delay = float(os.environ.get("FAKE_TRAIN_SECONDS", "0") or 0)
+    limit = os.environ.get("FAKE_NO_SCORE_ABOVE")
+    none = os.environ.get("FAKE_NO_SCORE") == "1"
+    steps = [static.batch_size * static.iters_per_eval * (i + 1) for i in range(static.evals)]
+    for i, step in enumerate(steps):
+        time.sleep(delay / static.evals)
+        if on_segment is not None:
+            on_segment(runner.SegmentProgress(i + 1, static.evals, step, tuple(0.0 for _ in seeds)))
+    agents = []
+    for cfg, seed in zip(configs, seeds):
+        unscored = none or (limit is not None and cfg.values["outer_lr"] > float(limit))
+        final = None if unscored else _score(cfg.values, seed)
+        agents.append(AgentResult(
+            seed=int(seed), final_return=final, status="diverged" if unscored else "ok", eval_steps=tuple(steps),
+            eval_returns=tuple(None if unscored else final * (i + 1) / len(steps) for i in range(len(steps))),
+            diverged_step=steps[0] if unscored else None))
+    used = static.used_timesteps
+    return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
+
+
+def install() -> None:
+    from sweeper import runner
+
+    runner.train = fake_train
+
+
+if __name__ == "__main__":
+    install()
+    from sweeper.cli import main
+
+    main(sys.argv[1:])
