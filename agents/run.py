@@ -21,6 +21,7 @@ from agents import checkpoint as ckpt
 from agents.config import HParams, StaticConfig
 from agents.envs import Env, make_env
 from agents.trainer import Evaluation, TrainState, make_trainer
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from studies import tasks as task_registry
 
 
@@ -79,26 +80,52 @@ class _Programs:
     compile_seconds: float
 
 
+def agent_sharding() -> NamedSharding | None:
+    """How the agents axis is split over this process's devices: a 1-D mesh ``agents`` over every
+    local device of the default backend (e.g. a grid chunk of 160 agents on 8 GPUs, 20 each), or
+    None with one device. Every array of the trainer carries agents on its leading axis, so one
+    sharding serves every argument and result."""
+    devices = jax.local_devices()
+    if len(devices) < 2:
+        return None
+    return NamedSharding(Mesh(np.array(devices), ("agents",)), PartitionSpec("agents"))
+
+
+def padded_agents(n_agents: int) -> int:
+    """``n_agents`` rounded up to a multiple of the local device count (padding agents repeat the
+    last one and are dropped from the results)."""
+    d = max(1, len(jax.local_devices()))
+    return -(-n_agents // d) * d
+
+
 @functools.lru_cache(maxsize=32)
 def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int) -> _Programs:
-    """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured)."""
+    """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured), with the
+    agents axis sharded over the local devices where there are several (``agent_sharding``)."""
     tr = make_trainer(_env(task, options), static)
     t0 = time.perf_counter()
+    sharding = agent_sharding()
+
+    def jit(f: Callable, **kw: object) -> Callable:
+        if sharding is not None:
+            kw.update(in_shardings=sharding, out_shardings=sharding)
+        return jax.jit(jax.vmap(f), **kw)
+
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)
     hp = HParams(*(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields))
     v = jax.vmap
-    init = jax.jit(v(tr.init)).lower(keys, hp).compile()
+    init = jit(tr.init).lower(keys, hp).compile()
     state = jax.eval_shape(v(tr.init), keys, hp)
-    segment = jax.jit(v(tr.segment), donate_argnums=0).lower(state).compile()
+    segment = jit(tr.segment, donate_argnums=0).lower(state).compile()
     _, k_eval, metrics = jax.eval_shape(v(tr.segment), state)
-    evaluate = jax.jit(v(tr.evaluate_interval)).lower(state.params.actor, k_eval).compile()
+    evaluate = jit(tr.evaluate_interval).lower(state.params.actor, k_eval).compile()
     ret = jax.eval_shape(v(tr.evaluate_interval), state.params.actor, k_eval)
-    record = jax.jit(v(tr.record), donate_argnums=0).lower(state, ret, metrics).compile()
-    final_keys = jax.jit(v(tr.final_keys)).lower(state).compile()
+    record = jit(tr.record, donate_argnums=0).lower(state, ret, metrics).compile()
+    final_keys = jit(tr.final_keys).lower(state).compile()
     if static.final_eval_episodes % static.eval_episodes == 0:
         evaluate_final = evaluate  # the same loop: compiled once
     else:
-        evaluate_final = jax.jit(v(tr.evaluate_final_chunk)).lower(state.params.actor, k_eval).compile()
+        evaluate_final = jit(tr.evaluate_final_chunk).lower(state.params.actor, k_eval).compile()
     return _Programs(init, segment, evaluate, record, final_keys, evaluate_final, time.perf_counter() - t0)
 
 
@@ -123,10 +150,18 @@ def train_batch(
     if len(hparams) != len(seeds):
         raise ValueError("hparams and seeds must have the same length")
     options = tuple(sorted((env_options or {}).items()))
-    prog = _compiled(task, options, static, len(seeds))
+    n_real = len(seeds)
+    n = padded_agents(n_real)
+    hparams = list(hparams) + [hparams[-1]] * (n - n_real)
+    all_seeds = list(seeds) + [seeds[-1]] * (n - n_real)
+    prog = _compiled(task, options, static, n)
     t0 = time.perf_counter()
-    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
-    state: TrainState = prog.init(keys, HParams.stack(list(hparams)))
+    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in all_seeds])
+    hp = HParams.stack(hparams)
+    sharding = agent_sharding()
+    if sharding is not None:
+        keys, hp = jax.device_put((keys, hp), sharding)
+    state: TrainState = prog.init(keys, hp)
     done_segments, steps, returns = 0, [], []
     if checkpoint_path is not None:
         restored = ckpt.load(checkpoint_path, state)
@@ -141,7 +176,8 @@ def train_batch(
         if checkpoint_path is not None:
             ckpt.save(checkpoint_path, state, seg + 1, steps, returns)
         if on_segment is not None:
-            on_segment(SegmentProgress(seg + 1, static.evals, steps[-1], tuple(_to_float(r) for r in returns[-1])))
+            on_segment(SegmentProgress(seg + 1, static.evals, steps[-1],
+                                       tuple(_to_float(r) for r in returns[-1][:n_real])))
     chunk_keys = prog.final_keys(state)  # [A, chunks, 2]
     chunks = [prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])]
     finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)

@@ -9,6 +9,7 @@ owners) instead of leaving the target short. Each trial's sampling randomness is
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,19 +129,22 @@ class BaselineStage:
                     f"(--max-failures {self.max_failures}); {counts['done']}/{self.target} complete. Check the "
                     "search space and the --set values, or raise --max-failures")
             trial = O.with_retries("asking for a trial", self.study.ask)
-            self.storage.leases.claim(name, "trial", [trial.number], self.worker.id)
-            self.storage.leases.set_trial_number(name, "trial", trial.number, self.worker.id, trial.number)
             try:
+                self.storage.leases.claim(name, "trial", [trial.number], self.worker.id)
+                self.storage.leases.set_trial_number(name, "trial", trial.number, self.worker.id, trial.number)
                 values = suggest_baseline(trial, self.fixed)
                 cfg = resolve(self.task, "baseline", self.options.preset, {**self.fixed, **values})
-            except BaseException:
-                self.storage.leases.release([(name, "trial", trial.number)], self.worker.id)
-                fail(self.storage, self.study, trial.number, "invalid configuration")
+                seeds = tuning_seeds(self.options.seed, name, trial.number)
+                trial.set_user_attr("hyperparameters", cfg.hyperparameters())
+                trial.set_user_attr("seeds", seeds)
+                trial.set_user_attr("owner", self.worker.id)
+            except BaseException as e:  # half made: undo it (what cannot be undone now, ``settle`` does later)
+                with contextlib.suppress(Exception):
+                    self.storage.leases.release([(name, "trial", trial.number)], self.worker.id)
+                with contextlib.suppress(Exception):
+                    fail(self.storage, self.study, trial.number, "invalid configuration" if isinstance(e, UsageError)
+                         else f"not started: {type(e).__name__}")
                 raise
-            seeds = tuning_seeds(self.options.seed, name, trial.number)
-            trial.set_user_attr("hyperparameters", cfg.hyperparameters())
-            trial.set_user_attr("seeds", seeds)
-            trial.set_user_attr("owner", self.worker.id)
         unit = Unit((name, "trial", trial.number), trial.number, range(len(seeds)))
         return Job("sweep", [cfg] * len(seeds), seeds, [unit], label=f"{name} trial {trial.number}")
 

@@ -19,6 +19,8 @@ app = typer.Typer(
 STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 TASK_HELP = "task name (see `sweeper tasks`)"
 METHOD_HELP = "baseline | outer-lr | outer-nesterov | biased-init"
+WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
+                "core); this process alone writes the storage, so SQLite stays safe")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
 
 
@@ -72,6 +74,7 @@ def baseline(
     max_failures: Optional[int] = typer.Option(
         None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
         "default: the target"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
@@ -80,7 +83,7 @@ def baseline(
     together they stop at exactly --trials COMPLETE trials."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures)
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures, workers)
 
 
 @app.command()
@@ -95,6 +98,7 @@ def grid(
     with_zero: bool = typer.Option(
         False, "--with-zero", help="start the Nesterov momentum and bias learning-rate axes at 0.0 (the paper's table "
         "of optima has two such points); recorded with the study"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
@@ -103,7 +107,7 @@ def grid(
     returns when the whole grid is done."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet, seed, with_zero)
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet, seed, with_zero, workers)
 
 
 @app.command()
@@ -115,6 +119,7 @@ def final(
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
     allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Train each method's best configuration with fresh seeds (phase 'final').
@@ -123,7 +128,7 @@ def final(
     with the study, and topping finals up with another one is refused."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet, allow_partial)
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet, allow_partial, workers)
 
 
 @app.command()
@@ -139,12 +144,14 @@ def pipeline(
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero)
+    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero,
+                        workers)
 
 
 @app.command()

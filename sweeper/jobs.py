@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
+import optuna
+
 import db
 from sweeper import pending, runner
 from sweeper.config import RunConfig
@@ -29,8 +31,15 @@ WRITE_RETRIES = 6
 NO_FINITE_EVALUATION = "an agent never had a finite evaluation"
 
 
+MAX_LOST_JOBS = 3  # per executor slot: workers that die this often mean something is wrong with the work
+
+
 def noop(event: str, fields: dict) -> None:
     pass
+
+
+class WorkerLost(Exception):
+    """A worker process died while training a job (the job goes back to its stage; the command goes on)."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +127,10 @@ class Stage(Protocol):
 
 
 class Executor(Protocol):
+    """Runs jobs: ``wait`` returns finished ones with a BatchResult, the training error, or WorkerLost."""
+
+    progress: Progress  # where it reports "batch" and "segment" events; ``drive`` sets it
+
     def free(self) -> int: ...
     def submit(self, job: Job) -> None: ...
     def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]: ...
@@ -129,7 +142,7 @@ class InlineExecutor:
 
     def __init__(self, progress: Progress = noop) -> None:
         self._job: Job | None = None
-        self._progress = progress
+        self.progress = progress
 
     def free(self) -> int:
         return 0 if self._job is not None else 1
@@ -147,10 +160,10 @@ class InlineExecutor:
             return []
 
         def on_segment(p: runner.SegmentProgress) -> None:
-            self._progress("segment", {"segment": p.segment, "segments": p.segments, "step": p.step,
+            self.progress("segment", {"slot": 0, "segment": p.segment, "segments": p.segments, "step": p.step,
                                        "returns": p.mean_returns})
 
-        self._progress("batch", {"agents": len(job.seeds), "label": job.label,
+        self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": 0,
                                  "segments": runner.static_of(job.cfgs[0]).evals})
         try:
             outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment)
@@ -160,11 +173,26 @@ class InlineExecutor:
         return [(job, outcome)]
 
 
+def _next_job(stage: Stage, slots: int) -> Job | None:
+    """``stage.next_job``, retried through database blips (a failed claim undoes itself)."""
+    for attempt in range(WRITE_RETRIES):
+        try:
+            return stage.next_job(slots)
+        except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
+            if attempt == WRITE_RETRIES - 1:
+                raise
+            print(f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
+            time.sleep(min(2.0 ** attempt, 30.0))
+    raise AssertionError("unreachable")
+
+
 def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seconds: float = POLL_SECONDS,
           reclaim_seconds: float = RECLAIM_SECONDS) -> None:
     """Run ``stage`` until it is done (see module docstring). On any exception, including
     SIGINT/SIGTERM, the running jobs are aborted (their leases released) before it propagates."""
     last_reclaim = -float("inf")
+    lost = 0
+    executor.progress = progress
     try:
         while True:
             if time.monotonic() - last_reclaim >= reclaim_seconds:
@@ -172,7 +200,7 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                 last_reclaim = time.monotonic()
             progress("trials", stage.report())
             while executor.free() > 0:
-                job = stage.next_job(executor.free())
+                job = _next_job(stage, executor.free())
                 if job is None:
                     break
                 executor.submit(job)
@@ -185,6 +213,13 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                 last_reclaim = -float("inf")
                 continue
             for job, outcome in executor.wait(poll_seconds):
+                if isinstance(outcome, WorkerLost):
+                    print(f"warning: {outcome}; its work goes back to the queue", file=sys.stderr)
+                    stage.abort(job, "worker process died")
+                    lost += 1
+                    if lost > MAX_LOST_JOBS * max(1, executor.free() + len(executor.running())):
+                        raise SweepError(f"{lost} worker processes died while training; last: {outcome}")
+                    continue
                 if isinstance(outcome, Exception):
                     stage.abort(job, f"training failed: {type(outcome).__name__}")
                     raise outcome

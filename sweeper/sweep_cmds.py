@@ -11,16 +11,23 @@ from sweeper.baseline import check_target
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
 from sweeper.grids import grid_of
+from sweeper.jobs import Executor
 from sweeper.leases import Worker
+from sweeper.pool import parse_workers
 from sweeper.storage import Storage, open_storage
 
 
 @contextlib.contextmanager
 def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
-    """Two bars: trials done against the target, and the current batch's segments."""
+    """Bars: trials done against the target, and each worker's current batch (its segments)."""
     with P.bars(not quiet) as bars:
         outer = bars.add_task(label, total=None, info="")
-        inner = bars.add_task("  batch", total=None, info="", visible=False)
+        slots: dict[int, int] = {}
+
+        def slot_bar(slot: int) -> int:
+            if slot not in slots:
+                slots[slot] = bars.add_task(f"  worker {slot}" if slot else "  batch", total=None, info="", visible=False)
+            return slots[slot]
 
         def on(event: str, f: dict) -> None:
             if event == "trials":
@@ -29,13 +36,15 @@ def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
             elif event == "waiting":
                 bars.update(outer, info=f.get("reason") or "waiting for other workers' trials")
             elif event == "batch":
-                bars.reset(inner, total=f["segments"], visible=True, info=f"{f['label']}: {f['agents']} agents (compiling)")
+                bars.reset(slot_bar(f.get("slot", 0)), total=f["segments"], visible=True,
+                           info=f"{f['label']}: {f['agents']} agents (compiling)")
             elif event == "segment":
                 finite = [r for r in f["returns"] if r is not None]
                 best = f"  best eval {max(finite):.2f}" if finite else ""
-                bars.update(inner, completed=f["segment"], info=f"step {f['step']:,}{best}")
+                bars.update(slot_bar(f.get("slot", 0)), completed=f["segment"], info=f"step {f['step']:,}{best}")
             elif event == "plan":
-                P.console.print(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train")
+                P.console.print(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train",
+                                highlight=False)
 
         yield on
 
@@ -49,13 +58,14 @@ def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str],
 
 
 @contextlib.contextmanager
-def _storage(url: str | None, command: str) -> Iterator[tuple[Storage, Worker]]:
-    """Open the storage, say which one it is (the default depends on the current directory), and
-    hold it for this sweep command (``sweeps.session``)."""
+def _storage(url: str | None, command: str, workers: str = "1") -> Iterator[tuple[Storage, Worker, Executor]]:
+    """Open the storage, say which one it is (the default depends on the current directory), hold
+    it for this sweep command (``sweeps.session``), and start its training processes."""
+    k = parse_workers(workers)
     with open_storage(url) as st:
-        P.console.print(f"storage: {st.results.label}", highlight=False)
-        with sweeps.session(st, command) as worker:
-            yield st, worker
+        P.console.print(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""), highlight=False)
+        with sweeps.session(st, command) as worker, sweeps.executor_for(k) as executor:
+            yield st, worker, executor
 
 
 def _best_line(study) -> str:
@@ -67,36 +77,37 @@ def _best_line(study) -> str:
 
 
 def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], quiet: bool,
-             max_failures: int | None = None) -> None:
+             max_failures: int | None = None, workers: str = "1") -> None:
     options = _sweep_options(task, preset, seed, sets, max_failures)
     check_target(trials)
-    with _storage(storage, f"baseline --task {task}") as (st, worker), _display(f"{task}/baseline trials", quiet) as on:
-        study = sweeps.run_baseline(st, task, trials, options, on, worker)
+    with _storage(storage, f"baseline --task {task}", workers) as (st, worker, ex), \
+            _display(f"{task}/baseline trials", quiet) as on:
+        study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         P.console.print(_best_line(study), highlight=False)
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: int, quiet: bool,
-         seed: int | None = None, with_zero: bool = False) -> None:
+         seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
     get_task(task)
     grid_of(method)
-    with _storage(storage, f"grid {method} --task {task}") as (st, worker), \
+    with _storage(storage, f"grid {method} --task {task}", workers) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", quiet) as on:
-        study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker)
+        study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
         P.console.print(_best_line(study), highlight=False)
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, quiet: bool,
-          allow_partial: bool = False) -> None:
+          allow_partial: bool = False, workers: str = "1") -> None:
     get_task(task)
     methods = sweeps.methods_arg(method)
-    with _storage(storage, f"final --task {task}") as (st, worker), _display(f"{task} finals", quiet) as on:
-        added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker)
+    with _storage(storage, f"final --task {task}", workers) as (st, worker, ex), _display(f"{task} finals", quiet) as on:
+        added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
         P.console.print(f"{task}: final agents added per method: {added}", highlight=False)
 
 
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
              chunk: int, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
-             with_zero: bool = False) -> None:
+             with_zero: bool = False, workers: str = "1") -> None:
     """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
     from studies import search_space as S
 
@@ -107,14 +118,14 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
     seeds = seeds or p.pipeline_final_seeds or S.FINAL_SEEDS
     if not 0 < freeze_at <= trials:
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
-    with _storage(storage, f"pipeline --task {task}") as (st, worker):
+    with _storage(storage, f"pipeline --task {task}", workers) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
-            sweeps.run_baseline(st, task, trials, options, on, worker)
+            sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         for method in S.GRIDS:
             with _display(f"{task}/{method} grid points", quiet) as on:
-                sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker)
+                sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
         with _display(f"{task} finals", quiet) as on:
             added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
-                                     worker=worker)
+                                     worker=worker, executor=ex)
         P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
                         f"storage {st.results.label}", highlight=False)

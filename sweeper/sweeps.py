@@ -31,14 +31,14 @@ from sweeper.baseline import BaselineStage, SweepOptions, searched, suggest_base
 from sweeper.finals import FinalStage
 from sweeper.freeze import base_overrides, frozen_base
 from sweeper.grids import GridStage
-from sweeper.jobs import InlineExecutor, Progress, drive, noop
+from sweeper.jobs import Executor, InlineExecutor, Progress, drive, noop
 from sweeper.leases import Worker, sqlite_file_lock
 from sweeper.storage import Storage
 from studies.methods import OUTER_METHODS
 from sweeper.config import get_method
 
 __all__ = [
-    "SweepOptions", "base_overrides", "complete_trials", "frozen_base", "load_study", "methods_arg", "run_baseline",
+    "SweepOptions", "base_overrides", "complete_trials", "executor_for", "frozen_base", "load_study", "methods_arg", "run_baseline",
     "run_final", "run_grid", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
 ]
 
@@ -63,32 +63,44 @@ def _worker(storage: Storage, worker: Worker | None, command: str) -> contextlib
 
 
 def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions, progress: Progress = noop,
-                 worker: Worker | None = None) -> optuna.Study:
-    """Run ``{task}/baseline`` until it has exactly ``trials`` COMPLETE trials."""
+                 worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
+    """Run ``{task}/baseline`` until it has exactly ``trials`` COMPLETE trials.
+
+    ``executor``: where jobs train (default: in this process, one at a time; ``sweeper.pool``
+    for ``--workers K``)."""
     with _worker(storage, worker, f"baseline --task {task}") as w:
         stage = BaselineStage(storage, w, task, trials, options, progress)
-        drive(stage, InlineExecutor(progress), progress)
+        drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
 
 def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: str | None, chunk: int,
              seed: int | None = None, with_zero: bool = False, progress: Progress = noop,
-             worker: Worker | None = None) -> optuna.Study:
+             worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
     """Evaluate every point of the method's grid on the frozen base, ``chunk`` points per program."""
     with _worker(storage, worker, f"grid {method} --task {task}") as w:
         stage = GridStage(storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress)
-        drive(stage, InlineExecutor(progress), progress)
+        drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
 
 def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, baseline_trials: int,
               preset: str | None = None, allow_partial: bool = False, progress: Progress = noop,
-              worker: Worker | None = None) -> dict[str, int]:
+              worker: Worker | None = None, executor: Executor | None = None) -> dict[str, int]:
     """Train ``seeds`` fresh agents per method; returns the agents this command added per method."""
     with _worker(storage, worker, f"final --task {task}") as w:
         stage = FinalStage(storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, progress=progress)
-        drive(stage, InlineExecutor(progress), progress)
+        drive(stage, executor or InlineExecutor(), progress)
         return stage.added
+
+
+def executor_for(workers: int) -> contextlib.AbstractContextManager[Executor]:
+    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process."""
+    if workers <= 1:
+        return contextlib.nullcontext(InlineExecutor())
+    from sweeper.pool import ProcessExecutor
+
+    return ProcessExecutor(workers)
 
 
 def methods_arg(method: str) -> list[str]:

@@ -10,7 +10,8 @@ shape it (they reach subprocesses too):
   evaluation (final return None, status 'diverged');
 * ``FAKE_NO_SCORE``: ``1`` makes every agent so.
 
-``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place.
+``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
+(with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
 """
 
 from __future__ import annotations
@@ -60,7 +61,8 @@ def install() -> None:
 
 
 if __name__ == "__main__":
-    install()
+    if os.environ.get("SWEEPER_REAL_TRAINER") != "1":
+        install()
     from sweeper.cli import main
 
     main(sys.argv[1:])

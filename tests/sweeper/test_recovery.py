@@ -92,7 +92,7 @@ def test_a_database_blip_does_not_kill_the_worker(postgres):
     url = postgres.create_database()
     proc = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=3, SWEEPER_HEARTBEAT_SECONDS=0.2,
                  SWEEPER_STALE_SECONDS=60)
-    wait_for(lambda: running(url, "cartpole/baseline"), timeout=120)
+    wait_for(lambda: training(url, "cartpole/baseline"), timeout=120)
     dbname = url.rsplit("/", 1)[1]
     killed = postgres.sql(url, f"SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '{dbname}' "
                                "AND pid <> pg_backend_pid()")

@@ -1,0 +1,198 @@
+"""``--workers K``: K training processes fed by one coordinator, the only process that opens the
+storage (so an SQLite storage keeps a single writer).
+
+Each worker is a fresh process (multiprocessing's *spawn*: no JAX state is inherited) pinned to
+its own CPU core (``SWEEPER_XLA_CPU_CORE``) or, on a GPU machine, to its own GPU
+(``CUDA_VISIBLE_DEVICES``). The coordinator sends a job's configurations and seeds to an idle
+worker and collects results as each job finishes, so one slow trial never idles the others (a
+batch-synchronous sweeper would wait for the whole batch). A worker that dies is noticed at once
+through its process sentinel: its job is handed back to the stage (its trial failed, its grid
+point or seeds freed) and a new worker takes its place. Workers ignore SIGINT; the coordinator
+stops them when it ends, so Ctrl-C and SIGTERM stop everything cleanly.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import shutil
+import signal
+import subprocess
+import traceback
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any, Callable
+
+from sweeper import runner
+from sweeper.errors import UsageError
+from sweeper.jobs import Job, Progress, WorkerLost, noop
+
+MAX_WORKERS = 256
+
+
+def gpu_count() -> int:
+    """Visible NVIDIA GPUs (``nvidia-smi -L``), without initialising JAX in this process."""
+    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if visible is not None:
+        return len([d for d in visible.split(",") if d.strip() and d.strip() != "-1"])
+    if shutil.which("nvidia-smi") is None:
+        return 0
+    try:
+        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20).stdout
+    except (OSError, subprocess.SubprocessError):
+        return 0
+    return sum(line.startswith("GPU ") for line in out.splitlines())
+
+
+def parse_workers(text: str | int) -> int:
+    """``--workers``: a positive integer, or ``auto`` (one per GPU, else one per usable CPU core)."""
+    if isinstance(text, int) or str(text).strip().isdigit():
+        k = int(text)
+        if not 0 < k <= MAX_WORKERS:
+            raise UsageError(f"--workers {k} is not allowed; allowed: 1..{MAX_WORKERS} or auto")
+        return k
+    if str(text).strip().lower() == "auto":
+        return gpu_count() or len(os.sched_getaffinity(0))
+    raise UsageError(f"--workers {text!r} is not allowed; allowed: a positive integer or auto")
+
+
+def _placement(index: int) -> dict[str, str]:
+    """Environment of worker ``index``: its GPU where there are GPUs, else its CPU core."""
+    gpus = gpu_count()
+    if gpus:
+        visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+        ids = [d.strip() for d in visible.split(",")] if visible else [str(i) for i in range(gpus)]
+        return {"CUDA_VISIBLE_DEVICES": ids[index % len(ids)]}
+    cores = sorted(os.sched_getaffinity(0))
+    return {"SWEEPER_XLA_CPU_CORE": str(cores[index % len(cores)])}
+
+
+def _serve(conn: Connection, train: Callable[..., runner.BatchResult]) -> None:
+    """A worker process: train the jobs it is sent, report segments and results, until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
+    while True:
+        message = conn.recv()
+        if message is None:
+            return
+        cfgs, seeds = message
+
+        def on_segment(p: runner.SegmentProgress) -> None:
+            conn.send(("segment", p))
+
+        try:
+            conn.send(("result", train(cfgs, seeds, on_segment)))
+        except Exception as e:  # noqa: BLE001 - reported to the coordinator, which releases the job
+            conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
+
+
+@dataclass
+class _Slot:
+    index: int
+    process: Any
+    conn: Connection
+    job: Job | None = None
+
+
+class ProcessExecutor:
+    """K worker processes (an Executor of ``sweeper.jobs``)."""
+
+    def __init__(self, workers: int, progress: Progress = noop,
+                 train: Callable[..., runner.BatchResult] | None = None) -> None:
+        """``train``: what the workers call, ``sweeper.runner.train`` by default (a module-level
+        function: it travels to the workers by name)."""
+        self._ctx = mp.get_context("spawn")
+        self.progress = progress
+        self._train = train or runner.train
+        self._slots = [self._start(i) for i in range(workers)]
+        self.replaced = 0
+
+    def _start(self, index: int) -> _Slot:
+        """Start worker ``index``. Its placement is in its environment from its first instruction
+        (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
+        parent, child = self._ctx.Pipe()
+        process = self._ctx.Process(target=_serve, args=(child, self._train), name=f"sweeper-worker-{index}", daemon=True)
+        placement = _placement(index)
+        saved = {k: os.environ.get(k) for k in placement}
+        os.environ.update(placement)
+        try:
+            process.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        child.close()
+        return _Slot(index, process, parent)
+
+    def free(self) -> int:
+        return sum(s.job is None for s in self._slots)
+
+    def running(self) -> list[Job]:
+        return [s.job for s in self._slots if s.job is not None]
+
+    def submit(self, job: Job) -> None:
+        slot = next(s for s in self._slots if s.job is None)
+        slot.job = job
+        slot.conn.send((job.cfgs, job.seeds))
+        self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": slot.index,
+                                 "segments": runner.static_of(job.cfgs[0]).evals})
+
+    def wait(self, timeout: float) -> list[tuple[Job, Any]]:
+        busy = [s for s in self._slots if s.job is not None]
+        if not busy:
+            return []
+        ready = wait([s.conn for s in busy] + [s.process.sentinel for s in busy], timeout)
+        done: list[tuple[Job, Any]] = []
+        for slot in busy:
+            outcome = None
+            if slot.conn in ready:
+                try:
+                    while slot.conn.poll():
+                        kind, payload = slot.conn.recv()
+                        if kind == "segment":
+                            self.progress("segment", {"slot": slot.index, "segment": payload.segment,
+                                                       "segments": payload.segments, "step": payload.step,
+                                                       "returns": payload.mean_returns})
+                        else:
+                            outcome = payload if kind == "result" else RuntimeError(f"worker {slot.index}: {payload}")
+                            break
+                except (EOFError, OSError):
+                    outcome = None  # the pipe closed: the process died, seen below
+            if outcome is None and not slot.process.is_alive():
+                code = slot.process.exitcode
+                outcome = WorkerLost(f"worker process {slot.index} died (exit code {code}) while training {slot.job.label}")
+                self._replace(slot)
+            if outcome is not None:
+                done.append((slot.job, outcome))
+                slot.job = None
+        return done
+
+    def _replace(self, slot: _Slot) -> None:
+        slot.conn.close()
+        fresh = self._start(slot.index)
+        slot.process, slot.conn = fresh.process, fresh.conn
+        self.replaced += 1
+
+    def close(self) -> None:
+        """Stop every worker: idle ones when told, busy ones (an interrupted command) at once."""
+        for slot in self._slots:
+            try:
+                if slot.job is None and slot.process.is_alive():
+                    slot.conn.send(None)
+                else:
+                    slot.process.terminate()
+            except (OSError, ValueError):
+                pass
+        for slot in self._slots:
+            slot.process.join(timeout=10)
+            if slot.process.is_alive():
+                slot.process.kill()
+                slot.process.join(timeout=5)
+            slot.conn.close()
+
+    def __enter__(self) -> "ProcessExecutor":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
