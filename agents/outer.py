@@ -13,9 +13,13 @@ sigma = outer_lr, mu = outer_momentum, alpha = bias_lr, beta = bias_momentum. Ba
 (1, 0, 0, any) give theta_{k+1} = theta*_k and start the inner loop at theta_k: PPO, bit for bit.
 
 Nesterov form: the paper's Algorithm 4 writes ``m_k + mu g_k`` but its Figure 2a writes
-``g_k + mu m_k``. We use the figure's, standard form (as optax's ``trace(nesterov=True)``); the
-paper's section 6 supports it: its effective learning rates sigma / (1 - mu), 0.7 to 2.3, match
-the table's optima only under this form.
+``g_k + mu m_k``. We use the figure's, standard form (as optax's ``trace(nesterov=True)``). The
+paper's section 6 quotes effective learning rates sigma / (1 - mu) of 0.7 to 2.3 for the table's
+optima; sigma / (1 - mu) is the steady-state step of the Figure 2a form under a constant outer
+gradient g (m -> g / (1 - mu), step -> sigma (g + mu m) = sigma g / (1 - mu)), so the authors'
+formula is that form's steady state. The numbers are not a test of which form the experiments
+ran: they are computed from the table's (sigma, mu), whatever the code did (Algorithm 4's form has
+steady state sigma (1 / (1 - mu) + mu) g instead).
 
 Biased init (Algorithm 5): the rollout and advantages use theta_k, the inner loop starts at
 theta_k + alpha b_{k-1}, g_k is measured from theta_k, and theta_{k+1} = theta*_k (sigma = 1).

@@ -55,10 +55,12 @@ def coerce_runs(runs: pd.DataFrame | None) -> pd.DataFrame:
     final_return: float, NaN where it was None/NaN/inf.
     hyperparameters: always a dict (JSON strings are parsed; anything else becomes {}).
     failed: status == 'failed' (an infrastructure failure: not an agent, left out everywhere).
-    diverged: status == 'diverged', or no finite final_return on a run that did not fail.
+    diverged: status == 'diverged' (its training became NaN/inf at some point). Such an agent is
+      still scored by its best finite evaluated parameters, like any other.
+    unscored: no finite final_return on a run that did not fail: the agent never had a finite
+      evaluation (its trial FAILed; a final one counts as its task's minimum).
     """
-    if runs is not None and "diverged" in runs.columns and "failed" in runs.columns \
-            and all(c in runs.columns for c in RUN_COLUMNS):
+    if runs is not None and all(c in runs.columns for c in ("diverged", "failed", "unscored", *RUN_COLUMNS)):
         return runs  # already coerced
     df = _with_columns(runs, RUN_COLUMNS)
     df["final_return"] = _finite_float(df["final_return"])
@@ -68,7 +70,8 @@ def coerce_runs(runs: pd.DataFrame | None) -> pd.DataFrame:
     df["seed"] = pd.to_numeric(df["seed"], errors="coerce")
     df["trial_number"] = pd.to_numeric(df["trial_number"], errors="coerce")
     df["failed"] = (df["status"] == "failed").astype(bool)
-    df["diverged"] = ((df["status"] == "diverged") | (df["final_return"].isna() & ~df["failed"])).astype(bool)
+    df["diverged"] = (df["status"] == "diverged").astype(bool)
+    df["unscored"] = (df["final_return"].isna() & ~df["failed"]).astype(bool)
     return df
 
 

@@ -1,8 +1,9 @@
 """Min/max normalisation of returns per task (the paper's section 4 procedure).
 
 Bounds: for each task, the minimum and maximum ``final_return`` over every agent of that task in
-phases 'sweep' and 'final', of all methods (baseline and grid sweeps included), ignoring diverged
-agents (no finite return) and failed runs. 'adhoc' runs never enter the bounds. Alternatively the
+phases 'sweep' and 'final', of all methods (baseline and grid sweeps included), ignoring unscored
+agents (no finite evaluation ever) and failed runs; an agent that diverged after its best
+evaluation is scored by it and counts like any other. 'adhoc' runs never enter the bounds. Alternatively the
 paper's published bounds (``reference``: task -> (min, max)) replace the observed ones for the
 tasks they cover; other tasks keep their observed bounds (``source`` says which).
 
@@ -10,14 +11,14 @@ Normalised score: ``(final_return - min) / (max - min)``, not clipped (with publ
 score may fall outside [0, 1]; the optimality gap clips at 1 as rliable does).
 
 Edge cases, chosen and reported:
-* A diverged FINAL agent counts as the task's minimum: normalised 0 (``counted_as_min``). The
-  report counts them per suite and method (``diverged_finals``).
-* A diverged SWEEP agent is NaN: sensitivity plots average the finite seeds of a grid point and
-  leave a point white when all of its seeds diverged.
+* An unscored FINAL agent (no finite evaluation ever) counts as the task's minimum: normalised 0
+  (``counted_as_min``). The report counts them per suite and method (``diverged_finals``).
+* An unscored SWEEP agent is NaN, and so is its grid point (its trial FAILed): white in the
+  sensitivity plots, as in the paper's.
 * Degenerate bounds (max == min: every agent scored the same, or one agent only): every finite
   score of the task is 0 (like the minimum, so that "nothing to tell apart" never looks like a
   success), and ``degenerate_warnings`` says so in the report.
-* A task without any finite return (and no published bound) has NaN bounds; its diverged finals
+* A task without any finite return (and no published bound) has NaN bounds; its unscored finals
   are still 0, anything else is NaN.
 """
 
@@ -80,12 +81,12 @@ def _scale(values: pd.Series, tasks: pd.Series, bounds: pd.DataFrame) -> pd.Seri
 def normalise(runs: pd.DataFrame | None, bounds: pd.DataFrame) -> pd.DataFrame:
     """``runs`` (coerced) with columns 'normalised' and 'counted_as_min'.
 
-    counted_as_min: a diverged final agent, normalised 0. Diverged sweep/adhoc agents and failed
+    counted_as_min: an unscored final agent, normalised 0. Unscored sweep/adhoc agents and failed
     runs are NaN, as are tasks missing from ``bounds``.
     """
     df = coerce_runs(runs).copy()
     df["normalised"] = _scale(df["final_return"], df["task"], bounds) if len(df) else pd.Series(dtype=float)
-    df["counted_as_min"] = (df["diverged"] & (df["phase"] == "final") & ~df["failed"]).astype(bool)
+    df["counted_as_min"] = (df["unscored"] & (df["phase"] == "final")).astype(bool)
     df.loc[df["counted_as_min"], "normalised"] = 0.0
     return df
 
@@ -107,10 +108,11 @@ def normalise_evaluations(evaluations: pd.DataFrame | None, runs: pd.DataFrame |
 
 
 def diverged_finals(normalised_runs: pd.DataFrame) -> pd.DataFrame:
-    """Final agents per suite and method: DataFrame[suite, method, agents, diverged, failed].
+    """Final agents per suite and method: DataFrame[suite, method, agents, diverged, unscored, failed].
 
-    ``diverged`` agents are counted as the task minimum in the aggregates; ``failed`` runs are
-    left out of them.
+    ``diverged`` agents diverged at some point and are scored by their best finite evaluated
+    parameters; ``unscored`` ones never had a finite evaluation and count as the task minimum in
+    the aggregates; ``failed`` runs are left out of them.
     """
     df = coerce_runs(normalised_runs)
     finals = df[df["phase"] == "final"]
@@ -121,8 +123,9 @@ def diverged_finals(normalised_runs: pd.DataFrame) -> pd.DataFrame:
             group = in_suite[in_suite["method"] == method]
             rows.append({"suite": suite, "method": method, "agents": int((~group["failed"]).sum()),
                          "diverged": int((group["diverged"] & ~group["failed"]).sum()),
+                         "unscored": int(group["unscored"].sum()),
                          "failed": int(group["failed"].sum())})
-    return pd.DataFrame(rows, columns=["suite", "method", "agents", "diverged", "failed"])
+    return pd.DataFrame(rows, columns=["suite", "method", "agents", "diverged", "unscored", "failed"])
 
 
 def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None = None) -> list[str]:
@@ -131,7 +134,7 @@ def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None =
     for row in bounds.itertuples(index=False):
         if not (np.isfinite(row.min) and np.isfinite(row.max)):
             out.append(f"{row.task}: no sweep or final agent with a finite return, so no "
-                       "normalisation bounds; its scores are unknown (diverged finals count as 0)")
+                       "normalisation bounds; its scores are unknown (unscored finals count as 0)")
         elif row.max == row.min:
             out.append(f"{row.task}: degenerate bounds (min = max = {row.min:g}); every score of "
                        "this task is set to 0")

@@ -214,12 +214,16 @@ def _line_panel(ax, grid: pd.DataFrame, title: str, ylabel: str = "Mean normalis
     ax.set_title(title, fontsize=10)
 
 
-def plot_outer_lr_sensitivity(grids: dict[str, pd.DataFrame], title: str, path: str | Path) -> Path:
-    """Outer-LR: mean normalised return vs sigma (one panel per key of ``grids``: a suite or a
-    task), standard-error band, optimum starred, PPO (sigma = 1) dotted."""
+NORMALISED = "Mean normalised return"
+
+
+def plot_outer_lr_sensitivity(grids: dict[str, pd.DataFrame], title: str, path: str | Path,
+                              value_label: str = NORMALISED) -> Path:
+    """Outer-LR: the points' values (``mean`` column, named ``value_label``) vs sigma, one panel per
+    key of ``grids`` (a suite or a task), standard-error band, optimum starred, PPO (sigma = 1) dotted."""
     fig, axes = _grid(len(grids), ncols=3, panel=(4.4, 3.4))
     for ax, (name, grid) in zip(axes, grids.items()):
-        _line_panel(ax, grid, name)
+        _line_panel(ax, grid, name, value_label)
     fig.suptitle(title, fontsize=11)
     extra = [Line2D([], [], color=method_colour("outer-lr"), lw=2, label="Outer-LR: mean ± standard error"),
              Line2D([], [], color=method_colour("baseline"), ls=":", label="σ = 1 (PPO)"),
@@ -233,7 +237,8 @@ def _tick_labels(values: Sequence[float]) -> list[str]:
     return [f"{v:.1f}" if one_decimal else f"{v:g}" for v in values]
 
 
-def _heatmap_panel(fig: Figure, ax, matrix: pd.DataFrame, method: str, title: str) -> None:
+def _heatmap_panel(fig: Figure, ax, matrix: pd.DataFrame, method: str, title: str,
+                   value_label: str = NORMALISED) -> None:
     x_name, y_name = GRID_AXES[method]
     values = matrix.to_numpy(dtype=float)
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad="white")
@@ -250,19 +255,20 @@ def _heatmap_panel(fig: Figure, ax, matrix: pd.DataFrame, method: str, title: st
         title = (f"{title}\noptimum {PARAM_SYMBOLS[x_name]} = {_tick_labels(xs)[ix]}, "
                  f"{PARAM_SYMBOLS[y_name]} = {_tick_labels(ys)[iy]} ({values[iy, ix]:.2f})")
     cbar = fig.colorbar(image, ax=ax, shrink=0.9)
-    cbar.set_label("Mean normalised return")
+    cbar.set_label(value_label)
     ax.set_title(title, fontsize=10)
 
 
-def plot_heatmaps(matrices: dict[str, pd.DataFrame], method: str, title: str, path: str | Path) -> Path:
+def plot_heatmaps(matrices: dict[str, pd.DataFrame], method: str, title: str, path: str | Path,
+                  value_label: str = NORMALISED) -> Path:
     """Outer-Nesterov or biased init: one heatmap per key of ``matrices`` (a suite or a task),
-    rows = momentum, columns = learning rate; white cells: not run or every seed diverged;
-    star: optimum."""
+    rows = momentum, columns = learning rate; white cells: not run, or the point's trial failed (a
+    seed never had a finite evaluation: NaN, as the paper's white regions); star: optimum."""
     fig, axes = _grid(len(matrices), ncols=3, panel=(4.8, 4.0))
     for ax, (name, matrix) in zip(axes, matrices.items()):
-        _heatmap_panel(fig, ax, matrix, method, name)
+        _heatmap_panel(fig, ax, matrix, method, name, value_label)
     fig.suptitle(title, fontsize=11)
-    handles = [Patch(facecolor="white", edgecolor="grey", label="not run, or every seed diverged"),
+    handles = [Patch(facecolor="white", edgecolor="grey", label="not run, or NaN (a seed never scored)"),
                Line2D([], [], ls="", marker="*", ms=14, mfc=STAR_COLOUR, mec="white", label="optimum")]
     fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
     return _save(fig, path)

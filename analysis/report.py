@@ -184,16 +184,21 @@ def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
             markdown=norm.describe_bounds(bounds) + "\n\n" + tables.markdown_table(bounds, floatfmt="{:.6g}"))
     diverged = norm.diverged_finals(rn)
     for row in diverged.itertuples(index=False):
+        label = f"{suite_label(row.suite)} / {method_label(row.method)}"
+        if row.unscored:
+            w.notes.append(f"{label}: {row.unscored} of {row.agents} final agents never had a finite evaluation; "
+                           "each counts as its task's minimum (score 0)")
         if row.diverged:
-            w.notes.append(f"{suite_label(row.suite)} / {method_label(row.method)}: {row.diverged} of "
-                           f"{row.agents} final agents diverged; each counts as its task's minimum (score 0)")
+            w.notes.append(f"{label}: {row.diverged} of {row.agents} final agents diverged during training; each "
+                           "is scored by its best finite evaluated parameters")
         if row.failed:
-            w.notes.append(f"{suite_label(row.suite)} / {method_label(row.method)}: {row.failed} final "
-                           "runs failed and are left out")
-    total = int(diverged["diverged"].sum()) if len(diverged) else 0
+            w.notes.append(f"{label}: {row.failed} final runs failed and are left out")
+    total = int(diverged["unscored"].sum()) if len(diverged) else 0
     w.table(sec, "diverged_finals", diverged,
-            f"Final agents per suite and method. {total} diverged final agents in all; a diverged final "
-            "agent counts as its task's minimum (normalised 0) in every aggregate. Failed runs are left out.",
+            "Final agents per suite and method: diverged = its training became NaN/inf at some point (it is "
+            "scored by its best finite evaluated parameters, the paper's \"best policy identified\"); unscored = "
+            f"it never had a finite evaluation, and counts as its task's minimum (normalised 0) in every "
+            f"aggregate ({total} in all). Failed runs are left out.",
             markdown=tables.markdown_table(diverged))
 
 
@@ -301,10 +306,10 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
             continue
         points[method] = pts
         w.table(None, f"sensitivity_{method}", pts, "")
-        diverged = int(pts["n_diverged"].sum())
-        if diverged:
-            w.notes.append(f"{method_label(method)} grids: {diverged} sweep agents diverged (left out of their "
-                           "grid point's mean; a point whose seeds all diverged is blank)")
+        unscored = int(pts["n_unscored"].sum())
+        if unscored:
+            w.notes.append(f"{method_label(method)} grids: {unscored} sweep agents never had a finite evaluation; "
+                           "their points' trials failed and are blank")
         agg_suites = [s for s in ordered_suites(pts["suite"]) if s in AGGREGATE_SUITES]
         grids = {s: sensitivity.suite_grid(pts, s, method) for s in agg_suites}
         label = norm.normalisation_label(bounds, list(pts["task"].unique()))
@@ -319,17 +324,23 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
             sub = pts[pts["suite"] == suite]
             per_task = {t: sub[sub["task"] == t] for t in sorted(sub["task"].unique())}
             title = f"{method_label(method)} sweep per task, {suite_label(suite)} ({label})"
-            caption = f"{method_label(method)} grid per task of {suite_label(suite)} (mean of each point's seeds)."
+            caption = (f"{method_label(method)} grid per task of {suite_label(suite)}: each point's trial value "
+                       "(mean of its seeds), normalised.")
             _sensitivity_figure(w, sec, method, f"sensitivity_{method}_{suite}.png", per_task, title, caption)
+            raw = {t: sensitivity.raw(g) for t, g in per_task.items()}
+            _sensitivity_figure(w, sec, method, f"sensitivity_{method}_{suite}_raw.png", raw,
+                                f"{method_label(method)} sweep per task, {suite_label(suite)}: mean return of the seeds",
+                                "The same grids in raw returns, as the paper's appendix figures plot them.",
+                                "Mean return (seeds)")
 
 
 def _sensitivity_figure(w: _Writer, sec: _Section, method: str, name: str, grids: dict[str, pd.DataFrame],
-                        title: str, caption: str) -> None:
+                        title: str, caption: str, value_label: str = plots.NORMALISED) -> None:
     if method == "outer-lr":
-        w.figure(sec, name, caption, lambda p: plots.plot_outer_lr_sensitivity(grids, title, p))
+        w.figure(sec, name, caption, lambda p: plots.plot_outer_lr_sensitivity(grids, title, p, value_label))
     else:
         matrices = {k: sensitivity.heatmap(g, method) for k, g in grids.items()}
-        w.figure(sec, name, caption, lambda p: plots.plot_heatmaps(matrices, method, title, p))
+        w.figure(sec, name, caption, lambda p: plots.plot_heatmaps(matrices, method, title, p, value_label))
 
 
 def _hyperparameter_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame,
@@ -343,14 +354,25 @@ def _hyperparameter_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame,
     w.table(sec, "base_hyperparameters", base, "Frozen base PPO hyperparameters per task (those of the outer "
             "grids, or of the best of the first 500 baseline trials while there are no grids); the CSV has "
             "every recorded setting.", markdown=tables.markdown_table(base[shown]), show=base[shown])
-    optimal = tables.optimal_outer(points)
+    optimal = tables.optimal_outer(points, tables.base_values(rn))
     w.notes.extend(tables.final_configuration_notes(rn, optimal))
-    w.table(sec, "outer_hyperparameters", optimal, "Optimal grid point per task and outer method (best mean "
-            "final return over the point's seeds; n_seeds finite, n_diverged diverged).",
+    w.table(sec, "outer_hyperparameters", optimal, "Optimal grid point per task and outer method: the best "
+            "trial value (mean final return of the point's seeds, what `sweeper final` selects by); "
+            "improvement_pct against the base's value in the baseline sweep; effective_lr = σ / (1 - μ) for "
+            "Nesterov; n_diverged seeds diverged during training (scored by their best earlier parameters).",
             markdown=tables.outer_markdown(optimal) + "\n" + tables.markdown_table(optimal))
 
 
+def _failed_trial_notes(trials: pd.DataFrame) -> list[str]:
+    """Per study: how many FAILed trials the targets skipped (``--trials`` counts COMPLETE ones)."""
+    tr = coerce_trials(trials)
+    failed = tr[tr["state"] == "FAIL"].groupby("study_name").size()
+    return [f"{name}: {n} failed trial{'s' if n > 1 else ''} skipped (targets count completed trials)"
+            for name, n in failed.items()]
+
+
 def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame) -> None:
+    w.notes.extend(_failed_trial_notes(trials))
     sweep = sensitivity.baseline_sweep(trials, rn)
     if not len(sweep):
         w.missing.append("no completed baseline trials: no baseline sweep plots")

@@ -1,6 +1,6 @@
 """rliable score matrices per suite: method -> ndarray of shape (num_runs x num_tasks).
 
-Built from the final-phase agents of ``normalise``'d runs (failed runs left out, diverged ones
+Built from the final-phase agents of ``normalise``'d runs (failed runs left out, unscored ones
 already 0). Rules, each reported in ``SuiteScores.missing`` / ``notes``:
 
 * A method without any final agent in the suite is not compared.

@@ -1,11 +1,14 @@
 """Hyperparameter sensitivity of the outer methods, and the baseline sweep, as tables.
 
 Grid points come from phase 'sweep' runs of each outer method (4 seeds per point in the paper).
-A point's value is the mean normalised final return over its seeds with a finite return (a
-diverged sweep agent is NaN, see ``analysis.normalise``); a point whose seeds all diverged, or
-that was not run, is NaN and plotted white. Per suite, a point's value is the mean over the
-suite's tasks of the per-task means, and NaN unless every task (that has a grid for the method)
-has a value there; its standard error combines the per-task ones, sqrt(sum se_t^2) / T.
+A point's value is its trial's value, the number ``sweeper final`` selects by: the mean final
+return over all its seeds, each scored by its best finite evaluated parameters (also when it
+diverged later). It is NaN, the trial FAILed and the point is plotted white, when a seed never had
+a finite evaluation (``unscored``), and when the point was not run. ``mean`` and ``sem`` are of
+the normalised returns, ``mean_return`` and ``sem_return`` of the raw ones (the paper's per-task
+figures: "mean of 4 seeds"). Per suite, a point's value is the mean over the suite's tasks of the
+per-task means, and NaN unless every task (that has a grid for the method) has a value there; its
+standard error combines the per-task ones, sqrt(sum se_t^2) / T.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import pandas as pd
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import BASELINE, GRID_AXES
 
-POINT_STATS: tuple[str, ...] = ("mean", "sem", "n_seeds", "n_diverged", "mean_return")
+POINT_STATS: tuple[str, ...] = ("mean", "sem", "n_seeds", "n_diverged", "n_unscored", "mean_return", "sem_return")
 
 
 def _axis_value(params: dict, name: str) -> float:
@@ -28,13 +31,19 @@ def _axis_value(params: dict, name: str) -> float:
 
 
 def _sem(values: pd.Series) -> float:
-    finite = values.dropna()
-    return float(finite.std(ddof=1) / np.sqrt(len(finite))) if len(finite) > 1 else np.nan
+    if values.isna().any() or len(values) < 2:
+        return np.nan
+    return float(values.std(ddof=1) / np.sqrt(len(values)))
+
+
+def _mean(values: pd.Series) -> float:
+    """The trial value's rule: NaN if any seed is unscored."""
+    return float(values.mean()) if len(values) and not values.isna().any() else np.nan
 
 
 def grid_points(normalised_runs: pd.DataFrame, method: str) -> pd.DataFrame:
     """Per task and grid point of ``method``: DataFrame[task, suite, *axes, mean, sem, n_seeds,
-    n_diverged, mean_return] (mean/sem of the normalised return, mean_return the raw mean)."""
+    n_diverged, n_unscored, mean_return, sem_return] (see the module docstring)."""
     axes = list(GRID_AXES[method])
     df = coerce_runs(normalised_runs)
     sweep = df[(df["phase"] == "sweep") & (df["method"] == method) & ~df["failed"]].copy()
@@ -47,13 +56,22 @@ def grid_points(normalised_runs: pd.DataFrame, method: str) -> pd.DataFrame:
     sweep["suite"] = sweep["suite"].fillna("")
     grouped = sweep.groupby(["task", "suite", *axes])
     out = pd.DataFrame({
-        "mean": grouped["normalised"].mean(),
+        "mean": grouped["normalised"].apply(_mean),
         "sem": grouped["normalised"].apply(_sem),
-        "n_seeds": grouped["normalised"].count(),
+        "n_seeds": grouped["normalised"].size(),
         "n_diverged": grouped["diverged"].sum(),
-        "mean_return": grouped["final_return"].mean(),
+        "n_unscored": grouped["unscored"].sum(),
+        "mean_return": grouped["final_return"].apply(_mean),
+        "sem_return": grouped["final_return"].apply(_sem),
     }).reset_index()
     return out[columns]
+
+
+def raw(points: pd.DataFrame) -> pd.DataFrame:
+    """``points`` with the raw mean and its standard error in the ``mean`` and ``sem`` columns,
+    so the plotting and suite functions draw raw returns (per task only: raw returns of
+    different tasks do not average)."""
+    return points.assign(mean=points["mean_return"], sem=points["sem_return"])
 
 
 def suite_grid(points: pd.DataFrame, suite: str, method: str) -> pd.DataFrame:

@@ -78,11 +78,34 @@ def base_hyperparameters(runs: pd.DataFrame | None, trials: pd.DataFrame | None 
     return _suite_sorted(table), notes
 
 
-def optimal_outer(points: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
-    """Best grid point per task and outer method, by mean raw final return over its seeds:
-    DataFrame[task, suite, method, outer_lr, outer_momentum, bias_lr, bias_momentum, mean_return,
-    mean_normalised, n_seeds, n_diverged, grid_points]; hyperparameters a method does not vary
-    are NaN. ``points`` maps method -> ``sensitivity.grid_points`` output."""
+def base_values(runs: pd.DataFrame | None) -> dict[str, float]:
+    """Per task, the value of the outer grids' base in the baseline sweep: the mean final return of
+    the baseline trial whose configuration the grids used (the frozen base), NaN if it is unknown."""
+    df = coerce_runs(runs)
+    sweep = df[(df["phase"] == "sweep") & ~df["failed"]]
+    out: dict[str, float] = {}
+    for task, group in sweep.groupby("task"):
+        outer = group[group["method"].isin(OUTER_METHODS)]
+        if not len(outer):
+            continue
+        key = outer["hyperparameters"].map(_config_key).value_counts().index[0]
+        base = group[(group["method"] == BASELINE) & (group["hyperparameters"].map(_config_key) == key)]
+        trial = base.groupby("trial_number")["final_return"].apply(
+            lambda v: float(v.mean()) if not v.isna().any() else np.nan)
+        out[task] = float(trial.iloc[0]) if len(trial) else np.nan
+    return out
+
+
+def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] | None = None) -> pd.DataFrame:
+    """Best grid point per task and outer method, by its trial value (the mean raw final return
+    over its seeds, the number ``sweeper final`` selects by; a point whose trial failed is never
+    chosen): DataFrame[task, suite, method, outer_lr, outer_momentum, bias_lr, bias_momentum,
+    effective_lr, mean_return, base_return, improvement_pct, mean_normalised, n_seeds, n_diverged,
+    grid_points]. Hyperparameters a method does not vary are NaN; ``effective_lr`` is Nesterov's
+    sigma / (1 - mu) (the paper's section 6); ``improvement_pct`` compares ``mean_return`` with the
+    grid base's value in the baseline sweep (``base``: task -> value, from ``base_values``).
+    ``points`` maps method -> ``sensitivity.grid_points`` output."""
+    base = base or {}
     rows = []
     for method in ordered_methods(points):
         grid = points[method]
@@ -94,12 +117,17 @@ def optimal_outer(points: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
             best = finite.loc[finite["mean_return"].idxmax()]
             row = {"task": task, "suite": suite, "method": method, **{n: np.nan for n in OUTER_NAMES}}
             row.update({a: float(best[a]) for a in axes})
-            row.update(mean_return=float(best["mean_return"]), mean_normalised=float(best["mean"]),
-                       n_seeds=int(best["n_seeds"]), n_diverged=int(best["n_diverged"]),
-                       grid_points=int(len(group)))
+            ref = float(base.get(task, np.nan))
+            row.update(effective_lr=(row["outer_lr"] / (1.0 - row["outer_momentum"]) if method == "outer-nesterov"
+                                     else np.nan),
+                       mean_return=float(best["mean_return"]), base_return=ref,
+                       improvement_pct=(100.0 * (float(best["mean_return"]) - ref) / abs(ref)
+                                        if np.isfinite(ref) and ref != 0 else np.nan),
+                       mean_normalised=float(best["mean"]), n_seeds=int(best["n_seeds"]),
+                       n_diverged=int(best["n_diverged"]), grid_points=int(len(group)))
             rows.append(row)
-    columns = ["task", "suite", "method", *OUTER_NAMES, "mean_return", "mean_normalised", "n_seeds",
-               "n_diverged", "grid_points"]
+    columns = ["task", "suite", "method", *OUTER_NAMES, "effective_lr", "mean_return", "base_return",
+               "improvement_pct", "mean_normalised", "n_seeds", "n_diverged", "grid_points"]
     return _suite_sorted(pd.DataFrame(rows, columns=columns))
 
 
@@ -175,17 +203,23 @@ def metrics_markdown(metrics: pd.DataFrame) -> str:
 
 
 def outer_markdown(optimal: pd.DataFrame) -> str:
-    """The paper's layout: Task | Outer-LR σ | Outer-Nesterov σ, μ | Biased init. α, μ."""
-    headers = ["Task", "Outer-LR σ", "Outer-Nesterov σ", "Outer-Nesterov μ", "Biased init. α", "Biased init. μ"]
-    cols = [("outer-lr", "outer_lr"), ("outer-nesterov", "outer_lr"), ("outer-nesterov", "outer_momentum"),
-            ("biased-init", "bias_lr"), ("biased-init", "bias_momentum")]
+    """The paper's layout: Task | Outer-LR σ | Outer-Nesterov σ, μ, σ/(1-μ) | Biased init. α, μ, and
+    each method's improvement over the base in percent."""
+    headers = ["Task", "Outer-LR σ", "Outer-LR %", "Outer-Nesterov σ", "Outer-Nesterov μ", "σ/(1-μ)",
+               "Outer-Nesterov %", "Biased init. α", "Biased init. μ", "Biased init. %"]
+    cols = [("outer-lr", "outer_lr"), ("outer-lr", "improvement_pct"), ("outer-nesterov", "outer_lr"),
+            ("outer-nesterov", "outer_momentum"), ("outer-nesterov", "effective_lr"),
+            ("outer-nesterov", "improvement_pct"), ("biased-init", "bias_lr"), ("biased-init", "bias_momentum"),
+            ("biased-init", "improvement_pct")]
     rows = []
     for task in _suite_sorted(optimal[["task", "suite"]].drop_duplicates())["task"]:
         sub = optimal[optimal["task"] == task]
         cells = [task]
         for method, axis in cols:
             hit = sub[sub["method"] == method]
-            cells.append(f"{hit[axis].iloc[0]:.1f}" if len(hit) else "")
+            value = float(hit[axis].iloc[0]) if len(hit) else np.nan
+            fmt = "{:+.1f}%" if axis == "improvement_pct" else "{:.2f}" if axis == "effective_lr" else "{:.1f}"
+            cells.append(fmt.format(value) if np.isfinite(value) else "")
         rows.append(cells)
     return markdown_table(pd.DataFrame(rows, columns=headers), headers=headers)
 

@@ -20,7 +20,14 @@ def pytest_collection_modifyitems(config, items):
     """Start the slowest tests (Brax smoke runs, which compile physics) first, so the two xdist
     workers finish together instead of one of them ending on a long tail."""
     slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
-    items.sort(key=lambda item: 0 if item.nodeid.endswith(slow) and "test_tasks_smoke" in item.nodeid else 1)
+    long_modules = ("test_workers.py", "test_sharding.py")  # real training in several processes
+
+    def first(item) -> int:
+        if item.nodeid.endswith(slow) and "test_tasks_smoke" in item.nodeid:
+            return 0
+        return 1 if item.nodeid.split("::")[0].endswith(long_modules) else 2
+
+    items.sort(key=first)
 
 
 import shutil  # noqa: E402

@@ -21,6 +21,7 @@ def _runs():
         final_run("ant", "brax", "baseline", 9, None, status="failed", run_id=9),    # failed: not an agent
         final_run("freeway", "minatar", "baseline", 1, 5.0, phase="sweep", run_id=10),
         final_run("freeway", "minatar", "baseline", 2, 5.0, run_id=11),              # degenerate bounds
+        final_run("ant", "brax", "outer-lr", 12, 25.0, status="diverged", run_id=12),  # diverged late: scored
     ]
     return pd.DataFrame(rows)
 
@@ -30,11 +31,11 @@ def test_bounds_are_min_max_over_sweep_and_final_agents_only():
     assert list(bounds.columns) == ["task", "suite", "min", "max", "source", "num_agents"]
     ant = bounds.set_index("task").loc["ant"]
     assert (ant["min"], ant["max"]) == (10.0, 30.0)  # adhoc -1000 / 1000 excluded
-    assert ant["source"] == "observed" and ant["num_agents"] == 3
+    assert ant["source"] == "observed" and ant["num_agents"] == 4  # the late-diverging agent counts
     assert bounds["task"].tolist() == ["ant", "freeway"]  # suite order: brax before minatar
 
 
-def test_normalise_values_and_diverged_final_counts_as_minimum():
+def test_normalise_values_and_unscored_final_counts_as_minimum():
     runs = _runs()
     out = norm.normalise(runs, norm.bounds_table(runs)).set_index("id")
     assert out.loc[1, "normalised"] == 0.0
@@ -46,15 +47,18 @@ def test_normalise_values_and_diverged_final_counts_as_minimum():
     assert math.isnan(out.loc[9, "normalised"]) and not out.loc[9, "counted_as_min"]
     assert out.loc[7, "normalised"] == pytest.approx(49.5)  # adhoc runs are scaled, not bounding
     assert out.loc[11, "normalised"] == 0.0                 # degenerate bounds: 0
+    # an agent that diverged after its best evaluation keeps that score, it is not the minimum
+    assert out.loc[12, "normalised"] == pytest.approx(0.75) and not out.loc[12, "counted_as_min"]
+    assert out.loc[12, "diverged"] and not out.loc[12, "unscored"]
 
 
 def test_diverged_finals_are_counted_per_suite_and_method():
     runs = _runs()
     counts = norm.diverged_finals(norm.normalise(runs, norm.bounds_table(runs)))
     ant = counts.set_index(["suite", "method"])
-    assert ant.loc[("brax", "baseline")].tolist() == [2, 1, 1]  # agents, diverged, failed
-    assert ant.loc[("brax", "outer-lr")].tolist() == [1, 1, 0]
-    assert ant.loc[("minatar", "baseline")].tolist() == [1, 0, 0]
+    assert ant.loc[("brax", "baseline")].tolist() == [2, 1, 1, 1]  # agents, diverged, unscored, failed
+    assert ant.loc[("brax", "outer-lr")].tolist() == [2, 1, 1, 0]  # inf: unscored; 12: diverged, scored
+    assert ant.loc[("minatar", "baseline")].tolist() == [1, 0, 0, 0]
 
 
 def test_reference_bounds_replace_observed_ones_where_given():

@@ -12,7 +12,8 @@ SUITE_FIGURES = ["aggregates.png", "probability_of_improvement.png", "performanc
                  "sample_efficiency.png", "sensitivity_outer-lr.png", "sensitivity_outer-nesterov.png",
                  "sensitivity_biased-init.png"]
 PER_TASK = ["sensitivity_outer-lr_{}.png", "sensitivity_outer-nesterov_{}.png", "sensitivity_biased-init_{}.png",
-            "baseline_sweep_{}.png", "final_curves_{}.png"]
+            "sensitivity_outer-lr_{}_raw.png", "sensitivity_outer-nesterov_{}_raw.png",
+            "sensitivity_biased-init_{}_raw.png", "baseline_sweep_{}.png", "final_curves_{}.png"]
 TABLES = ["bounds.csv", "bounds.md", "diverged_finals.csv", "metrics.csv", "metrics.md",
           "base_hyperparameters.csv", "base_hyperparameters.md", "outer_hyperparameters.csv",
           "outer_hyperparameters.md"]
@@ -26,9 +27,11 @@ def _no_errors(summary):
 def full(tmp_path_factory):
     spec = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)})
     runs, evaluations, trials = make_dataset(spec)
-    # one diverged final agent: it must count as 0 and be reported
-    idx = runs.index[(runs["phase"] == "final") & (runs["task"] == "ant") & (runs["method"] == "outer-lr")][0]
-    runs.loc[idx, ["final_return", "status"]] = [None, "diverged"]
+    # one final agent that never had a finite evaluation (it must count as 0 and be reported), and
+    # one that diverged late (it keeps its score and is reported as diverged)
+    idx = runs.index[(runs["phase"] == "final") & (runs["task"] == "ant") & (runs["method"] == "outer-lr")]
+    runs.loc[idx[0], ["final_return", "status"]] = [None, "diverged"]
+    runs.loc[idx[1], "status"] = "diverged"
     out = tmp_path_factory.mktemp("report")
     return write_report(runs, evaluations, trials, out, reps=REPS, seed=0), out
 
@@ -59,11 +62,12 @@ def test_full_report_metrics_csv(full):
     assert ((metrics["lower"] <= metrics["point"] + 1e-9) & (metrics["point"] <= metrics["upper"] + 1e-9)).all()
 
 
-def test_diverged_final_agent_is_reported(full):
+def test_diverged_and_unscored_final_agents_are_reported(full):
     summary, out = full
-    assert any("Brax / Outer-LR: 1 of 16 final agents diverged" in n for n in summary.notes)
+    assert any("Brax / Outer-LR: 1 of 16 final agents never had a finite evaluation" in n for n in summary.notes)
+    assert any("Brax / Outer-LR: 2 of 16 final agents diverged during training" in n for n in summary.notes)
     diverged = pd.read_csv(out / "diverged_finals.csv").set_index(["suite", "method"])
-    assert diverged.loc[("brax", "outer-lr"), "diverged"] == 1
+    assert diverged.loc[("brax", "outer-lr"), ["diverged", "unscored"]].tolist() == [2, 1]
 
 
 def test_index_html_shows_everything_offline(full):

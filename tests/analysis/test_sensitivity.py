@@ -16,8 +16,9 @@ def _grid_run(task, suite, method, params, value, seed, run_id):
 
 
 def _nesterov_runs():
-    """ant: 2 x 2 grid; (0.2, 0.1): returns 0, 10 (mean 0.05 normalised); (0.2, 0.5): all diverged;
-    (0.4, 0.1): 20, 40 (0.3); (0.4, 0.5): 100 (1.0) and one diverged seed. hopper lacks (0.4, 0.5)."""
+    """ant: 2 x 2 grid; (0.2, 0.1): returns 0, 10 (mean 0.05 normalised); (0.2, 0.5): no seed ever
+    scored; (0.4, 0.1): 20, 40 (0.3); (0.4, 0.5): 100 (1.0) and one seed never scored, so its trial
+    failed. hopper lacks (0.4, 0.5)."""
     rows, i = [], 0
     cells = {(0.2, 0.1): [0.0, 10.0], (0.2, 0.5): [None, None], (0.4, 0.1): [20.0, 40.0], (0.4, 0.5): [100.0, None]}
     for (sigma, mu), values in cells.items():
@@ -32,22 +33,38 @@ def _nesterov_runs():
     return normalise(runs, bounds_table(runs))
 
 
-def test_grid_points_mean_sem_and_all_diverged_cells():
+def test_grid_points_are_trial_values_blank_where_a_seed_never_scored():
     pts = sens.grid_points(_nesterov_runs(), "outer-nesterov")
     ant = pts[pts["task"] == "ant"].set_index(["outer_lr", "outer_momentum"])
     assert ant.loc[(0.2, 0.1), "mean"] == pytest.approx(0.05)
     assert ant.loc[(0.2, 0.1), "sem"] == pytest.approx(np.std([0.0, 0.1], ddof=1) / np.sqrt(2))
-    assert math.isnan(ant.loc[(0.2, 0.5), "mean"]) and ant.loc[(0.2, 0.5), "n_diverged"] == 2
-    assert ant.loc[(0.4, 0.5), "mean"] == 1.0 and ant.loc[(0.4, 0.5), "n_seeds"] == 1
+    assert math.isnan(ant.loc[(0.2, 0.5), "mean"]) and ant.loc[(0.2, 0.5), "n_unscored"] == 2
+    # one unscored seed fails the trial: the point is blank, as `sweeper final` never selects it
+    assert math.isnan(ant.loc[(0.4, 0.5), "mean"]) and math.isnan(ant.loc[(0.4, 0.5), "mean_return"])
+    assert ant.loc[(0.4, 0.5), "n_seeds"] == 2 and ant.loc[(0.4, 0.5), "n_unscored"] == 1
     assert ant.loc[(0.4, 0.1), "mean_return"] == 30.0
+    assert ant.loc[(0.4, 0.1), "sem_return"] == pytest.approx(np.std([20.0, 40.0], ddof=1) / np.sqrt(2))
+    raw = sens.raw(pts).set_index(["task", "outer_lr", "outer_momentum"])
+    assert raw.loc[("ant", 0.4, 0.1), "mean"] == 30.0  # raw returns, as the paper's per-task figures
+
+
+def test_a_seed_that_diverged_after_scoring_counts_with_its_score():
+    runs = pd.concat([pd.DataFrame([_grid_run("ant", "brax", "outer-lr", {"outer_lr": 3.0}, v, s, s, ) for s, v in
+                                    enumerate([10.0, 30.0])]),
+                      pd.DataFrame([_grid_run("ant", "brax", "outer-lr", {"outer_lr": 1.0}, 0.0, 5, 5)])])
+    runs.loc[runs["seed"] == 1, "status"] = "diverged"
+    pts = sens.grid_points(normalise(runs, bounds_table(runs)), "outer-lr").set_index("outer_lr")
+    assert pts.loc[3.0, "mean_return"] == 20.0 and pts.loc[3.0, "n_diverged"] == 1
 
 
 def test_heatmap_and_optimum():
     pts = sens.grid_points(_nesterov_runs(), "outer-nesterov")
     matrix = sens.heatmap(pts[pts["task"] == "ant"], "outer-nesterov")
     assert matrix.index.tolist() == [0.1, 0.5] and matrix.columns.tolist() == [0.2, 0.4]  # rows mu, cols sigma
-    assert math.isnan(matrix.loc[0.5, 0.2]) and matrix.loc[0.5, 0.4] == 1.0
-    assert sens.optimum(pts[pts["task"] == "ant"], "outer-nesterov") == {"outer_lr": 0.4, "outer_momentum": 0.5, "mean": 1.0}
+    assert math.isnan(matrix.loc[0.5, 0.2]) and math.isnan(matrix.loc[0.5, 0.4])
+    # the star can never name a point whose trial failed
+    assert sens.optimum(pts[pts["task"] == "ant"], "outer-nesterov") == {"outer_lr": 0.4, "outer_momentum": 0.1,
+                                                                         "mean": pytest.approx(0.3)}
 
 
 def test_suite_grid_is_nan_unless_every_task_has_the_point():
@@ -57,7 +74,7 @@ def test_suite_grid_is_nan_unless_every_task_has_the_point():
     assert grid.loc[(0.4, 0.1), "mean"] == pytest.approx(0.4)
     assert grid.loc[(0.4, 0.1), "n_tasks"] == 2 and grid.loc[(0.4, 0.5), "n_tasks"] == 1
     assert math.isnan(grid.loc[(0.4, 0.5), "mean"])  # hopper never ran it
-    assert math.isnan(grid.loc[(0.2, 0.5), "mean"])  # ant diverged everywhere there
+    assert math.isnan(grid.loc[(0.2, 0.5), "mean"])  # ant never scored there
     sem_ant = np.std([0.2, 0.4], ddof=1) / np.sqrt(2)
     sem_hop = np.std([0.0, 1.0], ddof=1) / np.sqrt(2)
     assert grid.loc[(0.4, 0.1), "sem"] == pytest.approx(np.sqrt(sem_ant**2 + sem_hop**2) / 2)

@@ -45,19 +45,34 @@ def test_base_hyperparameters_fall_back_to_the_best_baseline_trial():
     assert base["actor_lr"].iloc[0] == pytest.approx(1e-4)
 
 
-def test_optimal_outer_is_the_best_mean_grid_point():
+def test_optimal_outer_is_the_best_trial_value_with_improvement_and_effective_lr():
     rows = []
     for i, (sigma, values) in enumerate([(0.5, [1.0, 2.0]), (1.5, [5.0, 6.0]), (2.0, [9.0, None])]):
         for seed, v in enumerate(values):
             row = final_run("ant", "brax", "outer-lr", seed, v, phase="sweep", run_id=10 * i + seed)
             row["hyperparameters"] = {**row["hyperparameters"], "outer_lr": sigma}
             rows.append(row)
+    for seed, v in enumerate([4.0, 6.0]):  # the grids' base in the baseline sweep: value 5
+        row = final_run("ant", "brax", "baseline", seed, v, phase="sweep", run_id=100 + seed)
+        row["trial_number"] = 7
+        rows.append(row)
+    for i, (sigma, mu) in enumerate([(0.5, 0.5), (0.2, 0.9)]):
+        for seed in range(2):
+            row = final_run("ant", "brax", "outer-nesterov", seed, 3.0 + i, phase="sweep", run_id=200 + 10 * i + seed)
+            row["hyperparameters"] = {**row["hyperparameters"], "outer_lr": sigma, "outer_momentum": mu}
+            rows.append(row)
     runs = pd.DataFrame(rows)
-    pts = {"outer-lr": sens.grid_points(normalise(runs, bounds_table(runs)), "outer-lr")}
-    best = tables.optimal_outer(pts)
-    assert best["outer_lr"].tolist() == [2.0]  # one seed diverged: the mean of the finite one
-    assert best[["n_seeds", "n_diverged", "grid_points"]].iloc[0].tolist() == [1, 1, 3]
-    assert "| ant | 2.0 |" in tables.outer_markdown(best)
+    rn = normalise(runs, bounds_table(runs))
+    pts = {m: sens.grid_points(rn, m) for m in ("outer-lr", "outer-nesterov")}
+    best = tables.optimal_outer(pts, tables.base_values(runs)).set_index("method")
+    # sigma 2.0 has the best finite seed, but one seed never scored: its trial failed, so 1.5 wins
+    assert best.loc["outer-lr", "outer_lr"] == 1.5
+    assert best.loc["outer-lr", ["n_seeds", "n_diverged", "grid_points"]].tolist() == [2, 0, 3]
+    assert best.loc["outer-lr", "base_return"] == 5.0 and best.loc["outer-lr", "improvement_pct"] == pytest.approx(10.0)
+    assert best.loc["outer-nesterov", "effective_lr"] == pytest.approx(0.2 / 0.1)
+    assert np.isnan(best.loc["outer-lr", "effective_lr"])
+    md = tables.outer_markdown(best.reset_index())
+    assert "| ant | 1.5 | +10.0% | 0.2 | 0.9 | 2.00 | -20.0% |" in md
 
 
 def test_markdown_table():

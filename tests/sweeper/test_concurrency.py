@@ -12,7 +12,6 @@ from studies import search_space as S
 from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, run, spawn,
                                    trials)
 
-pytestmark = pytest.mark.xdist_group("postgres-races")
 METHODS = ["baseline", "outer-lr", "outer-nesterov", "biased-init"]
 
 

@@ -19,7 +19,6 @@ from tests.sweeper import fake_trainer
 from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, finish, rows, run, running, spawn, training,
                                    trials, wait_for)
 
-pytestmark = pytest.mark.xdist_group("postgres-races")
 
 
 @pytest.fixture

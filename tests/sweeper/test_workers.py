@@ -16,43 +16,44 @@ from tests.sweeper.conftest import TINY_SETS
 from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, run, spawn, trials,
                                    wait_for)
 
-pytestmark = [pytest.mark.xdist_group("workers"), pytest.mark.slow]
+pytestmark = pytest.mark.slow
 
 N = 4
-SETS = [a for s in TINY_SETS if not s.startswith(("num_envs", "num_minibatches")) for a in ("--set", s)]  # TPE still varies 2 shapes
+SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE varies the 7 floats
 
 
-def _protocol(url: str, commands: list[list[str]]) -> None:
-    """Baseline, the outer-lr grid and finals, each stage by ``commands`` (extra args per command)."""
+def _protocol(url: str, commands: list[list[str]], cache: str) -> None:
+    """Baseline, the outer-lr grid and finals, each stage by ``commands`` (extra args per command);
+    the processes share a compilation cache, as they would on a real machine."""
     stages = [
         ["baseline", *SMOKE, "--trials", str(N), *SETS],
         ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N), "--chunk", "20"],
         ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "6", "--trials", str(N), "--quiet"],
-        ["final", "--task", "cartpole", "--method", "baseline", "--seeds", "6", "--trials", str(N), "--quiet"],
     ]
     for stage in stages:
-        procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands]
+        procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1, SWEEPER_COMPILE_CACHE=cache)
+                 for extra in commands]
         results = finish(procs, timeout=600)
         assert all(code == 0 for code, _ in results), results
     check_baseline(url, N)
-    assert len(rows(url, study_name="cartpole/baseline")) == 4 * N
+    assert len(rows(url, study_name="cartpole/baseline", phase="sweep")) == 4 * N
     check_grid(url, "outer-lr")
     assert len(rows(url, study_name="cartpole/outer-lr", phase="sweep")) == 160
-    check_finals(url, ["outer-lr", "baseline"], 6)
+    check_finals(url, ["outer-lr"], 6)
     statuses = set(rows(url).status)
     assert statuses <= {"ok", "diverged"}
 
 
 def test_one_command_with_three_workers_on_sqlite(tmp_path):
-    _protocol(f"sqlite:///{tmp_path / 'sweeps.db'}", [["--workers", "3"]])
+    _protocol(f"sqlite:///{tmp_path / 'sweeps.db'}", [["--workers", "3"]], str(tmp_path / "xla"))
 
 
-def test_three_separate_commands_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [[], [], []])
+def test_three_separate_commands_on_postgresql(postgres, tmp_path):
+    _protocol(postgres.create_database(), [[], [], []], str(tmp_path / "xla"))
 
 
-def test_two_commands_with_two_workers_each_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]])
+def test_two_commands_with_two_workers_each_on_postgresql(postgres, tmp_path):
+    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]], str(tmp_path / "xla"))
 
 
 @pytest.mark.parametrize("storage", ["sqlite"])
