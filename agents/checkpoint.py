@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import numpy as np
 

@@ -1,9 +1,11 @@
-"""Static configuration (shapes, budgets, network) and traced hyperparameters of the trainer."""
+"""Traced hyperparameters of the trainer, and its static configuration (``agents.static``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
+
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+from agents.static import StaticConfig
 
 import jax
 import jax.numpy as jnp
@@ -11,66 +13,7 @@ import numpy as np
 
 from agents.outer import OuterHParams
 
-
-@dataclass(frozen=True)
-class StaticConfig:
-    """Everything that decides shapes: one compiled program per distinct value.
-
-    Budget rounding: iterations = max(1, floor(total_timesteps / (num_envs * rollout_length))),
-    split into ``evals = min(num_evals, iterations)`` equal segments of
-    floor(iterations / evals) iterations; the transitions actually used are ``used_timesteps``.
-    Minibatches: each epoch shuffles the num_envs * rollout_length transitions and splits the first
-    num_minibatches * floor(batch / num_minibatches) of them; the remainder (fewer than
-    num_minibatches transitions) is left out of that epoch, a different one each epoch. When
-    num_minibatches exceeds the batch, minibatches have one transition each.
-    """
-
-    num_envs: int
-    rollout_length: int
-    num_epochs: int
-    num_minibatches: int
-    total_timesteps: int
-    num_evals: int
-    eval_episodes: int
-    final_eval_episodes: int
-    num_layers: int
-    hidden_size: int
-
-    @property
-    def batch_size(self) -> int:
-        return self.num_envs * self.rollout_length
-
-    @property
-    def iterations(self) -> int:
-        return max(1, self.total_timesteps // self.batch_size)
-
-    @property
-    def evals(self) -> int:
-        return min(self.num_evals, self.iterations)
-
-    @property
-    def iters_per_eval(self) -> int:
-        return self.iterations // self.evals
-
-    @property
-    def used_timesteps(self) -> int:
-        return self.evals * self.iters_per_eval * self.batch_size
-
-    @property
-    def minibatches(self) -> int:
-        return min(self.num_minibatches, self.batch_size)
-
-    @property
-    def minibatch_size(self) -> int:
-        return self.batch_size // self.minibatches
-
-    @property
-    def total_updates(self) -> int:
-        return self.evals * self.iters_per_eval * self.num_epochs * self.minibatches
-
-    @property
-    def hidden(self) -> tuple[int, ...]:
-        return (self.hidden_size,) * self.num_layers
+__all__ = ["HParams", "StaticConfig"]
 
 
 class HParams(NamedTuple):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
 

@@ -5,6 +5,7 @@ Shapes: T = rollout length, B = parallel environments, M = minibatch size.
 
 from __future__ import annotations
 
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
 

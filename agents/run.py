@@ -13,53 +13,19 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from agents import checkpoint as ckpt
 from agents.config import HParams, StaticConfig
+from agents.results import AgentResult, BatchResult, SegmentProgress
 from agents.envs import Env, make_env
 from agents.trainer import Evaluation, TrainState, make_trainer
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from studies import tasks as task_registry
-
-
-@dataclass(frozen=True)
-class AgentResult:
-    """One trained agent.
-
-    final_return: the final evaluation of its best finite evaluated parameters, also when training
-      diverged later; None only when no evaluation was ever finite.
-    status: 'diverged' when parameters, losses or an evaluation became NaN/inf, else 'ok'.
-    diverged_step: env steps (per agent) when it diverged; None if it did not.
-    """
-
-    seed: int
-    final_return: float | None
-    status: str  # 'ok' | 'diverged'
-    eval_steps: tuple[int, ...]
-    eval_returns: tuple[float | None, ...]
-    diverged_step: int | None = None
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    agents: tuple[AgentResult, ...]
-    total_timesteps: int  # transitions used per agent
-    steps_per_second: float  # env steps of all agents together per second, compilation excluded
-    compile_seconds: float
-    train_seconds: float
-
-
-@dataclass(frozen=True)
-class SegmentProgress:
-    """Passed to the progress callback after each evaluation interval."""
-
-    segment: int  # 1-based
-    segments: int
-    step: int  # env steps per agent so far
-    mean_returns: tuple[float | None, ...]  # per agent
 
 
 @functools.lru_cache(maxsize=16)

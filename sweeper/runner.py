@@ -1,7 +1,8 @@
 """The one module of ``sweeper`` that calls the JAX trainer: RunConfigs in, plain results out.
 
 Agents that share a static configuration (shapes, budget, network, env options) train together
-in one compiled program; ``group_static`` decides which ones do.
+in one compiled program; ``static_key`` decides which ones do. JAX is imported only when something
+trains (``train``, ``describe_env``): a sweep coordinator that only plans and stores never loads it.
 """
 
 from __future__ import annotations
@@ -13,9 +14,8 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
-from agents import compile_cache
-from agents.config import StaticConfig
-from agents.run import AgentResult, BatchResult, SegmentProgress, describe_env, train_batch
+from agents.results import AgentResult, BatchResult, SegmentProgress
+from agents.static import StaticConfig
 from sweeper.config import RunConfig, env_options, traced_values
 
 __all__ = ["AgentResult", "BatchResult", "SegmentProgress", "compile_cache_dir", "describe_env", "static_of",
@@ -62,6 +62,8 @@ def _ensure_compile_cache() -> None:
     if _cache_checked:
         return
     _cache_checked = True
+    from agents import compile_cache
+
     path = compile_cache_dir()
     if path is None or compile_cache.enabled_path():
         return
@@ -121,7 +123,16 @@ def train(
     cfg = configs[0]
     warn_unbounded_values(configs)
     _ensure_compile_cache()
+    from agents.run import train_batch
+
     return train_batch(
         cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),
         env_options(cfg), on_segment, checkpoint_path,
     )
+
+
+def describe_env(task: str, env_options: dict | None = None) -> dict:
+    """Observation and action shapes of a task's environment, as plain data (builds it: JAX)."""
+    from agents.run import describe_env as describe
+
+    return describe(task, env_options)

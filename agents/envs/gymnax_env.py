@@ -8,6 +8,7 @@ float32 vectors for the MLP (the paper's library default network for discrete ta
 from __future__ import annotations
 
 import gymnax
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
 

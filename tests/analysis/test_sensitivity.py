@@ -72,8 +72,9 @@ def test_suite_grid_is_nan_unless_every_task_has_the_point():
     grid = sens.suite_grid(pts, "brax", "outer-nesterov").set_index(["outer_lr", "outer_momentum"])
     # (0.4, 0.1): ant 0.3, hopper 0.5 (returns 0 and 10 on its own bounds 0..10) -> 0.4
     assert grid.loc[(0.4, 0.1), "mean"] == pytest.approx(0.4)
-    assert grid.loc[(0.4, 0.1), "n_tasks"] == 2 and grid.loc[(0.4, 0.5), "n_tasks"] == 1
-    assert math.isnan(grid.loc[(0.4, 0.5), "mean"])  # hopper never ran it
+    assert grid.loc[(0.4, 0.1), "n_tasks"] == 2 and grid.loc[(0.4, 0.5), "n_tasks"] == 0
+    assert math.isnan(grid.loc[(0.4, 0.5), "mean"])  # ant's trial failed there, hopper never ran it
+    assert grid.loc[(0.2, 0.1), "n_tasks"] == 2
     assert math.isnan(grid.loc[(0.2, 0.5), "mean"])  # ant never scored there
     sem_ant = np.std([0.2, 0.4], ddof=1) / np.sqrt(2)
     sem_hop = np.std([0.0, 1.0], ddof=1) / np.sqrt(2)

@@ -22,7 +22,7 @@ import os
 import sys
 import time
 
-from agents.run import AgentResult, BatchResult
+from agents.results import AgentResult, BatchResult
 
 
 def _score(values: dict, seed: int) -> float:

@@ -1,0 +1,42 @@
+"""What training returns: plain Python results, the only thing that leaves ``agents`` (no JAX)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class AgentResult:
+    """One trained agent.
+
+    final_return: the final evaluation of its best finite evaluated parameters, also when training
+      diverged later; None only when no evaluation was ever finite.
+    status: 'diverged' when parameters, losses or an evaluation became NaN/inf, else 'ok'.
+    diverged_step: env steps (per agent) when it diverged; None if it did not.
+    """
+
+    seed: int
+    final_return: float | None
+    status: str  # 'ok' | 'diverged'
+    eval_steps: tuple[int, ...]
+    eval_returns: tuple[float | None, ...]
+    diverged_step: int | None = None
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    agents: tuple[AgentResult, ...]
+    total_timesteps: int  # transitions used per agent
+    steps_per_second: float  # env steps of all agents together per second, compilation excluded
+    compile_seconds: float
+    train_seconds: float
+
+
+@dataclass(frozen=True)
+class SegmentProgress:
+    """Passed to the progress callback after each evaluation interval."""
+
+    segment: int  # 1-based
+    segments: int
+    step: int  # env steps per agent so far
+    mean_returns: tuple[float | None, ...]  # per agent
