@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import html
 import logging
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +28,25 @@ from analysis.scores import SuiteScores, all_suite_scores
 log = logging.getLogger(__name__)
 
 FIGURES_DIR = "figures"
+_UNSAFE = re.compile(r"[^A-Za-z0-9_-]+")
+
+
+def slug(name: str) -> str:
+    """A file-name part made only of ``[A-Za-z0-9_-]`` (names come from shared, untrusted rows)."""
+    return _UNSAFE.sub("_", str(name)).strip("_") or "_"
+
+
+def inside(root: Path, *parts: str) -> Path:
+    """``root / parts[0] / ... / parts[-1]``, each part one slugged path component (the last keeps
+    its extension), checked to resolve inside ``root``: a name built from shared, untrusted rows
+    (a suite such as ``x/../../elsewhere``) can never place a file outside the report folder."""
+    *dirs, last = parts
+    stem, dot, ext = last.rpartition(".")
+    name = f"{slug(stem)}.{slug(ext)}" if dot else slug(last)
+    path = root.joinpath(*(slug(d) for d in dirs), name)
+    if not path.resolve().is_relative_to(root.resolve()):
+        raise ValueError(f"refusing to write {path} outside the report folder {root}")
+    return path
 
 
 @dataclass(frozen=True)
@@ -82,18 +102,18 @@ class _Writer:
 
     def figure(self, section: _Section, name: str, caption: str,
                draw: Callable[[Path], Path]) -> None:
-        path = draw(self.out_dir / FIGURES_DIR / name)
+        path = draw(inside(self.out_dir, FIGURES_DIR, name))
         self.figures.append(path)
         section.blocks.append(_Block("figure", caption, path=path))
 
     def table(self, section: _Section | None, stem: str, frame: pd.DataFrame, caption: str,
               markdown: str | None = None, show: pd.DataFrame | None = None) -> None:
-        csv = self.out_dir / f"{stem}.csv"
+        csv = inside(self.out_dir, f"{stem}.csv")
         frame.to_csv(csv, index=False)
         self.tables.append(csv)
         links = [csv]
         if markdown is not None:
-            md = self.out_dir / f"{stem}.md"
+            md = inside(self.out_dir, f"{stem}.md")
             md.write_text(markdown)
             self.tables.append(md)
             links.append(md)

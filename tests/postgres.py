@@ -26,7 +26,7 @@ import pytest
 def _bin_dir() -> str | None:
     found = shutil.which("pg_ctl")
     if found:
-        return os.path.dirname(found)
+        return os.path.dirname(os.path.realpath(found))  # Debian's pg_ctl on PATH is a link into the bin dir
     dirs = sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda d: int(d.split("/")[-2]) if d.split("/")[-2].isdigit() else 0)
     return next((d for d in reversed(dirs) if os.path.exists(os.path.join(d, "pg_ctl"))), None)
 
