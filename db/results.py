@@ -329,6 +329,21 @@ class ResultsDB:
             raise StorageError(f"could not delete runs from {self.label}: {describe_error(exc)}") from None
         return deleted
 
+    def set_meta(self, key: str, value: str) -> None:
+        """Record ``key`` = ``value`` in ``schema_meta`` (e.g. an import in progress)."""
+        from db.models import SchemaMeta
+
+        try:
+            with self._write_sessions.begin() as session:
+                session.merge(SchemaMeta(key=key[:64], value=value))
+        except SQLAlchemyError as exc:
+            raise StorageError(f"could not write to {self.label}: {describe_error(exc)}") from None
+
+    def meta(self, key: str) -> str | None:
+        from db.models import SchemaMeta
+
+        return self._read(lambda s: s.execute(select(SchemaMeta.value).where(SchemaMeta.key == key[:64])).scalar())
+
     # -- reading ---------------------------------------------------------------------------
 
     def runs_frame(

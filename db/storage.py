@@ -12,6 +12,7 @@ connection, e.g. Optuna's own engine on the same file.
 from __future__ import annotations
 
 import os
+import re
 import sqlite3
 import time
 from pathlib import Path
@@ -54,7 +55,7 @@ class StorageError(Exception):
     """The results storage cannot be used; the message is one line saying why and what is allowed."""
 
     def __init__(self, message: str) -> None:
-        super().__init__(one_line(message))
+        super().__init__(mask_password(one_line(message)))
 
 
 def one_line(text: object, limit: int = 400) -> str:
@@ -97,12 +98,24 @@ def resolve_url(url: str | None) -> str:
     return url
 
 
+_SECRET = re.compile(r"(?P<head>://[^:/@?#]*:)(?P<secret>[^@/?#]*)(?=@)")
+
+
+def mask_password(text: str) -> str:
+    """``text`` with the password of anything URL-like in it (``://user:PASSWORD@``) masked."""
+    return _SECRET.sub(lambda m: m.group("head") + "***", str(text))
+
+
 def parse_url(url: str) -> URL:
-    """Parse and check the scheme; raises StorageError for anything but the allowed schemes."""
+    """Parse and check the scheme; raises StorageError for anything but the allowed schemes.
+
+    A URL that does not parse (or has a port that is not a number) is echoed with its password
+    masked."""
     try:
         parsed = make_url(url)
-    except ArgumentError:
-        raise StorageError(f"{url!r} is not a database URL; allowed: {_ALLOWED_TEXT}") from None
+    except (ArgumentError, ValueError) as exc:
+        why = "its port is not a number" if isinstance(exc, ValueError) else "it does not parse"
+        raise StorageError(f"{mask_password(url)!r} is not a database URL ({why}); allowed: {_ALLOWED_TEXT}") from None
     if parsed.drivername not in ALLOWED_SCHEMES:
         raise StorageError(
             f"unsupported storage URL scheme {parsed.drivername!r} in {display_url(parsed)}; "
@@ -116,8 +129,8 @@ def display_url(url: URL | str) -> str:
     if isinstance(url, str):
         try:
             url = make_url(url)
-        except ArgumentError:
-            return url
+        except (ArgumentError, ValueError):
+            return mask_password(url)
     return url.render_as_string(hide_password=True)
 
 

@@ -1,5 +1,12 @@
 """Export the results of some tasks into one SQLite file, and merge such a file into a database.
 
+A shared file is untrusted input. :func:`snapshot` copies it (through SQLite's backup API, from a
+read-only connection, so the file itself is never written and a file being written meanwhile is
+copied consistently); :func:`validate_source` then checks every run and evaluation of the copy
+with the same rules as :class:`~db.results.RunRecord` (known tasks and their suites, phases,
+statuses, JSON that parses, numbers that are numbers) before anything is written anywhere.
+
+
 The exported file is meant to also hold the Optuna studies (copied by the caller with
 ``optuna.copy_study``, before or after :func:`export_results`): the results tables coexist with
 Optuna's. Importing merges runs idempotently: a run whose natural key
@@ -10,25 +17,32 @@ adds nothing. Run ids are reassigned by the destination; evaluations follow thei
 from __future__ import annotations
 
 import datetime as dt
+import json
 import os
+import sqlite3
 from collections import Counter, defaultdict
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import ColumnElement, select
+from urllib.parse import quote
+
+from sqlalchemy import ColumnElement, select, text
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from db.models import EVALUATION_COLUMNS, RUN_COLUMNS, Evaluation, Run
-from db.results import ResultsDB, chunks, canonical_json, insert_runs
+from db.results import ResultsDB, RunRecord, chunks, canonical_json, insert_runs
 from db.storage import (
+    SQLITE_TIMEOUT_S,
     StorageError,
+    check_sqlite_file,
     create_results_engine,
     describe_error,
     display_url,
     has_runs_table,
+    one_line,
     parse_url,
     prepare_schema,
     resolve_url,
@@ -61,6 +75,102 @@ class ImportSummary:
     added: int
     skipped: int
     missing_results_tables: bool = False
+
+
+def snapshot(path: str | Path, into: str | Path) -> Path:
+    """Copy the SQLite file ``path`` into the new file ``into`` without writing to ``path``.
+
+    Raises StorageError (one line) for a missing file, a file that is not an SQLite database, or
+    one SQLite cannot read.
+    """
+    src = Path(path).absolute()
+    check_sqlite_file(src, create=False, readonly=True)
+    try:
+        source = sqlite3.connect(f"file:{quote(str(src))}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S)
+        try:
+            target = sqlite3.connect(str(into))
+            try:
+                source.backup(target)
+            finally:
+                target.close()
+        finally:
+            source.close()
+    except sqlite3.Error as exc:
+        Path(into).unlink(missing_ok=True)
+        raise StorageError(f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`") from None
+    return Path(into)
+
+
+def tables_of(path: str | Path) -> set[str]:
+    """The table names of an SQLite file (opened read-only, untrusted schema off)."""
+    try:
+        conn = sqlite3.connect(f"file:{quote(str(Path(path).absolute()))}?mode=ro", uri=True)
+        try:
+            conn.execute("PRAGMA trusted_schema = OFF")
+            return {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        finally:
+            conn.close()
+    except sqlite3.Error as exc:
+        raise StorageError(f"{path} cannot be read as an SQLite database ({exc})") from None
+
+
+def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> int:
+    """Check every run and evaluation of the (snapshot) file ``path``; returns the number of runs.
+
+    Each run must make a valid RunRecord, name a task of ``task_suites`` with that task's suite,
+    and have hyperparameters that are a JSON object; each evaluation must belong to a run. Raises
+    StorageError naming the first bad row. Also refuses a newer results schema or missing columns.
+    """
+    engine = create_results_engine(resolve_url(str(path)), create=False, readonly=True)
+    try:
+        prepare_schema(engine, create=False)
+        with engine.connect() as conn:
+            columns = [c for c in run_columns(conn) if c != "hyperparameters"]
+            raw = conn.execute(text(f"SELECT {', '.join(columns)}, CAST(hyperparameters AS TEXT) AS hp FROM runs")).mappings().all()
+            evals = conn.execute(text("SELECT run_id, step, mean_return FROM evaluations")).all()
+    except SQLAlchemyError as exc:
+        raise StorageError(f"{path}: its results tables cannot be read ({describe_error(exc)})") from None
+    finally:
+        engine.dispose()
+    by_run: dict[Any, list[tuple[Any, Any]]] = defaultdict(list)
+    for run_id, step, mean in evals:
+        by_run[run_id].append((step, mean))
+    ids = set()
+    for row in raw:
+        rid = row["id"]
+        where = f"{path}: run {rid!r}"
+        try:
+            hp = json.loads(row["hp"]) if isinstance(row["hp"], str) else None
+        except ValueError:
+            hp = None
+        if not isinstance(hp, dict):
+            raise StorageError(f"{where}: hyperparameters are not a JSON object; allowed: a file made by `sweeper export`")
+        task, suite = row["task"], row["suite"]
+        if task not in task_suites:
+            raise StorageError(f"{where}: unknown task {str(task)[:40]!r}; allowed: {', '.join(task_suites)}")
+        if suite != task_suites[task]:
+            raise StorageError(f"{where}: suite {str(suite)[:40]!r} is not task {task}'s; allowed: {task_suites[task]!r}")
+        created = row["created_at"]
+        if not isinstance(created, (str, dt.datetime)):
+            raise StorageError(f"{where}: created_at {created!r} is not a timestamp")
+        try:
+            stamp = created if isinstance(created, dt.datetime) else dt.datetime.fromisoformat(str(created))
+            RunRecord(
+                study_name=row["study_name"], trial_number=row["trial_number"], task=task, suite=suite,
+                method=row["method"], phase=row["phase"], seed=row["seed"], hyperparameters=hp,
+                total_timesteps=row["total_timesteps"], final_return=row["final_return"], status=row["status"],
+                wall_seconds=row["wall_seconds"], created_at=stamp.replace(tzinfo=stamp.tzinfo or dt.timezone.utc),
+                evaluations=tuple(by_run.get(rid, ())), diverged_step=row.get("diverged_step"),
+            )
+        except (ValueError, TypeError) as exc:
+            raise StorageError(f"{where}: {one_line(exc, 200)}") from None
+        if not isinstance(rid, int):
+            raise StorageError(f"{where}: its id is not an integer")
+        ids.add(rid)
+    orphans = set(by_run) - ids
+    if orphans:
+        raise StorageError(f"{path}: {len(orphans)} evaluations belong to no run (e.g. run {sorted(orphans, key=str)[0]!r})")
+    return len(raw)
 
 
 def natural_key(row: Mapping[str, Any]) -> tuple[Any, ...]:

@@ -7,6 +7,7 @@ from typing import List, Optional
 
 import typer
 
+from db.storage import mask_password
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
@@ -167,11 +168,14 @@ def export_(
     out: str = typer.Argument(..., help="new SQLite file to write"),
     task: List[str] = typer.Option([], "--task", help="only these tasks (repeatable; default all)"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    while_running: bool = typer.Option(
+        False, "--while-running", help="PostgreSQL: export while workers train (what is finished; not a snapshot). "
+        "SQLite storages are always exported from a consistent snapshot"),
 ) -> None:
     """Write one SQLite file with the Optuna studies and the results tables, to share."""
     from sweeper.transfer_cmd import run_export
 
-    run_export(out, task, storage)
+    run_export(out, task, storage, while_running)
 
 
 @app.command("import")
@@ -179,7 +183,10 @@ def import_(
     path: str = typer.Argument(..., help="a file made by `sweeper export`, or a plain Optuna SQLite storage"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
 ) -> None:
-    """Merge a shared sweep file into the current storage (importing twice adds nothing)."""
+    """Merge a shared sweep file into the current storage (importing twice adds nothing).
+
+    The file is read from a copy and checked completely before anything is written; a study of
+    another group under one of your study names is refused."""
     from sweeper.transfer_cmd import run_import
 
     run_import(path, storage)
@@ -206,10 +213,10 @@ def main(argv: list[str] | None = None) -> None:
     try:
         app(args=argv, standalone_mode=True)
     except UsageError as e:
-        typer.echo(f"error: {e}", err=True)
+        typer.echo(f"error: {mask_password(str(e))}", err=True)
         sys.exit(2)
     except SweepError as e:
-        typer.echo(f"error: {e}", err=True)
+        typer.echo(f"error: {mask_password(str(e))}", err=True)
         sys.exit(1)
     except Interrupted as e:
         typer.echo(f"interrupted by {e}: running work released; re-run the command to continue", err=True)

@@ -64,7 +64,8 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
         except (SQLAlchemyError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
             if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
                 results.close()
-                raise UsageError(f"storage {results.label}: Optuna cannot use it: {' '.join(str(e).split())[:300]}") from None
+                raise UsageError(f"storage {results.label}: Optuna cannot use it: "
+                                 f"{db.storage.mask_password(' '.join(str(e).split())[:300])}") from None
             time.sleep(0.3 * (attempt + 1))
     return Storage(resolved, results, storage, results.leases())
 

@@ -1,78 +1,168 @@
-"""``sweeper export`` / ``sweeper import``: one SQLite file with the Optuna studies and results."""
+"""``sweeper export`` / ``sweeper import``: one SQLite file with the Optuna studies and results.
+
+A shared file is untrusted input, and an import is all-or-nothing in what it decides:
+
+1. The file is copied (``db.transfer.snapshot``: read-only, never written) and everything is read
+   from the copy: Optuna's studies and trials, and every run and evaluation, each run checked with
+   the rules of ``RunRecord`` (known task and its suite, phase, status, JSON hyperparameters).
+   A file with neither Optuna's tables nor the results tables is refused.
+2. Each study is matched with the destination's by identity (``sweeper.study_merge``): a study of
+   another group under the same name is a conflict, and the import is refused.
+3. Only then is anything written: the import is marked as in progress, the studies are created or
+   completed, the runs are added in one transaction (importing twice adds nothing), and the mark
+   is cleared. An import killed half-way is completed by running it again.
+
+Bad files exit with code 2 and a one-line message; the destination is left as it was.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import tempfile
+from pathlib import Path
 
 import optuna
 
 import db
+from studies.tasks import TASKS
 from sweeper import progress as P
+from sweeper import study_merge
 from sweeper.errors import UsageError
+from sweeper.leases import process_alive, sqlite_file_lock
 from sweeper.storage import open_storage, study_names
 
+OPTUNA_TABLES = {"studies", "trials", "version_info"}
+TASK_SUITES = {name: t.suite for name, t in TASKS.items()}
 
-def run_export(out: str, tasks: list[str], storage: str | None) -> None:
-    out = os.path.abspath(out)
-    if os.path.exists(out):
-        raise UsageError(f"export file {out!r} already exists; allowed: a new file path (nothing was written)")
-    parent = os.path.dirname(out)
-    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-        raise UsageError(f"export file {out!r}: directory {parent!r} does not exist or is not writable")
-    with open_storage(storage, create=False) as st:
-        names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
-        known = {n.split("/")[0] for n in study_names(st)} | set(st.results.runs_frame()["task"].unique())
-        unknown = [t for t in tasks if t not in known]
-        if unknown:
-            raise UsageError(f"--task {', '.join(unknown)}: not in this storage; allowed: {', '.join(sorted(known)) or 'none'}")
-        fd, tmp = tempfile.mkstemp(suffix=".db", dir=parent)
-        os.close(fd)
-        os.unlink(tmp)
-        try:
-            dst_url = f"sqlite:///{tmp}"
-            for name in names:
-                optuna.copy_study(from_study_name=name, from_storage=st.optuna, to_storage=dst_url)
-            n_runs = db.export_results(st.results, tmp, tasks or None)
-            os.replace(tmp, out)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-    P.console.print(f"exported {len(names)} studies and {n_runs} runs to {out}")
+
+def _one_line(e: BaseException, limit: int = 240) -> str:
+    return db.storage.one_line(f"{type(e).__name__}: {e}", limit)
+
+
+def _load_studies(url: str) -> list[optuna.Study]:
+    """Every study of the SQLite storage ``url`` (a snapshot), or UsageError if Optuna cannot read it."""
+    try:
+        storage = optuna.storages.RDBStorage(url)
+        return [optuna.load_study(study_name=s.study_name, storage=storage)
+                for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
+    except Exception as e:  # noqa: BLE001 - whatever Optuna makes of a broken file is a bad file
+        raise UsageError(f"its Optuna studies cannot be read ({_one_line(e)})") from None
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
 
 
 def run_import(path: str, storage: str | None) -> None:
-    path = os.path.abspath(path)
-    if not os.path.isfile(path):
-        raise UsageError(f"import file {path!r} does not exist; allowed: an SQLite file made by `sweeper export` or an Optuna SQLite storage")
-    try:
-        src_results = db.ResultsDB.open(path, create=False)
-        src_results.close()
-    except db.StorageError as e:
-        if "not an SQLite" in str(e) or "not a database" in str(e).lower():
-            raise UsageError(f"import: {e}") from None
-    src_url = f"sqlite:///{path}"
-    try:
-        src_names = [s.study_name for s in optuna.get_all_study_summaries(src_url, include_best_trial=False)]
-    except Exception as e:  # noqa: BLE001 - any failure to read it as Optuna storage is a user error
-        raise UsageError(f"import {path!r}: not a readable Optuna/sweeper SQLite file ({' '.join(str(e).split())[:200]})") from None
-    with open_storage(storage) as st:
-        have = set(study_names(st))
-        copied, skipped = [], []
-        for name in src_names:
-            if name in have:
-                skipped.append(name)
-                continue
-            optuna.copy_study(from_study_name=name, from_storage=src_url, to_storage=st.optuna)
-            copied.append(name)
+    source = Path(path).absolute()
+    if not source.is_file():
+        raise UsageError(f"import file {P.shown(source)!r} does not exist; allowed: an SQLite file made by "
+                         "`sweeper export` or an Optuna SQLite storage")
+    with tempfile.TemporaryDirectory(prefix="sweeper-import-") as tmp:
+        snap = Path(tmp) / "snapshot.db"
         try:
-            summary = db.import_results(path, st.results)
+            db.transfer.snapshot(source, snap)
+            tables = db.transfer.tables_of(snap)
+            has_optuna, has_runs = OPTUNA_TABLES <= tables, "runs" in tables
+            if not (has_optuna or has_runs):
+                raise UsageError(f"import {source.name}: it has neither Optuna's tables nor the results tables; "
+                                 "allowed: a file made by `sweeper export` or an Optuna SQLite storage")
+            n_runs = db.transfer.validate_source(snap, TASK_SUITES) if has_runs else 0
         except db.StorageError as e:
             raise UsageError(f"import: {e}") from None
-    P.console.print(f"studies copied: {len(copied)}; already present (kept as they are): {len(skipped)}")
-    if summary.missing_results_tables:
+        except UsageError as e:
+            raise UsageError(str(e) if str(e).startswith("import") else f"import {source.name}: {e}") from None
+        src_url = f"sqlite:///{snap}"
+        studies = _load_studies(src_url) if has_optuna else []
+        with open_storage(storage) as st, sqlite_file_lock(st.url):
+            plans = []
+            for study in studies:
+                try:
+                    plans.append(study_merge.plan(study, st.optuna))
+                except Exception as e:  # noqa: BLE001 - a study the file cannot describe is a bad file
+                    raise UsageError(f"import {source.name}: study {P.shown(study.study_name)} cannot be read "
+                                     f"({_one_line(e)})") from None
+            conflicts = [p for p in plans if p.action == "conflict"]
+            if conflicts:
+                raise UsageError(
+                    f"import {source.name}: " + "; ".join(f"study {P.shown(p.name)} in the file is not yours: {p.reason}"
+                                                          for p in conflicts[:3])
+                    + "; nothing was imported (import it into another --storage)")
+            marker = f"import:{_digest(source)}"
+            resumed = st.results.meta(marker) == "in progress"
+            st.results.set_meta(marker, "in progress")
+            added_trials = sum(study_merge.apply(p, s, st.optuna) for p, s in zip(plans, studies))
+            try:
+                summary = db.import_results(str(snap), st.results) if has_runs else None
+            except db.StorageError as e:
+                raise UsageError(f"import: {e}") from None
+            st.results.set_meta(marker, "done")
+    created = sum(p.action == "create" for p in plans)
+    merged = sum(p.action == "merge" for p in plans)
+    same = sum(p.action == "same" for p in plans)
+    if resumed:
+        P.console.print("completing an import of this file that was interrupted", highlight=False)
+    P.console.print(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), "
+                    f"{same} already present", highlight=False)
+    if summary is None:
         P.console.print("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
-                        "normalisation, finals and sensitivity reports for its studies need their runs")
+                        "normalisation, finals and sensitivity reports for its studies need their runs", highlight=False)
     else:
-        P.console.print(f"runs added: {summary.added}; already present: {summary.skipped}")
+        P.console.print(f"runs added: {summary.added}; already present: {summary.skipped} (of {n_runs} checked)",
+                        highlight=False)
+
+
+_PARTIAL = re.compile(r"\.partial-(\d+)$")
+
+
+def _clean_partials(out: Path) -> None:
+    """Remove what exports killed before they finished left next to ``out``."""
+    for stale in out.parent.glob(f".{out.name}.partial-*"):
+        m = _PARTIAL.search(stale.name)
+        if m and not process_alive(int(m.group(1)), None):
+            stale.unlink(missing_ok=True)
+
+
+def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False) -> None:
+    target = Path(out).absolute()
+    if target.exists():
+        raise UsageError(f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)")
+    if not target.parent.is_dir() or not os.access(target.parent, os.W_OK):
+        raise UsageError(f"export file {P.shown(target)!r}: directory {P.shown(target.parent)!r} does not exist or is not writable")
+    _clean_partials(target)
+    partial = target.parent / f".{target.name}.partial-{os.getpid()}"
+    with open_storage(storage, create=False) as live, tempfile.TemporaryDirectory(prefix="sweeper-export-") as tmp:
+        if live.is_sqlite:  # a consistent copy, however many workers are writing
+            snap = db.transfer.snapshot(db.storage.sqlite_path(db.storage.parse_url(live.url)), Path(tmp) / "snap.db")
+            source = open_storage(f"sqlite:///{snap}", create=False)
+        else:
+            busy = sum(lease.state == "running" for name in study_names(live)
+                       for kind in ("trial", "grid", "final") for lease in live.leases.leases(name, kind))
+            if busy and not while_running:
+                raise UsageError(f"{busy} trials, grid points or final seeds are being trained now, and an export of a "
+                                 "PostgreSQL storage is not a snapshot: stop the workers first, or pass --while-running "
+                                 "to export what is finished (nothing was written)")
+            source = live
+        with source as st:
+            known = {n.split("/")[0] for n in study_names(st)} | set(st.results.runs_frame()["task"].unique())
+            unknown = [t for t in tasks if t not in known]
+            if unknown:
+                raise UsageError(f"--task {', '.join(map(P.shown, unknown))}: not in this storage; allowed: "
+                                 f"{', '.join(sorted(map(P.shown, known))) or 'none'}")
+            names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
+            try:
+                dst = optuna.storages.RDBStorage(f"sqlite:///{partial}")
+                for name in names:
+                    src = optuna.load_study(study_name=name, storage=st.optuna)
+                    study_merge.apply(study_merge.plan(src, dst), src, dst)
+                n_runs = db.export_results(st.results, str(partial), tasks or None)
+                os.replace(partial, target)
+            finally:
+                partial.unlink(missing_ok=True)
+    P.console.print(f"exported {len(names)} studies and {n_runs} runs to {P.shown(target)}", highlight=False)
