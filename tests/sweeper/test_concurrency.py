@@ -4,6 +4,7 @@ race the exactly-once issue reproduced, and the end state that must hold after i
 from __future__ import annotations
 
 import json
+import signal
 
 import optuna
 import pytest
@@ -103,3 +104,21 @@ def test_two_commands_on_one_sqlite_file_the_second_is_refused(tmp_path):
     assert code == 2 and "in use by another sweeper command" in out and "--workers" in out, out
     assert finish([first])[0][0] == 0
     check_baseline(url, 3)
+
+
+def test_three_pipelines_one_killed_one_terminated_then_a_rerun_is_exact(pg):
+    from tests.sweeper.workers import training, wait_for
+
+    args = ["pipeline", *SMOKE, "--trials", "6", "--freeze-at", "4", "--seeds", "8", "--chunk", "20", "--storage", pg]
+    procs = [spawn(*args, FAKE_TRAIN_SECONDS=0.6) for _ in range(3)]
+    wait_for(lambda: len(training(pg, "cartpole/baseline")) >= 2, timeout=120)
+    procs[0].send_signal(signal.SIGKILL)
+    procs[1].send_signal(signal.SIGTERM)
+    codes = [code for code, _ in finish(procs)]
+    assert codes[:2] == [-signal.SIGKILL, 128 + signal.SIGTERM] and codes[2] == 0, codes
+    code, out = run(*args)
+    assert code == 0, out
+    check_baseline(pg, 6)
+    for method in S.GRIDS:
+        check_grid(pg, method)
+    check_finals(pg, METHODS, 8)
