@@ -50,8 +50,14 @@ def test_baseline_counts_resume_and_extend(cli, store):
     assert len(runs(store)) == 16
 
 
-@pytest.mark.parametrize("method,size", [("outer-lr", 40), ("outer-nesterov", 90), ("biased-init", 100)])
-def test_grids_exact_points_on_frozen_base(cli, store, method, size):
+@pytest.mark.parametrize("method,size,trainer", [("outer-lr", 40, "real"), ("outer-nesterov", 90, "fake"),
+                                                 ("biased-init", 100, "fake")])
+def test_grids_exact_points_on_frozen_base(cli, store, method, size, trainer, monkeypatch):
+    if trainer == "fake":  # the 40-point grid trains for real; the two larger ones test the plumbing only
+        from sweeper import runner
+        from tests.sweeper.fake_trainer import fake_train
+
+        monkeypatch.setattr(runner, "train", fake_train)
     code, out = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
     assert code == 0, out
     done = trials_of(store, f"cartpole/{method}")
