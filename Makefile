@@ -15,8 +15,11 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# one xdist worker more than cores: the multi-process sweep tests wait on their subprocesses
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
+
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the quick
 # budget on MinAtar breakout in the default storage (data/sweeps.db), then the report. The demo

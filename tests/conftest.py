@@ -4,16 +4,31 @@ The tests are about plumbing and small learning problems, where XLA's compile ti
 compile at the lowest backend optimisation level (about 2x faster to compile, e.g. 86 s -> 38 s
 for a Brax smoke run here). This must be set before JAX creates its CPU client.
 
-The persistent compilation cache is off, so every test compiles what it runs and leaves nothing
-in the user's cache; ``tests/sweeper/test_compile_cache.py`` turns it on in subprocesses.
+The persistent compilation cache of the session is a temporary directory that every test process
+shares (the xdist workers and the sweeper processes the tests start inherit it) and that is removed
+at the end: a program that several tests compile (the tiny cartpole configurations, above all) is
+compiled once per session, and nothing is left in the user's cache.
+``tests/sweeper/test_compile_cache.py`` checks the cache itself, with a directory of its own.
 """
 
 import os
+import tempfile
 
 _FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
-os.environ["SWEEPER_COMPILE_CACHE"] = "off"
+_CACHE_OWNER = "SWEEPER_TEST_CACHE_OWNER"
+if not os.environ.get(_CACHE_OWNER):  # the controlling process: make the session's cache
+    os.environ["SWEEPER_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="sweeper-test-xla-")
+    os.environ[_CACHE_OWNER] = str(os.getpid())
+
+
+def pytest_unconfigure(config):
+    """The controlling process removes the session's compilation cache."""
+    if os.environ.get(_CACHE_OWNER) == str(os.getpid()):
+        import shutil
+
+        shutil.rmtree(os.environ.get("SWEEPER_COMPILE_CACHE", ""), ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -111,3 +111,11 @@ def test_partial_data_reports_what_is_missing(case, tmp_path):
     if case == "single_task_suite":
         assert any("single task" in n for n in summary.notes)
         assert (tmp_path / "figures" / "probability_of_improvement.png").exists()
+
+
+def test_failed_trials_skipped_are_noted_per_study():
+    from analysis.report import _failed_trial_notes
+
+    trials = pd.DataFrame({"study_name": ["ant/baseline"] * 3 + ["ant/outer-lr"], "number": [0, 1, 2, 0],
+                           "value": [1.0, None, None, 2.0], "state": ["COMPLETE", "FAIL", "FAIL", "COMPLETE"]})
+    assert _failed_trial_notes(trials) == ["ant/baseline: 2 failed trials skipped (targets count completed trials)"]

@@ -8,7 +8,9 @@ shape it (they reach subprocesses too):
   progress), default 0;
 * ``FAKE_NO_SCORE_ABOVE``: agents whose ``outer_lr`` exceeds this never have a finite
   evaluation (final return None, status 'diverged');
-* ``FAKE_NO_SCORE``: ``1`` makes every agent so.
+* ``FAKE_NO_SCORE``: ``1`` makes every agent so;
+* ``FAKE_DIVERGE_LATE_ABOVE``: agents whose ``outer_lr`` exceeds this diverge after their first
+  evaluation: status 'diverged', a step recorded, but a finite final return (their best earlier).
 
 ``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
 (with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
@@ -37,6 +39,7 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None) -> BatchRe
     delay = float(os.environ.get("FAKE_TRAIN_SECONDS", "0") or 0)
     limit = os.environ.get("FAKE_NO_SCORE_ABOVE")
     none = os.environ.get("FAKE_NO_SCORE") == "1"
+    late = os.environ.get("FAKE_DIVERGE_LATE_ABOVE")
     steps = [static.batch_size * static.iters_per_eval * (i + 1) for i in range(static.evals)]
     for i, step in enumerate(steps):
         time.sleep(delay / static.evals)
@@ -45,11 +48,14 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None) -> BatchRe
     agents = []
     for cfg, seed in zip(configs, seeds):
         unscored = none or (limit is not None and cfg.values["outer_lr"] > float(limit))
+        diverged = unscored or (late is not None and cfg.values["outer_lr"] > float(late))
         final = None if unscored else _score(cfg.values, seed)
+        returns = [None if unscored else final * (i + 1) / len(steps) for i in range(len(steps))]
+        if diverged and not unscored:
+            returns = [final] + [None] * (len(steps) - 1)
         agents.append(AgentResult(
-            seed=int(seed), final_return=final, status="diverged" if unscored else "ok", eval_steps=tuple(steps),
-            eval_returns=tuple(None if unscored else final * (i + 1) / len(steps) for i in range(len(steps))),
-            diverged_step=steps[0] if unscored else None))
+            seed=int(seed), final_return=final, status="diverged" if diverged else "ok", eval_steps=tuple(steps),
+            eval_returns=tuple(returns), diverged_step=(steps[0] + 1 if not unscored else steps[0]) if diverged else None))
     used = static.used_timesteps
     return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
 

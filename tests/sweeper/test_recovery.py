@@ -268,3 +268,31 @@ def test_per_trial_sampler_draws_depend_only_on_seed_and_trial_number(tmp_path):
     a = draws(f"sqlite:///{tmp_path / 'a.db'}", 12)
     b = draws(f"sqlite:///{tmp_path / 'b.db'}", 12)
     assert a == b and len(set(a)) == 12
+
+
+def test_late_divergence_scores_the_point_and_records_the_step(cli, fake, storage_url, monkeypatch):
+    monkeypatch.setenv("FAKE_DIVERGE_LATE_ABOVE", "3.5")
+    assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
+    assert cli("grid", "outer-lr", *SMOKE, "--freeze-at", "1", "--storage", storage_url)[0] == 0
+    ts = trials(storage_url, "cartpole/outer-lr")
+    assert all(t.state == TrialState.COMPLETE for t in ts) and len(ts) == 40  # diverged late: still scored
+    df = rows(storage_url, study_name="cartpole/outer-lr")
+    late = df[[hp["outer_lr"] > 3.5 for hp in df.hyperparameters]]
+    assert len(late) == 20 and set(late.status) == {"diverged"} and late.final_return.notna().all()
+    assert late.diverged_step.notna().all() and df[df.status == "ok"].diverged_step.isna().all()
+
+
+def test_with_zero_grids_start_the_momentum_and_bias_axes_at_zero(cli, fake, storage_url):
+    assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
+    for method, size in (("outer-nesterov", 100), ("biased-init", 110)):
+        code, msg = cli("grid", method, *SMOKE, "--freeze-at", "1", "--with-zero", "--storage", storage_url)
+        assert code == 0, msg
+        ts = [t for t in trials(storage_url, f"cartpole/{method}") if t.state == TrialState.COMPLETE]
+        assert len(ts) == size
+        axis = "outer_momentum" if method == "outer-nesterov" else "bias_lr"
+        assert min(t.params[axis] for t in ts) == 0.0
+        study = optuna.load_study(study_name=f"cartpole/{method}", storage=_optuna_url(storage_url))
+        assert study.user_attrs["with_zero"] is True
+    # the variant is recorded: resuming without it is refused
+    code, msg = cli("grid", "outer-nesterov", *SMOKE, "--freeze-at", "1", "--storage", storage_url)
+    assert code == 2 and "with_zero" in msg

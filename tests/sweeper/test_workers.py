@@ -16,23 +16,22 @@ from tests.sweeper.conftest import TINY_SETS
 from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, run, spawn, trials,
                                    wait_for)
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("real-workers")]  # one worker: the shared cache fills once
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("real-workers")]  # in order: the first fills the cache
 
 N = 3
 SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE varies the 7 floats
 
 
-def _protocol(url: str, commands: list[list[str]], cache: str) -> None:
+def _protocol(url: str, commands: list[list[str]]) -> None:
     """Baseline, the outer-lr grid and finals, each stage by ``commands`` (extra args per command);
-    the processes share a compilation cache, as they would on a real machine."""
+    the processes share the session's compilation cache, as they would a machine's."""
     stages = [  # chunks of 10 points whatever the number of workers: one grid program, compiled once
         ["baseline", *SMOKE, "--trials", str(N), *SETS],
         ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N), "--chunk", "10"],
         ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "4", "--trials", str(N), "--quiet"],
     ]
     for stage in stages:
-        procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1, SWEEPER_COMPILE_CACHE=cache)
-                 for extra in commands]
+        procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands]
         results = finish(procs, timeout=600)
         assert all(code == 0 for code, _ in results), results
     check_baseline(url, N)
@@ -44,22 +43,16 @@ def _protocol(url: str, commands: list[list[str]], cache: str) -> None:
     assert statuses <= {"ok", "diverged"}
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """One compilation cache for the scenarios of this module (they train the same programs)."""
-    return str(tmp_path_factory.mktemp("xla"))
+def test_one_command_with_three_workers_on_sqlite(tmp_path):
+    _protocol(f"sqlite:///{tmp_path / 'sweeps.db'}", [["--workers", "3"]])
 
 
-def test_one_command_with_three_workers_on_sqlite(tmp_path, cache):
-    _protocol(f"sqlite:///{tmp_path / 'sweeps.db'}", [["--workers", "3"]], cache)
+def test_three_separate_commands_on_postgresql(postgres):
+    _protocol(postgres.create_database(), [[], [], []])
 
 
-def test_three_separate_commands_on_postgresql(postgres, cache):
-    _protocol(postgres.create_database(), [[], [], []], cache)
-
-
-def test_two_commands_with_two_workers_each_on_postgresql(postgres, cache):
-    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]], cache)
+def test_two_commands_with_two_workers_each_on_postgresql(postgres):
+    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]])
 
 
 @pytest.mark.parametrize("storage", ["sqlite"])

@@ -23,7 +23,7 @@ SMOKE = ["--task", "cartpole", "--preset", "smoke", "--quiet"]
 
 
 def env(**extra: object) -> dict[str, str]:
-    out = dict(os.environ, SWEEPER_COMPILE_CACHE="off", PYTHONPATH=str(REPO))
+    out = dict(os.environ, PYTHONPATH=str(REPO))  # the session's compilation cache too (tests/conftest.py)
     out.update({k: str(v) for k, v in extra.items()})
     return out
 
