@@ -92,3 +92,37 @@ def get(name: str) -> TaskSpec:
 
 def in_suite(suite: str) -> tuple[TaskSpec, ...]:
     return tuple(t for t in TASKS.values() if t.suite == suite)
+
+
+@dataclass(frozen=True)
+class EnvShape:
+    """What a task's environment looks like with the default options (no environment is built).
+
+    obs_shape: the encoded observation the network sees, e.g. (400,) for MinAtar's 10x10x4 grid.
+    action: 'discrete(N)' or 'box(D, [low, high])'.
+    encoder: how the adapter turns the raw observation into ``obs_shape``.
+    ``tests/studies/test_tasks.py`` builds every environment and keeps this table true.
+    """
+
+    obs_shape: tuple[int, ...]
+    action: str
+    encoder: str
+
+
+SHAPES: dict[str, EnvShape] = {
+    "cartpole": EnvShape((4,), "discrete(2)", "flatten"),
+    "asterix": EnvShape((400,), "discrete(5)", "flatten"),
+    "breakout": EnvShape((400,), "discrete(3)", "flatten"),
+    "freeway": EnvShape((700,), "discrete(3)", "flatten"),
+    "space_invaders": EnvShape((600,), "discrete(4)", "flatten"),
+    "ant": EnvShape((27,), "box(8, [-1, 1])", "flatten"),
+    "halfcheetah": EnvShape((17,), "box(6, [-1, 1])", "flatten"),
+    "hopper": EnvShape((11,), "box(3, [-1, 1])", "flatten"),
+    "humanoid": EnvShape((244,), "box(17, [-1, 1])", "flatten"),
+    "humanoidstandup": EnvShape((244,), "box(17, [-1, 1])", "flatten"),
+    "walker2d": EnvShape((17,), "box(6, [-1, 1])", "flatten"),
+    "game_2048": EnvShape((288,), "discrete(4)", "board_one_hot"),
+    "snake": EnvShape((720,), "discrete(4)", "grid_flatten"),
+    "rubiks_cube": EnvShape((324,), "discrete(18)", "sticker_one_hot"),
+    "maze": EnvShape((300,), "discrete(4)", "maze_channels"),
+}

@@ -1,28 +1,62 @@
-"""``sweeper tasks``: the task registry as a table."""
+"""``sweeper tasks``: the task registry as a table that fits 80 columns.
+
+Builds no environment: shapes come from ``studies.tasks.SHAPES``, which a test keeps equal to what
+the adapters build. Long notes go below the table, numbered, instead of into a wrapping column.
+"""
 
 from __future__ import annotations
 
+from rich import box
 from rich.table import Table
 
 from studies import reference
 from studies.methods import OUTER_METHODS
-from studies.tasks import TASKS
-from sweeper import progress, runner
+from studies.tasks import SHAPES, TASKS, TaskSpec
+from sweeper import progress
+
+
+def _notes(t: TaskSpec) -> list[str]:
+    notes = [t.note] if t.note else []
+    encoder = SHAPES[t.name].encoder
+    if encoder != "flatten":
+        notes.append(f"observation encoded by {encoder}")
+    for m in OUTER_METHODS:
+        note = reference.degenerate_note(t.name, m)
+        if note:
+            notes.append(f"paper {m} optimum is degenerate: {note}")
+    return notes
+
+
+def _action(text: str) -> str:
+    return text.split(",")[0] + ")" if text.startswith("box(") else text
 
 
 def run_tasks() -> None:
-    table = Table(title="tasks")
-    for col in ("task", "suite", "env id", "observation", "action", "encoder", "network", "time limit", "notes"):
-        table.add_column(col)
+    table = Table(title="tasks", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1), collapse_padding=True,
+                  title_justify="left")
+    for col, justify in (("task", "left"), ("env id", "left"), ("obs", "right"), ("action", "left"),
+                         ("net", "left"), ("limit", "right"), ("note", "left")):
+        table.add_column(col, justify=justify, no_wrap=True)
+    footnotes: list[str] = []
+    suite = None
     for t in TASKS.values():
-        info = runner.describe_env(t.name)
-        notes = [t.note] if t.note else []
-        for m in OUTER_METHODS:
-            note = reference.degenerate_note(t.name, m)
-            if note:
-                notes.append(f"paper {m} optimum is degenerate: {note}")
+        if t.suite != suite:
+            suite = t.suite
+            table.add_row(f"[bold]{suite}[/bold]", end_section=False)
+        shape = SHAPES[t.name]
+        marks = []
+        for note in _notes(t):
+            footnotes.append(f"[{len(footnotes) + 1}] {t.name}: {note}")
+            marks.append(str(len(footnotes)))
         table.add_row(
-            t.name, t.suite, info["env_id"], "x".join(map(str, info["obs_shape"])), info["action"], info["encoder"],
-            f"MLP {t.num_layers}x{t.hidden_size} SiLU", str(info["time_limit"]), "; ".join(notes),
+            t.name, t.env_id, "x".join(map(str, shape.obs_shape)), _action(shape.action),
+            f"{t.num_layers}x{t.hidden_size}", str(t.time_limit), ",".join(marks),
         )
     progress.console.print(table)
+    progress.console.print(
+        "obs: the observation the network sees; box(D): D continuous actions in [-1, 1]; net: "
+        "layers x width of the actor's and the critic's SiLU MLPs; limit: the time limit in steps.",
+        highlight=False,
+    )
+    for line in footnotes:
+        progress.console.print(progress.shown(line, limit=400), highlight=False)

@@ -51,7 +51,11 @@ from typing import Any, NamedTuple
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
-from brax import envs as brax_envs
+
+from agents import _quiet
+
+with _quiet.python_stdout():
+    from brax import envs as brax_envs
 
 from agents.envs.types import Box, Env, EnvStep
 from studies.tasks import TaskSpec
@@ -75,7 +79,8 @@ def make(task: TaskSpec, options: dict) -> Env:
     backend = options.get("backend", "spring")
     if backend not in BACKENDS:
         raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
-    env = brax_envs.get_environment(task.env_id, backend=backend)
+    with _quiet.native_output():
+        env = brax_envs.get_environment(task.env_id, backend=backend)
     obs_dim = int(env.observation_size)
     act_dim = int(env.action_size)
     time_limit = int(task.time_limit)
