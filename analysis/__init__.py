@@ -1,9 +1,11 @@
 """Analysis of sweep results: the paper's section 5 (aggregates, probability of improvement,
 performance profiles, sample efficiency, sensitivity) and its appendix tables and figures.
 
-Pure pandas / numpy / rliable / matplotlib: no JAX, no SQL, no Optuna. The tables come in as
-DataFrames (the CLI loads them from the results database); ``write_report`` turns them into
-figures, CSV / markdown tables and an offline ``index.html``.
+Pure pandas / numpy / rliable / matplotlib: no JAX, no SQL. Optuna is used only in memory: the
+baseline studies are rebuilt from the ``trials`` frame for its importances (fANOVA) and its plots
+(``analysis.importance``). The tables come in as DataFrames (the CLI loads them from the results
+database); ``write_report`` turns them into figures, CSV / markdown tables and an offline
+``index.html``.
 
 Inputs
 ------
@@ -17,8 +19,11 @@ Inputs
     bias_lr, bias_momentum. Baseline sweep runs have method 'baseline', phase 'sweep',
     study_name '{task}/baseline' and their trial_number.
 ``evaluations``: the intermediate evaluations, columns ``run_id, step, mean_return``.
-``trials``: Optuna trials, columns ``study_name, task, method, number, value, state`` (state
-    'COMPLETE' | 'FAIL' | 'RUNNING' | 'PRUNED'); may be empty.
+``trials``: Optuna trials, columns ``study_name, task, method, number, value, state, params,
+    freeze_at`` (state 'COMPLETE' | 'FAIL' | 'RUNNING' | 'PRUNED'; params: the trial's Optuna
+    parameters, a dict or JSON string, e.g. ``{"log2_num_envs": 6, "actor_lr": 3e-4}``;
+    freeze_at: on baseline trials, the ``--freeze-at`` its task's grids were based at, else
+    empty); may be empty.
 ``reference_bounds``: optional dict task -> (min, max), the paper's published normalisation bounds
     (``studies.reference.NORMALISATION_BOUNDS``); without it, bounds are observed.
 
@@ -30,7 +35,9 @@ normalise    per-task min/max bounds and normalised scores; diverged final agent
 scores       rliable score matrices (num_runs x num_tasks) per suite and method
 stats        aggregates, probability of improvement, profiles, sample efficiency (95% CIs)
 sensitivity  grid-point means for the sensitivity plots; baseline sweep; per-task final curves
+importance   baseline studies rebuilt in memory, fANOVA importances, the freeze point
 tables       base and optimal outer hyperparameters, metrics table, markdown
+card         the reproducibility card (Eimer et al. 2023's checklist) from the tables and the studies' records
 plots        one function per figure
 report       ``write_report``: everything above into a directory
 """

@@ -19,7 +19,7 @@ RUN_COLUMNS: tuple[str, ...] = (
     "hyperparameters", "total_timesteps", "final_return", "status", "wall_seconds", "created_at",
 )
 EVALUATION_COLUMNS: tuple[str, ...] = ("run_id", "step", "mean_return")
-TRIAL_COLUMNS: tuple[str, ...] = ("study_name", "task", "method", "number", "value", "state")
+TRIAL_COLUMNS: tuple[str, ...] = ("study_name", "task", "method", "number", "value", "state", "params", "freeze_at")
 
 
 def _with_columns(df: pd.DataFrame | None, columns: tuple[str, ...]) -> pd.DataFrame:
@@ -84,10 +84,13 @@ def coerce_evaluations(evaluations: pd.DataFrame | None) -> pd.DataFrame:
 
 
 def coerce_trials(trials: pd.DataFrame | None) -> pd.DataFrame:
-    """``trials`` with every TRIAL_COLUMN; value is float, state an upper-case string."""
+    """``trials`` with every TRIAL_COLUMN; value is float, state an upper-case string, params a dict
+    (JSON strings are parsed; anything else becomes {}), freeze_at a float (NaN where absent)."""
     df = _with_columns(trials, TRIAL_COLUMNS)
     df["value"] = _finite_float(df["value"])
     df["number"] = pd.to_numeric(df["number"], errors="coerce")
+    df["params"] = [_as_dict(v) for v in df["params"]]
+    df["freeze_at"] = pd.to_numeric(df["freeze_at"], errors="coerce").astype(float)
     df["state"] = [str(s).upper().replace("TRIALSTATE.", "") if s is not None else None for s in df["state"]]
     if df["task"].isna().any() and len(df):
         # study names are '{task}/{method}': recover task and method from them where absent

@@ -2,14 +2,19 @@
 ``analysis.sensitivity`` and saving one PNG.
 
 Matplotlib is used through ``matplotlib.figure.Figure`` (no pyplot, no global backend or state),
-so the functions work headless and never leak open figures. Every method has one colour
+so the functions work headless and never leak open figures. The two exceptions draw with Optuna's
+own matplotlib visualisation module (``optuna.visualization.matplotlib``), which uses pyplot and
+its ggplot style: they run inside ``matplotlib.rc_context`` (so the style does not leak into the
+other figures) and close the figure they were given. Every method has one colour
 (``METHOD_COLOURS``) in every figure; suites carry their human-readable names.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -314,3 +319,63 @@ def plot_final_curves(curves: pd.DataFrame, tasks: Sequence[str], title: str, pa
     fig.suptitle(title, fontsize=11)
     _method_legend(fig, methods)
     return _save(fig, path)
+
+
+# ----------------------------------------------------------------------------- Optuna's own plots
+
+@contextlib.contextmanager
+def _optuna_figure(path: str | Path, draw: Callable[[], object]) -> Iterator[object]:
+    """Run one of Optuna's matplotlib plot functions (``draw`` returns its Axes), let the caller add
+    to the Axes, save it to ``path`` and close it; rcParams (Optuna sets the ggplot style) are
+    restored afterwards and Optuna's experimental-feature warning is silenced."""
+    import matplotlib.pyplot as plt
+    import optuna
+
+    with matplotlib.rc_context(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        ax = draw()
+        try:
+            yield ax
+            _save(ax.figure, path)
+        finally:
+            plt.close(ax.figure)
+
+
+def plot_param_importances(study, importances: Mapping[str, float], title: str, path: str | Path) -> Path:
+    """Optuna's hyperparameter-importance bar chart of ``study`` (an in-memory baseline study),
+    drawing the given ``importances`` (Optuna parameter -> importance, e.g. fANOVA's)."""
+    import optuna.visualization.matplotlib as ovm
+
+    from analysis.importance import FixedImportances
+
+    with _optuna_figure(path, lambda: ovm.plot_param_importances(
+            study, evaluator=FixedImportances(importances), params=list(importances),
+            target_name="Trial value (mean return)")) as ax:
+        ax.set_title("", loc="left")  # Optuna's own title, replaced by ``title``
+        ax.set_title(title, fontsize=10)
+    return Path(path)
+
+
+FREEZE_COLOUR = "#CC79A7"
+
+
+def plot_optimization_history(study, title: str, path: str | Path, freeze_at: int, cutoff: int | None,
+                              base_number: int | None = None, base_value: float | None = None,
+                              freeze_label: str | None = None) -> Path:
+    """Optuna's optimisation history of ``study`` (each COMPLETE trial's value and the best so far
+    vs trial number), with the freeze marked by hand: a vertical line after ``cutoff``, the number
+    of the ``freeze_at``-th completed trial (none while fewer have completed), and the frozen base
+    (``base_number``, ``base_value``) starred."""
+    import optuna.visualization.matplotlib as ovm
+
+    with _optuna_figure(path, lambda: ovm.plot_optimization_history(study, target_name="Trial value (mean return)")) as ax:
+        if cutoff is not None:
+            ax.axvline(cutoff + 0.5, color=FREEZE_COLOUR, ls="--", lw=1.5,
+                       label=freeze_label or f"freeze: first {freeze_at} completed trials")
+        if base_number is not None and base_value is not None:
+            ax.scatter([base_number], [base_value], label="frozen base", **STAR)
+        ax.legend(bbox_to_anchor=(1.02, 1.0), loc="upper left", fontsize=8)
+        ax.set_xlabel("Trial number")
+        ax.set_title("", loc="left")  # Optuna's own title, replaced by ``title``
+        ax.set_title(title, fontsize=10)
+    return Path(path)

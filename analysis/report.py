@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import normalise as norm
-from analysis import plots, sensitivity, stats, tables
+from analysis import card, importance, plots, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import (AGGREGATE_SUITES, BASELINE, OUTER_METHODS, method_label, ordered_suites,
                             suite_label)
@@ -75,6 +75,8 @@ class _Block:
     path: Path | None = None
     frame: pd.DataFrame | None = None
     links: tuple[Path, ...] = ()
+    title: str = ""  # a table's short title (its folded summary line)
+    open: bool = False  # a table shown unfolded
 
 
 @dataclass
@@ -107,7 +109,8 @@ class _Writer:
         section.blocks.append(_Block("figure", caption, path=path))
 
     def table(self, section: _Section | None, stem: str, frame: pd.DataFrame, caption: str,
-              markdown: str | None = None, show: pd.DataFrame | None = None) -> None:
+              markdown: str | None = None, show: pd.DataFrame | None = None, title: str = "",
+              unfolded: bool = False) -> None:
         csv = inside(self.out_dir, f"{stem}.csv")
         frame.to_csv(csv, index=False)
         self.tables.append(csv)
@@ -119,7 +122,7 @@ class _Writer:
             links.append(md)
         if section is not None:
             section.blocks.append(_Block("table", caption, frame=frame if show is None else show,
-                                         links=tuple(links)))
+                                         links=tuple(links), title=title or stem.replace("_", " "), open=unfolded))
 
     def run(self, name: str, step: Callable[[], None]) -> None:
         try:
@@ -131,11 +134,15 @@ class _Writer:
 
 def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, trials: pd.DataFrame | None,
                  out_dir: str | Path, reference_bounds: Mapping[str, tuple[float, float]] | None = None,
-                 reps: int = 2000, seed: int = 0) -> ReportSummary:
+                 reps: int = 2000, seed: int = 0, provenance: card.Provenance | None = None) -> ReportSummary:
     """Write the full report into ``out_dir`` and return what was written.
 
     Files (tables at the top level, figures under ``figures/``):
-      index.html                      every figure and table with a caption (offline, no JS/CSS links)
+      index.html                      every figure and table with a caption (offline, no JS/CSS links);
+                                      per section its figures first, then its tables, folded
+      reproducibility.csv / .md       the reproducibility card (analysis.card): one row per checklist item
+      reproducibility_tasks.csv / .md the same items per task (and per task and method)
+      wall_time.csv / .md             per task and phase: agents, summed wall seconds, batches
       bounds.csv / .md                normalisation min/max per task and their source
       diverged_finals.csv / .md       final agents per suite and method, how many diverged / failed
       metrics.csv / .md               suite, method, metric, point, lower, upper (95% CIs)
@@ -144,12 +151,17 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
       base_hyperparameters.csv / .md  frozen base PPO hyperparameters per task
       outer_hyperparameters.csv / .md optimal grid point per task and outer method
       baseline_sweep.csv              baseline trial values in trial order
+      baseline_importances.csv / .md  fANOVA hyperparameter importances per task (long CSV; wide markdown)
       figures/aggregates.png, probability_of_improvement.png, performance_profiles.png,
         sample_efficiency.png, sensitivity_{method}.png (suite level),
         sensitivity_{method}_{suite}.png (per task), baseline_sweep_{suite}.png,
-        final_curves_{suite}.png
+        baseline_history_{task}.png (Optuna's optimisation history, freeze marked),
+        baseline_importance_{task}.png (Optuna's importance plot), final_curves_{suite}.png
 
-    reps: bootstrap replications per estimate; seed: fixes every bootstrap.
+    reps: bootstrap replications per estimate; seed: fixes every bootstrap and the fANOVA forests.
+    provenance: what the storage records besides the tables (the studies' attributes, the workers'
+      hosts) and the software versions, for the reproducibility card; None: only what the tables
+      hold, with the versions installed here.
     """
     out = Path(out_dir)
     w = _Writer(out)
@@ -174,16 +186,17 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
         return _summary(w)
     rn, bounds = state["normalised"], state["bounds"]
 
-    w.run("normalisation bounds", lambda: _bounds_section(w, rn, bounds))
     suites: dict[str, SuiteScores] = {}
     w.run("score matrices", lambda: suites.update(_scores(w, rn)))
     w.run("aggregate metrics", lambda: _aggregate_section(w, suites, bounds, reps, seed))
+    w.run("reproducibility card", lambda: _card_section(w, rn, state["trials"], provenance))
+    w.run("normalisation bounds", lambda: _bounds_section(w, rn, bounds))
     w.run("performance profiles", lambda: _profile_section(w, suites, bounds, reps, seed))
     w.run("sample-efficiency curves", lambda: _efficiency_section(w, suites, bounds, rn, state["evaluations"], reps, seed))
     points: dict[str, pd.DataFrame] = {}
     w.run("sensitivity plots", lambda: _sensitivity_section(w, rn, bounds, points))
     w.run("hyperparameter tables", lambda: _hyperparameter_section(w, rn, state["trials"], points))
-    w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"]))
+    w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"], seed))
     w.run("per-task final curves", lambda: _final_curves_section(w, rn, state["evaluations"]))
     _write_index(w, reps, seed)
     return _summary(w)
@@ -196,11 +209,30 @@ def _summary(w: _Writer) -> ReportSummary:
 
 # ----------------------------------------------------------------------------- sections
 
+def _card_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, provenance: card.Provenance | None) -> None:
+    prov = provenance if provenance is not None else card.Provenance(versions=card.installed_versions())
+    c = card.reproducibility_card(rn, trials, prov)
+    sec = w.section("Reproducibility card", f"After the reporting checklist of {card.CITATION}: what was searched "
+                    "and how, the budgets, the tuning and test seeds, what was selected, where and for how long it ran. "
+                    "Every value comes from the storage (the studies' recorded attributes, the runs, the workers); what "
+                    f"it does not record says \"{card.NOT_RECORDED}\". Software versions are those installed when the "
+                    "report was made, unless a study recorded its own.")
+    w.table(sec, "reproducibility", c.overview, "One row per checklist item over every task.",
+            markdown=tables.markdown_table(c.overview), title="The checklist, over every task", unfolded=True)
+    w.table(sec, "reproducibility_tasks", c.per_task, "The same items per task (scope: task, or task / method).",
+            markdown=tables.markdown_table(c.per_task), title="Per task and method")
+    w.table(sec, "wall_time", c.wall, "Agents of one batch train together and each carries the batch's wall time: "
+            "agent_seconds sums them per agent, batch_seconds once per batch (told apart by study, created_at and "
+            "wall_seconds).", markdown=tables.markdown_table(c.wall, floatfmt="{:.1f}"),
+            title="Wall time per task and phase")
+
+
 def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
     sec = w.section("Normalisation bounds", norm.describe_bounds(bounds))
     w.notes.extend(norm.bounds_warnings(bounds, rn))
     w.table(sec, "bounds", bounds, "Min/max final return per task used for normalisation "
             "(source: 'observed' over num_agents sweep and final agents, or 'reference': the paper's table).",
+            title="Normalisation bounds per task",
             markdown=norm.describe_bounds(bounds) + "\n\n" + tables.markdown_table(bounds, floatfmt="{:.6g}"))
     diverged = norm.diverged_finals(rn)
     for row in diverged.itertuples(index=False):
@@ -219,7 +251,7 @@ def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
             "scored by its best finite evaluated parameters, the paper's \"best policy identified\"); unscored = "
             f"it never had a finite evaluation, and counts as its task's minimum (normalised 0) in every "
             f"aggregate ({total} in all). Failed runs are left out.",
-            markdown=tables.markdown_table(diverged))
+            markdown=tables.markdown_table(diverged), title="Diverged and unscored final agents")
 
 
 def _scores(w: _Writer, rn: pd.DataFrame) -> dict[str, SuiteScores]:
@@ -248,9 +280,9 @@ def _suite_title(ss: SuiteScores, bounds: pd.DataFrame, short: bool = False) -> 
 def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame,
                        reps: int, seed: int) -> None:
     sec = w.section("Aggregate performance", "Per-suite rliable aggregates of the final agents' min/max "
-                    f"normalised scores with 95% stratified-bootstrap confidence intervals ({reps} "
-                    f"replications, seed {seed}). {norm.describe_bounds(bounds)} A diverged final agent "
-                    "scores 0 (its task's minimum). The sanity suite (cartpole) is not aggregated.")
+                    f"normalised scores, 95% stratified-bootstrap confidence intervals ({reps} replications, seed "
+                    f"{seed}). {norm.describe_bounds(bounds)} An unscored final agent scores 0 (its task's minimum); "
+                    "the sanity suite (cartpole) is not aggregated.")
     agg = stats.aggregates(suites.values(), reps=reps, seed=seed)
     poi = stats.probability_of_improvement(suites.values(), reps=reps, seed=seed)
     for suite, ss in suites.items():
@@ -273,8 +305,9 @@ def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.Da
                  "over tasks), 95% CIs.",
                  lambda p: plots.plot_probability_of_improvement(
                      poi, order, {s: _suite_title(suites[s], bounds, short=True) for s in order}, p))
-    w.table(sec, "metrics", metrics, "All aggregate metrics (metrics.csv). For probability_of_improvement, "
-            "method is the outer method compared against the baseline.", markdown=tables.metrics_markdown(metrics))
+    w.table(sec, "metrics", metrics, "For probability_of_improvement, method is the outer method compared "
+            "against the baseline.", markdown=tables.metrics_markdown(metrics),
+            title="All aggregate metrics, with 95% CIs")
 
 
 def _profile_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame, reps: int, seed: int) -> None:
@@ -373,14 +406,16 @@ def _hyperparameter_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame,
     shown = [c for c in ["task", "suite", *tables.BASE_NAMES, "source"] if c in base.columns]
     w.table(sec, "base_hyperparameters", base, "Frozen base PPO hyperparameters per task (those of the outer "
             "grids, or of the best of the first 500 baseline trials while there are no grids); the CSV has "
-            "every recorded setting.", markdown=tables.markdown_table(base[shown]), show=base[shown])
+            "every recorded setting.", markdown=tables.markdown_table(base[shown]), show=base[shown],
+            title="Frozen base PPO hyperparameters per task")
     optimal = tables.optimal_outer(points, tables.base_values(rn))
     w.notes.extend(tables.final_configuration_notes(rn, optimal))
     w.table(sec, "outer_hyperparameters", optimal, "Optimal grid point per task and outer method: the best "
             "trial value (mean final return of the point's seeds, what `sweeper final` selects by); "
             "improvement_pct against the base's value in the baseline sweep; effective_lr = σ / (1 - μ) for "
             "Nesterov; n_diverged seeds diverged during training (scored by their best earlier parameters).",
-            markdown=tables.outer_markdown(optimal) + "\n" + tables.markdown_table(optimal))
+            markdown=tables.outer_markdown(optimal) + "\n" + tables.markdown_table(optimal),
+            title="Optimal grid point per task and outer method")
 
 
 def _failed_trial_notes(trials: pd.DataFrame) -> list[str]:
@@ -391,20 +426,79 @@ def _failed_trial_notes(trials: pd.DataFrame) -> list[str]:
             for name, n in failed.items()]
 
 
-def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame) -> None:
+def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, seed: int = 0) -> None:
     w.notes.extend(_failed_trial_notes(trials))
     sweep = sensitivity.baseline_sweep(trials, rn)
     if not len(sweep):
         w.missing.append("no completed baseline trials: no baseline sweep plots")
         return
-    sec = w.section("Baseline sweep")
+    sec = w.section("Baseline sweep", "Per task, the baseline TPE trials: Optuna's optimisation history with the "
+                    "freeze marked (the grids' base is the best of the first --freeze-at completed trials), and "
+                    f"fANOVA hyperparameter importances (Optuna's FanovaImportanceEvaluator, seed {seed}, on the "
+                    "completed trials; they sum to 1 per task), from the studies rebuilt in memory from the trials.")
     w.table(None, "baseline_sweep", sweep, "")
+    studies = importance.rebuild_baseline_studies(trials)
+    table, skipped = importance.param_importances(studies, seed=seed)
+    freezes = importance.freeze_points(trials)
+    suite_of = dict(zip(sweep["task"], sweep["suite"].fillna("unknown")))
+    for task in sorted(set(suite_of) - set(studies)):
+        w.missing.append(f"{task}: no Optuna baseline trials to rebuild its study from (only sweep runs), so no "
+                         "optimisation history and no hyperparameter importances")
+    for task, reason in skipped.items():
+        w.missing.append(f"{task}: {reason}, so no hyperparameter importances")
+    for task, rebuilt in studies.items():
+        if rebuilt.dropped and rebuilt.complete:  # none kept: the importances' missing line says so
+            w.notes.append(f"{task}/baseline: {rebuilt.dropped} completed trials without parameters of the search "
+                           "space are left out of the optimisation history and the importances")
     for suite in ordered_suites(sweep["suite"].fillna("unknown")):
-        tasks = sorted(sweep.loc[sweep["suite"].fillna("unknown") == suite, "task"].unique())
+        tasks = sorted(t for t, s in suite_of.items() if s == suite)
         w.figure(sec, f"baseline_sweep_{suite}.png", f"Baseline sweep of {suite_label(suite)}: each point is one "
                  "trial's value (the mean return of its agents), the line the best so far.",
                  lambda p, tasks=tasks, suite=suite: plots.plot_baseline_sweep(
                      sweep, tasks, f"Baseline PPO sweep performance, {suite_label(suite)}", p))
+        for task in tasks:
+            if task in studies and studies[task].complete:
+                _history_figure(w, sec, task, studies[task], freezes.get(task))
+            values = table[table["task"] == task]
+            if len(values):
+                w.figure(sec, f"baseline_importance_{task}.png", f"{task}: fANOVA importance of each searched "
+                         f"hyperparameter for the baseline trial value ({int(values['n_trials'].iloc[0])} completed "
+                         "trials; powers of two are searched as their exponents, log2_*).",
+                         lambda p, task=task, values=values: plots.plot_param_importances(
+                             studies[task].study, dict(zip(values["param"], values["importance"])),
+                             f"Hyperparameter importances (fANOVA), {task}/baseline", p))
+    if len(table):
+        table = table.assign(suite=table["task"].map(suite_of))[["task", "suite", *importance.IMPORTANCE_COLUMNS[1:]]]
+        wide = table.pivot_table(index="task", columns="param", values="importance", aggfunc="first")
+        wide = wide.reindex(columns=[p for p in importance.DISTRIBUTIONS if p in wide.columns]).reset_index()
+        wide.columns.name = None
+        w.table(sec, "baseline_importances", table, "fANOVA importance of each searched hyperparameter per task "
+                f"(Optuna's FanovaImportanceEvaluator, seed {seed}; each row of the shown table sums to 1). The CSV "
+                "is long: task, param (Optuna's name), hyperparameter, scale, importance, rank, n_trials.",
+                markdown=tables.markdown_table(wide, floatfmt="{:.3f}"), show=wide,
+                title="fANOVA hyperparameter importances per task")
+
+
+def _history_figure(w: _Writer, sec: _Section, task: str, rebuilt: importance.Rebuilt, recorded: int | None) -> None:
+    freeze = importance.freeze_of(rebuilt.study, recorded)
+    source = "recorded by its grids" if freeze.recorded else "the default: no grid recorded one"
+    if freeze.cutoff is None:
+        title = (f"Optimisation history, {task}/baseline ({rebuilt.complete} completed trials; freeze at "
+                 f"{freeze.freeze_at} not reached)")
+        where = f"the freeze at {freeze.freeze_at} completed trials ({source}) is not reached yet"
+    else:
+        title = (f"Optimisation history, {task}/baseline ({rebuilt.complete} completed trials)\nfrozen base: "
+                 f"#{freeze.base.number}, best of the first {freeze.freeze_at} (up to #{freeze.cutoff})")
+        where = (f"the dashed line is the freeze after the first {freeze.freeze_at} completed trials (up to "
+                 f"#{freeze.cutoff}; --freeze-at {freeze.freeze_at}, {source}), the star the frozen base (trial "
+                 f"#{freeze.base.number})")
+    base = freeze.base
+    w.figure(sec, f"baseline_history_{task}.png", f"{task}: Optuna's optimisation history of the baseline trials "
+             f"(objective value and best value so far by trial number); {where}.",
+             lambda p: plots.plot_optimization_history(
+                 rebuilt.study, title, p, freeze.freeze_at, freeze.cutoff,
+                 base.number if base is not None else None, base.value if base is not None else None,
+                 f"freeze (--freeze-at {freeze.freeze_at})"))
 
 
 def _final_curves_section(w: _Writer, rn: pd.DataFrame, evaluations: pd.DataFrame) -> None:
@@ -425,13 +519,25 @@ def _final_curves_section(w: _Writer, rn: pd.DataFrame, evaluations: pd.DataFram
 # ----------------------------------------------------------------------------- HTML
 
 _CSS = """
-body { font-family: sans-serif; max-width: 1400px; margin: 1em auto; padding: 0 1em; color: #222; }
-h1 { border-bottom: 2px solid #444; } h2 { border-bottom: 1px solid #bbb; margin-top: 2em; }
-figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
-figcaption, .caption { font-size: 0.92em; color: #444; margin: 0.3em 0; }
+body { font-family: system-ui, sans-serif; max-width: 1320px; margin: 0 auto; padding: 0 1.2em 3em;
+  color: #222; line-height: 1.4; }
+h1 { margin: 0.6em 0 0.2em; } h2 { border-bottom: 1px solid #bbb; margin: 1.8em 0 0.5em; padding-bottom: 0.1em; }
+.lede { color: #444; margin: 0.2em 0 0.8em; }
+nav ol { display: flex; flex-wrap: wrap; gap: 0.3em 1.2em; list-style: none; padding: 0.5em 0.8em; margin: 0;
+  background: #f4f4f4; border-radius: 4px; }
+.status { margin: 0.8em 0; } .status h2 { font-size: 1.05em; border: none; margin: 0.6em 0 0.2em; }
+.missing li { color: #8a3b00; } .missing { margin: 0.2em 0; }
+.intro { max-width: 75em; }
+.figures { display: flex; flex-wrap: wrap; gap: 0 1.5em; align-items: flex-start; }
+figure { margin: 0.6em 0 1.2em; max-width: 100%; } figure img { width: 100%; height: auto; border: 1px solid #ddd; }
+figcaption, .caption { font-size: 0.92em; color: #444; margin: 0.3em 0; max-width: 75em; }
+details { margin: 0.5em 0; border: 1px solid #ddd; border-radius: 4px; padding: 0.3em 0.7em; background: #fcfcfc; }
+summary { cursor: pointer; font-weight: 600; } summary .rows { font-weight: normal; color: #666; }
+.scroll { overflow-x: auto; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
-th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; } th { background: #f0f0f0; }
-.missing li { color: #8a3b00; } .notes li { color: #333; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; vertical-align: top; } th { background: #f0f0f0; }
+table.text td, table.text th { text-align: left; } table.text td:last-child { color: #555; }
+table.text td:nth-child(-n+2) { white-space: nowrap; }
 """
 
 
@@ -441,35 +547,92 @@ def _fmt(value: object) -> str:
     return str(value)
 
 
+def _anchor(title: str, taken: set[str]) -> str:
+    base = slug(title.lower().replace(" ", "-")) or "section"
+    name, k = base, 2
+    while name in taken:
+        name, k = f"{base}-{k}", k + 1
+    taken.add(name)
+    return name
+
+
+def _table_html(frame: pd.DataFrame) -> str:
+    texty = any(isinstance(v, str) and len(v) > 40 for col in frame.columns for v in frame[col])
+    table = frame.to_html(index=False, na_rep="", float_format=_fmt, border=0, classes="text" if texty else None)
+    return table.replace(' border="0"', "")  # an obsolete attribute in HTML5
+
+
+FIGURE_SCALE = 0.75  # figures are shown at this fraction of their pixel size (sharp, and two fit side by side)
+
+
+def _png_size(path: Path) -> tuple[int, int] | None:
+    """A PNG's pixel width and height, from its header (None if it is no PNG)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or not head.startswith(b"\x89PNG\r\n\x1a\n"):
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def _block_html(w: _Writer, b: _Block) -> str:
+    if b.kind == "figure" and b.path is not None:
+        rel = html.escape(b.path.relative_to(w.out_dir).as_posix())
+        cap = html.escape(b.caption)
+        size = _png_size(b.path)
+        if size is None:
+            return f"<figure><a href='{rel}'><img src='{rel}' alt='{cap}'></a><figcaption>{cap}</figcaption></figure>"
+        width, height = (round(v * FIGURE_SCALE) for v in size)
+        return (f"<figure style='width: {width}px'><a href='{rel}'><img src='{rel}' alt='{cap}' width='{width}' "
+                f"height='{height}'></a><figcaption>{cap}</figcaption></figure>")
+    if b.kind == "table" and b.frame is not None:
+        links = ", ".join(f"<a href='{html.escape(p.name)}'>{html.escape(p.name)}</a>" for p in b.links)
+        rows = f"{len(b.frame)} row{'' if len(b.frame) == 1 else 's'}"
+        body = f"<div class='scroll'>{_table_html(b.frame)}</div>" if len(b.frame) else "<p><em>empty</em></p>"
+        caption = f"{html.escape(b.caption)} " if b.caption else ""
+        return (f"<details{' open' if b.open else ''}><summary>{html.escape(b.title)} <span class='rows'>({rows})"
+                f"</span></summary><p class='caption'>{caption}Files: {links}.</p>{body}</details>")
+    if b.kind == "text":
+        return f"<p>{html.escape(b.caption)}</p>"
+    return ""
+
+
 def _write_index(w: _Writer, reps: int, seed: int) -> None:
-    parts = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'><title>Outer-PPO report</title>",
-             f"<style>{_CSS}</style></head><body>", "<h1>Outer-PPO sweep report</h1>",
-             f"<p>{len(w.figures)} figures, {len(w.tables)} tables; bootstrap: {reps} replications, seed {seed}.</p>"]
-    parts.append("<h2>Missing</h2>")
+    """index.html: a contents bar, what is missing, the notes (folded), then each section with its
+    figures first and its tables folded (``<details>``); images by relative path, no scripts."""
+    taken: set[str] = set()
+    anchors = [_anchor(s.title, taken) for s in w.sections]
+    parts = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+             "<meta name='viewport' content='width=device-width, initial-scale=1'>",
+             f"<title>Outer-PPO report</title><style>{_CSS}</style></head><body>",
+             "<header><h1>Outer-PPO sweep report</h1>",
+             f"<p class='lede'>{len(w.figures)} figures, {len(w.tables)} tables; bootstrap: {reps} replications, seed "
+             f"{seed}. Figures first (click one for full size), tables folded below them; every table is also a CSV / "
+             "markdown file next to this page.</p>"]
+    contents = "".join(f"<li><a href='#{a}'>{html.escape(s.title)}</a></li>" for a, s in zip(anchors, w.sections))
+    parts.append(f"<nav aria-label='Contents'><ol>{contents}</ol></nav></header>")
+    parts.append("<div class='status'><h2>Missing</h2>")
     if w.missing:
         parts.append("<ul class='missing'>" + "".join(f"<li>{html.escape(m)}</li>" for m in w.missing) + "</ul>")
     else:
         parts.append("<p>Nothing: every section could be computed.</p>")
     if w.notes:
-        parts.append("<h2>Notes</h2><ul class='notes'>" + "".join(f"<li>{html.escape(n)}</li>" for n in w.notes) + "</ul>")
-    contents = "".join(f"<li><a href='#s{i}'>{html.escape(s.title)}</a></li>" for i, s in enumerate(w.sections))
-    parts.append(f"<h2>Contents</h2><ul>{contents}</ul>")
-    for i, s in enumerate(w.sections):
-        parts.append(f"<h2 id='s{i}'>{html.escape(s.title)}</h2>")
+        parts.append(f"<details class='notes'><summary>Notes <span class='rows'>({len(w.notes)})</span></summary>"
+                     "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in w.notes) + "</ul></details>")
+    parts.append("</div>")
+    order = {"figure": 0, "text": 1, "table": 2}
+    for a, s in zip(anchors, w.sections):
+        parts.append(f"<section id='{a}'><h2>{html.escape(s.title)}</h2>")
         if s.intro:
-            parts.append(f"<p>{html.escape(s.intro)}</p>")
-        for b in s.blocks:
-            if b.kind == "figure" and b.path is not None:
-                rel = b.path.relative_to(w.out_dir).as_posix()
-                parts.append(f"<figure><a href='{html.escape(rel)}'><img src='{html.escape(rel)}' "
-                             f"alt='{html.escape(b.caption)}'></a><figcaption>{html.escape(b.caption)}</figcaption></figure>")
-            elif b.kind == "table" and b.frame is not None:
-                links = ", ".join(f"<a href='{html.escape(p.name)}'>{html.escape(p.name)}</a>" for p in b.links)
-                parts.append(f"<p class='caption'>{html.escape(b.caption)} ({links})</p>")
-                if len(b.frame):
-                    parts.append(b.frame.to_html(index=False, na_rep="", float_format=_fmt, border=0))
-                else:
-                    parts.append("<p><em>empty</em></p>")
+            parts.append(f"<p class='intro'>{html.escape(s.intro)}</p>")
+        blocks = sorted(s.blocks, key=lambda b: order.get(b.kind, 3))  # stable: figures, then text, then tables
+        figures = [_block_html(w, b) for b in blocks if b.kind == "figure"]
+        if figures:
+            parts.append("<div class='figures'>" + "".join(figures) + "</div>")
+        parts.extend(_block_html(w, b) for b in blocks if b.kind != "figure")
+        parts.append("</section>")
     parts.append("</body></html>")
     try:
         (w.out_dir / "index.html").write_text("\n".join(parts), encoding="utf-8")

@@ -187,6 +187,20 @@ class LeaseStore:
 
         return self._run("read leases", fn, False)
 
+    def done_hosts(self) -> list[tuple[str, str, str | None, int]]:
+        """Who did the finished work: ``(study_name, kind, host, done leases)`` per study, kind and
+        host of the owning worker; host is None where the owner is no recorded worker (work adopted
+        from an older version or an import)."""
+        def fn(s: Session) -> list[tuple[str, str, str | None, int]]:
+            stmt = (select(Lease.study_name, Lease.kind, Worker.host, func.count())
+                    .select_from(Lease).outerjoin(Worker, Worker.id == Lease.owner)
+                    .where(Lease.state == "done")
+                    .group_by(Lease.study_name, Lease.kind, Worker.host))
+            return sorted(((r[0], r[1], r[2], int(r[3])) for r in s.execute(stmt)),
+                          key=lambda r: (r[0], r[1], r[2] or ""))
+
+        return self._run("read who did the work", fn, False)
+
     def claim(self, study_name: str, kind: str, items: Sequence[int], owner: str) -> list[int]:
         """Claim ``items`` for ``owner``; returns those it got (others hold the rest), in order.
 

@@ -1,4 +1,5 @@
 import re
+from html.parser import HTMLParser
 
 import pandas as pd
 import pytest
@@ -14,19 +15,58 @@ SUITE_FIGURES = ["aggregates.png", "probability_of_improvement.png", "performanc
 PER_TASK = ["sensitivity_outer-lr_{}.png", "sensitivity_outer-nesterov_{}.png", "sensitivity_biased-init_{}.png",
             "sensitivity_outer-lr_{}_raw.png", "sensitivity_outer-nesterov_{}_raw.png",
             "sensitivity_biased-init_{}_raw.png", "baseline_sweep_{}.png", "final_curves_{}.png"]
+PER_BASELINE_TASK = ["baseline_history_{}.png", "baseline_importance_{}.png"]
 TABLES = ["bounds.csv", "bounds.md", "diverged_finals.csv", "metrics.csv", "metrics.md",
           "base_hyperparameters.csv", "base_hyperparameters.md", "outer_hyperparameters.csv",
-          "outer_hyperparameters.md"]
+          "outer_hyperparameters.md", "baseline_importances.csv", "baseline_importances.md",
+          "reproducibility.csv", "reproducibility.md", "reproducibility_tasks.csv", "reproducibility_tasks.md",
+          "wall_time.csv", "wall_time.md"]
+VOID = {"img", "meta", "br", "hr", "link", "input", "source", "wbr"}
+
+
+class _Page(HTMLParser):
+    """Checks that every element is closed in order, and records per section what it shows."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.stack: list[str] = []
+        self.errors: list[str] = []
+        self.sections: list[tuple[str, list[str]]] = []  # (id, ['figure' | 'details' | 'details-open'])
+        self.images: list[dict] = []
+        self.tables_outside_details = 0
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "section":
+            self.sections.append((a.get("id", ""), []))
+        if tag in ("figure", "details") and self.sections and "section" in self.stack:
+            self.sections[-1][1].append(tag + ("-open" if tag == "details" and "open" in a else ""))
+        if tag == "img":
+            self.images.append(a)
+        if tag == "table" and "details" not in self.stack:
+            self.tables_outside_details += 1
+        if tag not in VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag in VOID:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes {self.stack[-1] if self.stack else 'nothing'}")
+        else:
+            self.stack.pop()
 
 
 def _no_errors(summary):
     assert not [m for m in summary.missing if m.startswith("error")], summary.missing
 
 
+FULL = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)})
+
+
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
-    spec = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)})
-    runs, evaluations, trials = make_dataset(spec)
+    runs, evaluations, trials = make_dataset(FULL)
     # one final agent that never had a finite evaluation (it must count as 0 and be reported), and
     # one that diverged late (it keeps its score and is reported as diverged)
     idx = runs.index[(runs["phase"] == "final") & (runs["task"] == "ant") & (runs["method"] == "outer-lr")]
@@ -39,6 +79,7 @@ def full(tmp_path_factory):
 def test_full_report_writes_every_figure_as_a_png(full):
     summary, out = full
     expected = SUITE_FIGURES + [p.format(s) for p in PER_TASK for s in ("brax", "minatar", "sanity")]
+    expected += [p.format(t) for p in PER_BASELINE_TASK for t in ("ant", "hopper", "breakout", "freeway", "cartpole")]
     for name in expected:
         path = out / "figures" / name
         assert path in summary.figures, name
@@ -80,6 +121,42 @@ def test_index_html_shows_everything_offline(full):
     assert "<table" in page and "Jumanji: no final agents" in page
 
 
+def test_index_html_is_well_formed_and_shows_figures_before_folded_tables(full):
+    summary, out = full
+    page = _Page()
+    page.feed((out / "index.html").read_text())
+    page.close()
+    assert not page.errors and page.stack == [], (page.errors, page.stack)
+    ids = [i for i, _ in page.sections]
+    assert ids[:3] == ["aggregate-performance", "reproducibility-card", "normalisation-bounds"]
+    assert len(ids) == len(set(ids)) == 9
+    for sid, kinds in page.sections:
+        shown = [k.split("-")[0] for k in kinds]
+        assert shown == sorted(shown, key=lambda k: k != "figure"), (sid, kinds)  # every figure before any table
+    assert page.tables_outside_details == 0
+    # the card's checklist is the only table shown unfolded
+    assert [sid for sid, kinds in page.sections if "details-open" in kinds] == ["reproducibility-card"]
+    assert len(page.images) == len(summary.figures)
+    for img in page.images:
+        src = img["src"]
+        assert not re.match(r"^([a-z]+:|/)", src) and (out / src).is_file(), src
+        assert int(img["width"]) > 0 and int(img["height"]) > 0 and img["alt"]
+
+
+def test_the_card_of_the_report_comes_from_the_tables(full):
+    _, out = full
+    card = pd.read_csv(out / "reproducibility.csv")
+    assert list(card.columns) == ["item", "scope", "value", "source"]
+    values = card.set_index(["item", "scope"])["value"]
+    assert values[("tasks", "all")].startswith("5 tasks: ant, hopper (brax); breakout, freeway (minatar)")
+    assert values[("test seeds", "all")] == "8 seeds in 50,000..50,007; disjoint from every tuning seed"
+    assert values[("hosts", "all")] == "not recorded"  # no provenance given: nothing is invented
+    runs, _, _ = make_dataset(FULL)
+    wall = pd.read_csv(out / "wall_time.csv")
+    assert wall.groupby("phase")["agents"].sum().to_dict() == runs.groupby("phase").size().to_dict()
+    assert wall["agent_seconds"].sum() == pytest.approx(runs["wall_seconds"].sum())
+
+
 @pytest.mark.parametrize("case", ["empty", "baseline_sweep_only", "baseline_finals_only", "single_task_suite"])
 def test_partial_data_reports_what_is_missing(case, tmp_path):
     if case == "empty":
@@ -103,7 +180,8 @@ def test_partial_data_reports_what_is_missing(case, tmp_path):
     if case == "empty":
         assert summary.figures == () and "no runs at all: the database is empty" in summary.missing
     if case == "baseline_sweep_only":
-        assert {p.name for p in summary.figures} == {"baseline_sweep_brax.png", "baseline_sweep_minatar.png"}
+        assert {p.name for p in summary.figures} == {"baseline_sweep_brax.png", "baseline_sweep_minatar.png", *(
+            p.format(t) for p in PER_BASELINE_TASK for t in ("ant", "hopper", "breakout", "freeway"))}
         assert any("no Outer-LR grid runs yet" in m for m in summary.missing)
     if case == "baseline_finals_only":
         assert any("no outer-method final agents" in m for m in summary.missing)

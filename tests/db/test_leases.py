@@ -94,6 +94,23 @@ def test_adopt_done_and_trial_numbers(store):
         leases.leases("s/outer-lr", "points")
 
 
+def test_done_hosts_counts_the_finished_work_of_each_host(store, make_record):
+    """What the report's reproducibility card names as hardware: done leases per study, kind and
+    host; running leases do not count, adopted work has no host."""
+    leases = store.leases()
+    a, b = leases.register("node-a", 1, None, "x"), leases.register("node-b", 2, None, "x")
+    assert leases.claim("s/baseline", "trial", [0, 1, 2], a) == [0, 1, 2]
+    assert leases.claim("s/baseline", "final", [7, 8], b) == [7, 8]
+    rec = lambda phase, seed, trial: make_record(study_name="s/baseline", trial_number=trial, phase=phase,  # noqa: E731
+                                                 seed=seed)
+    assert leases.commit([("s/baseline", "trial", 0), ("s/baseline", "trial", 1)], a,
+                         [rec("sweep", 0, 0), rec("sweep", 1, 1)])
+    assert leases.commit([("s/baseline", "final", 7)], b, [rec("final", 7, None)])
+    leases.adopt_done("s/outer-lr", "grid", {0: 3, 1: 4})
+    assert leases.done_hosts() == [("s/baseline", "final", "node-b", 1), ("s/baseline", "trial", "node-a", 2),
+                                   ("s/outer-lr", "grid", None, 2)]
+
+
 def test_study_lock_serialises_sections(store):
     leases = store.leases()
     inside, overlaps = [], []

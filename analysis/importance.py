@@ -1,0 +1,228 @@
+"""Hyperparameter importances and the optimisation history of the baseline sweeps, by Optuna's own code.
+
+The report works from DataFrames, not from live studies: each task's baseline study is rebuilt in
+memory (``optuna.create_study`` on Optuna's in-memory storage, ``optuna.trial.create_trial`` per
+row) from the ``trials`` frame: trial numbers, states, values and each trial's Optuna parameters
+(``params``), with the distributions of the search space (``studies.search_space.BASELINE_SPACE``;
+a power of two is searched as its integer exponent ``log2_{name}``, as ``sweeper.baseline`` asks
+for it). Trials that are not COMPLETE (and gaps in the numbering) become FAIL placeholders, so
+every trial keeps its number. The rebuilt studies maximise, as every baseline study does.
+
+Importances are fANOVA's (``optuna.importance.FanovaImportanceEvaluator(seed=...)``: a random
+forest on the COMPLETE trials), normalised to sum to 1 over the searched parameters. They need at
+least ``MIN_TRIALS`` COMPLETE trials whose parameters and values vary; a task with fewer is
+skipped and the reason returned.
+
+The freeze: the grids' base is the best of the first ``freeze_at`` COMPLETE baseline trials in
+trial-number order (``--freeze-at``, default ``studies.search_space.FREEZE_AT``). The trials
+frame carries the freeze point a task's grids recorded (column ``freeze_at``); without one the
+default is assumed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+
+import optuna
+import pandas as pd
+from optuna.distributions import BaseDistribution, FloatDistribution, IntDistribution
+from optuna.importance import BaseImportanceEvaluator, FanovaImportanceEvaluator, get_param_importances
+from optuna.trial import FrozenTrial, TrialState
+
+from analysis.frames import coerce_trials
+from analysis.names import BASELINE
+from studies.search_space import BASELINE_SPACE, FREEZE_AT
+
+MIN_TRIALS = 2
+POW2_PREFIX = "log2_"
+IMPORTANCE_COLUMNS: tuple[str, ...] = ("task", "param", "hyperparameter", "scale", "importance", "rank",
+                                       "n_trials")
+
+
+def _search_distributions() -> dict[str, BaseDistribution]:
+    out: dict[str, BaseDistribution] = {}
+    for d in BASELINE_SPACE:
+        if d.scale == "pow2":
+            out[POW2_PREFIX + d.name] = IntDistribution(int(d.low), int(d.high))
+        elif d.scale == "int":
+            out[d.name] = IntDistribution(int(d.low), int(d.high))
+        else:
+            out[d.name] = FloatDistribution(d.low, d.high, log=d.scale == "log")
+    return out
+
+
+DISTRIBUTIONS: dict[str, BaseDistribution] = _search_distributions()
+"""Optuna parameter name -> distribution, for every dimension of the baseline search space."""
+_SCALES: dict[str, tuple[str, str]] = {
+    (POW2_PREFIX + d.name if d.scale == "pow2" else d.name): (d.name, d.scale) for d in BASELINE_SPACE}
+
+
+def hyperparameter_of(param: str) -> tuple[str, str]:
+    """(hyperparameter name, scale) of an Optuna parameter: ``log2_num_envs`` -> (num_envs, pow2)."""
+    return _SCALES.get(param, (param, "unknown"))
+
+
+@dataclass(frozen=True)
+class Rebuilt:
+    """A task's baseline study rebuilt in memory.
+
+    complete: COMPLETE trials with a finite value and parameters that fit the search space.
+    dropped: COMPLETE rows with a finite value left out (a parameter outside the search space, or
+      none recorded); they are FAIL placeholders in the study.
+    """
+
+    task: str
+    study: optuna.Study
+    complete: int
+    dropped: int
+
+
+def _fitting(params: Mapping) -> dict | None:
+    """``params`` as Optuna values of the search space, or None where one does not fit it (an unknown
+    name, a value that is not a number of the distribution's type, or one outside its range)."""
+    out: dict = {}
+    for name, value in params.items():
+        dist = DISTRIBUTIONS.get(str(name))
+        if dist is None or isinstance(value, bool):
+            return None
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            return None
+        if not (dist.low <= number <= dist.high):
+            return None
+        if isinstance(dist, IntDistribution):
+            if not number.is_integer():
+                return None
+            out[str(name)] = int(number)
+        else:
+            out[str(name)] = number
+    return out
+
+
+@contextlib.contextmanager
+def _quiet_optuna() -> Iterator[None]:
+    """Optuna's INFO lines ("A new study created in memory ...") off, and the caller's level back."""
+    level = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(max(level, optuna.logging.WARNING))
+    try:
+        yield
+    finally:
+        optuna.logging.set_verbosity(level)
+
+
+def rebuild_baseline_studies(trials: pd.DataFrame | None) -> dict[str, Rebuilt]:
+    """Per task with baseline trials in the frame, its study rebuilt in memory (module docstring)."""
+    tr = coerce_trials(trials)
+    tr = tr[(tr["method"] == BASELINE) & tr["number"].notna() & tr["task"].notna()]
+    out: dict[str, Rebuilt] = {}
+    for task, rows in tr.groupby("task", sort=True):
+        rows = rows.sort_values("number").drop_duplicates("number")
+        numbers = rows["number"].astype(int)
+        if (numbers < 0).any() or int(numbers.max()) + 1 > 2 * len(rows) + 100:
+            continue  # not an Optuna numbering (hand-made or damaged rows): nothing to rebuild faithfully
+        by_number = dict(zip(numbers, rows.itertuples(index=False)))
+        with _quiet_optuna():
+            study = optuna.create_study(study_name=f"{task}/{BASELINE}", direction="maximize",
+                                        storage=optuna.storages.InMemoryStorage())
+        complete = dropped = 0
+        built: list[FrozenTrial] = []
+        for n in range(int(numbers.max()) + 1):
+            row = by_number.get(n)
+            scored = row is not None and row.state == "COMPLETE" and math.isfinite(row.value)
+            params = _fitting(row.params) if scored and row.params else None
+            if params:
+                built.append(optuna.trial.create_trial(
+                    state=TrialState.COMPLETE, value=float(row.value), params=params,
+                    distributions={k: DISTRIBUTIONS[k] for k in params}))
+                complete += 1
+            else:
+                dropped += int(scored)
+                built.append(optuna.trial.create_trial(state=TrialState.FAIL))
+        with _quiet_optuna():
+            study.add_trials(built)
+        out[str(task)] = Rebuilt(str(task), study, complete, dropped)
+    return out
+
+
+def _why_not(rebuilt: Rebuilt) -> str | None:
+    """Why importances cannot be computed for this study, or None if they can."""
+    done = rebuilt.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if len(done) < MIN_TRIALS:
+        return (f"{len(done)} completed baseline trial{'' if len(done) == 1 else 's'} with recorded parameters "
+                f"(at least {MIN_TRIALS} needed)")
+    names = set.intersection(*(set(t.params) for t in done))
+    if not any(len({t.params[k] for t in done}) > 1 for k in names):
+        return "the searched parameters never vary across its completed trials"
+    if len({t.value for t in done}) < 2:
+        return "every completed trial has the same value"
+    return None
+
+
+def param_importances(studies: Mapping[str, Rebuilt], seed: int = 0) -> tuple[pd.DataFrame, dict[str, str]]:
+    """fANOVA importances per task: (DataFrame[task, param, hyperparameter, scale, importance, rank,
+    n_trials], {task: why it was skipped}). ``importance`` sums to 1 over a task's searched
+    parameters; rank 1 is the most important; ``param`` is the Optuna name (``log2_num_envs``),
+    ``hyperparameter`` the platform's (``num_envs``)."""
+    rows, skipped = [], {}
+    for task, rebuilt in studies.items():
+        reason = _why_not(rebuilt)
+        if reason is not None:
+            skipped[task] = reason
+            continue
+        values = get_param_importances(rebuilt.study, evaluator=FanovaImportanceEvaluator(seed=seed))
+        ordered = sorted(values.items(), key=lambda kv: (-kv[1], kv[0]))
+        for rank, (param, value) in enumerate(ordered, start=1):
+            name, scale = hyperparameter_of(param)
+            rows.append({"task": task, "param": param, "hyperparameter": name, "scale": scale,
+                         "importance": float(value), "rank": rank, "n_trials": rebuilt.complete})
+    return pd.DataFrame(rows, columns=list(IMPORTANCE_COLUMNS)), skipped
+
+
+class FixedImportances(BaseImportanceEvaluator):
+    """An evaluator that returns importances computed before, so that Optuna's importance plot
+    draws exactly the table's values without fitting the forest a second time."""
+
+    def __init__(self, importances: Mapping[str, float]) -> None:
+        self._importances = dict(importances)
+
+    def evaluate(self, study, params=None, *, target=None) -> dict[str, float]:
+        keys = params if params is not None else list(self._importances)
+        return {k: self._importances[k] for k in keys}
+
+
+@dataclass(frozen=True)
+class Freeze:
+    """Where a task's baseline sweep was frozen.
+
+    freeze_at: the freeze point (the N of "the best of the first N completed trials");
+    recorded: True if the frame carries the task's recorded point, False for the default;
+    cutoff: the number of the N-th COMPLETE trial (None: fewer than N completed);
+    base: the frozen base, the best of those N (None: fewer than N completed).
+    """
+
+    freeze_at: int
+    recorded: bool
+    cutoff: int | None
+    base: FrozenTrial | None
+
+
+def freeze_points(trials: pd.DataFrame | None) -> dict[str, int]:
+    """Per task, the freeze point recorded with its baseline trials (column ``freeze_at``)."""
+    tr = coerce_trials(trials)
+    tr = tr[(tr["method"] == BASELINE) & tr["freeze_at"].notna() & (tr["freeze_at"] > 0)]
+    return {str(task): int(group.max()) for task, group in tr.groupby("task")["freeze_at"]}
+
+
+def freeze_of(study: optuna.Study, freeze_at: int | None) -> Freeze:
+    """The freeze of a (rebuilt) baseline study at ``freeze_at`` (None: the default)."""
+    n = int(freeze_at) if freeze_at else FREEZE_AT
+    done = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
+    if len(done) < n:
+        return Freeze(n, freeze_at is not None, None, None)
+    first = done[:n]
+    best = max(first, key=lambda t: t.value)  # ties: the first, as max keeps the earliest
+    return Freeze(n, freeze_at is not None, first[-1].number, best)
