@@ -29,7 +29,8 @@ class BatchResult:
     total_timesteps: int  # transitions used per agent
     steps_per_second: float  # env steps of all agents together per second, compilation excluded
     compile_seconds: float
-    train_seconds: float
+    train_seconds: float  # from the first segment to the final scores, evaluations included
+    eval_seconds: float = 0.0  # of train_seconds: the intermediate and final evaluations
 
 
 @dataclass(frozen=True)

@@ -133,10 +133,14 @@ def train_batch(
         restored = ckpt.load(checkpoint_path, state)
         if restored is not None:
             state, done_segments, steps, returns = restored
+    eval_s = 0.0
     for seg in range(done_segments, static.evals):
         state, k_eval, metrics = prog.segment(state)
+        jax.block_until_ready(k_eval)  # so that the evaluation's time below is its own
+        t_eval = time.perf_counter()
         state, ev = prog.record(state, prog.evaluate(state.params.actor, k_eval), metrics)
         ev: Evaluation = jax.device_get(ev)
+        eval_s += time.perf_counter() - t_eval
         steps.append(int(np.asarray(ev.step)[0]))
         returns.append(np.asarray(ev.mean_return, dtype=np.float64))
         if checkpoint_path is not None:
@@ -144,9 +148,11 @@ def train_batch(
         if on_segment is not None:
             on_segment(SegmentProgress(seg + 1, static.evals, steps[-1],
                                        tuple(_to_float(r) for r in returns[-1][:n_real])))
+    t_eval = time.perf_counter()
     chunk_keys = prog.final_keys(state)  # [A, chunks, 2]
     chunks = [prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])]
     finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)
+    eval_s += time.perf_counter() - t_eval
     scored = np.isfinite(np.asarray(jax.device_get(state.best_return)))
     diverged = np.asarray(jax.device_get(state.diverged))
     diverged_at = np.asarray(jax.device_get(state.diverged_step))
@@ -163,7 +169,8 @@ def train_batch(
         for i, seed in enumerate(seeds)
     )
     total = static.used_timesteps
-    return BatchResult(agents, total, total * len(seeds) / max(train_s, 1e-9), prog.compile_seconds, train_s)
+    trained_here = total * (static.evals - done_segments) // max(static.evals, 1)  # a resumed run trained the rest
+    return BatchResult(agents, total, trained_here * len(seeds) / max(train_s, 1e-9), prog.compile_seconds, train_s, eval_s)
 
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:

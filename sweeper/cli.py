@@ -140,7 +140,8 @@ def pipeline(
     trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
     freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
-    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program"),
+    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program (x4 seeds); the finals "
+                              "train as many agents per program"),
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
@@ -156,6 +157,27 @@ def pipeline(
 
 
 @app.command()
+def plan(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
+    freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
+    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program"),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
+    with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print the plan as JSON"),
+    recalibrate: bool = typer.Option(False, "--recalibrate", help="measure this machine again (else the cached calibration)"),
+) -> None:
+    """What `pipeline` with the same options would train: agents, env steps and compiled programs per
+    stage, and the estimated wall time on this machine (from a short calibration, cached per host)."""
+    from sweeper.plan_cmd import run_plan
+
+    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate)
+
+
+@app.command()
 def status(storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP)) -> None:
     """Per study: trials complete / running / failed against the target, best value, ETA."""
     from sweeper.status_cmd import run_status
@@ -165,17 +187,21 @@ def status(storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE
 
 @app.command("export")
 def export_(
-    out: str = typer.Argument(..., help="new SQLite file to write"),
+    out: str = typer.Argument(..., help="new file to write (SQLite, or JSON with --format marl-eval)"),
     task: List[str] = typer.Option([], "--task", help="only these tasks (repeatable; default all)"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     while_running: bool = typer.Option(
         False, "--while-running", help="PostgreSQL: export while workers train (what is finished; not a snapshot). "
         "SQLite storages are always exported from a consistent snapshot"),
+    format_: str = typer.Option(
+        "sqlite", "--format", help="sqlite: the Optuna studies and results tables, for `sweeper import` | "
+        "marl-eval: the final agents as marl-eval / Stoix JSON for rliable (metric mean_episode_return)"),
 ) -> None:
-    """Write one SQLite file with the Optuna studies and the results tables, to share."""
+    """Write one SQLite file with the Optuna studies and the results tables, to share (or, with
+    --format marl-eval, the final agents' evaluations as marl-eval JSON)."""
     from sweeper.transfer_cmd import run_export
 
-    run_export(out, task, storage, while_running)
+    run_export(out, task, storage, while_running, format_)
 
 
 @app.command("import")

@@ -136,3 +136,21 @@ def describe_env(task: str, env_options: dict | None = None) -> dict:
     from agents.run import describe_env as describe
 
     return describe(task, env_options)
+
+
+def calibrate(cfg: RunConfig, agents: int = 4) -> dict:
+    """Train ``agents`` agents of ``cfg`` once and time it: compile seconds, training env steps per
+    second (all agents, evaluations excluded) and seconds per agent-episode of evaluation."""
+    result = train([cfg] * agents, list(range(agents)))
+    import jax
+
+    episodes = cfg.preset.num_evals * cfg.preset.eval_episodes + cfg.preset.final_eval_episodes
+    learn_s = max(result.train_seconds - result.eval_seconds, 1e-9)
+    return {
+        "compile_seconds": result.compile_seconds,
+        "train_rate": agents * result.total_timesteps / learn_s,
+        "episode_cost": result.eval_seconds / (agents * episodes),
+        "agents": agents,
+        "timesteps": result.total_timesteps,
+        "device": f"{jax.devices()[0].platform} x{len(jax.local_devices())}",
+    }

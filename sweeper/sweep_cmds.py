@@ -113,11 +113,15 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
 
     options = _sweep_options(task, preset, seed, sets, max_failures)
     p = get_preset(preset)
-    trials = check_target(trials or p.pipeline_trials or S.BASELINE_TRIALS)
-    freeze_at = freeze_at or p.pipeline_freeze_at or S.FREEZE_AT
-    seeds = seeds or p.pipeline_final_seeds or S.FINAL_SEEDS
+    trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
+    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
+    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
     if not 0 < freeze_at <= trials:
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
+    if seeds <= 0:  # checked before the baseline, not when the finals are reached
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    if chunk <= 0:
+        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
     with _storage(storage, f"pipeline --task {task}", workers) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
@@ -126,6 +130,6 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
                 sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
         with _display(f"{task} finals", quiet) as on:
             added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
-                                     worker=worker, executor=ex)
+                                     worker=worker, executor=ex, chunk=chunk * S.SEEDS_PER_TRIAL)
         P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
                         f"storage {st.results.label}", highlight=False)

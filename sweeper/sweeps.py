@@ -86,10 +86,13 @@ def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: s
 
 def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, baseline_trials: int,
               preset: str | None = None, allow_partial: bool = False, progress: Progress = noop,
-              worker: Worker | None = None, executor: Executor | None = None) -> dict[str, int]:
-    """Train ``seeds`` fresh agents per method; returns the agents this command added per method."""
+              worker: Worker | None = None, executor: Executor | None = None,
+              chunk: int | None = None) -> dict[str, int]:
+    """Train ``seeds`` fresh agents per method (``chunk``: at most this many agents per compiled
+    program; None: a whole group of equal shapes); returns the agents added per method."""
     with _worker(storage, worker, f"final --task {task}") as w:
-        stage = FinalStage(storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, progress=progress)
+        stage = FinalStage(storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, chunk=chunk,
+                           progress=progress)
         drive(stage, executor or InlineExecutor(), progress)
         return stage.added
 

@@ -1,5 +1,9 @@
 """``sweeper export`` / ``sweeper import``: one SQLite file with the Optuna studies and results.
 
+``sweeper export --format marl-eval out.json`` writes the final agents instead, as the JSON that
+InstaDeep's marl-eval (and the paper's library, Stoix) reads for rliable (``analysis.marl_eval``);
+it is not importable. Either format is written to a temporary file and moved into place.
+
 A shared file is untrusted input, and an import is all-or-nothing in what it decides:
 
 1. The file is copied (``db.transfer.snapshot``: read-only, never written) and everything is read
@@ -18,6 +22,7 @@ Bad files exit with code 2 and a one-line message; the destination is left as it
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import tempfile
@@ -129,7 +134,42 @@ def _clean_partials(out: Path) -> None:
             stale.unlink(missing_ok=True)
 
 
-def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False) -> None:
+EXPORT_FORMATS: tuple[str, ...] = ("sqlite", "marl-eval")
+"""``sweeper export --format``: sqlite (Optuna studies + results tables, to import elsewhere) or
+marl-eval (the final agents as marl-eval's JSON, ``analysis.marl_eval``)."""
+
+
+def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path) -> tuple[int, list[str]]:
+    """Write the final agents of ``tasks`` (all when empty) as marl-eval JSON to ``target``, through
+    ``partial`` and ``os.replace``; returns (agents written, notes). UsageError when there are none."""
+    from analysis import marl_eval
+
+    runs = st.results.runs_frame(phase="final")
+    if tasks:
+        runs = runs[runs["task"].isin(tasks)]
+    runs = marl_eval.final_runs(runs)
+    if runs.empty:
+        where = f" of --task {', '.join(map(P.shown, tasks))}" if tasks else ""
+        raise UsageError(f"no final runs{where} to export; allowed: a storage with final agents "
+                         "(`sweeper final --task TASK`) (nothing was written)")
+    evaluations = st.results.evaluations_frame(runs["id"].tolist())
+    try:
+        data = marl_eval.marl_eval_data(runs, evaluations)
+    except ValueError as e:
+        raise UsageError(f"export --format marl-eval: {P.shown(e, 300)} (nothing was written)") from None
+    with partial.open("w", encoding="utf-8") as f:
+        json.dump(data, f, indent=2, allow_nan=False)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(partial, target)
+    return marl_eval.count_agents(data), marl_eval.notes(data)
+
+
+def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False,
+               fmt: str = "sqlite") -> None:
+    if fmt not in EXPORT_FORMATS:
+        raise UsageError(f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}")
     target = Path(out).absolute()
     if target.exists():
         raise UsageError(f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)")
@@ -155,14 +195,24 @@ def run_export(out: str, tasks: list[str], storage: str | None, while_running: b
             if unknown:
                 raise UsageError(f"--task {', '.join(map(P.shown, unknown))}: not in this storage; allowed: "
                                  f"{', '.join(sorted(map(P.shown, known))) or 'none'}")
-            names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
-            try:
-                dst = optuna.storages.RDBStorage(f"sqlite:///{partial}")
-                for name in names:
-                    src = optuna.load_study(study_name=name, storage=st.optuna)
-                    study_merge.apply(study_merge.plan(src, dst), src, dst)
-                n_runs = db.export_results(st.results, str(partial), tasks or None)
-                os.replace(partial, target)
-            finally:
-                partial.unlink(missing_ok=True)
-    P.console.print(f"exported {len(names)} studies and {n_runs} runs to {P.shown(target)}", highlight=False)
+            if fmt == "marl-eval":
+                try:
+                    n_agents, notes = _write_marl_eval(st, tasks, partial, target)
+                finally:
+                    partial.unlink(missing_ok=True)
+                lines = [f"exported {n_agents} final agents to {P.shown(target)} (marl-eval JSON, metric "
+                         "mean_episode_return: one mean per evaluation)", *(f"  note: {P.shown(n, 400)}" for n in notes)]
+            else:
+                names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
+                try:
+                    dst = optuna.storages.RDBStorage(f"sqlite:///{partial}")
+                    for name in names:
+                        src = optuna.load_study(study_name=name, storage=st.optuna)
+                        study_merge.apply(study_merge.plan(src, dst), src, dst)
+                    n_runs = db.export_results(st.results, str(partial), tasks or None)
+                    os.replace(partial, target)
+                finally:
+                    partial.unlink(missing_ok=True)
+                lines = [f"exported {len(names)} studies and {n_runs} runs to {P.shown(target)}"]
+    for line in lines:
+        P.console.print(line, highlight=False)

@@ -127,6 +127,10 @@ def test_invalid_inputs_exit_2_and_write_nothing(cli, store, tmp_path):
         ("final", "--task", "cartpole", "--method", "adam", "--storage", store),
         ("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "500", "--storage", store),
         ("baseline", "--task", "cartpole", "--trials", "2", "--storage", f"sqlite:///{tmp_path}/afile/x.db"),
+        ("pipeline", "--task", "cartpole", "--trials", "0", "--storage", url),  # 0 is refused, not "the default"
+        ("pipeline", "--task", "cartpole", "--seeds", "0", "--storage", url),  # refused before the baseline runs
+        ("pipeline", "--task", "cartpole", "--chunk", "0", "--storage", url),
+        ("pipeline", "--task", "cartpole", "--freeze-at", "0", "--storage", url),
     ]
     (tmp_path / "afile").write_text("not a directory")
     for args in cases:

@@ -1,0 +1,176 @@
+"""What ``sweeper pipeline`` would do, and how long it would take, before anything is trained.
+
+Pure planning (no JAX, no storage): ``plan_pipeline`` counts the agents, env steps and compiled
+programs of each stage from the same rules the stages use (``studies.search_space``, the presets,
+``sweeper.grids.chunk_size``), and prices them with a ``Calibration`` of this machine.
+
+The cost model of one job (one compiled program training ``a`` agents of ``T`` steps each, with
+``E`` evaluation episodes per agent) on one worker is::
+
+    compile (once per distinct program per worker) + a * T / train_rate + a * E * episode_cost
+
+where ``train_rate`` (agent env steps per second, evaluations excluded) and ``episode_cost``
+(seconds per agent-episode of evaluation) come from the calibration. A stage's wall time with K
+workers is its distinct compiles plus its jobs spread over the K workers, each job whole.
+
+Evaluations are priced at the calibration policy's episode lengths (an untrained policy, whose
+episodes are short): trained agents that survive to the time limit make them cost more.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from studies import search_space as S
+from studies.presets import Preset
+from sweeper.grids import chunk_size
+
+SHAPE_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
+FINAL_METHODS = 4  # baseline and the three outer methods
+STARTUP_SECONDS = 8.0  # a command's own start: imports, storage, worker processes, environment build
+JOB_OVERHEAD_SECONDS = 0.5  # per job: leases, storing the rows, telling Optuna
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """This machine's cost of one task's program, measured by training one small batch.
+
+    compile_seconds: compiling the trainer's programs once (no compilation cache).
+    train_rate: env steps per second of all agents together, evaluations excluded.
+    episode_cost: seconds per agent-episode of evaluation.
+    agents, timesteps: the calibration batch (agents x env steps each); host: the host tag.
+    """
+
+    task: str
+    host: str
+    device: str
+    compile_seconds: float
+    train_rate: float
+    episode_cost: float
+    agents: int
+    timesteps: int
+    key: str = ""
+
+
+@dataclass(frozen=True)
+class StagePlan:
+    """One stage: ``jobs`` compiled-program runs, ``programs`` distinct programs among them."""
+
+    stage: str
+    jobs: int
+    programs: int
+    agents: int
+    env_steps: int
+    eval_episodes: int
+    compile_seconds: float
+    train_seconds: float
+    eval_seconds: float
+    wall_seconds: float
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class PipelinePlan:
+    task: str
+    preset: str
+    workers: int
+    trials: int
+    freeze_at: int
+    final_seeds: int
+    timesteps: int
+    stages: tuple[StagePlan, ...]
+    calibration: Calibration
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def agents(self) -> int:
+        return sum(s.agents for s in self.stages)
+
+    @property
+    def env_steps(self) -> int:
+        return sum(s.env_steps for s in self.stages)
+
+    @property
+    def wall_seconds(self) -> float:
+        return STARTUP_SECONDS + sum(s.wall_seconds for s in self.stages)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.update(agents=self.agents, env_steps=self.env_steps, wall_seconds=round(self.wall_seconds, 1))
+        return d
+
+
+def _episodes(preset: Preset) -> int:
+    """Evaluation episodes per agent: the intermediate evaluations and the final one."""
+    return preset.num_evals * preset.eval_episodes + preset.final_eval_episodes
+
+
+def _stage(name: str, job_agents: list[int], programs: int, compiles_per_worker: int, timesteps: int,
+           preset: Preset, cal: Calibration, workers: int, note: str = "") -> StagePlan:
+    """Price ``job_agents`` (agents per job) on ``workers`` workers; jobs are handed out whole."""
+    episodes = _episodes(preset)
+    train = [a * timesteps / cal.train_rate for a in job_agents]
+    evals = [a * episodes * cal.episode_cost for a in job_agents]
+    per_job = sorted((t + e + JOB_OVERHEAD_SECONDS for t, e in zip(train, evals)), reverse=True)
+    loads = [0.0] * workers
+    for t in per_job:  # longest first onto the least loaded worker, as a pool of workers takes them
+        loads[loads.index(min(loads))] += t
+    compile_s = compiles_per_worker * cal.compile_seconds
+    return StagePlan(
+        stage=name, jobs=len(job_agents), programs=programs, agents=sum(job_agents),
+        env_steps=sum(job_agents) * timesteps, eval_episodes=sum(job_agents) * episodes,
+        compile_seconds=round(programs * cal.compile_seconds, 1), train_seconds=round(sum(train), 1),
+        eval_seconds=round(sum(evals), 1), wall_seconds=round(compile_s + max(loads), 1), note=note,
+    )
+
+
+def _split(points: int, chunk: int, workers: int) -> list[int]:
+    """Points per job, as the grid and final stages hand them out (``sweeper.grids.chunk_size``)."""
+    sizes, free, slots = [], points, workers
+    while free:  # the first wave fills every free worker; later, one worker asks at a time
+        take = chunk_size(free, chunk, slots)
+        sizes.append(take)
+        free -= take
+        slots = max(1, slots - 1)
+    return sizes
+
+
+def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
+                  freeze_at: int, final_seeds: int, chunk: int, workers: int,
+                  with_zero: bool = False) -> PipelinePlan:
+    """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``."""
+    timesteps = preset.timesteps_for(task)
+    fixed = all(name in sets for name in SHAPE_NAMES)
+    stages = []
+    if fixed:
+        stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, 1, 1, timesteps, preset, cal, workers,
+                             "shape settings fixed by --set: every trial shares one program"))
+    else:
+        per_worker = math.ceil(trials / workers)
+        stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, trials, per_worker, timesteps, preset, cal,
+                             workers, "TPE searches the shapes: up to one program per trial (fewer when "
+                             "shapes repeat: the compilation cache loads them)"))
+    # a worker keeps what it compiled for the whole pipeline (and the shapes are the frozen base's):
+    # a job of an agent count it has met before reuses that program
+    seen: set[int] = {S.SEEDS_PER_TRIAL} if fixed else set()
+    jobs: list[tuple[str, list[int], str]] = []
+    for method, grid in S.GRIDS.items():
+        points = len(grid.points(preset.grid_stride, with_zero))
+        sizes = [S.SEEDS_PER_TRIAL * n for n in _split(points, chunk, workers)]
+        jobs.append((f"{method} grid", sizes, f"{points} points x {S.SEEDS_PER_TRIAL} seeds"))
+    agents = FINAL_METHODS * final_seeds
+    jobs.append(("finals", _split(agents, chunk * S.SEEDS_PER_TRIAL, workers),  # as many agents as a grid chunk
+                 f"{FINAL_METHODS} methods x {final_seeds} seeds"))
+    for name, sizes, note in jobs:
+        new = set(sizes) - seen
+        seen |= new
+        stages.append(_stage(name, sizes, len(new), min(len(new), math.ceil(len(sizes) / workers)), timesteps,
+                             preset, cal, workers, note))
+    notes = (
+        "evaluations are priced at an untrained policy's episode lengths; trained agents that reach the "
+        f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",
+    )
+    return PipelinePlan(task, preset.name, workers, trials, freeze_at, final_seeds, timesteps, tuple(stages), cal,
+                        notes)

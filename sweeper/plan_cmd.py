@@ -1,0 +1,112 @@
+"""``sweeper plan``: what ``pipeline`` would train, and for how long, before anything is trained."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Sequence
+
+from rich.table import Table
+
+from studies import search_space as S
+from sweeper import progress as P
+from sweeper.baseline import check_target
+from sweeper.calibration import calibration_for
+from sweeper.config import get_preset, get_task, parse_sets
+from sweeper.errors import UsageError
+from sweeper.plan import PipelinePlan, plan_pipeline
+from sweeper.pool import gpu_count, parse_workers
+
+
+def duration(seconds: float, short: bool = False) -> str:
+    """``42 s``, ``7 min 5 s``, ``3 h 12 min``, ``4.5 days``; short: ``42s``, ``7m05s``, ``3h12m``, ``4.5d``."""
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s}s" if short else f"{s} s"
+    if s < 3600:
+        return f"{s // 60}m{s % 60:02d}s" if short else f"{s // 60} min {s % 60} s"
+    if s < 48 * 3600:
+        return f"{s // 3600}h{s % 3600 // 60:02d}m" if short else f"{s // 3600} h {s % 3600 // 60} min"
+    return f"{seconds / 86400:.1f}d" if short else f"{seconds / 86400:.1f} days"
+
+
+def _count(n: int) -> str:
+    if n >= 10_000_000_000:
+        return f"{n / 1e9:.0f}G"
+    if n >= 10_000_000:
+        return f"{n / 1e6:.0f}M"
+    if n >= 100_000:
+        return f"{n / 1e3:.0f}k"
+    return f"{n:,}"
+
+
+def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: int,
+             sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool) -> None:
+    t = get_task(task)
+    p = get_preset(preset)
+    fixed = parse_sets(sets, t)
+    trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
+    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
+    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
+    if not 0 < freeze_at <= trials:
+        raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
+    if seeds <= 0:
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    if chunk <= 0:
+        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+    k = parse_workers(workers)
+
+    def say(name: str) -> None:
+        if not as_json:
+            P.console.print(f"calibrating {name} on this machine (one small program, once per host; "
+                            "cached)...", highlight=False)
+
+    cal = calibration_for(t.name, fixed, recalibrate, say)
+    plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
+                              chunk=chunk, workers=n, with_zero=with_zero)
+             for n in sorted({1, k, len(os.sched_getaffinity(0))})}
+    plan = plans[k]
+    if as_json:
+        out = plan.as_dict()
+        out["wall_seconds_by_workers"] = {str(n): round(q.wall_seconds, 1) for n, q in plans.items()}
+        print(json.dumps(out, indent=1))
+        return
+    _print(plan, plans)
+
+
+def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
+    cal = plan.calibration
+    table = Table(title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
+                        f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
+                  title_justify="left", box=None, pad_edge=False, padding=(0, 1))
+    for col in ("stage", "jobs", "progs", "agents", "steps", "compile", "train", "eval", "wall"):
+        table.add_column(col, justify="left" if col == "stage" else "right", no_wrap=True)
+    for s in plan.stages:
+        table.add_row(s.stage.removesuffix(" grid"), f"{s.jobs:,}", f"{s.programs:,}", f"{s.agents:,}",
+                      _count(s.env_steps), duration(s.compile_seconds, True), duration(s.train_seconds, True),
+                      duration(s.eval_seconds, True), duration(s.wall_seconds, True))
+    table.add_row("total", f"{sum(s.jobs for s in plan.stages):,}", f"{sum(s.programs for s in plan.stages):,}",
+                  f"{plan.agents:,}", _count(plan.env_steps), "", "", "", duration(plan.wall_seconds, True),
+                  style="bold")
+    P.console.print(table)
+    P.console.print(
+        f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
+        f"(steps: env steps trained; compile, train and eval: work summed over workers; wall: elapsed; the "
+        "three grids are outer-lr, outer-nesterov, biased-init)", highlight=False)
+    others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
+    if others:
+        P.console.print(f"on this machine, {others}", highlight=False)
+    P.console.print(
+        f"calibration ({cal.device}, host {cal.host}): compile {cal.compile_seconds:.1f} s per program, "
+        f"{cal.train_rate:,.0f} env steps/s training, {cal.episode_cost * 1e3:.1f} ms per evaluation episode "
+        "per agent; the compilation cache makes repeated programs load in seconds", highlight=False)
+    for s in plan.stages:
+        if s.note:
+            P.console.print(f"{s.stage}: {s.note}", highlight=False)
+    for note in plan.notes:
+        P.console.print(f"note: {note}", highlight=False)
+    if not gpu_count():
+        P.console.print(
+            "with a GPU: the agents of one program train side by side, so a job costs about as much as its "
+            f"slowest agent and compiling ({sum(s.programs for s in plan.stages):,} programs) is most of a sweep; "
+            "run `sweeper plan` on that machine to measure it there", highlight=False)

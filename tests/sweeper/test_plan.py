@@ -1,0 +1,111 @@
+"""`sweeper plan`: the stage counts follow the protocol, the cost model adds up, the calibration is
+cached per host, and bad input is refused in one line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from studies.presets import PRESETS
+from sweeper import calibration as C
+from sweeper.config import get_task, parse_sets
+from sweeper.plan import Calibration, _split, plan_pipeline
+from tests.sweeper.conftest import TINY_SETS
+
+FIXED = {"num_envs": 64, "rollout_length": 16, "num_epochs": 4, "num_minibatches": 4}
+CAL = Calibration("breakout", "host", "cpu x1", compile_seconds=20.0, train_rate=10_000.0, episode_cost=0.01,
+                  agents=4, timesteps=4096)
+
+
+def _paper(workers=1, sets=None, **kw):
+    args = dict(trials=600, freeze_at=500, final_seeds=64, chunk=40, workers=workers)
+    args.update(kw)
+    return plan_pipeline("breakout", PRESETS["paper"], sets or {}, CAL, **args)
+
+
+def test_paper_stage_counts_follow_the_protocol():
+    plan = _paper()
+    by = {s.stage: s for s in plan.stages}
+    assert [s.agents for s in plan.stages] == [2400, 160, 360, 400, 256]  # 600x4, (40, 90, 100)x4, 4x64
+    assert plan.agents == 3576 and plan.env_steps == 3576 * 10_000_000
+    assert by["baseline"].programs == 600  # TPE searches the shapes
+    assert by["outer-lr grid"].jobs == 1 and by["outer-nesterov grid"].jobs == 3 and by["biased-init grid"].jobs == 3
+    assert by["baseline"].eval_episodes == 2400 * (20 * 128 + 1280)
+
+
+def test_the_cost_model_adds_up_and_workers_share_it():
+    one = _paper(sets=FIXED)
+    base = one.stages[0]
+    assert base.programs == 1
+    per_agent = 10_000_000 / CAL.train_rate + (20 * 128 + 1280) * CAL.episode_cost
+    assert base.train_seconds + base.eval_seconds == pytest.approx(2400 * per_agent, rel=1e-3)
+    assert base.wall_seconds == pytest.approx(CAL.compile_seconds + 2400 * per_agent + 600 * 0.5, rel=1e-3)
+    two = _paper(workers=2, sets=FIXED)
+    assert 1.7 < one.wall_seconds / two.wall_seconds < 2.05
+    assert two.agents == one.agents and two.env_steps == one.env_steps
+
+
+def test_with_zero_adds_the_zero_axes():
+    plain, zero = _paper(), _paper(with_zero=True)
+    assert [s.agents for s in zero.stages][1:4] == [160, 400, 440]  # nesterov 10x10, biased-init 11x10
+    assert plain.stages[2].agents == 360
+
+
+def test_split_mirrors_how_the_grid_hands_out_points():
+    assert _split(40, 40, 1) == [40]
+    assert _split(40, 40, 2) == [20, 20]
+    assert _split(90, 40, 1) == [30, 30, 30]
+    assert _split(8, 40, 3) == [3, 3, 2]
+    assert sum(_split(100, 7, 4)) == 100
+
+
+def _seed_cache(monkeypatch, tmp_path, task, sets):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    row = {"device": "cpu x1", "compile_seconds": 20.0, "train_rate": 10_000.0, "episode_cost": 0.01, "agents": 4,
+           "timesteps": 4096}
+    path = C.cache_file()
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({C.key_of(task, sets): row}))
+    return path
+
+
+def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
+    _seed_cache(monkeypatch, tmp_path, "breakout", FIXED)
+    monkeypatch.setattr(C, "_measure", lambda task, sets: pytest.fail("the cached calibration was not used"))
+    sets = [a for k, v in FIXED.items() for a in ("--set", f"{k}={v}")]
+    code, out = cli("plan", "--task", "breakout", "--preset", "quick", "--workers", "2", "--json", *sets)
+    assert code == 0, out
+    d = json.loads(out)
+    assert d["agents"] == 92 and d["workers"] == 2 and d["trials"] == 3 and d["final_seeds"] == 4
+    assert [s["agents"] for s in d["stages"]] == [12, 32, 16, 16, 16]  # the demo's counts
+    assert d["wall_seconds_by_workers"]["1"] > d["wall_seconds_by_workers"]["2"] == d["wall_seconds"]
+    code, out = cli("plan", "--task", "breakout", "--preset", "quick", *sets)
+    assert code == 0 and "estimated wall time with --workers 1" in out and "biased-init" in out
+
+
+def test_calibration_measures_once_and_is_cached(monkeypatch, tmp_path):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    sets = parse_sets(TINY_SETS, get_task("cartpole"))
+    measured = []
+    first = C.calibration_for("cartpole", sets, on_measure=measured.append)
+    assert measured == ["cartpole"]
+    assert first.compile_seconds > 0 and first.train_rate > 0 and first.episode_cost > 0
+    assert first.timesteps > 0 and first.agents == 4
+    again = C.calibration_for("cartpole", sets, on_measure=measured.append)
+    assert measured == ["cartpole"] and again == first
+    C.cache_file().write_text("{broken")  # a broken cache is measured again, not an error
+    C.calibration_for("cartpole", sets, on_measure=measured.append)
+    assert measured == ["cartpole", "cartpole"]
+
+
+def test_plan_bad_input_exit_2_one_line(cli, monkeypatch, tmp_path):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    for args in (["--task", "pong"], ["--task", "breakout", "--preset", "huge"],
+                 ["--task", "breakout", "--workers", "0"], ["--task", "breakout", "--trials", "0"],
+                 ["--task", "breakout", "--trials", "3", "--freeze-at", "4"], ["--task", "breakout", "--chunk", "0"],
+                 ["--task", "breakout", "--set", "gamma=2"]):
+        code, msg = cli("plan", *args)
+        assert code == 2, (args, msg)
+        assert len(msg.strip().splitlines()) == 1, msg
+    assert not C.cache_file().exists()  # nothing measured for refused input
