@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo report bench clean
+.PHONY: install test demo plan-demo report bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found; Python 3.11 is required (set PY=...)"; exit 2; }
@@ -21,16 +21,23 @@ TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
-# The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the quick
-# budget on MinAtar breakout in the default storage (data/sweeps.db), then the report. The demo
-# fixes the four shape settings so every trial shares one compiled program (TPE searches the 7
-# float hyperparameters); the paper-scale run searches all 11 (`--preset paper`).
+# The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the demo
+# budget on one task of each suite (MinAtar breakout, Jumanji maze, Brax hopper) in the default
+# storage (data/sweeps.db), then the report. The demo fixes the four shape settings and trains one
+# grid point (4 agents) per job, so every job of a task shares one compiled program (TPE searches
+# the 7 float hyperparameters); the paper-scale run searches all 11 (`--preset paper`). One
+# training process per core (`--workers auto`).
+DEMO_TASKS := breakout maze hopper
 DEMO_SETS := --set num_envs=64 --set rollout_length=16 --set num_epochs=4 --set num_minibatches=4
+DEMO_FLAGS := --preset demo --workers auto --chunk 1 $(DEMO_SETS)
 
 demo: $(STAMP)
-	$(BIN)/sweeper pipeline --task breakout --preset quick $(DEMO_SETS)
+	@for task in $(DEMO_TASKS); do $(BIN)/sweeper pipeline --task $$task $(DEMO_FLAGS) || exit $$?; done
 	$(BIN)/sweeper report --out reports --reps 1000
 	@echo "demo done: open reports/index.html (figures in reports/figures/, tables beside it)"
+
+plan-demo: $(STAMP)
+	@for task in $(DEMO_TASKS); do $(BIN)/sweeper plan --task $$task $(DEMO_FLAGS) || exit $$?; done
 
 report: $(STAMP)
 	$(BIN)/sweeper report --out reports

@@ -1,7 +1,8 @@
 """Budget presets: how long agents train and how they are evaluated.
 
 ``paper`` is the paper's protocol (1e7 transitions, 20 intermediate evaluations of 128 episodes,
-1280 final episodes). ``quick`` fits the CPU demo and manual runs; ``smoke`` is for tests.
+1280 final episodes). ``quick`` is for manual runs on a CPU, ``demo`` for ``make demo``, ``smoke``
+for tests.
 """
 
 from __future__ import annotations
@@ -47,6 +48,13 @@ PRESETS: dict[str, Preset] = {
     "quick": Preset("quick", 32_768, 8, 16, 64, 5, "CPU demo and manual runs (minutes)",
                     pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
                     task_timesteps=(("cartpole", 300_000),)),
+    # demo: what `make demo` trains, one task per suite (breakout, maze, hopper) in under 10 minutes
+    # from a fresh clone on 2 CPU cores: the quick preset's agents (3 trials, 8 / 4 / 4 grid points,
+    # 4 final seeds) with fewer steps (16k; 8k for the slower Jumanji and Brax steps) and evaluation
+    # episodes (4 x 8, then 32): most of an untrained agent's cost here is evaluating it.
+    "demo": Preset("demo", 16_384, 4, 8, 32, 5, "make demo: three suites in minutes",
+                   pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
+                   task_timesteps=(("maze", 8_192), ("hopper", 8_192))),
     "smoke": Preset("smoke", 4_096, 2, 4, 8, 1, "tests (seconds)"),
 }
 
