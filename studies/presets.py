@@ -50,11 +50,11 @@ PRESETS: dict[str, Preset] = {
                     task_timesteps=(("cartpole", 300_000),)),
     # demo: what `make demo` trains, one task per suite (breakout, maze, hopper) in under 10 minutes
     # from a fresh clone on 2 CPU cores: the quick preset's agents (3 trials, 8 / 4 / 4 grid points,
-    # 4 final seeds) with fewer steps (16k; 8k for the slower Jumanji and Brax steps) and evaluation
-    # episodes (4 x 8, then 32): most of an untrained agent's cost here is evaluating it.
-    "demo": Preset("demo", 16_384, 4, 8, 32, 5, "make demo: three suites in minutes",
+    # 4 final seeds) with fewer steps (12k; 4k for maze and hopper, whose compile and steps cost more)
+    # and evaluation episodes (4 x 4, then 32). Measured: `make demo` from a fresh clone, README.
+    "demo": Preset("demo", 12_288, 4, 4, 32, 5, "make demo: three suites in minutes",
                    pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
-                   task_timesteps=(("maze", 8_192), ("hopper", 8_192))),
+                   task_timesteps=(("maze", 4_096), ("hopper", 4_096))),
     "smoke": Preset("smoke", 4_096, 2, 4, 8, 1, "tests (seconds)"),
 }
 
