@@ -20,7 +20,7 @@ install: $(STAMP)
 TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15
 
 # The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the demo
 # budget on one task of each suite (MinAtar breakout, Jumanji maze, Brax hopper) in the default

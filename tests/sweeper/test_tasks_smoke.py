@@ -1,4 +1,5 @@
-"""Every task trains through the CLI path: 2 seeds, a few thousand steps, tiny network."""
+"""Every task but four Brax ones (see PHYSICS_ONLY) trains through the CLI path: 2 seeds, a few
+thousand steps, tiny network."""
 
 import json
 import math
@@ -9,7 +10,13 @@ from studies.tasks import TASKS
 from tests.sweeper.conftest import TINY_SETS
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
+# Four Brax tasks differ from hopper and walker2d only in their physics, which
+# tests/agents/envs/test_brax_env.py steps; training each through the CLI cost 3-4 minutes of
+# compilation on 2 cores (40% of the suite's CPU time) for the same trainer path.
+PHYSICS_ONLY = ("ant", "halfcheetah", "humanoid", "humanoidstandup")
+
+
+@pytest.mark.parametrize("task", sorted(set(TASKS) - set(PHYSICS_ONLY)))
 def test_task_trains_through_cli(cli, tmp_path, task):
     out = tmp_path / f"{task}.json"
     args = ["train", "--task", task, "--preset", "smoke", "--timesteps", "2048", "--seeds", "2", "--quiet",

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from agents.envs import Box, make_env
-from studies.tasks import TASKS
+from studies.tasks import SHAPES, TASKS
 from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
 HOPPER_LIMIT = 60
@@ -60,9 +60,13 @@ def test_hopper_shapes_and_dtypes():
     assert make_env(TASKS["hopper"]).time_limit == 1000
 
 
-def test_ant_shapes_and_dtypes():
-    env, first, traj = _rollout("ant", 2, 3)
-    _check_shapes(env, first, traj, 27, 8, 3, 2)
+@pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoid", "humanoidstandup"])
+def test_other_brax_tasks_step_with_their_shapes(name):
+    """The Brax tasks that ``tests/sweeper/test_tasks_smoke.py`` does not train: the trainer's path
+    is hopper's and walker2d's; what differs is the physics, stepped here."""
+    env, first, traj = _rollout(name, 2, 3)
+    shape = SHAPES[name]
+    _check_shapes(env, first, traj, shape.obs_shape[0], int(shape.action.split("(")[1].split(",")[0]), 3, 2)
     assert env.time_limit == 1000
 
 
