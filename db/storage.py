@@ -227,7 +227,9 @@ def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> 
             )
         if is_memory(parsed):
             if not create:
-                raise StorageError("an in-memory SQLite database is always new; open it with create=True")
+                raise StorageError(
+                    "an in-memory SQLite database (sqlite://) is always new and empty; give a file: sqlite:///PATH"
+                )
             engine = create_engine(
                 "sqlite://", poolclass=StaticPool, connect_args={"check_same_thread": False}
             )
