@@ -20,7 +20,7 @@ from typing import Any
 
 from sweeper.errors import SweepError
 from sweeper.plan import Calibration
-from sweeper.runner import CACHE_ENV_VAR, _host_tag
+from sweeper.runner import CACHE_ENV_VAR, cache_root, host_tag
 
 CALIBRATION_PRESET = "smoke"
 CALIBRATION_AGENTS = 4
@@ -28,9 +28,7 @@ CALIBRATION_ITERATIONS = 16  # PPO iterations (num_envs x rollout_length steps e
 
 
 def cache_file(env: dict[str, str] | None = None) -> Path:
-    env = dict(os.environ) if env is None else env
-    base = env.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "sweeper" / "calibration" / f"{_host_tag()}.json"
+    return Path(cache_root(env)) / "calibration" / f"{host_tag()}.json"
 
 
 def _versions() -> str:
@@ -93,7 +91,7 @@ def calibration_for(task: str, sets: dict[str, Any], recalibrate: bool = False,
             _save(path, data)
         except OSError:
             pass  # an unwritable cache costs a re-measure next time, nothing more
-    return Calibration(task=task, host=_host_tag(), key=key, **{k: row[k] for k in (
+    return Calibration(task=task, host=host_tag(), key=key, **{k: row[k] for k in (
         "device", "compile_seconds", "train_rate", "episode_cost", "agents", "timesteps")})
 
 

@@ -25,7 +25,7 @@ CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
 _CACHE_OFF = ("off", "0", "false", "no", "none")
 
 
-def _host_tag(cpuinfo: str = "/proc/cpuinfo") -> str:
+def host_tag(cpuinfo: str = "/proc/cpuinfo") -> str:
     """``<machine>-<hash of the CPU feature flags>``: hosts with different instruction sets differ."""
     flags = ""
     try:
@@ -49,8 +49,14 @@ def compile_cache_dir(env: Mapping[str, str] | None = None) -> str | None:
         return None
     if value:
         return os.path.abspath(os.path.expanduser(value))
+    return os.path.join(cache_root(env), "xla", host_tag())
+
+
+def cache_root(env: Mapping[str, str] | None = None) -> str:
+    """``$XDG_CACHE_HOME/sweeper`` (default ``~/.cache/sweeper``): this package's per-user caches."""
+    env = os.environ if env is None else env
     base = env.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "sweeper", "xla", _host_tag())
+    return os.path.join(base, "sweeper")
 
 
 _cache_checked = False

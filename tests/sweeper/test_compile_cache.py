@@ -26,7 +26,7 @@ print(json.dumps({"hits": len(hits), "returns": [a.final_return for a in res.age
 def test_default_dir_is_per_host_under_the_xdg_cache():
     path = runner.compile_cache_dir({"XDG_CACHE_HOME": "/x/cache"})
     assert os.path.dirname(path) == "/x/cache/sweeper/xla"
-    assert os.path.basename(path) == runner._host_tag()
+    assert os.path.basename(path) == runner.host_tag()
     assert runner.compile_cache_dir({}).startswith(os.path.expanduser("~/.cache/sweeper/xla/"))
 
 
@@ -44,9 +44,9 @@ def test_host_tag_depends_on_the_cpu_flags(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     a.write_text("processor: 0\nflags\t: fpu sse avx2\n")
     b.write_text("processor: 0\nflags\t: fpu sse\n")
-    assert runner._host_tag(str(a)) != runner._host_tag(str(b))
-    assert runner._host_tag(str(a)) == runner._host_tag(str(a))
-    assert runner._host_tag(str(tmp_path / "missing"))  # no cpuinfo: still a tag
+    assert runner.host_tag(str(a)) != runner.host_tag(str(b))
+    assert runner.host_tag(str(a)) == runner.host_tag(str(a))
+    assert runner.host_tag(str(tmp_path / "missing"))  # no cpuinfo: still a tag
 
 
 def test_second_process_loads_the_programs_from_the_cache(tmp_path):

@@ -42,7 +42,9 @@ def test_the_cost_model_adds_up_and_workers_share_it():
     assert base.train_seconds + base.eval_seconds == pytest.approx(2400 * per_agent, rel=1e-3)
     assert base.wall_seconds == pytest.approx(CAL.compile_seconds + 2400 * per_agent + 600 * 0.5, rel=1e-3)
     two = _paper(workers=2, sets=FIXED)
-    assert 1.7 < one.wall_seconds / two.wall_seconds < 2.05
+    # two workers take 300 trials each, and compile the one program side by side
+    assert two.stages[0].wall_seconds == pytest.approx(CAL.compile_seconds + 300 * (4 * per_agent + 0.5), rel=1e-3)
+    assert two.stages[0].wall_seconds < 0.51 * base.wall_seconds
     assert two.agents == one.agents and two.env_steps == one.env_steps
 
 
