@@ -8,14 +8,12 @@ from typing import Sequence
 
 from rich.table import Table
 
-from studies import search_space as S
 from sweeper import progress as P
-from sweeper.baseline import check_target
 from sweeper.calibration import calibration_for
 from sweeper.config import get_preset, get_task, parse_sets
-from sweeper.errors import UsageError
 from sweeper.plan import PipelinePlan, plan_pipeline
 from sweeper.pool import gpu_count, parse_workers
+from sweeper.sweep_cmds import pipeline_targets
 
 
 def duration(seconds: float, short: bool = False) -> str:
@@ -45,15 +43,7 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     t = get_task(task)
     p = get_preset(preset)
     fixed = parse_sets(sets, t)
-    trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
-    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
-    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
-    if not 0 < freeze_at <= trials:
-        raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
-    if chunk <= 0:
-        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+    trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     k = parse_workers(workers)
 
     def say(name: str) -> None:

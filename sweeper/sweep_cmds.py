@@ -105,6 +105,25 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
         P.console.print(f"{task}: final agents added per method: {added}", highlight=False)
 
 
+def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
+                     chunk: int) -> tuple[int, int, int]:
+    """(trials, freeze_at, seeds) of ``pipeline`` (and ``plan``): the preset's defaults where not
+    given, every value checked before anything runs (not when its stage is reached)."""
+    from studies import search_space as S
+
+    p = get_preset(preset)
+    trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
+    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
+    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
+    if not 0 < freeze_at <= trials:
+        raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
+    if seeds <= 0:
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    if chunk <= 0:
+        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+    return trials, freeze_at, seeds
+
+
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
              chunk: int, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
              with_zero: bool = False, workers: str = "1") -> None:
@@ -112,16 +131,7 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
     from studies import search_space as S
 
     options = _sweep_options(task, preset, seed, sets, max_failures)
-    p = get_preset(preset)
-    trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
-    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
-    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
-    if not 0 < freeze_at <= trials:
-        raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
-    if seeds <= 0:  # checked before the baseline, not when the finals are reached
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
-    if chunk <= 0:
-        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+    trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     with _storage(storage, f"pipeline --task {task}", workers) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
