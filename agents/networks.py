@@ -2,6 +2,7 @@
 
 Initialisation follows the common PPO practice of the paper's library: orthogonal weights with
 gain sqrt(2) in the torso, 0.01 for the policy output and 1.0 for the value output; zero biases.
+The orthogonal matrices are jax's, computed without LAPACK (``agents.orthogonal`` says why).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import flax.linen as nn
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
+
+from agents.orthogonal import orthogonal
 
 
 class MLP(nn.Module):
@@ -24,9 +27,9 @@ class MLP(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for width in self.hidden:
-            x = nn.Dense(width, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(x)
+            x = nn.Dense(width, kernel_init=orthogonal(jnp.sqrt(2.0)))(x)
             x = nn.silu(x)
-        return nn.Dense(self.out_size, kernel_init=nn.initializers.orthogonal(self.out_gain))(x)
+        return nn.Dense(self.out_size, kernel_init=orthogonal(self.out_gain))(x)
 
 
 class ActorCritic(NamedTuple):
