@@ -1,22 +1,53 @@
-"""The XLA:CPU client of this process, created pinned to one core before any JAX work.
+"""How this process's XLA:CPU client uses the cores, decided before any JAX work.
 
-XLA:CPU's runtime can deadlock (every thread asleep, the result never arrives) when it executes
-the large vmapped programs of this package on a small thread pool: we saw it here on 2 cores in
-most breakout runs, with ``--xla_cpu_multi_thread_eigen=false`` or XNNPACK disabled too; a pool
-of one thread never deadlocked. So the CPU client is created with a one-core affinity (its pool
-threads inherit it), and the affinity of the importing thread is restored at once. The core is
-the one fewest threads on the machine are already pinned to (``agents.cpu_affinity``), so
-several processes (pytest-xdist workers, one sweep worker per core) spread over the cores;
-``SWEEPER_XLA_CPU_CORE=N`` picks it. On a GPU or TPU machine the accelerator does the work and
-this changes nothing that matters. Set ``SWEEPER_XLA_CPU_THREADS=all`` to let XLA:CPU use every
-core (at the risk above).
+By default a process uses every core it may run on, as one XLA host device per core
+(``--xla_force_host_platform_device_count``): ``agents.run`` shards the agents axis over the local
+devices, so the devices train their agents side by side (breakout, 4 agents, 64 x 128 batch here:
+2.0-2.5x the rate of one core on 2 cores; one device with a two-thread pool was 1.1x). A process
+that is one of several sweep workers, or a test worker, takes one core instead: its CPU client is
+created pinned to that core (its pool threads inherit the affinity) and the affinity of the
+importing thread is restored at once. The core is ``SWEEPER_XLA_CPU_CORE`` where set (``sweeper
+--workers`` sets it), else the one fewest threads on the machine are already pinned to
+(``agents.cpu_affinity``), so that processes starting together spread over the cores.
+
+``SWEEPER_XLA_CPU_DEVICES``: ``auto`` (the default: one device per usable core, or 1 where
+``SWEEPER_XLA_CPU_CORE`` is set) or a positive integer; 1 is the pinned one-core mode. An
+``XLA_FLAGS`` that already sets the host device count wins. On a GPU or TPU machine the
+accelerator does the work and none of this matters.
+
+Until jaxlib 0.10.2's LAPACK deadlock was found (``agents/orthogonal.py``), every process ran the
+pinned one-thread mode, the only one that never hung.
 """
 
 import os as _os
 
+_COUNT_FLAG = "--xla_force_host_platform_device_count"
 
-def _create_cpu_client_single_threaded() -> None:
-    if _os.environ.get("SWEEPER_XLA_CPU_THREADS", "1") == "all" or not hasattr(_os, "sched_setaffinity"):
+
+def cpu_devices(env: dict[str, str] | None = None, cores: int | None = None) -> int:
+    """The number of XLA host devices this process should have (see the module docstring);
+    ``ValueError`` names what ``SWEEPER_XLA_CPU_DEVICES`` allows."""
+    env = _os.environ if env is None else env
+    if cores is None:
+        cores = len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else (_os.cpu_count() or 1)
+    for flag in env.get("XLA_FLAGS", "").split():
+        if flag.startswith(_COUNT_FLAG + "="):
+            return max(1, int(flag.split("=", 1)[1]))
+    text = env.get("SWEEPER_XLA_CPU_DEVICES", "auto").strip().lower()
+    if text == "auto":
+        return 1 if env.get("SWEEPER_XLA_CPU_CORE") is not None else max(1, cores)
+    if text.isdigit() and int(text) > 0:
+        return int(text)
+    raise ValueError(f"SWEEPER_XLA_CPU_DEVICES={text!r} is not allowed; allowed: auto or a positive integer")
+
+
+def _configure() -> None:
+    devices = cpu_devices()
+    if devices > 1:
+        if _COUNT_FLAG not in _os.environ.get("XLA_FLAGS", ""):
+            _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + f" {_COUNT_FLAG}={devices}").strip()
+        return
+    if not hasattr(_os, "sched_setaffinity"):
         return
     import jax
 
@@ -32,4 +63,4 @@ def _create_cpu_client_single_threaded() -> None:
             _os.sched_setaffinity(0, previous)
 
 
-_create_cpu_client_single_threaded()
+_configure()

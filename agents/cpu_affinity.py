@@ -1,4 +1,4 @@
-"""Which CPU core this process's XLA:CPU thread pool is pinned to (see ``agents/__init__.py``).
+"""Which CPU core this process's XLA:CPU thread pool is pinned to (see ``agents/_xla.py``).
 
 Each process pins its XLA pool to one core. Several processes on one machine (pytest-xdist
 workers, one sweep worker per core on a shared storage) must not all pick the same core, or they

@@ -65,7 +65,7 @@ def _save(path: Path, data: dict[str, dict]) -> None:
 
 def _measure(task: str, sets: dict[str, Any]) -> dict:
     payload = json.dumps({"task": task, "sets": sets}, default=str)
-    env = dict(os.environ, **{CACHE_ENV_VAR: "off"})
+    env = dict(os.environ, **{CACHE_ENV_VAR: "off", "SWEEPER_XLA_CPU_DEVICES": "1"})  # one core (sweeper.plan)
     out = subprocess.run([sys.executable, "-m", "sweeper.calibration", payload], capture_output=True, text=True,
                          env=env)
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]

@@ -13,6 +13,11 @@ where ``train_rate`` (agent env steps per second, evaluations excluded) and ``ep
 (seconds per agent-episode of evaluation) come from the calibration. A stage's wall time with K
 workers is its distinct compiles plus its jobs spread over the K workers, each job whole.
 
+The calibration measures one CPU core (``SWEEPER_XLA_CPU_DEVICES=1``). On a CPU machine a single
+worker uses every core, one XLA device per core (``agents._xla``), so its training and evaluation
+are priced ``cores`` times faster, a linear model (measured: 2.0-2.5x on 2 cores for breakout);
+with several workers each has one core. Compilation does not speed up.
+
 Evaluations are priced at the calibration policy's episode lengths (an untrained policy, whose
 episodes are short): trained agents that survive to the time limit make them cost more.
 """
@@ -108,11 +113,12 @@ def _episodes(preset: Preset) -> int:
 
 
 def _stage(name: str, job_agents: list[int], programs: int, compiles_per_worker: int, timesteps: int,
-           preset: Preset, cal: Calibration, workers: int, note: str = "") -> StagePlan:
-    """Price ``job_agents`` (agents per job) on ``workers`` workers; jobs are handed out whole."""
+           preset: Preset, cal: Calibration, workers: int, note: str = "", speedup: float = 1.0) -> StagePlan:
+    """Price ``job_agents`` (agents per job) on ``workers`` workers, each ``speedup`` times the
+    calibrated rate; jobs are handed out whole."""
     episodes = _episodes(preset)
-    train = [a * timesteps / cal.train_rate for a in job_agents]
-    evals = [a * episodes * cal.episode_cost for a in job_agents]
+    train = [a * timesteps / (cal.train_rate * speedup) for a in job_agents]
+    evals = [a * episodes * cal.episode_cost / speedup for a in job_agents]
     per_job = sorted((t + e + JOB_OVERHEAD_SECONDS for t, e in zip(train, evals)), reverse=True)
     loads = [0.0] * workers
     for t in per_job:  # longest first onto the least loaded worker, as a pool of workers takes them
@@ -139,19 +145,21 @@ def _split(points: int, chunk: int, workers: int) -> list[int]:
 
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
                   freeze_at: int, final_seeds: int, chunk: int, workers: int,
-                  with_zero: bool = False) -> PipelinePlan:
-    """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``."""
+                  with_zero: bool = False, cores: int = 1) -> PipelinePlan:
+    """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
+    (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster)."""
     timesteps = preset.timesteps_for(task)
+    speedup = float(cores) if workers == 1 and cal.device.startswith("cpu") else 1.0
     fixed = all(name in sets for name in SHAPE_NAMES)
     stages = []
     if fixed:
         stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, 1, 1, timesteps, preset, cal, workers,
-                             "shape settings fixed by --set: every trial shares one program"))
+                             "shape settings fixed by --set: every trial shares one program", speedup))
     else:
         per_worker = math.ceil(trials / workers)
         stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, trials, per_worker, timesteps, preset, cal,
                              workers, "TPE searches the shapes: up to one program per trial (fewer when "
-                             "shapes repeat: the compilation cache loads them)"))
+                             "shapes repeat: the compilation cache loads them)", speedup))
     # a worker keeps what it compiled for the whole pipeline (and the shapes are the frozen base's):
     # a job of an agent count it has met before reuses that program
     seen: set[int] = {S.SEEDS_PER_TRIAL} if fixed else set()
@@ -167,7 +175,7 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
         new = set(sizes) - seen
         seen |= new
         stages.append(_stage(name, sizes, len(new), min(len(new), math.ceil(len(sizes) / workers)), timesteps,
-                             preset, cal, workers, note))
+                             preset, cal, workers, note, speedup))
     notes = (
         "evaluations are priced at an untrained policy's episode lengths; trained agents that reach the "
         f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",

@@ -53,7 +53,8 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
 
     cal = calibration_for(t.name, fixed, recalibrate, say)
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
-                              chunk=chunk, workers=n, with_zero=with_zero)
+                              chunk=chunk, workers=n, with_zero=with_zero,
+                              cores=len(os.sched_getaffinity(0)))
              for n in sorted({1, k, len(os.sched_getaffinity(0))})}
     plan = plans[k]
     if as_json:

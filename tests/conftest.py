@@ -9,6 +9,9 @@ shares (the xdist workers and the sweeper processes the tests start inherit it) 
 at the end: a program that several tests compile (the tiny cartpole configurations, above all) is
 compiled once per session, and nothing is left in the user's cache.
 ``tests/sweeper/test_compile_cache.py`` checks the cache itself, with a directory of its own.
+
+Each test process (and every sweeper process a test starts) runs XLA:CPU on one pinned core
+(``SWEEPER_XLA_CPU_DEVICES=1``): the xdist workers already take one core each.
 """
 
 import os
@@ -17,6 +20,7 @@ import tempfile
 _FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+os.environ.setdefault("SWEEPER_XLA_CPU_DEVICES", "1")
 _CACHE_OWNER = "SWEEPER_TEST_CACHE_OWNER"
 if not os.environ.get(_CACHE_OWNER):  # the controlling process: make the session's cache
     os.environ["SWEEPER_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="sweeper-test-xla-")

@@ -46,6 +46,10 @@ def test_the_cost_model_adds_up_and_workers_share_it():
     assert two.stages[0].wall_seconds == pytest.approx(CAL.compile_seconds + 300 * (4 * per_agent + 0.5), rel=1e-3)
     assert two.stages[0].wall_seconds < 0.51 * base.wall_seconds
     assert two.agents == one.agents and two.env_steps == one.env_steps
+    # one worker on 2 cores (one XLA device per core) trains and evaluates twice as fast; compiles do not
+    wide = _paper(sets=FIXED, cores=2)
+    assert wide.stages[0].wall_seconds == pytest.approx(CAL.compile_seconds + 2400 * per_agent / 2 + 600 * 0.5, rel=1e-3)
+    assert _paper(workers=2, sets=FIXED, cores=2).stages[0].wall_seconds == two.stages[0].wall_seconds
 
 
 def test_with_zero_adds_the_zero_axes():
@@ -81,7 +85,7 @@ def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     d = json.loads(out)
     assert d["agents"] == 92 and d["workers"] == 2 and d["trials"] == 3 and d["final_seeds"] == 4
     assert [s["agents"] for s in d["stages"]] == [12, 32, 16, 16, 16]  # the demo's counts
-    assert d["wall_seconds_by_workers"]["1"] > d["wall_seconds_by_workers"]["2"] == d["wall_seconds"]
+    assert d["wall_seconds_by_workers"]["2"] == d["wall_seconds"] and set(d["wall_seconds_by_workers"]) >= {"1", "2"}
     code, out = cli("plan", "--task", "breakout", "--preset", "quick", *sets)
     assert code == 0 and "estimated wall time with --workers 1" in out and "biased-init" in out
 
