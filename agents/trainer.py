@@ -44,7 +44,7 @@ class Transition(NamedTuple):
     reward: jax.Array  # scaled by reward_scale
     terminated: jax.Array
     done: jax.Array
-    next_obs: jax.Array
+    next_obs: jax.Array | None  # kept only under truncation 'bootstrap' (see ``iteration``)
     action_mask: jax.Array
 
 
@@ -191,7 +191,8 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
             nxt = jax.vmap(env.step)(jax.random.split(k_env, n_env), es.state, head.env_action(raw))
             tr = Transition(
                 es.obs, raw, logp, value, nxt.reward * hp.reward_scale, nxt.terminated,
-                nxt.terminated | nxt.truncated, nxt.next_obs, es.action_mask,
+                nxt.terminated | nxt.truncated, nxt.next_obs if env.truncation == "bootstrap" else None,
+                es.action_mask,
             )
             return (nxt, key), tr
 
@@ -214,7 +215,14 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         key, k_roll, k_perm = jax.random.split(state.key, 3)
         theta = state.params
         env_state, traj = rollout(theta, state.env, k_roll, hp)
-        next_values = value_fn(theta.critic, traj.next_obs)
+        if env.truncation == "bootstrap":  # truncated steps bootstrap with V(next_obs) before the reset
+            next_values = value_fn(theta.critic, traj.next_obs)
+        else:
+            # V(next_obs[t]) only counts where step t did not end its episode (an end is terminal,
+            # or dropped), and there next_obs[t] = obs[t + 1]: the rollout's own values, then the
+            # value of the observation after the last step. Saves a critic pass over the rollout
+            # and the rollout's copy of the next observations.
+            next_values = jnp.concatenate([traj.value[1:], value_fn(theta.critic, env_state.obs)[None]])
         # time-limit ends by the env's truncation mode (agents/envs/types.py)
         truncated = traj.done & ~traj.terminated
         no_bootstrap = traj.done if env.truncation == "terminate" else traj.terminated
