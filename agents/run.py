@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -95,6 +96,27 @@ def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int) ->
     return _Programs(init, segment, evaluate, record, final_keys, evaluate_final, time.perf_counter() - t0)
 
 
+_compile_locks: dict[tuple, threading.Lock] = {}
+_compile_locks_guard = threading.Lock()
+
+
+def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int) -> _Programs:
+    """``_compiled``, with one compilation per program even when two threads ask for it at once
+    (``prepare`` on a background thread while the caller trains, then ``train_batch`` for real)."""
+    key = (task, options, static, n_agents)
+    with _compile_locks_guard:
+        lock = _compile_locks.setdefault(key, threading.Lock())
+    with lock:
+        return _compiled(task, options, static, n_agents)
+
+
+def prepare(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None) -> float:
+    """Compile (or load from the caches) the programs that ``train_batch`` will use for
+    ``n_agents`` agents, without training; returns their compile seconds. Safe on another thread."""
+    options = tuple(sorted((env_options or {}).items()))
+    return _programs(task, options, static, padded_agents(n_agents)).compile_seconds
+
+
 def _to_float(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
@@ -120,7 +142,7 @@ def train_batch(
     n = padded_agents(n_real)
     hparams = list(hparams) + [hparams[-1]] * (n - n_real)
     all_seeds = list(seeds) + [seeds[-1]] * (n - n_real)
-    prog = _compiled(task, options, static, n)
+    prog = _programs(task, options, static, n)
     t0 = time.perf_counter()
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in all_seeds])
     hp = HParams.stack(hparams)

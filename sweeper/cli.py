@@ -20,6 +20,9 @@ app = typer.Typer(
 STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 TASK_HELP = "task name (see `sweeper tasks`)"
 METHOD_HELP = "baseline | outer-lr | outer-nesterov | biased-init"
+PREFETCH_HELP = ("with --workers 1: compile the next trial's program on a background thread while one trains "
+                 "(hides TPE's per-trial compiles; default: on where there is a GPU, off on a CPU, where it "
+                 "takes a core from training)")
 WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
                 "core); this process alone writes the storage, so SQLite stays safe")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
@@ -76,6 +79,7 @@ def baseline(
         None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
         "default: the target"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
@@ -84,7 +88,7 @@ def baseline(
     together they stop at exactly --trials COMPLETE trials."""
     from sweeper import sweep_cmds
 
-    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures, workers)
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures, workers, prefetch)
 
 
 @app.command()
@@ -147,13 +151,14 @@ def pipeline(
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper import sweep_cmds
 
     sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero,
-                        workers)
+                        workers, prefetch)
 
 
 @app.command()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import statistics
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
@@ -138,21 +139,40 @@ class Executor(Protocol):
 
 
 class InlineExecutor:
-    """Trains one job at a time in this process (``--workers 1``)."""
+    """Trains one job at a time in this process (``--workers 1``).
 
-    def __init__(self, progress: Progress = noop) -> None:
+    With ``prefetch``, it also takes the next job while one trains and compiles that job's program
+    on a background thread (``runner.prepare``), so compilation hides behind training: on an
+    accelerator the device no longer idles through each new TPE shape's compile, and on a CPU the
+    compile takes a spare core. The next job is claimed early (its trial is asked of TPE while the
+    one before it runs, as with two workers; the sampler's constant liar covers it), and it holds
+    its lease while it waits, so an interrupt releases it with the running one.
+    """
+
+    def __init__(self, progress: Progress = noop, prefetch: bool = False) -> None:
         self._job: Job | None = None
+        self._next: Job | None = None
+        self._compiling: threading.Thread | None = None
+        self.prefetch = prefetch
         self.progress = progress
 
     def free(self) -> int:
-        return 0 if self._job is not None else 1
+        if self._job is None or (self.prefetch and self._next is None):
+            return 1
+        return 0
 
     def submit(self, job: Job) -> None:
-        assert self._job is None
-        self._job = job
+        if self._job is None:
+            self._job = job
+            return
+        assert self.prefetch and self._next is None
+        self._next = job
+        self._compiling = threading.Thread(target=_prepare_quietly, args=(job,), daemon=True,
+                                           name=f"prepare {job.label}")
+        self._compiling.start()
 
     def running(self) -> list[Job]:
-        return [self._job] if self._job is not None else []
+        return [j for j in (self._job, self._next) if j is not None]
 
     def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]:
         job = self._job
@@ -169,8 +189,17 @@ class InlineExecutor:
             outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment)
         except Exception as e:  # noqa: BLE001 - handed to the stage, which releases the job and re-raises
             outcome = e
-        self._job = None
+        self._job, self._next = self._next, None
         return [(job, outcome)]
+
+
+def _prepare_quietly(job: Job) -> None:
+    """Compile a waiting job's program; an error here is raised again, where it belongs, when the
+    job trains (``runner.train`` compiles what is not compiled yet)."""
+    try:
+        runner.prepare(job.cfgs, len(job.seeds))
+    except Exception:  # noqa: BLE001 - see the docstring
+        pass
 
 
 def _next_job(stage: Stage, slots: int) -> Job | None:

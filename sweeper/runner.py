@@ -137,6 +137,16 @@ def train(
     )
 
 
+def prepare(configs: Sequence[RunConfig], agents: int) -> float:
+    """Compile the program that ``train(configs, seeds)`` with ``agents`` seeds will run, without
+    training (``agents.run.prepare``): the compile seconds."""
+    cfg = configs[0]
+    _ensure_compile_cache()
+    from agents.run import prepare as prepare_programs
+
+    return prepare_programs(cfg.task.name, static_of(cfg), agents, env_options(cfg))
+
+
 def describe_env(task: str, env_options: dict | None = None) -> dict:
     """Observation and action shapes of a task's environment, as plain data (builds it: JAX)."""
     from agents.run import describe_env as describe

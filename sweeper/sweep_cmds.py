@@ -58,13 +58,14 @@ def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str],
 
 
 @contextlib.contextmanager
-def _storage(url: str | None, command: str, workers: str = "1") -> Iterator[tuple[Storage, Worker, Executor]]:
+def _storage(url: str | None, command: str, workers: str = "1",
+             prefetch: bool | None = None) -> Iterator[tuple[Storage, Worker, Executor]]:
     """Open the storage, say which one it is (the default depends on the current directory), hold
     it for this sweep command (``sweeps.session``), and start its training processes."""
     k = parse_workers(workers)
     with open_storage(url) as st:
         P.console.print(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""), highlight=False)
-        with sweeps.session(st, command) as worker, sweeps.executor_for(k) as executor:
+        with sweeps.session(st, command) as worker, sweeps.executor_for(k, prefetch) as executor:
             yield st, worker, executor
 
 
@@ -77,10 +78,10 @@ def _best_line(study) -> str:
 
 
 def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], quiet: bool,
-             max_failures: int | None = None, workers: str = "1") -> None:
+             max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None) -> None:
     options = _sweep_options(task, preset, seed, sets, max_failures)
     check_target(trials)
-    with _storage(storage, f"baseline --task {task}", workers) as (st, worker, ex), \
+    with _storage(storage, f"baseline --task {task}", workers, prefetch) as (st, worker, ex), \
             _display(f"{task}/baseline trials", quiet) as on:
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         P.console.print(_best_line(study), highlight=False)
@@ -126,13 +127,13 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
 
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
              chunk: int, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
-             with_zero: bool = False, workers: str = "1") -> None:
+             with_zero: bool = False, workers: str = "1", prefetch: bool | None = None) -> None:
     """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
     from studies import search_space as S
 
     options = _sweep_options(task, preset, seed, sets, max_failures)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
-    with _storage(storage, f"pipeline --task {task}", workers) as (st, worker, ex):
+    with _storage(storage, f"pipeline --task {task}", workers, prefetch) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         for method in S.GRIDS:

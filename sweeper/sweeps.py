@@ -97,10 +97,15 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
         return stage.added
 
 
-def executor_for(workers: int) -> contextlib.AbstractContextManager[Executor]:
-    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process."""
+def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.AbstractContextManager[Executor]:
+    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process,
+    compiling the next job while one trains when ``prefetch`` (None: where there is a GPU)."""
     if workers <= 1:
-        return contextlib.nullcontext(InlineExecutor())
+        if prefetch is None:
+            from sweeper.pool import gpu_count
+
+            prefetch = gpu_count() > 0
+        return contextlib.nullcontext(InlineExecutor(prefetch=prefetch))
     from sweeper.pool import ProcessExecutor
 
     return ProcessExecutor(workers)
