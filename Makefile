@@ -3,6 +3,8 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# extras to install: `make install EXTRAS=test,gpu` on an NVIDIA GPU machine (after `make clean`)
+EXTRAS ?= test
 
 .PHONY: install test demo plan-demo report bench clean
 
@@ -10,7 +12,7 @@ $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found; Python 3.11 is required (set PY=...)"; exit 2; }
 	@echo "installing into $(VENV) (log: $(VENV)/install.log)"
 	@$(PY) -m venv $(VENV)
-	@{ $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -c constraints.txt -e ".[test]"; } \
+	@{ $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -c constraints.txt -e ".[$(EXTRAS)]"; } \
 		> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; echo "error: install failed (log above)"; exit 2; }
 	@touch $(STAMP)
 
