@@ -1,6 +1,6 @@
 """``--workers K`` and ``--prefetch`` against one process: the wall time of a smoke-budget baseline sweep.
 
-Runs ``sweeper baseline --task TASK --preset smoke --trials N`` once per variant, each on a new
+Runs ``sweeper baseline --task TASK --preset P --trials N`` (default smoke) once per variant, each on a new
 SQLite storage, with the compilation cache off so that every run compiles what it trains (each
 TPE trial changes the shapes, so each compiles its own program, as a real sweep does). A variant
 is ``--workers`` K, optionally with ``+prefetch`` (compile the next trial while one trains) and
@@ -27,12 +27,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def run(task: str, trials: int, variant: str) -> dict:
+def run(task: str, trials: int, variant: str, preset: str = "smoke") -> dict:
     prefetch = variant.endswith("+prefetch")
     workers, _, devices = variant.removesuffix("+prefetch").partition("@")
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{tmp}/sweeps.db"
-        cmd = [str(REPO / ".venv" / "bin" / "sweeper"), "baseline", "--task", task, "--preset", "smoke", "--trials",
+        cmd = [str(REPO / ".venv" / "bin" / "sweeper"), "baseline", "--task", task, "--preset", preset, "--trials",
                str(trials), "--workers", workers, "--prefetch" if prefetch else "--no-prefetch", "--storage", url,
                "--quiet"]
         env = dict(os.environ, SWEEPER_COMPILE_CACHE="off")
@@ -51,18 +51,19 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="breakout")
     p.add_argument("--trials", type=int, default=8)
+    p.add_argument("--preset", default="smoke", help="budget preset of every trial")
     p.add_argument("--workers", nargs="+", default=["1", "2"], help="variants: K[@D][+prefetch]")
     p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "workers.json"))
     args = p.parse_args()
     rows = []
     for k in args.workers:
-        row = run(args.task, args.trials, k)
+        row = run(args.task, args.trials, k, args.preset)
         row["speedup"] = round(rows[0]["wall_seconds"] / row["wall_seconds"], 2) if rows else 1.0
         rows.append(row)
         print(f"--workers {k}: {row['wall_seconds']:.1f} s ({row['speedup']:.2f}x)", flush=True)
-        Path(args.out).write_text(json.dumps({"task": args.task, "trials": args.trials, "runs": rows}, indent=2) + "\n")
-    result = {"task": args.task, "trials": args.trials, "cpu_cores": len(os.sched_getaffinity(0)), "runs": rows}
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        result = {"task": args.task, "trials": args.trials, "preset": args.preset,
+                  "cpu_cores": len(os.sched_getaffinity(0)), "runs": rows}
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")  # after every run
 
 
 if __name__ == "__main__":

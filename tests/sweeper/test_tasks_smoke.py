@@ -1,4 +1,4 @@
-"""Every task but four Brax ones (see PHYSICS_ONLY) trains through the CLI path: 2 seeds, a few
+"""Every task but five Brax ones (see PHYSICS_ONLY) trains through the CLI path: 2 seeds, a few
 thousand steps, tiny network."""
 
 import json
@@ -10,10 +10,10 @@ from studies.tasks import TASKS
 from tests.sweeper.conftest import TINY_SETS
 
 
-# Four Brax tasks differ from hopper and walker2d only in their physics, which
-# tests/agents/envs/test_brax_env.py steps; training each through the CLI cost 3-4 minutes of
-# compilation on 2 cores (40% of the suite's CPU time) for the same trainer path.
-PHYSICS_ONLY = ("ant", "halfcheetah", "humanoid", "humanoidstandup")
+# Five Brax tasks differ from hopper only in their physics, which tests/agents/envs/test_brax_env.py
+# steps; training each through the CLI cost 2-4 minutes of compilation on 2 cores (40% of the
+# suite's CPU time) for the same trainer path.
+PHYSICS_ONLY = ("ant", "halfcheetah", "humanoid", "humanoidstandup", "walker2d")
 
 
 @pytest.mark.parametrize("task", sorted(set(TASKS) - set(PHYSICS_ONLY)))

@@ -18,6 +18,8 @@ from studies.tasks import SHAPES, TASKS
 from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
 HOPPER_LIMIT = 60
+# the hopper tests share one compiled rollout (``_hopper``): on one xdist worker, compiled once
+HOPPER_GROUP = pytest.mark.xdist_group("brax-hopper-rollout")
 
 
 @lru_cache(maxsize=None)
@@ -53,6 +55,7 @@ def _hopper():
     return _rollout("hopper", 8, 150, HOPPER_LIMIT)
 
 
+@HOPPER_GROUP
 def test_hopper_shapes_and_dtypes():
     env, first, traj = _hopper()
     _check_shapes(env, first, traj, 11, 3, 150, 8)
@@ -60,16 +63,17 @@ def test_hopper_shapes_and_dtypes():
     assert make_env(TASKS["hopper"]).time_limit == 1000
 
 
-@pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoid", "humanoidstandup"])
+@pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoid", "humanoidstandup", "walker2d"])
 def test_other_brax_tasks_step_with_their_shapes(name):
     """The Brax tasks that ``tests/sweeper/test_tasks_smoke.py`` does not train: the trainer's path
-    is hopper's and walker2d's; what differs is the physics, stepped here."""
+    is hopper's; what differs is the physics, stepped here."""
     env, first, traj = _rollout(name, 2, 3)
     shape = SHAPES[name]
     _check_shapes(env, first, traj, shape.obs_shape[0], int(shape.action.split("(")[1].split(",")[0]), 3, 2)
     assert env.time_limit == 1000
 
 
+@HOPPER_GROUP
 def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
     _, _, traj = _hopper()
     nxt = traj["nxt"]
@@ -88,6 +92,7 @@ def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
     assert not unhealthy(nxt.next_obs[~term]).any()
 
 
+@HOPPER_GROUP
 def test_hopper_auto_reset_starts_fresh_episodes():
     env, first, traj = _hopper()
     nxt = traj["nxt"]
@@ -103,6 +108,7 @@ def test_hopper_auto_reset_starts_fresh_episodes():
     assert (nxt.obs[done] != first.obs[env_index]).any(-1).all()
 
 
+@HOPPER_GROUP
 def test_termination_on_the_time_limit_step_is_not_a_truncation():
     env, _, traj = _hopper()
     nxt = traj["nxt"]
