@@ -29,6 +29,11 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from studies import tasks as task_registry
 
 
+def _options(env_options: dict | None) -> tuple:
+    """Environment settings as a hashable key of the caches below."""
+    return tuple(sorted((env_options or {}).items()))
+
+
 @functools.lru_cache(maxsize=16)
 def _env(task: str, options: tuple) -> Env:
     return make_env(task_registry.get(task), dict(options))
@@ -113,8 +118,7 @@ def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int) ->
 def prepare(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None) -> float:
     """Compile (or load from the caches) the programs that ``train_batch`` will use for
     ``n_agents`` agents, without training; returns their compile seconds. Safe on another thread."""
-    options = tuple(sorted((env_options or {}).items()))
-    return _programs(task, options, static, padded_agents(n_agents)).compile_seconds
+    return _programs(task, _options(env_options), static, padded_agents(n_agents)).compile_seconds
 
 
 def _to_float(x: float) -> float | None:
@@ -137,7 +141,7 @@ def train_batch(
     """
     if len(hparams) != len(seeds):
         raise ValueError("hparams and seeds must have the same length")
-    options = tuple(sorted((env_options or {}).items()))
+    options = _options(env_options)
     n_real = len(seeds)
     n = padded_agents(n_real)
     hparams = list(hparams) + [hparams[-1]] * (n - n_real)
@@ -197,7 +201,7 @@ def train_batch(
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:
     """Observation and action shapes of a task's environment, as plain data."""
-    env = _env(task, tuple(sorted((env_options or {}).items())))
+    env = _env(task, _options(env_options))
     space = env.action_space
     action = f"discrete({space.n})" if hasattr(space, "n") else f"box({space.dim}, [{space.low:g}, {space.high:g}])"
     return {"env_id": env.env_id, "obs_shape": env.obs_shape, "action": action, "encoder": env.encoder, "time_limit": env.time_limit}
