@@ -144,7 +144,9 @@ def test_an_import_killed_half_way_is_completed_by_importing_again(tmp_path):
     study.set_user_attr("uuid", "feedface")
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
     proc = spawn("import", str(big), "--storage", dst)
-    wait_for(lambda: len(_trials(dst)) > 50, timeout=120, every=0.05)
+    # poll with one COUNT that never waits on the writer's lock: Optuna's own reads could wait out
+    # the whole import (each trial is a commit) and see it finished before the kill
+    wait_for(lambda: _trial_rows(tmp_path / "dst.db") > 50, timeout=120, every=0.01)
     proc.send_signal(signal.SIGKILL)
     finish([proc])
     assert 0 < len(_trials(dst)) < n
@@ -154,6 +156,18 @@ def test_an_import_killed_half_way_is_completed_by_importing_again(tmp_path):
     assert [t.number for t in ts] == list(range(n)) and [t.value for t in ts] == [float(i) for i in range(n)]
     code, out = finish([spawn("import", str(big), "--storage", dst)])[0]  # a third time adds nothing
     assert code == 0 and len(_trials(dst)) == n and "0 trials added" in out
+
+
+def _trial_rows(path: Path) -> int:
+    """Rows in Optuna's trials table, 0 while the file or table is missing or the writer holds it."""
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=0)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
 
 
 def _trials(url: str) -> list:
