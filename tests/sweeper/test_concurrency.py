@@ -110,7 +110,8 @@ def test_three_pipelines_one_killed_one_terminated_then_a_rerun_is_exact(pg):
     from tests.sweeper.workers import training, wait_for
 
     args = ["pipeline", *SMOKE, "--trials", "6", "--freeze-at", "4", "--seeds", "8", "--chunk", "20", "--storage", pg]
-    procs = [spawn(*args, FAKE_TRAIN_SECONDS=0.6) for _ in range(3)]
+    # trials long enough that two are training at once however the three start-ups are staggered
+    procs = [spawn(*args, FAKE_TRAIN_SECONDS=2.0) for _ in range(3)]
     wait_for(lambda: len(training(pg, "cartpole/baseline")) >= 2, timeout=120)
     procs[0].send_signal(signal.SIGKILL)
     procs[1].send_signal(signal.SIGTERM)
