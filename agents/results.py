@@ -41,3 +41,24 @@ class SegmentProgress:
     segments: int
     step: int  # env steps per agent so far
     mean_returns: tuple[float | None, ...]  # per agent
+
+
+@dataclass(frozen=True)
+class DeviceBudget:
+    """What one compiled program may hold on each device of this process (``agents.memory``)."""
+
+    platform: str  # 'cpu' | 'gpu' | 'tpu'
+    devices: int  # local devices the agents axis is sharded over
+    bytes_per_device: int  # 0: unknown
+    source: str  # where the figure comes from, for messages and benchmarks
+
+
+@dataclass(frozen=True)
+class Capacity:
+    """How many units (grid points, final seeds) of ``agents_per_unit`` agents one program should
+    train together on this process's devices (``sweeper.runner.capacity``)."""
+
+    units: int  # at least 1
+    agents_per_unit: int
+    agent_bytes: int  # per agent on one device, the largest of the trainer's programs
+    budget: DeviceBudget

@@ -21,8 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents import checkpoint as ckpt
+from agents import memory
 from agents.config import HParams, StaticConfig
-from agents.results import AgentResult, BatchResult, SegmentProgress
+from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress
 from agents.envs import Env, make_env
 from agents.trainer import Evaluation, TrainState, make_trainer
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -70,34 +71,45 @@ def padded_agents(n_agents: int) -> int:
     return -(-n_agents // d) * d
 
 
+COMPILE_LEVELS = ("default", "low")
+# XLA's backend optimisation off and LLVM's expensive passes skipped: about 0.6x the compile time,
+# 0.4-0.6x the training speed on a CPU (benchmarks/README.md); a win only for short programs
+LOW_LEVEL_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
 @functools.lru_cache(maxsize=32)
-def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int) -> _Programs:
+def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default") -> _Programs:
     """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured), with the
-    agents axis sharded over the local devices where there are several (``agent_sharding``)."""
+    agents axis sharded over the local devices where there are several (``agent_sharding``), at
+    compile ``level`` (``COMPILE_LEVELS``: XLA's default, or ``LOW_LEVEL_OPTIONS``)."""
+    if level not in COMPILE_LEVELS:
+        raise ValueError(f"compile level {level!r} is not allowed; allowed: {', '.join(COMPILE_LEVELS)}")
     tr = make_trainer(_env(task, options), static)
     t0 = time.perf_counter()
     sharding = agent_sharding()
 
-    def jit(f: Callable, **kw: object) -> Callable:
+    compiler_options = LOW_LEVEL_OPTIONS if level == "low" else None  # per program: the process's flags stay
+
+    def build(f: Callable, *args: object, **kw: object) -> Callable:
         if sharding is not None:
             kw.update(in_shardings=sharding, out_shardings=sharding)
-        return jax.jit(jax.vmap(f), **kw)
+        return jax.jit(jax.vmap(f), **kw).lower(*args).compile(compiler_options=compiler_options)
 
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)
     hp = HParams(*(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields))
     v = jax.vmap
-    init = jit(tr.init).lower(keys, hp).compile()
+    init = build(tr.init, keys, hp)
     state = jax.eval_shape(v(tr.init), keys, hp)
-    segment = jit(tr.segment, donate_argnums=0).lower(state).compile()
+    segment = build(tr.segment, state, donate_argnums=0)
     _, k_eval, metrics = jax.eval_shape(v(tr.segment), state)
-    evaluate = jit(tr.evaluate_interval).lower(state.params.actor, k_eval).compile()
+    evaluate = build(tr.evaluate_interval, state.params.actor, k_eval)
     ret = jax.eval_shape(v(tr.evaluate_interval), state.params.actor, k_eval)
-    record = jit(tr.record, donate_argnums=0).lower(state, ret, metrics).compile()
-    final_keys = jit(tr.final_keys).lower(state).compile()
+    record = build(tr.record, state, ret, metrics, donate_argnums=0)
+    final_keys = build(tr.final_keys, state)
     if static.final_eval_episodes % static.eval_episodes == 0:
         evaluate_final = evaluate  # the same loop: compiled once
     else:
-        evaluate_final = jit(tr.evaluate_final_chunk).lower(state.params.actor, k_eval).compile()
+        evaluate_final = build(tr.evaluate_final_chunk, state.params.actor, k_eval)
     return _Programs(init, segment, evaluate, record, final_keys, evaluate_final, time.perf_counter() - t0)
 
 
@@ -105,20 +117,38 @@ _compile_locks: dict[tuple, threading.Lock] = {}
 _compile_locks_guard = threading.Lock()
 
 
-def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int) -> _Programs:
+def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default") -> _Programs:
     """``_compiled``, with one compilation per program even when two threads ask for it at once
     (``prepare`` on a background thread while the caller trains, then ``train_batch`` for real)."""
-    key = (task, options, static, n_agents)
+    key = (task, options, static, n_agents, level)
     with _compile_locks_guard:
         lock = _compile_locks.setdefault(key, threading.Lock())
     with lock:
-        return _compiled(task, options, static, n_agents)
+        return _compiled(task, options, static, n_agents, level)
 
 
-def prepare(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None) -> float:
+def prepare(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None,
+            compile_level: str = "default") -> float:
     """Compile (or load from the caches) the programs that ``train_batch`` will use for
     ``n_agents`` agents, without training; returns their compile seconds. Safe on another thread."""
-    return _programs(task, _options(env_options), static, padded_agents(n_agents)).compile_seconds
+    return _programs(task, _options(env_options), static, padded_agents(n_agents), compile_level).compile_seconds
+
+
+def agent_bytes(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None,
+                compile_level: str = "default") -> int:
+    """Bytes one agent takes on a device: the largest of the trainer's compiled programs for
+    ``n_agents`` agents (``agents.memory.program_bytes``, per device), over the agents each device
+    holds. Compiles (or loads) those programs, which ``train_batch`` with as many agents then reuses."""
+    n = padded_agents(n_agents)
+    prog = _programs(task, _options(env_options), static, n, compile_level)
+    programs = (prog.init, prog.segment, prog.evaluate, prog.record, prog.final_keys, prog.evaluate_final)
+    per_device = max(1, n // max(1, len(jax.local_devices())))
+    return -(-max(memory.program_bytes(p) for p in programs) // per_device)
+
+
+def device_budget() -> DeviceBudget:
+    """What a program may hold on each of this process's devices (``agents.memory``)."""
+    return memory.device_budget()
 
 
 def _to_float(x: float) -> float | None:
@@ -133,11 +163,13 @@ def train_batch(
     env_options: dict | None = None,
     on_segment: Callable[[SegmentProgress], None] | None = None,
     checkpoint_path: str | None = None,
+    compile_level: str = "default",
 ) -> BatchResult:
     """Train ``len(seeds)`` agents; agent i uses ``hparams[i]`` (every traced name) and ``seeds[i]``.
 
     With ``checkpoint_path``, the state is saved after every segment and a matching checkpoint
-    found there is resumed from, so a preempted run continues where it stopped.
+    found there is resumed from, so a preempted run continues where it stopped. ``compile_level``:
+    one of ``COMPILE_LEVELS`` (the results agree to float rounding; the speed does not).
     """
     if len(hparams) != len(seeds):
         raise ValueError("hparams and seeds must have the same length")
@@ -146,7 +178,7 @@ def train_batch(
     n = padded_agents(n_real)
     hparams = list(hparams) + [hparams[-1]] * (n - n_real)
     all_seeds = list(seeds) + [seeds[-1]] * (n - n_real)
-    prog = _programs(task, options, static, n)
+    prog = _programs(task, options, static, n, compile_level)
     t0 = time.perf_counter()
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in all_seeds])
     hp = HParams.stack(hparams)

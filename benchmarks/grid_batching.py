@@ -6,7 +6,8 @@ it) x ``--seeds`` 4 agents, at ``--preset`` P (default smoke) on ``--task`` T (d
 trained three ways:
 
   (a) batched, as ``sweeper grid`` trains it: the N x 4 agents in one ``train_batch`` call (or in
-      balanced chunks of at most ``--chunk`` points, as ``sweeper.grids.chunk_size`` splits a grid),
+      balanced chunks of at most ``--chunk`` points, as ``sweeper.grids.chunk_size`` splits a grid;
+      ``--chunk auto``: as many as ``sweeper grid --chunk auto`` chooses, ``sweeper.runner.capacity``),
       in one process;
   (b) sequential in one process: N calls of 4 agents, one per configuration; the program compiles
       once, since only traced values (sigma) differ between the calls;
@@ -74,14 +75,14 @@ def spread(n: int, m: int) -> list[int]:
 
 
 def child_env(extra: dict | None = None) -> dict:
-    env = dict(os.environ, SWEEPER_COMPILE_CACHE="off", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, SWEEPER_COMPILE_CACHE="off", SWEEPER_COMPILE_LEVEL="default", PYTHONUNBUFFERED="1")
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     env.update(extra or {})
     return env
 
 
 # ----------------------------------------------------------------------------------- (a), (b)
-def worker(way: str, task: str, preset: str, points: list[float], seeds: int, chunk: int, out: str) -> None:
+def worker(way: str, task: str, preset: str, points: list[float], seeds: int, chunk: int | str, out: str) -> None:
     """Run way (a) or (b) in this (fresh) process and write its breakdown to ``out``."""
     from agents import run as agents_run
     from sweeper import runner
@@ -90,6 +91,15 @@ def worker(way: str, task: str, preset: str, points: list[float], seeds: int, ch
 
     t0 = time.perf_counter()
     cfgs = [resolve(task, "outer-lr", preset, {"outer_lr": s}) for s in points]
+    compiles, compile_s, capacity = 0, 0.0, None
+    if way == "a" and chunk == "auto":  # as `sweeper grid --chunk auto` chooses it (sweeper.runner.capacity)
+        t = time.perf_counter()
+        got = runner.capacity(cfgs[0], seeds)
+        compiles, compile_s = 1, time.perf_counter() - t  # the one-point program, reused by one-point jobs
+        chunk = min(got.units, len(points))
+        capacity = {"units": got.units, "agent_bytes": got.agent_bytes, "budget_bytes": got.budget.bytes_per_device,
+                    "budget": got.budget.source, "devices": got.budget.devices, "chunk": chunk}
+    chunk = int(chunk)
     if way == "a":  # balanced chunks of at most `chunk` points, as GridStage.next_job takes them (one worker)
         jobs, start = [], 0
         while start < len(points):
@@ -98,7 +108,7 @@ def worker(way: str, task: str, preset: str, points: list[float], seeds: int, ch
             start += size
     else:
         jobs = [[i] for i in range(len(points))]
-    compiles, compile_s, train_s, eval_s = 0, 0.0, 0.0, 0.0
+    train_s, eval_s = 0.0, 0.0
     finals: list[list[float | None]] = [[] for _ in points]
     for job in jobs:
         job_cfgs = [cfgs[i] for i in job for _ in range(seeds)]
@@ -119,6 +129,7 @@ def worker(way: str, task: str, preset: str, points: list[float], seeds: int, ch
         "compile_seconds": compile_s, "train_seconds": train_s, "eval_seconds": eval_s,
         "in_process_seconds": time.perf_counter() - t0, "timesteps_per_agent": r.total_timesteps,
         "final_returns": finals, "devices": [str(d) for d in jax.devices()], "jax": jax.__version__,
+        "capacity": capacity,
     }))
 
 
@@ -216,7 +227,8 @@ def main() -> None:
     p.add_argument("--points", type=int, default=40, help="grid points (sigma values), at most the grid's 40")
     p.add_argument("--preset", default="smoke", help="budget preset (see README: paper | quick | demo | smoke)")
     p.add_argument("--seeds", type=int, default=4, help="agents per point (the sweeper's 4)")
-    p.add_argument("--chunk", type=int, default=None, help="(a): points per compiled program (default: all)")
+    p.add_argument("--chunk", default=None,
+                   help="(a): points per compiled program, or auto (as `sweeper grid --chunk auto`; default: all)")
     p.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="which ways to run")
     p.add_argument("--skip-processes", action="store_true", help="leave out (c)")
     p.add_argument("--process-points", type=int, default=None,
@@ -233,9 +245,11 @@ def main() -> None:
         return
     sys.path.insert(0, str(REPO))
     pts = sigmas(args.points)
-    args.chunk = args.chunk or len(pts)
-    if args.chunk <= 0 or args.seeds <= 0 or args.parallel <= 0 or (args.process_points or 1) <= 0:
-        sys.exit("--chunk, --seeds, --parallel and --process-points must be positive")
+    args.chunk = args.chunk or str(len(pts))
+    if args.chunk != "auto" and not (args.chunk.isdigit() and int(args.chunk) > 0):
+        sys.exit(f"--chunk {args.chunk}: allowed: a positive integer or auto")
+    if args.seeds <= 0 or args.parallel <= 0 or (args.process_points or 1) <= 0:
+        sys.exit("--seeds, --parallel and --process-points must be positive")
     ways_to_run = [w for w in args.ways if not (w == "c" and args.skip_processes)]
     out = Path(args.out or REPO / "benchmarks" / "results" / f"grid_batching_{args.task}.json")
     out.parent.mkdir(parents=True, exist_ok=True)

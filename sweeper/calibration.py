@@ -25,6 +25,9 @@ from sweeper.runner import CACHE_ENV_VAR, cache_root, host_tag
 CALIBRATION_PRESET = "smoke"
 CALIBRATION_AGENTS = 4
 CALIBRATION_ITERATIONS = 16  # PPO iterations (num_envs x rollout_length steps each) per agent
+FORMAT = 2  # the fields a cached row has (2: the bytes per agent and the device budget)
+FIELDS = ("device", "compile_seconds", "train_rate", "episode_cost", "agents", "timesteps", "agent_bytes",
+          "budget_bytes", "budget", "low_compile_seconds", "low_train_rate")
 
 
 def cache_file(env: dict[str, str] | None = None) -> Path:
@@ -44,7 +47,8 @@ def _version(package: str) -> str:
 
 def key_of(task: str, sets: dict[str, Any]) -> str:
     return json.dumps({"task": task, "sets": sorted(sets.items()), "preset": CALIBRATION_PRESET,
-                       "agents": CALIBRATION_AGENTS, "iterations": CALIBRATION_ITERATIONS, "versions": _versions()}, sort_keys=True, default=str)
+                       "agents": CALIBRATION_AGENTS, "iterations": CALIBRATION_ITERATIONS, "versions": _versions(),
+                       "format": FORMAT}, sort_keys=True, default=str)
 
 
 def _load(path: Path) -> dict[str, dict]:
@@ -82,7 +86,7 @@ def calibration_for(task: str, sets: dict[str, Any], recalibrate: bool = False,
     key = key_of(task, sets)
     data = _load(path)
     row = None if recalibrate else data.get(key)
-    if row is None:
+    if not isinstance(row, dict) or not all(k in row for k in FIELDS):  # absent or damaged: measure again
         on_measure(task)
         row = _measure(task, sets)
         data = _load(path)  # another plan may have written meanwhile
@@ -91,8 +95,27 @@ def calibration_for(task: str, sets: dict[str, Any], recalibrate: bool = False,
             _save(path, data)
         except OSError:
             pass  # an unwritable cache costs a re-measure next time, nothing more
-    return Calibration(task=task, host=host_tag(), key=key, **{k: row[k] for k in (
-        "device", "compile_seconds", "train_rate", "episode_cost", "agents", "timesteps")})
+    return Calibration(task=task, host=host_tag(), key=key, **{k: row[k] for k in FIELDS})
+
+
+def cached(task: str) -> Calibration | None:
+    """This host's cached calibration of ``task`` with the fewest ``--set`` settings (the task's
+    defaults where there is one), for the installed software; None when there is none. Never
+    measures."""
+    rows = []
+    for key, row in _load(cache_file()).items():
+        try:
+            k = json.loads(key)
+        except ValueError:
+            continue
+        if not isinstance(k, dict) or not isinstance(row, dict) or not all(f in row for f in FIELDS):
+            continue
+        if k.get("task") == task and key == key_of(task, dict(k.get("sets") or [])):
+            rows.append((len(k.get("sets") or []), key, row))
+    if not rows:
+        return None
+    _, key, row = min(rows, key=lambda r: r[:2])
+    return Calibration(task=task, host=host_tag(), key=key, **{f: row[f] for f in FIELDS})
 
 
 def _child(payload: str) -> None:

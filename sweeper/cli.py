@@ -25,6 +25,8 @@ PREFETCH_HELP = ("with --workers 1: compile the next trial's program on a backgr
                  "takes a core from training)")
 WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
                 "core); this process alone writes the storage, so SQLite stays safe")
+CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: as many as fit a device, "
+              "from the compiled program's memory analysis (an accelerator's free memory, a CPU's cache per core)")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
 
 
@@ -98,7 +100,7 @@ def grid(
     freeze_at: int = typer.Option(500, "--freeze-at", help="base = best of the first N completed baseline trials"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
-    chunk: int = typer.Option(40, "--chunk", help="grid points trained together in one compiled program (x4 seeds)"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP),
     seed: Optional[int] = typer.Option(None, "--seed", help="seeds the points' agent seeds (default: the baseline study's --seed)"),
     with_zero: bool = typer.Option(
         False, "--with-zero", help="start the Nesterov momentum and bias learning-rate axes at 0.0 (the paper's table "
@@ -144,8 +146,7 @@ def pipeline(
     trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
     freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
-    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program (x4 seeds); the finals "
-                              "train as many agents per program"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP + "; the finals train as many agents per program"),
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
@@ -168,7 +169,7 @@ def plan(
     trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
     freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
-    chunk: int = typer.Option(40, "--chunk", help="grid points per compiled program"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
@@ -237,11 +238,22 @@ def report(
     run_report(storage, out, bounds, reps, seed)
 
 
+def _check_environment() -> None:
+    """Settings read from the environment, checked before any work (a UsageError names the allowed)."""
+    from sweeper import levels
+
+    try:
+        levels.setting()
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: one line and an exit code, no traceback, for user errors (2), sweeps that cannot
     go on (1) and SIGINT / SIGTERM (128 + the signal, after releasing running work)."""
     install_signal_handlers()
     try:
+        _check_environment()
         app(args=argv, standalone_mode=True)
     except UsageError as e:
         typer.echo(f"error: {mask_password(str(e))}", err=True)

@@ -25,7 +25,7 @@ from sweeper.config import RunConfig, get_method, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.freeze import baseline_study, settled_best
 from sweeper.grids import chunk_size, grid_status
-from sweeper.jobs import POLL_SECONDS, Job, Progress, Unit, noop, store
+from sweeper.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
 from sweeper.leases import Worker
 from sweeper.settle import settle
 from sweeper.storage import Storage
@@ -49,7 +49,9 @@ class FinalStage:
 
     def __init__(self, storage: Storage, worker: Worker, task: str, methods: Sequence[str], seeds: int,
                  baseline_trials: int, preset: str | None = None, allow_partial: bool = False,
-                 chunk: int | None = None, progress: Progress = noop) -> None:
+                 chunk: int | None = None, progress: Progress = noop, capacity: CapacityOf | None = None) -> None:
+        """``chunk``: agents per program; None: as many as fit the devices, measured by ``capacity``
+        (an executor's) once per group of equal shapes, or without ``capacity`` the whole group."""
         get_task(task)
         for m in methods:
             get_method(m)
@@ -58,7 +60,8 @@ class FinalStage:
         if chunk is not None and chunk <= 0:
             raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
         self.storage, self.worker, self.task, self.chunk = storage, worker, task, chunk
-        self.allow_partial, self.progress = allow_partial, progress
+        self.allow_partial, self.progress, self.capacity = allow_partial, progress, capacity
+        self._fits: dict[tuple, int] = {}  # static key -> agents per program (chunk None)
         base = baseline_study(storage, task)
         base_preset = base.user_attrs["preset"]
         if preset is not None and preset != base_preset:
@@ -146,6 +149,20 @@ class FinalStage:
                 self.storage.leases.reclaim(plan.study, "final", owner)
 
     # -- work -------------------------------------------------------------------------------
+    def _chunk(self, cfg: RunConfig, free: int) -> int:
+        """Agents per program for ``cfg``'s group: ``chunk``, or as many as the devices hold."""
+        if self.chunk is not None:
+            return self.chunk
+        if self.capacity is None:
+            return free
+        key = runner.static_key(cfg)
+        if key not in self._fits:  # asked in trials' worth of agents: that program is compiled already
+            got = self.capacity(cfg, S.SEEDS_PER_TRIAL)
+            self._fits[key] = got.units * S.SEEDS_PER_TRIAL
+            self.progress("capacity", {"label": f"{self.task} finals", "units": self._fits[key], "unit": "agent",
+                                       "capacity": got})
+        return self._fits[key]
+
     def next_job(self, slots: int) -> Job | None:
         groups: dict[tuple, list[Plan]] = {}
         for plan in self.plans:
@@ -157,7 +174,7 @@ class FinalStage:
                 free += [(plan, s) for s in plan.seeds if s not in leased]
             if not free:
                 continue
-            take = free[:chunk_size(len(free), self.chunk or len(free), slots)]
+            take = free[:chunk_size(len(free), self._chunk(group[0].cfg, len(free)), slots)]
             units, cfgs, seeds = [], [], []
             for plan in group:
                 mine = self.storage.leases.claim(plan.study, "final", [s for p, s in take if p is plan], self.worker.id)
@@ -167,8 +184,10 @@ class FinalStage:
                     seeds.append(s)
             if units:
                 methods = sorted({u.key[0] for u in units})
+                group_agents = sum(len(p.seeds) for p in group)  # the group's seeds share its programs
                 return Job("final", cfgs, seeds, units, label=f"{self.task} finals ({', '.join(methods)}): "
-                           f"{len(seeds)} agents", extra={"methods": methods})
+                           f"{len(seeds)} agents", extra={"methods": methods},
+                           program_steps=group_agents * runner.used_timesteps(cfgs[0]))
         return None
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:

@@ -24,7 +24,7 @@ from sweeper.baseline import tuning_seeds
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.freeze import base_overrides, frozen_base
-from sweeper.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
+from sweeper.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, noop, store, trial_value
 from sweeper.leases import Worker
 from sweeper.settle import fail, settle
 from sweeper.storage import Storage
@@ -38,6 +38,26 @@ def grid_of(method: str) -> S.Grid:
     return S.GRIDS[method]
 
 
+def fitting_units(agent_bytes: int, agents_per_unit: int, budget_bytes: int, devices: int) -> int:
+    """The most units (grid points, final seeds) of ``agents_per_unit`` agents whose agents fit
+    ``budget_bytes`` on each of ``devices`` devices (the agents axis is split evenly over them), at
+    agent_bytes each; at least 1. An unknown size (0) gives 1."""
+    if agent_bytes <= 0 or budget_bytes <= 0:
+        return 1
+    per_device = budget_bytes // agent_bytes  # agents one device holds
+    return max(1, per_device * max(1, devices) // max(1, agents_per_unit))
+
+
+def parse_chunk(text: str | int | None) -> int | None:
+    """``--chunk``: a positive integer, or ``auto`` (None: as many as fit, ``sweeper.runner.capacity``)."""
+    if text is None or str(text).strip().lower() == "auto":
+        return None
+    value = str(text).strip()
+    if value.lstrip("-").isdigit() and int(value) > 0:
+        return int(value)
+    raise UsageError(f"--chunk {text} is not allowed; allowed: a positive integer or auto")
+
+
 def chunk_size(free: int, chunk: int, slots: int) -> int:
     """Points for the next job: balanced chunks of at most ``chunk``, split over ``slots`` workers."""
     jobs = min(free, max(math.ceil(free / chunk), slots))
@@ -48,13 +68,18 @@ class GridStage:
     """``{task}/{method}`` on the frozen base (a Stage of ``sweeper.jobs``)."""
 
     def __init__(self, storage: Storage, worker: Worker, task: str, method: str, freeze_at: int,
-                 preset: str | None, chunk: int, seed: int | None = None, with_zero: bool = False,
-                 progress: Progress = noop) -> None:
+                 preset: str | None, chunk: int | None, seed: int | None = None, with_zero: bool = False,
+                 progress: Progress = noop, capacity: CapacityOf | None = None) -> None:
+        """``chunk``: points per program; None: as many as fit the devices, measured by ``capacity``
+        (an executor's, so a worker's devices answer) when the first job is claimed."""
         get_task(task)
         self.grid = grid_of(method)
-        if chunk <= 0:
-            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+        if chunk is not None and chunk <= 0:
+            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer or auto")
+        if chunk is None and capacity is None:
+            raise ValueError("chunk=None (auto) needs a capacity function")
         self.storage, self.worker, self.task, self.method, self.chunk = storage, worker, task, method, chunk
+        self.capacity, self.progress = capacity, progress
         best, base_study = frozen_base(storage, worker, task, freeze_at, progress)
         self.preset = base_study.user_attrs["preset"]
         if preset is not None and preset != self.preset:
@@ -106,9 +131,21 @@ class GridStage:
         settle(self.storage, self.worker, self.study, "grid")
 
     # -- work -------------------------------------------------------------------------------
+    def _chunk(self) -> int:
+        """Points per program: ``--chunk``, or (auto) as many as the devices hold, asked once."""
+        if self.chunk is None:
+            cfg = resolve(self.task, self.method, self.preset, {**self.base, **self.points[0]})
+            got = self.capacity(cfg, S.SEEDS_PER_TRIAL)
+            self.chunk = min(got.units, len(self.points))
+            self.progress("capacity", {"label": self.study.study_name, "units": self.chunk, "unit": "point",
+                                       "capacity": got})
+        return self.chunk
+
     def next_job(self, slots: int) -> Job | None:
         name = self.study.study_name
         units, cfgs, seeds = [], [], []
+        if self.chunk is None and not self.done():
+            self._chunk()  # outside the study lock: it may compile
         with self.storage.leases.study_lock(name):
             leased = {lease.item for lease in self.storage.leases.leases(name, "grid")}
             free = [gid for gid in range(len(self.points)) if gid not in leased]
@@ -135,7 +172,8 @@ class GridStage:
                 raise
         if not units:
             return None
-        return Job("sweep", cfgs, seeds, units, label=f"{name}: {len(units)} point(s)")
+        program_steps = len(self.points) * S.SEEDS_PER_TRIAL * runner.used_timesteps(cfgs[0])  # one program, all chunks
+        return Job("sweep", cfgs, seeds, units, label=f"{name}: {len(units)} point(s)", program_steps=program_steps)
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:
         if store(self.storage, self.worker, job, result):

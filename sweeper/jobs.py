@@ -26,6 +26,7 @@ from sweeper.leases import Worker
 from sweeper.storage import Storage
 
 Progress = Callable[[str, dict], None]  # event name, fields
+CapacityOf = Callable[[RunConfig, int], runner.Capacity]  # (config, agents per unit) -> units per program
 POLL_SECONDS = 2.0
 RECLAIM_SECONDS = 30.0
 WRITE_RETRIES = 6
@@ -62,6 +63,9 @@ class Job:
     units: list[Unit]
     label: str = ""
     extra: dict = field(default_factory=dict)  # stage-specific facts (e.g. methods of a finals job)
+    # env steps (all agents) that this job's program trains over the stage, when jobs share it (a
+    # grid's chunks, a group's finals): what its compile level is chosen for (``runner.compile_level``)
+    program_steps: int | None = None
 
     @property
     def keys(self) -> list[db.leases.LeaseKey]:
@@ -136,6 +140,7 @@ class Executor(Protocol):
     def submit(self, job: Job) -> None: ...
     def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]: ...
     def running(self) -> list[Job]: ...
+    def capacity(self, cfg: RunConfig, agents_per_unit: int) -> runner.Capacity: ...  # on the devices that train
 
 
 class InlineExecutor:
@@ -174,6 +179,9 @@ class InlineExecutor:
     def running(self) -> list[Job]:
         return [j for j in (self._job, self._next) if j is not None]
 
+    def capacity(self, cfg: RunConfig, agents_per_unit: int) -> runner.Capacity:
+        return runner.capacity(cfg, agents_per_unit)
+
     def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]:
         job = self._job
         if job is None:
@@ -186,7 +194,8 @@ class InlineExecutor:
         self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": 0,
                                  "segments": runner.static_of(job.cfgs[0]).evals})
         try:
-            outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment)
+            outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment,
+                                                                   program_steps=job.program_steps)
         except Exception as e:  # noqa: BLE001 - handed to the stage, which releases the job and re-raises
             outcome = e
         self._job, self._next = self._next, None
@@ -197,7 +206,7 @@ def _prepare_quietly(job: Job) -> None:
     """Compile a waiting job's program; an error here is raised again, where it belongs, when the
     job trains (``runner.train`` compiles what is not compiled yet)."""
     try:
-        runner.prepare(job.cfgs, len(job.seeds))
+        runner.prepare(job.cfgs, len(job.seeds), job.program_steps)
     except Exception:  # noqa: BLE001 - see the docstring
         pass
 

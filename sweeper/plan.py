@@ -30,7 +30,8 @@ from typing import Any
 
 from studies import search_space as S
 from studies.presets import Preset
-from sweeper.grids import chunk_size
+from sweeper.grids import chunk_size, fitting_units
+from sweeper.levels import faster_level
 
 SHAPE_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
 FINAL_METHODS = 4  # baseline and the three outer methods
@@ -46,6 +47,8 @@ class Calibration:
     train_rate: env steps per second of all agents together, evaluations excluded.
     episode_cost: seconds per agent-episode of evaluation.
     agents, timesteps: the calibration batch (agents x env steps each); host: the host tag.
+    agent_bytes: what one agent takes on a device (the compiled programs' memory analysis);
+    budget_bytes: what a program may hold on one device (``agents.memory``), described by budget.
     """
 
     task: str
@@ -57,6 +60,11 @@ class Calibration:
     agents: int
     timesteps: int
     key: str = ""
+    agent_bytes: int = 0
+    budget_bytes: int = 0
+    budget: str = ""
+    low_compile_seconds: float = 0.0  # the same at the low compile level (``sweeper.levels``)
+    low_train_rate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +82,7 @@ class StagePlan:
     eval_seconds: float
     wall_seconds: float
     note: str = ""
+    level: str = "default"  # the compile level of its programs (sweeper.levels)
 
 
 @dataclass(frozen=True)
@@ -113,22 +122,33 @@ def _episodes(preset: Preset) -> int:
 
 
 def _stage(name: str, job_agents: list[int], programs: int, compiles_per_worker: int, timesteps: int,
-           preset: Preset, cal: Calibration, workers: int, note: str = "", speedup: float = 1.0) -> StagePlan:
+           preset: Preset, cal: Calibration, workers: int, note: str = "", speedup: float = 1.0,
+           level_setting: str = "auto", program_steps: int | None = None) -> StagePlan:
     """Price ``job_agents`` (agents per job) on ``workers`` workers, each ``speedup`` times the
-    calibrated rate; jobs are handed out whole."""
+    calibrated rate, at the compile level the sweep would use (``level_setting``: auto chooses as
+    ``sweeper.levels`` does, for ``program_steps`` env steps per program, by default the whole
+    stage's; else that level); jobs are handed out whole."""
     episodes = _episodes(preset)
-    train = [a * timesteps / (cal.train_rate * speedup) for a in job_agents]
+    # the compile level the sweep chooses for these jobs' program(s) (sweeper.levels)
+    steps = program_steps if program_steps is not None else sum(job_agents) * timesteps
+    level = faster_level(steps / speedup, cal.compile_seconds, cal.train_rate,
+                         cal.low_compile_seconds, cal.low_train_rate) if level_setting == "auto" else level_setting
+    if level == "low" and cal.low_train_rate <= 0:
+        level = "default"  # not measured: priced at the default level
+    rate, compile_one = ((cal.low_train_rate, cal.low_compile_seconds) if level == "low"
+                         else (cal.train_rate, cal.compile_seconds))
+    train = [a * timesteps / (rate * speedup) for a in job_agents]
     evals = [a * episodes * cal.episode_cost / speedup for a in job_agents]
     per_job = sorted((t + e + JOB_OVERHEAD_SECONDS for t, e in zip(train, evals)), reverse=True)
     loads = [0.0] * workers
     for t in per_job:  # longest first onto the least loaded worker, as a pool of workers takes them
         loads[loads.index(min(loads))] += t
-    compile_s = compiles_per_worker * cal.compile_seconds
+    compile_s = compiles_per_worker * compile_one
     return StagePlan(
         stage=name, jobs=len(job_agents), programs=programs, agents=sum(job_agents),
         env_steps=sum(job_agents) * timesteps, eval_episodes=sum(job_agents) * episodes,
-        compile_seconds=round(programs * cal.compile_seconds, 1), train_seconds=round(sum(train), 1),
-        eval_seconds=round(sum(evals), 1), wall_seconds=round(compile_s + max(loads), 1), note=note,
+        compile_seconds=round(programs * compile_one, 1), train_seconds=round(sum(train), 1),
+        eval_seconds=round(sum(evals), 1), wall_seconds=round(compile_s + max(loads), 1), note=note, level=level,
     )
 
 
@@ -144,22 +164,30 @@ def _split(points: int, chunk: int, workers: int) -> list[int]:
 
 
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
-                  freeze_at: int, final_seeds: int, chunk: int, workers: int,
-                  with_zero: bool = False, cores: int = 1) -> PipelinePlan:
+                  freeze_at: int, final_seeds: int, chunk: int | None, workers: int,
+                  with_zero: bool = False, cores: int = 1, level: str = "auto") -> PipelinePlan:
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
-    (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster)."""
+    (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
+    ``chunk`` None (auto): the grid points whose agents fit a worker's devices, by the calibration's
+    bytes per agent and device budget (``sweeper.grids.fitting_units``). ``level``: the
+    ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.levels``)."""
     timesteps = preset.timesteps_for(task)
-    speedup = float(cores) if workers == 1 and cal.device.startswith("cpu") else 1.0
+    cpu = cal.device.startswith("cpu")
+    speedup = float(cores) if workers == 1 and cpu else 1.0
+    auto = chunk is None
+    if chunk is None:
+        chunk = fitting_units(cal.agent_bytes, S.SEEDS_PER_TRIAL, cal.budget_bytes, cores if workers == 1 and cpu else 1)
     fixed = all(name in sets for name in SHAPE_NAMES)
     stages = []
     if fixed:
         stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, 1, 1, timesteps, preset, cal, workers,
-                             "shape settings fixed by --set: every trial shares one program", speedup))
+                             "shape settings fixed by --set: every trial shares one program", speedup, level))
     else:
         per_worker = math.ceil(trials / workers)
         stages.append(_stage("baseline", [S.SEEDS_PER_TRIAL] * trials, trials, per_worker, timesteps, preset, cal,
                              workers, "TPE searches the shapes: up to one program per trial (fewer when "
-                             "shapes repeat: the compilation cache loads them)", speedup))
+                             "shapes repeat: the compilation cache loads them)", speedup, level,
+                             program_steps=S.SEEDS_PER_TRIAL * timesteps))
     # a worker keeps what it compiled for the whole pipeline (and the shapes are the frozen base's):
     # a job of an agent count it has met before reuses that program
     seen: set[int] = {S.SEEDS_PER_TRIAL} if fixed else set()
@@ -175,10 +203,14 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
         new = set(sizes) - seen
         seen |= new
         stages.append(_stage(name, sizes, len(new), min(len(new), math.ceil(len(sizes) / workers)), timesteps,
-                             preset, cal, workers, note, speedup))
+                             preset, cal, workers, note, speedup, level))
     notes = (
         "evaluations are priced at an untrained policy's episode lengths; trained agents that reach the "
         f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",
     )
+    if auto:
+        notes += (f"--chunk auto: {chunk} grid point(s) per program ({cal.agent_bytes / 2**20:.1f} MiB per agent "
+                  f"with the task's default shapes; budget {cal.budget or 'unknown'} per device); the sweep "
+                  "measures it again on the frozen base's shapes",)
     return PipelinePlan(task, preset.name, workers, trials, freeze_at, final_seeds, timesteps, tuple(stages), cal,
                         notes)

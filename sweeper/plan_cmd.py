@@ -8,9 +8,11 @@ from typing import Sequence
 
 from rich.table import Table
 
+from sweeper import levels
 from sweeper import progress as P
 from sweeper.calibration import calibration_for
 from sweeper.config import get_preset, get_task, parse_sets
+from sweeper.grids import parse_chunk
 from sweeper.plan import PipelinePlan, plan_pipeline
 from sweeper.pool import gpu_count, parse_workers
 from sweeper.sweep_cmds import pipeline_targets
@@ -38,12 +40,13 @@ def _count(n: int) -> str:
     return f"{n:,}"
 
 
-def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: int,
+def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: str | int | None,
              sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool) -> None:
     t = get_task(task)
     p = get_preset(preset)
     fixed = parse_sets(sets, t)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
+    chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
     def say(name: str) -> None:
@@ -54,7 +57,7 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     cal = calibration_for(t.name, fixed, recalibrate, say)
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
                               chunk=chunk, workers=n, with_zero=with_zero,
-                              cores=len(os.sched_getaffinity(0)))
+                              cores=len(os.sched_getaffinity(0)), level=levels.setting())
              for n in sorted({1, k, len(os.sched_getaffinity(0))})}
     plan = plans[k]
     if as_json:
@@ -70,14 +73,14 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     table = Table(title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
                         f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
                   title_justify="left", box=None, pad_edge=False, padding=(0, 1))
-    for col in ("stage", "jobs", "progs", "agents", "steps", "compile", "train", "eval", "wall"):
-        table.add_column(col, justify="left" if col == "stage" else "right", no_wrap=True)
+    for col in ("stage", "jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall"):
+        table.add_column(col, justify="left" if col in ("stage", "level") else "right", no_wrap=True)
     for s in plan.stages:
         table.add_row(s.stage.removesuffix(" grid"), f"{s.jobs:,}", f"{s.programs:,}", f"{s.agents:,}",
-                      _count(s.env_steps), duration(s.compile_seconds, True), duration(s.train_seconds, True),
+                      _count(s.env_steps), s.level, duration(s.compile_seconds, True), duration(s.train_seconds, True),
                       duration(s.eval_seconds, True), duration(s.wall_seconds, True))
     table.add_row("total", f"{sum(s.jobs for s in plan.stages):,}", f"{sum(s.programs for s in plan.stages):,}",
-                  f"{plan.agents:,}", _count(plan.env_steps), "", "", "", duration(plan.wall_seconds, True),
+                  f"{plan.agents:,}", _count(plan.env_steps), "", "", "", "", duration(plan.wall_seconds, True),
                   style="bold")
     P.console.print(table)
     P.console.print(
@@ -89,7 +92,8 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         P.console.print(f"on this machine, {others}", highlight=False)
     P.console.print(
         f"calibration ({cal.device}, host {cal.host}): compile {cal.compile_seconds:.1f} s per program, "
-        f"{cal.train_rate:,.0f} env steps/s training, {cal.episode_cost * 1e3:.1f} ms per evaluation episode "
+        f"{cal.train_rate:,.0f} env steps/s training (low compile level: {cal.low_compile_seconds:.1f} s, "
+        f"{cal.low_train_rate:,.0f} env steps/s), {cal.episode_cost * 1e3:.1f} ms per evaluation episode "
         "per agent; the compilation cache makes repeated programs load in seconds", highlight=False)
     for s in plan.stages:
         if s.note:

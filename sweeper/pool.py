@@ -24,6 +24,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any, Callable
 
 from sweeper import runner
+from sweeper.config import RunConfig
 from sweeper.errors import UsageError
 from sweeper.jobs import Job, Progress, WorkerLost, noop
 
@@ -67,20 +68,28 @@ def _placement(index: int) -> dict[str, str]:
     return {"SWEEPER_XLA_CPU_CORE": str(cores[index % len(cores)])}
 
 
-def _serve(conn: Connection, train: Callable[..., runner.BatchResult]) -> None:
-    """A worker process: train the jobs it is sent, report segments and results, until told to stop."""
+def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
+           capacity: Callable[..., runner.Capacity] = runner.capacity) -> None:
+    """A worker process: train the jobs it is sent, report segments and results, and answer
+    capacity questions about its devices, until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
     while True:
         message = conn.recv()
         if message is None:
             return
-        cfgs, seeds = message
+        if message[0] == "capacity":
+            try:
+                conn.send(("capacity", capacity(*message[1:])))
+            except Exception as e:  # noqa: BLE001 - reported to the coordinator, which raises it
+                conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
+            continue
+        _, cfgs, seeds, program_steps = message
 
         def on_segment(p: runner.SegmentProgress) -> None:
             conn.send(("segment", p))
 
         try:
-            conn.send(("result", train(cfgs, seeds, on_segment)))
+            conn.send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
         except Exception as e:  # noqa: BLE001 - reported to the coordinator, which releases the job
             conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
 
@@ -97,12 +106,14 @@ class ProcessExecutor:
     """K worker processes (an Executor of ``sweeper.jobs``)."""
 
     def __init__(self, workers: int, progress: Progress = noop,
-                 train: Callable[..., runner.BatchResult] | None = None) -> None:
-        """``train``: what the workers call, ``sweeper.runner.train`` by default (a module-level
-        function: it travels to the workers by name)."""
+                 train: Callable[..., runner.BatchResult] | None = None,
+                 capacity: Callable[..., runner.Capacity] | None = None) -> None:
+        """``train``, ``capacity``: what the workers call, ``sweeper.runner``'s by default
+        (module-level functions: they travel to the workers by name)."""
         self._ctx = mp.get_context("spawn")
         self.progress = progress
         self._train = train or runner.train
+        self._capacity = capacity or runner.capacity
         self._slots = [self._start(i) for i in range(workers)]
         self.replaced = 0
 
@@ -110,7 +121,7 @@ class ProcessExecutor:
         """Start worker ``index``. Its placement is in its environment from its first instruction
         (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child, self._train), name=f"sweeper-worker-{index}", daemon=True)
+        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity), name=f"sweeper-worker-{index}", daemon=True)
         placement = _placement(index)
         saved = {k: os.environ.get(k) for k in placement}
         os.environ.update(placement)
@@ -134,9 +145,32 @@ class ProcessExecutor:
     def submit(self, job: Job) -> None:
         slot = next(s for s in self._slots if s.job is None)
         slot.job = job
-        slot.conn.send((job.cfgs, job.seeds))
+        slot.conn.send(("train", job.cfgs, job.seeds, job.program_steps))
         self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": slot.index,
                                  "segments": runner.static_of(job.cfgs[0]).evals})
+
+    def capacity(self, cfg: RunConfig, agents_per_unit: int) -> runner.Capacity:
+        """Asked of an idle worker (every worker has the same kind of device): it compiles the
+        one-unit program, which stays in its caches for the job that follows."""
+        slot = next((s for s in self._slots if s.job is None), None)
+        if slot is None:
+            raise RuntimeError("capacity: every worker is busy")
+        slot.conn.send(("capacity", cfg, agents_per_unit))
+        while True:
+            ready = wait([slot.conn, slot.process.sentinel])
+            if slot.conn in ready:
+                try:
+                    kind, payload = slot.conn.recv()
+                except (EOFError, OSError):
+                    kind, payload = None, None
+                if kind == "capacity":
+                    return payload
+                if kind == "error":
+                    raise RuntimeError(f"worker {slot.index}: {payload}")
+            if not slot.process.is_alive():
+                code = slot.process.exitcode
+                self._replace(slot)
+                raise WorkerLost(f"worker process {slot.index} died (exit code {code}) while measuring its capacity")
 
     def wait(self, timeout: float) -> list[tuple[Job, Any]]:
         busy = [s for s in self._slots if s.job is not None]

@@ -14,11 +14,11 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
-from agents.results import AgentResult, BatchResult, SegmentProgress
+from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
 from sweeper.config import RunConfig, env_options, traced_values
 
-__all__ = ["AgentResult", "BatchResult", "SegmentProgress", "compile_cache_dir", "describe_env", "static_of",
+__all__ = ["AgentResult", "BatchResult", "Capacity", "SegmentProgress", "capacity", "compile_cache_dir", "describe_env", "static_of",
            "train", "static_key"]
 
 CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
@@ -116,13 +116,33 @@ def used_timesteps(cfg: RunConfig) -> int:
     return static_of(cfg).used_timesteps
 
 
+def compile_level(cfg: RunConfig, agents: int, program_steps: int | None = None) -> str:
+    """The compile level of a program of ``agents`` agents of ``cfg`` (``sweeper.levels``) that
+    trains ``program_steps`` env steps in all (None: one call's, ``agents`` x the budget), in this
+    process: on a CPU its XLA devices (one per core) train side by side, each as fast as the
+    one-core calibration."""
+    from sweeper.levels import level_for
+
+    from agents import _xla  # noqa: F401  (configures the CPU client before JAX starts)
+    import jax
+
+    devices = jax.local_devices()
+    speedup = len(devices) if devices[0].platform == "cpu" else 1
+    steps = program_steps if program_steps is not None else agents * used_timesteps(cfg)
+    return level_for(cfg.task.name, steps, speedup)
+
+
 def train(
     configs: Sequence[RunConfig],
     seeds: Sequence[int],
     on_segment: Callable[[SegmentProgress], None] | None = None,
     checkpoint_path: str | None = None,
+    level: str | None = None,
+    program_steps: int | None = None,
 ) -> BatchResult:
-    """Train agent i with ``configs[i]`` and ``seeds[i]`` in one program (all must share static_key)."""
+    """Train agent i with ``configs[i]`` and ``seeds[i]`` in one program (all must share static_key),
+    compiled at ``level`` (None: ``compile_level`` for the ``program_steps`` env steps that the
+    program trains in all, by default this call's)."""
     keys = {static_key(c) for c in configs}
     if len(keys) != 1:
         raise ValueError("train() needs configurations that share one static config; group them first")
@@ -133,18 +153,35 @@ def train(
 
     return train_batch(
         cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),
-        env_options(cfg), on_segment, checkpoint_path,
+        env_options(cfg), on_segment, checkpoint_path, level or compile_level(cfg, len(seeds), program_steps),
     )
 
 
-def prepare(configs: Sequence[RunConfig], agents: int) -> float:
-    """Compile the program that ``train(configs, seeds)`` with ``agents`` seeds will run, without
-    training (``agents.run.prepare``): the compile seconds."""
+def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None = None) -> float:
+    """Compile the program that ``train(configs, seeds, program_steps=...)`` with ``agents`` seeds
+    will run, without training (``agents.run.prepare``): the compile seconds."""
     cfg = configs[0]
     _ensure_compile_cache()
     from agents.run import prepare as prepare_programs
 
-    return prepare_programs(cfg.task.name, static_of(cfg), agents, env_options(cfg))
+    return prepare_programs(cfg.task.name, static_of(cfg), agents, env_options(cfg),
+                            compile_level(cfg, agents, program_steps))
+
+
+def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
+    """How many units of ``agents_per_unit`` agents of ``cfg``'s static config one program should
+    train on this process's devices: the most whose agents fit the device budget
+    (``agents.memory``; ``sweeper.grids.fitting_units``). Compiles the one-unit program, whose
+    memory analysis gives the bytes per agent (a job of one unit then reuses it)."""
+    _ensure_compile_cache()
+    from agents.run import agent_bytes, device_budget
+    from sweeper.grids import fitting_units
+
+    per_agent = agent_bytes(cfg.task.name, static_of(cfg), agents_per_unit, env_options(cfg),
+                            compile_level(cfg, agents_per_unit))
+    budget = device_budget()
+    units = fitting_units(per_agent, agents_per_unit, budget.bytes_per_device, budget.devices)
+    return Capacity(units, agents_per_unit, per_agent, budget)
 
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:
@@ -155,14 +192,22 @@ def describe_env(task: str, env_options: dict | None = None) -> dict:
 
 
 def calibrate(cfg: RunConfig, agents: int = 4) -> dict:
-    """Train ``agents`` agents of ``cfg`` once and time it: compile seconds, training env steps per
-    second (all agents, evaluations excluded) and seconds per agent-episode of evaluation."""
-    result = train([cfg] * agents, list(range(agents)))
+    """Train ``agents`` agents of ``cfg`` once at each compile level and time it: compile seconds,
+    training env steps per second (all agents, evaluations excluded), seconds per agent-episode of
+    evaluation, and the bytes per agent against the device budget (``capacity``)."""
+    result = train([cfg] * agents, list(range(agents)), level="default")
+    low = train([cfg] * agents, list(range(agents)), level="low")
     import jax
 
     episodes = cfg.preset.num_evals * cfg.preset.eval_episodes + cfg.preset.final_eval_episodes
     learn_s = max(result.train_seconds - result.eval_seconds, 1e-9)
+    memory = capacity(cfg, agents)
     return {
+        "low_compile_seconds": low.compile_seconds,
+        "low_train_rate": agents * low.total_timesteps / max(low.train_seconds - low.eval_seconds, 1e-9),
+        "agent_bytes": memory.agent_bytes,
+        "budget_bytes": memory.budget.bytes_per_device,
+        "budget": memory.budget.source,
         "compile_seconds": result.compile_seconds,
         "train_rate": agents * result.total_timesteps / learn_s,
         "episode_cost": result.eval_seconds / (agents * episodes),

@@ -10,7 +10,7 @@ from sweeper import sweeps
 from sweeper.baseline import check_target
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
-from sweeper.grids import grid_of
+from sweeper.grids import grid_of, parse_chunk
 from sweeper.jobs import Executor
 from sweeper.leases import Worker
 from sweeper.pool import parse_workers
@@ -42,6 +42,11 @@ def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
                 finite = [r for r in f["returns"] if r is not None]
                 best = f"  best eval {max(finite):.2f}" if finite else ""
                 bars.update(slot_bar(f.get("slot", 0)), completed=f["segment"], info=f"step {f['step']:,}{best}")
+            elif event == "capacity":
+                c = f["capacity"]
+                P.console.print(f"{P.shown(f['label'])}: {f['units']} {f['unit']}(s) per program "
+                                f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
+                                f"x{c.budget.devices}, budget {c.budget.source})", highlight=False)
             elif event == "plan":
                 P.console.print(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train",
                                 highlight=False)
@@ -87,10 +92,11 @@ def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int
         P.console.print(_best_line(study), highlight=False)
 
 
-def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: int, quiet: bool,
-         seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
+def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
+         quiet: bool, seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
     get_task(task)
     grid_of(method)
+    chunk = parse_chunk(chunk)
     with _storage(storage, f"grid {method} --task {task}", workers) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", quiet) as on:
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
@@ -107,7 +113,7 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
-                     chunk: int) -> tuple[int, int, int]:
+                     chunk: str | int | None) -> tuple[int, int, int]:
     """(trials, freeze_at, seeds) of ``pipeline`` (and ``plan``): the preset's defaults where not
     given, every value checked before anything runs (not when its stage is reached)."""
     from studies import search_space as S
@@ -120,19 +126,19 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
     if seeds <= 0:
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
-    if chunk <= 0:
-        raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+    parse_chunk(chunk)
     return trials, freeze_at, seeds
 
 
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
-             chunk: int, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
+             chunk: str | int | None, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
              with_zero: bool = False, workers: str = "1", prefetch: bool | None = None) -> None:
     """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
     from studies import search_space as S
 
     options = _sweep_options(task, preset, seed, sets, max_failures)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
+    chunk = parse_chunk(chunk)
     with _storage(storage, f"pipeline --task {task}", workers, prefetch) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
@@ -141,6 +147,7 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
                 sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
         with _display(f"{task} finals", quiet) as on:
             added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
-                                     worker=worker, executor=ex, chunk=chunk * S.SEEDS_PER_TRIAL)
+                                     worker=worker, executor=ex,
+                                     chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
         P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
                         f"storage {st.results.label}", highlight=False)

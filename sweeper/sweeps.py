@@ -74,13 +74,15 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
         return stage.study
 
 
-def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: str | None, chunk: int,
+def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: str | None, chunk: int | None,
              seed: int | None = None, with_zero: bool = False, progress: Progress = noop,
              worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
-    """Evaluate every point of the method's grid on the frozen base, ``chunk`` points per program."""
+    """Evaluate every point of the method's grid on the frozen base, ``chunk`` points per program
+    (None: as many as fit the executor's devices)."""
+    ex = executor or InlineExecutor()
     with _worker(storage, worker, f"grid {method} --task {task}") as w:
-        stage = GridStage(storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress)
-        drive(stage, executor or InlineExecutor(), progress)
+        stage = GridStage(storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress, ex.capacity)
+        drive(stage, ex, progress)
         return stage.study
 
 
@@ -89,11 +91,12 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
               worker: Worker | None = None, executor: Executor | None = None,
               chunk: int | None = None) -> dict[str, int]:
     """Train ``seeds`` fresh agents per method (``chunk``: at most this many agents per compiled
-    program; None: a whole group of equal shapes); returns the agents added per method."""
+    program; None: as many as fit the executor's devices); returns the agents added per method."""
+    ex = executor or InlineExecutor()
     with _worker(storage, worker, f"final --task {task}") as w:
         stage = FinalStage(storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, chunk=chunk,
-                           progress=progress)
-        drive(stage, executor or InlineExecutor(), progress)
+                           progress=progress, capacity=ex.capacity)
+        drive(stage, ex, progress)
         return stage.added
 
 

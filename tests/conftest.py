@@ -11,7 +11,9 @@ compiled once per session, and nothing is left in the user's cache.
 ``tests/sweeper/test_compile_cache.py`` checks the cache itself, with a directory of its own.
 
 Each test process (and every sweeper process a test starts) runs XLA:CPU on one pinned core
-(``SWEEPER_XLA_CPU_DEVICES=1``): the xdist workers already take one core each.
+(``SWEEPER_XLA_CPU_DEVICES=1``): the xdist workers already take one core each. Programs compile at
+the level of the flags above (``SWEEPER_COMPILE_LEVEL=default``), never as the user's cached
+calibration would choose.
 """
 
 import os
@@ -21,6 +23,7 @@ _FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 os.environ.setdefault("SWEEPER_XLA_CPU_DEVICES", "1")
+os.environ.setdefault("SWEEPER_COMPILE_LEVEL", "default")  # not chosen from the user's calibration (sweeper.levels)
 _CACHE_OWNER = "SWEEPER_TEST_CACHE_OWNER"
 if not os.environ.get(_CACHE_OWNER):  # the controlling process: make the session's cache
     os.environ["SWEEPER_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="sweeper-test-xla-")

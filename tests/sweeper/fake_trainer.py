@@ -10,7 +10,9 @@ shape it (they reach subprocesses too):
   evaluation (final return None, status 'diverged');
 * ``FAKE_NO_SCORE``: ``1`` makes every agent so;
 * ``FAKE_DIVERGE_LATE_ABOVE``: agents whose ``outer_lr`` exceeds this diverge after their first
-  evaluation: status 'diverged', a step recorded, but a finite final return (their best earlier).
+  evaluation: status 'diverged', a step recorded, but a finite final return (their best earlier);
+* ``FAKE_CAPACITY``: the units per program that ``fake_capacity`` answers (``--chunk auto``),
+  default 40 (a whole smoke grid, as the fixed default was).
 
 ``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
 (with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
@@ -24,7 +26,7 @@ import os
 import sys
 import time
 
-from agents.results import AgentResult, BatchResult
+from agents.results import AgentResult, BatchResult, Capacity, DeviceBudget
 
 
 def _score(values: dict, seed: int) -> float:
@@ -32,7 +34,7 @@ def _score(values: dict, seed: int) -> float:
     return int.from_bytes(digest[:4], "little") / 2**32 * 100.0
 
 
-def fake_train(configs, seeds, on_segment=None, checkpoint_path=None) -> BatchResult:
+def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None, program_steps=None) -> BatchResult:
     from sweeper import runner
 
     static = runner.static_of(configs[0])
@@ -60,10 +62,25 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None) -> BatchRe
     return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
 
 
+def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
+    """An instant stand-in for ``sweeper.runner.capacity`` (no compile)."""
+    units = int(os.environ.get("FAKE_CAPACITY", "40") or 40)
+    return Capacity(units, agents_per_unit, 1 << 20, DeviceBudget("cpu", 1, units * agents_per_unit << 20, "fake"))
+
+
 def install() -> None:
     from sweeper import runner
 
     runner.train = fake_train
+    runner.capacity = fake_capacity
+
+
+def patch(monkeypatch) -> None:
+    """``install`` for one test (undone after it)."""
+    from sweeper import runner
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
 
 
 if __name__ == "__main__":

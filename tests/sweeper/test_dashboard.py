@@ -39,10 +39,11 @@ def sweeper(*args: str) -> None:
     """Run one ``sweeper`` command in this process with the fake trainer; it must succeed."""
     from sweeper import runner
     from sweeper.cli import app
-    from tests.sweeper.fake_trainer import fake_train
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(runner, "train", fake_train)
+        mp.setattr(runner, "capacity", fake_capacity)
         result = CliRunner().invoke(app, list(args), catch_exceptions=False)
     assert result.exit_code == 0, result.output
 

@@ -58,6 +58,40 @@ def test_with_zero_adds_the_zero_axes():
     assert plain.stages[2].agents == 360
 
 
+def test_auto_chunk_from_the_calibrated_bytes_per_agent():
+    from dataclasses import replace
+
+    cal = replace(CAL, agent_bytes=10 * 2**20, budget_bytes=240 * 2**20, budget="L3 cache")
+    one = plan_pipeline("breakout", PRESETS["paper"], {}, cal, trials=600, freeze_at=500, final_seeds=64, chunk=None,
+                        workers=1, cores=2)
+    by = {s.stage: s for s in one.stages}
+    # 2 devices x 24 agents of 10 MiB = 12 points of 4 seeds per program: 40 points in 4 jobs
+    assert by["outer-lr grid"].jobs == 4 and by["biased-init grid"].jobs == 9 and by["finals"].jobs == 6
+    assert any("--chunk auto: 12 grid point(s)" in n for n in one.notes)
+    # a worker of several has one device: 6 points per program
+    two = plan_pipeline("breakout", PRESETS["paper"], {}, cal, trials=600, freeze_at=500, final_seeds=64, chunk=None,
+                        workers=2, cores=2)
+    assert {s.stage: s for s in two.stages}["outer-lr grid"].jobs == 7
+
+
+def test_the_plan_prices_the_compile_level_the_sweep_would_choose():
+    from dataclasses import replace
+
+    cal = replace(CAL, low_compile_seconds=12.0, low_train_rate=6_000.0)
+    smoke = plan_pipeline("breakout", PRESETS["smoke"], {}, cal, trials=6, freeze_at=3, final_seeds=4, chunk=1,
+                          workers=1)
+    by = {s.stage: s for s in smoke.stages}
+    # a TPE trial's own program, 4 x 4096 steps: 12 + 2.7 s against 20 + 1.6 s
+    assert by["baseline"].level == "low" and by["baseline"].compile_seconds == 6 * 12.0
+    # the grid's points share one program: 40 x 4 x 4096 steps, 12 + 109 s against 20 + 66 s
+    assert by["outer-lr grid"].agents == 160 and by["outer-lr grid"].level == "default"
+    assert {s.level for s in _paper().stages} == {"default"}  # and 1e7 steps never are
+    fixed = plan_pipeline("breakout", PRESETS["smoke"], {}, cal, trials=6, freeze_at=3, final_seeds=4, chunk=1,
+                          workers=1, level="default")
+    assert {s.level for s in fixed.stages} == {"default"} and fixed.stages[0].compile_seconds == 6 * 20.0
+    assert fixed.wall_seconds > smoke.wall_seconds
+
+
 def test_split_mirrors_how_the_grid_hands_out_points():
     assert _split(40, 40, 1) == [40]
     assert _split(40, 40, 2) == [20, 20]
@@ -69,7 +103,8 @@ def test_split_mirrors_how_the_grid_hands_out_points():
 def _seed_cache(monkeypatch, tmp_path, task, sets):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     row = {"device": "cpu x1", "compile_seconds": 20.0, "train_rate": 10_000.0, "episode_cost": 0.01, "agents": 4,
-           "timesteps": 4096}
+           "timesteps": 4096, "agent_bytes": 10 * 2**20, "budget_bytes": 20 * 2**20, "budget": "test",
+           "low_compile_seconds": 12.0, "low_train_rate": 6_000.0}
     path = C.cache_file()
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps({C.key_of(task, sets): row}))
@@ -85,6 +120,7 @@ def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     d = json.loads(out)
     assert d["agents"] == 92 and d["workers"] == 2 and d["trials"] == 3 and d["final_seeds"] == 4
     assert [s["agents"] for s in d["stages"]] == [12, 32, 16, 16, 16]  # the demo's counts
+    assert [s["jobs"] for s in d["stages"]][1:4] == [8, 4, 4]  # --chunk auto: 2 agents of 10 MiB fit 20 MiB: 1 point
     assert d["wall_seconds_by_workers"]["2"] == d["wall_seconds"] and set(d["wall_seconds_by_workers"]) >= {"1", "2"}
     code, out = cli("plan", "--task", "breakout", "--preset", "quick", *sets)
     assert code == 0 and "estimated wall time with --workers 1" in out and "biased-init" in out
@@ -98,10 +134,15 @@ def test_calibration_measures_once_and_is_cached(monkeypatch, tmp_path):
     assert measured == ["cartpole"]
     assert first.compile_seconds > 0 and first.train_rate > 0 and first.episode_cost > 0
     assert first.timesteps > 0 and first.agents == 4
+    assert first.agent_bytes > 4 * 8 * 4 and first.budget_bytes > 0 and first.budget  # the memory analysis ran
+    assert first.low_compile_seconds > 0 and first.low_train_rate > 0  # both compile levels timed
     again = C.calibration_for("cartpole", sets, on_measure=measured.append)
     assert measured == ["cartpole"] and again == first
+    assert C.cached("cartpole") == first and C.cached("breakout") is None  # what sweeper.levels reads
     C.cache_file().write_text("{broken")  # a broken cache is measured again, not an error
-    C.calibration_for("cartpole", sets, on_measure=measured.append)
+    row = {f: getattr(first, f) for f in C.FIELDS}
+    monkeypatch.setattr(C, "_measure", lambda task, s: row)  # (measuring itself ran above)
+    assert C.calibration_for("cartpole", sets, on_measure=measured.append) == first
     assert measured == ["cartpole", "cartpole"]
 
 

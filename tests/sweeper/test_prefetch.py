@@ -22,14 +22,14 @@ OPTIONS = sweeps.SweepOptions(preset="smoke", sets=tuple(sorted(
 def events(monkeypatch):
     log: list[tuple] = []
 
-    def train(cfgs, seeds, on_segment=None, checkpoint_path=None):
+    def train(cfgs, seeds, on_segment=None, checkpoint_path=None, **kw):
         log.append(("train start", cfgs[0].values["num_envs"], time.monotonic()))
         time.sleep(0.3)
         out = fake_train(cfgs, seeds, on_segment)
         log.append(("train end", cfgs[0].values["num_envs"], time.monotonic()))
         return out
 
-    def prepare(cfgs, agents):
+    def prepare(cfgs, agents, program_steps=None):
         log.append(("prepare", threading.current_thread() is threading.main_thread(), time.monotonic()))
         return 0.0
 
@@ -67,7 +67,7 @@ def test_without_prefetch_nothing_is_prepared(tmp_path, events):
 def test_an_interrupt_releases_the_waiting_trial_too(tmp_path, monkeypatch, events):
     calls = []
 
-    def interrupted(cfgs, seeds, on_segment=None, checkpoint_path=None):
+    def interrupted(cfgs, seeds, on_segment=None, checkpoint_path=None, **kw):
         calls.append(1)
         raise KeyboardInterrupt
 

@@ -27,6 +27,7 @@ def fake(monkeypatch):
     from sweeper import runner
 
     monkeypatch.setattr(runner, "train", fake_trainer.fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_trainer.fake_capacity)
 
 
 def _optuna_url(url: str) -> str:

@@ -11,9 +11,10 @@ from tests.sweeper.conftest import with_sets
 
 def test_the_card_is_read_from_the_storage(cli, tmp_path, monkeypatch):
     from sweeper import runner
-    from tests.sweeper.fake_trainer import fake_train
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
     monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
     monkeypatch.setenv("SWEEPER_HOSTNAME", "card-host-7")
     url = f"sqlite:///{tmp_path / 'sweeps.db'}"
     steps = [with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke", "--seed", "5",

@@ -55,9 +55,10 @@ def test_baseline_counts_resume_and_extend(cli, store):
 def test_grids_exact_points_on_frozen_base(cli, store, method, size, trainer, monkeypatch):
     if trainer == "fake":  # the 40-point grid trains for real; the two larger ones test the plumbing only
         from sweeper import runner
-        from tests.sweeper.fake_trainer import fake_train
+        from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
         monkeypatch.setattr(runner, "train", fake_train)
+        monkeypatch.setattr(runner, "capacity", fake_capacity)
     code, out = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
     assert code == 0, out
     done = trials_of(store, f"cartpole/{method}")

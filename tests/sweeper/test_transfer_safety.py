@@ -25,6 +25,7 @@ def fake(monkeypatch):
     from sweeper import runner
 
     monkeypatch.setattr(runner, "train", fake_trainer.fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_trainer.fake_capacity)
 
 
 @pytest.fixture(scope="module")

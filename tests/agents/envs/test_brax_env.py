@@ -63,7 +63,10 @@ def test_hopper_shapes_and_dtypes():
     assert make_env(TASKS["hopper"]).time_limit == 1000
 
 
-@pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoid", "humanoidstandup", "walker2d"])
+# humanoid is humanoidstandup's body and physics (the same MJCF; brax's reward and termination
+# differ): stepping it too cost about 2 minutes of one core's compilation. Its construction and
+# shapes are checked in tests/studies/test_tasks.py.
+@pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoidstandup", "walker2d"])
 def test_other_brax_tasks_step_with_their_shapes(name):
     """The Brax tasks that ``tests/sweeper/test_tasks_smoke.py`` does not train: the trainer's path
     is hopper's; what differs is the physics, stepped here."""

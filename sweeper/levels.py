@@ -1,0 +1,54 @@
+"""The compile level of a job's program: XLA's default, or the low level where compiling faster
+and training slower costs less in total for the job's budget.
+
+At the low level (``agents.run.LOW_LEVEL_OPTIONS``) breakout compiles in 10.4 s instead of 17.1 s
+and trains at 0.64x, hopper in 51.9 s instead of 74.8 s at 0.41x (``benchmarks/README.md``): it
+wins for programs that train for less than about 12 s and 16 s, the smoke and demo budgets and
+short TPE trials on a CPU, never at the paper's 1e7 steps. Which side a job is on comes from this
+host's calibration of the task (``sweeper.calibration``, written by ``sweeper plan``), which times
+both levels; without one, the default level. ``SWEEPER_COMPILE_LEVEL`` = ``auto`` (that choice,
+the default) | ``default`` | ``low`` overrides it.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Mapping
+
+ENV_VAR = "SWEEPER_COMPILE_LEVEL"
+SETTINGS = ("auto", "default", "low")
+
+
+def setting(env: Mapping[str, str] | None = None) -> str:
+    """``SWEEPER_COMPILE_LEVEL`` checked: ValueError names what is allowed."""
+    env = os.environ if env is None else env
+    value = env.get(ENV_VAR, "auto").strip().lower() or "auto"
+    if value not in SETTINGS:
+        raise ValueError(f"{ENV_VAR}={value!r} is not allowed; allowed: {', '.join(SETTINGS)}")
+    return value
+
+
+def faster_level(agent_steps: float, compile_default: float, rate_default: float, compile_low: float,
+                 rate_low: float) -> str:
+    """``'low'`` when compiling at the low level and then training ``agent_steps`` env steps (all
+    agents together) at its rate takes less time than at the default level, else ``'default'``.
+    Seconds and env steps per second; a rate of 0 (not measured) gives ``'default'``."""
+    if rate_default <= 0 or rate_low <= 0:
+        return "default"
+    low = compile_low + agent_steps / rate_low
+    return "low" if low < compile_default + agent_steps / rate_default else "default"
+
+
+def level_for(task: str, agent_steps: float, speedup: float = 1.0) -> str:
+    """The level of a job of ``task`` that trains ``agent_steps`` env steps (all agents) on devices
+    ``speedup`` times as fast as the calibration's one (see the module docstring)."""
+    chosen = setting()
+    if chosen != "auto":
+        return chosen
+    from sweeper.calibration import cached
+
+    cal = cached(task)
+    if cal is None:
+        return "default"
+    return faster_level(agent_steps / max(speedup, 1e-9), cal.compile_seconds, cal.train_rate, cal.low_compile_seconds,
+                        cal.low_train_rate)
