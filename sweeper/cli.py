@@ -25,8 +25,8 @@ PREFETCH_HELP = ("with --workers 1: compile the next trial's program on a backgr
                  "takes a core from training)")
 WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
                 "core); this process alone writes the storage, so SQLite stays safe")
-CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: as many as fit a device, "
-              "from the compiled program's memory analysis (an accelerator's free memory, a CPU's cache per core)")
+CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: on an accelerator as many as "
+              "fit its free memory (from the compiled program's memory analysis), on a CPU one")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
 
 

@@ -163,20 +163,27 @@ def _split(points: int, chunk: int, workers: int) -> list[int]:
     return sizes
 
 
+def _devices(cal: Calibration) -> int:
+    """The devices the calibration's process saw (``'gpu x8'``: 8), which one worker shards over."""
+    tail = cal.device.rsplit("x", 1)[-1]
+    return int(tail) if tail.isdigit() else 1
+
+
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
                   freeze_at: int, final_seeds: int, chunk: int | None, workers: int,
                   with_zero: bool = False, cores: int = 1, level: str = "auto") -> PipelinePlan:
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
     (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
-    ``chunk`` None (auto): the grid points whose agents fit a worker's devices, by the calibration's
-    bytes per agent and device budget (``sweeper.grids.fitting_units``). ``level``: the
-    ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.levels``)."""
+    ``chunk`` None (auto): one point on a CPU, else the grid points whose agents fit a worker's
+    devices, by the calibration's bytes per agent and device budget (``sweeper.grids.fitting_units``).
+    ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.levels``)."""
     timesteps = preset.timesteps_for(task)
     cpu = cal.device.startswith("cpu")
     speedup = float(cores) if workers == 1 and cpu else 1.0
     auto = chunk is None
-    if chunk is None:
-        chunk = fitting_units(cal.agent_bytes, S.SEEDS_PER_TRIAL, cal.budget_bytes, cores if workers == 1 and cpu else 1)
+    if chunk is None:  # as sweeper.runner.capacity chooses: one point per program on a CPU
+        chunk = 1 if cpu else fitting_units(cal.agent_bytes, S.SEEDS_PER_TRIAL, cal.budget_bytes,
+                                            _devices(cal) if workers == 1 else 1)
     fixed = all(name in sets for name in SHAPE_NAMES)
     stages = []
     if fixed:
@@ -209,8 +216,9 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
         f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",
     )
     if auto:
-        notes += (f"--chunk auto: {chunk} grid point(s) per program ({cal.agent_bytes / 2**20:.1f} MiB per agent "
-                  f"with the task's default shapes; budget {cal.budget or 'unknown'} per device); the sweep "
-                  "measures it again on the frozen base's shapes",)
+        why = ("a CPU trains a batch no faster than its points one after another" if cpu else
+               f"{cal.agent_bytes / 2**20:.1f} MiB per agent with the task's default shapes; budget "
+               f"{cal.budget or 'unknown'} per device; the sweep measures it again on the frozen base's shapes")
+        notes += (f"--chunk auto: {chunk} grid point(s) per program ({why})",)
     return PipelinePlan(task, preset.name, workers, trials, freeze_at, final_seeds, timesteps, tuple(stages), cal,
                         notes)

@@ -170,9 +170,12 @@ def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None
 
 def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     """How many units of ``agents_per_unit`` agents of ``cfg``'s static config one program should
-    train on this process's devices: the most whose agents fit the device budget
-    (``agents.memory``; ``sweeper.grids.fitting_units``). Compiles the one-unit program, whose
-    memory analysis gives the bytes per agent (a job of one unit then reuses it)."""
+    train on this process's devices. On an accelerator, the most whose agents fit the device
+    budget (``agents.memory``; ``sweeper.grids.fitting_units``): there a batch trains about as fast
+    as its slowest agent. On a CPU, one: a batch trains no faster than its agents one after another
+    (``benchmarks/README.md``, "Grids": chunks of 1 to 40 points within noise of each other), and
+    one unit of a grid or of finals is a baseline trial's agents, whose program is compiled already.
+    Compiles (or loads) the one-unit program, whose memory analysis gives the bytes per agent."""
     _ensure_compile_cache()
     from agents.run import agent_bytes, device_budget
     from sweeper.grids import fitting_units
@@ -180,7 +183,8 @@ def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     per_agent = agent_bytes(cfg.task.name, static_of(cfg), agents_per_unit, env_options(cfg),
                             compile_level(cfg, agents_per_unit))
     budget = device_budget()
-    units = fitting_units(per_agent, agents_per_unit, budget.bytes_per_device, budget.devices)
+    units = 1 if budget.platform == "cpu" else fitting_units(per_agent, agents_per_unit, budget.bytes_per_device,
+                                                             budget.devices)
     return Capacity(units, agents_per_unit, per_agent, budget)
 
 

@@ -1,4 +1,4 @@
-"""``agents.memory``: the bytes a compiled program holds and the device budget read from sysfs."""
+"""``agents.memory``: the bytes a compiled program holds, and the memory a device offers."""
 
 from __future__ import annotations
 
@@ -8,21 +8,19 @@ import jax.numpy as jnp
 from agents import memory
 
 
-def _cache(root, index: int, level: int, kind: str, size: str, cpus: str) -> None:
-    d = root / "cpu0" / "cache" / f"index{index}"
-    d.mkdir(parents=True)
-    for name, value in (("level", str(level)), ("type", kind), ("size", size), ("shared_cpu_list", cpus)):
-        (d / name).write_text(value + "\n")
+def test_available_memory_from_meminfo(tmp_path):
+    info = tmp_path / "meminfo"
+    info.write_text("MemTotal:       24683776 kB\nMemFree:         1000 kB\nMemAvailable:   16777216 kB\n")
+    assert memory.available_memory(str(info)) == 16 * 2**30
+    info.write_text("MemTotal: 1 kB\n")
+    assert memory.available_memory(str(info)) is None
+    assert memory.available_memory(str(tmp_path / "missing")) is None
 
 
-def test_the_last_level_cache_is_shared_among_its_cores(tmp_path):
-    _cache(tmp_path, 0, 1, "Data", "48K", "0")
-    _cache(tmp_path, 1, 1, "Instruction", "64K", "0")
-    _cache(tmp_path, 2, 2, "Unified", "2048K", "0")
-    _cache(tmp_path, 3, 3, "Unified", "32M", "0-3,8-11")
-    size, text = memory.cpu_cache_per_core(0, str(tmp_path / "cpu{core}" / "cache"))
-    assert size == 32 * 2**20 // 8 and text == "L3 cache 32768 KiB / 8 core(s)"
-    assert memory.cpu_cache_per_core(0, str(tmp_path / "missing{core}")) is None
+def test_a_cpu_budget_is_the_available_memory_over_its_devices():
+    budget = memory.device_budget()
+    assert budget.platform == "cpu" and budget.devices == len(jax.local_devices())
+    assert 0 < budget.bytes_per_device <= memory.available_memory() // budget.devices
 
 
 def test_program_bytes_count_arguments_outputs_and_temporaries_once():

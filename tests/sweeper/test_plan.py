@@ -61,17 +61,22 @@ def test_with_zero_adds_the_zero_axes():
 def test_auto_chunk_from_the_calibrated_bytes_per_agent():
     from dataclasses import replace
 
-    cal = replace(CAL, agent_bytes=10 * 2**20, budget_bytes=240 * 2**20, budget="L3 cache")
-    one = plan_pipeline("breakout", PRESETS["paper"], {}, cal, trials=600, freeze_at=500, final_seeds=64, chunk=None,
-                        workers=1, cores=2)
-    by = {s.stage: s for s in one.stages}
+    def plan(cal, workers):
+        p = plan_pipeline("breakout", PRESETS["paper"], {}, cal, trials=600, freeze_at=500, final_seeds=64,
+                          chunk=None, workers=workers)
+        return p, {s.stage: s for s in p.stages}
+
+    gpus = replace(CAL, device="gpu x2", agent_bytes=10 * 2**20, budget_bytes=240 * 2**20, budget="80% of 300 MiB")
+    one, by = plan(gpus, 1)
     # 2 devices x 24 agents of 10 MiB = 12 points of 4 seeds per program: 40 points in 4 jobs
     assert by["outer-lr grid"].jobs == 4 and by["biased-init grid"].jobs == 9 and by["finals"].jobs == 6
     assert any("--chunk auto: 12 grid point(s)" in n for n in one.notes)
-    # a worker of several has one device: 6 points per program
-    two = plan_pipeline("breakout", PRESETS["paper"], {}, cal, trials=600, freeze_at=500, final_seeds=64, chunk=None,
-                        workers=2, cores=2)
-    assert {s.stage: s for s in two.stages}["outer-lr grid"].jobs == 7
+    _, by = plan(gpus, 2)  # a worker of several has one device: 6 points per program
+    assert by["outer-lr grid"].jobs == 7
+    # a CPU trains one point per program: a baseline trial's program
+    cpu, by = plan(replace(gpus, device="cpu x1"), 1)
+    assert by["outer-lr grid"].jobs == 40 and by["outer-lr grid"].programs == 1  # 4 agents, as a trial
+    assert any("--chunk auto: 1 grid point(s)" in n for n in cpu.notes)
 
 
 def test_the_plan_prices_the_compile_level_the_sweep_would_choose():
@@ -120,7 +125,7 @@ def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     d = json.loads(out)
     assert d["agents"] == 92 and d["workers"] == 2 and d["trials"] == 3 and d["final_seeds"] == 4
     assert [s["agents"] for s in d["stages"]] == [12, 32, 16, 16, 16]  # the demo's counts
-    assert [s["jobs"] for s in d["stages"]][1:4] == [8, 4, 4]  # --chunk auto: 2 agents of 10 MiB fit 20 MiB: 1 point
+    assert [s["jobs"] for s in d["stages"]][1:4] == [8, 4, 4]  # --chunk auto on a CPU: one point per program
     assert d["wall_seconds_by_workers"]["2"] == d["wall_seconds"] and set(d["wall_seconds_by_workers"]) >= {"1", "2"}
     code, out = cli("plan", "--task", "breakout", "--preset", "quick", *sets)
     assert code == 0 and "estimated wall time with --workers 1" in out and "biased-init" in out
