@@ -1,8 +1,8 @@
 """``--workers K`` and several commands, with real training at the smoke budget (cartpole, tiny
 network): on SQLite one command with 3 training processes, on PostgreSQL 3 separate commands,
 and a mix of 2 commands with 2 workers each. Each gives a baseline of exactly N trials with N
-distinct configurations, a 40-point outer-lr grid with 160 rows, finals of exactly the requested
-seeds, and nothing left RUNNING. Also: a worker process that dies is replaced and its work done
+distinct configurations, a 40-point outer-lr grid with 160 rows, and nothing left RUNNING; the
+SQLite one also finals of exactly the requested seeds. Also: a worker process that dies is replaced and its work done
 again (fake trainer)."""
 
 from __future__ import annotations
@@ -22,14 +22,16 @@ N = 3
 SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE varies the 7 floats
 
 
-def _protocol(url: str, commands: list[list[str]]) -> None:
-    """Baseline, the outer-lr grid and finals, each stage by ``commands`` (extra args per command);
-    the processes share the session's compilation cache, as they would a machine's."""
+def _protocol(url: str, commands: list[list[str]], finals: bool = True) -> None:
+    """Baseline, the outer-lr grid and (``finals``) the finals, each stage by ``commands`` (extra args
+    per command); the processes share the session's compilation cache, as they would a machine's."""
     stages = [  # chunks of 10 points whatever the number of workers: one grid program, compiled once
         ["baseline", *SMOKE, "--trials", str(N), *SETS],
         ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N), "--chunk", "10"],
-        ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "4", "--trials", str(N), "--quiet"],
     ]
+    if finals:
+        stages.append(["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "4", "--trials", str(N),
+                       "--quiet"])
     for stage in stages:
         procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands]
         results = finish(procs, timeout=600)
@@ -38,7 +40,8 @@ def _protocol(url: str, commands: list[list[str]]) -> None:
     assert len(rows(url, study_name="cartpole/baseline", phase="sweep")) == 4 * N
     check_grid(url, "outer-lr")
     assert len(rows(url, study_name="cartpole/outer-lr", phase="sweep")) == 160
-    check_finals(url, ["outer-lr"], 4)
+    if finals:
+        check_finals(url, ["outer-lr"], 4)
     statuses = set(rows(url).status)
     assert statuses <= {"ok", "diverged"}
 
@@ -47,12 +50,15 @@ def test_one_command_with_three_workers_on_sqlite(tmp_path):
     _protocol(f"sqlite:///{tmp_path / 'sweeps.db'}", [["--workers", "3"]])
 
 
+# Finals by several commands on PostgreSQL are checked with the fake trainer
+# (test_concurrency.py: concurrent grids and finals, three concurrent pipelines); the real ones here
+# are the SQLite scenario's.
 def test_three_separate_commands_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [[], [], []])
+    _protocol(postgres.create_database(), [[], [], []], finals=False)
 
 
 def test_two_commands_with_two_workers_each_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]])
+    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]], finals=False)
 
 
 @pytest.mark.parametrize("storage", ["sqlite"])
