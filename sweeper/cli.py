@@ -20,9 +20,9 @@ app = typer.Typer(
 STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 TASK_HELP = "task name (see `sweeper tasks`)"
 METHOD_HELP = "baseline | outer-lr | outer-nesterov | biased-init"
-PREFETCH_HELP = ("with --workers 1: compile the next trial's program on a background thread while one trains "
-                 "(hides TPE's per-trial compiles; default: on where there is a GPU, off on a CPU, where it "
-                 "takes a core from training)")
+PREFETCH_HELP = ("each training process (this one with --workers 1) compiles its next job's program on a background "
+                 "thread while one trains (hides TPE's per-trial compiles; default: on where there is a GPU, off on "
+                 "a CPU, where it takes a core from training)")
 WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
                 "core); this process alone writes the storage, so SQLite stays safe")
 CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: on an accelerator as many as "

@@ -155,13 +155,17 @@ class FinalStage:
             return self.chunk
         if self.capacity is None:
             return free
-        key = runner.static_key(cfg)
-        if key not in self._fits:  # asked in trials' worth of agents: that program is compiled already
-            got = self.capacity(cfg, S.SEEDS_PER_TRIAL)
-            self._fits[key] = got.units * S.SEEDS_PER_TRIAL
-            self.progress("capacity", {"label": f"{self.task} finals", "units": self._fits[key], "unit": "agent",
-                                       "capacity": got})
-        return self._fits[key]
+        if not self._fits:  # every group at once, at the stage's first job, while every worker is idle
+            for plan in self.plans:
+                key = runner.static_key(plan.cfg)
+                if key in self._fits:
+                    continue
+                # asked in trials' worth of agents: that program is compiled already
+                got = self.capacity(plan.cfg, S.SEEDS_PER_TRIAL)
+                self._fits[key] = got.units * S.SEEDS_PER_TRIAL
+                self.progress("capacity", {"label": f"{self.task} finals", "units": self._fits[key], "unit": "agent",
+                                           "capacity": got})
+        return self._fits.get(runner.static_key(cfg), S.SEEDS_PER_TRIAL)
 
     def next_job(self, slots: int) -> Job | None:
         groups: dict[tuple, list[Plan]] = {}

@@ -15,14 +15,17 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import queue
 import shutil
 import signal
 import subprocess
+import threading
 import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any, Callable
 
+from agents.results import Capacity, DeviceBudget
 from sweeper import runner
 from sweeper.config import RunConfig
 from sweeper.errors import UsageError
@@ -69,12 +72,30 @@ def _placement(index: int) -> dict[str, str]:
 
 
 def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
-           capacity: Callable[..., runner.Capacity] = runner.capacity) -> None:
-    """A worker process: train the jobs it is sent, report segments and results, and answer
-    capacity questions about its devices, until told to stop."""
+           capacity: Callable[..., runner.Capacity] = runner.capacity,
+           prepare: Callable[..., float] | None = None) -> None:
+    """A worker process: train the jobs it is sent, in order, report segments and results, and
+    answer capacity questions about its devices, until told to stop. Messages are read as they
+    come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
+    program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
+    inbox: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                message = None
+            if prepare is not None and message is not None and message[0] == "train":
+                threading.Thread(target=_prepare_quietly, args=(prepare, message), daemon=True).start()
+            inbox.put(message)
+            if message is None:
+                return
+
+    threading.Thread(target=read, daemon=True, name="inbox").start()
     while True:
-        message = conn.recv()
+        message = inbox.get()
         if message is None:
             return
         if message[0] == "capacity":
@@ -94,26 +115,45 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
             conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
 
 
+def _prepare_quietly(prepare: Callable[..., float], message: tuple) -> None:
+    """Compile a sent job's program ahead of its turn; an error is raised again, where it belongs,
+    when the job trains."""
+    _, cfgs, seeds, program_steps = message
+    try:
+        prepare(cfgs, len(seeds), program_steps)
+    except Exception:  # noqa: BLE001 - see the docstring
+        pass
+
+
 @dataclass
 class _Slot:
     index: int
     process: Any
     conn: Connection
-    job: Job | None = None
+    job: Job | None = None  # training now
+    queued: Job | None = None  # sent, next in line (--prefetch)
 
 
 class ProcessExecutor:
-    """K worker processes (an Executor of ``sweeper.jobs``)."""
+    """K worker processes (an Executor of ``sweeper.jobs``).
+
+    With ``prefetch``, each worker also holds the next job while one trains and compiles its
+    program meanwhile (as ``InlineExecutor`` does in one process): on a machine of several GPUs,
+    no GPU idles through a new TPE shape's compilation. The waiting job holds its lease, so an
+    interrupt or a dead worker releases it with the running one."""
 
     def __init__(self, workers: int, progress: Progress = noop,
                  train: Callable[..., runner.BatchResult] | None = None,
-                 capacity: Callable[..., runner.Capacity] | None = None) -> None:
-        """``train``, ``capacity``: what the workers call, ``sweeper.runner``'s by default
-        (module-level functions: they travel to the workers by name)."""
+                 capacity: Callable[..., runner.Capacity] | None = None, prefetch: bool = False,
+                 prepare: Callable[..., float] | None = None) -> None:
+        """``train``, ``capacity``, ``prepare``: what the workers call, ``sweeper.runner``'s by
+        default (module-level functions: they travel to the workers by name)."""
         self._ctx = mp.get_context("spawn")
         self.progress = progress
         self._train = train or runner.train
         self._capacity = capacity or runner.capacity
+        self.prefetch = prefetch
+        self._prepare = (prepare or runner.prepare) if prefetch else None
         self._slots = [self._start(i) for i in range(workers)]
         self.replaced = 0
 
@@ -121,7 +161,7 @@ class ProcessExecutor:
         """Start worker ``index``. Its placement is in its environment from its first instruction
         (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity), name=f"sweeper-worker-{index}", daemon=True)
+        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity, self._prepare), name=f"sweeper-worker-{index}", daemon=True)
         placement = _placement(index)
         saved = {k: os.environ.get(k) for k in placement}
         os.environ.update(placement)
@@ -137,15 +177,25 @@ class ProcessExecutor:
         return _Slot(index, process, parent)
 
     def free(self) -> int:
-        return sum(s.job is None for s in self._slots)
+        idle = sum(s.job is None for s in self._slots)
+        return idle + (sum(s.job is not None and s.queued is None for s in self._slots) if self.prefetch else 0)
 
     def running(self) -> list[Job]:
-        return [s.job for s in self._slots if s.job is not None]
+        return [j for s in self._slots for j in (s.job, s.queued) if j is not None]
 
     def submit(self, job: Job) -> None:
-        slot = next(s for s in self._slots if s.job is None)
-        slot.job = job
+        """To an idle worker, else (``prefetch``) to the first busy one with no job waiting."""
+        slot = next((s for s in self._slots if s.job is None), None)
+        if slot is None:
+            slot = next(s for s in self._slots if s.queued is None and self.prefetch)
+            slot.queued = job
+        else:
+            slot.job = job
+            self._started(slot)
         slot.conn.send(("train", job.cfgs, job.seeds, job.program_steps))
+
+    def _started(self, slot: _Slot) -> None:
+        job = slot.job
         self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": slot.index,
                                  "segments": runner.static_of(job.cfgs[0]).evals})
 
@@ -153,8 +203,8 @@ class ProcessExecutor:
         """Asked of an idle worker (every worker has the same kind of device): it compiles the
         one-unit program, which stays in its caches for the job that follows."""
         slot = next((s for s in self._slots if s.job is None), None)
-        if slot is None:
-            raise RuntimeError("capacity: every worker is busy")
+        if slot is None:  # (the stages ask when they start, with every worker idle)
+            return Capacity(1, agents_per_unit, 0, DeviceBudget("unknown", 1, 0, "no idle worker to ask"))
         slot.conn.send(("capacity", cfg, agents_per_unit))
         while True:
             ready = wait([slot.conn, slot.process.sentinel])
@@ -196,10 +246,16 @@ class ProcessExecutor:
             if outcome is None and not slot.process.is_alive():
                 code = slot.process.exitcode
                 outcome = WorkerLost(f"worker process {slot.index} died (exit code {code}) while training {slot.job.label}")
+                if slot.queued is not None:
+                    done.append((slot.queued, WorkerLost(f"worker process {slot.index} died (exit code {code}) "
+                                                         f"with {slot.queued.label} waiting")))
+                    slot.queued = None
                 self._replace(slot)
             if outcome is not None:
                 done.append((slot.job, outcome))
-                slot.job = None
+                slot.job, slot.queued = slot.queued, None  # the worker goes on with the waiting job
+                if slot.job is not None:
+                    self._started(slot)
         return done
 
     def _replace(self, slot: _Slot) -> None:
@@ -212,7 +268,7 @@ class ProcessExecutor:
         """Stop every worker: idle ones when told, busy ones (an interrupted command) at once."""
         for slot in self._slots:
             try:
-                if slot.job is None and slot.process.is_alive():
+                if slot.job is None and slot.queued is None and slot.process.is_alive():
                     slot.conn.send(None)
                 else:
                     slot.process.terminate()

@@ -101,17 +101,15 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
 
 
 def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.AbstractContextManager[Executor]:
-    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process,
-    compiling the next job while one trains when ``prefetch`` (None: where there is a GPU)."""
+    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process;
+    each compiles its next job while one trains when ``prefetch`` (None: where there is a GPU)."""
+    from sweeper.pool import ProcessExecutor, gpu_count
+
+    if prefetch is None:
+        prefetch = gpu_count() > 0
     if workers <= 1:
-        if prefetch is None:
-            from sweeper.pool import gpu_count
-
-            prefetch = gpu_count() > 0
         return contextlib.nullcontext(InlineExecutor(prefetch=prefetch))
-    from sweeper.pool import ProcessExecutor
-
-    return ProcessExecutor(workers)
+    return ProcessExecutor(workers, prefetch=prefetch)
 
 
 def methods_arg(method: str) -> list[str]:

@@ -12,7 +12,9 @@ shape it (they reach subprocesses too):
 * ``FAKE_DIVERGE_LATE_ABOVE``: agents whose ``outer_lr`` exceeds this diverge after their first
   evaluation: status 'diverged', a step recorded, but a finite final return (their best earlier);
 * ``FAKE_CAPACITY``: the units per program that ``fake_capacity`` answers (``--chunk auto``),
-  default 40 (a whole smoke grid, as the fixed default was).
+  default 40 (a whole smoke grid, as the fixed default was);
+* ``FAKE_EVENTS_LOG``: a file that gets a line per training start and end and per ``fake_prepare``
+  (event, pid, main thread or not, time).
 
 ``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
 (with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
@@ -43,6 +45,7 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
     none = os.environ.get("FAKE_NO_SCORE") == "1"
     late = os.environ.get("FAKE_DIVERGE_LATE_ABOVE")
     steps = [static.batch_size * static.iters_per_eval * (i + 1) for i in range(static.evals)]
+    _log("train-start")
     for i, step in enumerate(steps):
         time.sleep(delay / static.evals)
         if on_segment is not None:
@@ -59,6 +62,7 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
             seed=int(seed), final_return=final, status="diverged" if diverged else "ok", eval_steps=tuple(steps),
             eval_returns=tuple(returns), diverged_step=(steps[0] + 1 if not unscored else steps[0]) if diverged else None))
     used = static.used_timesteps
+    _log("train-end")
     return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
 
 
@@ -68,19 +72,28 @@ def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
     return Capacity(units, agents_per_unit, 1 << 20, DeviceBudget("cpu", 1, units * agents_per_unit << 20, "fake"))
 
 
+def _log(event: str) -> None:
+    path = os.environ.get("FAKE_EVENTS_LOG")
+    if path:
+        import threading
+
+        main = threading.current_thread() is threading.main_thread()
+        with open(path, "a") as f:
+            f.write(f"{event} {os.getpid()} {'main' if main else 'thread'} {time.time():.6f}\n")
+
+
+def fake_prepare(configs, agents: int, program_steps=None) -> float:
+    """A stand-in for ``sweeper.runner.prepare`` that only notes when it ran (``FAKE_EVENTS_LOG``)."""
+    _log("prepare")
+    return 0.0
+
+
 def install() -> None:
     from sweeper import runner
 
     runner.train = fake_train
     runner.capacity = fake_capacity
-
-
-def patch(monkeypatch) -> None:
-    """``install`` for one test (undone after it)."""
-    from sweeper import runner
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    runner.prepare = fake_prepare
 
 
 if __name__ == "__main__":

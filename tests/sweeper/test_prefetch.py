@@ -1,6 +1,7 @@
 """``--prefetch``: the next trial's program compiles on another thread while one trains, and
 nothing about exactly-once changes (the fake trainer stands in for training)."""
 
+import os
 import threading
 import time
 
@@ -82,3 +83,62 @@ def test_an_interrupt_releases_the_waiting_trial_too(tmp_path, monkeypatch, even
         monkeypatch.setattr(runner, "train", fake_train)
         sweeps.run_baseline(st, "cartpole", 3, OPTIONS, executor=InlineExecutor(prefetch=True))
     assert sum(t.state == TrialState.COMPLETE for t in _trials(url)) == 3
+
+
+def _events(path) -> list[tuple[str, int, str, float]]:
+    out = []
+    for line in path.read_text().splitlines():
+        event, pid, thread, t = line.split()
+        out.append((event, int(pid), thread, float(t)))
+    return out
+
+
+def test_each_worker_process_compiles_its_next_trial_while_one_trains(tmp_path, monkeypatch):
+    from sweeper.pool import ProcessExecutor
+    from tests.sweeper.fake_trainer import fake_capacity, fake_prepare
+
+    log = tmp_path / "events"
+    monkeypatch.setenv("FAKE_EVENTS_LOG", str(log))
+    monkeypatch.setenv("FAKE_TRAIN_SECONDS", "1.0")
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    with open_storage(url) as st, ProcessExecutor(2, train=fake_train, capacity=fake_capacity, prefetch=True,
+                                                  prepare=fake_prepare) as ex:
+        sweeps.run_baseline(st, "cartpole", 6, OPTIONS, executor=ex)
+    assert [t.state for t in _trials(url)] == [TrialState.COMPLETE] * 6  # exactly the target, none left RUNNING
+    events = _events(log)
+    assert len({pid for _, pid, _, _ in events}) == 2 and os.getpid() not in {pid for _, pid, _, _ in events}
+    prepares = [e for e in events if e[0] == "prepare"]
+    assert len(prepares) == 6 and all(thread == "thread" for _, _, thread, _ in prepares)  # off the main thread
+    # some trial's program was prepared while its worker was still training the one before
+    spans = {pid: [] for _, pid, _, _ in events}
+    starts = {}
+    for event, pid, _, t in events:
+        if event == "train-start":
+            starts[pid] = t
+        elif event == "train-end":
+            spans[pid].append((starts.pop(pid), t))
+    assert any(a < t < b for _, pid, _, t in prepares for a, b in spans[pid])
+
+
+def test_a_dead_worker_gives_back_its_waiting_trial_too(tmp_path, monkeypatch):
+    import signal
+
+    from sweeper.pool import ProcessExecutor
+    from tests.sweeper.fake_trainer import fake_capacity, fake_prepare
+
+    monkeypatch.setenv("FAKE_TRAIN_SECONDS", "2.0")
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    killed = []
+
+    def kill_once(event: str, fields: dict) -> None:
+        if event == "segment" and not killed and len(ex.running()) == 2:  # one training, one waiting
+            killed.append(ex._slots[0].process.pid)
+            os.kill(killed[0], signal.SIGKILL)
+
+    with open_storage(url) as st, ProcessExecutor(1, train=fake_train, capacity=fake_capacity, prefetch=True,
+                                                  prepare=fake_prepare) as ex:
+        sweeps.run_baseline(st, "cartpole", 3, OPTIONS, progress=kill_once, executor=ex)
+    trials = _trials(url)
+    assert killed and sum(t.state == TrialState.COMPLETE for t in trials) == 3
+    failed = [t for t in trials if t.state == TrialState.FAIL]
+    assert len(failed) == 2 and all(t.user_attrs["failure"] == "worker process died" for t in failed)
