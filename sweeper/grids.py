@@ -172,8 +172,9 @@ class GridStage:
                 raise
         if not units:
             return None
-        program_steps = len(self.points) * S.SEEDS_PER_TRIAL * runner.used_timesteps(cfgs[0])  # one program, all chunks
-        return Job("sweep", cfgs, seeds, units, label=f"{name}: {len(units)} point(s)", program_steps=program_steps)
+        program_steps = len(self.points) * S.SEEDS_PER_TRIAL * runner.used_timesteps(cfgs[0])  # all chunks' program
+        return Job("sweep", cfgs, seeds, units, label=f"{name}: {len(units)} point(s)",
+                   program_steps=program_steps)
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:
         if store(self.storage, self.worker, job, result):

@@ -161,7 +161,8 @@ class ProcessExecutor:
         """Start worker ``index``. Its placement is in its environment from its first instruction
         (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity, self._prepare), name=f"sweeper-worker-{index}", daemon=True)
+        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity, self._prepare),
+                                    name=f"sweeper-worker-{index}", daemon=True)
         placement = _placement(index)
         saved = {k: os.environ.get(k) for k in placement}
         os.environ.update(placement)
