@@ -18,8 +18,8 @@ from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
 from sweeper.config import RunConfig, env_options, traced_values
 
-__all__ = ["AgentResult", "BatchResult", "Capacity", "SegmentProgress", "capacity", "compile_cache_dir", "describe_env", "static_of",
-           "train", "static_key"]
+__all__ = ["AgentResult", "BatchResult", "Capacity", "SegmentProgress", "capacity", "compile_cache_dir", "describe_env",
+           "static_of", "train", "static_key"]
 
 CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
 _CACHE_OFF = ("off", "0", "false", "no", "none")
@@ -203,17 +203,19 @@ def calibrate(cfg: RunConfig, agents: int = 4) -> dict:
     low = train([cfg] * agents, list(range(agents)), level="low")
     import jax
 
+    def train_rate(r: BatchResult) -> float:  # env steps per second of all agents, evaluations excluded
+        return agents * r.total_timesteps / max(r.train_seconds - r.eval_seconds, 1e-9)
+
     episodes = cfg.preset.num_evals * cfg.preset.eval_episodes + cfg.preset.final_eval_episodes
-    learn_s = max(result.train_seconds - result.eval_seconds, 1e-9)
     memory = capacity(cfg, agents)
     return {
         "low_compile_seconds": low.compile_seconds,
-        "low_train_rate": agents * low.total_timesteps / max(low.train_seconds - low.eval_seconds, 1e-9),
+        "low_train_rate": train_rate(low),
         "agent_bytes": memory.agent_bytes,
         "budget_bytes": memory.budget.bytes_per_device,
         "budget": memory.budget.source,
         "compile_seconds": result.compile_seconds,
-        "train_rate": agents * result.total_timesteps / learn_s,
+        "train_rate": train_rate(result),
         "episode_cost": result.eval_seconds / (agents * episodes),
         "agents": agents,
         "timesteps": result.total_timesteps,
