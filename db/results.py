@@ -13,7 +13,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
 from sqlalchemy import Engine, delete, func, insert, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
@@ -33,6 +32,8 @@ from db.storage import (
 )
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from db.leases import LeaseStore
 
 CHUNK = 500
@@ -368,6 +369,8 @@ class ResultsDB:
         if method is not None:
             stmt = stmt.where(Run.method == method)
         rows = self._read(lambda s: [tuple(r) for r in s.execute(stmt)])
+        import pandas as pd  # here, not at the top: a training or sweep process never needs it (0.6 s)
+
         frame = pd.DataFrame(rows, columns=list(self._run_columns)).reindex(columns=list(RUN_COLUMNS))
         frame = frame.astype(
             {
@@ -400,6 +403,8 @@ class ResultsDB:
                 return out
 
             rows = self._read(fetch)
+        import pandas as pd
+
         frame = pd.DataFrame(rows, columns=list(EVALUATION_COLUMNS))
         return frame.astype({"run_id": "int64", "step": "int64", "mean_return": "float64"})
 

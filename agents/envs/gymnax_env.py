@@ -7,18 +7,37 @@ float32 vectors for the MLP (the paper's library default network for discrete ta
 
 from __future__ import annotations
 
-import gymnax
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 import jax
 import jax.numpy as jnp
 
+from agents.envs.bare_packages import import_module
 from agents.envs.types import Discrete, Env, EnvStep
 from studies.tasks import TaskSpec
 
+# gymnax's environment classes of the tasks (what ``gymnax.make`` maps their ids to), imported
+# without gymnax's package __init__, which imports matplotlib, seaborn and pandas (2 s per process)
+CLASSES = {
+    "CartPole-v1": ("classic_control.cartpole", "CartPole"),
+    "Asterix-MinAtar": ("minatar.asterix", "MinAsterix"),
+    "Breakout-MinAtar": ("minatar.breakout", "MinBreakout"),
+    "Freeway-MinAtar": ("minatar.freeway", "MinFreeway"),
+    "SpaceInvaders-MinAtar": ("minatar.space_invaders", "MinSpaceInvaders"),
+}
+
+
+def environment_class(env_id: str) -> type:
+    """gymnax's class for ``env_id`` (one of ``CLASSES``)."""
+    try:
+        module, name = CLASSES[env_id]
+    except KeyError:
+        raise ValueError(f"gymnax environment {env_id!r} is not supported; allowed: {', '.join(CLASSES)}") from None
+    return getattr(import_module(f"gymnax.environments.{module}", ("gymnax", "gymnax.environments")), name)
+
 
 def make(task: TaskSpec, options: dict) -> Env:
-    env, params = gymnax.make(task.env_id)
-    params = params.replace(max_steps_in_episode=task.time_limit)
+    env = environment_class(task.env_id)()
+    params = env.default_params.replace(max_steps_in_episode=task.time_limit)
     obs_shape = tuple(env.observation_space(params).shape)
     n = int(env.num_actions)
     flat = (int(jnp.prod(jnp.array(obs_shape))),)
