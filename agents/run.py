@@ -21,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents import checkpoint as ckpt
-from agents import memory
+from agents import memory, program_store
 from agents.config import HParams, StaticConfig
 from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress
-from agents.envs import Env, make_env
+from agents.envs import Env, import_library, make_env
 from agents.trainer import Evaluation, TrainState, make_trainer
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from studies import tasks as task_registry
@@ -81,12 +81,19 @@ LOW_LEVEL_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expe
 def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default") -> _Programs:
     """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured), with the
     agents axis sharded over the local devices where there are several (``agent_sharding``), at
-    compile ``level`` (``COMPILE_LEVELS``: XLA's default, or ``LOW_LEVEL_OPTIONS``)."""
+    compile ``level`` (``COMPILE_LEVELS``: XLA's default, or ``LOW_LEVEL_OPTIONS``). Programs
+    compiled before, in this process's setting, load whole from ``agents.program_store`` instead
+    (then the environment is not even built); the compile time is then the load time."""
     if level not in COMPILE_LEVELS:
         raise ValueError(f"compile level {level!r} is not allowed; allowed: {', '.join(COMPILE_LEVELS)}")
-    tr = make_trainer(_env(task, options), static)
     t0 = time.perf_counter()
     sharding = agent_sharding()
+    stored_key = program_store.key(task, options, static, n_agents, level, sharding)
+    import_library(task_registry.get(task))
+    stored = program_store.load(stored_key)
+    if stored is not None:  # built, traced and compiled before: no environment, tracing or compile
+        return _Programs(*stored, time.perf_counter() - t0)
+    tr = make_trainer(_env(task, options), static)
 
     compiler_options = LOW_LEVEL_OPTIONS if level == "low" else None  # per program: the process's flags stay
 
@@ -110,7 +117,9 @@ def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, le
         evaluate_final = evaluate  # the same loop: compiled once
     else:
         evaluate_final = build(tr.evaluate_final_chunk, state.params.actor, k_eval)
-    return _Programs(init, segment, evaluate, record, final_keys, evaluate_final, time.perf_counter() - t0)
+    programs = (init, segment, evaluate, record, final_keys, evaluate_final)
+    program_store.save(stored_key, programs)
+    return _Programs(*programs, time.perf_counter() - t0)
 
 
 _compile_locks: dict[tuple, threading.Lock] = {}

@@ -36,4 +36,15 @@ def make_env(task: TaskSpec, options: dict | None = None) -> Env:
     return dataclasses.replace(env, truncation=truncation)
 
 
-__all__ = ["Box", "Discrete", "Env", "EnvStep", "make_env"]
+def import_library(task: TaskSpec) -> None:
+    """Import the environment classes of ``task`` without building it: what a stored program
+    (``agents.program_store``) needs to unpickle its state's types. For gymnax, only the task's
+    class's module (``gymnax_env.environment_class``): a plain import would run gymnax's package
+    ``__init__`` (2 s); Brax's and Jumanji's modules import as usual."""
+    if task.source == "gymnax":
+        from agents.envs import gymnax_env
+
+        gymnax_env.environment_class(task.env_id)
+
+
+__all__ = ["Box", "Discrete", "Env", "EnvStep", "import_library", "make_env"]

@@ -1,0 +1,114 @@
+"""Whole compiled trainer programs on disk, so that a process meeting one compiled before starts
+training at once.
+
+JAX's persistent compilation cache (``agents.compile_cache``) saves XLA's compile, but it keys its
+entries on the lowered program: a process must still build the environment, trace and lower every
+program to look one up. For a tiny cartpole trainer that is about 4 s of each process's start, for
+hopper about 15 s (Brax's import and system build, then tracing its physics), paid again by every
+``--workers`` process, resumed command and final-seed batch. This store keeps the serialized
+executables of one trainer (``jax.experimental.serialize_executable``) under a key of everything
+that decides them: the trainer's static config, agents, compile level and options (the caller's
+``parts``), and this process's :func:`fingerprint`: the source of ``agents`` and ``studies``, the
+versions of JAX and the environment libraries, ``XLA_FLAGS``, the JAX settings that change
+programs, and the devices. Any change to those is a new key; a stale entry is never loaded.
+
+It lives in ``programs/`` inside the compilation cache's directory and is on exactly when that
+cache is. An unreadable entry is a miss (and is removed); a failed write is skipped. Entries are
+executables for this host, written by this user: as with JAX's cache, do not load another's
+(``deserialize_and_load`` is not safe on untrusted input).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+import jax
+from jax.experimental.serialize_executable import deserialize_and_load, serialize
+
+from agents import compile_cache
+
+FORMAT = 1
+# the packages whose code or version decides a trainer's programs
+_SOURCE_PACKAGES = ("agents", "studies")
+_LIBRARIES = ("jax", "jaxlib", "flax", "optax", "gymnax", "brax", "jumanji", "mujoco", "numpy")
+
+
+def _version(package: str) -> str:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "-"
+
+
+@functools.lru_cache(maxsize=1)
+def fingerprint() -> str:
+    """What, besides a program's own key, decides its executable in this process (hex sha256)."""
+    h = hashlib.sha256(f"format {FORMAT}\n".encode())
+    for package in _LIBRARIES:
+        h.update(f"{package}={_version(package)}\n".encode())
+    h.update(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}\n".encode())
+    for name in ("jax_enable_x64", "jax_default_matmul_precision", "jax_default_prng_impl", "jax_threefry_partitionable"):
+        h.update(f"{name}={getattr(jax.config, name, None)}\n".encode())
+    h.update(repr([(d.platform, d.device_kind, d.id) for d in jax.local_devices()]).encode())
+    root = Path(__file__).resolve().parents[1]
+    for package in _SOURCE_PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def key(*parts: object) -> str:
+    """The store's key of the programs that ``parts`` (their reprs must be stable) decide here."""
+    return hashlib.sha256((repr(parts) + fingerprint()).encode()).hexdigest()
+
+
+def directory() -> Path | None:
+    """``programs/`` under the compilation cache's directory; None when that cache is off."""
+    root = compile_cache.enabled_path()
+    return None if not root else Path(root) / "programs"
+
+
+def load(k: str) -> list | None:
+    """The compiled programs stored under ``k`` (``jax.stages.Compiled``, in the order saved), or
+    None: no store, no entry, or an entry that cannot be loaded (then removed)."""
+    folder = directory()
+    path = None if folder is None else folder / f"{k}.pkl"
+    if path is None or not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as f:
+            stored = pickle.load(f)
+        return [deserialize_and_load(blob, in_tree, out_tree) for blob, in_tree, out_tree in stored]
+    except Exception:  # noqa: BLE001 - a cache: whatever is wrong with the entry, compile instead
+        path.unlink(missing_ok=True)
+        return None
+
+
+def save(k: str, programs: Sequence) -> bool:
+    """Store ``programs`` under ``k`` (written whole, then renamed into place); False where there is
+    no store or the programs or the disk refuse it (the caller has its programs either way)."""
+    folder = directory()
+    if folder is None:
+        return False
+    try:
+        blob = pickle.dumps([serialize(p) for p in programs], protocol=pickle.HIGHEST_PROTOCOL)
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".pkl")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, folder / f"{k}.pkl")
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except Exception:  # noqa: BLE001 - a cache: the programs are compiled and in use regardless
+        return False
+    return True

@@ -1,0 +1,106 @@
+"""Whole compiled programs on disk (``agents/program_store.py``): keys, a round trip, a broken
+entry, and a second process that trains from the stored programs without tracing or compiling."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from agents import compile_cache, program_store
+from tests.sweeper.workers import REPO
+
+
+@pytest.fixture
+def store(tmp_path, monkeypatch):
+    """The store inside a compilation cache directory of this test only."""
+    monkeypatch.setattr(compile_cache, "enabled_path", lambda: str(tmp_path / "xla"))
+    return tmp_path / "xla" / "programs"
+
+
+def _compiled(scale: float):
+    return jax.jit(lambda x: x * scale + 1.0).lower(jax.ShapeDtypeStruct((3,), jnp.float32)).compile()
+
+
+def test_keys_differ_by_every_part_and_by_the_xla_flags(monkeypatch):
+    assert program_store.key("cartpole", 4) == program_store.key("cartpole", 4)
+    assert len({program_store.key("cartpole", 4), program_store.key("cartpole", 8), program_store.key("hopper", 4)}) == 3
+    before = program_store.fingerprint.__wrapped__()
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=true")
+    assert program_store.fingerprint.__wrapped__() != before
+
+
+def test_saved_programs_load_and_compute_the_same(store):
+    programs = [_compiled(2.0), _compiled(3.0)]
+    assert program_store.save("k", programs)
+    assert [p.name for p in store.iterdir()] == ["k.pkl"]  # no temporary file left
+    loaded = program_store.load("k")
+    x = jnp.arange(3.0)
+    for p, q in zip(programs, loaded):
+        np.testing.assert_array_equal(np.asarray(p(x)), np.asarray(q(x)))
+    assert program_store.load("other") is None
+
+
+def test_a_broken_entry_is_a_miss_and_is_removed(store):
+    assert program_store.save("k", [_compiled(2.0)])
+    (store / "k.pkl").write_bytes(b"not a pickle")
+    assert program_store.load("k") is None
+    assert not (store / "k.pkl").exists()
+
+
+def test_no_compilation_cache_means_no_store(monkeypatch):
+    monkeypatch.setattr(compile_cache, "enabled_path", lambda: None)
+    assert program_store.directory() is None
+    assert program_store.save("k", [_compiled(2.0)]) is False and program_store.load("k") is None
+
+
+_TRAIN = r"""
+import json
+import jax
+events = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: events.append(event) if event.endswith("backend_compile_duration") else None)
+jax.monitoring.register_event_listener(
+    lambda event, **kw: events.append(event) if "compilation_cache" in event else None)
+from sweeper import runner
+from sweeper.config import resolve
+sets = ["num_envs=4", "rollout_length=8", "num_epochs=1", "num_minibatches=2", "num_layers=1", "hidden_size=8"]
+cfg = resolve("cartpole", "baseline", "smoke", sets)
+res = runner.train([cfg, cfg], [0, 1])
+print(json.dumps({"events": events, "returns": [a.final_return for a in res.agents]}))
+"""
+
+
+def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_path):
+    """First: compiles (and fills both caches). Second: the trainer's programs neither compile nor
+    are looked up in JAX's cache (only small ops around them compile), the same returns. With the store emptied: JAX's cache again (hits, no backend compile)."""
+    env = {**os.environ, "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla")}
+
+    def run() -> dict:
+        out = subprocess.run([sys.executable, "-c", _TRAIN], cwd=REPO, env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr[-2000:]
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    def compiles(r: dict) -> int:  # the trainer's programs and the small ops around them
+        return sum(e.endswith("backend_compile_duration") for e in r["events"])
+
+    def lookups(r: dict) -> int:  # programs that took long enough to compile to be looked up
+        return sum(e.endswith(("cache_hits", "cache_misses")) for e in r["events"])
+
+    first = run()
+    assert lookups(first) > 0
+    assert len(os.listdir(tmp_path / "xla" / "programs")) == 1
+    second = run()
+    assert lookups(second) == 0 and compiles(second) <= compiles(first) - 5  # the 5 programs: not compiled
+    assert second["returns"] == first["returns"]
+    for entry in (tmp_path / "xla" / "programs").iterdir():
+        entry.unlink()
+    third = run()
+    assert any(e.endswith("cache_hits") for e in third["events"]) and third["returns"] == first["returns"]
