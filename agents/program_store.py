@@ -13,9 +13,12 @@ versions of JAX and the environment libraries, ``XLA_FLAGS``, the JAX settings t
 programs, and the devices. Any change to those is a new key; a stale entry is never loaded.
 
 It lives in ``programs/`` inside the compilation cache's directory and is on exactly when that
-cache is. An unreadable entry is a miss (and is removed); a failed write is skipped. Entries are
+cache is, holding at most ``SWEEPER_PROGRAM_STORE_MB`` (default 2 GiB; the least recently used
+entries go first). An unreadable entry is a miss (and is removed); a failed write is skipped. Entries are
 executables for this host, written by this user: as with JAX's cache, do not load another's
 (``deserialize_and_load`` is not safe on untrusted input).
+
+Importing it imports no JAX (the command line checks ``max_bytes`` before any work); its functions do.
 """
 
 from __future__ import annotations
@@ -26,16 +29,15 @@ import importlib.metadata
 import os
 import pickle
 import tempfile
+import threading
 from pathlib import Path
-from typing import Sequence
-
-from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
-import jax
-from jax.experimental.serialize_executable import deserialize_and_load, serialize
-
-from agents import compile_cache
+from typing import Mapping, Sequence
 
 FORMAT = 1
+# the store's size on disk at most (oldest-used entries go first): a TPE sweep meets a new shape per
+# trial, and each entry holds a trainer's executables (a few MB; tens for Brax)
+MAX_BYTES_ENV_VAR = "SWEEPER_PROGRAM_STORE_MB"
+DEFAULT_MAX_BYTES = 2 * 1024**3
 # the packages whose code or version decides a trainer's programs
 _SOURCE_PACKAGES = ("agents", "studies")
 _LIBRARIES = ("jax", "jaxlib", "flax", "optax", "gymnax", "brax", "jumanji", "mujoco", "numpy")
@@ -51,6 +53,9 @@ def _version(package: str) -> str:
 @functools.lru_cache(maxsize=1)
 def fingerprint() -> str:
     """What, besides a program's own key, decides its executable in this process (hex sha256)."""
+    from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+    import jax
+
     h = hashlib.sha256(f"format {FORMAT}\n".encode())
     for package in _LIBRARIES:
         h.update(f"{package}={_version(package)}\n".encode())
@@ -65,6 +70,31 @@ def fingerprint() -> str:
     return h.hexdigest()
 
 
+_local = threading.local()
+_listening = threading.Lock()
+_listener_added = False
+
+
+def _on_event(event: str, **_: object) -> None:
+    if event.endswith("/compilation_cache/cache_hits"):
+        _local.hits = getattr(_local, "hits", 0) + 1
+
+
+def cache_hits_here() -> int:
+    """Programs this thread has loaded from JAX's persistent cache so far. An executable loaded
+    from there must not be stored: on XLA:CPU it serializes without its compiled functions, and the
+    entry would fail at its first call ("Function ... not found"); so ``agents.run`` stores a
+    trainer only when building it loaded nothing from that cache (measured on jaxlib 0.10.2)."""
+    global _listener_added
+    with _listening:
+        if not _listener_added:
+            import jax
+
+            jax.monitoring.register_event_listener(_on_event)
+            _listener_added = True
+    return getattr(_local, "hits", 0)
+
+
 def key(*parts: object) -> str:
     """The store's key of the programs that ``parts`` (their reprs must be stable) decide here."""
     return hashlib.sha256((repr(parts) + fingerprint()).encode()).hexdigest()
@@ -72,6 +102,8 @@ def key(*parts: object) -> str:
 
 def directory() -> Path | None:
     """``programs/`` under the compilation cache's directory; None when that cache is off."""
+    from agents import compile_cache
+
     root = compile_cache.enabled_path()
     return None if not root else Path(root) / "programs"
 
@@ -83,13 +115,52 @@ def load(k: str) -> list | None:
     path = None if folder is None else folder / f"{k}.pkl"
     if path is None or not path.is_file():
         return None
+    from jax.experimental.serialize_executable import deserialize_and_load
+
     try:
         with open(path, "rb") as f:
             stored = pickle.load(f)
-        return [deserialize_and_load(blob, in_tree, out_tree) for blob, in_tree, out_tree in stored]
+        programs = [deserialize_and_load(blob, in_tree, out_tree) for blob, in_tree, out_tree in stored]
     except Exception:  # noqa: BLE001 - a cache: whatever is wrong with the entry, compile instead
         path.unlink(missing_ok=True)
         return None
+    try:
+        os.utime(path)  # used now: the last to be pruned
+    except OSError:
+        pass
+    return programs
+
+
+def max_bytes(env: Mapping[str, str] | None = None) -> int:
+    """The store's size limit: ``SWEEPER_PROGRAM_STORE_MB`` (megabytes, 0 keeps nothing) or 2 GiB.
+    ValueError names what is allowed."""
+    text = (os.environ if env is None else env).get(MAX_BYTES_ENV_VAR, "").strip()
+    if not text:
+        return DEFAULT_MAX_BYTES
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = -1.0
+    if not mb >= 0 or mb == float("inf"):
+        raise ValueError(f"{MAX_BYTES_ENV_VAR}={text!r} is not allowed; allowed: a number of megabytes >= 0")
+    return int(mb * 1024**2)
+
+
+def prune(folder: Path, limit: int) -> None:
+    """Remove the least recently used entries of ``folder`` until the rest fit ``limit`` bytes."""
+    entries = []
+    for path in folder.glob("*.pkl"):
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        entries.append((st.st_mtime, st.st_size, path))
+    total = sum(size for _, size, _ in entries)
+    for _, size, path in sorted(entries, key=lambda e: e[0]):
+        if total <= limit:
+            return
+        path.unlink(missing_ok=True)
+        total -= size
 
 
 def save(k: str, programs: Sequence) -> bool:
@@ -98,6 +169,8 @@ def save(k: str, programs: Sequence) -> bool:
     folder = directory()
     if folder is None:
         return False
+    from jax.experimental.serialize_executable import serialize
+
     try:
         blob = pickle.dumps([serialize(p) for p in programs], protocol=pickle.HIGHEST_PROTOCOL)
         folder.mkdir(parents=True, exist_ok=True)
@@ -109,6 +182,7 @@ def save(k: str, programs: Sequence) -> bool:
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+        prune(folder, max_bytes())
     except Exception:  # noqa: BLE001 - a cache: the programs are compiled and in use regardless
         return False
-    return True
+    return (folder / f"{k}.pkl").exists()

@@ -93,6 +93,7 @@ def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, le
     stored = program_store.load(stored_key)
     if stored is not None:  # built, traced and compiled before: no environment, tracing or compile
         return _Programs(*stored, time.perf_counter() - t0)
+    cache_hits = program_store.cache_hits_here()
     tr = make_trainer(_env(task, options), static)
 
     compiler_options = LOW_LEVEL_OPTIONS if level == "low" else None  # per program: the process's flags stay
@@ -118,7 +119,8 @@ def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, le
     else:
         evaluate_final = build(tr.evaluate_final_chunk, state.params.actor, k_eval)
     programs = (init, segment, evaluate, record, final_keys, evaluate_final)
-    program_store.save(stored_key, programs)
+    if program_store.cache_hits_here() == cache_hits:  # compiled here, none loaded from JAX's cache
+        program_store.save(stored_key, programs)
     return _Programs(*programs, time.perf_counter() - t0)
 
 

@@ -240,10 +240,12 @@ def report(
 
 def _check_environment() -> None:
     """Settings read from the environment, checked before any work (a UsageError names the allowed)."""
+    from agents import program_store
     from sweeper import levels
 
     try:
         levels.setting()
+        program_store.max_bytes()
     except ValueError as e:
         raise UsageError(str(e)) from None
 

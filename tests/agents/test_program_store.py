@@ -79,7 +79,8 @@ print(json.dumps({"events": events, "returns": [a.final_return for a in res.agen
 
 def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_path):
     """First: compiles (and fills both caches). Second: the trainer's programs neither compile nor
-    are looked up in JAX's cache (only small ops around them compile), the same returns. With the store emptied: JAX's cache again (hits, no backend compile)."""
+    are looked up in JAX's cache (only small ops around them compile), the same returns. With the
+    store emptied: JAX's cache again, and nothing stored from it."""
     env = {**os.environ, "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla")}
 
     def run() -> dict:
@@ -104,3 +105,36 @@ def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_
         entry.unlink()
     third = run()
     assert any(e.endswith("cache_hits") for e in third["events"]) and third["returns"] == first["returns"]
+    # programs loaded from JAX's cache are not stored: on XLA:CPU they serialize without their
+    # compiled functions, and a later process failed with "Function ... not found" on them
+    assert not list((tmp_path / "xla" / "programs").iterdir())
+    assert run()["returns"] == first["returns"]
+
+
+def test_the_store_keeps_to_its_size_dropping_the_least_recently_used(store, monkeypatch):
+    for k in ("a", "b", "c"):
+        assert program_store.save(k, [_compiled(2.0)])
+    size = (store / "a.pkl").stat().st_size
+    for age, k in enumerate(("b", "a", "c")):  # b used longest ago, then a, then c
+        os.utime(store / f"{k}.pkl", (1000 + age, 1000 + age))
+    program_store.load("a")  # used now
+    program_store.prune(store, 2 * size)
+    assert sorted(p.name for p in store.iterdir()) == ["a.pkl", "c.pkl"]
+    monkeypatch.setenv(program_store.MAX_BYTES_ENV_VAR, "0")
+    assert program_store.save("d", [_compiled(2.0)]) is False and not list(store.iterdir())
+
+
+def test_the_size_limit_reads_megabytes():
+    assert program_store.max_bytes({}) == program_store.DEFAULT_MAX_BYTES
+    assert program_store.max_bytes({"SWEEPER_PROGRAM_STORE_MB": "3"}) == 3 * 1024**2
+    for bad in ("lots", "-1", "nan", "inf"):
+        with pytest.raises(ValueError, match="SWEEPER_PROGRAM_STORE_MB.*megabytes >= 0"):
+            program_store.max_bytes({"SWEEPER_PROGRAM_STORE_MB": bad})
+
+
+def test_a_bad_size_limit_is_a_one_line_usage_error():
+    env = dict(os.environ, SWEEPER_PROGRAM_STORE_MB="lots")
+    out = subprocess.run([sys.executable, "-m", "sweeper.cli", "tasks"], cwd=REPO, capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert out.returncode == 2 and out.stderr.strip().splitlines() == [
+        "error: SWEEPER_PROGRAM_STORE_MB='lots' is not allowed; allowed: a number of megabytes >= 0"]
