@@ -6,7 +6,9 @@ devices, so the devices train their agents side by side (breakout, 4 agents, 64 
 2.0-2.5x the rate of one core on 2 cores; one device with a two-thread pool was 1.1x). A process
 that is one of several sweep workers, or a test worker, takes one core instead: its CPU client is
 created pinned to that core (its pool threads inherit the affinity) and the affinity of the
-importing thread is restored at once. The core is ``SWEEPER_XLA_CPU_CORE`` where set (``sweeper
+importing thread, and of the client's helper threads on which XLA compiles, is restored at once
+(``agents.cpu_affinity.release_helper_threads``): programs run on the pinned pool, and a program
+compiled on a background thread meanwhile (``--prefetch``) uses another core. The core is ``SWEEPER_XLA_CPU_CORE`` where set (``sweeper
 --workers`` sets it), else the one fewest threads on the machine are already pinned to
 (``agents.cpu_affinity``), so that processes starting together spread over the cores.
 
@@ -51,16 +53,18 @@ def _configure() -> None:
         return
     import jax
 
-    from agents.cpu_affinity import choose_core, machine_lock
+    from agents.cpu_affinity import choose_core, machine_lock, release_helper_threads, thread_ids
 
     previous = _os.sched_getaffinity(0)
     with machine_lock():  # processes starting together see each other's pinned pool
         core = choose_core(previous)
+        before = thread_ids()
         try:
             _os.sched_setaffinity(0, {core})
             jax.devices("cpu")  # creates the CPU client (and its thread pool) now
         finally:
             _os.sched_setaffinity(0, previous)
+        release_helper_threads(before, previous)  # compiling may use the other cores (--prefetch)
 
 
 _configure()

@@ -86,3 +86,41 @@ def machine_lock(path: str = LOCK_PATH) -> Iterator[None]:
         yield
     finally:
         os.close(fd)  # closing releases the lock
+
+
+def thread_ids(pid: int | None = None, proc: str = "/proc") -> set[int]:
+    """The ids of process ``pid``'s threads (default this process)."""
+    pid = os.getpid() if pid is None else pid
+    out = set()
+    for task in glob.glob(os.path.join(proc, str(pid), "task", "[0-9]*")):
+        try:
+            out.add(int(os.path.basename(task)))
+        except ValueError:
+            continue
+    return out
+
+
+def release_helper_threads(before: set[int], affinity: set[int], keep_prefix: str = "tf_",
+                           pid: int | None = None, proc: str = "/proc") -> list[int]:
+    """Give the threads that started since ``before`` (thread ids) back ``affinity``, except those
+    whose name starts with ``keep_prefix``; returns the ids released.
+
+    Creating the XLA:CPU client starts the pool that runs programs (TSL threads, named ``tf_...``:
+    ``tf_XLAEigen``) and helper threads (unnamed: they take the creator's name) on which XLA
+    compiles. Created while the process is pinned, the helpers stay on the training core, so a
+    program compiled on a background thread (``--prefetch``) took that core from the training one
+    instead of using a spare core: measured, a breakout compile beside training left the other core
+    6% busy, and 77% busy once the helpers were released (wall time 39.6 s against 24.7 s).
+    """
+    released = []
+    for tid in sorted(thread_ids(pid, proc) - before):
+        try:
+            with open(os.path.join(proc, str(os.getpid() if pid is None else pid), "task", str(tid), "comm")) as f:
+                name = f.read().strip()
+            if name.startswith(keep_prefix):
+                continue
+            os.sched_setaffinity(tid, affinity)
+        except OSError:
+            continue  # the thread ended meanwhile
+        released.append(tid)
+    return released

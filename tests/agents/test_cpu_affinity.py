@@ -1,11 +1,16 @@
-"""Choosing the core of XLA's CPU pool: least-claimed core, explicit override, the lock."""
+"""Choosing the core of XLA's CPU pool: least-claimed core, explicit override, the lock; and that
+only that pool stays pinned."""
 
+import ast
 import os
+import subprocess
+import sys
 import threading
 
 import pytest
 
 from agents import cpu_affinity
+from tests.sweeper.workers import REPO
 
 
 def test_least_claimed_takes_fewest_then_lowest():
@@ -68,3 +73,24 @@ def test_machine_lock_is_exclusive(tmp_path):
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again
     finally:
         os.close(fd)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+def test_only_the_pool_that_runs_programs_stays_pinned():
+    """A one-device process pins the XLA pool that runs programs (``tf_`` threads) to its core and
+    gives the helper threads, on which XLA compiles, the process's cores back."""
+    code = ("import os, glob\n"
+            "import agents._xla\n"
+            "rows = []\n"
+            "for t in glob.glob(f'/proc/{os.getpid()}/task/*'):\n"
+            "    tid = int(t.rsplit('/', 1)[1])\n"
+            "    rows.append((open(t + '/comm').read().strip(), sorted(os.sched_getaffinity(tid))))\n"
+            "print(repr(rows))\n")
+    env = dict(os.environ, SWEEPER_XLA_CPU_DEVICES="1", SWEEPER_XLA_CPU_CORE="0")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    everything = sorted(os.sched_getaffinity(0))
+    pool = [aff for name, aff in rows if name.startswith("tf_")]
+    assert pool and all(aff == [0] for aff in pool)
+    assert all(aff == everything for name, aff in rows if not name.startswith("tf_")), rows
