@@ -5,7 +5,9 @@ SQLite storage, with the compilation cache off so that every run compiles what i
 TPE trial changes the shapes, so each compiles its own program, as a real sweep does). A variant
 is ``--workers`` K, optionally with ``+prefetch`` (compile the next trial while one trains) and
 ``@D`` (``SWEEPER_XLA_CPU_DEVICES=D``: ``@1`` trains on one core and leaves the other spare, as
-an accelerator machine leaves its CPU). Prints one line per run and writes ``--out`` (JSON) with
+an accelerator machine leaves its CPU) and ``:LEVEL`` (``SWEEPER_COMPILE_LEVEL=LEVEL``: ``:default``
+against ``:auto``, which picks each program's level from this host's calibration, ``sweeper
+plan``). Prints one line per run and writes ``--out`` (JSON) with
 the wall times and the speed-up over the first variant.
 
     .venv/bin/python benchmarks/workers.py --task breakout --trials 8 --workers 1 2
@@ -28,8 +30,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run(task: str, trials: int, variant: str, preset: str = "smoke") -> dict:
-    prefetch = variant.endswith("+prefetch")
-    workers, _, devices = variant.removesuffix("+prefetch").partition("@")
+    variant_only, _, level = variant.partition(":")
+    prefetch = variant_only.endswith("+prefetch")
+    workers, _, devices = variant_only.removesuffix("+prefetch").partition("@")
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{tmp}/sweeps.db"
         cmd = [str(REPO / ".venv" / "bin" / "sweeper"), "baseline", "--task", task, "--preset", preset, "--trials",
@@ -38,12 +41,15 @@ def run(task: str, trials: int, variant: str, preset: str = "smoke") -> dict:
         env = dict(os.environ, SWEEPER_COMPILE_CACHE="off")
         if devices:
             env["SWEEPER_XLA_CPU_DEVICES"] = devices
+        if level:
+            env["SWEEPER_COMPILE_LEVEL"] = level
         start = time.perf_counter()
         out = subprocess.run(cmd, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - start
         if out.returncode != 0:
             sys.exit(f"{' '.join(cmd)} failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
     return {"variant": variant, "workers": int(workers), "prefetch": prefetch, "xla_cpu_devices": devices or "auto",
+            "compile_level": level or os.environ.get("SWEEPER_COMPILE_LEVEL", "auto"),
             "wall_seconds": round(wall, 1), "command": " ".join(cmd[1:-3] + ["--quiet"])}
 
 
@@ -52,7 +58,7 @@ def main() -> None:
     p.add_argument("--task", default="breakout")
     p.add_argument("--trials", type=int, default=8)
     p.add_argument("--preset", default="smoke", help="budget preset of every trial")
-    p.add_argument("--workers", nargs="+", default=["1", "2"], help="variants: K[@D][+prefetch]")
+    p.add_argument("--workers", nargs="+", default=["1", "2"], help="variants: K[@D][+prefetch][:LEVEL]")
     p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "workers.json"))
     args = p.parse_args()
     rows = []

@@ -25,9 +25,9 @@ SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE v
 def _protocol(url: str, commands: list[list[str]], finals: bool = True) -> None:
     """Baseline, the outer-lr grid and (``finals``) the finals, each stage by ``commands`` (extra args
     per command); the processes share the session's compilation cache, as they would a machine's."""
-    stages = [  # chunks of 10 points whatever the number of workers: one grid program, compiled once
+    stages = [  # the grid at its default --chunk auto: one point per job on a CPU, the baseline's program
         ["baseline", *SMOKE, "--trials", str(N), *SETS],
-        ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N), "--chunk", "10"],
+        ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N)],
     ]
     if finals:
         stages.append(["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "4", "--trials", str(N),
