@@ -73,8 +73,12 @@ def padded_agents(n_agents: int) -> int:
 
 COMPILE_LEVELS = ("default", "low")
 # XLA's backend optimisation off and LLVM's expensive passes skipped: about 0.6x the compile time,
-# 0.4-0.6x the training speed on a CPU (benchmarks/README.md); a win only for short programs
-LOW_LEVEL_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+# 0.4-0.6x the training speed on a CPU (benchmarks/README.md); a win only for short programs. And
+# XLA:CPU's MLIR fusion emitters off: breakout quick, 4 agents, 10.0 -> 6.5 s to compile, 3,782 ->
+# 3,286 env steps/s, the same returns (at the default level they cost 14% of the speed for 9% of
+# the compile, so the default level keeps them)
+LOW_LEVEL_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
+                     "xla_cpu_use_fusion_emitters": False}
 
 
 @functools.lru_cache(maxsize=32)

@@ -25,7 +25,8 @@ from sweeper.runner import CACHE_ENV_VAR, cache_root, host_tag
 CALIBRATION_PRESET = "smoke"
 CALIBRATION_AGENTS = 4
 CALIBRATION_ITERATIONS = 16  # PPO iterations (num_envs x rollout_length steps each) per agent
-FORMAT = 2  # the fields a cached row has (2: the bytes per agent and the device budget)
+FORMAT = 3  # the fields a cached row has (2: the bytes per agent and the device budget; 3: the low
+# level without XLA:CPU's fusion emitters, so rows of 2 timed another low level)
 FIELDS = ("device", "compile_seconds", "train_rate", "episode_cost", "agents", "timesteps", "agent_bytes",
           "budget_bytes", "budget", "low_compile_seconds", "low_train_rate")
 

@@ -2,7 +2,10 @@
 
 The tests are about plumbing and small learning problems, where XLA's compile time dominates:
 compile at the lowest backend optimisation level (about 2x faster to compile, e.g. 86 s -> 38 s
-for a Brax smoke run here). This must be set before JAX creates its CPU client.
+for a Brax smoke run here), and without XLA:CPU's MLIR fusion emitters (a further 37-39% of the
+compile's CPU time: freeway's tiny trainer 18.0 -> 11.3 s, hopper's 46.5 -> 28.3 s; they train
+14% slower at the default level, which is why the platform keeps them). This must be set before
+JAX creates its CPU client.
 
 The persistent compilation cache of the session is a temporary directory that every test process
 shares (the xdist workers and the sweeper processes the tests start inherit it) and that is removed
@@ -19,7 +22,8 @@ calibration would choose.
 import os
 import tempfile
 
-_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+_FAST_COMPILE = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+                 " --xla_cpu_use_fusion_emitters=false")
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 os.environ.setdefault("SWEEPER_XLA_CPU_DEVICES", "1")
