@@ -6,8 +6,8 @@ and trains at 0.64x, hopper in 51.9 s instead of 74.8 s at 0.41x (``benchmarks/R
 wins for programs that train for less than about 12 s and 16 s, the smoke and demo budgets and
 short TPE trials on a CPU, never at the paper's 1e7 steps. Which side a job is on comes from this
 host's calibration of the task (``sweeper.calibration``, written by ``sweeper plan``), which times
-both levels; without one, the default level. ``SWEEPER_COMPILE_LEVEL`` = ``auto`` (that choice,
-the default) | ``default`` | ``low`` overrides it.
+both levels; without one, the default level. That choice is ``SWEEPER_COMPILE_LEVEL=auto``; the
+default setting is ``default`` (``DEFAULT_SETTING``: auto lost end to end), and ``low`` fixes the low level.
 """
 
 from __future__ import annotations
@@ -17,12 +17,16 @@ from typing import Mapping
 
 ENV_VAR = "SWEEPER_COMPILE_LEVEL"
 SETTINGS = ("auto", "default", "low")
+# not ``auto``: measured end to end (benchmarks/workers.py, breakout, 6 TPE trials at the smoke
+# budget, one core, 2026-12-16), auto, which chose the low level for every trial, took 245.9 s
+# against 229.5 s at the default level (0.93x), although the calibration predicted 24% less time
+DEFAULT_SETTING = "default"
 
 
 def setting(env: Mapping[str, str] | None = None) -> str:
     """``SWEEPER_COMPILE_LEVEL`` checked: ValueError names what is allowed."""
     env = os.environ if env is None else env
-    value = env.get(ENV_VAR, "auto").strip().lower() or "auto"
+    value = env.get(ENV_VAR, DEFAULT_SETTING).strip().lower() or DEFAULT_SETTING
     if value not in SETTINGS:
         raise ValueError(f"{ENV_VAR}={value!r} is not allowed; allowed: {', '.join(SETTINGS)}")
     return value

@@ -22,7 +22,7 @@ def test_the_low_level_wins_only_for_short_programs():
 
 
 def test_the_setting_is_checked():
-    assert levels.setting({}) == "auto" and levels.setting({levels.ENV_VAR: " LOW "}) == "low"
+    assert levels.setting({}) == "default" and levels.setting({levels.ENV_VAR: "auto"}) == "auto" and levels.setting({levels.ENV_VAR: " LOW "}) == "low"
     with pytest.raises(ValueError, match="allowed: auto, default, low"):
         levels.setting({levels.ENV_VAR: "fast"})
 
