@@ -8,9 +8,10 @@ that is one of several sweep workers, or a test worker, takes one core instead: 
 created pinned to that core (its pool threads inherit the affinity) and the affinity of the
 importing thread, and of the client's helper threads on which XLA compiles, is restored at once
 (``agents.cpu_affinity.release_helper_threads``): programs run on the pinned pool, and a program
-compiled on a background thread meanwhile (``--prefetch``) uses another core. The core is ``SWEEPER_XLA_CPU_CORE`` where set (``sweeper
---workers`` sets it), else the one fewest threads on the machine are already pinned to
-(``agents.cpu_affinity``), so that processes starting together spread over the cores.
+compiled on a background thread meanwhile (``--prefetch``) uses another core. The core is
+``SWEEPER_XLA_CPU_CORE`` where set (``sweeper --workers`` sets it), else the one fewest threads on
+the machine are already pinned to (``agents.cpu_affinity``), so that processes starting together
+spread over the cores.
 
 ``SWEEPER_XLA_CPU_DEVICES``: ``auto`` (the default: one device per usable core, or 1 where
 ``SWEEPER_XLA_CPU_CORE`` is set) or a positive integer; 1 is the pinned one-core mode. An

@@ -110,12 +110,13 @@ def release_helper_threads(before: set[int], affinity: set[int], keep_prefix: st
     compiles. Created while the process is pinned, the helpers stay on the training core, so a
     program compiled on a background thread (``--prefetch``) took that core from the training one
     instead of using a spare core: measured, a breakout compile beside training left the other core
-    6% busy, and 77% busy once the helpers were released (wall time 39.6 s against 24.7 s).
+    6% busy, and 85% busy once the helpers were released (wall time 39.6 s against 23.2 s).
     """
+    pid = os.getpid() if pid is None else pid
     released = []
     for tid in sorted(thread_ids(pid, proc) - before):
         try:
-            with open(os.path.join(proc, str(os.getpid() if pid is None else pid), "task", str(tid), "comm")) as f:
+            with open(os.path.join(proc, str(pid), "task", str(tid), "comm")) as f:
                 name = f.read().strip()
             if name.startswith(keep_prefix):
                 continue

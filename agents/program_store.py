@@ -14,11 +14,12 @@ programs, and the devices. Any change to those is a new key; a stale entry is ne
 
 It lives in ``programs/`` inside the compilation cache's directory and is on exactly when that
 cache is, holding at most ``SWEEPER_PROGRAM_STORE_MB`` (default 2 GiB; the least recently used
-entries go first). An unreadable entry is a miss (and is removed); a failed write is skipped. Entries are
-executables for this host, written by this user: as with JAX's cache, do not load another's
+entries go first). An unreadable entry is a miss (and is removed); a failed write is skipped.
+Entries are executables for this host, written by this user: as with JAX's cache, do not load another's
 (``deserialize_and_load`` is not safe on untrusted input).
 
-Importing it imports no JAX (the command line checks ``max_bytes`` before any work); its functions do.
+Importing it imports no JAX (the command line checks ``max_bytes`` before any work); its
+functions do.
 """
 
 from __future__ import annotations
