@@ -22,7 +22,8 @@ def test_the_low_level_wins_only_for_short_programs():
 
 
 def test_the_setting_is_checked():
-    assert levels.setting({}) == "default" and levels.setting({levels.ENV_VAR: "auto"}) == "auto" and levels.setting({levels.ENV_VAR: " LOW "}) == "low"
+    assert levels.setting({}) == "default" and levels.setting({levels.ENV_VAR: "auto"}) == "auto"
+    assert levels.setting({levels.ENV_VAR: " LOW "}) == "low"
     with pytest.raises(ValueError, match="allowed: auto, default, low"):
         levels.setting({levels.ENV_VAR: "fast"})
 
