@@ -52,8 +52,14 @@ def gae(
 
 
 def standardise(x: jax.Array, eps: float = 1e-8) -> jax.Array:
-    """(x - mean) / (std + eps) over all elements."""
+    """(x - mean) / (std + eps) over all elements (the per-minibatch form, ``adv_norm='minibatch'``)."""
     return (x - x.mean()) / (x.std() + eps)
+
+
+def standardise_batch(x: jax.Array, eps: float = 1e-5) -> jax.Array:
+    """(x - mean) / sqrt(var + eps) over all elements: ``jax.nn.standardize`` over a rollout's
+    [T, N] advantages, as the paper's library does once per batch (``adv_norm='batch'``)."""
+    return jax.nn.standardize(x, axis=tuple(range(x.ndim)), epsilon=eps)
 
 
 def clipped_surrogate(

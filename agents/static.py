@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+ADV_NORMS = ("batch", "minibatch", "off")
+LR_SCHEDULES = ("iteration", "update")
+
+
 @dataclass(frozen=True)
 class StaticConfig:
     """Everything that decides shapes: one compiled program per distinct value.
@@ -28,6 +32,14 @@ class StaticConfig:
     final_eval_episodes: int
     num_layers: int
     hidden_size: int
+    adv_norm: str = "batch"
+    lr_schedule: str = "iteration"
+
+    def __post_init__(self) -> None:
+        if self.adv_norm not in ADV_NORMS:
+            raise ValueError(f"adv_norm {self.adv_norm!r} is not allowed; allowed: {', '.join(ADV_NORMS)}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule {self.lr_schedule!r} is not allowed; allowed: {', '.join(LR_SCHEDULES)}")
 
     @property
     def batch_size(self) -> int:
@@ -56,6 +68,11 @@ class StaticConfig:
     @property
     def minibatch_size(self) -> int:
         return self.batch_size // self.minibatches
+
+    @property
+    def trained_iterations(self) -> int:
+        """Iterations actually trained: evals x iters_per_eval (<= iterations)."""
+        return self.evals * self.iters_per_eval
 
     @property
     def total_updates(self) -> int:

@@ -119,6 +119,15 @@ def _all_finite(tree: Any) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
+def lr_fraction(static: StaticConfig, iteration: jax.Array, update: jax.Array) -> jax.Array:
+    """The annealed share of the learning rates, float32 []: 1 - k / trained_iterations through
+    iteration k (``lr_schedule='iteration'``), or 1 - u / total_updates at update u counted over
+    the whole run (``'update'``). ``iteration`` and ``update`` are int32 [], from 0."""
+    if static.lr_schedule == "update":
+        return 1.0 - update.astype(jnp.float32) / static.total_updates
+    return 1.0 - iteration.astype(jnp.float32) / static.trained_iterations
+
+
 def make_trainer(env: Env, static: StaticConfig) -> Trainer:
     """Build the pure per-agent functions for ``env`` and ``static`` (see module docstring)."""
     head = _head(env)
@@ -230,6 +239,8 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         adv, targets = losses.gae(traj.reward, traj.value, next_values, no_bootstrap, traj.done, hp.gamma,
                                   hp.gae_lambda, dropped)
 
+        if static.adv_norm == "batch":
+            adv = losses.standardise_batch(adv)
         flat = jax.tree.map(lambda x: x.reshape((n_env * t_len,) + x.shape[2:]), (traj, adv, targets))
         tx = _tx(hp.max_grad_norm)
         updates_done = state.iteration * (static.num_epochs * n_mb)
@@ -238,8 +249,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
             def minibatch(carry, mb_idx):
                 params, a_opt, c_opt, count = carry
                 mb, mb_adv, mb_targets = jax.tree.map(lambda x: x[mb_idx], flat)
-                mb_adv = losses.standardise(mb_adv)
-                frac = 1.0 - count.astype(jnp.float32) / static.total_updates
+                if static.adv_norm == "minibatch":
+                    mb_adv = losses.standardise(mb_adv)
+                frac = lr_fraction(static, state.iteration, count)
                 (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv, hp)
                 c_loss, c_grad = jax.value_and_grad(critic_loss)(params.critic, mb, mb_targets, hp)
                 a_upd, a_opt = tx.update(a_grad, a_opt)

@@ -133,9 +133,30 @@ HPARAMS: tuple[HParamSpec, ...] = (
                "time-limit ends: terminate (no bootstrap; MinAtar, Jumanji default) | drop (zero advantage at the "
                "truncated step; Brax default) | bootstrap (GAE bootstraps V(next_obs))",
                choices=("terminate", "drop", "bootstrap")),
+    # --- trainer options (static) ---
+    # Advantage standardisation: the paper's library (Stoix, from 2024-04-02: ``standardize_advantages``
+    # in ``batch_truncated_generalized_advantage_estimation``) standardises once per rollout batch,
+    # (A - mean) / sqrt(var + 1e-5) over all T x N advantages; this trainer standardised each minibatch,
+    # (A - mean) / (std + 1e-8), until 2026-12 (as PureJaxRL and rejax do). benchmarks/README.md, "Stoix".
+    HParamSpec("adv_norm", "choice", True, "batch",
+               "advantage standardisation: batch (once per rollout, as the paper's library) | minibatch (per "
+               "minibatch, as PureJaxRL; this trainer before 2026-12) | off",
+               choices=("batch", "minibatch", "off")),
+    # Learning-rate annealing: the paper's library (``make_learning_rate_schedule``) and PureJaxRL lower the
+    # rate once per iteration, lr * (1 - k / iterations) through iteration k's updates; this trainer lowered
+    # it at every minibatch update, lr * (1 - u / updates), until 2026-12 (at most 1/iterations lower).
+    HParamSpec("lr_schedule", "choice", True, "iteration",
+               "linear annealing to 0 in steps of one iteration (as the paper's library) | of one update "
+               "(this trainer before 2026-12)",
+               choices=("iteration", "update")),
 )
 
 BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
+
+# Settings added after configurations were first recorded, with the value that reproduces how an
+# agent recorded without them was trained (the trainer before the setting existed): a stored
+# configuration that lacks one of them means this value (``with_legacy``).
+LEGACY: dict[str, Any] = {"adv_norm": "minibatch", "lr_schedule": "update"}
 
 BASE_NAMES: tuple[str, ...] = (
     "num_envs", "rollout_length", "num_epochs", "num_minibatches", "actor_lr", "critic_lr",
@@ -153,6 +174,11 @@ def spec(name: str) -> HParamSpec:
         return BY_NAME[name]
     except KeyError:
         raise KeyError(f"unknown hyperparameter {name!r}; allowed: {', '.join(BY_NAME)}") from None
+
+
+def with_legacy(values: dict[str, Any]) -> dict[str, Any]:
+    """A stored configuration completed with ``LEGACY`` values for the settings it predates."""
+    return {**LEGACY, **values}
 
 
 def applicable(suite: str) -> tuple[HParamSpec, ...]:

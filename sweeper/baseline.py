@@ -16,6 +16,7 @@ import numpy as np
 import optuna
 from optuna.trial import TrialState
 
+from studies import hparams as H
 from studies import search_space as S
 from sweeper import optuna_studies as O
 from sweeper import runner
@@ -89,13 +90,28 @@ class BaselineStage:
         name = O.study_name(task, "baseline")
         existing = O.load_study(storage, name)
         tpe_args = O.recorded_tpe_args(existing)
+        self._keep_legacy_trainer(existing)
         attrs = dict(base_attrs(task, options), method="baseline", search_space=S.space_signature(searched(self.fixed)),
-                     optuna_version=optuna.__version__, seed=options.seed)
+                     optuna_version=optuna.__version__, seed=options.seed,
+                     trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY})
         self.study = O.open_study(storage, name, O.tpe_sampler(options.seed, tpe_args),
                                   dict(attrs, sampler=O.sampler_record(options.seed, tpe_args)) if existing is None
                                   else attrs)
         self.study.set_user_attr("target", self.target)  # the latest command's: a target can be lowered
         self.progress = progress
+
+    def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
+        """A study whose trials were trained before the trainer options of ``H.LEGACY`` existed
+        (no ``trainer`` record) goes on training its new trials as those were trained."""
+        if existing is None or "trainer" in existing.user_attrs or not existing.get_trials(deepcopy=False):
+            return
+        clash = {k: v for k, v in self.fixed.items() if k in H.LEGACY and v != H.LEGACY[k]}
+        if clash:
+            k, v = next(iter(clash.items()))
+            raise UsageError(f"study {existing.study_name!r} was trained with {k}={H.LEGACY[k]} (it predates the "
+                             f"setting), not {v}; use another --storage or leave {k} unset")
+        for k, v in H.LEGACY.items():
+            self.fixed.setdefault(k, v)
 
     # -- counts -----------------------------------------------------------------------------
     def _counts(self) -> dict[str, int]:

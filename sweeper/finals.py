@@ -41,7 +41,10 @@ class Plan:
 
 
 def _same(a: dict, b: dict) -> bool:
-    return json.dumps(a, sort_keys=True) == json.dumps(json.loads(json.dumps(b)), sort_keys=True)
+    """Equal configurations, as stored (a record that predates a setting means its legacy value)."""
+    def canon(x: dict) -> str:
+        return json.dumps(H.with_legacy(json.loads(json.dumps(x))), sort_keys=True)
+    return canon(a) == canon(b)
 
 
 class FinalStage:
@@ -71,7 +74,7 @@ class FinalStage:
         self.added = {m: 0 for m in methods}
         for m in methods:
             trial, source, study = self._chosen(m, base, baseline_trials)
-            hp = trial.user_attrs["hyperparameters"]
+            hp = H.with_legacy(trial.user_attrs["hyperparameters"])  # recorded before a setting existed
             cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
             plan = Plan(m, study.study_name, cfg, wanted, source)
             self._record(study, plan)

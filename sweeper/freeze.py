@@ -78,6 +78,6 @@ def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,
 
 def base_overrides(trial: optuna.trial.FrozenTrial) -> dict:
     """The base values of a baseline trial (every non-outer, non-budget hyperparameter it used)."""
-    hp = trial.user_attrs["hyperparameters"]
+    hp = H.with_legacy(trial.user_attrs["hyperparameters"])  # a trial recorded before a setting existed
     names = {h.name for h in H.HPARAMS} - set(H.OUTER_NAMES)
     return {k: v for k, v in hp.items() if k in names}

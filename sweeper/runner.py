@@ -86,6 +86,7 @@ def static_of(cfg: RunConfig) -> StaticConfig:
         num_minibatches=v["num_minibatches"], total_timesteps=cfg.total_timesteps,
         num_evals=cfg.preset.num_evals, eval_episodes=cfg.preset.eval_episodes,
         final_eval_episodes=cfg.preset.final_eval_episodes, num_layers=v["num_layers"], hidden_size=v["hidden_size"],
+        adv_norm=v["adv_norm"], lr_schedule=v["lr_schedule"],
     )
 
 

@@ -98,3 +98,12 @@ def test_standardise():
     y = losses.standardise(x)
     assert float(y.mean()) == pytest.approx(0.0, abs=1e-6)
     assert float(y.std()) == pytest.approx(1.0, rel=1e-5)
+
+
+def test_standardise_batch_is_jax_standardize_over_the_whole_rollout():
+    x = jnp.array([[1.0, 2.0], [3.0, 6.0]])  # mean 3, var (4 + 1 + 0 + 9) / 4 = 3.5
+    y = losses.standardise_batch(x)
+    expected = (np.array([[1.0, 2.0], [3.0, 6.0]]) - 3.0) / np.sqrt(3.5 + 1e-5)
+    np.testing.assert_allclose(np.asarray(y), expected, rtol=1e-6)
+    # a constant rollout: no division by zero (epsilon under the root)
+    assert np.all(np.asarray(losses.standardise_batch(jnp.ones((3, 2)))) == 0.0)

@@ -1,6 +1,8 @@
 """Trainer: bit-identity of the methods at baseline values, best-parameter tracking, learning."""
 
+import dataclasses
 import functools
+import hashlib
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +12,7 @@ import pytest
 from agents.config import HParams, StaticConfig
 from agents.envs import make_env
 from agents.run import train_batch
-from agents.trainer import make_trainer
+from agents.trainer import lr_fraction, make_trainer
 from studies import tasks
 
 TINY = StaticConfig(
@@ -22,16 +24,16 @@ BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps
 
 
 @functools.lru_cache(maxsize=None)
-def tiny_trainer():
-    trainer = make_trainer(make_env(tasks.get("cartpole")), TINY)
+def tiny_trainer(static=TINY):
+    trainer = make_trainer(make_env(tasks.get("cartpole")), static)
     return jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.advance)), jax.jit(jax.vmap(trainer.final))
 
 
-def run(rows, seeds):
-    init, advance, final = tiny_trainer()
+def run(rows, seeds, static=TINY):
+    init, advance, final = tiny_trainer(static)
     state = init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]), HParams.stack(rows))
     evs, actors = [], []
-    for _ in range(TINY.evals):
+    for _ in range(static.evals):
         state, ev = advance(state)
         evs.append(ev)
         actors.append(state.params.actor)
@@ -40,6 +42,56 @@ def run(rows, seeds):
 
 def leaves(tree, i):
     return [np.asarray(x[i]) for x in jax.tree.leaves(tree)]
+
+
+def params_digest(params) -> str:
+    h = hashlib.sha256()
+    for x in jax.tree.leaves(params):
+        h.update(np.ascontiguousarray(np.asarray(x)).tobytes())
+    return h.hexdigest()
+
+
+# The trainer as it was before adv_norm and lr_schedule existed (git af453f8, 2026-12-16): two agents
+# of TINY (seeds 3 and 4, BASE and BASE with actor_lr 3e-3) after its 3 segments, under the test
+# suite's XLA flags (tests/conftest.py). Its parameters' SHA-256, evaluation returns and finals.
+# A jax/jaxlib upgrade may change the low bits and this digest with them: regenerate it from that
+# commit, never from the current trainer.
+OLD_TRAINER_DIGEST = "114516e6d4fa9cde266fb1b3ea4e5a08198c986d3214d1ca77a537e456950ab5"
+OLD_TRAINER_EVALS = [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]]
+OLD_TRAINER_FINALS = [24.125, 28.75]
+LEGACY = dataclasses.replace(TINY, adv_norm="minibatch", lr_schedule="update")
+
+
+def old_rows():
+    return [dict(BASE), dict(BASE, actor_lr=3e-3)]
+
+
+def test_legacy_options_are_the_old_trainer_bit_for_bit():
+    state, evs, _, finals = run(old_rows(), [3, 4], LEGACY)
+    assert params_digest(state.params) == OLD_TRAINER_DIGEST
+    assert [np.asarray(e.mean_return).tolist() for e in evs] == OLD_TRAINER_EVALS
+    assert np.asarray(finals).tolist() == OLD_TRAINER_FINALS
+
+
+@pytest.mark.parametrize("change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")])
+def test_each_trainer_option_changes_the_result(change):
+    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(LEGACY, **change))
+    assert params_digest(state.params) != OLD_TRAINER_DIGEST
+
+
+def test_defaults_are_the_libraries_batch_standardisation_and_per_iteration_annealing():
+    assert (TINY.adv_norm, TINY.lr_schedule) == ("batch", "iteration")
+    with pytest.raises(ValueError, match="allowed: batch, minibatch, off"):
+        dataclasses.replace(TINY, adv_norm="episode")
+
+
+def test_lr_fraction_per_iteration_and_per_update():
+    # TINY: 6 iterations of 2 epochs x 2 minibatches = 24 updates
+    it = dataclasses.replace(TINY, lr_schedule="iteration")
+    up = dataclasses.replace(TINY, lr_schedule="update")
+    for k, u in [(0, 0), (0, 3), (1, 4), (1, 7), (5, 23)]:
+        assert float(lr_fraction(it, jnp.int32(k), jnp.int32(u))) == pytest.approx(1 - k / 6)
+        assert float(lr_fraction(up, jnp.int32(k), jnp.int32(u))) == pytest.approx(1 - u / 24)
 
 
 def test_budget_rounding():

@@ -1,0 +1,85 @@
+"""Studies recorded before a trainer setting existed (``studies.hparams.LEGACY``) go on as they were
+trained: resumed baseline trials, grids on their base and their finals use the legacy values."""
+
+import json
+import sqlite3
+
+import optuna
+import pytest
+
+import db
+from studies import hparams as H
+from tests.sweeper.conftest import with_sets
+from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    from sweeper import runner
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+
+
+def make_legacy(path):
+    """Rewrite a storage as the trainer before ``H.LEGACY`` would have left it: no ``trainer``
+    record on the studies, no legacy names in the trials' or the agents' hyperparameters."""
+    con = sqlite3.connect(path)
+    with con:
+        con.execute("DELETE FROM study_user_attributes WHERE key = 'trainer'")
+        rows = con.execute("SELECT trial_user_attribute_id, value_json FROM trial_user_attributes "
+                           "WHERE key = 'hyperparameters'").fetchall()
+        for rid, value in rows:
+            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY}
+            con.execute("UPDATE trial_user_attributes SET value_json = ? WHERE trial_user_attribute_id = ?",
+                        (json.dumps(hp), rid))
+        for rid, value in con.execute("SELECT id, hyperparameters FROM runs").fetchall():
+            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY}
+            con.execute("UPDATE runs SET hyperparameters = ? WHERE id = ?", (json.dumps(hp), rid))
+    con.close()
+
+
+def hyperparameters(url, study):
+    with db.ResultsDB.open(url, create=False) as r:
+        return list(r.runs_frame(study_name=study).hyperparameters)
+
+
+def test_a_new_study_records_the_current_trainer(cli, fake, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
+                               "--storage", url, "--quiet"))
+    assert code == 0, out
+    study = optuna.load_study(study_name="cartpole/baseline", storage=url)
+    assert study.user_attrs["trainer"] == {"adv_norm": "batch", "lr_schedule": "iteration"}
+    assert all(hp["adv_norm"] == "batch" and hp["lr_schedule"] == "iteration"
+               for hp in hyperparameters(url, "cartpole/baseline"))
+
+
+def test_a_legacy_study_goes_on_with_the_legacy_trainer(cli, fake, tmp_path):
+    path = tmp_path / "old.db"
+    url = f"sqlite:///{path}"
+    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
+                               "--storage", url, "--quiet"))
+    assert code == 0, out
+    make_legacy(path)
+    # a value other than the legacy one is refused: the study's trials were trained without it
+    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
+                               "--storage", url, "--quiet", "--set", "adv_norm=batch"))
+    assert code == 2 and "adv_norm=minibatch" in out
+    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
+                               "--storage", url, "--quiet"))
+    assert code == 0, out
+    study = optuna.load_study(study_name="cartpole/baseline", storage=url)
+    assert study.user_attrs["trainer"] == H.LEGACY
+    new = [t for t in study.get_trials() if t.number == 2][0]
+    assert {k: new.user_attrs["hyperparameters"][k] for k in H.LEGACY} == H.LEGACY
+    # a grid on the legacy base trains its points the way the base was trained
+    code, out = cli("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+    assert code == 0, out
+    assert all({k: hp[k] for k in H.LEGACY} == H.LEGACY for hp in hyperparameters(url, "cartpole/outer-lr"))
+    code, out = cli("final", "--task", "cartpole", "--method", "baseline", "--seeds", "4", "--trials", "3",
+                    "--storage", url, "--quiet")
+    assert code == 0, out
+    with db.ResultsDB.open(url, create=False) as r:
+        finals = r.runs_frame(phase="final")
+    assert len(finals) == 4 and all({k: hp[k] for k in H.LEGACY} == H.LEGACY for hp in finals.hyperparameters)
