@@ -8,10 +8,13 @@ already 0). Rules, each reported in ``SuiteScores.missing`` / ``notes``:
 * Tasks (and methods) may have different numbers of final seeds: every column is truncated to
   the smallest count in the suite, keeping the agents with the lowest seeds (an order unrelated
   to their scores), so each method's matrix is rectangular and all methods have the same shape.
+* A task and method whose final agents hold more than one configuration (mixed by an older
+  version or an import) is left out and named: its agents are not one method's result.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -20,6 +23,7 @@ import pandas as pd
 
 from analysis.frames import coerce_runs
 from analysis.names import AGGREGATE_SUITES, METHODS, method_label, ordered, suite_label
+from studies.hparams import with_legacy
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,7 @@ def suite_scores(normalised_runs: pd.DataFrame, suite: str,
     else:
         finals = finals.iloc[0:0]
     missing: list[str] = []
+    finals = _without_mixed(finals, label, missing)
     wanted = list(methods)
     present = [m for m in wanted if (finals["method"] == m).any()]
     if not present:
@@ -100,6 +105,29 @@ def suite_scores(normalised_runs: pd.DataFrame, suite: str,
         scores[m] = np.stack(cols, axis=1)
         ids[m] = np.stack(id_cols, axis=1)
     return SuiteScores(suite, tuple(tasks), scores, ids, tuple(missing), tuple(notes))
+
+
+def configuration_key(hyperparameters: Mapping) -> str:
+    """One agent's configuration as comparable text (a record that predates a setting means its
+    legacy value, ``studies.hparams.with_legacy``)."""
+    return json.dumps(with_legacy(dict(hyperparameters or {})), sort_keys=True, default=str)
+
+
+def _without_mixed(finals: pd.DataFrame, label: str, missing: list[str]) -> pd.DataFrame:
+    """``finals`` less the (task, method) groups whose agents hold more than one configuration
+    (finals mixed by an older version or an import): named in ``missing``, never aggregated."""
+    if finals.empty:
+        return finals
+    keys = finals["hyperparameters"].map(configuration_key)
+    counts = keys.groupby([finals["task"], finals["method"]]).nunique()
+    mixed = counts[counts > 1]
+    for (task, method), n in mixed.items():
+        missing.append(f"{label}/{task}: the {method_label(method)} final agents hold {n} configurations; "
+                       "they are left out of the aggregates (train them again in another storage)")
+    if mixed.empty:
+        return finals
+    bad = pd.MultiIndex.from_frame(finals[["task", "method"]]).isin(mixed.index)
+    return finals[~bad]
 
 
 def all_suite_scores(normalised_runs: pd.DataFrame, suites: Iterable[str] = AGGREGATE_SUITES,

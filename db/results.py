@@ -441,6 +441,12 @@ class ResultsDB:
         stmt = select(Run.seed).where(Run.study_name == study_name, Run.phase == "final")
         return set(self._read(lambda s: [int(x) for x in s.execute(stmt).scalars()]))
 
+    def final_configurations(self, study_name: str) -> list[dict[str, Any]]:
+        """The distinct hyperparameters (as stored) of the final agents of ``study_name``."""
+        stmt = select(Run.hyperparameters).where(Run.study_name == study_name, Run.phase == "final")
+        rows = self._read(lambda s: [json.loads(h) if isinstance(h, str) else h for h in s.execute(stmt).scalars()])
+        return list({canonical_json(h): h for h in rows}.values())  # JSON has no equality in PostgreSQL
+
     def seeds(self, task: str, phase: str | None = None) -> set[int]:
         """Every seed recorded for ``task`` (in ``phase``, if given)."""
         stmt = select(Run.seed).where(Run.task == task).distinct()

@@ -47,6 +47,12 @@ def _same(a: dict, b: dict) -> bool:
     return canon(a) == canon(b)
 
 
+def _decided_elsewhere(plan: Plan, decided: str) -> UsageError:
+    return UsageError(
+        f"{plan.study}: its final agents are trained with the configuration of {decided}; this command would use "
+        f"{plan.source}. Top them up with the same choice (the same --trials and grid), or use another --storage")
+
+
 class FinalStage:
     """Final agents of ``methods`` on ``task`` (a Stage of ``sweeper.jobs``)."""
 
@@ -111,18 +117,45 @@ class FinalStage:
         return best, f"best of {len(complete)}/{target} grid points: trial {best.number}", study
 
     def _record(self, study: optuna.Study, plan: Plan) -> None:
-        """Store the finals' configuration once; refuse to top finals up with another one."""
-        record = {"hyperparameters": plan.cfg.hyperparameters(), "source": plan.source}
+        """Refuse, before any work, a command whose choice differs from the finals' decided one.
+
+        The configuration is decided (recorded) only under the lock that claims the seeds
+        (:meth:`_claim`), so a command that started earlier but claims later cannot train another
+        one beside it; this early check only spares a doomed command its set-up.
+        """
         with self.storage.leases.study_lock(study.study_name):
-            stored = study.user_attrs.get("final_config")
-            if stored is not None and not _same(stored["hyperparameters"], record["hyperparameters"]):
-                if self.storage.leases.leases(plan.study, "final") or self.storage.results.final_seeds(plan.study):
-                    raise UsageError(
-                        f"{plan.study}: its final agents were trained with the configuration of {stored['source']}; "
-                        f"this command would use {plan.source}. Top them up with the same choice (the same --trials "
-                        "and grid), or use another --storage")
-            if stored is None or not _same(stored["hyperparameters"], record["hyperparameters"]):
-                study.set_user_attr("final_config", record)
+            self._check_decided(O.load_study(self.storage, study.study_name), plan)
+
+    def _check_decided(self, study: optuna.Study, plan: Plan) -> dict | None:
+        """The stored record if it is this plan's choice or not yet decided (no final work exists
+        for the study); UsageError if finals were started with another configuration."""
+        mine = plan.cfg.hyperparameters()
+        rows = self.storage.results.final_configurations(plan.study)
+        if len(rows) > 1:
+            raise UsageError(
+                f"{plan.study}: its final agents hold {len(rows)} configurations (finals mixed by an earlier version "
+                "or an import); `sweeper report` leaves them out of the aggregates. Train the finals again in "
+                "another --storage")
+        stored = study.user_attrs.get("final_config")
+        decided = stored["source"] if stored is not None else "an earlier command's choice"
+        if rows and not _same(rows[0], mine):
+            raise _decided_elsewhere(plan, decided)
+        if stored is None or _same(stored["hyperparameters"], mine):
+            return stored
+        if rows or self.storage.leases.leases(plan.study, "final"):
+            raise _decided_elsewhere(plan, decided)
+        return None  # a record no work was ever claimed under: this command decides
+
+    def _claim(self, plan: Plan, seeds: list[int]) -> list[int]:
+        """Claim ``seeds`` of ``plan``, deciding the finals' configuration under the same lock:
+        the first claim records it, every later claim (any command's) must match it."""
+        if not seeds:
+            return []
+        with self.storage.leases.study_lock(plan.study):
+            study = O.load_study(self.storage, plan.study)
+            if self._check_decided(study, plan) is None:
+                study.set_user_attr("final_config", {"hyperparameters": plan.cfg.hyperparameters(), "source": plan.source})
+            return self.storage.leases.claim(plan.study, "final", seeds, self.worker.id)
 
     def _adopt(self, plan: Plan) -> None:
         """Final rows stored without a lease (version 1 of this code, imports) count as done."""
@@ -184,7 +217,7 @@ class FinalStage:
             take = free[:chunk_size(len(free), self._chunk(group[0].cfg, len(free)), slots)]
             units, cfgs, seeds = [], [], []
             for plan in group:
-                mine = self.storage.leases.claim(plan.study, "final", [s for p, s in take if p is plan], self.worker.id)
+                mine = self._claim(plan, [s for p, s in take if p is plan])
                 for s in mine:
                     units.append(Unit((plan.study, "final", s), None, range(len(seeds), len(seeds) + 1)))
                     cfgs.append(plan.cfg)

@@ -52,3 +52,19 @@ def test_only_final_phase_and_suite_are_used():
     assert set(suites) == {"brax", "jumanji", "minatar"}  # no 'sanity' aggregate
     assert suites["brax"].empty and suites["brax"].missing
     assert suites["minatar"].tasks == ("breakout",)
+
+
+def test_finals_of_one_method_with_two_configurations_are_left_out_and_named():
+    rows = [final_run(t, "brax", m, s, float(s), run_id=10 * i + s)
+            for i, (t, m) in enumerate([("ant", "baseline"), ("ant", "outer-lr"), ("hopper", "baseline"),
+                                        ("hopper", "outer-lr")]) for s in (1, 2)]
+    rows[-1]["hyperparameters"] = dict(rows[-1]["hyperparameters"], outer_lr=2.5)  # hopper's outer-LR: mixed
+    ss = suite_scores(_normalised(rows), "brax", ["baseline", "outer-lr"])
+    assert ss.tasks == ("ant",)
+    assert any("hopper" in m and "Outer-LR" in m and "2 configurations" in m for m in ss.missing), ss.missing
+    # a record that predates a setting is its legacy value, not another configuration
+    legacy = [dict(r, hyperparameters=dict(r["hyperparameters"])) for r in rows[:-1]]
+    legacy[0]["hyperparameters"]["adv_norm"] = "minibatch"  # ant baseline seed 1, as the old trainer
+    legacy.append(dict(rows[-1], hyperparameters=dict(rows[-2]["hyperparameters"])))
+    ss = suite_scores(_normalised(legacy), "brax", ["baseline", "outer-lr"])
+    assert ss.tasks == ("ant", "hopper") and ss.missing == ()

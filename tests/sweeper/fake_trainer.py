@@ -13,6 +13,7 @@ shape it (they reach subprocesses too):
   evaluation: status 'diverged', a step recorded, but a finite final return (their best earlier);
 * ``FAKE_CAPACITY``: the units per program that ``fake_capacity`` answers (``--chunk auto``),
   default 40 (a whole smoke grid, as the fixed default was);
+* ``FAKE_CAPACITY_SECONDS``: how long ``fake_capacity`` takes (a real measurement compiles);
 * ``FAKE_EVENTS_LOG``: a file that gets a line per training start and end and per ``fake_prepare``
   (event, pid, main thread or not, time).
 
@@ -67,7 +68,9 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
 
 
 def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
-    """An instant stand-in for ``sweeper.runner.capacity`` (no compile)."""
+    """A stand-in for ``sweeper.runner.capacity``: no compile, instant unless
+    ``FAKE_CAPACITY_SECONDS`` makes it take as long as a real measurement (which compiles)."""
+    time.sleep(float(os.environ.get("FAKE_CAPACITY_SECONDS", "0") or 0))
     units = int(os.environ.get("FAKE_CAPACITY", "40") or 40)
     return Capacity(units, agents_per_unit, 1 << 20, DeviceBudget("cpu", 1, units * agents_per_unit << 20, "fake"))
 
