@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import os
+import shutil
 import sqlite3
 from collections import Counter, defaultdict
 from collections.abc import Iterator, Mapping, Sequence
@@ -33,6 +35,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from db.models import EVALUATION_COLUMNS, RUN_COLUMNS, Evaluation, Run
+from db.optuna_rows import StudyCopy, copy_studies
 from db.results import ResultsDB, RunRecord, chunks, canonical_json, insert_runs
 from db.storage import (
     SQLITE_TIMEOUT_S,
@@ -101,6 +104,35 @@ def snapshot(path: str | Path, into: str | Path) -> Path:
     return Path(into)
 
 
+def copy_untouched(path: str | Path, into: str | Path) -> Path:
+    """Copy the SQLite file ``path`` (with its ``-wal`` and ``-journal`` files, where present) into
+    the new file ``into`` byte for byte, without opening ``path`` as a database: nothing is
+    created or written next to it (opening a WAL-mode file, even read-only, makes ``-shm`` and
+    ``-wal`` files). For a finished file, such as an import source; a file that a process is
+    writing meanwhile may copy torn, which then reads as broken (``snapshot`` is for live storages).
+    Raises StorageError (one line) for a missing file or one that is not an SQLite database."""
+    src = Path(path).absolute()
+    check_sqlite_file(src, create=False, readonly=True)
+    dst = Path(into)
+    try:
+        shutil.copyfile(src, dst)
+        for suffix in ("-wal", "-journal"):
+            side = src.with_name(src.name + suffix)
+            if side.exists():
+                shutil.copyfile(side, dst.with_name(dst.name + suffix))
+        conn = sqlite3.connect(str(dst))
+        try:
+            conn.execute("PRAGMA trusted_schema = OFF")
+            conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        finally:
+            conn.close()
+    except OSError as exc:
+        raise StorageError(f"cannot read {src}: {exc.strerror or exc}") from None
+    except sqlite3.Error as exc:
+        raise StorageError(f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`") from None
+    return dst
+
+
 def tables_of(path: str | Path) -> set[str]:
     """The table names of an SQLite file (opened read-only, untrusted schema off)."""
     try:
@@ -114,11 +146,47 @@ def tables_of(path: str | Path) -> set[str]:
         raise StorageError(f"{path} cannot be read as an SQLite database ({exc})") from None
 
 
-def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> int:
-    """Check every run and evaluation of the (snapshot) file ``path``; returns the number of runs.
+@dataclass(frozen=True)
+class SourceRun:
+    """One checked run of an import source: its id in the file and its validated record."""
+
+    id: int
+    record: RunRecord
+
+
+def _strict_json(text_value: str) -> Any:
+    """json.loads that refuses NaN and infinities (PostgreSQL's JSON has neither)."""
+    def bad(name: str) -> Any:
+        raise ValueError(f"{name} is not JSON")
+    return json.loads(text_value, parse_constant=bad)
+
+
+def _check_values(where: str, row: Mapping[str, Any], hp_text: str, evals: Sequence[tuple[Any, Any]]) -> None:
+    """What RunRecord admits but no export writes: negative ids, infinite returns, NUL characters."""
+    for name in ("trial_number", "seed", "total_timesteps", "diverged_step"):
+        value = row.get(name)
+        if isinstance(value, int) and not isinstance(value, bool) and value < 0:
+            raise StorageError(f"{where}: {name} {value} is negative; allowed: 0 or more")
+    final = row.get("final_return")
+    if isinstance(final, float) and not math.isfinite(final):
+        raise StorageError(f"{where}: final_return {final} is not finite; allowed: a finite number or NULL")
+    for step, mean in evals:
+        if isinstance(step, int) and step < 0:
+            raise StorageError(f"{where}: an evaluation at step {step}; allowed: steps of 0 or more")
+        if isinstance(mean, float) and math.isinf(mean):
+            raise StorageError(f"{where}: an evaluation return {mean}; allowed: a finite number or NULL")
+    texts = [hp_text] + [v for v in row.values() if isinstance(v, str)]
+    if any("\x00" in t or "\\u0000" in t for t in texts):
+        raise StorageError(f"{where}: a NUL character in its text; allowed: text without NUL (PostgreSQL refuses it)")
+
+
+def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> list[SourceRun]:
+    """Check every run and evaluation of the (snapshot) file ``path``; returns the runs.
 
     Each run must make a valid RunRecord, name a task of ``task_suites`` with that task's suite,
-    and have hyperparameters that are a JSON object; each evaluation must belong to a run. Raises
+    and have hyperparameters that are a JSON object (without NaN or infinities); numbers must be
+    finite, ids and seeds not negative, text free of NUL characters; a seed may appear once per
+    trial (once per study among finals); each evaluation must belong to a run. Raises
     StorageError naming the first bad row. Also refuses a newer results schema or missing columns.
     """
     engine = create_results_engine(resolve_url(str(path)), create=False, readonly=True)
@@ -136,11 +204,13 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> int:
     for run_id, step, mean in evals:
         by_run[run_id].append((step, mean))
     ids = set()
+    out: list[SourceRun] = []
+    seen: dict[tuple[Any, ...], Any] = {}
     for row in raw:
         rid = row["id"]
         where = f"{path}: run {rid!r}"
         try:
-            hp = json.loads(row["hp"]) if isinstance(row["hp"], str) else None
+            hp = _strict_json(row["hp"]) if isinstance(row["hp"], str) else None
         except ValueError:
             hp = None
         if not isinstance(hp, dict):
@@ -153,9 +223,10 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> int:
         created = row["created_at"]
         if not isinstance(created, (str, dt.datetime)):
             raise StorageError(f"{where}: created_at {created!r} is not a timestamp")
+        _check_values(where, row, row["hp"], by_run.get(rid, ()))
         try:
             stamp = created if isinstance(created, dt.datetime) else dt.datetime.fromisoformat(str(created))
-            RunRecord(
+            record = RunRecord(
                 study_name=row["study_name"], trial_number=row["trial_number"], task=task, suite=suite,
                 method=row["method"], phase=row["phase"], seed=row["seed"], hyperparameters=hp,
                 total_timesteps=row["total_timesteps"], final_return=row["final_return"], status=row["status"],
@@ -166,11 +237,24 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> int:
             raise StorageError(f"{where}: {one_line(exc, 200)}") from None
         if not isinstance(rid, int):
             raise StorageError(f"{where}: its id is not an integer")
+        if record.study_name is not None:
+            slot = (record.study_name, "final", record.seed) if record.phase == "final" else (
+                record.study_name, record.trial_number, record.seed)
+            if slot in seen:
+                raise StorageError(f"{where}: seed {record.seed} of {_slot_label(slot)} is also run {seen[slot]!r}; "
+                                   "allowed: one run per seed")
+            seen[slot] = rid
         ids.add(rid)
+        out.append(SourceRun(rid, record))
     orphans = set(by_run) - ids
     if orphans:
         raise StorageError(f"{path}: {len(orphans)} evaluations belong to no run (e.g. run {sorted(orphans, key=str)[0]!r})")
-    return len(raw)
+    return out
+
+
+def _slot_label(slot: tuple[Any, ...]) -> str:
+    study, trial, _ = slot
+    return f"the finals of study {study!r}" if trial == "final" else f"trial {trial} of study {study!r}"
 
 
 def natural_key(row: Mapping[str, Any]) -> tuple[Any, ...]:
@@ -268,29 +352,34 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
         raise
 
 
-def import_results(src_path: str, dst: ResultsDB) -> ImportSummary:
-    """Merge the runs of the SQLite file ``src_path`` (an export) into ``dst``, in one transaction.
+def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] = ()) -> ImportSummary:
+    """Merge the Optuna ``studies`` and the runs of the SQLite file ``src_path`` (an export) into
+    ``dst``, all in one transaction: everything is written, or nothing.
 
-    Runs whose natural key is already in ``dst`` are skipped (counted as a multiset, so
+    ``studies``: what to copy of the file's Optuna studies (``db.optuna_rows``), decided by the
+    caller. Runs whose natural key is already in ``dst`` are skipped (counted as a multiset, so
     duplicates within a file survive a merge but not a second import). The source is opened
     read-only and never modified. A source without a ``runs`` table (a plain Optuna storage)
-    gives ``missing_results_tables=True`` and adds nothing; a file that is not an SQLite
-    database raises StorageError.
+    gives ``missing_results_tables=True`` and adds no runs (its studies are still copied); a
+    file that is not an SQLite database raises StorageError.
     """
     src_url, path = _sqlite_file(src_path, "the import source")
     if _is_file_of(dst, path):
         raise StorageError(f"{path} is the destination database itself; import another file")
     engine = create_results_engine(src_url, create=False, readonly=True)
     try:
-        if not has_runs_table(engine):
-            return ImportSummary(added=0, skipped=0, missing_results_tables=True)
-        prepare_schema(engine, create=False)
-        with engine.connect() as conn:
-            src_columns = run_columns(conn)
+        runs = has_runs_table(engine)
+        if runs:
+            prepare_schema(engine, create=False)
+            with engine.connect() as conn:
+                src_columns = run_columns(conn)
         key_cols = [Run.__table__.c[name] for name in NATURAL_KEY_COLUMNS]
         added = skipped = 0
         try:
             with Session(engine) as read, dst._write_sessions.begin() as write:
+                copy_studies(read.connection(), write, studies)
+                if not runs:
+                    return ImportSummary(added=0, skipped=0, missing_results_tables=True)
                 tasks = list(read.execute(select(Run.task).distinct()).scalars())
                 existing: Counter[tuple[Any, ...]] = Counter()
                 for chunk in chunks(tasks):
@@ -314,6 +403,10 @@ def import_results(src_path: str, dst: ResultsDB) -> ImportSummary:
         except SQLAlchemyError as exc:
             raise StorageError(
                 f"could not import {path} into {dst.label} (nothing written): {describe_error(exc)}"
+            ) from None
+        except ValueError as exc:  # what the driver refuses before sending it, e.g. psycopg2: a NUL character
+            raise StorageError(
+                f"could not import {path} into {dst.label} (nothing written): {one_line(exc, 200)}"
             ) from None
         return ImportSummary(added=added, skipped=skipped, missing_results_tables=False)
     finally:

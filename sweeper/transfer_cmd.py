@@ -6,22 +6,24 @@ it is not importable. Either format is written to a temporary file and moved int
 
 A shared file is untrusted input, and an import is all-or-nothing in what it decides:
 
-1. The file is copied (``db.transfer.snapshot``: read-only, never written) and everything is read
+1. The file is copied (``db.transfer.copy_untouched``: byte for byte, nothing created next to it) and everything is read
    from the copy: Optuna's studies and trials, and every run and evaluation, each run checked with
    the rules of ``RunRecord`` (known task and its suite, phase, status, JSON hyperparameters).
    A file with neither Optuna's tables nor the results tables is refused.
 2. Each study is matched with the destination's by identity (``sweeper.study_merge``): a study of
    another group under the same name is a conflict, and the import is refused.
-3. Only then is anything written: the import is marked as in progress, the studies are created or
-   completed, the runs are added in one transaction (importing twice adds nothing), and the mark
-   is cleared. An import killed half-way is completed by running it again.
+3. The file's runs and trials must vouch for each other (``study_merge.check_runs``): a run comes
+   with its study, a sweep run with its trial (its seed, its hyperparameters), and a COMPLETE trial
+   added to your study with the agents whose mean is its value.
+4. Only then is anything written, in one transaction: the studies are created or completed and the
+   runs added (``db.import_results``), so an import that fails or is killed writes nothing, and
+   importing twice adds nothing.
 
 Bad files exit with code 2 and a one-line message; the destination is left as it was.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -56,14 +58,6 @@ def _load_studies(url: str) -> list[optuna.Study]:
         raise UsageError(f"its Optuna studies cannot be read ({_one_line(e)})") from None
 
 
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()[:16]
-
-
 def run_import(path: str, storage: str | None) -> None:
     source = Path(path).absolute()
     if not source.is_file():
@@ -72,13 +66,13 @@ def run_import(path: str, storage: str | None) -> None:
     with tempfile.TemporaryDirectory(prefix="sweeper-import-") as tmp:
         snap = Path(tmp) / "snapshot.db"
         try:
-            db.transfer.snapshot(source, snap)
+            db.transfer.copy_untouched(source, snap)
             tables = db.transfer.tables_of(snap)
             has_optuna, has_runs = OPTUNA_TABLES <= tables, "runs" in tables
             if not (has_optuna or has_runs):
                 raise UsageError(f"import {source.name}: it has neither Optuna's tables nor the results tables; "
                                  "allowed: a file made by `sweeper export` or an Optuna SQLite storage")
-            n_runs = db.transfer.validate_source(snap, TASK_SUITES) if has_runs else 0
+            runs = db.transfer.validate_source(snap, TASK_SUITES) if has_runs else []
         except db.StorageError as e:
             raise UsageError(f"import: {e}") from None
         except UsageError as e:
@@ -99,27 +93,26 @@ def run_import(path: str, storage: str | None) -> None:
                     f"import {source.name}: " + "; ".join(f"study {P.shown(p.name)} in the file is not yours: {p.reason}"
                                                           for p in conflicts[:3])
                     + "; nothing was imported (import it into another --storage)")
-            marker = f"import:{_digest(source)}"
-            resumed = st.results.meta(marker) == "in progress"
-            st.results.set_meta(marker, "in progress")
-            added_trials = sum(study_merge.apply(p, s, st.optuna) for p, s in zip(plans, studies))
             try:
-                summary = db.import_results(str(snap), st.results) if has_runs else None
+                study_merge.check_runs(studies, plans, runs, has_optuna)
+            except ValueError as e:
+                raise UsageError(f"import {source.name}: {P.shown(e, 400)}; nothing was imported") from None
+            copies = study_merge.copies(plans)
+            try:
+                summary = db.import_results(str(snap), st.results, copies)
             except db.StorageError as e:
                 raise UsageError(f"import: {e}") from None
-            st.results.set_meta(marker, "done")
     created = sum(p.action == "create" for p in plans)
     merged = sum(p.action == "merge" for p in plans)
     same = sum(p.action == "same" for p in plans)
-    if resumed:
-        P.console.print("completing an import of this file that was interrupted", highlight=False)
+    added_trials = sum(len(c.trial_numbers) for c in copies)
     P.console.print(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), "
                     f"{same} already present", highlight=False)
-    if summary is None:
+    if summary.missing_results_tables:
         P.console.print("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
                         "normalisation, finals and sensitivity reports for its studies need their runs", highlight=False)
     else:
-        P.console.print(f"runs added: {summary.added}; already present: {summary.skipped} (of {n_runs} checked)",
+        P.console.print(f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)",
                         highlight=False)
 
 

@@ -84,3 +84,138 @@ def test_h1_finals_already_holding_two_configurations_are_refused_and_named(tmp_
     code, out = run(*final, "--seeds", "8")
     assert code == 2 and "hold 2 configurations" in out, out
     assert len(rows(url, phase="final")) == 4
+
+
+# ----------------------------------------------------------------------------- H-2, M-1, M-4, lows: import
+
+
+OPTUNA_TABLES = ("trial_heartbeats", "trial_intermediate_values", "trial_values", "trial_params",
+                 "trial_system_attributes", "trial_user_attributes", "trials", "study_system_attributes",
+                 "study_user_attributes", "study_directions", "studies", "version_info", "alembic_version")
+
+
+def group(tmp_path, name: str, seed: int, url: str | None = None) -> tuple[str, "Path"]:
+    """A group's storage with a 3-trial baseline (TPE seed ``seed``), and its export file."""
+    url = url or f"sqlite:///{tmp_path / f'{name}.db'}"
+    code, out = run("baseline", *SMOKE, "--trials", "3", "--seed", str(seed), "--storage", url)
+    assert code == 0, out
+    shared = tmp_path / f"{name}-export.db"
+    code, out = run("export", str(shared), "--storage", url)
+    assert code == 0, out
+    return url, shared
+
+
+def edit(path, *statements: str | tuple) -> None:
+    """Apply SQL ``statements`` (text, or (text, parameters)) to the SQLite file ``path``."""
+    import sqlite3
+
+    con = sqlite3.connect(path)
+    with con:
+        for stmt in statements:
+            if isinstance(stmt, tuple):
+                con.execute(*stmt)
+            else:
+                con.executescript(stmt)
+    con.close()
+
+
+def content(url: str) -> tuple:
+    """Every study's trials and every run of a storage, to compare before and after."""
+    storage = db.resolve_url(url)
+    studies = sorted(s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False))
+    trials = {n: [(t.number, t.value) for t in optuna.load_study(study_name=n, storage=storage).get_trials()]
+              for n in studies}
+    try:
+        runs = rows(url)
+    except db.StorageError:  # no results tables: nothing was ever imported
+        return trials, []
+    return trials, sorted(zip(runs.study_name.fillna(""), runs.trial_number.fillna(-1), runs.seed))
+
+
+def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_path):
+    ours, _ = group(tmp_path, "ours", 0)
+    _, theirs = group(tmp_path, "theirs", 1)
+    edit(theirs, *(f"DROP TABLE {t}" for t in OPTUNA_TABLES))
+    before = content(ours)
+    code, out = run("import", str(theirs), "--storage", ours)
+    assert code == 2 and "names study 'cartpole/baseline', but the file has no Optuna studies" in out, out
+    assert content(ours) == before
+
+
+def test_h2_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
+    ours, _ = group(tmp_path, "ours", 0)
+    _, theirs = group(tmp_path, "theirs", 1)
+    edit(theirs, "UPDATE studies SET study_name = 'cartpole/baseline-theirs'")
+    before = content(ours)
+    code, out = run("import", str(theirs), "--storage", ours)
+    assert code == 2 and "the file does not carry that study" in out, out
+    assert content(ours) == before
+
+
+def test_h2_runs_must_match_their_trial(tmp_path):
+    _, theirs = group(tmp_path, "theirs", 1)
+    fresh = f"sqlite:///{tmp_path / 'fresh.db'}"
+    edit(theirs, "UPDATE runs SET seed = seed + 1 WHERE id = (SELECT min(id) FROM runs)")
+    code, out = run("import", str(theirs), "--storage", fresh)
+    assert code == 2 and "is not one of trial" in out, out
+    edit(theirs, "UPDATE runs SET seed = seed - 1 WHERE id = (SELECT min(id) FROM runs)",
+         "UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": 1.5') "
+         "WHERE id = (SELECT min(id) FROM runs)")
+    code, out = run("import", str(theirs), "--storage", fresh)
+    assert code == 2 and "are not those of trial" in out, out
+    assert content(fresh) == ({}, [])
+
+
+def test_m4_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
+    ours, shared = group(tmp_path, "ours", 0)
+    study = optuna.load_study(study_name=BASELINE, storage=f"sqlite:///{shared}")
+    template = study.get_trials()[0]
+    for _ in range(3):
+        study.add_trial(optuna.trial.create_trial(params=template.params, distributions=template.distributions,
+                                                  value=1e9, user_attrs={"seeds": [1, 2, 3, 4]}))
+    before = content(ours)
+    code, out = run("import", str(shared), "--storage", ours)
+    assert code == 2 and "is COMPLETE with value 1000000000.0" in out and "agents behind it" in out, out
+    assert content(ours) == before
+    # the same file without the forged trials merges as before (nothing new)
+    assert run("import", str(group(tmp_path, "again", 0)[1]), "--storage", f"sqlite:///{tmp_path / 'fresh.db'}")[0] == 0
+
+
+@pytest.mark.parametrize("attack,expected", [
+    ("UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": NaN') "
+     "WHERE id = (SELECT min(id) FROM runs)", "hyperparameters are not a JSON object"),
+    ("UPDATE runs SET final_return = 9e999 WHERE id = (SELECT min(id) FROM runs)", "is not finite"),
+    ("UPDATE runs SET trial_number = -1 WHERE id = (SELECT min(id) FROM runs)", "trial_number -1 is negative"),
+    ("UPDATE runs SET seed = -5 WHERE id = (SELECT min(id) FROM runs)", "seed -5 is negative"),
+    ("DROP INDEX uq_runs_trial_seed; INSERT INTO runs (study_name, trial_number, task, suite, method, phase, seed, hyperparameters, total_timesteps,"
+     " final_return, status, wall_seconds, created_at) SELECT study_name, trial_number, task, suite, method, phase,"
+     " seed, hyperparameters, total_timesteps, final_return + 1, status, wall_seconds, '2030-01-01 00:00:00'"
+     " FROM runs WHERE id = (SELECT min(id) FROM runs)", "allowed: one run per seed"),
+])
+def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(tmp_path, pg, attack, expected):
+    _, theirs = group(tmp_path, "theirs", 1)
+    edit(theirs, attack)
+    code, out = run("import", str(theirs), "--storage", pg)
+    assert code == 2 and expected in out, out
+    assert content(pg) == ({}, [])  # no study, no run: nothing at all
+
+
+def test_m1_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, pg):
+    _, theirs = group(tmp_path, "theirs", 1)
+    # a raw NUL in Optuna's own tables, which SQLite holds and PostgreSQL's driver refuses
+    edit(theirs, ("INSERT INTO study_user_attributes (study_id, key, value_json) VALUES (1, ?, '1')", ("no\x00te",)))
+    code, out = run("import", str(theirs), "--storage", pg)
+    assert code == 2 and "nothing written" in out and "Traceback" not in out, out
+    assert len(out.strip().splitlines()[-1]) < 600
+    assert content(pg) == ({}, [])
+
+
+def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
+    _, theirs = group(tmp_path, "theirs", 1)
+    edit(theirs, "PRAGMA journal_mode = WAL")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, out = run("import", str(theirs), "--storage", f"sqlite:///{tmp_path / 'sub' / 'dst.db'}")
+    assert code == 0, out
+    after = sorted(p.name for p in tmp_path.iterdir())
+    assert [n for n in after if n.startswith("theirs-export.db")] == ["theirs-export.db"], after
+    assert set(after) - set(before) == {"sub"}

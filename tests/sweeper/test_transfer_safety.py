@@ -135,27 +135,32 @@ def test_a_bad_file_exits_2_and_leaves_the_destination_untouched(cli, fake, expo
     assert _content(dst) == before
 
 
-def test_an_import_killed_half_way_is_completed_by_importing_again(tmp_path):
+def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_all(tmp_path):
     n = 600
     big = tmp_path / "big.db"
     study = optuna.create_study(storage=f"sqlite:///{big}", study_name="cartpole/baseline", direction="maximize")
     dist = {"x": optuna.distributions.FloatDistribution(0, 1)}
     study.add_trials([optuna.trial.create_trial(params={"x": i / n}, distributions=dist, value=float(i))
                       for i in range(n)])
-    study.set_user_attr("uuid", "feedface")
-    dst = f"sqlite:///{tmp_path / 'dst.db'}"
+    small = tmp_path / "small.db"
+    optuna.create_study(storage=f"sqlite:///{small}", study_name="cartpole/other").add_trials(
+        [optuna.trial.create_trial(params={"x": 0.5}, distributions=dist, value=1.0)])
+    dst_path = tmp_path / "dst.db"
+    dst = f"sqlite:///{dst_path}"
+    assert finish([spawn("import", str(small), "--storage", dst)])[0][0] == 0  # every table made
     proc = spawn("import", str(big), "--storage", dst)
-    # poll with one COUNT that never waits on the writer's lock: Optuna's own reads could wait out
-    # the whole import (each trial is a commit) and see it finished before the kill
-    wait_for(lambda: _trial_rows(tmp_path / "dst.db") > 50, timeout=120, every=0.01)
+    # the import's one write transaction is open while the rollback journal exists
+    journal = dst_path.with_name(dst_path.name + "-journal")
+    wait_for(lambda: journal.exists() and journal.stat().st_size > 0, timeout=120, every=0.005)
     proc.send_signal(signal.SIGKILL)
     finish([proc])
-    assert 0 < len(_trials(dst)) < n
+    assert journal.exists()  # killed inside the transaction: a hot journal is left
+    assert _trials(dst) == []  # which SQLite rolls back: no study, no trial
     code, out = finish([spawn("import", str(big), "--storage", dst)])[0]
-    assert code == 0 and "interrupted" in out, out
+    assert code == 0, out
     ts = _trials(dst)
     assert [t.number for t in ts] == list(range(n)) and [t.value for t in ts] == [float(i) for i in range(n)]
-    code, out = finish([spawn("import", str(big), "--storage", dst)])[0]  # a third time adds nothing
+    code, out = finish([spawn("import", str(big), "--storage", dst)])[0]  # a second time adds nothing
     assert code == 0 and len(_trials(dst)) == n and "0 trials added" in out
 
 
