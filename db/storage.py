@@ -98,12 +98,25 @@ def resolve_url(url: str | None) -> str:
     return url
 
 
-_SECRET = re.compile(r"(?P<head>://[^:/@?#]*:)(?P<secret>[^@/?#]*)(?=@)")
+# ``://user:PASSWORD@host``: the password runs to the last ``@`` before the host, so one with an
+# unescaped ``@`` (which URL parsers split at its first ``@``) is masked whole
+_USERINFO_SECRET = re.compile(r"(?P<head>://[^:/@?#\s]*:)(?P<secret>[^/?#\s]*)(?=@[^@/?#\s]*(?:[/?#\s:]|$))")
+# libpq's ``?password=`` (and ``sslpassword=``) in the query string
+_QUERY_SECRET = re.compile(r"(?P<head>[?&](?:ssl)?password=)(?P<secret>[^&#\s]*)", re.IGNORECASE)
+_ENV_SECRETS = ("PGPASSWORD",)  # libpq's password variable: its value is masked wherever it appears
 
 
 def mask_password(text: str) -> str:
-    """``text`` with the password of anything URL-like in it (``://user:PASSWORD@``) masked."""
-    return _SECRET.sub(lambda m: m.group("head") + "***", str(text))
+    """``text`` with every secret in it masked: the password of anything URL-like
+    (``://user:PASSWORD@``, however many ``@`` it holds), ``?password=`` query values, and the
+    value of ``PGPASSWORD`` where that is set."""
+    out = _USERINFO_SECRET.sub(lambda m: m.group("head") + "***", str(text))
+    out = _QUERY_SECRET.sub(lambda m: m.group("head") + "***", out)
+    for name in _ENV_SECRETS:
+        secret = os.environ.get(name, "")
+        if len(secret) >= 3:
+            out = out.replace(secret, "***")
+    return out
 
 
 def parse_url(url: str) -> URL:
@@ -116,6 +129,10 @@ def parse_url(url: str) -> URL:
     except (ArgumentError, ValueError) as exc:
         why = "its port is not a number" if isinstance(exc, ValueError) else "it does not parse"
         raise StorageError(f"{mask_password(url)!r} is not a database URL ({why}); allowed: {_ALLOWED_TEXT}") from None
+    if parsed.host and "@" in parsed.host:
+        raise StorageError(
+            f"{mask_password(url)!r}: its password holds an unescaped '@' (the host would be read from "
+            "inside it); percent-encode it as %40, or keep the password in a pgpass file (PGPASSFILE, ~/.pgpass)")
     if parsed.drivername not in ALLOWED_SCHEMES:
         raise StorageError(
             f"unsupported storage URL scheme {parsed.drivername!r} in {display_url(parsed)}; "
@@ -131,7 +148,7 @@ def display_url(url: URL | str) -> str:
             url = make_url(url)
         except (ArgumentError, ValueError):
             return mask_password(url)
-    return url.render_as_string(hide_password=True)
+    return mask_password(url.render_as_string(hide_password=False))
 
 
 def is_memory(parsed: URL) -> bool:
@@ -222,7 +239,7 @@ def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> 
     if parsed.drivername == "sqlite":
         if parsed.query:
             raise StorageError(
-                f"SQLite URL options ({', '.join(parsed.query)}) are not supported in {url}; "
+                f"SQLite URL options ({', '.join(parsed.query)}) are not supported in {display_url(url)}; "
                 "use sqlite:///PATH"
             )
         if is_memory(parsed):

@@ -219,3 +219,38 @@ def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
     after = sorted(p.name for p in tmp_path.iterdir())
     assert [n for n in after if n.startswith("theirs-export.db")] == ["theirs-export.db"], after
     assert set(after) - set(before) == {"sub"}
+
+
+# ----------------------------------------------------------------------------- M-3
+
+
+def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
+    from sweeper.storage import open_storage
+
+    host = pg.split("@", 1)[1]  # 127.0.0.1:PORT/DB
+    forms = {"Pw0rd-Alpha": f"postgresql://postgres:Pw0rd-Alpha@{host}",
+             "Pw0rd-Beta": f"postgresql://postgres@{host}?password=Pw0rd-Beta",
+             "Pw0rd%Gamma": f"postgresql://postgres:Pw0rd%25Gamma@{host}"}
+    outputs = []
+    for url in forms.values():
+        code, out = run("baseline", *SMOKE, "--trials", "1", "--storage", url)
+        assert code == 0 and "storage:" in out and "***" in out, out
+        outputs.append(out)
+        for args in (["status"], ["report", "--out", str(tmp_path / "r"), "--reps", "10"],
+                     ["baseline", "--task", "no-such-task", "--trials", "1"]):
+            outputs.append(run(*args, "--storage", url)[1])
+        with open_storage(url) as st:
+            outputs += [repr(st), repr(st.results), st.results.label]
+    exported = tmp_path / "e.db"
+    assert run("export", str(exported), "--storage", forms["Pw0rd-Alpha"])[0] == 0
+    # an unescaped '@' in the password: refused before connecting, the whole password masked
+    code, out = run("status", "--storage", f"postgresql://postgres:p@ss-Delta@{host}")
+    assert code == 2 and "unescaped '@'" in out, out
+    outputs.append(out)
+    # libpq's PGPASSWORD: its value is never printed, even where the input echoes it
+    code, out = run("baseline", "--task", "Pw0rd-Env", "--trials", "1", "--storage", pg, PGPASSWORD="Pw0rd-Env")
+    assert code == 2, out
+    outputs.append(out)
+    text = "\n".join(outputs) + exported.read_bytes().decode("latin-1")
+    for secret in ("Pw0rd-Alpha", "Pw0rd-Beta", "Pw0rd%Gamma", "Pw0rd%25Gamma", "ss-Delta", "Pw0rd-Env"):
+        assert secret not in text, secret
