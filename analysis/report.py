@@ -9,9 +9,12 @@ other sections are still written.
 
 from __future__ import annotations
 
+import contextlib
 import html
 import logging
+import os
 import re
+import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,8 +47,25 @@ def inside(root: Path, *parts: str) -> Path:
     stem, dot, ext = last.rpartition(".")
     name = f"{slug(stem)}.{slug(ext)}" if dot else slug(last)
     path = root.joinpath(*(slug(d) for d in dirs), name)
-    if not path.resolve().is_relative_to(root.resolve()):
+    if not path.parent.resolve().is_relative_to(root.resolve()):  # a folder linked out of the report
         raise ValueError(f"refusing to write {path} outside the report folder {root}")
+    return path
+
+
+def replace_file(path: Path, write: Callable[[Path], object]) -> Path:
+    """Write ``path`` as a new file: ``write`` fills a temporary file beside it, which then
+    replaces whatever ``path`` was; a link planted at ``path`` is replaced, never followed, so
+    nothing outside the report folder is ever written through it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
     return path
 
 
@@ -104,20 +124,19 @@ class _Writer:
 
     def figure(self, section: _Section, name: str, caption: str,
                draw: Callable[[Path], Path]) -> None:
-        path = draw(inside(self.out_dir, FIGURES_DIR, name))
+        path = inside(self.out_dir, FIGURES_DIR, name)
+        replace_file(path, draw)
         self.figures.append(path)
         section.blocks.append(_Block("figure", caption, path=path))
 
     def table(self, section: _Section | None, stem: str, frame: pd.DataFrame, caption: str,
               markdown: str | None = None, show: pd.DataFrame | None = None, title: str = "",
               unfolded: bool = False) -> None:
-        csv = inside(self.out_dir, f"{stem}.csv")
-        frame.to_csv(csv, index=False)
+        csv = replace_file(inside(self.out_dir, f"{stem}.csv"), lambda p: frame.to_csv(p, index=False))
         self.tables.append(csv)
         links = [csv]
         if markdown is not None:
-            md = inside(self.out_dir, f"{stem}.md")
-            md.write_text(markdown)
+            md = replace_file(inside(self.out_dir, f"{stem}.md"), lambda p: p.write_text(markdown))
             self.tables.append(md)
             links.append(md)
         if section is not None:
@@ -635,6 +654,6 @@ def _write_index(w: _Writer, reps: int, seed: int) -> None:
         parts.append("</section>")
     parts.append("</body></html>")
     try:
-        (w.out_dir / "index.html").write_text("\n".join(parts), encoding="utf-8")
+        replace_file(w.out_dir / "index.html", lambda p: p.write_text("\n".join(parts), encoding="utf-8"))
     except OSError as exc:
         w.missing.append(f"cannot write index.html: {exc}")

@@ -151,6 +151,19 @@ def display_url(url: URL | str) -> str:
     return mask_password(url.render_as_string(hide_password=False))
 
 
+def storage_identity(url: str) -> str:
+    """Which database ``url`` names, however it is written: an SQLite file's real path (relative
+    paths made absolute, links resolved), or a server's user, host, port and database (no
+    password, no options). For keeping things per storage, e.g. pending results."""
+    parsed = parse_url(url)
+    path = sqlite_path(parsed)
+    if path is not None:
+        return f"sqlite:{os.path.realpath(path)}"
+    if parsed.drivername == "sqlite":
+        return "sqlite:memory"
+    return f"{parsed.get_backend_name()}://{parsed.username or ''}@{parsed.host or ''}:{parsed.port or ''}/{parsed.database or ''}"
+
+
 def is_memory(parsed: URL) -> bool:
     return parsed.drivername == "sqlite" and parsed.database in (None, "", ":memory:")
 

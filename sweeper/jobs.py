@@ -23,6 +23,7 @@ from sweeper import pending, runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
 from sweeper.leases import Worker
+from sweeper.outage import outlast, transient
 from sweeper.storage import Storage
 
 Progress = Callable[[str, dict], None]  # event name, fields
@@ -102,22 +103,28 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
     SweepError says so: trained results are never thrown away on a write error.
     """
     records = job.records(result)
-    error: db.StorageError | None = None
-    for attempt in range(WRITE_RETRIES):
-        try:
-            ok = storage.leases.commit(job.keys, worker.id, records)
-            if not ok:
-                print(f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
-                      "for dead); the work is done again by whoever holds it now", file=sys.stderr)
-            return ok
-        except db.StorageError as e:
-            error = e
-            if attempt < WRITE_RETRIES - 1:
+
+    def commit() -> bool:
+        for attempt in range(WRITE_RETRIES):
+            try:
+                return storage.leases.commit(job.keys, worker.id, records)
+            except db.StorageError as e:
+                if transient(e) or attempt == WRITE_RETRIES - 1:
+                    raise  # an outage: outlast waits it out
                 print(f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr)
                 time.sleep(min(2.0 ** attempt, 30.0))
-    path = pending.save(storage.url, worker.id, job.keys, records)
-    raise SweepError(f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({error}); "
-                     f"they are kept in {path}: re-run the command to store them")
+        raise AssertionError("unreachable")
+
+    try:
+        ok = outlast(f"{job.label}: storing results", commit)
+    except (db.StorageError, SweepError) as e:
+        path = pending.save(storage.url, worker.id, job.keys, records)
+        raise SweepError(f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({e}); "
+                         f"they are kept in {path}: re-run the command to store them") from None
+    if not ok:
+        print(f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
+              "for dead); the work is done again by whoever holds it now", file=sys.stderr)
+    return ok
 
 
 class Stage(Protocol):
@@ -212,16 +219,20 @@ def _prepare_quietly(job: Job) -> None:
 
 
 def _next_job(stage: Stage, slots: int) -> Job | None:
-    """``stage.next_job``, retried through database blips (a failed claim undoes itself)."""
-    for attempt in range(WRITE_RETRIES):
-        try:
-            return stage.next_job(slots)
-        except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
-            if attempt == WRITE_RETRIES - 1:
-                raise
-            print(f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
-            time.sleep(min(2.0 ** attempt, 30.0))
-    raise AssertionError("unreachable")
+    """``stage.next_job``, retried through an outage (``sweeper.outage``) and through other
+    database errors a few times (a failed claim undoes itself)."""
+    def claim() -> Job | None:
+        for attempt in range(WRITE_RETRIES):
+            try:
+                return stage.next_job(slots)
+            except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
+                if attempt == WRITE_RETRIES - 1 or transient(e):
+                    raise
+                print(f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
+                time.sleep(min(2.0 ** attempt, 30.0))
+        raise AssertionError("unreachable")
+
+    return outlast("claiming work", claim)
 
 
 def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seconds: float = POLL_SECONDS,
@@ -234,19 +245,19 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
     try:
         while True:
             if time.monotonic() - last_reclaim >= reclaim_seconds:
-                stage.reclaim()
+                outlast("reclaiming dead workers' work", stage.reclaim)
                 last_reclaim = time.monotonic()
-            progress("trials", stage.report())
+            progress("trials", outlast("counting the stage's work", stage.report))
             while executor.free() > 0:
                 job = _next_job(stage, executor.free())
                 if job is None:
                     break
                 executor.submit(job)
             if not executor.running():
-                if stage.done():
-                    progress("trials", stage.report())
+                if outlast("counting the stage's work", stage.done):
+                    progress("trials", outlast("counting the stage's work", stage.report))
                     return
-                progress("waiting", stage.report())  # the rest is held by other workers
+                progress("waiting", outlast("counting the stage's work", stage.report))  # others hold the rest
                 time.sleep(poll_seconds)
                 last_reclaim = -float("inf")
                 continue

@@ -28,6 +28,7 @@ from typing import Iterable, Iterator
 
 import db
 from sweeper.errors import UsageError
+from sweeper.outage import outlast
 
 HEARTBEAT_SECONDS = 15.0
 STALE_SECONDS = 300.0  # 20 missed heartbeats
@@ -118,7 +119,8 @@ class Worker:
         self._warned = False
 
     def __enter__(self) -> "Worker":
-        self.id = self.store.register(self.identity.host, self.identity.pid, self.identity.started, self.command)
+        self.id = outlast("registering this command as a worker", lambda: self.store.register(
+            self.identity.host, self.identity.pid, self.identity.started, self.command))
         self._thread = threading.Thread(target=self._beat, name="sweeper-heartbeat", daemon=True)
         self._thread.start()
         return self
@@ -161,19 +163,26 @@ def sqlite_file_lock(url: str) -> Iterator[None]:
     if path is None:
         yield
         return
-    lock_path = path.with_name(path.name + ".lock")
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    real = Path(os.path.realpath(path))
+    # the lock is on the database file itself (flock is per inode, so every symlink and hard link
+    # to it meets the same lock; SQLite's own locks are fcntl ranges, which flock does not touch);
+    # the holder's pid is noted beside the real file
+    fd = os.open(real, os.O_RDWR | os.O_CREAT, 0o644)
+    note = real.with_name(real.name + ".lock")
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            try:
+                holder = note.read_text(errors="replace").strip()[:64] or "?"
+            except OSError:
+                holder = "?"
             raise UsageError(
                 f"{path} is in use by another sweeper command (pid {holder}); an SQLite storage takes one "
                 "command at a time: run one command with --workers K, or use a PostgreSQL --storage for several"
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        with contextlib.suppress(OSError):
+            note.write_text(str(os.getpid()))
         yield
     finally:
         os.close(fd)  # releases the lock

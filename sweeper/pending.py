@@ -3,7 +3,8 @@
 When a database stays unreachable past the write retries, a worker saves the rows of the job it
 finished (with the leases they belong to and the worker id that held them) as JSON under
 ``$SWEEPER_PENDING`` (default ``~/.local/share/sweeper/pending``), in a folder per storage (a hash
-of its URL without the password). The next sweep command on that storage stores them
+of ``db.storage.storage_identity``: an SQLite file's real path, a server's user, host, port and
+database, so two projects whose URLs read the same never share it). The next sweep command on that storage stores them
 (:func:`replay`) before it reclaims anything: if the leases are still the old worker's running
 leases, the rows are written and the trials healed from them; if another worker has meanwhile
 reclaimed the work, the file is moved to ``discarded/`` and that work is trained again.
@@ -29,7 +30,7 @@ ENV_VAR = "SWEEPER_PENDING"
 def folder(url: str) -> Path:
     root = os.environ.get(ENV_VAR, "").strip() or os.path.join(os.path.expanduser("~"), ".local", "share", "sweeper",
                                                                 "pending")
-    tag = hashlib.sha256(db.storage.display_url(url).encode()).hexdigest()[:16]
+    tag = hashlib.sha256(db.storage.storage_identity(url).encode()).hexdigest()[:16]
     return Path(root) / tag
 
 

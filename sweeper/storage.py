@@ -14,7 +14,8 @@ import optuna
 from sqlalchemy.exc import SQLAlchemyError
 
 import db
-from sweeper.errors import UsageError
+from sweeper.errors import SweepError, UsageError
+from sweeper.outage import outlast, transient
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -45,28 +46,49 @@ class Storage:
         self.close()
 
 
+STARTUP_SECONDS = 30.0  # a server that refuses connections this long at start-up counts as unreachable
+
+
 def open_storage(url: str | None, create: bool = True) -> Storage:
-    """Open (and with ``create`` make) the storage; raises UsageError with a one-line message."""
+    """Open (and with ``create`` make) the storage; raises UsageError with a one-line message.
+
+    A server that is restarting (connections refused or dropped) is waited for, up to
+    ``STARTUP_SECONDS``, one line per retry (``sweeper.outage``); one still unreachable then, or
+    any other failure, is bad input (exit 2)."""
     try:
-        results = db.ResultsDB.open(url, create=create)
+        results = outlast("opening the storage", lambda: db.ResultsDB.open(url, create=create),
+                          seconds=STARTUP_SECONDS)
     except db.StorageError as e:
+        raise UsageError(f"storage: {e}") from None
+    except SweepError as e:
         raise UsageError(f"storage: {e}") from None
     resolved = results.url
     # PostgreSQL: test pooled connections before use, so a connection the server dropped (a restart,
     # pg_terminate_backend) is replaced instead of failing the next heartbeat or tell.
     kwargs = {"connect_args": {"timeout": 60}} if resolved.startswith("sqlite") else {"pool_pre_ping": True}
-    for attempt in range(CREATE_ATTEMPTS):
-        try:
-            # workers starting together on a new database create Optuna's tables one at a time
-            with results.schema_lock():
-                storage = optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
-            break
-        except (SQLAlchemyError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
-            if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
-                results.close()
-                raise UsageError(f"storage {results.label}: Optuna cannot use it: "
-                                 f"{db.storage.mask_password(' '.join(str(e).split())[:300])}") from None
-            time.sleep(0.3 * (attempt + 1))
+    def make_optuna() -> optuna.storages.RDBStorage:
+        for attempt in range(CREATE_ATTEMPTS):
+            try:
+                # workers starting together on a new database create Optuna's tables one at a time
+                with results.schema_lock():
+                    return optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
+            except (SQLAlchemyError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
+                if transient(e):
+                    raise  # the server is away: outlast waits for it
+                if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
+                    raise UsageError(f"storage {results.label}: Optuna cannot use it: "
+                                     f"{db.storage.mask_password(' '.join(str(e).split())[:300])}") from None
+                time.sleep(0.3 * (attempt + 1))
+        raise AssertionError("unreachable")
+
+    try:
+        storage = outlast("opening Optuna's tables", make_optuna, seconds=STARTUP_SECONDS)
+    except (UsageError, SweepError) as e:
+        results.close()
+        raise UsageError(str(e) if isinstance(e, UsageError) else f"storage {results.label}: {e}") from None
+    except BaseException:
+        results.close()
+        raise
     return Storage(resolved, results, storage, results.leases())
 
 

@@ -33,6 +33,7 @@ from sweeper.freeze import base_overrides, frozen_base
 from sweeper.grids import GridStage
 from sweeper.jobs import Executor, InlineExecutor, Progress, drive, noop
 from sweeper.leases import Worker, sqlite_file_lock
+from sweeper.outage import outlast
 from sweeper.storage import Storage
 from studies.methods import OUTER_METHODS
 from sweeper.config import get_method
@@ -54,7 +55,7 @@ def session(storage: Storage, command: str, heartbeat_seconds: float | None = No
     process registered as a worker with a heartbeat, and results left pending by an earlier
     command stored first."""
     with sqlite_file_lock(storage.url), Worker(storage.leases, command, heartbeat_seconds, stale_seconds) as worker:
-        pending.replay(storage.url, storage.leases)
+        outlast("storing results left pending by an earlier command", lambda: pending.replay(storage.url, storage.leases))
         yield worker
 
 
@@ -69,7 +70,8 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
     ``executor``: where jobs train (default: in this process, one at a time; ``sweeper.pool``
     for ``--workers K``)."""
     with _worker(storage, worker, f"baseline --task {task}") as w:
-        stage = BaselineStage(storage, w, task, trials, options, progress)
+        stage = outlast(f"setting up the {task} baseline",
+                        lambda: BaselineStage(storage, w, task, trials, options, progress))
         drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
@@ -81,7 +83,8 @@ def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: s
     (None: as many as fit the executor's devices)."""
     ex = executor or InlineExecutor()
     with _worker(storage, worker, f"grid {method} --task {task}") as w:
-        stage = GridStage(storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress, ex.capacity)
+        stage = outlast(f"setting up the {task} {method} grid", lambda: GridStage(
+            storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress, ex.capacity))
         drive(stage, ex, progress)
         return stage.study
 
@@ -94,8 +97,9 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
     program; None: as many as fit the executor's devices); returns the agents added per method."""
     ex = executor or InlineExecutor()
     with _worker(storage, worker, f"final --task {task}") as w:
-        stage = FinalStage(storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, chunk=chunk,
-                           progress=progress, capacity=ex.capacity)
+        stage = outlast(f"setting up the {task} finals", lambda: FinalStage(
+            storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, chunk=chunk,
+            progress=progress, capacity=ex.capacity))
         drive(stage, ex, progress)
         return stage.added
 

@@ -47,16 +47,28 @@ class PostgresServer:
     def _cmd(self, *args: str) -> list[str]:
         return (["runuser", "-u", "postgres", "--"] if self.as_postgres else []) + list(args)
 
+    def _run(self, *args: str) -> None:
+        subprocess.run(self._cmd(*args), check=True, capture_output=True, text=True)
+
     def start(self) -> None:
-        run = lambda *a: subprocess.run(self._cmd(*a), check=True, capture_output=True, text=True)  # noqa: E731
-        run(os.path.join(self.bin_dir, "initdb"), "-D", self.data, "-A", "trust", "-U", "postgres", "--no-sync")
+        self._run(os.path.join(self.bin_dir, "initdb"), "-D", self.data, "-A", "trust", "-U", "postgres", "--no-sync")
+        self._serve()
+
+    def _serve(self) -> None:
         opts = f"-p {self.port} -k {self.data} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=200"
-        run(os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-o", opts, "-l", os.path.join(self.data, "log"),
-            "-w", "start")
+        self._run(os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-o", opts, "-l",
+                  os.path.join(self.data, "log"), "-w", "start")
 
     def stop(self) -> None:
         subprocess.run(self._cmd(os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-m", "immediate", "stop"),
                        capture_output=True)
+
+    def restart(self, down_seconds: float = 0.0) -> None:
+        """Stop the server as a crash would (every connection dropped), stay down ``down_seconds``
+        (connections refused meanwhile), and start it again on the same data and port."""
+        self.stop()
+        time.sleep(down_seconds)
+        self._serve()
 
     def url(self, database: str = "postgres") -> str:
         return f"postgresql://postgres@127.0.0.1:{self.port}/{database}"

@@ -254,3 +254,104 @@ def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
     text = "\n".join(outputs) + exported.read_bytes().decode("latin-1")
     for secret in ("Pw0rd-Alpha", "Pw0rd-Beta", "Pw0rd%Gamma", "Pw0rd%25Gamma", "ss-Delta", "Pw0rd-Env"):
         assert secret not in text, secret
+
+
+# ----------------------------------------------------------------------------- M-2
+
+
+def test_m2_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postgres):
+    """A grid waiting for its freeze point, a baseline training, and a command that starts while
+    the server is down all ride out a restart, and the end state is exact."""
+    from tests.sweeper.workers import check_baseline, check_grid, training, wait_for
+
+    assert run("baseline", *SMOKE, "--trials", "3", "--storage", pg)[0] == 0
+    baseline = spawn("baseline", *SMOKE, "--trials", "5", "--storage", pg, FAKE_TRAIN_SECONDS=3)
+    wait_for(lambda: training(pg, BASELINE), timeout=120)  # trial 3: the last below the freeze point
+    grid = spawn("grid", "outer-lr", *SMOKE[:2], "--freeze-at", "4", "--storage", pg, "--quiet",
+                 FAKE_TRAIN_SECONDS=0.2)
+    time.sleep(3)  # the grid is waiting for trials below its freeze point
+    postgres.stop()
+    late = spawn("baseline", *SMOKE, "--trials", "5", "--storage", pg, FAKE_TRAIN_SECONDS=2)  # starts while down
+    time.sleep(6)
+    postgres.restart()
+    results = finish([baseline, grid, late], timeout=300)
+    for code, out in results:
+        assert code == 0 and "Traceback" not in out, out
+    assert any("the database is unreachable" in out for _, out in results)
+    check_baseline(pg, 5)
+    check_grid(pg, "outer-lr")
+
+
+def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_stored(pg, postgres):
+    from tests.sweeper.workers import check_baseline, training, wait_for
+
+    assert run("baseline", *SMOKE, "--trials", "2", "--storage", pg)[0] == 0
+    proc = spawn("baseline", *SMOKE, "--trials", "4", "--storage", pg, FAKE_TRAIN_SECONDS=1,
+                 SWEEPER_DB_OUTAGE_SECONDS=5)
+    wait_for(lambda: training(pg, BASELINE), timeout=120)
+    postgres.stop()
+    try:
+        code, out = finish([proc], timeout=120)[0]
+    finally:
+        postgres.restart()
+    assert code == 1 and "unreachable for" in out and "SWEEPER_DB_OUTAGE_SECONDS=5" in out, out
+    assert "re-run the command" in out and "Traceback" not in out, out
+    code, out = run("baseline", *SMOKE, "--trials", "4", "--storage", pg)  # a re-run finishes it exactly
+    assert code == 0, out
+    check_baseline(pg, 4)
+
+
+# ----------------------------------------------------------------------------- lows
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
+    import os
+
+    from tests.sweeper.workers import running, wait_for
+
+    real = tmp_path / "real.db"
+    url = f"sqlite:///{real}"
+    assert run("baseline", *SMOKE, "--trials", "1", "--storage", url)[0] == 0
+    other = tmp_path / "other.db"
+    (os.symlink if link == "symlink" else os.link)(real, other)
+    first = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=3)
+    wait_for(lambda: running(url, BASELINE), timeout=120)
+    code, out = run("baseline", *SMOKE, "--trials", "3", "--storage", f"sqlite:///{other}")
+    assert code == 2 and "in use by another sweeper command" in out, out
+    assert finish([first])[0][0] == 0
+
+
+def test_low_report_replaces_files_inside_out_and_never_writes_through_links(tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    assert run("baseline", *SMOKE, "--trials", "2", "--storage", url)[0] == 0
+    out = tmp_path / "report"
+    out.mkdir()
+    victim = tmp_path / "victim.html"
+    victim.write_text("precious")
+    (out / "index.html").symlink_to(victim)
+    (out / "wall_time.csv").symlink_to(victim)
+    code, text = run("report", "--out", str(out), "--reps", "10", "--storage", url)
+    assert code == 0, text
+    assert victim.read_text() == "precious"
+    assert not (out / "index.html").is_symlink() and "<html" in (out / "index.html").read_text()
+    assert not (out / "wall_time.csv").is_symlink()
+
+
+def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path, monkeypatch):
+    from sweeper import pending
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    monkeypatch.chdir(a)
+    here = pending.folder("sqlite:///data/sweeps.db")
+    monkeypatch.chdir(b)
+    there = pending.folder("sqlite:///data/sweeps.db")
+    assert here != there  # the same relative URL in two projects: two storages
+    monkeypatch.chdir(a)
+    (a / "data").mkdir()
+    (a / "data" / "sweeps.db").touch()
+    (a / "link.db").symlink_to(a / "data" / "sweeps.db")
+    assert pending.folder(f"sqlite:///{a / 'link.db'}") == here  # one file however it is named
+    assert pending.folder("postgresql+psycopg2://u:one@h:5432/d") == pending.folder("postgresql://u:two@h:5432/d")

@@ -16,6 +16,12 @@ own ``run_experiment``, learner, evaluator and absolute metric unchanged. What t
   library's later ff_ppo multiplies the rollout's rewards by ``system.reward_scale`` before GAE).
   The driver multiplies the *training* environment's rewards by the row's reward_scale, which is
   the same thing; the evaluation environment is left unscaled.
+* **Time limit** (Jumanji's 2048 only): Game2048 has none, and Stoix's evaluator steps each episode
+  until it ends (a ``while_loop`` without a bound), so an evaluation hangs once the policy repeats
+  a move that changes nothing (masks are off, as in the library); seen here, seed 21 evaluated for
+  25 min after 100k steps before it was stopped. ``--time-limit`` (default 4000 for game_2048, the
+  limit this project imposes) ends an episode there with discount 0 (a termination, as the
+  project's default), by a jumanji wrapper under Stoix's own wrappers, so training resets there too.
 * **Stubs** for libraries that Stoix's ``make_env`` and logger import at module level but an
   ff_ppo run on gymnax / Jumanji / Brax never calls (jaxmarl, pgx, popjym, xminigrid, neptune,
   wandb, marl_eval): stand-in modules, only for those not installed, so the venv holds what the
@@ -46,6 +52,9 @@ ROOT = Path(__file__).resolve().parents[3]
 # gymnax 0.0.8's MinAtar writes ints into bool arrays; jax warns on every trace
 warnings.filterwarnings("ignore", message="scatter inputs have incompatible types", category=FutureWarning)
 STUBBED = ("jaxmarl", "pgx", "popjym", "xminigrid", "neptune", "wandb", "marl_eval")
+
+# episode length imposed where the environment has none (see the module docstring), per task
+TIME_LIMITS = {"game_2048": 4000}
 
 # task -> (Stoix defaults file, env config group, scenario overrides)
 TASKS = {
@@ -152,6 +161,9 @@ def main(argv=None) -> None:
                    help="flat: the task config's FlattenObservationWrapper (Stoix's MinAtar default, for "
                         "its MLP); image: no flattening, observations cast to float32 [H, W, C] (for "
                         "--set network=cnn)")
+    p.add_argument("--time-limit", type=int, default=None,
+                   help="end Jumanji episodes after this many steps, discount 0 (default: game_2048 4000, "
+                        "else none; 0: none)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra Hydra override, e.g. system.standardize_advantages=False (repeatable)")
     p.add_argument("--stoix-src", default=os.environ.get("STOIX_SRC"),
@@ -211,6 +223,22 @@ def main(argv=None) -> None:
             from jumanji.specs import Array
             return spec.replace(agent_view=Array(shape=spec.agent_view.shape, dtype=jnp.float32))
 
+    limit = TIME_LIMITS.get(args.task, 0) if args.time_limit is None else args.time_limit
+    if limit and args.task in ("game_2048",):
+        from jumanji.types import StepType
+
+        class StepLimit(Wrapper):
+            """The episode ends (LAST, discount 0) at ``limit`` steps: jumanji's own ``step_count``."""
+
+            def step(self, state, action):
+                state, ts = self._env.step(state, action)
+                cut = (state.step_count >= limit) & ~ts.last()
+                return state, ts.replace(step_type=jnp.where(cut, StepType.LAST, ts.step_type),
+                                         discount=jnp.where(cut, 0.0, ts.discount).astype(ts.discount.dtype))
+
+        jumanji_make = make_env.jumanji.make
+        make_env.jumanji = types.SimpleNamespace(make=lambda *a, **k: StepLimit(jumanji_make(*a, **k)))
+
     made = make_env.make
 
     def make_scaled(config):
@@ -258,6 +286,7 @@ def main(argv=None) -> None:
         "paper_row": row,
         "overrides": overrides(args.task, row, args.seed, args.timesteps, args.evals, args.eval_episodes) + args.set,
         "obs": args.obs,
+        "time_limit": limit or None,
         "stubbed_modules": stubbed,
         "versions": {m: metadata.version(m) for m in ("jax", "jaxlib", "flax", "optax", "distrax", "gymnax", "jumanji",
                                                       "brax", "tensorflow-probability")},

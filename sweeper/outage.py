@@ -1,0 +1,102 @@
+"""Riding out a database that goes away for a while: a PostgreSQL restart, a dropped connection.
+
+``outlast(what, fn)`` calls ``fn`` and, while the database is unreachable, calls it again with
+backoff (1, 2, 4, ... 30 s between tries), one line per retry on stderr, for at most
+``SWEEPER_DB_OUTAGE_SECONDS`` in a row (default 600); then :class:`~sweeper.errors.SweepError`
+(exit 1) says what was going on. Only a lost or refused connection counts (``transient``):
+anything else (bad data, a refused login, a database that does not exist) is raised at once.
+``fn`` must be safe to call again: a read, or work whose failed transaction undid itself.
+
+Every phase of a command goes through it (start-up, stage set-up, waiting for the freeze or a
+grid, claims, reclaims, progress counts), as training and storing results already did, so a
+restart costs a command a wait, never its life. Storing results keeps its own bounded retries and
+keeps rows it cannot store in a pending file (``sweeper.jobs.store``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Callable, TypeVar
+
+import optuna
+from sqlalchemy.exc import DBAPIError
+
+import db
+from sweeper.errors import SweepError, UsageError
+
+T = TypeVar("T")
+ENV_VAR = "SWEEPER_DB_OUTAGE_SECONDS"
+OUTAGE_SECONDS = 600.0
+MAX_WAIT_SECONDS = 30.0
+
+# what drivers say when the server went away or is not taking connections yet (psycopg2 / libpq,
+# SQLite's busy file); SQLSTATE classes 08 (connection exception) and 57P0x (operator intervention)
+_PHRASES = ("server closed the connection", "terminating connection", "connection refused", "could not connect",
+            "connection already closed", "connection not open", "eof detected", "the database system is starting up",
+            "the database system is shutting down", "the database system is in recovery mode",
+            "could not receive data", "could not send data", "no connection to the server", "database is locked",
+            "connection reset by peer", "broken pipe", "connection timed out")
+_SQLSTATES = ("57P01", "57P02", "57P03")
+
+
+def outage_seconds() -> float:
+    """``SWEEPER_DB_OUTAGE_SECONDS`` (UsageError naming what is allowed), else the default."""
+    text = os.environ.get(ENV_VAR, "").strip()
+    if not text:
+        return OUTAGE_SECONDS
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise UsageError(f"{ENV_VAR}={text!r} is not allowed; allowed: a positive number of seconds")
+    return value
+
+
+def transient(error: BaseException) -> bool:
+    """Whether ``error`` (or what it was raised from) is a lost or refused database connection."""
+    seen: set[int] = set()
+    e: BaseException | None = error
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, DBAPIError) and e.connection_invalidated:
+            return True
+        code = getattr(getattr(e, "orig", e), "pgcode", None)
+        if isinstance(code, str) and (code.startswith("08") or code in _SQLSTATES):
+            return True
+        if isinstance(e, (db.StorageError, optuna.exceptions.StorageInternalError, DBAPIError)):
+            if any(p in str(e).lower() for p in _PHRASES):
+                return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> T:
+    """``fn()``, retried through a database outage of up to ``seconds`` (default
+    ``outage_seconds()``); see the module docstring."""
+    limit = outage_seconds() if seconds is None else seconds
+    started: float | None = None
+    attempt = 0
+    while True:
+        try:
+            return fn()
+        except Exception as e:  # noqa: BLE001 - only transient errors are retried; the rest go on up
+            if not transient(e):
+                raise
+            now = time.monotonic()
+            started = now if started is None else started
+            if now - started >= limit:
+                raise SweepError(f"{what}: the database has been unreachable for {now - started:.0f} s "
+                                 f"({_brief(e)}); gave up after {ENV_VAR}={limit:g} s. Every result stored so "
+                                 "far is kept: re-run the command when the database is back") from None
+            wait = min(2.0 ** attempt, MAX_WAIT_SECONDS, max(0.1, limit - (now - started)))
+            print(f"warning: {what}: the database is unreachable ({_brief(e)}); retrying in {wait:.0f} s",
+                  file=sys.stderr, flush=True)
+            time.sleep(wait)
+            attempt += 1
+
+
+def _brief(e: BaseException) -> str:
+    return db.storage.mask_password(" ".join(str(e).split()))[:160]
