@@ -18,7 +18,8 @@ class HParamSpec:
     """One hyperparameter: its type, whether it is static, its valid range and its meaning.
 
     ``low``/``high`` bound valid values (inclusive unless ``low_open``/``high_open``).
-    ``suites`` restricts a setting to tasks of those suites (None: every task).
+    ``suites`` restricts a setting to tasks of those suites (None: every task); ``tasks``, to those
+    tasks.
     """
 
     name: str
@@ -32,6 +33,7 @@ class HParamSpec:
     high_open: bool = False
     choices: tuple[str, ...] = ()
     suites: tuple[str, ...] | None = None
+    tasks: tuple[str, ...] | None = None  # restricts a setting to these tasks (None: every task of its suites)
 
     def describe_range(self) -> str:
         if self.kind == "bool":
@@ -127,6 +129,13 @@ HPARAMS: tuple[HParamSpec, ...] = (
     # observation, but its ff_ppo actor (stoix/networks/base.py ``FeedForwardActor.__call__``) feeds
     # the head ``CategoricalHead`` (stoix/networks/heads.py), which takes no mask.
     HParamSpec("action_masks", "bool", True, False, "apply Jumanji action masks to the policy (default false, as the paper's library)", suites=("jumanji",)),
+    # How game_2048's board reaches the MLP: this project's one-hot of each tile's exponent (4 x 4 x 18),
+    # or the exponents themselves as 16 floats, as the paper's library fed them (Stoix's JumanjiWrapper
+    # with ``observation_attribute: board``, then FlattenObservationWrapper). benchmarks/README.md, "Stoix".
+    HParamSpec("board_encoding", "choice", True, "one_hot",
+               "game_2048's board as the MLP sees it: one_hot (each tile's exponent one-hot, 288 inputs) | "
+               "exponents (the 16 exponents as floats, as the paper's library)",
+               choices=("one_hot", "exponents"), suites=("jumanji",), tasks=("game_2048",)),
     # Time limits as the paper's library (Stoix, 2024) handled them; see agents/envs/types.py for
     # the three modes and the Stoix code each default follows. Brax tasks override it with 'drop'.
     HParamSpec("truncation", "choice", True, "terminate",
@@ -181,6 +190,7 @@ def with_legacy(values: dict[str, Any]) -> dict[str, Any]:
     return {**LEGACY, **values}
 
 
-def applicable(suite: str) -> tuple[HParamSpec, ...]:
-    """The hyperparameters that apply to a task of ``suite``."""
-    return tuple(h for h in HPARAMS if h.suites is None or suite in h.suites)
+def applicable(suite: str, task: str | None = None) -> tuple[HParamSpec, ...]:
+    """The hyperparameters that apply to a task of ``suite`` (to ``task``, where given)."""
+    return tuple(h for h in HPARAMS if (h.suites is None or suite in h.suites)
+                 and (h.tasks is None or task is None or task in h.tasks))

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import errno
 import sys
 from typing import List, Optional
 
 import typer
 
-from db.storage import mask_password
+from db.storage import StorageError, describe_error, mask_password
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
@@ -263,9 +264,30 @@ def main(argv: list[str] | None = None) -> None:
     except SweepError as e:
         typer.echo(f"error: {mask_password(str(e))}", err=True)
         sys.exit(1)
+    except Exception as e:  # noqa: BLE001 - only the storage's and the disk's refusals become one line
+        line = _refusal(e)
+        if line is None:
+            raise
+        typer.echo(f"error: {mask_password(line)}; everything stored before is kept (free space or fix the "
+                   "storage, then re-run the command)", err=True)
+        sys.exit(1)
     except Interrupted as e:
         typer.echo(f"interrupted by {e}: running work released; re-run the command to continue", err=True)
         sys.exit(128 + e.signum)
+
+
+def _refusal(e: BaseException) -> str | None:
+    """One line for a write the storage or the disk refused (a full disk, a file turned
+    read-only) where no stage could go on; None for any other error."""
+    if isinstance(e, StorageError):
+        return f"the storage refused the command: {e}"
+    optuna = sys.modules.get("optuna")
+    if optuna is not None and isinstance(e, optuna.exceptions.StorageInternalError):
+        cause = e.__cause__ or e.__context__
+        return f"the storage refused the command: {describe_error(cause) if cause is not None else e}"
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+        return f"{e.strerror}: {e.filename or ''}"
+    return None
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from studies.tasks import TaskSpec
 from sweeper.errors import UsageError
 
 # Keys of a resolved configuration that describe the budget, not a hyperparameter.
-ENV_OPTION_NAMES = ("backend", "action_masks", "truncation")
+ENV_OPTION_NAMES = ("backend", "action_masks", "board_encoding", "truncation")
 BUDGET_KEYS = ("total_timesteps", "num_evals", "eval_episodes", "final_eval_episodes")
 
 
@@ -71,15 +71,17 @@ def get_method(name: str) -> str:
 def parse_sets(items: Iterable[str], task: TaskSpec) -> dict[str, Any]:
     """Parse ``name=value`` strings; unknown names, bad values or inapplicable ones are errors."""
     out: dict[str, Any] = {}
-    allowed = {h.name for h in H.applicable(task.suite)}
+    allowed = {h.name for h in H.applicable(task.suite, task.name)}
     for item in items:
         if "=" not in item:
             raise UsageError(f"--set {item!r} is not name=value; names: {', '.join(sorted(allowed))}")
         name, text = (s.strip() for s in item.split("=", 1))
         if name not in H.BY_NAME:
-            raise UsageError(f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite))}")
+            raise UsageError(f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite, task.name))}")
         if name not in allowed:
-            raise UsageError(f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {', '.join(H.BY_NAME[name].suites or ())} tasks")
+            spec = H.BY_NAME[name]
+            where = ", ".join(spec.tasks) if spec.tasks else f"{', '.join(spec.suites or ())} tasks"
+            raise UsageError(f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {where}")
         try:
             out[name] = H.BY_NAME[name].parse(text)
         except ValueError as e:
@@ -89,7 +91,7 @@ def parse_sets(items: Iterable[str], task: TaskSpec) -> dict[str, Any]:
 
 def base_values(task: TaskSpec, source: str = "default") -> dict[str, Any]:
     """Library defaults with the task's overrides, or the paper's tuned base row (source='paper')."""
-    values = {h.name: h.default for h in H.applicable(task.suite)}
+    values = {h.name: h.default for h in H.applicable(task.suite, task.name)}
     values.update(num_layers=task.num_layers, hidden_size=task.hidden_size)
     values.update(task.defaults)
     if source == "paper":
@@ -141,7 +143,7 @@ def resolve(
 
 
 def env_options(cfg: RunConfig) -> dict[str, Any]:
-    """The environment settings (backend, action_masks, truncation) that apply to the task."""
+    """The environment settings (backend, action_masks, board_encoding, truncation) that apply to the task."""
     return {k: cfg.values[k] for k in ENV_OPTION_NAMES if k in cfg.values}
 
 

@@ -18,7 +18,8 @@ one; with ``terminate`` (the default, as the paper's library, whose networks rea
 grid) it is not. Sizes below without / with the step count:
 - game_2048 ``board_one_hot``: the 4x4 board of tile exponents (0 = empty) one-hot over 0..17
   (2**17 is the largest tile a 4x4 board can hold), 4*4*18 = 288. No step count (jumanji's
-  observation has none).
+  observation has none). With ``options['board_encoding'] = 'exponents'``, ``board_exponents``:
+  the 16 exponents as floats, as the paper's library fed them.
 - snake ``grid_flatten``: jumanji's 12x12x5 feature grid (body, head, tail, fruit, normalised body
   order) flattened: 720 / 721.
 - rubiks_cube ``sticker_one_hot``: the 6x3x3 sticker colours one-hot over the 6 colours: 324 / 325.
@@ -238,9 +239,15 @@ def _with_step_count(features: jax.Array, obs, time_limit: int, on: bool) -> jax
     return jnp.concatenate([features, jnp.asarray(obs.step_count, jnp.float32)[None] / time_limit])
 
 
-def _game_2048(time_limit: int, step_count: bool) -> _Spec:
+def _game_2048(time_limit: int, step_count: bool, board: str = "one_hot") -> _Spec:
     env = jumanji.make("Game2048-v1")
     size = env.board_size
+    if board == "exponents":  # as the paper's library: the board's exponents, flattened, as floats
+        return _Spec(env, "board_exponents", size * size, 4,
+                     lambda obs: jnp.asarray(obs.board, jnp.float32).reshape(-1), lambda obs: obs.action_mask,
+                     _identity)
+    if board != "one_hot":
+        raise ValueError(f"board_encoding {board!r} is not allowed; allowed: one_hot, exponents")
 
     def encode(obs) -> jax.Array:
         return jax.nn.one_hot(obs.board, GAME_2048_EXPONENTS, dtype=jnp.float32).reshape(-1)
@@ -322,7 +329,11 @@ def make(task: TaskSpec, options: dict) -> Env:
     time_limit = int(task.time_limit)
     if time_limit < 1:
         raise ValueError(f"time_limit must be positive, got {time_limit}")
-    spec = _BUILDERS[task.env_id](time_limit, options.get("truncation", "terminate") != "terminate")
+    step_count = options.get("truncation", "terminate") != "terminate"
+    if task.env_id == "Game2048-v1":
+        spec = _game_2048(time_limit, step_count, options.get("board_encoding", "one_hot"))
+    else:
+        spec = _BUILDERS[task.env_id](time_limit, step_count)
     env = spec.env
     use_masks = _as_bool(options.get("action_masks", False), "action_masks")
     all_legal = jnp.ones((spec.num_actions,), dtype=bool)

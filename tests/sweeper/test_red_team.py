@@ -355,3 +355,38 @@ def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path
     (a / "link.db").symlink_to(a / "data" / "sweeps.db")
     assert pending.folder(f"sqlite:///{a / 'link.db'}") == here  # one file however it is named
     assert pending.folder("postgresql+psycopg2://u:one@h:5432/d") == pending.folder("postgresql://u:two@h:5432/d")
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 3 MiB tmpfs (root only; skipped where it cannot be mounted)."""
+    import subprocess
+
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+@pytest.mark.parametrize("room", [4096, 16384, 65536])
+def test_low_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
+    import os
+    import sqlite3
+
+    path = tiny_disk / "s.db"
+    url = f"sqlite:///{path}"
+    assert run("baseline", *SMOKE, "--trials", "2", "--storage", url)[0] == 0
+    free = os.statvfs(tiny_disk).f_bavail * os.statvfs(tiny_disk).f_frsize
+    with open(tiny_disk / "filler", "wb") as f:
+        f.write(b"\0" * max(0, free - room))
+    code, out = run("baseline", *SMOKE, "--trials", "8", "--storage", url, SWEEPER_PENDING=str(tiny_disk / "pending"))
+    assert code in (0, 1) and "Traceback" not in out, out
+    if code == 1:
+        assert "disk is full" in out or "No space left" in out, out
+    con = sqlite3.connect(path)
+    assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    con.close()
+    assert len([t for t in optuna.load_study(study_name=BASELINE, storage=url).get_trials()
+                if t.state == optuna.trial.TrialState.COMPLETE]) >= 2

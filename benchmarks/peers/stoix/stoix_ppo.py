@@ -53,6 +53,9 @@ ROOT = Path(__file__).resolve().parents[3]
 warnings.filterwarnings("ignore", message="scatter inputs have incompatible types", category=FutureWarning)
 STUBBED = ("jaxmarl", "pgx", "popjym", "xminigrid", "neptune", "wandb", "marl_eval")
 
+# Stoix defaults file -> its system module (stoix/systems/ppo/)
+SYSTEMS = {"default_ff_ppo": "ff_ppo", "default_ff_ppo_continuous": "ff_ppo_continuous"}
+
 # episode length imposed where the environment has none (see the module docstring), per task
 TIME_LIMITS = {"game_2048": 4000}
 
@@ -183,7 +186,9 @@ def main(argv=None) -> None:
     from jumanji.wrappers import Wrapper
     from omegaconf import OmegaConf
 
-    from stoix.systems.ppo import ff_ppo
+    import importlib
+
+    ff_ppo = importlib.import_module(f"stoix.systems.ppo.{SYSTEMS[TASKS[args.task][0]]}")
     from stoix.utils import make_env
     from stoix.utils.logger import LogEvent
 
