@@ -19,6 +19,7 @@ import queue
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import traceback
 from dataclasses import dataclass
@@ -28,10 +29,11 @@ from typing import Any, Callable
 from agents.results import Capacity, DeviceBudget
 from sweeper import runner
 from sweeper.config import RunConfig
-from sweeper.errors import UsageError
+from sweeper.errors import SweepError, UsageError
 from sweeper.jobs import Job, Progress, WorkerLost, noop
 
 MAX_WORKERS = 256
+CAPACITY_ATTEMPTS = 3  # fresh workers asked for a capacity before the command gives up
 
 
 def gpu_count() -> int:
@@ -193,7 +195,17 @@ class ProcessExecutor:
         else:
             slot.job = job
             self._started(slot)
-        slot.conn.send(("train", job.cfgs, job.seeds, job.program_steps))
+        self._send(slot, ("train", job.cfgs, job.seeds, job.program_steps))
+
+    def _send(self, slot: _Slot, message: tuple) -> bool:
+        """Send to a worker; False when it is dead already (its pipe broken: ``wait`` then sees
+        the dead process and hands its job back). A broken pipe must not escape: click would end
+        the command with exit code 1 and no message, taking it for a closed stdout."""
+        try:
+            slot.conn.send(message)
+            return True
+        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
+            return False
 
     def _started(self, slot: _Slot) -> None:
         job = slot.job
@@ -206,22 +218,29 @@ class ProcessExecutor:
         slot = next((s for s in self._slots if s.job is None), None)
         if slot is None:  # (the stages ask when they start, with every worker idle)
             return Capacity(1, agents_per_unit, 0, DeviceBudget("unknown", 1, 0, "no idle worker to ask"))
-        slot.conn.send(("capacity", cfg, agents_per_unit))
-        while True:
-            ready = wait([slot.conn, slot.process.sentinel])
-            if slot.conn in ready:
-                try:
-                    kind, payload = slot.conn.recv()
-                except (EOFError, OSError):
-                    kind, payload = None, None
-                if kind == "capacity":
-                    return payload
-                if kind == "error":
-                    raise RuntimeError(f"worker {slot.index}: {payload}")
-            if not slot.process.is_alive():
-                code = slot.process.exitcode
-                self._replace(slot)
-                raise WorkerLost(f"worker process {slot.index} died (exit code {code}) while measuring its capacity")
+        deaths = []
+        for _ in range(CAPACITY_ATTEMPTS):  # a worker that dies (starting, or measuring) is replaced and asked again
+            self._send(slot, ("capacity", cfg, agents_per_unit))
+            while True:
+                ready = wait([slot.conn, slot.process.sentinel])
+                if slot.conn in ready:
+                    try:
+                        kind, payload = slot.conn.recv()
+                    except (EOFError, OSError):
+                        kind, payload = None, None
+                    if kind == "capacity":
+                        return payload
+                    if kind == "error":
+                        raise RuntimeError(f"worker {slot.index}: {payload}")
+                if not slot.process.is_alive():
+                    deaths.append(slot.process.exitcode)
+                    print(f"warning: worker process {slot.index} died (exit code {deaths[-1]}) while starting or "
+                          "measuring its capacity; starting another", file=sys.stderr)
+                    self._replace(slot)
+                    break
+        raise SweepError(f"worker process {slot.index} died {len(deaths)} times while starting or measuring its "
+                         f"capacity (exit codes {', '.join(map(str, deaths))}); nothing was trained. Check that "
+                         "`sweeper train` runs on this machine (memory, a device), then re-run the command")
 
     def wait(self, timeout: float) -> list[tuple[Job, Any]]:
         busy = [s for s in self._slots if s.job is not None]
@@ -246,7 +265,8 @@ class ProcessExecutor:
                     outcome = None  # the pipe closed: the process died, seen below
             if outcome is None and not slot.process.is_alive():
                 code = slot.process.exitcode
-                outcome = WorkerLost(f"worker process {slot.index} died (exit code {code}) while training {slot.job.label}")
+                outcome = WorkerLost(f"worker process {slot.index} died (exit code {code}) while starting or "
+                                     f"training {slot.job.label}")
                 if slot.queued is not None:
                     done.append((slot.queued, WorkerLost(f"worker process {slot.index} died (exit code {code}) "
                                                          f"with {slot.queued.label} waiting")))
@@ -270,7 +290,7 @@ class ProcessExecutor:
         for slot in self._slots:
             try:
                 if slot.job is None and slot.queued is None and slot.process.is_alive():
-                    slot.conn.send(None)
+                    self._send(slot, None)
                 else:
                     slot.process.terminate()
             except (OSError, ValueError):

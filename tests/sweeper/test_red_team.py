@@ -390,3 +390,38 @@ def test_low_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
     con.close()
     assert len([t for t in optuna.load_study(study_name=BASELINE, storage=url).get_trials()
                 if t.state == optuna.trial.TrialState.COMPLETE]) >= 2
+
+
+def _spawned_children(pid: int) -> list[int]:
+    """The multiprocessing workers among ``pid``'s children (not its resource tracker)."""
+    import os
+
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:
+            continue
+        if ppid == pid and b"spawn_main" in cmd and b"resource_tracker" not in cmd:
+            out.append(int(entry))
+    return out
+
+
+def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path):
+    import os
+    import signal
+
+    from tests.sweeper.workers import check_baseline, wait_for
+
+    url = f"sqlite:///{tmp_path / 'w.db'}"
+    proc = spawn("baseline", *SMOKE, "--trials", "4", "--workers", "2", "--storage", url, FAKE_TRAIN_SECONDS=1)
+    victim = wait_for(lambda: _spawned_children(proc.pid), timeout=120, every=0.01)[0]
+    os.kill(victim, signal.SIGKILL)  # before it has imported anything
+    code, out = finish([proc])[0]
+    assert code == 0 and "died (exit code -9) while starting or training" in out, out
+    check_baseline(url, 4)
