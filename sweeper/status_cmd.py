@@ -7,6 +7,8 @@ import statistics
 
 import optuna
 from optuna.trial import TrialState
+from rich import box
+from rich.console import Console
 from rich.table import Table
 
 from sweeper import progress as P
@@ -54,17 +56,35 @@ def run_status(storage: str | None) -> list[dict]:
                 "finals": finals, "eta": _eta(trials, target - count[TrialState.COMPLETE]),
             })
         label = st.results.label
-    table = Table(title=f"studies in {P.shown(label)}")
-    for col in ("task", "study", "preset", "complete / target", "running", "failed (skipped)", "best value",
-                "final agents", "ETA"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(P.shown(r["task"]), P.shown(r["study"]), P.shown(r["preset"]), f"{r['complete']} / {r['target']}",
-                      str(r["running"]), str(r["failed"]), "-" if r["best"] is None else f"{r['best']:.3f}",
-                      str(r["finals"]), r["eta"])
     if not rows:
         P.console.print(f"no studies in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
                         "or `sweeper pipeline --task TASK`")
     else:
-        P.console.print(table)
+        P.console.print(f"studies in {P.shown(label)}", highlight=False, soft_wrap=True)
+        print_table(_table(rows))
     return rows
+
+
+COLUMNS = ("study", "preset", "trials", "running", "failed", "best", "finals", "ETA")
+"""``status``'s columns: study ({task}/{method}), budget preset, COMPLETE / target trials, RUNNING,
+FAILed (skipped), best value, final agents stored, ETA of the target."""
+
+
+def _table(rows: list[dict]) -> Table:
+    table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 1, 0, 0))
+    for col in COLUMNS:
+        table.add_column(col, no_wrap=True, justify="left" if col in ("study", "preset") else "right")
+    for r in rows:
+        table.add_row(P.shown(r["study"]), P.shown(r["preset"]), f"{r['complete']}/{r['target']}", str(r["running"]),
+                      str(r["failed"]), "-" if r["best"] is None else f"{r['best']:.3f}", str(r["finals"]), r["eta"])
+    return table
+
+
+def print_table(table: Table) -> None:
+    """On a terminal, as wide as it is; elsewhere (a file, a pipe, a batch log) never cut: as wide
+    as the table needs, and no narrower than 80 columns."""
+    if P.is_tty():
+        P.console.print(table)
+        return
+    need = Console(width=1000).measure(table).maximum
+    Console(stderr=True, width=max(80, need), highlight=False).print(table)

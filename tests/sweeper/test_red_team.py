@@ -425,3 +425,16 @@ def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path)
     code, out = finish([proc])[0]
     assert code == 0 and "died (exit code -9) while starting or training" in out, out
     check_baseline(url, 4)
+
+
+def test_low_status_off_a_terminal_is_never_cut(tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    for task in ("cartpole", "humanoidstandup"):
+        code, out = run("baseline", "--task", task, "--preset", "smoke", "--quiet", "--trials", "1",
+                        "--storage", url, "--set", "num_envs=4", "--set", "rollout_length=8")
+        assert code == 0, out
+    code, out = run("status", "--storage", url)  # stdout and stderr are pipes: no terminal
+    assert code == 0, out
+    assert "…" not in out and "humanoidstandup/baseline" in out and "cartpole/baseline" in out, out
+    rows = [line for line in out.splitlines() if "/baseline" in line]
+    assert all("smoke" in r and "1/1" in r and r.rstrip().endswith("done") for r in rows), out
