@@ -20,6 +20,17 @@ class StaticConfig:
     num_minibatches * floor(batch / num_minibatches) of them; the remainder (fewer than
     num_minibatches transitions) is left out of that epoch, a different one each epoch. When
     num_minibatches exceeds the batch, minibatches have one transition each.
+
+    Trainer options (``studies.hparams`` says where each default comes from):
+    adv_norm: 'batch' standardises the advantages once per rollout batch, (A - mean) / sqrt(var +
+      1e-5) over its T x N values (the paper's library); 'minibatch' each minibatch's, (A - mean) /
+      (std + 1e-8); 'off' leaves them as GAE gives them.
+    lr_schedule: 'iteration' anneals the learning rates as lr * (1 - k / trained_iterations)
+      through the updates of iteration k (k = 0, 1, ...; the paper's library); 'update' as
+      lr * (1 - u / total_updates) at update u.
+    tanh_log_prob, tanh_entropy: how a continuous (tanh-squashed Gaussian) policy's log-probability
+      and entropy bonus are computed (``agents.distributions.TanhGaussianHead``); discrete tasks
+      ignore them.
     """
 
     num_envs: int
@@ -34,6 +45,8 @@ class StaticConfig:
     hidden_size: int
     adv_norm: str = "batch"
     lr_schedule: str = "iteration"
+    tanh_log_prob: str = "exact"
+    tanh_entropy: str = "gaussian"
 
     def __post_init__(self) -> None:
         if self.adv_norm not in ADV_NORMS:

@@ -102,10 +102,11 @@ class Trainer:
     evaluate_final_chunk: Callable[[Any, jax.Array], jax.Array]
 
 
-def _head(env: Env) -> ActionHead:
+def _head(env: Env, static: StaticConfig) -> ActionHead:
     space = env.action_space
     if isinstance(space, Box):
-        return TanhGaussianHead(space.dim, space.low, space.high)
+        return TanhGaussianHead(space.dim, space.low, space.high, log_prob_mode=static.tanh_log_prob,
+                                entropy_mode=static.tanh_entropy)
     return CategoricalHead(space.n)
 
 
@@ -130,7 +131,8 @@ def lr_fraction(static: StaticConfig, iteration: jax.Array, update: jax.Array) -
 
 def make_trainer(env: Env, static: StaticConfig) -> Trainer:
     """Build the pure per-agent functions for ``env`` and ``static`` (see module docstring)."""
-    head = _head(env)
+    head = _head(env, static)
+    sampled_entropy = isinstance(head, TanhGaussianHead) and head.entropy_mode == "sampled"
     actor_net, critic_net = make_networks(static.hidden, head.out_size)
     n_env, t_len = static.num_envs, static.rollout_length
     n_mb, mb_size = static.minibatches, static.minibatch_size
@@ -208,11 +210,11 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         (env_state, _), traj = jax.lax.scan(step, (env_state, key), None, length=t_len)
         return env_state, traj
 
-    def actor_loss(actor_params, mb: Transition, adv, hp: HParams):
+    def actor_loss(actor_params, mb: Transition, adv, hp: HParams, key):
         out = policy(actor_params, mb.obs)
         logp = head.log_prob(out, mb.raw_action, mb.action_mask)
         loss, info = losses.clipped_surrogate(logp, mb.log_prob, adv, hp.clip_eps)
-        entropy = head.entropy(out, mb.action_mask).mean()
+        entropy = head.entropy(out, mb.action_mask, key).mean()
         return loss - hp.ent_coef * entropy, (entropy, info["approx_kl"])
 
     def critic_loss(critic_params, mb: Transition, targets, hp: HParams):
@@ -246,13 +248,15 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         updates_done = state.iteration * (static.num_epochs * n_mb)
 
         def epoch(carry, k):
-            def minibatch(carry, mb_idx):
+            def minibatch(carry, xs):
+                mb_idx, k_ent = xs
                 params, a_opt, c_opt, count = carry
                 mb, mb_adv, mb_targets = jax.tree.map(lambda x: x[mb_idx], flat)
                 if static.adv_norm == "minibatch":
                     mb_adv = losses.standardise(mb_adv)
                 frac = lr_fraction(static, state.iteration, count)
-                (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv, hp)
+                (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv,
+                                                                                             hp, k_ent)
                 c_loss, c_grad = jax.value_and_grad(critic_loss)(params.critic, mb, mb_targets, hp)
                 a_upd, a_opt = tx.update(a_grad, a_opt)
                 c_upd, c_opt = tx.update(c_grad, c_opt)
@@ -261,7 +265,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
                 return (ActorCritic(actor, critic), a_opt, c_opt, count + 1), Metrics(a_loss, c_loss, ent, kl)
 
             perm = jax.random.permutation(k, n_env * t_len)[: n_mb * mb_size].reshape(n_mb, mb_size)
-            return jax.lax.scan(minibatch, carry, perm)
+            # the sampled entropy's keys come from the epoch key apart from the permutation's use of it
+            ent_keys = jax.random.split(jax.random.fold_in(k, 1), n_mb) if sampled_entropy else jnp.zeros((n_mb,))
+            return jax.lax.scan(minibatch, carry, (perm, ent_keys))
 
         start = outer.inner_start(theta, state.outer, hp.outer)
         carry0 = (start, state.actor_opt, state.critic_opt, updates_done)

@@ -143,6 +143,16 @@ HPARAMS: tuple[HParamSpec, ...] = (
                "truncated step; Brax default) | bootstrap (GAE bootstraps V(next_obs))",
                choices=("terminate", "drop", "bootstrap")),
     # --- trainer options (static) ---
+    # A tanh-squashed Gaussian policy (Brax) as the paper's library computes it or as this trainer did;
+    # agents/distributions.py (TanhGaussianHead) says what each does; benchmarks/README.md, "Stoix".
+    HParamSpec("tanh_log_prob", "choice", True, "exact",
+               "continuous actions' log-probability: exact (of the pre-tanh sample) | clipped (of the squashed "
+               "action, clipped 1e-3 from the bounds with tail masses beyond, as the paper's library)",
+               choices=("exact", "clipped"), suites=("brax",)),
+    HParamSpec("tanh_entropy", "choice", True, "gaussian",
+               "continuous actions' entropy bonus: gaussian (the pre-tanh Gaussian's) | sampled (plus the tanh "
+               "Jacobian's log-determinant at one sample, as the paper's library)",
+               choices=("gaussian", "sampled"), suites=("brax",)),
     # Advantage standardisation: the paper's library (Stoix, from 2024-04-02: ``standardize_advantages``
     # in ``batch_truncated_generalized_advantage_estimation``) standardises once per rollout batch,
     # (A - mean) / sqrt(var + 1e-5) over all T x N advantages; this trainer standardised each minibatch,
