@@ -24,7 +24,7 @@ from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
 from sweeper.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
 from sweeper.leases import Worker
-from sweeper.settle import fail, settle
+from sweeper.settle import fail, release_own, settle
 from sweeper.storage import Storage
 
 MAX_TRIALS = 1_000_000
@@ -131,6 +131,9 @@ class BaselineStage:
 
     def reclaim(self) -> None:
         settle(self.storage, self.worker, self.study, "trial")
+
+    def release_orphans(self) -> int:
+        return release_own(self.storage, self.worker, self.study, self.study.study_name, "trial")
 
     # -- work -------------------------------------------------------------------------------
     def next_job(self, slots: int) -> Job | None:

@@ -27,7 +27,7 @@ from sweeper.freeze import baseline_study, settled_best
 from sweeper.grids import chunk_size, grid_status
 from sweeper.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
 from sweeper.leases import Worker
-from sweeper.settle import settle
+from sweeper.settle import release_own, settle
 from sweeper.storage import Storage
 
 
@@ -183,6 +183,9 @@ class FinalStage:
             leases = self.storage.leases.leases(plan.study, "final")
             for owner in self.worker.dead({lease.owner for lease in leases if lease.state == "running"}):
                 self.storage.leases.reclaim(plan.study, "final", owner)
+
+    def release_orphans(self) -> int:
+        return sum(release_own(self.storage, self.worker, None, plan.study, "final") for plan in self.plans)
 
     # -- work -------------------------------------------------------------------------------
     def _chunk(self, cfg: RunConfig, free: int) -> int:

@@ -26,7 +26,7 @@ from sweeper.errors import UsageError
 from sweeper.freeze import base_overrides, frozen_base
 from sweeper.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, noop, store, trial_value
 from sweeper.leases import Worker
-from sweeper.settle import fail, settle
+from sweeper.settle import fail, release_own, settle
 from sweeper.storage import Storage
 
 LEGACY_DONE_FAILURES = (NO_FINITE_EVALUATION, "diverged")  # "diverged": how version 1 marked such points
@@ -129,6 +129,9 @@ class GridStage:
 
     def reclaim(self) -> None:
         settle(self.storage, self.worker, self.study, "grid")
+
+    def release_orphans(self) -> int:
+        return release_own(self.storage, self.worker, self.study, self.study.study_name, "grid")
 
     # -- work -------------------------------------------------------------------------------
     def _chunk(self) -> int:

@@ -131,6 +131,7 @@ class Stage(Protocol):
     """One stage of the protocol (baseline, a grid, the finals) as seen by :func:`drive`."""
 
     def reclaim(self) -> None: ...  # free dead owners' work, heal trials whose rows were stored
+    def release_orphans(self) -> int: ...  # with nothing in flight: free this worker's own leftover claims
     def next_job(self, slots: int) -> Job | None: ...  # claim new work, or None (done, or others hold it)
     def finish(self, job: Job, result: runner.BatchResult) -> None: ...  # store and tell
     def abort(self, job: Job, reason: str) -> None: ...  # release the job's leases and trials
@@ -257,6 +258,13 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                 if outlast("counting the stage's work", stage.done):
                     progress("trials", outlast("counting the stage's work", stage.report))
                     return
+                # nothing of this worker trains now, so a claim of its own that is still running is a
+                # leftover (its undo failed in an outage): free it, or this stage would wait for it forever
+                freed = outlast("releasing this command's leftover claims", stage.release_orphans)
+                if freed:
+                    print(f"warning: released {freed} claims of this command that nothing was training (left "
+                          "behind by a database outage); they are trained again", file=sys.stderr)
+                    continue
                 progress("waiting", outlast("counting the stage's work", stage.report))  # others hold the rest
                 time.sleep(poll_seconds)
                 last_reclaim = -float("inf")

@@ -10,7 +10,9 @@ A RUNNING Optuna trial is settled when its owner is dead (``sweeper.leases``):
   version of this code left it): healed if its rows are all there, else failed.
 
 Leases and trials change together only under the study lock, so a live worker's half-made claim
-is never taken for an orphan.
+is never taken for an orphan. A live worker's own claims that nothing trains (a claim whose undo
+failed in a database outage) are released by that worker itself (``release_own``), when it has
+no work in flight and waits: else it, and every worker after it, would wait for them forever.
 """
 
 from __future__ import annotations
@@ -76,3 +78,17 @@ def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> 
                 if lease.trial_number is not None:
                     storage.results.delete_runs(name, [lease.trial_number])
     return settled
+
+
+def release_own(storage: Storage, worker: Worker, study: optuna.Study | None, name: str, kind: str) -> int:
+    """Release ``worker``'s running leases in study ``name`` (of ``kind``) and FAIL their trials
+    (``study``: None for finals, which have none); returns how many. Only for a worker with no
+    job in flight: then none of its running leases is being trained (``sweeper.jobs.drive``)."""
+    with storage.leases.study_lock(name):
+        mine = [lease for lease in storage.leases.leases(name, kind)
+                if lease.owner == worker.id and lease.state == "running"]
+        for lease in mine:
+            storage.leases.release([(name, kind, lease.item)], worker.id)
+            if study is not None and lease.trial_number is not None:
+                fail(storage, study, lease.trial_number, "claim left behind by a database outage (released)")
+    return len(mine)

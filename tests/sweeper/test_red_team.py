@@ -438,3 +438,64 @@ def test_low_status_off_a_terminal_is_never_cut(tmp_path):
     assert "…" not in out and "humanoidstandup/baseline" in out and "cartpole/baseline" in out, out
     rows = [line for line in out.splitlines() if "/baseline" in line]
     assert all("smoke" in r and "1/1" in r and r.rstrip().endswith("done") for r in rows), out
+
+
+@pytest.mark.slow
+def test_chaos_kills_and_a_restart_then_one_clean_rerun_is_exact(postgres):
+    """A short run of ``python -m tests.sweeper.chaos`` (the issue's 3-minute scenario is that module
+    with its defaults): whole pipelines of two tasks, SIGKILLs, one restart; exact after a re-run."""
+    from tests.sweeper.chaos import chaos
+
+    url = postgres.create_database()
+    out = chaos(postgres, url, ["cartpole", "breakout"], commands=4, duration=40, kill_every=8, restart_at=20,
+                down=2, seed=1, log=lambda line: None)
+    assert out["kills"] >= 4 and out["restarted"] and out["crashed"] == 0, out
+
+
+def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(cli, tmp_path, monkeypatch):
+    """Found by the chaos run: a grid claim that fails half-way in an outage, and whose release
+    fails too, left points leased to a live worker that trained none of them; it (and every other
+    worker) then waited for them forever."""
+    import threading
+
+    import db as db_pkg
+    from sweeper import optuna_studies as O
+    from sweeper import runner
+    from tests.sweeper.conftest import with_sets
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+    from tests.sweeper.workers import check_grid
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    url = f"sqlite:///{tmp_path / 'o.db'}"
+    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
+                               "--storage", url, "--quiet"))
+    assert code == 0, out
+    lost = "server closed the connection unexpectedly"
+    create, release = O.create_running_trial, db_pkg.LeaseStore.release
+    calls = {"create": 0, "release": 0}
+
+    def failing_create(*a, **k):
+        calls["create"] += 1
+        if calls["create"] == 3:  # the third point of the first chunk
+            raise optuna.exceptions.StorageInternalError(f"(psycopg2.OperationalError) {lost}")
+        return create(*a, **k)
+
+    def failing_release(self, *a, **k):
+        calls["release"] += 1
+        if calls["release"] == 1:  # ... and undoing that chunk's claim fails too
+            raise db_pkg.StorageError(f"could not release leases: OperationalError: {lost}")
+        return release(self, *a, **k)
+
+    monkeypatch.setattr(O, "create_running_trial", failing_create)
+    monkeypatch.setattr(db_pkg.LeaseStore, "release", failing_release)
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(r=cli("grid", "outer-lr", "--task", "cartpole",
+                                                                 "--freeze-at", "3", "--chunk", "5", "--storage",
+                                                                 url, "--quiet")), daemon=True)
+    thread.start()
+    thread.join(timeout=300)
+    assert not thread.is_alive(), "the grid waited for its own leftover claims"
+    code, out = result["r"]
+    assert code == 0, out
+    check_grid(url, "outer-lr")
