@@ -7,7 +7,7 @@ a breakout smoke program that took 18 s to compile loads in about 2 s (same resu
 
 JAX keys entries on the program, the compile options, the XLA flags and the backend; the
 directory passed here should also separate hosts whose CPUs differ (see
-``sweeper.runner.compile_cache_dir``), since XLA:CPU code targets the host's instruction set.
+``sweeper.execution.caches.compile_cache_dir``), since XLA:CPU code targets the host's instruction set.
 """
 
 from __future__ import annotations

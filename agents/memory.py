@@ -6,7 +6,7 @@ temporaries, less the outputs that reuse donated arguments). ``device_budget`` i
 may use on each of this process's devices: on an accelerator its allocator's limit less what is
 in use (``Device.memory_stats``), on a CPU the memory available to the process, shared by its XLA
 devices; both with a margin for fragmentation and the evaluation's buffers. Plain integers, so
-choosing a batch (``sweeper.grids.fitting_units``) needs no JAX.
+choosing a batch (``sweeper.stages.grids.fitting_units``) needs no JAX.
 """
 
 from __future__ import annotations

@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.metadata
 import os
 import pickle
 import tempfile
 import threading
 from pathlib import Path
 from typing import Mapping, Sequence
+
+from studies.versions import version
 
 FORMAT = 1
 # the store's size on disk at most (oldest-used entries go first): a TPE sweep meets a new shape per
@@ -44,13 +45,6 @@ _SOURCE_PACKAGES = ("agents", "studies")
 _LIBRARIES = ("jax", "jaxlib", "flax", "optax", "gymnax", "brax", "jumanji", "mujoco", "numpy")
 
 
-def _version(package: str) -> str:
-    try:
-        return importlib.metadata.version(package)
-    except importlib.metadata.PackageNotFoundError:
-        return "-"
-
-
 @functools.lru_cache(maxsize=1)
 def fingerprint() -> str:
     """What, besides a program's own key, decides its executable in this process (hex sha256)."""
@@ -59,7 +53,7 @@ def fingerprint() -> str:
 
     h = hashlib.sha256(f"format {FORMAT}\n".encode())
     for package in _LIBRARIES:
-        h.update(f"{package}={_version(package)}\n".encode())
+        h.update(f"{package}={version(package) or '-'}\n".encode())
     h.update(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}\n".encode())
     for name in ("jax_enable_x64", "jax_default_matmul_precision", "jax_default_prng_impl", "jax_threefry_partitionable"):
         h.update(f"{name}={getattr(jax.config, name, None)}\n".encode())

@@ -56,7 +56,7 @@ class DeviceBudget:
 @dataclass(frozen=True)
 class Capacity:
     """How many units (grid points, final seeds) of ``agents_per_unit`` agents one program should
-    train together on this process's devices (``sweeper.runner.capacity``)."""
+    train together on this process's devices (``sweeper.execution.runner.capacity``)."""
 
     units: int  # at least 1
     agents_per_unit: int

@@ -9,12 +9,12 @@ database); ``write_report`` turns them into figures, CSV / markdown tables and a
 
 Inputs
 ------
-``runs``: one row per trained agent (the results schema of DESIGN.md), columns
+``runs``: one row per trained agent (the results schema of docs/DESIGN.md), columns
     ``id, study_name, trial_number, task, suite, method, phase, seed, hyperparameters (dict or
     JSON string), total_timesteps, final_return (float; NaN/None if diverged), status ('ok' |
     'diverged' | 'failed'), wall_seconds, created_at``.
-    method: 'baseline' | 'outer-lr' | 'outer-nesterov' | 'biased-init'; phase: 'sweep' | 'final' |
-    'adhoc'; suite: 'brax' | 'jumanji' | 'minatar' | 'sanity'. Grid runs of an outer method have
+    method: a method of the registry (``studies.methods.METHODS``); phase: 'sweep' | 'final' |
+    'adhoc'; suite: a suite of ``studies.tasks.SUITE_REGISTRY``. Grid runs of an outer method have
     phase 'sweep', method = that method and hyperparameters holding outer_lr, outer_momentum,
     bias_lr, bias_momentum. Baseline sweep runs have method 'baseline', phase 'sweep',
     study_name '{task}/baseline' and their trial_number.

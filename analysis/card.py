@@ -18,17 +18,17 @@ and ``wall``: ``task, phase, agents, agent_seconds, batches, batch_seconds``.
 from __future__ import annotations
 
 import numbers
-import platform
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
 import pandas as pd
 
 from analysis.frames import coerce_runs, coerce_trials
 from analysis.names import GRID_AXES, OUTER_METHODS, PARAM_SYMBOLS, ordered_methods, ordered_suites
+from studies.formatting import duration
 from studies.search_space import BASELINE_SPACE, Grid, space_signature
+from studies.versions import versions
 
 NOT_RECORDED = "not recorded"
 CARD_COLUMNS: tuple[str, ...] = ("item", "scope", "value", "source")
@@ -69,16 +69,7 @@ class Card:
 
 def installed_versions(packages: Iterable[str] = VERSION_PACKAGES) -> dict[str, str | None]:
     """The installed version of each package (distribution metadata: nothing is imported)."""
-    out: dict[str, str | None] = {}
-    for p in packages:
-        if p == "python":
-            out[p] = platform.python_version()
-            continue
-        try:
-            out[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            out[p] = None
-    return out
+    return versions(packages)
 
 
 # ----------------------------------------------------------------------------- formatting
@@ -95,14 +86,6 @@ def _g(value: Any) -> str:
 
 def _count(n: int, one: str, many: str | None = None) -> str:
     return f"{n:,} {one if n == 1 else (many or one + 's')}"
-
-
-def duration(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.0f} s"
-    if seconds < 2 * 3600:
-        return f"{seconds / 60:.1f} min"
-    return f"{seconds / 3600:.1f} h"
 
 
 def _dimension(d: Any) -> str:

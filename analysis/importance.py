@@ -4,7 +4,7 @@ The report works from DataFrames, not from live studies: each task's baseline st
 memory (``optuna.create_study`` on Optuna's in-memory storage, ``optuna.trial.create_trial`` per
 row) from the ``trials`` frame: trial numbers, states, values and each trial's Optuna parameters
 (``params``), with the distributions of the search space (``studies.search_space.BASELINE_SPACE``;
-a power of two is searched as its integer exponent ``log2_{name}``, as ``sweeper.baseline`` asks
+a power of two is searched as its integer exponent ``log2_{name}``, as ``sweeper.stages.baseline`` asks
 for it). Trials that are not COMPLETE (and gaps in the numbering) become FAIL placeholders, so
 every trial keeps its number. The rebuilt studies maximise, as every baseline study does.
 

@@ -13,9 +13,8 @@ library (Stoix) writes it through marl-eval's ``JsonLogger``; this module builds
 
 How the results tables map onto it:
 
-* environment name: the run's ``suite`` (``brax``, ``jumanji``, ``minatar``; ``sanity`` for
-  cartpole); task name: ``task``; algorithm name: ``method`` (``baseline``, ``outer-lr``,
-  ``outer-nesterov``, ``biased-init``).
+* environment name: the run's ``suite`` (``studies.tasks.SUITE_REGISTRY``); task name: ``task``;
+  algorithm name: ``method`` (``studies.methods.METHODS``).
 * one ``seed_<seed>`` per agent, named by its seed as Stoix names its runs. Only phase 'final'
   agents are written; runs with status 'failed' (an infrastructure failure, not an agent) are left
   out everywhere, as in the report.

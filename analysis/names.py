@@ -1,34 +1,26 @@
-"""Names shared by the analysis modules: methods, suites, grid axes and their display labels."""
+"""Names shared by the analysis modules: methods, suites, grid axes and their display labels,
+read from the registries (``studies.methods``, ``studies.tasks``)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-from studies.methods import METHODS
-from studies.search_space import GRIDS
+from studies import methods as M
+from studies import tasks as T
 
-OUTER_METHODS: tuple[str, ...] = METHODS[1:]
-BASELINE = "baseline"
+METHODS: tuple[str, ...] = M.METHODS
+OUTER_METHODS: tuple[str, ...] = M.OUTER_METHODS
+BASELINE = M.BASELINE
 
-# Suites that are aggregated with rliable; 'sanity' (cartpole) only appears in per-task views.
-AGGREGATE_SUITES: tuple[str, ...] = ("brax", "jumanji", "minatar")
-SUITE_ORDER: tuple[str, ...] = AGGREGATE_SUITES + ("sanity",)
+# Suites that are aggregated with rliable; the others (the sanity task) only appear in per-task views.
+AGGREGATE_SUITES: tuple[str, ...] = T.SUITES
+SUITE_ORDER: tuple[str, ...] = T.SUITE_ORDER
 
-SUITE_LABELS: dict[str, str] = {
-    "brax": "Brax",
-    "jumanji": "Jumanji",
-    "minatar": "MinAtar",
-    "sanity": "Sanity check (CartPole)",
-}
-METHOD_LABELS: dict[str, str] = {
-    "baseline": "PPO (baseline)",
-    "outer-lr": "Outer-LR",
-    "outer-nesterov": "Outer-Nesterov",
-    "biased-init": "Biased init.",
-}
+SUITE_LABELS: dict[str, str] = {s.name: s.label for s in T.SUITE_REGISTRY}
+METHOD_LABELS: dict[str, str] = {m.name: m.label for m in M.REGISTRY}
 
 # The hyperparameters each outer method's grid varies, as (x axis, y axis) for the heatmaps.
-GRID_AXES: dict[str, tuple[str, ...]] = {m: tuple(name for name, _ in g.axes) for m, g in GRIDS.items()}
+GRID_AXES: dict[str, tuple[str, ...]] = {m.name: m.axes for m in M.REGISTRY if m.is_outer}
 PARAM_SYMBOLS: dict[str, str] = {
     "outer_lr": "σ",
     "outer_momentum": "μ",

@@ -28,14 +28,11 @@ from matplotlib.ticker import EngFormatter, MaxNLocator
 from analysis.names import (GRID_AXES, OUTER_METHODS, PARAM_LABELS, PARAM_SYMBOLS, method_label,
                             ordered_methods, suite_label)
 from analysis.stats import METRIC_NAMES
+from studies import methods as M
+from studies.hparams import BASELINE_OUTER
 
-# Okabe-Ito colour-blind-safe palette; the baseline is neutral grey.
-METHOD_COLOURS: dict[str, str] = {
-    "baseline": "#4D4D4D",
-    "outer-lr": "#0072B2",
-    "outer-nesterov": "#D55E00",
-    "biased-init": "#009E73",
-}
+# the registry's colours (Okabe-Ito, colour-blind safe; the baseline neutral grey)
+METHOD_COLOURS: dict[str, str] = {m.name: m.colour for m in M.REGISTRY}
 METRIC_TITLES: dict[str, str] = {
     "median": "Median",
     "iqm": "IQM",
@@ -201,18 +198,18 @@ def plot_sample_efficiency(curves: pd.DataFrame, suites: Sequence[str], titles: 
 
 # ----------------------------------------------------------------------------- sensitivity
 
-def _line_panel(ax, grid: pd.DataFrame, title: str, ylabel: str = "Mean normalised return") -> None:
-    axis = GRID_AXES["outer-lr"][0]
+def _line_panel(ax, grid: pd.DataFrame, method: str, title: str, ylabel: str = "Mean normalised return") -> None:
+    (axis,) = GRID_AXES[method]
     d = grid.sort_values(axis)
-    colour = method_colour("outer-lr")
+    colour = method_colour(method)
     ax.plot(d[axis], d["mean"], color=colour, lw=2, marker="o", ms=3)
     ax.fill_between(d[axis], d["mean"] - d["sem"], d["mean"] + d["sem"], color=colour, alpha=0.25, lw=0)
-    ax.axvline(1.0, color=method_colour("baseline"), ls=":", lw=1.2)
+    ax.axvline(BASELINE_OUTER[axis], color=method_colour(M.BASELINE), ls=":", lw=1.2)
     best = d.dropna(subset=["mean"])
     if len(best):
         b = best.loc[best["mean"].idxmax()]
         ax.scatter([b[axis]], [b["mean"]], **STAR)
-        title = f"{title}\noptimum σ = {b[axis]:.1f} ({b['mean']:.2f})"
+        title = f"{title}\noptimum {PARAM_SYMBOLS.get(axis, axis)} = {b[axis]:.1f} ({b['mean']:.2f})"
     ax.set_xlabel(PARAM_LABELS[axis])
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
@@ -222,16 +219,20 @@ def _line_panel(ax, grid: pd.DataFrame, title: str, ylabel: str = "Mean normalis
 NORMALISED = "Mean normalised return"
 
 
-def plot_outer_lr_sensitivity(grids: dict[str, pd.DataFrame], title: str, path: str | Path,
-                              value_label: str = NORMALISED) -> Path:
-    """Outer-LR: the points' values (``mean`` column, named ``value_label``) vs sigma, one panel per
-    key of ``grids`` (a suite or a task), standard-error band, optimum starred, PPO (sigma = 1) dotted."""
+def plot_line_sensitivity(grids: dict[str, pd.DataFrame], method: str, title: str, path: str | Path,
+                          value_label: str = NORMALISED) -> Path:
+    """A one-axis grid (outer-LR's sigma): the points' values (``mean`` column, named
+    ``value_label``) along the axis, one panel per key of ``grids`` (a suite or a task),
+    standard-error band, optimum starred, the baseline value (PPO) dotted."""
+    (axis,) = GRID_AXES[method]
     fig, axes = _grid(len(grids), ncols=3, panel=(4.4, 3.4))
     for ax, (name, grid) in zip(axes, grids.items()):
-        _line_panel(ax, grid, name, value_label)
+        _line_panel(ax, grid, method, name, value_label)
     fig.suptitle(title, fontsize=11)
-    extra = [Line2D([], [], color=method_colour("outer-lr"), lw=2, label="Outer-LR: mean ± standard error"),
-             Line2D([], [], color=method_colour("baseline"), ls=":", label="σ = 1 (PPO)"),
+    symbol = PARAM_SYMBOLS.get(axis, axis)
+    extra = [Line2D([], [], color=method_colour(method), lw=2, label=f"{method_label(method)}: mean ± standard error"),
+             Line2D([], [], color=method_colour(M.BASELINE), ls=":",
+                    label=f"{symbol} = {BASELINE_OUTER[axis]:g}: {method_label(M.BASELINE)}"),
              Line2D([], [], ls="", marker="*", ms=14, mfc=STAR_COLOUR, mec="white", label="optimum")]
     fig.legend(handles=extra, loc="outside lower center", ncol=3, frameon=False)
     return _save(fig, path)
@@ -284,7 +285,7 @@ def plot_heatmaps(matrices: dict[str, pd.DataFrame], method: str, title: str, pa
 def plot_baseline_sweep(sweep: pd.DataFrame, tasks: Sequence[str], title: str, path: str | Path) -> Path:
     """Per task, each baseline trial's value vs its number, and the running best."""
     fig, axes = _grid(len(tasks), ncols=3, panel=(4.2, 3.2))
-    colour = method_colour("baseline")
+    colour = method_colour(M.BASELINE)
     for ax, task in zip(axes, tasks):
         d = sweep[sweep["task"] == task].sort_values("number")
         ax.step(d["number"], d["best_so_far"], where="post", color="#CC79A7", lw=2, zorder=2)

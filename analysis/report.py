@@ -24,7 +24,7 @@ import pandas as pd
 from analysis import normalise as norm
 from analysis import card, importance, plots, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
-from analysis.names import (AGGREGATE_SUITES, BASELINE, OUTER_METHODS, method_label, ordered_suites,
+from analysis.names import (AGGREGATE_SUITES, BASELINE, GRID_AXES, OUTER_METHODS, method_label, ordered_suites,
                             suite_label)
 from analysis.scores import SuiteScores, all_suite_scores
 
@@ -390,7 +390,8 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
                      for s, g in grids.items()}
             title = f"{method_label(method)} sensitivity, mean over each suite's tasks ({label})"
             caption = (f"{method_label(method)}: mean normalised return across each suite's tasks as a function "
-                       "of its grid hyperparameters" + (", standard error shaded." if method == "outer-lr" else "."))
+                       "of its grid hyperparameters" + (", standard error shaded." if len(GRID_AXES[method]) == 1
+                                                        else "."))
             _sensitivity_figure(w, sec, method, f"sensitivity_{method}.png", names, title, caption)
         for suite in ordered_suites(pts["suite"]):
             sub = pts[pts["suite"] == suite]
@@ -408,8 +409,8 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
 
 def _sensitivity_figure(w: _Writer, sec: _Section, method: str, name: str, grids: dict[str, pd.DataFrame],
                         title: str, caption: str, value_label: str = plots.NORMALISED) -> None:
-    if method == "outer-lr":
-        w.figure(sec, name, caption, lambda p: plots.plot_outer_lr_sensitivity(grids, title, p, value_label))
+    if len(GRID_AXES[method]) == 1:
+        w.figure(sec, name, caption, lambda p: plots.plot_line_sensitivity(grids, method, title, p, value_label))
     else:
         matrices = {k: sensitivity.heatmap(g, method) for k, g in grids.items()}
         w.figure(sec, name, caption, lambda p: plots.plot_heatmaps(matrices, method, title, p, value_label))

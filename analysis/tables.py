@@ -22,7 +22,10 @@ from analysis.names import (BASELINE, GRID_AXES, OUTER_METHODS, PARAM_SYMBOLS, m
                             ordered_methods, ordered_suites, suite_label)
 from analysis.sensitivity import baseline_sweep
 from analysis.stats import ESTIMATE_COLUMNS, METRIC_NAMES, POI
+from studies import methods as M
 from studies.hparams import BASE_NAMES, OUTER_NAMES
+
+DERIVED = tuple(d for m in M.REGISTRY for d in m.derived)  # every method's derived values, one column each
 
 METRIC_ORDER: tuple[str, ...] = METRIC_NAMES + (POI,)
 
@@ -118,15 +121,15 @@ def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] 
             row = {"task": task, "suite": suite, "method": method, **{n: np.nan for n in OUTER_NAMES}}
             row.update({a: float(best[a]) for a in axes})
             ref = float(base.get(task, np.nan))
-            row.update(effective_lr=(row["outer_lr"] / (1.0 - row["outer_momentum"]) if method == "outer-nesterov"
-                                     else np.nan),
-                       mean_return=float(best["mean_return"]), base_return=ref,
+            row.update({d.name: np.nan for d in DERIVED})
+            row.update({d.name: float(d.value(row)) for d in M.get(method).derived})
+            row.update(mean_return=float(best["mean_return"]), base_return=ref,
                        improvement_pct=(100.0 * (float(best["mean_return"]) - ref) / abs(ref)
                                         if np.isfinite(ref) and ref != 0 else np.nan),
                        mean_normalised=float(best["mean"]), n_seeds=int(best["n_seeds"]),
                        n_diverged=int(best["n_diverged"]), grid_points=int(len(group)))
             rows.append(row)
-    columns = ["task", "suite", "method", *OUTER_NAMES, "effective_lr", "mean_return", "base_return",
+    columns = ["task", "suite", "method", *OUTER_NAMES, *(d.name for d in DERIVED), "mean_return", "base_return",
                "improvement_pct", "mean_normalised", "n_seeds", "n_diverged", "grid_points"]
     return _suite_sorted(pd.DataFrame(rows, columns=columns))
 
@@ -203,14 +206,21 @@ def metrics_markdown(metrics: pd.DataFrame) -> str:
 
 
 def outer_markdown(optimal: pd.DataFrame) -> str:
-    """The paper's layout: Task | Outer-LR σ | Outer-Nesterov σ, μ, σ/(1-μ) | Biased init. α, μ, and
-    each method's improvement over the base in percent."""
-    headers = ["Task", "Outer-LR σ", "Outer-LR %", "Outer-Nesterov σ", "Outer-Nesterov μ", "σ/(1-μ)",
-               "Outer-Nesterov %", "Biased init. α", "Biased init. μ", "Biased init. %"]
-    cols = [("outer-lr", "outer_lr"), ("outer-lr", "improvement_pct"), ("outer-nesterov", "outer_lr"),
-            ("outer-nesterov", "outer_momentum"), ("outer-nesterov", "effective_lr"),
-            ("outer-nesterov", "improvement_pct"), ("biased-init", "bias_lr"), ("biased-init", "bias_momentum"),
-            ("biased-init", "improvement_pct")]
+    """The paper's layout: Task, then per outer method (the registry's order) its grid axes, its
+    derived values (Nesterov's σ/(1-μ)) and its improvement over the base in percent."""
+    headers, cols = ["Task"], []
+    digits = {d.name: d.digits for d in DERIVED}
+    for m in M.REGISTRY:
+        if not m.is_outer:
+            continue
+        for axis in m.axes:
+            headers.append(f"{m.label} {PARAM_SYMBOLS.get(axis, axis)}")
+            cols.append((m.name, axis))
+        for d in m.derived:
+            headers.append(d.header)
+            cols.append((m.name, d.name))
+        headers.append(f"{m.label} %")
+        cols.append((m.name, "improvement_pct"))
     rows = []
     for task in _suite_sorted(optimal[["task", "suite"]].drop_duplicates())["task"]:
         sub = optimal[optimal["task"] == task]
@@ -218,7 +228,7 @@ def outer_markdown(optimal: pd.DataFrame) -> str:
         for method, axis in cols:
             hit = sub[sub["method"] == method]
             value = float(hit[axis].iloc[0]) if len(hit) else np.nan
-            fmt = "{:+.1f}%" if axis == "improvement_pct" else "{:.2f}" if axis == "effective_lr" else "{:.1f}"
+            fmt = "{:+.1f}%" if axis == "improvement_pct" else f"{{:.{digits[axis]}f}}" if axis in digits else "{:.1f}"
             cells.append(fmt.format(value) if np.isfinite(value) else "")
         rows.append(cells)
     return markdown_table(pd.DataFrame(rows, columns=headers), headers=headers)

@@ -1,13 +1,13 @@
 """Grid batching: what training an outer-LR grid as one batch saves over other ways of running it.
 
 An outer-LR grid of ``--points`` N sigma values (default 40: the whole axis of the sweeper's grid,
-``studies.search_space.GRIDS['outer-lr']``, sigma 0.1..4.0; fewer points are spread evenly over
+``studies.methods.GRIDS['outer-lr']``, sigma 0.1..4.0; fewer points are spread evenly over
 it) x ``--seeds`` 4 agents, at ``--preset`` P (default smoke) on ``--task`` T (default breakout),
 trained three ways:
 
   (a) batched, as ``sweeper grid`` trains it: the N x 4 agents in one ``train_batch`` call (or in
-      balanced chunks of at most ``--chunk`` points, as ``sweeper.grids.chunk_size`` splits a grid;
-      ``--chunk auto``: as many as ``sweeper grid --chunk auto`` chooses, ``sweeper.runner.capacity``),
+      balanced chunks of at most ``--chunk`` points, as ``sweeper.stages.grids.chunk_size`` splits a grid;
+      ``--chunk auto``: as many as ``sweeper grid --chunk auto`` chooses, ``sweeper.execution.runner.capacity``),
       in one process;
   (b) sequential in one process: N calls of 4 agents, one per configuration; the program compiles
       once, since only traced values (sigma) differ between the calls;
@@ -18,7 +18,7 @@ trained three ways:
       every process trains the same shapes.
 
 Every way runs in fresh processes with the persistent compilation cache off
-(``SWEEPER_COMPILE_CACHE=off``, see ``sweeper.runner.compile_cache_dir``), and its wall time is
+(``SWEEPER_COMPILE_CACHE=off``, see ``sweeper.execution.caches.compile_cache_dir``), and its wall time is
 measured around them: start-up, compilation, training and evaluation, all a user pays. Compile
 and training times come from the trainer (``BatchResult``); for (a) and (b) the compile time is
 counted once per program actually compiled (``agents.run._compiled`` cache misses).
@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import subprocess
@@ -58,7 +57,7 @@ LABELS = {"a": "(a) batched, one process", "b": "(b) sequential, one process", "
 
 def sigmas(n: int) -> list[float]:
     """N sigma values of the sweeper's outer-LR grid axis, spread evenly over it."""
-    from studies.search_space import GRIDS
+    from studies.methods import GRIDS
 
     axis = GRIDS["outer-lr"].values("outer_lr")
     if not 1 <= n <= len(axis):
@@ -85,14 +84,14 @@ def child_env(extra: dict | None = None) -> dict:
 def worker(way: str, task: str, preset: str, points: list[float], seeds: int, chunk: int | str, out: str) -> None:
     """Run way (a) or (b) in this (fresh) process and write its breakdown to ``out``."""
     from agents import run as agents_run
-    from sweeper import runner
+    from sweeper.execution import runner
     from sweeper.config import resolve
-    from sweeper.grids import chunk_size
+    from sweeper.execution.chunks import chunk_size
 
     t0 = time.perf_counter()
     cfgs = [resolve(task, "outer-lr", preset, {"outer_lr": s}) for s in points]
     compiles, compile_s, capacity = 0, 0.0, None
-    if way == "a" and chunk == "auto":  # as `sweeper grid --chunk auto` chooses it (sweeper.runner.capacity)
+    if way == "a" and chunk == "auto":  # as `sweeper grid --chunk auto` chooses it (sweeper.execution.runner.capacity)
         t = time.perf_counter()
         got = runner.capacity(cfgs[0], seeds)
         compiles, compile_s = 1, time.perf_counter() - t  # the one-point program, reused by one-point jobs

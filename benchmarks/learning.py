@@ -28,7 +28,7 @@ from agents.distributions import CategoricalHead  # noqa: E402
 from agents.envs import Box, make_env  # noqa: E402
 from analysis.plots import steps_axis  # noqa: E402
 from studies import tasks  # noqa: E402
-from sweeper import runner  # noqa: E402
+from sweeper.execution import runner  # noqa: E402
 from sweeper.config import env_options, resolve  # noqa: E402
 
 

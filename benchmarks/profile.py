@@ -34,7 +34,7 @@ import jax.numpy as jnp  # noqa: E402
 from agents.config import StaticConfig  # noqa: E402
 from agents.run import train_batch  # noqa: E402
 from sweeper.config import env_options, resolve, traced_values  # noqa: E402
-from sweeper.runner import describe_env  # noqa: E402
+from sweeper.execution.runner import describe_env  # noqa: E402
 
 
 def macs_per_forward(obs: int, out: int, layers: int, width: int) -> int:

@@ -15,7 +15,7 @@ import json
 import os
 
 from studies.tasks import TASKS
-from sweeper import runner
+from sweeper.execution import runner
 from sweeper.config import resolve
 
 

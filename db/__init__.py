@@ -1,4 +1,4 @@
-"""Per-agent results storage: the only package that speaks SQL (DESIGN.md, "Results schema").
+"""Per-agent results storage: the only package that speaks SQL (docs/DESIGN.md, "Results schema").
 
 The results tables (``runs``, ``evaluations``, ``schema_meta``) live next to Optuna's tables in
 the same database. Everything crosses this package's boundary as plain Python data.

@@ -119,7 +119,7 @@ class LeaseStore:
 
         PostgreSQL: a transaction-level advisory lock held on a connection of its own (other
         connections keep writing). SQLite: a lock of this process, since sweep commands hold the
-        database file exclusively (``sweeper.leases.sqlite_file_lock``).
+        database file exclusively (``sweeper.state.leases.sqlite_file_lock``).
         """
         if self._engine.dialect.name != "postgresql":
             key = (str(self._engine.url), study_name)

@@ -1,4 +1,4 @@
-"""SQLAlchemy 2.x models of the per-agent results (DESIGN.md, "Results schema").
+"""SQLAlchemy 2.x models of the per-agent results (docs/DESIGN.md, "Results schema").
 
 This schema is a public contract: exported databases are shared between groups, so column names,
 types and the allowed values below change only together with ``SCHEMA_VERSION``.
@@ -33,6 +33,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
+from studies.methods import METHODS  # noqa: F401  (re-exported: the registry of methods a run may have)
+
 SCHEMA_VERSION = "2"
 """Version of the results schema written by this code (stored in ``schema_meta``).
 
@@ -41,7 +43,6 @@ coordination tables ``workers`` and ``leases``; a version-1 database is upgraded
 is opened for writing (``db.storage.prepare_schema``), and read as it is otherwise.
 """
 
-METHODS: tuple[str, ...] = ("baseline", "outer-lr", "outer-nesterov", "biased-init")
 PHASES: tuple[str, ...] = ("sweep", "final", "adhoc")
 STATUSES: tuple[str, ...] = ("ok", "diverged", "failed")
 

@@ -16,7 +16,7 @@ What a copy writes, per study (ids are the destination's own; trial numbers are 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from sqlalchemy import Connection, MetaData, Table, insert, select

@@ -34,7 +34,6 @@ from db.storage import (
 if TYPE_CHECKING:
     import pandas as pd
 
-    from db.leases import LeaseStore
 
 CHUNK = 500
 """Ids per ``IN (...)`` clause: well under every SQLite build's bound-parameter limit."""
@@ -270,11 +269,10 @@ class ResultsDB:
         """A context manager serialising schema creation across processes (``db.storage.schema_lock``)."""
         return schema_lock(self._engine)
 
-    def leases(self) -> "LeaseStore":
-        """The coordination tables (workers, leases) of this database."""
-        from db.leases import LeaseStore
-
-        return LeaseStore(self._engine)
+    @property
+    def engine(self) -> Engine:
+        """The engine of this database: the coordination tables (``db.leases.LeaseStore``) share it."""
+        return self._engine
 
     @property
     def label(self) -> str:

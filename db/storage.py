@@ -1,4 +1,4 @@
-"""Storage URLs, validation and engines for the results database (DESIGN.md, "Storage").
+"""Storage URLs, validation and engines for the results database (docs/DESIGN.md, "Storage").
 
 Everything here fails with :class:`StorageError` and a one-line message naming what is wrong and
 what is allowed, before anything is written: an existing file is read (its 16-byte header) but
@@ -24,7 +24,7 @@ from collections.abc import Iterator
 
 from sqlalchemy import Engine, create_engine, event, func, inspect, select, text, update
 from sqlalchemy.engine import URL, Connection, make_url
-from sqlalchemy.exc import ArgumentError, SQLAlchemyError
+from sqlalchemy.exc import ArgumentError, DBAPIError, SQLAlchemyError
 from sqlalchemy.pool import NullPool, StaticPool
 
 from db.models import (
@@ -62,6 +62,39 @@ def one_line(text: object, limit: int = 400) -> str:
     """Collapse whitespace (driver messages span lines) and cut very long messages."""
     line = " ".join(str(text).split())
     return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+DatabaseError = SQLAlchemyError
+"""Every error the database layer (SQLAlchemy and its drivers) raises: for callers outside ``db``."""
+
+# what drivers say when the server went away or is not taking connections yet (psycopg2 / libpq,
+# SQLite's busy file); SQLSTATE classes 08 (connection exception) and 57P0x (operator intervention)
+_LOST_PHRASES = ("server closed the connection", "terminating connection", "connection refused", "could not connect",
+                 "connection already closed", "connection not open", "eof detected",
+                 "the database system is starting up", "the database system is shutting down",
+                 "the database system is in recovery mode", "could not receive data", "could not send data",
+                 "no connection to the server", "database is locked", "connection reset by peer", "broken pipe",
+                 "connection timed out")
+_LOST_SQLSTATES = ("57P01", "57P02", "57P03")
+
+
+def connection_lost(error: BaseException) -> bool:
+    """Whether ``error``, or what it was raised from, is a lost or refused database connection
+    (a restart, a dropped session, a server not up yet): a wait, not bad data."""
+    seen: set[int] = set()
+    e: BaseException | None = error
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, DBAPIError) and e.connection_invalidated:
+            return True
+        code = getattr(getattr(e, "orig", e), "pgcode", None)
+        if isinstance(code, str) and (code.startswith("08") or code in _LOST_SQLSTATES):
+            return True
+        database_error = isinstance(e, (SQLAlchemyError, StorageError)) or type(e).__name__ == "StorageInternalError"
+        if database_error and any(p in str(e).lower() for p in _LOST_PHRASES):  # (Optuna's wraps the driver's)
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def describe_error(exc: BaseException) -> str:

@@ -1,4 +1,5 @@
-"""The baseline search space (the paper's Table "Sweep ranges") and the outer-PPO grids, as data."""
+"""The baseline search space (the paper's Table "Sweep ranges"), the grid type of the outer methods
+(their grids are in ``studies.methods``) and the protocol's constants, as data."""
 
 from __future__ import annotations
 
@@ -72,12 +73,6 @@ class Grid:
         values = self.values(name, with_zero)
         return min(values), max(values)
 
-
-GRIDS: dict[str, Grid] = {
-    "outer-lr": Grid("outer-lr", (("outer_lr", decimals(1, 40)),)),
-    "outer-nesterov": Grid("outer-nesterov", (("outer_lr", decimals(1, 10)), ("outer_momentum", decimals(1, 9)))),
-    "biased-init": Grid("biased-init", (("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9)))),
-}
 
 TUNING_SEED_RANGE = (0, 10_000)  # inclusive, as the paper
 FINAL_SEED_START = 1_000_000  # final seeds are FINAL_SEED_START + i: disjoint from every tuning seed

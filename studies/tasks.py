@@ -1,7 +1,9 @@
 """The task registry: the paper's 14 tasks plus the ``cartpole`` sanity task.
 
 Declarative only (no JAX): which environment backs each task, its suite, its default network and
-its time limit. ``agents.envs`` turns a TaskSpec into a runnable environment.
+its time limit, and the suites themselves (their labels, which are aggregated). ``agents.envs``
+turns a TaskSpec into a runnable environment. A new task of an existing source is an entry here
+(and in ``SHAPES``); docs/DESIGN.md, "Adding a task".
 """
 
 from __future__ import annotations
@@ -10,7 +12,28 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 Suite = Literal["brax", "jumanji", "minatar", "sanity"]
-SUITES: tuple[str, ...] = ("brax", "jumanji", "minatar")
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    """One suite of tasks: its name everywhere, its label in figures and tables, and whether the
+    report aggregates it with rliable (the paper's three are; the sanity task is per-task only)."""
+
+    name: str
+    label: str
+    aggregated: bool = True
+
+
+# in the order the report shows them
+SUITE_REGISTRY: tuple[SuiteSpec, ...] = (
+    SuiteSpec("brax", "Brax"),
+    SuiteSpec("jumanji", "Jumanji"),
+    SuiteSpec("minatar", "MinAtar"),
+    SuiteSpec("sanity", "Sanity check (CartPole)", aggregated=False),
+)
+SUITE_BY_NAME: dict[str, SuiteSpec] = {s.name: s for s in SUITE_REGISTRY}
+SUITES: tuple[str, ...] = tuple(s.name for s in SUITE_REGISTRY if s.aggregated)  # the paper's suites
+SUITE_ORDER: tuple[str, ...] = tuple(s.name for s in SUITE_REGISTRY)
 
 
 @dataclass(frozen=True)

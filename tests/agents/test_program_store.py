@@ -68,7 +68,7 @@ jax.monitoring.register_event_duration_secs_listener(
     lambda event, duration, **kw: events.append(event) if event.endswith("backend_compile_duration") else None)
 jax.monitoring.register_event_listener(
     lambda event, **kw: events.append(event) if "compilation_cache" in event else None)
-from sweeper import runner
+from sweeper.execution import runner
 from sweeper.config import resolve
 sets = ["num_envs=4", "rollout_length=8", "num_epochs=1", "num_minibatches=2", "num_layers=1", "hidden_size=8"]
 cfg = resolve("cartpole", "baseline", "smoke", sets)
@@ -134,7 +134,7 @@ def test_the_size_limit_reads_megabytes():
 
 def test_a_bad_size_limit_is_a_one_line_usage_error():
     env = dict(os.environ, SWEEPER_PROGRAM_STORE_MB="lots")
-    out = subprocess.run([sys.executable, "-m", "sweeper.cli", "tasks"], cwd=REPO, capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "tasks"], cwd=REPO, capture_output=True, text=True,
                          env=env, timeout=120)
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         "error: SWEEPER_PROGRAM_STORE_MB='lots' is not allowed; allowed: a number of megabytes >= 0"]

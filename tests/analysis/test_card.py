@@ -4,7 +4,8 @@ recorded" where they hold nothing, hand-checked counts, seeds and wall times."""
 import pandas as pd
 
 from analysis.card import NOT_RECORDED, Provenance, reproducibility_card, wall_table
-from studies.search_space import GRIDS, space_signature
+from studies.methods import GRIDS
+from studies.search_space import space_signature
 from tests.analysis.synthetic import Spec, as_stored, final_run, make_dataset, provenance
 
 
@@ -111,7 +112,7 @@ def test_wall_time_counts_each_batch_once():
     assert wall.to_dict("records") == [{"task": "ant", "phase": "final", "agents": 4, "agent_seconds": 340.0,
                                         "batches": 2, "batch_seconds": 140.0}]
     card = reproducibility_card(_runs(rows), None)
-    assert _value(card.overview, "wall time", "all") == "2.3 min in 2 batches (5.7 min summed over 4 agents)"
+    assert _value(card.overview, "wall time", "all") == "2 min 20 s in 2 batches (5 min 40 s summed over 4 agents)"
 
 
 def test_malformed_records_from_a_shared_file_are_shown_not_fatal():

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from db import ResultsDB, StorageError
+from db import LeaseStore, ResultsDB, StorageError
 
 
 @pytest.fixture
@@ -18,7 +18,7 @@ def store(storage_url):
 
 
 def test_server_clock_and_heartbeat(store):
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     t0 = leases.now()
     assert abs(t0 - time.time()) < 60
     w = leases.register("host-a", 123, 456, "baseline --task hopper")
@@ -33,7 +33,7 @@ def test_server_clock_and_heartbeat(store):
 
 
 def test_claims_are_exclusive_and_commit_checks_ownership(store, make_record):
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     a, b = (leases.register("h", i, None, "x") for i in (1, 2))
     assert leases.claim("s/baseline", "final", [1, 2, 3], a) == [1, 2, 3]
     assert leases.claim("s/baseline", "final", [2, 3, 4], b) == [4]
@@ -60,7 +60,7 @@ def test_claims_are_exclusive_and_commit_checks_ownership(store, make_record):
 
 
 def test_concurrent_claims_give_every_item_to_exactly_one_worker(store):
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     owners = [leases.register("h", i, None, "x") for i in range(4)]
     got: dict[str, list[int]] = {}
     barrier = threading.Barrier(len(owners))
@@ -69,7 +69,7 @@ def test_concurrent_claims_give_every_item_to_exactly_one_worker(store):
         barrier.wait()
         mine = []
         for start in range(0, 40, 5):
-            mine += store.leases().claim("s/outer-lr", "grid", list(range(start, start + 5)), owner)
+            mine += LeaseStore(store.engine).claim("s/outer-lr", "grid", list(range(start, start + 5)), owner)
         got[owner] = mine
 
     threads = [threading.Thread(target=worker, args=(o,)) for o in owners]
@@ -82,7 +82,7 @@ def test_concurrent_claims_give_every_item_to_exactly_one_worker(store):
 
 
 def test_adopt_done_and_trial_numbers(store):
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     assert leases.adopt_done("s/outer-lr", "grid", {0: 5, 1: 6}) == 2
     assert leases.adopt_done("s/outer-lr", "grid", {1: 6, 2: 9}) == 1
     w = leases.register("h", 1, None, "x")
@@ -97,7 +97,7 @@ def test_adopt_done_and_trial_numbers(store):
 def test_done_hosts_counts_the_finished_work_of_each_host(store, make_record):
     """What the report's reproducibility card names as hardware: done leases per study, kind and
     host; running leases do not count, adopted work has no host."""
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     a, b = leases.register("node-a", 1, None, "x"), leases.register("node-b", 2, None, "x")
     assert leases.claim("s/baseline", "trial", [0, 1, 2], a) == [0, 1, 2]
     assert leases.claim("s/baseline", "final", [7, 8], b) == [7, 8]
@@ -112,11 +112,11 @@ def test_done_hosts_counts_the_finished_work_of_each_host(store, make_record):
 
 
 def test_study_lock_serialises_sections(store):
-    leases = store.leases()
+    leases = LeaseStore(store.engine)
     inside, overlaps = [], []
 
     def section(i):
-        with store.leases().study_lock("s/baseline"):
+        with LeaseStore(store.engine).study_lock("s/baseline"):
             if inside:
                 overlaps.append(i)
             inside.append(i)
@@ -136,6 +136,6 @@ def test_study_lock_serialises_sections(store):
 def test_unreachable_server_is_a_storage_error(postgres):
     url = postgres.create_database()
     with ResultsDB.open(url) as rdb:
-        assert rdb.leases().label.startswith("postgresql")
+        assert LeaseStore(rdb.engine).label.startswith("postgresql")
     with pytest.raises(StorageError, match="cannot open results database"):
         ResultsDB.open(url.replace(f":{postgres.port}/", ":1/"))

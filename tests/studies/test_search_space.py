@@ -1,4 +1,5 @@
-from studies.search_space import BASELINE_SPACE, GRIDS, decimals
+from studies.methods import GRIDS
+from studies.search_space import BASELINE_SPACE, decimals
 
 
 def test_grids_sizes_and_exact_values():

@@ -12,7 +12,7 @@ from studies.tasks import SHAPES, TASKS
 
 @pytest.mark.parametrize("name", list(TASKS))
 def test_shape_table_matches_the_built_environment(name):
-    from sweeper import runner
+    from sweeper.execution import runner
 
     info = runner.describe_env(name)
     shape = SHAPES[name]
@@ -28,7 +28,7 @@ def test_tasks_command_builds_nothing_and_fits_80_columns():
     code = (
         "import sys\n"
         "from typer.testing import CliRunner\n"
-        "from sweeper.cli import app\n"
+        "from sweeper.commands.app import app\n"
         "r = CliRunner().invoke(app, ['tasks'], env={'COLUMNS': '80'})\n"
         "assert r.exit_code == 0, r.output\n"
         "sys.stdout.write(r.output)\n"

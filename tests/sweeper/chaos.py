@@ -23,10 +23,10 @@ import signal
 import sys
 import time
 
-from studies import search_space as S
-from tests.sweeper.workers import check_baseline, check_finals, check_grid, finish, run, spawn
+from studies import methods as M
+from tests.sweeper.workers import check_baseline, check_finals, check_grid, run, spawn
 
-METHODS = ["baseline", *S.GRIDS]
+METHODS = ["baseline", *M.GRIDS]
 
 
 def pipeline_args(task: str, url: str, trials: int, freeze_at: int, seeds: int) -> list[str]:
@@ -91,10 +91,10 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         log(f"clean re-run of {task}: exit 0")
     for task in tasks:
         check_baseline(url, trials, task)
-        for method in S.GRIDS:
+        for method in M.GRIDS:
             check_grid(url, method, task)
         check_finals(url, METHODS, seeds, task)
-    log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(S.GRIDS)}), finals "
+    log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.GRIDS)}), finals "
         f"({seeds} seeds x {len(METHODS)} methods)")
     return {"kills": kills, "restarted": restarted, "finished": len(finished), "crashed": len(crashed)}
 

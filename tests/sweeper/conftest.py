@@ -1,30 +1,29 @@
 import pytest
 from typer.testing import CliRunner
 
-from sweeper.cli import app
+from sweeper.commands.app import app
 
 # Tiny shapes and network: these tests are about plumbing, not learning.
 TINY_SETS = ["num_envs=4", "rollout_length=8", "num_epochs=1", "num_minibatches=2", "num_layers=1", "hidden_size=8"]
 
 
+def invoke(*args):
+    """Run the CLI in this process: (exit code, output), a UsageError as 2 and a SweepError as 1,
+    as ``main`` turns them into exit codes."""
+    from sweeper.errors import SweepError, UsageError
+
+    result = CliRunner().invoke(app, list(args), catch_exceptions=True)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        if isinstance(result.exception, UsageError):
+            return 2, str(result.exception)
+        if isinstance(result.exception, SweepError):
+            return 1, str(result.exception)
+        raise result.exception
+    return result.exit_code, result.output
+
+
 @pytest.fixture
 def cli():
-    runner = CliRunner()
-
-    def invoke(*args):
-        from sweeper.cli import main
-
-        result = runner.invoke(app, list(args), catch_exceptions=True)
-        if result.exception is not None and not isinstance(result.exception, SystemExit):
-            from sweeper.errors import SweepError, UsageError
-
-            if isinstance(result.exception, UsageError):  # as main() turns them into exit codes
-                return 2, str(result.exception)
-            if isinstance(result.exception, SweepError):
-                return 1, str(result.exception)
-            raise result.exception
-        return result.exit_code, result.output
-
     return invoke
 
 

@@ -1,4 +1,4 @@
-"""An instant stand-in for ``sweeper.runner.train``, for race and recovery tests.
+"""An instant stand-in for ``sweeper.execution.runner.train``, for race and recovery tests.
 
 Agents get made-up but deterministic results: the final return is a function of the configuration
 and the seed, so distinct configurations and seeds are visible in the rows. Environment variables
@@ -38,7 +38,7 @@ def _score(values: dict, seed: int) -> float:
 
 
 def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None, program_steps=None) -> BatchResult:
-    from sweeper import runner
+    from sweeper.execution import runner
 
     static = runner.static_of(configs[0])
     delay = float(os.environ.get("FAKE_TRAIN_SECONDS", "0") or 0)
@@ -68,7 +68,7 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
 
 
 def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
-    """A stand-in for ``sweeper.runner.capacity``: no compile, instant unless
+    """A stand-in for ``sweeper.execution.runner.capacity``: no compile, instant unless
     ``FAKE_CAPACITY_SECONDS`` makes it take as long as a real measurement (which compiles)."""
     time.sleep(float(os.environ.get("FAKE_CAPACITY_SECONDS", "0") or 0))
     units = int(os.environ.get("FAKE_CAPACITY", "40") or 40)
@@ -86,13 +86,13 @@ def _log(event: str) -> None:
 
 
 def fake_prepare(configs, agents: int, program_steps=None) -> float:
-    """A stand-in for ``sweeper.runner.prepare`` that only notes when it ran (``FAKE_EVENTS_LOG``)."""
+    """A stand-in for ``sweeper.execution.runner.prepare`` that only notes when it ran (``FAKE_EVENTS_LOG``)."""
     _log("prepare")
     return 0.0
 
 
 def install() -> None:
-    from sweeper import runner
+    from sweeper.execution import runner
 
     runner.train = fake_train
     runner.capacity = fake_capacity
@@ -102,6 +102,6 @@ def install() -> None:
 if __name__ == "__main__":
     if os.environ.get("SWEEPER_REAL_TRAINER") != "1":
         install()
-    from sweeper.cli import main
+    from sweeper.commands.app import main
 
     main(sys.argv[1:])

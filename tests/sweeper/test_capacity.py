@@ -9,11 +9,11 @@ import pytest
 
 from agents.results import Capacity, DeviceBudget
 from studies import search_space as S
-from sweeper import runner
+from sweeper.execution import runner
 from sweeper.config import resolve
 from sweeper.errors import UsageError
-from sweeper.grids import fitting_units, parse_chunk
-from sweeper.pool import ProcessExecutor
+from sweeper.execution.chunks import fitting_units, parse_chunk
+from sweeper.execution.pool import ProcessExecutor
 from tests.sweeper.conftest import with_sets
 from tests.sweeper.fake_trainer import fake_capacity, fake_train
 

@@ -37,8 +37,8 @@ pytestmark = pytest.mark.xdist_group("dashboard")
 
 def sweeper(*args: str) -> None:
     """Run one ``sweeper`` command in this process with the fake trainer; it must succeed."""
-    from sweeper import runner
-    from sweeper.cli import app
+    from sweeper.execution import runner
+    from sweeper.commands.app import app
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
     with pytest.MonkeyPatch.context() as mp:
@@ -262,8 +262,8 @@ def test_report_trials_frame_carries_the_parameters_and_the_freeze(sweep):
     """What the report rebuilds its studies from (analysis/importance.py): each trial's Optuna
     parameters, and on baseline trials the freeze point the grids recorded (--freeze-at 3)."""
     from analysis.importance import rebuild_baseline_studies
-    from sweeper.report_cmd import trials_frame
-    from sweeper.storage import open_storage
+    from sweeper.commands.report import trials_frame
+    from sweeper.state.storage import open_storage
 
     with open_storage(f"sqlite:///{sweep}", create=False) as st:
         frame = trials_frame(st)

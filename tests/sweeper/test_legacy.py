@@ -15,7 +15,7 @@ from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
 @pytest.fixture
 def fake(monkeypatch):
-    from sweeper import runner
+    from sweeper.execution import runner
 
     monkeypatch.setattr(runner, "train", fake_train)
     monkeypatch.setattr(runner, "capacity", fake_capacity)

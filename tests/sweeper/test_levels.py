@@ -1,4 +1,4 @@
-"""``sweeper.levels``: the low compile level where it wins for a job's budget, chosen from this
+"""``sweeper.execution.levels``: the low compile level where it wins for a job's budget, chosen from this
 host's calibration of the task, and an override that is checked."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from sweeper import calibration as C
-from sweeper import levels
+from sweeper.execution import calibrations as C
+from sweeper.execution import levels
 
 
 def test_the_low_level_wins_only_for_short_programs():
@@ -57,6 +57,6 @@ def test_a_bad_setting_is_a_one_line_usage_error(monkeypatch):
     import sys
 
     env = dict(__import__("os").environ, SWEEPER_COMPILE_LEVEL="fast")
-    out = subprocess.run([sys.executable, "-m", "sweeper.cli", "tasks"], capture_output=True, text=True, env=env)
+    out = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "tasks"], capture_output=True, text=True, env=env)
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         "error: SWEEPER_COMPILE_LEVEL='fast' is not allowed; allowed: auto, default, low"]

@@ -107,7 +107,7 @@ def test_no_final_runs_is_refused_and_writes_nothing(cli, store, tmp_path):
 
 
 def test_a_bad_format_exits_2_with_one_line_naming_the_formats(store, tmp_path, capsys, monkeypatch):
-    from sweeper import cli as cli_module
+    from sweeper.commands import app as cli_module
 
     monkeypatch.setattr(cli_module, "install_signal_handlers", lambda: None)  # leave pytest's SIGINT alone
     out = tmp_path / "finals.csv"

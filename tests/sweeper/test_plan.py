@@ -8,9 +8,11 @@ import json
 import pytest
 
 from studies.presets import PRESETS
-from sweeper import calibration as C
+from sweeper.cost import calibration as C
+from sweeper.execution import calibrations as store
 from sweeper.config import get_task, parse_sets
-from sweeper.plan import Calibration, _split, plan_pipeline
+from sweeper.cost.plan import _split, plan_pipeline
+from sweeper.execution.calibrations import Calibration
 from tests.sweeper.conftest import TINY_SETS
 
 FIXED = {"num_envs": 64, "rollout_length": 16, "num_epochs": 4, "num_minibatches": 4}
@@ -110,9 +112,9 @@ def _seed_cache(monkeypatch, tmp_path, task, sets):
     row = {"device": "cpu x1", "compile_seconds": 20.0, "train_rate": 10_000.0, "episode_cost": 0.01, "agents": 4,
            "timesteps": 4096, "agent_bytes": 10 * 2**20, "budget_bytes": 20 * 2**20, "budget": "test",
            "low_compile_seconds": 12.0, "low_train_rate": 6_000.0}
-    path = C.cache_file()
+    path = store.cache_file()
     path.parent.mkdir(parents=True)
-    path.write_text(json.dumps({C.key_of(task, sets): row}))
+    path.write_text(json.dumps({store.key_of(task, sets): row}))
     return path
 
 
@@ -143,9 +145,9 @@ def test_calibration_measures_once_and_is_cached(monkeypatch, tmp_path):
     assert first.low_compile_seconds > 0 and first.low_train_rate > 0  # both compile levels timed
     again = C.calibration_for("cartpole", sets, on_measure=measured.append)
     assert measured == ["cartpole"] and again == first
-    assert C.cached("cartpole") == first and C.cached("breakout") is None  # what sweeper.levels reads
-    C.cache_file().write_text("{broken")  # a broken cache is measured again, not an error
-    row = {f: getattr(first, f) for f in C.FIELDS}
+    assert store.cached("cartpole") == first and store.cached("breakout") is None  # what sweeper.execution.levels reads
+    store.cache_file().write_text("{broken")  # a broken cache is measured again, not an error
+    row = {f: getattr(first, f) for f in store.FIELDS}
     monkeypatch.setattr(C, "_measure", lambda task, s: row)  # (measuring itself ran above)
     assert C.calibration_for("cartpole", sets, on_measure=measured.append) == first
     assert measured == ["cartpole", "cartpole"]
@@ -160,4 +162,4 @@ def test_plan_bad_input_exit_2_one_line(cli, monkeypatch, tmp_path):
         code, msg = cli("plan", *args)
         assert code == 2, (args, msg)
         assert len(msg.strip().splitlines()) == 1, msg
-    assert not C.cache_file().exists()  # nothing measured for refused input
+    assert not store.cache_file().exists()  # nothing measured for refused input

@@ -9,9 +9,10 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from sweeper import runner, sweeps
-from sweeper.jobs import InlineExecutor
-from sweeper.storage import open_storage
+from sweeper.execution import runner
+from sweeper.stages import protocol as sweeps
+from sweeper.execution.jobs import InlineExecutor
+from sweeper.state.storage import open_storage
 from tests.sweeper.conftest import TINY_SETS
 from tests.sweeper.fake_trainer import fake_train
 
@@ -94,7 +95,7 @@ def _events(path) -> list[tuple[str, int, str, float]]:
 
 
 def test_each_worker_process_compiles_its_next_trial_while_one_trains(tmp_path, monkeypatch):
-    from sweeper.pool import ProcessExecutor
+    from sweeper.execution.pool import ProcessExecutor
     from tests.sweeper.fake_trainer import fake_capacity, fake_prepare
 
     log = tmp_path / "events"
@@ -123,7 +124,7 @@ def test_each_worker_process_compiles_its_next_trial_while_one_trains(tmp_path, 
 def test_a_dead_worker_gives_back_its_waiting_trial_too(tmp_path, monkeypatch):
     import signal
 
-    from sweeper.pool import ProcessExecutor
+    from sweeper.execution.pool import ProcessExecutor
     from tests.sweeper.fake_trainer import fake_capacity, fake_prepare
 
     monkeypatch.setenv("FAKE_TRAIN_SECONDS", "2.0")

@@ -14,7 +14,7 @@ from optuna.trial import TrialState
 
 import db
 from studies import search_space as S
-from sweeper import optuna_studies as O
+from sweeper.state import studies as O
 from tests.sweeper import fake_trainer
 from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, finish, rows, run, running, spawn, training,
                                    trials, wait_for)
@@ -24,7 +24,7 @@ from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, finish, 
 @pytest.fixture
 def fake(monkeypatch):
     """The fake trainer in this process (for CLI calls through the ``cli`` fixture)."""
-    from sweeper import runner
+    from sweeper.execution import runner
 
     monkeypatch.setattr(runner, "train", fake_trainer.fake_train)
     monkeypatch.setattr(runner, "capacity", fake_trainer.fake_capacity)
@@ -104,7 +104,7 @@ def test_a_database_blip_does_not_kill_the_worker(postgres):
 
 def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(cli, fake, storage_url, tmp_path,
                                                                                 monkeypatch):
-    from sweeper import jobs
+    from sweeper.execution import jobs
 
     monkeypatch.setenv("SWEEPER_PENDING", str(tmp_path / "pending"))
     monkeypatch.setattr(jobs, "WRITE_RETRIES", 2)
@@ -131,7 +131,7 @@ def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(
 
 
 def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(cli, fake, storage_url, monkeypatch):
-    from sweeper import baseline
+    from sweeper.stages import baseline
     from sweeper.errors import Interrupted
 
     real = baseline.O.tell
@@ -173,7 +173,7 @@ def test_targets_are_capped_and_lowerable_and_grids_inherit_the_seed(cli, fake, 
     assert code == 0, msg
     study = optuna.load_study(study_name="cartpole/baseline", storage=_optuna_url(storage_url))
     assert study.user_attrs["target"] == 2
-    from sweeper.status_cmd import run_status
+    from sweeper.commands.status import run_status
 
     assert {r["study"]: r["target"] for r in run_status(storage_url)}["cartpole/baseline"] == 2
     # the grid made by `pipeline --seed 5` resumes without --seed, and refuses another one
@@ -195,7 +195,7 @@ def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_c
     assert cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)[0] == 0
     assert cli("grid", "outer-lr", *SMOKE, "--freeze-at", "2", "--storage", storage_url)[0] == 0
     with db.ResultsDB.open(storage_url) as r:  # make the grid partial: forget three points
-        leases = r.leases()
+        leases = db.LeaseStore(r.engine)
         held = [lease for lease in leases.leases("cartpole/outer-lr", "grid") if lease.item >= 37]
         with r._write_sessions.begin() as s:
             from sqlalchemy import delete
@@ -221,8 +221,8 @@ def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_c
 
 
 def test_the_frozen_base_waits_for_lower_trials_and_never_moves(storage_url):
-    from sweeper import sweeps
-    from sweeper.storage import open_storage
+    from sweeper.stages import protocol as sweeps
+    from sweeper.state.storage import open_storage
 
     with open_storage(storage_url) as st, sweeps.session(st, "test") as worker:
         study = optuna.create_study(study_name="cartpole/baseline", storage=st.optuna, direction="maximize")
@@ -248,7 +248,7 @@ def test_the_frozen_base_waits_for_lower_trials_and_never_moves(storage_url):
 
 
 def test_seeds_of_a_trial_are_distinct():
-    from sweeper.baseline import tuning_seeds
+    from sweeper.stages.baseline import tuning_seeds
 
     for number in range(300):
         seeds = tuning_seeds(0, "hopper/baseline", number)

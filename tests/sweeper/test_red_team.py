@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import time
 
+import pathlib
+
 import optuna
 import pytest
 
@@ -94,7 +96,7 @@ OPTUNA_TABLES = ("trial_heartbeats", "trial_intermediate_values", "trial_values"
                  "study_user_attributes", "study_directions", "studies", "version_info", "alembic_version")
 
 
-def group(tmp_path, name: str, seed: int, url: str | None = None) -> tuple[str, "Path"]:
+def group(tmp_path, name: str, seed: int, url: str | None = None) -> tuple[str, pathlib.Path]:
     """A group's storage with a 3-trial baseline (TPE seed ``seed``), and its export file."""
     url = url or f"sqlite:///{tmp_path / f'{name}.db'}"
     code, out = run("baseline", *SMOKE, "--trials", "3", "--seed", str(seed), "--storage", url)
@@ -225,7 +227,7 @@ def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
 
 
 def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
-    from sweeper.storage import open_storage
+    from sweeper.state.storage import open_storage
 
     host = pg.split("@", 1)[1]  # 127.0.0.1:PORT/DB
     forms = {"Pw0rd-Alpha": f"postgresql://postgres:Pw0rd-Alpha@{host}",
@@ -339,7 +341,7 @@ def test_low_report_replaces_files_inside_out_and_never_writes_through_links(tmp
 
 
 def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path, monkeypatch):
-    from sweeper import pending
+    from sweeper.state import pending
 
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir()
@@ -459,8 +461,8 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
     import threading
 
     import db as db_pkg
-    from sweeper import optuna_studies as O
-    from sweeper import runner
+    from sweeper.state import studies as O
+    from sweeper.execution import runner
     from tests.sweeper.conftest import with_sets
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
     from tests.sweeper.workers import check_grid

@@ -10,7 +10,7 @@ from tests.sweeper.conftest import with_sets
 
 
 def test_the_card_is_read_from_the_storage(cli, tmp_path, monkeypatch):
-    from sweeper import runner
+    from sweeper.execution import runner
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
     monkeypatch.setattr(runner, "train", fake_train)

@@ -1,21 +1,45 @@
-"""The sweep protocol end to end at smoke budget on cartpole, through the CLI."""
+"""The sweep protocol end to end at smoke budget on cartpole, through the CLI.
+
+One module-scoped storage holds the whole protocol (``protocol``), built once, in order, by
+whichever test needs it first: every test passes alone, in any order and on any xdist worker
+(the group keeps the module on one worker, so the protocol is built once).
+"""
 
 import optuna
 import pytest
 from optuna.trial import TrialState
 
 import db
-from studies import search_space as S
+from studies import methods as M
 from studies.hparams import OUTER_NAMES
-from tests.sweeper.conftest import with_sets
+from tests.sweeper.conftest import invoke, with_sets
 
-# the tests of this module build on each other's storage: one xdist worker runs them in order
 pytestmark = pytest.mark.xdist_group("sweep-protocol")
+
+BASELINE = ("baseline", "--task", "cartpole", "--preset", "smoke", "--quiet")
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
-    return f"sqlite:///{tmp_path_factory.mktemp('sweep') / 'sweeps.db'}"
+def protocol(tmp_path_factory):
+    """A storage with the whole smoke protocol on cartpole: 4 baseline trials, the three grids on
+    the best of the first 3 (outer-LR trained for real, the larger two with the instant fake
+    trainer) and 64 final seeds per method from the best of the first 4 trials."""
+    from sweeper.execution import runner
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    url = f"sqlite:///{tmp_path_factory.mktemp('sweep') / 'sweeps.db'}"
+    code, out = invoke(*with_sets(*BASELINE, "--trials", "4", "--storage", url))
+    assert code == 0, out
+    for method in M.OUTER_METHODS:
+        with pytest.MonkeyPatch.context() as mp:
+            if method != "outer-lr":  # the 40-point grid trains for real; the larger ones test the plumbing
+                mp.setattr(runner, "train", fake_train)
+                mp.setattr(runner, "capacity", fake_capacity)
+            code, out = invoke("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+            assert code == 0, out
+    code, out = invoke("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", url, "--quiet")
+    assert code == 0, out
+    return url
 
 
 def trials_of(url, name, state=TrialState.COMPLETE):
@@ -27,8 +51,9 @@ def runs(url, **kw):
         return r.runs_frame(**kw)
 
 
-def test_baseline_counts_resume_and_extend(cli, store):
-    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke", "--storage", store, "--quiet"))
+def test_baseline_counts_resume_and_extend(cli, tmp_path):
+    store = f"sqlite:///{tmp_path / 'baseline.db'}"
+    code, out = cli(*with_sets(*BASELINE, "--trials", "3", "--storage", store))
     assert code == 0, out
     assert len(trials_of(store, "cartpole/baseline")) == 3
     df = runs(store)
@@ -37,10 +62,10 @@ def test_baseline_counts_resume_and_extend(cli, store):
     study = optuna.load_study(study_name="cartpole/baseline", storage=store)
     assert study.user_attrs["sampler"]["name"] == "TPESampler" and study.user_attrs["optuna_version"] == optuna.__version__
     # re-running adds nothing
-    code, _ = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke", "--storage", store, "--quiet"))
+    code, _ = cli(*with_sets(*BASELINE, "--trials", "3", "--storage", store))
     assert code == 0 and len(runs(store)) == 12
     # a larger target adds only the difference
-    code, _ = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "4", "--preset", "smoke", "--storage", store, "--quiet"))
+    code, _ = cli(*with_sets(*BASELINE, "--trials", "4", "--storage", store))
     assert code == 0 and len(trials_of(store, "cartpole/baseline")) == 4 and len(runs(store)) == 16
     # a different preset or search space is refused
     code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "5", "--preset", "quick", "--storage", store))
@@ -50,26 +75,19 @@ def test_baseline_counts_resume_and_extend(cli, store):
     assert len(runs(store)) == 16
 
 
-@pytest.mark.parametrize("method,size,trainer", [("outer-lr", 40, "real"), ("outer-nesterov", 90, "fake"),
-                                                 ("biased-init", 100, "fake")])
-def test_grids_exact_points_on_frozen_base(cli, store, method, size, trainer, monkeypatch):
-    if trainer == "fake":  # the 40-point grid trains for real; the two larger ones test the plumbing only
-        from sweeper import runner
-        from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-        monkeypatch.setattr(runner, "train", fake_train)
-        monkeypatch.setattr(runner, "capacity", fake_capacity)
-    code, out = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
-    assert code == 0, out
+@pytest.mark.parametrize("method", M.OUTER_METHODS)
+def test_grids_exact_points_on_frozen_base(cli, protocol, method, monkeypatch):
+    store = protocol
     done = trials_of(store, f"cartpole/{method}")
+    size = len(M.GRIDS[method].points())
     assert len(done) == size
-    axes = dict(S.GRIDS[method].axes)
+    axes = dict(M.GRIDS[method].axes)
     got = sorted(tuple(t.params[n] for n in axes) for t in done)
-    assert got == sorted(tuple(p[n] for n in axes) for p in S.GRIDS[method].points())
+    assert got == sorted(tuple(p[n] for n in axes) for p in M.GRIDS[method].points())
     base_trials = sorted(trials_of(store, "cartpole/baseline"), key=lambda t: t.number)[:3]
     base = max(base_trials, key=lambda t: t.value).user_attrs["hyperparameters"]
-    df = runs(store, study_name=f"cartpole/{method}")
-    assert len(df) == 4 * size and set(df.phase) == {"sweep"}
+    df = runs(store, study_name=f"cartpole/{method}", phase="sweep")
+    assert len(df) == 4 * size
     for hp in df.hyperparameters:
         assert {k: v for k, v in hp.items() if k not in OUTER_NAMES} == {k: v for k, v in base.items() if k not in OUTER_NAMES}
         for name in OUTER_NAMES:
@@ -77,21 +95,21 @@ def test_grids_exact_points_on_frozen_base(cli, store, method, size, trainer, mo
                 assert hp[name] == {"outer_lr": 1.0}.get(name, 0.0)
     # re-running evaluates nothing again
     code, _ = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
-    assert code == 0 and len(runs(store, study_name=f"cartpole/{method}")) == 4 * size
+    assert code == 0 and len(runs(store, study_name=f"cartpole/{method}", phase="sweep")) == 4 * size
 
 
-def test_final_64_seeds_disjoint(cli, store):
-    code, out = cli("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", store, "--quiet")
-    assert code == 0, out
+def test_final_64_seeds_disjoint(cli, protocol):
+    store = protocol
     df = runs(store)
     finals = df[df.phase == "final"]
-    assert finals.groupby("method").size().to_dict() == {m: 64 for m in ("baseline", "outer-lr", "outer-nesterov", "biased-init")}
+    assert finals.groupby("method").size().to_dict() == {m: 64 for m in M.METHODS}
     assert not set(finals.seed) & set(df[df.phase == "sweep"].seed)
     code, _ = cli("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", store, "--quiet")
-    assert code == 0 and len(runs(store, phase="final")) == 256
+    assert code == 0 and len(runs(store, phase="final")) == 64 * len(M.METHODS)
 
 
-def test_export_import_roundtrip(cli, store, tmp_path):
+def test_export_import_roundtrip(cli, protocol, tmp_path):
+    store = protocol
     out = tmp_path / "shared.db"
     code, msg = cli("export", str(out), "--storage", store)
     assert code == 0, msg
@@ -110,14 +128,15 @@ def test_export_import_roundtrip(cli, store, tmp_path):
     # importing twice adds nothing
     code, _ = cli("import", str(out), "--storage", empty)
     assert code == 0 and len(runs(empty)) == len(runs(store))
-    from sweeper.status_cmd import run_status
+    from sweeper.commands.status import run_status
 
     rows = {r["study"]: r for r in run_status(empty)}
     assert rows["cartpole/baseline"]["complete"] == 4 and rows["cartpole/outer-nesterov"]["complete"] == 90
     assert rows["cartpole/outer-lr"]["finals"] == 64
 
 
-def test_invalid_inputs_exit_2_and_write_nothing(cli, store, tmp_path):
+def test_invalid_inputs_exit_2_and_write_nothing(cli, protocol, tmp_path):
+    store = protocol
     before = len(runs(store))
     fresh = tmp_path / "never.db"
     url = f"sqlite:///{fresh}"

@@ -50,7 +50,7 @@ def test_entry_point_prints_one_line_and_exits_2(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "sweeper.cli", "train", "--task", "nope"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "train", "--task", "nope"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("error: unknown task 'nope'; allowed: cartpole")
     assert "Traceback" not in proc.stderr

@@ -22,7 +22,7 @@ from tests.sweeper.workers import SMOKE, finish, spawn, wait_for
 
 @pytest.fixture
 def fake(monkeypatch):
-    from sweeper import runner
+    from sweeper.execution import runner
 
     monkeypatch.setattr(runner, "train", fake_trainer.fake_train)
     monkeypatch.setattr(runner, "capacity", fake_trainer.fake_capacity)
@@ -33,8 +33,8 @@ def export(tmp_path_factory):
     """A real export: a baseline of 2 trials and its 2 final seeds (fake trainer)."""
     from typer.testing import CliRunner
 
-    from sweeper import runner
-    from sweeper.cli import app
+    from sweeper.execution import runner
+    from sweeper.commands.app import app
 
     real, runner.train = runner.train, fake_trainer.fake_train
     try:
@@ -199,14 +199,14 @@ def test_another_groups_study_of_the_same_name_is_refused(cli, fake, export, tmp
 
 # --------------------------------------------------------------------------- 4. names shown
 def test_names_with_markup_or_escape_sequences_are_shown_safely(tmp_path, capsys, monkeypatch):
-    from sweeper import progress
+    from sweeper.commands import console as progress
 
     monkeypatch.setattr(progress.console, "width", 250)  # no wrapping of the cells
     url = f"sqlite:///{tmp_path / 's.db'}"
     for name in ("evil[/bold]/baseline", "esc\x1b[31mred/baseline"):
         optuna.create_study(storage=url, study_name=name, direction="maximize")
     db.ResultsDB.open(url).close()
-    from sweeper.status_cmd import run_status
+    from sweeper.commands.status import run_status
 
     rows = run_status(url)
     out = capsys.readouterr()
@@ -220,7 +220,7 @@ def test_passwords_are_never_echoed(cli, tmp_path):
     for url in ("://u:hunter2@h/db", "postgresql://u:hunter2@h:notaport/db"):
         code, msg = cli("status", "--storage", url)
         assert code == 2 and "hunter2" not in msg and "***" in msg, msg
-    from sweeper.storage import open_storage
+    from sweeper.state.storage import open_storage
 
     with open_storage(f"sqlite:///{tmp_path / 'x.db'}") as st:
         assert "sqlite" in repr(st)
@@ -257,7 +257,7 @@ def test_a_killed_export_leaves_nothing_behind(cli, export, tmp_path):
 def test_postgresql_export_refuses_to_run_beside_busy_workers(cli, postgres, tmp_path):
     url = postgres.create_database()
     with db.ResultsDB.open(url) as r:
-        leases = r.leases()
+        leases = db.LeaseStore(r.engine)
         w = leases.register("h", 1, None, "x")
         optuna.create_study(storage=db.resolve_url(url), study_name="cartpole/baseline", direction="maximize")
         leases.claim("cartpole/baseline", "trial", [0], w)

@@ -13,7 +13,7 @@ import signal
 import pytest
 
 from tests.sweeper.conftest import TINY_SETS
-from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, run, spawn, trials,
+from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, spawn, trials,
                                    wait_for)
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("real-workers")]  # in order: the first fills the cache

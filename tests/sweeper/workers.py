@@ -15,8 +15,9 @@ import optuna
 from optuna.trial import TrialState
 
 import db
+from studies import methods as M
 from studies import search_space as S
-from sweeper.jobs import NO_FINITE_EVALUATION
+from sweeper.execution.jobs import NO_FINITE_EVALUATION
 
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = ["--task", "cartpole", "--preset", "smoke", "--quiet"]
@@ -110,9 +111,9 @@ def check_grid(url: str, method: str, task: str = "cartpole", stride: int = 1) -
     ts = trials(url, name)
     assert not [t for t in ts if t.state == TrialState.RUNNING]
     done = Counter(t.user_attrs["grid_id"] for t in ts if _done(t))
-    points = S.GRIDS[method].points(stride)
+    points = M.GRIDS[method].points(stride)
     assert sorted(done) == list(range(len(points))) and set(done.values()) == {1}, done
-    axes = [a for a, _ in S.GRIDS[method].axes]
+    axes = [a for a, _ in M.GRIDS[method].axes]
     got = sorted(tuple(t.params[a] for a in axes) for t in ts if _done(t))
     assert got == sorted(tuple(p[a] for a in axes) for p in points)
     _check_rows(url, name, ts)

@@ -8,8 +8,9 @@ evaluation curve of each side (every seed thin, the mean thick) in ``--figure``.
     .venv/bin/python benchmarks/peers/stoix/compare.py benchmarks/results/peers/stoix/breakout \
         --figure benchmarks/results/peers/stoix/breakout.png
 
-A folder may hold several project variants (``ours.json``, ``ours_<variant>.json``) and several
-peer variants (``stoix_s21.json``, ``stoix_<variant>_s21.json``); each is a curve of its own.
+A folder may hold several project variants (``ours.json``, ``ours_<variant>.json``; more seeds of
+one as ``ours_s23.json``) and several peer variants (``stoix_s21.json``, ``stoix_<variant>_s21.json``);
+each variant is a curve of its own.
 """
 
 from __future__ import annotations
@@ -39,10 +40,13 @@ def load(folder: Path) -> dict[str, dict]:
             variant = re.sub(r"_s\d+$", "", path.stem)  # stoix_s21 -> stoix, stoix_x_s21 -> stoix_x
             peers[variant].append(data)
         elif "eval_returns" in data:
-            curves[path.stem] = {"steps": np.asarray(data["eval_steps"]),
-                                 "returns": np.asarray(data["eval_returns"], float),
-                                 "finals": np.asarray(data["final_returns"], float),
-                                 "seeds": data["seeds"]}
+            variant = re.sub(r"_s\d+$", "", path.stem)  # ours_s23 (seeds 23, 24) joins ours
+            c = curves.setdefault(variant, {"steps": np.asarray(data["eval_steps"]), "returns": np.zeros((0, 0)),
+                                            "finals": np.zeros(0), "seeds": []})
+            returns = np.asarray(data["eval_returns"], float)
+            c["returns"] = returns if c["returns"].size == 0 else np.concatenate([c["returns"], returns])
+            c["finals"] = np.concatenate([c["finals"], np.asarray(data["final_returns"], float)])
+            c["seeds"] = c["seeds"] + list(data["seeds"])
     for variant, runs in peers.items():
         steps = np.asarray([e["step"] for e in runs[0]["evals"]])
         curves[variant] = {"steps": steps,

@@ -5,7 +5,7 @@ At the low level (``agents.run.LOW_LEVEL_OPTIONS``) breakout compiles in 10.4 s 
 and trains at 0.64x, hopper in 51.9 s instead of 74.8 s at 0.41x (``benchmarks/README.md``): it
 wins for programs that train for less than about 12 s and 16 s, the smoke and demo budgets and
 short TPE trials on a CPU, never at the paper's 1e7 steps. Which side a job is on comes from this
-host's calibration of the task (``sweeper.calibration``, written by ``sweeper plan``), which times
+host's calibration of the task (``sweeper.execution.calibrations``, measured by ``sweeper plan``), which times
 both levels; without one, the default level. That choice is ``SWEEPER_COMPILE_LEVEL=auto``; the
 default setting is ``default`` (``DEFAULT_SETTING``: auto lost end to end), and ``low`` fixes the low level.
 """
@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import os
 from typing import Mapping
+
+from sweeper.execution.calibrations import cached
 
 ENV_VAR = "SWEEPER_COMPILE_LEVEL"
 SETTINGS = ("auto", "default", "low")
@@ -49,8 +51,6 @@ def level_for(task: str, agent_steps: float, speedup: float = 1.0) -> str:
     chosen = setting()
     if chosen != "auto":
         return chosen
-    from sweeper.calibration import cached
-
     cal = cached(task)
     if cal is None:
         return "default"

@@ -11,11 +11,10 @@ import time
 from dataclasses import dataclass, field
 
 import optuna
-from sqlalchemy.exc import SQLAlchemyError
 
 import db
 from sweeper.errors import SweepError, UsageError
-from sweeper.outage import outlast, transient
+from sweeper.state.outage import outlast, transient
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -53,7 +52,7 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     """Open (and with ``create`` make) the storage; raises UsageError with a one-line message.
 
     A server that is restarting (connections refused or dropped) is waited for, up to
-    ``STARTUP_SECONDS``, one line per retry (``sweeper.outage``); one still unreachable then, or
+    ``STARTUP_SECONDS``, one line per retry (``sweeper.state.outage``); one still unreachable then, or
     any other failure, is bad input (exit 2)."""
     try:
         results = outlast("opening the storage", lambda: db.ResultsDB.open(url, create=create),
@@ -72,7 +71,7 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
                 # workers starting together on a new database create Optuna's tables one at a time
                 with results.schema_lock():
                     return optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
-            except (SQLAlchemyError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
+            except (db.storage.DatabaseError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
                 if transient(e):
                     raise  # the server is away: outlast waits for it
                 if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
@@ -89,7 +88,7 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     except BaseException:
         results.close()
         raise
-    return Storage(resolved, results, storage, results.leases())
+    return Storage(resolved, results, storage, db.LeaseStore(results.engine))
 
 
 def study_names(storage: Storage) -> list[str]:

@@ -1,13 +1,13 @@
-"""The sweep protocol (DESIGN.md): baseline TPE, freeze, outer-PPO grids, 64-seed finals.
+"""The sweep protocol (docs/DESIGN.md, "What the platform does"): baseline TPE, freeze, outer-PPO grids, 64-seed finals.
 
 Durable state lives in storage, so every command can be re-run and resumes toward its target,
 alone or beside other workers on the same PostgreSQL storage. Where each piece lives:
 
-* ``sweeper.baseline``, ``sweeper.grids``, ``sweeper.finals``: the three stages; ``sweeper.freeze``:
+* ``sweeper.stages.baseline``, ``sweeper.stages.grids``, ``sweeper.stages.finals``: the three stages; ``sweeper.stages.freeze``:
   the choices made from the baseline.
-* ``sweeper.leases`` (and ``db.leases``): who owns what, heartbeats, liveness; ``sweeper.settle``:
-  crash recovery of trials; ``sweeper.pending``: results kept locally when the storage is down.
-* ``sweeper.jobs``: the loop that runs a stage's work through an executor.
+* ``sweeper.state.leases`` (and ``db.leases``): who owns what, heartbeats, liveness; ``sweeper.stages.settle``:
+  crash recovery of trials; ``sweeper.state.pending``: results kept locally when the storage is down.
+* ``sweeper.execution.jobs``: the loop that runs a stage's work through an executor.
 
 Decisions:
 * Trial value = mean final absolute return of its 4 agents, each the score of its best finite
@@ -25,16 +25,16 @@ from typing import Iterator, Sequence
 
 import optuna
 
-from sweeper import optuna_studies as O
-from sweeper import pending
-from sweeper.baseline import BaselineStage, SweepOptions, searched, suggest_baseline, tuning_seeds
-from sweeper.finals import FinalStage
-from sweeper.freeze import base_overrides, frozen_base
-from sweeper.grids import GridStage
-from sweeper.jobs import Executor, InlineExecutor, Progress, drive, noop
-from sweeper.leases import Worker, sqlite_file_lock
-from sweeper.outage import outlast
-from sweeper.storage import Storage
+from sweeper.state import studies as O
+from sweeper.state import pending
+from sweeper.stages.baseline import BaselineStage, SweepOptions, searched, suggest_baseline, tuning_seeds
+from sweeper.stages.finals import FinalStage
+from sweeper.stages.freeze import base_overrides, frozen_base
+from sweeper.stages.grids import GridStage
+from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, noop
+from sweeper.state.leases import Worker, sqlite_file_lock
+from sweeper.state.outage import outlast
+from sweeper.state.storage import Storage
 from studies.methods import OUTER_METHODS
 from sweeper.config import get_method
 
@@ -67,7 +67,7 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
                  worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
     """Run ``{task}/baseline`` until it has exactly ``trials`` COMPLETE trials.
 
-    ``executor``: where jobs train (default: in this process, one at a time; ``sweeper.pool``
+    ``executor``: where jobs train (default: in this process, one at a time; ``sweeper.execution.pool``
     for ``--workers K``)."""
     with _worker(storage, worker, f"baseline --task {task}") as w:
         stage = outlast(f"setting up the {task} baseline",
@@ -105,9 +105,9 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
 
 
 def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.AbstractContextManager[Executor]:
-    """One training process per worker for ``workers`` > 1 (``sweeper.pool``), else this process;
+    """One training process per worker for ``workers`` > 1 (``sweeper.execution.pool``), else this process;
     each compiles its next job while one trains when ``prefetch`` (None: where there is a GPU)."""
-    from sweeper.pool import ProcessExecutor, gpu_count
+    from sweeper.execution.pool import ProcessExecutor, gpu_count
 
     if prefetch is None:
         prefetch = gpu_count() > 0

@@ -19,16 +19,17 @@ import optuna
 
 from studies import hparams as H
 from studies import search_space as S
-from sweeper import optuna_studies as O
-from sweeper import runner
+from sweeper.state import studies as O
+from sweeper.execution import runner
 from sweeper.config import RunConfig, get_method, get_task, resolve
 from sweeper.errors import UsageError
-from sweeper.freeze import baseline_study, settled_best
-from sweeper.grids import chunk_size, grid_status
-from sweeper.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
-from sweeper.leases import Worker
-from sweeper.settle import release_own, settle
-from sweeper.storage import Storage
+from sweeper.stages.freeze import baseline_study, settled_best
+from sweeper.execution.chunks import chunk_size
+from sweeper.stages.grids import grid_status
+from sweeper.execution.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
+from sweeper.state.leases import Worker
+from sweeper.stages.settle import release_own, settle
+from sweeper.state.storage import Storage
 
 
 @dataclass
@@ -54,7 +55,7 @@ def _decided_elsewhere(plan: Plan, decided: str) -> UsageError:
 
 
 class FinalStage:
-    """Final agents of ``methods`` on ``task`` (a Stage of ``sweeper.jobs``)."""
+    """Final agents of ``methods`` on ``task`` (a Stage of ``sweeper.execution.jobs``)."""
 
     def __init__(self, storage: Storage, worker: Worker, task: str, methods: Sequence[str], seeds: int,
                  baseline_trials: int, preset: str | None = None, allow_partial: bool = False,

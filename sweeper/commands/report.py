@@ -8,9 +8,9 @@ import os
 import optuna
 import pandas as pd
 
-from sweeper import progress as P
+from sweeper.commands import console as P
 from sweeper.errors import UsageError
-from sweeper.storage import open_storage, study_names
+from sweeper.state.storage import open_storage, study_names
 
 
 TRIAL_COLUMNS = ["study_name", "task", "method", "number", "value", "state", "params", "freeze_at"]

@@ -1,6 +1,6 @@
 """Crash recovery of trial-backed work (baseline trials, grid points), run under the study lock.
 
-A RUNNING Optuna trial is settled when its owner is dead (``sweeper.leases``):
+A RUNNING Optuna trial is settled when its owner is dead (``sweeper.state.leases``):
 
 * its lease is 'done': the rows were stored but the owner died before telling Optuna, so the trial
   is *healed*: told COMPLETE (or FAIL) with the value its stored rows give;
@@ -20,10 +20,10 @@ from __future__ import annotations
 import optuna
 from optuna.trial import TrialState
 
-from sweeper import optuna_studies as O
-from sweeper.jobs import NO_FINITE_EVALUATION, trial_value
-from sweeper.leases import Worker
-from sweeper.storage import Storage
+from sweeper.state import studies as O
+from sweeper.execution.jobs import NO_FINITE_EVALUATION, trial_value
+from sweeper.state.leases import Worker
+from sweeper.state.storage import Storage
 
 
 def heal(storage: Storage, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> bool:
@@ -83,7 +83,7 @@ def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> 
 def release_own(storage: Storage, worker: Worker, study: optuna.Study | None, name: str, kind: str) -> int:
     """Release ``worker``'s running leases in study ``name`` (of ``kind``) and FAIL their trials
     (``study``: None for finals, which have none); returns how many. Only for a worker with no
-    job in flight: then none of its running leases is being trained (``sweeper.jobs.drive``)."""
+    job in flight: then none of its running leases is being trained (``sweeper.execution.jobs.drive``)."""
     with storage.leases.study_lock(name):
         mine = [lease for lease in storage.leases.leases(name, kind)
                 if lease.owner == worker.id and lease.state == "running"]

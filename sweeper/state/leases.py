@@ -28,7 +28,7 @@ from typing import Iterable, Iterator
 
 import db
 from sweeper.errors import UsageError
-from sweeper.outage import outlast
+from sweeper.state.outage import outlast
 
 HEARTBEAT_SECONDS = 15.0
 STALE_SECONDS = 300.0  # 20 missed heartbeats

@@ -10,7 +10,7 @@ anything else (bad data, a refused login, a database that does not exist) is rai
 Every phase of a command goes through it (start-up, stage set-up, waiting for the freeze or a
 grid, claims, reclaims, progress counts), as training and storing results already did, so a
 restart costs a command a wait, never its life. Storing results keeps its own bounded retries and
-keeps rows it cannot store in a pending file (``sweeper.jobs.store``).
+keeps rows it cannot store in a pending file (``sweeper.execution.jobs.store``).
 """
 
 from __future__ import annotations
@@ -20,9 +20,6 @@ import sys
 import time
 from typing import Callable, TypeVar
 
-import optuna
-from sqlalchemy.exc import DBAPIError
-
 import db
 from sweeper.errors import SweepError, UsageError
 
@@ -30,16 +27,6 @@ T = TypeVar("T")
 ENV_VAR = "SWEEPER_DB_OUTAGE_SECONDS"
 OUTAGE_SECONDS = 600.0
 MAX_WAIT_SECONDS = 30.0
-
-# what drivers say when the server went away or is not taking connections yet (psycopg2 / libpq,
-# SQLite's busy file); SQLSTATE classes 08 (connection exception) and 57P0x (operator intervention)
-_PHRASES = ("server closed the connection", "terminating connection", "connection refused", "could not connect",
-            "connection already closed", "connection not open", "eof detected", "the database system is starting up",
-            "the database system is shutting down", "the database system is in recovery mode",
-            "could not receive data", "could not send data", "no connection to the server", "database is locked",
-            "connection reset by peer", "broken pipe", "connection timed out")
-_SQLSTATES = ("57P01", "57P02", "57P03")
-
 
 def outage_seconds() -> float:
     """``SWEEPER_DB_OUTAGE_SECONDS`` (UsageError naming what is allowed), else the default."""
@@ -57,20 +44,7 @@ def outage_seconds() -> float:
 
 def transient(error: BaseException) -> bool:
     """Whether ``error`` (or what it was raised from) is a lost or refused database connection."""
-    seen: set[int] = set()
-    e: BaseException | None = error
-    while e is not None and id(e) not in seen:
-        seen.add(id(e))
-        if isinstance(e, DBAPIError) and e.connection_invalidated:
-            return True
-        code = getattr(getattr(e, "orig", e), "pgcode", None)
-        if isinstance(code, str) and (code.startswith("08") or code in _SQLSTATES):
-            return True
-        if isinstance(e, (db.StorageError, optuna.exceptions.StorageInternalError, DBAPIError)):
-            if any(p in str(e).lower() for p in _PHRASES):
-                return True
-        e = e.__cause__ or e.__context__
-    return False
+    return db.storage.connection_lost(error)
 
 
 def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> T:

@@ -11,8 +11,8 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from sweeper import progress as P
-from sweeper.storage import open_storage, study_names
+from sweeper.commands import console as P
+from sweeper.state.storage import open_storage, study_names
 
 
 MAX_ETA_SECONDS = 100 * 365 * 86400  # beyond a century an ETA means nothing (and timedelta overflows)

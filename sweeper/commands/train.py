@@ -12,8 +12,9 @@ from rich.table import Table
 
 import db
 from studies import reference
-from sweeper.storage import open_storage
-from sweeper import progress, runner
+from sweeper.state.storage import open_storage
+from sweeper.commands import console as progress
+from sweeper.execution import runner
 from sweeper.config import RunConfig, resolve
 from sweeper.errors import UsageError
 

@@ -11,61 +11,35 @@ together, ``chunk`` points (x 4 seeds) per compiled program.
 
 from __future__ import annotations
 
-import math
-
 import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
+from studies import methods as M
 from studies import search_space as S
-from sweeper import optuna_studies as O
-from sweeper import runner
-from sweeper.baseline import tuning_seeds
+from sweeper.state import studies as O
+from sweeper.execution import runner
+from sweeper.execution.chunks import chunk_size
+from sweeper.stages.baseline import tuning_seeds
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import UsageError
-from sweeper.freeze import base_overrides, frozen_base
-from sweeper.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, noop, store, trial_value
-from sweeper.leases import Worker
-from sweeper.settle import fail, release_own, settle
-from sweeper.storage import Storage
+from sweeper.stages.freeze import base_overrides, frozen_base
+from sweeper.execution.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, noop, store, trial_value
+from sweeper.state.leases import Worker
+from sweeper.stages.settle import fail, release_own, settle
+from sweeper.state.storage import Storage
 
 LEGACY_DONE_FAILURES = (NO_FINITE_EVALUATION, "diverged")  # "diverged": how version 1 marked such points
 
 
 def grid_of(method: str) -> S.Grid:
-    if method not in S.GRIDS:
-        raise UsageError(f"unknown grid method {method!r}; allowed: {', '.join(S.GRIDS)}")
-    return S.GRIDS[method]
-
-
-def fitting_units(agent_bytes: int, agents_per_unit: int, budget_bytes: int, devices: int) -> int:
-    """The most units (grid points, final seeds) of ``agents_per_unit`` agents whose agents fit
-    ``budget_bytes`` on each of ``devices`` devices (the agents axis is split evenly over them), at
-    agent_bytes each; at least 1. An unknown size (0) gives 1."""
-    if agent_bytes <= 0 or budget_bytes <= 0:
-        return 1
-    per_device = budget_bytes // agent_bytes  # agents one device holds
-    return max(1, per_device * max(1, devices) // max(1, agents_per_unit))
-
-
-def parse_chunk(text: str | int | None) -> int | None:
-    """``--chunk``: a positive integer, or ``auto`` (None: as many as fit, ``sweeper.runner.capacity``)."""
-    if text is None or str(text).strip().lower() == "auto":
-        return None
-    value = str(text).strip()
-    if value.lstrip("-").isdigit() and int(value) > 0:
-        return int(value)
-    raise UsageError(f"--chunk {text} is not allowed; allowed: a positive integer or auto")
-
-
-def chunk_size(free: int, chunk: int, slots: int) -> int:
-    """Points for the next job: balanced chunks of at most ``chunk``, split over ``slots`` workers."""
-    jobs = min(free, max(math.ceil(free / chunk), slots))
-    return math.ceil(free / max(jobs, 1))
+    if method not in M.GRIDS:
+        raise UsageError(f"unknown grid method {method!r}; allowed: {', '.join(M.GRIDS)}")
+    return M.GRIDS[method]
 
 
 class GridStage:
-    """``{task}/{method}`` on the frozen base (a Stage of ``sweeper.jobs``)."""
+    """``{task}/{method}`` on the frozen base (a Stage of ``sweeper.execution.jobs``)."""
 
     def __init__(self, storage: Storage, worker: Worker, task: str, method: str, freeze_at: int,
                  preset: str | None, chunk: int | None, seed: int | None = None, with_zero: bool = False,

@@ -18,14 +18,14 @@ from optuna.trial import TrialState
 
 from studies import hparams as H
 from studies import search_space as S
-from sweeper import optuna_studies as O
-from sweeper import runner
+from sweeper.state import studies as O
+from sweeper.execution import runner
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
-from sweeper.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
-from sweeper.leases import Worker
-from sweeper.settle import fail, release_own, settle
-from sweeper.storage import Storage
+from sweeper.execution.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
+from sweeper.state.leases import Worker
+from sweeper.stages.settle import fail, release_own, settle
+from sweeper.state.storage import Storage
 
 MAX_TRIALS = 1_000_000
 
@@ -75,7 +75,7 @@ def check_target(trials: int, flag: str = "--trials") -> int:
 
 
 class BaselineStage:
-    """``{task}/baseline`` toward ``target`` COMPLETE trials (a Stage of ``sweeper.jobs``)."""
+    """``{task}/baseline`` toward ``target`` COMPLETE trials (a Stage of ``sweeper.execution.jobs``)."""
 
     def __init__(self, storage: Storage, worker: Worker, task: str, target: int, options: SweepOptions,
                  progress: Progress = noop) -> None:

@@ -7,57 +7,18 @@ trains (``train``, ``describe_env``): a sweep coordinator that only plans and st
 
 from __future__ import annotations
 
-import hashlib
-import os
-import platform
 import sys
-from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
 from sweeper.config import RunConfig, env_options, traced_values
+from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir
+from sweeper.execution.chunks import fitting_units
+from sweeper.execution.levels import level_for
 
 __all__ = ["AgentResult", "BatchResult", "Capacity", "SegmentProgress", "capacity", "compile_cache_dir", "describe_env",
            "static_of", "train", "static_key"]
-
-CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
-_CACHE_OFF = ("off", "0", "false", "no", "none")
-
-
-def host_tag(cpuinfo: str = "/proc/cpuinfo") -> str:
-    """``<machine>-<hash of the CPU feature flags>``: hosts with different instruction sets differ."""
-    flags = ""
-    try:
-        with open(cpuinfo) as f:
-            flags = next((line for line in f if line.startswith(("flags", "Features"))), "")
-    except OSError:
-        pass
-    return f"{platform.machine() or 'cpu'}-{hashlib.sha256(flags.encode()).hexdigest()[:12]}"
-
-
-def compile_cache_dir(env: Mapping[str, str] | None = None) -> str | None:
-    """Where compiled programs are cached, or None when ``SWEEPER_COMPILE_CACHE`` turns it off.
-
-    ``SWEEPER_COMPILE_CACHE=DIR`` uses DIR as is; ``off`` (or 0/false/no/none) disables; unset,
-    ``$XDG_CACHE_HOME/sweeper/xla/<host tag>`` (default ``~/.cache``), the tag separating CPUs
-    with different instruction sets, so a home directory shared by a cluster stays safe.
-    """
-    env = os.environ if env is None else env
-    value = env.get(CACHE_ENV_VAR, "").strip()
-    if value.lower() in _CACHE_OFF:
-        return None
-    if value:
-        return os.path.abspath(os.path.expanduser(value))
-    return os.path.join(cache_root(env), "xla", host_tag())
-
-
-def cache_root(env: Mapping[str, str] | None = None) -> str:
-    """``$XDG_CACHE_HOME/sweeper`` (default ``~/.cache/sweeper``): this package's per-user caches."""
-    env = os.environ if env is None else env
-    base = env.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "sweeper")
-
 
 _cache_checked = False
 
@@ -119,11 +80,11 @@ def used_timesteps(cfg: RunConfig) -> int:
 
 
 def compile_level(cfg: RunConfig, agents: int, program_steps: int | None = None) -> str:
-    """The compile level of a program of ``agents`` agents of ``cfg`` (``sweeper.levels``) that
+    """The compile level of a program of ``agents`` agents of ``cfg`` (``sweeper.execution.levels``) that
     trains ``program_steps`` env steps in all (None: one call's, ``agents`` x the budget), in this
     process: on a CPU its XLA devices (one per core) train side by side, each as fast as the
     one-core calibration."""
-    from sweeper.levels import level_for
+
 
     from agents import _xla  # noqa: F401  (configures the CPU client before JAX starts)
     import jax
@@ -173,14 +134,14 @@ def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None
 def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     """How many units of ``agents_per_unit`` agents of ``cfg``'s static config one program should
     train on this process's devices. On an accelerator, the most whose agents fit the device
-    budget (``agents.memory``; ``sweeper.grids.fitting_units``): there a batch trains about as fast
+    budget (``agents.memory``; ``sweeper.execution.chunks.fitting_units``): there a batch trains about as fast
     as its slowest agent. On a CPU, one: a batch trains no faster than its agents one after another
     (``benchmarks/README.md``, "Grids": chunks of 1 to 40 points within noise of each other), and
     one unit of a grid or of finals is a baseline trial's agents, whose program is compiled already.
     Compiles (or loads) the one-unit program, whose memory analysis gives the bytes per agent."""
     _ensure_compile_cache()
     from agents.run import agent_bytes, device_budget
-    from sweeper.grids import fitting_units
+
 
     per_agent = agent_bytes(cfg.task.name, static_of(cfg), agents_per_unit, env_options(cfg),
                             compile_level(cfg, agents_per_unit))

@@ -20,7 +20,7 @@ from optuna.distributions import BaseDistribution
 from optuna.trial import FrozenTrial, TrialState
 
 from sweeper.errors import UsageError
-from sweeper.storage import Storage
+from sweeper.state.storage import Storage
 
 # TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
 # with a constant liar for new studies so that parallel workers, which ask while others' trials

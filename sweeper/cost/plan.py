@@ -2,7 +2,7 @@
 
 Pure planning (no JAX, no storage): ``plan_pipeline`` counts the agents, env steps and compiled
 programs of each stage from the same rules the stages use (``studies.search_space``, the presets,
-``sweeper.grids.chunk_size``), and prices them with a ``Calibration`` of this machine.
+``sweeper.stages.grids.chunk_size``), and prices them with a ``Calibration`` of this machine.
 
 The cost model of one job (one compiled program training ``a`` agents of ``T`` steps each, with
 ``E`` evaluation episodes per agent) on one worker is::
@@ -28,43 +28,17 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from studies import methods as M
 from studies import search_space as S
 from studies.presets import Preset
-from sweeper.grids import chunk_size, fitting_units
-from sweeper.levels import faster_level
+from sweeper.execution.calibrations import Calibration
+from sweeper.execution.chunks import chunk_size, fitting_units
+from sweeper.execution.levels import faster_level
 
 SHAPE_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
-FINAL_METHODS = 4  # baseline and the three outer methods
+FINAL_METHODS = len(M.METHODS)  # every method of the registry has finals
 STARTUP_SECONDS = 8.0  # a command's own start: imports, storage, worker processes, environment build
 JOB_OVERHEAD_SECONDS = 0.5  # per job: leases, storing the rows, telling Optuna
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """This machine's cost of one task's program, measured by training one small batch.
-
-    compile_seconds: compiling the trainer's programs once (no compilation cache).
-    train_rate: env steps per second of all agents together, evaluations excluded.
-    episode_cost: seconds per agent-episode of evaluation.
-    agents, timesteps: the calibration batch (agents x env steps each); host: the host tag.
-    agent_bytes: what one agent takes on a device (the compiled programs' memory analysis);
-    budget_bytes: what a program may hold on one device (``agents.memory``), described by budget.
-    """
-
-    task: str
-    host: str
-    device: str
-    compile_seconds: float
-    train_rate: float
-    episode_cost: float
-    agents: int
-    timesteps: int
-    key: str = ""
-    agent_bytes: int = 0
-    budget_bytes: int = 0
-    budget: str = ""
-    low_compile_seconds: float = 0.0  # the same at the low compile level (``sweeper.levels``)
-    low_train_rate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -82,7 +56,7 @@ class StagePlan:
     eval_seconds: float
     wall_seconds: float
     note: str = ""
-    level: str = "default"  # the compile level of its programs (sweeper.levels)
+    level: str = "default"  # the compile level of its programs (sweeper.execution.levels)
 
 
 @dataclass(frozen=True)
@@ -126,10 +100,10 @@ def _stage(name: str, job_agents: list[int], programs: int, compiles_per_worker:
            level_setting: str = "auto", program_steps: int | None = None) -> StagePlan:
     """Price ``job_agents`` (agents per job) on ``workers`` workers, each ``speedup`` times the
     calibrated rate, at the compile level the sweep would use (``level_setting``: auto chooses as
-    ``sweeper.levels`` does, for ``program_steps`` env steps per program, by default the whole
+    ``sweeper.execution.levels`` does, for ``program_steps`` env steps per program, by default the whole
     stage's; else that level); jobs are handed out whole."""
     episodes = _episodes(preset)
-    # the compile level the sweep chooses for these jobs' program(s) (sweeper.levels)
+    # the compile level the sweep chooses for these jobs' program(s) (sweeper.execution.levels)
     steps = program_steps if program_steps is not None else sum(job_agents) * timesteps
     level = faster_level(steps / speedup, cal.compile_seconds, cal.train_rate,
                          cal.low_compile_seconds, cal.low_train_rate) if level_setting == "auto" else level_setting
@@ -153,7 +127,7 @@ def _stage(name: str, job_agents: list[int], programs: int, compiles_per_worker:
 
 
 def _split(points: int, chunk: int, workers: int) -> list[int]:
-    """Points per job, as the grid and final stages hand them out (``sweeper.grids.chunk_size``)."""
+    """Points per job, as the grid and final stages hand them out (``sweeper.stages.grids.chunk_size``)."""
     sizes, free, slots = [], points, workers
     while free:  # the first wave fills every free worker; later, one worker asks at a time
         take = chunk_size(free, chunk, slots)
@@ -175,13 +149,13 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
     (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
     ``chunk`` None (auto): one point on a CPU, else the grid points whose agents fit a worker's
-    devices, by the calibration's bytes per agent and device budget (``sweeper.grids.fitting_units``).
-    ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.levels``)."""
+    devices, by the calibration's bytes per agent and device budget (``sweeper.stages.grids.fitting_units``).
+    ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.execution.levels``)."""
     timesteps = preset.timesteps_for(task)
     cpu = cal.device.startswith("cpu")
     speedup = float(cores) if workers == 1 and cpu else 1.0
     auto = chunk is None
-    if chunk is None:  # as sweeper.runner.capacity chooses: one point per program on a CPU
+    if chunk is None:  # as sweeper.execution.runner.capacity chooses: one point per program on a CPU
         chunk = 1 if cpu else fitting_units(cal.agent_bytes, S.SEEDS_PER_TRIAL, cal.budget_bytes,
                                             _devices(cal) if workers == 1 else 1)
     fixed = all(name in sets for name in SHAPE_NAMES)
@@ -199,7 +173,7 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
     # a job of an agent count it has met before reuses that program
     seen: set[int] = {S.SEEDS_PER_TRIAL} if fixed else set()
     jobs: list[tuple[str, list[int], str]] = []
-    for method, grid in S.GRIDS.items():
+    for method, grid in M.GRIDS.items():
         points = len(grid.points(preset.grid_stride, with_zero))
         sizes = [S.SEEDS_PER_TRIAL * n for n in _split(points, chunk, workers)]
         jobs.append((f"{method} grid", sizes, f"{points} points x {S.SEEDS_PER_TRIAL} seeds"))

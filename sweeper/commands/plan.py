@@ -8,26 +8,16 @@ from typing import Sequence
 
 from rich.table import Table
 
-from sweeper import levels
-from sweeper import progress as P
-from sweeper.calibration import calibration_for
+from sweeper.execution import levels
+from sweeper.commands import console as P
+from sweeper.cost.calibration import calibration_for
 from sweeper.config import get_preset, get_task, parse_sets
-from sweeper.grids import parse_chunk
-from sweeper.plan import PipelinePlan, plan_pipeline
-from sweeper.pool import gpu_count, parse_workers
-from sweeper.sweep_cmds import pipeline_targets
-
-
-def duration(seconds: float, short: bool = False) -> str:
-    """``42 s``, ``7 min 5 s``, ``3 h 12 min``, ``4.5 days``; short: ``42s``, ``7m05s``, ``3h12m``, ``4.5d``."""
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s}s" if short else f"{s} s"
-    if s < 3600:
-        return f"{s // 60}m{s % 60:02d}s" if short else f"{s // 60} min {s % 60} s"
-    if s < 48 * 3600:
-        return f"{s // 3600}h{s % 3600 // 60:02d}m" if short else f"{s // 3600} h {s % 3600 // 60} min"
-    return f"{seconds / 86400:.1f}d" if short else f"{seconds / 86400:.1f} days"
+from studies import methods as M
+from studies.formatting import duration
+from sweeper.execution.chunks import parse_chunk
+from sweeper.cost.plan import PipelinePlan, plan_pipeline
+from sweeper.execution.pool import gpu_count, parse_workers
+from sweeper.commands.sweep import pipeline_targets
 
 
 def _count(n: int) -> str:
@@ -86,7 +76,7 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     P.console.print(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
         f"(steps: env steps trained; compile, train and eval: work summed over workers; wall: elapsed; the "
-        "three grids are outer-lr, outer-nesterov, biased-init)", highlight=False)
+        f"grids are {', '.join(M.OUTER_METHODS)})", highlight=False)
     others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
     if others:
         P.console.print(f"on this machine, {others}", highlight=False)

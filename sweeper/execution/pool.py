@@ -27,10 +27,10 @@ from multiprocessing.connection import Connection, wait
 from typing import Any, Callable
 
 from agents.results import Capacity, DeviceBudget
-from sweeper import runner
+from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError, UsageError
-from sweeper.jobs import Job, Progress, WorkerLost, noop
+from sweeper.execution.jobs import Job, Progress, WorkerLost, noop
 
 MAX_WORKERS = 256
 CAPACITY_ATTEMPTS = 3  # fresh workers asked for a capacity before the command gives up
@@ -137,7 +137,7 @@ class _Slot:
 
 
 class ProcessExecutor:
-    """K worker processes (an Executor of ``sweeper.jobs``).
+    """K worker processes (an Executor of ``sweeper.execution.jobs``).
 
     With ``prefetch``, each worker also holds the next job while one trains and compiles its
     program meanwhile (as ``InlineExecutor`` does in one process): on a machine of several GPUs,
@@ -148,7 +148,7 @@ class ProcessExecutor:
                  train: Callable[..., runner.BatchResult] | None = None,
                  capacity: Callable[..., runner.Capacity] | None = None, prefetch: bool = False,
                  prepare: Callable[..., float] | None = None) -> None:
-        """``train``, ``capacity``, ``prepare``: what the workers call, ``sweeper.runner``'s by
+        """``train``, ``capacity``, ``prepare``: what the workers call, ``sweeper.execution.runner``'s by
         default (module-level functions: they travel to the workers by name)."""
         self._ctx = mp.get_context("spawn")
         self.progress = progress

@@ -10,7 +10,7 @@ A shared file is untrusted input, and an import is all-or-nothing in what it dec
    from the copy: Optuna's studies and trials, and every run and evaluation, each run checked with
    the rules of ``RunRecord`` (known task and its suite, phase, status, JSON hyperparameters).
    A file with neither Optuna's tables nor the results tables is refused.
-2. Each study is matched with the destination's by identity (``sweeper.study_merge``): a study of
+2. Each study is matched with the destination's by identity (``sweeper.state.merge``): a study of
    another group under the same name is a conflict, and the import is refused.
 3. The file's runs and trials must vouch for each other (``study_merge.check_runs``): a run comes
    with its study, a sweep run with its trial (its seed, its hyperparameters), and a COMPLETE trial
@@ -34,11 +34,11 @@ import optuna
 
 import db
 from studies.tasks import TASKS
-from sweeper import progress as P
-from sweeper import study_merge
+from sweeper.commands import console as P
+from sweeper.state import merge as study_merge
 from sweeper.errors import UsageError
-from sweeper.leases import process_alive, sqlite_file_lock
-from sweeper.storage import open_storage, study_names
+from sweeper.state.leases import process_alive, sqlite_file_lock
+from sweeper.state.storage import open_storage, study_names
 
 OPTUNA_TABLES = {"studies", "trials", "version_info"}
 TASK_SUITES = {name: t.suite for name, t in TASKS.items()}

@@ -19,12 +19,13 @@ from typing import Callable, Protocol, Sequence
 import optuna
 
 import db
-from sweeper import pending, runner
+from sweeper.state import pending
+from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
-from sweeper.leases import Worker
-from sweeper.outage import outlast, transient
-from sweeper.storage import Storage
+from sweeper.state.leases import Worker
+from sweeper.state.outage import outlast, transient
+from sweeper.state.storage import Storage
 
 Progress = Callable[[str, dict], None]  # event name, fields
 CapacityOf = Callable[[RunConfig, int], runner.Capacity]  # (config, agents per unit) -> units per program
@@ -99,7 +100,7 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
     """Write a finished job's rows under its leases; False if a lease was reclaimed meanwhile.
 
     A database that refuses the write is retried with backoff; if it keeps refusing, the rows are
-    kept in a local file (``sweeper.pending``) that the next command on this storage stores, and
+    kept in a local file (``sweeper.state.pending``) that the next command on this storage stores, and
     SweepError says so: trained results are never thrown away on a write error.
     """
     records = job.records(result)
@@ -220,7 +221,7 @@ def _prepare_quietly(job: Job) -> None:
 
 
 def _next_job(stage: Stage, slots: int) -> Job | None:
-    """``stage.next_job``, retried through an outage (``sweeper.outage``) and through other
+    """``stage.next_job``, retried through an outage (``sweeper.state.outage``) and through other
     database errors a few times (a failed claim undoes itself)."""
     def claim() -> Job | None:
         for attempt in range(WRITE_RETRIES):

@@ -5,16 +5,18 @@ from __future__ import annotations
 import contextlib
 from typing import Iterator, Sequence
 
-from sweeper import progress as P
-from sweeper import sweeps
-from sweeper.baseline import check_target
+from studies import methods as M
+from sweeper.commands import console as P
+from sweeper.stages import protocol as sweeps
+from sweeper.stages.baseline import check_target
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
-from sweeper.grids import grid_of, parse_chunk
-from sweeper.jobs import Executor
-from sweeper.leases import Worker
-from sweeper.pool import parse_workers
-from sweeper.storage import Storage, open_storage
+from sweeper.execution.chunks import parse_chunk
+from sweeper.stages.grids import grid_of
+from sweeper.execution.jobs import Executor
+from sweeper.state.leases import Worker
+from sweeper.execution.pool import parse_workers
+from sweeper.state.storage import Storage, open_storage
 
 
 @contextlib.contextmanager
@@ -142,7 +144,7 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
     with _storage(storage, f"pipeline --task {task}", workers, prefetch) as (st, worker, ex):
         with _display(f"{task}/baseline trials", quiet) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-        for method in S.GRIDS:
+        for method in M.GRIDS:
             with _display(f"{task}/{method} grid points", quiet) as on:
                 sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
         with _display(f"{task} finals", quiet) as on:

@@ -15,12 +15,12 @@ import optuna
 from optuna.trial import TrialState
 
 from studies import hparams as H
-from sweeper import optuna_studies as O
+from sweeper.state import studies as O
 from sweeper.errors import UsageError
-from sweeper.jobs import POLL_SECONDS, Progress, noop
-from sweeper.leases import Worker
-from sweeper.settle import settle
-from sweeper.storage import Storage
+from sweeper.execution.jobs import POLL_SECONDS, Progress, noop
+from sweeper.state.leases import Worker
+from sweeper.stages.settle import settle
+from sweeper.state.storage import Storage
 
 
 def baseline_study(storage: Storage, task: str) -> optuna.Study:

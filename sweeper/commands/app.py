@@ -1,0 +1,296 @@
+"""The ``sweeper`` command line (typer). Each command delegates to a module of its own."""
+
+from __future__ import annotations
+
+import errno
+import sys
+from typing import List, Optional
+
+import typer
+
+from studies import methods as M
+
+from db.storage import StorageError, describe_error, mask_password
+from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX).",
+)
+
+STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
+TASK_HELP = "task name (see `sweeper tasks`)"
+METHOD_HELP = M.choices()
+PREFETCH_HELP = ("each training process (this one with --workers 1) compiles its next job's program on a background "
+                 "thread while one trains (hides TPE's per-trial compiles; default: on where there is a GPU, off on "
+                 "a CPU, where it takes a core from training)")
+WORKERS_HELP = ("training processes on this machine, each on its own CPU core or GPU (auto: one per GPU, else per "
+                "core); this process alone writes the storage, so SQLite stays safe")
+CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: on an accelerator as many as "
+              "fit its free memory (from the compiled program's memory analysis), on a CPU one")
+PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
+
+
+@app.command()
+def train(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    method: str = typer.Option("baseline", "--method", help=METHOD_HELP),
+    preset: str = typer.Option("quick", "--preset", help=PRESET_HELP),
+    timesteps: Optional[int] = typer.Option(None, "--timesteps", help="transitions per agent (default: the preset's)"),
+    seeds: int = typer.Option(1, "--seeds", help="number of agents, trained together in one vmapped program"),
+    seed: int = typer.Option(0, "--seed", help="first seed; agents use seed, seed+1, ..."),
+    set_: List[str] = typer.Option([], "--set", help="override a hyperparameter: name=value (repeatable)"),
+    hparams: str = typer.Option(
+        "default", "--hparams",
+        help="default: library defaults with task overrides | paper: the paper's tuned base row for the task "
+        "(the best of its first 500 baseline trials, the outer methods' base, not the final baseline, which the "
+        "paper does not publish; values rounded as printed, e.g. gamma 1.00) plus the method's published optimum",
+    ),
+    json_path: Optional[str] = typer.Option(None, "--json", help="write the results as JSON to this path"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+    storage: Optional[str] = typer.Option(None, "--storage", help="where the agents are recorded (phase 'adhoc'); " + "default data/sweeps.db or $SWEEPER_STORAGE"),
+    record: bool = typer.Option(True, "--record/--no-record", help="record the agents in the results database"),
+    checkpoint: Optional[str] = typer.Option(
+        None, "--checkpoint", help="save the whole training state here after every evaluation interval; "
+        "re-running the same command resumes from it (for long runs that may be preempted)"),
+) -> None:
+    """Train N agents of one configuration and print their final absolute returns."""
+    from sweeper.commands.train import run_train
+
+    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record, checkpoint)
+
+
+@app.command()
+def tasks() -> None:
+    """List every task: suite, environment id, observation and action shapes, network, time limit."""
+    from sweeper.commands.tasks import run_tasks
+
+    run_tasks()
+
+
+
+
+@app.command()
+def baseline(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    trials: int = typer.Option(600, "--trials", help="target number of COMPLETE trials (re-running resumes, never exceeds it)"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    seed: int = typer.Option(0, "--seed", help="TPE sampler seed (also seeds the agents' seeds)"),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every trial, e.g. hidden_size=64"),
+    max_failures: Optional[int] = typer.Option(
+        None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
+        "default: the target"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
+
+    Run the same command on several machines against one PostgreSQL --storage to share the work;
+    together they stop at exactly --trials COMPLETE trials."""
+    from sweeper.commands import sweep as sweep_cmds
+
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures, workers, prefetch)
+
+
+@app.command()
+def grid(
+    method: str = typer.Argument(..., help=M.choices(outer_only=True)),
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    freeze_at: int = typer.Option(500, "--freeze-at", help="base = best of the first N completed baseline trials"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP),
+    seed: Optional[int] = typer.Option(None, "--seed", help="seeds the points' agent seeds (default: the baseline study's --seed)"),
+    with_zero: bool = typer.Option(
+        False, "--with-zero", help="start the Nesterov momentum and bias learning-rate axes at 0.0 (the paper's table "
+        "of optima has two such points); recorded with the study"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
+
+    Every point is evaluated exactly once, however many workers share the storage; the command
+    returns when the whole grid is done."""
+    from sweeper.commands import sweep as sweep_cmds
+
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet, seed, with_zero, workers)
+
+
+@app.command()
+def final(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    method: str = typer.Option("all", "--method", help=METHOD_HELP + " | all"),
+    seeds: int = typer.Option(64, "--seeds", help="fresh agents per method (seeds disjoint from tuning seeds)"),
+    trials: int = typer.Option(600, "--trials", help="baseline final = best of the first N completed baseline trials"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Train each method's best configuration with fresh seeds (phase 'final').
+
+    Seeds are claimed one by one, so concurrent commands split them; the configuration is stored
+    with the study, and topping finals up with another one is refused."""
+    from sweeper.commands import sweep as sweep_cmds
+
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet, allow_partial, workers)
+
+
+@app.command()
+def pipeline(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
+    freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP + "; the finals train as many agents per program"),
+    seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
+    max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
+    with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+) -> None:
+    """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
+    from sweeper.commands import sweep as sweep_cmds
+
+    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero,
+                        workers, prefetch)
+
+
+@app.command()
+def plan(
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
+    freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
+    seeds: Optional[int] = typer.Option(None, "--seeds", help="final agents per method (default: the preset's, paper 64)"),
+    chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP),
+    set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
+    with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print the plan as JSON"),
+    recalibrate: bool = typer.Option(False, "--recalibrate", help="measure this machine again (else the cached calibration)"),
+) -> None:
+    """What `pipeline` with the same options would train: agents, env steps and compiled programs per
+    stage, and the estimated wall time on this machine (from a short calibration, cached per host)."""
+    from sweeper.commands.plan import run_plan
+
+    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate)
+
+
+@app.command()
+def status(storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP)) -> None:
+    """Per study: trials complete / running / failed against the target, best value, ETA."""
+    from sweeper.commands.status import run_status
+
+    run_status(storage)
+
+
+@app.command("export")
+def export_(
+    out: str = typer.Argument(..., help="new file to write (SQLite, or JSON with --format marl-eval)"),
+    task: List[str] = typer.Option([], "--task", help="only these tasks (repeatable; default all)"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    while_running: bool = typer.Option(
+        False, "--while-running", help="PostgreSQL: export while workers train (what is finished; not a snapshot). "
+        "SQLite storages are always exported from a consistent snapshot"),
+    format_: str = typer.Option(
+        "sqlite", "--format", help="sqlite: the Optuna studies and results tables, for `sweeper import` | "
+        "marl-eval: the final agents as marl-eval / Stoix JSON for rliable (metric mean_episode_return)"),
+) -> None:
+    """Write one SQLite file with the Optuna studies and the results tables, to share (or, with
+    --format marl-eval, the final agents' evaluations as marl-eval JSON)."""
+    from sweeper.commands.transfer import run_export
+
+    run_export(out, task, storage, while_running, format_)
+
+
+@app.command("import")
+def import_(
+    path: str = typer.Argument(..., help="a file made by `sweeper export`, or a plain Optuna SQLite storage"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+) -> None:
+    """Merge a shared sweep file into the current storage (importing twice adds nothing).
+
+    The file is read from a copy and checked completely before anything is written; a study of
+    another group under one of your study names is refused."""
+    from sweeper.commands.transfer import run_import
+
+    run_import(path, storage)
+
+
+@app.command()
+def report(
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    out: str = typer.Option("reports", "--out", help="output directory"),
+    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task | paper: the paper's published bounds"),
+    reps: int = typer.Option(2000, "--reps", help="bootstrap repetitions for confidence intervals"),
+    seed: int = typer.Option(0, "--seed", help="bootstrap random seed"),
+) -> None:
+    """The paper's analysis (rliable aggregates, probability of improvement, profiles, sensitivity, tables)."""
+    from sweeper.commands.report import run_report
+
+    run_report(storage, out, bounds, reps, seed)
+
+
+def _check_environment() -> None:
+    """Settings read from the environment, checked before any work (a UsageError names the allowed)."""
+    from agents import program_store
+    from sweeper.execution import levels
+
+    try:
+        levels.setting()
+        program_store.max_bytes()
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: one line and an exit code, no traceback, for user errors (2), sweeps that cannot
+    go on (1) and SIGINT / SIGTERM (128 + the signal, after releasing running work)."""
+    install_signal_handlers()
+    try:
+        _check_environment()
+        app(args=argv, standalone_mode=True)
+    except UsageError as e:
+        typer.echo(f"error: {mask_password(str(e))}", err=True)
+        sys.exit(2)
+    except SweepError as e:
+        typer.echo(f"error: {mask_password(str(e))}", err=True)
+        sys.exit(1)
+    except Exception as e:  # noqa: BLE001 - only the storage's and the disk's refusals become one line
+        line = _refusal(e)
+        if line is None:
+            raise
+        typer.echo(f"error: {mask_password(line)}; everything stored before is kept (free space or fix the "
+                   "storage, then re-run the command)", err=True)
+        sys.exit(1)
+    except Interrupted as e:
+        typer.echo(f"interrupted by {e}: running work released; re-run the command to continue", err=True)
+        sys.exit(128 + e.signum)
+
+
+def _refusal(e: BaseException) -> str | None:
+    """One line for a write the storage or the disk refused (a full disk, a file turned
+    read-only) where no stage could go on; None for any other error."""
+    if isinstance(e, StorageError):
+        return f"the storage refused the command: {e}"
+    optuna = sys.modules.get("optuna")
+    if optuna is not None and isinstance(e, optuna.exceptions.StorageInternalError):
+        cause = e.__cause__ or e.__context__
+        return f"the storage refused the command: {describe_error(cause) if cause is not None else e}"
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+        return f"{e.strerror}: {e.filename or ''}"
+    return None
+
+
+if __name__ == "__main__":
+    main()
