@@ -11,6 +11,7 @@ import typer
 from studies import methods as M
 
 from db.storage import StorageError, describe_error, mask_password
+from sweeper.commands import console as P
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
@@ -30,6 +31,8 @@ WORKERS_HELP = ("training processes on this machine, each on its own CPU core or
                 "core); this process alone writes the storage, so SQLite stays safe")
 CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; auto: on an accelerator as many as "
               "fit its free memory (from the compiled program's memory analysis), on a CPU one")
+LOG_FORMAT_HELP = ("text: bars on a terminal, otherwise (a batch job's log) one line per finished trial, point or "
+                   "chunk of finals | json: one JSON object per event (study, kind, done, total, value, elapsed_s, eta_s)")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
 
 
@@ -85,7 +88,8 @@ def baseline(
         "default: the target"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
-    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
+    log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
 ) -> None:
     """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
 
@@ -93,7 +97,7 @@ def baseline(
     together they stop at exactly --trials COMPLETE trials."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, quiet, max_failures, workers, prefetch)
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures, workers, prefetch)
 
 
 @app.command()
@@ -109,7 +113,8 @@ def grid(
         False, "--with-zero", help="start the Nesterov momentum and bias learning-rate axes at 0.0 (the paper's table "
         "of optima has two such points); recorded with the study"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
-    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
+    log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
 ) -> None:
     """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
 
@@ -117,7 +122,7 @@ def grid(
     returns when the whole grid is done."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, quiet, seed, with_zero, workers)
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, P.View(quiet, log_format), seed, with_zero, workers)
 
 
 @app.command()
@@ -130,7 +135,8 @@ def final(
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
     allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
-    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
+    log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
 ) -> None:
     """Train each method's best configuration with fresh seeds (phase 'final').
 
@@ -138,7 +144,7 @@ def final(
     with the study, and topping finals up with another one is refused."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.final(task, method, seeds, trials, storage, preset, quiet, allow_partial, workers)
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, P.View(quiet, log_format), allow_partial, workers)
 
 
 @app.command()
@@ -156,12 +162,13 @@ def pipeline(
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
-    quiet: bool = typer.Option(False, "--quiet", help="no progress bars"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
+    log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, quiet, max_failures, with_zero,
+    sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, P.View(quiet, log_format), max_failures, with_zero,
                         workers, prefetch)
 
 

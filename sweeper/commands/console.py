@@ -1,17 +1,137 @@
-"""Progress display for long commands (rich progress bars on stderr)."""
+"""Progress display for long commands on stderr: rich bars on a terminal, and for batch jobs
+(Slurm, nohup, CI: stderr not a terminal) one plain line per finished unit, or one JSON object
+per event with ``--log-format json`` (:class:`UnitLog`)."""
 
 from __future__ import annotations
 
 import contextlib
+import json
+import os
 import re
 import sys
-from typing import Iterator
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterator, TextIO
 
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-console = Console(stderr=True)
+from sweeper.errors import UsageError
+
+# off a terminal, a line is printed whole (no wrapping at 80 columns, no cut): logs are read later
+console = Console(stderr=True, soft_wrap=not sys.stderr.isatty())
+
+LOG_FORMATS: tuple[str, ...] = ("text", "json")
+HEARTBEAT_SECONDS = float(os.environ.get("SWEEPER_LOG_EVERY", "300"))
+"""While one unit trains, a batch log gets a line at most this often (``SWEEPER_LOG_EVERY``, s)."""
+
+
+@dataclass(frozen=True)
+class View:
+    """How a sweep command shows progress.
+
+    quiet: no progress at all (summaries still print).
+    log_format: 'text' (bars on a terminal, one line per finished unit otherwise) | 'json' (one
+      JSON object per event, on a terminal too).
+    """
+
+    quiet: bool = False
+    log_format: str = "text"
+
+    def __post_init__(self) -> None:
+        if self.log_format not in LOG_FORMATS:
+            raise UsageError(f"--log-format {self.log_format!r} is not allowed; allowed: {' | '.join(LOG_FORMATS)}")
+
+    @property
+    def bars(self) -> bool:
+        return not self.quiet and self.log_format == "text" and is_tty()
+
+    @property
+    def lines(self) -> bool:
+        return not self.quiet and not self.bars
+
+
+def clock(seconds: float | None) -> str:
+    """``H:MM:SS`` (``-:--:--`` when unknown)."""
+    if seconds is None:
+        return "-:--:--"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+@dataclass
+class UnitLog:
+    """Batch-log events of one stage: a line (or JSON object) per finished unit, and a heartbeat
+    at most every ``heartbeat_s`` while a unit trains.
+
+    A unit is what a stage counts: a baseline trial, a grid point, a final agent (finals are
+    claimed in chunks of seeds; their line counts agents). Fields of every event: ``study``,
+    ``kind`` ('trial' | 'point' | 'final' | 'training'), ``done`` and ``total`` (the stage's count
+    after this unit, all commands together), ``value`` (the unit's mean final return over its
+    agents; for 'training', the best evaluation so far, with ``unit`` (the batch) and ``step``), ``elapsed_s`` (since this stage began in
+    this command) and ``eta_s`` (the rest at this command's rate; null before its first unit).
+    """
+
+    label: str
+    log_format: str = "text"
+    out: TextIO | None = None
+    heartbeat_s: float = HEARTBEAT_SECONDS
+    now: Callable[[], float] = time.monotonic
+    _start: float = field(default=0.0, init=False)
+    _finished: int = field(default=0, init=False)  # units this command finished (weights)
+    _last: float = field(default=0.0, init=False)
+
+    def __post_init__(self) -> None:
+        self._start = self._last = self.now()
+
+    def _emit(self, event: dict) -> None:
+        out = self.out or sys.stderr
+        if self.log_format == "json":
+            out.write(json.dumps(event) + "\n")
+        else:
+            name = "best eval" if event["kind"] == "training" else "value"
+            value = "" if event["value"] is None else f" {name} {event['value']:.4g}"
+            step = f" step {event['step']:,}" if "step" in event else ""
+            what = {"final": "final agents"}.get(event["kind"], event["kind"] + "s")
+            if event["kind"] == "training":
+                what = f"{_plain(event['unit'])[len(event['study']):].lstrip(': ')} training, done"
+            out.write(f"{_plain(event['study'])} {what} {event['done']}/{event['total']}:{step}{value} "
+                      f"elapsed {clock(event['elapsed_s'])} eta {clock(event['eta_s'])}\n")
+        out.flush()
+        self._last = self.now()
+
+    def _times(self, done: int, total: int) -> tuple[float, float | None]:
+        elapsed = self.now() - self._start
+        eta = elapsed / self._finished * max(total - done, 0) if self._finished else None
+        return round(elapsed, 3), None if eta is None else round(eta, 3)
+
+    def finished(self, f: dict) -> None:
+        """A job was stored: ``f`` = {"units": [{"study", "kind", "value", "weight"}], "done", "total"}."""
+        units = f["units"]
+        later = sum(u["weight"] for u in units)
+        for u in units:
+            later -= u["weight"]
+            self._finished += u["weight"]
+            done = max(f["done"] - later, 0)
+            elapsed, eta = self._times(done, f["total"])
+            self._emit({"study": u["study"], "kind": u["kind"], "done": done, "total": f["total"],
+                        "value": u["value"], "elapsed_s": elapsed, "eta_s": eta})
+
+    def training(self, f: dict, done: int | None, total: int | None) -> None:
+        """An evaluation interval ended (a "segment" event): a heartbeat if the log was quiet long enough."""
+        if self.now() - self._last < self.heartbeat_s:
+            return
+        finite = [r for r in f.get("returns", ()) if r is not None]
+        elapsed, eta = self._times(done or 0, total or 0)
+        unit = f.get("label") or self.label
+        self._emit({"study": unit.split(" ")[0].rstrip(":"), "unit": unit, "kind": "training", "done": done or 0, "total": total or 0,
+                    "value": max(finite) if finite else None, "step": f.get("step", 0),
+                    "elapsed_s": elapsed, "eta_s": eta})
+
+
+def _plain(name: object) -> str:
+    return _CONTROL.sub("", str(name))
 
 
 @contextlib.contextmanager

@@ -20,9 +20,14 @@ from sweeper.state.storage import Storage, open_storage
 
 
 @contextlib.contextmanager
-def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
-    """Bars: trials done against the target, and each worker's current batch (its segments)."""
-    with P.bars(not quiet) as bars:
+def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
+    """On a terminal, bars: trials done against the target, and each worker's current batch (its
+    segments). Otherwise (a batch job's log) or with ``--log-format json``: one line or JSON
+    object per finished unit, and a heartbeat while a long one trains (``P.UnitLog``)."""
+    log = P.UnitLog(label, view.log_format) if view.lines else None
+    count: dict = {}
+    labels: dict[int, str] = {}
+    with P.bars(view.bars) as bars:
         outer = bars.add_task(label, total=None, info="")
         slots: dict[int, int] = {}
 
@@ -32,6 +37,15 @@ def _display(label: str, quiet: bool) -> Iterator[sweeps.Progress]:
             return slots[slot]
 
         def on(event: str, f: dict) -> None:
+            if log is not None:
+                if event == "finished":
+                    log.finished(f)
+                elif event == "trials":
+                    count.update(f)
+                elif event == "batch":
+                    labels[f.get("slot", 0)] = f["label"]
+                elif event == "segment":
+                    log.training({**f, "label": labels.get(f.get("slot", 0))}, count.get("done"), count.get("target"))
             if event == "trials":
                 running = f" ({f['running']} running)" if f.get("running") else ""
                 bars.update(outer, total=f["target"], completed=f["done"], info=running)
@@ -84,32 +98,32 @@ def _best_line(study) -> str:
     return f"{study.study_name}: {len(complete)} complete trials; best value {best.value:.3f} (trial {best.number})"
 
 
-def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], quiet: bool,
+def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], view: P.View,
              max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None) -> None:
     options = _sweep_options(task, preset, seed, sets, max_failures)
     check_target(trials)
     with _storage(storage, f"baseline --task {task}", workers, prefetch) as (st, worker, ex), \
-            _display(f"{task}/baseline trials", quiet) as on:
+            _display(f"{task}/baseline trials", view) as on:
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         P.console.print(_best_line(study), highlight=False)
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
-         quiet: bool, seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
+         view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
     get_task(task)
     grid_of(method)
     chunk = parse_chunk(chunk)
     with _storage(storage, f"grid {method} --task {task}", workers) as (st, worker, ex), \
-            _display(f"{task}/{method} grid points", quiet) as on:
+            _display(f"{task}/{method} grid points", view) as on:
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
         P.console.print(_best_line(study), highlight=False)
 
 
-def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, quiet: bool,
+def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
           allow_partial: bool = False, workers: str = "1") -> None:
     get_task(task)
     methods = sweeps.methods_arg(method)
-    with _storage(storage, f"final --task {task}", workers) as (st, worker, ex), _display(f"{task} finals", quiet) as on:
+    with _storage(storage, f"final --task {task}", workers) as (st, worker, ex), _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
         P.console.print(f"{task}: final agents added per method: {added}", highlight=False)
 
@@ -133,7 +147,7 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
 
 
 def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
-             chunk: str | int | None, seed: int, sets: Sequence[str], quiet: bool, max_failures: int | None = None,
+             chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View, max_failures: int | None = None,
              with_zero: bool = False, workers: str = "1", prefetch: bool | None = None) -> None:
     """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
     from studies import search_space as S
@@ -142,12 +156,12 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
     with _storage(storage, f"pipeline --task {task}", workers, prefetch) as (st, worker, ex):
-        with _display(f"{task}/baseline trials", quiet) as on:
+        with _display(f"{task}/baseline trials", view) as on:
             sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         for method in M.GRIDS:
-            with _display(f"{task}/{method} grid points", quiet) as on:
+            with _display(f"{task}/{method} grid points", view) as on:
                 sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
-        with _display(f"{task} finals", quiet) as on:
+        with _display(f"{task} finals", view) as on:
             added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
                                      worker=worker, executor=ex,
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)

@@ -9,6 +9,7 @@ hold what is left; it returns when the stage is done.
 
 from __future__ import annotations
 
+import math
 import statistics
 import sys
 import threading
@@ -211,6 +212,30 @@ class InlineExecutor:
         return [(job, outcome)]
 
 
+UNIT_KINDS = {"trial": "trial", "grid": "point", "final": "final"}
+
+
+def finished_units(job: Job, result: runner.BatchResult, report: dict) -> dict:
+    """The "finished" event of a stored job: each unit's study, kind ('trial' | 'point' | 'final'),
+    value (mean final return of its agents with one, None if none) and weight (what the stage's
+    ``done`` counts of it: 1, or its agents for finals), with the stage's done and total after it.
+    A finals job's seeds of one study are one unit here (a chunk of seeds, one log line)."""
+    groups: list[tuple[str, str, list[int]]] = []  # (study, kind, agents); a finals job's seeds of one study are one
+    for unit in job.units:
+        kind = UNIT_KINDS.get(unit.key[1], unit.key[1])
+        if kind == "final" and groups and groups[-1][:2] == (unit.key[0], kind):
+            groups[-1][2].extend(unit.agents)
+        else:
+            groups.append((unit.key[0], kind, list(unit.agents)))
+    units = []
+    for study, kind, agents in groups:
+        finals = [result.agents[i].final_return for i in agents]
+        finite = [float(r) for r in finals if r is not None and math.isfinite(r)]
+        units.append({"study": study, "kind": kind, "value": sum(finite) / len(finite) if finite else None,
+                      "weight": len(agents) if kind == "final" else 1})
+    return {"units": units, "done": int(report.get("done", 0)), "total": int(report.get("target", 0))}
+
+
 def _prepare_quietly(job: Job) -> None:
     """Compile a waiting job's program; an error here is raised again, where it belongs, when the
     job trains (``runner.train`` compiles what is not compiled yet)."""
@@ -283,6 +308,7 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                     raise outcome
                 stage.finish(job, outcome)
                 progress("told", {"label": job.label})
+                progress("finished", finished_units(job, outcome, outlast("counting the stage's work", stage.report)))
     except BaseException as e:
         reason = f"interrupted ({e})" if not isinstance(e, Exception) else f"stopped ({type(e).__name__})"
         for job in executor.running():
