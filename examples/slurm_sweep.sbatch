@@ -1,33 +1,55 @@
 #!/bin/bash
-# A Slurm array job: N machines (one array task each, with its GPUs) share one PostgreSQL storage
-# and run the paper's whole protocol for one task. Every array task runs the same command; the
-# storage's leases split the work, so together they stop at exactly 600 baseline trials, every grid
-# point once, and 64 final seeds per method.
+# A Slurm array job: N array tasks share one PostgreSQL storage and run the paper's whole protocol
+# for one task. Every array task runs the same command; the storage's leases split the work, so
+# together they stop at exactly 600 baseline trials, every grid point once, and 64 final seeds
+# per method (or the targets of the options given).
 #
-#   sbatch --array=0-7 examples/slurm_sweep.sbatch hopper
+#   sbatch [--array=0-N] [--gpus-per-node=G] [--cpus-per-task=C] examples/slurm_sweep.sbatch TASK [pipeline options...]
 #
-# Each node needs: this repository with `make install` done (it installs the PostgreSQL driver too)
-# on a shared or local file system, and network access to the PostgreSQL server.
-# The password never appears on a command line: put the URL without it in SWEEPER_STORAGE and the
-# password in ~/.pgpass (chmod 600), as libpq reads it:  db.example.org:5432:sweeps:sweeper:SECRET
+#   sbatch --array=0-2 examples/slurm_sweep.sbatch cartpole --preset smoke    # try it small, CPU only
+#   sbatch --array=0-7 --gpus-per-node=8 --cpus-per-task=16 examples/slurm_sweep.sbatch hopper
+#
+# The options after TASK go to `sweeper pipeline` (default `--preset paper`; a later --preset or
+# --workers wins). This file asks for nothing a CPU-only node lacks: GPUs and cores are asked for
+# on the command line. Training processes: one per allocated GPU (`--workers auto`), else one per
+# allocated core (--cpus-per-task, default 1).
+#
+# Submit from the repository's root (or set SWEEPER_REPO): each node needs it with `make install`
+# done, on a shared or local file system, and network access to the PostgreSQL server. The log is
+# outer-ppo-<job>_<array index>.out in the job's working directory (the submit directory, or
+# --chdir): no folder has to exist; a requeued job appends to it. It has one line per finished
+# trial, grid point and chunk of final seeds (`--log-format json` for JSON lines).
+#
+# The password never appears on a command line or in a log: put the URL without it in
+# SWEEPER_STORAGE and the password in a pgpass file, ~/.pgpass or $PGPASSFILE (chmod 600), as
+# libpq reads it:  db.example.org:5432:sweeps:sweeper:SECRET
 #
 # Preemption: Slurm sends SIGTERM (then SIGKILL after KillWait). On SIGTERM, sweeper releases the
 # trials it was training (they become FAIL and their points or seeds free again) and exits 143; a
 # requeued or later array task, or any other worker, takes the work again. After a SIGKILL the
-# work is reclaimed once the worker's heartbeat is stale (5 minutes; SWEEPER_STALE_SECONDS).
+# work is reclaimed once the worker's heartbeat is stale (5 minutes; SWEEPER_STALE_SECONDS; at
+# once on the same node).
 #SBATCH --job-name=outer-ppo
 #SBATCH --nodes=1
-#SBATCH --gpus-per-node=8
-#SBATCH --cpus-per-task=16
 #SBATCH --time=24:00:00
 #SBATCH --requeue
 #SBATCH --signal=TERM@120
-#SBATCH --output=logs/%x-%A_%a.out
+#SBATCH --output=%x-%A_%a.out
+#SBATCH --open-mode=append
 set -euo pipefail
-TASK=${1:?usage: sbatch --array=0-N examples/slurm_sweep.sbatch TASK}
-export SWEEPER_STORAGE=${SWEEPER_STORAGE:-postgresql://sweeper@db.example.org:5432/sweeps}
+TASK=${1:?usage: sbatch [--array=0-N] [--gpus-per-node=G] [--cpus-per-task=C] examples/slurm_sweep.sbatch TASK [pipeline options...]}
+shift
+: "${SWEEPER_STORAGE:?set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass or \$PGPASSFILE)}"
+export SWEEPER_STORAGE
+case "$SWEEPER_STORAGE" in
+  postgresql*://*:*@*) echo "error: SWEEPER_STORAGE holds a password; put it in ~/.pgpass or \$PGPASSFILE instead" >&2; exit 2;;
+esac
+cd "${SWEEPER_REPO:-${SLURM_SUBMIT_DIR:-.}}"
+# the command that runs sweeper (the tests put the instant stand-in trainer here)
+read -r -a SWEEPER <<< "${SWEEPER_COMMAND:-.venv/bin/sweeper}"
+if [ "${SLURM_GPUS_ON_NODE:-0}" -gt 0 ]; then workers=auto; else workers=${SLURM_CPUS_PER_TASK:-1}; fi
 # distinct host names on the database even where nodes report the same one (containers)
 export SWEEPER_HOSTNAME="${SLURMD_NODENAME:-$(hostname)}-${SLURM_ARRAY_TASK_ID:-0}"
-cd "${SLURM_SUBMIT_DIR:-.}"
-# one training process per GPU of this node; `srun` forwards Slurm's signals to it
-srun --kill-on-bad-exit=1 .venv/bin/sweeper pipeline --task "$TASK" --preset paper --workers auto --quiet
+echo "$(date -u +%FT%TZ) job ${SLURM_JOB_ID:-?} (array task ${SLURM_ARRAY_TASK_ID:-none}, restart ${SLURM_RESTART_COUNT:-0}) on ${SLURMD_NODENAME:-$(hostname)}: pipeline --task $TASK $*" >&2
+# `srun` forwards Slurm's signals to sweeper
+srun --kill-on-bad-exit=1 "${SWEEPER[@]}" pipeline --task "$TASK" --preset paper --workers "$workers" "$@"

@@ -1,0 +1,93 @@
+"""The Slurm array of ``examples/slurm_sweep.sbatch``, submitted from Python with submitit.
+
+    .venv/bin/python examples/submit.py cartpole --array 3 -- --preset smoke          # CPU only
+    .venv/bin/python examples/submit.py hopper --array 8 --gpus-per-node 8 --cpus-per-task 16
+
+Each of the ``--array`` jobs runs ``sweeper pipeline --task TASK --preset paper OPTIONS...`` (the
+options after ``--``; a later ``--preset`` wins) against the storage in ``SWEEPER_STORAGE`` (the
+URL without its password; the password goes in ``~/.pgpass`` or ``$PGPASSFILE``). The storage's
+leases split the work, as for the sbatch recipe. Jobs ask for ``--requeue``, and SIGTERM 120 s
+before the time limit, which sweeper answers by releasing what it trains. Logs and submitit's
+files go to ``--folder`` (default ``submitit/``, made if missing). Waits for the jobs with
+``--wait`` and exits non-zero if one failed. ``SWEEPER_COMMAND`` replaces ``.venv/bin/sweeper``
+(the tests run the instant stand-in trainer so). Needs ``submitit`` (the ``test`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def pipeline(task: str, options: list[str]) -> int:
+    """One array job: the pipeline command, in the repository (runs on the node)."""
+    command = shlex.split(os.environ.get("SWEEPER_COMMAND", ".venv/bin/sweeper"))
+    index = os.environ.get("SLURM_ARRAY_TASK_ID", "0")
+    node = os.environ.get("SLURMD_NODENAME") or os.uname().nodename
+    env = {**os.environ, "SWEEPER_HOSTNAME": f"{node}-{index}"}
+    gpus = int(os.environ.get("SLURM_GPUS_ON_NODE", "0") or 0)
+    workers = "auto" if gpus > 0 else os.environ.get("SLURM_CPUS_PER_TASK", "1")
+    done = subprocess.run([*command, "pipeline", "--task", task, "--preset", "paper", "--workers", workers, *options],
+                          cwd=REPO, env=env)
+    if done.returncode != 0:
+        raise RuntimeError(f"sweeper pipeline --task {task} ended with exit {done.returncode}")
+    return done.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                usage="submit.py TASK [--array N] [...] [-- PIPELINE OPTIONS...]")
+    p.add_argument("task")
+    p.add_argument("--array", type=int, default=1, help="array jobs (each one node's worth of workers)")
+    p.add_argument("--gpus-per-node", type=int, default=0)
+    p.add_argument("--cpus-per-task", type=int, default=1)
+    p.add_argument("--time-min", type=int, default=24 * 60, help="time limit per job, minutes")
+    p.add_argument("--partition", default=None)
+    p.add_argument("--folder", type=Path, default=Path("submitit"))
+    p.add_argument("--wait", action="store_true", help="wait for every job; exit 1 if one failed")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args = p.parse_args(argv[:cut])
+    options = argv[cut + 1:]  # after --: options of `sweeper pipeline`
+    if args.array < 1:
+        p.error(f"--array {args.array} is not allowed; allowed: 1 or more jobs")
+    storage = os.environ.get("SWEEPER_STORAGE", "")
+    if not storage:
+        p.error("set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass)")
+    if "@" in storage and ":" in storage.split("://", 1)[-1].split("@", 1)[0]:
+        p.error("SWEEPER_STORAGE holds a password; put it in ~/.pgpass or $PGPASSFILE instead")
+    try:
+        import submitit
+    except ImportError:
+        p.error("submitit is not installed: make install (it is in the test extra), or pip install submitit")
+
+    executor = submitit.AutoExecutor(folder=args.folder / "%j", cluster="slurm")
+    extra = {"requeue": True, "signal": "TERM@120"}
+    if args.gpus_per_node:
+        extra["gpus_per_node"] = args.gpus_per_node
+    executor.update_parameters(name="outer-ppo", nodes=1, tasks_per_node=1, cpus_per_task=args.cpus_per_task,
+                               timeout_min=args.time_min, slurm_array_parallelism=args.array,
+                               slurm_additional_parameters=extra,
+                               **({"slurm_partition": args.partition} if args.partition else {}))
+    jobs = executor.map_array(pipeline, [args.task] * args.array, [options] * args.array)
+    print(f"submitted {len(jobs)} job(s): {', '.join(j.job_id for j in jobs)}; logs in {args.folder}/")
+    if not args.wait:
+        return 0
+    failed = 0
+    for job in jobs:
+        try:
+            job.result()
+        except Exception as e:  # noqa: BLE001 - one line per failed job, then exit 1
+            failed += 1
+            print(f"job {job.job_id} failed: {str(e).strip().splitlines()[-1] if str(e).strip() else e}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

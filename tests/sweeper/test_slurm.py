@@ -1,0 +1,128 @@
+"""The Slurm recipes on a real Slurm (``tests/slurm.py``: slurmctld and slurmd on this machine):
+``examples/slurm_sweep.sbatch`` as a 3-task array of the whole cartpole pipeline on PostgreSQL,
+one task preempted (SIGTERM) and requeued, and ``examples/submit.py`` (submitit) the same way.
+The storage must come out exact, and no password may reach a log."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import psycopg2
+import pytest
+
+from studies import methods as M
+from tests.sweeper.conftest import with_sets
+from tests.sweeper.workers import check_baseline, check_finals, check_grid, rows, trials
+
+pytestmark = pytest.mark.xdist_group("slurm")
+
+ROOT = Path(__file__).resolve().parents[2]
+PASSWORD = "Sl-urm-S3cret-7f3a"
+TRIALS, FREEZE, SEEDS = 6, 4, 8
+OPTIONS = with_sets("--preset", "smoke", "--trials", str(TRIALS), "--freeze-at", str(FREEZE), "--seeds", str(SEEDS))
+
+
+@pytest.fixture(scope="module")
+def slurm():
+    from tests.slurm import start_cluster
+
+    cluster = start_cluster()
+    yield cluster
+    cluster.stop()
+
+
+def _password_storage(postgres, tmp_path: Path) -> tuple[str, str, dict[str, str]]:
+    """A database owned by role ``sweeper``, which must log in with a password (scram), and a
+    pgpass file that holds it: (URL without the password, superuser URL, environment)."""
+    admin = postgres.create_database()
+    name = admin.rsplit("/", 1)[1]
+    postgres.sql(admin, "DO $$ BEGIN IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'sweeper') THEN "
+                        f"CREATE ROLE sweeper LOGIN PASSWORD '{PASSWORD}'; END IF; END $$")
+    postgres.sql(admin, f"ALTER DATABASE {name} OWNER TO sweeper")
+    hba = Path(postgres.data) / "pg_hba.conf"
+    line = "host all sweeper 127.0.0.1/32 scram-sha-256\n"
+    if line not in hba.read_text():
+        hba.write_text(line + hba.read_text())
+        postgres.sql(admin, "SELECT pg_reload_conf()")
+    url = f"postgresql://sweeper@127.0.0.1:{postgres.port}/{name}"
+    with pytest.raises(psycopg2.OperationalError):  # the password is really asked for
+        psycopg2.connect(url, passfile=os.devnull)
+    pgpass = tmp_path / "pgpass"
+    pgpass.write_text(f"127.0.0.1:{postgres.port}:{name}:sweeper:{PASSWORD}\n")
+    pgpass.chmod(0o600)
+    env = {"SWEEPER_STORAGE": url, "PGPASSFILE": str(pgpass), "FAKE_TRAIN_SECONDS": "1",
+           "SWEEPER_COMMAND": f"{sys.executable} -m tests.sweeper.fake_trainer", "PYTHONPATH": str(ROOT)}
+    return url, admin, env
+
+
+def _check_exact(admin: str) -> None:
+    check_baseline(admin, TRIALS)
+    for method in M.OUTER_METHODS:
+        check_grid(admin, method)
+    check_finals(admin, list(M.METHODS), SEEDS)
+    finals = rows(admin, phase="final")
+    for study, group in finals.groupby("study_name"):  # one configuration per method's finals
+        assert group.hyperparameters.map(lambda h: json.dumps(h, sort_keys=True)).nunique() == 1, study
+    for method in M.METHODS:
+        assert not [t for t in trials(admin, f"cartpole/{method}") if t.state.name == "RUNNING"]
+
+
+def _no_password(paths) -> None:
+    for path in paths:
+        assert PASSWORD not in Path(path).read_text(errors="replace"), path
+
+
+def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, postgres, tmp_path):
+    url, admin, env = _password_storage(postgres, tmp_path)
+    job = slurm.sbatch("--array=0-2", f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole",
+                       *OPTIONS, cwd=ROOT, env=env)
+    log = tmp_path / f"outer-ppo-{job}_1.out"  # the default output path: no folder needed
+    deadline = time.monotonic() + 180
+    while not (log.exists() and "cartpole/baseline trials" in log.read_text()):
+        assert time.monotonic() < deadline, slurm.states(job)
+        time.sleep(0.2)
+    slurm.run("scancel", "--signal=TERM", f"{job}_1")  # preemption: SIGTERM to the job's steps
+    deadline = time.monotonic() + 120
+    while slurm.states(job).get(f"{job}_1") in ("RUNNING", "COMPLETING", "PENDING"):
+        assert time.monotonic() < deadline, slurm.states(job)
+        time.sleep(0.5)
+    slurm.run("scontrol", "requeue", f"{job}_1")
+    states = slurm.wait_done(job, timeout=420)
+    assert set(states.values()) == {"COMPLETED"}, states
+    text = log.read_text()
+    assert "restart 0" in text and "restart 1" in text, text[-3000:]  # it ran twice, appending to one log
+    _check_exact(admin)
+    logs = sorted(tmp_path.glob("outer-ppo-*.out"))
+    assert len(logs) == 3
+    for path in logs:  # every array task's log shows its units as lines, whole
+        assert "storage: " in path.read_text() and "…" not in path.read_text()
+    _no_password([*logs, slurm.root / "slurmctld.log", slurm.root / "slurmd.log"])
+
+
+def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_password_in_the_url(slurm, tmp_path):
+    # no GPUs on this node: a recipe that asked for them would be refused by sbatch itself
+    env = {"SWEEPER_STORAGE": f"postgresql://sweeper:{PASSWORD}@127.0.0.1:1/x"}
+    job = slurm.sbatch(f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole", cwd=ROOT, env=env)
+    states = slurm.wait_done(job, timeout=120)
+    assert set(states.values()) == {"FAILED"}
+    (log,) = tmp_path.glob("outer-ppo-*.out")
+    assert "SWEEPER_STORAGE holds a password" in log.read_text()
+    _no_password([log])
+
+
+def test_submitit_submits_the_same_array(slurm, postgres, tmp_path):
+    pytest.importorskip("submitit")
+    url, admin, env = _password_storage(postgres, tmp_path)
+    import subprocess
+
+    done = subprocess.run([sys.executable, str(ROOT / "examples/submit.py"), "cartpole", "--array", "3", "--wait",
+                           "--folder", str(tmp_path / "submitit"), "--time-min", "30", "--", *OPTIONS],
+                          cwd=ROOT, env={**slurm.env, **env}, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "submitted 3 job(s)" in done.stdout
+    _check_exact(admin)
+    _no_password(p for p in (tmp_path / "submitit").rglob("*") if p.is_file() and p.suffix in (".out", ".err"))
