@@ -212,6 +212,19 @@ class InlineExecutor:
         return [(job, outcome)]
 
 
+def curve(result: runner.BatchResult, agents: Sequence[int]) -> dict[int, float]:
+    """A trial's learning curve for Optuna's intermediate values: {env step per agent: the mean
+    evaluation return over ``agents`` with a finite one at that step}; steps with none are left out."""
+    out: dict[int, float] = {}
+    first = result.agents[agents[0]] if len(agents) else None
+    for k, step in enumerate(first.eval_steps if first is not None else ()):
+        values = [result.agents[i].eval_returns[k] for i in agents if k < len(result.agents[i].eval_returns)]
+        finite = [float(v) for v in values if v is not None and math.isfinite(v)]
+        if finite:
+            out[int(step)] = sum(finite) / len(finite)
+    return out
+
+
 UNIT_KINDS = {"trial": "trial", "grid": "point", "final": "final"}
 
 

@@ -22,7 +22,7 @@ from sweeper.state import studies as O
 from sweeper.execution import runner
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
-from sweeper.execution.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, noop, store, trial_value
+from sweeper.execution.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, curve, noop, store, trial_value
 from sweeper.state.leases import Worker
 from sweeper.stages.settle import fail, release_own, settle
 from sweeper.state.storage import Storage
@@ -171,7 +171,8 @@ class BaselineStage:
         if store(self.storage, self.worker, job, result):
             (unit,) = job.units
             value = trial_value([a.final_return for a in result.agents])
-            O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION)
+            O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION,
+                   intermediate=curve(result, unit.agents))
 
     def abort(self, job: Job, reason: str) -> None:
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal

@@ -24,7 +24,7 @@ from sweeper.stages.baseline import tuning_seeds
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.stages.freeze import base_overrides, frozen_base
-from sweeper.execution.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, noop, store, trial_value
+from sweeper.execution.jobs import NO_FINITE_EVALUATION, CapacityOf, Job, Progress, Unit, curve, noop, store, trial_value
 from sweeper.state.leases import Worker
 from sweeper.stages.settle import fail, release_own, settle
 from sweeper.state.storage import Storage
@@ -157,7 +157,8 @@ class GridStage:
         if store(self.storage, self.worker, job, result):
             for unit in job.units:
                 value = trial_value([result.agents[i].final_return for i in unit.agents])
-                O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION)
+                O.tell(self.storage, self.study, unit.trial_number, value,
+                       None if value is not None else NO_FINITE_EVALUATION, intermediate=curve(result, unit.agents))
 
     def abort(self, job: Job, reason: str) -> None:
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal

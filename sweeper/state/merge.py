@@ -7,6 +7,8 @@ import killed before it copied the attributes), when its trials are a prefix of 
 order, so trial numbers, which the results rows refer to, stay the same. Another study of the
 same name (another uuid, or different trials under the same numbers) is a conflict: the import is
 refused before anything is written, since its runs would land on the destination's trial numbers.
+So is a study under one of this platform's names (``task/method``) that was not made by it (trials,
+but none of the attributes it records: a plain Optuna study), whose trials the stages cannot read.
 ``check_runs`` holds the file's runs and trials to each other; ``copies`` turns the plans into the
 row copies that ``db.import_results`` writes in the same transaction as the runs.
 """
@@ -25,6 +27,7 @@ from optuna.trial import FrozenTrial, TrialState
 import db
 import db.optuna_rows
 import db.transfer
+from sweeper.state.studies import RECORDED_ATTRS, foreign, is_sweeper_name
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,9 @@ def _params(t: FrozenTrial) -> str:
 def plan(src: optuna.Study, dst_storage: optuna.storages.BaseStorage) -> StudyPlan:
     """What importing ``src`` into ``dst_storage`` does (see the module docstring)."""
     name = src.study_name
+    if is_sweeper_name(name) and foreign(src):
+        return StudyPlan(name, "conflict", reason="it was not made by sweeper (it has trials but none of the "
+                         "attributes sweeper records: " + ", ".join(RECORDED_ATTRS) + ")")
     try:
         dst = optuna.load_study(study_name=name, storage=dst_storage)
     except KeyError:

@@ -12,6 +12,7 @@ import json
 import sys
 import time
 import uuid
+import warnings
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -32,6 +33,30 @@ RETRIES = 6  # tell and result writes: 1 + 2 + 4 + ... seconds, about a minute i
 
 def study_name(task: str, method: str) -> str:
     return f"{task}/{method}"
+
+
+# What every study this platform makes records (at least one of them, in every version): a study
+# under one of its names that has trials and none of these was made elsewhere (a plain Optuna study)
+# and is never adopted: its trials carry none of the configurations and seeds the stages read.
+RECORDED_ATTRS: tuple[str, ...] = ("uuid", "preset", "sampler", "search_space", "base", "grid", "task", "method")
+
+
+METRIC = "final_return"
+"""The name of every study's objective: a trial's mean final (absolute) return over its agents."""
+
+
+def is_sweeper_name(name: str) -> bool:
+    """``task/method`` with a known task and method: a name this platform's studies use."""
+    from studies import methods as M
+    from studies.tasks import TASKS
+
+    task, _, method = name.partition("/")
+    return task in TASKS and method in M.METHODS
+
+
+def foreign(study: optuna.Study) -> bool:
+    """A study with trials but none of the attributes this platform records (``RECORDED_ATTRS``)."""
+    return not any(key in study.user_attrs for key in RECORDED_ATTRS) and bool(study.get_trials(deepcopy=False))
 
 
 def trial_seed(seed: int, number: int) -> int:
@@ -126,7 +151,16 @@ def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler
     with storage.leases.study_lock(name):
         study = optuna.create_study(study_name=name, storage=storage.optuna, sampler=sampler,
                                     direction="maximize", load_if_exists=True)
+        if foreign(study):
+            raise UsageError(
+                f"study {name!r} in this storage was not made by sweeper ({len(study.get_trials(deepcopy=False))} "
+                f"trials, none of the attributes sweeper records: {', '.join(RECORDED_ATTRS)}); nothing was changed; "
+                "use another --storage, or delete or rename that study")
         _check_attrs(study, attrs)
+        if study.metric_names is None:  # the objective is named, not "Objective 0"
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                study.set_metric_names([METRIC])
         for key, value in {**attrs, "uuid": None}.items():
             if key not in study.user_attrs:
                 study.set_user_attr(key, uuid.uuid4().hex if key == "uuid" else value)
@@ -178,8 +212,12 @@ def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> An
     raise AssertionError("unreachable")
 
 
-def tell(storage: Storage, study: optuna.Study, number: int, value: float | None, failure: str | None = None) -> bool:
+def tell(storage: Storage, study: optuna.Study, number: int, value: float | None, failure: str | None = None,
+         intermediate: dict[int, float] | None = None) -> bool:
     """Finish trial ``number``: COMPLETE with ``value``, or FAIL with ``failure`` recorded.
+
+    ``intermediate``: the trial's learning curve, {env step: mean evaluation return of its agents},
+    recorded as Optuna's intermediate values first (the dashboard draws them; a pruner reads them).
 
     Returns False when the trial was already finished (another worker reclaimed or healed it):
     never an error. Retries database blips.
@@ -189,6 +227,8 @@ def tell(storage: Storage, study: optuna.Study, number: int, value: float | None
             trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
             if storage.optuna.get_trial(trial_id).state.is_finished():
                 return False
+            for step, mean in sorted((intermediate or {}).items()):
+                storage.optuna.set_trial_intermediate_value(trial_id, step, mean)
             if failure is not None:
                 storage.optuna.set_trial_user_attr(trial_id, "failure", failure)
                 study.tell(number, state=TrialState.FAIL, skip_if_finished=True)
