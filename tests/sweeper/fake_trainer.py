@@ -16,6 +16,9 @@ shape it (they reach subprocesses too):
 * ``FAKE_CAPACITY_SECONDS``: how long ``fake_capacity`` takes (a real measurement compiles);
 * ``FAKE_EVENTS_LOG``: a file that gets a line per training start and end and per ``fake_prepare``
   (event, pid, main thread or not, time).
+* ``FAKE_ASK_LOG``: a file that gets a line per Optuna ``Study.ask`` of the command (pid, study,
+  trial number, CPU seconds, wall seconds): TPE's own cost, apart from the orchestration's
+  (``benchmarks/rehearse.py``).
 
 ``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
 (with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
@@ -97,6 +100,24 @@ def install() -> None:
     runner.train = fake_train
     runner.capacity = fake_capacity
     runner.prepare = fake_prepare
+    if os.environ.get("FAKE_ASK_LOG"):
+        _time_asks(os.environ["FAKE_ASK_LOG"])
+
+
+def _time_asks(path: str) -> None:
+    import optuna
+
+    ask = optuna.study.Study.ask
+
+    def timed(self, *args, **kwargs):
+        cpu, wall = time.process_time(), time.perf_counter()
+        trial = ask(self, *args, **kwargs)
+        with open(path, "a") as f:
+            f.write(f"{os.getpid()} {self.study_name} {trial.number} {time.process_time() - cpu:.6f} "
+                    f"{time.perf_counter() - wall:.6f}\n")
+        return trial
+
+    optuna.study.Study.ask = timed
 
 
 if __name__ == "__main__":

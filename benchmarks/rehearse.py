@@ -1,0 +1,204 @@
+"""A rehearsal of the whole study's orchestration with the instant stand-in trainer.
+
+The paper's protocol for every task (default: the 14 paper tasks): 600 TPE trials, freeze at 500,
+the three grids (40 / 90 / 100 points), 64 final seeds per method, run by ``--workers`` pipeline
+commands on one PostgreSQL server of its own (``tests/postgres.py``), each command going through
+the tasks in its own rotated order, so the commands share every task's work. Optional chaos: a
+random command SIGKILLed (and replaced) every ``--kill-every`` seconds, and the server restarted
+once at ``--restart-at``. Then one clean re-run per task, the exactly-once checks, and the costs:
+
+* coordinator CPU per unit (a baseline trial, a grid point, a final seed), with TPE's ``ask``
+  apart (``FAKE_ASK_LOG`` of ``tests/sweeper/fake_trainer.py``);
+* ask latency (wall, median) around trials 100, 300 and 600;
+* the database's size and rows; ``report`` time and peak memory on it; ``export`` and ``import``
+  (into an empty SQLite file) times.
+
+    .venv/bin/python benchmarks/rehearse.py                             # the whole study, 8 commands
+    .venv/bin/python benchmarks/rehearse.py --kill-every 60 --restart-at 600
+    .venv/bin/python benchmarks/rehearse.py --tasks cartpole --trials 60 --freeze-at 50 --seeds 8 --workers 2
+
+Writes ``benchmarks/results/rehearsal.json`` (``--out``) and prints a table; exit 1 if not exact.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import resource
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from studies import methods as M  # noqa: E402
+from studies.tasks import TASKS  # noqa: E402
+
+GOALS = {"coordinator_cpu_ms_per_unit": 20.0, "report_s": 120.0, "report_peak_gib": 4.0, "export_s": 60.0,
+         "import_s": 120.0}
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _command(task: str, url: str, a: argparse.Namespace) -> list[str]:
+    return [sys.executable, "-m", "tests.sweeper.fake_trainer", "pipeline", "--task", task, "--preset", "paper",
+            "--trials", str(a.trials), "--freeze-at", str(a.freeze_at), "--seeds", str(a.seeds), "--storage", url,
+            "--quiet"]
+
+
+def _env(ask_log: Path) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT), "FAKE_ASK_LOG": str(ask_log), "SWEEPER_STORAGE": "",
+            "SWEEPER_DB_OUTAGE_SECONDS": "300"}
+
+
+def _worker_script(tasks: list[str], url: str, a: argparse.Namespace) -> list[str]:
+    """One worker command: the pipelines of ``tasks`` one after another (a shell loop)."""
+    lines = " && ".join(" ".join(_command(t, url, a)) for t in tasks)
+    return ["bash", "-c", lines]
+
+
+def rehearse(a: argparse.Namespace) -> dict:
+    from tests.postgres import start_server
+    from tests.sweeper.workers import check_baseline, check_finals, check_grid
+
+    server = start_server()
+    work = Path(tempfile.mkdtemp(prefix="sweeper-rehearsal-"))
+    ask_log = work / "asks.log"
+    env = _env(ask_log)
+    rng = random.Random(a.seed)
+    out: dict = {"tasks": a.tasks, "trials": a.trials, "freeze_at": a.freeze_at, "seeds": a.seeds,
+                 "workers": a.workers, "kill_every_s": a.kill_every, "restart_at_s": a.restart_at}
+    try:
+        url = server.create_database()
+        cpu0, t0 = _children_cpu(), time.monotonic()
+
+        def start(i: int) -> subprocess.Popen:
+            k = i % len(a.tasks)
+            order = a.tasks[k:] + a.tasks[:k]
+            return subprocess.Popen(_worker_script(order, url, a), cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                                    stderr=open(work / f"worker{i}.err", "a"), start_new_session=True)
+
+        procs = {i: start(i) for i in range(a.workers)}
+        kills, restarted, next_kill = 0, False, a.kill_every or float("inf")
+        while any(p.poll() is None for p in procs.values()):
+            now = time.monotonic() - t0
+            if now >= next_kill:
+                alive = [i for i, p in procs.items() if p.poll() is None]
+                if alive:
+                    i = rng.choice(alive)
+                    os.killpg(procs[i].pid, signal.SIGKILL)
+                    procs[i].wait()
+                    procs[i] = start(i)
+                    kills += 1
+                next_kill += a.kill_every
+            if a.restart_at >= 0 and not restarted and now >= a.restart_at:
+                server.restart(down_seconds=3.0)
+                restarted = True
+            if a.progress and int(now) % a.progress == 0:
+                print(f"[{now:7.0f} s] {sum(p.poll() is None for p in procs.values())} commands running, {kills} kills",
+                      flush=True)
+            time.sleep(1.0)
+        failed = {i: p.returncode for i, p in procs.items() if p.returncode != 0}
+        wall = time.monotonic() - t0
+        for task in a.tasks:  # one clean re-run per task
+            done = subprocess.run(_command(task, url, a), cwd=ROOT, env=env, capture_output=True, text=True)
+            if done.returncode != 0:
+                failed[f"rerun {task}"] = done.stderr[-500:]
+        cpu = _children_cpu() - cpu0
+        out.update(wall_s=round(wall, 1), commands_failed=failed, kills=kills, restarted=restarted)
+
+        exact, problems = True, []
+        for task in a.tasks:
+            try:
+                check_baseline(url, a.trials, task)
+                for method in M.OUTER_METHODS:
+                    check_grid(url, method, task)
+                check_finals(url, list(M.METHODS), a.seeds, task)
+            except AssertionError as e:
+                exact = False
+                problems.append(f"{task}: {str(e)[:300]}")
+        out.update(exact=exact, problems=problems)
+
+        grid_points = sum(len(M.GRIDS[m].points()) for m in M.OUTER_METHODS)
+        units = len(a.tasks) * (a.trials + grid_points + a.seeds * len(M.METHODS))
+        asks = [line.split() for line in ask_log.read_text().splitlines()] if ask_log.exists() else []
+        ask_cpu = sum(float(x[3]) for x in asks)
+        baseline_asks = [(int(x[2]), float(x[4])) for x in asks if x[1].endswith("/baseline")]
+
+        def latency(n: int) -> float | None:
+            near = [w for number, w in baseline_asks if abs(number - (n - 1)) <= max(5, n // 50)]
+            return round(statistics.median(near) * 1000, 1) if near else None
+
+        out.update(units=units, coordinator_cpu_s=round(cpu, 1), ask_cpu_s=round(ask_cpu, 1), asks=len(asks),
+                   coordinator_cpu_ms_per_unit=round((cpu - ask_cpu) / units * 1000, 2),
+                   coordinator_cpu_ms_per_unit_with_ask=round(cpu / units * 1000, 2),
+                   ask_latency_ms={str(n): latency(n) for n in (100, 300, 600) if n <= a.trials})
+        size = server.sql(url, "SELECT pg_database_size(current_database())")[0][0]
+        counts = {t: server.sql(url, f"SELECT count(*) FROM {t}")[0][0] for t in ("runs", "evaluations", "trials")}
+        out.update(database_mib=round(size / 2**20, 1), rows=counts)
+
+        def timed(*args: str) -> tuple[float, int]:
+            cmd = ["/usr/bin/time", "-f", "%M", sys.executable, "-m", "sweeper.commands.app", *args]
+            start_t = time.monotonic()
+            done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise RuntimeError(f"{' '.join(args[:1])} failed: {done.stderr[-800:]}")
+            return time.monotonic() - start_t, int(done.stderr.strip().splitlines()[-1])  # KiB
+
+        report_s, report_kib = timed("report", "--storage", url, "--out", str(work / "report"))
+        shared = work / "study.db"
+        export_s, _ = timed("export", str(shared), "--storage", url)
+        import_s, _ = timed("import", str(shared), "--storage", f"sqlite:///{work / 'imported.db'}")
+        out.update(report_s=round(report_s, 1), report_peak_gib=round(report_kib / 2**20, 2),
+                   export_s=round(export_s, 1), import_s=round(import_s, 1),
+                   export_mib=round(shared.stat().st_size / 2**20, 1))
+        out["goals"] = {k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
+                        for k, v in GOALS.items()}
+        return out
+    finally:
+        server.stop()
+        shutil.rmtree(server.data, ignore_errors=True)
+        if not a.keep:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", nargs="+", default=[t for t, s in TASKS.items() if s.suite != "sanity"])
+    p.add_argument("--trials", type=int, default=600)
+    p.add_argument("--freeze-at", type=int, default=500)
+    p.add_argument("--seeds", type=int, default=64)
+    p.add_argument("--workers", type=int, default=8, help="pipeline commands at once")
+    p.add_argument("--kill-every", type=float, default=0, help="SIGKILL a random command every S s (0: never)")
+    p.add_argument("--restart-at", type=float, default=-1, help="restart the server once at T s (-1: never)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--progress", type=int, default=60, help="a status line every N s (0: none)")
+    p.add_argument("--keep", action="store_true", help="keep the work folder (logs, report, exported file)")
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/rehearsal.json")
+    a = p.parse_args(argv)
+    unknown = [t for t in a.tasks if t not in TASKS]
+    if unknown:
+        p.error(f"unknown task(s) {', '.join(unknown)}; allowed: {', '.join(TASKS)}")
+    result = rehearse(a)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: v for k, v in result.items() if k != "goals"}, indent=2))
+    print("| goal | measured | limit | met |\n|---|---|---|---|")
+    for name, g in result["goals"].items():
+        print(f"| {name} | {g['measured']} | {g['goal']} | {'yes' if g['met'] else 'NO'} |")
+    return 0 if result["exact"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
