@@ -15,11 +15,26 @@ from sweeper.commands import console as P
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion (typer's, for bash, zsh, fish)
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     help="Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX).",
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from studies.versions import versions
+
+        v = versions(("outer-ppo-sweeper", "jax", "optuna", "python"))
+        print(f"sweeper {v['outer-ppo-sweeper'] or 'unknown'} (jax {v['jax']}, optuna {v['optuna']}, python {v['python']})")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="print the version (and jax's, optuna's, python's) and exit")) -> None:
+    """Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX)."""
 
 STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
 TASK_HELP = "task name (see `sweeper tasks`)"
