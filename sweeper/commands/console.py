@@ -19,8 +19,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from sweeper.errors import UsageError
 
-# off a terminal, a line is printed whole (no wrapping at 80 columns, no cut): logs are read later
-console = Console(stderr=True, soft_wrap=not sys.stderr.isatty())
+console = Console(stderr=True)
+
+
+def line(text: str) -> None:
+    """One line of a command's progress on stderr; off a terminal printed whole (no wrapping at 80
+    columns, no cut), since a batch log is read later and searched line by line."""
+    console.print(text, highlight=False, soft_wrap=not is_tty())
 
 LOG_FORMATS: tuple[str, ...] = ("text", "json")
 HEARTBEAT_SECONDS = float(os.environ.get("SWEEPER_LOG_EVERY", "300"))

@@ -60,12 +60,11 @@ def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
                 bars.update(slot_bar(f.get("slot", 0)), completed=f["segment"], info=f"step {f['step']:,}{best}")
             elif event == "capacity":
                 c = f["capacity"]
-                P.console.print(f"{P.shown(f['label'])}: {f['units']} {f['unit']}(s) per program "
-                                f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
-                                f"x{c.budget.devices}, budget {c.budget.source})", highlight=False)
+                P.line(f"{P.shown(f['label'])}: {f['units']} {f['unit']}(s) per program "
+                       f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
+                       f"x{c.budget.devices}, budget {c.budget.source})")
             elif event == "plan":
-                P.console.print(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train",
-                                highlight=False)
+                P.line(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train")
 
         yield on
 
@@ -85,7 +84,7 @@ def _storage(url: str | None, command: str, workers: str = "1",
     it for this sweep command (``sweeps.session``), and start its training processes."""
     k = parse_workers(workers)
     with open_storage(url) as st:
-        P.console.print(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""), highlight=False)
+        P.line(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""))
         with sweeps.session(st, command) as worker, sweeps.executor_for(k, prefetch) as executor:
             yield st, worker, executor
 
@@ -105,7 +104,7 @@ def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int
     with _storage(storage, f"baseline --task {task}", workers, prefetch) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-        P.console.print(_best_line(study), highlight=False)
+        P.line(_best_line(study))
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
@@ -116,7 +115,7 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
     with _storage(storage, f"grid {method} --task {task}", workers) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
-        P.console.print(_best_line(study), highlight=False)
+        P.line(_best_line(study))
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
@@ -125,7 +124,7 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
     methods = sweeps.methods_arg(method)
     with _storage(storage, f"final --task {task}", workers) as (st, worker, ex), _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
-        P.console.print(f"{task}: final agents added per method: {added}", highlight=False)
+        P.line(f"{task}: final agents added per method: {added}")
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
@@ -165,5 +164,5 @@ def pipeline(task: str, preset: str, storage: str | None, trials: int | None, fr
             added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
                                      worker=worker, executor=ex,
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
-        P.console.print(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
-                        f"storage {st.results.label}", highlight=False)
+        P.line(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
+               f"storage {st.results.label}")

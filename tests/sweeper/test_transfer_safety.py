@@ -135,10 +135,13 @@ def test_a_bad_file_exits_2_and_leaves_the_destination_untouched(cli, fake, expo
     assert _content(dst) == before
 
 
+BIG = "shared/big"  # a plain Optuna study (under a sweeper name it would be refused: test_foreign_studies.py)
+
+
 def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_all(tmp_path):
     n = 600
     big = tmp_path / "big.db"
-    study = optuna.create_study(storage=f"sqlite:///{big}", study_name="cartpole/baseline", direction="maximize")
+    study = optuna.create_study(storage=f"sqlite:///{big}", study_name=BIG, direction="maximize")
     dist = {"x": optuna.distributions.FloatDistribution(0, 1)}
     study.add_trials([optuna.trial.create_trial(params={"x": i / n}, distributions=dist, value=float(i))
                       for i in range(n)])
@@ -155,13 +158,13 @@ def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_
     proc.send_signal(signal.SIGKILL)
     finish([proc])
     assert journal.exists()  # killed inside the transaction: a hot journal is left
-    assert _trials(dst) == []  # which SQLite rolls back: no study, no trial
+    assert _trials(dst, BIG) == []  # which SQLite rolls back: no study, no trial
     code, out = finish([spawn("import", str(big), "--storage", dst)])[0]
     assert code == 0, out
-    ts = _trials(dst)
+    ts = _trials(dst, BIG)
     assert [t.number for t in ts] == list(range(n)) and [t.value for t in ts] == [float(i) for i in range(n)]
     code, out = finish([spawn("import", str(big), "--storage", dst)])[0]  # a second time adds nothing
-    assert code == 0 and len(_trials(dst)) == n and "0 trials added" in out
+    assert code == 0 and len(_trials(dst, BIG)) == n and "0 trials added" in out
 
 
 def _trial_rows(path: Path) -> int:
@@ -176,9 +179,9 @@ def _trial_rows(path: Path) -> int:
         return 0
 
 
-def _trials(url: str) -> list:
+def _trials(url: str, name: str = "cartpole/baseline") -> list:
     try:
-        return optuna.load_study(study_name="cartpole/baseline", storage=db.resolve_url(url)).get_trials()
+        return optuna.load_study(study_name=name, storage=db.resolve_url(url)).get_trials()
     except (KeyError, Exception):  # noqa: BLE001 - the study may not exist yet
         return []
 
