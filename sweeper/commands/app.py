@@ -209,11 +209,18 @@ def plan(
 
 
 @app.command()
-def status(storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP)) -> None:
+def status(
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    task: List[str] = typer.Option([], "--task", help="only these tasks' studies (repeatable; default all)"),
+    as_json: bool = typer.Option(False, "--json", help="one JSON list of the studies on stdout"),
+) -> None:
     """Per study: trials complete / running / failed against the target, best value, ETA."""
     from sweeper.commands.status import run_status
+    from sweeper.config import get_task
 
-    run_status(storage)
+    for t in task:
+        get_task(t)
+    run_status(storage, task, as_json)
 
 
 @app.command("export")

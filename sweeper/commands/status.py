@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 import statistics
+from typing import Sequence
 
 import optuna
 from optuna.trial import TrialState
@@ -34,10 +36,14 @@ def _eta(trials: list[optuna.trial.FrozenTrial], remaining: int) -> str:
     return str(dt.timedelta(seconds=round(seconds))) if seconds < MAX_ETA_SECONDS else "> 100 years"
 
 
-def run_status(storage: str | None) -> list[dict]:
+def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = False) -> list[dict]:
+    """Per study of the storage (of ``tasks`` only, if given): counts, best value, finals, ETA.
+    Printed as a table on stderr, or with ``as_json`` as one JSON list on stdout."""
     rows = []
     with open_storage(storage, create=False) as st:
         for name in study_names(st):
+            if tasks and name.split("/")[0] not in tasks:
+                continue
             study = optuna.load_study(study_name=name, storage=st.optuna)
             trials = study.get_trials(deepcopy=False)
             count = {s: sum(t.state == s for t in trials) for s in TrialState}
@@ -56,8 +62,11 @@ def run_status(storage: str | None) -> list[dict]:
                 "finals": finals, "eta": _eta(trials, target - count[TrialState.COMPLETE]),
             })
         label = st.results.label
+    if as_json:
+        print(json.dumps(rows))
+        return rows
     if not rows:
-        P.console.print(f"no studies in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
+        P.console.print(f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
                         "or `sweeper pipeline --task TASK`")
     else:
         P.console.print(f"studies in {P.shown(label)}", highlight=False, soft_wrap=True)

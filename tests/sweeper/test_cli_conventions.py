@@ -18,3 +18,24 @@ def test_shell_completion_script_is_offered():
     done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "--show-completion", "bash"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and "complete" in done.stdout and "_completion" in done.stdout, done.stderr
+
+
+def test_status_by_task_and_as_json_on_stdout(tmp_path):
+    import json
+
+    from tests.sweeper.conftest import with_sets
+
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
+                                  "--storage", url, "--quiet"))
+    assert code == 0, out
+    done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "status", "--storage", url, "--task",
+                           "cartpole", "--json"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(done.stdout)  # data on stdout, one document
+    assert [(r["study"], r["complete"], r["target"]) for r in rows] == [("cartpole/baseline", 2, 2)]
+    done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "status", "--storage", url, "--task",
+                           "hopper", "--json"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and json.loads(done.stdout) == []
+    code, out = invoke("status", "--storage", url, "--task", "nope")
+    assert code == 2 and "unknown task 'nope'" in out
