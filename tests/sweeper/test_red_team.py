@@ -6,6 +6,7 @@ the finding is about concurrent commands or the server.
 
 from __future__ import annotations
 
+import os
 import time
 
 import pathlib
@@ -361,13 +362,17 @@ def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path
 
 @pytest.fixture
 def tiny_disk(tmp_path):
-    """A 3 MiB tmpfs (root only; skipped where it cannot be mounted)."""
+    """A 3 MiB tmpfs (root only; skipped where it cannot be mounted, and failed there under CI,
+    which runs as root)."""
     import subprocess
 
     mnt = tmp_path / "disk"
     mnt.mkdir()
     if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
+        message = "cannot mount a tmpfs here (needs root)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
