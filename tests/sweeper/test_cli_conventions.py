@@ -15,8 +15,12 @@ def test_version_names_the_package_and_its_engines():
 
 
 def test_shell_completion_script_is_offered():
+    import os
+
+    # typer detects the shell from the parent process (sh under CI, which it refuses): name bash
+    env = {**os.environ, "SHELL": "/bin/bash", "_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION": "1"}
     done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "--show-completion", "bash"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, env=env)
     assert done.returncode == 0 and "complete" in done.stdout and "_completion" in done.stdout, done.stderr
 
 
