@@ -62,10 +62,14 @@ def _env(ask_log: Path) -> dict[str, str]:
             "SWEEPER_DB_OUTAGE_SECONDS": "300"}
 
 
-def _worker_script(tasks: list[str], url: str, a: argparse.Namespace) -> list[str]:
-    """One worker command: the pipelines of ``tasks`` one after another (a shell loop)."""
-    lines = " && ".join(" ".join(_command(t, url, a)) for t in tasks)
-    return ["bash", "-c", lines]
+def _worker_script(tasks: list[str], url: str, a: argparse.Namespace, done: Path) -> list[str]:
+    """One worker command: the pipelines of ``tasks`` one after another (a shell loop), each
+    finished task appended to the file ``done``. A worker that replaces a killed one starts at the
+    task it was killed in (a Slurm array task requeued does the same: its own task again), so the
+    command count, and the CPU of starting commands, does not grow with the kills."""
+    finished = set(done.read_text().split()) if done.exists() else set()
+    lines = " && ".join(f"{' '.join(_command(t, url, a))} && echo {t} >> {done}" for t in tasks if t not in finished)
+    return ["bash", "-c", lines or "true"]
 
 
 def rehearse(a: argparse.Namespace) -> dict:
@@ -83,10 +87,14 @@ def rehearse(a: argparse.Namespace) -> dict:
         url = server.create_database()
         cpu0, t0 = _children_cpu(), time.monotonic()
 
+        started = []
+
         def start(i: int) -> subprocess.Popen:
+            started.append(i)
             k = i % len(a.tasks)
             order = a.tasks[k:] + a.tasks[:k]
-            return subprocess.Popen(_worker_script(order, url, a), cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+            return subprocess.Popen(_worker_script(order, url, a, work / f"worker{i}.done"), cwd=ROOT, env=env,
+                                    stdout=subprocess.DEVNULL,
                                     stderr=open(work / f"worker{i}.err", "a"), start_new_session=True)
 
         procs = {i: start(i) for i in range(a.workers)}
@@ -111,12 +119,15 @@ def rehearse(a: argparse.Namespace) -> dict:
             time.sleep(1.0)
         failed = {i: p.returncode for i, p in procs.items() if p.returncode != 0}
         wall = time.monotonic() - t0
+        rerun_cpu0 = _children_cpu()
         for task in a.tasks:  # one clean re-run per task
             done = subprocess.run(_command(task, url, a), cwd=ROOT, env=env, capture_output=True, text=True)
             if done.returncode != 0:
                 failed[f"rerun {task}"] = done.stderr[-500:]
         cpu = _children_cpu() - cpu0
-        out.update(wall_s=round(wall, 1), commands_failed=failed, kills=kills, restarted=restarted)
+        rerun_cpu = (_children_cpu() - rerun_cpu0) / len(a.tasks)  # a pipeline command with nothing left to do
+        out.update(wall_s=round(wall, 1), commands_failed=failed, kills=kills, restarted=restarted,
+                   worker_scripts_started=len(started), idle_pipeline_cpu_s=round(rerun_cpu, 2))
 
         exact, problems = True, []
         for task in a.tasks:
@@ -134,37 +145,84 @@ def rehearse(a: argparse.Namespace) -> dict:
         units = len(a.tasks) * (a.trials + grid_points + a.seeds * len(M.METHODS))
         asks = [line.split() for line in ask_log.read_text().splitlines()] if ask_log.exists() else []
         ask_cpu = sum(float(x[3]) for x in asks)
-        baseline_asks = [(int(x[2]), float(x[4])) for x in asks if x[1].endswith("/baseline")]
+        per_trial: dict[tuple[str, str, int], float] = {}  # (pid, study, number): ask + suggest wall
+        for x in asks:
+            if x[1].endswith("/baseline"):
+                key = (x[0], x[1], int(x[2]))
+                per_trial[key] = per_trial.get(key, 0.0) + float(x[4])
+        baseline_asks = [(number, wall) for (_, _, number), wall in per_trial.items()]
 
         def latency(n: int) -> float | None:
             near = [w for number, w in baseline_asks if abs(number - (n - 1)) <= max(5, n // 50)]
             return round(statistics.median(near) * 1000, 1) if near else None
 
-        out.update(units=units, coordinator_cpu_s=round(cpu, 1), ask_cpu_s=round(ask_cpu, 1), asks=len(asks),
+        out.update(units=units, coordinator_cpu_s=round(cpu, 1), ask_cpu_s=round(ask_cpu, 1), asks=len(per_trial),
                    coordinator_cpu_ms_per_unit=round((cpu - ask_cpu) / units * 1000, 2),
                    coordinator_cpu_ms_per_unit_with_ask=round(cpu / units * 1000, 2),
                    ask_latency_ms={str(n): latency(n) for n in (100, 300, 600) if n <= a.trials})
-        size = server.sql(url, "SELECT pg_database_size(current_database())")[0][0]
-        counts = {t: server.sql(url, f"SELECT count(*) FROM {t}")[0][0] for t in ("runs", "evaluations", "trials")}
-        out.update(database_mib=round(size / 2**20, 1), rows=counts)
-
-        def timed(*args: str) -> tuple[float, int]:
-            cmd = ["/usr/bin/time", "-f", "%M", sys.executable, "-m", "sweeper.commands.app", *args]
-            start_t = time.monotonic()
-            done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise RuntimeError(f"{' '.join(args[:1])} failed: {done.stderr[-800:]}")
-            return time.monotonic() - start_t, int(done.stderr.strip().splitlines()[-1])  # KiB
-
-        report_s, report_kib = timed("report", "--storage", url, "--out", str(work / "report"))
-        shared = work / "study.db"
-        export_s, _ = timed("export", str(shared), "--storage", url)
-        import_s, _ = timed("import", str(shared), "--storage", f"sqlite:///{work / 'imported.db'}")
-        out.update(report_s=round(report_s, 1), report_peak_gib=round(report_kib / 2**20, 2),
-                   export_s=round(export_s, 1), import_s=round(import_s, 1),
-                   export_mib=round(shared.stat().st_size / 2**20, 1))
+        # each worker runs every task's pipeline command once, a kill adds one (the task again), and
+        # the clean re-runs one per task: what starting and resuming commands costs, apart
+        commands = a.workers * len(a.tasks) + kills + len(a.tasks)
+        startup = commands * rerun_cpu
+        out.update(pipeline_commands=commands, command_startup_cpu_s=round(startup, 1),
+                   coordinator_cpu_ms_per_unit_less_startup=round((cpu - ask_cpu - startup) / units * 1000, 2))
+        out.update(measure(server, url, work, env))
         out["goals"] = {k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
                         for k, v in GOALS.items()}
+        return out
+    finally:
+        server.stop()
+        shutil.rmtree(server.data, ignore_errors=True)
+        if not a.keep:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def measure(server, url: str, work: Path, env: dict[str, str]) -> dict:
+    """The storage's size and rows; ``report``, ``export`` (of the whole storage) and ``import`` (of
+    that file into an empty SQLite file): wall seconds, and the report's peak memory."""
+    out: dict = {}
+    size = server.sql(url, "SELECT pg_database_size(current_database())")[0][0]
+    counts = {t: server.sql(url, f"SELECT count(*) FROM {t}")[0][0] for t in ("runs", "evaluations", "trials")}
+    out.update(database_mib=round(size / 2**20, 1), rows=counts)
+
+    def timed(*args: str) -> tuple[float, int]:
+        cmd = ["/usr/bin/time", "-f", "%M", sys.executable, "-m", "sweeper.commands.app", *args]
+        start_t = time.monotonic()
+        done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(args[:1])} failed: {done.stderr[-800:]}")
+        return time.monotonic() - start_t, int(done.stderr.strip().splitlines()[-1])  # KiB
+
+    for old in ("report", "study.db", "imported.db"):
+        shutil.rmtree(work / old, ignore_errors=True) if old == "report" else (work / old).unlink(missing_ok=True)
+    report_s, report_kib = timed("report", "--storage", url, "--out", str(work / "report"))
+    shared = work / "study.db"
+    export_s, _ = timed("export", str(shared), "--storage", url)
+    import_s, _ = timed("import", str(shared), "--storage", f"sqlite:///{work / 'imported.db'}")
+    out.update(report_s=round(report_s, 1), report_peak_gib=round(report_kib / 2**20, 2),
+               export_s=round(export_s, 1), import_s=round(import_s, 1),
+               export_mib=round(shared.stat().st_size / 2**20, 1))
+    return out
+
+
+def measure_from(path: Path, a: argparse.Namespace) -> dict:
+    """``measure`` again on the storage a rehearsal left (its ``--keep`` folder's ``imported.db``,
+    or any export), loaded into a fresh PostgreSQL server: to measure the report, export and import
+    on a quiet machine, or after changing them, without rehearsing the sweeps again."""
+    from tests.postgres import start_server
+
+    server = start_server()
+    work = Path(tempfile.mkdtemp(prefix="sweeper-measure-"))
+    env = _env(work / "asks.log")
+    try:
+        url = server.create_database()
+        done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "import", str(path), "--storage", url],
+                              cwd=ROOT, env=env, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"loading {path} failed: {done.stderr[-800:]}")
+        out = {"measured_from": str(path), **measure(server, url, work, env)}
+        out["goals"] = {k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
+                        for k, v in GOALS.items() if k in out}
         return out
     finally:
         server.stop()
@@ -186,11 +244,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--progress", type=int, default=60, help="a status line every N s (0: none)")
     p.add_argument("--keep", action="store_true", help="keep the work folder (logs, report, exported file)")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/rehearsal.json")
+    p.add_argument("--measure-from", type=Path, default=None, metavar="FILE",
+                   help="only measure report, export and import on FILE (a kept imported.db, or an export) loaded "
+                        "into a fresh server; writes --out")
     a = p.parse_args(argv)
     unknown = [t for t in a.tasks if t not in TASKS]
     if unknown:
         p.error(f"unknown task(s) {', '.join(unknown)}; allowed: {', '.join(TASKS)}")
-    result = rehearse(a)
+    result = measure_from(a.measure_from, a) if a.measure_from else rehearse(a)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k != "goals"}, indent=2))

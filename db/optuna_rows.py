@@ -16,13 +16,21 @@ What a copy writes, per study (ids are the destination's own; trial numbers are 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+import math
+import weakref
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
-from sqlalchemy import Connection, MetaData, Table, insert, select
+from sqlalchemy import Connection, Engine, MetaData, Table, delete, insert, select
 from sqlalchemy.orm import Session
 
+from db.results import chunks
 from db.storage import StorageError
+
+TRIAL_CHUNK = 400
+"""Trials copied per round of statements (well under SQLite's 999 bound variables of an ``IN``)."""
 
 TRIAL_TABLES: tuple[str, ...] = ("trial_params", "trial_values", "trial_user_attributes", "trial_system_attributes",
                                  "trial_intermediate_values")
@@ -38,7 +46,8 @@ class StudyCopy:
 
     name: str
     create: bool
-    trial_numbers: tuple[int, ...]
+    trial_numbers: tuple[int, ...] | None
+    """None: every trial of the study (an export)."""
 
 
 def _tables(conn: Connection) -> dict[str, Table]:
@@ -97,21 +106,32 @@ def _study_id(conn: Connection | Session, tables: dict[str, Table], name: str) -
 
 def _copy_trials(source: Connection, write: Session, src: dict[str, Table], dst: dict[str, Table], src_study: int,
                  dst_study: int, copy: StudyCopy) -> int:
+    """The trials of ``copy`` with their facts, a chunk of trials at a time: one insert per trial
+    (for its new id), then one select and one insert per table of facts for the whole chunk."""
     trials = src["trials"]
-    numbers = sorted(set(copy.trial_numbers))
-    rows = {r["number"]: r for r in source.execute(
-        select(trials).where(trials.c.study_id == src_study, trials.c.number.in_(numbers))).mappings()}
-    lacking = [n for n in numbers if n not in rows]
-    if lacking:
-        raise StorageError(f"study {copy.name!r}: trial {lacking[0]} is not in the file")
-    for number in numbers:
-        row = dict(rows[number])
-        src_trial = row.pop("trial_id")
-        row["study_id"] = dst_study
-        dst_trial = write.execute(insert(dst["trials"]).values(**row)).inserted_primary_key[0]
+    if copy.trial_numbers is None:
+        numbers = sorted(source.execute(select(trials.c.number).where(trials.c.study_id == src_study)).scalars())
+    else:
+        numbers = sorted(set(copy.trial_numbers))
+    for part in chunks(numbers, TRIAL_CHUNK):
+        rows = {r["number"]: r for r in source.execute(
+            select(trials).where(trials.c.study_id == src_study, trials.c.number.in_(part))).mappings()}
+        lacking = [n for n in part if n not in rows]
+        if lacking:
+            raise StorageError(f"study {copy.name!r}: trial {lacking[0]} is not in the file")
+        new_id: dict[int, int] = {}
+        for number in part:
+            row = dict(rows[number])
+            src_trial = row.pop("trial_id")
+            row["study_id"] = dst_study
+            new_id[src_trial] = write.execute(insert(dst["trials"]).values(**row)).inserted_primary_key[0]
         for name in TRIAL_TABLES:
             pk = next(c.name for c in src[name].primary_key.columns)
-            _copy_rows(source, write, src[name], dst[name], "trial_id", src_trial, {"trial_id": dst_trial}, key=pk)
+            facts = source.execute(select(src[name]).where(src[name].c.trial_id.in_(list(new_id)))
+                                   .order_by(src[name].c[pk])).mappings()
+            out = [{**{k: v for k, v in r.items() if k != pk}, "trial_id": new_id[r["trial_id"]]} for r in facts]
+            if out:
+                write.execute(insert(dst[name]), out)
     return len(numbers)
 
 
@@ -125,3 +145,61 @@ def _copy_rows(source: Connection, write: Session, src: Table, dst: Table, fk: s
         write.execute(insert(dst), out)
 
 
+
+
+_REFLECTED: weakref.WeakKeyDictionary[Engine, dict[str, Table]] = weakref.WeakKeyDictionary()
+
+
+def _engine_tables(engine: Engine) -> dict[str, Table]:
+    """Optuna's tables of ``engine``'s database, reflected once per engine."""
+    tables = _REFLECTED.get(engine)
+    if tables is None:
+        with engine.connect() as conn:
+            tables = _REFLECTED[engine] = _tables(conn)
+    return tables
+
+
+def _stored(value: float) -> tuple[float | None, str]:
+    """Optuna's stored form of an intermediate value: (number, type name)."""
+    if math.isnan(value):
+        return None, "NAN"
+    if math.isinf(value):
+        return None, "INF_POS" if value > 0 else "INF_NEG"
+    return float(value), "FINITE"
+
+
+def record_intermediate_values(engine: Engine, trial_id: int, values: Mapping[int, float]) -> bool:
+    """Write a trial's intermediate values ``{step: value}`` in one transaction, replacing any of
+    the same steps, what Optuna's ``set_trial_intermediate_value`` does value by value with a
+    commit each (a trial's learning curve is 20 of them at the paper's budget). Nothing is written
+    to a trial already finished; returns whether it was written."""
+    return _write_running(engine, trial_id, intermediate=values)
+
+
+def set_user_attrs(engine: Engine, trial_id: int, attrs: Mapping[str, Any]) -> bool:
+    """Set a running trial's user attributes (JSON-serialisable values) in one transaction, what
+    Optuna's ``set_trial_user_attr`` does one attribute per commit; an attribute of the same key
+    is replaced. Nothing is written to a trial already finished; returns whether it was written."""
+    return _write_running(engine, trial_id, user_attrs=attrs)
+
+
+def _write_running(engine: Engine, trial_id: int, *, intermediate: Mapping[int, float] | None = None,
+                   user_attrs: Mapping[str, Any] | None = None) -> bool:
+    t = _engine_tables(engine)
+    trials = t["trials"]
+    with engine.begin() as conn:
+        state = conn.execute(select(trials.c.state).where(trials.c.trial_id == trial_id)).scalar()
+        if state is None or getattr(state, "name", state) not in ("RUNNING", "WAITING"):
+            return False
+        if intermediate:
+            rows = t["trial_intermediate_values"]
+            conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.step.in_([int(s) for s in intermediate])))
+            conn.execute(insert(rows), [
+                {"trial_id": trial_id, "step": int(step), "intermediate_value": v, "intermediate_value_type": kind}
+                for step, (v, kind) in ((s, _stored(float(x))) for s, x in sorted(intermediate.items()))])
+        if user_attrs:
+            rows = t["trial_user_attributes"]
+            conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.key.in_(list(user_attrs))))
+            conn.execute(insert(rows), [{"trial_id": trial_id, "key": key, "value_json": json.dumps(value)}
+                                        for key, value in user_attrs.items()])
+    return True

@@ -314,11 +314,14 @@ def _iter_runs(
         yield rows, evals
 
 
-def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = None) -> int:
-    """Copy the runs (and evaluations) of ``tasks`` (None: all) into the SQLite file ``dst_path``.
+def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = None,
+                   studies: Sequence[str] = ()) -> int:
+    """Copy the runs (and evaluations) of ``tasks`` (None: all) into the SQLite file ``dst_path``,
+    and the Optuna ``studies`` named (whole, from the same database as ``src``'s results).
 
-    ``dst_path`` may be new or a file holding only other data (e.g. Optuna studies just copied
-    there); a file that already holds runs is refused. Run ids are kept. One transaction; a
+    ``dst_path`` may be new or a file holding only other data; a file that already holds runs is
+    refused. With ``studies``, the file must already hold Optuna's (empty) tables of the source's
+    schema version (the caller creates them with Optuna). Run ids are kept. One transaction; a
     destination file created by a failed export is removed. Returns the number of runs copied.
     """
     if isinstance(tasks, str):
@@ -338,6 +341,7 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
             copied = 0
             try:
                 with src._sessions() as read, dst._write_sessions.begin() as write:
+                    copy_studies(read.connection(), write, [StudyCopy(name, True, None) for name in studies])
                     for rows, evals in _iter_runs(read, where, src._run_columns):
                         insert_runs(write, rows, [evals[r["id"]] for r in rows])
                         copied += len(rows)

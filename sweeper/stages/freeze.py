@@ -17,8 +17,8 @@ from optuna.trial import TrialState
 from studies import hparams as H
 from sweeper.state import studies as O
 from sweeper.errors import UsageError
-from sweeper.execution.jobs import POLL_SECONDS, Progress, noop
-from sweeper.state.leases import Worker
+from sweeper.execution.jobs import POLL_SECONDS, RECLAIM_SECONDS, Progress, noop
+from sweeper.state.leases import Worker, stale_seconds
 from sweeper.stages.settle import settle
 from sweeper.state.storage import Storage
 
@@ -37,6 +37,7 @@ def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, 
     ``strict``: fewer than ``n`` COMPLETE (and RUNNING) trials is an error; otherwise the best of
     all trials is taken once none is RUNNING.
     """
+    settle_every, settled = min(RECLAIM_SECONDS, stale_seconds() / 4), time.monotonic()
     while True:
         trials = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
         complete = [t for t in trials if t.state == TrialState.COMPLETE]
@@ -56,7 +57,9 @@ def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, 
             return max(complete, key=lambda t: t.value)
         progress("waiting", {"reason": f"{study.study_name}: trials still running below the choice point"})
         time.sleep(poll_seconds)
-        settle(storage, worker, study, "trial")
+        if time.monotonic() - settled >= settle_every:  # a dead owner's trial below the point: heal it
+            settle(storage, worker, study, "trial")
+            settled = time.monotonic()
 
 
 def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,

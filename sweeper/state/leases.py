@@ -35,6 +35,11 @@ STALE_SECONDS = 300.0  # 20 missed heartbeats
 HOST_ENV, HEARTBEAT_ENV, STALE_ENV = "SWEEPER_HOSTNAME", "SWEEPER_HEARTBEAT_SECONDS", "SWEEPER_STALE_SECONDS"
 
 
+def stale_seconds() -> float:
+    """After how long without a heartbeat a lease is reclaimable ($SWEEPER_STALE_SECONDS)."""
+    return _env_seconds(STALE_ENV, STALE_SECONDS)
+
+
 def _env_seconds(name: str, default: float) -> float:
     text = os.environ.get(name, "").strip()
     if not text:

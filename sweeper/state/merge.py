@@ -126,16 +126,3 @@ def check_runs(studies: Sequence[optuna.Study], plans: Sequence[StudyPlan], runs
                                  f"file's agents of that trial ({len(rows)}) do not give that value; a trial is "
                                  "imported only with the agents behind it")
 
-
-def apply(p: StudyPlan, src: optuna.Study, dst_storage: optuna.storages.BaseStorage) -> int:
-    """Carry out a create or merge plan; returns the trials added."""
-    if p.action not in ("create", "merge"):
-        return 0
-    dst = optuna.create_study(study_name=p.name, storage=dst_storage, directions=src.directions, load_if_exists=True)
-    study_id = dst_storage.get_study_id_from_name(p.name)
-    for key, value in src.user_attrs.items():
-        if key not in dst.user_attrs:
-            dst.set_user_attr(key, value)
-    for trial in p.add:
-        dst_storage.create_new_trial(study_id, template_trial=trial)
-    return len(p.add)

@@ -92,4 +92,4 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
 
 
 def study_names(storage: Storage) -> list[str]:
-    return sorted(s.study_name for s in optuna.get_all_study_summaries(storage.optuna, include_best_trial=False))
+    return sorted(optuna.get_all_study_names(storage.optuna))

@@ -260,3 +260,55 @@ def test_import_refuses_a_newer_schema(results_db: ResultsDB, make_record: Recor
     with pytest.raises(StorageError, match="schema_version 7, newer"):
         import_results(str(exported), results_db)
     assert results_db.count_runs() == 1
+
+
+def _rich_study(url: str, name: str, n: int) -> None:
+    """A study with every kind of trial fact: params, values, user and system attributes,
+    intermediate values, and a FAILed and a RUNNING trial among COMPLETE ones."""
+    study = optuna.create_study(storage=url, study_name=name, direction="maximize",
+                                sampler=optuna.samplers.RandomSampler(seed=1))
+    study.set_user_attr("uuid", "u-" + name)
+    for i in range(n):
+        trial = study.ask()
+        x = trial.suggest_float("x", 0.0, 1.0)
+        trial.suggest_categorical("k", ["a", "b"])
+        trial.set_user_attr("seeds", [i, i + 1])
+        trial.storage.set_trial_system_attr(trial._trial_id, "sys", i)
+        for step in (0, 10):
+            trial.report(x + step, step)
+        if i % 97 == 5:
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        elif i != n - 1:
+            study.tell(trial, x)
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, request) -> None:
+    """Studies exported with the runs come out trial for trial as Optuna reads them in the source,
+    across more trials than one round of statements (db.optuna_rows.TRIAL_CHUNK) copies."""
+    from db.optuna_rows import TRIAL_CHUNK
+
+    from db.storage import resolve_url
+
+    url = resolve_url(f"sqlite:///{tmp_path / 'src.db'}" if backend == "sqlite"
+                      else request.getfixturevalue("postgres").create_database())
+    n = TRIAL_CHUNK + 7
+    _rich_study(url, "hopper/baseline", n)
+    _rich_study(url, "ant/baseline", 3)
+    out = tmp_path / "export.db"
+    optuna.storages.RDBStorage(f"sqlite:///{out}").engine.dispose()
+    with ResultsDB.open(url) as src:
+        export_results(src, str(out), studies=["hopper/baseline"])
+    names = [s.study_name for s in optuna.get_all_study_summaries(f"sqlite:///{out}")]
+    assert names == ["hopper/baseline"]
+    a = optuna.load_study(study_name="hopper/baseline", storage=url)
+    b = optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{out}")
+    assert b.user_attrs == a.user_attrs == {"uuid": "u-hopper/baseline"} and b.directions == a.directions
+    ta, tb = a.get_trials(), b.get_trials()
+    assert len(tb) == n
+    for x, y in zip(ta, tb):
+        assert (y.number, y.state, y.params, y.distributions, y.values, y.user_attrs, y.system_attrs,
+                y.intermediate_values, y.datetime_start, y.datetime_complete) == \
+               (x.number, x.state, x.params, x.distributions, x.values, x.user_attrs, x.system_attrs,
+                x.intermediate_values, x.datetime_start, x.datetime_complete)
+    assert sum(t.state == optuna.trial.TrialState.FAIL for t in tb) == len(range(5, n, 97))
