@@ -10,8 +10,9 @@ every trial keeps its number. The rebuilt studies maximise, as every baseline st
 
 Importances are fANOVA's (``optuna.importance.FanovaImportanceEvaluator(seed=...)``: a random
 forest on the COMPLETE trials), normalised to sum to 1 over the searched parameters. They need at
-least ``MIN_TRIALS`` COMPLETE trials whose parameters and values vary; a task with fewer is
-skipped and the reason returned.
+least ``MIN_TRIALS`` (20) COMPLETE trials whose parameters and values vary: from a handful of
+trials (a quick pipeline's 3) the forest's ranking of 11 parameters changes with its seed, so a
+chart of it would show noise as a finding. A task with fewer is skipped and the reason returned.
 
 The freeze: the grids' base is the best of the first ``freeze_at`` COMPLETE baseline trials in
 trial-number order (``--freeze-at``, default ``studies.search_space.FREEZE_AT``). The trials
@@ -23,7 +24,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Mapping
+import multiprocessing
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import optuna
@@ -36,7 +40,8 @@ from analysis.frames import coerce_trials
 from analysis.names import BASELINE
 from studies.search_space import BASELINE_SPACE, FREEZE_AT
 
-MIN_TRIALS = 2
+MIN_TRIALS = 20
+"""COMPLETE trials a study needs before its fANOVA importances are computed and drawn."""
 POW2_PREFIX = "log2_"
 IMPORTANCE_COLUMNS: tuple[str, ...] = ("task", "param", "hyperparameter", "scale", "importance", "rank",
                                        "n_trials")
@@ -153,7 +158,7 @@ def _why_not(rebuilt: Rebuilt) -> str | None:
     done = rebuilt.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if len(done) < MIN_TRIALS:
         return (f"{len(done)} completed baseline trial{'' if len(done) == 1 else 's'} with recorded parameters "
-                f"(at least {MIN_TRIALS} needed)")
+                f"(at least {MIN_TRIALS} needed: from fewer, fANOVA's ranking of the parameters changes with its seed)")
     names = set.intersection(*(set(t.params) for t in done))
     if not any(len({t.params[k] for t in done}) > 1 for k in names):
         return "the searched parameters never vary across its completed trials"
@@ -162,24 +167,74 @@ def _why_not(rebuilt: Rebuilt) -> str | None:
     return None
 
 
-def param_importances(studies: Mapping[str, Rebuilt], seed: int = 0) -> tuple[pd.DataFrame, dict[str, str]]:
+def _fanova(trials: Sequence[FrozenTrial], seed: int) -> dict[str, float]:
+    """fANOVA importances of a study rebuilt in memory from ``trials``: what the study the trials
+    came from gives (the same COMPLETE trials in the same order, the same forest seed), computed
+    in whichever process calls it."""
+    with _quiet_optuna():
+        study = optuna.create_study(direction="maximize", storage=optuna.storages.InMemoryStorage())
+        study.add_trials(trials)
+    return dict(get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed)))
+
+
+class PendingImportances:
+    """:func:`param_importances` under way: the forests of several tasks fit in background
+    processes (one per core, at most one per task), so that the report draws its other sections
+    meanwhile; :meth:`result` waits for them. One task, one core, or a pool that cannot start:
+    computed in this process when :meth:`result` is called. fANOVA is the report's costliest
+    step (about 10 s of CPU per 600-trial study here, in Optuna's pure-Python trees)."""
+
+    def __init__(self, studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = None) -> None:
+        self._studies, self._seed = dict(studies), seed
+        self._skipped = {task: r for task, rebuilt in self._studies.items() if (r := _why_not(rebuilt)) is not None}
+        todo = [task for task in self._studies if task not in self._skipped]
+        n = min(len(todo), workers if workers is not None else len(os.sched_getaffinity(0)))
+        self._pool, self._futures = None, {}
+        if n > 1:
+            try:
+                self._pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+                self._futures = {task: self._pool.submit(_fanova, self._studies[task].study.get_trials(deepcopy=False),
+                                                         seed) for task in todo}
+            except (OSError, RuntimeError):  # no processes here (a sandbox): the same numbers, in this one
+                self._close()
+                self._futures = {}
+
+    def _close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def result(self) -> tuple[pd.DataFrame, dict[str, str]]:
+        """As :func:`param_importances` returns."""
+        try:
+            values = {task: (self._futures[task].result() if task in self._futures
+                             else _fanova(rebuilt.study.get_trials(deepcopy=False), self._seed))
+                      for task, rebuilt in self._studies.items() if task not in self._skipped}
+        finally:
+            self._close()
+        return _importance_rows(self._studies, values), dict(self._skipped)
+
+
+def param_importances(studies: Mapping[str, Rebuilt], seed: int = 0,
+                      workers: int | None = 1) -> tuple[pd.DataFrame, dict[str, str]]:
     """fANOVA importances per task: (DataFrame[task, param, hyperparameter, scale, importance, rank,
     n_trials], {task: why it was skipped}). ``importance`` sums to 1 over a task's searched
     parameters; rank 1 is the most important; ``param`` is the Optuna name (``log2_num_envs``),
-    ``hyperparameter`` the platform's (``num_envs``)."""
-    rows, skipped = [], {}
-    for task, rebuilt in studies.items():
-        reason = _why_not(rebuilt)
-        if reason is not None:
-            skipped[task] = reason
-            continue
-        values = get_param_importances(rebuilt.study, evaluator=FanovaImportanceEvaluator(seed=seed))
+    ``hyperparameter`` the platform's (``num_envs``). ``workers``: processes to fit the tasks'
+    forests in (None: one per core; 1: this one); the numbers do not depend on it."""
+    return PendingImportances(studies, seed, workers).result()
+
+
+def _importance_rows(studies: Mapping[str, Rebuilt], importances: Mapping[str, Mapping[str, float]]) -> pd.DataFrame:
+    rows = []
+    for task, values in importances.items():
+        rebuilt = studies[task]
         ordered = sorted(values.items(), key=lambda kv: (-kv[1], kv[0]))
         for rank, (param, value) in enumerate(ordered, start=1):
             name, scale = hyperparameter_of(param)
             rows.append({"task": task, "param": param, "hyperparameter": name, "scale": scale,
                          "importance": float(value), "rank": rank, "n_trials": rebuilt.complete})
-    return pd.DataFrame(rows, columns=list(IMPORTANCE_COLUMNS)), skipped
+    return pd.DataFrame(rows, columns=list(IMPORTANCE_COLUMNS))
 
 
 class FixedImportances(BaseImportanceEvaluator):

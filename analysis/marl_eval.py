@@ -5,10 +5,10 @@ library (Stoix) writes it through marl-eval's ``JsonLogger``; this module builds
 
     {suite: {task: {method: {
         "seed_<seed>": {
-            "step_0":  {"step_count": <env steps>, "mean_episode_return": [<mean return>]},
+            "step_1":  {"step_count": <env steps>, "episode_return": [<mean return>]},
             ...
-            "step_<k-1>": {...},
-            "absolute_metrics": {"mean_episode_return": [<final return>]},
+            "step_<k>": {...},
+            "absolute_metrics": {"episode_return": [<final return>]},
         }, ...}}}}
 
 How the results tables map onto it:
@@ -18,16 +18,24 @@ How the results tables map onto it:
 * one ``seed_<seed>`` per agent, named by its seed as Stoix names its runs. Only phase 'final'
   agents are written; runs with status 'failed' (an infrastructure failure, not an agent) are left
   out everywhere, as in the report.
-* ``step_<i>``: the agent's i-th intermediate evaluation in order of env steps, counted from 0 as
-  Stoix counts its evaluations; ``step_count`` is ``evaluations.step`` (env steps so far).
+* ``step_<i>``: the agent's evaluation after ``i`` evaluation intervals, in order of env steps;
+  ``step_count`` is ``evaluations.step`` (env steps so far). ``step_0`` is an initial evaluation (at
+  env step 0, before any training) and is written only where the storage holds one; the trainer
+  evaluates after each interval, so its first evaluation is ``step_1``. (Stoix's logger numbers
+  its evaluations from ``step_0`` although its first comes after one interval too.) marl-eval
+  reads the entries in order, not by name, and draws the ``k``-th (from 0) at ``k`` times the
+  mean step interval; the README's "marl-eval" section says how to draw them at their steps.
 * ``absolute_metrics`` is each run's last key (marl-eval reads a run's last key as its absolute
   metrics), holding ``runs.final_return``: the final evaluation of the agent's best finite
   evaluated parameters.
-* the metric is ``mean_episode_return``, Stoix's name for the mean of an evaluation's episode
-  returns. The storage keeps only means (``evaluations.mean_return``, ``runs.final_return``),
-  never per-episode returns, so **every list holds one element, the mean**: the form marl-eval
-  documents for a metric computed over many episodes, and what Stoix's own files hold. Give
-  marl-eval ``metrics_to_normalize=["mean_episode_return"]``.
+* the metric is ``episode_return`` (marl-eval computes ``mean_episode_return`` and, normalised,
+  ``mean_norm_episode_return`` from it). The storage keeps only means (``evaluations.mean_return``,
+  ``runs.final_return``), never per-episode returns, so **every list holds one element, the mean**:
+  the form marl-eval documents for a metric computed over many episodes. Give marl-eval
+  ``metrics_to_normalize=["episode_return"]``: it then normalises each task by the min and max of
+  every value in the file for that task (evaluations and absolute metrics, all methods), which is
+  what ``sweeper report --bounds finals`` does (``analysis.normalise.finals_bounds_table``); the
+  report's default bounds are over every sweep and final agent instead.
 * a value that is not finite or missing (an evaluation after the agent diverged, a final agent
   that never had a finite evaluation) is written as ``null``: the file is strict JSON, and
   nothing is made up. marl-eval needs finite numbers, so fill or drop such agents first
@@ -49,8 +57,8 @@ import pandas as pd
 from analysis.frames import coerce_evaluations, coerce_runs
 from analysis.names import METHODS, SUITE_ORDER
 
-METRIC = "mean_episode_return"
-"""The metric name, as Stoix's JSON logger writes the mean episode return."""
+METRIC = "episode_return"
+"""The metric's name; marl-eval prefixes ``mean_`` (and ``mean_norm_``) to it in its matrices."""
 ABSOLUTE = "absolute_metrics"
 
 MarlEvalData = dict[str, dict[str, dict[str, dict[str, dict[str, dict[str, Any]]]]]]
@@ -115,8 +123,10 @@ def marl_eval_data(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) 
                         raise ValueError(f"two final agents of {suite}/{task}/{method} have seed {int(run.seed)} "
                                          f"(runs of studies {sorted(set(of_task['study_name'].dropna()))}); "
                                          "marl-eval names agents by seed")
+                    curve = curves.get(int(run.id), [])
+                    first = 0 if curve and curve[0][0] == 0 else 1  # step_0: an initial evaluation only
                     agent: dict[str, Any] = {f"step_{i}": {"step_count": step, METRIC: [mean]}
-                                             for i, (step, mean) in enumerate(curves.get(int(run.id), []))}
+                                             for i, (step, mean) in enumerate(curve, start=first)}
                     agent[ABSOLUTE] = {METRIC: [_value(run.final_return)]}
                     agents[key] = agent
                 data.setdefault(suite, {}).setdefault(task, {})[method] = agents

@@ -5,7 +5,10 @@ phases 'sweep' and 'final', of all methods (baseline and grid sweeps included), 
 agents (no finite evaluation ever) and failed runs; an agent that diverged after its best
 evaluation is scored by it and counts like any other. 'adhoc' runs never enter the bounds. Alternatively the
 paper's published bounds (``reference``: task -> (min, max)) replace the observed ones for the
-tasks they cover; other tasks keep their observed bounds (``source`` says which).
+tasks they cover; other tasks keep their observed bounds (``source`` says which). Or, to match
+marl-eval (``finals_bounds_table``, ``sweeper report --bounds finals``), the min and max over what
+``sweeper export --format marl-eval`` writes: the final agents' final returns and intermediate
+evaluations, of all methods (source 'finals'; tasks without final agents keep their observed bounds).
 
 Normalised score: ``(final_return - min) / (max - min)``, not clipped (with published bounds a
 score may fall outside [0, 1]; the optimality gap clips at 1 as rliable does).
@@ -36,6 +39,7 @@ BOUND_PHASES: tuple[str, ...] = ("sweep", "final")
 BOUNDS_COLUMNS: tuple[str, ...] = ("task", "suite", "min", "max", "source", "num_agents")
 OBSERVED = "observed"
 REFERENCE = "reference"
+FINALS = "finals"
 
 
 def bounds_table(runs: pd.DataFrame | None,
@@ -66,6 +70,37 @@ def bounds_table(runs: pd.DataFrame | None,
         order = {s: i for i, s in enumerate(ordered_suites(table["suite"].dropna()))}
         table = table.assign(_o=table["suite"].map(order)).sort_values(["_o", "task"]).drop(columns="_o")
     return table.reset_index(drop=True)
+
+
+def finals_bounds_table(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) -> pd.DataFrame:
+    """Per-task bounds as marl-eval computes them from ``sweeper export --format marl-eval``:
+    DataFrame[task, suite, min, max, source, num_agents], like ``bounds_table``.
+
+    For a task with final agents (phase 'final', not failed): the min and max over their finite
+    final returns and finite intermediate evaluations, every method's (marl-eval's
+    ``data_process_pipeline`` takes the global min and max of the metric over every step and the
+    absolute metrics of a task); source 'finals', num_agents the final agents. marl-eval divides
+    by ``max - min + 1e-6``, so its scores differ from these by a relative 1e-6 / (max - min).
+    Other tasks keep their observed bounds (``bounds_table``).
+    """
+    table = bounds_table(runs)
+    df = coerce_runs(runs)
+    finals = df[(df["phase"] == "final") & ~df["failed"] & df["task"].notna()]
+    if not len(table) or not len(finals):
+        return table
+    ev = coerce_evaluations(evaluations)
+    ev = ev[ev["run_id"].isin(finals["id"])]
+    values = pd.concat([pd.DataFrame({"task": finals["task"], "value": finals["final_return"]}),
+                        pd.DataFrame({"task": ev["run_id"].map(dict(zip(finals["id"], finals["task"]))),
+                                      "value": ev["mean_return"]})], ignore_index=True).dropna()
+    lo, hi = values.groupby("task")["value"].min(), values.groupby("task")["value"].max()
+    agents = finals.groupby("task").size()
+    use = table["task"].isin(lo.index)
+    table.loc[use, "min"] = table.loc[use, "task"].map(lo).astype(float)
+    table.loc[use, "max"] = table.loc[use, "task"].map(hi).astype(float)
+    table.loc[use, "source"] = FINALS
+    table.loc[use, "num_agents"] = table.loc[use, "task"].map(agents).astype(int)
+    return table
 
 
 def _scale(values: pd.Series, tasks: pd.Series, bounds: pd.DataFrame) -> pd.Series:
@@ -138,13 +173,15 @@ def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None =
         elif row.max == row.min:
             out.append(f"{row.task}: degenerate bounds (min = max = {row.min:g}); every score of "
                        "this task is set to 0")
-    if normalised_runs is not None and len(bounds) and (bounds["source"] == REFERENCE).any():
+    if normalised_runs is not None and len(bounds) and bounds["source"].isin([REFERENCE, FINALS]).any():
         df = normalised_runs
-        ref_tasks = set(bounds.loc[bounds["source"] == REFERENCE, "task"])
+        ref_tasks = set(bounds.loc[bounds["source"].isin([REFERENCE, FINALS]), "task"])
         scored = df[df["task"].isin(ref_tasks) & df["phase"].isin(BOUND_PHASES) & df["final_return"].notna()]
         outside = scored[(scored["normalised"] < 0) | (scored["normalised"] > 1)]
         for task, group in outside.groupby("task"):
-            out.append(f"{task}: {len(group)} agents score outside the published bounds "
+            published = (bounds.loc[bounds["task"] == task, "source"] == REFERENCE).all()
+            which = "published" if published else "final agents'"
+            out.append(f"{task}: {len(group)} agents score outside the {which} bounds "
                        f"(normalised {group['normalised'].min():.3f} to {group['normalised'].max():.3f}; not clipped)")
     return out
 
@@ -157,6 +194,10 @@ def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...]
         return "normalised to the paper's published bounds"
     if REFERENCE in sources:
         return "normalised to the paper's published bounds (observed min/max where unpublished)"
+    if sources == {FINALS}:
+        return "normalised to task min/max over the final agents (marl-eval's)"
+    if FINALS in sources:
+        return "normalised to task min/max over the final agents (marl-eval's; all agents where none)"
     return "normalised to task min/max over all agents"
 
 
@@ -165,6 +206,14 @@ def describe_bounds(bounds: pd.DataFrame) -> str:
     if not len(bounds):
         return "No tasks, so no normalisation bounds."
     n_ref = int((bounds["source"] == REFERENCE).sum())
+    n_finals = int((bounds["source"] == FINALS).sum())
+    if n_finals:
+        rest = bounds.loc[bounds["source"] != FINALS, "task"].tolist()
+        others = (f"; the other {len(rest)} ({', '.join(rest)}), without final agents, the min/max final return "
+                  "over every sweep agent of the task" if rest else "")
+        return (f"{n_finals} of {len(bounds)} tasks use the min/max over their final agents' final returns and "
+                "intermediate evaluations (all methods; failed runs excluded), the bounds marl-eval computes from "
+                f"`sweeper export --format marl-eval` (`--bounds finals`){others}.")
     suites = ", ".join(suite_label(s) for s in ordered_suites(bounds["suite"].dropna()))
     if n_ref == len(bounds):
         return f"All {n_ref} tasks ({suites}) use the paper's published min/max bounds."

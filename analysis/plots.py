@@ -2,11 +2,23 @@
 ``analysis.sensitivity`` and saving one PNG.
 
 Matplotlib is used through ``matplotlib.figure.Figure`` (no pyplot, no global backend or state),
-so the functions work headless and never leak open figures. The two exceptions draw with Optuna's
-own matplotlib visualisation module (``optuna.visualization.matplotlib``), which uses pyplot and
-its ggplot style: they run inside ``matplotlib.rc_context`` (so the style does not leak into the
-other figures) and close the figure they were given. Every method has one colour
-(``METHOD_COLOURS``) in every figure; suites carry their human-readable names.
+so the functions work headless and never leak open figures. The exceptions draw with a library's
+own pyplot-based function: Optuna's matplotlib visualisation module
+(``optuna.visualization.matplotlib``, with its ggplot style) and rliable's
+``plot_utils.plot_interval_estimates`` (which makes its own figure): they run inside
+``matplotlib.rc_context`` (so no style leaks into the other figures) and close the figure they
+drew. Every method has one colour (``METHOD_COLOURS``) in every figure; suites carry their
+human-readable names.
+
+rliable's ``plot_utils`` conventions: the performance profiles and the sample-efficiency curves are
+drawn by rliable's own ``plot_performance_profiles`` and ``plot_sample_efficiency_curve`` (on our
+axes), the per-task finals by ``plot_interval_estimates``. The aggregates figure stacks one row of
+``plot_interval_estimates``' layout per suite, which that function cannot draw into (it makes its
+own figure), so it is drawn here with the same geometry: a bar per method over its 95% interval
+(height 0.6, alpha 0.75), a black tick at the point estimate, one panel per metric with at most 4
+x ticks, no top, right or left spines, an x grid. The probability-of-improvement panels keep their
+own drawing too: rliable's ``plot_probability_of_improvement`` names X and Y on twin axes, where
+ours writes each method's point and interval beside it against the one baseline, with 0.5 marked.
 """
 
 from __future__ import annotations
@@ -24,6 +36,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import EngFormatter, MaxNLocator
+from rliable import plot_utils as rly_plots
 
 from analysis.names import (GRID_AXES, OUTER_METHODS, PARAM_LABELS, PARAM_SYMBOLS, method_label,
                             ordered_methods, suite_label)
@@ -84,6 +97,16 @@ def steps_axis(ax) -> None:
 
 # ----------------------------------------------------------------------------- aggregates
 
+BAR_HEIGHT = 0.6  # rliable's interval_height
+
+
+def _rliable_spines(ax) -> None:
+    """rliable's ``plot_interval_estimates`` look: no top, right or left spine."""
+    for side in ("top", "right", "left"):
+        ax.spines[side].set_visible(False)
+    ax.tick_params(axis="y", length=0)
+
+
 def plot_aggregates(metrics: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
                     path: str | Path) -> Path:
     """The paper's "Aggregate point estimates": one row per suite, panels median / IQM / mean /
@@ -104,15 +127,16 @@ def plot_aggregates(metrics: pd.DataFrame, suites: Sequence[str], titles: dict[s
                 if method not in rows_m.index:
                     continue
                 r = rows_m.loc[method]
-                ax.barh(y, r["upper"] - r["lower"], left=r["lower"], height=0.6,
+                ax.barh(y, r["upper"] - r["lower"], left=r["lower"], height=BAR_HEIGHT,
                         color=method_colour(method), alpha=0.75)
-                ax.vlines(r["point"], y - 0.3, y + 0.3, color="black", lw=2)
+                ax.vlines(r["point"], y - 7.5 * BAR_HEIGHT / 16, y + 6 * BAR_HEIGHT / 16, color="black", lw=2)
             ax.use_sticky_edges = False  # barh makes each bar's left end sticky: no margin there
             ax.margins(x=0.12)
             ax.set_title(METRIC_TITLES[metric], fontsize=10)
             ax.set_xlabel("Min-max normalised score")
             ax.xaxis.set_major_locator(MaxNLocator(4))
-            ax.grid(axis="x", alpha=0.3)
+            _rliable_spines(ax)
+            ax.grid(axis="x", alpha=0.25)
             ax.set_yticks(range(len(methods)), [method_label(m) for m in methods])
             ax.set_ylim(-0.6, len(methods) - 0.4)
         sub.suptitle(titles.get(suite, suite_label(suite)), fontsize=11, fontweight="bold")
@@ -149,15 +173,6 @@ def plot_probability_of_improvement(poi: pd.DataFrame, suites: Sequence[str], ti
     return _save(fig, path)
 
 
-def _method_bands(ax, data: pd.DataFrame, x: str, order: str | None = None,
-                  marker: str | None = None) -> None:
-    """One line (``point``) with its CI band (``lower``..``upper``) per method of ``data`` vs ``x``."""
-    for method in ordered_methods(data["method"]):
-        d = data[data["method"] == method].sort_values(order or x)
-        ax.plot(d[x], d["point"], color=method_colour(method), lw=2, marker=marker, ms=2.5)
-        ax.fill_between(d[x], d["lower"], d["upper"], color=method_colour(method), alpha=0.2, lw=0)
-
-
 def plot_performance_profiles(profiles: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
                               path: str | Path) -> Path:
     """Per suite, the fraction of (run, task) scores above tau, with 95% CI bands."""
@@ -165,12 +180,19 @@ def plot_performance_profiles(profiles: pd.DataFrame, suites: Sequence[str], tit
     methods = ordered_methods(profiles["method"])
     for ax, suite in zip(axes, suites):
         data = profiles[profiles["suite"] == suite]
-        _method_bands(ax, data, "tau")
+        points, cis, taus = {}, {}, None
+        for method in ordered_methods(data["method"]):
+            d = data[data["method"] == method].sort_values("tau")
+            taus = d["tau"].to_numpy(dtype=float)
+            points[method] = d["point"].to_numpy(dtype=float)
+            cis[method] = (d["lower"].to_numpy(dtype=float), d["upper"].to_numpy(dtype=float))
+        if points:
+            rly_plots.plot_performance_profiles(
+                points, taus, performance_profile_cis=cis, ax=ax, colors={m: method_colour(m) for m in points},
+                alpha=0.2, xlabel="Min-max normalised score τ", ylabel="Fraction of runs with score > τ",
+                labelsize="medium", ticklabelsize="small", wrect=5, hrect=5)
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1.02)
-        ax.set_xlabel("Min-max normalised score τ")
-        ax.set_ylabel("Fraction of runs with score > τ")
-        ax.grid(alpha=0.3)
         ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
     fig.suptitle("Performance profiles (score distributions), 95% CI bands", fontsize=11)
     _method_legend(fig, methods)
@@ -184,16 +206,56 @@ def plot_sample_efficiency(curves: pd.DataFrame, suites: Sequence[str], titles: 
     methods = ordered_methods(curves["method"])
     for ax, suite in zip(axes, suites):
         data = curves[curves["suite"] == suite]
-        _method_bands(ax, data, "step", order="eval_index", marker="o")
+        points, cis, frames = {}, {}, None
+        for method in ordered_methods(data["method"]):
+            d = data[data["method"] == method].sort_values("eval_index")
+            frames = d["step"].to_numpy(dtype=float)  # the same per suite: the mean step of each index
+            points[method] = d["point"].to_numpy(dtype=float)
+            cis[method] = (d["lower"].to_numpy(dtype=float), d["upper"].to_numpy(dtype=float))
+        if points:
+            rly_plots.plot_sample_efficiency_curve(
+                frames, points, cis, algorithms=list(points), colors={m: method_colour(m) for m in points}, ax=ax,
+                xlabel="Environment steps", ylabel="IQM normalised return", labelsize="medium",
+                ticklabelsize="small", marker="o", wrect=5, hrect=5)
         steps_axis(ax)
-        ax.set_ylabel("IQM normalised return")
-        ax.grid(alpha=0.3)
         ax.set_title(titles.get(suite, suite_label(suite)), fontsize=10)
     fig.suptitle("Sample efficiency of the final agents: IQM over runs and tasks at each intermediate "
                  "evaluation, 95% CI bands\n(x: mean env step of the evaluation over the suite's tasks)",
                  fontsize=10)
     _method_legend(fig, methods)
     return _save(fig, path)
+
+
+def plot_task_finals(table: pd.DataFrame, suite: str, title: str, path: str | Path,
+                     scale: str = "raw", metric: str = "iqm") -> Path:
+    """Per task of ``suite`` (one panel each, its own x scale), each method's IQM (``metric``) of its
+    final agents' returns with its 95% CI, by rliable's ``plot_utils.plot_interval_estimates``.
+    ``table``: ``stats.task_finals`` output; ``scale``: 'raw' or 'normalised'."""
+    import matplotlib.pyplot as plt
+
+    rows = table[(table["suite"] == suite) & (table["scale"] == scale) & (table["metric"] == metric)]
+    tasks = sorted(rows["task"].unique())
+    methods = ordered_methods(rows["method"])[::-1]  # rliable draws the first at the bottom: baseline on top
+    points, intervals = {}, {}
+    for method in methods:
+        r = rows[rows["method"] == method].set_index("task").reindex(tasks)
+        points[method_label(method)] = r["point"].to_numpy(dtype=float)
+        intervals[method_label(method)] = np.vstack([r["lower"].to_numpy(dtype=float),
+                                                     r["upper"].to_numpy(dtype=float)])
+    what = {"iqm": "IQM", "mean": "Mean"}[metric]
+    xlabel = f"{what} of the final agents' {'normalised score' if scale == 'normalised' else 'return'} (95% CI)"
+    with matplotlib.rc_context(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a method without a task: an empty bar
+        fig, _ = rly_plots.plot_interval_estimates(
+            points, intervals, metric_names=tasks, algorithms=[method_label(m) for m in methods],
+            colors={method_label(m): method_colour(m) for m in methods}, xlabel=xlabel,
+            subfigure_width=3.4, row_height=0.45, xlabel_y_coordinate=-0.25 if len(methods) > 2 else -0.5)
+        try:
+            fig.suptitle(title, y=1.0 + 0.9 / max(1, len(methods)), fontsize=13)
+            _save(fig, path)
+        finally:
+            plt.close(fig)
+    return Path(path)
 
 
 # ----------------------------------------------------------------------------- sensitivity

@@ -2,7 +2,8 @@
 offline ``index.html`` that shows them all.
 
 Partial data (no grids yet, a suite with one task, a method without finals, an empty database)
-yields what can be computed and a list of what is missing; ``write_report`` never raises. Each
+yields what can be computed and a list of what is missing (of a suite only if the storage has
+runs of it: a cartpole-only storage lacks nothing of Brax); ``write_report`` never raises. Each
 section runs on its own: should one fail unexpectedly, its error is listed in ``missing`` and the
 other sections are still written.
 """
@@ -153,7 +154,8 @@ class _Writer:
 
 def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, trials: pd.DataFrame | None,
                  out_dir: str | Path, reference_bounds: Mapping[str, tuple[float, float]] | None = None,
-                 reps: int = 2000, seed: int = 0, provenance: card.Provenance | None = None) -> ReportSummary:
+                 reps: int = 2000, seed: int = 0, provenance: card.Provenance | None = None,
+                 finals_bounds: bool = False) -> ReportSummary:
     """Write the full report into ``out_dir`` and return what was written.
 
     Files (tables at the top level, figures under ``figures/``):
@@ -165,13 +167,15 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
       bounds.csv / .md                normalisation min/max per task and their source
       diverged_finals.csv / .md       final agents per suite and method, how many diverged / failed
       metrics.csv / .md               suite, method, metric, point, lower, upper (95% CIs)
+      task_finals.csv / .md           per task (the sanity suite's too) and method: final agents, IQM and
+                                      mean of their returns with 95% CIs, raw and normalised
       performance_profiles.csv, sample_efficiency.csv   the data behind those figures
       sensitivity_{method}.csv        per task and grid point: mean, sem, seeds, diverged
       base_hyperparameters.csv / .md  frozen base PPO hyperparameters per task
       outer_hyperparameters.csv / .md optimal grid point per task and outer method
       baseline_sweep.csv              baseline trial values in trial order
       baseline_importances.csv / .md  fANOVA hyperparameter importances per task (long CSV; wide markdown)
-      figures/aggregates.png, probability_of_improvement.png, performance_profiles.png,
+      figures/aggregates.png, probability_of_improvement.png, task_finals_{suite}.png, performance_profiles.png,
         sample_efficiency.png, sensitivity_{method}.png (suite level),
         sensitivity_{method}_{suite}.png (per task), baseline_sweep_{suite}.png,
         baseline_history_{task}.png (Optuna's optimisation history, freeze marked),
@@ -181,6 +185,9 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
     provenance: what the storage records besides the tables (the studies' attributes, the workers'
       hosts) and the software versions, for the reproducibility card; None: only what the tables
       hold, with the versions installed here.
+    finals_bounds: normalise over the final agents' returns and evaluations
+      (``normalise.finals_bounds_table``: marl-eval's bounds for ``sweeper export --format
+      marl-eval``) instead of every agent's final return; ``reference_bounds`` is then ignored.
     """
     out = Path(out_dir)
     w = _Writer(out)
@@ -197,7 +204,8 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
         state["trials"] = coerce_trials(trials)
         if not len(state["runs"]):
             w.missing.append("no runs at all: the database is empty")
-        state["bounds"] = norm.bounds_table(state["runs"], reference_bounds)
+        state["bounds"] = (norm.finals_bounds_table(state["runs"], state["evaluations"]) if finals_bounds
+                           else norm.bounds_table(state["runs"], reference_bounds))
         state["normalised"] = norm.normalise(state["runs"], state["bounds"])
     w.run("input tables", prepare)
     if "normalised" not in state:
@@ -205,9 +213,15 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
         return _summary(w)
     rn, bounds = state["normalised"], state["bounds"]
 
+    def start_importances() -> None:  # fANOVA, the costliest step, fits in other processes meanwhile
+        studies = importance.rebuild_baseline_studies(state["trials"])
+        state["importances"] = (studies, importance.PendingImportances(studies, seed))
+    w.run("hyperparameter importances", start_importances)
     suites: dict[str, SuiteScores] = {}
     w.run("score matrices", lambda: suites.update(_scores(w, rn)))
-    w.run("aggregate metrics", lambda: _aggregate_section(w, suites, bounds, reps, seed))
+    aggregate = w.section("Aggregate performance")
+    w.run("aggregate metrics", lambda: _aggregate_section(w, aggregate, rn, suites, bounds, reps, seed))
+    w.run("per-task finals", lambda: _task_finals_section(w, aggregate, rn, bounds, reps, seed))
     w.run("reproducibility card", lambda: _card_section(w, rn, state["trials"], provenance))
     w.run("normalisation bounds", lambda: _bounds_section(w, rn, bounds))
     w.run("performance profiles", lambda: _profile_section(w, suites, bounds, reps, seed))
@@ -215,7 +229,7 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
     points: dict[str, pd.DataFrame] = {}
     w.run("sensitivity plots", lambda: _sensitivity_section(w, rn, bounds, points))
     w.run("hyperparameter tables", lambda: _hyperparameter_section(w, rn, state["trials"], points))
-    w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"], seed))
+    w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"], seed, state.get("importances")))
     w.run("per-task final curves", lambda: _final_curves_section(w, rn, state["evaluations"]))
     _write_index(w, reps, seed)
     return _summary(w)
@@ -273,8 +287,14 @@ def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
             markdown=tables.markdown_table(diverged), title="Diverged and unscored final agents")
 
 
+def _present_suites(rn: pd.DataFrame) -> list[str]:
+    """The aggregated suites with any run in the storage: the only ones whose gaps are "missing"."""
+    present = set(rn["suite"].dropna())
+    return [s for s in AGGREGATE_SUITES if s in present]
+
+
 def _scores(w: _Writer, rn: pd.DataFrame) -> dict[str, SuiteScores]:
-    suites = all_suite_scores(rn, AGGREGATE_SUITES)
+    suites = all_suite_scores(rn, _present_suites(rn))
     for ss in suites.values():
         w.missing.extend(ss.missing)
         w.notes.extend(ss.notes)
@@ -296,12 +316,18 @@ def _suite_title(ss: SuiteScores, bounds: pd.DataFrame, short: bool = False) -> 
     return f"{suite_label(ss.suite)}: {tasks} ({', '.join(ss.tasks)}) × {ss.num_runs} final seeds, {label}"
 
 
-def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame,
-                       reps: int, seed: int) -> None:
-    sec = w.section("Aggregate performance", "Per-suite rliable aggregates of the final agents' min/max "
-                    f"normalised scores, 95% stratified-bootstrap confidence intervals ({reps} replications, seed "
-                    f"{seed}). {norm.describe_bounds(bounds)} An unscored final agent scores 0 (its task's minimum); "
-                    "the sanity suite (cartpole) is not aggregated.")
+def _aggregate_section(w: _Writer, sec: _Section, rn: pd.DataFrame, suites: dict[str, SuiteScores],
+                       bounds: pd.DataFrame, reps: int, seed: int) -> None:
+    sec.intro = ("Per-suite rliable aggregates of the final agents' min/max normalised scores, and each "
+                 "method's final agents per task (every task, the sanity suite's included), 95% "
+                 f"stratified-bootstrap confidence intervals ({reps} replications, seed {seed}). "
+                 f"{norm.describe_bounds(bounds)} An unscored final agent scores 0 (its task's minimum); the "
+                 "sanity suite (cartpole) is not aggregated.")
+    if not _present_suites(rn):
+        names = ", ".join(suite_label(s) for s in AGGREGATE_SUITES)
+        sec.blocks.append(_Block("text", f"No run of an aggregated suite ({names}) is in this storage, so there "
+                                 "are no suite aggregates; the final agents of its tasks are in the per-task table "
+                                 "below."))
     agg = stats.aggregates(suites.values(), reps=reps, seed=seed)
     poi = stats.probability_of_improvement(suites.values(), reps=reps, seed=seed)
     for suite, ss in suites.items():
@@ -315,7 +341,7 @@ def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.Da
         w.figure(sec, "aggregates.png", "Aggregate point estimates (median, IQM, mean, optimality gap) per "
                  "suite; bars are 95% CIs, ticks the point estimates.",
                  lambda p: plots.plot_aggregates(agg, order, {s: _suite_title(suites[s], bounds) for s in order}, p))
-    else:
+    elif _present_suites(rn):
         w.missing.append("no suite has final agents: no aggregate metrics")
     if len(poi):
         order = [s for s in ordered_suites(poi["suite"])]
@@ -324,9 +350,33 @@ def _aggregate_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.Da
                  "over tasks), 95% CIs.",
                  lambda p: plots.plot_probability_of_improvement(
                      poi, order, {s: _suite_title(suites[s], bounds, short=True) for s in order}, p))
-    w.table(sec, "metrics", metrics, "For probability_of_improvement, method is the outer method compared "
+    shown = sec if _present_suites(rn) else None  # the file always; the page only where a suite could have some
+    w.table(shown, "metrics", metrics, "For probability_of_improvement, method is the outer method compared "
             "against the baseline.", markdown=tables.metrics_markdown(metrics),
             title="All aggregate metrics, with 95% CIs")
+
+
+def _task_finals_section(w: _Writer, sec: _Section, rn: pd.DataFrame, bounds: pd.DataFrame,
+                         reps: int, seed: int) -> None:
+    table = stats.task_finals(rn, bounds, reps=reps, seed=seed)
+    if not len(table):
+        if len(rn):
+            w.missing.append("no final agents of any task: no per-task finals (`sweeper final --task TASK`)")
+        return
+    for suite in ordered_suites(table["suite"]):
+        tasks = table.loc[table["suite"] == suite, "task"].nunique()
+        w.figure(sec, f"task_finals_{suite}.png", f"{suite_label(suite)}: IQM of each method's final agents' raw "
+                 "returns per task (one panel per task, its own scale); bars are 95% CIs, ticks the point estimates "
+                 "(rliable's plot_interval_estimates).",
+                 lambda p, suite=suite, tasks=tasks: plots.plot_task_finals(
+                     table, suite, f"Final agents per task, {suite_label(suite)}: {_count(tasks, 'task')}", p))
+    wide = tables.task_finals_wide(table)
+    w.table(sec, "task_finals", table, "Per task and method, its final agents (failed runs left out; an unscored "
+            "one counts as the task's minimum): IQM and mean of their final returns with 95% stratified-bootstrap "
+            "CIs, raw and normalised by the task's bounds. The CSV is long: suite, task, method, agents, unscored, "
+            "scale (raw | normalised), metric (iqm | mean), point, lower, upper.",
+            markdown=tables.task_finals_markdown(table), show=wide, title="Final agents per task and method",
+            unfolded=not _present_suites(rn))
 
 
 def _profile_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.DataFrame, reps: int, seed: int) -> None:
@@ -446,7 +496,10 @@ def _failed_trial_notes(trials: pd.DataFrame) -> list[str]:
             for name, n in failed.items()]
 
 
-def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, seed: int = 0) -> None:
+def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, seed: int = 0,
+                      started: tuple[dict, importance.PendingImportances] | None = None) -> None:
+    """``started``: the rebuilt studies and their importances under way (``write_report``); None:
+    rebuilt and computed here."""
     w.notes.extend(_failed_trial_notes(trials))
     sweep = sensitivity.baseline_sweep(trials, rn)
     if not len(sweep):
@@ -457,8 +510,11 @@ def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, seed: 
                     f"fANOVA hyperparameter importances (Optuna's FanovaImportanceEvaluator, seed {seed}, on the "
                     "completed trials; they sum to 1 per task), from the studies rebuilt in memory from the trials.")
     w.table(None, "baseline_sweep", sweep, "")
-    studies = importance.rebuild_baseline_studies(trials)
-    table, skipped = importance.param_importances(studies, seed=seed)
+    studies, pending = started if started is not None else (None, None)
+    if pending is None:
+        studies = importance.rebuild_baseline_studies(trials)
+        pending = importance.PendingImportances(studies, seed, workers=1)
+    table, skipped = pending.result()
     freezes = importance.freeze_points(trials)
     suite_of = dict(zip(sweep["task"], sweep["suite"].fillna("unknown")))
     for task in sorted(set(suite_of) - set(studies)):
@@ -466,6 +522,7 @@ def _baseline_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, seed: 
                          "optimisation history and no hyperparameter importances")
     for task, reason in skipped.items():
         w.missing.append(f"{task}: {reason}, so no hyperparameter importances")
+        sec.blocks.append(_Block("text", f"{task}: no hyperparameter importance chart: {reason}."))
     for task, rebuilt in studies.items():
         if rebuilt.dropped and rebuilt.complete:  # none kept: the importances' missing line says so
             w.notes.append(f"{task}/baseline: {rebuilt.dropped} completed trials without parameters of the search "

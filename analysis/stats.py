@@ -29,7 +29,8 @@ import pandas as pd
 from rliable import library as rly
 from rliable import metrics
 
-from analysis.names import BASELINE, OUTER_METHODS, suite_label
+from analysis.frames import coerce_runs
+from analysis.names import BASELINE, OUTER_METHODS, ordered_methods, ordered_suites, suite_label
 from analysis.scores import SuiteScores
 
 CONFIDENCE = 0.95
@@ -238,3 +239,66 @@ def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.
     if not frames:
         return pd.DataFrame(columns=columns), notes
     return pd.concat(frames, ignore_index=True), notes
+
+
+TASK_FINALS_COLUMNS: tuple[str, ...] = ("suite", "task", "method", "agents", "unscored", "scale", "metric",
+                                        "point", "lower", "upper")
+TASK_METRICS: tuple[str, ...] = ("iqm", "mean")
+SCALES: tuple[str, ...] = ("raw", "normalised")
+
+
+def _iqm_and_mean(scores: np.ndarray) -> np.ndarray:
+    flat = np.asarray(scores, dtype=float).reshape(-1, 1)
+    return np.array([iqm_columns(flat)[0], flat.mean()])
+
+
+def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int = 2000,
+                seed: int = 0) -> pd.DataFrame:
+    """Per task and method, the IQM and mean of its final agents' returns, with 95% stratified-
+    bootstrap CIs (rliable's, one (num_agents x 1) score matrix each), raw and normalised.
+
+    Every task with final agents is covered, the sanity suite's included, and every final agent
+    of a task and method that did not fail (no truncation to a common number of seeds: each
+    estimate stands alone). An unscored final agent (no finite evaluation ever) counts as the
+    task's minimum (``bounds``' min; normalised 0), as in the aggregates. The normalised rows are
+    the raw ones mapped through the task's bounds, ``(x - min) / (max - min)`` (IQM, mean and
+    bootstrap percentiles all commute with that map; degenerate bounds give 0, unknown ones NaN).
+
+    Args:
+        normalised_runs: ``normalise.normalise`` output (any phases; only 'final' rows are used).
+        bounds: ``normalise.bounds_table`` (or ``finals_bounds_table``) output.
+
+    Returns:
+        DataFrame[suite, task, method, agents, unscored, scale ('raw' | 'normalised'), metric
+        ('iqm' | 'mean'), point, lower, upper], ordered by suite, task, method, scale, metric.
+    """
+    df = coerce_runs(normalised_runs)
+    finals = df[(df["phase"] == "final") & ~df["failed"] & df["task"].notna() & df["method"].notna()]
+    by_task = bounds.set_index("task") if len(bounds) else pd.DataFrame(columns=["min", "max"])
+    rows = []
+    suites = finals["suite"].where(finals["suite"].notna(), "unknown")
+    for suite in ordered_suites(suites):
+        of_suite = finals[suites == suite]
+        for task in sorted(of_suite["task"].unique()):
+            of_task = of_suite[of_suite["task"] == task]
+            lo = float(by_task.at[task, "min"]) if task in by_task.index else np.nan
+            hi = float(by_task.at[task, "max"]) if task in by_task.index else np.nan
+            for method in ordered_methods(of_task["method"]):
+                group = of_task[of_task["method"] == method]
+                raw = group["final_return"].to_numpy(dtype=float)
+                unscored = int(np.isnan(raw).sum())
+                raw = np.where(np.isnan(raw), lo, raw)
+                if np.isfinite(raw).all():
+                    point, lower, upper = interval_estimate(raw.reshape(-1, 1), _iqm_and_mean, reps, seed,
+                                                            str(suite), str(task), method, "task-finals")
+                else:  # no bounds to count an unscored agent by: nothing to estimate
+                    point = lower = upper = np.full(len(TASK_METRICS), np.nan)
+                span = hi - lo
+                for scale in SCALES:
+                    for i, metric in enumerate(TASK_METRICS):
+                        values = np.array([point[i], lower[i], upper[i]])
+                        if scale == "normalised":
+                            values = (values - lo) / span if span > 0 else (
+                                np.zeros(3) if span == 0 and np.isfinite(values).all() else np.full(3, np.nan))
+                        rows.append((suite, task, method, len(group), unscored, scale, metric, *map(float, values)))
+    return pd.DataFrame(rows, columns=list(TASK_FINALS_COLUMNS))

@@ -6,6 +6,8 @@
   hyperparameters per task for each outer-PPO method").
 * ``metrics_table``: aggregates and probabilities of improvement in one long table with columns
   exactly ``suite, method, metric, point, lower, upper``.
+* ``task_finals_wide`` / ``task_finals_markdown``: ``stats.task_finals`` (each method's final agents
+  per task, IQM and mean with 95% CIs) as one row per task and method.
 """
 
 from __future__ import annotations
@@ -203,6 +205,47 @@ def metrics_markdown(metrics: pd.DataFrame) -> str:
         headers = ["Method", "Median", "IQM", "Mean", "Optimality gap", "P(method > baseline)"]
         out.append(f"### {suite_label(suite)}\n\n" + markdown_table(pd.DataFrame(table), headers=headers))
     return "\n".join(out) if out else "No aggregate metrics (no suite has final agents of any method).\n"
+
+
+def _interval(point: float, lower: float, upper: float, fmt: str) -> str:
+    if not np.isfinite(point):
+        return ""
+    return f"{fmt.format(point)} [{fmt.format(lower)}, {fmt.format(upper)}]"
+
+
+TASK_FINALS_HEADERS: tuple[str, ...] = ("Suite", "Task", "Method", "Agents", "IQM [95% CI]", "Mean [95% CI]",
+                                        "Normalised IQM [95% CI]", "Normalised mean [95% CI]")
+
+
+def task_finals_wide(table: pd.DataFrame) -> pd.DataFrame:
+    """``stats.task_finals`` output as one row per task and method: suite and method labels, the
+    number of final agents (with how many never scored), and 'point [lower, upper]' for the raw
+    IQM and mean (4 significant digits) and the normalised ones (3 decimals)."""
+    rows = []
+    keys = ["suite", "task", "method"]
+    for (suite, task, method), group in table.groupby(keys, sort=False):
+        r = group.set_index(["scale", "metric"])
+        cell = lambda scale, metric, fmt: _interval(*(float(r.at[(scale, metric), c])  # noqa: E731
+                                                      for c in ("point", "lower", "upper")), fmt)
+        agents = int(group["agents"].iloc[0])
+        unscored = int(group["unscored"].iloc[0])
+        rows.append([suite_label(suite), task, method_label(method),
+                     f"{agents}" + (f" ({unscored} unscored)" if unscored else ""),
+                     cell("raw", "iqm", "{:.4g}"), cell("raw", "mean", "{:.4g}"),
+                     cell("normalised", "iqm", "{:.3f}"), cell("normalised", "mean", "{:.3f}")])
+    return pd.DataFrame(rows, columns=list(TASK_FINALS_HEADERS))
+
+
+def task_finals_markdown(table: pd.DataFrame) -> str:
+    """One markdown table per suite of ``task_finals_wide``."""
+    wide = task_finals_wide(table)
+    if not len(wide):
+        return "No final agents.\n"
+    out = []
+    for suite in wide["Suite"].drop_duplicates():
+        rows = wide[wide["Suite"] == suite].drop(columns="Suite")
+        out.append(f"### {suite}\n\n" + markdown_table(rows))
+    return "\n".join(out)
 
 
 def outer_markdown(optimal: pd.DataFrame) -> str:

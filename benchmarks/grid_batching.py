@@ -160,7 +160,7 @@ def run_processes(args: argparse.Namespace, points: list[float]) -> dict:
             out = os.path.join(tmp, f"{i}.json")
             cmd = [str(SWEEPER), "train", "--task", args.task, "--method", "outer-lr", "--set",
                    f"outer_lr={points[i]!r}", "--seeds", str(args.seeds), "--seed", str(args.seeds * i),
-                   "--preset", args.preset, "--no-record", "--quiet", "--json", out]
+                   "--preset", args.preset, "--no-record", "--quiet", "--out", out]
             start = time.perf_counter()
             proc = subprocess.run(cmd, env=child_env(extra), capture_output=True, text=True, cwd=tmp)
             wall = time.perf_counter() - start

@@ -14,7 +14,7 @@ run() {  # task method
   [ -f "$out/$name.json" ] && { echo "$name: done already"; return; }
   echo "$name: start $(date -u +%FT%TZ)"
   /usr/bin/time -f "$name: %e s wall" .venv/bin/sweeper train --task "$1" --method "$2" --hparams paper --preset paper \
-    --seeds 2 --seed 21 --no-record --quiet --checkpoint "$out/$name.ckpt.npz" --json "$out/$name.json"
+    --seeds 2 --seed 21 --no-record --quiet --checkpoint "$out/$name.ckpt.npz" --out "$out/$name.json"
 }
 for row in ${REPRO_TASKS:-hopper:baseline hopper:outer-lr breakout:baseline}; do
   run "${row%%:*}" "${row##*:}"

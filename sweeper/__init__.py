@@ -8,6 +8,7 @@ Wings, each a subpackage, importing only downwards (``tests/test_layers.py`` che
     (the typer app)  (baseline .. finals)  (plan) (jobs, runner)  (storage, leases)
 
 Top-level modules, used by every wing: ``errors`` (the CLI's exit codes), ``config`` (a run's
-configuration resolved from ``studies``), ``cli`` (the old entry point, kept for installs made
-before the wings).
+configuration resolved from ``studies``); and at the commands' level (importing what they may): ``cli``
+(the old entry point, kept for installs made before the wings) and ``api`` (the Python API: the
+commands' work without the printing).
 """

@@ -68,6 +68,17 @@ def get_method(name: str) -> str:
         raise UsageError(e.args[0]) from None
 
 
+def _check_name(name: str, task: TaskSpec, allowed: set[str]) -> H.HParamSpec:
+    """The spec of an overridden hyperparameter; unknown names and ones that do not apply to ``task`` are errors."""
+    if name not in H.BY_NAME:
+        raise UsageError(f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite, task.name))}")
+    if name not in allowed:
+        spec = H.BY_NAME[name]
+        where = ", ".join(spec.tasks) if spec.tasks else f"{', '.join(spec.suites or ())} tasks"
+        raise UsageError(f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {where}")
+    return H.BY_NAME[name]
+
+
 def parse_sets(items: Iterable[str], task: TaskSpec) -> dict[str, Any]:
     """Parse ``name=value`` strings; unknown names, bad values or inapplicable ones are errors."""
     out: dict[str, Any] = {}
@@ -76,14 +87,24 @@ def parse_sets(items: Iterable[str], task: TaskSpec) -> dict[str, Any]:
         if "=" not in item:
             raise UsageError(f"--set {item!r} is not name=value; names: {', '.join(sorted(allowed))}")
         name, text = (s.strip() for s in item.split("=", 1))
-        if name not in H.BY_NAME:
-            raise UsageError(f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite, task.name))}")
-        if name not in allowed:
-            spec = H.BY_NAME[name]
-            where = ", ".join(spec.tasks) if spec.tasks else f"{', '.join(spec.suites or ())} tasks"
-            raise UsageError(f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {where}")
+        spec = _check_name(name, task, allowed)
         try:
-            out[name] = H.BY_NAME[name].parse(text)
+            out[name] = spec.parse(text)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+    return out
+
+
+def check_sets(overrides: Mapping[str, Any], task: TaskSpec) -> dict[str, Any]:
+    """``parse_sets`` for overrides given as a mapping name -> value (``sweeper.api.train``), with
+    the same messages: a string value is parsed as ``--set name=value`` would parse it, any other
+    is validated as it is (``0.5``, ``True``, ``64``)."""
+    out: dict[str, Any] = {}
+    allowed = {h.name for h in H.applicable(task.suite, task.name)}
+    for name, value in overrides.items():
+        spec = _check_name(str(name), task, allowed)
+        try:
+            out[spec.name] = spec.parse(value) if isinstance(value, str) else spec.validate(value)
         except ValueError as e:
             raise UsageError(str(e)) from None
     return out

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("agents", "analysis", "db", "studies", "sweeper")
 
 # sweeper's wings, highest first: a wing imports only wings below it (and its own modules);
-# the top-level modules (errors, config, the cli shim) sit where the table says
+# the top-level modules (errors, config, the cli shim, the Python API) sit where the table says
 WINGS = ("commands", "stages", "cost", "execution", "state")
 MAY_IMPORT = {
     "commands": {"commands", "stages", "cost", "execution", "state", "top"},
@@ -111,7 +111,7 @@ def _wing(module: str) -> str | None:
     parts = module.split(".")
     if parts[0] != "sweeper":
         return None
-    if module == "sweeper.cli":  # the old entry point: it only hands over to the commands
+    if module in ("sweeper.cli", "sweeper.api"):  # the old entry point, and the Python API: beside the commands
         return "commands"
     return parts[1] if len(parts) >= 2 and parts[1] in WINGS else "top"
 
@@ -158,6 +158,22 @@ def test_jax_only_in_agents_and_sql_only_in_db(library, allowed):
            if any(m == library or m.startswith(library + ".") for m in names(path, name))
            and not (name + ".").startswith(allowed) and name not in allowed]
     assert not bad, f"{library} imported by {bad}"
+
+
+def test_the_python_api_never_prints():
+    """``sweeper.api`` reports through return values and ``warnings``: no print, no console of the commands."""
+    path = ROOT / "sweeper" / "api.py"
+    tree = ast.parse(path.read_text(), str(path))
+    prints = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
+              and isinstance(n.func, ast.Name) and n.func.id == "print"]
+    assert not prints, f"print() in sweeper/api.py at lines {prints}"
+    streams = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Attribute) and n.attr in ("stdout", "stderr")]
+    assert not streams, f"sys.stdout / sys.stderr in sweeper/api.py at lines {streams}"
+    consoles = sorted(m for m in imports_of(path, "sweeper.api") if not isinstance(m, tuple)
+                      and m.startswith("sweeper.commands.console"))
+    consoles += sorted(m[0] for m in imports_of(path, "sweeper.api") if isinstance(m, tuple)
+                       and m[0].startswith("sweeper.commands.console"))
+    assert not consoles, consoles
 
 
 def test_sweeper_keeps_at_most_8_top_level_modules_and_its_wings_say_what_they_import():

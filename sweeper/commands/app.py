@@ -49,6 +49,12 @@ CHUNK_HELP = ("grid points (x4 seeds) trained together in one compiled program; 
 LOG_FORMAT_HELP = ("text: bars on a terminal, otherwise (a batch job's log) one line per finished trial, point or "
                    "chunk of finals | json: one JSON object per event (study, kind, done, total, value, elapsed_s, eta_s)")
 PRESET_HELP = "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
+DEFAULT_PRESET_HELP = PRESET_HELP + " (default paper; not given, a run over an hour on this machine asks first, see --yes)"
+PRUNER_HELP = ("stop bad trials early at an evaluation (Optuna's MedianPruner or HyperbandPruner; they end "
+               "PRUNED, their agents not stored, and --trials still counts COMPLETE ones); recorded with the study. "
+               "Default none, as in the paper")
+YES_HELP = ("start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
+            "terminal such a run is refused without --yes)")
 
 
 @app.command()
@@ -66,7 +72,8 @@ def train(
         "(the best of its first 500 baseline trials, the outer methods' base, not the final baseline, which the "
         "paper does not publish; values rounded as printed, e.g. gamma 1.00) plus the method's published optimum",
     ),
-    json_path: Optional[str] = typer.Option(None, "--json", help="write the results as JSON to this path"),
+    json_path: Optional[str] = typer.Option(None, "--out", help="also write the results as JSON to this file"),
+    as_json: bool = typer.Option(False, "--json", help="print the results as one JSON document on stdout (no table)"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
     storage: Optional[str] = typer.Option(None, "--storage", help="where the agents are recorded (phase 'adhoc'); " + "default data/sweeps.db or $SWEEPER_STORAGE"),
     record: bool = typer.Option(True, "--record/--no-record", help="record the agents in the results database"),
@@ -77,15 +84,16 @@ def train(
     """Train N agents of one configuration and print their final absolute returns."""
     from sweeper.commands.train import run_train
 
-    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record, checkpoint)
+    run_train(task, method, preset, timesteps, seeds, seed, set_, hparams, json_path, quiet, storage, record, checkpoint,
+              as_json=as_json)
 
 
 @app.command()
-def tasks() -> None:
+def tasks(as_json: bool = typer.Option(False, "--json", help="one JSON list of the tasks on stdout")) -> None:
     """List every task: suite, environment id, observation and action shapes, network, time limit."""
     from sweeper.commands.tasks import run_tasks
 
-    run_tasks()
+    run_tasks(as_json)
 
 
 
@@ -95,16 +103,18 @@ def baseline(
     task: str = typer.Option(..., "--task", help=TASK_HELP),
     trials: int = typer.Option(600, "--trials", help="target number of COMPLETE trials (re-running resumes, never exceeds it)"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
-    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help=DEFAULT_PRESET_HELP),
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed (also seeds the agents' seeds)"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every trial, e.g. hidden_size=64"),
     max_failures: Optional[int] = typer.Option(
         None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
         "default: the target"),
+    pruner: str = typer.Option("none", "--pruner", metavar="none|median|hyperband", help=PRUNER_HELP),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
+    yes: bool = typer.Option(False, "--yes", help=YES_HELP),
 ) -> None:
     """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
 
@@ -112,7 +122,8 @@ def baseline(
     together they stop at exactly --trials COMPLETE trials."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures, workers, prefetch)
+    sweep_cmds.baseline(task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures, workers, prefetch,
+                        yes=yes, pruner=pruner)
 
 
 @app.command()
@@ -130,6 +141,7 @@ def grid(
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
+    yes: bool = typer.Option(False, "--yes", help=YES_HELP),
 ) -> None:
     """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
 
@@ -137,7 +149,8 @@ def grid(
     returns when the whole grid is done."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, P.View(quiet, log_format), seed, with_zero, workers)
+    sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, P.View(quiet, log_format), seed, with_zero, workers,
+                    yes=yes)
 
 
 @app.command()
@@ -152,6 +165,7 @@ def final(
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
+    yes: bool = typer.Option(False, "--yes", help=YES_HELP),
 ) -> None:
     """Train each method's best configuration with fresh seeds (phase 'final').
 
@@ -159,13 +173,14 @@ def final(
     with the study, and topping finals up with another one is refused."""
     from sweeper.commands import sweep as sweep_cmds
 
-    sweep_cmds.final(task, method, seeds, trials, storage, preset, P.View(quiet, log_format), allow_partial, workers)
+    sweep_cmds.final(task, method, seeds, trials, storage, preset, P.View(quiet, log_format), allow_partial, workers,
+                     yes=yes)
 
 
 @app.command()
 def pipeline(
     task: str = typer.Option(..., "--task", help=TASK_HELP),
-    preset: str = typer.Option("paper", "--preset", help=PRESET_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help=DEFAULT_PRESET_HELP),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     trials: Optional[int] = typer.Option(None, "--trials", help="baseline trials (default: the preset's, paper 600)"),
     freeze_at: Optional[int] = typer.Option(None, "--freeze-at", help="freeze point (default: the preset's, paper 500)"),
@@ -174,17 +189,21 @@ def pipeline(
     seed: int = typer.Option(0, "--seed", help="TPE sampler seed"),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
+    pruner: str = typer.Option("none", "--pruner", metavar="none|median|hyperband", help="baseline: " + PRUNER_HELP),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
+    yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+    as_json: bool = typer.Option(False, "--json", help="end with one JSON document on stdout: per stage the trials, "
+                                 "best values and final seeds (no summary lines)"),
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, P.View(quiet, log_format), max_failures, with_zero,
-                        workers, prefetch)
+                        workers, prefetch, yes=yes, as_json=as_json, pruner=pruner)
 
 
 @app.command()
@@ -233,19 +252,22 @@ def export_(
         "SQLite storages are always exported from a consistent snapshot"),
     format_: str = typer.Option(
         "sqlite", "--format", help="sqlite: the Optuna studies and results tables, for `sweeper import` | "
-        "marl-eval: the final agents as marl-eval / Stoix JSON for rliable (metric mean_episode_return)"),
+        "marl-eval: the final agents as marl-eval / Stoix JSON for rliable (metric episode_return; "
+        "`report --bounds finals` gives marl-eval's numbers)"),
+    as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON document on stdout"),
 ) -> None:
     """Write one SQLite file with the Optuna studies and the results tables, to share (or, with
     --format marl-eval, the final agents' evaluations as marl-eval JSON)."""
     from sweeper.commands.transfer import run_export
 
-    run_export(out, task, storage, while_running, format_)
+    run_export(out, task, storage, while_running, format_, as_json)
 
 
 @app.command("import")
 def import_(
     path: str = typer.Argument(..., help="a file made by `sweeper export`, or a plain Optuna SQLite storage"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON document on stdout"),
 ) -> None:
     """Merge a shared sweep file into the current storage (importing twice adds nothing).
 
@@ -253,21 +275,25 @@ def import_(
     another group under one of your study names is refused."""
     from sweeper.commands.transfer import run_import
 
-    run_import(path, storage)
+    run_import(path, storage, as_json)
 
 
 @app.command()
 def report(
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     out: str = typer.Option("reports", "--out", help="output directory"),
-    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task | paper: the paper's published bounds"),
+    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task | paper: the paper's published bounds | "
+                                "finals: min/max over the final agents' returns and evaluations, as marl-eval "
+                                "normalises `export --format marl-eval`"),
     reps: int = typer.Option(2000, "--reps", help="bootstrap repetitions for confidence intervals"),
     seed: int = typer.Option(0, "--seed", help="bootstrap random seed"),
+    as_json: bool = typer.Option(False, "--json", help="print what was written (figures, tables, missing, notes, "
+                                 "the output directory) as one JSON document on stdout"),
 ) -> None:
     """The paper's analysis (rliable aggregates, probability of improvement, profiles, sensitivity, tables)."""
     from sweeper.commands.report import run_report
 
-    run_report(storage, out, bounds, reps, seed)
+    run_report(storage, out, bounds, reps, seed, as_json=as_json)
 
 
 def _check_environment() -> None:

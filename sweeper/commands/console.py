@@ -1,11 +1,16 @@
-"""Progress display for long commands on stderr: rich bars on a terminal, and for batch jobs
-(Slurm, nohup, CI: stderr not a terminal) one plain line per finished unit, or one JSON object
-per event with ``--log-format json`` (:class:`UnitLog`)."""
+"""Where a command's output goes, one rule for every command: data (result tables, summaries,
+``--json`` documents) on stdout (``out``, ``data``, ``table``, ``document``), diagnostics and
+progress on stderr (``console``, ``line``).
+
+Progress of long commands: rich bars on a terminal, and for batch jobs (Slurm, nohup, CI: stderr
+not a terminal) one plain line per finished unit, or one JSON object per event with
+``--log-format json`` (:class:`UnitLog`)."""
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import sys
@@ -16,16 +21,72 @@ from typing import Callable, Iterator, TextIO
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
 
 from sweeper.errors import UsageError
 
 console = Console(stderr=True)
+"""Diagnostics and progress: stderr."""
+out = Console()
+"""Data: stdout (rich finds the file when printing, so a redirected or captured stdout is used)."""
 
 
 def line(text: str) -> None:
     """One line of a command's progress on stderr; off a terminal printed whole (no wrapping at 80
     columns, no cut), since a batch log is read later and searched line by line."""
     console.print(text, highlight=False, soft_wrap=not is_tty())
+
+
+def data(text: str) -> None:
+    """One line of a command's result on stdout (rich markup allowed); off a terminal printed
+    whole, so that a pipe or a file gets it as one line."""
+    out.print(text, highlight=False, soft_wrap=not out.is_terminal)
+
+
+def table(t: Table) -> None:
+    """A result table on stdout, never cut: at the console's width (a terminal's, else ``COLUMNS``
+    or 80) when it fits, else as wide as it needs (the terminal then wraps long lines, but no
+    cell loses characters to an ellipsis)."""
+    need = Console(width=10_000).measure(t).maximum
+    if need <= out.width:
+        out.print(t)
+        return
+    Console(file=out.file, width=need, highlight=False, force_terminal=out.is_terminal,
+            color_system=out.color_system).print(t)
+
+
+def document(doc: object) -> None:
+    """One JSON document on stdout (``--json``; nothing else goes there), strict JSON: a NaN or an
+    infinity becomes null, a numpy value its Python one, anything else json cannot write its text."""
+    sys.stdout.write(json.dumps(_strict(doc), indent=1, allow_nan=False) + "\n")
+    sys.stdout.flush()
+
+
+def _strict(value: object) -> object:
+    if isinstance(value, dict):
+        return {str(k): _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, (int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    tolist = getattr(value, "tolist", None)  # numpy scalars and arrays
+    if callable(tolist):
+        return _strict(tolist())
+    return str(value)
+
+
+@contextlib.contextmanager
+def data_to_stderr(enabled: bool = True) -> Iterator[None]:
+    """While a ``--json`` command works, anything printed on stdout (a library's print) goes to
+    stderr instead, so that stdout holds only the document printed after the block."""
+    if not enabled:
+        yield
+        return
+    with contextlib.redirect_stdout(sys.stderr):
+        yield
+
 
 LOG_FORMATS: tuple[str, ...] = ("text", "json")
 HEARTBEAT_SECONDS = float(os.environ.get("SWEEPER_LOG_EVERY", "300"))
@@ -72,7 +133,7 @@ class UnitLog:
 
     A unit is what a stage counts: a baseline trial, a grid point, a final agent (finals are
     claimed in chunks of seeds; their line counts agents). Fields of every event: ``study``,
-    ``kind`` ('trial' | 'point' | 'final' | 'training'), ``done`` and ``total`` (the stage's count
+    ``kind`` ('trial' | 'point' | 'final' | 'training' | 'pruned'), ``done`` and ``total`` (the stage's count
     after this unit, all commands together), ``value`` (the unit's mean final return over its
     agents; for 'training', the best evaluation so far, with ``unit`` (the batch) and ``step``), ``elapsed_s`` (since this stage began in
     this command) and ``eta_s`` (the rest at this command's rate; null before its first unit).
@@ -101,6 +162,9 @@ class UnitLog:
             what = {"final": "final agents"}.get(event["kind"], event["kind"] + "s")
             if event["kind"] == "training":
                 what = f"{_plain(event['unit'])[len(event['study']):].lstrip(': ')} training, done"
+            elif event["kind"] == "pruned":
+                what = (f"{_plain(event['unit'])[len(event['study']):].lstrip(': ')} pruned after evaluation "
+                        f"{event['segment']}/{event['segments']}, done")
             out.write(f"{_plain(event['study'])} {what} {event['done']}/{event['total']}:{step}{value} "
                       f"elapsed {clock(event['elapsed_s'])} eta {clock(event['eta_s'])}\n")
         out.flush()
@@ -122,6 +186,15 @@ class UnitLog:
             elapsed, eta = self._times(done, f["total"])
             self._emit({"study": u["study"], "kind": u["kind"], "done": done, "total": f["total"],
                         "value": u["value"], "elapsed_s": elapsed, "eta_s": eta})
+
+    def pruned(self, f: dict, done: int | None, total: int | None) -> None:
+        """A trial was pruned (a "pruned" event, ``--pruner``): kind 'pruned', with ``unit`` (the
+        batch), ``segment`` and ``segments`` (the evaluations it trained, of its budget's)."""
+        elapsed, eta = self._times(done or 0, total or 0)
+        unit = f.get("label") or self.label
+        self._emit({"study": unit.split(" ")[0].rstrip(":"), "unit": unit, "kind": "pruned", "done": done or 0,
+                    "total": total or 0, "value": None, "segment": f.get("segment", 0),
+                    "segments": f.get("segments", 0), "elapsed_s": elapsed, "eta_s": eta})
 
     def training(self, f: dict, done: int | None, total: int | None) -> None:
         """An evaluation interval ended (a "segment" event): a heartbeat if the log was quiet long enough."""

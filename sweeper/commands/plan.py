@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Sequence
 
@@ -39,10 +38,9 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
-    def say(name: str) -> None:
-        if not as_json:
-            P.console.print(f"calibrating {name} on this machine (one small program, once per host; "
-                            "cached)...", highlight=False)
+    def say(name: str) -> None:  # on stderr, --json or not: stdout gets only the plan
+        P.console.print(f"calibrating {name} on this machine (one small program, once per host; "
+                        "cached)...", highlight=False)
 
     cal = calibration_for(t.name, fixed, recalibrate, say)
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
@@ -53,33 +51,39 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     if as_json:
         out = plan.as_dict()
         out["wall_seconds_by_workers"] = {str(n): round(q.wall_seconds, 1) for n, q in plans.items()}
-        print(json.dumps(out, indent=1))
+        P.document(out)
         return
     _print(plan, plans)
 
 
+LEVELS = {"default": "-", "low": "low"}
+"""The compile level column, short (``sweeper.execution.levels``): '-' the default, 'low' the low one."""
+
+
 def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
+    """The table and the estimate on stdout (at most 80 columns: one space between columns, short
+    durations, the level abbreviated); the calibration and the notes on stderr."""
     cal = plan.calibration
     table = Table(title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
                         f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
-                  title_justify="left", box=None, pad_edge=False, padding=(0, 1))
+                  title_justify="left", box=None, pad_edge=False, padding=(0, 1, 0, 0))
     for col in ("stage", "jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall"):
         table.add_column(col, justify="left" if col in ("stage", "level") else "right", no_wrap=True)
     for s in plan.stages:
         table.add_row(s.stage.removesuffix(" grid"), f"{s.jobs:,}", f"{s.programs:,}", f"{s.agents:,}",
-                      _count(s.env_steps), s.level, duration(s.compile_seconds, True), duration(s.train_seconds, True),
-                      duration(s.eval_seconds, True), duration(s.wall_seconds, True))
+                      _count(s.env_steps), LEVELS.get(s.level, s.level), duration(s.compile_seconds, True),
+                      duration(s.train_seconds, True), duration(s.eval_seconds, True), duration(s.wall_seconds, True))
     table.add_row("total", f"{sum(s.jobs for s in plan.stages):,}", f"{sum(s.programs for s in plan.stages):,}",
                   f"{plan.agents:,}", _count(plan.env_steps), "", "", "", "", duration(plan.wall_seconds, True),
                   style="bold")
-    P.console.print(table)
-    P.console.print(
+    P.table(table)
+    P.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
-        f"(steps: env steps trained; compile, train and eval: work summed over workers; wall: elapsed; the "
-        f"grids are {', '.join(M.OUTER_METHODS)})", highlight=False)
+        f"(steps: env steps trained; level: compile level, - default; compile, train and eval: work summed over "
+        f"workers; wall: elapsed; the grids are {', '.join(M.OUTER_METHODS)})")
     others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
     if others:
-        P.console.print(f"on this machine, {others}", highlight=False)
+        P.data(f"on this machine, {others}")
     P.console.print(
         f"calibration ({cal.device}, host {cal.host}): compile {cal.compile_seconds:.1f} s per program, "
         f"{cal.train_rate:,.0f} env steps/s training (low compile level: {cal.low_compile_seconds:.1f} s, "

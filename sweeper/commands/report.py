@@ -14,6 +14,10 @@ from sweeper.state.storage import open_storage, study_names
 
 
 TRIAL_COLUMNS = ["study_name", "task", "method", "number", "value", "state", "params", "freeze_at"]
+BOUNDS: tuple[str, ...] = ("data", "paper", "finals")
+"""``--bounds``: per task min/max over every sweep and final agent (the paper's procedure) | the paper's
+published bounds | over the final agents' returns and evaluations, as marl-eval normalises
+``sweeper export --format marl-eval`` (``analysis.normalise.finals_bounds_table``)."""
 
 
 def _freeze_at(studies: dict[str, optuna.Study], task: str) -> int | None:
@@ -71,9 +75,11 @@ def provenance(storage, studies: dict[str, optuna.Study]):
                       versions=installed_versions())
 
 
-def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int) -> None:
-    if bounds not in ("data", "paper"):
-        raise UsageError(f"--bounds {bounds!r} is not allowed; allowed: data, paper")
+def make_report(storage: str | None, out: str, bounds: str = "data", reps: int = 2000, seed: int = 0):
+    """Validate the options, load the storage and write the report into ``out`` (made if missing):
+    ``(analysis.report.ReportSummary, the storage's label)``. Prints nothing (``sweeper.api.report``)."""
+    if bounds not in BOUNDS:
+        raise UsageError(f"--bounds {bounds!r} is not allowed; allowed: {', '.join(BOUNDS)}")
     if reps <= 0:
         raise UsageError(f"--reps {reps} is not allowed; allowed: a positive integer")
     out = os.path.abspath(out)
@@ -94,10 +100,30 @@ def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int)
 
         reference = dict(NORMALISATION_BOUNDS)
     os.makedirs(out, exist_ok=True)
-    with P.console.status(f"computing the report ({reps} bootstrap repetitions)"):
-        summary = write_report(runs, evaluations, trials, out, reference_bounds=reference, reps=reps, seed=seed,
-                               provenance=prov)
-    P.console.print(f"report of {label}: {len(summary.figures)} figures, {len(summary.tables)} tables in {out}")
+    summary = write_report(runs, evaluations, trials, out, reference_bounds=reference, reps=reps, seed=seed,
+                           provenance=prov, finals_bounds=bounds == "finals")
+    return summary, label
+
+
+def summary_document(summary, label: str) -> dict:
+    """``report --json``: ``storage`` (its label), ``out_dir``, ``index`` (the HTML page),
+    ``figures`` and ``tables`` (paths), ``missing`` (what could not be computed, and why) and
+    ``notes`` (what the reader should know)."""
+    return {"storage": label, "out_dir": str(summary.out_dir), "index": str(summary.index),
+            "figures": [str(p) for p in summary.figures], "tables": [str(p) for p in summary.tables],
+            "missing": list(summary.missing), "notes": list(summary.notes)}
+
+
+def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int, as_json: bool = False) -> None:
+    """The command: a spinner on stderr, the summary of what was written on stdout (with
+    ``as_json`` instead ``summary_document`` as one JSON document)."""
+    with P.data_to_stderr(as_json), P.console.status(f"computing the report ({reps} bootstrap repetitions)"):
+        summary, label = make_report(storage, out, bounds, reps, seed)
+    if as_json:
+        P.document(summary_document(summary, label))
+        return
+    out = os.path.abspath(out)
+    P.data(f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in {P.shown(out)}")
     for line in summary.missing:
-        P.console.print(f"  missing: {line}")
-    P.console.print(f"open {os.path.join(out, 'index.html')}")
+        P.data(f"  missing: {P.shown(line, limit=400)}")
+    P.data(f"open {P.shown(os.path.join(out, 'index.html'))}")

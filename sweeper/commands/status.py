@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import datetime as dt
-import json
 import statistics
 from typing import Sequence
 
 import optuna
 from optuna.trial import TrialState
 from rich import box
-from rich.console import Console
 from rich.table import Table
 
+from studies.formatting import duration
 from sweeper.commands import console as P
 from sweeper.state.storage import open_storage, study_names
 
@@ -21,24 +20,36 @@ MAX_ETA_SECONDS = 100 * 365 * 86400  # beyond a century an ETA means nothing (an
 
 
 def _eta(trials: list[optuna.trial.FrozenTrial], remaining: int) -> str:
-    durations = [(t.datetime_complete - t.datetime_start).total_seconds() for t in trials
-                 if t.state == TrialState.COMPLETE and t.datetime_complete and t.datetime_start]
     if remaining <= 0:
         return "done"
-    if not durations:
+    seconds = _eta_seconds(trials, remaining)
+    if seconds is None:
         return "?"
+    return str(dt.timedelta(seconds=round(seconds))) if seconds < MAX_ETA_SECONDS else "> 100 years"
+
+
+def _eta_seconds(trials: list[optuna.trial.FrozenTrial], remaining: int) -> float | None:
+    """Seconds until ``remaining`` more trials complete at the study's rate so far (0 when none
+    remain; None before a first COMPLETE trial)."""
+    if remaining <= 0:
+        return 0.0
+    durations = [(t.datetime_complete - t.datetime_start).total_seconds() for t in trials
+                 if t.state == TrialState.COMPLETE and t.datetime_complete and t.datetime_start]
+    if not durations:
+        return None
     # trials of one batch finish together: use the completion-time span for throughput when possible
     done = sorted(t.datetime_complete for t in trials if t.state == TrialState.COMPLETE and t.datetime_complete)
     starts = [t.datetime_start for t in trials if t.datetime_start]
     span = (done[-1] - min(starts)).total_seconds() if done and starts else 0.0
     per_trial = span / len(done) if span > 0 else statistics.fmean(durations)
-    seconds = per_trial * remaining
-    return str(dt.timedelta(seconds=round(seconds))) if seconds < MAX_ETA_SECONDS else "> 100 years"
+    return round(per_trial * remaining, 1)
 
 
-def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = False) -> list[dict]:
-    """Per study of the storage (of ``tasks`` only, if given): counts, best value, finals, ETA.
-    Printed as a table on stderr, or with ``as_json`` as one JSON list on stdout."""
+def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dict], str]:
+    """Per study of the storage (of ``tasks`` only, if given), one dict: ``task, study, preset,
+    complete, target, running, waiting, failed, best, finals, eta`` (the trial counts by state;
+    ``best``: the highest COMPLETE value, None before one; ``finals``: final agents stored; ``eta``:
+    of the target, as text; ``eta_s``: the same in seconds, None when unknown), and the storage's label. Prints nothing (``sweeper.api.studies``)."""
     rows = []
     with open_storage(storage, create=False) as st:
         for name in study_names(st):
@@ -60,23 +71,49 @@ def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = F
                 "complete": count[TrialState.COMPLETE], "target": target, "running": count[TrialState.RUNNING],
                 "waiting": count[TrialState.WAITING], "failed": count[TrialState.FAIL], "best": best,
                 "finals": finals, "eta": _eta(trials, target - count[TrialState.COMPLETE]),
+                "eta_s": _eta_seconds(trials, target - count[TrialState.COMPLETE]),
             })
         label = st.results.label
+    return rows, label
+
+
+def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = False) -> list[dict]:
+    """Per study of the storage (of ``tasks`` only, if given): counts, best value, finals, ETA
+    (``study_rows``). Printed as a table on stdout (80 columns hold every study name whole), or with
+    ``as_json`` as one JSON list on stdout; nothing else goes to stdout."""
+    rows, label = study_rows(storage, tasks)
     if as_json:
-        print(json.dumps(rows))
+        P.document(rows)
         return rows
     if not rows:
         P.console.print(f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
                         "or `sweeper pipeline --task TASK`")
     else:
-        P.console.print(f"studies in {P.shown(label)}", highlight=False, soft_wrap=True)
-        print_table(_table(rows))
+        P.data(f"studies in {P.shown(label)}")
+        P.table(_table(rows))
+        P.data(LEGEND)
     return rows
 
 
-COLUMNS = ("study", "preset", "trials", "running", "failed", "best", "finals", "ETA")
+COLUMNS = ("study", "preset", "trials", "run", "fail", "best", "finals", "ETA")
 """``status``'s columns: study ({task}/{method}), budget preset, COMPLETE / target trials, RUNNING,
-FAILed (skipped), best value, final agents stored, ETA of the target."""
+FAILed (skipped), best value, final agents stored, ETA of the target. At most 76 characters with
+the registry's longest study name (``humanoidstandup/outer-nesterov``, 30): the key is never cut."""
+LEGEND = "trials: complete/target, run: running, fail: failed, finals: final agents stored"
+
+
+def _best(value: float | None) -> str:
+    """At most 8 characters below a million: ``-12.345``, ``1,234``, ``123,457``."""
+    if value is None:
+        return "-"
+    return f"{value:.3f}" if abs(value) < 1000 else f"{value:,.0f}"
+
+
+def _short_eta(row: dict) -> str:
+    seconds = row.get("eta_s")
+    if row["eta"] in ("done", "?") or seconds is None:
+        return row["eta"]
+    return duration(seconds, short=True) if seconds < MAX_ETA_SECONDS else ">100y"
 
 
 def _table(rows: list[dict]) -> Table:
@@ -85,15 +122,5 @@ def _table(rows: list[dict]) -> Table:
         table.add_column(col, no_wrap=True, justify="left" if col in ("study", "preset") else "right")
     for r in rows:
         table.add_row(P.shown(r["study"]), P.shown(r["preset"]), f"{r['complete']}/{r['target']}", str(r["running"]),
-                      str(r["failed"]), "-" if r["best"] is None else f"{r['best']:.3f}", str(r["finals"]), r["eta"])
+                      str(r["failed"]), _best(r["best"]), str(r["finals"]), _short_eta(r))
     return table
-
-
-def print_table(table: Table) -> None:
-    """On a terminal, as wide as it is; elsewhere (a file, a pipe, a batch log) never cut: as wide
-    as the table needs, and no narrower than 80 columns."""
-    if P.is_tty():
-        P.console.print(table)
-        return
-    need = Console(width=1000).measure(table).maximum
-    Console(stderr=True, width=max(80, need), highlight=False).print(table)

@@ -1,11 +1,19 @@
-"""CLI glue for the sweep commands: argument checks, storage, progress bars, summaries."""
+"""CLI glue for the sweep commands: argument checks, storage, progress bars, summaries.
+
+Progress goes to stderr; each command ends with its summary on stdout (``pipeline --json``: one
+JSON document, ``pipeline_document``). Run without ``--preset`` and without ``--yes``, a command
+first prices its remaining work (``sweeper.commands.budget``)."""
 
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
+
+from optuna.trial import TrialState
 
 from studies import methods as M
+from studies import search_space as S
+from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
@@ -15,6 +23,7 @@ from sweeper.execution.chunks import parse_chunk
 from sweeper.stages.grids import grid_of
 from sweeper.execution.jobs import Executor
 from sweeper.state.leases import Worker
+from sweeper.state.pruning import check_pruner
 from sweeper.execution.pool import parse_workers
 from sweeper.state.storage import Storage, open_storage
 
@@ -46,6 +55,8 @@ def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
                     labels[f.get("slot", 0)] = f["label"]
                 elif event == "segment":
                     log.training({**f, "label": labels.get(f.get("slot", 0))}, count.get("done"), count.get("target"))
+                elif event == "pruned":
+                    log.pruned(f, count.get("done"), count.get("target"))
             if event == "trials":
                 running = f" ({f['running']} running)" if f.get("running") else ""
                 bars.update(outer, total=f["target"], completed=f["done"], info=running)
@@ -70,61 +81,134 @@ def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
 
 
 def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str],
-                   max_failures: int | None = None) -> sweeps.SweepOptions:
+                   max_failures: int | None = None, pruner: str = "none") -> sweeps.SweepOptions:
     t = get_task(task)
     get_preset(preset)
     return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(parse_sets(sets, t).items())),
-                               max_failures=max_failures)
+                               max_failures=max_failures, pruner=check_pruner(pruner))
 
 
 @contextlib.contextmanager
-def _storage(url: str | None, command: str, workers: str = "1",
-             prefetch: bool | None = None) -> Iterator[tuple[Storage, Worker, Executor]]:
-    """Open the storage, say which one it is (the default depends on the current directory), hold
-    it for this sweep command (``sweeps.session``), and start its training processes."""
+def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool | None = None,
+             work: Callable[[Storage], budget.Work | None] | None = None) -> Iterator[tuple[Storage, Worker, Executor]]:
+    """Open the storage, price the ``work`` left where given (``budget.check``: it may ask, or
+    refuse), say which storage it is (the default depends on the current directory), hold it for
+    this sweep command (``sweeps.session``), and start its training processes."""
     k = parse_workers(workers)
     with open_storage(url) as st:
+        if work is not None:
+            budget.check(work(st))
         P.line(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""))
         with sweeps.session(st, command) as worker, sweeps.executor_for(k, prefetch) as executor:
             yield st, worker, executor
 
 
-def _best_line(study) -> str:
-    complete = sweeps.complete_trials(study)
-    if not complete:
-        return f"{study.study_name}: no complete trial"
-    best = max(complete, key=lambda t: t.value)
-    return f"{study.study_name}: {len(complete)} complete trials; best value {best.value:.3f} (trial {best.number})"
+def study_summary(study, new: int | None = None) -> dict:
+    """What a baseline or grid study holds: ``study``, ``complete`` / ``target`` trials (a grid's
+    target: its points), ``failed``, ``new`` (COMPLETE trials this command added; None: not
+    counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
+    trial) and ``best_params`` (its Optuna parameters)."""
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    best = max(complete, key=lambda t: t.value, default=None)
+    try:
+        target = int(study.user_attrs.get("target", len(complete)))
+    except (TypeError, ValueError):
+        target = len(complete)
+    return {"study": study.study_name, "complete": len(complete), "target": target,
+            "failed": sum(t.state == TrialState.FAIL for t in trials),
+            "pruned": sum(t.state == TrialState.PRUNED for t in trials), "new": new,
+            "best_value": None if best is None else best.value, "best_trial": None if best is None else best.number,
+            "best_params": {} if best is None else dict(best.params)}
 
 
-def baseline(task: str, trials: int, storage: str | None, preset: str, seed: int, sets: Sequence[str], view: P.View,
-             max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None) -> None:
-    options = _sweep_options(task, preset, seed, sets, max_failures)
+def _complete(st: Storage, name: str) -> int:
+    study = sweeps.load_study(st, name)
+    return 0 if study is None else len(sweeps.complete_trials(study))
+
+
+def finals_summary(st: Storage, task: str, methods: Sequence[str], seeds: int, added: dict[str, int]) -> dict:
+    """The finals of ``methods``: ``seeds`` (the final seeds asked for) and per method ``added``
+    (agents this command trained), ``stored`` (final agents in the storage) and
+    ``mean_final_return`` (their mean over finite final returns; None without one)."""
+    frame = st.results.runs_frame(task=task, phase="final")
+    out = {}
+    for m in methods:
+        rows = frame[frame["method"] == m]
+        finite = rows["final_return"].dropna()
+        out[m] = {"added": int(added.get(m, 0)), "stored": len(rows),
+                  "mean_final_return": float(finite.mean()) if len(finite) else None}
+    return {"seeds": [S.FINAL_SEED_START + i for i in range(seeds)], "methods": out}
+
+
+def _value(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
+
+
+def _study_line(s: dict, unit: str = "trials") -> str:
+    best = "" if s["best_trial"] is None else f"; best value {s['best_value']:.3f} (trial {s['best_trial']})"
+    new = "" if s["new"] is None else f", {s['new']} new"
+    pruned = f", {s['pruned']} pruned" if s.get("pruned") else ""
+    return f"{P.shown(s['study'])}: {s['complete']}/{s['target']} complete {unit}{new}{pruned}{best}"
+
+
+def _finals_lines(task: str, f: dict) -> list[str]:
+    seeds = f["seeds"]
+    lines = [f"{task} finals, seeds {seeds[0]}..{seeds[-1]}:"]
+    width = max(len(m) for m in f["methods"])
+    for m, r in f["methods"].items():
+        lines.append(f"  {m:<{width}}  {r['added']} added, {r['stored']} stored, "
+                     f"mean final return {_value(r['mean_final_return'])}")
+    return lines
+
+
+def baseline(task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
+             view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
+             yes: bool = False, pruner: str = "none") -> None:
+    """``preset`` None: the default, paper, priced first unless ``yes`` (``budget``)."""
+    options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
     check_target(trials)
-    with _storage(storage, f"baseline --task {task}", workers, prefetch) as (st, worker, ex), \
+    work = None if preset is not None or yes else (lambda st: budget.for_tuning(
+        st, f"baseline --task {task}", task, options.preset, dict(options.sets), trials,
+        workers=parse_workers(workers)))
+    with _storage(storage, f"baseline --task {task}", workers, prefetch, work) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
+        before = _complete(st, sweeps.study_name(task, "baseline"))
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-        P.line(_best_line(study))
+        s = study_summary(study)
+        P.data(_study_line({**s, "new": s["complete"] - before}))
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
-         view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1") -> None:
+         view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1", yes: bool = False) -> None:
+    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``)."""
     get_task(task)
     grid_of(method)
     chunk = parse_chunk(chunk)
-    with _storage(storage, f"grid {method} --task {task}", workers) as (st, worker, ex), \
+    work = None if preset is not None or yes else (
+        lambda st: budget.for_grid(st, task, method, chunk, parse_workers(workers), with_zero))
+    with _storage(storage, f"grid {method} --task {task}", workers, work=work) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
+        before = _complete(st, sweeps.study_name(task, method))
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
-        P.line(_best_line(study))
+        s = study_summary(study)
+        P.data(_study_line({**s, "new": s["complete"] - before}, "points"))
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
-          allow_partial: bool = False, workers: str = "1") -> None:
+          allow_partial: bool = False, workers: str = "1", yes: bool = False) -> None:
+    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``)."""
     get_task(task)
     methods = sweeps.methods_arg(method)
-    with _storage(storage, f"final --task {task}", workers) as (st, worker, ex), _display(f"{task} finals", view) as on:
+    if seeds <= 0:
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    work = None if preset is not None or yes else (
+        lambda st: budget.for_final(st, task, methods, seeds, parse_workers(workers)))
+    with _storage(storage, f"final --task {task}", workers, work=work) as (st, worker, ex), \
+            _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
-        P.line(f"{task}: final agents added per method: {added}")
+        for text in _finals_lines(task, finals_summary(st, task, methods, seeds, added)):
+            P.data(text)
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
@@ -145,24 +229,65 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
     return trials, freeze_at, seeds
 
 
-def pipeline(task: str, preset: str, storage: str | None, trials: int | None, freeze_at: int | None, seeds: int | None,
-             chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View, max_failures: int | None = None,
-             with_zero: bool = False, workers: str = "1", prefetch: bool | None = None) -> None:
-    """baseline -> the three grids -> finals; every stage resumes from what storage holds."""
-    from studies import search_space as S
-
-    options = _sweep_options(task, preset, seed, sets, max_failures)
+def pipeline(task: str, preset: str | None, storage: str | None, trials: int | None, freeze_at: int | None,
+             seeds: int | None, chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View,
+             max_failures: int | None = None, with_zero: bool = False, workers: str = "1",
+             prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none") -> dict:
+    """baseline -> the three grids -> finals; every stage resumes from what storage holds.
+    ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Ends with a
+    summary on stdout (``as_json``: ``pipeline_document`` as one JSON document), and returns it."""
+    chosen = preset is not None
+    preset = preset or "paper"
+    options = _sweep_options(task, preset, seed, sets, max_failures, pruner)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
-    with _storage(storage, f"pipeline --task {task}", workers, prefetch) as (st, worker, ex):
+    work = None if chosen or yes else (lambda st: budget.for_tuning(
+        st, f"pipeline --task {task}", task, preset, dict(options.sets), trials, grids=True, seeds=seeds,
+        chunk=chunk, workers=parse_workers(workers), with_zero=with_zero))
+    stages: dict[str, dict] = {}
+    with P.data_to_stderr(as_json), \
+            _storage(storage, f"pipeline --task {task}", workers, prefetch, work) as (st, worker, ex):
         with _display(f"{task}/baseline trials", view) as on:
-            sweeps.run_baseline(st, task, trials, options, on, worker, ex)
+            before = _complete(st, sweeps.study_name(task, "baseline"))
+            study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
+            stages["baseline"] = study_summary(study)
+            stages["baseline"]["new"] = stages["baseline"]["complete"] - before
         for method in M.GRIDS:
             with _display(f"{task}/{method} grid points", view) as on:
-                sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex)
+                before = _complete(st, sweeps.study_name(task, method))
+                study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,
+                                        worker, ex)
+                stages[method] = study_summary(study)
+                stages[method]["new"] = stages[method]["complete"] - before
         with _display(f"{task} finals", view) as on:
-            added = sweeps.run_final(st, task, sweeps.methods_arg("all"), seeds, trials, preset, progress=on,
+            methods = sweeps.methods_arg("all")
+            added = sweeps.run_final(st, task, methods, seeds, trials, preset, progress=on,
                                      worker=worker, executor=ex,
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
-        P.line(f"{task}: pipeline complete (preset {preset}); final agents added: {added}; "
-               f"storage {st.results.label}")
+            stages["finals"] = finals_summary(st, task, methods, seeds, added)
+        doc = pipeline_document(task, preset, st.results.label, trials, freeze_at, stages)
+    if as_json:
+        P.document(doc)
+    else:
+        print_pipeline(doc)
+    return doc
+
+
+def pipeline_document(task: str, preset: str, storage: str, trials: int, freeze_at: int, stages: dict) -> dict:
+    """``pipeline --json``: ``task, preset, storage`` (its label), ``trials`` (the baseline
+    target), ``freeze_at``, and ``stages``: ``baseline`` and one per grid method (``study_summary``:
+    counts, new trials, best value, trial and parameters), ``finals`` (``finals_summary``: the
+    final seeds, per method the agents added and stored and their mean final return)."""
+    return {"task": task, "preset": preset, "storage": storage, "trials": trials, "freeze_at": freeze_at,
+            "stages": stages}
+
+
+def print_pipeline(doc: dict) -> None:
+    """The readable summary: one line per tuning study, then the finals per method."""
+    P.data(f"{doc['task']}: pipeline complete (preset {doc['preset']}, freeze at {doc['freeze_at']}); "
+           f"storage {P.shown(doc['storage'])}")
+    for method, s in doc["stages"].items():
+        if method != "finals":
+            P.data("  " + _study_line(s, "trials" if method == "baseline" else "points"))
+    for text in _finals_lines(doc["task"], doc["stages"]["finals"]):
+        P.data("  " + text)

@@ -1,4 +1,4 @@
-"""``sweeper tasks``: the task registry as a table that fits 80 columns.
+"""``sweeper tasks``: the task registry as a table that fits 80 columns (on stdout), or JSON.
 
 Builds no environment: shapes come from ``studies.tasks.SHAPES``, which a test keeps equal to what
 the adapters build. Long notes go below the table, numbered, instead of into a wrapping column.
@@ -31,7 +31,24 @@ def _action(text: str) -> str:
     return text.split(",")[0] + ")" if text.startswith("box(") else text
 
 
-def run_tasks() -> None:
+def task_rows() -> list[dict]:
+    """Every task as a dict: ``task, suite, env_id, obs_shape, action, encoder, num_layers,
+    hidden_size, time_limit, notes`` (what the table shows, unabbreviated)."""
+    rows = []
+    for t in TASKS.values():
+        shape = SHAPES[t.name]
+        rows.append({"task": t.name, "suite": t.suite, "env_id": t.env_id, "obs_shape": list(shape.obs_shape),
+                     "action": shape.action, "encoder": shape.encoder, "num_layers": t.num_layers,
+                     "hidden_size": t.hidden_size, "time_limit": t.time_limit, "notes": _notes(t)})
+    return rows
+
+
+def run_tasks(as_json: bool = False) -> None:
+    """The table (with its legend and numbered notes) on stdout; with ``as_json`` one JSON list
+    of ``task_rows`` instead."""
+    if as_json:
+        progress.document(task_rows())
+        return
     table = Table(title="tasks", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1), collapse_padding=True,
                   title_justify="left")
     for col, justify in (("task", "left"), ("env id", "left"), ("obs", "right"), ("action", "left"),
@@ -52,11 +69,11 @@ def run_tasks() -> None:
             t.name, t.env_id, "x".join(map(str, shape.obs_shape)), _action(shape.action),
             f"{t.num_layers}x{t.hidden_size}", str(t.time_limit), ",".join(marks),
         )
-    progress.console.print(table)
-    progress.console.print(
+    progress.table(table)
+    progress.out.print(
         "obs: the observation the network sees; box(D): D continuous actions in [-1, 1]; net: "
         "layers x width of the actor's and the critic's SiLU MLPs; limit: the time limit in steps.",
         highlight=False,
     )
     for line in footnotes:
-        progress.console.print(progress.shown(line, limit=400), highlight=False)
+        progress.out.print(progress.shown(line, limit=400), highlight=False)

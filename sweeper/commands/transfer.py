@@ -52,13 +52,17 @@ def _load_studies(url: str) -> list[optuna.Study]:
     """Every study of the SQLite storage ``url`` (a snapshot), or UsageError if Optuna cannot read it."""
     try:
         storage = optuna.storages.RDBStorage(url)
-        return [optuna.load_study(study_name=s.study_name, storage=storage)
-                for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
+        studies = [optuna.load_study(study_name=name, storage=storage) for name in optuna.get_all_study_names(storage)]
+        for study in studies:  # read every trial now, before the storage is opened (the study keeps them)
+            study.get_trials(deepcopy=False)
+        return studies
     except Exception as e:  # noqa: BLE001 - whatever Optuna makes of a broken file is a bad file
         raise UsageError(f"its Optuna studies cannot be read ({_one_line(e)})") from None
 
 
-def run_import(path: str, storage: str | None) -> None:
+def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
+    """Merge the file ``path`` into ``storage``; the summary on stdout (``as_json``: one JSON
+    document), and returned as a dict."""
     source = Path(path).absolute()
     if not source.is_file():
         raise UsageError(f"import file {P.shown(source)!r} does not exist; allowed: an SQLite file made by "
@@ -105,15 +109,20 @@ def run_import(path: str, storage: str | None) -> None:
     created = sum(p.action == "create" for p in plans)
     merged = sum(p.action == "merge" for p in plans)
     same = sum(p.action == "same" for p in plans)
-    added_trials = sum(len(c.trial_numbers) for c in copies)
-    P.console.print(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), "
-                    f"{same} already present", highlight=False)
+    added_trials = sum(len(c.trial_numbers or ()) for c in copies)
+    doc = {"file": str(source), "studies": {"new": created, "completed": merged, "present": same},
+           "trials_added": added_trials, "results_tables": not summary.missing_results_tables,
+           "runs": {"added": summary.added, "present": summary.skipped, "checked": len(runs)}}
+    if as_json:
+        P.document(doc)
+        return doc
+    P.data(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), {same} already present")
     if summary.missing_results_tables:
-        P.console.print("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
-                        "normalisation, finals and sensitivity reports for its studies need their runs", highlight=False)
+        P.line("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
+               "normalisation, finals and sensitivity reports for its studies need their runs")
     else:
-        P.console.print(f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)",
-                        highlight=False)
+        P.data(f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)")
+    return doc
 
 
 _PARTIAL = re.compile(r"\.partial-(\d+)$")
@@ -160,7 +169,9 @@ def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path) -> tuple
 
 
 def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False,
-               fmt: str = "sqlite") -> None:
+               fmt: str = "sqlite", as_json: bool = False) -> dict:
+    """Write the new file ``out``; the summary on stdout (``as_json``: one JSON document), and
+    returned as a dict."""
     if fmt not in EXPORT_FORMATS:
         raise UsageError(f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}")
     target = Path(out).absolute()
@@ -193,19 +204,23 @@ def run_export(out: str, tasks: list[str], storage: str | None, while_running: b
                     n_agents, notes = _write_marl_eval(st, tasks, partial, target)
                 finally:
                     partial.unlink(missing_ok=True)
+                doc = {"file": str(target), "format": fmt, "final_agents": n_agents, "notes": list(notes)}
                 lines = [f"exported {n_agents} final agents to {P.shown(target)} (marl-eval JSON, metric "
-                         "mean_episode_return: one mean per evaluation)", *(f"  note: {P.shown(n, 400)}" for n in notes)]
+                         "episode_return: one mean per evaluation; marl-eval normalises each task over this file, "
+                         "as `sweeper report --bounds finals` does)", *(f"  note: {P.shown(n, 400)}" for n in notes)]
             else:
                 names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
                 try:
-                    dst = optuna.storages.RDBStorage(f"sqlite:///{partial}")
-                    for name in names:
-                        src = optuna.load_study(study_name=name, storage=st.optuna)
-                        study_merge.apply(study_merge.plan(src, dst), src, dst)
-                    n_runs = db.export_results(st.results, str(partial), tasks or None)
+                    optuna.storages.RDBStorage(f"sqlite:///{partial}").engine.dispose()  # Optuna's tables, empty
+                    n_runs = db.export_results(st.results, str(partial), tasks or None, studies=names)
                     os.replace(partial, target)
                 finally:
                     partial.unlink(missing_ok=True)
+                doc = {"file": str(target), "format": fmt, "studies": names, "runs": n_runs}
                 lines = [f"exported {len(names)} studies and {n_runs} runs to {P.shown(target)}"]
+    if as_json:
+        P.document(doc)
+        return doc
     for line in lines:
-        P.console.print(line, highlight=False)
+        P.data(line)
+    return doc

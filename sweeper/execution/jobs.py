@@ -24,7 +24,7 @@ from sweeper.state import pending
 from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
-from sweeper.state.leases import Worker
+from sweeper.state.leases import Worker, stale_seconds
 from sweeper.state.outage import outlast, transient
 from sweeper.state.storage import Storage
 
@@ -45,6 +45,16 @@ def noop(event: str, fields: dict) -> None:
 
 class WorkerLost(Exception):
     """A worker process died while training a job (the job goes back to its stage; the command goes on)."""
+
+
+class Pruned(Exception):
+    """A job stopped at an evaluation boundary because its ``watch`` said so (a pruned trial): the
+    outcome of such a job, whatever it trained after the decision (``segment``: the last evaluation
+    it trained, of ``segments``). Its stage's ``abort`` then tells the trial PRUNED."""
+
+    def __init__(self, label: str, segment: int, segments: int) -> None:
+        super().__init__(f"{label}: pruned after evaluation {segment} of {segments}")
+        self.segment, self.segments = segment, segments
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,9 @@ class Job:
     # env steps (all agents) that this job's program trains over the stage, when jobs share it (a
     # grid's chunks, a group's finals): what its compile level is chosen for (``runner.compile_level``)
     program_steps: int | None = None
+    # called in this (the coordinating) process after each evaluation of the job, with its progress;
+    # True stops the job at an evaluation boundary, its outcome then ``Pruned`` (None: never stops)
+    watch: Callable[[runner.SegmentProgress], bool] | None = None
 
     @property
     def keys(self) -> list[db.leases.LeaseKey]:
@@ -136,7 +149,7 @@ class Stage(Protocol):
     def release_orphans(self) -> int: ...  # with nothing in flight: free this worker's own leftover claims
     def next_job(self, slots: int) -> Job | None: ...  # claim new work, or None (done, or others hold it)
     def finish(self, job: Job, result: runner.BatchResult) -> None: ...  # store and tell
-    def abort(self, job: Job, reason: str) -> None: ...  # release the job's leases and trials
+    def abort(self, job: Job, reason: str) -> None: ...  # release the job's leases and trials (pruned ones: PRUNED)
     def done(self) -> bool: ...
     def report(self) -> dict: ...  # progress fields: done, target
 
@@ -200,6 +213,8 @@ class InlineExecutor:
         def on_segment(p: runner.SegmentProgress) -> None:
             self.progress("segment", {"slot": 0, "segment": p.segment, "segments": p.segments, "step": p.step,
                                        "returns": p.mean_returns})
+            if job.watch is not None and job.watch(p):
+                raise Pruned(job.label, p.segment, p.segments)  # out of the trainer's segment loop
 
         self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": 0,
                                  "segments": runner.static_of(job.cfgs[0]).evals})
@@ -280,6 +295,7 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
     """Run ``stage`` until it is done (see module docstring). On any exception, including
     SIGINT/SIGTERM, the running jobs are aborted (their leases released) before it propagates."""
     last_reclaim = -float("inf")
+    waiting_reclaim = min(reclaim_seconds, stale_seconds() / 4)
     lost = 0
     executor.progress = progress
     try:
@@ -306,7 +322,9 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                     continue
                 progress("waiting", outlast("counting the stage's work", stage.report))  # others hold the rest
                 time.sleep(poll_seconds)
-                last_reclaim = -float("inf")
+                # waiting on others' work: look for dead owners' leases more often, but no more often than
+                # a lease can go stale (a reclaim reads every lease and trial of the study)
+                last_reclaim = min(last_reclaim, time.monotonic() - reclaim_seconds + waiting_reclaim)
                 continue
             for job, outcome in executor.wait(poll_seconds):
                 if isinstance(outcome, WorkerLost):
@@ -315,6 +333,10 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                     lost += 1
                     if lost > MAX_LOST_JOBS * max(1, executor.free() + len(executor.running())):
                         raise SweepError(f"{lost} worker processes died while training; last: {outcome}")
+                    continue
+                if isinstance(outcome, Pruned):  # stopped early on the stage's word: it tells the trial
+                    stage.abort(job, "pruned")
+                    progress("pruned", {"label": job.label, "segment": outcome.segment, "segments": outcome.segments})
                     continue
                 if isinstance(outcome, Exception):
                     stage.abort(job, f"training failed: {type(outcome).__name__}")

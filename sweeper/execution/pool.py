@@ -30,7 +30,7 @@ from agents.results import Capacity, DeviceBudget
 from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError, UsageError
-from sweeper.execution.jobs import Job, Progress, WorkerLost, noop
+from sweeper.execution.jobs import Job, Progress, Pruned, WorkerLost, noop
 
 MAX_WORKERS = 256
 CAPACITY_ATTEMPTS = 3  # fresh workers asked for a capacity before the command gives up
@@ -79,9 +79,12 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
     """A worker process: train the jobs it is sent, in order, report segments and results, and
     answer capacity questions about its devices, until told to stop. Messages are read as they
     come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
-    program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once)."""
+    program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once).
+    ``("stop", n)`` stops the n-th job it was sent (0-based) at its next evaluation boundary: it
+    answers ``("pruned", segment)`` instead of a result (``Job.watch``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
     inbox: queue.Queue = queue.Queue()
+    stops: set[int] = set()  # jobs (by the order they were sent) to stop
 
     def read() -> None:
         while True:
@@ -89,6 +92,9 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
                 message = conn.recv()
             except (EOFError, OSError):
                 message = None
+            if message is not None and message[0] == "stop":
+                stops.add(message[1])
+                continue
             if prepare is not None and message is not None and message[0] == "train":
                 threading.Thread(target=_prepare_quietly, args=(prepare, message), daemon=True).start()
             inbox.put(message)
@@ -96,6 +102,7 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
                 return
 
     threading.Thread(target=read, daemon=True, name="inbox").start()
+    sent = -1  # the job training now, by the order the jobs were sent
     while True:
         message = inbox.get()
         if message is None:
@@ -107,12 +114,17 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
                 conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
             continue
         _, cfgs, seeds, program_steps = message
+        sent += 1
 
-        def on_segment(p: runner.SegmentProgress) -> None:
+        def on_segment(p: runner.SegmentProgress, job: int = sent) -> None:
             conn.send(("segment", p))
+            if job in stops:
+                raise Pruned("job", p.segment, p.segments)  # out of the trainer's segment loop
 
         try:
             conn.send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
+        except Pruned as e:
+            conn.send(("pruned", e.segment))
         except Exception as e:  # noqa: BLE001 - reported to the coordinator, which releases the job
             conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
 
@@ -134,6 +146,10 @@ class _Slot:
     conn: Connection
     job: Job | None = None  # training now
     queued: Job | None = None  # sent, next in line (--prefetch)
+    ended: int = 0  # jobs this process has ended: the order (0-based) in which ``job`` was sent to it
+    stopping: bool = False  # ``job``'s watch said stop, and the process was told
+    segment: int = 0  # ``job``'s last evaluation reported, of ``segments``
+    segments: int = 0
 
 
 class ProcessExecutor:
@@ -258,6 +274,10 @@ class ProcessExecutor:
                             self.progress("segment", {"slot": slot.index, "segment": payload.segment,
                                                        "segments": payload.segments, "step": payload.step,
                                                        "returns": payload.mean_returns})
+                            self._watch(slot, payload)
+                        elif kind == "pruned" or (kind == "result" and slot.stopping):  # (a result that beat the stop)
+                            outcome = Pruned(slot.job.label, slot.segment, slot.segments)
+                            break
                         else:
                             outcome = payload if kind == "result" else RuntimeError(f"worker {slot.index}: {payload}")
                             break
@@ -275,14 +295,27 @@ class ProcessExecutor:
             if outcome is not None:
                 done.append((slot.job, outcome))
                 slot.job, slot.queued = slot.queued, None  # the worker goes on with the waiting job
+                if not isinstance(outcome, WorkerLost):  # (a replaced process has ended none)
+                    slot.ended, slot.stopping = slot.ended + 1, False
                 if slot.job is not None:
                     self._started(slot)
         return done
+
+    def _watch(self, slot: _Slot, p: runner.SegmentProgress) -> None:
+        """Show the job's watch an evaluation; the first time it says stop, tell the worker, which
+        stops at its next evaluation boundary (it trains on meanwhile: the stop may come one or more
+        evaluations late, and those evaluations reach the watch too)."""
+        slot.segment, slot.segments = p.segment, p.segments
+        job = slot.job
+        if job is not None and job.watch is not None and job.watch(p) and not slot.stopping:
+            slot.stopping = True
+            self._send(slot, ("stop", slot.ended))
 
     def _replace(self, slot: _Slot) -> None:
         slot.conn.close()
         fresh = self._start(slot.index)
         slot.process, slot.conn = fresh.process, fresh.conn
+        slot.ended, slot.stopping = 0, False
         self.replaced += 1
 
     def close(self) -> None:

@@ -8,6 +8,7 @@ trains (``train``, ``describe_env``): a sweep coordinator that only plans and st
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
@@ -17,8 +18,8 @@ from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir
 from sweeper.execution.chunks import fitting_units
 from sweeper.execution.levels import level_for
 
-__all__ = ["AgentResult", "BatchResult", "Capacity", "SegmentProgress", "capacity", "compile_cache_dir", "describe_env",
-           "static_of", "train", "static_key"]
+__all__ = ["AgentResult", "BatchResult", "Capacity", "Devices", "SegmentProgress", "capacity", "compile_cache_dir",
+           "configure_devices", "describe_env", "devices", "static_of", "train", "static_key"]
 
 _cache_checked = False
 
@@ -149,6 +150,36 @@ def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     units = 1 if budget.platform == "cpu" else fitting_units(per_agent, agents_per_unit, budget.bytes_per_device,
                                                              budget.devices)
     return Capacity(units, agents_per_unit, per_agent, budget)
+
+
+@dataclass(frozen=True)
+class Devices:
+    """The XLA devices this process trains on: ``count`` local devices of ``platform`` ('cpu' |
+    'gpu' | 'tpu'), over which a program shards its agents, against the ``wanted`` ones: on a CPU
+    the host devices ``agents._xla`` sets up before JAX starts (one per usable core unless
+    ``SWEEPER_XLA_CPU_DEVICES`` or ``XLA_FLAGS`` say otherwise), elsewhere ``count``. Fewer than
+    wanted: JAX started before ``agents._xla`` could set it up."""
+
+    platform: str
+    count: int
+    wanted: int
+
+
+def configure_devices() -> None:
+    """Set up this process's XLA:CPU devices now, for JAX to use when it starts (``agents._xla``;
+    no effect where JAX has started already). ``ValueError``: a bad ``SWEEPER_XLA_CPU_DEVICES``."""
+    from agents import _xla  # noqa: F401  (configures the CPU client before JAX starts)
+
+
+def devices() -> Devices:
+    """Start JAX (with ``configure_devices``'s setup, unless it started already) and say which
+    devices it has."""
+    from agents import _xla
+    import jax
+
+    local = jax.local_devices()
+    platform = local[0].platform
+    return Devices(platform, len(local), _xla.cpu_devices() if platform == "cpu" else len(local))
 
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:

@@ -2,14 +2,19 @@
 
 Exactly N: a worker asks for a new trial only under the study lock and only while COMPLETE plus
 RUNNING trials are fewer than the target, so concurrent workers never overshoot it; a trial that
-FAILs frees its place, and a worker whose last trials are others' waits for them (reclaiming dead
-owners) instead of leaving the target short. Each trial's sampling randomness is derived from
+FAILs, or that ``--pruner`` stops early (PRUNED, ``sweeper.state.pruning``), frees its place, and
+a worker whose last trials are others' waits for them (reclaiming dead owners) instead of leaving
+the target short. Each trial's sampling randomness is derived from
 (study seed, trial number) and its 4 agent seeds from (study seed, study, trial number).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import math
+import statistics
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +23,7 @@ from optuna.trial import TrialState
 
 from studies import hparams as H
 from studies import search_space as S
+from sweeper.state import pruning
 from sweeper.state import studies as O
 from sweeper.execution import runner
 from sweeper.config import get_preset, get_task, resolve
@@ -36,6 +42,7 @@ class SweepOptions:
     seed: int = 0
     sets: tuple[tuple[str, object], ...] = ()  # fixed values; a fixed searched dimension is not searched
     max_failures: int | None = None  # FAILed trials (no finite evaluation) before the sweep stops; None: the target
+    pruner: str = "none"  # ``--pruner``: one of ``sweeper.state.pruning.PRUNERS`` (the paper: none)
 
 
 def base_attrs(task: str, options: SweepOptions) -> dict:
@@ -87,18 +94,26 @@ class BaselineStage:
         if self.max_failures <= 0:
             raise UsageError(f"--max-failures {self.max_failures} is not allowed; allowed: a positive integer")
         self.fixed = dict(options.sets)
+        pruner = pruning.check_pruner(options.pruner)
         name = O.study_name(task, "baseline")
         existing = O.load_study(storage, name)
+        if (existing is not None and "pruner" not in existing.user_attrs and pruner != "none"
+                and existing.get_trials(deepcopy=False)):  # trained before --pruner existed: unpruned
+            raise UsageError(f"study {name!r} exists with pruner='none' (its trials predate --pruner), not "
+                             f"{pruner!r}; use another --storage or the study's own pruner")
         tpe_args = O.recorded_tpe_args(existing)
         self._keep_legacy_trainer(existing)
         attrs = dict(base_attrs(task, options), method="baseline", search_space=S.space_signature(searched(self.fixed)),
-                     optuna_version=optuna.__version__, seed=options.seed,
+                     optuna_version=optuna.__version__, seed=options.seed, pruner=pruner,
                      trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY})
         self.study = O.open_study(storage, name, O.tpe_sampler(options.seed, tpe_args),
                                   dict(attrs, sampler=O.sampler_record(options.seed, tpe_args)) if existing is None
                                   else attrs)
         self.study.set_user_attr("target", self.target)  # the latest command's: a target can be lowered
         self.progress = progress
+        self.pruner = None if pruner == "none" else pruning.TrialPruner(pruner, get_preset(options.preset).num_evals)
+        self._curves: dict[int, dict[int, float]] = {}  # trial number -> {env step: mean evaluation return}
+        self._pruned: set[int] = set()  # trials whose watch said stop (told PRUNED when their job ends)
 
     def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
         """A study whose trials were trained before the trainer options of ``H.LEGACY`` existed
@@ -119,6 +134,7 @@ class BaselineStage:
         return {
             "done": sum(t.state == TrialState.COMPLETE for t in trials),
             "running": sum(t.state == TrialState.RUNNING for t in trials),
+            "pruned": sum(t.state == TrialState.PRUNED for t in trials),
             "diverged": sum(t.state == TrialState.FAIL and t.user_attrs.get("failure") == NO_FINITE_EVALUATION
                             for t in trials),
         }
@@ -154,9 +170,8 @@ class BaselineStage:
                 values = suggest_baseline(trial, self.fixed)
                 cfg = resolve(self.task, "baseline", self.options.preset, {**self.fixed, **values})
                 seeds = tuning_seeds(self.options.seed, name, trial.number)
-                trial.set_user_attr("hyperparameters", cfg.hyperparameters())
-                trial.set_user_attr("seeds", seeds)
-                trial.set_user_attr("owner", self.worker.id)
+                O.set_trial_attrs(self.storage, self.study, trial.number,
+                                  {"hyperparameters": cfg.hyperparameters(), "seeds": seeds, "owner": self.worker.id})
             except BaseException as e:  # half made: undo it (what cannot be undone now, ``settle`` does later)
                 with contextlib.suppress(Exception):
                     self.storage.leases.release([(name, "trial", trial.number)], self.worker.id)
@@ -165,16 +180,50 @@ class BaselineStage:
                          else f"not started: {type(e).__name__}")
                 raise
         unit = Unit((name, "trial", trial.number), trial.number, range(len(seeds)))
-        return Job("sweep", [cfg] * len(seeds), seeds, [unit], label=f"{name} trial {trial.number}")
+        watch = None if self.pruner is None else functools.partial(self._watch, trial.number)
+        return Job("sweep", [cfg] * len(seeds), seeds, [unit], label=f"{name} trial {trial.number}", watch=watch)
+
+    def _watch(self, number: int, p: runner.SegmentProgress) -> bool:
+        """``Job.watch`` of trial ``number`` (``--pruner``): record the evaluation, then ask the
+        pruner; True (stop) from the first time it says so on. A trial's last evaluation is never
+        pruned (nothing is left to save), and a check that fails (the storage) lets it train on."""
+        finite = [float(r) for r in p.mean_returns if r is not None and math.isfinite(r)]
+        curve = self._curves.setdefault(number, {})
+        if finite:
+            curve[int(p.step)] = statistics.fmean(finite)
+        if number in self._pruned:
+            return True
+        if p.segment >= p.segments or not finite:
+            return False
+        try:
+            stop = self.pruner.should_prune(self.storage, self.study, number, curve)
+        except Exception as e:  # noqa: BLE001 - pruning is advice: a failed check never stops the sweep
+            print(f"warning: {self.study.study_name} trial {number}: pruning check failed "
+                  f"({type(e).__name__}: {' '.join(str(e).split())[:160]}); it trains on", file=sys.stderr)
+            return False
+        if stop:
+            self._pruned.add(number)
+        return stop
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:
+        (unit,) = job.units
+        self._curves.pop(unit.trial_number, None)
+        self._pruned.discard(unit.trial_number)  # (an executor ends a pruned job with ``Pruned``, never here)
         if store(self.storage, self.worker, job, result):
-            (unit,) = job.units
             value = trial_value([a.final_return for a in result.agents])
             O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION,
                    intermediate=curve(result, unit.agents))
 
     def abort(self, job: Job, reason: str) -> None:
+        """Release the job's lease and FAIL its trial; a trial that its watch pruned is told PRUNED
+        with the evaluations it trained instead (no rows are stored: its agents have no final
+        evaluation, and the report's agents are the trained ones), before its lease goes, so that
+        no reclaim takes the leaseless RUNNING trial for an orphan meanwhile."""
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
-            if self.storage.leases.release([unit.key], self.worker.id):
+            trained = self._curves.pop(unit.trial_number, None) or {}
+            if unit.trial_number in self._pruned:
+                self._pruned.discard(unit.trial_number)
+                O.tell_pruned(self.storage, self.study, unit.trial_number, trained)
+                self.storage.leases.release([unit.key], self.worker.id)
+            elif self.storage.leases.release([unit.key], self.worker.id):
                 fail(self.storage, self.study, unit.trial_number, reason)

@@ -13,12 +13,15 @@ import sys
 import time
 import uuid
 import warnings
+import weakref
 from typing import Any, Callable, Sequence
 
 import numpy as np
 import optuna
 from optuna.distributions import BaseDistribution
 from optuna.trial import FrozenTrial, TrialState
+
+import db.optuna_rows
 
 from sweeper.errors import UsageError
 from sweeper.state.storage import Storage
@@ -167,11 +170,25 @@ def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler
     return study
 
 
+_LOADED: weakref.WeakKeyDictionary[Any, dict[str, optuna.Study]] = weakref.WeakKeyDictionary()
+"""Per Optuna storage of this process, the studies loaded from it, by name (see ``load_study``)."""
+
+
 def load_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study | None:
+    """Study ``name`` of ``storage`` (None: there is none). Without a ``sampler``, the same Study
+    object for the same name within this command: Optuna caches a study's finished trials in the
+    object (they never change, and the unfinished and new ones are read again on every call, so
+    other workers' writes are seen), and a fresh object reads every trial again, which for a
+    600-trial study costs a fifth of a second of CPU each time a stage looks."""
+    loaded = _LOADED.setdefault(storage.optuna, {}) if sampler is None else {}
+    if name in loaded:
+        return loaded[name]
     try:
-        return optuna.load_study(study_name=name, storage=storage.optuna, sampler=sampler)
+        study = optuna.load_study(study_name=name, storage=storage.optuna, sampler=sampler)
     except KeyError:
         return None
+    loaded[name] = study
+    return study
 
 
 def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
@@ -225,10 +242,8 @@ def tell(storage: Storage, study: optuna.Study, number: int, value: float | None
     def go() -> bool:
         try:
             trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
-            if storage.optuna.get_trial(trial_id).state.is_finished():
-                return False
-            for step, mean in sorted((intermediate or {}).items()):
-                storage.optuna.set_trial_intermediate_value(trial_id, step, mean)
+            if not db.optuna_rows.record_intermediate_values(storage.optuna.engine, trial_id, intermediate or {}):
+                return False  # finished
             if failure is not None:
                 storage.optuna.set_trial_user_attr(trial_id, "failure", failure)
                 study.tell(number, state=TrialState.FAIL, skip_if_finished=True)
@@ -241,7 +256,26 @@ def tell(storage: Storage, study: optuna.Study, number: int, value: float | None
     return with_retries(f"telling trial {number} of {study.study_name}", go)
 
 
+def tell_pruned(storage: Storage, study: optuna.Study, number: int, intermediate: dict[int, float]) -> bool:
+    """Finish trial ``number`` PRUNED, its ``intermediate`` values ({env step: mean evaluation
+    return}, what it trained before it stopped) recorded first; Optuna gives a PRUNED trial its last
+    intermediate value as its value. False when it was already finished (as ``tell``)."""
+    def go() -> bool:
+        try:
+            trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
+            if not db.optuna_rows.record_intermediate_values(storage.optuna.engine, trial_id, intermediate):
+                return False
+            study.tell(number, state=TrialState.PRUNED, skip_if_finished=True)
+            return True
+        except optuna.exceptions.UpdateFinishedTrialError:
+            return False
+
+    return with_retries(f"telling trial {number} of {study.study_name} pruned", go)
+
+
 def set_trial_attrs(storage: Storage, study: optuna.Study, number: int, attrs: dict[str, Any]) -> None:
+    """Set user attributes of running trial ``number``, in one transaction (Optuna commits each);
+    Optuna's UpdateFinishedTrialError for a finished one, as Optuna's own call raises."""
     trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
-    for key, value in attrs.items():
-        storage.optuna.set_trial_user_attr(trial_id, key, value)
+    if not db.optuna_rows.set_user_attrs(storage.optuna.engine, trial_id, attrs):
+        raise optuna.exceptions.UpdateFinishedTrialError(f"trial {number} of {study.study_name} is already finished")

@@ -66,14 +66,41 @@ def test_importances_are_per_task_and_reproducible():
 
 def test_too_few_or_constant_trials_are_skipped_with_a_reason():
     one = baseline_trials("ant", 3, "gamma", failed=(0, 1))  # one completed trial
-    constant = baseline_trials("hopper", 4, "gamma")
-    constant["params"] = [constant["params"].iloc[0]] * len(constant)  # the same point four times
-    none = baseline_trials("walker2d", 4, "gamma").assign(params=[{}] * 4)  # no parameters recorded
+    constant = baseline_trials("hopper", 20, "gamma")
+    constant["params"] = [constant["params"].iloc[0]] * len(constant)  # the same point 20 times
+    none = baseline_trials("walker2d", 20, "gamma").assign(params=[{}] * 20)  # no parameters recorded
     table, skipped = imp.param_importances(imp.rebuild_baseline_studies(pd.concat([one, constant, none])))
     assert len(table) == 0
-    assert "1 completed baseline trial " in skipped["ant"] and "at least 2" in skipped["ant"]
+    assert "1 completed baseline trial " in skipped["ant"] and "at least 20" in skipped["ant"]
     assert "never vary" in skipped["hopper"]
     assert "0 completed" in skipped["walker2d"]
+
+
+def test_importances_need_20_completed_trials():
+    """Under 20 COMPLETE trials the forest's ranking is noise (issue 25: a chart from 3 trials):
+    19 completed (of 21, two FAILed) are skipped with the reason, 20 are computed."""
+    assert imp.MIN_TRIALS == 20
+    trials = pd.concat([baseline_trials("ant", 21, "clip_eps", seed=4, failed=(5, 9)),
+                        baseline_trials("hopper", 20, "clip_eps", seed=4)])
+    table, skipped = imp.param_importances(imp.rebuild_baseline_studies(trials))
+    assert list(skipped) == ["ant"] and skipped["ant"].startswith("19 completed baseline trials")
+    assert "at least 20 needed" in skipped["ant"] and "changes with its seed" in skipped["ant"]
+    assert set(table["task"]) == {"hopper"} and set(table["n_trials"]) == {20}
+
+
+def test_importances_fitted_in_background_processes_are_the_ones_fitted_here():
+    """The report fits the tasks' forests in other processes (PendingImportances, one per core):
+    the same numbers, to the last bit, as one process, for every task; a skipped task stays skipped."""
+    trials = pd.concat([baseline_trials("ant", 30, "actor_lr", seed=2, failed=(4,)),
+                        baseline_trials("hopper", 25, "clip_eps", seed=3),
+                        baseline_trials("walker2d", 5, "clip_eps", seed=3)])
+    studies = imp.rebuild_baseline_studies(trials)
+    here, skipped_here = imp.param_importances(studies, seed=3, workers=1)
+    pending = imp.PendingImportances(studies, seed=3, workers=2)
+    assert pending._pool is not None and set(pending._futures) == {"ant", "hopper"}  # really in other processes
+    there, skipped_there = pending.result()
+    pd.testing.assert_frame_equal(here, there)
+    assert list(skipped_here) == list(skipped_there) == ["walker2d"] and set(here["task"]) == {"ant", "hopper"}
 
 
 def test_freeze_is_the_best_of_the_first_completed_trials():

@@ -106,3 +106,25 @@ def test_normalise_evaluations_uses_final_bounds_and_counts_nan_as_minimum():
     out = norm.normalise_evaluations(ev, runs, bounds)
     assert out["run_id"].tolist() == [4, 4, 5]  # unknown run 99 dropped
     assert out["normalised"].tolist() == pytest.approx([0.5, 1.5, 0.0])
+
+
+def test_finals_bounds_are_over_the_final_agents_returns_and_evaluations():
+    """``--bounds finals``: what marl-eval takes from the export, per task: the final agents'
+    (not failed) final returns and finite evaluations, every method; sweep and adhoc agents out."""
+    runs = pd.concat([_runs(), pd.DataFrame([final_run("hopper", "brax", "baseline", 1, 7.0, phase="sweep",
+                                                       run_id=13)])], ignore_index=True)
+    evaluations = pd.DataFrame({"run_id": [4, 4, 12, 9, 1, 11], "step": [100, 200, 100, 100, 100, 100],
+                                "mean_return": [-3.0, float("nan"), 40.0, -99.0, -50.0, 2.0]})
+    bounds = norm.finals_bounds_table(runs, evaluations).set_index("task")
+    ant = bounds.loc["ant"]
+    # final returns 30, 25 (6 is inf, 5 never scored); evaluations -3 and 40 (NaN ignored; run 9 failed,
+    # run 1 a sweep agent)
+    assert (ant["min"], ant["max"], ant["source"]) == (-3.0, 40.0, "finals")
+    assert ant["num_agents"] == 4  # final agents 4, 5, 6, 12 (9 failed)
+    assert (bounds.at["freeway", "min"], bounds.at["freeway", "max"]) == (2.0, 5.0)
+    hopper = bounds.loc["hopper"]  # no final agents: its observed bounds, said so
+    assert (hopper["min"], hopper["max"], hopper["source"]) == (7.0, 7.0, "observed")
+    assert "final agents" in norm.describe_bounds(bounds.reset_index()) and "hopper" in norm.describe_bounds(
+        bounds.reset_index())
+    assert norm.normalisation_label(bounds.reset_index(), ["ant"]) == (
+        "normalised to task min/max over the final agents (marl-eval's)")

@@ -14,9 +14,10 @@ SUITE_FIGURES = ["aggregates.png", "probability_of_improvement.png", "performanc
                  "sensitivity_biased-init.png"]
 PER_TASK = ["sensitivity_outer-lr_{}.png", "sensitivity_outer-nesterov_{}.png", "sensitivity_biased-init_{}.png",
             "sensitivity_outer-lr_{}_raw.png", "sensitivity_outer-nesterov_{}_raw.png",
-            "sensitivity_biased-init_{}_raw.png", "baseline_sweep_{}.png", "final_curves_{}.png"]
+            "sensitivity_biased-init_{}_raw.png", "baseline_sweep_{}.png", "final_curves_{}.png", "task_finals_{}.png"]
 PER_BASELINE_TASK = ["baseline_history_{}.png", "baseline_importance_{}.png"]
-TABLES = ["bounds.csv", "bounds.md", "diverged_finals.csv", "metrics.csv", "metrics.md",
+TABLES = ["bounds.csv", "bounds.md", "diverged_finals.csv", "metrics.csv", "metrics.md", "task_finals.csv",
+          "task_finals.md",
           "base_hyperparameters.csv", "base_hyperparameters.md", "outer_hyperparameters.csv",
           "outer_hyperparameters.md", "baseline_importances.csv", "baseline_importances.md",
           "reproducibility.csv", "reproducibility.md", "reproducibility_tasks.csv", "reproducibility_tasks.md",
@@ -61,7 +62,9 @@ def _no_errors(summary):
     assert not [m for m in summary.missing if m.startswith("error")], summary.missing
 
 
-FULL = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)})
+# 20 baseline trials per task: the fewest that get an importance chart (analysis.importance.MIN_TRIALS)
+FULL = Spec(suites={"brax": ("ant", "hopper"), "minatar": ("breakout", "freeway"), "sanity": ("cartpole",)},
+            baseline_trials=20)
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +92,7 @@ def test_full_report_writes_every_figure_as_a_png(full):
     for name in TABLES:
         assert (out / name) in summary.tables and (out / name).stat().st_size > 0
     _no_errors(summary)
-    assert summary.missing == ("Jumanji: no final agents for any method yet",)
+    assert summary.missing == ()  # Jumanji was never run: nothing of it is "missing"
 
 
 def test_full_report_metrics_csv(full):
@@ -118,7 +121,8 @@ def test_index_html_shows_everything_offline(full):
         assert f"src='figures/{fig.name}'" in page
     assert not re.search(r"(src|href)=['\"]https?:", page) and "<script" not in page
     assert "normalised to task min/max over all agents" in page or "min/max final return" in page
-    assert "<table" in page and "Jumanji: no final agents" in page
+    assert "<table" in page and "Jumanji" not in page
+    assert "Final agents per task and method" in page and "task_finals.csv" in page
 
 
 def test_index_html_is_well_formed_and_shows_figures_before_folded_tables(full):
@@ -179,10 +183,17 @@ def test_partial_data_reports_what_is_missing(case, tmp_path):
         assert message.replace("'", "&#x27;") in page
     if case == "empty":
         assert summary.figures == () and "no runs at all: the database is empty" in summary.missing
-    if case == "baseline_sweep_only":
+    if case == "baseline_sweep_only":  # 3 trials per task: a history, but no importance chart (20 needed)
         assert {p.name for p in summary.figures} == {"baseline_sweep_brax.png", "baseline_sweep_minatar.png", *(
-            p.format(t) for p in PER_BASELINE_TASK for t in ("ant", "hopper", "breakout", "freeway"))}
+            f"baseline_history_{t}.png" for t in ("ant", "hopper", "breakout", "freeway"))}
         assert any("no Outer-LR grid runs yet" in m for m in summary.missing)
+        assert any(m.startswith("ant: 3 completed baseline trials") and "at least 20 needed" in m
+                   for m in summary.missing)
+        assert "ant: no hyperparameter importance chart: 3 completed baseline trials" in page
+        # the suites are present without finals: that is missing; Jumanji was never run: it is not
+        assert "Brax: no final agents for any method yet" in summary.missing
+        assert "no suite has final agents: no aggregate metrics" in summary.missing
+        assert not any("Jumanji" in m for m in summary.missing)
     if case == "baseline_finals_only":
         assert any("no outer-method final agents" in m for m in summary.missing)
         assert (tmp_path / "figures" / "aggregates.png").exists()
@@ -197,3 +208,77 @@ def test_failed_trials_skipped_are_noted_per_study():
     trials = pd.DataFrame({"study_name": ["ant/baseline"] * 3 + ["ant/outer-lr"], "number": [0, 1, 2, 0],
                            "value": [1.0, None, None, 2.0], "state": ["COMPLETE", "FAIL", "FAIL", "COMPLETE"]})
     assert _failed_trial_notes(trials) == ["ant/baseline: 2 failed trials skipped (targets count completed trials)"]
+
+
+def test_the_per_task_table_covers_every_task_with_raw_and_normalised_intervals(full):
+    summary, out = full
+    table = pd.read_csv(out / "task_finals.csv")
+    assert list(table.columns) == ["suite", "task", "method", "agents", "unscored", "scale", "metric", "point",
+                                   "lower", "upper"]
+    assert (out / "task_finals.csv") in summary.tables and (out / "task_finals.md") in summary.tables
+    pairs = table[["task", "method"]].drop_duplicates()
+    assert sorted(pairs["task"].unique()) == ["ant", "breakout", "cartpole", "freeway", "hopper"]  # sanity's too
+    assert len(pairs) == 5 * 4 and len(table) == 5 * 4 * 4  # (raw, normalised) x (iqm, mean) per pair
+    assert table["agents"].eq(8).all()
+    assert ((table["lower"] <= table["point"] + 1e-9) & (table["point"] <= table["upper"] + 1e-9)).all()
+    assert (table["upper"] > table["lower"]).all()  # 8 agents that differ: real intervals
+    # against a hand computation: IQM of 8 = mean of the middle 4; the unscored ant agent counts as the min
+    runs, _, _ = make_dataset(FULL)
+    bounds = pd.read_csv(out / "bounds.csv").set_index("task")
+    idx = runs.index[(runs["phase"] == "final") & (runs["task"] == "ant") & (runs["method"] == "outer-lr")]
+    runs.loc[idx[0], "final_return"] = None  # as the fixture
+    for task, method in (("cartpole", "baseline"), ("ant", "outer-lr")):
+        values = runs[(runs["phase"] == "final") & (runs["task"] == task) & (runs["method"] == method)]["final_return"]
+        values = values.fillna(bounds.at[task, "min"]).sort_values().to_numpy()
+        got = table[(table["task"] == task) & (table["method"] == method)].set_index(["scale", "metric"])["point"]
+        assert got[("raw", "iqm")] == pytest.approx(values[2:6].mean())
+        assert got[("raw", "mean")] == pytest.approx(values.mean())
+        lo, hi = bounds.at[task, "min"], bounds.at[task, "max"]
+        assert got[("normalised", "mean")] == pytest.approx((values.mean() - lo) / (hi - lo))
+    ant = table[(table["task"] == "ant") & (table["method"] == "outer-lr")]
+    assert ant["unscored"].eq(1).all()
+    # the normalised aggregates of a one-task suite are its task's normalised row: check via metrics.csv
+    metrics = pd.read_csv(out / "metrics.csv")
+    assert "sanity" not in set(metrics["suite"])
+    md = (out / "task_finals.md").read_text()
+    assert "### Sanity check (CartPole)" in md and "| cartpole | PPO (baseline) | 8 |" in md
+    assert "8 (1 unscored)" in md
+
+
+def test_a_sanity_only_storage_reports_its_finals_and_nothing_missing_of_absent_suites(tmp_path):
+    runs, evaluations, trials = make_dataset(Spec(suites={"sanity": ("cartpole",)}, baseline_trials=20,
+                                                  final_seeds=4))
+    summary = write_report(runs, evaluations, trials, tmp_path, reps=50)
+    _no_errors(summary)
+    assert summary.missing == ()  # no Brax / Jumanji / MinAtar lines, no "no suite has final agents"
+    assert (tmp_path / "figures" / "task_finals_sanity.png").read_bytes().startswith(PNG)
+    assert not (tmp_path / "figures" / "aggregates.png").exists()
+    table = pd.read_csv(tmp_path / "task_finals.csv")
+    assert set(table["task"]) == {"cartpole"} and table["method"].nunique() == 4
+    page = _Page()
+    page.feed((tmp_path / "index.html").read_text())
+    page.close()
+    assert not page.errors
+    # with no aggregated suite the per-task table is the result: shown unfolded, with a word on why
+    assert "details-open" in dict(page.sections)["aggregate-performance"]
+    assert "No run of an aggregated suite" in (tmp_path / "index.html").read_text()
+
+
+def test_finals_bounds_normalise_over_the_final_agents_only(tmp_path):
+    runs, evaluations, trials = make_dataset(Spec(suites={"minatar": ("breakout", "freeway")}, baseline_trials=3,
+                                                  final_seeds=4))
+    summary = write_report(runs, evaluations, trials, tmp_path / "finals", reps=50, finals_bounds=True)
+    _no_errors(summary)
+    bounds = pd.read_csv(tmp_path / "finals" / "bounds.csv").set_index("task")
+    finals = runs[runs["phase"] == "final"]
+    for task in ("breakout", "freeway"):
+        ids = finals.loc[finals["task"] == task, "id"]
+        values = pd.concat([finals.loc[finals["task"] == task, "final_return"],
+                            evaluations.loc[evaluations["run_id"].isin(ids), "mean_return"]]).dropna()
+        assert bounds.at[task, "source"] == "finals"
+        assert (bounds.at[task, "min"], bounds.at[task, "max"]) == pytest.approx((values.min(), values.max()))
+    default = write_report(runs, evaluations, trials, tmp_path / "data", reps=50)
+    a, b = (pd.read_csv(tmp_path / d / "metrics.csv").set_index(["suite", "method", "metric"])["point"]
+            for d in ("finals", "data"))
+    assert not a.round(6).equals(b.round(6))  # the sweep agents widen the default bounds
+    assert "marl-eval" in (tmp_path / "finals" / "index.html").read_text() and default.figures

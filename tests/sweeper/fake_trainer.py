@@ -14,11 +14,13 @@ shape it (they reach subprocesses too):
 * ``FAKE_CAPACITY``: the units per program that ``fake_capacity`` answers (``--chunk auto``),
   default 40 (a whole smoke grid, as the fixed default was);
 * ``FAKE_CAPACITY_SECONDS``: how long ``fake_capacity`` takes (a real measurement compiles);
+* ``FAKE_SEGMENTS_LOG``: a file that gets a line per evaluation segment trained (a pruned batch
+  stops early: ``--pruner``);
 * ``FAKE_EVENTS_LOG``: a file that gets a line per training start and end and per ``fake_prepare``
   (event, pid, main thread or not, time).
-* ``FAKE_ASK_LOG``: a file that gets a line per Optuna ``Study.ask`` of the command (pid, study,
-  trial number, CPU seconds, wall seconds): TPE's own cost, apart from the orchestration's
-  (``benchmarks/rehearse.py``).
+* ``FAKE_ASK_LOG``: a file that gets a line per Optuna ``Study.ask`` and per baseline suggestion
+  of the command (pid, study, trial number, CPU seconds, wall seconds, ``ask`` | ``suggest``):
+  TPE's own cost, apart from the orchestration's (``benchmarks/rehearse.py``).
 
 ``python -m tests.sweeper.fake_trainer ARGS...`` runs the ``sweeper`` CLI with the fake in place
 (with ``SWEEPER_REAL_TRAINER=1``, with the real trainer: the same process setup for real runs).
@@ -49,11 +51,6 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
     none = os.environ.get("FAKE_NO_SCORE") == "1"
     late = os.environ.get("FAKE_DIVERGE_LATE_ABOVE")
     steps = [static.batch_size * static.iters_per_eval * (i + 1) for i in range(static.evals)]
-    _log("train-start")
-    for i, step in enumerate(steps):
-        time.sleep(delay / static.evals)
-        if on_segment is not None:
-            on_segment(runner.SegmentProgress(i + 1, static.evals, step, tuple(0.0 for _ in seeds)))
     agents = []
     for cfg, seed in zip(configs, seeds):
         unscored = none or (limit is not None and cfg.values["outer_lr"] > float(limit))
@@ -65,9 +62,24 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
         agents.append(AgentResult(
             seed=int(seed), final_return=final, status="diverged" if diverged else "ok", eval_steps=tuple(steps),
             eval_returns=tuple(returns), diverged_step=(steps[0] + 1 if not unscored else steps[0]) if diverged else None))
+    _log("train-start")
+    for i, step in enumerate(steps):  # each evaluation reports the agents' returns of their curves
+        time.sleep(delay / static.evals)
+        _log_segment(seeds, i + 1, static.evals)
+        if on_segment is not None:
+            on_segment(runner.SegmentProgress(i + 1, static.evals, step, tuple(a.eval_returns[i] for a in agents)))
     used = static.used_timesteps
     _log("train-end")
     return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
+
+
+def _log_segment(seeds, segment: int, segments: int) -> None:
+    """``FAKE_SEGMENTS_LOG``: one line per evaluation segment trained: the batch's seeds (comma
+    separated), the segment (1-based) and the segments of its budget."""
+    path = os.environ.get("FAKE_SEGMENTS_LOG")
+    if path:
+        with open(path, "a") as f:
+            f.write(f"{','.join(str(int(s)) for s in seeds)} {segment} {segments}\n")
 
 
 def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
@@ -105,19 +117,34 @@ def install() -> None:
 
 
 def _time_asks(path: str) -> None:
+    """Log TPE's cost per baseline trial: Optuna's ``Study.ask`` and the suggestion of the trial's
+    parameters (``stages.baseline.suggest_baseline``: TPE samples each parameter there), one line
+    each: pid, study, trial number, CPU s, wall s, ``ask`` | ``suggest``."""
     import optuna
 
-    ask = optuna.study.Study.ask
+    from sweeper.stages import baseline
 
-    def timed(self, *args, **kwargs):
+    def log(study: str, number: int, cpu: float, wall: float, what: str) -> None:
+        with open(path, "a") as f:
+            f.write(f"{os.getpid()} {study} {number} {time.process_time() - cpu:.6f} "
+                    f"{time.perf_counter() - wall:.6f} {what}\n")
+
+    ask, suggest = optuna.study.Study.ask, baseline.suggest_baseline
+
+    def timed_ask(self, *args, **kwargs):
         cpu, wall = time.process_time(), time.perf_counter()
         trial = ask(self, *args, **kwargs)
-        with open(path, "a") as f:
-            f.write(f"{os.getpid()} {self.study_name} {trial.number} {time.process_time() - cpu:.6f} "
-                    f"{time.perf_counter() - wall:.6f}\n")
+        log(self.study_name, trial.number, cpu, wall, "ask")
         return trial
 
-    optuna.study.Study.ask = timed
+    def timed_suggest(trial, fixed):
+        cpu, wall = time.process_time(), time.perf_counter()
+        values = suggest(trial, fixed)
+        log(trial.study.study_name, trial.number, cpu, wall, "suggest")
+        return values
+
+    optuna.study.Study.ask = timed_ask
+    baseline.suggest_baseline = timed_suggest
 
 
 if __name__ == "__main__":

@@ -58,6 +58,7 @@ def test_export_writes_the_final_agents_in_marl_evals_layout(cli, store, tmp_pat
     code, msg = cli("export", str(out), "--format", "marl-eval", "--storage", store)
     assert code == 0, msg
     assert "exported 5 final agents" in msg and "null values" in msg  # the diverged breakout evaluation
+    assert "metric episode_return" in msg and "report --bounds finals" in msg
     assert [p.name for p in out_dir.iterdir()] == ["finals.json"]  # no partial file left beside it
     data = _read(out)
 
@@ -69,18 +70,18 @@ def test_export_writes_the_final_agents_in_marl_evals_layout(cli, store, tmp_pat
         assert list(hopper[method]) == ["seed_1000000", "seed_1000001"]  # not the sweep agent of seed 5
         for i, seed in enumerate(SEEDS):
             agent = hopper[method][f"seed_{seed}"]
-            assert list(agent) == ["step_0", "step_1", "absolute_metrics"]
+            assert list(agent) == ["step_1", "step_2", "absolute_metrics"]  # no initial evaluation: no step_0
             assert agent == {
-                "step_0": {"step_count": 1024, "mean_episode_return": [10.0 + offset + i]},
-                "step_1": {"step_count": 2048, "mean_episode_return": [20.0 + offset + i]},
-                "absolute_metrics": {"mean_episode_return": [30.0 + offset + i]},
+                "step_1": {"step_count": 1024, "episode_return": [10.0 + offset + i]},
+                "step_2": {"step_count": 2048, "episode_return": [20.0 + offset + i]},
+                "absolute_metrics": {"episode_return": [30.0 + offset + i]},
             }
     breakout = data["minatar"]["breakout"]["baseline"]
     assert list(breakout) == ["seed_1000000"]  # the failed run is left out
     assert breakout["seed_1000000"] == {
-        "step_0": {"step_count": 512, "mean_episode_return": [3.5]},
-        "step_1": {"step_count": 1024, "mean_episode_return": [None]},
-        "absolute_metrics": {"mean_episode_return": [3.5]},
+        "step_1": {"step_count": 512, "episode_return": [3.5]},
+        "step_2": {"step_count": 1024, "episode_return": [None]},
+        "absolute_metrics": {"episode_return": [3.5]},
     }
 
 

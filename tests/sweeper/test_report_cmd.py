@@ -50,3 +50,36 @@ def test_the_card_is_read_from_the_storage(cli, tmp_path, monkeypatch):
         f"{chosen['source']}; σ={chosen['hyperparameters']['outer_lr']:g}")
     wall = pd.read_csv(out_dir / "wall_time.csv")
     assert wall.set_index("phase")["agents"].to_dict() == {"final": 2, "sweep": 3 * 4 + 40 * 4}
+
+
+def test_a_cartpole_pipeline_reports_its_finals_and_nothing_of_suites_never_run(cli, tmp_path, monkeypatch):
+    """Issue 25: after a cartpole-only pipeline the report has the four methods' finals per task
+    (IQM, mean and their intervals, agents), no "missing" line for Brax / Jumanji / MinAtar, and no
+    importance chart from 3 trials, but the reason."""
+    from sweeper.execution import runner
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    url = f"sqlite:///{tmp_path / 'sweeps.db'}"
+    code, out = cli(*with_sets("pipeline", "--task", "cartpole", "--preset", "smoke", "--trials", "3", "--freeze-at",
+                               "3", "--seeds", "3", "--storage", url, "--quiet"))
+    assert code == 0, out
+    out_dir = tmp_path / "report"
+    code, out = cli("report", "--storage", url, "--out", str(out_dir), "--reps", "50")
+    assert code == 0, out
+    missing = [line.strip() for line in out.splitlines() if line.strip().startswith("missing:")]
+    assert len(missing) == 1 and missing[0].startswith("missing: cartpole: 3 completed baseline trials"), out
+    assert "at least 20 needed" in missing[0]
+    for suite in ("Brax", "Jumanji", "MinAtar", "no suite has final agents"):
+        assert suite not in out
+    table = pd.read_csv(out_dir / "task_finals.csv")
+    assert set(table["task"]) == {"cartpole"} and set(table["suite"]) == {"sanity"}
+    assert sorted(table["method"].unique()) == ["baseline", "biased-init", "outer-lr", "outer-nesterov"]
+    assert table["agents"].eq(3).all() and len(table) == 4 * 2 * 2
+    assert ((table["lower"] <= table["point"] + 1e-9) & (table["point"] <= table["upper"] + 1e-9)).all()
+    figures = {p.name for p in (out_dir / "figures").iterdir()}
+    assert "task_finals_sanity.png" in figures and "baseline_importance_cartpole.png" not in figures
+    page = (out_dir / "index.html").read_text()
+    assert "<details open><summary>Final agents per task and method" in page  # the result here: unfolded
+    assert "cartpole: no hyperparameter importance chart: 3 completed baseline trials" in page

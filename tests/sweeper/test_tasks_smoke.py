@@ -20,7 +20,7 @@ PHYSICS_ONLY = ("ant", "halfcheetah", "humanoid", "humanoidstandup", "walker2d")
 def test_task_trains_through_cli(cli, tmp_path, task):
     out = tmp_path / f"{task}.json"
     args = ["train", "--task", task, "--preset", "smoke", "--timesteps", "2048", "--seeds", "2", "--quiet",
-            "--no-record", "--json", str(out)]
+            "--no-record", "--out", str(out)]
     for s in TINY_SETS:
         args += ["--set", s]
     code, msg = cli(*args)

@@ -10,7 +10,7 @@ def test_train_json_and_adhoc_record(cli, tmp_path):
     out = tmp_path / "out.json"
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, msg = cli(*with_sets("train", "--task", "cartpole", "--preset", "smoke", "--seeds", "2", "--seed", "5",
-                               "--json", str(out), "--storage", url, "--quiet", "--method", "outer-lr", "--set", "outer_lr=1.3"))
+                               "--out", str(out), "--storage", url, "--quiet", "--method", "outer-lr", "--set", "outer_lr=1.3"))
     assert code == 0, msg
     d = json.loads(out.read_text())
     for key in ("task", "method", "hyperparameters", "seeds", "final_returns", "status", "eval_steps", "eval_returns",

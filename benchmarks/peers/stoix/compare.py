@@ -1,7 +1,7 @@
 """Side by side: Stoix's ff_ppo (``stoix_ppo.py``) and this project's trainer on one task and row.
 
 Reads the peer's runs (``stoix_*.json``, one per seed, written by ``stoix_ppo.py``) and the
-project's runs (``ours*.json``, written by ``sweeper train --json``) from one folder, prints a
+project's runs (``ours*.json``, written by ``sweeper train --out``) from one folder, prints a
 table of evaluation returns by step and the final (absolute) returns, and draws the mean
 evaluation curve of each side (every seed thin, the mean thick) in ``--figure``.
 

@@ -1,0 +1,230 @@
+"""The Python API: train agents, read a storage's results and studies, write the report, from a
+script or a notebook, with what the CLI does and without printing.
+
+    import sweeper.api as sw            # before any JAX work: it sets up one XLA:CPU device per core
+    result = sw.train("cartpole", preset="smoke", seeds=2)
+    result.final_returns                # [float, float]
+    result.curves                       # DataFrame: seed, step, mean_return (one row per evaluation per agent)
+    sw.runs(task="cartpole", phase="final")   # the results table
+    sw.studies()                        # one row per Optuna study
+    sw.report(out="reports")            # analysis.report.ReportSummary
+
+Each function is its command's work (``sweeper.commands``: ``train``, ``status``, ``report``)
+without the printing. Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the
+command's one-line message; nothing is printed unless asked (``progress=True``: a bar on stderr).
+Warnings (a paper row's caveat, JAX started with fewer devices than cores) are ``warnings.warn``.
+
+Devices: on a CPU the agents of one program train side by side on one XLA device per core, which
+must be set up before JAX starts: importing this module does it. Where the caller started JAX
+before (a notebook that ran ``jax.numpy`` first), training runs on the devices JAX has, and the
+first ``train`` warns once (:class:`DeviceWarning`) with how to get the rest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Iterator, Mapping
+
+from sweeper.errors import UsageError
+from sweeper.execution import runner
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from analysis.report import ReportSummary
+
+__all__ = ["ArgumentError", "DeviceWarning", "TrainResult", "report", "runs", "studies", "train"]
+
+RUN_FILTERS: tuple[str, ...] = ("task", "method", "phase", "study_name")
+"""The filters of :func:`runs` (each an exact match on that column)."""
+STUDY_COLUMNS: tuple[str, ...] = ("name", "task", "method", "preset", "complete", "target", "running", "waiting",
+                                  "failed", "best", "finals", "eta", "eta_s")
+"""The columns of :func:`studies` (see there)."""
+CURVE_COLUMNS: tuple[str, ...] = ("seed", "step", "mean_return")
+
+
+class ArgumentError(UsageError, ValueError):
+    """A bad argument: the message is the CLI's one line (it names CLI options, ``--seeds`` for
+    ``seeds=``), naming what is wrong and what is allowed. Nothing was trained or written."""
+
+
+class DeviceWarning(RuntimeWarning):
+    """JAX started before ``sweeper.api`` could set up its devices: training uses fewer than wanted."""
+
+
+@contextlib.contextmanager
+def _arguments() -> Iterator[None]:
+    """The commands' ``UsageError`` as :class:`ArgumentError`."""
+    try:
+        yield
+    except ArgumentError:
+        raise
+    except UsageError as e:
+        raise ArgumentError(str(e)) from None
+
+
+try:
+    runner.configure_devices()  # before the caller's JAX work, if this import comes first
+except ValueError:
+    pass  # a bad SWEEPER_XLA_CPU_DEVICES: ``train`` raises it as an ArgumentError
+
+_device_warned = False
+
+
+def _check_devices() -> int:
+    """Start JAX on this process's devices; warn once if JAX started with fewer than wanted. The count."""
+    global _device_warned
+    try:
+        d = runner.devices()
+    except ValueError as e:  # SWEEPER_XLA_CPU_DEVICES
+        raise ArgumentError(str(e)) from None
+    if d.count < d.wanted and not _device_warned:
+        _device_warned = True
+        warnings.warn(
+            f"JAX was started before sweeper.api could set up its devices: training runs on the {d.count} "
+            f"{d.platform.upper()} device(s) JAX has instead of {d.wanted} (SWEEPER_XLA_CPU_DEVICES, default one "
+            f"per core), so its agents train on {d.count} of {d.wanted} cores; import sweeper.api before any JAX "
+            f"work (in a notebook: restart the kernel and import it first), or start Python with "
+            f"XLA_FLAGS=--xla_force_host_platform_device_count={d.wanted}",
+            DeviceWarning, stacklevel=3)
+    return d.count
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` trained: ``sweeper train --json``'s fields, with the curves as a frame.
+
+    seeds / final_returns / status: per agent, in order; a final return is the final evaluation
+      (mean absolute return over the preset's final episodes) of the agent's best evaluated
+      parameters, NaN where no evaluation was ever finite; status 'ok' | 'diverged'.
+    curves: one row per evaluation per agent, columns ``seed`` (int), ``step`` (env steps of that
+      agent so far, int), ``mean_return`` (mean absolute return over the evaluation's episodes,
+      NaN where not finite); ordered by seed, then step.
+    hyperparameters: every value used (``RunConfig.hyperparameters``: the budget and preset too).
+    total_timesteps: env steps per agent actually trained. steps_per_second: of all agents
+      together, compilation excluded. compile_seconds: of the program (less when it was
+      loaded from the compilation cache).
+    devices: XLA devices the agents were sharded over.
+    recorded_in: the storage the agents were recorded in (phase 'adhoc'), None if not recorded.
+    """
+
+    task: str
+    method: str
+    seeds: list[int]
+    final_returns: list[float]
+    status: list[str]
+    curves: pd.DataFrame = field(repr=False, compare=False)
+    hyperparameters: dict[str, Any] = field(repr=False)
+    total_timesteps: int
+    steps_per_second: float
+    compile_seconds: float
+    devices: int
+    recorded_in: str | None = None
+
+
+def _curves(summary: dict) -> pd.DataFrame:
+    import pandas as pd
+
+    rows = [(seed, step, math.nan if r is None else float(r))
+            for seed, returns in zip(summary["seeds"], summary["eval_returns"])
+            for step, r in zip(summary["eval_steps"], returns)]
+    return pd.DataFrame(rows, columns=list(CURVE_COLUMNS)).astype({"seed": "int64", "step": "int64",
+                                                                   "mean_return": "float64"})
+
+
+def train(
+    task: str, *, method: str = "baseline", preset: str = "quick", seeds: int = 4, seed: int = 0,
+    hparams: str = "default", overrides: Mapping[str, Any] | None = None, timesteps: int | None = None,
+    storage: str | None = None, record: bool = False, progress: bool = False,
+) -> TrainResult:
+    """Train ``seeds`` agents of one configuration (seeds ``seed .. seed+seeds-1``) in one
+    compiled program, as ``sweeper train`` does.
+
+    method: a registered method (``sweeper tasks`` lists the tasks; ``studies/methods.py`` the
+      methods). preset: budget preset (smoke | quick | demo | paper). hparams: 'default' (library
+      defaults with the task's) | 'paper' (the paper's tuned row). overrides: name -> value, like
+      ``--set name=value`` (a string is parsed as on the command line), checked the same way.
+    timesteps: env steps per agent (default: the preset's). record: store the agents (phase
+      'adhoc') in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``); a ``storage``
+      without ``record=True`` is refused. progress: a progress bar on stderr.
+    """
+    from sweeper.commands import train as cmd
+
+    with _arguments():
+        if storage is not None and not record:
+            raise UsageError(f"storage={storage!r} without record=True: the agents would not be recorded; "
+                             "pass record=True to record them there")
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise UsageError(f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
+                             "e.g. {'hidden_size': 8}")
+        plan = cmd.plan_train(task, method, preset, timesteps, seeds, seed, dict(overrides or {}), hparams,
+                              storage, record)
+    if plan.note:
+        warnings.warn(plan.note, UserWarning, stacklevel=2)
+    count = _check_devices()
+    with cmd.training_bar(plan, progress) as on_segment:
+        trained = cmd.train_agents(plan, on_segment)
+    out = trained.summary
+    return TrainResult(
+        task=out["task"], method=out["method"], seeds=list(out["seeds"]),
+        final_returns=[math.nan if r is None else float(r) for r in out["final_returns"]],
+        status=list(out["status"]), curves=_curves(out), hyperparameters=dict(out["hyperparameters"]),
+        total_timesteps=int(out["total_timesteps"]), steps_per_second=float(out["steps_per_second"]),
+        compile_seconds=float(out["compile_seconds"]), devices=count, recorded_in=trained.recorded_in,
+    )
+
+
+def runs(storage: str | None = None, **filters: str) -> pd.DataFrame:
+    """The storage's results table, one row per agent (``db.RUN_COLUMNS``: ``task, method, phase,
+    study_name, trial_number, seed, hyperparameters`` (a dict), ``final_return`` (NaN: none
+    finite), ``status``, ...), ordered by id. ``filters``: exact matches on ``task``, ``method``,
+    ``phase`` ('sweep' | 'final' | 'adhoc') and ``study_name`` (e.g. ``"cartpole/baseline"``)."""
+    import db
+    from sweeper.config import get_method, get_task
+    from sweeper.state.storage import open_storage
+
+    with _arguments():
+        for name in filters:
+            if name not in RUN_FILTERS:
+                raise UsageError(f"runs() filter {name!r} is not allowed; allowed: {', '.join(RUN_FILTERS)}")
+        if "task" in filters:
+            get_task(filters["task"])
+        if "method" in filters:
+            get_method(filters["method"])
+        if "phase" in filters and filters["phase"] not in db.PHASES:
+            raise UsageError(f"phase {filters['phase']!r} is not allowed; allowed: {', '.join(db.PHASES)}")
+        with open_storage(storage, create=False) as st:
+            return st.results.runs_frame(**filters)
+
+
+def studies(storage: str | None = None) -> pd.DataFrame:
+    """One row per Optuna study of the storage, as ``sweeper status`` shows them: ``name``
+    ('{task}/{method}'), ``task``, ``method``, ``preset``, the trial counts ``complete`` (of
+    ``target``), ``running``, ``waiting``, ``failed``, ``best`` (the highest COMPLETE value; NaN
+    before one), ``finals`` (final agents stored), ``eta`` (of the target, as text: 'done', '?'
+    before a first COMPLETE trial, '1:02:03') and ``eta_s`` (the same in seconds; NaN unknown)."""
+    import pandas as pd
+
+    from sweeper.commands.status import study_rows
+
+    with _arguments():
+        rows, _ = study_rows(storage)
+    frame = pd.DataFrame([{**r, "name": r["study"], "method": r["study"].partition("/")[2], "eta_s": r.get("eta_s")}
+                          for r in rows], columns=list(STUDY_COLUMNS))
+    return frame.astype({"best": "float64", "eta_s": "float64"})
+
+
+def report(storage: str | None = None, out: str = "reports", bounds: str = "data", reps: int = 2000,
+           seed: int = 0) -> ReportSummary:
+    """Write ``sweeper report``'s figures and tables into ``out`` (``index.html`` shows them all):
+    ``bounds`` as ``--bounds`` (``sweeper.commands.report.BOUNDS``: 'data', min / max over every
+    agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``. Returns ``analysis.report.ReportSummary``: ``figures`` and
+    ``tables`` (paths), ``missing`` (what could not be computed, and why), ``notes``, ``index``."""
+    from sweeper.commands.report import make_report
+
+    with _arguments():
+        summary, _ = make_report(storage, out, bounds, reps, seed)
+    return summary

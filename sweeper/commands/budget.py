@@ -1,0 +1,195 @@
+"""No silent weeks: a sweep command run without ``--preset`` prices what it would still train.
+
+``pipeline`` and ``baseline`` default to the paper's budget, ``grid`` and ``final`` inherit the
+baseline study's; run so, without ``--yes``, a command first estimates its remaining work on this
+machine (``sweeper.cost.plan``, the same model as ``sweeper plan``): over ``LIMIT_SECONDS`` it
+asks on a terminal and refuses off one (exit 2, one line naming the estimate and ``--yes``). An
+explicit ``--preset`` is a choice made: nothing is priced.
+
+The work is what the storage does not hold yet: the baseline trials short of the target, the
+fraction of each grid's points not done, the final agents not stored. It is priced twice at most:
+first on ``SLOW``, a deliberately slow machine, which needs no measurement (a smoke-budget grid
+fits an hour even there, so it goes on at once); only work that does not is priced with this
+machine's calibration (``sweeper.cost.calibration``: cached per host, measured once, in about a
+minute, where missing).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, replace
+from typing import Any, Sequence
+
+import typer
+
+from studies import methods as M
+from studies.formatting import duration
+from sweeper.commands import console as P
+from sweeper.config import get_preset
+from sweeper.cost.calibration import calibration_for
+from sweeper.cost.plan import FINAL_METHODS, STARTUP_SECONDS, plan_pipeline
+from sweeper.errors import SweepError, UsageError
+from sweeper.execution import levels
+from sweeper.execution.calibrations import Calibration
+from sweeper.stages.grids import grid_status
+from sweeper.state.storage import Storage
+from sweeper.state.studies import complete_trials, load_study, study_name
+
+LIMIT_SECONDS = 3600.0
+"""Work above this (estimated wall seconds on this machine) is not started without a word."""
+
+SLOW = Calibration(task="", host="slow", device="cpu x1", compile_seconds=120.0, train_rate=1_000.0,
+                   episode_cost=0.02, agents=4, timesteps=4096)
+"""A slow machine, one core: 120 s per compile, 1,000 env steps/s, 20 ms per evaluation episode
+(this 2-core machine's cartpole calibration: 16 s, 125,000 steps/s, 2 ms). Work it prices within
+``LIMIT_SECONDS`` goes on without measuring this one."""
+
+
+@dataclass(frozen=True)
+class Left:
+    """What a command would still train, stage by stage of ``plan_pipeline``.
+
+    trials: baseline trials short of the target (COMPLETE ones count).
+    grids: (method, fraction of its grid's points not done: 0.0 .. 1.0) per grid it runs.
+    finals: fraction of the finals stage (every method x ``seeds``) whose agents are not stored.
+    """
+
+    trials: int = 0
+    grids: tuple[tuple[str, float], ...] = ()
+    finals: float = 0.0
+
+
+@dataclass(frozen=True)
+class Work:
+    """One command's remaining work, priced by :func:`seconds`.
+
+    command: how the messages name it (``grid outer-lr --task hopper``). preset: the budget it runs
+    at; source: why (``the default`` | ``the baseline study's``). sets: the fixed settings the
+    calibration is keyed on (``--set``, or the baseline study's). chunk: points per program (None:
+    auto); workers: training processes; seeds: final agents per method.
+    """
+
+    command: str
+    task: str
+    preset: str
+    source: str
+    sets: dict[str, Any]
+    left: Left
+    chunk: int | None = None
+    workers: int = 1
+    with_zero: bool = False
+    seeds: int = 1
+
+
+def seconds(work: Work, cal: Calibration, cores: int) -> float:
+    """Estimated wall seconds of ``work`` on a machine that ``cal`` describes, with ``cores`` cores."""
+    plan = plan_pipeline(work.task, get_preset(work.preset), work.sets, cal, trials=work.left.trials, freeze_at=1,
+                         final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers,
+                         with_zero=work.with_zero, cores=cores, level=levels.setting())
+    by = {s.stage: s.wall_seconds for s in plan.stages}
+    total = by["baseline"] if work.left.trials > 0 else 0.0
+    total += sum(fraction * by[f"{method} grid"] for method, fraction in work.left.grids)
+    total += work.left.finals * by["finals"]
+    return STARTUP_SECONDS + total if total > 0 else 0.0
+
+
+def interactive() -> bool:
+    """Whether a person can answer: stdin and stderr are terminals."""
+    return sys.stdin.isatty() and sys.stderr.isatty()
+
+
+def check(work: Work | None) -> None:
+    """Go on, ask or refuse (see the module's docstring); ``work`` None: nothing to price."""
+    if work is None:
+        return
+    slow = seconds(replace(work, workers=1), SLOW, cores=1)
+    if slow <= LIMIT_SECONDS:
+        return
+
+    def say(task: str) -> None:
+        P.line(f"calibrating {task} on this machine to price `{work.command}` without --preset (one small "
+               "program, once per host; cached)...")
+
+    where = "on this machine (`sweeper plan` shows the stages)"
+    try:
+        estimate = seconds(work, calibration_for(work.task, work.sets, on_measure=say), len(os.sched_getaffinity(0)))
+    except SweepError as e:  # the calibration failed: price it as the slow machine would
+        estimate, where = slow, f"on a slow machine ({e})"
+    if estimate <= LIMIT_SECONDS:
+        return
+    what = (f"`{work.command}` without --preset trains at preset {work.preset} ({work.source}): about "
+            f"{duration(estimate)} {where}")
+    if not interactive():
+        raise UsageError(f"{what}; pass --yes to start it anyway, or choose a budget with --preset")
+    if typer.confirm(f"{what}. Start it?", default=False, err=True):
+        return
+    P.line("not started; choose a budget with --preset (quick, smoke: minutes), or pass --yes")
+    raise typer.Exit(1)
+
+
+# -- the work left, read from the storage -------------------------------------------------------
+
+def _baseline_preset(st: Storage, task: str) -> tuple[str | None, dict[str, Any]]:
+    """The preset and fixed settings the baseline study of ``task`` records (None: no study, or
+    none of the registry's presets: the stage refuses such a study itself)."""
+    study = load_study(st, study_name(task, "baseline"))
+    if study is None:
+        return None, {}
+    preset = study.user_attrs.get("preset")
+    try:
+        get_preset(str(preset))
+        fixed = {str(k): v for k, v in study.user_attrs.get("sets") or []}
+    except (UsageError, TypeError, ValueError):
+        return None, {}
+    return preset, fixed
+
+
+def _trials_left(st: Storage, task: str, trials: int) -> int:
+    study = load_study(st, study_name(task, "baseline"))
+    return max(0, trials - (len(complete_trials(study)) if study is not None else 0))
+
+
+def _grid_left(st: Storage, task: str, method: str) -> float:
+    done, _, target = grid_status(st, task, method)
+    return 1.0 if target <= 0 else max(0, target - done) / target
+
+
+def _finals_left(st: Storage, task: str, methods: Sequence[str], seeds: int) -> float:
+    stored = sum(min(seeds, st.results.count_runs(study_name=study_name(task, m), phase="final")) for m in methods)
+    return max(0, len(methods) * seeds - stored) / (FINAL_METHODS * seeds)
+
+
+def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str, Any], trials: int,
+               grids: bool = False, seeds: int = 1, chunk: int | None = None, workers: int = 1,
+               with_zero: bool = False) -> Work | None:
+    """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too) at the
+    default ``preset``; None where the stored baseline study has another preset (the stage
+    refuses that itself, with its own message)."""
+    stored, _ = _baseline_preset(st, task)
+    if stored is not None and stored != preset:
+        return None
+    left = Left(trials=_trials_left(st, task, trials))
+    if grids:
+        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in M.GRIDS),
+                       finals=_finals_left(st, task, list(M.METHODS), seeds))
+    return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
+
+
+def for_grid(st: Storage, task: str, method: str, chunk: int | None, workers: int, with_zero: bool) -> Work | None:
+    """``grid METHOD`` at the baseline study's preset; None without one (the stage says so)."""
+    preset, sets = _baseline_preset(st, task)
+    if preset is None:
+        return None
+    left = Left(grids=((method, _grid_left(st, task, method)),))
+    return Work(f"grid {method} --task {task}", task, preset, "the baseline study's", sets, left, chunk, workers,
+                with_zero)
+
+
+def for_final(st: Storage, task: str, methods: Sequence[str], seeds: int, workers: int) -> Work | None:
+    """``final`` at the baseline study's preset; None without one (the stage says so)."""
+    preset, sets = _baseline_preset(st, task)
+    if preset is None:
+        return None
+    left = Left(finals=_finals_left(st, task, methods, seeds))
+    return Work(f"final --task {task}", task, preset, "the baseline study's", sets, left, None, workers, seeds=seeds)
