@@ -275,3 +275,24 @@ def test_report_trials_frame_carries_the_parameters_and_the_freeze(sweep):
     assert all(set(p) == {"outer_lr"} for p in grid["params"])
     rebuilt = rebuild_baseline_studies(frame)["cartpole"]
     assert rebuilt.complete == (base["state"] == "COMPLETE").sum() and rebuilt.dropped == 0
+
+
+def test_the_dashboard_draws_each_trials_learning_curve(sweep):
+    """Issue 25: every COMPLETE trial carries its evaluations as Optuna intermediate values (the
+    mean over its agents at each evaluation, keyed by env step), so the dashboard's API hands its
+    learning-curve chart a curve per trial, the same as Optuna reads, and names the objective."""
+    url = f"sqlite:///{sweep}"
+    storage = optuna.storages.RDBStorage(url, skip_table_creation=True, skip_compatibility_check=True)
+    try:
+        mine = {t.number: t.intermediate_values
+                for t in optuna.load_study(study_name="cartpole/baseline", storage=storage).get_trials()}
+    finally:
+        storage.engine.dispose()
+    with serve(f"sqlite:///file:{sweep}?mode=ro&uri=true") as base:
+        code, detail = call(base, f"/api/studies/{study_ids(base)['cartpole/baseline']}")
+    assert code == 200 and detail["objective_names"] == ["final_return"] and detail["has_intermediate_values"]
+    complete = [t for t in detail["trials"] if t["state"].upper() == "COMPLETE"]
+    assert complete and len(complete) == len(mine)
+    for t in complete:
+        curve = {int(v["step"]): float(v["value"]) for v in t["intermediate_values"]}
+        assert len(curve) >= 2 and curve == mine[t["number"]], (t["number"], curve)
