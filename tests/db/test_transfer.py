@@ -276,23 +276,24 @@ def _rich_study(url: str, name: str, n: int) -> None:
         trial.storage.set_trial_system_attr(trial._trial_id, "sys", i)
         for step in (0, 10):
             trial.report(x + step, step)
-        if i % 97 == 5:
+        if i % 11 == 5:
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
         elif i != n - 1:
             study.tell(trial, x)
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
-def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, request) -> None:
+def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, request, monkeypatch) -> None:
     """Studies exported with the runs come out trial for trial as Optuna reads them in the source,
-    across more trials than one round of statements (db.optuna_rows.TRIAL_CHUNK) copies."""
-    from db.optuna_rows import TRIAL_CHUNK
-
+    across more trials than one round of statements (db.optuna_rows.TRIAL_CHUNK, made small here)
+    copies."""
+    import db.optuna_rows
     from db.storage import resolve_url
 
+    monkeypatch.setattr(db.optuna_rows, "TRIAL_CHUNK", 8)
     url = resolve_url(f"sqlite:///{tmp_path / 'src.db'}" if backend == "sqlite"
                       else request.getfixturevalue("postgres").create_database())
-    n = TRIAL_CHUNK + 7
+    n = 3 * 8 + 5
     _rich_study(url, "hopper/baseline", n)
     _rich_study(url, "ant/baseline", 3)
     out = tmp_path / "export.db"
@@ -311,4 +312,4 @@ def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, r
                 y.intermediate_values, y.datetime_start, y.datetime_complete) == \
                (x.number, x.state, x.params, x.distributions, x.values, x.user_attrs, x.system_attrs,
                 x.intermediate_values, x.datetime_start, x.datetime_complete)
-    assert sum(t.state == optuna.trial.TrialState.FAIL for t in tb) == len(range(5, n, 97))
+    assert sum(t.state == optuna.trial.TrialState.FAIL for t in tb) == len(range(5, n, 11))
