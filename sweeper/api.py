@@ -165,7 +165,8 @@ def train(
     if plan.note:
         warnings.warn(plan.note, UserWarning, stacklevel=2)
     count = _check_devices()
-    with cmd.training_bar(plan, progress) as on_segment:
+    with cmd.training_bar(plan, progress) as on_segment, \
+            runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=2)):
         trained = cmd.train_agents(plan, on_segment)
     out = trained.summary
     return TrainResult(

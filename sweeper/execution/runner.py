@@ -7,9 +7,10 @@ trains (``train``, ``describe_env``): a sweep coordinator that only plans and st
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
@@ -23,6 +24,29 @@ __all__ = ["AgentResult", "BatchResult", "Capacity", "Devices", "SegmentProgress
 
 _cache_checked = False
 
+
+
+def _print_warning(text: str) -> None:
+    print(f"warning: {text}", file=sys.stderr)
+
+
+_warning_sink: list = [_print_warning]
+
+
+def warn(text: str) -> None:
+    """A warning of the training setup: a ``warning:`` line on stderr (the CLI), or whatever
+    :func:`warnings_to` installed (the Python API: ``warnings.warn``, never a print)."""
+    _warning_sink[-1](text)
+
+
+@contextlib.contextmanager
+def warnings_to(sink) -> Iterator[None]:
+    """Within the block, the training setup's warnings go to ``sink(text)`` instead of stderr."""
+    _warning_sink.append(sink)
+    try:
+        yield
+    finally:
+        _warning_sink.pop()
 
 def _ensure_compile_cache() -> None:
     """Turn the persistent cache on once per process (a warning, not an error, if it cannot be)."""
@@ -38,7 +62,7 @@ def _ensure_compile_cache() -> None:
     try:
         compile_cache.enable(path)
     except OSError as e:
-        print(f"warning: compilation cache off ({CACHE_ENV_VAR}={path}: {e.strerror or e})", file=sys.stderr)
+        warn(f"compilation cache off ({CACHE_ENV_VAR}={path}: {e.strerror or e})")
 
 
 def static_of(cfg: RunConfig) -> StaticConfig:
@@ -72,8 +96,8 @@ def warn_unbounded_values(configs: Sequence[RunConfig]) -> None:
         key = (cfg.task.name, truncation)
         if cfg.values.get("gamma") == 1.0 and truncation != "terminate" and key not in _warned:
             _warned.add(key)
-            print(f"warning: {cfg.task.name}: gamma 1.0 with truncation={truncation}: a policy that never terminates "
-                  "has no finite value (use gamma < 1 or --set truncation=terminate)", file=sys.stderr)
+            warn(f"{cfg.task.name}: gamma 1.0 with truncation={truncation}: a policy that never terminates "
+                 "has no finite value (use gamma < 1 or --set truncation=terminate)")
 
 
 def used_timesteps(cfg: RunConfig) -> int:

@@ -249,3 +249,25 @@ def test_jax_started_before_the_api_warns_once_and_trains_on_what_it_has(order):
     assert "import sweeper.api before any JAX work" in message
     assert "XLA_FLAGS=--xla_force_host_platform_device_count=2" in message
 
+
+
+def test_the_training_setups_warnings_are_python_warnings_not_prints(monkeypatch, capsys):
+    """The runner's own warnings (gamma 1 without terminal time limits, the compile cache off) are
+    ``warning:`` lines on stderr for the CLI, and ``warnings.warn`` through the API: it never prints."""
+    from sweeper.execution import runner
+    from tests.sweeper.fake_trainer import fake_train
+
+    def train(configs, seeds, *args, **kwargs):
+        runner.warn_unbounded_values(configs)  # what the real runner.train does first
+        return fake_train(configs, seeds, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "train", train)
+    monkeypatch.setattr(runner, "_warned", set())
+    with pytest.warns(RuntimeWarning, match="hopper: gamma 1.0 with truncation=drop"):
+        sw.train("hopper", preset="smoke", seeds=1, overrides={**TINY, "gamma": 1.0})
+    assert capsys.readouterr() == ("", "")
+    from sweeper.config import resolve
+
+    monkeypatch.setattr(runner, "_warned", set())
+    runner.warn_unbounded_values([resolve("hopper", "baseline", "smoke", {"gamma": 1.0})])  # the CLI's way
+    assert capsys.readouterr().err.startswith("warning: hopper: gamma 1.0 with truncation=drop")
