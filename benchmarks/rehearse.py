@@ -51,6 +51,22 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _group_cpu(pgid: int) -> float:
+    """CPU seconds so far of the processes in group ``pgid`` other than its leader: a worker
+    script's running pipeline command. SIGKILLed with its shell, that command is never waited
+    for by anyone, so its CPU would not reach ``RUSAGE_CHILDREN``: read it just before the kill."""
+    tick, total = os.sysconf("SC_CLK_TCK"), 0.0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        pid = int(stat.parent.name)
+        if int(fields[2]) == pgid and pid != pgid:  # fields after "(comm)": state ppid pgrp ... utime stime
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
 def _command(task: str, url: str, a: argparse.Namespace) -> list[str]:
     return [sys.executable, "-m", "tests.sweeper.fake_trainer", "pipeline", "--task", task, "--preset", "paper",
             "--trials", str(a.trials), "--freeze-at", str(a.freeze_at), "--seeds", str(a.seeds), "--storage", url,
@@ -98,13 +114,14 @@ def rehearse(a: argparse.Namespace) -> dict:
                                     stderr=open(work / f"worker{i}.err", "a"), start_new_session=True)
 
         procs = {i: start(i) for i in range(a.workers)}
-        kills, restarted, next_kill = 0, False, a.kill_every or float("inf")
+        kills, restarted, next_kill, killed_cpu = 0, False, a.kill_every or float("inf"), 0.0
         while any(p.poll() is None for p in procs.values()):
             now = time.monotonic() - t0
             if now >= next_kill:
                 alive = [i for i, p in procs.items() if p.poll() is None]
                 if alive:
                     i = rng.choice(alive)
+                    killed_cpu += _group_cpu(procs[i].pid)
                     os.killpg(procs[i].pid, signal.SIGKILL)
                     procs[i].wait()
                     procs[i] = start(i)
@@ -124,9 +141,10 @@ def rehearse(a: argparse.Namespace) -> dict:
             done = subprocess.run(_command(task, url, a), cwd=ROOT, env=env, capture_output=True, text=True)
             if done.returncode != 0:
                 failed[f"rerun {task}"] = done.stderr[-500:]
-        cpu = _children_cpu() - cpu0
+        cpu = _children_cpu() - cpu0 + killed_cpu
         rerun_cpu = (_children_cpu() - rerun_cpu0) / len(a.tasks)  # a pipeline command with nothing left to do
         out.update(wall_s=round(wall, 1), commands_failed=failed, kills=kills, restarted=restarted,
+                   killed_commands_cpu_s=round(killed_cpu, 1),
                    worker_scripts_started=len(started), idle_pipeline_cpu_s=round(rerun_cpu, 2))
 
         exact, problems = True, []
