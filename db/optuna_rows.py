@@ -203,3 +203,42 @@ def _write_running(engine: Engine, trial_id: int, *, intermediate: Mapping[int, 
             conn.execute(insert(rows), [{"trial_id": trial_id, "key": key, "value_json": json.dumps(value)}
                                         for key, value in user_attrs.items()])
     return True
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """One trial as the report reads it: no attributes, no intermediate values (what Optuna's
+    ``get_trials`` builds for every trial, 20 intermediate values each at the paper's budget, and
+    what makes it the report's costliest read).
+
+    state: Optuna's state name; value: objective 0 (None without one; an infinity as such);
+    params: name -> (internal value, Optuna's distribution JSON), for the caller to turn into
+    the parameter's value with Optuna's ``json_to_distribution(...).to_external_repr``.
+    """
+
+    study_name: str
+    number: int
+    state: str
+    value: float | None
+    params: dict[str, tuple[float, str]]
+
+
+def trial_rows(conn: Connection) -> list[TrialRow]:
+    """Every trial of every study in the database behind ``conn``, ordered by study and number."""
+    t = _tables(conn)
+    studies, trials, values, params = t["studies"], t["trials"], t["trial_values"], t["trial_params"]
+    names = {study_id: name for study_id, name in conn.execute(select(studies.c.study_id, studies.c.study_name))}
+    value_of: dict[int, float | None] = {}
+    for trial_id, value, kind in conn.execute(select(values.c.trial_id, values.c.value, values.c.value_type)
+                                              .where(values.c.objective == 0)):
+        kind = getattr(kind, "name", kind)
+        value_of[trial_id] = math.inf if kind == "INF_POS" else -math.inf if kind == "INF_NEG" else value
+    params_of: dict[int, dict[str, tuple[float, str]]] = {}
+    for trial_id, name, value, dist in conn.execute(select(params.c.trial_id, params.c.param_name,
+                                                           params.c.param_value, params.c.distribution_json)):
+        params_of.setdefault(trial_id, {})[name] = (value, dist)
+    rows = [TrialRow(names[study_id], number, getattr(state, "name", state), value_of.get(trial_id),
+                     params_of.get(trial_id, {}))
+            for trial_id, study_id, number, state in conn.execute(
+                select(trials.c.trial_id, trials.c.study_id, trials.c.number, trials.c.state))]
+    return sorted(rows, key=lambda r: (r.study_name, r.number))

@@ -8,6 +8,7 @@ import os
 import optuna
 import pandas as pd
 
+import db.optuna_rows
 from sweeper.commands import console as P
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
@@ -50,13 +51,25 @@ def trials_frame(storage, studies: dict[str, optuna.Study] | None = None) -> pd.
     (params: the trial's Optuna parameters; freeze_at: on baseline trials, the task's freeze point,
     see ``_freeze_at``; None elsewhere)."""
     studies = load_studies(storage) if studies is None else studies
+    with storage.optuna.engine.connect() as conn:  # the rows alone: Optuna's get_trials builds every fact
+        trials = db.optuna_rows.trial_rows(conn)
+    distributions: dict[str, optuna.distributions.BaseDistribution] = {}
+
+    def external(value: float, dist_json: str):
+        if dist_json not in distributions:
+            distributions[dist_json] = optuna.distributions.json_to_distribution(dist_json)
+        return distributions[dist_json].to_external_repr(value)
+
+    freeze = {name: _freeze_at(studies, name.partition("/")[0]) for name in studies if name.endswith("/baseline")}
     rows = []
-    for name, study in studies.items():
-        task, _, method = name.partition("/")
-        freeze_at = _freeze_at(studies, task) if method == "baseline" else None
-        for t in study.get_trials(deepcopy=False):
-            rows.append({"study_name": name, "task": task, "method": method, "number": t.number,
-                         "value": t.value, "state": t.state.name, "params": dict(t.params), "freeze_at": freeze_at})
+    for t in trials:
+        if t.study_name not in studies:
+            continue
+        task, _, method = t.study_name.partition("/")
+        rows.append({"study_name": t.study_name, "task": task, "method": method, "number": t.number,
+                     "value": t.value, "state": t.state,
+                     "params": {k: external(v, d) for k, (v, d) in t.params.items()},
+                     "freeze_at": freeze.get(t.study_name) if method == "baseline" else None})
     return pd.DataFrame(rows, columns=TRIAL_COLUMNS)
 
 

@@ -5,6 +5,7 @@ trainer."""
 
 import optuna
 import pandas as pd
+import pytest
 
 from tests.sweeper.conftest import with_sets
 
@@ -83,3 +84,47 @@ def test_a_cartpole_pipeline_reports_its_finals_and_nothing_of_suites_never_run(
     page = (out_dir / "index.html").read_text()
     assert "<details open><summary>Final agents per task and method" in page  # the result here: unfolded
     assert "cartpole: no hyperparameter importance chart: 3 completed baseline trials" in page
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_trials_frame_read_from_the_rows_is_what_optuna_reads(backend, tmp_path, request):
+    """The report reads Optuna's trial rows directly (db.optuna_rows.trial_rows), not through
+    get_trials, which builds every attribute and intermediate value: the frame is what Optuna's
+    own reading gives, for every state, parameter kind and value (an infinity included)."""
+    import math
+
+    import optuna
+
+    from sweeper.commands.report import TRIAL_COLUMNS, load_studies, trials_frame
+    from sweeper.state.storage import open_storage
+
+    url = (f"sqlite:///{tmp_path / 's.db'}" if backend == "sqlite"
+           else request.getfixturevalue("postgres").create_database())
+    with open_storage(url) as st:
+        for name in ("hopper/baseline", "hopper/outer-lr"):
+            study = optuna.create_study(study_name=name, storage=st.optuna, direction="maximize",
+                                        sampler=optuna.samplers.RandomSampler(seed=0))
+            for i in range(9):
+                trial = study.ask()
+                x = trial.suggest_float("actor_lr", 1e-5, 1e-2, log=True)
+                trial.suggest_int("log2_num_envs", 3, 9)
+                trial.suggest_categorical("adv_norm", ["batch", "minibatch", "none"])
+                trial.report(x, 10)
+                if i == 2:
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                elif i == 3:
+                    study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+                elif i == 4:
+                    study.tell(trial, math.inf)
+                elif i != 8:  # the last stays RUNNING
+                    study.tell(trial, x * 100)
+        got = trials_frame(st)
+        studies = load_studies(st)
+        want = pd.DataFrame([{"study_name": n, "task": n.split("/")[0], "method": n.split("/")[1], "number": t.number,
+                              "value": t.value, "state": t.state.name, "params": dict(t.params),
+                              "freeze_at": None} for n, s in studies.items() for t in s.get_trials()],
+                            columns=TRIAL_COLUMNS)
+    assert len(got) == 18 and set(got["state"]) == {"COMPLETE", "FAIL", "PRUNED", "RUNNING"}
+    assert got.drop(columns="params").equals(want.drop(columns="params"))
+    assert got["params"].tolist() == want["params"].tolist()
+    assert got["value"].tolist().count(math.inf) == 2
