@@ -25,7 +25,7 @@ from sweeper.config import RunConfig, get_method, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.stages.freeze import baseline_study, settled_best
 from sweeper.execution.chunks import chunk_size
-from sweeper.stages.grids import grid_status
+from sweeper.stages.grids import grid_status, untold_points
 from sweeper.execution.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
 from sweeper.state.leases import Worker
 from sweeper.stages.settle import release_own, settle
@@ -102,13 +102,16 @@ class FinalStage:
             raise UsageError(f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first")
         while True:
             done, held, target = grid_status(self.storage, self.task, method)
-            if done >= target or (self.allow_partial and not held):
+            untold = untold_points(self.storage, study)
+            if not untold and (done >= target or (self.allow_partial and not held)):
                 break
-            if not held:
+            if not untold and not held:
                 raise UsageError(
                     f"the {method} grid of {self.task!r} has {done}/{target} points; finish it with "
                     f"`sweeper grid {method} --task {self.task}`, or pass --allow-partial to use what is there")
-            self.progress("waiting", {"reason": f"{study.study_name}: {held} grid points still training"})
+            why = f"{held} grid points still training" if held else \
+                f"{untold} grid points stored, their trials not told yet"
+            self.progress("waiting", {"reason": f"{study.study_name}: {why}"})
             time.sleep(POLL_SECONDS)
             settle(self.storage, self.worker, study, "grid")
         complete = [t for t in O.complete_trials(study) if "grid_id" in t.user_attrs]

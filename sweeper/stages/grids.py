@@ -174,3 +174,12 @@ def grid_status(storage: Storage, task: str, method: str) -> tuple[int, int, int
     leases = storage.leases.leases(study.study_name, "grid")
     target = int(study.user_attrs.get("target", 0))
     return sum(lease.state == "done" for lease in leases), sum(lease.state == "running" for lease in leases), target
+
+
+def untold_points(storage: Storage, study: optuna.Study) -> int:
+    """Grid points whose rows are stored (lease done) while their trial is still RUNNING: the
+    moment between a worker's store and its tell, or a worker that died in it (``settle`` heals
+    those). A choice of the best point must wait for them, or it is made from part of the grid."""
+    running = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
+    return sum(lease.state == "done" and lease.trial_number in running
+               for lease in storage.leases.leases(study.study_name, "grid"))

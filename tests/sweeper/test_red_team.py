@@ -506,3 +506,44 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
     code, out = result["r"]
     assert code == 0, out
     check_grid(url, "outer-lr")
+
+
+def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
+    """Found by the full-size rehearsal: a grid point's rows are stored (its lease done) a moment
+    before its trial is told COMPLETE, and a worker killed in that moment leaves it RUNNING until
+    someone heals it. The finals' choice of the best point waited only for the leases, so it was
+    made from part of the grid (``best of 91/100``), and every later command was refused. Now it
+    waits for such points (and heals those of dead owners): the choice covers the whole grid."""
+    from sweeper.execution import runner
+    from sweeper.stages import grids
+    from tests.sweeper.conftest import invoke, with_sets
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
+                                  "--storage", url, "--quiet"))
+    assert code == 0, out
+    tell, skipped = grids.O.tell, []
+
+    def tell_but_the_first(storage, study, number, *args, **kwargs):  # the command dies between store and tell
+        if not skipped:
+            skipped.append(number)
+            return True
+        return tell(storage, study, number, *args, **kwargs)
+
+    monkeypatch.setattr(grids.O, "tell", tell_but_the_first)
+    code, out = invoke("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+    assert code == 0, out
+    monkeypatch.setattr(grids.O, "tell", tell)
+    study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
+    target = int(study.user_attrs["target"])
+    assert [t.number for t in study.get_trials(states=(optuna.trial.TrialState.RUNNING,))] == skipped
+    code, out = invoke("final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "1", "--trials", "3",
+                       "--storage", url, "--quiet")
+    assert code == 0, out
+    study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
+    assert not study.get_trials(states=(optuna.trial.TrialState.RUNNING,))  # healed from its stored rows
+    source = study.user_attrs["final_config"]["source"]
+    assert source.startswith(f"best of {target}/{target} grid points"), source
