@@ -157,6 +157,9 @@ def rehearse(a: argparse.Namespace) -> dict:
             except AssertionError as e:
                 exact = False
                 problems.append(f"{task}: {str(e)[:300]}")
+        if failed:  # a command that exited non-zero (not killed: those are replaced) is a finding too
+            exact = False
+            problems.append(f"commands failed: {', '.join(map(str, failed))}")
         out.update(exact=exact, problems=problems)
 
         grid_points = sum(len(M.GRIDS[m].points()) for m in M.OUTER_METHODS)
