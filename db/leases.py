@@ -19,7 +19,7 @@ import contextlib
 import datetime as dt
 import threading
 import uuid
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -201,13 +201,16 @@ class LeaseStore:
 
         return self._run("read who did the work", fn, False)
 
-    def claim(self, study_name: str, kind: str, items: Sequence[int], owner: str) -> list[int]:
+    def claim(self, study_name: str, kind: str, items: Sequence[int], owner: str,
+              trial_numbers: Mapping[int, int] | None = None) -> list[int]:
         """Claim ``items`` for ``owner``; returns those it got (others hold the rest), in order.
+        ``trial_numbers``: item -> the trial it is, where known already (else ``set_trial_numbers``).
 
         Each item is its own insert under a savepoint: a key that exists already, whoever made it
         and whenever, only skips that item.
         """
         _check_kind(kind)
+        numbers = dict(trial_numbers or {})
 
         def fn(s: Session) -> list[int]:
             now = s.execute(select(server_epoch())).scalar_one()
@@ -216,7 +219,8 @@ class LeaseStore:
                 try:
                     with s.begin_nested():
                         s.execute(insert(Lease).values(study_name=study_name, kind=kind, item=int(item), owner=owner,
-                                                       state="running", claimed_at=now))
+                                                       state="running", claimed_at=now,
+                                                       trial_number=numbers.get(int(item))))
                     got.append(int(item))
                 except IntegrityError:
                     pass
@@ -225,9 +229,19 @@ class LeaseStore:
         return self._run("claim work", fn)
 
     def set_trial_number(self, study_name: str, kind: str, item: int, owner: str, number: int) -> None:
-        self._run("record a lease's trial", lambda s: s.execute(
-            update(Lease).where(Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item == item,
-                                Lease.owner == owner).values(trial_number=number)))
+        self.set_trial_numbers(study_name, kind, {item: number}, owner)
+
+    def set_trial_numbers(self, study_name: str, kind: str, numbers: Mapping[int, int], owner: str) -> None:
+        """Record the trial of each of ``owner``'s leases ``numbers`` (item -> trial number), in one transaction."""
+        _check_kind(kind)
+
+        def fn(s: Session) -> None:
+            for item, number in numbers.items():
+                s.execute(update(Lease).where(Lease.study_name == study_name, Lease.kind == kind,
+                                              Lease.item == int(item), Lease.owner == owner)
+                          .values(trial_number=int(number)))
+
+        self._run("record leases' trials", fn)
 
     def adopt_done(self, study_name: str, kind: str, items: dict[int, int | None]) -> int:
         """Record items evaluated without a lease (older versions, imports) as done; returns how many."""
@@ -299,8 +313,10 @@ class LeaseStore:
         now = dt.datetime.now(dt.timezone.utc)
         try:
             with self._write.begin() as s:
-                changed = sum(s.execute(update(Lease).where(_key(k), Lease.owner == owner, Lease.state == "running")
-                                        .values(state="done")).rowcount for k in wanted)
+                changed = sum(s.execute(update(Lease).where(
+                    Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item.in_(part),
+                    Lease.owner == owner, Lease.state == "running").values(state="done")).rowcount
+                    for (study_name, kind), items in _by_study(wanted).items() for part in chunks(items))
                 if changed != len(wanted):
                     raise _NotYours()
                 insert_runs(s, [r.row(now) for r in records], [r.evaluations for r in records])
@@ -311,6 +327,14 @@ class LeaseStore:
             raise StorageError(
                 f"could not store {len(records)} runs in {self.label} (nothing written): {describe_error(exc)}"
             ) from None
+
+
+def _by_study(keys: Sequence[LeaseKey]) -> dict[tuple[str, str], list[int]]:
+    """Lease keys grouped by (study, kind), for one statement per group (a chunk of finals is 64 keys)."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for study_name, kind, item in keys:
+        groups.setdefault((study_name, kind), []).append(int(item))
+    return groups
 
 
 def _key(key: LeaseKey) -> Any:

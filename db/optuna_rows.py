@@ -16,6 +16,7 @@ What a copy writes, per study (ids are the destination's own; trial numbers are 
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import weakref
@@ -23,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import Connection, Engine, MetaData, Table, delete, insert, select
+from sqlalchemy import Connection, Engine, MetaData, Table, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from db.results import chunks
@@ -191,18 +192,112 @@ def _write_running(engine: Engine, trial_id: int, *, intermediate: Mapping[int, 
         state = conn.execute(select(trials.c.state).where(trials.c.trial_id == trial_id)).scalar()
         if state is None or getattr(state, "name", state) not in ("RUNNING", "WAITING"):
             return False
-        if intermediate:
-            rows = t["trial_intermediate_values"]
-            conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.step.in_([int(s) for s in intermediate])))
-            conn.execute(insert(rows), [
-                {"trial_id": trial_id, "step": int(step), "intermediate_value": v, "intermediate_value_type": kind}
-                for step, (v, kind) in ((s, _stored(float(x))) for s, x in sorted(intermediate.items()))])
-        if user_attrs:
-            rows = t["trial_user_attributes"]
-            conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.key.in_(list(user_attrs))))
-            conn.execute(insert(rows), [{"trial_id": trial_id, "key": key, "value_json": json.dumps(value)}
-                                        for key, value in user_attrs.items()])
+        _write_facts(conn, t, trial_id, intermediate, user_attrs)
     return True
+
+
+def _write_facts(conn: Connection, t: dict[str, Table], trial_id: int, intermediate: Mapping[int, float] | None,
+                 user_attrs: Mapping[str, Any] | None) -> None:
+    """A trial's intermediate values and user attributes, replacing those of the same steps and keys."""
+    if intermediate:
+        rows = t["trial_intermediate_values"]
+        conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.step.in_([int(s) for s in intermediate])))
+        conn.execute(insert(rows), [
+            {"trial_id": trial_id, "step": int(step), "intermediate_value": v, "intermediate_value_type": kind}
+            for step, (v, kind) in ((s, _stored(float(x))) for s, x in sorted(intermediate.items()))])
+    if user_attrs:
+        rows = t["trial_user_attributes"]
+        conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.key.in_(list(user_attrs))))
+        conn.execute(insert(rows), [{"trial_id": trial_id, "key": key, "value_json": json.dumps(value)}
+                                    for key, value in user_attrs.items()])
+
+
+def study_id(engine: Engine, name: str) -> int | None:
+    """Optuna's id of study ``name`` (None: no such study)."""
+    with engine.connect() as conn:
+        return _study_id(conn, _engine_tables(engine), name)
+
+
+def finish_trial(engine: Engine, study: int, number: int, *, value: float | None,
+                 intermediate: Mapping[int, float] | None = None, user_attrs: Mapping[str, Any] | None = None) -> bool:
+    """Finish running trial ``number`` of study id ``study`` in one transaction: its intermediate
+    values and user attributes written (as ``_write_running``), then COMPLETE with objective 0
+    ``value`` (a float, not NaN; an infinity is stored as Optuna stores one), or FAIL where
+    ``value`` is None. What Optuna's ``Study.tell`` does in about six round trips (the trial read
+    twice whole, its state set in a transaction of its own), and the writes before it in their own.
+
+    The state changes only from RUNNING (or WAITING), by one conditional update: a trial another worker
+    finished (or healed) meanwhile is left as it is, nothing is written, and False is returned.
+    """
+    if value is not None and math.isnan(value):
+        raise ValueError(f"trial {number}: a COMPLETE trial's value must not be NaN")
+    t = _engine_tables(engine)
+    trials = t["trials"]
+    with engine.begin() as conn:
+        trial_id = conn.execute(select(trials.c.trial_id).where(trials.c.study_id == study,
+                                                                trials.c.number == number)).scalar()
+        if trial_id is None:
+            return False
+        finished = conn.execute(
+            update(trials).where(trials.c.trial_id == trial_id, trials.c.state.in_(("RUNNING", "WAITING")))
+            .values(state="COMPLETE" if value is not None else "FAIL", datetime_complete=dt.datetime.now()))
+        if finished.rowcount != 1:
+            return False  # (nothing written: the update matched no row)
+        _write_facts(conn, t, trial_id, intermediate, user_attrs)
+        if value is not None:
+            stored, kind = _stored(float(value))
+            rows = t["trial_values"]
+            conn.execute(delete(rows).where(rows.c.trial_id == trial_id, rows.c.objective == 0))
+            conn.execute(insert(rows).values(trial_id=trial_id, objective=0, value=stored, value_type=kind))
+    return True
+
+
+def create_running_trials(engine: Engine, study: int, trials: Sequence[tuple[Mapping[str, tuple[float, str]],
+                                                                          Mapping[str, Any]]]) -> list[int]:
+    """New RUNNING trials of study id ``study`` in one transaction; returns their numbers, in order.
+
+    Each of ``trials`` is (params: name -> (Optuna's internal value, its distribution's JSON),
+    user attributes: JSON-serialisable values). A trial's number is the count of the study's
+    trials before it, as Optuna numbers them: the caller holds the study's lock, so that no other
+    worker adds trials to the study meanwhile (Optuna's own ``create_new_trial`` has the same need).
+    What Optuna's ``create_new_trial`` with a template trial does per trial in one transaction
+    (with a query per parameter to check its distribution against the study's), then the trial
+    read again whole for its number.
+    """
+    t = _engine_tables(engine)
+    table = t["trials"]
+    numbers = []
+    with engine.begin() as conn:
+        count = conn.execute(select(func.count()).select_from(table).where(table.c.study_id == study)).scalar_one()
+        now = dt.datetime.now()
+        for offset, (params, user_attrs) in enumerate(trials):
+            number = int(count) + offset
+            trial_id = conn.execute(insert(table).values(study_id=study, number=number, state="RUNNING",
+                                                         datetime_start=now)).inserted_primary_key[0]
+            if params:
+                conn.execute(insert(t["trial_params"]), [
+                    {"trial_id": trial_id, "param_name": name, "param_value": float(internal),
+                     "distribution_json": dist} for name, (internal, dist) in params.items()])
+            _write_facts(conn, t, trial_id, None, user_attrs)
+            numbers.append(number)
+    return numbers
+
+
+def state_counts(engine: Engine, study: int, failure: str) -> dict[str, int]:
+    """The study's trials by state name (those with none absent), and under ``'FAIL:' + failure``
+    its FAIL trials whose user attribute ``failure`` is ``failure``: one aggregate query where
+    Optuna's ``get_trials`` builds every trial."""
+    t = _engine_tables(engine)
+    trials, attrs = t["trials"], t["trial_user_attributes"]
+    with engine.connect() as conn:
+        counts = {getattr(state, "name", state): int(n) for state, n in conn.execute(
+            select(trials.c.state, func.count()).where(trials.c.study_id == study).group_by(trials.c.state))}
+        failed = conn.execute(
+            select(func.count()).select_from(trials.join(attrs, attrs.c.trial_id == trials.c.trial_id))
+            .where(trials.c.study_id == study, trials.c.state == "FAIL", attrs.c.key == "failure",
+                   attrs.c.value_json == json.dumps(failure))).scalar_one()
+    counts["FAIL:" + failure] = int(failed)
+    return counts
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import optuna
-from optuna.trial import TrialState
 
 from studies import hparams as H
 from studies import search_space as S
@@ -130,14 +129,9 @@ class BaselineStage:
 
     # -- counts -----------------------------------------------------------------------------
     def _counts(self) -> dict[str, int]:
-        trials = self.study.get_trials(deepcopy=False)
-        return {
-            "done": sum(t.state == TrialState.COMPLETE for t in trials),
-            "running": sum(t.state == TrialState.RUNNING for t in trials),
-            "pruned": sum(t.state == TrialState.PRUNED for t in trials),
-            "diverged": sum(t.state == TrialState.FAIL and t.user_attrs.get("failure") == NO_FINITE_EVALUATION
-                            for t in trials),
-        }
+        counts = O.state_counts(self.storage, self.study, NO_FINITE_EVALUATION)
+        return {"done": counts.get("COMPLETE", 0), "running": counts.get("RUNNING", 0),
+                "pruned": counts.get("PRUNED", 0), "diverged": counts["FAIL:" + NO_FINITE_EVALUATION]}
 
     def report(self) -> dict:
         return dict(self._counts(), target=self.target)
@@ -165,8 +159,7 @@ class BaselineStage:
                     "search space and the --set values, or raise --max-failures")
             trial = O.with_retries("asking for a trial", self.study.ask)
             try:
-                self.storage.leases.claim(name, "trial", [trial.number], self.worker.id)
-                self.storage.leases.set_trial_number(name, "trial", trial.number, self.worker.id, trial.number)
+                self.storage.leases.claim(name, "trial", [trial.number], self.worker.id, {trial.number: trial.number})
                 values = suggest_baseline(trial, self.fixed)
                 cfg = resolve(self.task, "baseline", self.options.preset, {**self.fixed, **values})
                 seeds = tuning_seeds(self.options.seed, name, trial.number)

@@ -130,15 +130,18 @@ class GridStage:
                 return None
             got = self.storage.leases.claim(name, "grid", free[:chunk_size(len(free), self.chunk, slots)], self.worker.id)
             try:
+                made = []  # (grid id, its configuration, its seeds)
                 for gid in got:
                     point = self.points[gid]
-                    cfg = resolve(self.task, self.method, self.preset, {**self.base, **point})
-                    point_seeds = tuning_seeds(self.seed, name, gid)
-                    number = O.create_running_trial(
-                        self.storage, self.study, point, self.distributions,
-                        {"grid_id": gid, "hyperparameters": cfg.hyperparameters(), "seeds": point_seeds,
-                         "owner": self.worker.id})
-                    self.storage.leases.set_trial_number(name, "grid", gid, self.worker.id, number)
+                    made.append((gid, resolve(self.task, self.method, self.preset, {**self.base, **point}),
+                                 tuning_seeds(self.seed, name, gid)))
+                numbers = O.create_running_trials(self.storage, self.study, [
+                    (self.points[gid], {"grid_id": gid, "hyperparameters": cfg.hyperparameters(), "seeds": point_seeds,
+                                        "owner": self.worker.id}) for gid, cfg, point_seeds in made],
+                    self.distributions)
+                self.storage.leases.set_trial_numbers(name, "grid", {gid: n for (gid, _, _), n in zip(made, numbers)},
+                                                      self.worker.id)
+                for (gid, cfg, point_seeds), number in zip(made, numbers):
                     units.append(Unit((name, "grid", gid), number, range(len(seeds), len(seeds) + len(point_seeds))))
                     cfgs += [cfg] * len(point_seeds)
                     seeds += point_seeds

@@ -1,14 +1,16 @@
 """Optuna studies of the sweeps: names, creation with recorded attributes, the per-trial seeded
 TPE sampler, and trial state changes that tolerate other workers and database blips.
 
-Only public Optuna API is used (``optuna.samplers.BaseSampler``, ``Study.tell`` with a trial
-number, ``BaseStorage.create_new_trial`` with a template trial).
+Optuna's API asks trials (``Study.ask``, the sampler ``optuna.samplers.BaseSampler``) and
+reads them; the state changes of a unit of work (a trial told, grid points' trials created) are
+written on Optuna's tables in one transaction each by ``db.optuna_rows``, where Optuna's API takes
+several round trips and transactions (its on-disk format, as the import and export copy it).
 """
 
 from __future__ import annotations
 
-import datetime as dt
 import json
+import math
 import sys
 import time
 import uuid
@@ -24,6 +26,7 @@ from optuna.trial import FrozenTrial, TrialState
 import db.optuna_rows
 
 from sweeper.errors import UsageError
+from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage
 
 # TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
@@ -199,21 +202,33 @@ def trials_by_number(study: optuna.Study) -> dict[int, FrozenTrial]:
     return {t.number: t for t in study.get_trials(deepcopy=False)}
 
 
-def create_running_trial(storage: Storage, study: optuna.Study, params: dict[str, float],
-                         distributions: dict[str, BaseDistribution], user_attrs: dict[str, Any]) -> int:
-    """A new RUNNING trial with fixed ``params`` (a grid point); returns its number."""
-    template = FrozenTrial(
-        number=-1, state=TrialState.RUNNING, value=None, values=None,
-        datetime_start=dt.datetime.now(), datetime_complete=None, params=dict(params),
-        distributions=dict(distributions), user_attrs=dict(user_attrs), system_attrs={},
-        intermediate_values={}, trial_id=-1,
-    )
-    trial_id = storage.optuna.create_new_trial(_study_id(storage, study), template_trial=template)
-    return storage.optuna.get_trial_number_from_id(trial_id)
+def create_running_trials(storage: Storage, study: optuna.Study, points: Sequence[tuple[dict[str, float], dict[str, Any]]],
+                          distributions: dict[str, BaseDistribution]) -> list[int]:
+    """New RUNNING trials with fixed params (grid points), each (params, user attributes), in one
+    transaction; returns their numbers. The caller holds the study's lock (``db.optuna_rows``)."""
+    dists = {name: (dist, optuna.distributions.distribution_to_json(dist)) for name, dist in distributions.items()}
+    rows = [({name: (dists[name][0].to_internal_repr(value), dists[name][1]) for name, value in params.items()},
+             dict(user_attrs)) for params, user_attrs in points]
+    return db.optuna_rows.create_running_trials(storage.optuna.engine, _study_id(storage, study), rows)
+
+
+def state_counts(storage: Storage, study: optuna.Study, failure: str) -> dict[str, int]:
+    """The study's trials by state name, and its FAIL trials with ``failure`` under ``'FAIL:' +
+    failure`` (one aggregate query: ``db.optuna_rows.state_counts``)."""
+    return db.optuna_rows.state_counts(storage.optuna.engine, _study_id(storage, study), failure)
+
+
+_STUDY_IDS: weakref.WeakKeyDictionary[Any, dict[str, int]] = weakref.WeakKeyDictionary()
+"""Per Optuna storage of this process, study ids by name: a study's id never changes (sweeper
+never deletes a study), and looking it up was a query per trial state change."""
 
 
 def _study_id(storage: Storage, study: optuna.Study) -> int:
-    return storage.optuna.get_study_id_from_name(study.study_name)
+    ids = _STUDY_IDS.setdefault(storage.optuna, {})
+    found = ids.get(study.study_name)
+    if found is None:
+        found = ids[study.study_name] = storage.optuna.get_study_id_from_name(study.study_name)
+    return found
 
 
 def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> Any:
@@ -239,21 +254,16 @@ def tell(storage: Storage, study: optuna.Study, number: int, value: float | None
     Returns False when the trial was already finished (another worker reclaimed or healed it):
     never an error. Retries database blips.
     """
+    if failure is None and (value is None or math.isnan(value)):
+        failure = f"value {value} is no number"  # (Optuna's tell fails such a trial too)
     def go() -> bool:
-        try:
-            trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
-            if not db.optuna_rows.record_intermediate_values(storage.optuna.engine, trial_id, intermediate or {}):
-                return False  # finished
-            if failure is not None:
-                storage.optuna.set_trial_user_attr(trial_id, "failure", failure)
-                study.tell(number, state=TrialState.FAIL, skip_if_finished=True)
-            else:
-                study.tell(number, value, skip_if_finished=True)
-            return True
-        except optuna.exceptions.UpdateFinishedTrialError:
-            return False
+        return db.optuna_rows.finish_trial(storage.optuna.engine, _study_id(storage, study), number,
+                                           value=None if failure is not None else float(value),
+                                           intermediate=intermediate or {},
+                                           user_attrs=None if failure is None else {"failure": failure})
 
-    return with_retries(f"telling trial {number} of {study.study_name}", go)
+    what = f"telling trial {number} of {study.study_name}"
+    return outlast(what, lambda: with_retries(what, go))  # (SQL's lost connections: Optuna's own errors retried)
 
 
 def tell_pruned(storage: Storage, study: optuna.Study, number: int, intermediate: dict[int, float]) -> bool:

@@ -479,12 +479,12 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
                                "--storage", url, "--quiet"))
     assert code == 0, out
     lost = "server closed the connection unexpectedly"
-    create, release = O.create_running_trial, db_pkg.LeaseStore.release
+    create, release = O.create_running_trials, db_pkg.LeaseStore.release
     calls = {"create": 0, "release": 0}
 
     def failing_create(*a, **k):
         calls["create"] += 1
-        if calls["create"] == 3:  # the third point of the first chunk
+        if calls["create"] == 2:  # the second chunk's trials
             raise optuna.exceptions.StorageInternalError(f"(psycopg2.OperationalError) {lost}")
         return create(*a, **k)
 
@@ -494,7 +494,7 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
             raise db_pkg.StorageError(f"could not release leases: OperationalError: {lost}")
         return release(self, *a, **k)
 
-    monkeypatch.setattr(O, "create_running_trial", failing_create)
+    monkeypatch.setattr(O, "create_running_trials", failing_create)
     monkeypatch.setattr(db_pkg.LeaseStore, "release", failing_release)
     result = {}
     thread = threading.Thread(target=lambda: result.update(r=cli("grid", "outer-lr", "--task", "cartpole",
