@@ -31,10 +31,16 @@ class HParams(NamedTuple):
     outer_momentum: jax.Array
     bias_lr: jax.Array
     bias_momentum: jax.Array
+    adam_lr: jax.Array
+    adam_b1: jax.Array
+    adam_b2: jax.Array
+    rmsprop_lr: jax.Array
+    rmsprop_decay: jax.Array
+    outer_reset_every: jax.Array  # a whole number, as float32 (0: never)
 
     @property
     def outer(self) -> OuterHParams:
-        return OuterHParams(self.outer_lr, self.outer_momentum, self.bias_lr, self.bias_momentum)
+        return OuterHParams(*(getattr(self, f) for f in OuterHParams._fields))
 
     @classmethod
     def stack(cls, rows: list[dict]) -> "HParams":

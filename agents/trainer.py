@@ -14,7 +14,7 @@ record, final_keys, evaluate_final_chunk) that ``agents.run`` compiles separatel
 evaluation loop is compiled once for the intermediate and the final evaluations.
 
 All float hyperparameters are in ``TrainState.hp`` (traced), so one compiled program trains any
-batch of (configuration, seed) pairs; the four methods differ only in the outer values.
+batch of (configuration, seed) pairs; the methods differ only in the outer values.
 """
 
 from __future__ import annotations
@@ -274,7 +274,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         (theta_star, a_opt, c_opt, _), metrics = jax.lax.scan(
             epoch, carry0, jax.random.split(k_perm, static.num_epochs)
         )
-        new_params, new_outer = outer.update(theta, theta_star, state.outer, hp.outer)
+        # the adaptive outer rates anneal as the inner ones, by the iteration's share (agents/outer.py)
+        new_params, new_outer = outer.update(theta, theta_star, state.outer, hp.outer,
+                                             lr_fraction(static, state.iteration, updates_done))
         metrics = jax.tree.map(jnp.mean, metrics)
         finite = _all_finite(new_params) & _all_finite(metrics)
         state = _mark_divergence(state._replace(

@@ -25,7 +25,8 @@ from typing import Any
 import pandas as pd
 
 from analysis.frames import coerce_runs, coerce_trials
-from analysis.names import GRID_AXES, OUTER_METHODS, PARAM_SYMBOLS, ordered_methods, ordered_suites
+from analysis.names import COOPT_METHODS, GRID_AXES, OUTER_METHODS, PARAM_SYMBOLS, ordered_methods, ordered_suites
+from studies.coopt import rule_of
 from studies.formatting import duration
 from studies.search_space import BASELINE_SPACE, Grid, space_signature
 from studies.versions import versions
@@ -107,7 +108,7 @@ def _sets(sets: Any) -> str:
 
 
 def _values(hp: Mapping[str, Any], method: str) -> str:
-    names = GRID_AXES.get(method, ())
+    names = GRID_AXES.get(method) or GRID_AXES.get(rule_of(method), ())  # a co-optimised variant: its method's axes
     return ", ".join(f"{PARAM_SYMBOLS.get(n, n)}={_g(hp[n])}" for n in names if n in hp)
 
 
@@ -158,9 +159,39 @@ def _task_rows(task: str, runs: pd.DataFrame, trials: pd.DataFrame, studies: dic
                hosts: pd.DataFrame | None) -> list[dict[str, str]]:
     base = studies.get(f"{task}/baseline")
     grids = {m: studies[f"{task}/{m}"] for m in OUTER_METHODS if f"{task}/{m}" in studies}
-    rows = [*_sampler_rows(task, base, grids), *_space_rows(task, base, grids), _budget_row(task, runs, base),
+    rows = [*_sampler_rows(task, base, grids), *_space_rows(task, base, grids), *_coopt_rows(task, studies),
+            _budget_row(task, runs, base),
             _counts_row(task, runs, trials, studies), *_seed_rows(task, runs, base),
             _frozen_row(task, base, grids), *_final_rows(task, runs, studies), _hosts_row(task, hosts)]
+    return rows
+
+
+def _sampler_text(sampler: dict) -> str:
+    args = ", ".join(f"{k}={v if isinstance(v, bool) else _g(v)}" for k, v in sampler.items()
+                     if k not in ("name", "seed", "seeding"))
+    seeding = (", reseeded per trial from (seed, trial number)" if sampler.get("seeding") == "per-trial" else "")
+    return f"{sampler.get('name', '?')}({args}), seed {_g(sampler.get('seed', NOT_RECORDED))}{seeding}"
+
+
+def _coopt_rows(task: str, studies: dict[str, dict]) -> list[dict[str, str]]:
+    """The sampler and search space of each co-optimisation study of ``task`` (``sweeper coopt``)."""
+    rows = []
+    for method in COOPT_METHODS:
+        name = f"{task}/{method}"
+        if name not in studies:
+            continue
+        attrs = studies[name]
+        sampler, space = attrs.get("sampler"), attrs.get("search_space")
+        rows.append(_row("HPO method", f"{task} / {method}", _sampler_text(sampler) if isinstance(sampler, dict)
+                         else NOT_RECORDED, f"{name} user_attrs.sampler"))
+        if isinstance(space, list) and space:
+            value = (f"{_count(len(space), 'dimension')} (base and outer hyperparameters together): "
+                     + "; ".join(_dimension(d) for d in space))
+            fixed = _sets(attrs.get("sets"))
+            rows.append(_row("search space", f"{task} / {method}", value + (f". Fixed: {fixed}" if fixed else ""),
+                             f"{name} user_attrs.search_space, sets"))
+        else:
+            rows.append(_row("search space", f"{task} / {method}", NOT_RECORDED, f"{name} user_attrs"))
     return rows
 
 
@@ -168,11 +199,7 @@ def _sampler_rows(task: str, base: dict | None, grids: dict[str, dict]) -> list[
     rows = []
     sampler = (base or {}).get("sampler")
     if isinstance(sampler, dict):
-        args = ", ".join(f"{k}={v if isinstance(v, bool) else _g(v)}" for k, v in sampler.items()
-                         if k not in ("name", "seed", "seeding"))
-        seeding = (", reseeded per trial from (seed, trial number)" if sampler.get("seeding") == "per-trial" else "")
-        rows.append(_row("HPO method", f"{task} / baseline", f"{sampler.get('name', '?')}({args}), seed "
-                         f"{_g(sampler.get('seed', NOT_RECORDED))}{seeding}", f"{task}/baseline user_attrs.sampler"))
+        rows.append(_row("HPO method", f"{task} / baseline", _sampler_text(sampler), f"{task}/baseline user_attrs.sampler"))
     else:
         rows.append(_row("HPO method", f"{task} / baseline", NOT_RECORDED,
                          "no baseline study" if base is None else f"{task}/baseline user_attrs"))
@@ -267,7 +294,7 @@ def _counts_row(task: str, runs: pd.DataFrame, trials: pd.DataFrame, studies: di
         agents = int((sweep["method"] == method).sum())
         complete, failed = int((tr["state"] == "COMPLETE").sum()), int((tr["state"] == "FAIL").sum())
         target = (studies.get(name) or {}).get("target")
-        unit = "trial" if method == "baseline" else "point"
+        unit = "point" if method in GRID_AXES else "trial"  # a grid's points; the TPE studies' trials
         if len(tr):
             text = f"{method}: {_count(complete, 'completed ' + unit)}"
             text += f" of target {_g(target)}" if target is not None else ""

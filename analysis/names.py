@@ -1,23 +1,30 @@
 """Names shared by the analysis modules: methods, suites, grid axes and their display labels,
-read from the registries (``studies.methods``, ``studies.tasks``)."""
+read from the registries (``studies.methods``, ``studies.tasks``; the co-optimised variants of the
+outer methods from ``studies.coopt``)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
+from studies import coopt as C
 from studies import methods as M
 from studies import tasks as T
 
-METHODS: tuple[str, ...] = M.METHODS
-OUTER_METHODS: tuple[str, ...] = M.OUTER_METHODS
+METHODS: tuple[str, ...] = M.PROTOCOL_METHODS  # the protocol's methods: those of the suite aggregates
+# The protocol's outer methods: the report's sensitivity plots, tables and probability of
+# improvement. The opt-in ones (outer-adam, outer-rmsprop; studies.methods) have their labels,
+# colours and axes here but are not yet in those sections (analysis/report.py reads these names).
+OUTER_METHODS: tuple[str, ...] = M.PROTOCOL_OUTER
 BASELINE = M.BASELINE
+COOPT_METHODS: tuple[str, ...] = C.names()  # co-optimised variants: beside their method per task
+METHOD_ORDER: tuple[str, ...] = C.order()  # every method, each variant right after its outer method
 
 # Suites that are aggregated with rliable; the others (the sanity task) only appear in per-task views.
 AGGREGATE_SUITES: tuple[str, ...] = T.SUITES
 SUITE_ORDER: tuple[str, ...] = T.SUITE_ORDER
 
 SUITE_LABELS: dict[str, str] = {s.name: s.label for s in T.SUITE_REGISTRY}
-METHOD_LABELS: dict[str, str] = {m.name: m.label for m in M.REGISTRY}
+METHOD_LABELS: dict[str, str] = {m.name: m.label for m in (*M.REGISTRY, *C.variants())}
 
 # The hyperparameters each outer method's grid varies, as (x axis, y axis) for the heatmaps.
 GRID_AXES: dict[str, tuple[str, ...]] = {m.name: m.axes for m in M.REGISTRY if m.is_outer}
@@ -26,12 +33,22 @@ PARAM_SYMBOLS: dict[str, str] = {
     "outer_momentum": "μ",
     "bias_lr": "α",
     "bias_momentum": "μ",
+    "adam_lr": "η",
+    "adam_b1": "β₁",
+    "adam_b2": "β₂",
+    "rmsprop_lr": "η",
+    "rmsprop_decay": "ρ",
 }
 PARAM_LABELS: dict[str, str] = {
     "outer_lr": "Outer learning rate σ",
     "outer_momentum": "Outer momentum μ",
     "bias_lr": "Bias learning rate α",
     "bias_momentum": "Bias momentum μ",
+    "adam_lr": "Outer Adam learning rate η",
+    "adam_b1": "Outer Adam β₁",
+    "adam_b2": "Outer Adam β₂",
+    "rmsprop_lr": "Outer RMSProp learning rate η",
+    "rmsprop_decay": "Outer RMSProp decay ρ",
 }
 
 
@@ -50,7 +67,7 @@ def ordered(values: Iterable[str], order: tuple[str, ...]) -> list[str]:
 
 
 def ordered_methods(values: Iterable[str]) -> list[str]:
-    return ordered(values, METHODS)
+    return ordered(values, METHOD_ORDER)
 
 
 def ordered_suites(values: Iterable[str]) -> list[str]:

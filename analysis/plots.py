@@ -41,11 +41,13 @@ from rliable import plot_utils as rly_plots
 from analysis.names import (GRID_AXES, OUTER_METHODS, PARAM_LABELS, PARAM_SYMBOLS, method_label,
                             ordered_methods, suite_label)
 from analysis.stats import METRIC_NAMES
+from studies import coopt as C
 from studies import methods as M
 from studies.hparams import BASELINE_OUTER
 
-# the registry's colours (Okabe-Ito, colour-blind safe; the baseline neutral grey)
-METHOD_COLOURS: dict[str, str] = {m.name: m.colour for m in M.REGISTRY}
+# the registry's colours (Okabe-Ito, colour-blind safe; the baseline neutral grey), each
+# co-optimised variant a lighter tint of its method's
+METHOD_COLOURS: dict[str, str] = {m.name: m.colour for m in (*M.REGISTRY, *C.variants())}
 METRIC_TITLES: dict[str, str] = {
     "median": "Median",
     "iqm": "IQM",
@@ -360,6 +362,49 @@ def plot_baseline_sweep(sweep: pd.DataFrame, tasks: Sequence[str], title: str, p
     handles = [Line2D([], [], ls="", marker="o", color=colour, alpha=0.6, label="trial (mean of its agents)"),
                Line2D([], [], color="#CC79A7", lw=2, label="best so far")]
     fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    return _save(fig, path)
+
+
+def plot_coopt_history(history: pd.DataFrame, task: str, title: str, path: str | Path) -> Path:
+    """One task's best trial value so far against completed trials: the baseline study and each
+    co-optimisation study (``coopt.best_so_far`` rows), each trial a dot, the running best a step."""
+    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    ax = fig.subplots()
+    data = history[history["task"] == task]
+    methods = ordered_methods(data["method"])
+    for method in methods:
+        d = data[data["method"] == method].sort_values("trial")
+        ax.step(d["trial"], d["best_so_far"], where="post", color=method_colour(method), lw=2, zorder=2)
+        ax.scatter(d["trial"], d["value"], s=12, color=method_colour(method), alpha=0.45, lw=0, zorder=3)
+    ax.set_xlabel("Completed trials")
+    ax.set_ylabel("Best trial value so far (mean return)")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=10)
+    _method_legend(fig, methods, [Line2D([], [], ls="", marker="o", color="#777777", alpha=0.6,
+                                         label="a trial (mean of its agents)")])
+    return _save(fig, path)
+
+
+def plot_coopt_improvement(table: pd.DataFrame, title: str, path: str | Path) -> Path:
+    """P(co-optimised final agent > frozen-base final agent of the same method), one row per task
+    and method (``coopt.improvement`` rows): 95% CI bars, the point as a tick, 0.5 dashed."""
+    rank = {m: i for i, m in enumerate(ordered_methods(table["method"]))}
+    rows = table.assign(rank=table["method"].map(rank)).sort_values(["task", "rank"])[::-1]  # first on top
+    fig = Figure(figsize=(7.0, 1.2 + 0.45 * len(rows)), layout="constrained")
+    ax = fig.subplots()
+    for y, r in enumerate(rows.itertuples(index=False)):
+        ax.barh(y, r.upper - r.lower, left=r.lower, height=0.6, color=method_colour(r.method), alpha=0.75)
+        ax.vlines(r.point, y - 0.3, y + 0.3, color="black", lw=2)
+    ax.axvline(0.5, color="black", ls="--", lw=1)
+    ax.set_yticks(range(len(rows)), [f"{r.task}: {method_label(r.method)}\n{r.point:.2f} [{r.lower:.2f}, {r.upper:.2f}]"
+                                      for r in rows.itertuples(index=False)])
+    ax.set_ylim(-0.6, len(rows) - 0.4)
+    ax.set_xlim(-0.03, 1.03)
+    ax.set_xlabel("P(co-optimised > frozen base), final agents")
+    ax.grid(axis="x", alpha=0.3)
+    _rliable_spines(ax)
+    ax.set_title(title, fontsize=10)
     return _save(fig, path)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import normalise as norm
-from analysis import card, importance, plots, sensitivity, stats, tables
+from analysis import card, coopt, importance, plots, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import (AGGREGATE_SUITES, BASELINE, GRID_AXES, OUTER_METHODS, method_label, ordered_suites,
                             suite_label)
@@ -175,11 +175,15 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
       outer_hyperparameters.csv / .md optimal grid point per task and outer method
       baseline_sweep.csv              baseline trial values in trial order
       baseline_importances.csv / .md  fANOVA hyperparameter importances per task (long CSV; wide markdown)
+      coopt_history.csv               with co-optimisation studies: per task the baseline's and each
+                                      co-optimisation's completed trials, best value so far
+      coopt_improvement.csv / .md     P(co-optimised finals > frozen-base finals of the method) per task
       figures/aggregates.png, probability_of_improvement.png, task_finals_{suite}.png, performance_profiles.png,
         sample_efficiency.png, sensitivity_{method}.png (suite level),
         sensitivity_{method}_{suite}.png (per task), baseline_sweep_{suite}.png,
         baseline_history_{task}.png (Optuna's optimisation history, freeze marked),
-        baseline_importance_{task}.png (Optuna's importance plot), final_curves_{suite}.png
+        baseline_importance_{task}.png (Optuna's importance plot), final_curves_{suite}.png,
+        coopt_history_{task}.png and coopt_improvement.png (only with co-optimisation studies)
 
     reps: bootstrap replications per estimate; seed: fixes every bootstrap and the fANOVA forests.
     provenance: what the storage records besides the tables (the studies' attributes, the workers'
@@ -231,6 +235,7 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
     w.run("hyperparameter tables", lambda: _hyperparameter_section(w, rn, state["trials"], points))
     w.run("baseline sweep plots", lambda: _baseline_section(w, rn, state["trials"], seed, state.get("importances")))
     w.run("per-task final curves", lambda: _final_curves_section(w, rn, state["evaluations"]))
+    w.run("co-optimisation", lambda: _coopt_section(w, rn, state["trials"], reps, seed))
     _write_index(w, reps, seed)
     return _summary(w)
 
@@ -591,6 +596,50 @@ def _final_curves_section(w: _Writer, rn: pd.DataFrame, evaluations: pd.DataFram
                  lambda p, tasks=tasks, suite=suite: plots.plot_final_curves(
                      curves, tasks, f"Individual task performance, {suite_label(suite)}: mean over final seeds, "
                      "± 1 std shaded", p))
+
+
+def _coopt_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, reps: int, seed: int) -> None:
+    """Only where the storage has co-optimisation studies (``sweeper coopt``) or their agents."""
+    tasks = coopt.coopt_tasks(trials, rn)
+    if not tasks:
+        return
+    sec = w.section("Co-optimisation", "Base and outer hyperparameters tuned together (`sweeper coopt METHOD`: "
+                    "one TPE study over the baseline's space and the method's grid axes as intervals, with the "
+                    "baseline's trials, seeds and sampler), against the paper's protocol (the outer method's grid "
+                    "on the base frozen from the baseline). Per task: the best trial value so far of the baseline "
+                    "study and of each co-optimisation study against completed trials, and the probability that a "
+                    "co-optimised final agent beats a final agent of the same method on the frozen base "
+                    f"(rliable's, over the final agents' normalised scores; 95% stratified-bootstrap CIs, {reps} "
+                    f"replications, seed {seed}).")
+    history = coopt.best_so_far(trials)
+    if len(history):
+        w.table(None, "coopt_history", history, "")
+    for task in tasks:
+        if not (history["task"] == task).any():
+            w.missing.append(f"{task}: no completed co-optimisation trials, so no co-optimisation history")
+            continue
+        counts = history[history["task"] == task].groupby("method").size()
+        shown = ", ".join(f"{method_label(m)} {n}" for m, n in counts.items())
+        w.figure(sec, f"coopt_history_{task}.png", f"{task}: best trial value so far (the mean return of a trial's "
+                 f"agents) against completed trials, the baseline study beside each co-optimisation study "
+                 f"({shown} completed trials); dots are the trials.",
+                 lambda p, task=task: plots.plot_coopt_history(
+                     history, task, f"{task}: baseline TPE and co-optimisation TPE, best value so far", p))
+    w.missing.extend(coopt.missing_finals(trials, rn))
+    table, missing = coopt.improvement(rn, reps, seed)
+    w.missing.extend(missing)
+    if not len(table):
+        return
+    w.figure(sec, "coopt_improvement.png", "Probability that a co-optimised method's final agent beats a final agent "
+             "of the same method on the frozen base (P(X > Y) + 0.5 P(X = Y) over the task's final agents), 95% "
+             "CIs; above 0.5 the co-optimisation is better.",
+             lambda p: plots.plot_coopt_improvement(table, "Co-optimised against frozen base: probability of "
+                                                    "improvement; dashed line: none (0.5)", p))
+    shown = table.assign(method=table["method"].map(method_label), against=table["against"].map(method_label))
+    w.table(sec, "coopt_improvement", table, "Per task and co-optimised method: P(co-optimised final agent > "
+            "frozen-base final agent of the same method) with its 95% CI; seeds: final agents per method compared "
+            "(both truncated to the fewer).", markdown=tables.markdown_table(shown, floatfmt="{:.3f}"), show=shown,
+            title="Probability of improvement of the co-optimisation per task", unfolded=True)
 
 
 # ----------------------------------------------------------------------------- HTML

@@ -143,6 +143,14 @@ def probability_of_improvement(suites: Iterable[SuiteScores], reps: int = 2000, 
     return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
 
 
+def improvement_interval(scores_x: np.ndarray, scores_y: np.ndarray, reps: int, seed: int,
+                         *keys: str) -> tuple[float, float, float]:
+    """(point, lower, upper) of P(X > Y) for one pair of (num_runs x num_tasks) score matrices, as
+    ``probability_of_improvement`` estimates it per suite; ``keys`` seed its bootstrap."""
+    point, lower, upper = interval_estimate((scores_x, scores_y), _poi, reps, seed, *keys, POI)
+    return float(point[0]), float(lower[0]), float(upper[0])
+
+
 def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAULT_TAUS,
                          reps: int = 2000, seed: int = 0) -> pd.DataFrame:
     """Score distributions: the fraction of (run, task) scores above each threshold tau.

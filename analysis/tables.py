@@ -104,13 +104,16 @@ def base_values(runs: pd.DataFrame | None) -> dict[str, float]:
 def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] | None = None) -> pd.DataFrame:
     """Best grid point per task and outer method, by its trial value (the mean raw final return
     over its seeds, the number ``sweeper final`` selects by; a point whose trial failed is never
-    chosen): DataFrame[task, suite, method, outer_lr, outer_momentum, bias_lr, bias_momentum,
-    effective_lr, mean_return, base_return, improvement_pct, mean_normalised, n_seeds, n_diverged,
-    grid_points]. Hyperparameters a method does not vary are NaN; ``effective_lr`` is Nesterov's
+    chosen): DataFrame[task, suite, method, outer_lr, outer_momentum, bias_lr, bias_momentum (the
+    axes of the protocol's grids, and of any other method in ``points``), effective_lr, mean_return,
+    base_return, improvement_pct, mean_normalised, n_seeds, n_diverged, grid_points]. Hyperparameters
+    a method does not vary are NaN; ``effective_lr`` is Nesterov's
     sigma / (1 - mu) (the paper's section 6); ``improvement_pct`` compares ``mean_return`` with the
     grid base's value in the baseline sweep (``base``: task -> value, from ``base_values``).
     ``points`` maps method -> ``sensitivity.grid_points`` output."""
     base = base or {}
+    # the outer hyperparameters of the protocol's grids and of those given (not the opt-in methods' otherwise)
+    names = [n for n in OUTER_NAMES if any(n in GRID_AXES.get(m, ()) for m in (*OUTER_METHODS, *points))]
     rows = []
     for method in ordered_methods(points):
         grid = points[method]
@@ -120,7 +123,7 @@ def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] 
             if not len(finite):
                 continue
             best = finite.loc[finite["mean_return"].idxmax()]
-            row = {"task": task, "suite": suite, "method": method, **{n: np.nan for n in OUTER_NAMES}}
+            row = {"task": task, "suite": suite, "method": method, **{n: np.nan for n in names}}
             row.update({a: float(best[a]) for a in axes})
             ref = float(base.get(task, np.nan))
             row.update({d.name: np.nan for d in DERIVED})
@@ -131,7 +134,7 @@ def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] 
                        mean_normalised=float(best["mean"]), n_seeds=int(best["n_seeds"]),
                        n_diverged=int(best["n_diverged"]), grid_points=int(len(group)))
             rows.append(row)
-    columns = ["task", "suite", "method", *OUTER_NAMES, *(d.name for d in DERIVED), "mean_return", "base_return",
+    columns = ["task", "suite", "method", *names, *(d.name for d in DERIVED), "mean_return", "base_return",
                "improvement_pct", "mean_normalised", "n_seeds", "n_diverged", "grid_points"]
     return _suite_sorted(pd.DataFrame(rows, columns=columns))
 
@@ -253,8 +256,9 @@ def outer_markdown(optimal: pd.DataFrame) -> str:
     derived values (Nesterov's σ/(1-μ)) and its improvement over the base in percent."""
     headers, cols = ["Task"], []
     digits = {d.name: d.digits for d in DERIVED}
+    shown = set(OUTER_METHODS) | set(optimal["method"])  # the protocol's, and any other the table has
     for m in M.REGISTRY:
-        if not m.is_outer:
+        if not m.is_outer or m.name not in shown:
             continue
         for axis in m.axes:
             headers.append(f"{m.label} {PARAM_SYMBOLS.get(axis, axis)}")
@@ -272,6 +276,8 @@ def outer_markdown(optimal: pd.DataFrame) -> str:
             hit = sub[sub["method"] == method]
             value = float(hit[axis].iloc[0]) if len(hit) else np.nan
             fmt = "{:+.1f}%" if axis == "improvement_pct" else f"{{:.{digits[axis]}f}}" if axis in digits else "{:.1f}"
+            if fmt == "{:.1f}" and np.isfinite(value) and round(value, 1) != value:
+                fmt = "{:.3g}"  # a grid value that is no decimal (outer-adam's 5e-3, outer-rmsprop's 0.95)
             cells.append(fmt.format(value) if np.isfinite(value) else "")
         rows.append(cells)
     return markdown_table(pd.DataFrame(rows, columns=headers), headers=headers)

@@ -151,9 +151,9 @@ def rehearse(a: argparse.Namespace) -> dict:
         for task in a.tasks:
             try:
                 check_baseline(url, a.trials, task)
-                for method in M.OUTER_METHODS:
+                for method in M.PROTOCOL_OUTER:  # the pipeline's: the paper's three
                     check_grid(url, method, task)
-                check_finals(url, list(M.METHODS), a.seeds, task)
+                check_finals(url, list(M.PROTOCOL_METHODS), a.seeds, task)
             except AssertionError as e:
                 exact = False
                 problems.append(f"{task}: {str(e)[:300]}")
@@ -162,8 +162,8 @@ def rehearse(a: argparse.Namespace) -> dict:
             problems.append(f"commands failed: {', '.join(map(str, failed))}")
         out.update(exact=exact, problems=problems)
 
-        grid_points = sum(len(M.GRIDS[m].points()) for m in M.OUTER_METHODS)
-        units = len(a.tasks) * (a.trials + grid_points + a.seeds * len(M.METHODS))
+        grid_points = sum(len(M.GRIDS[m].points()) for m in M.PROTOCOL_OUTER)
+        units = len(a.tasks) * (a.trials + grid_points + a.seeds * len(M.PROTOCOL_METHODS))
         asks = [line.split() for line in ask_log.read_text().splitlines()] if ask_log.exists() else []
         ask_cpu = sum(float(x[3]) for x in asks)
         per_trial: dict[tuple[str, str, int], float] = {}  # (pid, study, number): ask + suggest wall
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| goal | measured | limit | met |\n|---|---|---|---|")
     for name, g in result["goals"].items():
         print(f"| {name} | {g['measured']} | {g['goal']} | {'yes' if g['met'] else 'NO'} |")
-    return 0 if result["exact"] else 1
+    return 0 if result.get("exact", True) else 1  # (--measure-from checks no counts)
 
 
 if __name__ == "__main__":

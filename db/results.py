@@ -17,7 +17,7 @@ from sqlalchemy import Engine, delete, func, insert, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
-from db.models import EVALUATION_COLUMNS, METHODS, PHASES, RUN_COLUMNS, STATUSES, Evaluation, Run
+from db.models import EVALUATION_COLUMNS, PHASES, RUN_COLUMNS, STATUSES, Evaluation, Run
 from db.storage import (
     StorageError,
     create_results_engine,
@@ -30,6 +30,7 @@ from db.storage import (
     schema_lock,
     writing,
 )
+from studies.coopt import run_methods
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -124,7 +125,7 @@ class RunRecord:
                 raise ValueError(f"RunRecord.{name}={value!r} must be a non-empty string")
         if self.study_name is not None and not isinstance(self.study_name, str):
             raise ValueError(f"RunRecord.study_name={self.study_name!r} must be a string or None")
-        _choice("method", self.method, METHODS)
+        _choice("method", self.method, run_methods())  # the registry's and the co-optimised variants
         _choice("phase", self.phase, PHASES)
         _choice("status", self.status, STATUSES)
         if self.trial_number is not None:

@@ -115,11 +115,31 @@ HPARAMS: tuple[HParamSpec, ...] = (
     _float("max_grad_norm", 0.5, 0.0, 1000.0, "global-norm gradient clipping (paper sweep: 0.1..5)", low_open=True),
     _float("reward_scale", 1.0, 0.0, 10000.0, "training rewards are multiplied by this (paper sweep: 0.1..100)", low_open=True),
     _float("ent_coef", 0.001, 0.0, 1.0, "entropy bonus coefficient (not swept; the paper's library default 0.001)"),
-    # --- outer-PPO: traced floats (baseline values: 1, 0, 0, 0) ---
-    _float("outer_lr", 1.0, 0.0, 100.0, "outer learning rate sigma (baseline 1)", low_open=True),
+    # --- outer-PPO: traced floats (baseline values: 1, 0, 0, 0; agents/outer.py) ---
+    # sigma = 0 is admitted since outer-adam and outer-rmsprop fix it (no SGD step: their normalised
+    # step replaces it); a method that searches sigma refuses 0 (studies.methods.outer_values).
+    _float("outer_lr", 1.0, 0.0, 100.0, "outer learning rate sigma (baseline 1; 0: no SGD step, as outer-adam and "
+           "outer-rmsprop fix it)"),
     _float("outer_momentum", 0.0, 0.0, 1.0, "outer Nesterov momentum mu (baseline 0)", high_open=True),
     _float("bias_lr", 0.0, 0.0, 100.0, "biased-initialization step alpha (baseline 0)"),
     _float("bias_momentum", 0.0, 0.0, 1.0, "biased-initialization momentum (damped average)", high_open=True),
+    # --- adaptive outer optimizers (issue 26): traced floats, baseline values 0 for the rates (no
+    # step; the decays are then unused, and take outer-adam's and outer-rmsprop's defaults). The eps
+    # are fixed constants (agents.outer.ADAM_EPS, RMSPROP_EPS: 1e-8). The rates anneal as the inner
+    # ones do.
+    _float("adam_lr", 0.0, 0.0, 1.0, "outer-Adam learning rate, about the step per coordinate, annealed linearly to 0 "
+           "(baseline 0: no Adam step)"),
+    _float("adam_b1", 0.9, 0.0, 1.0, "outer-Adam first-moment decay b1 (used only where adam_lr > 0)", high_open=True),
+    _float("adam_b2", 0.99, 0.0, 1.0, "outer-Adam second-moment decay b2 (used only where adam_lr > 0; 0.99, not "
+           "optax's 0.999: see studies.methods)", high_open=True),
+    _float("rmsprop_lr", 0.0, 0.0, 1.0, "outer-RMSProp learning rate, about the step per coordinate, annealed "
+           "linearly to 0 (baseline 0: no RMSProp step)"),
+    _float("rmsprop_decay", 0.9, 0.0, 1.0, "outer-RMSProp decay of the squared outer gradient (used only where "
+           "rmsprop_lr > 0)", high_open=True),
+    # Asadi et al. 2023 ("Resetting the optimizer in deep RL"): a whole number, traced (as float32) so
+    # that configurations with different N share one program.
+    HParamSpec("outer_reset_every", "int", False, 0, "reset the outer Nesterov, Adam and RMSProp states after every "
+               "N-th outer step (0: never, the baseline)", 0, 1_000_000),
     # --- network (static) ---
     _int("num_layers", 2, 1, 16, "hidden layers of the actor and of the critic MLP (task default)"),
     _int("hidden_size", 256, 1, 8192, "units per hidden layer, SiLU activations (task default)"),
@@ -177,14 +197,26 @@ BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
 # configuration that lacks one of them means this value (``with_legacy``).
 LEGACY: dict[str, Any] = {"adv_norm": "minibatch", "lr_schedule": "update"}
 
+# Outer hyperparameters added after configurations were first recorded (the adaptive outer
+# optimizers and the reset): a stored configuration that lacks them was trained with the rule
+# before them, i.e. with their baseline values (``with_legacy``). Kept apart from ``LEGACY``, whose
+# names are the trainer options a baseline study records in its ``trainer`` attribute
+# (``sweeper.stages.baseline``): a stored study's record must stay what it is for it to resume.
+LEGACY_OUTER: dict[str, Any] = {"adam_lr": 0.0, "adam_b1": 0.9, "adam_b2": 0.99, "rmsprop_lr": 0.0,
+                                "rmsprop_decay": 0.9, "outer_reset_every": 0}
+
 BASE_NAMES: tuple[str, ...] = (
     "num_envs", "rollout_length", "num_epochs", "num_minibatches", "actor_lr", "critic_lr",
     "gamma", "gae_lambda", "clip_eps", "max_grad_norm", "reward_scale",
 )
 TRUNCATION_MODES: tuple[str, ...] = ("terminate", "drop", "bootstrap")
-OUTER_NAMES: tuple[str, ...] = ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum")
+OUTER_NAMES: tuple[str, ...] = ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum", "adam_lr", "adam_b1",
+                                "adam_b2", "rmsprop_lr", "rmsprop_decay", "outer_reset_every")
 TRACED_NAMES: tuple[str, ...] = tuple(h.name for h in HPARAMS if not h.static)
-BASELINE_OUTER: dict[str, float] = {"outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0}
+# The outer values of plain PPO (theta_{k+1} = theta*_k); a method moves only those it owns
+# (studies.methods). The decays are inert at rate 0; their values are the adaptive methods' defaults.
+BASELINE_OUTER: dict[str, float] = {"outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0,
+                                    **LEGACY_OUTER}
 
 
 def spec(name: str) -> HParamSpec:
@@ -196,8 +228,9 @@ def spec(name: str) -> HParamSpec:
 
 
 def with_legacy(values: dict[str, Any]) -> dict[str, Any]:
-    """A stored configuration completed with ``LEGACY`` values for the settings it predates."""
-    return {**LEGACY, **values}
+    """A stored configuration completed with ``LEGACY`` and ``LEGACY_OUTER`` values for the
+    settings it predates."""
+    return {**LEGACY, **LEGACY_OUTER, **values}
 
 
 def applicable(suite: str, task: str | None = None) -> tuple[HParamSpec, ...]:

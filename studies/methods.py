@@ -5,15 +5,25 @@ the CLI's choices, ``plan`` and the stages' grids); no method name is written ou
 method is an entry here plus its update rule (``agents/outer.py``), docs/DESIGN.md, "Adding a
 method".
 
-The four methods are values of the outer hyperparameters (docs/DESIGN.md, "One update rule"). Each
-method names the outer hyperparameters it may move away from their baseline values; a run labelled
-with a method never uses outer values outside that set, so the method recorded in the database
-always describes what ran.
+The methods are values of the outer hyperparameters (docs/DESIGN.md, "One update rule"). Each
+method names the outer hyperparameters it may move away from their baseline values (``outer``),
+and those it holds at another value of its own (``fixed``: outer-Adam and outer-RMSProp fix
+sigma = 0, no SGD step); a run labelled with a method never uses other outer values, so the method
+recorded in the database always describes what ran.
+
+The paper's protocol (``sweeper pipeline``, ``sweeper final --method all``, ``plan``) runs the
+methods with ``protocol`` set: the baseline and the paper's three outer methods (and any method
+``register()``-ed, unless it says otherwise). Outer-Adam and outer-RMSProp (issue 26) are opt-in:
+``sweeper grid outer-adam --task T``, then ``sweeper final --task T --method outer-adam``.
 
 Default outer values for ``sweeper train --method M`` (when not set with ``--set``) are the
 paper's suite-level sensitivity peaks (section 5.2): outer-LR sigma 1.6 (Brax and Jumanji),
 outer-Nesterov (sigma, mu) = (0.7, 0.5) (Brax and Jumanji), biased init alpha 0.1 (Brax, MinAtar)
-with bias momentum 0.5 (the paper finds little sensitivity to it).
+with bias momentum 0.5 (the paper finds little sensitivity to it). Outer-Adam's and
+outer-RMSProp's (no paper numbers): lr 5e-3, about PPO's own per-coordinate step at cartpole's
+defaults, where both learn cartpole at the quick preset (final returns 450-500 over seeds 0-2;
+at 2e-3 260-435, at 1e-3 190-340; tests/agents/test_trainer.py), with optax's b1 0.9, decay 0.9,
+and b2 0.99 (see outer-adam's grid).
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from studies.hparams import BASELINE_OUTER, OUTER_NAMES
-from studies.search_space import Grid, decimals
+from studies.search_space import Grid, decimals, one_two_five
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,9 @@ class Method:
     defaults: its outer values for ``sweeper train --method`` without ``--set``.
     grid: the grid searched on the frozen base; None for the baseline (then it is no outer method).
     derived: values computed from its grid optimum for the tables (Nesterov's effective rate).
+    fixed: outer hyperparameters it holds at a value other than the baseline's, not its to move
+      (outer-Adam's sigma = 0).
+    protocol: whether the paper's protocol runs it (pipeline, ``final --method all``, plan).
     """
 
     name: str
@@ -54,6 +67,8 @@ class Method:
     defaults: Mapping[str, float] = field(default_factory=dict)
     grid: Grid | None = None
     derived: tuple[Derived, ...] = ()
+    fixed: Mapping[str, float] = field(default_factory=dict)
+    protocol: bool = True
 
     @property
     def is_outer(self) -> bool:
@@ -74,7 +89,7 @@ REGISTRY: tuple[Method, ...] = (
     Method("baseline", "PPO (baseline)", "#4D4D4D"),
     Method("outer-lr", "Outer-LR", "#0072B2", ("outer_lr",), {"outer_lr": 1.6},
            _grid("outer-lr", ("outer_lr", decimals(1, 40)))),
-    Method("outer-nesterov", "Outer-Nesterov", "#D55E00", ("outer_lr", "outer_momentum"),
+    Method("outer-nesterov", "Outer-Nesterov", "#D55E00", ("outer_lr", "outer_momentum", "outer_reset_every"),
            {"outer_lr": 0.7, "outer_momentum": 0.5},
            _grid("outer-nesterov", ("outer_lr", decimals(1, 10)), ("outer_momentum", decimals(1, 9))),
            # the paper's section 6: the effective learning rate sigma / (1 - mu)
@@ -82,6 +97,34 @@ REGISTRY: tuple[Method, ...] = (
     Method("biased-init", "Biased init.", "#009E73", ("bias_lr", "bias_momentum"),
            {"bias_lr": 0.1, "bias_momentum": 0.5},
            _grid("biased-init", ("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9)))),
+    # --- adaptive outer optimizers (issue 26), opt-in: not in the paper's protocol. ---
+    # Adam's step is about lr per coordinate whatever |g| (m_hat / sqrt(v_hat) is sign(g) at the
+    # first step, and between ~0.2 (noise, b1 0.9) and 1 (a steady direction) after), so its lr is the
+    # per-coordinate change it makes per outer step, and it is log-spaced around PPO's own: the RMS
+    # per coordinate of g = theta* - theta is about actor_lr x sqrt(epochs x minibatches) (measured on
+    # cartpole at its defaults: 3.8e-3 in the first eighth of training, for 1e-3 x sqrt(16) = 4e-3),
+    # which is 1.7e-4 to 1.4e-2 over the paper's 14 tuned bases (studies.reference.PAPER_BASE), and
+    # shrinks to 0 as the inner rates anneal. The grid spans 5e-5..5e-2 (a 1-2-5 ladder, 10 values:
+    # from a third of the smallest base's |g| to about 4x the largest's). b1 is the outer gradient's
+    # momentum, the counterpart of Nesterov's mu:
+    # the paper's mu axis, 0.1..0.9 (9 values): 90 points, as outer-Nesterov's grid. b2 is fixed at
+    # 0.99 (a normaliser window of ~100 outer steps; the runs have 600 to 10k outer steps and g
+    # shrinks as they anneal: 0.999's window would hold the early, larger g over most of a run and
+    # add the shrinking |g| to the lr's own annealing), movable with --set; a 2-D grid is what the
+    # report's sensitivity heatmaps draw.
+    Method("outer-adam", "Outer-Adam", "#E69F00", ("adam_lr", "adam_b1", "adam_b2", "outer_reset_every"),
+           {"adam_lr": 5e-3, "adam_b1": 0.9, "adam_b2": 0.99},
+           _grid("outer-adam", ("adam_lr", one_two_five(5, -5, 10)), ("adam_b1", decimals(1, 9))),
+           fixed={"outer_lr": 0.0}, protocol=False),
+    # RMSProp (no momentum, no bias correction: nu starts at 0, so its first step is
+    # lr / sqrt(1 - decay) per coordinate) is a step of about lr per coordinate too: the same lr
+    # ladder. decay from 0 (sign(g) x lr, signSGD) through 0.5..0.9 to 0.95 and 0.99 (the usual
+    # values): 7 values, 70 points.
+    Method("outer-rmsprop", "Outer-RMSProp", "#56B4E9", ("rmsprop_lr", "rmsprop_decay", "outer_reset_every"),
+           {"rmsprop_lr": 5e-3, "rmsprop_decay": 0.9},
+           _grid("outer-rmsprop", ("rmsprop_lr", one_two_five(5, -5, 10)),
+                 ("rmsprop_decay", (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99))),
+           fixed={"outer_lr": 0.0}, protocol=False),
 )
 
 BY_NAME: dict[str, Method] = {m.name: m for m in REGISTRY}
@@ -91,6 +134,10 @@ OUTER_METHODS: tuple[str, ...] = tuple(m.name for m in REGISTRY if m.is_outer)
 GRIDS: dict[str, Grid] = {m.name: m.grid for m in REGISTRY if m.grid is not None}
 FREE_OUTER: dict[str, tuple[str, ...]] = {m.name: m.outer for m in REGISTRY}
 DEFAULT_OUTER: dict[str, dict[str, float]] = {m.name: dict(m.defaults) for m in REGISTRY}
+# The paper's protocol: what `sweeper pipeline`, `final --method all` and `plan` run.
+PROTOCOL_METHODS: tuple[str, ...] = tuple(m.name for m in REGISTRY if m.protocol)
+PROTOCOL_OUTER: tuple[str, ...] = tuple(m.name for m in REGISTRY if m.protocol and m.is_outer)
+PROTOCOL_GRIDS: dict[str, Grid] = {m.name: m.grid for m in REGISTRY if m.protocol and m.grid is not None}
 
 
 def get(name: str) -> Method:
@@ -107,29 +154,39 @@ def check(method: str) -> str:
 
 def choices(outer_only: bool = False) -> str:
     """The methods as ``a | b | c`` for help texts; with ``outer_only``, the outer methods with their
-    grid sizes: ``outer-lr (40 points) | outer-nesterov (90) | biased-init (100)``."""
+    grid sizes, the opt-in ones (not in the protocol) marked: ``outer-lr (40 points) |
+    outer-nesterov (90) | biased-init (100) | outer-adam (90, opt-in) | ...``."""
     if not outer_only:
         return " | ".join(m.name for m in REGISTRY)
     outer = [m for m in REGISTRY if m.is_outer]
-    return " | ".join(f"{m.name} ({len(m.grid.points())}{' points' if i == 0 else ''})" for i, m in enumerate(outer))
+    return " | ".join(f"{m.name} ({len(m.grid.points())}{' points' if i == 0 else ''}"
+                      f"{'' if m.protocol else ', opt-in'})" for i, m in enumerate(outer))
 
 
 def outer_values(method: str, overrides: dict[str, float] | None = None) -> dict[str, float]:
-    """The four outer values of ``method``: baseline values, the method's defaults, then overrides.
+    """Every outer value of ``method``: baseline values, the method's fixed values and defaults,
+    then overrides.
 
-    Raises ValueError when an override moves an outer value the method does not own.
+    Raises ValueError when an override moves an outer value the method does not own, or sets
+    sigma = 0 (no SGD step) for a method whose step is the SGD step (outer-LR, outer-Nesterov).
     """
     m = get(method)
     values = dict(BASELINE_OUTER)
+    values.update(m.fixed)
     values.update(m.defaults)
     for name, value in (overrides or {}).items():
-        if name not in m.outer and value != BASELINE_OUTER[name]:
+        own = m.fixed.get(name, BASELINE_OUTER[name])
+        if name not in m.outer and value != own:
             owners = [o.name for o in REGISTRY if name in o.outer]
+            kind = "its fixed" if name in m.fixed else "baseline"
             raise ValueError(
-                f"{name}={value:g} does not belong to method {method!r} (baseline value {BASELINE_OUTER[name]:g}); "
+                f"{name}={value:g} does not belong to method {method!r} ({kind} value {own:g}); "
                 f"use --method {' or '.join(owners)}"
             )
         values[name] = value
+    if "outer_lr" in m.outer and values["outer_lr"] == 0:
+        raise ValueError(f"outer_lr=0 is no outer step at all for method {method!r} (its step is sigma times "
+                         "the outer gradient); allowed: outer_lr in (0, 100]")
     return values
 
 
@@ -140,18 +197,25 @@ def register(method: Method) -> None:
     when they are imported. Its outer hyperparameters must be the update rule's
     (``studies.hparams.OUTER_NAMES``); a method with another rule needs that rule in
     ``agents/outer.py`` first (docs/DESIGN.md, "Adding a method")."""
-    global REGISTRY, METHODS, OUTER_METHODS
+    global REGISTRY, METHODS, OUTER_METHODS, PROTOCOL_METHODS, PROTOCOL_OUTER
     if method.name in BY_NAME:
         raise ValueError(f"method {method.name!r} exists already; registered: {', '.join(METHODS)}")
-    unknown = [n for n in (*method.outer, *method.axes) if n not in OUTER_NAMES]
+    unknown = [n for n in (*method.outer, *method.axes, *method.fixed) if n not in OUTER_NAMES]
     if unknown:
         raise ValueError(f"{method.name}: {', '.join(unknown)} are no outer hyperparameters; allowed: "
                          f"{', '.join(OUTER_NAMES)}")
+    both = set(method.fixed) & set(method.outer)
+    if both:
+        raise ValueError(f"{method.name}: {', '.join(sorted(both))} cannot be both fixed and its own to move")
     REGISTRY = (*REGISTRY, method)
     BY_NAME[method.name] = method
     METHODS = tuple(m.name for m in REGISTRY)
     OUTER_METHODS = tuple(m.name for m in REGISTRY if m.is_outer)
+    PROTOCOL_METHODS = tuple(m.name for m in REGISTRY if m.protocol)
+    PROTOCOL_OUTER = tuple(m.name for m in REGISTRY if m.protocol and m.is_outer)
     if method.grid is not None:
         GRIDS[method.name] = method.grid
+        if method.protocol:
+            PROTOCOL_GRIDS[method.name] = method.grid
     FREE_OUTER[method.name] = method.outer
     DEFAULT_OUTER[method.name] = dict(method.defaults)

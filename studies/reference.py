@@ -162,8 +162,9 @@ def _check_method(method: str) -> None:
 
 def paper_hparams(task: str, method: str) -> dict[str, float | int]:
     """The paper's configuration for ``task`` under ``method``: the 11 base values (trial-500
-    freeze, rounded as printed) plus all four outer values, those the method does not set taking
-    their baseline values (outer_lr 1, outer_momentum 0, bias_lr 0, bias_momentum 0).
+    freeze, rounded as printed) plus every outer value, those the method does not set taking
+    their baseline values (outer_lr 1, outer_momentum 0, bias_lr 0, bias_momentum 0, and no
+    adaptive step or reset: ``studies.hparams.BASELINE_OUTER``).
 
     Raises KeyError naming the allowed tasks or methods. A fresh dict is returned each call.
     """

@@ -44,6 +44,17 @@ def decimals(start_tenths: int, stop_tenths: int) -> tuple[float, ...]:
     return tuple(round(k / 10, 1) for k in range(start_tenths, stop_tenths + 1))
 
 
+def one_two_five(mantissa: int, exponent: int, count: int) -> tuple[float, ...]:
+    """``count`` values of the 1-2-5 ladder (three per decade, log-spaced) from mantissa x
+    10^exponent (mantissa 1, 2 or 5), as the floats nearest the decimals:
+    one_two_five(5, -5, 4) = (5e-05, 0.0001, 0.0002, 0.0005)."""
+    steps = (1, 2, 5)
+    if mantissa not in steps:
+        raise ValueError(f"mantissa {mantissa} is not allowed; allowed: 1, 2, 5")
+    i = steps.index(mantissa)
+    return tuple(float(f"{steps[(i + k) % 3]}e{exponent + (i + k) // 3}") for k in range(count))
+
+
 ZERO_AXES: tuple[str, ...] = ("outer_momentum", "bias_lr")
 """Axes that ``--with-zero`` starts at 0.0: the paper's table of optima has maze Nesterov mu = 0.0
 and breakout biased-init alpha = 0.0, outside the text's grids. (sigma = 0 is no update at all, and

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
+from studies import coopt as C
 from studies import hparams as H
 from studies import methods as M
 from studies import presets, tasks
@@ -62,8 +63,9 @@ def get_preset(name: str) -> Preset:
 
 
 def get_method(name: str) -> str:
+    """A method a run may have: the registry's, or a co-optimised variant (``studies.coopt``)."""
     try:
-        return M.check(name)
+        return C.get(name).name
     except KeyError as e:
         raise UsageError(e.args[0]) from None
 
@@ -143,12 +145,14 @@ def resolve(
     values = base_values(task, source)
     outer_overrides = {k: v for k, v in overrides.items() if k in H.OUTER_NAMES}
     paper_outer: dict[str, float] = {}
+    rule = C.rule_of(method)  # a co-optimised variant moves its outer method's hyperparameters
     if source == "paper" and method != "baseline":
         from studies import reference
 
-        paper_outer = {k: v for k, v in reference.paper_hparams(task.name, method).items() if k in H.OUTER_NAMES}
+        if rule in reference.METHODS:  # a method the paper did not run (outer-adam): its own defaults
+            paper_outer = {k: v for k, v in reference.paper_hparams(task.name, rule).items() if k in H.OUTER_NAMES}
     try:
-        values.update(M.outer_values(method, {**paper_outer, **outer_overrides}))
+        values.update(M.outer_values(rule, {**paper_outer, **outer_overrides}))
     except ValueError as e:
         raise UsageError(str(e)) from None
     values.update({k: v for k, v in overrides.items() if k not in H.OUTER_NAMES})

@@ -127,6 +127,42 @@ def baseline(
 
 
 @app.command()
+def coopt(
+    method: str = typer.Argument(..., help="the outer method co-optimised with the base: " + " | ".join(M.OUTER_METHODS)),
+    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    trials: int = typer.Option(600, "--trials", help="target number of COMPLETE trials, as the baseline's (re-running "
+                               "resumes, never exceeds it)"),
+    storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help=DEFAULT_PRESET_HELP + "; must equal the baseline "
+                                         "study's where there is one"),
+    seed: int = typer.Option(0, "--seed", help="TPE sampler seed (also seeds the agents' seeds)"),
+    set_: List[str] = typer.Option([], "--set", help="fix a setting for every trial (a fixed searched dimension is "
+                                   "not searched), e.g. hidden_size=64"),
+    max_failures: Optional[int] = typer.Option(
+        None, "--max-failures", help="stop after this many FAILed trials (an agent never had a finite evaluation); "
+        "default: the target"),
+    pruner: str = typer.Option("none", "--pruner", metavar="none|median|hyperband", help=PRUNER_HELP),
+    workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
+    log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
+    yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+) -> None:
+    """Co-optimise the base and an outer method's hyperparameters: TPE study {task}/coopt-{method}.
+
+    It searches the baseline's 11 hyperparameters and the method's grid axes together (each axis
+    as the interval its grid spans; log-scaled where the grid is log-spaced), with the baseline's
+    protocol: --trials COMPLETE trials, 4 agents per trial, the same sampler, seeds and sharing
+    of the work. Its finals, beside the frozen-base ones: `sweeper final --task TASK --method
+    coopt-METHOD` (the best of the first --trials completed trials, 64 fresh seeds); `sweeper
+    report` then adds a Co-optimisation section."""
+    from sweeper.commands import sweep as sweep_cmds
+
+    sweep_cmds.coopt(method, task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures,
+                     workers, prefetch, yes=yes, pruner=pruner)
+
+
+@app.command()
 def grid(
     method: str = typer.Argument(..., help=M.choices(outer_only=True)),
     task: str = typer.Option(..., "--task", help=TASK_HELP),
@@ -156,9 +192,11 @@ def grid(
 @app.command()
 def final(
     task: str = typer.Option(..., "--task", help=TASK_HELP),
-    method: str = typer.Option("all", "--method", help=METHOD_HELP + " | all"),
+    method: str = typer.Option("all", "--method", help=METHOD_HELP + " | all (the protocol's: baseline and the paper's outer methods) | "
+                               "coopt-METHOD (a `sweeper coopt METHOD` study's best trial)"),
     seeds: int = typer.Option(64, "--seeds", help="fresh agents per method (seeds disjoint from tuning seeds)"),
-    trials: int = typer.Option(600, "--trials", help="baseline final = best of the first N completed baseline trials"),
+    trials: int = typer.Option(600, "--trials", help="baseline (and coopt-METHOD) final = best of the first N completed "
+                               "trials of its study"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
     allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),

@@ -1,7 +1,7 @@
 """No silent weeks: a sweep command run without ``--preset`` prices what it would still train.
 
-``pipeline`` and ``baseline`` default to the paper's budget, ``grid`` and ``final`` inherit the
-baseline study's; run so, without ``--yes``, a command first estimates its remaining work on this
+``pipeline``, ``baseline`` and ``coopt`` default to the paper's budget, ``grid`` and ``final``
+inherit the baseline study's; run so, without ``--yes``, a command first estimates its remaining work on this
 machine (``sweeper.cost.plan``, the same model as ``sweeper plan``): over ``LIMIT_SECONDS`` it
 asks on a terminal and refuses off one (exit 2, one line naming the estimate and ``--yes``). An
 explicit ``--preset`` is a choice made: nothing is priced.
@@ -86,7 +86,8 @@ def seconds(work: Work, cal: Calibration, cores: int) -> float:
     """Estimated wall seconds of ``work`` on a machine that ``cal`` describes, with ``cores`` cores."""
     plan = plan_pipeline(work.task, get_preset(work.preset), work.sets, cal, trials=work.left.trials, freeze_at=1,
                          final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers,
-                         with_zero=work.with_zero, cores=cores, level=levels.setting())
+                         with_zero=work.with_zero, cores=cores, level=levels.setting(),
+                         grids=tuple(m for m, _ in work.left.grids) or None)
     by = {s.stage: s.wall_seconds for s in plan.stages}
     total = by["baseline"] if work.left.trials > 0 else 0.0
     total += sum(fraction * by[f"{method} grid"] for method, fraction in work.left.grids)
@@ -145,8 +146,8 @@ def _baseline_preset(st: Storage, task: str) -> tuple[str | None, dict[str, Any]
     return preset, fixed
 
 
-def _trials_left(st: Storage, task: str, trials: int) -> int:
-    study = load_study(st, study_name(task, "baseline"))
+def _trials_left(st: Storage, task: str, trials: int, method: str = "baseline") -> int:
+    study = load_study(st, study_name(task, method))
     return max(0, trials - (len(complete_trials(study)) if study is not None else 0))
 
 
@@ -162,17 +163,18 @@ def _finals_left(st: Storage, task: str, methods: Sequence[str], seeds: int) -> 
 
 def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str, Any], trials: int,
                grids: bool = False, seeds: int = 1, chunk: int | None = None, workers: int = 1,
-               with_zero: bool = False) -> Work | None:
+               with_zero: bool = False, method: str = "baseline") -> Work | None:
     """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too) at the
     default ``preset``; None where the stored baseline study has another preset (the stage
-    refuses that itself, with its own message)."""
+    refuses that itself, with its own message). ``method``: the TPE study priced, ``coopt-M`` for
+    ``coopt M`` (its trials cost what the baseline's do)."""
     stored, _ = _baseline_preset(st, task)
     if stored is not None and stored != preset:
         return None
-    left = Left(trials=_trials_left(st, task, trials))
+    left = Left(trials=_trials_left(st, task, trials, method))
     if grids:
-        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in M.GRIDS),
-                       finals=_finals_left(st, task, list(M.METHODS), seeds))
+        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in M.PROTOCOL_GRIDS),
+                       finals=_finals_left(st, task, list(M.PROTOCOL_METHODS), seeds))
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 
 

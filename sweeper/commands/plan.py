@@ -80,7 +80,7 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     P.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
         f"(steps: env steps trained; level: compile level, - default; compile, train and eval: work summed over "
-        f"workers; wall: elapsed; the grids are {', '.join(M.OUTER_METHODS)})")
+        f"workers; wall: elapsed; the grids are {', '.join(M.PROTOCOL_OUTER)})")
     others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
     if others:
         P.data(f"on this machine, {others}")

@@ -17,6 +17,7 @@ from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
+from sweeper.stages.coopt import coopt_method
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
 from sweeper.execution.chunks import parse_chunk
@@ -179,6 +180,25 @@ def baseline(task: str, trials: int, storage: str | None, preset: str | None, se
         P.data(_study_line({**s, "new": s["complete"] - before}))
 
 
+def coopt(method: str, task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
+          view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
+          yes: bool = False, pruner: str = "none") -> None:
+    """``coopt METHOD``: the baseline command's options and protocol on ``{task}/coopt-{method}``.
+    ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``)."""
+    name = coopt_method(method)
+    options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
+    check_target(trials)
+    command = f"coopt {method} --task {task}"
+    work = None if preset is not None or yes else (lambda st: budget.for_tuning(
+        st, command, task, options.preset, dict(options.sets), trials, workers=parse_workers(workers), method=name))
+    with _storage(storage, command, workers, prefetch, work) as (st, worker, ex), \
+            _display(f"{task}/{name} trials", view) as on:
+        before = _complete(st, sweeps.study_name(task, name))
+        study = sweeps.run_coopt(st, task, method, trials, options, on, worker, ex)
+        s = study_summary(study)
+        P.data(_study_line({**s, "new": s["complete"] - before}))
+
+
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
          view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1", yes: bool = False) -> None:
     """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``)."""
@@ -233,7 +253,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
              seeds: int | None, chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View,
              max_failures: int | None = None, with_zero: bool = False, workers: str = "1",
              prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none") -> dict:
-    """baseline -> the three grids -> finals; every stage resumes from what storage holds.
+    """baseline -> the protocol's grids (the paper's three) -> finals; every stage resumes from what storage holds.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Ends with a
     summary on stdout (``as_json``: ``pipeline_document`` as one JSON document), and returns it."""
     chosen = preset is not None
@@ -252,7 +272,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
             study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
             stages["baseline"] = study_summary(study)
             stages["baseline"]["new"] = stages["baseline"]["complete"] - before
-        for method in M.GRIDS:
+        for method in M.PROTOCOL_GRIDS:  # the paper's grids; the opt-in methods run with `grid METHOD`
             with _display(f"{task}/{method} grid points", view) as on:
                 before = _complete(st, sweeps.study_name(task, method))
                 study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,

@@ -20,7 +20,7 @@ def _notes(t: TaskSpec) -> list[str]:
     encoder = SHAPES[t.name].encoder
     if encoder != "flatten":
         notes.append(f"observation encoded by {encoder}")
-    for m in OUTER_METHODS:
+    for m in (m for m in OUTER_METHODS if m in reference.METHODS):  # the paper ran these
         note = reference.degenerate_note(t.name, m)
         if note:
             notes.append(f"paper {m} optimum is degenerate: {note}")

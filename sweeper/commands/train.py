@@ -77,7 +77,8 @@ def plan_train(
     if record:
         with open_storage(storage) as store:  # validated before training: a bad URL costs nothing
             url = store.url
-    note = reference.degenerate_note(cfg.task.name, cfg.method) if hparams == "paper" else None
+    note = (reference.degenerate_note(cfg.task.name, cfg.method)
+            if hparams == "paper" and cfg.method in reference.METHODS else None)
     return TrainPlan(cfg, derive_seeds(seed, seeds), runner.static_of(cfg), note, url)
 
 

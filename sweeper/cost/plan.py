@@ -36,7 +36,7 @@ from sweeper.execution.chunks import chunk_size, fitting_units
 from sweeper.execution.levels import faster_level
 
 SHAPE_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
-FINAL_METHODS = len(M.METHODS)  # every method of the registry has finals
+FINAL_METHODS = len(M.PROTOCOL_METHODS)  # every method of the protocol has finals (the pipeline's)
 STARTUP_SECONDS = 8.0  # a command's own start: imports, storage, worker processes, environment build
 JOB_OVERHEAD_SECONDS = 0.5  # per job: leases, storing the rows, telling Optuna
 
@@ -145,12 +145,15 @@ def _devices(cal: Calibration) -> int:
 
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
                   freeze_at: int, final_seeds: int, chunk: int | None, workers: int,
-                  with_zero: bool = False, cores: int = 1, level: str = "auto") -> PipelinePlan:
+                  with_zero: bool = False, cores: int = 1, level: str = "auto",
+                  grids: tuple[str, ...] | None = None) -> PipelinePlan:
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
     (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
     ``chunk`` None (auto): one point on a CPU, else the grid points whose agents fit a worker's
     devices, by the calibration's bytes per agent and device budget (``sweeper.stages.grids.fitting_units``).
-    ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.execution.levels``)."""
+    ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.execution.levels``).
+    ``grids``: the grid stages to price (None: the pipeline's, the protocol's; ``grid outer-adam``
+    prices its own, which the pipeline does not run)."""
     timesteps = preset.timesteps_for(task)
     cpu = cal.device.startswith("cpu")
     speedup = float(cores) if workers == 1 and cpu else 1.0
@@ -173,8 +176,8 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
     # a job of an agent count it has met before reuses that program
     seen: set[int] = {S.SEEDS_PER_TRIAL} if fixed else set()
     jobs: list[tuple[str, list[int], str]] = []
-    for method, grid in M.GRIDS.items():
-        points = len(grid.points(preset.grid_stride, with_zero))
+    for method in (tuple(M.PROTOCOL_GRIDS) if grids is None else grids):
+        points = len(M.GRIDS[method].points(preset.grid_stride, with_zero))
         sizes = [S.SEEDS_PER_TRIAL * n for n in _split(points, chunk, workers)]
         jobs.append((f"{method} grid", sizes, f"{points} points x {S.SEEDS_PER_TRIAL} seeds"))
     agents = FINAL_METHODS * final_seeds

@@ -6,6 +6,9 @@ FAILs, or that ``--pruner`` stops early (PRUNED, ``sweeper.state.pruning``), fre
 a worker whose last trials are others' waits for them (reclaiming dead owners) instead of leaving
 the target short. Each trial's sampling randomness is derived from
 (study seed, trial number) and its 4 agent seeds from (study seed, study, trial number).
+
+The same stage, given another study method and search space, runs a co-optimisation
+(``sweeper.stages.coopt``): the sampler, seeds, leases and targets are this stage's.
 """
 
 from __future__ import annotations
@@ -56,15 +59,16 @@ def tuning_seeds(base_seed: int, study: str, number: int) -> list[int]:
     return sorted(int(s) for s in rng.choice(hi - lo + 1, size=S.SEEDS_PER_TRIAL, replace=False) + lo)
 
 
-def searched(fixed: dict) -> tuple[S.Dimension, ...]:
+def searched(fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> tuple[S.Dimension, ...]:
     """The search space less the dimensions fixed with ``--set`` (fixed values are not searched)."""
-    return tuple(d for d in S.BASELINE_SPACE if d.name not in fixed)
+    return tuple(d for d in space if d.name not in fixed)
 
 
-def suggest_baseline(trial: optuna.Trial, fixed: dict) -> dict:
-    """Sample the paper's search space (less ``fixed`` dimensions); returns hyperparameter values."""
+def suggest_baseline(trial: optuna.Trial, fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> dict:
+    """Sample ``space`` (the paper's search space by default; less ``fixed`` dimensions); returns
+    hyperparameter values."""
     values = {}
-    for d in searched(fixed):
+    for d in searched(fixed, space):
         if d.scale == "pow2":
             values[d.name] = 2 ** trial.suggest_int(f"log2_{d.name}", int(d.low), int(d.high))
         elif d.scale == "int":
@@ -81,20 +85,24 @@ def check_target(trials: int, flag: str = "--trials") -> int:
 
 
 class BaselineStage:
-    """``{task}/baseline`` toward ``target`` COMPLETE trials (a Stage of ``sweeper.execution.jobs``)."""
+    """``{task}/{method}`` toward ``target`` COMPLETE trials (a Stage of ``sweeper.execution.jobs``):
+    the baseline (``method`` 'baseline' over the paper's space) or, with another registered run
+    method and its ``space``, a co-optimisation (``sweeper.stages.coopt``)."""
 
     def __init__(self, storage: Storage, worker: Worker, task: str, target: int, options: SweepOptions,
-                 progress: Progress = noop) -> None:
+                 progress: Progress = noop, method: str = "baseline",
+                 space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> None:
         get_task(task)
         get_preset(options.preset)
         self.storage, self.worker, self.task, self.options = storage, worker, task, options
+        self.method, self.space = method, tuple(space)
         self.target = check_target(target)
         self.max_failures = options.max_failures if options.max_failures is not None else self.target
         if self.max_failures <= 0:
             raise UsageError(f"--max-failures {self.max_failures} is not allowed; allowed: a positive integer")
         self.fixed = dict(options.sets)
         pruner = pruning.check_pruner(options.pruner)
-        name = O.study_name(task, "baseline")
+        name = O.study_name(task, method)
         existing = O.load_study(storage, name)
         if (existing is not None and "pruner" not in existing.user_attrs and pruner != "none"
                 and existing.get_trials(deepcopy=False)):  # trained before --pruner existed: unpruned
@@ -102,7 +110,8 @@ class BaselineStage:
                              f"{pruner!r}; use another --storage or the study's own pruner")
         tpe_args = O.recorded_tpe_args(existing)
         self._keep_legacy_trainer(existing)
-        attrs = dict(base_attrs(task, options), method="baseline", search_space=S.space_signature(searched(self.fixed)),
+        attrs = dict(base_attrs(task, options), method=method,
+                     search_space=S.space_signature(searched(self.fixed, self.space)),
                      optuna_version=optuna.__version__, seed=options.seed, pruner=pruner,
                      trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY})
         self.study = O.open_study(storage, name, O.tpe_sampler(options.seed, tpe_args),
@@ -160,8 +169,8 @@ class BaselineStage:
             trial = O.with_retries("asking for a trial", self.study.ask)
             try:
                 self.storage.leases.claim(name, "trial", [trial.number], self.worker.id, {trial.number: trial.number})
-                values = suggest_baseline(trial, self.fixed)
-                cfg = resolve(self.task, "baseline", self.options.preset, {**self.fixed, **values})
+                values = suggest_baseline(trial, self.fixed, self.space)
+                cfg = resolve(self.task, self.method, self.options.preset, {**self.fixed, **values})
                 seeds = tuning_seeds(self.options.seed, name, trial.number)
                 O.set_trial_attrs(self.storage, self.study, trial.number,
                                   {"hyperparameters": cfg.hyperparameters(), "seeds": seeds, "owner": self.worker.id})

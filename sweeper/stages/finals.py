@@ -5,7 +5,9 @@ Seeds are ``FINAL_SEED_START + i`` (disjoint from every tuning seed) and leased 
 training all of them. The configuration a method's finals use is stored with its study
 (``final_config``) by the first command; a later command that would top them up with another
 configuration is refused. An outer method's finals wait for a grid that other workers are still
-finishing, and refuse a grid with unclaimed points unless ``allow_partial``.
+finishing, and refuse a grid with unclaimed points unless ``allow_partial``. A co-optimised
+variant (``coopt-{method}``, ``sweeper.stages.coopt``) is chosen as the baseline is: the best of
+the first ``baseline_trials`` completed trials of its own study.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Sequence
 
 import optuna
 
+from studies import coopt as C
 from studies import hparams as H
 from studies import search_space as S
 from sweeper.state import studies as O
@@ -41,11 +44,20 @@ class Plan:
     source: str
 
 
+def _canon(x: dict) -> str:
+    """A configuration as comparable text (a record that predates a setting means its legacy value)."""
+    return json.dumps(H.with_legacy(json.loads(json.dumps(x))), sort_keys=True)
+
+
 def _same(a: dict, b: dict) -> bool:
     """Equal configurations, as stored (a record that predates a setting means its legacy value)."""
-    def canon(x: dict) -> str:
-        return json.dumps(H.with_legacy(json.loads(json.dumps(x))), sort_keys=True)
-    return canon(a) == canon(b)
+    return _canon(a) == _canon(b)
+
+
+def _distinct(rows: list[dict]) -> list[dict]:
+    """``rows`` less those equal to an earlier one by ``_same`` (finals recorded before a setting
+    existed and their top-up after it are one configuration)."""
+    return list({_canon(r): r for r in rows}.values())
 
 
 def _decided_elsewhere(plan: Plan, decided: str) -> UsageError:
@@ -97,6 +109,8 @@ class FinalStage:
             best = settled_best(self.storage, self.worker, base, baseline_trials, strict=False, progress=self.progress)
             n = len(O.complete_trials(base))
             return best, f"best of the first {min(baseline_trials, n)} completed baseline trials: trial {best.number}", base
+        if C.base_of(method) is not None:
+            return self._chosen_coopt(method, base, baseline_trials)
         study = O.load_study(self.storage, O.study_name(self.task, method))
         if study is None:
             raise UsageError(f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first")
@@ -120,6 +134,22 @@ class FinalStage:
         best = max(complete, key=lambda t: t.value)
         return best, f"best of {len(complete)}/{target} grid points: trial {best.number}", study
 
+    def _chosen_coopt(self, method: str, base: optuna.Study,
+                      trials: int) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+        """A co-optimised variant's choice: the best of the first ``trials`` completed trials of
+        ``{task}/coopt-{method}``, trained at the baseline study's preset."""
+        outer = C.base_of(method)
+        study = O.load_study(self.storage, O.study_name(self.task, method))
+        if study is None:
+            raise UsageError(f"no {method} study for task {self.task!r}; run `sweeper coopt {outer} --task "
+                             f"{self.task}` first")
+        if study.user_attrs.get("preset") != base.user_attrs.get("preset"):
+            raise UsageError(f"{study.study_name} used preset {study.user_attrs.get('preset')!r}, the baseline "
+                             f"study {base.user_attrs.get('preset')!r}; their finals would not be comparable")
+        best = settled_best(self.storage, self.worker, study, trials, strict=False, progress=self.progress)
+        n = len(O.complete_trials(study))
+        return best, f"best of the first {min(trials, n)} completed {method} trials: trial {best.number}", study
+
     def _record(self, study: optuna.Study, plan: Plan) -> None:
         """Refuse, before any work, a command whose choice differs from the finals' decided one.
 
@@ -134,7 +164,7 @@ class FinalStage:
         """The stored record if it is this plan's choice or not yet decided (no final work exists
         for the study); UsageError if finals were started with another configuration."""
         mine = plan.cfg.hyperparameters()
-        rows = self.storage.results.final_configurations(plan.study)
+        rows = _distinct(self.storage.results.final_configurations(plan.study))
         if len(rows) > 1:
             raise UsageError(
                 f"{plan.study}: its final agents hold {len(rows)} configurations (finals mixed by an earlier version "

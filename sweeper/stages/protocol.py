@@ -4,7 +4,8 @@ Durable state lives in storage, so every command can be re-run and resumes towar
 alone or beside other workers on the same PostgreSQL storage. Where each piece lives:
 
 * ``sweeper.stages.baseline``, ``sweeper.stages.grids``, ``sweeper.stages.finals``: the three stages; ``sweeper.stages.freeze``:
-  the choices made from the baseline.
+  the choices made from the baseline; ``sweeper.stages.coopt``: the baseline's stage over the base
+  and an outer method's hyperparameters together (issue 26).
 * ``sweeper.state.leases`` (and ``db.leases``): who owns what, heartbeats, liveness; ``sweeper.stages.settle``:
   crash recovery of trials; ``sweeper.state.pending``: results kept locally when the storage is down.
 * ``sweeper.execution.jobs``: the loop that runs a stage's work through an executor.
@@ -28,6 +29,7 @@ import optuna
 from sweeper.state import studies as O
 from sweeper.state import pending
 from sweeper.stages.baseline import BaselineStage, SweepOptions, searched, suggest_baseline, tuning_seeds
+from sweeper.stages.coopt import coopt_stage
 from sweeper.stages.finals import FinalStage
 from sweeper.stages.freeze import base_overrides, frozen_base
 from sweeper.stages.grids import GridStage
@@ -35,12 +37,12 @@ from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, no
 from sweeper.state.leases import Worker, sqlite_file_lock
 from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage
-from studies.methods import OUTER_METHODS
+from studies.methods import PROTOCOL_METHODS
 from sweeper.config import get_method
 
 __all__ = [
     "SweepOptions", "base_overrides", "complete_trials", "executor_for", "frozen_base", "load_study", "methods_arg", "run_baseline",
-    "run_final", "run_grid", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
+    "run_coopt", "run_final", "run_grid", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
 ]
 
 study_name = O.study_name
@@ -72,6 +74,17 @@ def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions
     with _worker(storage, worker, f"baseline --task {task}") as w:
         stage = outlast(f"setting up the {task} baseline",
                         lambda: BaselineStage(storage, w, task, trials, options, progress))
+        drive(stage, executor or InlineExecutor(), progress)
+        return stage.study
+
+
+def run_coopt(storage: Storage, task: str, method: str, trials: int, options: SweepOptions, progress: Progress = noop,
+              worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
+    """Run ``{task}/coopt-{method}`` (base and outer hyperparameters searched together, the
+    baseline's stage and protocol) until it has exactly ``trials`` COMPLETE trials."""
+    with _worker(storage, worker, f"coopt {method} --task {task}") as w:
+        stage = outlast(f"setting up the {task} {method} co-optimisation",
+                        lambda: coopt_stage(storage, w, task, method, trials, options, progress))
         drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
@@ -117,6 +130,8 @@ def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.Abstr
 
 
 def methods_arg(method: str) -> list[str]:
+    """``all``: the paper's protocol's methods (the baseline and its outer methods; the opt-in ones,
+    outer-adam and outer-rmsprop, only by name); else the one method named."""
     if method == "all":
-        return ["baseline", *OUTER_METHODS]
+        return list(PROTOCOL_METHODS)
     return [get_method(method)]

@@ -52,12 +52,13 @@ METRIC = "final_return"
 
 
 def is_sweeper_name(name: str) -> bool:
-    """``task/method`` with a known task and method: a name this platform's studies use."""
-    from studies import methods as M
+    """``task/method`` with a known task and method (a co-optimised variant's too): a name this
+    platform's studies use."""
+    from studies import coopt as C
     from studies.tasks import TASKS
 
     task, _, method = name.partition("/")
-    return task in TASKS and method in M.METHODS
+    return task in TASKS and method in C.run_methods()
 
 
 def foreign(study: optuna.Study) -> bool:

@@ -7,12 +7,13 @@ import pytest
 
 from agents import run as R
 from agents.config import StaticConfig
+from studies.hparams import BASELINE_OUTER
 
 # one xdist worker: the low-level test's default program is the agent_bytes test's (compiled once)
 pytestmark = pytest.mark.xdist_group("agents-run")
 
 BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
-            reward_scale=1.0, ent_coef=0.001, outer_lr=1.0, outer_momentum=0.0, bias_lr=0.0, bias_momentum=0.0)
+            reward_scale=1.0, ent_coef=0.001, **BASELINE_OUTER)
 
 
 def static(hidden: int = 8) -> StaticConfig:

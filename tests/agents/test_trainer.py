@@ -14,13 +14,24 @@ from agents.envs import make_env
 from agents.run import train_batch
 from agents.trainer import lr_fraction, make_trainer
 from studies import tasks
+from studies.hparams import BASELINE_OUTER
 
 TINY = StaticConfig(
     num_envs=4, rollout_length=8, num_epochs=2, num_minibatches=2, total_timesteps=4 * 8 * 6,
     num_evals=3, eval_episodes=4, final_eval_episodes=8, num_layers=1, hidden_size=8,
 )
 BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
-            reward_scale=1.0, ent_coef=0.001, outer_lr=1.0, outer_momentum=0.0, bias_lr=0.0, bias_momentum=0.0)
+            reward_scale=1.0, ent_coef=0.001, **BASELINE_OUTER)  # outer_lr 1, every other outer value 0 or inert
+
+
+# XLA:CPU splits a program's LLVM code into modules, as many as its kernels allow (32 at most); at the
+# test suite's backend optimisation level 0 (tests/conftest.py) whether a kernel's multiply-adds are
+# contracted to fused multiply-adds depends on the module it lands in, so adding kernels anywhere
+# (agents/outer.py's Adam and RMSProp terms) changes the low bits of unchanged kernels. Programs
+# whose bits are compared with an older trainer's are compiled as one module, where they do not
+# (at XLA's default level they do not either: checked on cartpole's quick preset, all four
+# methods, against git 7ccd3b6).
+ONE_MODULE = {"xla_cpu_parallel_codegen_split_count": 1}
 
 
 @functools.lru_cache(maxsize=None)
@@ -29,8 +40,26 @@ def tiny_trainer(static=TINY):
     return jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.advance)), jax.jit(jax.vmap(trainer.final))
 
 
-def run(rows, seeds, static=TINY):
-    init, advance, final = tiny_trainer(static)
+def _compiled_with(f, options):
+    """``f`` (vmapped) compiled ahead of time with XLA ``options``, on its first call's arguments."""
+    compiled = {}
+
+    def call(*args):
+        if "f" not in compiled:
+            compiled["f"] = jax.jit(jax.vmap(f)).lower(*args).compile(compiler_options=dict(options))
+        return compiled["f"](*args)
+    return call
+
+
+@functools.lru_cache(maxsize=None)
+def trainer_with(static, options):
+    trainer = make_trainer(make_env(tasks.get("cartpole")), static)
+    return tuple(_compiled_with(f, options) for f in (trainer.init, trainer.advance, trainer.final))
+
+
+def run(rows, seeds, static=TINY, options=None):
+    """Train ``rows`` x ``seeds`` in one program; ``options``: XLA options of its compile (None: the suite's)."""
+    init, advance, final = trainer_with(static, tuple(sorted(options.items()))) if options else tiny_trainer(static)
     state = init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]), HParams.stack(rows))
     evs, actors = [], []
     for _ in range(static.evals):
@@ -53,10 +82,11 @@ def params_digest(params) -> str:
 
 # The trainer as it was before adv_norm and lr_schedule existed (git af453f8, 2026-12-16): two agents
 # of TINY (seeds 3 and 4, BASE and BASE with actor_lr 3e-3) after its 3 segments, under the test
-# suite's XLA flags (tests/conftest.py). Its parameters' SHA-256, evaluation returns and finals.
+# suite's XLA flags (tests/conftest.py), compiled as one module (ONE_MODULE; split as XLA chose,
+# that commit's digest was 114516e6...). Its parameters' SHA-256, evaluation returns and finals.
 # A jax/jaxlib upgrade may change the low bits and this digest with them: regenerate it from that
 # commit, never from the current trainer.
-OLD_TRAINER_DIGEST = "114516e6d4fa9cde266fb1b3ea4e5a08198c986d3214d1ca77a537e456950ab5"
+OLD_TRAINER_DIGEST = "976c0086a271ae2a2421677d74c07a8906044c192742585511aa3b58e623a49d"
 OLD_TRAINER_EVALS = [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]]
 OLD_TRAINER_FINALS = [24.125, 28.75]
 LEGACY = dataclasses.replace(TINY, adv_norm="minibatch", lr_schedule="update")
@@ -67,7 +97,7 @@ def old_rows():
 
 
 def test_legacy_options_are_the_old_trainer_bit_for_bit():
-    state, evs, _, finals = run(old_rows(), [3, 4], LEGACY)
+    state, evs, _, finals = run(old_rows(), [3, 4], LEGACY, options=ONE_MODULE)
     assert params_digest(state.params) == OLD_TRAINER_DIGEST
     assert [np.asarray(e.mean_return).tolist() for e in evs] == OLD_TRAINER_EVALS
     assert np.asarray(finals).tolist() == OLD_TRAINER_FINALS
@@ -105,25 +135,73 @@ def test_budget_rounding():
 
 
 def test_all_methods_bit_identical_at_baseline_values_in_one_program():
-    # baseline, outer-LR at sigma=1, Nesterov at (1, 0), biased init at alpha=0 (any bias momentum)
+    # baseline, outer-LR at sigma=1, Nesterov at (1, 0), biased init at alpha=0 (any bias momentum);
+    # the adaptive rates at 0 with other decays; the outer optimizer's reset every step
     rows = [dict(BASE), dict(BASE, outer_lr=1.0), dict(BASE, outer_lr=1.0, outer_momentum=0.0),
-            dict(BASE, bias_lr=0.0, bias_momentum=0.7)]
-    state, evs, _, finals = run(rows, [3, 3, 3, 3])
+            dict(BASE, bias_lr=0.0, bias_momentum=0.7),
+            dict(BASE, adam_lr=0.0, adam_b1=0.3, adam_b2=0.5, rmsprop_lr=0.0, rmsprop_decay=0.2),
+            dict(BASE, outer_reset_every=1)]
+    state, evs, _, finals = run(rows, [3] * len(rows))
     ref = leaves(state.params, 0)
-    for i in range(1, 4):
+    for i in range(1, len(rows)):
         assert all(np.array_equal(a, b) for a, b in zip(ref, leaves(state.params, i)))
     returns = np.stack([np.asarray(e.mean_return) for e in evs])
     assert np.all(returns == returns[:, :1])
     assert np.all(np.asarray(finals) == np.asarray(finals)[0])
 
 
+# The four methods as this trainer ran them before the adaptive outer optimizers (git 7ccd3b6): TINY,
+# rows baseline, outer-LR 1.5, outer-Nesterov (0.7, 0.5), biased init (0.5, 0.5), seeds 5-8 in one
+# program, after its 3 segments, under the test suite's flags as one module (ONE_MODULE): each
+# agent's parameters' SHA-256, the evaluation returns and the finals. Regenerate from that commit.
+OLD_OUTER_DIGESTS = ["cf8a8d3355be9c8d77daa3c66c6419e32da4e13ac711e54c8faa3d61aecc9122",
+                     "f3e460ee2ee471beb25e95481cfd93bf6b6f428fa59136efc1802aece5eb6037",
+                     "6d20d2f39e9e8a0718c9e4fd630c28149857ac1e2dcd451ea2107aeec2cbf5a8",
+                     "7b770535f35b20ce581849de2bc11aee3721fc59214fa66e149c8384633a4c08"]
+OLD_OUTER_EVALS = [[18.25, 29.0, 22.25, 23.25], [19.5, 38.5, 21.0, 31.0], [35.25, 17.25, 22.75, 18.0]]
+OLD_OUTER_FINALS = [24.25, 24.875, 27.5, 26.125]
+
+
+# The same at XLA's default level (agents.run's level 'default', how the platform trains unless a
+# program is short): these bits hold whatever the module split.
+XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
+               "xla_cpu_use_fusion_emitters": True}
+OLD_OUTER_DIGESTS_DEFAULT = ["8b8078fce7327c219f32b8b7421a32dd558389582b02e882046952ab463c3382",
+                             "66db4f31872e211f4b818f54a74da5d2c12c836344ca10497e764ca5e90ec9a1",
+                             "47e3661c8fa454549a6d5de461381f5f55d5960e228acf7d69d1710875108ca6",
+                             "71aac7261b2dd75e10424fbf0e621f000bd10f365b5e58864760c68330d4a4d0"]
+
+
+@pytest.mark.parametrize("options,digests", [(ONE_MODULE, OLD_OUTER_DIGESTS), (XLA_DEFAULT, OLD_OUTER_DIGESTS_DEFAULT)],
+                         ids=["level-0-one-module", "default-level"])
+def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(options, digests):
+    rows = [dict(BASE), dict(BASE, outer_lr=1.5), dict(BASE, outer_lr=0.7, outer_momentum=0.5),
+            dict(BASE, bias_lr=0.5, bias_momentum=0.5)]
+    state, evs, _, finals = run(rows, [5, 6, 7, 8], options=options)
+    assert [params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)] == digests
+    assert [np.asarray(e.mean_return).tolist() for e in evs] == OLD_OUTER_EVALS
+    assert np.asarray(finals).tolist() == OLD_OUTER_FINALS
+
+
 @pytest.mark.parametrize(
-    "outer", [dict(outer_lr=1.5), dict(outer_lr=0.7, outer_momentum=0.5), dict(bias_lr=0.5, bias_momentum=0.5)]
+    "outer", [dict(outer_lr=1.5), dict(outer_lr=0.7, outer_momentum=0.5), dict(bias_lr=0.5, bias_momentum=0.5),
+              dict(outer_lr=0.0, adam_lr=1e-3), dict(outer_lr=0.0, rmsprop_lr=1e-3)]
 )
 def test_non_baseline_values_change_the_result(outer):
     state, _, _, _ = run([dict(BASE), dict(BASE, **outer)], [5, 5])
     a, b = leaves(state.params, 0), leaves(state.params, 1)
     assert not all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_the_outer_reset_changes_the_methods_with_buffers():
+    nesterov, adam = dict(BASE, outer_lr=0.7, outer_momentum=0.5), dict(BASE, outer_lr=0.0, adam_lr=1e-3)
+    rows = [nesterov, dict(nesterov, outer_reset_every=2), adam, dict(adam, outer_reset_every=2)]
+    state, _, _, _ = run(rows, [5] * 4)
+    for kept, reset in ((0, 1), (2, 3)):
+        assert not all(np.array_equal(x, y) for x, y in zip(leaves(state.params, kept), leaves(state.params, reset)))
+    # TINY trains 6 iterations: reset after the 2nd, 4th and 6th, so the buffers are fresh again
+    assert np.asarray(state.outer.adam[0].count).tolist() == [6, 0, 6, 0]
+    assert int(np.asarray(state.outer.steps)[1]) == 6
 
 
 def test_best_parameters_are_the_evaluated_ones():
@@ -202,3 +280,16 @@ def test_cartpole_learns():
     finals = [a.final_return for a in result.agents]
     assert all(f is not None for f in finals)
     assert np.mean(finals) >= 400.0, finals
+
+
+@pytest.mark.slow
+def test_the_adaptive_outer_optimizers_learn_cartpole_at_the_quick_preset():
+    # their registry defaults (lr 5e-3; at 1e-3 neither reaches 400 in this budget), both methods in one program
+    from sweeper.config import resolve
+    from sweeper.execution import runner
+
+    configs = [resolve("cartpole", m, "quick") for m in ("outer-adam", "outer-rmsprop") for _ in range(2)]
+    assert [c.values["outer_lr"] for c in configs] == [0.0] * 4  # no SGD step: the normalised step alone
+    result = runner.train(configs, [0, 1, 0, 1])
+    finals = np.array([a.final_return for a in result.agents], dtype=float).reshape(2, 2)
+    assert np.all(finals.mean(axis=1) >= 400.0), finals

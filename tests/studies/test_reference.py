@@ -161,8 +161,10 @@ def test_paper_hparams_baseline():
     hp = paper_hparams("hopper", "baseline")
     assert set(hp) == set(hparams.BASE_NAMES) | set(hparams.OUTER_NAMES)
     assert {k: hp[k] for k in hparams.BASE_NAMES} == PAPER_BASE["hopper"]
-    assert {k: hp[k] for k in hparams.OUTER_NAMES} == {
+    assert {k: hp[k] for k in hparams.OUTER_NAMES} == hparams.BASELINE_OUTER
+    assert {k: hp[k] for k in ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum")} == {
         "outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0}
+    assert (hp["adam_lr"], hp["rmsprop_lr"], hp["outer_reset_every"]) == (0.0, 0.0, 0)  # no adaptive step
 
 
 def test_paper_hparams_methods_merge():

@@ -26,7 +26,7 @@ import time
 from studies import methods as M
 from tests.sweeper.workers import check_baseline, check_finals, check_grid, run, spawn
 
-METHODS = ["baseline", *M.GRIDS]
+METHODS = ["baseline", *M.PROTOCOL_GRIDS]  # what the pipeline runs
 
 
 def pipeline_args(task: str, url: str, trials: int, freeze_at: int, seeds: int) -> list[str]:
@@ -91,10 +91,10 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         log(f"clean re-run of {task}: exit 0")
     for task in tasks:
         check_baseline(url, trials, task)
-        for method in M.GRIDS:
+        for method in M.PROTOCOL_GRIDS:
             check_grid(url, method, task)
         check_finals(url, METHODS, seeds, task)
-    log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.GRIDS)}), finals "
+    log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.PROTOCOL_GRIDS)}), finals "
         f"({seeds} seeds x {len(METHODS)} methods)")
     return {"kills": kills, "restarted": restarted, "finished": len(finished), "crashed": len(crashed)}
 

@@ -137,9 +137,9 @@ def _time_asks(path: str) -> None:
         log(self.study_name, trial.number, cpu, wall, "ask")
         return trial
 
-    def timed_suggest(trial, fixed):
+    def timed_suggest(trial, *args, **kwargs):
         cpu, wall = time.process_time(), time.perf_counter()
-        values = suggest(trial, fixed)
+        values = suggest(trial, *args, **kwargs)
         log(trial.study.study_name, trial.number, cpu, wall, "suggest")
         return values
 

@@ -56,7 +56,7 @@ def test_three_concurrent_pipelines_give_the_whole_protocol_exactly_once(pg):
     results = finish([spawn(*args, FAKE_TRAIN_SECONDS=0.2) for _ in range(3)])
     assert all(code == 0 for code, _ in results), results
     check_baseline(pg, 6)
-    for method in M.GRIDS:
+    for method in M.PROTOCOL_GRIDS:  # the pipeline's
         check_grid(pg, method)
     check_finals(pg, METHODS, 8)
     # a fourth run finds everything done and trains nothing
@@ -120,6 +120,6 @@ def test_three_pipelines_one_killed_one_terminated_then_a_rerun_is_exact(pg):
     code, out = run(*args)
     assert code == 0, out
     check_baseline(pg, 6)
-    for method in M.GRIDS:
+    for method in M.PROTOCOL_GRIDS:  # the pipeline's
         check_grid(pg, method)
     check_finals(pg, METHODS, 8)

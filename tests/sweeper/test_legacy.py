@@ -83,3 +83,48 @@ def test_a_legacy_study_goes_on_with_the_legacy_trainer(cli, fake, tmp_path):
     with db.ResultsDB.open(url, create=False) as r:
         finals = r.runs_frame(phase="final")
     assert len(finals) == 4 and all({k: hp[k] for k in H.LEGACY} == H.LEGACY for hp in finals.hyperparameters)
+
+
+def strip_outer(path):
+    """Rewrite a storage as it was before the adaptive outer optimizers (``H.LEGACY_OUTER``): no
+    such names in the trials' or the agents' hyperparameters."""
+    con = sqlite3.connect(path)
+    with con:
+        for rid, value in con.execute("SELECT trial_user_attribute_id, value_json FROM trial_user_attributes "
+                                      "WHERE key = 'hyperparameters'").fetchall():
+            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY_OUTER}
+            con.execute("UPDATE trial_user_attributes SET value_json = ? WHERE trial_user_attribute_id = ?",
+                        (json.dumps(hp), rid))
+        for rid, value in con.execute("SELECT id, hyperparameters FROM runs").fetchall():
+            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY_OUTER}
+            con.execute("UPDATE runs SET hyperparameters = ? WHERE id = ?", (json.dumps(hp), rid))
+    con.close()
+
+
+def test_a_storage_from_before_the_adaptive_optimizers_resumes_and_tops_up_its_finals(cli, fake, tmp_path):
+    from analysis.scores import configuration_key
+
+    path = tmp_path / "old.db"
+    url = f"sqlite:///{path}"
+    base = with_sets("baseline", "--task", "cartpole", "--preset", "smoke", "--storage", url, "--quiet")
+    assert cli(*base, "--trials", "2")[0] == 0
+    assert cli("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "2", "--storage", url, "--quiet")[0] == 0
+    final = ("final", "--task", "cartpole", "--method", "outer-lr", "--trials", "2", "--storage", url, "--quiet")
+    assert cli(*final, "--seeds", "2")[0] == 0
+    strip_outer(path)
+    assert not any(set(hp) & set(H.LEGACY_OUTER) for hp in hyperparameters(url, "cartpole/outer-lr"))
+    # the baseline and the grid go on; the finals are topped up with the same configuration
+    assert cli(*base, "--trials", "3")[0] == 0
+    assert cli("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "2", "--storage", url, "--quiet")[0] == 0
+    code, out = cli(*final, "--seeds", "4")
+    assert code == 0, out
+    with db.ResultsDB.open(url, create=False) as r:
+        finals = r.runs_frame(phase="final")
+    assert len(finals) == 4
+    assert sum(bool(set(hp) & set(H.LEGACY_OUTER)) for hp in finals.hyperparameters) == 2  # the top-up's record them
+    assert finals.hyperparameters.map(configuration_key).nunique() == 1  # one configuration all the same
+    # and a later command sees one configuration in those finals, not finals mixed by an earlier version
+    code, out = cli(*final, "--seeds", "5")
+    assert code == 0, out
+    with db.ResultsDB.open(url, create=False) as r:
+        assert len(r.runs_frame(phase="final")) == 5

@@ -61,13 +61,13 @@ def _password_storage(postgres, tmp_path: Path) -> tuple[str, str, dict[str, str
 
 def _check_exact(admin: str) -> None:
     check_baseline(admin, TRIALS)
-    for method in M.OUTER_METHODS:
+    for method in M.PROTOCOL_OUTER:
         check_grid(admin, method)
-    check_finals(admin, list(M.METHODS), SEEDS)
+    check_finals(admin, list(M.PROTOCOL_METHODS), SEEDS)
     finals = rows(admin, phase="final")
     for study, group in finals.groupby("study_name"):  # one configuration per method's finals
         assert group.hyperparameters.map(lambda h: json.dumps(h, sort_keys=True)).nunique() == 1, study
-    for method in M.METHODS:
+    for method in M.PROTOCOL_METHODS:
         assert not [t for t in trials(admin, f"cartpole/{method}") if t.state.name == "RUNNING"]
 
 

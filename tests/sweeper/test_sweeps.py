@@ -11,7 +11,7 @@ from optuna.trial import TrialState
 
 import db
 from studies import methods as M
-from studies.hparams import OUTER_NAMES
+from studies.hparams import BASELINE_OUTER, OUTER_NAMES
 from tests.sweeper.conftest import invoke, with_sets
 
 pytestmark = pytest.mark.xdist_group("sweep-protocol")
@@ -30,7 +30,7 @@ def protocol(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('sweep') / 'sweeps.db'}"
     code, out = invoke(*with_sets(*BASELINE, "--trials", "4", "--storage", url))
     assert code == 0, out
-    for method in M.OUTER_METHODS:
+    for method in M.PROTOCOL_OUTER:
         with pytest.MonkeyPatch.context() as mp:
             if method != "outer-lr":  # the 40-point grid trains for real; the larger ones test the plumbing
                 mp.setattr(runner, "train", fake_train)
@@ -75,7 +75,7 @@ def test_baseline_counts_resume_and_extend(cli, tmp_path):
     assert len(runs(store)) == 16
 
 
-@pytest.mark.parametrize("method", M.OUTER_METHODS)
+@pytest.mark.parametrize("method", M.PROTOCOL_OUTER)
 def test_grids_exact_points_on_frozen_base(cli, protocol, method, monkeypatch):
     store = protocol
     done = trials_of(store, f"cartpole/{method}")
@@ -92,7 +92,7 @@ def test_grids_exact_points_on_frozen_base(cli, protocol, method, monkeypatch):
         assert {k: v for k, v in hp.items() if k not in OUTER_NAMES} == {k: v for k, v in base.items() if k not in OUTER_NAMES}
         for name in OUTER_NAMES:
             if name not in axes:
-                assert hp[name] == {"outer_lr": 1.0}.get(name, 0.0)
+                assert hp[name] == BASELINE_OUTER[name]
     # re-running evaluates nothing again
     code, _ = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
     assert code == 0 and len(runs(store, study_name=f"cartpole/{method}", phase="sweep")) == 4 * size
@@ -102,10 +102,10 @@ def test_final_64_seeds_disjoint(cli, protocol):
     store = protocol
     df = runs(store)
     finals = df[df.phase == "final"]
-    assert finals.groupby("method").size().to_dict() == {m: 64 for m in M.METHODS}
+    assert finals.groupby("method").size().to_dict() == {m: 64 for m in M.PROTOCOL_METHODS}
     assert not set(finals.seed) & set(df[df.phase == "sweep"].seed)
     code, _ = cli("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", store, "--quiet")
-    assert code == 0 and len(runs(store, phase="final")) == 64 * len(M.METHODS)
+    assert code == 0 and len(runs(store, phase="final")) == 64 * len(M.PROTOCOL_METHODS)
 
 
 def test_export_import_roundtrip(cli, protocol, tmp_path):
