@@ -74,7 +74,13 @@ _LOST_PHRASES = ("server closed the connection", "terminating connection", "conn
                  "the database system is starting up", "the database system is shutting down",
                  "the database system is in recovery mode", "could not receive data", "could not send data",
                  "no connection to the server", "database is locked", "connection reset by peer", "broken pipe",
-                 "connection timed out")
+                 "connection timed out",
+                 # PostgreSQL restarted after a crash, replaying its log (15: "the database system is not
+                 # yet accepting connections", "consistent recovery state has not been yet reached")
+                 "not yet accepting connections",
+                 # SQLAlchemy's refusal to reuse a connection invalidated by a lost server inside a
+                 # transaction; a retry takes a new one (seen in the chaos run, through Optuna's session)
+                 "can't reconnect until invalid transaction is rolled back")
 _LOST_SQLSTATES = ("57P01", "57P02", "57P03")
 
 

@@ -105,3 +105,31 @@ def test_unreachable_postgresql_server() -> None:
     err = _open_fails("postgresql://u:secret@127.0.0.1:1/db", expected)
     assert "secret" not in str(err)
 
+
+
+@pytest.mark.parametrize("message, lost", [
+    # PostgreSQL 15 replaying its log after an immediate stop (the chaos run, 2026-12-20)
+    ('connection to server at "127.0.0.1", port 5432 failed: FATAL:  the database system is not yet accepting '
+     'connections\nDETAIL:  Consistent recovery state has not been yet reached.', True),
+    ("Can't reconnect until invalid transaction is rolled back.  Please rollback() fully before proceeding", True),
+    ("server closed the connection unexpectedly", True),
+    ('duplicate key value violates unique constraint "leases_pkey"', False),
+    ("no such table: runs", False),
+])
+def test_connection_lost_tells_an_outage_from_bad_data(message: str, lost: bool) -> None:
+    """What outlast waits out (a lost or refused connection) and what it lets through (an error of
+    the data or the schema), from the driver's words wrapped as SQLAlchemy and Optuna wrap them."""
+    import optuna
+    from sqlalchemy.exc import OperationalError, PendingRollbackError
+
+    from db.storage import connection_lost
+
+    wrapped = OperationalError("SELECT 1", {}, Exception(message))
+    assert connection_lost(wrapped) is lost
+    try:
+        try:
+            raise PendingRollbackError(message)
+        except PendingRollbackError as e:
+            raise optuna.exceptions.StorageInternalError("An exception is raised during the commit.") from e
+    except optuna.exceptions.StorageInternalError as e:
+        assert connection_lost(e) is lost
