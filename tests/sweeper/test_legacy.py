@@ -21,22 +21,28 @@ def fake(monkeypatch):
     monkeypatch.setattr(runner, "capacity", fake_capacity)
 
 
-def make_legacy(path):
-    """Rewrite a storage as the trainer before ``H.LEGACY`` would have left it: no ``trainer``
-    record on the studies, no legacy names in the trials' or the agents' hyperparameters."""
+def _drop_names(path, names, studies_too: bool = False) -> None:
+    """Delete ``names`` from the hyperparameters of every trial and agent of the SQLite storage
+    ``path`` (and, with ``studies_too``, the studies' ``trainer`` record)."""
     con = sqlite3.connect(path)
     with con:
-        con.execute("DELETE FROM study_user_attributes WHERE key = 'trainer'")
-        rows = con.execute("SELECT trial_user_attribute_id, value_json FROM trial_user_attributes "
-                           "WHERE key = 'hyperparameters'").fetchall()
-        for rid, value in rows:
-            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY}
+        if studies_too:
+            con.execute("DELETE FROM study_user_attributes WHERE key = 'trainer'")
+        for rid, value in con.execute("SELECT trial_user_attribute_id, value_json FROM trial_user_attributes "
+                                      "WHERE key = 'hyperparameters'").fetchall():
+            hp = {k: v for k, v in json.loads(value).items() if k not in names}
             con.execute("UPDATE trial_user_attributes SET value_json = ? WHERE trial_user_attribute_id = ?",
                         (json.dumps(hp), rid))
         for rid, value in con.execute("SELECT id, hyperparameters FROM runs").fetchall():
-            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY}
+            hp = {k: v for k, v in json.loads(value).items() if k not in names}
             con.execute("UPDATE runs SET hyperparameters = ? WHERE id = ?", (json.dumps(hp), rid))
     con.close()
+
+
+def make_legacy(path):
+    """Rewrite a storage as the trainer before ``H.LEGACY`` would have left it: no ``trainer``
+    record on the studies, no legacy names in the trials' or the agents' hyperparameters."""
+    _drop_names(path, H.LEGACY, studies_too=True)
 
 
 def hyperparameters(url, study):
@@ -88,17 +94,7 @@ def test_a_legacy_study_goes_on_with_the_legacy_trainer(cli, fake, tmp_path):
 def strip_outer(path):
     """Rewrite a storage as it was before the adaptive outer optimizers (``H.LEGACY_OUTER``): no
     such names in the trials' or the agents' hyperparameters."""
-    con = sqlite3.connect(path)
-    with con:
-        for rid, value in con.execute("SELECT trial_user_attribute_id, value_json FROM trial_user_attributes "
-                                      "WHERE key = 'hyperparameters'").fetchall():
-            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY_OUTER}
-            con.execute("UPDATE trial_user_attributes SET value_json = ? WHERE trial_user_attribute_id = ?",
-                        (json.dumps(hp), rid))
-        for rid, value in con.execute("SELECT id, hyperparameters FROM runs").fetchall():
-            hp = {k: v for k, v in json.loads(value).items() if k not in H.LEGACY_OUTER}
-            con.execute("UPDATE runs SET hyperparameters = ? WHERE id = ?", (json.dumps(hp), rid))
-    con.close()
+    _drop_names(path, H.LEGACY_OUTER)
 
 
 def test_a_storage_from_before_the_adaptive_optimizers_resumes_and_tops_up_its_finals(cli, fake, tmp_path):
