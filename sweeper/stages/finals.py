@@ -106,9 +106,7 @@ class FinalStage:
     def _chosen(self, method: str, base: optuna.Study,
                 baseline_trials: int) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         if method == "baseline":
-            best = settled_best(self.storage, self.worker, base, baseline_trials, strict=False, progress=self.progress)
-            n = len(O.complete_trials(base))
-            return best, f"best of the first {min(baseline_trials, n)} completed baseline trials: trial {best.number}", base
+            return self._best_of_first(base, baseline_trials, "baseline")
         if C.base_of(method) is not None:
             return self._chosen_coopt(method, base, baseline_trials)
         study = O.load_study(self.storage, O.study_name(self.task, method))
@@ -146,9 +144,15 @@ class FinalStage:
         if study.user_attrs.get("preset") != base.user_attrs.get("preset"):
             raise UsageError(f"{study.study_name} used preset {study.user_attrs.get('preset')!r}, the baseline "
                              f"study {base.user_attrs.get('preset')!r}; their finals would not be comparable")
+        return self._best_of_first(study, trials, method)
+
+    def _best_of_first(self, study: optuna.Study, trials: int,
+                       what: str) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+        """The best of the first ``trials`` completed trials of TPE study ``study`` (the baseline's
+        or a co-optimisation's), with the line that says so."""
         best = settled_best(self.storage, self.worker, study, trials, strict=False, progress=self.progress)
         n = len(O.complete_trials(study))
-        return best, f"best of the first {min(trials, n)} completed {method} trials: trial {best.number}", study
+        return best, f"best of the first {min(trials, n)} completed {what} trials: trial {best.number}", study
 
     def _record(self, study: optuna.Study, plan: Plan) -> None:
         """Refuse, before any work, a command whose choice differs from the finals' decided one.
