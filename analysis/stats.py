@@ -137,9 +137,9 @@ def probability_of_improvement(suites: Iterable[SuiteScores], reps: int = 2000, 
         for method in methods:
             if method not in ss.scores:
                 continue
-            pair = (ss.scores[method], ss.scores[baseline])
-            point, lower, upper = interval_estimate(pair, _poi, reps, seed, ss.suite, method, POI)
-            rows.append((ss.suite, method, POI, point[0], lower[0], upper[0]))
+            point, lower, upper = improvement_interval(ss.scores[method], ss.scores[baseline], reps, seed,
+                                                       ss.suite, method)
+            rows.append((ss.suite, method, POI, point, lower, upper))
     return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
 
 
