@@ -26,6 +26,7 @@ from sweeper.execution.jobs import Executor
 from sweeper.state.leases import Worker
 from sweeper.state.pruning import check_pruner
 from sweeper.execution.pool import parse_workers
+from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage, open_storage
 
 
@@ -98,7 +99,7 @@ def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool |
     k = parse_workers(workers)
     with open_storage(url) as st:
         if work is not None:
-            budget.check(work(st))
+            budget.check(outlast("pricing the work left", lambda: work(st)))
         P.line(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""))
         with sweeps.session(st, command) as worker, sweeps.executor_for(k, prefetch) as executor:
             yield st, worker, executor
@@ -108,7 +109,12 @@ def study_summary(study, new: int | None = None) -> dict:
     """What a baseline or grid study holds: ``study``, ``complete`` / ``target`` trials (a grid's
     target: its points), ``failed``, ``new`` (COMPLETE trials this command added; None: not
     counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
-    trial) and ``best_params`` (its Optuna parameters)."""
+    trial) and ``best_params`` (its Optuna parameters). Read through an outage (``outlast``): the
+    stage's work is stored by then, and a restart must not turn it into exit 1."""
+    return outlast(f"summarising {study.study_name}", lambda: _study_summary(study, new))
+
+
+def _study_summary(study, new: int | None) -> dict:
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     best = max(complete, key=lambda t: t.value, default=None)
@@ -124,15 +130,20 @@ def study_summary(study, new: int | None = None) -> dict:
 
 
 def _complete(st: Storage, name: str) -> int:
-    study = sweeps.load_study(st, name)
-    return 0 if study is None else len(sweeps.complete_trials(study))
+    """COMPLETE trials of study ``name`` (0 before it exists), read through an outage."""
+    def count() -> int:
+        study = sweeps.load_study(st, name)
+        return 0 if study is None else len(sweeps.complete_trials(study))
+
+    return outlast(f"counting {name}'s trials", count)
 
 
 def finals_summary(st: Storage, task: str, methods: Sequence[str], seeds: int, added: dict[str, int]) -> dict:
     """The finals of ``methods``: ``seeds`` (the final seeds asked for) and per method ``added``
     (agents this command trained), ``stored`` (final agents in the storage) and
-    ``mean_final_return`` (their mean over finite final returns; None without one)."""
-    frame = st.results.runs_frame(task=task, phase="final")
+    ``mean_final_return`` (their mean over finite final returns; None without one). Read through
+    an outage, as ``study_summary``."""
+    frame = outlast(f"summarising the {task} finals", lambda: st.results.runs_frame(task=task, phase="final"))
     out = {}
     for m in methods:
         rows = frame[frame["method"] == m]

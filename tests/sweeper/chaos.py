@@ -83,8 +83,10 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         tails = "; ".join(out.strip().splitlines()[-1] for t, c, out in finished[-len(procs):] if out.strip())
         raise AssertionError(f"{len(hung)} commands hung after the faults ({tails[:2000]})")
     crashed = [(t, c, o) for t, c, o in finished if c not in (0, -signal.SIGKILL)]
-    for task, code, out in crashed:
-        log(f"a {task} pipeline exited {code}: {out.strip().splitlines()[-1] if out.strip() else ''}")
+    crashes = [f"a {task} pipeline exited {code}: " + " | ".join(out.strip().splitlines()[-8:])
+               for task, code, out in crashed]
+    for line in crashes:
+        log(line)
     for task in tasks:
         code, out = run(*args[task], timeout=900)
         assert code == 0, out
@@ -96,7 +98,8 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         check_finals(url, METHODS, seeds, task)
     log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.PROTOCOL_GRIDS)}), finals "
         f"({seeds} seeds x {len(METHODS)} methods)")
-    return {"kills": kills, "restarted": restarted, "finished": len(finished), "crashed": len(crashed)}
+    return {"kills": kills, "restarted": restarted, "finished": len(finished), "crashed": len(crashed),
+            "crashes": crashes}
 
 
 def _stacks(pid: int) -> str:

@@ -547,3 +547,36 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
     assert not study.get_trials(states=(optuna.trial.TrialState.RUNNING,))  # healed from its stored rows
     source = study.user_attrs["final_config"]["source"]
     assert source.startswith(f"best of {target}/{target} grid points"), source
+
+
+def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch):
+    """Found by the chaos test in CI: the server went away while a pipeline read back its stages'
+    summaries (after every unit was stored), and the command exited 1 with 'the storage refused the
+    command'. The summaries' and counts' reads now wait out an outage like every other phase."""
+    from sweeper.commands import sweep as glue
+    from sweeper.execution import runner
+    from tests.sweeper.conftest import invoke, with_sets
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    lost = optuna.exceptions.StorageInternalError(
+        "(psycopg2.OperationalError) server closed the connection unexpectedly")
+    failed: list[str] = []
+
+    def once(name, real):
+        def read(*a, **k):
+            if name not in failed:
+                failed.append(name)
+                raise lost
+            return real(*a, **k)
+        return read
+
+    monkeypatch.setattr(glue, "_study_summary", once("summary", glue._study_summary))
+    monkeypatch.setattr(glue.sweeps, "load_study", once("count", glue.sweeps.load_study))
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
+                                  "--storage", url, "--quiet"))
+    assert code == 0, out
+    assert failed == ["count", "summary"] and out.count("the database is unreachable") == 2, out
+    assert "cartpole/baseline: 2/2 complete trials, 2 new" in out, out
