@@ -2,7 +2,6 @@
 
 import dataclasses
 import functools
-import hashlib
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +14,8 @@ from agents.run import train_batch
 from agents.trainer import lr_fraction, make_trainer
 from studies import tasks
 from studies.hparams import BASELINE_OUTER
+from tests.agents import old_trainer
+from tests.agents.old_trainer import params_digest
 
 TINY = StaticConfig(
     num_envs=4, rollout_length=8, num_epochs=2, num_minibatches=2, total_timesteps=4 * 8 * 6,
@@ -73,22 +74,11 @@ def leaves(tree, i):
     return [np.asarray(x[i]) for x in jax.tree.leaves(tree)]
 
 
-def params_digest(params) -> str:
-    h = hashlib.sha256()
-    for x in jax.tree.leaves(params):
-        h.update(np.ascontiguousarray(np.asarray(x)).tobytes())
-    return h.hexdigest()
-
-
 # The trainer as it was before adv_norm and lr_schedule existed (git af453f8, 2026-12-16): two agents
 # of TINY (seeds 3 and 4, BASE and BASE with actor_lr 3e-3) after its 3 segments, under the test
-# suite's XLA flags (tests/conftest.py), compiled as one module (ONE_MODULE; split as XLA chose,
-# that commit's digest was 114516e6...). Its parameters' SHA-256, evaluation returns and finals.
-# A jax/jaxlib upgrade may change the low bits and this digest with them: regenerate it from that
-# commit, never from the current trainer.
-OLD_TRAINER_DIGEST = "976c0086a271ae2a2421677d74c07a8906044c192742585511aa3b58e623a49d"
-OLD_TRAINER_EVALS = [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]]
-OLD_TRAINER_FINALS = [24.125, 28.75]
+# suite's XLA flags (tests/conftest.py), compiled as one module (ONE_MODULE): its parameters'
+# SHA-256, evaluation returns and finals, as that commit gives them on this machine (the low bits
+# depend on the CPU and jaxlib: tests/agents/old_trainer.py records or recomputes them).
 LEGACY = dataclasses.replace(TINY, adv_norm="minibatch", lr_schedule="update")
 
 
@@ -97,16 +87,18 @@ def old_rows():
 
 
 def test_legacy_options_are_the_old_trainer_bit_for_bit():
+    ref = old_reference("legacy-one-module")
     state, evs, _, finals = run(old_rows(), [3, 4], LEGACY, options=ONE_MODULE)
-    assert params_digest(state.params) == OLD_TRAINER_DIGEST
-    assert [np.asarray(e.mean_return).tolist() for e in evs] == OLD_TRAINER_EVALS
-    assert np.asarray(finals).tolist() == OLD_TRAINER_FINALS
+    assert (params_digest(state.params),) == ref.digests
+    assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
+    assert tuple(np.asarray(finals).tolist()) == ref.finals
 
 
 @pytest.mark.parametrize("change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")])
 def test_each_trainer_option_changes_the_result(change):
     state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(LEGACY, **change))
-    assert params_digest(state.params) != OLD_TRAINER_DIGEST
+    legacy, _, _, _ = run(old_rows(), [3, 4], LEGACY)
+    assert params_digest(state.params) != params_digest(legacy.params)
 
 
 def test_defaults_are_the_libraries_batch_standardisation_and_per_iteration_annealing():
@@ -152,35 +144,33 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
 
 # The four methods as this trainer ran them before the adaptive outer optimizers (git 7ccd3b6): TINY,
 # rows baseline, outer-LR 1.5, outer-Nesterov (0.7, 0.5), biased init (0.5, 0.5), seeds 5-8 in one
-# program, after its 3 segments, under the test suite's flags as one module (ONE_MODULE): each
-# agent's parameters' SHA-256, the evaluation returns and the finals. Regenerate from that commit.
-OLD_OUTER_DIGESTS = ["cf8a8d3355be9c8d77daa3c66c6419e32da4e13ac711e54c8faa3d61aecc9122",
-                     "f3e460ee2ee471beb25e95481cfd93bf6b6f428fa59136efc1802aece5eb6037",
-                     "6d20d2f39e9e8a0718c9e4fd630c28149857ac1e2dcd451ea2107aeec2cbf5a8",
-                     "7b770535f35b20ce581849de2bc11aee3721fc59214fa66e149c8384633a4c08"]
-OLD_OUTER_EVALS = [[18.25, 29.0, 22.25, 23.25], [19.5, 38.5, 21.0, 31.0], [35.25, 17.25, 22.75, 18.0]]
-OLD_OUTER_FINALS = [24.25, 24.875, 27.5, 26.125]
-
-
-# The same at XLA's default level (agents.run's level 'default', how the platform trains unless a
-# program is short): these bits hold whatever the module split.
+# program, after its 3 segments: each agent's parameters' SHA-256, the evaluation returns and the
+# finals, as that commit gives them on this machine (tests/agents/old_trainer.py), under the test
+# suite's flags as one module (ONE_MODULE) and at XLA's default level (agents.run's level 'default',
+# how the platform trains unless a program is short), where the bits hold whatever the module split.
 XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
                "xla_cpu_use_fusion_emitters": True}
-OLD_OUTER_DIGESTS_DEFAULT = ["8b8078fce7327c219f32b8b7421a32dd558389582b02e882046952ab463c3382",
-                             "66db4f31872e211f4b818f54a74da5d2c12c836344ca10497e764ca5e90ec9a1",
-                             "47e3661c8fa454549a6d5de461381f5f55d5960e228acf7d69d1710875108ca6",
-                             "71aac7261b2dd75e10424fbf0e621f000bd10f365b5e58864760c68330d4a4d0"]
 
 
-@pytest.mark.parametrize("options,digests", [(ONE_MODULE, OLD_OUTER_DIGESTS), (XLA_DEFAULT, OLD_OUTER_DIGESTS_DEFAULT)],
+@pytest.mark.parametrize("options,case", [(ONE_MODULE, "outer-one-module"), (XLA_DEFAULT, "outer-default")],
                          ids=["level-0-one-module", "default-level"])
-def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(options, digests):
+def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(options, case):
+    ref = old_reference(case)
     rows = [dict(BASE), dict(BASE, outer_lr=1.5), dict(BASE, outer_lr=0.7, outer_momentum=0.5),
             dict(BASE, bias_lr=0.5, bias_momentum=0.5)]
     state, evs, _, finals = run(rows, [5, 6, 7, 8], options=options)
-    assert [params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)] == digests
-    assert [np.asarray(e.mean_return).tolist() for e in evs] == OLD_OUTER_EVALS
-    assert np.asarray(finals).tolist() == OLD_OUTER_FINALS
+    assert tuple(params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)) == ref.digests
+    assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
+    assert tuple(np.asarray(finals).tolist()) == ref.finals
+
+
+def old_reference(case: str) -> old_trainer.Reference:
+    """The old commit's output for ``case`` on this machine; a skip, with the reason, in a clone
+    without that commit and no recorded reference for this machine."""
+    try:
+        return old_trainer.reference(case)
+    except LookupError as e:
+        pytest.skip(str(e))
 
 
 @pytest.mark.parametrize(

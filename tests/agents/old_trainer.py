@@ -1,0 +1,180 @@
+"""The trainer as an older commit had it, run on this machine: the reference of the bit-for-bit tests
+in ``tests/agents/test_trainer.py``.
+
+A trained agent's parameters depend in their low bits on the CPU that XLA compiles for (whether
+multiply-adds are fused, the vector width) and on jaxlib: digests recorded on one machine do not
+hold on another (2026-12-22, a new AMD EPYC host changed all three recorded digests while the old
+commits, run there, still equalled today's trainer bit for bit). So a reference is the old commit's
+own output on this machine: read from ``RECORDED`` for the machines seen (keyed by ``machine_key``),
+else computed by running that commit's trainer, taken from the repository's history with ``git
+archive``, in a subprocess (about a minute). A clone without that history cannot compare and says so.
+
+Run as a script (``python tests/agents/old_trainer.py OLD_TREE CASE``) it trains ``CASE`` with the
+old tree's code and prints the reference as JSON: what the fallback runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import tarfile
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+FAST = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+        " --xla_cpu_use_fusion_emitters=false")  # the test suite's level (tests/conftest.py)
+ONE_MODULE_FLAG = "--xla_cpu_parallel_codegen_split_count=1"
+DEFAULT_LEVEL = ("--xla_backend_optimization_level=3 --xla_llvm_disable_expensive_passes=false"
+                 " --xla_cpu_use_fusion_emitters=true")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One reference run: the old ``commit``, its XLA ``flags``, cartpole TINY (the old test
+    module's) rows ``rows`` x ``seeds`` in one program; ``per_agent``: one digest per agent (else
+    one over every agent's parameters)."""
+
+    commit: str
+    flags: str
+    rows: str  # 'legacy': BASE and BASE with actor_lr 3e-3; 'outer': baseline, outer-LR, Nesterov, biased init
+    seeds: tuple[int, ...]
+    per_agent: bool
+
+
+CASES = {
+    # before adv_norm and lr_schedule existed (its TINY is today's LEGACY options), one LLVM module
+    "legacy-one-module": Case("af453f8", f"{FAST} {ONE_MODULE_FLAG}", "legacy", (3, 4), False),
+    # before the adaptive outer optimizers: outer-LR and Nesterov as the direct update rule
+    "outer-one-module": Case("7ccd3b6", f"{FAST} {ONE_MODULE_FLAG}", "outer", (5, 6, 7, 8), True),
+    "outer-default": Case("7ccd3b6", DEFAULT_LEVEL, "outer", (5, 6, 7, 8), True),
+}
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The old trainer's output: parameters' SHA-256 (per agent, or one), evaluation mean returns
+    per segment x agent, final returns per agent."""
+
+    digests: tuple[str, ...]
+    evals: tuple[tuple[float, ...], ...]
+    finals: tuple[float, ...]
+
+    @staticmethod
+    def of(d: dict) -> "Reference":
+        return Reference(tuple(d["digests"]), tuple(tuple(e) for e in d["evals"]), tuple(d["finals"]))
+
+
+_EVALS_OUTER = [[18.25, 29.0, 22.25, 23.25], [19.5, 38.5, 21.0, 31.0], [35.25, 17.25, 22.75, 18.0]]
+_FINALS_OUTER = [24.25, 24.875, 27.5, 26.125]
+RECORDED: dict[str, dict[str, dict]] = {
+    # generated 2026-12-22 with `python tests/agents/old_trainer.py` on trees of af453f8 and 7ccd3b6
+    "jaxlib 0.10.2 x86_64 AuthenticAMD family 25 model 1 simd b46c64780874": {
+        "legacy-one-module": {"digests": ["31808cd481f73b5200cd73df2b95722513ed4563c14360e1603e405270cb27b9"],
+                              "evals": [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]], "finals": [24.125, 28.75]},
+        "outer-one-module": {"digests": ["9700d152cbf8e6de41ed650e6d4c92ad78d95eafa6c1b88eaf13f11cc7fedd41",
+                                         "dbffd91d36b8ebb9ef62d0169bd790856e17e14a3ee12ad50ad72f8b9328cb4f",
+                                         "f26e3a1a0074283c5393a64bbabac3aace173fcd9f2994deeb6f0c8854538690",
+                                         "73ac8ad4ae1750f837f06e1a0889c98c89d3c9cad46596935977f05e2b5ef8a8"],
+                             "evals": _EVALS_OUTER, "finals": _FINALS_OUTER},
+        "outer-default": {"digests": ["5ea41a580c1d729652f57cbe51d956f5fe88179f0ca7262bb4cbeae6c3867331",
+                                      "8e86ba81852dcd4ffa959aa3892364590daa0dde7aeda9cad279cc18c4c58835",
+                                      "0cad5cc86253d504dbd663362cc4f149e51f8831a0cbc06a9ffd2e94d85e935b",
+                                      "cf4c84b7ba24bd329a793e4d2aec57ba1f590dca8b9775fd1b9163a71d70e8ad"],
+                          "evals": _EVALS_OUTER, "finals": _FINALS_OUTER},
+    },
+}
+"""References seen, per ``machine_key``; others are computed (module docstring)."""
+
+
+def machine_key() -> str | None:
+    """What the low bits depend on: jaxlib's version, the CPU's architecture, vendor, family and
+    model, and a hash of its SIMD feature flags (Linux's /proc/cpuinfo); None where unknown."""
+    import jaxlib
+
+    try:
+        first = Path("/proc/cpuinfo").read_text().split("\n\n")[0]
+    except OSError:
+        return None
+    fields = {k.strip(): v.strip() for k, _, v in (line.partition(":") for line in first.splitlines())}
+    if "flags" not in fields:
+        return None
+    simd = sorted(f for f in fields["flags"].split() if f.startswith(("avx", "fma", "sse", "ssse", "f16c", "amx")))
+    return (f"jaxlib {jaxlib.__version__} {platform.machine()} {fields.get('vendor_id', '?')} family "
+            f"{fields.get('cpu family', '?')} model {fields.get('model', '?')} simd "
+            f"{hashlib.sha256(' '.join(simd).encode()).hexdigest()[:12]}")
+
+
+def reference(case: str) -> Reference:
+    """The old trainer's output for ``case`` (a key of ``CASES``) on this machine: recorded, else
+    computed from the commit's tree. Raises LookupError when neither is possible (the reason)."""
+    recorded = RECORDED.get(machine_key() or "", {}).get(case)
+    if recorded is not None:
+        return Reference.of(recorded)
+    return _computed(case)
+
+
+_COMPUTED: dict[str, Reference] = {}
+
+
+def _computed(case: str) -> Reference:
+    if case in _COMPUTED:
+        return _COMPUTED[case]
+    c = CASES[case]
+    with tempfile.TemporaryDirectory(prefix=f"old-trainer-{c.commit}-") as tree:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", c.commit, "agents", "studies",
+                                  "tests/__init__.py", "tests/conftest.py", "tests/agents"],
+                                 capture_output=True)
+        if archive.returncode != 0:
+            raise LookupError(f"no reference recorded for this machine ({machine_key()}) and commit {c.commit} is not "
+                              f"in this clone's history ({archive.stderr.decode(errors='replace').strip()[:200]})")
+        with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+            tar.extractall(tree, filter="data")
+        env = dict(os.environ, XLA_FLAGS=c.flags)
+        out = subprocess.run([sys.executable, __file__, tree, case], capture_output=True, text=True, env=env,
+                             cwd=tree, timeout=900)
+        if out.returncode != 0:
+            raise RuntimeError(f"the {c.commit} trainer failed: {out.stderr[-2000:]}")
+    _COMPUTED[case] = Reference.of(json.loads(out.stdout.strip().splitlines()[-1]))
+    return _COMPUTED[case]
+
+
+def _run_old(tree: str, case: str) -> dict:
+    """Train ``case`` with the old tree's trainer (its own test module's ``run``) under the
+    process's XLA_FLAGS; the reference as a dict."""
+    sys.path[:] = [tree] + [p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent]
+    import tests.conftest  # noqa: F401 - the old suite's settings (its flags stay out: XLA_FLAGS names a level)
+    import jax
+    import numpy as np
+    import tests.agents.test_trainer as old
+
+    c = CASES[case]
+    base = dict(old.BASE)
+    rows = ([base, dict(base, actor_lr=3e-3)] if c.rows == "legacy" else
+            [base, dict(base, outer_lr=1.5), dict(base, outer_lr=0.7, outer_momentum=0.5),
+             dict(base, bias_lr=0.5, bias_momentum=0.5)])
+    state, evs, _, finals = old.run(rows, list(c.seeds))
+    trees = [jax.tree.map(lambda x, i=i: x[i], state.params) for i in range(len(rows))] if c.per_agent else [state.params]
+    return {"digests": [params_digest(t) for t in trees],
+            "evals": [np.asarray(e.mean_return).tolist() for e in evs], "finals": np.asarray(finals).tolist()}
+
+
+def params_digest(params) -> str:
+    """SHA-256 of a parameter pytree's leaves' bytes, in leaf order."""
+    import jax
+    import numpy as np
+
+    h = hashlib.sha256()
+    for x in jax.tree.leaves(params):
+        h.update(np.ascontiguousarray(np.asarray(x)).tobytes())
+    return h.hexdigest()
+
+
+if __name__ == "__main__":
+    print(json.dumps(_run_old(sys.argv[1], sys.argv[2])))
