@@ -47,7 +47,8 @@ def _eta_seconds(trials: list[optuna.trial.FrozenTrial], remaining: int) -> floa
 
 def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dict], str]:
     """Per study of the storage (of ``tasks`` only, if given), one dict: ``task, study, preset,
-    complete, target, running, waiting, failed, best, finals, eta`` (the trial counts by state;
+    complete, target, running, waiting, failed, pruned, best, finals, eta`` (the trial counts by
+    state, ``pruned`` those a ``--pruner`` stopped;
     ``best``: the highest COMPLETE value, None before one; ``finals``: final agents stored; ``eta``:
     of the target, as text; ``eta_s``: the same in seconds, None when unknown), and the storage's label. Prints nothing (``sweeper.api.studies``)."""
     rows = []
@@ -69,7 +70,8 @@ def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dic
             rows.append({
                 "task": task, "study": name, "preset": study.user_attrs.get("preset", "?"),
                 "complete": count[TrialState.COMPLETE], "target": target, "running": count[TrialState.RUNNING],
-                "waiting": count[TrialState.WAITING], "failed": count[TrialState.FAIL], "best": best,
+                "waiting": count[TrialState.WAITING], "failed": count[TrialState.FAIL],
+                "pruned": count[TrialState.PRUNED], "best": best,
                 "finals": finals, "eta": _eta(trials, target - count[TrialState.COMPLETE]),
                 "eta_s": _eta_seconds(trials, target - count[TrialState.COMPLETE]),
             })

@@ -7,6 +7,7 @@ ends PRUNED with the evaluations it trained as Optuna intermediate values and no
 ``--trials`` still counts COMPLETE trials exactly. ``none`` (the default) changes nothing.
 """
 
+import json
 import sqlite3
 import statistics
 from collections import Counter
@@ -90,6 +91,9 @@ def test_median_prunes_bad_trials_early_and_the_target_counts_complete_ones(fake
     complete = {t.number for t in trials if t.state == TrialState.COMPLETE}
     assert {r[0] for r in rows} == complete and len(rows) == 4 * len(complete)
     assert sum(trained.values()) < QUICK_EVALS * len(trials)  # fewer env steps than training every trial
+    code, out = invoke("status", "--storage", url, "--json")  # status counts them apart from the failed
+    (row,) = json.loads(out)
+    assert code == 0 and (row["pruned"], row["failed"], row["complete"]) == (states[TrialState.PRUNED], 0, 12), row
 
 
 def test_hyperband_prunes_at_its_rungs(fake, tmp_path):
