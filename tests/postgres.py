@@ -20,7 +20,7 @@ import time
 import uuid
 from dataclasses import dataclass
 
-import pytest
+from tests.unavailable import unavailable
 
 
 def _bin_dir() -> str | None:
@@ -103,9 +103,7 @@ def start_server() -> PostgresServer:
     bin_dir = _bin_dir()
     if bin_dir is None:
         message = "PostgreSQL server binaries not found (apt-get install postgresql; .ci/run installs them)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
+        unavailable(message)
     as_postgres = os.geteuid() == 0
     data = tempfile.mkdtemp(prefix="sweeper-pg-")
     if as_postgres:

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import pytest
+from tests.unavailable import unavailable
 
 DAEMONS = ("slurmctld", "slurmd", "munged")
 
@@ -97,12 +97,6 @@ def _config(root: Path) -> str:
     ]) + "\n"
 
 
-def _unavailable(message: str):
-    if os.environ.get("CI"):
-        pytest.fail(message)
-    pytest.skip(message)
-
-
 def _start_munge() -> None:
     if subprocess.run(["pgrep", "-x", "munged"], capture_output=True).returncode == 0:
         return
@@ -115,9 +109,9 @@ def start_cluster() -> SlurmCluster:
     """Start munge (if not running), slurmctld and slurmd; wait until the node is idle."""
     missing = [d for d in DAEMONS if _find(d) is None] + [c for c in ("sbatch", "scontrol", "sinfo") if not shutil.which(c)]
     if missing:
-        _unavailable(f"Slurm not installed ({', '.join(missing)} missing; apt-get install slurm-wlm; .ci/run installs it)")
+        unavailable(f"Slurm not installed ({', '.join(missing)} missing; apt-get install slurm-wlm; .ci/run installs it)")
     if os.geteuid() != 0:
-        _unavailable("the test cluster's daemons run as root (SlurmdUser=root)")
+        unavailable("the test cluster's daemons run as root (SlurmdUser=root)")
     root = Path(tempfile.mkdtemp(prefix="sweeper-slurm-"))
     for d in ("state", "spool"):
         (root / d).mkdir()

@@ -16,6 +16,7 @@ from studies import tasks
 from studies.hparams import BASELINE_OUTER
 from tests.agents import old_trainer
 from tests.agents.old_trainer import params_digest
+from tests.unavailable import unavailable
 
 TINY = StaticConfig(
     num_envs=4, rollout_length=8, num_epochs=2, num_minibatches=2, total_timesteps=4 * 8 * 6,
@@ -165,12 +166,12 @@ def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_fo
 
 
 def old_reference(case: str) -> old_trainer.Reference:
-    """The old commit's output for ``case`` on this machine; a skip, with the reason, in a clone
-    without that commit and no recorded reference for this machine."""
+    """The old commit's output for ``case`` on this machine; in a clone without that commit and no
+    recorded reference for this machine, a skip with the reason (a failure under CI)."""
     try:
         return old_trainer.reference(case)
     except LookupError as e:
-        pytest.skip(str(e))
+        unavailable(str(e))
 
 
 @pytest.mark.parametrize(

@@ -21,6 +21,7 @@ import pytest
 
 from analysis.report import write_report
 from tests.analysis.synthetic import Spec, as_stored, make_dataset, provenance
+from tests.unavailable import unavailable
 
 PNG = b"\x89PNG\r\n\x1a\n"
 WINDOW = (1280, 2000)
@@ -59,9 +60,7 @@ def _chromium() -> str:
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if found is None:
         message = "chromium not found (apt-get install chromium; .ci/run installs it)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
+        unavailable(message)
     return found
 
 

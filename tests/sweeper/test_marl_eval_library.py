@@ -22,6 +22,7 @@ import pytest
 
 import db
 from tests.sweeper.workers import REPO
+from tests.unavailable import unavailable
 
 PEER = REPO / ".venv-marl-eval" / "bin" / "python"
 SETUP = "bash benchmarks/peers/marl_eval/setup.sh"
@@ -32,9 +33,7 @@ TOL = dict(rel=1e-5, abs=1e-6)
 def _peer() -> str:
     if not PEER.exists():
         message = f"marl-eval's venv {PEER.parent.parent} is missing: run `{SETUP}` (.ci/run does)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
+        unavailable(message)
     return str(PEER)
 
 

@@ -6,7 +6,6 @@ the finding is about concurrent commands or the server.
 
 from __future__ import annotations
 
-import os
 import time
 
 import pathlib
@@ -18,6 +17,7 @@ import db
 from db.results import canonical_json
 from studies import search_space as S
 from tests.sweeper.workers import SMOKE, finish, rows, run, spawn
+from tests.unavailable import unavailable
 
 BASELINE = "cartpole/baseline"
 
@@ -370,9 +370,7 @@ def tiny_disk(tmp_path):
     mnt.mkdir()
     if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
         message = "cannot mount a tmpfs here (needs root)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
+        unavailable(message)
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
