@@ -7,7 +7,7 @@ hold on another (2026-12-22, a new AMD EPYC host changed all three recorded dige
 commits, run there, still equalled today's trainer bit for bit). So a reference is the old commit's
 own output on this machine: read from ``RECORDED`` for the machines seen (keyed by ``machine_key``),
 else computed by running that commit's trainer, taken from the repository's history with ``git
-archive``, in a subprocess (about a minute). A clone without that history cannot compare and says so.
+archive``, in a subprocess (about 10 s a case). A clone without that history cannot compare and says so.
 
 Run as a script (``python tests/agents/old_trainer.py OLD_TREE CASE``) it trains ``CASE`` with the
 old tree's code and prints the reference as JSON: what the fallback runs.
@@ -28,33 +28,55 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-FAST = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-        " --xla_cpu_use_fusion_emitters=false")  # the test suite's level (tests/conftest.py)
-ONE_MODULE_FLAG = "--xla_cpu_parallel_codegen_split_count=1"
-DEFAULT_LEVEL = ("--xla_backend_optimization_level=3 --xla_llvm_disable_expensive_passes=false"
-                 " --xla_cpu_use_fusion_emitters=true")
+
+# XLA:CPU splits a program's LLVM code into modules, as many as its kernels allow (32 at most); at the
+# test suite's backend optimisation level 0 (tests/conftest.py) whether a kernel's multiply-adds are
+# contracted to fused multiply-adds depends on the module it lands in, so adding kernels anywhere
+# (agents/outer.py's Adam and RMSProp terms) changes the low bits of unchanged kernels. Programs
+# whose bits are compared with an older trainer's are compiled as one module, where they do not.
+ONE_MODULE = {"xla_cpu_parallel_codegen_split_count": 1}
+# XLA's default level (agents.run's level 'default', how the platform trains unless a program is
+# short): there the bits hold whatever the module split.
+XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
+               "xla_cpu_use_fusion_emitters": True}
 
 
 @dataclass(frozen=True)
 class Case:
-    """One reference run: the old ``commit``, its XLA ``flags``, cartpole TINY (the old test
-    module's) rows ``rows`` x ``seeds`` in one program; ``per_agent``: one digest per agent (else
-    one over every agent's parameters)."""
+    """One reference run: the old ``commit``, compiled with XLA ``options`` on top of the test
+    suite's flags (as ``tests/agents/test_trainer.py`` compiles today's), cartpole TINY (the old
+    test module's) rows ``case_rows(rows, BASE)`` x ``seeds`` in one program; ``per_agent``: one
+    digest per agent (else one over every agent's parameters)."""
 
     commit: str
-    flags: str
-    rows: str  # 'legacy': BASE and BASE with actor_lr 3e-3; 'outer': baseline, outer-LR, Nesterov, biased init
+    options: dict
+    rows: str
     seeds: tuple[int, ...]
     per_agent: bool
 
 
 CASES = {
-    # before adv_norm and lr_schedule existed (its TINY is today's LEGACY options), one LLVM module
-    "legacy-one-module": Case("af453f8", f"{FAST} {ONE_MODULE_FLAG}", "legacy", (3, 4), False),
+    # before adv_norm and lr_schedule existed (its TINY is today's LEGACY options)
+    "legacy-one-module": Case("af453f8", ONE_MODULE, "legacy", (3, 4), False),
     # before the adaptive outer optimizers: outer-LR and Nesterov as the direct update rule
-    "outer-one-module": Case("7ccd3b6", f"{FAST} {ONE_MODULE_FLAG}", "outer", (5, 6, 7, 8), True),
-    "outer-default": Case("7ccd3b6", DEFAULT_LEVEL, "outer", (5, 6, 7, 8), True),
+    "outer-one-module": Case("7ccd3b6", ONE_MODULE, "outer", (5, 6, 7, 8), True),
+    "outer-default": Case("7ccd3b6", XLA_DEFAULT, "outer", (5, 6, 7, 8), True),
 }
+
+
+def case_rows(kind: str, base: dict) -> list[dict]:
+    """A case's hyperparameter rows from the test module's ``BASE``: 'legacy' is BASE and BASE with
+    actor_lr 3e-3; 'outer' is the baseline, outer-LR 1.5, outer-Nesterov (0.7, 0.5) and biased init
+    (0.5, 0.5)."""
+    if kind == "legacy":
+        return [dict(base), dict(base, actor_lr=3e-3)]
+    return [dict(base), dict(base, outer_lr=1.5), dict(base, outer_lr=0.7, outer_momentum=0.5),
+            dict(base, bias_lr=0.5, bias_momentum=0.5)]
+
+
+def xla_flags(options: dict) -> str:
+    """``options`` as XLA_FLAGS (the old suite's conftest adds its own level unless they name one)."""
+    return " ".join(f"--{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in options.items())
 
 
 @dataclass(frozen=True)
@@ -136,7 +158,7 @@ def _computed(case: str) -> Reference:
                               f"in this clone's history ({archive.stderr.decode(errors='replace').strip()[:200]})")
         with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
             tar.extractall(tree, filter="data")
-        env = dict(os.environ, XLA_FLAGS=c.flags)
+        env = dict(os.environ, XLA_FLAGS=xla_flags(c.options))
         out = subprocess.run([sys.executable, __file__, tree, case], capture_output=True, text=True, env=env,
                              cwd=tree, timeout=900)
         if out.returncode != 0:
@@ -155,10 +177,7 @@ def _run_old(tree: str, case: str) -> dict:
     import tests.agents.test_trainer as old
 
     c = CASES[case]
-    base = dict(old.BASE)
-    rows = ([base, dict(base, actor_lr=3e-3)] if c.rows == "legacy" else
-            [base, dict(base, outer_lr=1.5), dict(base, outer_lr=0.7, outer_momentum=0.5),
-             dict(base, bias_lr=0.5, bias_momentum=0.5)])
+    rows = case_rows(c.rows, old.BASE)
     state, evs, _, finals = old.run(rows, list(c.seeds))
     trees = [jax.tree.map(lambda x, i=i: x[i], state.params) for i in range(len(rows))] if c.per_agent else [state.params]
     return {"digests": [params_digest(t) for t in trees],

@@ -15,7 +15,7 @@ from agents.trainer import lr_fraction, make_trainer
 from studies import tasks
 from studies.hparams import BASELINE_OUTER
 from tests.agents import old_trainer
-from tests.agents.old_trainer import params_digest
+from tests.agents.old_trainer import case_rows, params_digest
 from tests.unavailable import unavailable
 
 TINY = StaticConfig(
@@ -24,16 +24,6 @@ TINY = StaticConfig(
 )
 BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
             reward_scale=1.0, ent_coef=0.001, **BASELINE_OUTER)  # outer_lr 1, every other outer value 0 or inert
-
-
-# XLA:CPU splits a program's LLVM code into modules, as many as its kernels allow (32 at most); at the
-# test suite's backend optimisation level 0 (tests/conftest.py) whether a kernel's multiply-adds are
-# contracted to fused multiply-adds depends on the module it lands in, so adding kernels anywhere
-# (agents/outer.py's Adam and RMSProp terms) changes the low bits of unchanged kernels. Programs
-# whose bits are compared with an older trainer's are compiled as one module, where they do not
-# (at XLA's default level they do not either: checked on cartpole's quick preset, all four
-# methods, against git 7ccd3b6).
-ONE_MODULE = {"xla_cpu_parallel_codegen_split_count": 1}
 
 
 @functools.lru_cache(maxsize=None)
@@ -84,12 +74,12 @@ LEGACY = dataclasses.replace(TINY, adv_norm="minibatch", lr_schedule="update")
 
 
 def old_rows():
-    return [dict(BASE), dict(BASE, actor_lr=3e-3)]
+    return case_rows("legacy", BASE)
 
 
 def test_legacy_options_are_the_old_trainer_bit_for_bit():
     ref = old_reference("legacy-one-module")
-    state, evs, _, finals = run(old_rows(), [3, 4], LEGACY, options=ONE_MODULE)
+    state, evs, _, finals = run(old_rows(), [3, 4], LEGACY, options=old_trainer.ONE_MODULE)
     assert (params_digest(state.params),) == ref.digests
     assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
     assert tuple(np.asarray(finals).tolist()) == ref.finals
@@ -149,17 +139,11 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
 # finals, as that commit gives them on this machine (tests/agents/old_trainer.py), under the test
 # suite's flags as one module (ONE_MODULE) and at XLA's default level (agents.run's level 'default',
 # how the platform trains unless a program is short), where the bits hold whatever the module split.
-XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
-               "xla_cpu_use_fusion_emitters": True}
-
-
-@pytest.mark.parametrize("options,case", [(ONE_MODULE, "outer-one-module"), (XLA_DEFAULT, "outer-default")],
-                         ids=["level-0-one-module", "default-level"])
-def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(options, case):
+@pytest.mark.parametrize("case", ["outer-one-module", "outer-default"], ids=["level-0-one-module", "default-level"])
+def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(case):
     ref = old_reference(case)
-    rows = [dict(BASE), dict(BASE, outer_lr=1.5), dict(BASE, outer_lr=0.7, outer_momentum=0.5),
-            dict(BASE, bias_lr=0.5, bias_momentum=0.5)]
-    state, evs, _, finals = run(rows, [5, 6, 7, 8], options=options)
+    c = old_trainer.CASES[case]
+    state, evs, _, finals = run(case_rows(c.rows, BASE), list(c.seeds), options=c.options)
     assert tuple(params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)) == ref.digests
     assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
     assert tuple(np.asarray(finals).tolist()) == ref.finals
