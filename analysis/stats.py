@@ -4,103 +4,103 @@ profiles and sample-efficiency curves, each with 95% stratified-bootstrap confid
 Shapes follow rliable: a score matrix is (num_runs x num_tasks); a sample-efficiency array is
 (num_runs x num_tasks x num_evals).
 
-Speed: the median, mean and optimality gap are rliable's ``metrics`` functions; the IQM and the
-probability of improvement are vectorised equivalents of ``metrics.aggregate_iqm`` (scipy's
-trim_mean) and ``metrics.probability_of_improvement`` (one Mann-Whitney U test per task), which
-cost ~1 ms per call in scipy's wrappers, i.e. minutes for 2000 bootstrap replications of every
-suite; the tests check them against rliable's on random matrices with ties.
+Speed: the intervals are ``bootstrap.interval_estimate``'s, which draws rliable's indices and
+evaluates each statistic on blocks of replications at once (rliable's ``get_interval_estimates``
+calls it once per replication: about a minute per report). So every statistic here is written
+for a leading replication axis, (B x num_runs x num_tasks [x ...]) -> (B x k): the median, mean
+and optimality gap as rliable's ``metrics`` define them, the IQM as scipy's trim_mean (which
+``metrics.aggregate_iqm`` calls), the probability of improvement as one Mann-Whitney U statistic
+per task (``metrics.probability_of_improvement``); the tests check them, and the intervals,
+against rliable's on random matrices with ties.
 
 Reproducibility: rliable 1.2.0 draws its bootstrap indices from NumPy's *global* RNG
-(``np.random.choice`` in ``StratifiedBootstrap.update_indices``); its ``random_state`` argument
-only reaches arch, which ignores it there and warns that it is deprecated. So every estimate runs
-under ``_seeded``, which seeds the global RNG from (seed, suite, method, purpose) and restores its
-previous state afterwards: results do not depend on which other suites or methods are present,
-nor on anything run before.
+(``np.random.choice`` in ``StratifiedBootstrap.update_indices``), and so does
+``bootstrap.interval_estimate``, under ``bootstrap.seeded``: the global RNG seeded from (seed,
+suite, method, purpose) and its previous state restored afterwards, so results do not depend on
+which other suites or methods are present, nor on anything run before.
 """
 
 from __future__ import annotations
 
-import zlib
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 
 import numpy as np
 import pandas as pd
-from rliable import library as rly
-from rliable import metrics
 
+from analysis.bootstrap import interval_estimate
 from analysis.frames import coerce_runs
 from analysis.names import BASELINE, OUTER_METHODS, ordered_methods, ordered_suites, suite_label
 from analysis.scores import SuiteScores
 
-CONFIDENCE = 0.95
 METRIC_NAMES: tuple[str, ...] = ("median", "iqm", "mean", "optimality_gap")
 POI = "probability_of_improvement"
 ESTIMATE_COLUMNS: tuple[str, ...] = ("suite", "method", "metric", "point", "lower", "upper")
 DEFAULT_TAUS = np.linspace(0.0, 1.0, 101)
 
 
-def iqm_columns(values: np.ndarray) -> np.ndarray:
-    """Interquartile mean of each column of a (num_items x k) array: the mean of the sorted
-    column without its lowest and highest int(0.25 * num_items) entries (scipy's trim_mean,
-    which ``metrics.aggregate_iqm`` calls, without its per-call overhead)."""
-    ordered_values = np.sort(np.asarray(values, dtype=float), axis=0)
-    cut = int(0.25 * ordered_values.shape[0])
-    return ordered_values[cut:ordered_values.shape[0] - cut].mean(axis=0)
+def iqm_along(values: np.ndarray, axis: int) -> np.ndarray:
+    """Interquartile mean along ``axis``: the mean of the sorted entries without the lowest and
+    highest int(0.25 * n) of the n along it (scipy's trim_mean with proportiontocut 0.25);
+    ``axis`` is removed from the shape."""
+    ordered = np.sort(np.asarray(values, dtype=float), axis=axis)
+    n = ordered.shape[axis]
+    cut = int(0.25 * n)
+    return np.take(ordered, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
 
 
 def iqm(scores: np.ndarray) -> float:
     """``metrics.aggregate_iqm``: the IQM over all runs and tasks of a (num_runs x num_tasks) matrix."""
-    return float(iqm_columns(np.asarray(scores, dtype=float).reshape(-1, 1))[0])
+    return float(iqm_along(np.asarray(scores, dtype=float).ravel(), axis=0))
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(B x nx x T), (B x ny x T) -> (B x 1): per task P(X > Y) + 0.5 P(X = Y) over all pairs of
+    runs, averaged over tasks. That is the Mann-Whitney U statistic over nx * ny: the sum of the
+    x runs' midranks among all nx + ny scores of the task, less nx (nx + 1) / 2 (one sort per
+    replication and task, not nx * ny comparisons)."""
+    b, nx, ny = x.shape[0], x.shape[1], y.shape[1]
+    n = nx + ny
+    both = np.concatenate([x.reshape(b, nx, -1), y.reshape(b, ny, -1)], axis=1).transpose(0, 2, 1).copy()
+    order = np.argsort(both, axis=2)  # (B x T x n); the order within ties does not matter
+    ordered = np.take_along_axis(both, order, axis=2)
+    positions = np.arange(n)
+    starts = np.ones(ordered.shape, dtype=bool)
+    starts[..., 1:] = ordered[..., 1:] != ordered[..., :-1]
+    first = np.maximum.accumulate(np.where(starts, positions, 0), axis=2)  # a tie group's first position
+    ends = np.ones(ordered.shape, dtype=bool)
+    ends[..., :-1] = starts[..., 1:]
+    last = np.minimum.accumulate(np.where(ends, positions, n)[..., ::-1], axis=2)[..., ::-1]
+    midranks = (first + last) / 2.0 + 1.0
+    u = np.where(order < nx, midranks, 0.0).sum(axis=2) - nx * (nx + 1) / 2.0
+    return (u / (nx * ny)).mean(axis=1, keepdims=True)
+
+
+def _exceeding(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """(B x runs x tasks), ascending (m,) thresholds -> (B x m): the fraction of each replication's
+    scores above each threshold. A score v exceeds the first searchsorted(taus, v) thresholds,
+    so a histogram of that count per replication, summed from the top, gives every fraction at
+    once (NaN exceeds none)."""
+    flat = scores.reshape(scores.shape[0], -1)
+    b, n, m = flat.shape[0], flat.shape[1], len(taus)
+    above = np.where(np.isnan(flat), 0, np.searchsorted(taus, flat, side="left"))  # thresholds below v
+    hist = np.bincount((above + (m + 1) * np.arange(b)[:, None]).ravel(), minlength=b * (m + 1)).reshape(b, m + 1)
+    at_least = np.cumsum(hist[:, ::-1], axis=1)[:, ::-1]  # [:, j]: scores exceeding at least j thresholds
+    return at_least[:, 1:] / n
 
 
 def improvement_probability(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
-    """``metrics.probability_of_improvement`` vectorised: per task P(X > Y) + 0.5 P(X = Y) over all
-    pairs of runs (the normalised Mann-Whitney U statistic), averaged over tasks."""
-    x = np.asarray(scores_x, dtype=float)[:, None, :]
-    y = np.asarray(scores_y, dtype=float)[None, :, :]
-    per_task = (x > y).mean(axis=(0, 1)) + 0.5 * (x == y).mean(axis=(0, 1))
-    return float(per_task.mean())
+    """``metrics.probability_of_improvement`` of two (num_runs x num_tasks) matrices."""
+    x, y = (np.asarray(s, dtype=float)[None] for s in (scores_x, scores_y))
+    return float(_improvement(x, y)[0, 0])
 
 
 def _all_aggregates(scores: np.ndarray) -> np.ndarray:
-    return np.array([
-        metrics.aggregate_median(scores),
-        iqm(scores),
-        metrics.aggregate_mean(scores),
-        metrics.aggregate_optimality_gap(scores, gamma=1.0),
-    ])
-
-
-def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.array([improvement_probability(x, y)])
-
-
-@contextmanager
-def _seeded(seed: int, *keys: str) -> Iterator[None]:
-    """Seed NumPy's global RNG from ``seed`` and ``keys``; restore its state on exit."""
-    entropy = [int(seed)] + [zlib.crc32(k.encode()) for k in keys]
-    state = np.random.get_state()
-    np.random.seed(np.random.SeedSequence(entropy).generate_state(1)[0])
-    try:
-        yield
-    finally:
-        np.random.set_state(state)
-
-
-def interval_estimate(scores: np.ndarray | tuple[np.ndarray, ...], func: Callable[..., np.ndarray],
-                      reps: int, seed: int, *keys: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(point, lower, upper) of ``func`` on ``scores`` with a 95% percentile stratified bootstrap.
-
-    ``scores`` is one (num_runs x num_tasks [x ...]) array, or a tuple of arrays for functions of
-    several independently resampled arrays (probability of improvement).
-    """
-    with _seeded(seed, *keys):
-        points, intervals = rly.get_interval_estimates(
-            {"x": scores}, func, reps=int(reps), confidence_interval_size=CONFIDENCE,
-            method="percentile", task_bootstrap=False)
-    ci = np.asarray(intervals["x"], dtype=float)
-    return np.atleast_1d(np.asarray(points["x"], dtype=float)), ci[0], ci[1]
+    """(B x num_runs x num_tasks) -> (B x 4): median and mean of the task means, IQM over all
+    scores, optimality gap (gamma = 1), as rliable's ``metrics`` define them."""
+    flat = scores.reshape(scores.shape[0], -1)
+    task_means = scores.mean(axis=1)
+    return np.stack([np.median(task_means, axis=1), iqm_along(flat, axis=1), task_means.mean(axis=1),
+                     1.0 - np.minimum(flat, 1.0).mean(axis=1)], axis=1)
 
 
 def aggregates(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0) -> pd.DataFrame:
@@ -113,9 +113,9 @@ def aggregates(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0) -
         if ss.empty:
             continue
         for method, scores in ss.scores.items():
-            point, lower, upper = interval_estimate(scores, _all_aggregates, reps, seed, ss.suite, method, "aggregates")
+            est = interval_estimate(scores, _all_aggregates, reps, seed, ss.suite, method, "aggregates")
             for i, name in enumerate(METRIC_NAMES):
-                rows.append((ss.suite, method, name, point[i], lower[i], upper[i]))
+                rows.append((ss.suite, method, name, est.point[i], est.lower[i], est.upper[i]))
     return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
 
 
@@ -147,8 +147,8 @@ def improvement_interval(scores_x: np.ndarray, scores_y: np.ndarray, reps: int, 
                          *keys: str) -> tuple[float, float, float]:
     """(point, lower, upper) of P(X > Y) for one pair of (num_runs x num_tasks) score matrices, as
     ``probability_of_improvement`` estimates it per suite; ``keys`` seed its bootstrap."""
-    point, lower, upper = interval_estimate((scores_x, scores_y), _poi, reps, seed, *keys, POI)
-    return float(point[0]), float(lower[0]), float(upper[0])
+    est = interval_estimate((scores_x, scores_y), _improvement, reps, seed, *keys, POI)
+    return float(est.point[0]), float(est.lower[0]), float(est.upper[0])
 
 
 def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAULT_TAUS,
@@ -160,18 +160,22 @@ def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAU
     Returns DataFrame[suite, method, tau, point, lower, upper].
     """
     taus = np.asarray(taus, dtype=float)
+    order = np.argsort(taus, kind="stable")
+    ascending = taus[order]
 
-    def profile(scores: np.ndarray) -> np.ndarray:
-        return (scores.reshape(-1, 1) > taus.reshape(1, -1)).mean(axis=0)
+    def profile(scores: np.ndarray) -> np.ndarray:  # (B x runs x tasks) -> (B x taus), in the given order
+        out = np.empty((scores.shape[0], len(taus)))
+        out[:, order] = _exceeding(scores, ascending)
+        return out
 
     frames = []
     for ss in suites:
         if ss.empty:
             continue
         for method, scores in ss.scores.items():
-            point, lower, upper = interval_estimate(scores, profile, reps, seed, ss.suite, method, "profile")
+            est = interval_estimate(scores, profile, reps, seed, ss.suite, method, "profile")
             frames.append(pd.DataFrame({"suite": ss.suite, "method": method, "tau": taus,
-                                        "point": point, "lower": lower, "upper": upper}))
+                                        "point": est.point, "lower": est.lower, "upper": est.upper}))
     if not frames:
         return pd.DataFrame(columns=["suite", "method", "tau", "point", "lower", "upper"])
     return pd.concat(frames, ignore_index=True)
@@ -229,9 +233,9 @@ def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.
     """
     frames, notes = [], []
 
-    def iqm_per_eval(arr: np.ndarray) -> np.ndarray:
-        n_runs, n_tasks, k = arr.shape
-        return iqm_columns(arr.reshape(n_runs * n_tasks, k))
+    def iqm_per_eval(arr: np.ndarray) -> np.ndarray:  # (B x runs x tasks x K) -> (B x K)
+        b, n_runs, n_tasks, k = arr.shape
+        return iqm_along(arr.reshape(b, n_runs * n_tasks, k), axis=1)
 
     for ss in suites:
         if ss.empty:
@@ -239,10 +243,10 @@ def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.
         arrays, steps, suite_notes = evaluation_arrays(ss, normalised_evaluations)
         notes += [f"{suite_label(ss.suite)} sample efficiency: {n}" for n in suite_notes]
         for method, arr in arrays.items():
-            point, lower, upper = interval_estimate(arr, iqm_per_eval, reps, seed, ss.suite, method, "efficiency")
+            est = interval_estimate(arr, iqm_per_eval, reps, seed, ss.suite, method, "efficiency")
             frames.append(pd.DataFrame({"suite": ss.suite, "method": method,
                                         "eval_index": np.arange(1, len(steps) + 1), "step": steps,
-                                        "point": point, "lower": lower, "upper": upper}))
+                                        "point": est.point, "lower": est.lower, "upper": est.upper}))
     columns = ["suite", "method", "eval_index", "step", "point", "lower", "upper"]
     if not frames:
         return pd.DataFrame(columns=columns), notes
@@ -256,8 +260,9 @@ SCALES: tuple[str, ...] = ("raw", "normalised")
 
 
 def _iqm_and_mean(scores: np.ndarray) -> np.ndarray:
-    flat = np.asarray(scores, dtype=float).reshape(-1, 1)
-    return np.array([iqm_columns(flat)[0], flat.mean()])
+    """(B x num_agents x 1) -> (B x 2): IQM and mean of each replication's agents."""
+    flat = scores.reshape(scores.shape[0], -1)
+    return np.stack([iqm_along(flat, axis=1), flat.mean(axis=1)], axis=1)
 
 
 def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int = 2000,
@@ -297,8 +302,9 @@ def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int =
                 unscored = int(np.isnan(raw).sum())
                 raw = np.where(np.isnan(raw), lo, raw)
                 if np.isfinite(raw).all():
-                    point, lower, upper = interval_estimate(raw.reshape(-1, 1), _iqm_and_mean, reps, seed,
-                                                            str(suite), str(task), method, "task-finals")
+                    est = interval_estimate(raw.reshape(-1, 1), _iqm_and_mean, reps, seed,
+                                            str(suite), str(task), method, "task-finals")
+                    point, lower, upper = est.point, est.lower, est.upper
                 else:  # no bounds to count an unscored agent by: nothing to estimate
                     point = lower = upper = np.full(len(TASK_METRICS), np.nan)
                 span = hi - lo
