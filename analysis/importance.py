@@ -9,7 +9,8 @@ for it). Trials that are not COMPLETE (and gaps in the numbering) become FAIL pl
 every trial keeps its number. The rebuilt studies maximise, as every baseline study does.
 
 Importances are fANOVA's (``optuna.importance.FanovaImportanceEvaluator(seed=...)``: a random
-forest on the COMPLETE trials), normalised to sum to 1 over the searched parameters. They need at
+forest on the COMPLETE trials; its numbers, computed by ``analysis.fanova.FanovaEvaluator``, ~40x
+faster), normalised to sum to 1 over the searched parameters. They need at
 least ``MIN_TRIALS`` (20) COMPLETE trials whose parameters and values vary: from a handful of
 trials (a quick pipeline's 3) the forest's ranking of 11 parameters changes with its seed, so a
 chart of it would show noise as a finding. A task with fewer is skipped and the reason returned.
@@ -33,9 +34,10 @@ from dataclasses import dataclass
 import optuna
 import pandas as pd
 from optuna.distributions import BaseDistribution, FloatDistribution, IntDistribution
-from optuna.importance import BaseImportanceEvaluator, FanovaImportanceEvaluator, get_param_importances
+from optuna.importance import BaseImportanceEvaluator, get_param_importances
 from optuna.trial import FrozenTrial, TrialState
 
+from analysis.fanova import FanovaEvaluator
 from analysis.frames import coerce_trials
 from analysis.names import BASELINE
 from studies.search_space import BASELINE_SPACE, FREEZE_AT
@@ -174,15 +176,15 @@ def _fanova(trials: Sequence[FrozenTrial], seed: int) -> dict[str, float]:
     with _quiet_optuna():
         study = optuna.create_study(direction="maximize", storage=optuna.storages.InMemoryStorage())
         study.add_trials(trials)
-    return dict(get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed)))
+    return dict(get_param_importances(study, evaluator=FanovaEvaluator(seed=seed)))
 
 
 class PendingImportances:
     """:func:`param_importances` under way: the forests of several tasks fit in background
     processes (one per core, at most one per task), so that the report draws its other sections
     meanwhile; :meth:`result` waits for them. One task, one core, or a pool that cannot start:
-    computed in this process when :meth:`result` is called. fANOVA is the report's costliest
-    step (about 10 s of CPU per 600-trial study here, in Optuna's pure-Python trees)."""
+    computed in this process when :meth:`result` is called. (About 0.4 s of CPU per 600-trial
+    study here with ``analysis.fanova``; 10 to 30 s in Optuna's pure-Python tree walk.)"""
 
     def __init__(self, studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = None) -> None:
         self._studies, self._seed = dict(studies), seed
