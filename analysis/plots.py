@@ -66,7 +66,8 @@ def method_colour(method: str) -> str:
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", facecolor="white")
+    tight = None if fig.get_layout_engine() is not None else "tight"
+    fig.savefig(path, dpi=DPI, bbox_inches=tight, facecolor="white")
     return path
 
 
