@@ -283,21 +283,49 @@ def create_running_trials(engine: Engine, study: int, trials: Sequence[tuple[Map
     return numbers
 
 
-def state_counts(engine: Engine, study: int, failure: str) -> dict[str, int]:
-    """The study's trials by state name (those with none absent), and under ``'FAIL:' + failure``
-    its FAIL trials whose user attribute ``failure`` is ``failure``: one aggregate query where
-    Optuna's ``get_trials`` builds every trial."""
+def state_counts(engine: Engine, study: int, failure: str | None = None) -> dict[str, int]:
+    """The study's trials by state name (those with none absent), and, given a ``failure``, under
+    ``'FAIL:' + failure`` its FAIL trials whose user attribute ``failure`` is ``failure``: one
+    aggregate query (two with ``failure``) where Optuna's ``get_trials`` builds every trial."""
     t = _engine_tables(engine)
     trials, attrs = t["trials"], t["trial_user_attributes"]
     with engine.connect() as conn:
         counts = {getattr(state, "name", state): int(n) for state, n in conn.execute(
             select(trials.c.state, func.count()).where(trials.c.study_id == study).group_by(trials.c.state))}
+        if failure is None:
+            return counts
         failed = conn.execute(
             select(func.count()).select_from(trials.join(attrs, attrs.c.trial_id == trials.c.trial_id))
             .where(trials.c.study_id == study, trials.c.state == "FAIL", attrs.c.key == "failure",
                    attrs.c.value_json == json.dumps(failure))).scalar_one()
     counts["FAIL:" + failure] = int(failed)
     return counts
+
+
+def _objective(value: float | None, kind) -> float | None:
+    kind = getattr(kind, "name", kind)
+    return math.inf if kind == "INF_POS" else -math.inf if kind == "INF_NEG" else value
+
+
+def complete_values(engine: Engine, study: int) -> list[tuple[int, int, float | None]]:
+    """(trial id, number, objective 0) of the study's COMPLETE trials in number order: one query
+    where Optuna's ``get_trials`` builds every trial (an infinity comes back as such)."""
+    t = _engine_tables(engine)
+    trials, values = t["trials"], t["trial_values"]
+    with engine.connect() as conn:
+        rows = conn.execute(
+            select(trials.c.trial_id, trials.c.number, values.c.value, values.c.value_type)
+            .select_from(trials.outerjoin(values, (values.c.trial_id == trials.c.trial_id) & (values.c.objective == 0)))
+            .where(trials.c.study_id == study, trials.c.state == "COMPLETE").order_by(trials.c.number))
+        return [(int(trial_id), int(number), _objective(value, kind)) for trial_id, number, value, kind in rows]
+
+
+def trial_numbers(engine: Engine, study: int, state: str) -> list[int]:
+    """The numbers of the study's trials in ``state`` (a state name), ascending."""
+    trials = _engine_tables(engine)["trials"]
+    with engine.connect() as conn:
+        return [int(n) for (n,) in conn.execute(select(trials.c.number).where(
+            trials.c.study_id == study, trials.c.state == state).order_by(trials.c.number))]
 
 
 @dataclass(frozen=True)
@@ -326,8 +354,7 @@ def trial_rows(conn: Connection) -> list[TrialRow]:
     value_of: dict[int, float | None] = {}
     for trial_id, value, kind in conn.execute(select(values.c.trial_id, values.c.value, values.c.value_type)
                                               .where(values.c.objective == 0)):
-        kind = getattr(kind, "name", kind)
-        value_of[trial_id] = math.inf if kind == "INF_POS" else -math.inf if kind == "INF_NEG" else value
+        value_of[trial_id] = _objective(value, kind)
     params_of: dict[int, dict[str, tuple[float, str]]] = {}
     for trial_id, name, value, dist in conn.execute(select(params.c.trial_id, params.c.param_name,
                                                            params.c.param_value, params.c.distribution_json)):

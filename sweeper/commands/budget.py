@@ -34,7 +34,7 @@ from sweeper.execution import levels
 from sweeper.execution.calibrations import Calibration
 from sweeper.stages.grids import grid_status
 from sweeper.state.storage import Storage
-from sweeper.state.studies import complete_trials, load_study, study_name
+from sweeper.state.studies import complete_count, load_study, study_name
 
 LIMIT_SECONDS = 3600.0
 """Work above this (estimated wall seconds on this machine) is not started without a word."""
@@ -148,7 +148,7 @@ def _baseline_preset(st: Storage, task: str) -> tuple[str | None, dict[str, Any]
 
 def _trials_left(st: Storage, task: str, trials: int, method: str = "baseline") -> int:
     study = load_study(st, study_name(task, method))
-    return max(0, trials - (len(complete_trials(study)) if study is not None else 0))
+    return max(0, trials - (complete_count(st, study) if study is not None else 0))
 
 
 def _grid_left(st: Storage, task: str, method: str) -> float:

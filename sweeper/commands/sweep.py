@@ -9,8 +9,6 @@ from __future__ import annotations
 import contextlib
 from typing import Callable, Iterator, Sequence
 
-from optuna.trial import TrialState
-
 from studies import methods as M
 from studies import search_space as S
 from sweeper.commands import budget
@@ -105,26 +103,25 @@ def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool |
             yield st, worker, executor
 
 
-def study_summary(study, new: int | None = None) -> dict:
+def study_summary(st: Storage, study, new: int | None = None) -> dict:
     """What a baseline or grid study holds: ``study``, ``complete`` / ``target`` trials (a grid's
     target: its points), ``failed``, ``new`` (COMPLETE trials this command added; None: not
     counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
-    trial) and ``best_params`` (its Optuna parameters). Read through an outage (``outlast``): the
-    stage's work is stored by then, and a restart must not turn it into exit 1."""
-    return outlast(f"summarising {study.study_name}", lambda: _study_summary(study, new))
+    trial) and ``best_params`` (its Optuna parameters). Read by counts and the best trial alone
+    (``sweeps.overview``), through an outage (``outlast``): the stage's work is stored by then,
+    and a restart must not turn it into exit 1."""
+    return outlast(f"summarising {study.study_name}", lambda: _study_summary(st, study, new))
 
 
-def _study_summary(study, new: int | None) -> dict:
-    trials = study.get_trials(deepcopy=False)
-    complete = [t for t in trials if t.state == TrialState.COMPLETE]
-    best = max(complete, key=lambda t: t.value, default=None)
+def _study_summary(st: Storage, study, new: int | None) -> dict:
+    seen = sweeps.overview(st, study)
+    complete, best = seen.counts.get("COMPLETE", 0), seen.best
     try:
-        target = int(study.user_attrs.get("target", len(complete)))
+        target = int(study.user_attrs.get("target", complete))
     except (TypeError, ValueError):
-        target = len(complete)
-    return {"study": study.study_name, "complete": len(complete), "target": target,
-            "failed": sum(t.state == TrialState.FAIL for t in trials),
-            "pruned": sum(t.state == TrialState.PRUNED for t in trials), "new": new,
+        target = complete
+    return {"study": study.study_name, "complete": complete, "target": target,
+            "failed": seen.counts.get("FAIL", 0), "pruned": seen.counts.get("PRUNED", 0), "new": new,
             "best_value": None if best is None else best.value, "best_trial": None if best is None else best.number,
             "best_params": {} if best is None else dict(best.params)}
 
@@ -133,7 +130,7 @@ def _complete(st: Storage, name: str) -> int:
     """COMPLETE trials of study ``name`` (0 before it exists), read through an outage."""
     def count() -> int:
         study = sweeps.load_study(st, name)
-        return 0 if study is None else len(sweeps.complete_trials(study))
+        return 0 if study is None else sweeps.complete_count(st, study)
 
     return outlast(f"counting {name}'s trials", count)
 
@@ -187,7 +184,7 @@ def baseline(task: str, trials: int, storage: str | None, preset: str | None, se
             _display(f"{task}/baseline trials", view) as on:
         before = _complete(st, sweeps.study_name(task, "baseline"))
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-        s = study_summary(study)
+        s = study_summary(st, study)
         P.data(_study_line({**s, "new": s["complete"] - before}))
 
 
@@ -206,7 +203,7 @@ def coopt(method: str, task: str, trials: int, storage: str | None, preset: str 
             _display(f"{task}/{name} trials", view) as on:
         before = _complete(st, sweeps.study_name(task, name))
         study = sweeps.run_coopt(st, task, method, trials, options, on, worker, ex)
-        s = study_summary(study)
+        s = study_summary(st, study)
         P.data(_study_line({**s, "new": s["complete"] - before}))
 
 
@@ -222,7 +219,7 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
             _display(f"{task}/{method} grid points", view) as on:
         before = _complete(st, sweeps.study_name(task, method))
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
-        s = study_summary(study)
+        s = study_summary(st, study)
         P.data(_study_line({**s, "new": s["complete"] - before}, "points"))
 
 
@@ -281,14 +278,14 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
         with _display(f"{task}/baseline trials", view) as on:
             before = _complete(st, sweeps.study_name(task, "baseline"))
             study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-            stages["baseline"] = study_summary(study)
+            stages["baseline"] = study_summary(st, study)
             stages["baseline"]["new"] = stages["baseline"]["complete"] - before
         for method in M.PROTOCOL_GRIDS:  # the paper's grids; the opt-in methods run with `grid METHOD`
             with _display(f"{task}/{method} grid points", view) as on:
                 before = _complete(st, sweeps.study_name(task, method))
                 study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,
                                         worker, ex)
-                stages[method] = study_summary(study)
+                stages[method] = study_summary(st, study)
                 stages[method]["new"] = stages[method]["complete"] - before
         with _display(f"{task} finals", view) as on:
             methods = sweeps.methods_arg("all")

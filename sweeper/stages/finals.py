@@ -151,7 +151,7 @@ class FinalStage:
         """The best of the first ``trials`` completed trials of TPE study ``study`` (the baseline's
         or a co-optimisation's), with the line that says so."""
         best = settled_best(self.storage, self.worker, study, trials, strict=False, progress=self.progress)
-        n = len(O.complete_trials(study))
+        n = O.complete_count(self.storage, study)
         return best, f"best of the first {min(trials, n)} completed {what} trials: trial {best.number}", study
 
     def _record(self, study: optuna.Study, plan: Plan) -> None:

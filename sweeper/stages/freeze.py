@@ -12,7 +12,6 @@ from __future__ import annotations
 import time
 
 import optuna
-from optuna.trial import TrialState
 
 from studies import hparams as H
 from sweeper.state import studies as O
@@ -38,14 +37,13 @@ def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, 
     all trials is taken once none is RUNNING.
     """
     settle_every, settled = min(RECLAIM_SECONDS, stale_seconds() / 4), time.monotonic()
-    while True:
-        trials = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
-        complete = [t for t in trials if t.state == TrialState.COMPLETE]
-        running = [t for t in trials if t.state == TrialState.RUNNING]
+    while True:  # numbers and values only: building 600 trials of 20 intermediate values each costs ~1 s
+        complete = O.complete_values(storage, study)  # (trial id, number, value) in number order
+        running = O.running_numbers(storage, study)
         if len(complete) >= n:
-            cutoff = complete[n - 1].number
-            if not any(t.number < cutoff for t in running):
-                return max(complete[:n], key=lambda t: t.value)
+            cutoff = complete[n - 1][1]
+            if not any(number < cutoff for number in running):
+                return O.best_of(storage, complete[:n])
         elif strict and len(complete) + len(running) < n:
             raise UsageError(
                 f"{n}: study {study.study_name!r} has only {len(complete)} completed trials"
@@ -54,7 +52,7 @@ def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, 
         elif not strict and not running:
             if not complete:
                 raise UsageError(f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first")
-            return max(complete, key=lambda t: t.value)
+            return O.best_of(storage, complete)
         progress("waiting", {"reason": f"{study.study_name}: trials still running below the choice point"})
         time.sleep(poll_seconds)
         if time.monotonic() - settled >= settle_every:  # a dead owner's trial below the point: heal it
@@ -76,7 +74,7 @@ def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,
             frozen = dict(study.user_attrs.get("frozen_base") or {})
             stored = frozen.setdefault(key, best.number)
             study.set_user_attr("frozen_base", frozen)
-    return O.trials_by_number(study)[int(stored)], study
+    return O.trial_by_number(storage, study, int(stored)), study
 
 
 def base_overrides(trial: optuna.trial.FrozenTrial) -> dict:

@@ -41,13 +41,14 @@ from studies.methods import PROTOCOL_METHODS
 from sweeper.config import get_method
 
 __all__ = [
-    "SweepOptions", "base_overrides", "complete_trials", "executor_for", "frozen_base", "load_study", "methods_arg", "run_baseline",
+    "SweepOptions", "base_overrides", "complete_count", "executor_for", "frozen_base", "load_study", "methods_arg", "overview", "run_baseline",
     "run_coopt", "run_final", "run_grid", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
 ]
 
 study_name = O.study_name
 load_study = O.load_study
-complete_trials = O.complete_trials
+complete_count = O.complete_count
+overview = O.overview
 
 
 @contextlib.contextmanager

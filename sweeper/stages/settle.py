@@ -18,7 +18,6 @@ no work in flight and waits: else it, and every worker after it, would wait for 
 from __future__ import annotations
 
 import optuna
-from optuna.trial import TrialState
 
 from sweeper.state import studies as O
 from sweeper.execution.jobs import NO_FINITE_EVALUATION, trial_value
@@ -53,7 +52,7 @@ def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> 
     settled = 0
     with storage.leases.study_lock(name):
         leases = storage.leases.leases(name, kind)
-        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        running = O.running_trials(storage, study)
         dead = worker.dead({lease.owner for lease in leases if lease.owner != "adopted"})
         by_trial = {lease.trial_number: lease for lease in leases if lease.trial_number is not None}
         for trial in running:

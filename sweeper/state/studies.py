@@ -16,6 +16,7 @@ import time
 import uuid
 import warnings
 import weakref
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -199,8 +200,58 @@ def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
     return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
 
 
-def trials_by_number(study: optuna.Study) -> dict[int, FrozenTrial]:
-    return {t.number: t for t in study.get_trials(deepcopy=False)}
+def complete_count(storage: Storage, study: optuna.Study) -> int:
+    """The study's COMPLETE trials, counted by one aggregate query (``complete_trials`` builds them all)."""
+    return state_counts(storage, study).get("COMPLETE", 0)
+
+
+@dataclass(frozen=True)
+class Overview:
+    """A study's trial counts by state name (``counts``) and its best COMPLETE trial (``best``:
+    the highest value, the lowest number among equals; None before one), read without building
+    every trial."""
+
+    counts: dict[str, int]
+    best: FrozenTrial | None
+
+
+def overview(storage: Storage, study: optuna.Study) -> Overview:
+    return Overview(state_counts(storage, study), best_of(storage, complete_values(storage, study)))
+
+
+def complete_values(storage: Storage, study: optuna.Study) -> list[tuple[int, int, float | None]]:
+    """(trial id, number, value) of the study's COMPLETE trials in number order, read without
+    building them (``db.optuna_rows.complete_values``)."""
+    return db.optuna_rows.complete_values(storage.optuna.engine, _study_id(storage, study))
+
+
+def running_numbers(storage: Storage, study: optuna.Study) -> list[int]:
+    """The numbers of the study's RUNNING trials, ascending."""
+    return db.optuna_rows.trial_numbers(storage.optuna.engine, _study_id(storage, study), "RUNNING")
+
+
+def best_of(storage: Storage, values: Sequence[tuple[int, int, float | None]]) -> FrozenTrial | None:
+    """The trial of the highest value among ``complete_values`` rows (the first in their order
+    among equals, as ``max`` over trials in number order), read alone; None without a value."""
+    best = None
+    for trial_id, _, value in values:
+        if value is not None and (best is None or value > best[1]):
+            best = (trial_id, value)
+    return None if best is None else storage.optuna.get_trial(best[0])
+
+
+def trial_by_number(storage: Storage, study: optuna.Study, number: int) -> FrozenTrial:
+    """Trial ``number`` of ``study``, read alone (``study.get_trials`` builds them all)."""
+    return storage.optuna.get_trial(storage.optuna.get_trial_id_from_study_id_trial_number(
+        _study_id(storage, study), number))
+
+
+def running_trials(storage: Storage, study: optuna.Study) -> list[FrozenTrial]:
+    """The study's RUNNING trials; none without building any when none runs (Optuna's first read
+    of a study builds every trial of it)."""
+    if not running_numbers(storage, study):
+        return []
+    return study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
 
 
 def create_running_trials(storage: Storage, study: optuna.Study, points: Sequence[tuple[dict[str, float], dict[str, Any]]],
@@ -213,9 +264,9 @@ def create_running_trials(storage: Storage, study: optuna.Study, points: Sequenc
     return db.optuna_rows.create_running_trials(storage.optuna.engine, _study_id(storage, study), rows)
 
 
-def state_counts(storage: Storage, study: optuna.Study, failure: str) -> dict[str, int]:
-    """The study's trials by state name, and its FAIL trials with ``failure`` under ``'FAIL:' +
-    failure`` (one aggregate query: ``db.optuna_rows.state_counts``)."""
+def state_counts(storage: Storage, study: optuna.Study, failure: str | None = None) -> dict[str, int]:
+    """The study's trials by state name, and, given a ``failure``, its FAIL trials with it under
+    ``'FAIL:' + failure`` (aggregate queries: ``db.optuna_rows.state_counts``)."""
     return db.optuna_rows.state_counts(storage.optuna.engine, _study_id(storage, study), failure)
 
 
