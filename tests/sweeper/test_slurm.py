@@ -17,6 +17,7 @@ import pytest
 from studies import methods as M
 from tests.sweeper.conftest import with_sets
 from tests.sweeper.workers import check_baseline, check_finals, check_grid, rows, trials
+from tests.unavailable import unavailable
 
 pytestmark = pytest.mark.xdist_group("slurm")
 
@@ -115,7 +116,10 @@ def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_pas
 
 
 def test_submitit_submits_the_same_array(slurm, postgres, tmp_path):
-    pytest.importorskip("submitit")
+    try:
+        import submitit  # noqa: F401 - examples/submit.py imports it
+    except ImportError:
+        unavailable("submitit not installed (a test dependency: make install)")
     url, admin, env = _password_storage(postgres, tmp_path)
     import subprocess
 
