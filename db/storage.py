@@ -11,6 +11,7 @@ connection, e.g. Optuna's own engine on the same file.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import sqlite3
@@ -98,6 +99,27 @@ def connection_lost(error: BaseException) -> bool:
             return True
         database_error = isinstance(e, (SQLAlchemyError, StorageError)) or type(e).__name__ == "StorageInternalError"
         if database_error and any(p in str(e).lower() for p in _LOST_PHRASES):  # (Optuna's wraps the driver's)
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
+_FULL_PHRASES = ("database or disk is full", "no space left on device", "could not extend file")
+_FULL_SQLSTATES = ("53100",)  # PostgreSQL's disk_full
+
+
+def storage_full(error: BaseException) -> bool:
+    """Whether ``error``, or what it was raised from, is a storage out of space (SQLite's
+    SQLITE_FULL, PostgreSQL's disk_full, ENOSPC): a retry seconds later does not help, so callers
+    fail at once, with what they hold kept (``sweeper.execution.jobs``)."""
+    seen: set[int] = set()
+    e: BaseException | None = error
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        code = getattr(getattr(e, "orig", e), "pgcode", None)
+        if code in _FULL_SQLSTATES or (isinstance(e, OSError) and e.errno == errno.ENOSPC):
+            return True
+        if any(p in str(e).lower() for p in _FULL_PHRASES):
             return True
         e = e.__cause__ or e.__context__
     return False

@@ -25,7 +25,7 @@ from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
 from sweeper.state.leases import Worker, stale_seconds
-from sweeper.state.outage import outlast, transient
+from sweeper.state.outage import out_of_space, outlast, transient
 from sweeper.state.storage import Storage
 
 Progress = Callable[[str, dict], None]  # event name, fields
@@ -113,9 +113,10 @@ def trial_value(finals: Sequence[float | None]) -> float | None:
 def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult) -> bool:
     """Write a finished job's rows under its leases; False if a lease was reclaimed meanwhile.
 
-    A database that refuses the write is retried with backoff; if it keeps refusing, the rows are
-    kept in a local file (``sweeper.state.pending``) that the next command on this storage stores, and
-    SweepError says so: trained results are never thrown away on a write error.
+    A database that refuses the write is retried with backoff; if it keeps refusing (or is out of
+    space, which is not retried), the rows are kept in a local file (``sweeper.state.pending``) that
+    the next command on this storage stores, and SweepError says so: trained results are never
+    thrown away on a write error.
     """
     records = job.records(result)
 
@@ -124,8 +125,8 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
             try:
                 return storage.leases.commit(job.keys, worker.id, records)
             except db.StorageError as e:
-                if transient(e) or attempt == WRITE_RETRIES - 1:
-                    raise  # an outage: outlast waits it out
+                if transient(e) or out_of_space(e) or attempt == WRITE_RETRIES - 1:
+                    raise  # an outage: outlast waits it out; a full storage: the rows go to the pending file
                 print(f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr)
                 time.sleep(min(2.0 ** attempt, 30.0))
         raise AssertionError("unreachable")
@@ -275,13 +276,13 @@ def _prepare_quietly(job: Job) -> None:
 
 def _next_job(stage: Stage, slots: int) -> Job | None:
     """``stage.next_job``, retried through an outage (``sweeper.state.outage``) and through other
-    database errors a few times (a failed claim undoes itself)."""
+    database errors a few times (a failed claim undoes itself); a full storage fails at once."""
     def claim() -> Job | None:
         for attempt in range(WRITE_RETRIES):
             try:
                 return stage.next_job(slots)
             except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
-                if attempt == WRITE_RETRIES - 1 or transient(e):
+                if attempt == WRITE_RETRIES - 1 or transient(e) or out_of_space(e):
                     raise
                 print(f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
                 time.sleep(min(2.0 ** attempt, 30.0))

@@ -47,6 +47,12 @@ def transient(error: BaseException) -> bool:
     return db.storage.connection_lost(error)
 
 
+def out_of_space(error: BaseException) -> bool:
+    """Whether ``error`` (or what it was raised from) is a storage out of space: not retried, since
+    seconds later it is still full (the message says to free space and re-run)."""
+    return db.storage.storage_full(error)
+
+
 def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> T:
     """``fn()``, retried through a database outage of up to ``seconds`` (default
     ``outage_seconds()``); see the module docstring."""

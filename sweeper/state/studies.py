@@ -27,7 +27,7 @@ from optuna.trial import FrozenTrial, TrialState
 import db.optuna_rows
 
 from sweeper.errors import UsageError
-from sweeper.state.outage import outlast
+from sweeper.state.outage import out_of_space, outlast
 from sweeper.state.storage import Storage
 
 # TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
@@ -284,12 +284,13 @@ def _study_id(storage: Storage, study: optuna.Study) -> int:
 
 
 def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> Any:
-    """Call ``fn``, retrying a database blip (Optuna's StorageInternalError) with backoff."""
+    """Call ``fn``, retrying a database blip (Optuna's StorageInternalError) with backoff; a storage
+    out of space is raised at once."""
     for attempt in range(retries):
         try:
             return fn()
         except optuna.exceptions.StorageInternalError as e:
-            if attempt == retries - 1:
+            if attempt == retries - 1 or out_of_space(e):
                 raise
             print(f"warning: {what} failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
             time.sleep(min(2.0 ** attempt, 30.0))

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import importlib.util
+import sqlite3
 from pathlib import Path
 
 import pytest
@@ -133,3 +135,29 @@ def test_connection_lost_tells_an_outage_from_bad_data(message: str, lost: bool)
             raise optuna.exceptions.StorageInternalError("An exception is raised during the commit.") from e
     except optuna.exceptions.StorageInternalError as e:
         assert connection_lost(e) is lost
+
+
+@pytest.mark.parametrize("error, full", [
+    (sqlite3.OperationalError("database or disk is full"), True),  # SQLite's SQLITE_FULL
+    (OSError(errno.ENOSPC, "No space left on device"), True),
+    (Exception('could not extend file "base/16384/2619": No space left on device'), True),  # PostgreSQL
+    (sqlite3.OperationalError("database is locked"), False),
+    (Exception("server closed the connection unexpectedly"), False),
+])
+def test_storage_full_is_told_from_other_errors(error: Exception, full: bool) -> None:
+    """A full storage (not retried by claims and stores: sweeper.execution.jobs) from the driver's
+    error as SQLAlchemy wraps it and as Optuna wraps that."""
+    import optuna
+    from sqlalchemy.exc import OperationalError
+
+    from db.storage import storage_full
+
+    wrapped = OperationalError("INSERT INTO runs", {}, error)
+    assert storage_full(wrapped) is full
+    try:
+        try:
+            raise wrapped
+        except OperationalError as e:
+            raise optuna.exceptions.StorageInternalError("An exception is raised during the commit.") from e
+    except optuna.exceptions.StorageInternalError as e:
+        assert storage_full(e) is full
