@@ -78,10 +78,12 @@ print(json.dumps({"events": events, "returns": [a.final_return for a in res.agen
 
 
 def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_path):
-    """First: compiles (and fills both caches). Second: the trainer's programs neither compile nor
-    are looked up in JAX's cache (only small ops around them compile), the same returns. With the
-    store emptied: JAX's cache again, and nothing stored from it."""
-    env = {**os.environ, "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla")}
+    """First: compiles (and fills both caches). Second: the trainer's programs are neither compiled
+    nor asked of JAX's cache (only small ops around them are), the same returns. With the store
+    emptied: JAX's cache again, and nothing stored from it. JAX writes every program to its cache
+    here (a minimum compile time of 0 s: at its default, 1 s, a tiny trainer that compiles faster on
+    a quiet machine was never written, and the test failed)."""
+    env = {**os.environ, "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla"), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
 
     def run() -> dict:
         out = subprocess.run([sys.executable, "-c", _TRAIN], cwd=REPO, env=env, capture_output=True, text=True,
@@ -89,22 +91,22 @@ def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_
         assert out.returncode == 0, out.stderr[-2000:]
         return json.loads(out.stdout.strip().splitlines()[-1])
 
-    def compiles(r: dict) -> int:  # the trainer's programs and the small ops around them
-        return sum(e.endswith("backend_compile_duration") for e in r["events"])
-
-    def lookups(r: dict) -> int:  # programs that took long enough to compile to be looked up
-        return sum(e.endswith(("cache_hits", "cache_misses")) for e in r["events"])
+    def count(r: dict, suffix: str) -> int:
+        return sum(e.endswith(suffix) for e in r["events"])
 
     first = run()
-    assert lookups(first) > 0
+    assert count(first, "cache_misses") > 0 and count(first, "cache_hits") == 0  # written to JAX's cache
     assert len(os.listdir(tmp_path / "xla" / "programs")) == 1
     second = run()
-    assert lookups(second) == 0 and compiles(second) <= compiles(first) - 5  # the 5 programs: not compiled
+    # the 5 programs: not compiled, nor looked up in JAX's cache
+    assert count(second, "compile_requests_use_cache") <= count(first, "compile_requests_use_cache") - 5
+    assert count(second, "backend_compile_duration") <= count(first, "backend_compile_duration") - 5
     assert second["returns"] == first["returns"]
     for entry in (tmp_path / "xla" / "programs").iterdir():
         entry.unlink()
     third = run()
-    assert any(e.endswith("cache_hits") for e in third["events"]) and third["returns"] == first["returns"]
+    assert count(third, "compile_requests_use_cache") == count(first, "compile_requests_use_cache")
+    assert count(third, "cache_hits") >= 5 and third["returns"] == first["returns"]
     # programs loaded from JAX's cache are not stored: on XLA:CPU they serialize without their
     # compiled functions, and a later process failed with "Function ... not found" on them
     assert not list((tmp_path / "xla" / "programs").iterdir())
