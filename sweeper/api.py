@@ -8,9 +8,11 @@ script or a notebook, with what the CLI does and without printing.
     sw.runs(task="cartpole", phase="final")   # the results table
     sw.studies()                        # one row per Optuna study
     sw.report(out="reports")            # analysis.report.ReportSummary
+    sw.pipeline("cartpole", preset="quick")   # baseline, the three grids, finals: pipeline --json's document
+    sw.baseline("cartpole", trials=20, preset="quick"), sw.grid("outer-lr", "cartpole", freeze_at=20)
 
-Each function is its command's work (``sweeper.commands``: ``train``, ``status``, ``report``)
-without the printing. Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the
+Each function is its command's work (``sweeper.commands``: ``train``, ``baseline``, ``coopt``,
+``grid``, ``final``, ``pipeline``, ``status``, ``report``) without the printing. Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the
 command's one-line message; nothing is printed unless asked (``progress=True``: a bar on stderr).
 Warnings (a paper row's caveat, JAX started with fewer devices than cores) are ``warnings.warn``.
 
@@ -36,7 +38,8 @@ if TYPE_CHECKING:
 
     from analysis.report import ReportSummary
 
-__all__ = ["ArgumentError", "DeviceWarning", "TrainResult", "report", "runs", "studies", "train"]
+__all__ = ["ArgumentError", "DeviceWarning", "TrainResult", "baseline", "coopt", "final", "grid", "pipeline", "report",
+           "runs", "studies", "train"]
 
 RUN_FILTERS: tuple[str, ...] = ("task", "method", "phase", "study_name")
 """The filters of :func:`runs` (each an exact match on that column)."""
@@ -125,6 +128,14 @@ class TrainResult:
     recorded_in: str | None = None
 
 
+def _overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``overrides`` as a dict (checked later as ``--set`` is); UsageError unless a mapping or None."""
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise UsageError(f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
+                         "e.g. {'hidden_size': 8}")
+    return dict(overrides or {})
+
+
 def _curves(summary: dict) -> pd.DataFrame:
     import pandas as pd
 
@@ -157,10 +168,7 @@ def train(
         if storage is not None and not record:
             raise UsageError(f"storage={storage!r} without record=True: the agents would not be recorded; "
                              "pass record=True to record them there")
-        if overrides is not None and not isinstance(overrides, Mapping):
-            raise UsageError(f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
-                             "e.g. {'hidden_size': 8}")
-        plan = cmd.plan_train(task, method, preset, timesteps, seeds, seed, dict(overrides or {}), hparams,
+        plan = cmd.plan_train(task, method, preset, timesteps, seeds, seed, _overrides(overrides), hparams,
                               storage, record)
     if plan.note:
         warnings.warn(plan.note, UserWarning, stacklevel=2)
@@ -229,3 +237,125 @@ def report(storage: str | None = None, out: str = "reports", bounds: str = "data
     with _arguments():
         summary, _ = make_report(storage, out, bounds, reps, seed)
     return summary
+
+
+# ----------------------------------------------------------------------------- sweeps
+#
+# Each is its command (``sweeper baseline`` ... ``sweeper pipeline``) with ``--yes`` and without its
+# printing: the same stages, resumable and shared with any other command or machine on the storage
+# in the same way, returning the summary the command prints.
+
+
+def _view(progress: bool) -> Any:
+    from sweeper.commands import sweep as cmd
+
+    return cmd.api_view(progress)
+
+
+@contextlib.contextmanager
+def _sweeping(workers: int | str, preset: str | None = "", what: str = "preset") -> Iterator[str]:
+    """Arguments checked as the CLI's (``ArgumentError``), JAX on this process's devices where it
+    trains here (``workers`` 1), and the training setup's warnings as Python warnings. Yields
+    ``workers`` as ``--workers`` reads it."""
+    from sweeper.config import get_preset
+    from sweeper.execution.pool import parse_workers
+
+    with _arguments():
+        if preset is None:
+            raise UsageError(f"{what}=None is not allowed; allowed: a budget preset, "
+                             "e.g. 'smoke' | 'quick' | 'demo' | 'paper' (the paper's budget: days on a GPU)")
+        if preset:
+            get_preset(preset)
+        k = parse_workers(str(workers))
+    if k == 1:
+        _check_devices()
+    with _arguments(), runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=4)):
+        yield str(workers)
+
+
+def baseline(
+    task: str, *, trials: int = 600, preset: str = "quick", storage: str | None = None, seed: int = 0,
+    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
+    workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+) -> dict:
+    """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
+    agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
+    it holds. overrides: settings fixed for every trial (``--set``; a fixed searched dimension is
+    not searched). workers: training processes (``--workers``: a number or 'auto'). progress: bars
+    on a terminal, else one line per finished trial, on stderr.
+
+    Returns the study's summary: ``study``, ``complete`` / ``target``, ``new`` (completed by this
+    call), ``failed``, ``pruned``, ``best_value``, ``best_trial``, ``best_params``."""
+    from sweeper.commands import sweep as cmd
+
+    with _sweeping(workers, preset) as w:
+        return cmd.baseline(task, trials, storage, preset, seed, _overrides(overrides), _view(progress), max_failures,
+                            w, prefetch, yes=True, pruner=pruner, show=False)
+
+
+def coopt(
+    method: str, task: str, *, trials: int = 600, preset: str = "quick", storage: str | None = None, seed: int = 0,
+    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
+    workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+) -> dict:
+    """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
+    searches the base and ``method``'s outer hyperparameters together. Arguments and the returned
+    summary as :func:`baseline`'s; its finals: ``final(task, method=f"coopt-{method}")``."""
+    from sweeper.commands import sweep as cmd
+
+    with _sweeping(workers, preset) as w:
+        return cmd.coopt(method, task, trials, storage, preset, seed, _overrides(overrides), _view(progress),
+                         max_failures, w, prefetch, yes=True, pruner=pruner, show=False)
+
+
+def grid(
+    method: str, task: str, *, freeze_at: int = 500, preset: str | None = None, storage: str | None = None,
+    chunk: int | str = "auto", seed: int | None = None, with_zero: bool = False, workers: int | str = 1,
+    progress: bool = False,
+) -> dict:
+    """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
+    frozen at the best of the first ``freeze_at`` completed baseline trials (waiting for them
+    where other workers still train them). preset: None inherits the baseline study's (a
+    different one is refused). chunk: points per compiled program (``--chunk``). seed: the points'
+    agent seeds (None: the baseline study's). Returns the summary as :func:`baseline` does, counted
+    in points."""
+    from sweeper.commands import sweep as cmd
+
+    with _sweeping(workers) as w:
+        return cmd.grid(method, task, freeze_at, storage, preset, chunk, _view(progress), seed, with_zero, w,
+                        yes=True, show=False)
+
+
+def final(
+    task: str, *, method: str = "all", seeds: int = 64, trials: int = 600, preset: str | None = None,
+    storage: str | None = None, allow_partial: bool = False, workers: int | str = 1, progress: bool = False,
+) -> dict:
+    """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
+    'final'). method: a method, 'all' (the protocol's) or 'coopt-METHOD'. trials: the baseline's
+    (and a co-optimised study's) final is the best of its first ``trials`` completed trials.
+    preset: None inherits the baseline study's. Returns ``seeds`` (the final seeds) and per method
+    ``added`` (agents this call trained), ``stored`` and ``mean_final_return``."""
+    from sweeper.commands import sweep as cmd
+
+    with _sweeping(workers) as w:
+        return cmd.final(task, method, seeds, trials, storage, preset, _view(progress), allow_partial, w, yes=True,
+                         show=False)
+
+
+def pipeline(
+    task: str, *, preset: str = "quick", storage: str | None = None, trials: int | None = None,
+    freeze_at: int | None = None, seeds: int | None = None, chunk: int | str = "auto", seed: int = 0,
+    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
+    with_zero: bool = False, workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+) -> dict:
+    """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
+    resuming from what ``storage`` holds. trials / freeze_at / seeds: the preset's where None (quick
+    and demo: 3 / 3 / 4; paper and smoke: the paper's 600 / 500 / 64). Returns ``pipeline --json``'s
+    document: ``task``, ``preset``, ``storage`` (its label), ``trials``, ``freeze_at`` and
+    ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""
+    from sweeper.commands import sweep as cmd
+
+    with _sweeping(workers, preset) as w:
+        return cmd.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, _overrides(overrides),
+                            _view(progress), max_failures, with_zero, w, prefetch, yes=True, pruner=pruner,
+                            show=False)

@@ -100,10 +100,14 @@ class View:
     quiet: no progress at all (summaries still print).
     log_format: 'text' (bars on a terminal, one line per finished unit otherwise) | 'json' (one
       JSON object per event, on a terminal too).
+    notes: the stages' notes on stderr, with or without progress (the units a compiled program
+      holds, each final method's configuration and what it still trains); off for the Python API
+      (``sweeper.api``) unless it shows progress.
     """
 
     quiet: bool = False
     log_format: str = "text"
+    notes: bool = True
 
     def __post_init__(self) -> None:
         if self.log_format not in LOG_FORMATS:

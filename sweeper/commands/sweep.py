@@ -7,7 +7,7 @@ first prices its remaining work (``sweeper.commands.budget``)."""
 from __future__ import annotations
 
 import contextlib
-from typing import Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from studies import methods as M
 from studies import search_space as S
@@ -16,7 +16,7 @@ from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
 from sweeper.stages.coopt import coopt_method
-from sweeper.config import get_preset, get_task, parse_sets
+from sweeper.config import check_sets, get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
 from sweeper.execution.chunks import parse_chunk
 from sweeper.stages.grids import grid_of
@@ -69,36 +69,47 @@ def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
                 finite = [r for r in f["returns"] if r is not None]
                 best = f"  best eval {max(finite):.2f}" if finite else ""
                 bars.update(slot_bar(f.get("slot", 0)), completed=f["segment"], info=f"step {f['step']:,}{best}")
-            elif event == "capacity":
+            elif event == "capacity" and view.notes:
                 c = f["capacity"]
                 P.line(f"{P.shown(f['label'])}: {f['units']} {f['unit']}(s) per program "
                        f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
                        f"x{c.budget.devices}, budget {c.budget.source})")
-            elif event == "plan":
+            elif event == "plan" and view.notes:
                 P.line(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train")
 
         yield on
 
 
-def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str],
+def api_view(progress: bool) -> P.View:
+    """How a sweep called from the Python API (``sweeper.api``) shows itself: nothing, or with
+    ``progress`` the command's bars or batch-log lines and its notes, on stderr."""
+    return P.View(quiet=not progress, notes=progress)
+
+
+def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str] | Mapping[str, Any],
                    max_failures: int | None = None, pruner: str = "none") -> sweeps.SweepOptions:
+    """``sets``: ``--set``'s ``name=value`` strings, or a mapping name -> value (``sweeper.api``)."""
     t = get_task(task)
     get_preset(preset)
-    return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(parse_sets(sets, t).items())),
+    fixed = check_sets(sets, t) if isinstance(sets, Mapping) else parse_sets(sets, t)
+    return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(fixed.items())),
                                max_failures=max_failures, pruner=check_pruner(pruner))
 
 
 @contextlib.contextmanager
 def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool | None = None,
-             work: Callable[[Storage], budget.Work | None] | None = None) -> Iterator[tuple[Storage, Worker, Executor]]:
+             work: Callable[[Storage], budget.Work | None] | None = None,
+             show: bool = True) -> Iterator[tuple[Storage, Worker, Executor]]:
     """Open the storage, price the ``work`` left where given (``budget.check``: it may ask, or
-    refuse), say which storage it is (the default depends on the current directory), hold it for
-    this sweep command (``sweeps.session``), and start its training processes."""
+    refuse), say which storage it is unless not ``show`` (the default depends on the current
+    directory), hold it for this sweep command (``sweeps.session``), and start its training
+    processes."""
     k = parse_workers(workers)
     with open_storage(url) as st:
         if work is not None:
             budget.check(outlast("pricing the work left", lambda: work(st)))
-        P.line(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""))
+        if show:
+            P.line(f"storage: {st.results.label}" + (f"; {k} worker processes" if k > 1 else ""))
         with sweeps.session(st, command) as worker, sweeps.executor_for(k, prefetch) as executor:
             yield st, worker, executor
 
@@ -161,6 +172,13 @@ def _study_line(s: dict, unit: str = "trials") -> str:
     return f"{P.shown(s['study'])}: {s['complete']}/{s['target']} complete {unit}{new}{pruned}{best}"
 
 
+def _shown(summary: dict, show: bool, unit: str = "trials") -> dict:
+    """``summary`` (``study_summary``'s), its line printed on stdout when ``show``."""
+    if show:
+        P.data(_study_line(summary, unit))
+    return summary
+
+
 def _finals_lines(task: str, f: dict) -> list[str]:
     seeds = f["seeds"]
     lines = [f"{task} finals, seeds {seeds[0]}..{seeds[-1]}:"]
@@ -173,70 +191,79 @@ def _finals_lines(task: str, f: dict) -> list[str]:
 
 def baseline(task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
              view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
-             yes: bool = False, pruner: str = "none") -> None:
-    """``preset`` None: the default, paper, priced first unless ``yes`` (``budget``)."""
+             yes: bool = False, pruner: str = "none", show: bool = True) -> dict:
+    """``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns the
+    study's summary (``study_summary``, ``new``: the trials this command completed), printed on
+    stdout unless not ``show`` (then the storage line is not printed either)."""
     options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
     check_target(trials)
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, f"baseline --task {task}", task, options.preset, dict(options.sets), trials,
         workers=parse_workers(workers)))
-    with _storage(storage, f"baseline --task {task}", workers, prefetch, work) as (st, worker, ex), \
+    with _storage(storage, f"baseline --task {task}", workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
         before = _complete(st, sweeps.study_name(task, "baseline"))
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         s = study_summary(st, study)
-        P.data(_study_line({**s, "new": s["complete"] - before}))
+    return _shown({**s, "new": s["complete"] - before}, show)
 
 
 def coopt(method: str, task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
           view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
-          yes: bool = False, pruner: str = "none") -> None:
+          yes: bool = False, pruner: str = "none", show: bool = True) -> dict:
     """``coopt METHOD``: the baseline command's options and protocol on ``{task}/coopt-{method}``.
-    ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``)."""
+    ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns and
+    shows its summary as ``baseline`` does."""
     name = coopt_method(method)
     options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
     check_target(trials)
     command = f"coopt {method} --task {task}"
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, command, task, options.preset, dict(options.sets), trials, workers=parse_workers(workers), method=name))
-    with _storage(storage, command, workers, prefetch, work) as (st, worker, ex), \
+    with _storage(storage, command, workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/{name} trials", view) as on:
         before = _complete(st, sweeps.study_name(task, name))
         study = sweeps.run_coopt(st, task, method, trials, options, on, worker, ex)
         s = study_summary(st, study)
-        P.data(_study_line({**s, "new": s["complete"] - before}))
+    return _shown({**s, "new": s["complete"] - before}, show)
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
-         view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1", yes: bool = False) -> None:
-    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``)."""
+         view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1", yes: bool = False,
+         show: bool = True) -> dict:
+    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns and
+    shows the grid study's summary as ``baseline`` does (``complete`` / ``target``: points)."""
     get_task(task)
     grid_of(method)
     chunk = parse_chunk(chunk)
     work = None if preset is not None or yes else (
         lambda st: budget.for_grid(st, task, method, chunk, parse_workers(workers), with_zero))
-    with _storage(storage, f"grid {method} --task {task}", workers, work=work) as (st, worker, ex), \
+    with _storage(storage, f"grid {method} --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
         before = _complete(st, sweeps.study_name(task, method))
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
         s = study_summary(st, study)
-        P.data(_study_line({**s, "new": s["complete"] - before}, "points"))
+    return _shown({**s, "new": s["complete"] - before}, show, "points")
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
-          allow_partial: bool = False, workers: str = "1", yes: bool = False) -> None:
-    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``)."""
+          allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True) -> dict:
+    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns the
+    finals' summary (``finals_summary``), printed on stdout unless not ``show``."""
     get_task(task)
     methods = sweeps.methods_arg(method)
     if seeds <= 0:
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
     work = None if preset is not None or yes else (
         lambda st: budget.for_final(st, task, methods, seeds, parse_workers(workers)))
-    with _storage(storage, f"final --task {task}", workers, work=work) as (st, worker, ex), \
+    with _storage(storage, f"final --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
-        for text in _finals_lines(task, finals_summary(st, task, methods, seeds, added)):
+        summary = finals_summary(st, task, methods, seeds, added)
+    if show:
+        for text in _finals_lines(task, summary):
             P.data(text)
+    return summary
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
@@ -260,10 +287,12 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
 def pipeline(task: str, preset: str | None, storage: str | None, trials: int | None, freeze_at: int | None,
              seeds: int | None, chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View,
              max_failures: int | None = None, with_zero: bool = False, workers: str = "1",
-             prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none") -> dict:
+             prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none",
+             show: bool = True) -> dict:
     """baseline -> the protocol's grids (the paper's three) -> finals; every stage resumes from what storage holds.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Ends with a
-    summary on stdout (``as_json``: ``pipeline_document`` as one JSON document), and returns it."""
+    summary on stdout (``as_json``: ``pipeline_document`` as one JSON document; nothing unless
+    ``show``), and returns it."""
     chosen = preset is not None
     preset = preset or "paper"
     options = _sweep_options(task, preset, seed, sets, max_failures, pruner)
@@ -274,7 +303,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
         chunk=chunk, workers=parse_workers(workers), with_zero=with_zero))
     stages: dict[str, dict] = {}
     with P.data_to_stderr(as_json), \
-            _storage(storage, f"pipeline --task {task}", workers, prefetch, work) as (st, worker, ex):
+            _storage(storage, f"pipeline --task {task}", workers, prefetch, work, show) as (st, worker, ex):
         with _display(f"{task}/baseline trials", view) as on:
             before = _complete(st, sweeps.study_name(task, "baseline"))
             study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
@@ -294,9 +323,9 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
             stages["finals"] = finals_summary(st, task, methods, seeds, added)
         doc = pipeline_document(task, preset, st.results.label, trials, freeze_at, stages)
-    if as_json:
+    if show and as_json:
         P.document(doc)
-    else:
+    elif show:
         print_pipeline(doc)
     return doc
 

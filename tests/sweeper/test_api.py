@@ -271,3 +271,105 @@ def test_the_training_setups_warnings_are_python_warnings_not_prints(monkeypatch
     monkeypatch.setattr(runner, "_warned", set())
     runner.warn_unbounded_values([resolve("hopper", "baseline", "smoke", {"gamma": 1.0})])  # the CLI's way
     assert capsys.readouterr().err.startswith("warning: hopper: gamma 1.0 with truncation=drop")
+
+
+# ----------------------------------------------------------------------------- sweeps
+
+
+@pytest.fixture
+def fake_sweeps(monkeypatch):
+    """The instant fake trainer (and its capacity answer) in this process."""
+    from sweeper.execution import runner
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+
+
+def _json_of(output: str) -> dict:
+    """The JSON document at the end of a command's output (its stderr lines come first)."""
+    lines = output.splitlines()
+    return json.loads("\n".join(lines[lines.index("{"):]))
+
+
+def test_a_pipeline_from_python_is_the_clis_document_resumes_and_prints_nothing(fake_sweeps, tmp_path, capsys):
+    here, there = (f"sqlite:///{tmp_path / name}" for name in ("api.db", "cli.db"))
+    doc = sw.pipeline("cartpole", preset="smoke", trials=3, freeze_at=2, seeds=2, overrides=TINY, storage=here)
+    assert capsys.readouterr() == ("", "")  # no storage line, no bar, no notes, no summary
+    code, out = invoke(*with_sets("pipeline", "--task", "cartpole", "--preset", "smoke", "--trials", "3",
+                                  "--freeze-at", "2", "--seeds", "2", "--storage", there, "--quiet", "--json"))
+    assert code == 0, out
+    cli = _json_of(out)
+    assert doc["storage"].endswith("api.db") and cli["storage"].endswith("cli.db")
+    assert {**doc, "storage": None} == {**cli, "storage": None}  # the same stages, points, values and finals
+    stages = doc["stages"]
+    assert [(stages[s]["complete"], stages[s]["target"]) for s in ("baseline", "outer-lr", "outer-nesterov",
+                                                                    "biased-init")] == [(3, 3), (40, 40), (90, 90), (100, 100)]
+    assert {m: r["stored"] for m, r in stages["finals"]["methods"].items()} == {
+        "baseline": 2, "outer-lr": 2, "outer-nesterov": 2, "biased-init": 2}
+    again = sw.pipeline("cartpole", preset="smoke", trials=3, freeze_at=2, seeds=2, overrides=TINY, storage=here)
+    assert all(again["stages"][s]["new"] == 0 for s in ("baseline", "outer-lr", "outer-nesterov", "biased-init"))
+    assert all(r["added"] == 0 and r["stored"] == 2 for r in again["stages"]["finals"]["methods"].values())
+    assert capsys.readouterr() == ("", "")
+
+
+def test_each_sweep_stage_from_python_resumes_toward_its_target(fake_sweeps, tmp_path, capsys):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    first = sw.baseline("cartpole", trials=2, preset="smoke", overrides=TINY, storage=url)
+    assert (first["study"], first["complete"], first["target"], first["new"]) == ("cartpole/baseline", 2, 2, 2)
+    more = sw.baseline("cartpole", trials=3, preset="smoke", overrides=TINY, storage=url)
+    assert (more["complete"], more["new"]) == (3, 1) and more["best_value"] is not None
+    grid = sw.grid("outer-lr", "cartpole", freeze_at=2, storage=url)  # the baseline study's preset
+    assert (grid["study"], grid["complete"], grid["target"], grid["new"]) == ("cartpole/outer-lr", 40, 40, 40)
+    assert sw.grid("outer-lr", "cartpole", freeze_at=2, storage=url)["new"] == 0
+    finals = sw.final("cartpole", method="outer-lr", seeds=2, trials=3, storage=url)
+    assert finals["methods"]["outer-lr"]["added"] == finals["methods"]["outer-lr"]["stored"] == 2
+    assert finals["seeds"] == [1_000_000, 1_000_001]
+    co = sw.coopt("outer-lr", "cartpole", trials=2, preset="smoke", overrides=TINY, storage=url)
+    assert (co["study"], co["complete"], co["new"]) == ("cartpole/coopt-outer-lr", 2, 2)
+    assert "outer_lr" in co["best_params"]
+    assert capsys.readouterr() == ("", "")
+    counts = sw.runs(url).groupby("study_name").size().to_dict()
+    assert counts["cartpole/baseline"] == 3 * 4 and counts["cartpole/outer-lr"] == 40 * 4 + 2
+    assert counts["cartpole/coopt-outer-lr"] == 2 * 4
+
+
+def test_progress_of_a_sweep_goes_to_stderr_only_when_asked(fake_sweeps, tmp_path, capsys):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    sw.baseline("cartpole", trials=2, preset="smoke", overrides=TINY, storage=url, progress=True)
+    out, err = capsys.readouterr()
+    assert out == "" and "cartpole/baseline trials 1/2" in err and "cartpole/baseline trials 2/2" in err
+
+
+@pytest.mark.parametrize("call,cli_args", [
+    (lambda url: sw.baseline("pong", preset="smoke", storage=url), ["baseline", "--task", "pong", "--preset", "smoke"]),
+    (lambda url: sw.baseline("cartpole", preset="smoke", storage=url, overrides={"bogus": 1}),
+     ["baseline", "--task", "cartpole", "--preset", "smoke", "--set", "bogus=1"]),
+    (lambda url: sw.baseline("cartpole", preset="huge", storage=url), ["baseline", "--task", "cartpole", "--preset", "huge"]),
+    (lambda url: sw.baseline("cartpole", preset="smoke", trials=0, storage=url),
+     ["baseline", "--task", "cartpole", "--preset", "smoke", "--trials", "0"]),
+    (lambda url: sw.baseline("cartpole", preset="smoke", workers="many", storage=url),
+     ["baseline", "--task", "cartpole", "--preset", "smoke", "--workers", "many"]),
+    (lambda url: sw.coopt("sgd", "cartpole", preset="smoke", storage=url), ["coopt", "sgd", "--task", "cartpole", "--preset", "smoke"]),
+    (lambda url: sw.grid("sgd", "cartpole", storage=url), ["grid", "sgd", "--task", "cartpole"]),
+    (lambda url: sw.grid("outer-lr", "cartpole", chunk="big", storage=url), ["grid", "outer-lr", "--task", "cartpole", "--chunk", "big"]),
+    (lambda url: sw.final("cartpole", seeds=0, storage=url), ["final", "--task", "cartpole", "--seeds", "0"]),
+    (lambda url: sw.pipeline("cartpole", preset="smoke", trials=3, freeze_at=5, storage=url),
+     ["pipeline", "--task", "cartpole", "--preset", "smoke", "--trials", "3", "--freeze-at", "5"]),
+])
+def test_bad_sweep_arguments_raise_the_clis_message_and_write_nothing(fake_sweeps, tmp_path, call, cli_args):
+    url = f"sqlite:///{tmp_path / 'never.db'}"
+    with pytest.raises(sw.ArgumentError) as api:
+        call(url)
+    code, cli = invoke(*cli_args, "--storage", url)
+    assert code == 2 and str(api.value) == cli and "\n" not in cli
+    assert not (tmp_path / "never.db").exists()
+
+
+def test_a_sweep_without_a_preset_is_refused_naming_the_presets(fake_sweeps, tmp_path):
+    # the CLI's default, paper, is priced and asked first; from Python a budget is chosen explicitly
+    with pytest.raises(sw.ArgumentError, match="preset=None is not allowed; allowed: a budget preset"):
+        sw.pipeline("cartpole", preset=None, storage=f"sqlite:///{tmp_path / 'never.db'}")
+    with pytest.raises(sw.ArgumentError, match="a mapping name -> value"):
+        sw.baseline("cartpole", preset="smoke", overrides=["gamma=0.9"], storage=f"sqlite:///{tmp_path / 'never.db'}")
+    assert not (tmp_path / "never.db").exists()
