@@ -25,7 +25,7 @@ from typing import Any
 import pandas as pd
 
 from analysis.frames import coerce_runs, coerce_trials
-from analysis.names import COOPT_METHODS, GRID_AXES, OUTER_METHODS, PARAM_SYMBOLS, ordered_methods, ordered_suites
+from analysis.names import ALL_OUTER, COOPT_METHODS, GRID_AXES, PARAM_SYMBOLS, ordered_methods, ordered_suites
 from studies.coopt import rule_of
 from studies.formatting import duration
 from studies.search_space import BASELINE_SPACE, Grid, space_signature
@@ -158,7 +158,7 @@ def _hosts_frame(hosts: pd.DataFrame | None) -> pd.DataFrame | None:
 def _task_rows(task: str, runs: pd.DataFrame, trials: pd.DataFrame, studies: dict[str, dict],
                hosts: pd.DataFrame | None) -> list[dict[str, str]]:
     base = studies.get(f"{task}/baseline")
-    grids = {m: studies[f"{task}/{m}"] for m in OUTER_METHODS if f"{task}/{m}" in studies}
+    grids = {m: studies[f"{task}/{m}"] for m in ALL_OUTER if f"{task}/{m}" in studies}
     rows = [*_sampler_rows(task, base, grids), *_space_rows(task, base, grids), *_coopt_rows(task, studies),
             _budget_row(task, runs, base),
             _counts_row(task, runs, trials, studies), *_seed_rows(task, runs, base),
@@ -359,7 +359,7 @@ def _final_rows(task: str, runs: pd.DataFrame, studies: dict[str, dict]) -> list
     finals = runs[runs["phase"] == "final"]
     rows = []
     for method in ordered_methods(set(finals["method"].dropna())
-                                  | {m for m in OUTER_METHODS + ("baseline",) if "final_config" in
+                                  | {m for m in ALL_OUTER + ("baseline",) if "final_config" in
                                      (studies.get(f"{task}/{m}") or {})}):
         record = (studies.get(f"{task}/{method}") or {}).get("final_config")
         if isinstance(record, dict):

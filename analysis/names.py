@@ -11,10 +11,12 @@ from studies import methods as M
 from studies import tasks as T
 
 METHODS: tuple[str, ...] = M.PROTOCOL_METHODS  # the protocol's methods: those of the suite aggregates
-# The protocol's outer methods: the report's sensitivity plots, tables and probability of
-# improvement. The opt-in ones (outer-adam, outer-rmsprop; studies.methods) have their labels,
-# colours and axes here but are not yet in those sections (analysis/report.py reads these names).
+# The protocol's outer methods: always in the report's sensitivity plots, tables and probability
+# of improvement (a missing one is named). The opt-in ones (outer-adam, outer-rmsprop, or one
+# registered by an experiment: studies.methods) join those sections, and the suite aggregates,
+# where the storage has their runs (``outer_with_data``).
 OUTER_METHODS: tuple[str, ...] = M.PROTOCOL_OUTER
+ALL_OUTER: tuple[str, ...] = M.OUTER_METHODS  # every registered outer method, the protocol's first as registered
 BASELINE = M.BASELINE
 COOPT_METHODS: tuple[str, ...] = C.names()  # co-optimised variants: beside their method per task
 METHOD_ORDER: tuple[str, ...] = C.order()  # every method, each variant right after its outer method
@@ -50,6 +52,13 @@ PARAM_LABELS: dict[str, str] = {
     "rmsprop_lr": "Outer RMSProp learning rate η",
     "rmsprop_decay": "Outer RMSProp decay ρ",
 }
+
+
+def outer_with_data(present: Iterable[object]) -> tuple[str, ...]:
+    """The outer methods the report compares: the protocol's, then every other registered outer
+    method among ``present`` (the methods of the storage's runs), in the registry's order."""
+    have = {str(m) for m in present}
+    return OUTER_METHODS + tuple(m for m in ALL_OUTER if m not in OUTER_METHODS and m in have)
 
 
 def suite_label(suite: str) -> str:

@@ -152,7 +152,8 @@ def plot_aggregates(metrics: pd.DataFrame, suites: Sequence[str], titles: dict[s
 def plot_probability_of_improvement(poi: pd.DataFrame, suites: Sequence[str], titles: dict[str, str],
                                     path: str | Path) -> Path:
     """Per suite (one panel each), P(outer method > baseline) per outer method, 95% CI bars."""
-    fig, axes = _grid(len(suites), ncols=3, panel=(4.8, 1.0 + 0.6 * len(OUTER_METHODS)), extra_height=0.4)
+    rows = max([poi[poi["suite"] == s]["method"].nunique() for s in suites] + [len(OUTER_METHODS)])
+    fig, axes = _grid(len(suites), ncols=3, panel=(4.8, 1.0 + 0.6 * rows), extra_height=0.4)
     for ax, suite in zip(axes, suites):
         data = poi[poi["suite"] == suite].set_index("method")
         methods = [m for m in ordered_methods(data.index)][::-1]

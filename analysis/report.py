@@ -26,7 +26,7 @@ from analysis import normalise as norm
 from analysis import card, coopt, importance, plots, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import (AGGREGATE_SUITES, BASELINE, GRID_AXES, OUTER_METHODS, method_label, ordered_suites,
-                            suite_label)
+                            outer_with_data, suite_label)
 from analysis.scores import SuiteScores, all_suite_scores
 
 log = logging.getLogger(__name__)
@@ -298,8 +298,13 @@ def _present_suites(rn: pd.DataFrame) -> list[str]:
     return [s for s in AGGREGATE_SUITES if s in present]
 
 
+def _outer(rn: pd.DataFrame) -> tuple[str, ...]:
+    """The outer methods compared: the protocol's, and the opt-in ones with runs (``outer_with_data``)."""
+    return outer_with_data(rn["method"].dropna().unique())
+
+
 def _scores(w: _Writer, rn: pd.DataFrame) -> dict[str, SuiteScores]:
-    suites = all_suite_scores(rn, _present_suites(rn))
+    suites = all_suite_scores(rn, _present_suites(rn), extra=[m for m in _outer(rn) if m not in OUTER_METHODS])
     for ss in suites.values():
         w.missing.extend(ss.missing)
         w.notes.extend(ss.notes)
@@ -334,11 +339,12 @@ def _aggregate_section(w: _Writer, sec: _Section, rn: pd.DataFrame, suites: dict
                                  "are no suite aggregates; the final agents of its tasks are in the per-task table "
                                  "below."))
     agg = stats.aggregates(suites.values(), reps=reps, seed=seed)
-    poi = stats.probability_of_improvement(suites.values(), reps=reps, seed=seed)
+    outer = _outer(rn)
+    poi = stats.probability_of_improvement(suites.values(), reps=reps, seed=seed, methods=outer)
     for suite, ss in suites.items():
         if BASELINE not in ss.scores:
             w.missing.append(f"{suite_label(suite)}: no baseline final agents, so no probability of improvement")
-        elif not any(m in ss.scores for m in OUTER_METHODS):
+        elif not any(m in ss.scores for m in outer):
             w.missing.append(f"{suite_label(suite)}: no outer-method final agents, so no probability of improvement")
     metrics = tables.metrics_table(agg, poi)
     if len(agg):
@@ -426,7 +432,7 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
                     "is the mean normalised final return over its seeds with a finite return; suite panels "
                     "average the per-task means (a point is blank unless every task has it). White cells: not "
                     "run, or every seed diverged. The star marks the best point.")
-    for method in OUTER_METHODS:
+    for method in _outer(rn):
         pts = sensitivity.grid_points(rn, method)
         if not len(pts):
             w.missing.append(f"no {method_label(method)} grid runs yet: no {method_label(method)} sensitivity plots")

@@ -57,8 +57,13 @@ class SuiteScores:
 
 
 def suite_scores(normalised_runs: pd.DataFrame, suite: str,
-                 methods: Iterable[str] = METHODS) -> SuiteScores:
-    """The score matrices of ``suite`` for ``methods`` (those with finals), from ``normalise`` output."""
+                 methods: Iterable[str] = METHODS, extra: Iterable[str] = ()) -> SuiteScores:
+    """The score matrices of ``suite`` for ``methods`` (those with finals), from ``normalise`` output.
+
+    The tasks and the seeds per task are those that every method of ``methods`` with finals has;
+    a method of ``extra`` (an opt-in outer method) is compared beside them only where it has at
+    least as many final agents on each of those tasks, so that running it on some tasks, or with
+    fewer seeds, never shrinks the protocol's comparison (``missing`` says why it is left out)."""
     df = coerce_runs(normalised_runs)
     label = suite_label(suite)
     finals = df[(df["phase"] == "final") & (df["suite"] == suite) & ~df["failed"]]
@@ -87,8 +92,21 @@ def suite_scores(normalised_runs: pd.DataFrame, suite: str,
         return SuiteScores(suite, (), {}, {}, tuple(missing))
 
     finals = finals[finals["task"].isin(tasks)].sort_values(["seed", "id"], na_position="last")
-    counts = finals.groupby(["method", "task"]).size()
+    counts = finals[finals["method"].isin(present)].groupby(["method", "task"]).size()
     n = int(counts.min())
+    for m in extra:
+        if m in wanted or not (finals["method"] == m).any():
+            continue
+        have = finals[finals["method"] == m].groupby("task").size().reindex(tasks, fill_value=0)
+        if int(have.min()) >= n:
+            present.append(m)
+            wanted.append(m)
+            continue
+        short = [t for t in tasks if have[t] < n]
+        missing.append(f"{label}: {method_label(m)} has fewer than {n} final agents on {', '.join(short)} "
+                       f"(of the {len(tasks)} tasks compared); it is not in the {label} aggregates")
+    finals = finals[finals["method"].isin(present)]
+    counts = finals.groupby(["method", "task"]).size()
     notes: list[str] = []
     if counts.max() != n:
         (m_low, t_low) = counts.idxmin()
@@ -131,7 +149,7 @@ def _without_mixed(finals: pd.DataFrame, label: str, missing: list[str]) -> pd.D
 
 
 def all_suite_scores(normalised_runs: pd.DataFrame, suites: Iterable[str] = AGGREGATE_SUITES,
-                     methods: Iterable[str] = METHODS) -> dict[str, SuiteScores]:
+                     methods: Iterable[str] = METHODS, extra: Iterable[str] = ()) -> dict[str, SuiteScores]:
     """``suite_scores`` for each suite (the 'sanity' suite is not aggregated by default)."""
-    methods = tuple(methods)
-    return {s: suite_scores(normalised_runs, s, methods) for s in suites}
+    methods, extra = tuple(methods), tuple(extra)
+    return {s: suite_scores(normalised_runs, s, methods, extra) for s in suites}

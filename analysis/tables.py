@@ -142,7 +142,7 @@ def optimal_outer(points: Mapping[str, pd.DataFrame], base: Mapping[str, float] 
 def final_configuration_notes(runs: pd.DataFrame | None, optimal: pd.DataFrame) -> list[str]:
     """Notes where the final agents of an outer method do not use its grid optimum."""
     df = coerce_runs(runs)
-    finals = df[(df["phase"] == "final") & df["method"].isin(OUTER_METHODS) & ~df["failed"]]
+    finals = df[(df["phase"] == "final") & df["method"].isin(M.OUTER_METHODS) & ~df["failed"]]
     notes = []
     for row in optimal.itertuples(index=False):
         group = finals[(finals["task"] == row.task) & (finals["method"] == row.method)]

@@ -282,3 +282,51 @@ def test_finals_bounds_normalise_over_the_final_agents_only(tmp_path):
             for d in ("finals", "data"))
     assert not a.round(6).equals(b.round(6))  # the sweep agents widen the default bounds
     assert "marl-eval" in (tmp_path / "finals" / "index.html").read_text() and default.figures
+
+
+def test_opt_in_methods_with_runs_join_the_comparisons(tmp_path):
+    """Outer-Adam's grid and finals (every task) join the aggregates, the probability of improvement,
+    the sensitivity figures and the optimal-point table; Outer-RMSProp's finals on one task only are
+    named and left out of the aggregates."""
+    runs, evaluations, trials = make_dataset(Spec())
+    base = runs[(runs["phase"] == "final") & (runs["method"] == "baseline")]
+    extra, next_id = [], int(runs["id"].max()) + 1
+    for (task, suite), group in base.groupby(["task", "suite"]):
+        template = group.iloc[0].to_dict()
+        for lr in (1e-3, 5e-3):
+            for b1 in (0.1, 0.9):
+                for k in range(4):
+                    extra.append({**template, "id": next_id, "method": "outer-adam", "phase": "sweep",
+                                  "study_name": f"{task}/outer-adam", "seed": 20000 + k,
+                                  "hyperparameters": {**template["hyperparameters"], "adam_lr": lr, "adam_b1": b1},
+                                  "final_return": float(group["final_return"].mean()) * (1 + lr * 10 * b1) + k})
+                    next_id += 1
+        for i, row in enumerate(group.itertuples()):
+            extra.append({**template, "id": next_id, "method": "outer-adam", "seed": row.seed,
+                          "hyperparameters": {**template["hyperparameters"], "adam_lr": 5e-3, "adam_b1": 0.9},
+                          "final_return": float(row.final_return) + 1.0})
+            next_id += 1
+            if task == "ant":
+                extra.append({**template, "id": next_id, "method": "outer-rmsprop", "seed": row.seed,
+                              "final_return": float(row.final_return)})
+                next_id += 1
+    runs = pd.concat([runs, pd.DataFrame(extra)], ignore_index=True)
+    summary = write_report(runs, evaluations, trials, tmp_path, reps=50, seed=0)
+    _no_errors(summary)
+    figures = {p.name for p in summary.figures}
+    assert {"sensitivity_outer-adam.png", "sensitivity_outer-adam_brax.png", "sensitivity_outer-adam_minatar.png",
+            "sensitivity_outer-adam_brax_raw.png"} <= figures
+    assert not any("rmsprop" in name for name in figures)
+    metrics = pd.read_csv(tmp_path / "metrics.csv")
+    poi = metrics[metrics["metric"] == "probability_of_improvement"]
+    for suite in ("brax", "minatar"):
+        assert sorted(poi[poi["suite"] == suite]["method"]) == sorted(
+            ["outer-lr", "outer-nesterov", "biased-init", "outer-adam"])
+    iqm = metrics[metrics["metric"] == "iqm"]
+    assert set(iqm["method"]) == {"baseline", "outer-lr", "outer-nesterov", "biased-init", "outer-adam"}
+    optimal = pd.read_csv(tmp_path / "outer_hyperparameters.csv")
+    adam = optimal[optimal["method"] == "outer-adam"]
+    assert len(adam) == 4 and set(adam["adam_lr"]) == {5e-3} and set(adam["adam_b1"]) == {0.9}
+    assert "Brax: Outer-RMSProp has fewer than 8 final agents on hopper (of the 2 tasks compared); it is not in " \
+           "the Brax aggregates" in summary.missing
+    assert "no Outer-RMSProp grid runs yet: no Outer-RMSProp sensitivity plots" in summary.missing

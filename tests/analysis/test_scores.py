@@ -68,3 +68,26 @@ def test_finals_of_one_method_with_two_configurations_are_left_out_and_named():
     legacy.append(dict(rows[-1], hyperparameters=dict(rows[-2]["hyperparameters"])))
     ss = suite_scores(_normalised(legacy), "brax", ["baseline", "outer-lr"])
     assert ss.tasks == ("ant", "hopper") and ss.missing == ()
+
+
+def test_an_opt_in_method_joins_where_it_covers_every_task_and_never_shrinks_the_comparison():
+    rows = [final_run(t, "brax", m, s, 10.0 * s + i, run_id=100 * i + 10 * s + j)
+            for i, t in enumerate(("ant", "hopper")) for j, m in enumerate(("baseline", "outer-lr"))
+            for s in (1, 2, 3)]
+    rows += [final_run(t, "brax", "outer-adam", s, 5.0 * s, run_id=1000 + 10 * i + s)
+             for i, t in enumerate(("ant", "hopper")) for s in (1, 2, 3, 4)]  # more seeds: truncated to 3
+    rows += [final_run("ant", "brax", "outer-rmsprop", s, 1.0, run_id=2000 + s) for s in (1, 2, 3)]  # ant only
+    rows += [final_run(t, "brax", "coopt-outer-lr", 1, 7.0, run_id=3000 + i)  # one seed: never truncates the rest
+             for i, t in enumerate(("ant", "hopper"))]
+    runs = _normalised(rows)
+    plain = suite_scores(runs, "brax", ["baseline", "outer-lr"])
+    both = suite_scores(runs, "brax", ["baseline", "outer-lr"], extra=["outer-adam", "outer-rmsprop"])
+    assert plain.tasks == both.tasks == ("ant", "hopper") and plain.num_runs == both.num_runs == 3
+    assert both.methods == ("baseline", "outer-lr", "outer-adam")
+    for m in ("baseline", "outer-lr"):
+        np.testing.assert_array_equal(plain.scores[m], both.scores[m])
+    assert both.scores["outer-adam"].shape == (3, 2)
+    assert [m for m in both.missing if "Outer-RMSProp" in m] == [
+        "Brax: Outer-RMSProp has fewer than 3 final agents on hopper (of the 2 tasks compared); it is not in "
+        "the Brax aggregates"]
+    assert plain.notes == () and len(both.notes) == 1 and "truncated to 3" in both.notes[0]
