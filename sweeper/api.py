@@ -253,19 +253,18 @@ def _view(progress: bool) -> Any:
 
 
 @contextlib.contextmanager
-def _sweeping(workers: int | str, preset: str | None = "", what: str = "preset") -> Iterator[str]:
-    """Arguments checked as the CLI's (``ArgumentError``), JAX on this process's devices where it
-    trains here (``workers`` 1), and the training setup's warnings as Python warnings. Yields
-    ``workers`` as ``--workers`` reads it."""
-    from sweeper.config import get_preset
+def _sweeping(workers: int | str, preset: str | None, tuning: bool) -> Iterator[str]:
+    """Arguments checked as the CLI's (``ArgumentError``): a tuning sweep (``tuning``) needs a
+    ``preset`` (the CLI's default, paper, is priced and asked about first; from Python the budget
+    is chosen); then JAX on this process's devices where it trains here (``workers`` 1), and the
+    training setup's warnings as Python warnings. Yields ``workers`` as ``--workers`` reads it."""
+    from studies.presets import PRESETS
     from sweeper.execution.pool import parse_workers
 
     with _arguments():
-        if preset is None:
-            raise UsageError(f"{what}=None is not allowed; allowed: a budget preset, "
-                             "e.g. 'smoke' | 'quick' | 'demo' | 'paper' (the paper's budget: days on a GPU)")
-        if preset:
-            get_preset(preset)
+        if tuning and preset is None:
+            raise UsageError(f"preset=None is not allowed; allowed: a budget preset, {' | '.join(PRESETS)} "
+                             "(paper: the paper's budget, days on a GPU)")
         k = parse_workers(str(workers))
     if k == 1:
         _check_devices()
@@ -288,7 +287,7 @@ def baseline(
     call), ``failed``, ``pruned``, ``best_value``, ``best_trial``, ``best_params``."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset) as w:
+    with _sweeping(workers, preset, tuning=True) as w:
         return cmd.baseline(task, trials, storage, preset, seed, _overrides(overrides), _view(progress), max_failures,
                             w, prefetch, yes=True, pruner=pruner, show=False)
 
@@ -303,7 +302,7 @@ def coopt(
     summary as :func:`baseline`'s; its finals: ``final(task, method=f"coopt-{method}")``."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset) as w:
+    with _sweeping(workers, preset, tuning=True) as w:
         return cmd.coopt(method, task, trials, storage, preset, seed, _overrides(overrides), _view(progress),
                          max_failures, w, prefetch, yes=True, pruner=pruner, show=False)
 
@@ -321,7 +320,7 @@ def grid(
     in points."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers) as w:
+    with _sweeping(workers, preset, tuning=False) as w:
         return cmd.grid(method, task, freeze_at, storage, preset, chunk, _view(progress), seed, with_zero, w,
                         yes=True, show=False)
 
@@ -337,7 +336,7 @@ def final(
     ``added`` (agents this call trained), ``stored`` and ``mean_final_return``."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers) as w:
+    with _sweeping(workers, preset, tuning=False) as w:
         return cmd.final(task, method, seeds, trials, storage, preset, _view(progress), allow_partial, w, yes=True,
                          show=False)
 
@@ -355,7 +354,7 @@ def pipeline(
     ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset) as w:
+    with _sweeping(workers, preset, tuning=True) as w:
         return cmd.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, _overrides(overrides),
                             _view(progress), max_failures, with_zero, w, prefetch, yes=True, pruner=pruner,
                             show=False)
