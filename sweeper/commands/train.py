@@ -17,7 +17,9 @@ from rich.table import Table
 
 import db
 from agents.static import StaticConfig
+from studies import methods as M
 from studies import reference
+from studies.coopt import base_of as coopt_base
 from sweeper.state.storage import open_storage
 from sweeper.commands import console as progress
 from sweeper.execution import runner
@@ -70,6 +72,11 @@ def plan_train(
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
     if seed < 0:
         raise UsageError(f"--seed {seed} is not allowed; allowed: a non-negative integer")
+    rule = coopt_base(method)
+    if rule is not None:  # it would train the outer method's defaults under another name
+        raise UsageError(f"--method {method} is not allowed here: it names a co-optimisation study's best trial, "
+                         f"which `sweeper final --task {task} --method {method}` trains; allowed: "
+                         f"{' | '.join(M.METHODS)} (e.g. --method {rule} with --set for a configuration of your own)")
     if isinstance(sets, Mapping):
         sets = check_sets(sets, get_task(task))
     cfg = resolve(task, method, preset, sets, timesteps, hparams)

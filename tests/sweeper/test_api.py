@@ -111,6 +111,7 @@ def test_overrides_are_applied_and_recorded(fake, tmp_path):
     ({"seeds": 0}, ["--seeds", "0"]),
     ({"seed": -1}, ["--seed", "-1"]),
     ({"method": "sgd"}, ["--method", "sgd"]),
+    ({"method": "coopt-outer-lr"}, ["--method", "coopt-outer-lr"]),  # a study's best trial: `final` trains it
     ({"preset": "huge"}, ["--preset", "huge"]),
     ({"hparams": "tuned"}, ["--hparams", "tuned"]),
     ({"timesteps": 0}, ["--timesteps", "0"]),
