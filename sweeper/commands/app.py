@@ -53,6 +53,9 @@ DEFAULT_PRESET_HELP = PRESET_HELP + " (default paper; not given, a run over an h
 PRUNER_HELP = ("stop bad trials early at an evaluation (Optuna's MedianPruner or HyperbandPruner; they end "
                "PRUNED, their agents not stored, and --trials still counts COMPLETE ones); recorded with the study. "
                "Default none, as in the paper")
+SUMMARY_JSON_HELP = ("end with the summary as one JSON document on stdout (the study's counts, new trials, best value, "
+                     "trial and parameters; the finals' seeds and per method agents added and stored, mean final return), "
+                     "no summary line")
 YES_HELP = ("start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
             "terminal such a run is refused without --yes)")
 
@@ -115,6 +118,7 @@ def baseline(
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
     yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+    as_json: bool = typer.Option(False, "--json", help=SUMMARY_JSON_HELP),
 ) -> None:
     """Optuna TPE over the paper's search space: study {task}/baseline, 4 agents per trial.
 
@@ -123,7 +127,7 @@ def baseline(
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.baseline(task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures, workers, prefetch,
-                        yes=yes, pruner=pruner)
+                        yes=yes, pruner=pruner, as_json=as_json)
 
 
 @app.command()
@@ -147,6 +151,7 @@ def coopt(
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
     yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+    as_json: bool = typer.Option(False, "--json", help=SUMMARY_JSON_HELP),
 ) -> None:
     """Co-optimise the base and an outer method's hyperparameters: TPE study {task}/coopt-{method}.
 
@@ -159,7 +164,7 @@ def coopt(
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.coopt(method, task, trials, storage, preset, seed, set_, P.View(quiet, log_format), max_failures,
-                     workers, prefetch, yes=yes, pruner=pruner)
+                     workers, prefetch, yes=yes, pruner=pruner, as_json=as_json)
 
 
 @app.command()
@@ -178,6 +183,7 @@ def grid(
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
     yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+    as_json: bool = typer.Option(False, "--json", help=SUMMARY_JSON_HELP),
 ) -> None:
     """Grid-search an outer method on the frozen base: study {task}/{method}, 4 agents per point.
 
@@ -186,7 +192,7 @@ def grid(
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.grid(method, task, freeze_at, storage, preset, chunk, P.View(quiet, log_format), seed, with_zero, workers,
-                    yes=yes)
+                    yes=yes, as_json=as_json)
 
 
 @app.command()
@@ -204,6 +210,7 @@ def final(
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
     log_format: str = typer.Option("text", "--log-format", help=LOG_FORMAT_HELP),
     yes: bool = typer.Option(False, "--yes", help=YES_HELP),
+    as_json: bool = typer.Option(False, "--json", help=SUMMARY_JSON_HELP),
 ) -> None:
     """Train each method's best configuration with fresh seeds (phase 'final').
 
@@ -212,7 +219,7 @@ def final(
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.final(task, method, seeds, trials, storage, preset, P.View(quiet, log_format), allow_partial, workers,
-                     yes=yes)
+                     yes=yes, as_json=as_json)
 
 
 @app.command()

@@ -172,9 +172,12 @@ def _study_line(s: dict, unit: str = "trials") -> str:
     return f"{P.shown(s['study'])}: {s['complete']}/{s['target']} complete {unit}{new}{pruned}{best}"
 
 
-def _shown(summary: dict, show: bool, unit: str = "trials") -> dict:
-    """``summary`` (``study_summary``'s), its line printed on stdout when ``show``."""
-    if show:
+def _shown(summary: dict, show: bool, unit: str = "trials", as_json: bool = False) -> dict:
+    """``summary`` (``study_summary``'s), printed on stdout when ``show``: its line, or with
+    ``as_json`` the summary as one JSON document."""
+    if show and as_json:
+        P.document(summary)
+    elif show:
         P.data(_study_line(summary, unit))
     return summary
 
@@ -191,26 +194,28 @@ def _finals_lines(task: str, f: dict) -> list[str]:
 
 def baseline(task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
              view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
-             yes: bool = False, pruner: str = "none", show: bool = True) -> dict:
+             yes: bool = False, pruner: str = "none", show: bool = True, as_json: bool = False) -> dict:
     """``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns the
     study's summary (``study_summary``, ``new``: the trials this command completed), printed on
-    stdout unless not ``show`` (then the storage line is not printed either)."""
+    stdout unless not ``show`` (then the storage line is not printed either): its line, or with
+    ``as_json`` one JSON document (and nothing else on stdout)."""
     options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
     check_target(trials)
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, f"baseline --task {task}", task, options.preset, dict(options.sets), trials,
         workers=parse_workers(workers)))
-    with _storage(storage, f"baseline --task {task}", workers, prefetch, work, show) as (st, worker, ex), \
+    with P.data_to_stderr(as_json), \
+            _storage(storage, f"baseline --task {task}", workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
         before = _complete(st, sweeps.study_name(task, "baseline"))
         study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
         s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show)
+    return _shown({**s, "new": s["complete"] - before}, show, as_json=as_json)
 
 
 def coopt(method: str, task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
           view: P.View, max_failures: int | None = None, workers: str = "1", prefetch: bool | None = None,
-          yes: bool = False, pruner: str = "none", show: bool = True) -> dict:
+          yes: bool = False, pruner: str = "none", show: bool = True, as_json: bool = False) -> dict:
     """``coopt METHOD``: the baseline command's options and protocol on ``{task}/coopt-{method}``.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns and
     shows its summary as ``baseline`` does."""
@@ -220,17 +225,18 @@ def coopt(method: str, task: str, trials: int, storage: str | None, preset: str 
     command = f"coopt {method} --task {task}"
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, command, task, options.preset, dict(options.sets), trials, workers=parse_workers(workers), method=name))
-    with _storage(storage, command, workers, prefetch, work, show) as (st, worker, ex), \
+    with P.data_to_stderr(as_json), \
+            _storage(storage, command, workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/{name} trials", view) as on:
         before = _complete(st, sweeps.study_name(task, name))
         study = sweeps.run_coopt(st, task, method, trials, options, on, worker, ex)
         s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show)
+    return _shown({**s, "new": s["complete"] - before}, show, as_json=as_json)
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
          view: P.View, seed: int | None = None, with_zero: bool = False, workers: str = "1", yes: bool = False,
-         show: bool = True) -> dict:
+         show: bool = True, as_json: bool = False) -> dict:
     """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns and
     shows the grid study's summary as ``baseline`` does (``complete`` / ``target``: points)."""
     get_task(task)
@@ -238,29 +244,35 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
     chunk = parse_chunk(chunk)
     work = None if preset is not None or yes else (
         lambda st: budget.for_grid(st, task, method, chunk, parse_workers(workers), with_zero))
-    with _storage(storage, f"grid {method} --task {task}", workers, work=work, show=show) as (st, worker, ex), \
+    with P.data_to_stderr(as_json), \
+            _storage(storage, f"grid {method} --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
         before = _complete(st, sweeps.study_name(task, method))
         study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
         s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show, "points")
+    return _shown({**s, "new": s["complete"] - before}, show, "points", as_json)
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
-          allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True) -> dict:
+          allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True,
+          as_json: bool = False) -> dict:
     """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns the
-    finals' summary (``finals_summary``), printed on stdout unless not ``show``."""
+    finals' summary (``finals_summary``), printed on stdout unless not ``show`` (``as_json``: as
+    one JSON document)."""
     get_task(task)
     methods = sweeps.methods_arg(method)
     if seeds <= 0:
         raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
     work = None if preset is not None or yes else (
         lambda st: budget.for_final(st, task, methods, seeds, parse_workers(workers)))
-    with _storage(storage, f"final --task {task}", workers, work=work, show=show) as (st, worker, ex), \
+    with P.data_to_stderr(as_json), \
+            _storage(storage, f"final --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
         summary = finals_summary(st, task, methods, seeds, added)
-    if show:
+    if show and as_json:
+        P.document(summary)
+    elif show:
         for text in _finals_lines(task, summary):
             P.data(text)
     return summary

@@ -374,3 +374,22 @@ def test_a_sweep_without_a_preset_is_refused_naming_the_presets(fake_sweeps, tmp
     with pytest.raises(sw.ArgumentError, match="a mapping name -> value"):
         sw.baseline("cartpole", preset="smoke", overrides=["gamma=0.9"], storage=f"sqlite:///{tmp_path / 'never.db'}")
     assert not (tmp_path / "never.db").exists()
+
+
+def test_each_sweep_commands_json_is_what_the_api_returns(fake_sweeps, tmp_path):
+    here, there = (f"sqlite:///{tmp_path / name}" for name in ("api.db", "cli.db"))
+    steps = [
+        (lambda: sw.baseline("cartpole", trials=2, preset="smoke", overrides=TINY, storage=here),
+         with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke")),
+        (lambda: sw.grid("outer-lr", "cartpole", freeze_at=2, storage=here),
+         ["grid", "outer-lr", "--task", "cartpole", "--freeze-at", "2"]),
+        (lambda: sw.final("cartpole", method="outer-lr", seeds=2, trials=2, storage=here),
+         ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "2", "--trials", "2"]),
+        (lambda: sw.coopt("outer-lr", "cartpole", trials=2, preset="smoke", overrides=TINY, storage=here),
+         with_sets("coopt", "outer-lr", "--task", "cartpole", "--trials", "2", "--preset", "smoke")),
+    ]
+    for call, args in steps:
+        ours = call()
+        code, out = invoke(*args, "--storage", there, "--quiet", "--json")
+        assert code == 0, out
+        assert _json_of(out) == json.loads(json.dumps(ours)), args[0]  # the same summary, as JSON

@@ -163,6 +163,29 @@ def test_pipeline_json_says_what_each_stage_did(pipeline_run, fake):
     assert doc["preset"] == "quick" and doc["task"] == "cartpole"
 
 
+@pytest.mark.parametrize("args", [
+    with_sets("baseline", "--task", "cartpole", "--preset", "quick", "--trials", "3"),
+    with_sets("coopt", "outer-lr", "--task", "cartpole", "--preset", "quick", "--trials", "1"),
+    ["grid", "outer-lr", "--task", "cartpole", "--freeze-at", "2"],
+    ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "2", "--trials", "3"],
+])
+def test_each_sweep_command_ends_with_one_json_document_on_stdout(pipeline_run, fake, args, tmp_path):
+    import shutil
+
+    shared, _, _ = pipeline_run
+    copy = tmp_path / "s.db"  # the module's storage stays as the other tests count it
+    shutil.copyfile(shared.removeprefix("sqlite:///"), copy)
+    code, out, err = _run(*args, "--storage", f"sqlite:///{copy}", "--json")
+    assert code == 0, err
+    doc = json.loads(out)  # one document, nothing else on stdout
+    assert "storage: " in err
+    if args[0] == "final":
+        assert doc["seeds"] == [1_000_000, 1_000_001] and doc["methods"]["outer-lr"]["stored"] >= 2
+    else:
+        assert {"study", "complete", "target", "new", "failed", "best_value", "best_trial", "best_params"} <= set(doc)
+        assert doc["complete"] == doc["target"]
+
+
 def test_status_table_on_stdout(pipeline_run):
     url, _, _ = pipeline_run
     code, out, err = _run("status", "--storage", url)
