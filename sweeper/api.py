@@ -28,7 +28,7 @@ import contextlib
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 from sweeper.errors import UsageError
 from sweeper.execution import runner
@@ -134,6 +134,15 @@ def _overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
         raise UsageError(f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
                          "e.g. {'hidden_size': 8}")
     return dict(overrides or {})
+
+
+def _names(also: Sequence[str] | str) -> list[str]:
+    """``also`` as a list of names (one name alone allowed); UsageError for anything else."""
+    if isinstance(also, str):
+        return [also]
+    if not all(isinstance(a, str) for a in also):
+        raise UsageError(f"also={also!r} is not allowed; allowed: method names, e.g. ('outer-adam',)")
+    return list(also)
 
 
 def _curves(summary: dict) -> pd.DataFrame:
@@ -345,10 +354,12 @@ def pipeline(
     task: str, *, preset: str = "quick", storage: str | None = None, trials: int | None = None,
     freeze_at: int | None = None, seeds: int | None = None, chunk: int | str = "auto", seed: int = 0,
     overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
-    with_zero: bool = False, workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+    with_zero: bool = False, also: Sequence[str] = (), workers: int | str = 1, prefetch: bool | None = None,
+    progress: bool = False,
 ) -> dict:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
-    resuming from what ``storage`` holds. trials / freeze_at / seeds: the preset's where None (quick
+    resuming from what ``storage`` holds; ``also`` (``--with``): opt-in outer methods whose grids
+    run after the protocol's and whose finals run with theirs, e.g. ``("outer-adam",)``. trials / freeze_at / seeds: the preset's where None (quick
     and demo: 3 / 3 / 4; paper and smoke: the paper's 600 / 500 / 64). Returns ``pipeline --json``'s
     document: ``task``, ``preset``, ``storage`` (its label), ``trials``, ``freeze_at`` and
     ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""
@@ -357,4 +368,4 @@ def pipeline(
     with _sweeping(workers, preset, tuning=True) as w:
         return cmd.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, _overrides(overrides),
                             _view(progress), max_failures, with_zero, w, prefetch, yes=True, pruner=pruner,
-                            show=False)
+                            show=False, also=_names(also))

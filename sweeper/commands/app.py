@@ -56,6 +56,8 @@ PRUNER_HELP = ("stop bad trials early at an evaluation (Optuna's MedianPruner or
 SUMMARY_JSON_HELP = ("end with the summary as one JSON document on stdout (the study's counts, new trials, best value, "
                      "trial and parameters; the finals' seeds and per method agents added and stored, mean final return), "
                      "no summary line")
+WITH_HELP = ("also an opt-in outer method's grid, after the protocol's, and its finals with theirs (repeatable): "
+             + " | ".join(m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS))
 YES_HELP = ("start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
             "terminal such a run is refused without --yes)")
 
@@ -236,6 +238,7 @@ def pipeline(
     max_failures: Optional[int] = typer.Option(None, "--max-failures", help="baseline: stop after this many FAILed trials"),
     pruner: str = typer.Option("none", "--pruner", metavar="none|median|hyperband", help="baseline: " + PRUNER_HELP),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    with_: List[str] = typer.Option([], "--with", metavar="METHOD", help=WITH_HELP),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     prefetch: Optional[bool] = typer.Option(None, "--prefetch/--no-prefetch", help=PREFETCH_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
@@ -248,7 +251,7 @@ def pipeline(
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, set_, P.View(quiet, log_format), max_failures, with_zero,
-                        workers, prefetch, yes=yes, as_json=as_json, pruner=pruner)
+                        workers, prefetch, yes=yes, as_json=as_json, pruner=pruner, also=with_)
 
 
 @app.command()
@@ -261,6 +264,7 @@ def plan(
     chunk: str = typer.Option("auto", "--chunk", metavar="N|auto", help=CHUNK_HELP),
     set_: List[str] = typer.Option([], "--set", help="fix a non-searched setting for every agent"),
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
+    with_: List[str] = typer.Option([], "--with", metavar="METHOD", help=WITH_HELP),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     as_json: bool = typer.Option(False, "--json", help="print the plan as JSON"),
     recalibrate: bool = typer.Option(False, "--recalibrate", help="measure this machine again (else the cached calibration)"),
@@ -269,7 +273,7 @@ def plan(
     stage, and the estimated wall time on this machine (from a short calibration, cached per host)."""
     from sweeper.commands.plan import run_plan
 
-    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate)
+    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate, with_)
 
 
 @app.command()

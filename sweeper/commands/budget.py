@@ -52,7 +52,8 @@ class Left:
 
     trials: baseline trials short of the target (COMPLETE ones count).
     grids: (method, fraction of its grid's points not done: 0.0 .. 1.0) per grid it runs.
-    finals: fraction of the finals stage (every method x ``seeds``) whose agents are not stored.
+    finals: the finals' agents not stored, as a fraction of the protocol's finals stage (its
+      methods x ``seeds``; above 1 with ``pipeline --with``'s methods too).
     """
 
     trials: int = 0
@@ -163,18 +164,19 @@ def _finals_left(st: Storage, task: str, methods: Sequence[str], seeds: int) -> 
 
 def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str, Any], trials: int,
                grids: bool = False, seeds: int = 1, chunk: int | None = None, workers: int = 1,
-               with_zero: bool = False, method: str = "baseline") -> Work | None:
-    """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too) at the
-    default ``preset``; None where the stored baseline study has another preset (the stage
-    refuses that itself, with its own message). ``method``: the TPE study priced, ``coopt-M`` for
-    ``coopt M`` (its trials cost what the baseline's do)."""
+               with_zero: bool = False, method: str = "baseline", extra: Sequence[str] = ()) -> Work | None:
+    """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too, and those
+    of the opt-in methods in ``extra``: ``--with``) at the default ``preset``; None where the
+    stored baseline study has another preset (the stage refuses that itself, with its own
+    message). ``method``: the TPE study priced, ``coopt-M`` for ``coopt M`` (its trials cost what
+    the baseline's do)."""
     stored, _ = _baseline_preset(st, task)
     if stored is not None and stored != preset:
         return None
     left = Left(trials=_trials_left(st, task, trials, method))
     if grids:
-        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in M.PROTOCOL_GRIDS),
-                       finals=_finals_left(st, task, list(M.PROTOCOL_METHODS), seeds))
+        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra)),
+                       finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds))
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 
 

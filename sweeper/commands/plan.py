@@ -16,7 +16,7 @@ from studies.formatting import duration
 from sweeper.execution.chunks import parse_chunk
 from sweeper.cost.plan import PipelinePlan, plan_pipeline
 from sweeper.execution.pool import gpu_count, parse_workers
-from sweeper.commands.sweep import pipeline_targets
+from sweeper.commands.sweep import pipeline_targets, with_methods
 
 
 def _count(n: int) -> str:
@@ -30,11 +30,13 @@ def _count(n: int) -> str:
 
 
 def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: str | int | None,
-             sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool) -> None:
+             sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool,
+             also: Sequence[str] = ()) -> None:
     t = get_task(task)
     p = get_preset(preset)
     fixed = parse_sets(sets, t)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
+    also = with_methods(also)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
@@ -45,7 +47,8 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     cal = calibration_for(t.name, fixed, recalibrate, say)
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
                               chunk=chunk, workers=n, with_zero=with_zero,
-                              cores=len(os.sched_getaffinity(0)), level=levels.setting())
+                              cores=len(os.sched_getaffinity(0)), level=levels.setting(),
+                              grids=(*M.PROTOCOL_GRIDS, *also), final_methods=len(M.PROTOCOL_METHODS) + len(also))
              for n in sorted({1, k, len(os.sched_getaffinity(0))})}
     plan = plans[k]
     if as_json:
@@ -80,7 +83,8 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     P.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
         f"(steps: env steps trained; level: compile level, - default; compile, train and eval: work summed over "
-        f"workers; wall: elapsed; the grids are {', '.join(M.PROTOCOL_OUTER)})")
+        f"workers; wall: elapsed; the grids are "
+        f"{', '.join(st.stage.removesuffix(' grid') for st in plan.stages if st.stage.endswith(' grid'))})")
     others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
     if others:
         P.data(f"on this machine, {others}")

@@ -278,6 +278,20 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
     return summary
 
 
+def with_methods(names: Sequence[str]) -> tuple[str, ...]:
+    """``pipeline --with``: the opt-in outer methods whose grids and finals the pipeline runs after
+    the protocol's, each once, in the order given; UsageError naming the allowed ones."""
+    allowed = [m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS]
+    out: list[str] = []
+    for name in names:
+        if name not in allowed:
+            raise UsageError(f"--with {name!r} is not allowed; allowed: {' | '.join(allowed) or 'none registered'} "
+                             "(an opt-in method's grid and finals; the protocol's run anyway)")
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
                      chunk: str | int | None) -> tuple[int, int, int]:
     """(trials, freeze_at, seeds) of ``pipeline`` (and ``plan``): the preset's defaults where not
@@ -300,8 +314,10 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
              seeds: int | None, chunk: str | int | None, seed: int, sets: Sequence[str], view: P.View,
              max_failures: int | None = None, with_zero: bool = False, workers: str = "1",
              prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none",
-             show: bool = True) -> dict:
+             show: bool = True, also: Sequence[str] = ()) -> dict:
     """baseline -> the protocol's grids (the paper's three) -> finals; every stage resumes from what storage holds.
+    ``also`` (``--with``): opt-in outer methods whose grids run after the protocol's, and whose
+    finals run with theirs.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Ends with a
     summary on stdout (``as_json``: ``pipeline_document`` as one JSON document; nothing unless
     ``show``), and returns it."""
@@ -310,9 +326,10 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     options = _sweep_options(task, preset, seed, sets, max_failures, pruner)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
+    also = with_methods(also)
     work = None if chosen or yes else (lambda st: budget.for_tuning(
         st, f"pipeline --task {task}", task, preset, dict(options.sets), trials, grids=True, seeds=seeds,
-        chunk=chunk, workers=parse_workers(workers), with_zero=with_zero))
+        chunk=chunk, workers=parse_workers(workers), with_zero=with_zero, extra=also))
     stages: dict[str, dict] = {}
     with P.data_to_stderr(as_json), \
             _storage(storage, f"pipeline --task {task}", workers, prefetch, work, show) as (st, worker, ex):
@@ -321,7 +338,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
             study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
             stages["baseline"] = study_summary(st, study)
             stages["baseline"]["new"] = stages["baseline"]["complete"] - before
-        for method in M.PROTOCOL_GRIDS:  # the paper's grids; the opt-in methods run with `grid METHOD`
+        for method in (*M.PROTOCOL_GRIDS, *also):  # the paper's grids, then the opt-in ones asked for
             with _display(f"{task}/{method} grid points", view) as on:
                 before = _complete(st, sweeps.study_name(task, method))
                 study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,
@@ -329,7 +346,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
                 stages[method] = study_summary(st, study)
                 stages[method]["new"] = stages[method]["complete"] - before
         with _display(f"{task} finals", view) as on:
-            methods = sweeps.methods_arg("all")
+            methods = [*sweeps.methods_arg("all"), *also]
             added = sweeps.run_final(st, task, methods, seeds, trials, preset, progress=on,
                                      worker=worker, executor=ex,
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)

@@ -146,14 +146,15 @@ def _devices(cal: Calibration) -> int:
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
                   freeze_at: int, final_seeds: int, chunk: int | None, workers: int,
                   with_zero: bool = False, cores: int = 1, level: str = "auto",
-                  grids: tuple[str, ...] | None = None) -> PipelinePlan:
+                  grids: tuple[str, ...] | None = None, final_methods: int = FINAL_METHODS) -> PipelinePlan:
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
     (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
     ``chunk`` None (auto): one point on a CPU, else the grid points whose agents fit a worker's
     devices, by the calibration's bytes per agent and device budget (``sweeper.stages.grids.fitting_units``).
     ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.execution.levels``).
     ``grids``: the grid stages to price (None: the pipeline's, the protocol's; ``grid outer-adam``
-    prices its own, which the pipeline does not run)."""
+    prices its own; ``pipeline --with`` adds the opt-in ones). ``final_methods``: the methods whose
+    finals are trained (the protocol's, and ``--with``'s)."""
     timesteps = preset.timesteps_for(task)
     cpu = cal.device.startswith("cpu")
     speedup = float(cores) if workers == 1 and cpu else 1.0
@@ -180,9 +181,9 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
         points = len(M.GRIDS[method].points(preset.grid_stride, with_zero))
         sizes = [S.SEEDS_PER_TRIAL * n for n in _split(points, chunk, workers)]
         jobs.append((f"{method} grid", sizes, f"{points} points x {S.SEEDS_PER_TRIAL} seeds"))
-    agents = FINAL_METHODS * final_seeds
+    agents = final_methods * final_seeds
     jobs.append(("finals", _split(agents, chunk * S.SEEDS_PER_TRIAL, workers),  # as many agents as a grid chunk
-                 f"{FINAL_METHODS} methods x {final_seeds} seeds"))
+                 f"{final_methods} methods x {final_seeds} seeds"))
     for name, sizes, note in jobs:
         new = set(sizes) - seen
         seen |= new

@@ -357,6 +357,8 @@ def test_progress_of_a_sweep_goes_to_stderr_only_when_asked(fake_sweeps, tmp_pat
     (lambda url: sw.final("cartpole", seeds=0, storage=url), ["final", "--task", "cartpole", "--seeds", "0"]),
     (lambda url: sw.pipeline("cartpole", preset="smoke", trials=3, freeze_at=5, storage=url),
      ["pipeline", "--task", "cartpole", "--preset", "smoke", "--trials", "3", "--freeze-at", "5"]),
+    (lambda url: sw.pipeline("cartpole", preset="smoke", also=["outer-lr"], storage=url),
+     ["pipeline", "--task", "cartpole", "--preset", "smoke", "--with", "outer-lr"]),
 ])
 def test_bad_sweep_arguments_raise_the_clis_message_and_write_nothing(fake_sweeps, tmp_path, call, cli_args):
     url = f"sqlite:///{tmp_path / 'never.db'}"
@@ -393,3 +395,18 @@ def test_each_sweep_commands_json_is_what_the_api_returns(fake_sweeps, tmp_path)
         code, out = invoke(*args, "--storage", there, "--quiet", "--json")
         assert code == 0, out
         assert _json_of(out) == json.loads(json.dumps(ours)), args[0]  # the same summary, as JSON
+
+
+def test_a_pipeline_with_an_opt_in_method_runs_its_grid_and_finals_too(fake_sweeps, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    args = dict(preset="smoke", trials=3, freeze_at=2, seeds=2, overrides=TINY, storage=url)
+    doc = sw.pipeline("cartpole", also="outer-rmsprop", **args)
+    stages = doc["stages"]
+    assert list(stages) == ["baseline", "outer-lr", "outer-nesterov", "biased-init", "outer-rmsprop", "finals"]
+    assert (stages["outer-rmsprop"]["complete"], stages["outer-rmsprop"]["target"]) == (70, 70)
+    assert stages["finals"]["methods"]["outer-rmsprop"]["stored"] == 2
+    finals = sw.runs(url, phase="final", method="outer-rmsprop")
+    best = stages["outer-rmsprop"]["best_params"]
+    assert len(finals) == 2 and all(h["rmsprop_lr"] == best["rmsprop_lr"] for h in finals.hyperparameters)
+    plain = sw.pipeline("cartpole", **args)  # without it: the protocol alone, all done
+    assert "outer-rmsprop" not in plain["stages"] and all(r["added"] == 0 for r in plain["stages"]["finals"]["methods"].values())

@@ -431,3 +431,16 @@ def test_on_a_terminal_it_asks(fake, monkeypatch, tmp_path):
     assert _trials(url) == 0
     code, _, err = _run(*args, input="y\n")
     assert code == 0 and _trials(url) == 2, err
+
+
+def test_a_pipeline_with_an_opt_in_method_prices_its_grid_and_finals_too(tmp_path):
+    from sweeper.commands import budget
+    from sweeper.state.storage import open_storage
+
+    with open_storage(f"sqlite:///{tmp_path / 's.db'}") as st:
+        plain = budget.for_tuning(st, "pipeline --task cartpole", "cartpole", "paper", {}, 10, grids=True, seeds=2)
+        more = budget.for_tuning(st, "pipeline --task cartpole", "cartpole", "paper", {}, 10, grids=True, seeds=2,
+                                 extra=("outer-adam",))
+    assert [m for m, _ in plain.left.grids] == ["outer-lr", "outer-nesterov", "biased-init"]
+    assert more.left.grids == (*plain.left.grids, ("outer-adam", 1.0))
+    assert (plain.left.finals, more.left.finals) == (1.0, 1.25)  # 5 methods' finals, of the protocol's 4

@@ -118,6 +118,13 @@ def _seed_cache(monkeypatch, tmp_path, task, sets):
     return path
 
 
+def test_with_prices_an_opt_in_grid_and_its_finals():
+    plan = _paper(grids=("outer-lr", "outer-nesterov", "biased-init", "outer-adam"), final_methods=5)
+    assert [s.stage for s in plan.stages] == ["baseline", "outer-lr grid", "outer-nesterov grid", "biased-init grid",
+                                              "outer-adam grid", "finals"]
+    assert [s.agents for s in plan.stages] == [2400, 160, 360, 400, 360, 320]  # outer-adam 10 x 9 points; 5 x 64
+
+
 def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     _seed_cache(monkeypatch, tmp_path, "breakout", FIXED)
     monkeypatch.setattr(C, "_measure", lambda task, sets: pytest.fail("the cached calibration was not used"))
@@ -131,6 +138,11 @@ def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     assert d["wall_seconds_by_workers"]["2"] == d["wall_seconds"] and set(d["wall_seconds_by_workers"]) >= {"1", "2"}
     code, out = cli("plan", "--task", "breakout", "--preset", "quick", *sets)
     assert code == 0 and "estimated wall time with --workers 1" in out and "biased-init" in out
+    code, out = cli("plan", "--task", "breakout", "--preset", "quick", "--json", "--with", "outer-rmsprop", *sets)
+    assert code == 0, out
+    d = json.loads(out)
+    assert [s["stage"] for s in d["stages"]][-2:] == ["outer-rmsprop grid", "finals"]
+    assert [s["agents"] for s in d["stages"]][-2:] == [4 * 4, 5 * 4]  # 2 x 2 points at stride 5; 5 methods x 4
 
 
 def test_calibration_measures_once_and_is_cached(monkeypatch, tmp_path):
@@ -158,7 +170,8 @@ def test_plan_bad_input_exit_2_one_line(cli, monkeypatch, tmp_path):
     for args in (["--task", "pong"], ["--task", "breakout", "--preset", "huge"],
                  ["--task", "breakout", "--workers", "0"], ["--task", "breakout", "--trials", "0"],
                  ["--task", "breakout", "--trials", "3", "--freeze-at", "4"], ["--task", "breakout", "--chunk", "0"],
-                 ["--task", "breakout", "--set", "gamma=2"]):
+                 ["--task", "breakout", "--set", "gamma=2"], ["--task", "breakout", "--with", "outer-lr"],
+                 ["--task", "breakout", "--with", "baseline"]):
         code, msg = cli("plan", *args)
         assert code == 2, (args, msg)
         assert len(msg.strip().splitlines()) == 1, msg
