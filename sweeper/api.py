@@ -359,7 +359,8 @@ def pipeline(
 ) -> dict:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
     resuming from what ``storage`` holds; ``also`` (``--with``): opt-in outer methods whose grids
-    run after the protocol's and whose finals run with theirs, e.g. ``("outer-adam",)``. trials / freeze_at / seeds: the preset's where None (quick
+    run after the protocol's, and co-optimisations after those, whose finals run with theirs, e.g.
+    ``("outer-adam", "coopt-outer-lr")``. trials / freeze_at / seeds: the preset's where None (quick
     and demo: 3 / 3 / 4; paper and smoke: the paper's 600 / 500 / 64). Returns ``pipeline --json``'s
     document: ``task``, ``preset``, ``storage`` (its label), ``trials``, ``freeze_at`` and
     ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""

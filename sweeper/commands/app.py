@@ -56,8 +56,9 @@ PRUNER_HELP = ("stop bad trials early at an evaluation (Optuna's MedianPruner or
 SUMMARY_JSON_HELP = ("end with the summary as one JSON document on stdout (the study's counts, new trials, best value, "
                      "trial and parameters; the finals' seeds and per method agents added and stored, mean final return), "
                      "no summary line")
-WITH_HELP = ("also an opt-in outer method's grid, after the protocol's, and its finals with theirs (repeatable): "
-             + " | ".join(m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS))
+WITH_HELP = ("also an opt-in outer method's grid (after the protocol's) or a co-optimisation (then, toward the "
+             "baseline's --trials), and its finals with theirs; repeatable: "
+             + " | ".join([m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS] + [f"coopt-{m}" for m in M.OUTER_METHODS]))
 YES_HELP = ("start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
             "terminal such a run is refused without --yes)")
 

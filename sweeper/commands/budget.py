@@ -166,16 +166,19 @@ def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str
                grids: bool = False, seeds: int = 1, chunk: int | None = None, workers: int = 1,
                with_zero: bool = False, method: str = "baseline", extra: Sequence[str] = ()) -> Work | None:
     """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too, and those
-    of the opt-in methods in ``extra``: ``--with``) at the default ``preset``; None where the
+    of ``extra``: ``--with``'s opt-in grids and co-optimisations) at the default ``preset``; None where the
     stored baseline study has another preset (the stage refuses that itself, with its own
     message). ``method``: the TPE study priced, ``coopt-M`` for ``coopt M`` (its trials cost what
     the baseline's do)."""
     stored, _ = _baseline_preset(st, task)
     if stored is not None and stored != preset:
         return None
-    left = Left(trials=_trials_left(st, task, trials, method))
+    # a co-optimisation's trials (``extra``'s coopt-M) cost what the baseline's do
+    tuning = [method, *(m for m in extra if m not in M.GRIDS)]
+    left = Left(trials=sum(_trials_left(st, task, trials, m) for m in tuning))
     if grids:
-        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra)),
+        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra)
+                                         if m in M.GRIDS),
                        finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds))
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 

@@ -48,7 +48,9 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
                               chunk=chunk, workers=n, with_zero=with_zero,
                               cores=len(os.sched_getaffinity(0)), level=levels.setting(),
-                              grids=(*M.PROTOCOL_GRIDS, *also), final_methods=len(M.PROTOCOL_METHODS) + len(also))
+                              grids=(*M.PROTOCOL_GRIDS, *(m for m in also if m in M.GRIDS)),
+                              coopts=tuple(m for m in also if m not in M.GRIDS),
+                              final_methods=len(M.PROTOCOL_METHODS) + len(also))
              for n in sorted({1, k, len(os.sched_getaffinity(0))})}
     plan = plans[k]
     if as_json:

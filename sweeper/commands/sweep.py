@@ -15,6 +15,7 @@ from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
+from studies.coopt import base_of as coopt_base
 from sweeper.stages.coopt import coopt_method
 from sweeper.config import check_sets, get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
@@ -279,17 +280,24 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
 
 
 def with_methods(names: Sequence[str]) -> tuple[str, ...]:
-    """``pipeline --with``: the opt-in outer methods whose grids and finals the pipeline runs after
-    the protocol's, each once, in the order given; UsageError naming the allowed ones."""
-    allowed = [m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS]
+    """``pipeline --with``: what the pipeline runs beside the protocol, each once, in the order
+    given: opt-in outer methods (their grids after the protocol's) and co-optimised variants
+    ``coopt-METHOD`` (their TPE studies after the grids, toward the baseline's target); the
+    finals of all of them with the protocol's. UsageError naming the allowed ones."""
+    allowed = [m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS] + [coopt_method(m) for m in M.OUTER_METHODS]
     out: list[str] = []
     for name in names:
         if name not in allowed:
-            raise UsageError(f"--with {name!r} is not allowed; allowed: {' | '.join(allowed) or 'none registered'} "
-                             "(an opt-in method's grid and finals; the protocol's run anyway)")
+            raise UsageError(f"--with {name!r} is not allowed; allowed: {' | '.join(allowed)} (an opt-in method's "
+                             "grid, or a co-optimisation, and its finals; the protocol's run anyway)")
         if name not in out:
             out.append(name)
     return tuple(out)
+
+
+def _split_with(also: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``with_methods`` output as (grid methods, co-optimised variants)."""
+    return [m for m in also if m in M.GRIDS], [m for m in also if m not in M.GRIDS]
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
@@ -316,8 +324,9 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
              prefetch: bool | None = None, yes: bool = False, as_json: bool = False, pruner: str = "none",
              show: bool = True, also: Sequence[str] = ()) -> dict:
     """baseline -> the protocol's grids (the paper's three) -> finals; every stage resumes from what storage holds.
-    ``also`` (``--with``): opt-in outer methods whose grids run after the protocol's, and whose
-    finals run with theirs.
+    ``also`` (``--with``, ``with_methods``): opt-in outer methods whose grids run after the
+    protocol's and co-optimisations (``coopt-METHOD``) after those, their finals with the
+    protocol's.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Ends with a
     summary on stdout (``as_json``: ``pipeline_document`` as one JSON document; nothing unless
     ``show``), and returns it."""
@@ -327,6 +336,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
     also = with_methods(also)
+    extra_grids, coopts = _split_with(also)
     work = None if chosen or yes else (lambda st: budget.for_tuning(
         st, f"pipeline --task {task}", task, preset, dict(options.sets), trials, grids=True, seeds=seeds,
         chunk=chunk, workers=parse_workers(workers), with_zero=with_zero, extra=also))
@@ -338,15 +348,21 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
             study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
             stages["baseline"] = study_summary(st, study)
             stages["baseline"]["new"] = stages["baseline"]["complete"] - before
-        for method in (*M.PROTOCOL_GRIDS, *also):  # the paper's grids, then the opt-in ones asked for
+        for method in (*M.PROTOCOL_GRIDS, *extra_grids):  # the paper's grids, then the opt-in ones asked for
             with _display(f"{task}/{method} grid points", view) as on:
                 before = _complete(st, sweeps.study_name(task, method))
                 study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,
                                         worker, ex)
                 stages[method] = study_summary(st, study)
                 stages[method]["new"] = stages[method]["complete"] - before
+        for name in coopts:  # co-optimisations: the baseline's protocol and target on {task}/coopt-M
+            with _display(f"{task}/{name} trials", view) as on:
+                before = _complete(st, sweeps.study_name(task, name))
+                study = sweeps.run_coopt(st, task, coopt_base(name), trials, options, on, worker, ex)
+                stages[name] = study_summary(st, study)
+                stages[name]["new"] = stages[name]["complete"] - before
         with _display(f"{task} finals", view) as on:
-            methods = [*sweeps.methods_arg("all"), *also]
+            methods = [*sweeps.methods_arg("all"), *extra_grids, *coopts]  # in the stages' order
             added = sweeps.run_final(st, task, methods, seeds, trials, preset, progress=on,
                                      worker=worker, executor=ex,
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
@@ -374,6 +390,6 @@ def print_pipeline(doc: dict) -> None:
            f"storage {P.shown(doc['storage'])}")
     for method, s in doc["stages"].items():
         if method != "finals":
-            P.data("  " + _study_line(s, "trials" if method == "baseline" else "points"))
+            P.data("  " + _study_line(s, "points" if method in M.GRIDS else "trials"))
     for text in _finals_lines(doc["task"], doc["stages"]["finals"]):
         P.data("  " + text)

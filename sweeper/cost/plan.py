@@ -146,15 +146,17 @@ def _devices(cal: Calibration) -> int:
 def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibration, *, trials: int,
                   freeze_at: int, final_seeds: int, chunk: int | None, workers: int,
                   with_zero: bool = False, cores: int = 1, level: str = "auto",
-                  grids: tuple[str, ...] | None = None, final_methods: int = FINAL_METHODS) -> PipelinePlan:
+                  grids: tuple[str, ...] | None = None, final_methods: int = FINAL_METHODS,
+                  coopts: tuple[str, ...] = ()) -> PipelinePlan:
     """The stages of ``sweeper pipeline --task task`` on ``workers`` workers, priced by ``cal``
     (a one-core CPU calibration: a single worker on ``cores`` cores is that many times faster).
     ``chunk`` None (auto): one point on a CPU, else the grid points whose agents fit a worker's
     devices, by the calibration's bytes per agent and device budget (``sweeper.stages.grids.fitting_units``).
     ``level``: the ``SWEEPER_COMPILE_LEVEL`` the sweep will run with (``sweeper.execution.levels``).
     ``grids``: the grid stages to price (None: the pipeline's, the protocol's; ``grid outer-adam``
-    prices its own; ``pipeline --with`` adds the opt-in ones). ``final_methods``: the methods whose
-    finals are trained (the protocol's, and ``--with``'s)."""
+    prices its own; ``pipeline --with`` adds the opt-in ones). ``coopts``: co-optimisation studies
+    (``--with coopt-M``), each ``trials`` TPE trials priced as the baseline's, after the grids.
+    ``final_methods``: the methods whose finals are trained (the protocol's, and ``--with``'s)."""
     timesteps = preset.timesteps_for(task)
     cpu = cal.device.startswith("cpu")
     speedup = float(cores) if workers == 1 and cpu else 1.0
@@ -185,6 +187,12 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
     jobs.append(("finals", _split(agents, chunk * S.SEEDS_PER_TRIAL, workers),  # as many agents as a grid chunk
                  f"{final_methods} methods x {final_seeds} seeds"))
     for name, sizes, note in jobs:
+        if name == "finals":
+            for study in coopts:  # TPE as the baseline's: with fixed shapes its one program is compiled already
+                stages.append(_stage(study, [S.SEEDS_PER_TRIAL] * trials, 0 if fixed else trials,
+                                     0 if fixed else math.ceil(trials / workers), timesteps, preset, cal, workers,
+                                     "co-optimisation: TPE as the baseline's, base and outer hyperparameters together",
+                                     speedup, level, program_steps=None if fixed else S.SEEDS_PER_TRIAL * timesteps))
         new = set(sizes) - seen
         seen |= new
         stages.append(_stage(name, sizes, len(new), min(len(new), math.ceil(len(sizes) / workers)), timesteps,

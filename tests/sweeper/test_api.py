@@ -410,3 +410,15 @@ def test_a_pipeline_with_an_opt_in_method_runs_its_grid_and_finals_too(fake_swee
     assert len(finals) == 2 and all(h["rmsprop_lr"] == best["rmsprop_lr"] for h in finals.hyperparameters)
     plain = sw.pipeline("cartpole", **args)  # without it: the protocol alone, all done
     assert "outer-rmsprop" not in plain["stages"] and all(r["added"] == 0 for r in plain["stages"]["finals"]["methods"].values())
+
+
+def test_a_pipeline_with_a_co_optimisation_runs_its_study_and_finals_too(fake_sweeps, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    doc = sw.pipeline("cartpole", preset="smoke", trials=3, freeze_at=2, seeds=2, overrides=TINY, storage=url,
+                      also=("coopt-outer-lr",))
+    stages = doc["stages"]
+    assert list(stages)[-2:] == ["coopt-outer-lr", "finals"]
+    assert (stages["coopt-outer-lr"]["study"], stages["coopt-outer-lr"]["complete"]) == ("cartpole/coopt-outer-lr", 3)
+    assert stages["finals"]["methods"]["coopt-outer-lr"]["stored"] == 2
+    finals = sw.runs(url, phase="final", method="coopt-outer-lr")
+    assert len(finals) == 2 and len({h["outer_lr"] for h in finals.hyperparameters}) == 1

@@ -444,3 +444,7 @@ def test_a_pipeline_with_an_opt_in_method_prices_its_grid_and_finals_too(tmp_pat
     assert [m for m, _ in plain.left.grids] == ["outer-lr", "outer-nesterov", "biased-init"]
     assert more.left.grids == (*plain.left.grids, ("outer-adam", 1.0))
     assert (plain.left.finals, more.left.finals) == (1.0, 1.25)  # 5 methods' finals, of the protocol's 4
+    with open_storage(f"sqlite:///{tmp_path / 's.db'}") as st:
+        co = budget.for_tuning(st, "pipeline --task cartpole", "cartpole", "paper", {}, 10, grids=True, seeds=2,
+                               extra=("coopt-outer-lr",))
+    assert co.left.trials == 2 * plain.left.trials == 20 and co.left.grids == plain.left.grids  # TPE twice

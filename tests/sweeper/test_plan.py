@@ -123,6 +123,13 @@ def test_with_prices_an_opt_in_grid_and_its_finals():
     assert [s.stage for s in plan.stages] == ["baseline", "outer-lr grid", "outer-nesterov grid", "biased-init grid",
                                               "outer-adam grid", "finals"]
     assert [s.agents for s in plan.stages] == [2400, 160, 360, 400, 360, 320]  # outer-adam 10 x 9 points; 5 x 64
+    co = _paper(coopts=("coopt-outer-lr",), final_methods=5)
+    assert [s.stage for s in co.stages][-2:] == ["coopt-outer-lr", "finals"]
+    by = {s.stage: s for s in co.stages}
+    assert by["coopt-outer-lr"].agents == 2400 and by["coopt-outer-lr"].programs == by["baseline"].programs == 600
+    assert by["coopt-outer-lr"].wall_seconds == pytest.approx(by["baseline"].wall_seconds)
+    fixed = {s.stage: s for s in _paper(sets=FIXED, coopts=("coopt-outer-lr",)).stages}
+    assert fixed["coopt-outer-lr"].programs == 0  # the baseline's one program, compiled already
 
 
 def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
