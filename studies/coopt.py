@@ -45,6 +45,18 @@ def names() -> tuple[str, ...]:
     return tuple(name(m) for m in M.OUTER_METHODS)
 
 
+def pipeline_extras() -> tuple[str, ...]:
+    """What ``sweeper pipeline --with`` may run beside the protocol: the opt-in outer methods (a
+    grid of their own outside the protocol's), then every co-optimised variant."""
+    return (*(m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS), *names())
+
+
+def split_extras(extras: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``extras`` (of ``pipeline_extras``) as (the grid methods, the co-optimised variants), each
+    in the order given."""
+    return (tuple(m for m in extras if base_of(m) is None), tuple(m for m in extras if base_of(m) is not None))
+
+
 def run_methods() -> tuple[str, ...]:
     """Every method a run may carry: the registry's, then the co-optimised variants."""
     return (*M.METHODS, *names())

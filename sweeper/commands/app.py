@@ -8,6 +8,7 @@ from typing import List, Optional
 
 import typer
 
+from studies import coopt as C
 from studies import methods as M
 
 from db.storage import StorageError, describe_error, mask_password
@@ -58,7 +59,7 @@ SUMMARY_JSON_HELP = ("end with the summary as one JSON document on stdout (the s
                      "no summary line")
 WITH_HELP = ("also an opt-in outer method's grid (after the protocol's) or a co-optimisation (then, toward the "
              "baseline's --trials), and its finals with theirs; repeatable: "
-             + " | ".join([m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS] + [f"coopt-{m}" for m in M.OUTER_METHODS]))
+             + " | ".join(C.pipeline_extras()))
 YES_HELP = ("start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
             "terminal such a run is refused without --yes)")
 

@@ -23,6 +23,7 @@ from typing import Any, Sequence
 
 import typer
 
+from studies import coopt as C
 from studies import methods as M
 from studies.formatting import duration
 from sweeper.commands import console as P
@@ -173,12 +174,11 @@ def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str
     stored, _ = _baseline_preset(st, task)
     if stored is not None and stored != preset:
         return None
-    # a co-optimisation's trials (``extra``'s coopt-M) cost what the baseline's do
-    tuning = [method, *(m for m in extra if m not in M.GRIDS)]
-    left = Left(trials=sum(_trials_left(st, task, trials, m) for m in tuning))
+    extra_grids, coopts = C.split_extras(extra)
+    # a co-optimisation's trials cost what the baseline's do
+    left = Left(trials=sum(_trials_left(st, task, trials, m) for m in (method, *coopts)))
     if grids:
-        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra)
-                                         if m in M.GRIDS),
+        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra_grids)),
                        finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds))
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 

@@ -11,6 +11,7 @@ from sweeper.execution import levels
 from sweeper.commands import console as P
 from sweeper.cost.calibration import calibration_for
 from sweeper.config import get_preset, get_task, parse_sets
+from studies import coopt as C
 from studies import methods as M
 from studies.formatting import duration
 from sweeper.execution.chunks import parse_chunk
@@ -37,6 +38,7 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     fixed = parse_sets(sets, t)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     also = with_methods(also)
+    extra_grids, coopts = C.split_extras(also)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
@@ -48,8 +50,7 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
                               chunk=chunk, workers=n, with_zero=with_zero,
                               cores=len(os.sched_getaffinity(0)), level=levels.setting(),
-                              grids=(*M.PROTOCOL_GRIDS, *(m for m in also if m in M.GRIDS)),
-                              coopts=tuple(m for m in also if m not in M.GRIDS),
+                              grids=(*M.PROTOCOL_GRIDS, *extra_grids), coopts=coopts,
                               final_methods=len(M.PROTOCOL_METHODS) + len(also))
              for n in sorted({1, k, len(os.sched_getaffinity(0))})}
     plan = plans[k]

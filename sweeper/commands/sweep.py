@@ -7,15 +7,15 @@ first prices its remaining work (``sweeper.commands.budget``)."""
 from __future__ import annotations
 
 import contextlib
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+from studies import coopt as C
 from studies import methods as M
 from studies import search_space as S
 from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
-from studies.coopt import base_of as coopt_base
 from sweeper.stages.coopt import coopt_method
 from sweeper.config import check_sets, get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
@@ -115,17 +115,17 @@ def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool |
             yield st, worker, executor
 
 
-def study_summary(st: Storage, study, new: int | None = None) -> dict:
+def study_summary(st: Storage, study, before: int | None = None) -> dict:
     """What a baseline or grid study holds: ``study``, ``complete`` / ``target`` trials (a grid's
-    target: its points), ``failed``, ``new`` (COMPLETE trials this command added; None: not
-    counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
+    target: its points), ``failed``, ``new`` (COMPLETE trials added since there were ``before``;
+    None: not counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
     trial) and ``best_params`` (its Optuna parameters). Read by counts and the best trial alone
     (``sweeps.overview``), through an outage (``outlast``): the stage's work is stored by then,
     and a restart must not turn it into exit 1."""
-    return outlast(f"summarising {study.study_name}", lambda: _study_summary(st, study, new))
+    return outlast(f"summarising {study.study_name}", lambda: _study_summary(st, study, before))
 
 
-def _study_summary(st: Storage, study, new: int | None) -> dict:
+def _study_summary(st: Storage, study, before: int | None) -> dict:
     seen = sweeps.overview(st, study)
     complete, best = seen.counts.get("COMPLETE", 0), seen.best
     try:
@@ -133,7 +133,8 @@ def _study_summary(st: Storage, study, new: int | None) -> dict:
     except (TypeError, ValueError):
         target = complete
     return {"study": study.study_name, "complete": complete, "target": target,
-            "failed": seen.counts.get("FAIL", 0), "pruned": seen.counts.get("PRUNED", 0), "new": new,
+            "failed": seen.counts.get("FAIL", 0), "pruned": seen.counts.get("PRUNED", 0),
+            "new": None if before is None else complete - before,
             "best_value": None if best is None else best.value, "best_trial": None if best is None else best.number,
             "best_params": {} if best is None else dict(best.params)}
 
@@ -145,6 +146,13 @@ def _complete(st: Storage, name: str) -> int:
         return 0 if study is None else sweeps.complete_count(st, study)
 
     return outlast(f"counting {name}'s trials", count)
+
+
+def _counted(st: Storage, name: str, run: Callable[[], Any]) -> dict:
+    """Run the stage of study ``name`` (``run`` returns its study): its ``study_summary``, ``new``
+    counting the COMPLETE trials (or points) it added."""
+    before = _complete(st, name)
+    return study_summary(st, run(), before)
 
 
 def finals_summary(st: Storage, task: str, methods: Sequence[str], seeds: int, added: dict[str, int]) -> dict:
@@ -173,14 +181,15 @@ def _study_line(s: dict, unit: str = "trials") -> str:
     return f"{P.shown(s['study'])}: {s['complete']}/{s['target']} complete {unit}{new}{pruned}{best}"
 
 
-def _shown(summary: dict, show: bool, unit: str = "trials", as_json: bool = False) -> dict:
-    """``summary`` (``study_summary``'s), printed on stdout when ``show``: its line, or with
-    ``as_json`` the summary as one JSON document."""
+def _shown(doc: dict, show: bool, as_json: bool, lines: Callable[[dict], Iterable[str]]) -> dict:
+    """A command's summary ``doc``, printed on stdout when ``show``: its ``lines``, or with
+    ``as_json`` as one JSON document; returned."""
     if show and as_json:
-        P.document(summary)
+        P.document(doc)
     elif show:
-        P.data(_study_line(summary, unit))
-    return summary
+        for text in lines(doc):
+            P.data(text)
+    return doc
 
 
 def _finals_lines(task: str, f: dict) -> list[str]:
@@ -208,10 +217,9 @@ def baseline(task: str, trials: int, storage: str | None, preset: str | None, se
     with P.data_to_stderr(as_json), \
             _storage(storage, f"baseline --task {task}", workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
-        before = _complete(st, sweeps.study_name(task, "baseline"))
-        study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-        s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show, as_json=as_json)
+        s = _counted(st, sweeps.study_name(task, "baseline"),
+                     lambda: sweeps.run_baseline(st, task, trials, options, on, worker, ex))
+    return _shown(s, show, as_json, lambda d: [_study_line(d)])
 
 
 def coopt(method: str, task: str, trials: int, storage: str | None, preset: str | None, seed: int, sets: Sequence[str],
@@ -229,10 +237,9 @@ def coopt(method: str, task: str, trials: int, storage: str | None, preset: str 
     with P.data_to_stderr(as_json), \
             _storage(storage, command, workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/{name} trials", view) as on:
-        before = _complete(st, sweeps.study_name(task, name))
-        study = sweeps.run_coopt(st, task, method, trials, options, on, worker, ex)
-        s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show, as_json=as_json)
+        s = _counted(st, sweeps.study_name(task, name),
+                     lambda: sweeps.run_coopt(st, task, method, trials, options, on, worker, ex))
+    return _shown(s, show, as_json, lambda d: [_study_line(d)])
 
 
 def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: str | None, chunk: str | int | None,
@@ -248,10 +255,9 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
     with P.data_to_stderr(as_json), \
             _storage(storage, f"grid {method} --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
-        before = _complete(st, sweeps.study_name(task, method))
-        study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex)
-        s = study_summary(st, study)
-    return _shown({**s, "new": s["complete"] - before}, show, "points", as_json)
+        s = _counted(st, sweeps.study_name(task, method),
+                     lambda: sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex))
+    return _shown(s, show, as_json, lambda d: [_study_line(d, "points")])
 
 
 def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
@@ -271,12 +277,7 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
             _display(f"{task} finals", view) as on:
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
         summary = finals_summary(st, task, methods, seeds, added)
-    if show and as_json:
-        P.document(summary)
-    elif show:
-        for text in _finals_lines(task, summary):
-            P.data(text)
-    return summary
+    return _shown(summary, show, as_json, lambda d: _finals_lines(task, d))
 
 
 def with_methods(names: Sequence[str]) -> tuple[str, ...]:
@@ -284,7 +285,7 @@ def with_methods(names: Sequence[str]) -> tuple[str, ...]:
     given: opt-in outer methods (their grids after the protocol's) and co-optimised variants
     ``coopt-METHOD`` (their TPE studies after the grids, toward the baseline's target); the
     finals of all of them with the protocol's. UsageError naming the allowed ones."""
-    allowed = [m for m in M.GRIDS if m not in M.PROTOCOL_GRIDS] + [coopt_method(m) for m in M.OUTER_METHODS]
+    allowed = C.pipeline_extras()
     out: list[str] = []
     for name in names:
         if name not in allowed:
@@ -293,11 +294,6 @@ def with_methods(names: Sequence[str]) -> tuple[str, ...]:
         if name not in out:
             out.append(name)
     return tuple(out)
-
-
-def _split_with(also: Sequence[str]) -> tuple[list[str], list[str]]:
-    """``with_methods`` output as (grid methods, co-optimised variants)."""
-    return [m for m in also if m in M.GRIDS], [m for m in also if m not in M.GRIDS]
 
 
 def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, seeds: int | None,
@@ -336,7 +332,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
     also = with_methods(also)
-    extra_grids, coopts = _split_with(also)
+    extra_grids, coopts = C.split_extras(also)
     work = None if chosen or yes else (lambda st: budget.for_tuning(
         st, f"pipeline --task {task}", task, preset, dict(options.sets), trials, grids=True, seeds=seeds,
         chunk=chunk, workers=parse_workers(workers), with_zero=with_zero, extra=also))
@@ -344,23 +340,16 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     with P.data_to_stderr(as_json), \
             _storage(storage, f"pipeline --task {task}", workers, prefetch, work, show) as (st, worker, ex):
         with _display(f"{task}/baseline trials", view) as on:
-            before = _complete(st, sweeps.study_name(task, "baseline"))
-            study = sweeps.run_baseline(st, task, trials, options, on, worker, ex)
-            stages["baseline"] = study_summary(st, study)
-            stages["baseline"]["new"] = stages["baseline"]["complete"] - before
+            stages["baseline"] = _counted(st, sweeps.study_name(task, "baseline"),
+                                          lambda: sweeps.run_baseline(st, task, trials, options, on, worker, ex))
         for method in (*M.PROTOCOL_GRIDS, *extra_grids):  # the paper's grids, then the opt-in ones asked for
             with _display(f"{task}/{method} grid points", view) as on:
-                before = _complete(st, sweeps.study_name(task, method))
-                study = sweeps.run_grid(st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on,
-                                        worker, ex)
-                stages[method] = study_summary(st, study)
-                stages[method]["new"] = stages[method]["complete"] - before
+                stages[method] = _counted(st, sweeps.study_name(task, method), lambda: sweeps.run_grid(
+                    st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex))
         for name in coopts:  # co-optimisations: the baseline's protocol and target on {task}/coopt-M
             with _display(f"{task}/{name} trials", view) as on:
-                before = _complete(st, sweeps.study_name(task, name))
-                study = sweeps.run_coopt(st, task, coopt_base(name), trials, options, on, worker, ex)
-                stages[name] = study_summary(st, study)
-                stages[name]["new"] = stages[name]["complete"] - before
+                stages[name] = _counted(st, sweeps.study_name(task, name), lambda: sweeps.run_coopt(
+                    st, task, C.base_of(name), trials, options, on, worker, ex))
         with _display(f"{task} finals", view) as on:
             methods = [*sweeps.methods_arg("all"), *extra_grids, *coopts]  # in the stages' order
             added = sweeps.run_final(st, task, methods, seeds, trials, preset, progress=on,
@@ -368,11 +357,7 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
                                      chunk=None if chunk is None else chunk * S.SEEDS_PER_TRIAL)
             stages["finals"] = finals_summary(st, task, methods, seeds, added)
         doc = pipeline_document(task, preset, st.results.label, trials, freeze_at, stages)
-    if show and as_json:
-        P.document(doc)
-    elif show:
-        print_pipeline(doc)
-    return doc
+    return _shown(doc, show, as_json, pipeline_lines)
 
 
 def pipeline_document(task: str, preset: str, storage: str, trials: int, freeze_at: int, stages: dict) -> dict:
@@ -384,12 +369,12 @@ def pipeline_document(task: str, preset: str, storage: str, trials: int, freeze_
             "stages": stages}
 
 
-def print_pipeline(doc: dict) -> None:
+def pipeline_lines(doc: dict) -> Iterator[str]:
     """The readable summary: one line per tuning study, then the finals per method."""
-    P.data(f"{doc['task']}: pipeline complete (preset {doc['preset']}, freeze at {doc['freeze_at']}); "
+    yield (f"{doc['task']}: pipeline complete (preset {doc['preset']}, freeze at {doc['freeze_at']}); "
            f"storage {P.shown(doc['storage'])}")
     for method, s in doc["stages"].items():
         if method != "finals":
-            P.data("  " + _study_line(s, "points" if method in M.GRIDS else "trials"))
+            yield "  " + _study_line(s, "points" if method in M.GRIDS else "trials")
     for text in _finals_lines(doc["task"], doc["stages"]["finals"]):
-        P.data("  " + text)
+        yield "  " + text
