@@ -27,6 +27,7 @@ class HParams(NamedTuple):
     max_grad_norm: jax.Array
     reward_scale: jax.Array
     ent_coef: jax.Array
+    vf_coef: jax.Array  # the value loss's weight (agents.static.StaticConfig.optimizer says where it acts)
     outer_lr: jax.Array
     outer_momentum: jax.Array
     bias_lr: jax.Array

@@ -1,13 +1,23 @@
-"""Separate actor and critic MLPs (SiLU), as in the paper's library.
+"""Separate actor and critic MLPs, with the activation and initialisation as recorded options.
 
-Initialisation follows the common PPO practice of the paper's library: orthogonal weights with
-gain sqrt(2) in the torso, 0.01 for the policy output and 1.0 for the value output; zero biases.
-The orthogonal matrices are jax's, computed without LAPACK (``agents.orthogonal`` says why).
+``activation`` (``StaticConfig.activation``): the hidden layers' nonlinearity, 'relu', 'silu' (the
+paper's library from 2024-04 to 2025-04) or 'tanh' (PureJaxRL's default).
+
+``kernel_init`` and ``bias_init`` (``StaticConfig``):
+
+* kernel 'orthogonal': the common PPO practice of the paper's library (Stoix's MLP torso and
+  heads) and PureJaxRL: orthogonal weights with gain sqrt(2) in the torso, 0.01 for the policy
+  output and 1.0 for the value output. The matrices are jax's, computed without LAPACK
+  (``agents.orthogonal`` says why).
+* kernel 'lecun_normal': flax's ``nn.Dense`` default, a truncated normal of variance 1 / fan_in on
+  every layer, outputs included (no gains): gymnax-blines' PPO.
+* bias 'zeros': flax's default. Bias 'uniform': uniform in [0, 0.05), flax's
+  ``nn.initializers.uniform(0.05)`` on every layer, as gymnax-blines' PPO.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import flax.linen as nn
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
@@ -16,20 +26,47 @@ import jax.numpy as jnp
 
 from agents.orthogonal import orthogonal
 
+ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {"relu": nn.relu, "silu": nn.silu, "tanh": jnp.tanh}
+KERNEL_INITS = ("orthogonal", "lecun_normal")
+BIAS_INITS = ("zeros", "uniform")
+UNIFORM_BIAS_SCALE = 0.05  # gymnax-blines' ``default_mlp_init(scale=0.05)``
+
+
+def _kernel_init(kind: str, gain: float):
+    if kind == "orthogonal":
+        return orthogonal(gain)
+    if kind == "lecun_normal":
+        return nn.initializers.lecun_normal()
+    raise ValueError(f"kernel_init {kind!r} is not allowed; allowed: {', '.join(KERNEL_INITS)}")
+
+
+def _bias_init(kind: str):
+    if kind == "zeros":
+        return nn.initializers.zeros_init()
+    if kind == "uniform":
+        return nn.initializers.uniform(UNIFORM_BIAS_SCALE)
+    raise ValueError(f"bias_init {kind!r} is not allowed; allowed: {', '.join(BIAS_INITS)}")
+
 
 class MLP(nn.Module):
-    """``len(hidden)`` SiLU layers, then a linear output of ``out_size`` with ``out_gain``."""
+    """``len(hidden)`` layers of ``activation``, then a linear output of ``out_size``; ``out_gain``
+    is the output layer's orthogonal gain (unused by the other kernel initialisations)."""
 
     hidden: Sequence[int]
     out_size: int
     out_gain: float
+    activation: str = "silu"
+    kernel_init: str = "orthogonal"
+    bias_init: str = "zeros"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
+        act = ACTIVATIONS[self.activation]
+        bias = _bias_init(self.bias_init)
         for width in self.hidden:
-            x = nn.Dense(width, kernel_init=orthogonal(jnp.sqrt(2.0)))(x)
-            x = nn.silu(x)
-        return nn.Dense(self.out_size, kernel_init=orthogonal(self.out_gain))(x)
+            x = nn.Dense(width, kernel_init=_kernel_init(self.kernel_init, jnp.sqrt(2.0)), bias_init=bias)(x)
+            x = act(x)
+        return nn.Dense(self.out_size, kernel_init=_kernel_init(self.kernel_init, self.out_gain), bias_init=bias)(x)
 
 
 class ActorCritic(NamedTuple):
@@ -39,6 +76,11 @@ class ActorCritic(NamedTuple):
     critic: dict
 
 
-def make_networks(hidden: Sequence[int], out_size: int) -> tuple[MLP, MLP]:
-    """Actor MLP with ``out_size`` outputs and a scalar critic MLP."""
-    return MLP(tuple(hidden), out_size, 0.01), MLP(tuple(hidden), 1, 1.0)
+def make_networks(hidden: Sequence[int], out_size: int, activation: str = "silu", kernel_init: str = "orthogonal",
+                  bias_init: str = "zeros") -> tuple[MLP, MLP]:
+    """Actor MLP with ``out_size`` outputs (orthogonal gain 0.01) and a scalar critic MLP (gain 1.0)."""
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"activation {activation!r} is not allowed; allowed: {', '.join(ACTIVATIONS)}")
+    _kernel_init(kernel_init, 1.0), _bias_init(bias_init)  # refuse unknown names here, not at trace time
+    options = dict(activation=activation, kernel_init=kernel_init, bias_init=bias_init)
+    return MLP(tuple(hidden), out_size, 0.01, **options), MLP(tuple(hidden), 1, 1.0, **options)

@@ -6,7 +6,11 @@ from dataclasses import dataclass
 
 
 ADV_NORMS = ("batch", "minibatch", "off")
-LR_SCHEDULES = ("iteration", "update")
+LR_SCHEDULES = ("iteration", "update", "constant")
+ACTIVATIONS = ("relu", "silu", "tanh")
+KERNEL_INITS = ("orthogonal", "lecun_normal")
+BIAS_INITS = ("zeros", "uniform")
+OPTIMIZERS = ("separate", "joint")
 
 
 @dataclass(frozen=True)
@@ -27,7 +31,15 @@ class StaticConfig:
       (std + 1e-8); 'off' leaves them as GAE gives them.
     lr_schedule: 'iteration' anneals the learning rates as lr * (1 - k / trained_iterations)
       through the updates of iteration k (k = 0, 1, ...; the paper's library); 'update' as
-      lr * (1 - u / total_updates) at update u.
+      lr * (1 - u / total_updates) at update u; 'constant' keeps them at lr (gymnax-blines, rejax).
+    activation, kernel_init, bias_init: the MLPs' nonlinearity and initialisation
+      (``agents.networks``).
+    optimizer: 'separate' gives the actor and the critic an Adam each, each clipping its own
+      gradient's global norm at max_grad_norm (the paper's library); 'joint' is one optimizer over
+      both networks (gymnax-blines, PureJaxRL): the gradient of actor loss + vf_coef x value loss,
+      clipped by the global norm over both networks, then Adam. Adam is per coordinate, so the two
+      differ only in the clipping and in vf_coef's scale (under 'separate', vf_coef scales the
+      critic's gradient alone, which moves only its clipping and Adam's eps).
     tanh_log_prob, tanh_entropy: how a continuous (tanh-squashed Gaussian) policy's log-probability
       and entropy bonus are computed (``agents.distributions.TanhGaussianHead``); discrete tasks
       ignore them.
@@ -47,12 +59,17 @@ class StaticConfig:
     lr_schedule: str = "iteration"
     tanh_log_prob: str = "exact"
     tanh_entropy: str = "gaussian"
+    activation: str = "silu"
+    kernel_init: str = "orthogonal"
+    bias_init: str = "zeros"
+    optimizer: str = "separate"
 
     def __post_init__(self) -> None:
-        if self.adv_norm not in ADV_NORMS:
-            raise ValueError(f"adv_norm {self.adv_norm!r} is not allowed; allowed: {', '.join(ADV_NORMS)}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"lr_schedule {self.lr_schedule!r} is not allowed; allowed: {', '.join(LR_SCHEDULES)}")
+        for name, allowed in (("adv_norm", ADV_NORMS), ("lr_schedule", LR_SCHEDULES), ("activation", ACTIVATIONS),
+                              ("kernel_init", KERNEL_INITS), ("bias_init", BIAS_INITS), ("optimizer", OPTIMIZERS)):
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ValueError(f"{name} {value!r} is not allowed; allowed: {', '.join(allowed)}")
 
     @property
     def batch_size(self) -> int:

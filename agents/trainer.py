@@ -115,6 +115,19 @@ def _tx(max_grad_norm: jax.Array) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.scale_by_adam(eps=1e-5))
 
 
+def _joint_updates(a_grad, c_grad, a_opt, c_opt, max_grad_norm: jax.Array):
+    """One optimizer over both networks (``optimizer='joint'``): the actor's and critic's gradients
+    clipped together by their global norm over both, then Adam. The states keep ``_tx``'s structure
+    (an Adam per network is the same as one over both: Adam is per coordinate, with one count), so
+    the clip is the only coupling. Returns (actor updates, critic updates, actor state, critic state)."""
+    scale = jnp.minimum(1.0, max_grad_norm / optax.global_norm((a_grad, c_grad)))
+    a_grad, c_grad = jax.tree.map(lambda g: g * scale, (a_grad, c_grad))
+    adam = optax.scale_by_adam(eps=1e-5)
+    a_upd, a_adam = adam.update(a_grad, a_opt[1])
+    c_upd, c_adam = adam.update(c_grad, c_opt[1])
+    return a_upd, c_upd, (a_opt[0], a_adam), (c_opt[0], c_adam)
+
+
 def _all_finite(tree: Any) -> jax.Array:
     leaves = jax.tree.leaves(tree)
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
@@ -122,8 +135,10 @@ def _all_finite(tree: Any) -> jax.Array:
 
 def lr_fraction(static: StaticConfig, iteration: jax.Array, update: jax.Array) -> jax.Array:
     """The annealed share of the learning rates, float32 []: 1 - k / trained_iterations through
-    iteration k (``lr_schedule='iteration'``), or 1 - u / total_updates at update u counted over
-    the whole run (``'update'``). ``iteration`` and ``update`` are int32 [], from 0."""
+    iteration k (``lr_schedule='iteration'``), 1 - u / total_updates at update u counted over
+    the whole run (``'update'``), or 1 (``'constant'``). ``iteration`` and ``update`` are int32 [], from 0."""
+    if static.lr_schedule == "constant":
+        return jnp.ones((), jnp.float32)
     if static.lr_schedule == "update":
         return 1.0 - update.astype(jnp.float32) / static.total_updates
     return 1.0 - iteration.astype(jnp.float32) / static.trained_iterations
@@ -133,7 +148,8 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
     """Build the pure per-agent functions for ``env`` and ``static`` (see module docstring)."""
     head = _head(env, static)
     sampled_entropy = isinstance(head, TanhGaussianHead) and head.entropy_mode == "sampled"
-    actor_net, critic_net = make_networks(static.hidden, head.out_size)
+    actor_net, critic_net = make_networks(static.hidden, head.out_size, static.activation, static.kernel_init,
+                                          static.bias_init)
     n_env, t_len = static.num_envs, static.rollout_length
     n_mb, mb_size = static.minibatches, static.minibatch_size
     obs_dim = env.obs_shape
@@ -218,8 +234,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         return loss - hp.ent_coef * entropy, (entropy, info["approx_kl"])
 
     def critic_loss(critic_params, mb: Transition, targets, hp: HParams):
+        """vf_coef x the clipped value loss, and the loss itself (the metric)."""
         loss, _ = losses.clipped_value_loss(value_fn(critic_params, mb.obs), mb.value, targets, hp.clip_eps)
-        return loss
+        return hp.vf_coef * loss, loss
 
     def iteration(state: TrainState, _) -> tuple[TrainState, Metrics]:
         hp = state.hp
@@ -257,9 +274,12 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
                 frac = lr_fraction(static, state.iteration, count)
                 (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv,
                                                                                              hp, k_ent)
-                c_loss, c_grad = jax.value_and_grad(critic_loss)(params.critic, mb, mb_targets, hp)
-                a_upd, a_opt = tx.update(a_grad, a_opt)
-                c_upd, c_opt = tx.update(c_grad, c_opt)
+                (_, c_loss), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(params.critic, mb, mb_targets, hp)
+                if static.optimizer == "joint":
+                    a_upd, c_upd, a_opt, c_opt = _joint_updates(a_grad, c_grad, a_opt, c_opt, hp.max_grad_norm)
+                else:
+                    a_upd, a_opt = tx.update(a_grad, a_opt)
+                    c_upd, c_opt = tx.update(c_grad, c_opt)
                 actor = optax.apply_updates(params.actor, jax.tree.map(lambda u: -hp.actor_lr * frac * u, a_upd))
                 critic = optax.apply_updates(params.critic, jax.tree.map(lambda u: -hp.critic_lr * frac * u, c_upd))
                 return (ActorCritic(actor, critic), a_opt, c_opt, count + 1), Metrics(a_loss, c_loss, ent, kl)

@@ -115,6 +115,10 @@ HPARAMS: tuple[HParamSpec, ...] = (
     _float("max_grad_norm", 0.5, 0.0, 1000.0, "global-norm gradient clipping (paper sweep: 0.1..5)", low_open=True),
     _float("reward_scale", 1.0, 0.0, 10000.0, "training rewards are multiplied by this (paper sweep: 0.1..100)", low_open=True),
     _float("ent_coef", 0.001, 0.0, 1.0, "entropy bonus coefficient (not swept; the paper's library default 0.001)"),
+    # The paper's library (Stoix ff_ppo, 2024: ``vf_coef: 1.0``) weights the value loss by 1 under its two
+    # optimizers, where the weight moves only the critic's clipping; gymnax-blines' one optimizer uses 0.5.
+    _float("vf_coef", 1.0, 0.0, 100.0, "value-loss coefficient (not swept; the paper's library 1.0; with "
+           "optimizer=separate it moves only the critic's gradient clipping)", low_open=True),
     # --- outer-PPO: traced floats (baseline values: 1, 0, 0, 0; agents/outer.py) ---
     # sigma = 0 is admitted since outer-adam and outer-rmsprop fix it (no SGD step: their normalised
     # step replaces it); a method that searches sigma refuses 0 (studies.methods.outer_values).
@@ -185,9 +189,28 @@ HPARAMS: tuple[HParamSpec, ...] = (
     # rate once per iteration, lr * (1 - k / iterations) through iteration k's updates; this trainer lowered
     # it at every minibatch update, lr * (1 - u / updates), until 2026-12 (at most 1/iterations lower).
     HParamSpec("lr_schedule", "choice", True, "iteration",
-               "linear annealing to 0 in steps of one iteration (as the paper's library) | of one update "
-               "(this trainer before 2026-12)",
-               choices=("iteration", "update")),
+               "learning rates: iteration (linear annealing to 0 in steps of one iteration, as the paper's "
+               "library) | update (in steps of one update, this trainer before 2026-12) | constant (no "
+               "annealing, as gymnax-blines and rejax)",
+               choices=("iteration", "update", "constant")),
+    # The network and the optimizer (issue 32: gymnax-blines' PPO learns breakout where this trainer, at
+    # its hyperparameters, plateaued; benchmarks/README.md, "Breakout against gymnax-blines"). agents/networks.py
+    # and agents/static.py say what each value does.
+    HParamSpec("activation", "choice", True, "silu",
+               "hidden-layer nonlinearity of actor and critic: relu | silu (the paper's library, 2024-04 to "
+               "2025-04; this trainer before 2026-12) | tanh",
+               choices=("relu", "silu", "tanh")),
+    HParamSpec("kernel_init", "choice", True, "orthogonal",
+               "weights at init: orthogonal (gain sqrt 2 in the torso, 0.01 policy, 1.0 value; the paper's "
+               "library) | lecun_normal (flax's default, as gymnax-blines)",
+               choices=("orthogonal", "lecun_normal")),
+    HParamSpec("bias_init", "choice", True, "zeros",
+               "biases at init: zeros (the paper's library) | uniform (in [0, 0.05), as gymnax-blines)",
+               choices=("zeros", "uniform")),
+    HParamSpec("optimizer", "choice", True, "separate",
+               "separate (an Adam per network, each clipping its own gradient; the paper's library) | joint "
+               "(one optimizer: actor loss + vf_coef x value loss, clipped over both networks; gymnax-blines)",
+               choices=("separate", "joint")),
 )
 
 BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
@@ -195,7 +218,8 @@ BY_NAME: dict[str, HParamSpec] = {h.name: h for h in HPARAMS}
 # Settings added after configurations were first recorded, with the value that reproduces how an
 # agent recorded without them was trained (the trainer before the setting existed): a stored
 # configuration that lacks one of them means this value (``with_legacy``).
-LEGACY: dict[str, Any] = {"adv_norm": "minibatch", "lr_schedule": "update"}
+LEGACY: dict[str, Any] = {"adv_norm": "minibatch", "lr_schedule": "update", "activation": "silu",
+                          "kernel_init": "orthogonal", "bias_init": "zeros", "optimizer": "separate", "vf_coef": 1.0}
 
 # Outer hyperparameters added after configurations were first recorded (the adaptive outer
 # optimizers and the reset): a stored configuration that lacks them was trained with the rule

@@ -73,7 +73,8 @@ def static_of(cfg: RunConfig) -> StaticConfig:
         num_evals=cfg.preset.num_evals, eval_episodes=cfg.preset.eval_episodes,
         final_eval_episodes=cfg.preset.final_eval_episodes, num_layers=v["num_layers"], hidden_size=v["hidden_size"],
         adv_norm=v["adv_norm"], lr_schedule=v["lr_schedule"], tanh_log_prob=v.get("tanh_log_prob", "exact"),
-        tanh_entropy=v.get("tanh_entropy", "gaussian"),
+        tanh_entropy=v.get("tanh_entropy", "gaussian"), activation=v["activation"], kernel_init=v["kernel_init"],
+        bias_init=v["bias_init"], optimizer=v["optimizer"],
     )
 
 

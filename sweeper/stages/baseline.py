@@ -124,16 +124,18 @@ class BaselineStage:
         self._pruned: set[int] = set()  # trials whose watch said stop (told PRUNED when their job ends)
 
     def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
-        """A study whose trials were trained before the trainer options of ``H.LEGACY`` existed
-        (no ``trainer`` record) goes on training its new trials as those were trained."""
-        if existing is None or "trainer" in existing.user_attrs or not existing.get_trials(deepcopy=False):
+        """A study whose trials were trained before some trainer options of ``H.LEGACY`` existed (no
+        ``trainer`` record, or one without them) goes on training its new trials as those were trained."""
+        if existing is None or not existing.get_trials(deepcopy=False):
             return
-        clash = {k: v for k, v in self.fixed.items() if k in H.LEGACY and v != H.LEGACY[k]}
+        recorded = existing.user_attrs.get("trainer", {})
+        predates = {k: v for k, v in H.LEGACY.items() if k not in recorded}
+        clash = {k: v for k, v in self.fixed.items() if k in predates and v != predates[k]}
         if clash:
             k, v = next(iter(clash.items()))
-            raise UsageError(f"study {existing.study_name!r} was trained with {k}={H.LEGACY[k]} (it predates the "
+            raise UsageError(f"study {existing.study_name!r} was trained with {k}={predates[k]} (it predates the "
                              f"setting), not {v}; use another --storage or leave {k} unset")
-        for k, v in H.LEGACY.items():
+        for k, v in predates.items():
             self.fixed.setdefault(k, v)
 
     # -- counts -----------------------------------------------------------------------------

@@ -139,11 +139,20 @@ def recorded_tpe_args(study: optuna.Study | None) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- studies
+# Study records that gain keys when a setting is added (the baseline's ``trainer``: studies.hparams.LEGACY)
+GROWING_RECORDS = ("trainer",)
+
+
 def _check_attrs(study: optuna.Study, expected: dict) -> None:
+    """A recorded attribute must equal the expected one; a record of ``GROWING_RECORDS`` only on the
+    keys it holds: it predates the others (``grown_records``)."""
     attrs = study.user_attrs
     expected = json.loads(json.dumps(expected))  # compare as stored (tuples become lists)
     for key, value in expected.items():
-        if key in attrs and attrs[key] != value:
+        stored = attrs.get(key)
+        if key in GROWING_RECORDS and isinstance(stored, dict) and isinstance(value, dict):
+            value = {k: v for k, v in value.items() if k in stored}
+        if key in attrs and stored != value:
             raise UsageError(
                 f"study {study.study_name!r} exists with {key}={attrs[key]!r}, not {value!r}; "
                 f"use another --storage or the study's own {key}"
@@ -172,7 +181,17 @@ def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler
         for key, value in {**attrs, "uuid": None}.items():
             if key not in study.user_attrs:
                 study.set_user_attr(key, uuid.uuid4().hex if key == "uuid" else value)
+        for key, value in grown_records(study.user_attrs, attrs).items():
+            study.set_user_attr(key, value)
     return study
+
+
+def grown_records(stored: dict, attrs: dict) -> dict:
+    """The dict-valued ``attrs`` that add keys to a stored record of the same name (settings added
+    since it was written, with the values its trials were trained with), to be recorded whole."""
+    attrs = json.loads(json.dumps(attrs))
+    return {k: {**stored[k], **v} for k, v in attrs.items() if k in GROWING_RECORDS
+            and isinstance(v, dict) and isinstance(stored.get(k), dict) and set(v) - set(stored[k])}
 
 
 _LOADED: weakref.WeakKeyDictionary[Any, dict[str, optuna.Study]] = weakref.WeakKeyDictionary()

@@ -13,7 +13,7 @@ from studies.hparams import BASELINE_OUTER
 pytestmark = pytest.mark.xdist_group("agents-run")
 
 BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
-            reward_scale=1.0, ent_coef=0.001, **BASELINE_OUTER)
+            reward_scale=1.0, ent_coef=0.001, vf_coef=1.0, **BASELINE_OUTER)
 
 
 def static(hidden: int = 8) -> StaticConfig:

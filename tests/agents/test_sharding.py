@@ -20,7 +20,7 @@ from studies.hparams import BASELINE_OUTER
 static = StaticConfig(num_envs=4, rollout_length=8, num_epochs=2, num_minibatches=2, total_timesteps=4 * 8 * 6,
                       num_evals=3, eval_episodes=4, final_eval_episodes=8, num_layers=1, hidden_size=8)
 base = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5, reward_scale=1.0,
-            ent_coef=0.001, **BASELINE_OUTER)
+            ent_coef=0.001, vf_coef=1.0, **BASELINE_OUTER)
 rows = [dict(base), dict(base, outer_lr=1.5), dict(base, actor_lr=3e-3)]  # 3 agents: padded to 4 on 2 devices
 result = train_batch("cartpole", static, rows, [1, 2, 3])
 sharding = agent_sharding()

@@ -23,7 +23,7 @@ TINY = StaticConfig(
     num_evals=3, eval_episodes=4, final_eval_episodes=8, num_layers=1, hidden_size=8,
 )
 BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
-            reward_scale=1.0, ent_coef=0.001, **BASELINE_OUTER)  # outer_lr 1, every other outer value 0 or inert
+            reward_scale=1.0, ent_coef=0.001, vf_coef=1.0, **BASELINE_OUTER)  # outer_lr 1, every other outer value 0 or inert
 
 
 @functools.lru_cache(maxsize=None)
@@ -92,6 +92,51 @@ def test_each_trainer_option_changes_the_result(change):
     assert params_digest(state.params) != params_digest(legacy.params)
 
 
+# issue 32's options: each moves the result away from the trainer as it was (vf_coef under 'separate'
+# too: TINY's gradients exceed max_grad_norm 0.5, so the critic's clipping binds)
+@pytest.mark.parametrize("change", [dict(activation="relu"), dict(activation="tanh"), dict(kernel_init="lecun_normal"),
+                                    dict(bias_init="uniform"), dict(optimizer="joint"), dict(lr_schedule="constant")],
+                         ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
+def test_each_network_and_optimizer_option_changes_the_result(change):
+    before = dataclasses.replace(TINY, activation="silu", kernel_init="orthogonal", bias_init="zeros",
+                                 optimizer="separate")
+    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(before, **change))
+    kept, _, _, _ = run(old_rows(), [3, 4], before)
+    assert params_digest(state.params) != params_digest(kept.params)
+
+
+@pytest.mark.parametrize("optimizer, max_grad_norm", [("joint", 0.5), ("separate", 1000.0)])
+def test_the_value_coefficient_changes_the_result(optimizer, max_grad_norm):
+    # under 'joint' through the clip over both networks; under 'separate' (where Adam is invariant to
+    # the gradient's scale but for its eps, and so is a clip that binds) through Adam's eps
+    static = dataclasses.replace(TINY, optimizer=optimizer)
+    base = dict(BASE, max_grad_norm=max_grad_norm)
+    state, _, _, _ = run([base, dict(base, vf_coef=0.3)], [3, 3], static)
+    assert not all(np.array_equal(a, b) for a, b in zip(leaves(state.params, 0), leaves(state.params, 1)))
+
+
+def test_the_joint_optimizer_is_one_clipped_adam_over_both_networks():
+    from agents.trainer import _joint_updates, _tx
+
+    k = jax.random.split(jax.random.PRNGKey(0), 4)
+    actor = {"w": jax.random.normal(k[0], (5, 3)), "b": jax.random.normal(k[1], (3,))}
+    critic = {"w": jax.random.normal(k[2], (5, 1)), "b": jax.random.normal(k[3], (1,))}
+    one = _tx(jnp.float32(0.5))
+    both = {"actor": actor, "critic": critic}
+    state, a_opt, c_opt = one.init(both), one.init(actor), one.init(critic)
+    for step in range(3):  # the Adam moments and count carry over the steps
+        grads = jax.tree.map(lambda x: (step + 1.0) * jnp.sin(x + step), both)
+        upd, state = one.update(grads, state)
+        a_upd, c_upd, a_opt, c_opt = _joint_updates(grads["actor"], grads["critic"], a_opt, c_opt, jnp.float32(0.5))
+        for ours, ref in ((a_upd, upd["actor"]), (c_upd, upd["critic"])):
+            for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(ref)):
+                np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-7)
+    # clipping by the norm over both networks, not each network's own: the separate ones differ
+    sep, _ = one.update(grads["actor"], one.init(actor))
+    joint, _, _, _ = _joint_updates(grads["actor"], grads["critic"], one.init(actor), one.init(critic), jnp.float32(0.5))
+    assert not np.allclose(np.asarray(sep["w"]), np.asarray(joint["w"]))
+
+
 def test_defaults_are_the_libraries_batch_standardisation_and_per_iteration_annealing():
     assert (TINY.adv_norm, TINY.lr_schedule) == ("batch", "iteration")
     with pytest.raises(ValueError, match="allowed: batch, minibatch, off"):
@@ -102,9 +147,11 @@ def test_lr_fraction_per_iteration_and_per_update():
     # TINY: 6 iterations of 2 epochs x 2 minibatches = 24 updates
     it = dataclasses.replace(TINY, lr_schedule="iteration")
     up = dataclasses.replace(TINY, lr_schedule="update")
+    constant = dataclasses.replace(TINY, lr_schedule="constant")
     for k, u in [(0, 0), (0, 3), (1, 4), (1, 7), (5, 23)]:
         assert float(lr_fraction(it, jnp.int32(k), jnp.int32(u))) == pytest.approx(1 - k / 6)
         assert float(lr_fraction(up, jnp.int32(k), jnp.int32(u))) == pytest.approx(1 - u / 24)
+        assert float(lr_fraction(constant, jnp.int32(k), jnp.int32(u))) == 1.0
 
 
 def test_budget_rounding():

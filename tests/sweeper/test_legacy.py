@@ -56,9 +56,42 @@ def test_a_new_study_records_the_current_trainer(cli, fake, tmp_path):
                                "--storage", url, "--quiet"))
     assert code == 0, out
     study = optuna.load_study(study_name="cartpole/baseline", storage=url)
-    assert study.user_attrs["trainer"] == {"adv_norm": "batch", "lr_schedule": "iteration"}
-    assert all(hp["adv_norm"] == "batch" and hp["lr_schedule"] == "iteration"
-               for hp in hyperparameters(url, "cartpole/baseline"))
+    today = {k: H.spec(k).default for k in H.LEGACY}
+    assert study.user_attrs["trainer"] == today
+    assert today["adv_norm"] == "batch" and today["lr_schedule"] == "iteration"
+    assert all({k: hp[k] for k in H.LEGACY} == today for hp in hyperparameters(url, "cartpole/baseline"))
+
+
+# the network and optimizer options (issue 32) came after the trainer record: a study recorded with
+# adv_norm and lr_schedule alone predates them
+NETWORK_OPTIONS = ("activation", "kernel_init", "bias_init", "optimizer", "vf_coef")
+
+
+def test_a_study_recorded_before_the_network_options_goes_on_with_the_old_network(cli, fake, tmp_path):
+    path = tmp_path / "old.db"
+    url = f"sqlite:///{path}"
+    smoke = ("--task", "cartpole", "--preset", "smoke", "--storage", url, "--quiet")
+    code, out = cli(*with_sets("baseline", "--trials", "2", *smoke))
+    assert code == 0, out
+    _drop_names(path, NETWORK_OPTIONS)
+    con = sqlite3.connect(path)
+    with con:
+        con.execute("UPDATE study_user_attributes SET value_json = ? WHERE key = 'trainer'",
+                    (json.dumps({"adv_norm": "batch", "lr_schedule": "iteration"}),))
+    con.close()
+    legacy = {k: H.LEGACY[k] for k in NETWORK_OPTIONS}
+    code, out = cli(*with_sets("baseline", "--trials", "3", *smoke, "--set", "activation=tanh"))
+    assert code == 2 and f"activation={legacy['activation']}" in out and "predates the setting" in out
+    code, out = cli(*with_sets("baseline", "--trials", "3", *smoke))
+    assert code == 0, out
+    study = optuna.load_study(study_name="cartpole/baseline", storage=url)
+    # the record grows by the values its trials were trained with; what it held stays
+    assert study.user_attrs["trainer"] == {"adv_norm": "batch", "lr_schedule": "iteration", **legacy}
+    new = [t for t in study.get_trials() if t.number == 2][0]
+    assert {k: new.user_attrs["hyperparameters"][k] for k in NETWORK_OPTIONS} == legacy
+    code, out = cli(*with_sets("baseline", "--trials", "4", *smoke))  # and resumes again with the grown record
+    assert code == 0, out
+    assert len(optuna.load_study(study_name="cartpole/baseline", storage=url).get_trials()) == 4
 
 
 def test_a_legacy_study_goes_on_with_the_legacy_trainer(cli, fake, tmp_path):

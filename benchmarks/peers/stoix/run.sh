@@ -12,7 +12,7 @@
 # $STOIX_COMMIT (083b6d5, 2024-06-23, the library as the paper used it) into .stoix-src/ at the
 # repo root (ignored by git: the project never holds or imports Stoix's code).
 # Results: $STOIX_OUT (default benchmarks/results/peers/stoix/<task>/): stoix_s<seed>.json (one
-# per seed, stoix_ppo.py), ours.json (sweeper train --out) and <task>.png (compare.py).
+# per seed, stoix_ppo.py), ours.json (sweeper train --out) and <task>.png (../compare.py).
 # CPU cost here (2 cores, one run per core): breakout ~26 min per 2M-step Stoix seed, ~13 min ours.
 set -euo pipefail
 
@@ -64,4 +64,5 @@ else
   "$ROOT/.venv/bin/sweeper" train --task "$TASK" --method baseline --hparams paper --preset paper \
     --timesteps "$STEPS" --seeds "$count" --seed "$first" --no-record --quiet --out "$OUT/ours.json"
 fi
-"$ROOT/.venv/bin/python" "$HERE/compare.py" "$OUT" --task "$TASK" --figure "$OUT/$TASK.png"
+"$ROOT/.venv/bin/python" "$HERE/../compare.py" "$OUT" --task "$TASK" --figure "$OUT/$TASK.png" \
+  --title "$TASK: Stoix ff_ppo and this project, the paper's row"

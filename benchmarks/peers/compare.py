@@ -1,16 +1,18 @@
-"""Side by side: Stoix's ff_ppo (``stoix_ppo.py``) and this project's trainer on one task and row.
+"""Side by side: a peer's PPO (Stoix's ff_ppo, ``stoix/stoix_ppo.py``; gymnax-blines',
+``gymnax_blines/blines_ppo.py``) and this project's trainer on one task.
 
-Reads the peer's runs (``stoix_*.json``, one per seed, written by ``stoix_ppo.py``) and the
-project's runs (``ours*.json``, written by ``sweeper train --out``) from one folder, prints a
-table of evaluation returns by step and the final (absolute) returns, and draws the mean
-evaluation curve of each side (every seed thin, the mean thick) in ``--figure``.
+Reads the peer's runs (one JSON per seed with a ``peer`` key, e.g. ``stoix_s21.json``,
+``blines_s21.json``) and the project's runs (``ours*.json``, written by ``sweeper train --out``)
+from one folder, prints a table of the final (absolute) returns and the last evaluation, and
+draws the evaluation curve of each (every seed thin, the mean thick) in ``--figure``.
 
-    .venv/bin/python benchmarks/peers/stoix/compare.py benchmarks/results/peers/stoix/breakout \
+    .venv/bin/python benchmarks/peers/compare.py benchmarks/results/peers/stoix/breakout \
         --figure benchmarks/results/peers/stoix/breakout.png
 
 A folder may hold several project variants (``ours.json``, ``ours_<variant>.json``; more seeds of
 one as ``ours_s23.json``) and several peer variants (``stoix_s21.json``, ``stoix_<variant>_s21.json``);
-each variant is a curve of its own.
+each variant is a curve of its own. A peer's ``absolute`` is its own final score: Stoix's absolute
+metric, gymnax-blines' last evaluation.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def load(folder: Path) -> dict[str, dict]:
     curves: dict[str, dict] = {}
     for path in sorted(folder.glob("*.json")):
         data = json.loads(path.read_text())
-        if data.get("peer") == "stoix":
+        if "peer" in data:
             variant = re.sub(r"_s\d+$", "", path.stem)  # stoix_s21 -> stoix, stoix_x_s21 -> stoix_x
             peers[variant].append(data)
         elif "eval_returns" in data:
@@ -67,9 +69,12 @@ def main(argv=None) -> None:
     p.add_argument("--task", help="task name (default: the folder's name)")
     p.add_argument("--figure", type=Path)
     p.add_argument("--title", default="")
+    p.add_argument("--only", nargs="*", metavar="LABEL", help="these curves, in this order (default: every one)")
     args = p.parse_args(argv)
     task = args.task or args.folder.name
     curves = load(args.folder)
+    if args.only:
+        curves = {label: curves[label] for label in args.only if label in curves}
     if not curves:
         raise SystemExit(f"error: no runs in {args.folder}")
     print(f"| {task} | seeds | final returns | mean final | normalised | last eval (mean) |")
@@ -89,7 +94,7 @@ def main(argv=None) -> None:
                     label=f"{label} ({len(c['returns'])} seeds, final {np.nanmean(c['finals']):.1f})")
         ax.set_xlabel("environment steps per agent")
         ax.set_ylabel("evaluation return (sampled actions)")
-        ax.set_title(args.title or f"{task}: Stoix ff_ppo and this project, the paper's row")
+        ax.set_title(args.title or f"{task}: the peer and this project")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
