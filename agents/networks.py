@@ -1,7 +1,9 @@
 """Separate actor and critic MLPs, with the activation and initialisation as recorded options.
 
-``activation`` (``StaticConfig.activation``): the hidden layers' nonlinearity, 'relu', 'silu' (the
-paper's library from 2024-04 to 2025-04) or 'tanh' (PureJaxRL's default).
+``activation`` (``StaticConfig.activation``): the hidden layers' nonlinearity, 'relu' (the default:
+gymnax-blines', rejax's best on breakout, the paper's library's before 2024-04 and since 2025-07),
+'silu' (the paper's library from 2024-04 to 2025-04; this trainer before 2026-12) or 'tanh'
+(PureJaxRL's default).
 
 ``kernel_init`` and ``bias_init`` (``StaticConfig``):
 
@@ -55,7 +57,7 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out_size: int
     out_gain: float
-    activation: str = "silu"
+    activation: str = "relu"
     kernel_init: str = "orthogonal"
     bias_init: str = "zeros"
 
@@ -76,7 +78,7 @@ class ActorCritic(NamedTuple):
     critic: dict
 
 
-def make_networks(hidden: Sequence[int], out_size: int, activation: str = "silu", kernel_init: str = "orthogonal",
+def make_networks(hidden: Sequence[int], out_size: int, activation: str = "relu", kernel_init: str = "orthogonal",
                   bias_init: str = "zeros") -> tuple[MLP, MLP]:
     """Actor MLP with ``out_size`` outputs (orthogonal gain 0.01) and a scalar critic MLP (gain 1.0)."""
     if activation not in ACTIVATIONS:

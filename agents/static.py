@@ -59,7 +59,7 @@ class StaticConfig:
     lr_schedule: str = "iteration"
     tanh_log_prob: str = "exact"
     tanh_entropy: str = "gaussian"
-    activation: str = "silu"
+    activation: str = "relu"
     kernel_init: str = "orthogonal"
     bias_init: str = "zeros"
     optimizer: str = "separate"

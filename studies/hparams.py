@@ -146,7 +146,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
                "N-th outer step (0: never, the baseline)", 0, 1_000_000),
     # --- network (static) ---
     _int("num_layers", 2, 1, 16, "hidden layers of the actor and of the critic MLP (task default)"),
-    _int("hidden_size", 256, 1, 8192, "units per hidden layer, SiLU activations (task default)"),
+    _int("hidden_size", 256, 1, 8192, "units per hidden layer (task default; the activation: activation)"),
     # --- environment options (static) ---
     HParamSpec("backend", "choice", True, "spring", "Brax physics backend", choices=("spring", "generalized", "positional", "mjx"), suites=("brax",)),
     # Default false, as the paper's library: Stoix's Jumanji wrapper carried ``action_mask`` in the
@@ -196,9 +196,11 @@ HPARAMS: tuple[HParamSpec, ...] = (
     # The network and the optimizer (issue 32: gymnax-blines' PPO learns breakout where this trainer, at
     # its hyperparameters, plateaued; benchmarks/README.md, "Breakout against gymnax-blines"). agents/networks.py
     # and agents/static.py say what each value does.
-    HParamSpec("activation", "choice", True, "silu",
-               "hidden-layer nonlinearity of actor and critic: relu | silu (the paper's library, 2024-04 to "
-               "2025-04; this trainer before 2026-12) | tanh",
+    # Which one the paper's fork used is not known (its library had silu from 2024-04 to 2025-04, relu
+    # before and after); the evidence decides: relu (benchmarks/README.md, "Breakout against gymnax-blines").
+    HParamSpec("activation", "choice", True, "relu",
+               "hidden-layer nonlinearity of actor and critic: relu (default) | silu (the paper's library, "
+               "2024-04 to 2025-04; this trainer before 2026-12) | tanh",
                choices=("relu", "silu", "tanh")),
     HParamSpec("kernel_init", "choice", True, "orthogonal",
                "weights at init: orthogonal (gain sqrt 2 in the torso, 0.01 policy, 1.0 value; the paper's "

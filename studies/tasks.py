@@ -45,7 +45,7 @@ class TaskSpec:
     source: which adapter builds it: 'gymnax' | 'brax' | 'jumanji'.
     env_id: the id in that library.
     time_limit: episode length in steps at which episodes are truncated (not terminated).
-    num_layers, hidden_size: default MLP for actor and critic (SiLU).
+    num_layers, hidden_size: default MLP for actor and critic (ReLU; ``activation`` in studies.hparams).
     defaults: task-specific overrides of the library hyperparameter defaults.
     """
 

@@ -52,7 +52,8 @@ def parse_args(argv=None):
     p.add_argument("--num-epochs", type=int, default=4)
     p.add_argument("--num-minibatches", type=int, default=8)
     p.add_argument("--hidden", default="256,256", help="hidden layer sizes of actor and critic, comma-separated")
-    p.add_argument("--activation", default="silu", help="a flax.linen activation name (actor and critic)")
+    p.add_argument("--activation", default="relu", help="a flax.linen activation name (actor and critic; relu, as this "
+                   "trainer's default since issue 32)")
     p.add_argument("--eval-freq", type=int, default=0,
                    help="steps between rejax evaluation callbacks; 0 (default) = the whole budget, i.e. one segment")
     p.add_argument("--eval", action="store_true",

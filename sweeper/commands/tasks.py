@@ -72,7 +72,7 @@ def run_tasks(as_json: bool = False) -> None:
     progress.table(table)
     progress.out.print(
         "obs: the observation the network sees; box(D): D continuous actions in [-1, 1]; net: "
-        "layers x width of the actor's and the critic's SiLU MLPs; limit: the time limit in steps.",
+        "layers x width of the actor's and the critic's MLPs (ReLU unless --set activation); limit: the time limit in steps.",
         highlight=False,
     )
     for line in footnotes:

@@ -70,7 +70,11 @@ def leaves(tree, i):
 # suite's XLA flags (tests/conftest.py), compiled as one module (ONE_MODULE): its parameters'
 # SHA-256, evaluation returns and finals, as that commit gives them on this machine (the low bits
 # depend on the CPU and jaxlib: tests/agents/old_trainer.py records or recomputes them).
-LEGACY = dataclasses.replace(TINY, adv_norm="minibatch", lr_schedule="update")
+# The network and optimizer as they were before issue 32 (SiLU, orthogonal, zero biases, an Adam per
+# network): the old trainers below ran them; today's default activation is ReLU.
+BEFORE_32 = dataclasses.replace(TINY, activation="silu", kernel_init="orthogonal", bias_init="zeros",
+                                optimizer="separate")
+LEGACY = dataclasses.replace(BEFORE_32, adv_norm="minibatch", lr_schedule="update")
 
 
 def old_rows():
@@ -98,10 +102,8 @@ def test_each_trainer_option_changes_the_result(change):
                                     dict(bias_init="uniform"), dict(optimizer="joint"), dict(lr_schedule="constant")],
                          ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
 def test_each_network_and_optimizer_option_changes_the_result(change):
-    before = dataclasses.replace(TINY, activation="silu", kernel_init="orthogonal", bias_init="zeros",
-                                 optimizer="separate")
-    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(before, **change))
-    kept, _, _, _ = run(old_rows(), [3, 4], before)
+    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(BEFORE_32, **change))
+    kept, _, _, _ = run(old_rows(), [3, 4], BEFORE_32)
     assert params_digest(state.params) != params_digest(kept.params)
 
 
@@ -139,6 +141,10 @@ def test_the_joint_optimizer_is_one_clipped_adam_over_both_networks():
 
 def test_defaults_are_the_libraries_batch_standardisation_and_per_iteration_annealing():
     assert (TINY.adv_norm, TINY.lr_schedule) == ("batch", "iteration")
+    # and the paper's library's network and optimizer but for the activation, which the evidence chose
+    # (issue 32: benchmarks/README.md, "Breakout against gymnax-blines")
+    assert (TINY.activation, TINY.kernel_init, TINY.bias_init, TINY.optimizer) == ("relu", "orthogonal", "zeros",
+                                                                                  "separate")
     with pytest.raises(ValueError, match="allowed: batch, minibatch, off"):
         dataclasses.replace(TINY, adv_norm="episode")
 
@@ -180,8 +186,8 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
     assert np.all(np.asarray(finals) == np.asarray(finals)[0])
 
 
-# The four methods as this trainer ran them before the adaptive outer optimizers (git 7ccd3b6): TINY,
-# rows baseline, outer-LR 1.5, outer-Nesterov (0.7, 0.5), biased init (0.5, 0.5), seeds 5-8 in one
+# The four methods as this trainer ran them before the adaptive outer optimizers (git 7ccd3b6): TINY
+# with the network of then (BEFORE_32), rows baseline, outer-LR 1.5, outer-Nesterov (0.7, 0.5), biased init (0.5, 0.5), seeds 5-8 in one
 # program, after its 3 segments: each agent's parameters' SHA-256, the evaluation returns and the
 # finals, as that commit gives them on this machine (tests/agents/old_trainer.py), under the test
 # suite's flags as one module (ONE_MODULE) and at XLA's default level (agents.run's level 'default',
@@ -190,7 +196,7 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
 def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(case):
     ref = old_reference(case)
     c = old_trainer.CASES[case]
-    state, evs, _, finals = run(case_rows(c.rows, BASE), list(c.seeds), options=c.options)
+    state, evs, _, finals = run(case_rows(c.rows, BASE), list(c.seeds), BEFORE_32, options=c.options)
     assert tuple(params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)) == ref.digests
     assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
     assert tuple(np.asarray(finals).tolist()) == ref.finals

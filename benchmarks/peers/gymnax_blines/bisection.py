@@ -54,28 +54,10 @@ def _arm(base: dict, source: dict, pieces: tuple[str, ...]) -> dict:
     return {**base, **{k: source[k] for p in pieces for k in PIECES[p]}}
 
 
-MATCHING = HERE / "matching.args"
-
-
-def read_args(path: Path) -> dict:
-    """``--set name=value`` lines (``matching.args``) as {name: value text}."""
-    out = {}
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        flag, _, setting = line.partition(" ")
-        if flag != "--set" or "=" not in setting:
-            raise SystemExit(f"error: {path}: {line!r} is not a '--set name=value' line")
-        name, _, value = setting.partition("=")
-        out[name.strip()] = value.strip()
-    return out
-
-
 def arms() -> dict[str, dict]:
-    """Arm name -> trainer options: forward (ours + pieces, cumulative), match, match less one piece,
-    two pairs; 'defaults' (today's trainer defaults) and 'matching' (``matching.args``, if written)."""
-    out = {"defaults": {}, "ours": dict(OURS)}
+    """Arm name -> trainer options: forward (ours + pieces, cumulative; 'relu' is today's defaults),
+    match (``matching.args``), match less one piece, two pairs."""
+    out = {"ours": dict(OURS)}
     order = tuple(PIECES)
     for i in range(1, len(order) + 1):
         name = "+".join(order[:i]) if i < len(order) else "match"
@@ -84,8 +66,6 @@ def arms() -> dict[str, dict]:
         out[f"match-no-{piece}"] = _arm(BLINES, OURS, (piece,))
     out["ours+relu+init"] = _arm(OURS, BLINES, ("relu", "init"))
     out["ours+relu+joint"] = _arm(OURS, BLINES, ("relu", "joint"))
-    if MATCHING.exists():
-        out["matching"] = read_args(MATCHING)
     return out
 
 
@@ -136,7 +116,7 @@ def figure(folder: Path, path: Path) -> None:
     panels = (("this trainer + gymnax-blines' pieces, one at a time",
                ["ours"] + ["+".join(order[:i]) for i in range(1, len(order))] + ["match", "ours+relu+init",
                                                                                  "ours+relu+joint"]),
-              ("gymnax-blines' pieces less one", ["match"] + [f"match-no-{p}" for p in order] + ["defaults", "matching"]))
+              ("gymnax-blines' pieces less one", ["match"] + [f"match-no-{p}" for p in order]))
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
     for ax, (title, names) in zip(axes, panels):
         if "blines" in curves:

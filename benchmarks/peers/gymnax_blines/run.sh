@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # One command for the gymnax-blines peer: install its venv, get its source (MLGym's packaging of
 # gymnax-blines' PPO for Breakout-MinAtar), train N peer seeds for S steps, train this project's
-# trainer on the same seeds and budget at the peer's hyperparameters (the arm of matching.args, and
-# today's trainer defaults), and draw them side by side. Re-running skips every run whose JSON is
+# trainer on the same seeds and budget at the peer's hyperparameters (as matching.args, at today's
+# defaults, and as before issue 32), and draw them side by side. Re-running skips every run whose JSON is
 # already there.
 #
 #   bash benchmarks/peers/gymnax_blines/run.sh                          # 1M steps, seeds 21-24
@@ -14,7 +14,7 @@
 # $BLINES_COMMIT (9d40c1b, 2025-08-10; the folder is unchanged since MLGym's first commit), into
 # .blines-src/ at the repo root (ignored by git: the project never holds or imports the peer's code).
 # Results: $BLINES_OUT (default benchmarks/results/peers/gymnax_blines/breakout/): blines_s<seed>.json
-# (blines_ppo.py), ours_matching.json and ours_defaults.json (sweeper train --out via bisection.py)
+# (blines_ppo.py), ours_match.json, ours_relu.json, ours_ours.json (sweeper train --out via bisection.py)
 # and breakout.png (../compare.py). The bisection's other arms: bisection.py.
 # CPU cost here (one core each): about 4.5 min per 1M-step peer seed, 9 min per arm of 4 seeds of ours.
 set -euo pipefail
@@ -46,7 +46,9 @@ if [ ! -f "$SRC/policy.py" ]; then
   git clone -q --no-checkout "${BLINES_GIT:-https://github.com/facebookresearch/MLGym.git}" "$CLONE" 2>"$ROOT/.blines-clone.log" \
     || { cat "$ROOT/.blines-clone.log" >&2; echo "run.sh: cloning MLGym failed (set BLINES_GIT to a clone or mirror)" >&2; exit 1; }
   rm -f "$ROOT/.blines-clone.log"
-  git -C "$CLONE" archive "$COMMIT" "$PKG" | tar -x -C "$CLONE"
+  # the package's folder only (a partial mirror may lack objects elsewhere in the tree, which git
+  # archive reports after writing what it has: the check below decides)
+  { git -C "$CLONE" archive "$COMMIT" "$PKG" 2>/dev/null || true; } | tar -x -C "$CLONE"
   [ -f "$SRC/policy.py" ] || { echo "run.sh: MLGym $COMMIT has no $PKG/policy.py" >&2; exit 1; }
   git -C "$CLONE" rev-parse "$COMMIT^{commit}" > "$CLONE/COMMIT"
 fi
@@ -61,8 +63,9 @@ for seed in $SEEDS; do
   rm -f "$OUT/blines_s$seed.log"
 done
 
-"$ROOT/.venv/bin/python" "$HERE/bisection.py" --arms matching defaults --timesteps "$STEPS" --seeds "$count" \
+# match: matching.args (gymnax-blines' PPO as this trainer's options); relu: today's defaults; ours: before issue 32
+"$ROOT/.venv/bin/python" "$HERE/bisection.py" --arms match relu ours --timesteps "$STEPS" --seeds "$count" \
   --seed "$first" --out "$OUT"
 "$ROOT/.venv/bin/python" "$HERE/../compare.py" "$OUT" --task breakout --figure "$OUT/breakout.png" \
-  --only blines ours_matching ours_defaults \
+  --only blines ours_match ours_relu ours_ours \
   --title "breakout: gymnax-blines' PPO and this trainer at its hyperparameters"

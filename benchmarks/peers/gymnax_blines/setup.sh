@@ -49,9 +49,10 @@ fi
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV" || { echo "setup.sh: '$PY -m venv $VENV' failed" >&2; exit 1; }
 : > "$LOG"
 "$VENV/bin/pip" install --disable-pip-version-check -q --upgrade pip >>"$LOG" 2>&1 || fail "pip upgrade failed"
-CONSTRAINTS=()
-[ -f "$FREEZE" ] && CONSTRAINTS=(-c <(grep -v '^#' "$FREEZE"))
-"$VENV/bin/pip" install --disable-pip-version-check -q "${CONSTRAINTS[@]}" "${PINS[@]}" >>"$LOG" 2>&1 \
+CONSTRAINTS="$(mktemp)"
+trap 'rm -f "$CONSTRAINTS"' EXIT
+[ -f "$FREEZE" ] && grep -v '^#' "$FREEZE" > "$CONSTRAINTS"
+"$VENV/bin/pip" install --disable-pip-version-check -q -c "$CONSTRAINTS" "${PINS[@]}" >>"$LOG" 2>&1 \
     || fail "pip install failed"
 installed || fail "installed, but the pinned versions or the imports do not check out"
 if [ ! -f "$FREEZE" ]; then
