@@ -25,12 +25,14 @@ Inputs
     freeze_at: on baseline trials, the ``--freeze-at`` its task's grids were based at, else
     empty); may be empty.
 ``reference_bounds``: optional dict task -> (min, max), the paper's published normalisation bounds
-    (``studies.reference.NORMALISATION_BOUNDS``); without it, bounds are observed.
+    (``studies.reference.NORMALISATION_BOUNDS``); without it, bounds are observed, or with
+    ``fallback_bounds`` published for the tasks without sweep agents.
 
 Missing columns are added empty; empty tables are fine everywhere (``analysis.frames``).
 
 Modules (statistics separate from plotting)
 -------------------------------------------
+finals_kind  which kind of final agents a report shows: tuned or paper-row (never both)
 normalise    per-task min/max bounds and normalised scores; diverged final agents count as 0
 scores       rliable score matrices (num_runs x num_tasks) per suite and method
 stats        aggregates, probability of improvement, profiles, sample efficiency (95% CIs)

@@ -27,6 +27,7 @@ import pandas as pd
 from analysis.frames import coerce_runs, coerce_trials
 from analysis.names import ALL_OUTER, COOPT_METHODS, GRID_AXES, PARAM_SYMBOLS, ordered_methods, ordered_suites
 from studies.coopt import rule_of
+from studies import paper_finals as PF
 from studies.formatting import duration
 from studies.search_space import BASELINE_SPACE, Grid, space_signature
 from studies.versions import versions
@@ -356,17 +357,21 @@ def _frozen_row(task: str, base: dict | None, grids: dict[str, dict]) -> dict[st
 
 
 def _final_rows(task: str, runs: pd.DataFrame, studies: dict[str, dict]) -> list[dict[str, str]]:
+    """Per method, its finals' configuration, from the study of the kind of finals ``runs`` hold
+    (``{task}/{method}``, or ``{task}/{method}@paper`` for paper-row finals: ``studies.paper_finals``)."""
     finals = runs[runs["phase"] == "final"]
+    paper = bool(finals["study_name"].map(PF.is_paper_study).any())
+    name = (lambda m: PF.study_name(task, m)) if paper else (lambda m: f"{task}/{m}")  # noqa: E731
     rows = []
     for method in ordered_methods(set(finals["method"].dropna())
                                   | {m for m in ALL_OUTER + ("baseline",) if "final_config" in
-                                     (studies.get(f"{task}/{m}") or {})}):
-        record = (studies.get(f"{task}/{method}") or {}).get("final_config")
+                                     (studies.get(name(m)) or {})}):
+        record = (studies.get(name(method)) or {}).get("final_config")
         if isinstance(record, dict):
             hp = record.get("hyperparameters") or {}
             values = _values(hp, method)
             value = f"{record.get('source', 'source ' + NOT_RECORDED)}" + (f"; {values}" if values else "")
-            source = f"{task}/{method} user_attrs.final_config"
+            source = f"{name(method)} user_attrs.final_config"
         else:
             used = sorted({_values(hp, method) for hp in finals.loc[finals["method"] == method, "hyperparameters"]})
             used = [u for u in used if u]

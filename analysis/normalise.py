@@ -43,12 +43,16 @@ FINALS = "finals"
 
 
 def bounds_table(runs: pd.DataFrame | None,
-                 reference: Mapping[str, tuple[float, float]] | None = None) -> pd.DataFrame:
+                 reference: Mapping[str, tuple[float, float]] | None = None,
+                 fallback: Mapping[str, tuple[float, float]] | None = None) -> pd.DataFrame:
     """Per-task normalisation bounds: DataFrame[task, suite, min, max, source, num_agents].
 
     One row per task present in ``runs`` (any phase). ``source`` is 'observed' (min/max over the
     ``num_agents`` sweep and final agents with a finite return) or 'reference' (the published
-    bound from ``reference``; ``num_agents`` still counts the observed agents).
+    bound from ``reference``; ``num_agents`` still counts the observed agents). ``fallback``: the
+    published bounds of the tasks without a sweep agent with a finite return (a storage of
+    paper-row finals alone, ``sweeper final --hparams paper``, has nothing to compute its own
+    from but the finals compared), source 'reference'; the other tasks keep their observed ones.
     """
     df = coerce_runs(runs)
     df = df[df["task"].notna()]
@@ -56,8 +60,10 @@ def bounds_table(runs: pd.DataFrame | None,
     for task, group in df.groupby("task", sort=True):
         suite = group["suite"].dropna().iloc[0] if group["suite"].notna().any() else None
         pool = group[group["phase"].isin(BOUND_PHASES) & ~group["failed"]]["final_return"].dropna()
-        if reference is not None and task in reference:
-            lo, hi = (float(v) for v in reference[task])
+        swept = group[(group["phase"] == "sweep") & ~group["failed"]]["final_return"].notna().any()
+        published = reference if reference is not None else (fallback if not swept else None)
+        if published is not None and task in published:
+            lo, hi = (float(v) for v in published[task])
             source = REFERENCE
         else:
             lo = float(pool.min()) if len(pool) else np.nan
@@ -186,10 +192,20 @@ def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None =
     return out
 
 
-def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...] | None = None) -> str:
-    """How the scores of ``tasks`` (default all) were normalised, for figure titles."""
+PAPER_TABLE = ("the paper's table \"Minimum and maximum returns used for normalization\" "
+               "(studies/reference.py NORMALISATION_BOUNDS)")
+"""Where the published bounds come from, as the report names them."""
+
+
+def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...] | None = None,
+                        fallback: bool = False) -> str:
+    """How the scores of ``tasks`` (default all) were normalised, for figure titles. ``fallback``:
+    the published bounds stand in for a storage without the sweep agents to compute its own."""
     rows = bounds if tasks is None else bounds[bounds["task"].isin(list(tasks))]
     sources = set(rows["source"])
+    if fallback and REFERENCE in sources:
+        where = "" if sources == {REFERENCE} else "; observed min/max elsewhere"
+        return f"normalised to the paper's published bounds (no sweep agents here{where})"
     if sources == {REFERENCE}:
         return "normalised to the paper's published bounds"
     if REFERENCE in sources:
@@ -201,8 +217,17 @@ def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...]
     return "normalised to task min/max over all agents"
 
 
-def describe_bounds(bounds: pd.DataFrame) -> str:
-    """One sentence on where the bounds come from, for the report."""
+def describe_bounds(bounds: pd.DataFrame, fallback: bool = False) -> str:
+    """One sentence on where the bounds come from, for the report (``fallback``: as
+    ``normalisation_label``)."""
+    if fallback and (bounds["source"] == REFERENCE).any():
+        ref = bounds.loc[bounds["source"] == REFERENCE, "task"].tolist()
+        rest = bounds.loc[bounds["source"] != REFERENCE, "task"].tolist()
+        others = (f" The other {len(rest)} ({', '.join(rest)}) use the min/max final return over every sweep and "
+                  "final agent of the task." if rest else "")
+        return (f"{len(ref)} of {len(bounds)} tasks ({', '.join(ref)}) have no sweep agents in this storage to "
+                f"compute their own bounds, so they use the paper's published min/max bounds, from {PAPER_TABLE}."
+                + others)
     if not len(bounds):
         return "No tasks, so no normalisation bounds."
     n_ref = int((bounds["source"] == REFERENCE).sum())
@@ -216,10 +241,10 @@ def describe_bounds(bounds: pd.DataFrame) -> str:
                 f"`sweeper export --format marl-eval` (`--bounds finals`){others}.")
     suites = ", ".join(suite_label(s) for s in ordered_suites(bounds["suite"].dropna()))
     if n_ref == len(bounds):
-        return f"All {n_ref} tasks ({suites}) use the paper's published min/max bounds."
+        return f"All {n_ref} tasks ({suites}) use the paper's published min/max bounds, from {PAPER_TABLE}."
     if n_ref:
         rest = len(bounds) - n_ref
-        return (f"{n_ref} of {len(bounds)} tasks use the paper's published min/max bounds; the other "
+        return (f"{n_ref} of {len(bounds)} tasks use the paper's published min/max bounds, from {PAPER_TABLE}; the other "
                 f"{rest} ({', '.join(bounds.loc[bounds['source'] != REFERENCE, 'task'])}) "
                 f"{'use' if rest > 1 else 'uses'} the min/max final return over every sweep and final agent "
                 "of the task.")

@@ -23,11 +23,12 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import normalise as norm
-from analysis import card, coopt, importance, plots, sensitivity, stats, tables
+from analysis import card, coopt, finals_kind, importance, plots, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import (AGGREGATE_SUITES, BASELINE, GRID_AXES, OUTER_METHODS, method_label, ordered_suites,
                             outer_with_data, suite_label)
 from analysis.scores import SuiteScores, all_suite_scores
+from studies import paper_finals as PF
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,7 @@ class ReportSummary:
     tables: tuple[Path, ...]
     missing: tuple[str, ...]
     notes: tuple[str, ...]
+    finals: str = "tuned"  # the kind of final agents shown: 'tuned' | 'paper' (analysis.finals_kind)
 
 
 @dataclass
@@ -117,6 +119,8 @@ class _Writer:
         self.missing: list[str] = []
         self.notes: list[str] = []
         self.sections: list[_Section] = []
+        self.kind = PF.TUNED  # the kind of final agents shown (analysis.finals_kind)
+        self.fallback = False  # the paper's bounds stand in for tasks without sweep agents
 
     def section(self, title: str, intro: str = "") -> _Section:
         s = _Section(title, intro)
@@ -155,7 +159,8 @@ class _Writer:
 def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, trials: pd.DataFrame | None,
                  out_dir: str | Path, reference_bounds: Mapping[str, tuple[float, float]] | None = None,
                  reps: int = 2000, seed: int = 0, provenance: card.Provenance | None = None,
-                 finals_bounds: bool = False) -> ReportSummary:
+                 finals_bounds: bool = False, finals: str = finals_kind.AUTO,
+                 fallback_bounds: Mapping[str, tuple[float, float]] | None = None) -> ReportSummary:
     """Write the full report into ``out_dir`` and return what was written.
 
     Files (tables at the top level, figures under ``figures/``):
@@ -192,6 +197,13 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
     finals_bounds: normalise over the final agents' returns and evaluations
       (``normalise.finals_bounds_table``: marl-eval's bounds for ``sweeper export --format
       marl-eval``) instead of every agent's final return; ``reference_bounds`` is then ignored.
+    finals: the kind of final agents shown (``analysis.finals_kind.CHOICES``: auto, tuned, paper);
+      the other kind's are left out of every section (a note says they are there), so the two
+      never share an aggregate, and the report says which kind it shows.
+    fallback_bounds: published bounds (``studies.reference.NORMALISATION_BOUNDS``) for the tasks
+      without sweep agents to compute their own (a storage of paper-row finals), said so in the
+      figures' titles and the bounds' description; ignored with ``reference_bounds`` or
+      ``finals_bounds``.
     """
     out = Path(out_dir)
     w = _Writer(out)
@@ -203,13 +215,21 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
     state: dict = {}
 
     def prepare() -> None:
-        state["runs"] = coerce_runs(runs)
+        every = coerce_runs(runs)
+        w.kind, notes = finals_kind.choose(every, finals)
+        w.notes.extend(notes)
+        state["runs"] = finals_kind.only(every, w.kind)
         state["evaluations"] = coerce_evaluations(evaluations)
         state["trials"] = coerce_trials(trials)
         if not len(state["runs"]):
             w.missing.append("no runs at all: the database is empty")
+        elif w.kind == PF.PAPER and not (state["runs"]["phase"] == "final").any():
+            w.missing.append("no paper-row final agents in this storage (`sweeper final --task TASK --hparams paper`)")
+        fallback = None if reference_bounds is not None else fallback_bounds
         state["bounds"] = (norm.finals_bounds_table(state["runs"], state["evaluations"]) if finals_bounds
-                           else norm.bounds_table(state["runs"], reference_bounds))
+                           else norm.bounds_table(state["runs"], reference_bounds, fallback))
+        w.fallback = (not finals_bounds and fallback is not None
+                      and bool((state["bounds"]["source"] == norm.REFERENCE).any()))
         state["normalised"] = norm.normalise(state["runs"], state["bounds"])
     w.run("input tables", prepare)
     if "normalised" not in state:
@@ -242,7 +262,7 @@ def write_report(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None, tr
 
 def _summary(w: _Writer) -> ReportSummary:
     return ReportSummary(w.out_dir, w.out_dir / "index.html", tuple(w.figures), tuple(w.tables),
-                         tuple(w.missing), tuple(w.notes))
+                         tuple(w.missing), tuple(w.notes), w.kind)
 
 
 # ----------------------------------------------------------------------------- sections
@@ -266,12 +286,12 @@ def _card_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, provenance
 
 
 def _bounds_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame) -> None:
-    sec = w.section("Normalisation bounds", norm.describe_bounds(bounds))
+    sec = w.section("Normalisation bounds", norm.describe_bounds(bounds, w.fallback))
     w.notes.extend(norm.bounds_warnings(bounds, rn))
     w.table(sec, "bounds", bounds, "Min/max final return per task used for normalisation "
             "(source: 'observed' over num_agents sweep and final agents, or 'reference': the paper's table).",
             title="Normalisation bounds per task",
-            markdown=norm.describe_bounds(bounds) + "\n\n" + tables.markdown_table(bounds, floatfmt="{:.6g}"))
+            markdown=norm.describe_bounds(bounds, w.fallback) + "\n\n" + tables.markdown_table(bounds, floatfmt="{:.6g}"))
     diverged = norm.diverged_finals(rn)
     for row in diverged.itertuples(index=False):
         label = f"{suite_label(row.suite)} / {method_label(row.method)}"
@@ -317,21 +337,25 @@ def _count(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
-def _suite_title(ss: SuiteScores, bounds: pd.DataFrame, short: bool = False) -> str:
-    label = norm.normalisation_label(bounds, ss.tasks)
+def _suite_title(w: _Writer, ss: SuiteScores, bounds: pd.DataFrame, short: bool = False) -> str:
+    """A suite's figure title: its tasks, the kind and number of final seeds, how they were normalised."""
+    label = norm.normalisation_label(bounds, ss.tasks, w.fallback)
     n = len(ss.tasks)
     tasks = _count(n, "task")
+    seeds = f"{ss.num_runs} {PF.KIND_LABELS[w.kind]} final seeds"
     if short:
-        return f"{suite_label(ss.suite)}: {tasks} × {ss.num_runs} final seeds\n{label}"
-    return f"{suite_label(ss.suite)}: {tasks} ({', '.join(ss.tasks)}) × {ss.num_runs} final seeds, {label}"
+        return f"{suite_label(ss.suite)}: {tasks} × {seeds}\n{label}"
+    head = f"{suite_label(ss.suite)}: {tasks} ({', '.join(ss.tasks)}) × {seeds}"
+    return f"{head}{', ' if len(head) + len(label) <= 110 else chr(10)}{label}"  # a long one on two lines
 
 
 def _aggregate_section(w: _Writer, sec: _Section, rn: pd.DataFrame, suites: dict[str, SuiteScores],
                        bounds: pd.DataFrame, reps: int, seed: int) -> None:
-    sec.intro = ("Per-suite rliable aggregates of the final agents' min/max normalised scores, and each "
+    sec.intro = (f"{finals_kind.describe(w.kind)} "
+                 "Per-suite rliable aggregates of the final agents' min/max normalised scores, and each "
                  "method's final agents per task (every task, the sanity suite's included), 95% "
                  f"stratified-bootstrap confidence intervals ({reps} replications, seed {seed}). "
-                 f"{norm.describe_bounds(bounds)} An unscored final agent scores 0 (its task's minimum); the "
+                 f"{norm.describe_bounds(bounds, w.fallback)} An unscored final agent scores 0 (its task's minimum); the "
                  "sanity suite (cartpole) is not aggregated.")
     if not _present_suites(rn):
         names = ", ".join(suite_label(s) for s in AGGREGATE_SUITES)
@@ -351,7 +375,7 @@ def _aggregate_section(w: _Writer, sec: _Section, rn: pd.DataFrame, suites: dict
         order = [s for s in ordered_suites(agg["suite"])]
         w.figure(sec, "aggregates.png", "Aggregate point estimates (median, IQM, mean, optimality gap) per "
                  "suite; bars are 95% CIs, ticks the point estimates.",
-                 lambda p: plots.plot_aggregates(agg, order, {s: _suite_title(suites[s], bounds) for s in order}, p))
+                 lambda p: plots.plot_aggregates(agg, order, {s: _suite_title(w, suites[s], bounds) for s in order}, p))
     elif _present_suites(rn):
         w.missing.append("no suite has final agents: no aggregate metrics")
     if len(poi):
@@ -360,7 +384,7 @@ def _aggregate_section(w: _Writer, sec: _Section, rn: pd.DataFrame, suites: dict
                  "beats a baseline one on a random task of the suite (P(X > Y) + 0.5 P(X = Y), averaged "
                  "over tasks), 95% CIs.",
                  lambda p: plots.plot_probability_of_improvement(
-                     poi, order, {s: _suite_title(suites[s], bounds, short=True) for s in order}, p))
+                     poi, order, {s: _suite_title(w, suites[s], bounds, short=True) for s in order}, p))
     shown = sec if _present_suites(rn) else None  # the file always; the page only where a suite could have some
     w.table(shown, "metrics", metrics, "For probability_of_improvement, method is the outer method compared "
             "against the baseline.", markdown=tables.metrics_markdown(metrics),
@@ -372,7 +396,8 @@ def _task_finals_section(w: _Writer, sec: _Section, rn: pd.DataFrame, bounds: pd
     table = stats.task_finals(rn, bounds, reps=reps, seed=seed)
     if not len(table):
         if len(rn):
-            w.missing.append("no final agents of any task: no per-task finals (`sweeper final --task TASK`)")
+            how = "--task TASK --hparams paper" if w.kind == PF.PAPER else "--task TASK"
+            w.missing.append(f"no final agents of any task: no per-task finals (`sweeper final {how}`)")
         return
     for suite in ordered_suites(table["suite"]):
         tasks = table.loc[table["suite"] == suite, "task"].nunique()
@@ -380,7 +405,8 @@ def _task_finals_section(w: _Writer, sec: _Section, rn: pd.DataFrame, bounds: pd
                  "returns per task (one panel per task, its own scale); bars are 95% CIs, ticks the point estimates "
                  "(rliable's plot_interval_estimates).",
                  lambda p, suite=suite, tasks=tasks: plots.plot_task_finals(
-                     table, suite, f"Final agents per task, {suite_label(suite)}: {_count(tasks, 'task')}", p))
+                     table, suite, f"{PF.KIND_LABELS[w.kind].capitalize()} final agents per task, "
+                     f"{suite_label(suite)}: {_count(tasks, 'task')}", p))
     wide = tables.task_finals_wide(table)
     w.table(sec, "task_finals", table, "Per task and method, its final agents (failed runs left out; an unscored "
             "one counts as the task's minimum): IQM and mean of their final returns with 95% stratified-bootstrap "
@@ -398,7 +424,7 @@ def _profile_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.Data
     order = ordered_suites(prof["suite"])
     w.figure(sec, "performance_profiles.png", "Fraction of final runs (all tasks of the suite) whose normalised "
              "score exceeds τ, with 95% CI bands.",
-             lambda p: plots.plot_performance_profiles(prof, order, {s: _suite_title(suites[s], bounds, short=True)
+             lambda p: plots.plot_performance_profiles(prof, order, {s: _suite_title(w, suites[s], bounds, short=True)
                                                                      for s in order}, p))
     w.table(None, "performance_profiles", prof, "")
 
@@ -421,7 +447,7 @@ def _efficiency_section(w: _Writer, suites: dict[str, SuiteScores], bounds: pd.D
     w.figure(sec, "sample_efficiency.png", "IQM of the normalised intermediate evaluation return of the final "
              "agents at each evaluation (common axis: evaluation index; x is the mean env step of that "
              "evaluation over the suite's tasks), 95% CI bands.",
-             lambda p: plots.plot_sample_efficiency(curves, order, {s: _suite_title(suites[s], bounds, short=True)
+             lambda p: plots.plot_sample_efficiency(curves, order, {s: _suite_title(w, suites[s], bounds, short=True)
                                                                     for s in order}, p))
     w.table(None, "sample_efficiency", curves, "")
 
@@ -445,7 +471,7 @@ def _sensitivity_section(w: _Writer, rn: pd.DataFrame, bounds: pd.DataFrame,
                            "their points' trials failed and are blank")
         agg_suites = [s for s in ordered_suites(pts["suite"]) if s in AGGREGATE_SUITES]
         grids = {s: sensitivity.suite_grid(pts, s, method) for s in agg_suites}
-        label = norm.normalisation_label(bounds, list(pts["task"].unique()))
+        label = norm.normalisation_label(bounds, list(pts["task"].unique()), w.fallback)
         if grids:
             names = {f"{suite_label(s)} ({_count(pts[pts['suite'] == s]['task'].nunique(), 'task')})": g
                      for s, g in grids.items()}
@@ -490,7 +516,8 @@ def _hyperparameter_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame,
             "every recorded setting.", markdown=tables.markdown_table(base[shown]), show=base[shown],
             title="Frozen base PPO hyperparameters per task")
     optimal = tables.optimal_outer(points, tables.base_values(rn))
-    w.notes.extend(tables.final_configuration_notes(rn, optimal))
+    if w.kind == PF.TUNED:  # paper-row finals do not use the grids' optima, by design
+        w.notes.extend(tables.final_configuration_notes(rn, optimal))
     w.table(sec, "outer_hyperparameters", optimal, "Optimal grid point per task and outer method: the best "
             "trial value (mean final return of the point's seeds, what `sweeper final` selects by); "
             "improvement_pct against the base's value in the baseline sweep; effective_lr = σ / (1 - μ) for "
@@ -600,8 +627,8 @@ def _final_curves_section(w: _Writer, rn: pd.DataFrame, evaluations: pd.DataFram
         w.figure(sec, f"final_curves_{suite}.png", f"Final agents of {suite_label(suite)}: mean raw evaluation "
                  "return over seeds, ± 1 standard deviation shaded.",
                  lambda p, tasks=tasks, suite=suite: plots.plot_final_curves(
-                     curves, tasks, f"Individual task performance, {suite_label(suite)}: mean over final seeds, "
-                     "± 1 std shaded", p))
+                     curves, tasks, f"Individual task performance, {suite_label(suite)}: mean over "
+                     f"{PF.KIND_LABELS[w.kind]} final seeds, ± 1 std shaded", p))
 
 
 def _coopt_section(w: _Writer, rn: pd.DataFrame, trials: pd.DataFrame, reps: int, seed: int) -> None:
@@ -742,7 +769,7 @@ def _write_index(w: _Writer, reps: int, seed: int) -> None:
              "<header><h1>Outer-PPO sweep report</h1>",
              f"<p class='lede'>{len(w.figures)} figures, {len(w.tables)} tables; bootstrap: {reps} replications, seed "
              f"{seed}. Figures first (click one for full size), tables folded below them; every table is also a CSV / "
-             "markdown file next to this page.</p>"]
+             f"markdown file next to this page. {html.escape(finals_kind.describe(w.kind))}</p>"]
     contents = "".join(f"<li><a href='#{a}'>{html.escape(s.title)}</a></li>" for a, s in zip(anchors, w.sections))
     parts.append(f"<nav aria-label='Contents'><ol>{contents}</ol></nav></header>")
     parts.append("<div class='status'><h2>Missing</h2>")

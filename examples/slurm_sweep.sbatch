@@ -14,6 +14,12 @@
 # on the command line. Training processes: one per allocated GPU (`--workers auto`), else one per
 # allocated core (--cpus-per-task, default 1).
 #
+# SWEEPER_STAGE=final runs `sweeper final` instead of `pipeline`, with the same options: the paper's
+# published rows for a task, a suite or all 14 tasks in one array, no tuning (every array task runs
+# the same command; the leases split every task's seeds among them):
+#
+#   SWEEPER_STAGE=final sbatch --array=0-7 --gpus-per-node=1 examples/slurm_sweep.sbatch paper --hparams paper --seeds 64
+#
 # Submit from the repository's root (or set SWEEPER_REPO): each node needs it with `make install`
 # done, on a shared or local file system, and network access to the PostgreSQL server. The log is
 # outer-ppo-<job>_<array index>.out in the job's working directory (the submit directory, or
@@ -50,6 +56,11 @@ read -r -a SWEEPER <<< "${SWEEPER_COMMAND:-.venv/bin/sweeper}"
 if [ "${SLURM_GPUS_ON_NODE:-0}" -gt 0 ]; then workers=auto; else workers=${SLURM_CPUS_PER_TASK:-1}; fi
 # distinct host names on the database even where nodes report the same one (containers)
 export SWEEPER_HOSTNAME="${SLURMD_NODENAME:-$(hostname)}-${SLURM_ARRAY_TASK_ID:-0}"
-echo "$(date -u +%FT%TZ) job ${SLURM_JOB_ID:-?} (array task ${SLURM_ARRAY_TASK_ID:-none}, restart ${SLURM_RESTART_COUNT:-0}) on ${SLURMD_NODENAME:-$(hostname)}: pipeline --task $TASK $*" >&2
+STAGE=${SWEEPER_STAGE:-pipeline}
+case "$STAGE" in
+  pipeline|final) ;;
+  *) echo "error: SWEEPER_STAGE=$STAGE is not allowed; allowed: pipeline | final" >&2; exit 2;;
+esac
+echo "$(date -u +%FT%TZ) job ${SLURM_JOB_ID:-?} (array task ${SLURM_ARRAY_TASK_ID:-none}, restart ${SLURM_RESTART_COUNT:-0}) on ${SLURMD_NODENAME:-$(hostname)}: $STAGE --task $TASK $*" >&2
 # `srun` forwards Slurm's signals to sweeper
-srun --kill-on-bad-exit=1 "${SWEEPER[@]}" pipeline --task "$TASK" --preset paper --workers "$workers" "$@"
+srun --kill-on-bad-exit=1 "${SWEEPER[@]}" "$STAGE" --task "$TASK" --preset paper --workers "$workers" "$@"

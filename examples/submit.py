@@ -4,7 +4,8 @@
     .venv/bin/python examples/submit.py hopper --array 8 --gpus-per-node 8 --cpus-per-task 16
 
 Each of the ``--array`` jobs runs ``sweeper pipeline --task TASK --preset paper OPTIONS...`` (the
-options after ``--``; a later ``--preset`` wins) against the storage in ``SWEEPER_STORAGE`` (the
+options after ``--``; a later ``--preset`` wins; ``--stage final`` runs ``sweeper final`` instead,
+e.g. the paper's rows for all 14 tasks: ``submit.py paper --stage final --array 8 -- --hparams paper``) against the storage in ``SWEEPER_STORAGE`` (the
 URL without its password; the password goes in ``~/.pgpass`` or ``$PGPASSFILE``). The storage's
 leases split the work, as for the sbatch recipe. Jobs ask for ``--requeue``, and SIGTERM 120 s
 before the time limit, which sweeper answers by releasing what it trains. Logs and submitit's
@@ -25,24 +26,24 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def pipeline(task: str, options: list[str]) -> int:
-    """One array job: the pipeline command, in the repository (runs on the node)."""
+def pipeline(task: str, options: list[str], stage: str = "pipeline") -> int:
+    """One array job: the pipeline command (or ``stage``, ``final``), in the repository (runs on the node)."""
     command = shlex.split(os.environ.get("SWEEPER_COMMAND", ".venv/bin/sweeper"))
     index = os.environ.get("SLURM_ARRAY_TASK_ID", "0")
     node = os.environ.get("SLURMD_NODENAME") or os.uname().nodename
     env = {**os.environ, "SWEEPER_HOSTNAME": f"{node}-{index}"}
     gpus = int(os.environ.get("SLURM_GPUS_ON_NODE", "0") or 0)
     workers = "auto" if gpus > 0 else os.environ.get("SLURM_CPUS_PER_TASK", "1")
-    done = subprocess.run([*command, "pipeline", "--task", task, "--preset", "paper", "--workers", workers, *options],
+    done = subprocess.run([*command, stage, "--task", task, "--preset", "paper", "--workers", workers, *options],
                           cwd=REPO, env=env)
     if done.returncode != 0:
-        raise RuntimeError(f"sweeper pipeline --task {task} ended with exit {done.returncode}")
+        raise RuntimeError(f"sweeper {stage} --task {task} ended with exit {done.returncode}")
     return done.returncode
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                usage="submit.py TASK [--array N] [...] [-- PIPELINE OPTIONS...]")
+                                usage="submit.py TASK [--array N] [--stage pipeline|final] [...] [-- OPTIONS...]")
     p.add_argument("task")
     p.add_argument("--array", type=int, default=1, help="array jobs (each one node's worth of workers)")
     p.add_argument("--gpus-per-node", type=int, default=0)
@@ -51,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--partition", default=None)
     p.add_argument("--folder", type=Path, default=Path("submitit"))
     p.add_argument("--wait", action="store_true", help="wait for every job; exit 1 if one failed")
+    p.add_argument("--stage", choices=("pipeline", "final"), default="pipeline",
+                   help="the sweeper command each job runs (final: e.g. -- --hparams paper, for a suite or paper)")
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
                                timeout_min=args.time_min, slurm_array_parallelism=args.array,
                                slurm_additional_parameters=extra,
                                **({"slurm_partition": args.partition} if args.partition else {}))
-    jobs = executor.map_array(pipeline, [args.task] * args.array, [options] * args.array)
+    jobs = executor.map_array(pipeline, [args.task] * args.array, [options] * args.array, [args.stage] * args.array)
     print(f"submitted {len(jobs)} job(s): {', '.join(j.job_id for j in jobs)}; logs in {args.folder}/")
     if not args.wait:
         return 0

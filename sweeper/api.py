@@ -230,21 +230,31 @@ def studies(storage: str | None = None) -> pd.DataFrame:
 
     with _arguments():
         rows, _ = study_rows(storage)
-    frame = pd.DataFrame([{**r, "name": r["study"], "method": r["study"].partition("/")[2], "eta_s": r.get("eta_s")}
+    frame = pd.DataFrame([{**r, "name": r["study"], "method": _method_of(r["study"]), "eta_s": r.get("eta_s")}
                           for r in rows], columns=list(STUDY_COLUMNS))
     return frame.astype({"best": "float64", "eta_s": "float64"})
 
 
+def _method_of(study: str) -> str:
+    """The method of a study name: ``{task}/{method}``, or ``{task}/{method}@paper`` (paper-row finals)."""
+    from studies import paper_finals
+
+    parsed = paper_finals.parse(study)
+    return parsed[1] if parsed is not None else study.partition("/")[2]
+
+
 def report(storage: str | None = None, out: str = "reports", bounds: str = "data", reps: int = 2000,
-           seed: int = 0) -> ReportSummary:
+           seed: int = 0, finals: str = "auto") -> ReportSummary:
     """Write ``sweeper report``'s figures and tables into ``out`` (``index.html`` shows them all):
     ``bounds`` as ``--bounds`` (``sweeper.commands.report.BOUNDS``: 'data', min / max over every
-    agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``. Returns ``analysis.report.ReportSummary``: ``figures`` and
-    ``tables`` (paths), ``missing`` (what could not be computed, and why), ``notes``, ``index``."""
+    agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``,
+    ``finals`` as ``--finals`` (the kind of final agents shown: 'auto', 'tuned' or 'paper'). Returns
+    ``analysis.report.ReportSummary``: ``figures`` and ``tables`` (paths), ``missing`` (what could
+    not be computed, and why), ``notes``, ``index``, ``finals`` (the kind shown)."""
     from sweeper.commands.report import make_report
 
     with _arguments():
-        summary, _ = make_report(storage, out, bounds, reps, seed)
+        summary, _ = make_report(storage, out, bounds, reps, seed, finals)
     return summary
 
 
@@ -335,19 +345,27 @@ def grid(
 
 
 def final(
-    task: str, *, method: str = "all", seeds: int = 64, trials: int = 600, preset: str | None = None,
+    task: str, *, method: str = "all", seeds: int = 64, trials: int | None = None, preset: str | None = None,
     storage: str | None = None, allow_partial: bool = False, workers: int | str = 1, progress: bool = False,
+    hparams: str = "tuned",
 ) -> dict:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
     'final'). method: a method, 'all' (the protocol's) or 'coopt-METHOD'. trials: the baseline's
-    (and a co-optimised study's) final is the best of its first ``trials`` completed trials.
-    preset: None inherits the baseline study's. Returns ``seeds`` (the final seeds) and per method
-    ``added`` (agents this call trained), ``stored`` and ``mean_final_return``."""
+    (and a co-optimised study's) final is the best of its first ``trials`` completed trials (None:
+    600). preset: None inherits the baseline study's. Returns ``seeds`` (the final seeds) and per
+    method ``added`` (agents this call trained), ``stored`` and ``mean_final_return``.
+
+    hparams='paper' (``--hparams paper``): the paper's published rows instead, no tuning needed,
+    for ``task`` a paper task, a suite or 'paper' (all 14), in studies ``{task}/{method}@paper``;
+    ``preset`` must be given (the budget: 'paper' is the paper's) and ``trials`` and
+    ``allow_partial`` are refused. Returns ``hparams``, ``preset``, ``seeds`` and ``tasks`` (per
+    task and method ``study``, ``added``, ``stored``, ``mean_final_return``; for one task also
+    ``methods``)."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=False) as w:
+    with _sweeping(workers, preset, tuning=hparams == "paper") as w:
         return cmd.final(task, method, seeds, trials, storage, preset, _view(progress), allow_partial, w, yes=True,
-                         show=False)
+                         show=False, hparams=hparams)
 
 
 def pipeline(

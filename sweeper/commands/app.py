@@ -201,14 +201,22 @@ def grid(
 
 @app.command()
 def final(
-    task: str = typer.Option(..., "--task", help=TASK_HELP),
+    task: str = typer.Option(..., "--task", help=TASK_HELP + "; with --hparams paper also a suite (brax, jumanji, "
+                             "minatar) or paper (all 14 paper tasks), trained in one command"),
     method: str = typer.Option("all", "--method", help=METHOD_HELP + " | all (the protocol's: baseline and the paper's outer methods) | "
                                "coopt-METHOD (a `sweeper coopt METHOD` study's best trial)"),
     seeds: int = typer.Option(64, "--seeds", help="fresh agents per method (seeds disjoint from tuning seeds)"),
-    trials: int = typer.Option(600, "--trials", help="baseline (and coopt-METHOD) final = best of the first N completed "
-                               "trials of its study"),
+    trials: Optional[int] = typer.Option(None, "--trials", help="baseline (and coopt-METHOD) final = best of the first "
+                                         "N completed trials of its study (default 600; not with --hparams paper)"),
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
-    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited)"),
+    preset: Optional[str] = typer.Option(None, "--preset", help="must equal the baseline study's preset (inherited); "
+                                         "with --hparams paper the budget (default paper, priced first, see --yes)"),
+    hparams: str = typer.Option(
+        "tuned", "--hparams", metavar="tuned|paper",
+        help="tuned: each method's configuration as this storage's baseline study and grids chose it | paper: the "
+        "paper's published base row plus the method's optimum (as `train --hparams paper`), no tuning needed, in "
+        "studies {task}/{method}@paper that never mix with the tuned finals (methods: baseline, outer-lr, "
+        "outer-nesterov, biased-init)"),
     allow_partial: bool = typer.Option(False, "--allow-partial", help="use the best point of an unfinished grid"),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bars or log lines"),
@@ -219,11 +227,12 @@ def final(
     """Train each method's best configuration with fresh seeds (phase 'final').
 
     Seeds are claimed one by one, so concurrent commands split them; the configuration is stored
-    with the study, and topping finals up with another one is refused."""
+    with the study, and topping finals up with another one is refused. --hparams paper trains the
+    paper's published rows instead, for a task, a suite or all 14 in one command."""
     from sweeper.commands import sweep as sweep_cmds
 
     sweep_cmds.final(task, method, seeds, trials, storage, preset, P.View(quiet, log_format), allow_partial, workers,
-                     yes=yes, as_json=as_json)
+                     yes=yes, as_json=as_json, hparams=hparams)
 
 
 @app.command()
@@ -268,14 +277,21 @@ def plan(
     with_zero: bool = typer.Option(False, "--with-zero", help="grids: axes of momentum and bias lr start at 0.0"),
     with_: List[str] = typer.Option([], "--with", metavar="METHOD", help=WITH_HELP),
     workers: str = typer.Option("1", "--workers", help=WORKERS_HELP),
+    hparams: str = typer.Option("tuned", "--hparams", metavar="tuned|paper",
+                                help="paper: price `final --hparams paper` instead (the paper's rows, no tuning; "
+                                "--task may be a suite or paper, --seeds default 64)"),
+    method: str = typer.Option("all", "--method", help="with --hparams paper: the methods priced (baseline | "
+                               "outer-lr | outer-nesterov | biased-init | all)"),
     as_json: bool = typer.Option(False, "--json", help="print the plan as JSON"),
     recalibrate: bool = typer.Option(False, "--recalibrate", help="measure this machine again (else the cached calibration)"),
 ) -> None:
     """What `pipeline` with the same options would train: agents, env steps and compiled programs per
-    stage, and the estimated wall time on this machine (from a short calibration, cached per host)."""
+    stage, and the estimated wall time on this machine (from a short calibration, cached per host).
+    With --hparams paper, what `final --hparams paper` would train, per task."""
     from sweeper.commands.plan import run_plan
 
-    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate, with_)
+    run_plan(task, preset, trials, freeze_at, seeds, chunk, set_, with_zero, workers, as_json, recalibrate, with_,
+             hparams, method)
 
 
 @app.command()
@@ -305,13 +321,17 @@ def export_(
         "sqlite", "--format", help="sqlite: the Optuna studies and results tables, for `sweeper import` | "
         "marl-eval: the final agents as marl-eval / Stoix JSON for rliable (metric episode_return; "
         "`report --bounds finals` gives marl-eval's numbers)"),
+    finals: str = typer.Option("auto", "--finals", metavar="auto|tuned|paper",
+                               help="--format marl-eval: the final agents written, one kind (they share seeds): "
+                               "tuned | paper (`final --hparams paper`) | auto: tuned, or paper where the storage "
+                               "holds only those"),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON document on stdout"),
 ) -> None:
     """Write one SQLite file with the Optuna studies and the results tables, to share (or, with
     --format marl-eval, the final agents' evaluations as marl-eval JSON)."""
     from sweeper.commands.transfer import run_export
 
-    run_export(out, task, storage, while_running, format_, as_json)
+    run_export(out, task, storage, while_running, format_, as_json, finals)
 
 
 @app.command("import")
@@ -333,18 +353,23 @@ def import_(
 def report(
     storage: Optional[str] = typer.Option(None, "--storage", help=STORAGE_HELP),
     out: str = typer.Option("reports", "--out", help="output directory"),
-    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task | paper: the paper's published bounds | "
+    bounds: str = typer.Option("data", "--bounds", help="data: min/max over every agent of the task (the paper's "
+                                "published bounds for a task without sweep agents) | paper: the paper's published bounds | "
                                 "finals: min/max over the final agents' returns and evaluations, as marl-eval "
                                 "normalises `export --format marl-eval`"),
     reps: int = typer.Option(2000, "--reps", help="bootstrap repetitions for confidence intervals"),
     seed: int = typer.Option(0, "--seed", help="bootstrap random seed"),
+    finals: str = typer.Option("auto", "--finals", metavar="auto|tuned|paper",
+                               help="the final agents shown, never both kinds at once: tuned (studies "
+                               "{task}/{method}) | paper (`final --hparams paper`, studies {task}/{method}@paper) | "
+                               "auto: tuned, or paper where the storage holds only those"),
     as_json: bool = typer.Option(False, "--json", help="print what was written (figures, tables, missing, notes, "
                                  "the output directory) as one JSON document on stdout"),
 ) -> None:
     """The paper's analysis (rliable aggregates, probability of improvement, profiles, sensitivity, tables)."""
     from sweeper.commands.report import run_report
 
-    run_report(storage, out, bounds, reps, seed, as_json=as_json)
+    run_report(storage, out, bounds, reps, seed, as_json=as_json, finals=finals)
 
 
 def _check_environment() -> None:

@@ -7,7 +7,8 @@ asks on a terminal and refuses off one (exit 2, one line naming the estimate and
 explicit ``--preset`` is a choice made: nothing is priced.
 
 The work is what the storage does not hold yet: the baseline trials short of the target, the
-fraction of each grid's points not done, the final agents not stored. It is priced twice at most:
+fraction of each grid's points not done, the final agents not stored (``final --hparams paper``:
+per task, its paper-row finals not stored, ``for_paper_final``). It is priced twice at most:
 first on ``SLOW``, a deliberately slow machine, which needs no measurement (a smoke-budget grid
 fits an hour even there, so it goes on at once); only work that does not is priced with this
 machine's calibration (``sweeper.cost.calibration``: cached per host, measured once, in about a
@@ -29,7 +30,7 @@ from studies.formatting import duration
 from sweeper.commands import console as P
 from sweeper.config import get_preset
 from sweeper.cost.calibration import calibration_for
-from sweeper.cost.plan import FINAL_METHODS, STARTUP_SECONDS, plan_pipeline
+from sweeper.cost.plan import FINAL_METHODS, SHAPE_NAMES, STARTUP_SECONDS, plan_finals, plan_pipeline
 from sweeper.errors import SweepError, UsageError
 from sweeper.execution import levels
 from sweeper.execution.calibrations import Calibration
@@ -82,10 +83,17 @@ class Work:
     workers: int = 1
     with_zero: bool = False
     seeds: int = 1
+    methods: int = 0  # finals alone, of this many methods sharing one program (``final --hparams paper``)
 
 
 def seconds(work: Work, cal: Calibration, cores: int) -> float:
     """Estimated wall seconds of ``work`` on a machine that ``cal`` describes, with ``cores`` cores."""
+    if work.methods:  # paper-row finals: no baseline, no grids; ``sets`` only key the calibration
+        plan = plan_finals(work.task, get_preset(work.preset), cal, methods=work.methods,
+                           final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers, cores=cores,
+                           level=levels.setting())
+        total = work.left.finals * plan.stages[0].wall_seconds
+        return STARTUP_SECONDS + total if total > 0 else 0.0
     plan = plan_pipeline(work.task, get_preset(work.preset), work.sets, cal, trials=work.left.trials, freeze_at=1,
                          final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers,
                          with_zero=work.with_zero, cores=cores, level=levels.setting(),
@@ -102,26 +110,35 @@ def interactive() -> bool:
     return sys.stdin.isatty() and sys.stderr.isatty()
 
 
-def check(work: Work | None) -> None:
-    """Go on, ask or refuse (see the module's docstring); ``work`` None: nothing to price."""
-    if work is None:
+def check(work: Work | Sequence[Work] | None) -> None:
+    """Go on, ask or refuse (see the module's docstring); ``work`` None or empty: nothing to price.
+    Several works (one per task: ``final --task SUITE --hparams paper``) are one command's: their
+    sum is priced, each task calibrated in turn only until the sum passes the limit ("at least")."""
+    works = [] if work is None else [work] if isinstance(work, Work) else list(work)
+    if not works:
         return
-    slow = seconds(replace(work, workers=1), SLOW, cores=1)
+    first = works[0]
+    slow = sum(seconds(replace(w, workers=1), SLOW, cores=1) for w in works)
     if slow <= LIMIT_SECONDS:
         return
 
     def say(task: str) -> None:
-        P.line(f"calibrating {task} on this machine to price `{work.command}` without --preset (one small "
+        P.line(f"calibrating {task} on this machine to price `{first.command}` without --preset (one small "
                "program, once per host; cached)...")
 
-    where = "on this machine (`sweeper plan` shows the stages)"
+    where, about = "on this machine (`sweeper plan` shows the stages)", "about"
     try:
-        estimate = seconds(work, calibration_for(work.task, work.sets, on_measure=say), len(os.sched_getaffinity(0)))
+        estimate = 0.0
+        for i, w in enumerate(works):
+            estimate += seconds(w, calibration_for(w.task, w.sets, on_measure=say), len(os.sched_getaffinity(0)))
+            if estimate > LIMIT_SECONDS and i < len(works) - 1:
+                about = f"at least ({i + 1} of {len(works)} tasks priced)"
+                break
     except SweepError as e:  # the calibration failed: price it as the slow machine would
         estimate, where = slow, f"on a slow machine ({e})"
     if estimate <= LIMIT_SECONDS:
         return
-    what = (f"`{work.command}` without --preset trains at preset {work.preset} ({work.source}): about "
+    what = (f"`{first.command}` without --preset trains at preset {first.preset} ({first.source}): {about} "
             f"{duration(estimate)} {where}")
     if not interactive():
         raise UsageError(f"{what}; pass --yes to start it anyway, or choose a budget with --preset")
@@ -200,3 +217,21 @@ def for_final(st: Storage, task: str, methods: Sequence[str], seeds: int, worker
         return None
     left = Left(finals=_finals_left(st, task, methods, seeds))
     return Work(f"final --task {task}", task, preset, "the baseline study's", sets, left, None, workers, seeds=seeds)
+
+
+def for_paper_final(st: Storage, command: str, tasks: Sequence[str], methods: Sequence[str], seeds: int,
+                    preset: str, workers: int) -> list[Work]:
+    """``final --hparams paper`` at the default ``preset``: per task, its paper-row final agents
+    not stored, calibrated at the paper row's shapes (the programs they train)."""
+    from studies import paper_finals as PF
+    from studies import reference
+
+    works = []
+    for task in tasks:
+        stored = sum(min(seeds, st.results.count_runs(study_name=PF.study_name(task, m), phase="final"))
+                     for m in methods)
+        left = Left(finals=max(0, len(methods) * seeds - stored) / (len(methods) * seeds))
+        shapes = {k: reference.PAPER_BASE[task][k] for k in SHAPE_NAMES}
+        works.append(Work(command, task, preset, "the default", shapes, left, None, workers, seeds=seeds,
+                          methods=len(methods)))
+    return works

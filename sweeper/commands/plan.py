@@ -15,9 +15,13 @@ from studies import coopt as C
 from studies import methods as M
 from studies.formatting import duration
 from sweeper.execution.chunks import parse_chunk
-from sweeper.cost.plan import PipelinePlan, plan_pipeline
+from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
 from sweeper.execution.pool import gpu_count, parse_workers
-from sweeper.commands.sweep import pipeline_targets, with_methods
+from sweeper.commands.sweep import HPARAMS, pipeline_targets, with_methods
+from sweeper.errors import UsageError
+from sweeper.stages.paper import paper_targets
+from studies import reference
+from studies import search_space as S
 
 
 def _count(n: int) -> str:
@@ -32,7 +36,22 @@ def _count(n: int) -> str:
 
 def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: str | int | None,
              sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool,
-             also: Sequence[str] = ()) -> None:
+             also: Sequence[str] = (), hparams: str = "tuned", method: str = "all") -> None:
+    """``hparams`` 'paper': ``run_paper_plan`` (the finals of ``final --task task --method method
+    --hparams paper``); else what ``pipeline`` would train (``method`` must be 'all')."""
+    if hparams not in HPARAMS:
+        raise UsageError(f"--hparams {hparams!r} is not allowed; allowed: {' | '.join(HPARAMS)}")
+    if hparams == "paper":
+        given = [name for name, v in (("--trials", trials), ("--freeze-at", freeze_at), ("--set", list(sets)),
+                                      ("--with", list(also)), ("--with-zero", with_zero)) if v]
+        if given:
+            raise UsageError(f"{given[0]} is not allowed with --hparams paper: `final --hparams paper` trains the "
+                             "paper's rows with no baseline or grids; allowed: --seeds, --method, --chunk, --workers")
+        run_paper_plan(task, method, preset, seeds, chunk, workers, as_json, recalibrate)
+        return
+    if method != "all":
+        raise UsageError(f"--method {method} is not allowed without --hparams paper: the pipeline trains every "
+                         "method of the protocol; allowed: --method with --hparams paper")
     t = get_task(task)
     p = get_preset(preset)
     fixed = parse_sets(sets, t)
@@ -106,3 +125,63 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
             "with a GPU: the agents of one program train side by side, so a job costs about as much as its "
             f"slowest agent and compiling ({sum(s.programs for s in plan.stages):,} programs) is most of a sweep; "
             "run `sweeper plan` on that machine to measure it there", highlight=False)
+
+
+def run_paper_plan(target: str, method: str, preset: str, seeds: int | None, chunk: str | int | None, workers: str,
+                   as_json: bool, recalibrate: bool) -> None:
+    """What ``final --task target --method method --hparams paper --preset preset --seeds seeds``
+    would train, per task (each calibrated at the paper row's shapes, the programs it trains):
+    the table on stdout (``as_json``: one JSON document: ``hparams``, ``preset``, ``workers``,
+    ``final_seeds``, ``methods``, ``tasks`` (each task's plan, as ``plan --json``), ``agents``,
+    ``env_steps``, ``wall_seconds``, ``wall_seconds_by_workers``)."""
+    tasks, methods = paper_targets(target, method)
+    p = get_preset(preset)
+    seeds = S.FINAL_SEEDS if seeds is None else seeds
+    if seeds <= 0:
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    chunk = parse_chunk(chunk)
+    k = parse_workers(workers)
+
+    def say(name: str) -> None:
+        P.console.print(f"calibrating {name} on this machine at the paper row's shapes (one small program, once "
+                        "per host; cached)...", highlight=False)
+
+    cores = len(os.sched_getaffinity(0))
+    counts = sorted({1, k, cores})
+    per: dict[int, dict[str, PipelinePlan]] = {n: {} for n in counts}
+    for task in tasks:
+        shapes = {name: reference.PAPER_BASE[task][name] for name in SHAPE_NAMES}
+        cal = calibration_for(task, shapes, recalibrate, say)
+        for n in counts:
+            per[n][task] = plan_finals(task, p, cal, methods=len(methods), final_seeds=seeds, chunk=chunk,
+                                       workers=n, cores=cores, level=levels.setting())
+    wall = {n: STARTUP_SECONDS + sum(q.stages[0].wall_seconds for q in plans.values()) for n, plans in per.items()}
+    plans = per[k]
+    if as_json:
+        P.document({"hparams": "paper", "preset": preset, "workers": k, "final_seeds": seeds, "methods": list(methods),
+                    "tasks": {t: q.as_dict() for t, q in plans.items()},
+                    "agents": sum(q.agents for q in plans.values()), "env_steps": sum(q.env_steps for q in plans.values()),
+                    "wall_seconds": round(wall[k], 1),
+                    "wall_seconds_by_workers": {str(n): round(w, 1) for n, w in wall.items()}})
+        return
+    table = Table(title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(methods)} methods x "
+                        f"{seeds} seeds per task", title_justify="left", box=None, pad_edge=False,
+                  padding=(0, 1, 0, 0))
+    for col in ("task", "jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall"):
+        table.add_column(col, justify="left" if col in ("task", "level") else "right", no_wrap=True)
+    for task, q in plans.items():
+        st = q.stages[0]
+        table.add_row(task, f"{st.jobs:,}", f"{st.programs:,}", f"{st.agents:,}", _count(st.env_steps),
+                      LEVELS.get(st.level, st.level), duration(st.compile_seconds, True),
+                      duration(st.train_seconds, True), duration(st.eval_seconds, True), duration(st.wall_seconds, True))
+    table.add_row("total", f"{sum(q.stages[0].jobs for q in plans.values()):,}",
+                  f"{sum(q.stages[0].programs for q in plans.values()):,}", f"{sum(q.agents for q in plans.values()):,}",
+                  _count(sum(q.env_steps for q in plans.values())), "", "", "", "", duration(wall[k], True), style="bold")
+    P.table(table)
+    P.data(f"estimated wall time with --workers {k}: {duration(wall[k])} (the paper's rows: no baseline, no grids; "
+           "each task's agents share one program's shapes)")
+    others = ", ".join(f"--workers {n}: {duration(w)}" for n, w in wall.items() if n != k)
+    if others:
+        P.data(f"on this machine, {others}")
+    for note in next(iter(plans.values())).notes:
+        P.console.print(f"note: {note}", highlight=False)

@@ -9,12 +9,15 @@ import optuna
 import pandas as pd
 
 import db.optuna_rows
+from studies import paper_finals as PF
 from sweeper.commands import console as P
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
 
 
 TRIAL_COLUMNS = ["study_name", "task", "method", "number", "value", "state", "params", "freeze_at"]
+FINALS: tuple[str, ...] = PF.SHOWN
+"""``--finals``: the kind of final agents the report shows (``analysis.finals_kind``); never both."""
 BOUNDS: tuple[str, ...] = ("data", "paper", "finals")
 """``--bounds``: per task min/max over every sweep and final agent (the paper's procedure) | the paper's
 published bounds | over the final agents' returns and evaluations, as marl-eval normalises
@@ -88,11 +91,18 @@ def provenance(storage, studies: dict[str, optuna.Study]):
                       versions=installed_versions())
 
 
-def make_report(storage: str | None, out: str, bounds: str = "data", reps: int = 2000, seed: int = 0):
+def make_report(storage: str | None, out: str, bounds: str = "data", reps: int = 2000, seed: int = 0,
+                finals: str = "auto"):
     """Validate the options, load the storage and write the report into ``out`` (made if missing):
-    ``(analysis.report.ReportSummary, the storage's label)``. Prints nothing (``sweeper.api.report``)."""
+    ``(analysis.report.ReportSummary, the storage's label)``. ``finals``: the kind of final agents
+    shown (``FINALS``). With ``bounds`` 'data', the tasks without sweep agents to compute their own
+    bounds use the paper's (``studies.reference.NORMALISATION_BOUNDS``), and the report says so.
+    Prints nothing (``sweeper.api.report``)."""
     if bounds not in BOUNDS:
         raise UsageError(f"--bounds {bounds!r} is not allowed; allowed: {', '.join(BOUNDS)}")
+    if finals not in FINALS:
+        raise UsageError(f"--finals {finals!r} is not allowed; allowed: {' | '.join(FINALS)} (auto: the tuned "
+                         "finals, or the paper-row ones where the storage holds only those)")
     if reps <= 0:
         raise UsageError(f"--reps {reps} is not allowed; allowed: a positive integer")
     out = os.path.abspath(out)
@@ -107,14 +117,14 @@ def make_report(storage: str | None, out: str, bounds: str = "data", reps: int =
         trials = trials_frame(st, studies)
         prov = provenance(st, studies)
         label = st.results.label
-    reference = None
-    if bounds == "paper":
-        from studies.reference import NORMALISATION_BOUNDS
+    from studies.reference import NORMALISATION_BOUNDS
 
-        reference = dict(NORMALISATION_BOUNDS)
+    reference = dict(NORMALISATION_BOUNDS) if bounds == "paper" else None
+    fallback = dict(NORMALISATION_BOUNDS) if bounds == "data" else None
     os.makedirs(out, exist_ok=True)
     summary = write_report(runs, evaluations, trials, out, reference_bounds=reference, reps=reps, seed=seed,
-                           provenance=prov, finals_bounds=bounds == "finals")
+                           provenance=prov, finals_bounds=bounds == "finals", finals=finals,
+                           fallback_bounds=fallback)
     return summary, label
 
 
@@ -122,21 +132,24 @@ def summary_document(summary, label: str) -> dict:
     """``report --json``: ``storage`` (its label), ``out_dir``, ``index`` (the HTML page),
     ``figures`` and ``tables`` (paths), ``missing`` (what could not be computed, and why) and
     ``notes`` (what the reader should know)."""
-    return {"storage": label, "out_dir": str(summary.out_dir), "index": str(summary.index),
+    return {"storage": label, "finals": summary.finals, "out_dir": str(summary.out_dir), "index": str(summary.index),
             "figures": [str(p) for p in summary.figures], "tables": [str(p) for p in summary.tables],
             "missing": list(summary.missing), "notes": list(summary.notes)}
 
 
-def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int, as_json: bool = False) -> None:
+def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int, as_json: bool = False,
+               finals: str = "auto") -> None:
     """The command: a spinner on stderr, the summary of what was written on stdout (with
     ``as_json`` instead ``summary_document`` as one JSON document)."""
     with P.data_to_stderr(as_json), P.console.status(f"computing the report ({reps} bootstrap repetitions)"):
-        summary, label = make_report(storage, out, bounds, reps, seed)
+        summary, label = make_report(storage, out, bounds, reps, seed, finals)
     if as_json:
         P.document(summary_document(summary, label))
         return
     out = os.path.abspath(out)
-    P.data(f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in {P.shown(out)}")
+    kind = "paper-row" if summary.finals == "paper" else "tuned"
+    P.data(f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in "
+           f"{P.shown(out)} ({kind} finals)")
     for line in summary.missing:
         P.data(f"  missing: {P.shown(line, limit=400)}")
     P.data(f"open {P.shown(os.path.join(out, 'index.html'))}")

@@ -100,7 +100,8 @@ def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = F
 COLUMNS = ("study", "preset", "trials", "run", "fail", "best", "finals", "ETA")
 """``status``'s columns: study ({task}/{method}), budget preset, COMPLETE / target trials, RUNNING,
 FAILed (skipped), best value, final agents stored, ETA of the target. At most 76 characters with
-the registry's longest study name (``humanoidstandup/outer-nesterov``, 30): the key is never cut."""
+the registry's longest study name (``humanoidstandup/outer-nesterov``, 30): the key is never cut
+(a paper-row finals study, ``humanoidstandup/outer-nesterov@paper``, 36, makes the table wider)."""
 LEGEND = "trials: complete/target, run: running, fail: failed, finals: final agents stored"
 
 

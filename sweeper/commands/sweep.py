@@ -11,7 +11,9 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from studies import coopt as C
 from studies import methods as M
+from studies import paper_finals as PF
 from studies import search_space as S
+from studies import tasks as T
 from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
@@ -21,6 +23,7 @@ from sweeper.config import check_sets, get_preset, get_task, parse_sets
 from sweeper.errors import UsageError
 from sweeper.execution.chunks import parse_chunk
 from sweeper.stages.grids import grid_of
+from sweeper.stages.paper import paper_targets
 from sweeper.execution.jobs import Executor
 from sweeper.state.leases import Worker
 from sweeper.state.pruning import check_pruner
@@ -76,7 +79,10 @@ def _display(label: str, view: P.View) -> Iterator[sweeps.Progress]:
                        f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
                        f"x{c.budget.devices}, budget {c.budget.source})")
             elif event == "plan" and view.notes:
-                P.line(f"{f['method']}: {f['source']}; {f['have']} final agents stored, {f['todo']} to train")
+                P.line(f"{f.get('label', f['method'])}: {f['source']}; {f['have']} final agents stored, "
+                       f"{f['todo']} to train")
+            elif event == "note" and view.notes:
+                P.line(f"warning: {f['text']}")
 
         yield on
 
@@ -161,6 +167,7 @@ def finals_summary(st: Storage, task: str, methods: Sequence[str], seeds: int, a
     ``mean_final_return`` (their mean over finite final returns; None without one). Read through
     an outage, as ``study_summary``."""
     frame = outlast(f"summarising the {task} finals", lambda: st.results.runs_frame(task=task, phase="final"))
+    frame = frame[~frame["study_name"].map(PF.is_paper_study).astype(bool)]  # the tuned finals only
     out = {}
     for m in methods:
         rows = frame[frame["method"] == m]
@@ -260,12 +267,27 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
     return _shown(s, show, as_json, lambda d: [_study_line(d, "points")])
 
 
-def final(task: str, method: str, seeds: int, trials: int, storage: str | None, preset: str | None, view: P.View,
-          allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True,
-          as_json: bool = False) -> dict:
-    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns the
-    finals' summary (``finals_summary``), printed on stdout unless not ``show`` (``as_json``: as
-    one JSON document)."""
+HPARAMS: tuple[str, ...] = ("tuned", "paper")
+"""``final --hparams``: tuned (the storage's own baseline study and grids choose each method's
+configuration) | paper (the paper's published rows, ``sweeper.stages.paper``)."""
+
+
+def final(task: str, method: str, seeds: int, trials: int | None, storage: str | None, preset: str | None,
+          view: P.View, allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True,
+          as_json: bool = False, hparams: str = "tuned") -> dict:
+    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). ``trials``
+    None: the protocol's 600. ``hparams`` 'paper': ``paper_final``. Returns the finals' summary
+    (``finals_summary``), printed on stdout unless not ``show`` (``as_json``: as one JSON document)."""
+    if hparams not in HPARAMS:
+        raise UsageError(f"--hparams {hparams!r} is not allowed; allowed: tuned (the configurations this storage's "
+                         "baseline study and grids chose) | paper (the paper's published rows)")
+    if hparams == "paper":
+        return paper_final(task, method, seeds, trials, storage, preset, view, allow_partial, workers, yes, show,
+                           as_json)
+    if PF.is_target(task):
+        raise UsageError(f"--task {task} names several tasks, which only --hparams paper trains in one command; "
+                         f"allowed here: one task ({', '.join(T.TASKS)})")
+    trials = S.BASELINE_TRIALS if trials is None else trials
     get_task(task)
     methods = sweeps.methods_arg(method)
     if seeds <= 0:
@@ -278,6 +300,66 @@ def final(task: str, method: str, seeds: int, trials: int, storage: str | None, 
         added = sweeps.run_final(st, task, methods, seeds, trials, preset, allow_partial, on, worker, ex)
         summary = finals_summary(st, task, methods, seeds, added)
     return _shown(summary, show, as_json, lambda d: _finals_lines(task, d))
+
+
+def paper_final(target: str, method: str, seeds: int, trials: int | None, storage: str | None, preset: str | None,
+                view: P.View, allow_partial: bool = False, workers: str = "1", yes: bool = False, show: bool = True,
+                as_json: bool = False) -> dict:
+    """``final --hparams paper``: ``seeds`` fresh agents per task of ``target`` (a paper task, a
+    suite or ``paper``) and method at the paper's published rows, in studies ``{task}/{method}@paper``.
+    ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns
+    ``paper_finals_summary``, printed as ``final`` prints its summary."""
+    tasks, methods = paper_targets(target, method)
+    if trials is not None:
+        raise UsageError(f"--trials {trials} is not allowed with --hparams paper: it picks a baseline study's trial, "
+                         "and the paper's rows need no study; allowed: --trials with --hparams tuned")
+    if allow_partial:
+        raise UsageError("--allow-partial is not allowed with --hparams paper: there is no grid to finish; allowed: "
+                         "--allow-partial with --hparams tuned")
+    if seeds <= 0:
+        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    chosen = preset is not None
+    preset = preset or "paper"
+    get_preset(preset)
+    command = f"final --task {target} --hparams paper"
+    work = None if chosen or yes else (
+        lambda st: budget.for_paper_final(st, command, tasks, methods, seeds, preset, parse_workers(workers)))
+    with P.data_to_stderr(as_json), \
+            _storage(storage, command, workers, work=work, show=show) as (st, worker, ex), \
+            _display(f"{target} paper-row finals", view) as on:
+        added = sweeps.run_paper_final(st, tasks, methods, seeds, preset, on, worker, ex)
+        summary = paper_finals_summary(st, tasks, methods, seeds, preset, added)
+    return _shown(summary, show, as_json, paper_finals_lines)
+
+
+def paper_finals_summary(st: Storage, tasks: Sequence[str], methods: Sequence[str], seeds: int, preset: str,
+                         added: Mapping[str, Mapping[str, int]]) -> dict:
+    """``final --hparams paper``'s summary: ``hparams`` ('paper'), ``preset``, ``seeds`` (the final
+    seeds asked for) and ``tasks``: per task and method its ``study`` ({task}/{method}@paper),
+    ``added``, ``stored`` and ``mean_final_return``, as ``finals_summary``; for one task also
+    ``methods``, that task's entry (the document of a tuned ``final``). Read through an outage."""
+    out: dict[str, dict] = {}
+    for task in tasks:
+        frame = outlast(f"summarising the {task} paper-row finals",
+                        lambda: st.results.runs_frame(task=task, phase="final"))
+        out[task] = {}
+        for m in methods:
+            name = PF.study_name(task, m)
+            finite = frame.loc[frame["study_name"] == name, "final_return"].dropna()
+            out[task][m] = {"study": name, "added": int(added.get(task, {}).get(m, 0)),
+                            "stored": int((frame["study_name"] == name).sum()),
+                            "mean_final_return": float(finite.mean()) if len(finite) else None}
+    doc = {"hparams": "paper", "preset": preset, "seeds": [S.FINAL_SEED_START + i for i in range(seeds)], "tasks": out}
+    if len(tasks) == 1:
+        doc["methods"] = out[tasks[0]]
+    return doc
+
+
+def paper_finals_lines(doc: dict) -> list[str]:
+    lines = []
+    for task, methods in doc["tasks"].items():
+        lines += _finals_lines(f"{task} paper-row (preset {doc['preset']})", {"seeds": doc["seeds"], "methods": methods})
+    return lines
 
 
 def with_methods(names: Sequence[str]) -> tuple[str, ...]:

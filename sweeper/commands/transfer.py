@@ -33,6 +33,7 @@ from pathlib import Path
 import optuna
 
 import db
+from studies.paper_finals import SHOWN
 from studies.tasks import TASKS
 from sweeper.commands import console as P
 from sweeper.state import merge as study_merge
@@ -141,19 +142,24 @@ EXPORT_FORMATS: tuple[str, ...] = ("sqlite", "marl-eval")
 marl-eval (the final agents as marl-eval's JSON, ``analysis.marl_eval``)."""
 
 
-def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path) -> tuple[int, list[str]]:
-    """Write the final agents of ``tasks`` (all when empty) as marl-eval JSON to ``target``, through
-    ``partial`` and ``os.replace``; returns (agents written, notes). UsageError when there are none."""
-    from analysis import marl_eval
+def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path,
+                     finals: str = "auto") -> tuple[int, list[str]]:
+    """Write the final agents of ``tasks`` (all when empty) of one kind (``finals``: auto, tuned or
+    paper, as ``report --finals``: ``analysis.finals_kind``; the two kinds share seeds, which
+    marl-eval names agents by) as marl-eval JSON to ``target``, through ``partial`` and
+    ``os.replace``; returns (agents written, notes). UsageError when there are none."""
+    from analysis import finals_kind, marl_eval
 
     runs = st.results.runs_frame(phase="final")
     if tasks:
         runs = runs[runs["task"].isin(tasks)]
-    runs = marl_eval.final_runs(runs)
+    kind, kind_notes = finals_kind.choose(runs, finals)
+    runs = marl_eval.final_runs(finals_kind.only(runs, kind))
     if runs.empty:
         where = f" of --task {', '.join(map(P.shown, tasks))}" if tasks else ""
-        raise UsageError(f"no final runs{where} to export; allowed: a storage with final agents "
-                         "(`sweeper final --task TASK`) (nothing was written)")
+        what = "paper-row final runs" if kind == "paper" else "final runs"
+        raise UsageError(f"no {what}{where} to export; allowed: a storage with final agents "
+                         "(`sweeper final --task TASK`, or with --hparams paper) (nothing was written)")
     evaluations = st.results.evaluations_frame(runs["id"].tolist())
     try:
         data = marl_eval.marl_eval_data(runs, evaluations)
@@ -165,15 +171,20 @@ def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path) -> tuple
         f.flush()
         os.fsync(f.fileno())
     os.replace(partial, target)
-    return marl_eval.count_agents(data), marl_eval.notes(data)
+    return marl_eval.count_agents(data), [*kind_notes, *marl_eval.notes(data)]
 
 
 def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False,
-               fmt: str = "sqlite", as_json: bool = False) -> dict:
+               fmt: str = "sqlite", as_json: bool = False, finals: str = "auto") -> dict:
     """Write the new file ``out``; the summary on stdout (``as_json``: one JSON document), and
-    returned as a dict."""
+    returned as a dict. ``finals``: the kind of final agents of a marl-eval export."""
     if fmt not in EXPORT_FORMATS:
         raise UsageError(f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}")
+    if finals not in SHOWN:
+        raise UsageError(f"--finals {P.shown(finals)!r} is not allowed; allowed: {' | '.join(SHOWN)}")
+    if finals != "auto" and fmt != "marl-eval":
+        raise UsageError(f"--finals {finals} is not allowed with --format {fmt}, which exports every study and run; "
+                         "allowed: --finals with --format marl-eval")
     target = Path(out).absolute()
     if target.exists():
         raise UsageError(f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)")
@@ -201,7 +212,7 @@ def run_export(out: str, tasks: list[str], storage: str | None, while_running: b
                                  f"{', '.join(sorted(map(P.shown, known))) or 'none'}")
             if fmt == "marl-eval":
                 try:
-                    n_agents, notes = _write_marl_eval(st, tasks, partial, target)
+                    n_agents, notes = _write_marl_eval(st, tasks, partial, target, finals)
                 finally:
                     partial.unlink(missing_ok=True)
                 doc = {"file": str(target), "format": fmt, "final_agents": n_agents, "notes": list(notes)}

@@ -208,3 +208,24 @@ def plan_pipeline(task: str, preset: Preset, sets: dict[str, Any], cal: Calibrat
         notes += (f"--chunk auto: {chunk} grid point(s) per program ({why})",)
     return PipelinePlan(task, preset.name, workers, trials, freeze_at, final_seeds, timesteps, tuple(stages), cal,
                         notes)
+
+
+def plan_finals(task: str, preset: Preset, cal: Calibration, *, methods: int, final_seeds: int, chunk: int | None,
+                workers: int, cores: int = 1, level: str = "auto") -> PipelinePlan:
+    """The finals alone, ``methods`` x ``final_seeds`` agents of one task that share one program's
+    shapes (``sweeper final --hparams paper``: every method at the paper's base row), priced as
+    ``plan_pipeline`` prices its finals stage, their program compiled by the stage itself (no
+    baseline trial compiled it before). A plan with no trials (``trials``, ``freeze_at`` 0)."""
+    timesteps = preset.timesteps_for(task)
+    cpu = cal.device.startswith("cpu")
+    speedup = float(cores) if workers == 1 and cpu else 1.0
+    if chunk is None:  # as sweeper.execution.runner.capacity chooses: a trial's worth per program on a CPU
+        chunk = 1 if cpu else fitting_units(cal.agent_bytes, S.SEEDS_PER_TRIAL, cal.budget_bytes,
+                                            _devices(cal) if workers == 1 else 1)
+    sizes = _split(methods * final_seeds, chunk * S.SEEDS_PER_TRIAL, workers)
+    programs = len(set(sizes))
+    stage = _stage("finals", sizes, programs, min(programs, math.ceil(len(sizes) / workers)), timesteps, preset, cal,
+                   workers, f"{methods} methods x {final_seeds} seeds, the paper's rows", speedup, level)
+    notes = ("evaluations are priced at an untrained policy's episode lengths; trained agents that reach the "
+             f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",)
+    return PipelinePlan(task, preset.name, workers, 0, 0, final_seeds, timesteps, (stage,), cal, notes)

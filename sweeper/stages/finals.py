@@ -7,7 +7,8 @@ training all of them. The configuration a method's finals use is stored with its
 configuration is refused. An outer method's finals wait for a grid that other workers are still
 finishing, and refuse a grid with unclaimed points unless ``allow_partial``. A co-optimised
 variant (``coopt-{method}``, ``sweeper.stages.coopt``) is chosen as the baseline is: the best of
-the first ``baseline_trials`` completed trials of its own study.
+the first ``baseline_trials`` completed trials of its own study. ``sweeper.stages.paper`` reuses
+this machinery for finals at the paper's published rows (their plans from ``studies.reference``).
 """
 
 from __future__ import annotations
@@ -77,30 +78,42 @@ class FinalStage:
         get_task(task)
         for m in methods:
             get_method(m)
-        if seeds <= 0:
-            raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
-        if chunk is not None and chunk <= 0:
-            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
-        self.storage, self.worker, self.task, self.chunk = storage, worker, task, chunk
-        self.allow_partial, self.progress, self.capacity = allow_partial, progress, capacity
-        self._fits: dict[tuple, int] = {}  # static key -> agents per program (chunk None)
+        self._setup(storage, worker, seeds, chunk, progress, capacity)
+        self.task, self.allow_partial = task, allow_partial
         base = baseline_study(storage, task)
         base_preset = base.user_attrs["preset"]
         if preset is not None and preset != base_preset:
             raise UsageError(f"--preset {preset!r}: the baseline study of {task!r} used preset {base_preset!r}; finals inherit it")
-        wanted = [S.FINAL_SEED_START + i for i in range(seeds)]
-        self.plans: list[Plan] = []
         self.added = {m: 0 for m in methods}
         for m in methods:
             trial, source, study = self._chosen(m, base, baseline_trials)
             hp = H.with_legacy(trial.user_attrs["hyperparameters"])  # recorded before a setting existed
             cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
-            plan = Plan(m, study.study_name, cfg, wanted, source)
-            self._record(study, plan)
-            self._adopt(plan)
-            self.plans.append(plan)
-            have = len(self._done(plan))
-            progress("plan", {"method": m, "source": source, "have": have, "todo": len(wanted) - have})
+            self._start(study, Plan(m, study.study_name, cfg, self.wanted, source))
+
+    def _setup(self, storage: Storage, worker: Worker, seeds: int, chunk: int | None, progress: Progress,
+               capacity: CapacityOf | None) -> None:
+        """What every kind of finals shares: the checked seeds and chunk, no plans yet."""
+        if seeds <= 0:
+            raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+        if chunk is not None and chunk <= 0:
+            raise UsageError(f"--chunk {chunk} is not allowed; allowed: a positive integer")
+        self.storage, self.worker, self.chunk = storage, worker, chunk
+        self.progress, self.capacity = progress, capacity
+        self._fits: dict[tuple, int] = {}  # static key -> agents per program (chunk None)
+        self.wanted = [S.FINAL_SEED_START + i for i in range(seeds)]
+        self.plans: list[Plan] = []
+
+    def _start(self, study: optuna.Study, plan: Plan, label: str | None = None) -> None:
+        """Take on ``plan`` (its finals recorded with ``study``): refused before any work if its
+        configuration differs from the one its finals were decided with. ``label``: how the
+        progress line names it (default: the method)."""
+        self._record(study, plan)
+        self._adopt(plan)
+        self.plans.append(plan)
+        have = len(self._done(plan))
+        self.progress("plan", {"method": plan.method, "label": label or plan.method, "source": plan.source,
+                               "have": have, "todo": len(plan.seeds) - have})
 
     # -- configurations ---------------------------------------------------------------------
     def _chosen(self, method: str, base: optuna.Study,
@@ -177,12 +190,16 @@ class FinalStage:
         stored = study.user_attrs.get("final_config")
         decided = stored["source"] if stored is not None else "an earlier command's choice"
         if rows and not _same(rows[0], mine):
-            raise _decided_elsewhere(plan, decided)
+            raise self._conflict(plan, decided)
         if stored is None or _same(stored["hyperparameters"], mine):
             return stored
         if rows or self.storage.leases.leases(plan.study, "final"):
-            raise _decided_elsewhere(plan, decided)
+            raise self._conflict(plan, decided)
         return None  # a record no work was ever claimed under: this command decides
+
+    def _conflict(self, plan: Plan, decided: str) -> UsageError:
+        """The refusal of a command whose configuration is not the one ``plan``'s finals hold."""
+        return _decided_elsewhere(plan, decided)
 
     def _claim(self, plan: Plan, seeds: list[int]) -> list[int]:
         """Claim ``seeds`` of ``plan``, deciding the finals' configuration under the same lock:
@@ -240,8 +257,8 @@ class FinalStage:
                 # asked in trials' worth of agents: that program is compiled already
                 got = self.capacity(plan.cfg, S.SEEDS_PER_TRIAL)
                 self._fits[key] = got.units * S.SEEDS_PER_TRIAL
-                self.progress("capacity", {"label": f"{self.task} finals", "units": self._fits[key], "unit": "agent",
-                                           "capacity": got})
+                self.progress("capacity", {"label": f"{plan.cfg.task.name} finals", "units": self._fits[key],
+                                           "unit": "agent", "capacity": got})
         return self._fits.get(runner.static_key(cfg), S.SEEDS_PER_TRIAL)
 
     def next_job(self, slots: int) -> Job | None:
@@ -266,7 +283,7 @@ class FinalStage:
             if units:
                 methods = sorted({u.key[0] for u in units})
                 group_agents = sum(len(p.seeds) for p in group)  # the group's seeds share its programs
-                return Job("final", cfgs, seeds, units, label=f"{self.task} finals ({', '.join(methods)}): "
+                return Job("final", cfgs, seeds, units, label=f"{cfgs[0].task.name} finals ({', '.join(methods)}): "
                            f"{len(seeds)} agents", extra={"methods": methods},
                            program_steps=group_agents * runner.used_timesteps(cfgs[0]))
         return None

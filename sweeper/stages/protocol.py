@@ -5,7 +5,8 @@ alone or beside other workers on the same PostgreSQL storage. Where each piece l
 
 * ``sweeper.stages.baseline``, ``sweeper.stages.grids``, ``sweeper.stages.finals``: the three stages; ``sweeper.stages.freeze``:
   the choices made from the baseline; ``sweeper.stages.coopt``: the baseline's stage over the base
-  and an outer method's hyperparameters together (issue 26).
+  and an outer method's hyperparameters together (issue 26); ``sweeper.stages.paper``: finals at
+  the paper's published rows, no tuning (issue 33).
 * ``sweeper.state.leases`` (and ``db.leases``): who owns what, heartbeats, liveness; ``sweeper.stages.settle``:
   crash recovery of trials; ``sweeper.state.pending``: results kept locally when the storage is down.
 * ``sweeper.execution.jobs``: the loop that runs a stage's work through an executor.
@@ -33,6 +34,7 @@ from sweeper.stages.coopt import coopt_stage
 from sweeper.stages.finals import FinalStage
 from sweeper.stages.freeze import base_overrides, frozen_base
 from sweeper.stages.grids import GridStage
+from sweeper.stages.paper import PaperFinalStage
 from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, noop
 from sweeper.state.leases import Worker, sqlite_file_lock
 from sweeper.state.outage import outlast
@@ -42,7 +44,7 @@ from sweeper.config import get_method
 
 __all__ = [
     "SweepOptions", "base_overrides", "complete_count", "executor_for", "frozen_base", "load_study", "methods_arg", "overview", "run_baseline",
-    "run_coopt", "run_final", "run_grid", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
+    "run_coopt", "run_final", "run_grid", "run_paper_final", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
 ]
 
 study_name = O.study_name
@@ -116,6 +118,19 @@ def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, b
             progress=progress, capacity=ex.capacity))
         drive(stage, ex, progress)
         return stage.added
+
+
+def run_paper_final(storage: Storage, tasks: Sequence[str], methods: Sequence[str], seeds: int, preset: str = "paper",
+                    progress: Progress = noop, worker: Worker | None = None, executor: Executor | None = None,
+                    chunk: int | None = None) -> dict[str, dict[str, int]]:
+    """Train ``seeds`` fresh agents per task and method at the paper's published rows (one stage
+    over every task: ``sweeper.stages.paper``); returns the agents added, task -> method -> count."""
+    ex = executor or InlineExecutor()
+    with _worker(storage, worker, f"final --task {','.join(tasks)} --hparams paper") as w:
+        stage = outlast("setting up the paper-row finals", lambda: PaperFinalStage(
+            storage, w, tasks, methods, seeds, preset, chunk=chunk, progress=progress, capacity=ex.capacity))
+        drive(stage, ex, progress)
+        return stage.added_by_task()
 
 
 def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.AbstractContextManager[Executor]:

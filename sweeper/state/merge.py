@@ -7,8 +7,9 @@ import killed before it copied the attributes), when its trials are a prefix of 
 order, so trial numbers, which the results rows refer to, stay the same. Another study of the
 same name (another uuid, or different trials under the same numbers) is a conflict: the import is
 refused before anything is written, since its runs would land on the destination's trial numbers.
-So is a study under one of this platform's names (``task/method``) that was not made by it (trials,
-but none of the attributes it records: a plain Optuna study), whose trials the stages cannot read.
+So is a study under one of this platform's names (``task/method``, or ``task/method@paper`` of
+paper-row finals) that was not made by it (trials, but none of the attributes it records: a plain
+Optuna study), whose trials the stages cannot read.
 ``check_runs`` holds the file's runs and trials to each other; ``copies`` turns the plans into the
 row copies that ``db.import_results`` writes in the same transaction as the runs.
 """

@@ -53,13 +53,14 @@ METRIC = "final_return"
 
 
 def is_sweeper_name(name: str) -> bool:
-    """``task/method`` with a known task and method (a co-optimised variant's too): a name this
-    platform's studies use."""
+    """``task/method`` with a known task and method (a co-optimised variant's too), or a paper-row
+    finals study ``task/method@paper`` (``studies.paper_finals``): a name this platform's studies use."""
     from studies import coopt as C
+    from studies.paper_finals import is_paper_study
     from studies.tasks import TASKS
 
     task, _, method = name.partition("/")
-    return task in TASKS and method in C.run_methods()
+    return (task in TASKS and method in C.run_methods()) or is_paper_study(name)
 
 
 def foreign(study: optuna.Study) -> bool:

@@ -128,3 +128,24 @@ def test_finals_bounds_are_over_the_final_agents_returns_and_evaluations():
         bounds.reset_index())
     assert norm.normalisation_label(bounds.reset_index(), ["ant"]) == (
         "normalised to task min/max over the final agents (marl-eval's)")
+
+
+def test_published_bounds_stand_in_only_for_tasks_without_sweep_agents_and_say_so():
+    runs = pd.DataFrame(_runs().to_dict("records") + [
+        final_run("hopper", "brax", "baseline", 1, 100.0, run_id=20),  # paper-row finals: no sweep agent
+        final_run("hopper", "brax", "outer-lr", 1, 300.0, run_id=21)])
+    published = {"ant": (0.0, 100.0), "hopper": (21.03, 3697.39)}
+    bounds = norm.bounds_table(runs, fallback=published).set_index("task")
+    assert (bounds.loc["hopper", "min"], bounds.loc["hopper", "max"], bounds.loc["hopper", "source"]) == (
+        21.03, 3697.39, "reference")
+    assert (bounds.loc["ant", "min"], bounds.loc["ant", "max"], bounds.loc["ant", "source"]) == (10.0, 30.0, "observed")
+    table = bounds.reset_index()
+    text = norm.describe_bounds(table, fallback=True)
+    assert text.startswith("1 of 3 tasks (hopper) have no sweep agents") and "NORMALISATION_BOUNDS" in text
+    assert "Minimum and maximum returns used for normalization" in text and "ant, freeway" in text
+    assert norm.normalisation_label(table, ["hopper"], fallback=True) == (
+        "normalised to the paper's published bounds (no sweep agents here)")
+    assert "observed min/max elsewhere" in norm.normalisation_label(table, fallback=True)
+    # explicit published bounds (--bounds paper) win over the stand-in, everywhere
+    assert set(norm.bounds_table(runs, reference=published, fallback={})["source"]) == {"reference", "observed"}
+    assert norm.bounds_table(runs, reference=published).set_index("task").loc["ant", "max"] == 100.0
