@@ -124,18 +124,21 @@ class BaselineStage:
         self._pruned: set[int] = set()  # trials whose watch said stop (told PRUNED when their job ends)
 
     def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
-        """A study whose trials were trained before some trainer options of ``H.LEGACY`` existed (no
-        ``trainer`` record, or one without them) goes on training its new trials as those were trained."""
+        """A study with trials goes on training its new trials as those were trained: with the
+        trainer options its ``trainer`` record holds (the defaults of its time, whatever today's
+        are), and with the ``H.LEGACY`` value of each option the record predates (no record at all:
+        every one). A ``--set`` of another value is refused."""
         if existing is None or not existing.get_trials(deepcopy=False):
             return
         recorded = existing.user_attrs.get("trainer", {})
-        predates = {k: v for k, v in H.LEGACY.items() if k not in recorded}
-        clash = {k: v for k, v in self.fixed.items() if k in predates and v != predates[k]}
+        trained = {**{k: v for k, v in H.LEGACY.items() if k not in recorded}, **recorded}
+        clash = {k: v for k, v in self.fixed.items() if k in trained and v != trained[k]}
         if clash:
             k, v = next(iter(clash.items()))
-            raise UsageError(f"study {existing.study_name!r} was trained with {k}={predates[k]} (it predates the "
-                             f"setting), not {v}; use another --storage or leave {k} unset")
-        for k, v in predates.items():
+            why = "it predates the setting" if k not in recorded else "its trainer record"
+            raise UsageError(f"study {existing.study_name!r} was trained with {k}={trained[k]} ({why}), not {v}; "
+                             f"use another --storage or leave {k} unset")
+        for k, v in trained.items():
             self.fixed.setdefault(k, v)
 
     # -- counts -----------------------------------------------------------------------------
