@@ -43,9 +43,12 @@ def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
     agent has the configuration the record names. A top-up with the other choice is refused."""
     code, out = run("baseline", *SMOKE, "--trials", "20", "--storage", pg)
     assert code == 0, out
-    assert best_of(pg, 3) != best_of(pg, 20)  # the two choices differ
+    # a choice from the trials before the best of all 20, so that the two choices differ (the fake
+    # trainer's values hash the configuration: which trial is best moves with every default)
+    few = best_of(pg, 20)
+    assert few >= 1 and best_of(pg, few) != best_of(pg, 20)
     final = ["final", "--task", "cartpole", "--method", "baseline", "--seeds", "8", "--storage", pg, "--quiet"]
-    first = spawn(*final, "--trials", "3", FAKE_CAPACITY_SECONDS=5, FAKE_TRAIN_SECONDS=0.5)
+    first = spawn(*final, "--trials", str(few), FAKE_CAPACITY_SECONDS=5, FAKE_TRAIN_SECONDS=0.5)
     time.sleep(2)
     second = spawn(*final, "--trials", "20", FAKE_CAPACITY_SECONDS=5, FAKE_TRAIN_SECONDS=0.5)
     results = finish([first, second])
@@ -59,10 +62,10 @@ def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
     assert sorted(finals.seed) == [S.FINAL_SEED_START + i for i in range(8)]
     stored = {canonical_json(h) for h in finals.hyperparameters}
     assert stored == {canonical_json(record["hyperparameters"])}, record["source"]
-    winner = 3 if results[0][0] == 0 else 20
+    winner = few if results[0][0] == 0 else 20
     assert record["source"].endswith(f"trial {best_of(pg, winner)}")
     # a top-up of more seeds with the other choice is refused too, and adds nothing
-    other = 20 if winner == 3 else 3
+    other = 20 if winner == few else few
     code, out = run(*final[:6], "16", *final[7:], "--trials", str(other))
     assert code == 2 and "are trained with the configuration of" in out, out
     assert len(rows(pg, phase="final")) == 8
