@@ -46,3 +46,19 @@ def cache_root(env: Mapping[str, str] | None = None) -> str:
     env = os.environ if env is None else env
     base = env.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
     return os.path.join(base, "sweeper")
+
+
+CHECKPOINT_ENV_VAR = "SWEEPER_JOB_CHECKPOINTS"
+
+
+def job_checkpoint_dir(env: Mapping[str, str] | None = None) -> str | None:
+    """Where sweep jobs checkpoint their training state after every evaluation, or None (the
+    default: a job stopped mid-way is trained again from its start by whichever worker claims it).
+    ``SWEEPER_JOB_CHECKPOINTS=DIR`` turns it on: a job of the same agents (configurations, seeds,
+    code) resumes from its last evaluation, on this machine or one that shares DIR."""
+    env = os.environ if env is None else env
+    value = env.get(CHECKPOINT_ENV_VAR, "").strip()
+    if not value or value.lower() in _CACHE_OFF:
+        return None
+    return os.path.abspath(os.path.expanduser(value))
+

@@ -8,6 +8,9 @@ trains (``train``, ``describe_env``): a sweep coordinator that only plans and st
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
+import os
 import sys
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
@@ -15,7 +18,7 @@ from typing import Callable, Iterator, Sequence
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
 from sweeper.config import RunConfig, env_options, traced_values
-from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir
+from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir, job_checkpoint_dir
 from sweeper.execution.chunks import fitting_units
 from sweeper.execution.levels import level_for
 
@@ -131,7 +134,8 @@ def train(
 ) -> BatchResult:
     """Train agent i with ``configs[i]`` and ``seeds[i]`` in one program (all must share static_key),
     compiled at ``level`` (None: ``compile_level`` for the ``program_steps`` env steps that the
-    program trains in all, by default this call's)."""
+    program trains in all, by default this call's). Without a ``checkpoint_path``, one under
+    ``SWEEPER_JOB_CHECKPOINTS`` where that is set (``job_checkpoint``), removed once trained."""
     keys = {static_key(c) for c in configs}
     if len(keys) != 1:
         raise ValueError("train() needs configurations that share one static config; group them first")
@@ -140,10 +144,31 @@ def train(
     _ensure_compile_cache()
     from agents.run import train_batch
 
-    return train_batch(
+    own = checkpoint_path is None and job_checkpoint_dir() is not None
+    path = job_checkpoint(configs, seeds) if own else checkpoint_path
+    result = train_batch(
         cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),
-        env_options(cfg), on_segment, checkpoint_path, level or compile_level(cfg, len(seeds), program_steps),
+        env_options(cfg), on_segment, path, level or compile_level(cfg, len(seeds), program_steps),
     )
+    if own:
+        with contextlib.suppress(OSError):
+            os.remove(path)
+    return result
+
+
+def job_checkpoint(configs: Sequence[RunConfig], seeds: Sequence[int]) -> str:
+    """The checkpoint file of a job under ``SWEEPER_JOB_CHECKPOINTS``: named by everything that
+    decides its training (each agent's configuration and seed, in order, its static key, and the
+    trainer's code and libraries: ``agents.program_store.fingerprint``), so that only the same job
+    resumes from it."""
+    from agents.program_store import fingerprint
+
+    what = json.dumps([fingerprint(), repr(static_key(configs[0])),
+                       [[c.task.name, c.method, c.hyperparameters()] for c in configs], [int(s) for s in seeds]],
+                      sort_keys=True, default=str)
+    root = job_checkpoint_dir() or "."
+    os.makedirs(root, exist_ok=True)
+    return os.path.join(root, hashlib.sha256(what.encode()).hexdigest()[:32] + ".ckpt.npz")
 
 
 def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None = None) -> float:
