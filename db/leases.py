@@ -142,6 +142,37 @@ class LeaseStore:
             with contextlib.suppress(SQLAlchemyError):
                 conn.close()
 
+    @contextlib.contextmanager
+    def study_locks(self, study_names: Iterable[str]) -> Iterator[None]:
+        """``study_lock`` of every study of ``study_names`` at once (an import's whole plan and
+        write), taken in sorted order; on PostgreSQL all on one connection, whatever their number.
+        A sweep holds one study's lock at a time, so the sorted order cannot deadlock with it."""
+        names = sorted(set(study_names))
+        if self._engine.dialect.name != "postgresql":
+            with contextlib.ExitStack() as stack:
+                for name in names:
+                    stack.enter_context(self.study_lock(name))
+                yield
+            return
+        conn = None
+        try:
+            conn = self._engine.connect()
+            trans = conn.begin()
+            for name in names:
+                conn.execute(select(func.pg_advisory_xact_lock(func.hashtextextended(name, 0))))
+        except SQLAlchemyError as exc:
+            if conn is not None:
+                with contextlib.suppress(SQLAlchemyError):
+                    conn.close()
+            raise StorageError(f"could not lock {len(names)} studies in {self.label}: {describe_error(exc)}") from None
+        try:
+            yield
+        finally:
+            with contextlib.suppress(SQLAlchemyError):
+                trans.rollback()
+            with contextlib.suppress(SQLAlchemyError):
+                conn.close()
+
     # -- workers -----------------------------------------------------------------------------
 
     def register(self, host: str, pid: int, started: int | None, command: str) -> str:

@@ -11,7 +11,15 @@ What a copy writes, per study (ids are the destination's own; trial numbers are 
 * a study that the destination lacks: its ``studies`` row, its directions, its user attributes;
 * a study it has: the user attributes it lacks (existing ones are never changed);
 * the given trials of the study: each ``trials`` row with its parameters, values, user and system
-  attributes and intermediate values (heartbeats are not copied: a copied trial has no live worker).
+  attributes and intermediate values (heartbeats are not copied: a copied trial has no live worker);
+  those named ``as_failed`` are written FAIL, with the reason as their ``failure`` attribute and no
+  value (an unfinished trial of a file is no work to do in the destination).
+
+Trial numbers are kept, so a study that gained trials since the caller planned the copy would get
+two trials of one number: the copy locks the study's row (``FOR UPDATE``, as Optuna's own trial
+creation does) and refuses, writing nothing, a study whose trials are not ``expected_trials`` any
+more. (The caller holds the studies' locks, ``db.leases.LeaseStore.study_locks``, so that sweeps
+wait rather than race; this is the check that no writer slipped past them.)
 """
 
 from __future__ import annotations
@@ -49,6 +57,10 @@ class StudyCopy:
     create: bool
     trial_numbers: tuple[int, ...] | None
     """None: every trial of the study (an export)."""
+    expected_trials: int | None = None
+    """The trials the destination's study held when the copy was planned (None: not checked)."""
+    as_failed: tuple[tuple[int, str], ...] = ()
+    """(trial number, reason): trials written FAIL with ``failure`` = reason, without their values."""
 
 
 def _tables(conn: Connection) -> dict[str, Table]:
@@ -92,12 +104,27 @@ def copy_studies(source: Connection, write: Session, copies: Sequence[StudyCopy]
                        {"study_id": dst_study}, key="study_direction_id")
         elif dst_study is None:
             raise StorageError(f"study {copy.name!r} is not in the storage any more; import again")
+        else:
+            _check_unchanged(write, dst, dst_study, copy)
         have = set(write.execute(select(dst["study_user_attributes"].c.key)
                                  .where(dst["study_user_attributes"].c.study_id == dst_study)).scalars())
         _copy_rows(source, write, src["study_user_attributes"], dst["study_user_attributes"], "study_id", src_study,
                    {"study_id": dst_study}, key="study_user_attribute_id", skip=lambda row: row["key"] in have)
         added += _copy_trials(source, write, src, dst, src_study, dst_study, copy)
     return added
+
+
+def _check_unchanged(write: Session, dst: dict[str, Table], dst_study: int, copy: StudyCopy) -> None:
+    """Lock the study's row until the copy commits (new trials of other writers wait for it) and
+    refuse a study that gained or lost trials since the copy was planned."""
+    studies, trials = dst["studies"], dst["trials"]
+    write.execute(select(studies.c.study_id).where(studies.c.study_id == dst_study).with_for_update())
+    if copy.expected_trials is None:
+        return
+    now = write.execute(select(func.count()).select_from(trials).where(trials.c.study_id == dst_study)).scalar_one()
+    if int(now) != copy.expected_trials:
+        raise StorageError(f"study {copy.name!r} has {now} trials now, {copy.expected_trials} when the import read "
+                           "it: another command changed it meanwhile; nothing was imported; import again")
 
 
 def _study_id(conn: Connection | Session, tables: dict[str, Table], name: str) -> int | None:
@@ -114,6 +141,7 @@ def _copy_trials(source: Connection, write: Session, src: dict[str, Table], dst:
         numbers = sorted(source.execute(select(trials.c.number).where(trials.c.study_id == src_study)).scalars())
     else:
         numbers = sorted(set(copy.trial_numbers))
+    as_failed = dict(copy.as_failed)
     for part in chunks(numbers, TRIAL_CHUNK):
         rows = {r["number"]: r for r in source.execute(
             select(trials).where(trials.c.study_id == src_study, trials.c.number.in_(part))).mappings()}
@@ -121,19 +149,32 @@ def _copy_trials(source: Connection, write: Session, src: dict[str, Table], dst:
         if lacking:
             raise StorageError(f"study {copy.name!r}: trial {lacking[0]} is not in the file")
         new_id: dict[int, int] = {}
+        failed: dict[int, str] = {}  # source trial id -> reason
         for number in part:
             row = dict(rows[number])
             src_trial = row.pop("trial_id")
             row["study_id"] = dst_study
+            if number in as_failed:
+                failed[src_trial] = as_failed[number]
+                row.update(state="FAIL", datetime_complete=row.get("datetime_complete") or dt.datetime.now())
             new_id[src_trial] = write.execute(insert(dst["trials"]).values(**row)).inserted_primary_key[0]
         for name in TRIAL_TABLES:
             pk = next(c.name for c in src[name].primary_key.columns)
             facts = source.execute(select(src[name]).where(src[name].c.trial_id.in_(list(new_id)))
                                    .order_by(src[name].c[pk])).mappings()
-            out = [{**{k: v for k, v in r.items() if k != pk}, "trial_id": new_id[r["trial_id"]]} for r in facts]
+            out = [{**{k: v for k, v in r.items() if k != pk}, "trial_id": new_id[r["trial_id"]]} for r in facts
+                   if r["trial_id"] not in failed or not _replaced_by_failure(name, r)]
+            if name == "trial_user_attributes":
+                out += [{"trial_id": new_id[t], "key": "failure", "value_json": json.dumps(reason)}
+                        for t, reason in failed.items()]
             if out:
                 write.execute(insert(dst[name]), out)
     return len(numbers)
+
+
+def _replaced_by_failure(table: str, row: Mapping[str, Any]) -> bool:
+    """A fact of a trial copied as FAIL that the copy leaves out: its values, its own ``failure``."""
+    return table == "trial_values" or (table == "trial_user_attributes" and row["key"] == "failure")
 
 
 def _copy_rows(source: Connection, write: Session, src: Table, dst: Table, fk: str, fk_value: int,

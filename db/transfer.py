@@ -23,7 +23,7 @@ import os
 import shutil
 import sqlite3
 from collections import Counter, defaultdict
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -70,7 +70,8 @@ NATURAL_KEY_COLUMNS: tuple[str, ...] = (
 class ImportSummary:
     """What :func:`import_results` did.
 
-    ``added``: runs inserted; ``skipped``: runs already present (same natural key);
+    ``added``: runs inserted; ``skipped``: runs already present (same natural key); ``left_out``:
+    runs of the trials the caller left out;
     ``missing_results_tables``: the file has no ``runs`` table (e.g. a plain Optuna storage), so
     nothing was imported.
     """
@@ -78,6 +79,8 @@ class ImportSummary:
     added: int
     skipped: int
     missing_results_tables: bool = False
+    left_out: int = 0
+    """Runs of ``skip_trials`` (not written)."""
 
 
 def snapshot(path: str | Path, into: str | Path) -> Path:
@@ -356,12 +359,14 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
         raise
 
 
-def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] = ()) -> ImportSummary:
+def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] = (),
+                   skip_trials: Collection[tuple[str, int]] = ()) -> ImportSummary:
     """Merge the Optuna ``studies`` and the runs of the SQLite file ``src_path`` (an export) into
     ``dst``, all in one transaction: everything is written, or nothing.
 
     ``studies``: what to copy of the file's Optuna studies (``db.optuna_rows``), decided by the
-    caller. Runs whose natural key is already in ``dst`` are skipped (counted as a multiset, so
+    caller. The runs of ``skip_trials`` ((study name, trial number)) are left out. Runs whose
+    natural key is already in ``dst`` are skipped (counted as a multiset, so
     duplicates within a file survive a merge but not a second import). The source is opened
     read-only and never modified. A source without a ``runs`` table (a plain Optuna storage)
     gives ``missing_results_tables=True`` and adds no runs (its studies are still copied); a
@@ -378,7 +383,8 @@ def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] =
             with engine.connect() as conn:
                 src_columns = run_columns(conn)
         key_cols = [Run.__table__.c[name] for name in NATURAL_KEY_COLUMNS]
-        added = skipped = 0
+        added = skipped = left_out = 0
+        skip = set(skip_trials)
         try:
             with Session(engine) as read, dst._write_sessions.begin() as write:
                 copy_studies(read.connection(), write, studies)
@@ -392,6 +398,9 @@ def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] =
                 for rows, evals in _iter_runs(read, [], src_columns):
                     new = []
                     for row in rows:
+                        if (row["study_name"], row["trial_number"]) in skip:
+                            left_out += 1
+                            continue
                         key = natural_key(row)
                         if existing[key] > 0:
                             existing[key] -= 1
@@ -412,6 +421,6 @@ def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] =
             raise StorageError(
                 f"could not import {path} into {dst.label} (nothing written): {one_line(exc, 200)}"
             ) from None
-        return ImportSummary(added=added, skipped=skipped, missing_results_tables=False)
+        return ImportSummary(added=added, skipped=skipped, missing_results_tables=False, left_out=left_out)
     finally:
         engine.dispose()

@@ -10,12 +10,19 @@ A shared file is untrusted input, and an import is all-or-nothing in what it dec
    from the copy: Optuna's studies and trials, and every run and evaluation, each run checked with
    the rules of ``RunRecord`` (known task and its suite, phase, status, JSON hyperparameters).
    A file with neither Optuna's tables nor the results tables is refused.
-2. Each study is matched with the destination's by identity (``sweeper.state.merge``): a study of
+2. The file's studies are locked in the destination (``db.leases.LeaseStore.study_locks``: the
+   per-study locks sweeps ask trials under, a PostgreSQL advisory lock each) from the plan to the
+   commit, so that no sweep numbers a trial in between; the write also locks each study's row and
+   refuses, writing nothing, a study whose trials changed since the plan.
+3. Each study is matched with the destination's by identity (``sweeper.state.merge``): a study of
    another group under the same name is a conflict, and the import is refused.
-3. The file's runs and trials must vouch for each other (``study_merge.check_runs``): a run comes
+4. The file's runs and trials must vouch for each other (``study_merge.check_runs``): a run comes
    with its study, a sweep run with its trial (its seed, its hyperparameters), and a COMPLETE trial
-   added to your study with the agents whose mean is its value.
-4. Only then is anything written, in one transaction: the studies are created or completed and the
+   added to a study of this platform's names (with or without a uuid) with the agents whose mean
+   is its value; every trial added to such a study is of the destination's search space
+   (``study_merge.check_space``). Trials the file holds unfinished (RUNNING, WAITING) are copied
+   FAIL without their runs: never work to do here.
+5. Only then is anything written, in one transaction: the studies are created or completed and the
    runs added (``db.import_results``), so an import that fails or is killed writes nothing, and
    importing twice adds nothing.
 
@@ -24,6 +31,7 @@ Bad files exit with code 2 and a one-line message; the destination is left as it
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -84,11 +92,18 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
             raise UsageError(str(e) if str(e).startswith("import") else f"import {source.name}: {e}") from None
         src_url = f"sqlite:///{snap}"
         studies = _load_studies(src_url) if has_optuna else []
-        with open_storage(storage) as st, sqlite_file_lock(st.url):
+        with open_storage(storage) as st, sqlite_file_lock(st.url), contextlib.ExitStack() as locked:
+            try:  # from the plan to the commit: no sweep numbers a trial of these studies meanwhile
+                locked.enter_context(st.leases.study_locks(s.study_name for s in studies))
+            except db.StorageError as e:
+                raise UsageError(f"import: {e}") from None
             plans = []
             for study in studies:
                 try:
                     plans.append(study_merge.plan(study, st.optuna))
+                except ValueError as e:
+                    raise UsageError(f"import {source.name}: study {P.shown(study.study_name)}: {P.shown(e, 300)}; "
+                                     "nothing was imported") from None
                 except Exception as e:  # noqa: BLE001 - a study the file cannot describe is a bad file
                     raise UsageError(f"import {source.name}: study {P.shown(study.study_name)} cannot be read "
                                      f"({_one_line(e)})") from None
@@ -100,24 +115,31 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
                     + "; nothing was imported (import it into another --storage)")
             try:
                 study_merge.check_runs(studies, plans, runs, has_optuna)
+                study_merge.check_space(plans)
             except ValueError as e:
                 raise UsageError(f"import {source.name}: {P.shown(e, 400)}; nothing was imported") from None
             copies = study_merge.copies(plans)
             try:
-                summary = db.import_results(str(snap), st.results, copies)
+                summary = db.import_results(str(snap), st.results, copies, study_merge.left_out(plans))
             except db.StorageError as e:
                 raise UsageError(f"import: {e}") from None
     created = sum(p.action == "create" for p in plans)
     merged = sum(p.action == "merge" for p in plans)
     same = sum(p.action == "same" for p in plans)
     added_trials = sum(len(c.trial_numbers or ()) for c in copies)
+    unfinished = sum(len(c.as_failed) for c in copies)
     doc = {"file": str(source), "studies": {"new": created, "completed": merged, "present": same},
-           "trials_added": added_trials, "results_tables": not summary.missing_results_tables,
-           "runs": {"added": summary.added, "present": summary.skipped, "checked": len(runs)}}
+           "trials_added": added_trials, "trials_unfinished": unfinished,
+           "results_tables": not summary.missing_results_tables,
+           "runs": {"added": summary.added, "present": summary.skipped, "checked": len(runs),
+                    "left_out": summary.left_out}}
     if as_json:
         P.document(doc)
         return doc
     P.data(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), {same} already present")
+    if unfinished:
+        P.line(f"{unfinished} of the trials added were unfinished in the file (RUNNING or WAITING): imported as FAIL, "
+               f"without their {summary.left_out} runs; they are not work to do here")
     if summary.missing_results_tables:
         P.line("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
                "normalisation, finals and sensitivity reports for its studies need their runs")
