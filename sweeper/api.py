@@ -30,6 +30,7 @@ import warnings
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
+from sweeper import limits
 from sweeper.errors import UsageError
 from sweeper.execution import runner
 
@@ -138,11 +139,15 @@ def _overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
 
 def _names(also: Sequence[str] | str) -> list[str]:
     """``also`` as a list of names (one name alone allowed); UsageError for anything else."""
-    if isinstance(also, str):
-        return [also]
-    if not all(isinstance(a, str) for a in also):
-        raise UsageError(f"also={also!r} is not allowed; allowed: method names, e.g. ('outer-adam',)")
-    return list(also)
+    return list(limits.texts(also, "--with", "method names, e.g. ('outer-adam',)"))
+
+
+def _workers(workers: Any) -> str:
+    """``workers`` as ``--workers`` reads it: a positive int or a string ('auto', '2'); a bool or a
+    float is refused (``str(True)`` would be read as a name)."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, str)):
+        raise UsageError(f"--workers {workers!r} is not allowed; allowed: a positive integer or auto")
+    return str(workers)
 
 
 def _curves(summary: dict) -> pd.DataFrame:
@@ -174,6 +179,13 @@ def train(
     from sweeper.commands import train as cmd
 
     with _arguments():
+        limits.storage(storage)
+        limits.switch(record, "--record")
+        limits.switch(progress, "progress")
+        for flag, value in (("--task", task), ("--method", method), ("--preset", preset), ("--hparams", hparams)):
+            limits.text(value, flag)
+        if timesteps is not None and (isinstance(timesteps, bool) or not isinstance(timesteps, int)):
+            raise UsageError(f"--timesteps {timesteps!r} is not allowed; allowed: a positive integer")
         if storage is not None and not record:
             raise UsageError(f"storage={storage!r} without record=True: the agents would not be recorded; "
                              "pass record=True to record them there")
@@ -205,9 +217,11 @@ def runs(storage: str | None = None, **filters: str) -> pd.DataFrame:
     from sweeper.state.storage import open_storage
 
     with _arguments():
-        for name in filters:
+        limits.storage(storage)
+        for name, value in filters.items():
             if name not in RUN_FILTERS:
                 raise UsageError(f"runs() filter {name!r} is not allowed; allowed: {', '.join(RUN_FILTERS)}")
+            limits.text(value, f"runs({name}=...)", "an exact value of that column")
         if "task" in filters:
             get_task(filters["task"])
         if "method" in filters:
@@ -229,7 +243,7 @@ def studies(storage: str | None = None) -> pd.DataFrame:
     from sweeper.commands.status import study_rows
 
     with _arguments():
-        rows, _ = study_rows(storage)
+        rows, _ = study_rows(limits.storage(storage))
     frame = pd.DataFrame([{**r, "name": r["study"], "method": _method_of(r["study"]), "eta_s": r.get("eta_s")}
                           for r in rows], columns=list(STUDY_COLUMNS))
     return frame.astype({"best": "float64", "eta_s": "float64"})
@@ -254,6 +268,7 @@ def report(storage: str | None = None, out: str = "reports", bounds: str = "data
     from sweeper.commands.report import make_report
 
     with _arguments():
+        limits.storage(storage)
         summary, _ = make_report(storage, out, bounds, reps, seed, finals)
     return summary
 
@@ -272,11 +287,13 @@ def _view(progress: bool) -> Any:
 
 
 @contextlib.contextmanager
-def _sweeping(workers: int | str, preset: str | None, tuning: bool) -> Iterator[str]:
+def _sweeping(workers: int | str, preset: str | None, tuning: bool, progress: bool = False) -> Iterator[str]:
     """Arguments checked as the CLI's (``ArgumentError``): a tuning sweep (``tuning``) needs a
     ``preset`` (the CLI's default, paper, is priced and asked about first; from Python the budget
-    is chosen); then JAX on this process's devices where it trains here (``workers`` 1), and the
-    training setup's warnings as Python warnings. Yields ``workers`` as ``--workers`` reads it."""
+    is chosen); ``workers`` and ``progress`` of the types they are; then JAX on this process's
+    devices where it trains here (``workers`` 1), and the training setup's warnings as Python
+    warnings. Yields ``workers`` as ``--workers`` reads it. The other arguments are the command's,
+    checked there, before anything is opened (``sweeper.limits``)."""
     from studies.presets import PRESETS
     from sweeper.execution.pool import parse_workers
 
@@ -284,7 +301,9 @@ def _sweeping(workers: int | str, preset: str | None, tuning: bool) -> Iterator[
         if tuning and preset is None:
             raise UsageError(f"preset=None is not allowed; allowed: a budget preset, {' | '.join(PRESETS)} "
                              "(paper: the paper's budget, days on a GPU)")
-        k = parse_workers(str(workers))
+        limits.switch(progress, "progress")
+        workers = _workers(workers)
+        k = parse_workers(workers)
     if k == 1:
         _check_devices()
     with _arguments(), runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=4)):
@@ -306,7 +325,7 @@ def baseline(
     call), ``failed``, ``pruned``, ``best_value``, ``best_trial``, ``best_params``."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=True) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
         return cmd.baseline(task, trials, storage, preset, seed, _overrides(overrides), _view(progress), max_failures,
                             w, prefetch, yes=True, pruner=pruner, show=False)
 
@@ -321,7 +340,7 @@ def coopt(
     summary as :func:`baseline`'s; its finals: ``final(task, method=f"coopt-{method}")``."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=True) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
         return cmd.coopt(method, task, trials, storage, preset, seed, _overrides(overrides), _view(progress),
                          max_failures, w, prefetch, yes=True, pruner=pruner, show=False)
 
@@ -339,7 +358,7 @@ def grid(
     in points."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=False) as w:
+    with _sweeping(workers, preset, tuning=False, progress=progress) as w:
         return cmd.grid(method, task, freeze_at, storage, preset, chunk, _view(progress), seed, with_zero, w,
                         yes=True, show=False)
 
@@ -363,7 +382,7 @@ def final(
     ``methods``)."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=hparams == "paper") as w:
+    with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
         return cmd.final(task, method, seeds, trials, storage, preset, _view(progress), allow_partial, w, yes=True,
                          show=False, hparams=hparams)
 
@@ -384,7 +403,7 @@ def pipeline(
     ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""
     from sweeper.commands import sweep as cmd
 
-    with _sweeping(workers, preset, tuning=True) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
         return cmd.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, _overrides(overrides),
                             _view(progress), max_failures, with_zero, w, prefetch, yes=True, pruner=pruner,
                             show=False, also=_names(also))

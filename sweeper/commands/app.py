@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import os
 import sys
 from typing import List, Optional
 
@@ -390,7 +391,17 @@ def main(argv: list[str] | None = None) -> None:
     install_signal_handlers()
     try:
         _check_environment()
-        app(args=argv, standalone_mode=True)
+        code = app(args=argv, standalone_mode=False)
+    except typer.TyperException as e:  # the parser's refusals (a non-integer --trials ...): one line too
+        if type(e).__name__ != "NoArgsIsHelpError":  # `sweeper` alone: its help is printed already
+            typer.echo(f"error: {mask_password(option_error(e))}", err=True)
+        sys.exit(getattr(e, "exit_code", 2))
+    except typer.Abort:  # a question (``--yes``'s) answered with Ctrl-D
+        typer.echo("error: aborted; nothing was started", err=True)
+        sys.exit(1)
+    except BrokenPipeError:  # `sweeper status | head`: the reader left; as click's standalone mode
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        sys.exit(1)
     except UsageError as e:
         typer.echo(f"error: {mask_password(str(e))}", err=True)
         sys.exit(2)
@@ -407,6 +418,34 @@ def main(argv: list[str] | None = None) -> None:
     except Interrupted as e:
         typer.echo(f"interrupted by {e}: running work released; re-run the command to continue", err=True)
         sys.exit(128 + e.signum)
+    if isinstance(code, int) and not isinstance(code, bool) and code:  # ``typer.Exit(code)``
+        sys.exit(code)
+
+
+def option_error(e: typer.TyperException) -> str:
+    """The parser's refusal as one line, in the form of the commands' own (what is wrong, what is
+    allowed): ``--trials 'nan' is not allowed; allowed: an integer (see `sweeper baseline --help`)``
+    for a value of the wrong type, else click's message with where to look."""
+    ctx = getattr(e, "ctx", None)
+    where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
+    param = getattr(e, "param", None)
+    cause = e.__cause__
+    inputs = getattr(cause, "errors", None)
+    if isinstance(e, typer.BadParameter) and param is not None and callable(inputs):  # typer's pydantic check
+        try:
+            first = inputs()[0]
+            given, kind, said = first["input"], str(first.get("type", "")), str(first.get("msg", ""))
+        except (LookupError, TypeError, AttributeError):
+            given = None
+        if isinstance(given, str):
+            allowed = next((v for k, v in PARSED_AS.items() if kind.startswith(k)), said[0:1].lower() + said[1:])
+            name = max(getattr(param, "opts", None) or [param.name], key=len)
+            return f"{name} {given!r} is not allowed; allowed: {allowed}{where}"
+    return " ".join(e.format_message().split()) + where
+
+
+PARSED_AS = {"int_": "an integer", "float_": "a number", "bool_": "true or false"}
+"""What an option's value must be, by the kind of the parser's refusal (pydantic's error type)."""
 
 
 def _refusal(e: BaseException) -> str | None:

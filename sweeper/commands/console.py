@@ -89,8 +89,26 @@ def data_to_stderr(enabled: bool = True) -> Iterator[None]:
 
 
 LOG_FORMATS: tuple[str, ...] = ("text", "json")
-HEARTBEAT_SECONDS = float(os.environ.get("SWEEPER_LOG_EVERY", "300"))
-"""While one unit trains, a batch log gets a line at most this often (``SWEEPER_LOG_EVERY``, s)."""
+HEARTBEAT_SECONDS = 300.0
+"""While one unit trains, a batch log gets a line at most this often (``log_every``: $SWEEPER_LOG_EVERY, s)."""
+LOG_EVERY_ENV = "SWEEPER_LOG_EVERY"
+
+
+def log_every() -> float:
+    """$SWEEPER_LOG_EVERY, the seconds between a batch log's lines while one unit trains (default
+    HEARTBEAT_SECONDS); a UsageError (one line) unless a positive finite number. Read where a
+    batch log is made (``View``: a command that logs checks it before anything is opened)."""
+    text = os.environ.get(LOG_EVERY_ENV, "").strip()
+    if not text:
+        return HEARTBEAT_SECONDS
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError(f"${LOG_EVERY_ENV}={text!r} is not allowed; allowed: a positive number of seconds "
+                         f"(default {HEARTBEAT_SECONDS:g})")
+    return value
 
 
 @dataclass(frozen=True)
@@ -112,6 +130,8 @@ class View:
     def __post_init__(self) -> None:
         if self.log_format not in LOG_FORMATS:
             raise UsageError(f"--log-format {self.log_format!r} is not allowed; allowed: {' | '.join(LOG_FORMATS)}")
+        if self.lines:  # it writes a batch log: its line interval is checked before the command starts
+            log_every()
 
     @property
     def bars(self) -> bool:
@@ -146,7 +166,7 @@ class UnitLog:
     label: str
     log_format: str = "text"
     out: TextIO | None = None
-    heartbeat_s: float = HEARTBEAT_SECONDS
+    heartbeat_s: float = field(default_factory=log_every)
     now: Callable[[], float] = time.monotonic
     _start: float = field(default=0.0, init=False)
     _finished: int = field(default=0, init=False)  # units this command finished (weights)

@@ -7,6 +7,7 @@ from typing import Sequence
 
 from rich.table import Table
 
+from sweeper import limits
 from sweeper.execution import levels
 from sweeper.commands import console as P
 from sweeper.cost.calibration import calibration_for
@@ -136,9 +137,7 @@ def run_paper_plan(target: str, method: str, preset: str, seeds: int | None, chu
     ``env_steps``, ``wall_seconds``, ``wall_seconds_by_workers``)."""
     tasks, methods = paper_targets(target, method)
     p = get_preset(preset)
-    seeds = S.FINAL_SEEDS if seeds is None else seeds
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    seeds = limits.seeds(S.FINAL_SEEDS if seeds is None else seeds)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 

@@ -10,6 +10,7 @@ import pandas as pd
 
 import db.optuna_rows
 from studies import paper_finals as PF
+from sweeper import limits
 from sweeper.commands import console as P
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
@@ -22,6 +23,8 @@ BOUNDS: tuple[str, ...] = ("data", "paper", "finals")
 """``--bounds``: per task min/max over every sweep and final agent (the paper's procedure) | the paper's
 published bounds | over the final agents' returns and evaluations, as marl-eval normalises
 ``sweeper export --format marl-eval`` (``analysis.normalise.finals_bounds_table``)."""
+MAX_REPS = 1_000_000
+"""``--reps``: bootstrap repetitions, 1..MAX_REPS (each holds a resample of every agent's score)."""
 
 
 def _freeze_at(studies: dict[str, optuna.Study], task: str) -> int | None:
@@ -103,9 +106,9 @@ def make_report(storage: str | None, out: str, bounds: str = "data", reps: int =
     if finals not in FINALS:
         raise UsageError(f"--finals {finals!r} is not allowed; allowed: {' | '.join(FINALS)} (auto: the tuned "
                          "finals, or the paper-row ones where the storage holds only those)")
-    if reps <= 0:
-        raise UsageError(f"--reps {reps} is not allowed; allowed: a positive integer")
-    out = os.path.abspath(out)
+    reps = limits.count(reps, "--reps", MAX_REPS)
+    seed = limits.seed(seed)
+    out = os.path.abspath(limits.text(out, "--out", "a directory"))
     if os.path.exists(out) and not os.path.isdir(out):
         raise UsageError(f"--out {out!r} exists and is not a directory")
     from analysis.report import write_report

@@ -14,18 +14,20 @@ from studies import methods as M
 from studies import paper_finals as PF
 from studies import search_space as S
 from studies import tasks as T
+from sweeper import limits
 from sweeper.commands import budget
 from sweeper.commands import console as P
 from sweeper.stages import protocol as sweeps
 from sweeper.stages.baseline import check_target
 from sweeper.stages.coopt import coopt_method
-from sweeper.config import check_sets, get_preset, get_task, parse_sets
+from sweeper.config import check_sets, get_preset, get_task, parse_sets, resolve
 from sweeper.errors import UsageError
 from sweeper.execution.chunks import parse_chunk
 from sweeper.stages.grids import grid_of
 from sweeper.stages.paper import paper_targets
 from sweeper.execution.jobs import Executor
-from sweeper.state.leases import Worker
+from sweeper.state import studies as O
+from sweeper.state.leases import Worker, check_timing
 from sweeper.state.pruning import check_pruner
 from sweeper.execution.pool import parse_workers
 from sweeper.state.outage import outlast
@@ -94,13 +96,33 @@ def api_view(progress: bool) -> P.View:
 
 
 def _sweep_options(task: str, preset: str, seed: int, sets: Sequence[str] | Mapping[str, Any],
-                   max_failures: int | None = None, pruner: str = "none") -> sweeps.SweepOptions:
-    """``sets``: ``--set``'s ``name=value`` strings, or a mapping name -> value (``sweeper.api``)."""
-    t = get_task(task)
-    get_preset(preset)
+                   max_failures: int | None = None, pruner: str = "none",
+                   methods: Sequence[str] = ("baseline",)) -> sweeps.SweepOptions:
+    """A tuning sweep's options, every one checked before anything is opened or written (what a
+    trial would only find when it is made: a seed out of range, a ``--set`` of a hyperparameter
+    that a method of ``methods`` does not own). ``sets``: ``--set``'s ``name=value`` strings, or a
+    mapping name -> value (``sweeper.api``)."""
+    t = get_task(limits.text(task, "--task", "a task name (see `sweeper tasks`)"))
+    get_preset(limits.text(preset, "--preset", "a budget preset"))
+    seed = limits.seed(seed)
+    if max_failures is not None:
+        max_failures = limits.count(max_failures, "--max-failures", limits.MAX_TRIALS)
     fixed = check_sets(sets, t) if isinstance(sets, Mapping) else parse_sets(sets, t)
+    for method in methods:  # the values every trial starts from, as a trial resolves them
+        resolve(task, method, preset, fixed)
     return sweeps.SweepOptions(preset=preset, seed=seed, sets=tuple(sorted(fixed.items())),
-                               max_failures=max_failures, pruner=check_pruner(pruner))
+                               max_failures=max_failures, pruner=check_pruner(limits.text(pruner, "--pruner", "none | median | hyperband")))
+
+
+def _check_run(storage: str | None, prefetch: bool | None = None, **switches: Any) -> None:
+    """The options every sweep command shares, checked before the storage is opened: ``storage``
+    (a string or None), ``prefetch`` (True, False or None), ``switches`` (``--flag`` name with
+    underscores -> True or False), and the environment's timing settings (``check_timing``)."""
+    limits.storage(storage)
+    limits.optional_switch(prefetch, "--prefetch")
+    for name, value in switches.items():
+        limits.switch(value, "--" + name.replace("_", "-"))
+    check_timing()
 
 
 @contextlib.contextmanager
@@ -121,17 +143,17 @@ def _storage(url: str | None, command: str, workers: str = "1", prefetch: bool |
             yield st, worker, executor
 
 
-def study_summary(st: Storage, study, before: int | None = None) -> dict:
+def study_summary(st: Storage, study, new: int | None = None) -> dict:
     """What a baseline or grid study holds: ``study``, ``complete`` / ``target`` trials (a grid's
-    target: its points), ``failed``, ``new`` (COMPLETE trials added since there were ``before``;
-    None: not counted), ``pruned`` (``--pruner``), ``best_value`` and ``best_trial`` (None before a COMPLETE
-    trial) and ``best_params`` (its Optuna parameters). Read by counts and the best trial alone
-    (``sweeps.overview``), through an outage (``outlast``): the stage's work is stored by then,
-    and a restart must not turn it into exit 1."""
-    return outlast(f"summarising {study.study_name}", lambda: _study_summary(st, study, before))
+    target: its points), ``failed``, ``new`` (the COMPLETE trials this command trained, given by
+    the caller: ``_own_complete``; None: not counted), ``pruned`` (``--pruner``), ``best_value`` and
+    ``best_trial`` (None before a COMPLETE trial) and ``best_params`` (its Optuna parameters). Read
+    by counts and the best trial alone (``sweeps.overview``), through an outage (``outlast``): the
+    stage's work is stored by then, and a restart must not turn it into exit 1."""
+    return outlast(f"summarising {study.study_name}", lambda: _study_summary(st, study, new))
 
 
-def _study_summary(st: Storage, study, before: int | None) -> dict:
+def _study_summary(st: Storage, study, new: int | None) -> dict:
     seen = sweeps.overview(st, study)
     complete, best = seen.counts.get("COMPLETE", 0), seen.best
     try:
@@ -140,25 +162,26 @@ def _study_summary(st: Storage, study, before: int | None) -> dict:
         target = complete
     return {"study": study.study_name, "complete": complete, "target": target,
             "failed": seen.counts.get("FAIL", 0), "pruned": seen.counts.get("PRUNED", 0),
-            "new": None if before is None else complete - before,
+            "new": new,
             "best_value": None if best is None else best.value, "best_trial": None if best is None else best.number,
             "best_params": {} if best is None else dict(best.params)}
 
 
-def _complete(st: Storage, name: str) -> int:
-    """COMPLETE trials of study ``name`` (0 before it exists), read through an outage."""
+def _own_complete(st: Storage, name: str, worker: Worker) -> int:
+    """COMPLETE trials of study ``name`` that this command (``worker``) trained, not the ones other
+    workers completed meanwhile (0 before the study exists), read through an outage."""
     def count() -> int:
         study = sweeps.load_study(st, name)
-        return 0 if study is None else sweeps.complete_count(st, study)
+        return 0 if study is None else O.owned_complete(study, worker.id)
 
     return outlast(f"counting {name}'s trials", count)
 
 
-def _counted(st: Storage, name: str, run: Callable[[], Any]) -> dict:
+def _counted(st: Storage, name: str, worker: Worker, run: Callable[[], Any]) -> dict:
     """Run the stage of study ``name`` (``run`` returns its study): its ``study_summary``, ``new``
-    counting the COMPLETE trials (or points) it added."""
-    before = _complete(st, name)
-    return study_summary(st, run(), before)
+    counting the COMPLETE trials (or points) this command trained in it."""
+    study = run()
+    return study_summary(st, study, _own_complete(st, name, worker))
 
 
 def finals_summary(st: Storage, task: str, methods: Sequence[str], seeds: int, added: dict[str, int]) -> dict:
@@ -218,13 +241,14 @@ def baseline(task: str, trials: int, storage: str | None, preset: str | None, se
     ``as_json`` one JSON document (and nothing else on stdout)."""
     options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
     check_target(trials)
+    _check_run(storage, prefetch)
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, f"baseline --task {task}", task, options.preset, dict(options.sets), trials,
         workers=parse_workers(workers)))
     with P.data_to_stderr(as_json), \
             _storage(storage, f"baseline --task {task}", workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/baseline trials", view) as on:
-        s = _counted(st, sweeps.study_name(task, "baseline"),
+        s = _counted(st, sweeps.study_name(task, "baseline"), worker,
                      lambda: sweeps.run_baseline(st, task, trials, options, on, worker, ex))
     return _shown(s, show, as_json, lambda d: [_study_line(d)])
 
@@ -235,16 +259,17 @@ def coopt(method: str, task: str, trials: int, storage: str | None, preset: str 
     """``coopt METHOD``: the baseline command's options and protocol on ``{task}/coopt-{method}``.
     ``preset`` None: the default, paper, priced first unless ``yes`` (``budget``). Returns and
     shows its summary as ``baseline`` does."""
-    name = coopt_method(method)
-    options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner)
+    name = coopt_method(limits.text(method, "METHOD", "an outer method"))
+    options = _sweep_options(task, preset or "paper", seed, sets, max_failures, pruner, methods=(name,))
     check_target(trials)
+    _check_run(storage, prefetch)
     command = f"coopt {method} --task {task}"
     work = None if preset is not None or yes else (lambda st: budget.for_tuning(
         st, command, task, options.preset, dict(options.sets), trials, workers=parse_workers(workers), method=name))
     with P.data_to_stderr(as_json), \
             _storage(storage, command, workers, prefetch, work, show) as (st, worker, ex), \
             _display(f"{task}/{name} trials", view) as on:
-        s = _counted(st, sweeps.study_name(task, name),
+        s = _counted(st, sweeps.study_name(task, name), worker,
                      lambda: sweeps.run_coopt(st, task, method, trials, options, on, worker, ex))
     return _shown(s, show, as_json, lambda d: [_study_line(d)])
 
@@ -254,15 +279,19 @@ def grid(method: str, task: str, freeze_at: int, storage: str | None, preset: st
          show: bool = True, as_json: bool = False) -> dict:
     """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Returns and
     shows the grid study's summary as ``baseline`` does (``complete`` / ``target``: points)."""
-    get_task(task)
-    grid_of(method)
+    get_task(limits.text(task, "--task", "a task name (see `sweeper tasks`)"))
+    grid_of(limits.text(method, "METHOD", "an outer method"))
+    limits.optional_text(preset, "--preset", "a budget preset, or None for the baseline study's")
+    freeze_at = limits.trials(freeze_at, "--freeze-at")
+    seed = limits.optional_seed(seed)
     chunk = parse_chunk(chunk)
+    _check_run(storage, with_zero=with_zero)
     work = None if preset is not None or yes else (
         lambda st: budget.for_grid(st, task, method, chunk, parse_workers(workers), with_zero))
     with P.data_to_stderr(as_json), \
             _storage(storage, f"grid {method} --task {task}", workers, work=work, show=show) as (st, worker, ex), \
             _display(f"{task}/{method} grid points", view) as on:
-        s = _counted(st, sweeps.study_name(task, method),
+        s = _counted(st, sweeps.study_name(task, method), worker,
                      lambda: sweeps.run_grid(st, task, method, freeze_at, preset, chunk, seed, with_zero, on, worker, ex))
     return _shown(s, show, as_json, lambda d: [_study_line(d, "points")])
 
@@ -278,20 +307,23 @@ def final(task: str, method: str, seeds: int, trials: int | None, storage: str |
     """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). ``trials``
     None: the protocol's 600. ``hparams`` 'paper': ``paper_final``. Returns the finals' summary
     (``finals_summary``), printed on stdout unless not ``show`` (``as_json``: as one JSON document)."""
-    if hparams not in HPARAMS:
+    if not isinstance(hparams, str) or hparams not in HPARAMS:
         raise UsageError(f"--hparams {hparams!r} is not allowed; allowed: tuned (the configurations this storage's "
                          "baseline study and grids chose) | paper (the paper's published rows)")
+    limits.text(task, "--task", "a task name (see `sweeper tasks`)")
+    limits.text(method, "--method", "a method name, all or coopt-METHOD")
+    limits.optional_text(preset, "--preset", "a budget preset")
+    _check_run(storage, allow_partial=allow_partial)
     if hparams == "paper":
         return paper_final(task, method, seeds, trials, storage, preset, view, allow_partial, workers, yes, show,
                            as_json)
     if PF.is_target(task):
         raise UsageError(f"--task {task} names several tasks, which only --hparams paper trains in one command; "
                          f"allowed here: one task ({', '.join(T.TASKS)})")
-    trials = S.BASELINE_TRIALS if trials is None else trials
+    trials = S.BASELINE_TRIALS if trials is None else limits.trials(trials, "--trials")
     get_task(task)
     methods = sweeps.methods_arg(method)
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    seeds = limits.seeds(seeds)
     work = None if preset is not None or yes else (
         lambda st: budget.for_final(st, task, methods, seeds, parse_workers(workers)))
     with P.data_to_stderr(as_json), \
@@ -316,8 +348,7 @@ def paper_final(target: str, method: str, seeds: int, trials: int | None, storag
     if allow_partial:
         raise UsageError("--allow-partial is not allowed with --hparams paper: there is no grid to finish; allowed: "
                          "--allow-partial with --hparams tuned")
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
+    seeds = limits.seeds(seeds)
     chosen = preset is not None
     preset = preset or "paper"
     get_preset(preset)
@@ -386,12 +417,11 @@ def pipeline_targets(preset: str, trials: int | None, freeze_at: int | None, see
 
     p = get_preset(preset)
     trials = check_target(trials if trials is not None else p.pipeline_trials or S.BASELINE_TRIALS)
-    freeze_at = freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT
-    seeds = seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS
-    if not 0 < freeze_at <= trials:
+    freeze_at = limits.trials(freeze_at if freeze_at is not None else p.pipeline_freeze_at or S.FREEZE_AT,
+                              "--freeze-at")
+    seeds = limits.seeds(seeds if seeds is not None else p.pipeline_final_seeds or S.FINAL_SEEDS)
+    if freeze_at > trials:
         raise UsageError(f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)")
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
     parse_chunk(chunk)
     return trials, freeze_at, seeds
 
@@ -410,11 +440,12 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     ``show``), and returns it."""
     chosen = preset is not None
     preset = preset or "paper"
-    options = _sweep_options(task, preset, seed, sets, max_failures, pruner)
+    also = with_methods(limits.texts(also, "--with", "method names, e.g. ('outer-adam',)"))
+    extra_grids, coopts = C.split_extras(also)
+    options = _sweep_options(task, preset, seed, sets, max_failures, pruner, methods=("baseline", *coopts))
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     chunk = parse_chunk(chunk)
-    also = with_methods(also)
-    extra_grids, coopts = C.split_extras(also)
+    _check_run(storage, prefetch, with_zero=with_zero)
     work = None if chosen or yes else (lambda st: budget.for_tuning(
         st, f"pipeline --task {task}", task, preset, dict(options.sets), trials, grids=True, seeds=seeds,
         chunk=chunk, workers=parse_workers(workers), with_zero=with_zero, extra=also))
@@ -422,15 +453,15 @@ def pipeline(task: str, preset: str | None, storage: str | None, trials: int | N
     with P.data_to_stderr(as_json), \
             _storage(storage, f"pipeline --task {task}", workers, prefetch, work, show) as (st, worker, ex):
         with _display(f"{task}/baseline trials", view) as on:
-            stages["baseline"] = _counted(st, sweeps.study_name(task, "baseline"),
+            stages["baseline"] = _counted(st, sweeps.study_name(task, "baseline"), worker,
                                           lambda: sweeps.run_baseline(st, task, trials, options, on, worker, ex))
         for method in (*M.PROTOCOL_GRIDS, *extra_grids):  # the paper's grids, then the opt-in ones asked for
             with _display(f"{task}/{method} grid points", view) as on:
-                stages[method] = _counted(st, sweeps.study_name(task, method), lambda: sweeps.run_grid(
+                stages[method] = _counted(st, sweeps.study_name(task, method), worker, lambda: sweeps.run_grid(
                     st, task, method, freeze_at, preset, chunk, options.seed, with_zero, on, worker, ex))
         for name in coopts:  # co-optimisations: the baseline's protocol and target on {task}/coopt-M
             with _display(f"{task}/{name} trials", view) as on:
-                stages[name] = _counted(st, sweeps.study_name(task, name), lambda: sweeps.run_coopt(
+                stages[name] = _counted(st, sweeps.study_name(task, name), worker, lambda: sweeps.run_coopt(
                     st, task, C.base_of(name), trials, options, on, worker, ex))
         with _display(f"{task} finals", view) as on:
             methods = [*sweeps.methods_arg("all"), *extra_grids, *coopts]  # in the stages' order

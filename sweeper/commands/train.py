@@ -21,6 +21,7 @@ from studies import methods as M
 from studies import reference
 from studies.coopt import base_of as coopt_base
 from sweeper.state.storage import open_storage
+from sweeper import limits
 from sweeper.commands import console as progress
 from sweeper.execution import runner
 from sweeper.config import RunConfig, check_sets, get_task, resolve
@@ -68,10 +69,8 @@ def plan_train(
     """Validate a ``train`` (``UsageError``, one line, before anything is trained): ``sets`` is
     ``--set``'s ``name=value`` strings or a mapping name -> value (``config.check_sets``). A
     ``record``ed storage is opened here, so a bad URL costs no training. Prints nothing."""
-    if seeds <= 0:
-        raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
-    if seed < 0:
-        raise UsageError(f"--seed {seed} is not allowed; allowed: a non-negative integer")
+    seeds = limits.seeds(seeds)
+    seed = limits.seed(seed)
     rule = coopt_base(method)
     if rule is not None:  # it would train the outer method's defaults under another name
         raise UsageError(f"--method {method} is not allowed here: it names a co-optimisation study's best trial, "

@@ -25,6 +25,7 @@ import optuna
 
 from studies import hparams as H
 from studies import search_space as S
+from sweeper import limits
 from sweeper.state import pruning
 from sweeper.state import studies as O
 from sweeper.execution import runner
@@ -35,7 +36,7 @@ from sweeper.state.leases import Worker
 from sweeper.stages.settle import fail, release_own, settle
 from sweeper.state.storage import Storage
 
-MAX_TRIALS = 1_000_000
+MAX_TRIALS = limits.MAX_TRIALS
 
 
 @dataclass(frozen=True)
@@ -79,9 +80,8 @@ def suggest_baseline(trial: optuna.Trial, fixed: dict, space: tuple[S.Dimension,
 
 
 def check_target(trials: int, flag: str = "--trials") -> int:
-    if not 0 < trials <= MAX_TRIALS:
-        raise UsageError(f"{flag} {trials} is not allowed; allowed: 1..{MAX_TRIALS:,}")
-    return trials
+    """A study's target: an int in 1..MAX_TRIALS (``sweeper.limits``: a bool or a float is refused)."""
+    return limits.trials(trials, flag)
 
 
 class BaselineStage:

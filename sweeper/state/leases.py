@@ -103,6 +103,19 @@ def is_dead(row: db.WorkerRow | None, now: float, stale_seconds: float, me: Iden
     return now - row.heartbeat > stale_seconds
 
 
+def check_timing(heartbeat_seconds: float | None = None, stale_seconds: float | None = None) -> tuple[float, float]:
+    """(heartbeat, stale) seconds of a worker: the arguments, else $SWEEPER_HEARTBEAT_SECONDS and
+    $SWEEPER_STALE_SECONDS, else HEARTBEAT_SECONDS and STALE_SECONDS; a UsageError (one line)
+    for a value that is not a positive number or a stale time that would reclaim live workers.
+    The sweep commands check it before they open a storage (a refused command writes nothing)."""
+    heartbeat = heartbeat_seconds or _env_seconds(HEARTBEAT_ENV, HEARTBEAT_SECONDS)
+    stale = stale_seconds or _env_seconds(STALE_ENV, STALE_SECONDS)
+    if stale <= 2 * heartbeat:
+        raise UsageError(f"stale after {stale:g} s with a heartbeat every {heartbeat:g} s "
+                         "would reclaim live workers; allowed: stale seconds above twice the heartbeat")
+    return heartbeat, stale
+
+
 class Worker:
     """This command as an owner of leases: registered on enter, heartbeating, stopped on exit."""
 
@@ -113,11 +126,7 @@ class Worker:
         self.store = store
         self.command = command
         self.identity = this_process()
-        self.heartbeat_seconds = heartbeat_seconds or _env_seconds(HEARTBEAT_ENV, HEARTBEAT_SECONDS)
-        self.stale_seconds = stale_seconds or _env_seconds(STALE_ENV, STALE_SECONDS)
-        if self.stale_seconds <= 2 * self.heartbeat_seconds:
-            raise UsageError(f"stale after {self.stale_seconds:g} s with a heartbeat every {self.heartbeat_seconds:g} s "
-                             "would reclaim live workers; allowed: stale seconds above twice the heartbeat")
+        self.heartbeat_seconds, self.stale_seconds = check_timing(heartbeat_seconds, stale_seconds)
         self.id = ""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -220,6 +220,13 @@ def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
     return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
 
 
+def owned_complete(study: optuna.Study, owner: str) -> int:
+    """The study's COMPLETE trials that worker ``owner`` trained (each trial records its worker as
+    ``owner`` when it is made): what one command added, whatever other workers completed meanwhile."""
+    return sum(t.user_attrs.get("owner") == owner
+               for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+
+
 def complete_count(storage: Storage, study: optuna.Study) -> int:
     """The study's COMPLETE trials, counted by one aggregate query (``complete_trials`` builds them all)."""
     return state_counts(storage, study).get("COMPLETE", 0)

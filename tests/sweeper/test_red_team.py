@@ -321,9 +321,10 @@ def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
     assert run("baseline", *SMOKE, "--trials", "1", "--storage", url)[0] == 0
     other = tmp_path / "other.db"
     (os.symlink if link == "symlink" else os.link)(real, other)
-    first = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=3)
+    # 4 trials of 3 s to go: the second command starts well inside them, even on a loaded machine
+    first = spawn("baseline", *SMOKE, "--trials", "5", "--storage", url, FAKE_TRAIN_SECONDS=3)
     wait_for(lambda: running(url, BASELINE), timeout=120)
-    code, out = run("baseline", *SMOKE, "--trials", "3", "--storage", f"sqlite:///{other}")
+    code, out = run("baseline", *SMOKE, "--trials", "5", "--storage", f"sqlite:///{other}")
     assert code == 2 and "in use by another sweeper command" in out, out
     assert finish([first])[0][0] == 0
 
