@@ -18,7 +18,7 @@ import sqlite3
 import time
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
+from urllib.parse import quote, unquote_plus
 
 import contextlib
 from collections.abc import Iterator
@@ -49,7 +49,8 @@ SQLITE_HEADER = b"SQLite format 3\x00"
 SQLITE_TIMEOUT_S = 60.0
 POSTGRES_CONNECT_TIMEOUT_S = 10
 
-_ALLOWED_TEXT = "sqlite:///PATH, postgresql://USER:PASSWORD@HOST/DB, postgresql+psycopg2://... or a file path"
+_ALLOWED_TEXT = ("sqlite:///PATH, postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or "
+                 "PGPASSWORD), postgresql+psycopg2://... or a file path")
 
 
 class StorageError(Exception):
@@ -152,6 +153,7 @@ def resolve_url(url: str | None) -> str:
     if not url:
         raise StorageError(f"empty storage URL; allowed: {_ALLOWED_TEXT}")
     if "://" not in url:
+        _refuse_keyword_string(url)
         return f"sqlite:///{Path(url).expanduser().absolute()}"
     if url.startswith("postgresql://"):
         # SQLAlchemy 2.1 maps a bare postgresql:// to psycopg 3; the project ships psycopg2.
@@ -159,20 +161,51 @@ def resolve_url(url: str | None) -> str:
     return url
 
 
+# libpq's connection keywords: a path whose words start so (``host=... dbname=...``) is a libpq
+# keyword string, which this project does not read (SQLAlchemy takes URLs)
+_LIBPQ_KEYWORD = re.compile(
+    r"(?:^|\s)(?:host|hostaddr|port|dbname|user|password|passfile|service|sslmode|sslpassword|sslcert|sslkey|"
+    r"sslrootcert|connect_timeout|options|application_name|target_session_attrs|channel_binding|gssencmode|"
+    r"require_auth|client_encoding)\s*=", re.IGNORECASE)
+
+
+def _refuse_keyword_string(url: str) -> None:
+    """Refuse a libpq keyword string (``host=H dbname=D password=P``) given as a storage: it would
+    be taken as an SQLite file name, printed and created. Raises StorageError (password masked)."""
+    if _LIBPQ_KEYWORD.search(url):
+        raise StorageError(
+            f"{mask_password(url)!r} is a libpq keyword string, not a storage; give a URL such as "
+            "postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or PGPASSWORD) or sqlite:///PATH")
+
+
 # ``://user:PASSWORD@host``: the password runs to the last ``@`` before the host, so one with an
 # unescaped ``@`` (which URL parsers split at its first ``@``) is masked whole
 _USERINFO_SECRET = re.compile(r"(?P<head>://[^:/@?#\s]*:)(?P<secret>[^/?#\s]*)(?=@[^@/?#\s]*(?:[/?#\s:]|$))")
-# libpq's ``?password=`` (and ``sslpassword=``) in the query string
-_QUERY_SECRET = re.compile(r"(?P<head>[?&](?:ssl)?password=)(?P<secret>[^&#\s]*)", re.IGNORECASE)
+# a query parameter (``?key=value``, ``&key=value``): its value is masked where the key, decoded
+# as SQLAlchemy decodes it (``pass%77ord``, spaces around it), is a password key
+_QUERY_PARAM = re.compile(r"(?P<head>[?&](?P<key>[^=&#?]*)=\s*)(?P<secret>[^&#\s]*)")
+_PASSWORD_KEYS = ("password", "sslpassword")
+# libpq's keyword strings: ``password=VALUE`` (or ``sslpassword``, spaces around ``=``) as a word,
+# the value quoted (``'...'``, backslash escapes) or running to the next unescaped space
+_KEYWORD_SECRET = re.compile(r"(?P<head>(?<![^\s'\"])(?:ssl)?password\s*=\s*)(?P<secret>'(?:\\.|[^'\\])*'?|(?:\\.|\S)*)",
+                             re.IGNORECASE)
 _ENV_SECRETS = ("PGPASSWORD",)  # libpq's password variable: its value is masked wherever it appears
+
+
+def _mask_query_password(match: re.Match[str]) -> str:
+    """One query parameter, its value masked if its key is a password key however it is spelled."""
+    key = unquote_plus(match.group("key")).strip().lower()
+    return match.group("head") + "***" if key in _PASSWORD_KEYS else match.group(0)
 
 
 def mask_password(text: str) -> str:
     """``text`` with every secret in it masked: the password of anything URL-like
-    (``://user:PASSWORD@``, however many ``@`` it holds), ``?password=`` query values, and the
-    value of ``PGPASSWORD`` where that is set."""
+    (``://user:PASSWORD@``, however many ``@`` it holds), ``?password=`` and ``?sslpassword=``
+    query values (also percent-encoded, ``?pass%77ord=``), ``password=`` in libpq keyword strings
+    (``host=H password=P``), and the value of ``PGPASSWORD`` where that is set."""
     out = _USERINFO_SECRET.sub(lambda m: m.group("head") + "***", str(text))
-    out = _QUERY_SECRET.sub(lambda m: m.group("head") + "***", out)
+    out = _QUERY_PARAM.sub(_mask_query_password, out)
+    out = _KEYWORD_SECRET.sub(lambda m: m.group("head") + "***", out)
     for name in _ENV_SECRETS:
         secret = os.environ.get(name, "")
         if len(secret) >= 3:

@@ -28,7 +28,10 @@
 #
 # The password never appears on a command line or in a log: put the URL without it in
 # SWEEPER_STORAGE and the password in a pgpass file, ~/.pgpass or $PGPASSFILE (chmod 600), as
-# libpq reads it:  db.example.org:5432:sweeps:sweeper:SECRET
+# libpq reads it:  db.example.org:5432:sweeps:sweeper:SECRET  (or in a service file, or
+# PGPASSWORD). A password in any option or SWEEPER_* variable, in any spelling (USER:PASSWORD@,
+# ?password=, sslpassword=, percent-encoded, a libpq keyword string), stops the job at once with
+# exit 2, before anything is logged or run.
 #
 # Preemption: Slurm sends SIGTERM (then SIGKILL after KillWait). On SIGTERM, sweeper releases the
 # trials it was training (they become FAIL and their points or seeds free again) and exits 143; a
@@ -43,13 +46,37 @@
 #SBATCH --output=%x-%A_%a.out
 #SBATCH --open-mode=append
 set -euo pipefail
+
+# Whether $1 holds a password in a spelling libpq or SQLAlchemy reads: USER:PASSWORD@ after ://,
+# or a password= / sslpassword= key (URL query or libpq keyword string), in any case, with spaces
+# around '=' and percent-encoded (pass%77ord), anywhere in the value.
+holds_password() {
+  local text=${1//"%00"/ }         # (a bash string holds no NUL)
+  text=${text//\\/\\\\}              # keep backslashes literal for printf %b
+  printf -v text '%b' "${text//"%"/\\x}"   # percent-decoded
+  text=${text,,}
+  [[ $text =~ password[[:space:]]*= || $text =~ ://[^:/@]*:[^@]*@ ]]
+}
+
+# Refuse a password in any option or SWEEPER_* variable: it would reach the job's log and Slurm's
+# records. One line, naming where it is, never the value.
+refuse_passwords() {
+  local allowed="no password may be given in an option or a SWEEPER_* variable; allowed: the URL without it (postgresql://USER@HOST/DB) and the password in a pgpass file (~/.pgpass or \$PGPASSFILE), a service file or PGPASSWORD"
+  local i=0 arg name
+  for arg in "$@"; do
+    i=$((i + 1))
+    if holds_password "$arg"; then echo "error: argument $i holds a password; $allowed" >&2; exit 2; fi
+  done
+  for name in ${!SWEEPER_*}; do
+    if holds_password "${!name}"; then echo "error: $name holds a password; $allowed" >&2; exit 2; fi
+  done
+}
+
+refuse_passwords "$@"
 TASK=${1:?usage: sbatch [--array=0-N] [--gpus-per-node=G] [--cpus-per-task=C] examples/slurm_sweep.sbatch TASK [pipeline options...]}
 shift
 : "${SWEEPER_STORAGE:?set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass or \$PGPASSFILE)}"
 export SWEEPER_STORAGE
-case "$SWEEPER_STORAGE" in
-  postgresql*://*:*@*) echo "error: SWEEPER_STORAGE holds a password; put it in ~/.pgpass or \$PGPASSFILE instead" >&2; exit 2;;
-esac
 cd "${SWEEPER_REPO:-${SLURM_SUBMIT_DIR:-.}}"
 # the command that runs sweeper (the tests put the instant stand-in trainer here)
 read -r -a SWEEPER <<< "${SWEEPER_COMMAND:-.venv/bin/sweeper}"

@@ -18,12 +18,36 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shlex
 import subprocess
 import sys
+import urllib.parse
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+NO_PASSWORD = ("no password may be given in an option or a SWEEPER_* variable; allowed: the URL without it "
+               "(postgresql://USER@HOST/DB) and the password in a pgpass file (~/.pgpass or $PGPASSFILE), a service "
+               "file or PGPASSWORD")
+
+
+def holds_password(text: str) -> bool:
+    """Whether ``text`` holds a password in a spelling libpq or SQLAlchemy reads, as the sbatch
+    recipe's ``holds_password``: USER:PASSWORD@ after ``://``, or a ``password=`` /
+    ``sslpassword=`` key (URL query or libpq keyword string), any case, percent-encoded."""
+    decoded = urllib.parse.unquote(text).lower()
+    return bool(re.search(r"password\s*=", decoded) or re.search(r"://[^:/@]*:[^@]*@", decoded))
+
+
+def password_holder(task: str, options: list[str]) -> str | None:
+    """Where a password is given (an option, the task or a SWEEPER_* variable), or None."""
+    for i, option in enumerate(options, 1):
+        if holds_password(option):
+            return f"option {i} after --"
+    if holds_password(task):
+        return "TASK"
+    return next((name for name, value in sorted(os.environ.items())
+                 if name.startswith("SWEEPER_") and holds_password(value)), None)
 
 
 def pipeline(task: str, options: list[str], stage: str = "pipeline") -> int:
@@ -58,13 +82,15 @@ def main(argv: list[str] | None = None) -> int:
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
     options = argv[cut + 1:]  # after --: options of `sweeper pipeline`
+    holder = password_holder(args.task, options)
+    if holder is not None:  # before anything is logged or submitted; the value is never shown
+        print(f"error: {holder} holds a password; {NO_PASSWORD}", file=sys.stderr)
+        return 2
     if args.array < 1:
         p.error(f"--array {args.array} is not allowed; allowed: 1 or more jobs")
     storage = os.environ.get("SWEEPER_STORAGE", "")
     if not storage:
         p.error("set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass)")
-    if "@" in storage and ":" in storage.split("://", 1)[-1].split("@", 1)[0]:
-        p.error("SWEEPER_STORAGE holds a password; put it in ~/.pgpass or $PGPASSFILE instead")
     try:
         import submitit
     except ImportError:

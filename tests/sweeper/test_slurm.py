@@ -115,6 +115,70 @@ def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_pas
     _no_password([log])
 
 
+# every spelling of a password that libpq or SQLAlchemy reads, in an option or a variable
+SPELLINGS = [f"postgresql://sweeper:{PASSWORD}@127.0.0.1/x", f" postgresql://sweeper:{PASSWORD}@127.0.0.1/x ",
+             f"postgresql://sweeper@127.0.0.1/x?password={PASSWORD}",
+             f"postgresql://sweeper@127.0.0.1/x?sslmode=require&password={PASSWORD}",
+             f"postgresql://sweeper@127.0.0.1/x?pass%77ord={PASSWORD}", f"postgresql://sweeper@h/x?%50ASS%57ORD={PASSWORD}",
+             f"postgresql://sweeper@127.0.0.1/x?sslpassword={PASSWORD}", f"host=127.0.0.1 dbname=x password={PASSWORD}",
+             f"host=127.0.0.1 PASSWORD = '{PASSWORD}'", f"postgresql://sweeper:{PASSWORD}%40@127.0.0.1/x"]
+
+
+def _recipe(args: list[str], env: dict[str, str], tmp_path: Path):
+    """The recipe run by bash outside Slurm, with an ``srun`` that only succeeds: (exit code, stderr)."""
+    import subprocess
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir(exist_ok=True)
+    (bin_dir / "srun").write_text("#!/bin/sh\nexit 0\n")
+    (bin_dir / "srun").chmod(0o755)
+    env = {"PATH": f"{bin_dir}:{os.environ['PATH']}", "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x",
+           "SWEEPER_COMMAND": "true", **env}
+    done = subprocess.run(["bash", str(ROOT / "examples/slurm_sweep.sbatch"), *args], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    return done.returncode, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("spelling", SPELLINGS)
+def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
+    for args, env, where in ((["cartpole", "--preset", "smoke", "--storage", spelling], {}, "argument 5"),
+                             (["cartpole", f"--storage={spelling}"], {}, "argument 2"),
+                             (["cartpole"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
+                             (["cartpole"], {"SWEEPER_STAGE": spelling}, "SWEEPER_STAGE")):
+        code, out = _recipe(args, env, tmp_path)
+        assert code == 2 and len(out.strip().splitlines()) == 1, out
+        assert f"{where} holds a password" in out and "PGPASSWORD" in out and "pgpass" in out, out
+        assert PASSWORD not in out and "%40" not in out, out
+    assert _recipe(["cartpole", "--storage", "postgresql://sweeper@127.0.0.1:5432/x?sslmode=require"], {},
+                   tmp_path)[0] == 0  # a URL without a password runs
+
+
+@pytest.mark.parametrize("spelling", SPELLINGS)
+def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
+    import subprocess
+
+    base = {**os.environ, "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x"}
+    for args, env, where in ((["--", "--preset", "smoke", "--storage", spelling], {}, "option 4 after --"),
+                             (["--"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE")):
+        done = subprocess.run([sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
+                              env={**base, **env}, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+        out = done.stdout + done.stderr
+        assert done.returncode == 2 and len(out.strip().splitlines()) == 1, out
+        assert f"{where} holds a password" in out and PASSWORD not in out, out
+    assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
+
+
+def test_a_password_among_the_pipeline_options_stops_the_job_before_its_log_shows_it(slurm, tmp_path):
+    env = {"SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1:1/x"}
+    job = slurm.sbatch(f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole", "--storage",
+                       f" postgresql://sweeper@127.0.0.1:1/x?password={PASSWORD}", cwd=ROOT, env=env)
+    assert set(slurm.wait_done(job, timeout=120).values()) == {"FAILED"}
+    assert "ExitCode=2:0" in slurm.run("scontrol", "-o", "show", "job", str(job)).stdout
+    (log,) = tmp_path.glob("outer-ppo-*.out")
+    assert log.read_text().splitlines() == [log.read_text().strip()] and "argument 3 holds a password" in log.read_text()
+    _no_password([log])
+
+
 def test_submitit_submits_the_same_array(slurm, postgres, tmp_path):
     try:
         import submitit  # noqa: F401 - examples/submit.py imports it

@@ -232,6 +232,25 @@ def test_passwords_are_never_echoed(cli, tmp_path):
     assert db.storage.display_url("postgresql://u:hunter2@h/db") == "postgresql://u:***@h/db"
 
 
+def test_a_percent_encoded_password_key_and_a_keyword_string_password_are_masked(cli):
+    # ?pass%77ord= is ?password= to SQLAlchemy: masked also where the URL does not parse
+    code, msg = cli("status", "--storage", "postgresql://u@h:notaport/db?pass%77ord=hunter2&sslmode=require")
+    assert code == 2 and "hunter2" not in msg and "***" in msg and "sslmode=require" in msg, msg
+    mask = db.storage.mask_password
+    assert mask("postgresql://u@h/db? %50ASSWORD =hunter2") == "postgresql://u@h/db? %50ASSWORD =***"
+    for text in ("host=h password=hunter2 dbname=d", "host=h sslpassword = hunter2", "password='hun ter2' host=h"):
+        assert "hunter2" not in mask(text) and "ter2" not in mask(text) and "***" in mask(text), mask(text)
+
+
+def test_a_libpq_keyword_string_as_storage_is_refused_and_creates_nothing(cli, fake, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for storage in ("host=db.example.org dbname=sweeps password=hunter2", " dbname=sweeps user=me"):
+        code, msg = cli("baseline", *SMOKE, "--trials", "1", "--storage", storage)
+        assert code == 2 and len(msg.strip().splitlines()) == 1, msg
+        assert "hunter2" not in msg and "postgresql://USER@HOST/DB" in msg and "sqlite:///PATH" in msg, msg
+        assert list(tmp_path.iterdir()) == []
+
+
 # --------------------------------------------------------------------------- 6. export while workers run
 def test_export_while_a_worker_runs_is_a_consistent_snapshot(cli, tmp_path):
     url = f"sqlite:///{tmp_path / 'live.db'}"
