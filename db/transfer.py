@@ -164,12 +164,41 @@ def _strict_json(text_value: str) -> Any:
     return json.loads(text_value, parse_constant=bad)
 
 
+MAX_TIMESTEPS = 10**12
+"""The most env steps a run may record (``total_timesteps``, ``diverged_step``): the paper's
+budgets are 1e7 per agent, and 1e12 steps would take a device decades."""
+MAX_WALL_SECONDS = 1e8
+"""The most wall-clock seconds a run may record (about three years)."""
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_bounds(where: str, row: Mapping[str, Any]) -> None:
+    """Steps and seconds a run could have taken: ``total_timesteps`` and ``diverged_step`` up to
+    ``MAX_TIMESTEPS`` (a run diverges within its steps), ``wall_seconds`` 0 to ``MAX_WALL_SECONDS``."""
+    for name in ("total_timesteps", "diverged_step"):
+        value = row.get(name)
+        if _is_int(value) and value > MAX_TIMESTEPS:
+            raise StorageError(f"{where}: {name} {value} is too large; allowed: 0 to {MAX_TIMESTEPS:,} env steps")
+    steps, diverged = row.get("total_timesteps"), row.get("diverged_step")
+    if _is_int(steps) and _is_int(diverged) and diverged > steps:
+        raise StorageError(f"{where}: diverged_step {diverged} is after its total_timesteps {steps}; "
+                           "allowed: a diverged_step of at most total_timesteps")
+    seconds = row.get("wall_seconds")
+    if isinstance(seconds, (int, float)) and not isinstance(seconds, bool) and not 0 <= seconds <= MAX_WALL_SECONDS:
+        raise StorageError(f"{where}: wall_seconds {seconds} is out of range; allowed: 0 to {MAX_WALL_SECONDS:,.0f} seconds")
+
+
 def _check_values(where: str, row: Mapping[str, Any], hp_text: str, evals: Sequence[tuple[Any, Any]]) -> None:
-    """What RunRecord admits but no export writes: negative ids, infinite returns, NUL characters."""
+    """What RunRecord admits but no export writes: negative ids, steps and seconds out of bounds
+    (``_check_bounds``), infinite returns, NUL characters."""
     for name in ("trial_number", "seed", "total_timesteps", "diverged_step"):
         value = row.get(name)
-        if isinstance(value, int) and not isinstance(value, bool) and value < 0:
+        if _is_int(value) and value < 0:
             raise StorageError(f"{where}: {name} {value} is negative; allowed: 0 or more")
+    _check_bounds(where, row)
     final = row.get("final_return")
     if isinstance(final, float) and not math.isfinite(final):
         raise StorageError(f"{where}: final_return {final} is not finite; allowed: a finite number or NULL")
@@ -188,7 +217,8 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> list[So
 
     Each run must make a valid RunRecord, name a task of ``task_suites`` with that task's suite,
     and have hyperparameters that are a JSON object (without NaN or infinities); numbers must be
-    finite, ids and seeds not negative, text free of NUL characters; a seed may appear once per
+    finite, ids and seeds not negative, steps and seconds within bounds (``_check_bounds``), text
+    free of NUL characters; a seed may appear once per
     trial (once per study among finals); each evaluation must belong to a run. Raises
     StorageError naming the first bad row. Also refuses a newer results schema or missing columns.
     """

@@ -13,7 +13,7 @@ import pytest
 from optuna.trial import TrialState
 
 import db
-from tests.sweeper.test_red_team import BASELINE, content, group
+from tests.sweeper.test_red_team import BASELINE, content, edit, group
 from tests.sweeper.workers import SMOKE, run
 
 
@@ -81,3 +81,23 @@ def test_unfinished_trials_of_a_file_are_imported_failed_and_never_trained(tmp_p
     after = optuna.load_study(study_name=BASELINE, storage=db.resolve_url(fresh)).get_trials()
     assert sum(t.state == TrialState.COMPLETE for t in after) == 4
     assert [t.state for t in after[:len(imported)]] == states  # the FAIL ones stayed FAIL
+
+
+@pytest.mark.parametrize("column,value,expected", [
+    ("total_timesteps", 2**63 - 1, "total_timesteps 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000"),
+    ("diverged_step", 2**63 - 1, "diverged_step 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000"),
+    ("diverged_step", "total_timesteps + 1", "is after its total_timesteps"),
+    ("wall_seconds", 1e308, "wall_seconds 1e+308 is out of range; allowed: 0 to 100,000,000 seconds"),
+    ("wall_seconds", -1.0, "wall_seconds -1.0 is out of range"),
+])
+def test_steps_and_seconds_beyond_what_a_run_can_take_are_refused(tmp_path, column, value, expected):
+    """``total_timesteps`` and ``diverged_step`` up to 1e12 (a run diverges within its steps),
+    ``wall_seconds`` 0 to 1e8: anything else is refused in one line naming the column, the value
+    and what is allowed, and nothing is written."""
+    _, shared = group(tmp_path, "theirs", 1)
+    edit(shared, f"UPDATE runs SET {column} = {value} WHERE id = (SELECT min(id) FROM runs)")
+    fresh = f"sqlite:///{tmp_path / 'fresh.db'}"
+    code, out = run("import", str(shared), "--storage", fresh)
+    assert code == 2 and expected in out, out
+    assert len(out.strip().splitlines()) == 1 and "Traceback" not in out
+    assert content(fresh) == ({}, [])
