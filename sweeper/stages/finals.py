@@ -87,7 +87,7 @@ class FinalStage:
         self.added = {m: 0 for m in methods}
         for m in methods:
             trial, source, study = self._chosen(m, base, baseline_trials)
-            hp = H.with_legacy(trial.user_attrs["hyperparameters"])  # recorded before a setting existed
+            hp = O.recorded_hyperparameters(study.study_name, trial)  # legacy values for later settings
             cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
             self._start(study, Plan(m, study.study_name, cfg, self.wanted, source))
 

@@ -77,8 +77,9 @@ def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,
     return O.trial_by_number(storage, study, int(stored)), study
 
 
-def base_overrides(trial: optuna.trial.FrozenTrial) -> dict:
-    """The base values of a baseline trial (every non-outer, non-budget hyperparameter it used)."""
-    hp = H.with_legacy(trial.user_attrs["hyperparameters"])  # a trial recorded before a setting existed
+def base_overrides(trial: optuna.trial.FrozenTrial, study: str = "the baseline") -> dict:
+    """The base values of a baseline trial of ``study`` (every non-outer, non-budget hyperparameter
+    it used); UsageError for a trial that records none (``recorded_hyperparameters``)."""
+    hp = O.recorded_hyperparameters(study, trial)  # legacy values for settings it predates
     names = {h.name for h in H.HPARAMS} - set(H.OUTER_NAMES)
     return {k: v for k, v in hp.items() if k in names}

@@ -63,13 +63,14 @@ class GridStage:
         self.points = self.grid.points(stride, with_zero)
         self.with_zero = with_zero
         attrs = {"task": task, "method": method, "preset": self.preset, "freeze_at": freeze_at,
-                 "base_trial": best.number, "base": base_overrides(best), "grid": [list(a) for a in self.grid.axes],
+                 "base_trial": best.number, "base": base_overrides(best, base_study.study_name),
+                 "grid": [list(a) for a in self.grid.axes],
                  "grid_stride": stride, "with_zero": with_zero, "sets": base_study.user_attrs.get("sets", []),
                  "seed": self.seed}
         self.study = O.open_study(storage, O.study_name(task, method), optuna.samplers.RandomSampler(seed=self.seed),
                                   attrs)
         self.study.set_user_attr("target", len(self.points))
-        self.base = {**dict(tuple(s) for s in attrs["sets"]), **base_overrides(best)}
+        self.base = {**dict(tuple(s) for s in attrs["sets"]), **base_overrides(best, base_study.study_name)}
         self.distributions = {name: FloatDistribution(*self.grid.bounds(name, with_zero)) for name, _ in self.grid.axes}
         self._adopt()
 

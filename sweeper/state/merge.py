@@ -8,8 +8,8 @@ order, so trial numbers, which the results rows refer to, stay the same. Another
 same name (another uuid, or different trials under the same numbers) is a conflict: the import is
 refused before anything is written, since its runs would land on the destination's trial numbers.
 So is a study under one of this platform's names (``task/method``, or ``task/method@paper`` of
-paper-row finals) that was not made by it (trials, but none of the attributes it records: a plain
-Optuna study), whose trials the stages cannot read.
+paper-row finals) that was not made by it (trials, but not every attribute it records for such a
+study: a plain Optuna study, or one given an attribute or two), whose trials the stages cannot read.
 ``check_runs`` holds the file's runs and trials to each other, ``check_space`` every added trial
 of a study under this platform's names to the destination's search space (the name's: whatever
 the file's study records), and ``copies`` turns the plans into the row copies that
@@ -41,7 +41,7 @@ from studies import hparams as H
 from studies import methods as M
 from studies import presets
 from studies import search_space as S
-from sweeper.state.studies import RECORDED_ATTRS, foreign, is_sweeper_name
+from sweeper.state.studies import foreign, is_sweeper_name, not_made_here
 
 UNFINISHED = (TrialState.RUNNING, TrialState.WAITING)
 DONE_FAILURES: tuple[str, ...] = ("an agent never had a finite evaluation", "diverged")
@@ -75,8 +75,7 @@ def plan(src: optuna.Study, dst_storage: optuna.storages.BaseStorage) -> StudyPl
     line) for a study whose trials are not numbered 0, 1, 2 ... as Optuna numbers them."""
     name = src.study_name
     if is_sweeper_name(name) and foreign(src):
-        return StudyPlan(name, "conflict", reason="it was not made by sweeper (it has trials but none of the "
-                         "attributes sweeper records: " + ", ".join(RECORDED_ATTRS) + ")")
+        return StudyPlan(name, "conflict", reason=not_made_here(src))
     theirs = sorted(src.get_trials(deepcopy=False), key=lambda t: t.number)
     numbers = [t.number for t in theirs]
     if numbers != list(range(len(theirs))):

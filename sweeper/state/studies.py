@@ -42,10 +42,15 @@ def study_name(task: str, method: str) -> str:
     return f"{task}/{method}"
 
 
-# What every study this platform makes records (at least one of them, in every version): a study
-# under one of its names that has trials and none of these was made elsewhere (a plain Optuna study)
-# and is never adopted: its trials carry none of the configurations and seeds the stages read.
-RECORDED_ATTRS: tuple[str, ...] = ("uuid", "preset", "sampler", "search_space", "base", "grid", "task", "method")
+# What every study this platform makes records, by kind, in every version (``open_study`` sets any
+# of them it lacks before a trial is asked): a study under one of its names that has trials and lacks
+# any of these was made elsewhere (a plain Optuna study, or one given an attribute or two) and is
+# never adopted: its trials carry none of the configurations and seeds the stages read.
+RECORDED_BY_KIND: dict[str, tuple[str, ...]] = {
+    "baseline": ("task", "method", "preset", "sets", "seed", "search_space"),  # and a co-optimisation's
+    "grid": ("task", "method", "preset", "sets", "seed", "freeze_at", "base_trial", "base", "grid", "grid_stride"),
+    "paper": ("task", "method", "preset", "hparams", "kind"),
+}
 
 
 METRIC = "final_return"
@@ -63,9 +68,48 @@ def is_sweeper_name(name: str) -> bool:
     return (task in TASKS and method in C.run_methods()) or is_paper_study(name)
 
 
+def recorded_attrs(name: str) -> tuple[str, ...]:
+    """The attributes every study of this platform under ``name`` records (``RECORDED_BY_KIND``): a
+    paper-row finals study's, a TPE study's (the baseline, a co-optimisation) or a grid's."""
+    from studies import coopt as C
+    from studies.paper_finals import is_paper_study
+
+    if is_paper_study(name):
+        return RECORDED_BY_KIND["paper"]
+    method = name.partition("/")[2]
+    return RECORDED_BY_KIND["baseline" if method == "baseline" or C.base_of(method) is not None else "grid"]
+
+
+def missing_attrs(study: optuna.Study) -> tuple[str, ...]:
+    """The attributes of ``recorded_attrs`` a study with trials lacks (none for a study without trials)."""
+    if not study.get_trials(deepcopy=False):
+        return ()
+    return tuple(key for key in recorded_attrs(study.study_name) if key not in study.user_attrs)
+
+
 def foreign(study: optuna.Study) -> bool:
-    """A study with trials but none of the attributes this platform records (``RECORDED_ATTRS``)."""
-    return not any(key in study.user_attrs for key in RECORDED_ATTRS) and bool(study.get_trials(deepcopy=False))
+    """A study with trials that lacks an attribute this platform records for it (``missing_attrs``)."""
+    return bool(missing_attrs(study))
+
+
+def not_made_here(study: optuna.Study) -> str:
+    """Why ``study`` (``foreign``) was not made by sweeper, for a one-line refusal."""
+    return (f"it was not made by sweeper ({len(study.get_trials(deepcopy=False))} trials, without "
+            f"{', '.join(missing_attrs(study))} of the attributes sweeper records for it: "
+            f"{', '.join(recorded_attrs(study.study_name))})")
+
+
+def recorded_hyperparameters(study_name: str, trial: FrozenTrial) -> dict[str, Any]:
+    """The hyperparameters trial ``trial`` of ``study_name`` was trained with, completed with the
+    legacy values of settings it predates; UsageError (one line) for a trial that records none (one
+    sweeper did not train)."""
+    from studies import hparams as H
+
+    hp = trial.user_attrs.get("hyperparameters")
+    if not isinstance(hp, dict) or not isinstance(hp.get("preset"), str):
+        raise UsageError(f"trial {trial.number} of study {study_name!r} records no hyperparameters (sweeper did "
+                         "not train it); nothing was changed; use another --storage, or delete or rename that study")
+    return H.with_legacy(hp)
 
 
 def trial_seed(seed: int, number: int) -> int:
@@ -170,10 +214,8 @@ def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler
         study = optuna.create_study(study_name=name, storage=storage.optuna, sampler=sampler,
                                     direction="maximize", load_if_exists=True)
         if foreign(study):
-            raise UsageError(
-                f"study {name!r} in this storage was not made by sweeper ({len(study.get_trials(deepcopy=False))} "
-                f"trials, none of the attributes sweeper records: {', '.join(RECORDED_ATTRS)}); nothing was changed; "
-                "use another --storage, or delete or rename that study")
+            raise UsageError(f"study {name!r} in this storage: {not_made_here(study)}; nothing was changed; "
+                             "use another --storage, or delete or rename that study")
         _check_attrs(study, attrs)
         if study.metric_names is None:  # the objective is named, not "Objective 0"
             with warnings.catch_warnings():

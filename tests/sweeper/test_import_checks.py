@@ -13,6 +13,7 @@ import pytest
 from optuna.trial import TrialState
 
 import db
+from sweeper.state.studies import recorded_attrs
 from tests.sweeper.test_red_team import BASELINE, content, edit, group
 from tests.sweeper.workers import SMOKE, run
 
@@ -28,8 +29,8 @@ def test_a_study_of_a_platform_name_without_a_uuid_brings_no_trial_without_its_a
     ours, shared = group(tmp_path, "ours", 0)
     forged = optuna.create_study(study_name=f"cartpole/{method}", storage=f"sqlite:///{shared}",
                                  direction="maximize")
-    forged.set_user_attr("task", "cartpole")  # a recorded attribute or two, but no uuid
-    forged.set_user_attr("method", method)
+    for key in recorded_attrs(forged.study_name):  # every recorded attribute, but no uuid
+        forged.set_user_attr(key, {"task": "cartpole", "method": method, "preset": "smoke"}.get(key, []))
     forged.add_trial(optuna.trial.create_trial(value=1e9, user_attrs={"seeds": [0, 1, 2, 3]}))
     before = content(ours)
     code, out = run("import", str(shared), "--storage", ours)
