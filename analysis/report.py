@@ -23,7 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import normalise as norm
-from analysis import card, coopt, finals_kind, importance, plots, sensitivity, stats, tables
+from analysis import card, coopt, finals_kind, importance, plots, safe_text, sensitivity, stats, tables
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import (AGGREGATE_SUITES, BASELINE, GRID_AXES, OUTER_METHODS, method_label, ordered_suites,
                             outer_with_data, suite_label)
@@ -137,6 +137,10 @@ class _Writer:
     def table(self, section: _Section | None, stem: str, frame: pd.DataFrame, caption: str,
               markdown: str | None = None, show: pd.DataFrame | None = None, title: str = "",
               unfolded: bool = False) -> None:
+        """Write ``frame`` as ``stem``.csv (and ``markdown`` as ``stem``.md) and show it (``show``,
+        by default ``frame``) in ``section``; text from the storage made safe first (``safe_text``)."""
+        frame, show = safe_text.frame(frame), None if show is None else safe_text.frame(show)
+        markdown = None if markdown is None else safe_text.markdown(markdown)
         csv = replace_file(inside(self.out_dir, f"{stem}.csv"), lambda p: frame.to_csv(p, index=False))
         self.tables.append(csv)
         links = [csv]
@@ -794,6 +798,7 @@ def _write_index(w: _Writer, reps: int, seed: int) -> None:
         parts.append("</section>")
     parts.append("</body></html>")
     try:
-        replace_file(w.out_dir / "index.html", lambda p: p.write_text("\n".join(parts), encoding="utf-8"))
+        text = safe_text.page("\n".join(parts))  # names from the storage: no raw control characters
+        replace_file(w.out_dir / "index.html", lambda p: p.write_text(text, encoding="utf-8"))
     except OSError as exc:
         w.missing.append(f"cannot write index.html: {exc}")

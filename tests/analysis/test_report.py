@@ -330,3 +330,24 @@ def test_opt_in_methods_with_runs_join_the_comparisons(tmp_path):
     assert "Brax: Outer-RMSProp has fewer than 8 final agents on hopper (of the 2 tasks compared); it is not in " \
            "the Brax aggregates" in summary.missing
     assert "no Outer-RMSProp grid runs yet: no Outer-RMSProp sensitivity plots" in summary.missing
+
+
+def test_text_from_the_storage_is_written_safely_into_every_report_file(tmp_path):
+    """A ``<script>`` and terminal escape sequences in a task, a method and a hyperparameter value
+    (a storage written by hand, or an older import): no report file holds the tag or a raw control
+    character (the markdown and CSV files strip tags; index.html escapes them)."""
+    runs, evaluations, trials = make_dataset(Spec(suites={"sanity": ("cartpole",)}, baseline_trials=20,
+                                                  final_seeds=4))
+    evil = "<script>alert(1)</script>\x1b[31m\x07"
+    runs["hyperparameters"] = [{**hp, "adv_norm": "batch" + evil} for hp in runs["hyperparameters"]]
+    first = runs.index[runs["phase"] == "final"][0]
+    runs.loc[first, ["task", "method"]] = ["cartpole" + evil, "baseline" + evil]
+    write_report(runs, evaluations, trials, tmp_path, reps=50)
+    files = [p for p in tmp_path.iterdir() if p.suffix in (".csv", ".md", ".html")]
+    assert {"reproducibility_tasks.md", "reproducibility_tasks.csv", "base_hyperparameters.csv",
+            "index.html"} <= {p.name for p in files}
+    assert "batch" in (tmp_path / "base_hyperparameters.csv").read_text()
+    for path in files:
+        text = path.read_text()
+        assert not re.search(r"[\x00-\x09\x0b-\x1f\x7f-\x9f]", text), path.name
+        assert "<script" not in text.lower(), path.name
