@@ -38,7 +38,8 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
                                        help="print the version (and jax's, optuna's, python's) and exit")) -> None:
     """Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX)."""
 
-STORAGE_HELP = "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER:PW@HOST/DB"
+STORAGE_HELP = ("storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER@HOST/DB "
+                "(its password in ~/.pgpass or $PGPASSWORD, never in the URL)")
 TASK_HELP = "task name (see `sweeper tasks`)"
 METHOD_HELP = M.choices()
 PREFETCH_HELP = ("each training process (this one with --workers 1) compiles its next job's program on a background "
