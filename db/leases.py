@@ -128,19 +128,8 @@ class LeaseStore:
             with lock:
                 yield
             return
-        try:
-            conn = self._engine.connect()
-            trans = conn.begin()
-            conn.execute(select(func.pg_advisory_xact_lock(func.hashtextextended(study_name, 0))))
-        except SQLAlchemyError as exc:
-            raise StorageError(f"could not lock study {study_name!r} in {self.label}: {describe_error(exc)}") from None
-        try:
+        with self._advisory_locks([study_name], f"study {study_name!r}"):
             yield
-        finally:
-            with contextlib.suppress(SQLAlchemyError):
-                trans.rollback()
-            with contextlib.suppress(SQLAlchemyError):
-                conn.close()
 
     @contextlib.contextmanager
     def study_locks(self, study_names: Iterable[str]) -> Iterator[None]:
@@ -154,6 +143,14 @@ class LeaseStore:
                     stack.enter_context(self.study_lock(name))
                 yield
             return
+        with self._advisory_locks(names, f"{len(names)} studies"):
+            yield
+
+    @contextlib.contextmanager
+    def _advisory_locks(self, names: Sequence[str], what: str) -> Iterator[None]:
+        """PostgreSQL: a transaction-level advisory lock per name of ``names``, in that order, held
+        on one connection of its own until the block ends; StorageError naming ``what`` if they
+        cannot be taken (the connection is closed then too)."""
         conn = None
         try:
             conn = self._engine.connect()
@@ -164,7 +161,7 @@ class LeaseStore:
             if conn is not None:
                 with contextlib.suppress(SQLAlchemyError):
                     conn.close()
-            raise StorageError(f"could not lock {len(names)} studies in {self.label}: {describe_error(exc)}") from None
+            raise StorageError(f"could not lock {what} in {self.label}: {describe_error(exc)}") from None
         try:
             yield
         finally:
