@@ -84,7 +84,10 @@ def test_only_the_pool_that_runs_programs_stays_pinned():
             "rows = []\n"
             "for t in glob.glob(f'/proc/{os.getpid()}/task/*'):\n"
             "    tid = int(t.rsplit('/', 1)[1])\n"
-            "    rows.append((open(t + '/comm').read().strip(), sorted(os.sched_getaffinity(tid))))\n"
+            "    try:\n"  # a thread may end between the listing and the read
+            "        rows.append((open(t + '/comm').read().strip(), sorted(os.sched_getaffinity(tid))))\n"
+            "    except OSError:\n"
+            "        pass\n"
             "print(repr(rows))\n")
     env = dict(os.environ, SWEEPER_XLA_CPU_DEVICES="1", SWEEPER_XLA_CPU_CORE="0")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
