@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # extras to install: `make install EXTRAS=test,gpu` on an NVIDIA GPU machine (after `make clean`)
 EXTRAS ?= test
 
-.PHONY: install test demo plan-demo report bench clean
+.PHONY: install lint test demo plan-demo report bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found; Python 3.11 is required (set PY=...)"; exit 2; }
@@ -20,6 +20,11 @@ install: $(STAMP)
 
 # one xdist worker more than cores: the multi-process sweep tests wait on their subprocesses
 TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
+
+# ruff (lint and format, configured in pyproject.toml); .ci/run runs it before the tests
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15

@@ -22,7 +22,7 @@ import re
 import sys
 import tempfile
 import warnings
-from typing import Iterator
+from collections.abc import Iterator
 
 _NOISE = re.compile(
     r"^(Failed to import (mujoco_)?warp: .*"
@@ -30,8 +30,14 @@ _NOISE = re.compile(
     r"|\s*)$"
 )
 
-warnings.filterwarnings("ignore", message=r"Brax System, piplines and environments are not actively", category=UserWarning)
-warnings.filterwarnings("ignore", message=r"JAXopt is no longer maintained", category=DeprecationWarning)
+warnings.filterwarnings(
+    "ignore",
+    message=r"Brax System, piplines and environments are not actively",
+    category=UserWarning,
+)
+warnings.filterwarnings(
+    "ignore", message=r"JAXopt is no longer maintained", category=DeprecationWarning
+)
 
 
 def _pass_through(text: str, stream) -> None:
@@ -56,7 +62,11 @@ def python_stdout() -> Iterator[None]:
 def _native(stream) -> Iterator[None]:
     try:
         fd = stream.fileno()
-    except (AttributeError, OSError, ValueError):  # no real file behind it (captured): nothing to filter
+    except (
+        AttributeError,
+        OSError,
+        ValueError,
+    ):  # no real file behind it (captured): nothing to filter
         yield
         return
     stream.flush()

@@ -32,7 +32,11 @@ def cpu_devices(env: dict[str, str] | None = None, cores: int | None = None) -> 
     ``ValueError`` names what ``SWEEPER_XLA_CPU_DEVICES`` allows."""
     env = _os.environ if env is None else env
     if cores is None:
-        cores = len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else (_os.cpu_count() or 1)
+        cores = (
+            len(_os.sched_getaffinity(0))
+            if hasattr(_os, "sched_getaffinity")
+            else (_os.cpu_count() or 1)
+        )
     for flag in env.get("XLA_FLAGS", "").split():
         if flag.startswith(_COUNT_FLAG + "="):
             return max(1, int(flag.split("=", 1)[1]))
@@ -41,14 +45,18 @@ def cpu_devices(env: dict[str, str] | None = None, cores: int | None = None) -> 
         return 1 if env.get("SWEEPER_XLA_CPU_CORE") is not None else max(1, cores)
     if text.isdigit() and int(text) > 0:
         return int(text)
-    raise ValueError(f"SWEEPER_XLA_CPU_DEVICES={text!r} is not allowed; allowed: auto or a positive integer")
+    raise ValueError(
+        f"SWEEPER_XLA_CPU_DEVICES={text!r} is not allowed; allowed: auto or a positive integer"
+    )
 
 
 def _configure() -> None:
     devices = cpu_devices()
     if devices > 1:
         if _COUNT_FLAG not in _os.environ.get("XLA_FLAGS", ""):
-            _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + f" {_COUNT_FLAG}={devices}").strip()
+            _os.environ["XLA_FLAGS"] = (
+                _os.environ.get("XLA_FLAGS", "") + f" {_COUNT_FLAG}={devices}"
+            ).strip()
         return
     if not hasattr(_os, "sched_setaffinity"):
         return

@@ -11,17 +11,25 @@ import os
 from typing import Any
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import numpy as np
 
 
-def save(path: str, state: Any, segments_done: int, steps: list[int], returns: list[np.ndarray]) -> None:
+def save(
+    path: str, state: Any, segments_done: int, steps: list[int], returns: list[np.ndarray]
+) -> None:
     leaves, treedef = jax.tree.flatten(state)
     arrays = {f"leaf_{i}": np.asarray(x) for i, x in enumerate(jax.device_get(leaves))}
     tmp = f"{path}.tmp.npz"
     np.savez(
-        tmp, **arrays, __treedef__=np.array(str(treedef)), __segments__=np.array(segments_done),
-        __steps__=np.array(steps, dtype=np.int64), __returns__=np.array(returns, dtype=np.float64).reshape(len(steps), -1),
+        tmp,
+        **arrays,
+        __treedef__=np.array(str(treedef)),
+        __segments__=np.array(segments_done),
+        __steps__=np.array(steps, dtype=np.int64),
+        __returns__=np.array(returns, dtype=np.float64).reshape(len(steps), -1),
     )
     os.replace(tmp, path)
 
@@ -35,7 +43,9 @@ def load(path: str, like: Any) -> tuple[Any, int, list[int], list[np.ndarray]] |
         if str(data["__treedef__"]) != str(treedef) or len(data.files) - 4 != len(leaves):
             return None
         stored = [data[f"leaf_{i}"] for i in range(len(leaves))]
-        if any(s.shape != np.shape(x) or s.dtype != np.asarray(x).dtype for s, x in zip(stored, leaves)):
+        if any(
+            s.shape != np.shape(x) or s.dtype != np.asarray(x).dtype for s, x in zip(stored, leaves)
+        ):
             return None
         steps = [int(s) for s in data["__steps__"]]
         returns = [r for r in data["__returns__"]]

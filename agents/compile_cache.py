@@ -15,6 +15,8 @@ from __future__ import annotations
 import os
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
-from agents.static import StaticConfig
 
+# isort: split
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from agents.outer import OuterHParams
+from agents.static import StaticConfig
 
 __all__ = ["HParams", "StaticConfig"]
 
@@ -27,7 +28,9 @@ class HParams(NamedTuple):
     max_grad_norm: jax.Array
     reward_scale: jax.Array
     ent_coef: jax.Array
-    vf_coef: jax.Array  # the value loss's weight (agents.static.StaticConfig.optimizer says where it acts)
+    vf_coef: (
+        jax.Array
+    )  # the value loss's weight (agents.static.StaticConfig.optimizer says where it acts)
     outer_lr: jax.Array
     outer_momentum: jax.Array
     bias_lr: jax.Array
@@ -44,6 +47,8 @@ class HParams(NamedTuple):
         return OuterHParams(*(getattr(self, f) for f in OuterHParams._fields))
 
     @classmethod
-    def stack(cls, rows: list[dict]) -> "HParams":
+    def stack(cls, rows: list[dict]) -> HParams:
         """Batch ``rows`` (one dict of every traced name per agent) into float32 [A] arrays."""
-        return cls(*(jnp.asarray(np.array([r[f] for r in rows], dtype=np.float32)) for f in cls._fields))
+        return cls(
+            *(jnp.asarray(np.array([r[f] for r in rows], dtype=np.float32)) for f in cls._fields)
+        )

@@ -17,7 +17,7 @@ import contextlib
 import glob
 import os
 import tempfile
-from typing import Iterable, Iterator
+from collections.abc import Iterable, Iterator
 
 LOCK_PATH = os.path.join(tempfile.gettempdir(), "sweeper-xla-cpu-core.lock")
 
@@ -63,8 +63,10 @@ def choose_core(allowed: set[int], env: dict[str, str] | None = None) -> int:
         except ValueError:
             core = -1
         if core not in allowed:
-            raise ValueError(f"SWEEPER_XLA_CPU_CORE={explicit!r} is not a core this process may "
-                             f"use; allowed: {', '.join(map(str, sorted(allowed)))}")
+            raise ValueError(
+                f"SWEEPER_XLA_CPU_CORE={explicit!r} is not a core this process may "
+                f"use; allowed: {', '.join(map(str, sorted(allowed)))}"
+            )
         return core
     if len(allowed) == 1:
         return next(iter(allowed))
@@ -100,8 +102,13 @@ def thread_ids(pid: int | None = None, proc: str = "/proc") -> set[int]:
     return out
 
 
-def release_helper_threads(before: set[int], affinity: set[int], keep_prefix: str = "tf_",
-                           pid: int | None = None, proc: str = "/proc") -> list[int]:
+def release_helper_threads(
+    before: set[int],
+    affinity: set[int],
+    keep_prefix: str = "tf_",
+    pid: int | None = None,
+    proc: str = "/proc",
+) -> list[int]:
     """Give the threads that started since ``before`` (thread ids) back ``affinity``, except those
     whose name starts with ``keep_prefix``; returns the ids released.
 

@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import jax.scipy.stats
@@ -35,7 +37,9 @@ class CategoricalHead:
     def _logits(self, out: jax.Array, mask: jax.Array) -> jax.Array:
         return jnp.where(mask, out, _NEG)
 
-    def sample(self, key: jax.Array, out: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def sample(
+        self, key: jax.Array, out: jax.Array, mask: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
         """Returns (raw action int32 [], log-prob [])."""
         logits = self._logits(out, mask)
         a = jax.random.categorical(key, logits).astype(jnp.int32)
@@ -86,9 +90,13 @@ class TanhGaussianHead:
 
     def __post_init__(self) -> None:
         if self.log_prob_mode not in LOG_PROBS:
-            raise ValueError(f"log_prob_mode {self.log_prob_mode!r} is not allowed; allowed: {', '.join(LOG_PROBS)}")
+            raise ValueError(
+                f"log_prob_mode {self.log_prob_mode!r} is not allowed; allowed: {', '.join(LOG_PROBS)}"
+            )
         if self.entropy_mode not in ENTROPIES:
-            raise ValueError(f"entropy_mode {self.entropy_mode!r} is not allowed; allowed: {', '.join(ENTROPIES)}")
+            raise ValueError(
+                f"entropy_mode {self.entropy_mode!r} is not allowed; allowed: {', '.join(ENTROPIES)}"
+            )
 
     @property
     def out_size(self) -> int:
@@ -98,7 +106,9 @@ class TanhGaussianHead:
         loc, raw = jnp.split(out, 2, axis=-1)
         return loc, jax.nn.softplus(raw) + self.min_scale
 
-    def sample(self, key: jax.Array, out: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def sample(
+        self, key: jax.Array, out: jax.Array, mask: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
         loc, scale = self._loc_scale(out)
         u = loc + scale * jax.random.normal(key, loc.shape, loc.dtype)
         return u, self.log_prob(out, u, mask)
@@ -121,9 +131,13 @@ class TanhGaussianHead:
         yc = jnp.clip(y, lo, hi)
         t = (yc - mid) / half
         u = jnp.arctanh(t)
-        inside = (jax.scipy.stats.norm.logpdf(u, loc, scale) - math.log(half) - jnp.log1p(-t * t))
-        left = jax.scipy.stats.norm.logcdf((math.atanh((lo - mid) / half) - loc) / scale) - math.log(EDGE)
-        right = jax.scipy.stats.norm.logsf((math.atanh((hi - mid) / half) - loc) / scale) - math.log(EDGE)
+        inside = jax.scipy.stats.norm.logpdf(u, loc, scale) - math.log(half) - jnp.log1p(-t * t)
+        left = jax.scipy.stats.norm.logcdf(
+            (math.atanh((lo - mid) / half) - loc) / scale
+        ) - math.log(EDGE)
+        right = jax.scipy.stats.norm.logsf(
+            (math.atanh((hi - mid) / half) - loc) / scale
+        ) - math.log(EDGE)
         return jnp.where(yc <= lo, left, jnp.where(yc >= hi, right, inside))
 
     def entropy(self, out: jax.Array, mask: jax.Array, key: jax.Array | None = None) -> jax.Array:
@@ -135,7 +149,9 @@ class TanhGaussianHead:
             raise ValueError("entropy_mode 'sampled' needs a key")
         u = loc + scale * jax.random.normal(key, loc.shape, loc.dtype)
         # log|d/du (mid + half tanh u)| = log half + log(1 - tanh(u)^2), in the stable form
-        log_det = math.log(0.5 * (self.high - self.low)) + 2.0 * (math.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+        log_det = math.log(0.5 * (self.high - self.low)) + 2.0 * (
+            math.log(2.0) - u - jax.nn.softplus(-2.0 * u)
+        )
         return gaussian + jnp.sum(log_det, axis=-1)
 
 

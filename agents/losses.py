@@ -6,6 +6,8 @@ Shapes: T = rollout length, B = parallel environments, M = minibatch size.
 from __future__ import annotations
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 
@@ -74,7 +76,10 @@ def clipped_surrogate(
     clipped = jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * advantages
     loss = -jnp.mean(jnp.minimum(unclipped, clipped))
     clip_frac = jnp.mean((jnp.abs(ratio - 1.0) > clip_eps).astype(jnp.float32))
-    return loss, {"clip_fraction": clip_frac, "approx_kl": jnp.mean((ratio - 1.0) - (log_prob - old_log_prob))}
+    return loss, {
+        "clip_fraction": clip_frac,
+        "approx_kl": jnp.mean((ratio - 1.0) - (log_prob - old_log_prob)),
+    }
 
 
 def clipped_value_loss(

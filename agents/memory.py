@@ -24,7 +24,12 @@ def program_bytes(compiled: jax.stages.Compiled) -> int:
     m = compiled.memory_analysis()
     if m is None:  # a backend without the analysis
         return 0
-    return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes)
+    return int(
+        m.argument_size_in_bytes
+        + m.output_size_in_bytes
+        + m.temp_size_in_bytes
+        - m.alias_size_in_bytes
+    )
 
 
 def available_memory(meminfo: str = MEMINFO) -> int | None:
@@ -48,11 +53,21 @@ def device_budget() -> DeviceBudget:
         limit = int(stats.get("bytes_limit", 0))
         if limit:
             free = max(0, limit - int(stats.get("bytes_in_use", 0)))
-            return DeviceBudget(device.platform, len(devices), int(free * MARGIN),
-                                f"{MARGIN:.0%} of {free >> 20} MiB free on {device.device_kind}")
-        return DeviceBudget(device.platform, len(devices), 0, f"no memory statistics for {device.device_kind}")
+            return DeviceBudget(
+                device.platform,
+                len(devices),
+                int(free * MARGIN),
+                f"{MARGIN:.0%} of {free >> 20} MiB free on {device.device_kind}",
+            )
+        return DeviceBudget(
+            device.platform, len(devices), 0, f"no memory statistics for {device.device_kind}"
+        )
     free = available_memory()
     if free is None:
         return DeviceBudget("cpu", len(devices), 0, "available memory unknown")
-    return DeviceBudget("cpu", len(devices), int(free * MARGIN) // len(devices),
-                        f"{MARGIN:.0%} of {free >> 20} MiB available, over {len(devices)} device(s)")
+    return DeviceBudget(
+        "cpu",
+        len(devices),
+        int(free * MARGIN) // len(devices),
+        f"{MARGIN:.0%} of {free >> 20} MiB available, over {len(devices)} device(s)",
+    )

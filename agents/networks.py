@@ -19,16 +19,24 @@ gymnax-blines', rejax's best on breakout, the paper's library's before 2024-04 a
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple, Sequence
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import flax.linen as nn
+
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 
 from agents.orthogonal import orthogonal
 
-ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {"relu": nn.relu, "silu": nn.silu, "tanh": jnp.tanh}
+ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
+    "relu": nn.relu,
+    "silu": nn.silu,
+    "tanh": jnp.tanh,
+}
 KERNEL_INITS = ("orthogonal", "lecun_normal")
 BIAS_INITS = ("zeros", "uniform")
 UNIFORM_BIAS_SCALE = 0.05  # gymnax-blines' ``default_mlp_init(scale=0.05)``
@@ -66,9 +74,13 @@ class MLP(nn.Module):
         act = ACTIVATIONS[self.activation]
         bias = _bias_init(self.bias_init)
         for width in self.hidden:
-            x = nn.Dense(width, kernel_init=_kernel_init(self.kernel_init, jnp.sqrt(2.0)), bias_init=bias)(x)
+            x = nn.Dense(
+                width, kernel_init=_kernel_init(self.kernel_init, jnp.sqrt(2.0)), bias_init=bias
+            )(x)
             x = act(x)
-        return nn.Dense(self.out_size, kernel_init=_kernel_init(self.kernel_init, self.out_gain), bias_init=bias)(x)
+        return nn.Dense(
+            self.out_size, kernel_init=_kernel_init(self.kernel_init, self.out_gain), bias_init=bias
+        )(x)
 
 
 class ActorCritic(NamedTuple):
@@ -78,11 +90,21 @@ class ActorCritic(NamedTuple):
     critic: dict
 
 
-def make_networks(hidden: Sequence[int], out_size: int, activation: str = "relu", kernel_init: str = "orthogonal",
-                  bias_init: str = "zeros") -> tuple[MLP, MLP]:
+def make_networks(
+    hidden: Sequence[int],
+    out_size: int,
+    activation: str = "relu",
+    kernel_init: str = "orthogonal",
+    bias_init: str = "zeros",
+) -> tuple[MLP, MLP]:
     """Actor MLP with ``out_size`` outputs (orthogonal gain 0.01) and a scalar critic MLP (gain 1.0)."""
     if activation not in ACTIVATIONS:
-        raise ValueError(f"activation {activation!r} is not allowed; allowed: {', '.join(ACTIVATIONS)}")
-    _kernel_init(kernel_init, 1.0), _bias_init(bias_init)  # refuse unknown names here, not at trace time
+        raise ValueError(
+            f"activation {activation!r} is not allowed; allowed: {', '.join(ACTIVATIONS)}"
+        )
+    (
+        _kernel_init(kernel_init, 1.0),
+        _bias_init(bias_init),
+    )  # refuse unknown names here, not at trace time
     options = dict(activation=activation, kernel_init=kernel_init, bias_init=bias_init)
     return MLP(tuple(hidden), out_size, 0.01, **options), MLP(tuple(hidden), 1, 1.0, **options)

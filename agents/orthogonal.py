@@ -19,9 +19,11 @@ orthogonal matrix (Mezzadri 2007). It costs O(rows x cols^2) flops once per laye
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import numpy as np

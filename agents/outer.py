@@ -68,6 +68,8 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import optax
@@ -115,10 +117,16 @@ def transforms(hp: OuterHParams, lr_frac: Any = 1.0) -> OuterTransforms:
     """The outer step's terms for ``hp``; ``lr_frac`` (float32 []) scales the adaptive rates."""
     return OuterTransforms(
         star=optax.scale(hp.outer_lr - 1.0),
-        nesterov=optax.chain(optax.trace(hp.outer_momentum), optax.scale(hp.outer_lr * hp.outer_momentum)),
-        adam=optax.chain(optax.scale_by_adam(hp.adam_b1, hp.adam_b2, ADAM_EPS), optax.scale(hp.adam_lr * lr_frac)),
-        rmsprop=optax.chain(optax.scale_by_rms(hp.rmsprop_decay, RMSPROP_EPS, eps_in_sqrt=False),
-                            optax.scale(hp.rmsprop_lr * lr_frac)),
+        nesterov=optax.chain(
+            optax.trace(hp.outer_momentum), optax.scale(hp.outer_lr * hp.outer_momentum)
+        ),
+        adam=optax.chain(
+            optax.scale_by_adam(hp.adam_b1, hp.adam_b2, ADAM_EPS), optax.scale(hp.adam_lr * lr_frac)
+        ),
+        rmsprop=optax.chain(
+            optax.scale_by_rms(hp.rmsprop_decay, RMSPROP_EPS, eps_in_sqrt=False),
+            optax.scale(hp.rmsprop_lr * lr_frac),
+        ),
     )
 
 
@@ -128,8 +136,13 @@ _INIT = transforms(OuterHParams(*(1.0,) * len(OuterHParams._fields)))
 
 def init(params: Any) -> OuterState:
     zeros = jax.tree.map(jnp.zeros_like, params)
-    return OuterState(nesterov=_INIT.nesterov.init(params), adam=_INIT.adam.init(params),
-                      rmsprop=_INIT.rmsprop.init(params), bias=zeros, steps=jnp.zeros((), jnp.int32))
+    return OuterState(
+        nesterov=_INIT.nesterov.init(params),
+        adam=_INIT.adam.init(params),
+        rmsprop=_INIT.rmsprop.init(params),
+        bias=zeros,
+        steps=jnp.zeros((), jnp.int32),
+    )
 
 
 def momentum(state: OuterState) -> Any:
@@ -147,8 +160,9 @@ def _add(params: Any, coef: jax.Array, step: Any) -> Any:
     return jax.tree.map(lambda p, s: jnp.where(coef == 0.0, p, p + s), params, step)
 
 
-def update(params: Any, params_star: Any, state: OuterState, hp: OuterHParams,
-           lr_frac: Any = 1.0) -> tuple[Any, OuterState]:
+def update(
+    params: Any, params_star: Any, state: OuterState, hp: OuterHParams, lr_frac: Any = 1.0
+) -> tuple[Any, OuterState]:
     """One outer step from behaviour parameters ``params`` and inner solution ``params_star``;
     ``lr_frac`` (float32 []) is the iteration's annealed share of the adaptive rates.
 
@@ -162,10 +176,17 @@ def update(params: Any, params_star: Any, state: OuterState, hp: OuterHParams,
     u_rms, rmsprop = tx.rmsprop.update(g, state.rmsprop)
     # the SGD part, (theta* + (sigma - 1) g) + sigma mu m in this order (the rule's arithmetic as it
     # always was); sigma = 0 is no SGD step: theta_k exactly
-    sgd = jax.tree.map(lambda p, s, a, b: jnp.where(hp.outer_lr == 0.0, p, s + a + b),
-                       params, params_star, u_star, u_nesterov)
+    sgd = jax.tree.map(
+        lambda p, s, a, b: jnp.where(hp.outer_lr == 0.0, p, s + a + b),
+        params,
+        params_star,
+        u_star,
+        u_nesterov,
+    )
     new = _add(_add(sgd, hp.adam_lr, u_adam), hp.rmsprop_lr, u_rms)
-    b = jax.tree.map(lambda b_, g_: hp.bias_momentum * b_ + (1.0 - hp.bias_momentum) * g_, state.bias, g)
+    b = jax.tree.map(
+        lambda b_, g_: hp.bias_momentum * b_ + (1.0 - hp.bias_momentum) * g_, state.bias, g
+    )
     steps = state.steps + 1
     every = jnp.asarray(hp.outer_reset_every).astype(jnp.int32)
     reset = (every > 0) & (steps % jnp.maximum(every, 1) == 0)
@@ -174,5 +195,10 @@ def update(params: Any, params_star: Any, state: OuterState, hp: OuterHParams,
     def maybe_reset(now: Any, initial: Any) -> Any:
         return jax.tree.map(lambda x, x0: jnp.where(reset, x0, x), now, initial)
 
-    return new, OuterState(nesterov=maybe_reset(nesterov, fresh.nesterov), adam=maybe_reset(adam, fresh.adam),
-                           rmsprop=maybe_reset(rmsprop, fresh.rmsprop), bias=b, steps=steps)
+    return new, OuterState(
+        nesterov=maybe_reset(nesterov, fresh.nesterov),
+        adam=maybe_reset(adam, fresh.adam),
+        rmsprop=maybe_reset(rmsprop, fresh.rmsprop),
+        bias=b,
+        steps=steps,
+    )

@@ -30,8 +30,8 @@ import os
 import pickle
 import tempfile
 import threading
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 from studies.versions import version
 
@@ -49,13 +49,20 @@ _LIBRARIES = ("jax", "jaxlib", "flax", "optax", "gymnax", "brax", "jumanji", "mu
 def fingerprint() -> str:
     """What, besides a program's own key, decides its executable in this process (hex sha256)."""
     from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+    # isort: split
     import jax
 
     h = hashlib.sha256(f"format {FORMAT}\n".encode())
     for package in _LIBRARIES:
         h.update(f"{package}={version(package) or '-'}\n".encode())
     h.update(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}\n".encode())
-    for name in ("jax_enable_x64", "jax_default_matmul_precision", "jax_default_prng_impl", "jax_threefry_partitionable"):
+    for name in (
+        "jax_enable_x64",
+        "jax_default_matmul_precision",
+        "jax_default_prng_impl",
+        "jax_threefry_partitionable",
+    ):
         h.update(f"{name}={getattr(jax.config, name, None)}\n".encode())
     h.update(repr([(d.platform, d.device_kind, d.id) for d in jax.local_devices()]).encode())
     root = Path(__file__).resolve().parents[1]
@@ -115,8 +122,10 @@ def load(k: str) -> list | None:
     try:
         with open(path, "rb") as f:
             stored = pickle.load(f)
-        programs = [deserialize_and_load(blob, in_tree, out_tree) for blob, in_tree, out_tree in stored]
-    except Exception:  # noqa: BLE001 - a cache: whatever is wrong with the entry, compile instead
+        programs = [
+            deserialize_and_load(blob, in_tree, out_tree) for blob, in_tree, out_tree in stored
+        ]
+    except Exception:
         path.unlink(missing_ok=True)
         return None
     try:
@@ -137,7 +146,9 @@ def max_bytes(env: Mapping[str, str] | None = None) -> int:
     except ValueError:
         mb = -1.0
     if not mb >= 0 or mb == float("inf"):
-        raise ValueError(f"{MAX_BYTES_ENV_VAR}={text!r} is not allowed; allowed: a number of megabytes >= 0")
+        raise ValueError(
+            f"{MAX_BYTES_ENV_VAR}={text!r} is not allowed; allowed: a number of megabytes >= 0"
+        )
     return int(mb * 1024**2)
 
 
@@ -178,6 +189,6 @@ def save(k: str, programs: Sequence) -> bool:
             if os.path.exists(tmp):
                 os.unlink(tmp)
         prune(folder, max_bytes())
-    except Exception:  # noqa: BLE001 - a cache: the programs are compiled and in use regardless
+    except Exception:
         return False
     return (folder / f"{k}.pkl").exists()

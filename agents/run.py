@@ -11,22 +11,24 @@ import functools
 import math
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
-
-from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from agents import checkpoint as ckpt
-from agents import memory, program_store
-from agents.config import HParams, StaticConfig
-from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress
-from agents.envs import Env, import_library, make_env
-from agents.trainer import Evaluation, TrainState, make_trainer
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from agents import (
+    _xla,  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+    memory,
+    program_store,
+)
+from agents import checkpoint as ckpt
+from agents.config import HParams, StaticConfig
+from agents.envs import Env, import_library, make_env
+from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress
+from agents.trainer import Evaluation, TrainState, make_trainer
 from studies import tasks as task_registry
 
 
@@ -77,19 +79,26 @@ COMPILE_LEVELS = ("default", "low")
 # XLA:CPU's MLIR fusion emitters off: breakout quick, 4 agents, 10.0 -> 6.5 s to compile, 3,782 ->
 # 3,286 env steps/s, the same returns (at the default level they cost 14% of the speed for 9% of
 # the compile, so the default level keeps them)
-LOW_LEVEL_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
-                     "xla_cpu_use_fusion_emitters": False}
+LOW_LEVEL_OPTIONS = {
+    "xla_backend_optimization_level": 0,
+    "xla_llvm_disable_expensive_passes": True,
+    "xla_cpu_use_fusion_emitters": False,
+}
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default") -> _Programs:
+def _compiled(
+    task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default"
+) -> _Programs:
     """AOT-compile the trainer's pieces for ``n_agents`` agents (compile time measured), with the
     agents axis sharded over the local devices where there are several (``agent_sharding``), at
     compile ``level`` (``COMPILE_LEVELS``: XLA's default, or ``LOW_LEVEL_OPTIONS``). Programs
     compiled before, in this process's setting, load whole from ``agents.program_store`` instead
     (then the environment is not even built); the compile time is then the load time."""
     if level not in COMPILE_LEVELS:
-        raise ValueError(f"compile level {level!r} is not allowed; allowed: {', '.join(COMPILE_LEVELS)}")
+        raise ValueError(
+            f"compile level {level!r} is not allowed; allowed: {', '.join(COMPILE_LEVELS)}"
+        )
     t0 = time.perf_counter()
     sharding = agent_sharding()
     stored_key = program_store.key(task, options, static, n_agents, level, sharding)
@@ -100,7 +109,9 @@ def _compiled(task: str, options: tuple, static: StaticConfig, n_agents: int, le
     cache_hits = program_store.cache_hits_here()
     tr = make_trainer(_env(task, options), static)
 
-    compiler_options = LOW_LEVEL_OPTIONS if level == "low" else None  # per program: the process's flags stay
+    compiler_options = (
+        LOW_LEVEL_OPTIONS if level == "low" else None
+    )  # per program: the process's flags stay
 
     def build(f: Callable, *args: object, **kw: object) -> Callable:
         if sharding is not None:
@@ -132,7 +143,9 @@ _compile_locks: dict[tuple, threading.Lock] = {}
 _compile_locks_guard = threading.Lock()
 
 
-def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default") -> _Programs:
+def _programs(
+    task: str, options: tuple, static: StaticConfig, n_agents: int, level: str = "default"
+) -> _Programs:
     """``_compiled``, with one compilation per program even when two threads ask for it at once
     (``prepare`` on a background thread while the caller trains, then ``train_batch`` for real)."""
     key = (task, options, static, n_agents, level)
@@ -142,21 +155,40 @@ def _programs(task: str, options: tuple, static: StaticConfig, n_agents: int, le
         return _compiled(task, options, static, n_agents, level)
 
 
-def prepare(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None,
-            compile_level: str = "default") -> float:
+def prepare(
+    task: str,
+    static: StaticConfig,
+    n_agents: int,
+    env_options: dict | None = None,
+    compile_level: str = "default",
+) -> float:
     """Compile (or load from the caches) the programs that ``train_batch`` will use for
     ``n_agents`` agents, without training; returns their compile seconds. Safe on another thread."""
-    return _programs(task, _options(env_options), static, padded_agents(n_agents), compile_level).compile_seconds
+    return _programs(
+        task, _options(env_options), static, padded_agents(n_agents), compile_level
+    ).compile_seconds
 
 
-def agent_bytes(task: str, static: StaticConfig, n_agents: int, env_options: dict | None = None,
-                compile_level: str = "default") -> int:
+def agent_bytes(
+    task: str,
+    static: StaticConfig,
+    n_agents: int,
+    env_options: dict | None = None,
+    compile_level: str = "default",
+) -> int:
     """Bytes one agent takes on a device: the largest of the trainer's compiled programs for
     ``n_agents`` agents (``agents.memory.program_bytes``, per device), over the agents each device
     holds. Compiles (or loads) those programs, which ``train_batch`` with as many agents then reuses."""
     n = padded_agents(n_agents)
     prog = _programs(task, _options(env_options), static, n, compile_level)
-    programs = (prog.init, prog.segment, prog.evaluate, prog.record, prog.final_keys, prog.evaluate_final)
+    programs = (
+        prog.init,
+        prog.segment,
+        prog.evaluate,
+        prog.record,
+        prog.final_keys,
+        prog.evaluate_final,
+    )
     per_device = max(1, n // max(1, len(jax.local_devices())))
     return -(-max(memory.program_bytes(p) for p in programs) // per_device)
 
@@ -219,11 +251,19 @@ def train_batch(
         if checkpoint_path is not None:
             ckpt.save(checkpoint_path, state, seg + 1, steps, returns)
         if on_segment is not None:
-            on_segment(SegmentProgress(seg + 1, static.evals, steps[-1],
-                                       tuple(_to_float(r) for r in returns[-1][:n_real])))
+            on_segment(
+                SegmentProgress(
+                    seg + 1,
+                    static.evals,
+                    steps[-1],
+                    tuple(_to_float(r) for r in returns[-1][:n_real]),
+                )
+            )
     t_eval = time.perf_counter()
     chunk_keys = prog.final_keys(state)  # [A, chunks, 2]
-    chunks = [prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])]
+    chunks = [
+        prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])
+    ]
     finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)
     eval_s += time.perf_counter() - t_eval
     scored = np.isfinite(np.asarray(jax.device_get(state.best_return)))
@@ -242,13 +282,32 @@ def train_batch(
         for i, seed in enumerate(seeds)
     )
     total = static.used_timesteps
-    trained_here = total * (static.evals - done_segments) // max(static.evals, 1)  # a resumed run trained the rest
-    return BatchResult(agents, total, trained_here * len(seeds) / max(train_s, 1e-9), prog.compile_seconds, train_s, eval_s)
+    trained_here = (
+        total * (static.evals - done_segments) // max(static.evals, 1)
+    )  # a resumed run trained the rest
+    return BatchResult(
+        agents,
+        total,
+        trained_here * len(seeds) / max(train_s, 1e-9),
+        prog.compile_seconds,
+        train_s,
+        eval_s,
+    )
 
 
 def describe_env(task: str, env_options: dict | None = None) -> dict:
     """Observation and action shapes of a task's environment, as plain data."""
     env = _env(task, _options(env_options))
     space = env.action_space
-    action = f"discrete({space.n})" if hasattr(space, "n") else f"box({space.dim}, [{space.low:g}, {space.high:g}])"
-    return {"env_id": env.env_id, "obs_shape": env.obs_shape, "action": action, "encoder": env.encoder, "time_limit": env.time_limit}
+    action = (
+        f"discrete({space.n})"
+        if hasattr(space, "n")
+        else f"box({space.dim}, [{space.low:g}, {space.high:g}])"
+    )
+    return {
+        "env_id": env.env_id,
+        "obs_shape": env.obs_shape,
+        "action": action,
+        "encoder": env.encoder,
+        "time_limit": env.time_limit,
+    }

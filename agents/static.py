@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 ADV_NORMS = ("batch", "minibatch", "off")
 LR_SCHEDULES = ("iteration", "update", "constant")
 ACTIVATIONS = ("relu", "silu", "tanh")
@@ -65,8 +64,14 @@ class StaticConfig:
     optimizer: str = "separate"
 
     def __post_init__(self) -> None:
-        for name, allowed in (("adv_norm", ADV_NORMS), ("lr_schedule", LR_SCHEDULES), ("activation", ACTIVATIONS),
-                              ("kernel_init", KERNEL_INITS), ("bias_init", BIAS_INITS), ("optimizer", OPTIMIZERS)):
+        for name, allowed in (
+            ("adv_norm", ADV_NORMS),
+            ("lr_schedule", LR_SCHEDULES),
+            ("activation", ACTIVATIONS),
+            ("kernel_init", KERNEL_INITS),
+            ("bias_init", BIAS_INITS),
+            ("optimizer", OPTIMIZERS),
+        ):
             value = getattr(self, name)
             if value not in allowed:
                 raise ValueError(f"{name} {value!r} is not allowed; allowed: {', '.join(allowed)}")

@@ -19,10 +19,13 @@ batch of (configuration, seed) pairs; the methods differ only in the outer value
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import optax
@@ -95,9 +98,9 @@ class Trainer:
     final: Callable[[TrainState], jax.Array]
     static: StaticConfig
     env: Env
-    segment: Callable[[TrainState], tuple[TrainState, jax.Array, "Metrics"]]
+    segment: Callable[[TrainState], tuple[TrainState, jax.Array, Metrics]]
     evaluate_interval: Callable[[Any, jax.Array], jax.Array]
-    record: Callable[[TrainState, jax.Array, "Metrics"], tuple[TrainState, Evaluation]]
+    record: Callable[[TrainState, jax.Array, Metrics], tuple[TrainState, Evaluation]]
     final_keys: Callable[[TrainState], jax.Array]
     evaluate_final_chunk: Callable[[Any, jax.Array], jax.Array]
 
@@ -105,8 +108,13 @@ class Trainer:
 def _head(env: Env, static: StaticConfig) -> ActionHead:
     space = env.action_space
     if isinstance(space, Box):
-        return TanhGaussianHead(space.dim, space.low, space.high, log_prob_mode=static.tanh_log_prob,
-                                entropy_mode=static.tanh_entropy)
+        return TanhGaussianHead(
+            space.dim,
+            space.low,
+            space.high,
+            log_prob_mode=static.tanh_log_prob,
+            entropy_mode=static.tanh_entropy,
+        )
     return CategoricalHead(space.n)
 
 
@@ -148,8 +156,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
     """Build the pure per-agent functions for ``env`` and ``static`` (see module docstring)."""
     head = _head(env, static)
     sampled_entropy = isinstance(head, TanhGaussianHead) and head.entropy_mode == "sampled"
-    actor_net, critic_net = make_networks(static.hidden, head.out_size, static.activation, static.kernel_init,
-                                          static.bias_init)
+    actor_net, critic_net = make_networks(
+        static.hidden, head.out_size, static.activation, static.kernel_init, static.bias_init
+    )
     n_env, t_len = static.num_envs, static.rollout_length
     n_mb, mb_size = static.minibatches, static.minibatch_size
     obs_dim = env.obs_shape
@@ -179,12 +188,20 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         def body(c: Carry):
             key, k_act, k_env = jax.random.split(c.key, 3)
             raw, _ = head.sample(k_act, policy(actor_params, c.env.obs), c.env.action_mask)
-            nxt = jax.vmap(env.step)(jax.random.split(k_env, episodes), c.env.state, head.env_action(raw))
+            nxt = jax.vmap(env.step)(
+                jax.random.split(k_env, episodes), c.env.state, head.env_action(raw)
+            )
             ret = c.ret + jnp.where(c.done, 0.0, nxt.reward)
             done = c.done | nxt.terminated | nxt.truncated
             return Carry(nxt, key, ret, done, c.t + 1)
 
-        c0 = Carry(start, key, jnp.zeros((episodes,)), jnp.zeros((episodes,), bool), jnp.zeros((), jnp.int32))
+        c0 = Carry(
+            start,
+            key,
+            jnp.zeros((episodes,)),
+            jnp.zeros((episodes,), bool),
+            jnp.zeros((), jnp.int32),
+        )
         return jax.lax.while_loop(cond, body, c0).ret.mean()
 
     # ----------------------------------------------------------------- init
@@ -217,8 +234,14 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
             value = value_fn(params.critic, es.obs)
             nxt = jax.vmap(env.step)(jax.random.split(k_env, n_env), es.state, head.env_action(raw))
             tr = Transition(
-                es.obs, raw, logp, value, nxt.reward * hp.reward_scale, nxt.terminated,
-                nxt.terminated | nxt.truncated, nxt.next_obs if env.truncation == "bootstrap" else None,
+                es.obs,
+                raw,
+                logp,
+                value,
+                nxt.reward * hp.reward_scale,
+                nxt.terminated,
+                nxt.terminated | nxt.truncated,
+                nxt.next_obs if env.truncation == "bootstrap" else None,
                 es.action_mask,
             )
             return (nxt, key), tr
@@ -235,7 +258,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
 
     def critic_loss(critic_params, mb: Transition, targets, hp: HParams):
         """vf_coef x the clipped value loss, and the loss itself (the metric)."""
-        loss, _ = losses.clipped_value_loss(value_fn(critic_params, mb.obs), mb.value, targets, hp.clip_eps)
+        loss, _ = losses.clipped_value_loss(
+            value_fn(critic_params, mb.obs), mb.value, targets, hp.clip_eps
+        )
         return hp.vf_coef * loss, loss
 
     def iteration(state: TrainState, _) -> tuple[TrainState, Metrics]:
@@ -243,24 +268,38 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         key, k_roll, k_perm = jax.random.split(state.key, 3)
         theta = state.params
         env_state, traj = rollout(theta, state.env, k_roll, hp)
-        if env.truncation == "bootstrap":  # truncated steps bootstrap with V(next_obs) before the reset
+        if (
+            env.truncation == "bootstrap"
+        ):  # truncated steps bootstrap with V(next_obs) before the reset
             next_values = value_fn(theta.critic, traj.next_obs)
         else:
             # V(next_obs[t]) only counts where step t did not end its episode (an end is terminal,
             # or dropped), and there next_obs[t] = obs[t + 1]: the rollout's own values, then the
             # value of the observation after the last step. Saves a critic pass over the rollout
             # and the rollout's copy of the next observations.
-            next_values = jnp.concatenate([traj.value[1:], value_fn(theta.critic, env_state.obs)[None]])
+            next_values = jnp.concatenate(
+                [traj.value[1:], value_fn(theta.critic, env_state.obs)[None]]
+            )
         # time-limit ends by the env's truncation mode (agents/envs/types.py)
         truncated = traj.done & ~traj.terminated
         no_bootstrap = traj.done if env.truncation == "terminate" else traj.terminated
         dropped = truncated if env.truncation == "drop" else None
-        adv, targets = losses.gae(traj.reward, traj.value, next_values, no_bootstrap, traj.done, hp.gamma,
-                                  hp.gae_lambda, dropped)
+        adv, targets = losses.gae(
+            traj.reward,
+            traj.value,
+            next_values,
+            no_bootstrap,
+            traj.done,
+            hp.gamma,
+            hp.gae_lambda,
+            dropped,
+        )
 
         if static.adv_norm == "batch":
             adv = losses.standardise_batch(adv)
-        flat = jax.tree.map(lambda x: x.reshape((n_env * t_len,) + x.shape[2:]), (traj, adv, targets))
+        flat = jax.tree.map(
+            lambda x: x.reshape((n_env * t_len,) + x.shape[2:]), (traj, adv, targets)
+        )
         tx = _tx(hp.max_grad_norm)
         updates_done = state.iteration * (static.num_epochs * n_mb)
 
@@ -272,21 +311,36 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
                 if static.adv_norm == "minibatch":
                     mb_adv = losses.standardise(mb_adv)
                 frac = lr_fraction(static, state.iteration, count)
-                (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(params.actor, mb, mb_adv,
-                                                                                             hp, k_ent)
-                (_, c_loss), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(params.critic, mb, mb_targets, hp)
+                (a_loss, (ent, kl)), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(
+                    params.actor, mb, mb_adv, hp, k_ent
+                )
+                (_, c_loss), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(
+                    params.critic, mb, mb_targets, hp
+                )
                 if static.optimizer == "joint":
-                    a_upd, c_upd, a_opt, c_opt = _joint_updates(a_grad, c_grad, a_opt, c_opt, hp.max_grad_norm)
+                    a_upd, c_upd, a_opt, c_opt = _joint_updates(
+                        a_grad, c_grad, a_opt, c_opt, hp.max_grad_norm
+                    )
                 else:
                     a_upd, a_opt = tx.update(a_grad, a_opt)
                     c_upd, c_opt = tx.update(c_grad, c_opt)
-                actor = optax.apply_updates(params.actor, jax.tree.map(lambda u: -hp.actor_lr * frac * u, a_upd))
-                critic = optax.apply_updates(params.critic, jax.tree.map(lambda u: -hp.critic_lr * frac * u, c_upd))
-                return (ActorCritic(actor, critic), a_opt, c_opt, count + 1), Metrics(a_loss, c_loss, ent, kl)
+                actor = optax.apply_updates(
+                    params.actor, jax.tree.map(lambda u: -hp.actor_lr * frac * u, a_upd)
+                )
+                critic = optax.apply_updates(
+                    params.critic, jax.tree.map(lambda u: -hp.critic_lr * frac * u, c_upd)
+                )
+                return (ActorCritic(actor, critic), a_opt, c_opt, count + 1), Metrics(
+                    a_loss, c_loss, ent, kl
+                )
 
             perm = jax.random.permutation(k, n_env * t_len)[: n_mb * mb_size].reshape(n_mb, mb_size)
             # the sampled entropy's keys come from the epoch key apart from the permutation's use of it
-            ent_keys = jax.random.split(jax.random.fold_in(k, 1), n_mb) if sampled_entropy else jnp.zeros((n_mb,))
+            ent_keys = (
+                jax.random.split(jax.random.fold_in(k, 1), n_mb)
+                if sampled_entropy
+                else jnp.zeros((n_mb,))
+            )
             return jax.lax.scan(minibatch, carry, (perm, ent_keys))
 
         start = outer.inner_start(theta, state.outer, hp.outer)
@@ -295,22 +349,37 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
             epoch, carry0, jax.random.split(k_perm, static.num_epochs)
         )
         # the adaptive outer rates anneal as the inner ones, by the iteration's share (agents/outer.py)
-        new_params, new_outer = outer.update(theta, theta_star, state.outer, hp.outer,
-                                             lr_fraction(static, state.iteration, updates_done))
+        new_params, new_outer = outer.update(
+            theta,
+            theta_star,
+            state.outer,
+            hp.outer,
+            lr_fraction(static, state.iteration, updates_done),
+        )
         metrics = jax.tree.map(jnp.mean, metrics)
         finite = _all_finite(new_params) & _all_finite(metrics)
-        state = _mark_divergence(state._replace(
-            params=new_params, actor_opt=a_opt, critic_opt=c_opt, outer=new_outer, env=env_state,
-            key=key, iteration=state.iteration + 1,
-        ), ~finite)
+        state = _mark_divergence(
+            state._replace(
+                params=new_params,
+                actor_opt=a_opt,
+                critic_opt=c_opt,
+                outer=new_outer,
+                env=env_state,
+                key=key,
+                iteration=state.iteration + 1,
+            ),
+            ~finite,
+        )
         return state, metrics
 
     def _mark_divergence(state: TrainState, bad: jax.Array) -> TrainState:
         """Set ``diverged`` where ``bad``, recording the step (env steps so far) the first time."""
         first = bad & ~state.diverged
         step = state.iteration * static.batch_size
-        return state._replace(diverged=state.diverged | bad,
-                              diverged_step=jnp.where(first, step, state.diverged_step).astype(jnp.int32))
+        return state._replace(
+            diverged=state.diverged | bad,
+            diverged_step=jnp.where(first, step, state.diverged_step).astype(jnp.int32),
+        )
 
     # ----------------------------------------------------------------- segments
     def segment(state: TrainState) -> tuple[TrainState, jax.Array, Metrics]:
@@ -322,7 +391,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
     def evaluate_interval(actor_params, key) -> jax.Array:
         return evaluate(actor_params, key, static.eval_episodes)
 
-    def record(state: TrainState, ret: jax.Array, metrics: Metrics) -> tuple[TrainState, Evaluation]:
+    def record(
+        state: TrainState, ret: jax.Array, metrics: Metrics
+    ) -> tuple[TrainState, Evaluation]:
         """Keep the evaluated parameters if they scored best so far; report the evaluation.
 
         Parameters evaluated after a divergence are never kept, so ``best_actor`` stays the best
@@ -330,20 +401,32 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         """
         state = _mark_divergence(state, ~jnp.isfinite(ret))
         better = (ret > state.best_return) & ~state.diverged
-        best_actor = jax.tree.map(lambda new, old: jnp.where(better, new, old), state.params.actor, state.best_actor)
-        state = state._replace(best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return))
+        best_actor = jax.tree.map(
+            lambda new, old: jnp.where(better, new, old), state.params.actor, state.best_actor
+        )
+        state = state._replace(
+            best_actor=best_actor, best_return=jnp.where(better, ret, state.best_return)
+        )
         step = state.iteration * static.batch_size
-        return state, Evaluation(step, jnp.where(state.diverged, jnp.nan, ret), state.diverged, metrics)
+        return state, Evaluation(
+            step, jnp.where(state.diverged, jnp.nan, ret), state.diverged, metrics
+        )
 
     def advance(state: TrainState) -> tuple[TrainState, Evaluation]:
         state, k_eval, metrics = segment(state)
         return record(state, evaluate_interval(state.params.actor, k_eval), metrics)
 
-    final_chunk = static.eval_episodes if static.final_eval_episodes % static.eval_episodes == 0 else static.final_eval_episodes
+    final_chunk = (
+        static.eval_episodes
+        if static.final_eval_episodes % static.eval_episodes == 0
+        else static.final_eval_episodes
+    )
 
     def final_keys(state: TrainState) -> jax.Array:
         """Keys of the final evaluation, one per chunk of ``final_chunk`` episodes."""
-        return jax.random.split(jax.random.fold_in(state.key, 1), static.final_eval_episodes // final_chunk)
+        return jax.random.split(
+            jax.random.fold_in(state.key, 1), static.final_eval_episodes // final_chunk
+        )
 
     def evaluate_final_chunk(actor_params, key) -> jax.Array:
         return evaluate(actor_params, key, final_chunk)
@@ -353,4 +436,15 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         rets = jax.lax.map(lambda k: evaluate_final_chunk(state.best_actor, k), final_keys(state))
         return jnp.where(jnp.isfinite(state.best_return), rets.mean(), jnp.nan)
 
-    return Trainer(init, advance, final, static, env, segment, evaluate_interval, record, final_keys, evaluate_final_chunk)
+    return Trainer(
+        init,
+        advance,
+        final,
+        static,
+        env,
+        segment,
+        evaluate_interval,
+        record,
+        final_keys,
+        evaluate_final_chunk,
+    )

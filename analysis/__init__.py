@@ -48,10 +48,22 @@ report       ``write_report``: everything above into a directory
 from analysis.normalise import bounds_table
 from analysis.report import ReportSummary, write_report
 from analysis.scores import SuiteScores, all_suite_scores, suite_scores
-from analysis.stats import aggregates, performance_profiles, probability_of_improvement, sample_efficiency
+from analysis.stats import (
+    aggregates,
+    performance_profiles,
+    probability_of_improvement,
+    sample_efficiency,
+)
 
 __all__ = [
-    "ReportSummary", "SuiteScores", "aggregates", "all_suite_scores", "bounds_table",
-    "performance_profiles", "probability_of_improvement", "sample_efficiency", "suite_scores",
+    "ReportSummary",
+    "SuiteScores",
+    "aggregates",
+    "all_suite_scores",
+    "bounds_table",
+    "performance_profiles",
+    "probability_of_improvement",
+    "sample_efficiency",
+    "suite_scores",
     "write_report",
 ]

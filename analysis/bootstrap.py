@@ -82,8 +82,14 @@ def resample(values: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return values.reshape(-1)[indices * offsets.size + offsets]
 
 
-def interval_estimate(scores: np.ndarray | tuple[np.ndarray, ...], statistic: Statistic, reps: int,
-                      seed: int, *keys: str, size: float = CONFIDENCE) -> Interval:
+def interval_estimate(
+    scores: np.ndarray | tuple[np.ndarray, ...],
+    statistic: Statistic,
+    reps: int,
+    seed: int,
+    *keys: str,
+    size: float = CONFIDENCE,
+) -> Interval:
     """Point and 95% percentile stratified-bootstrap interval of ``statistic`` on ``scores``.
 
     ``scores``: one (num_runs x num_tasks [x ...]) array, or a tuple of such arrays resampled
@@ -91,7 +97,9 @@ def interval_estimate(scores: np.ndarray | tuple[np.ndarray, ...], statistic: St
     ``keys`` seed the draws (``seeded``). Equal, up to floating-point rounding of the statistic, to
     ``rliable.library.get_interval_estimates(..., method='percentile')`` under the same global seed.
     """
-    arrays = tuple(np.asarray(a, dtype=float) for a in (scores if isinstance(scores, tuple) else (scores,)))
+    arrays = tuple(
+        np.asarray(a, dtype=float) for a in (scores if isinstance(scores, tuple) else (scores,))
+    )
     point = np.atleast_1d(np.asarray(statistic(*(a[None] for a in arrays)), dtype=float)[0])
     per_rep = max(sum(a.size for a in arrays), 1)
     block = max(1, min(int(reps), BLOCK_ELEMENTS // per_rep))
@@ -101,8 +109,9 @@ def interval_estimate(scores: np.ndarray | tuple[np.ndarray, ...], statistic: St
             count = min(block, int(reps) - start)
             indices = draw_indices([a.shape for a in arrays], count)
             resampled = [resample(a, i) for a, i in zip(arrays, indices)]
-            results[start:start + count] = np.asarray(statistic(*resampled), dtype=float).reshape(count, -1)
+            results[start : start + count] = np.asarray(statistic(*resampled), dtype=float).reshape(
+                count, -1
+            )
     alpha = (1.0 - size) / 2
     lower, upper = np.percentile(results, [100 * alpha, 100 * (1.0 - alpha)], axis=0)
     return Interval(point, np.asarray(lower), np.asarray(upper))
-

@@ -41,11 +41,18 @@ class _LeafBoxes:
 
     def __init__(self, tree, search_spaces: np.ndarray) -> None:
         n_nodes, n_features = tree.node_count, search_spaces.shape[0]
-        left, right, feature, threshold = tree.children_left, tree.children_right, tree.feature, tree.threshold
+        left, right, feature, threshold = (
+            tree.children_left,
+            tree.children_right,
+            tree.feature,
+            tree.threshold,
+        )
         lower = np.empty((n_nodes, n_features))
         upper = np.empty((n_nodes, n_features))
         lower[0], upper[0] = search_spaces[:, 0], search_spaces[:, 1]
-        for node in range(n_nodes):  # scikit-learn numbers nodes depth first: a parent before its children
+        for node in range(
+            n_nodes
+        ):  # scikit-learn numbers nodes depth first: a parent before its children
             f = feature[node]
             if f < 0:
                 continue
@@ -65,10 +72,14 @@ class _LeafBoxes:
     def marginal_variance(self, f: int) -> float:
         """The variance of the tree's marginal prediction of feature ``f`` over its split
         midpoints, as Optuna's ``_FanovaTree.get_marginal_variance([f])`` defines it."""
-        edges = np.concatenate(([self.search_spaces[f, 0]], self.splits[f], [self.search_spaces[f, 1]]))
+        edges = np.concatenate(
+            ([self.search_spaces[f, 0]], self.splits[f], [self.search_spaces[f, 1]])
+        )
         midpoints, sizes = 0.5 * (edges[1:] + edges[:-1]), edges[1:] - edges[:-1]
         lo, hi = self.lower[:, f], self.upper[:, f]
-        inside = (lo[None, :] < midpoints[:, None]) & (midpoints[:, None] <= hi[None, :])  # (midpoints x leaves)
+        inside = (lo[None, :] < midpoints[:, None]) & (
+            midpoints[:, None] <= hi[None, :]
+        )  # (midpoints x leaves)
         weights = self.volumes / (hi - lo)
         mass = inside @ weights
         prediction = (inside @ (weights * self.values)) / mass
@@ -81,34 +92,60 @@ class _ForestMarginals:
     """What Optuna's evaluator fits and asks (``fit``, ``get_importance``), computed on leaf boxes."""
 
     def __init__(self, seed: int | None) -> None:
-        self._forest = RandomForestRegressor(n_estimators=N_TREES, max_depth=MAX_DEPTH, min_samples_split=2,
-                                             min_samples_leaf=1, random_state=seed)
+        self._forest = RandomForestRegressor(
+            n_estimators=N_TREES,
+            max_depth=MAX_DEPTH,
+            min_samples_split=2,
+            min_samples_leaf=1,
+            random_state=seed,
+        )
         self._trees: list[_LeafBoxes] = []
         self._columns: list[np.ndarray] = []
         self._fit_args: tuple = ()
-        self._optuna = None  # Optuna's own, for a parameter of several columns, fitted when first asked
+        self._optuna = (
+            None  # Optuna's own, for a parameter of several columns, fitted when first asked
+        )
 
-    def fit(self, X: np.ndarray, y: np.ndarray, search_spaces: np.ndarray,
-            column_to_encoded_columns: list[np.ndarray]) -> None:
+    def fit(
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        search_spaces: np.ndarray,
+        column_to_encoded_columns: list[np.ndarray],
+    ) -> None:
         self._forest.fit(X, y)
         self._trees = [_LeafBoxes(e.tree_, search_spaces) for e in self._forest.estimators_]
         self._columns = list(column_to_encoded_columns)
         if all(t.variance == 0 for t in self._trees):
-            raise RuntimeError("Encountered zero total variance in all trees.")  # Optuna's error, as it raises it
+            raise RuntimeError(
+                "Encountered zero total variance in all trees."
+            )  # Optuna's error, as it raises it
         self._fit_args, self._optuna = (X, y, search_spaces, column_to_encoded_columns), None
 
     def get_importance(self, feature: int) -> tuple[float, float]:
         columns = np.atleast_1d(self._columns[feature])
         if columns.size != 1:  # a one-hot encoded parameter: Optuna's own walk over several columns
             return self._optuna_importance(feature)
-        fractions = np.array([t.marginal_variance(int(columns[0])) / t.variance for t in self._trees if t.variance > 0])
+        fractions = np.array(
+            [
+                t.marginal_variance(int(columns[0])) / t.variance
+                for t in self._trees
+                if t.variance > 0
+            ]
+        )
         return float(fractions.mean()), float(fractions.std())
 
     def _optuna_importance(self, feature: int) -> tuple[float, float]:
         if self._optuna is None:
             from optuna.importance._fanova._fanova import _Fanova
-            self._optuna = _Fanova(n_trees=N_TREES, max_depth=MAX_DEPTH, min_samples_split=2, min_samples_leaf=1,
-                                   seed=self._forest.random_state)
+
+            self._optuna = _Fanova(
+                n_trees=N_TREES,
+                max_depth=MAX_DEPTH,
+                min_samples_split=2,
+                min_samples_leaf=1,
+                seed=self._forest.random_state,
+            )
             self._optuna.fit(*self._fit_args)
         return self._optuna.get_importance(feature)
 

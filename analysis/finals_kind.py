@@ -46,9 +46,11 @@ def choose(runs: pd.DataFrame | None, wanted: str = AUTO) -> tuple[str, list[str
     for other, rows in have.items():
         if other != kind:
             tasks = sorted(rows["task"].dropna().unique())
-            notes.append(f"this storage also holds {PF.KIND_LABELS[other]} finals ({len(rows)} agents of "
-                         f"{', '.join(tasks)}); they are left out of this report, which never mixes the two kinds: "
-                         f"`sweeper report --finals {other}` shows them")
+            notes.append(
+                f"this storage also holds {PF.KIND_LABELS[other]} finals ({len(rows)} agents of "
+                f"{', '.join(tasks)}); they are left out of this report, which never mixes the two kinds: "
+                f"`sweeper report --finals {other}` shows them"
+            )
     return kind, notes
 
 
@@ -61,8 +63,12 @@ def only(runs: pd.DataFrame | None, kind: str) -> pd.DataFrame:
 def describe(kind: str) -> str:
     """One sentence on the kind of finals shown, for the report."""
     if kind == PF.PAPER:
-        return ("Final agents: paper-row finals (`sweeper final --hparams paper`, studies {task}/{method}@paper): "
-                "each method at the paper's published base row plus its published optimum (studies/reference.py), "
-                "not tuned in this storage.")
-    return ("Final agents: tuned finals (studies {task}/{method}): each method's configuration chosen by this "
-            "storage's own baseline study and grids.")
+        return (
+            "Final agents: paper-row finals (`sweeper final --hparams paper`, studies {task}/{method}@paper): "
+            "each method at the paper's published base row plus its published optimum (studies/reference.py), "
+            "not tuned in this storage."
+        )
+    return (
+        "Final agents: tuned finals (studies {task}/{method}): each method's configuration chosen by this "
+        "storage's own baseline study and grids."
+    )

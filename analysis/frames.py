@@ -15,11 +15,32 @@ import numpy as np
 import pandas as pd
 
 RUN_COLUMNS: tuple[str, ...] = (
-    "id", "study_name", "trial_number", "task", "suite", "method", "phase", "seed",
-    "hyperparameters", "total_timesteps", "final_return", "status", "wall_seconds", "created_at",
+    "id",
+    "study_name",
+    "trial_number",
+    "task",
+    "suite",
+    "method",
+    "phase",
+    "seed",
+    "hyperparameters",
+    "total_timesteps",
+    "final_return",
+    "status",
+    "wall_seconds",
+    "created_at",
 )
 EVALUATION_COLUMNS: tuple[str, ...] = ("run_id", "step", "mean_return")
-TRIAL_COLUMNS: tuple[str, ...] = ("study_name", "task", "method", "number", "value", "state", "params", "freeze_at")
+TRIAL_COLUMNS: tuple[str, ...] = (
+    "study_name",
+    "task",
+    "method",
+    "number",
+    "value",
+    "state",
+    "params",
+    "freeze_at",
+)
 
 
 def _with_columns(df: pd.DataFrame | None, columns: tuple[str, ...]) -> pd.DataFrame:
@@ -60,7 +81,9 @@ def coerce_runs(runs: pd.DataFrame | None) -> pd.DataFrame:
     unscored: no finite final_return on a run that did not fail: the agent never had a finite
       evaluation (its trial FAILed; a final one counts as its task's minimum).
     """
-    if runs is not None and all(c in runs.columns for c in ("diverged", "failed", "unscored", *RUN_COLUMNS)):
+    if runs is not None and all(
+        c in runs.columns for c in ("diverged", "failed", "unscored", *RUN_COLUMNS)
+    ):
         return runs  # already coerced
     df = _with_columns(runs, RUN_COLUMNS)
     df["final_return"] = _finite_float(df["final_return"])
@@ -91,7 +114,9 @@ def coerce_trials(trials: pd.DataFrame | None) -> pd.DataFrame:
     df["number"] = pd.to_numeric(df["number"], errors="coerce")
     df["params"] = [_as_dict(v) for v in df["params"]]
     df["freeze_at"] = pd.to_numeric(df["freeze_at"], errors="coerce").astype(float)
-    df["state"] = [str(s).upper().replace("TRIALSTATE.", "") if s is not None else None for s in df["state"]]
+    df["state"] = [
+        str(s).upper().replace("TRIALSTATE.", "") if s is not None else None for s in df["state"]
+    ]
     if df["task"].isna().any() and len(df):
         # study names are '{task}/{method}': recover task and method from them where absent
         named = df["study_name"].notna()

@@ -45,8 +45,15 @@ from studies.search_space import BASELINE_SPACE, FREEZE_AT
 MIN_TRIALS = 20
 """COMPLETE trials a study needs before its fANOVA importances are computed and drawn."""
 POW2_PREFIX = "log2_"
-IMPORTANCE_COLUMNS: tuple[str, ...] = ("task", "param", "hyperparameter", "scale", "importance", "rank",
-                                       "n_trials")
+IMPORTANCE_COLUMNS: tuple[str, ...] = (
+    "task",
+    "param",
+    "hyperparameter",
+    "scale",
+    "importance",
+    "rank",
+    "n_trials",
+)
 
 
 def _search_distributions() -> dict[str, BaseDistribution]:
@@ -64,7 +71,9 @@ def _search_distributions() -> dict[str, BaseDistribution]:
 DISTRIBUTIONS: dict[str, BaseDistribution] = _search_distributions()
 """Optuna parameter name -> distribution, for every dimension of the baseline search space."""
 _SCALES: dict[str, tuple[str, str]] = {
-    (POW2_PREFIX + d.name if d.scale == "pow2" else d.name): (d.name, d.scale) for d in BASELINE_SPACE}
+    (POW2_PREFIX + d.name if d.scale == "pow2" else d.name): (d.name, d.scale)
+    for d in BASELINE_SPACE
+}
 
 
 def hyperparameter_of(param: str) -> tuple[str, str]:
@@ -133,8 +142,11 @@ def rebuild_baseline_studies(trials: pd.DataFrame | None) -> dict[str, Rebuilt]:
             continue  # not an Optuna numbering (hand-made or damaged rows): nothing to rebuild faithfully
         by_number = dict(zip(numbers, rows.itertuples(index=False)))
         with _quiet_optuna():
-            study = optuna.create_study(study_name=f"{task}/{BASELINE}", direction="maximize",
-                                        storage=optuna.storages.InMemoryStorage())
+            study = optuna.create_study(
+                study_name=f"{task}/{BASELINE}",
+                direction="maximize",
+                storage=optuna.storages.InMemoryStorage(),
+            )
         complete = dropped = 0
         built: list[FrozenTrial] = []
         for n in range(int(numbers.max()) + 1):
@@ -142,9 +154,14 @@ def rebuild_baseline_studies(trials: pd.DataFrame | None) -> dict[str, Rebuilt]:
             scored = row is not None and row.state == "COMPLETE" and math.isfinite(row.value)
             params = _fitting(row.params) if scored and row.params else None
             if params:
-                built.append(optuna.trial.create_trial(
-                    state=TrialState.COMPLETE, value=float(row.value), params=params,
-                    distributions={k: DISTRIBUTIONS[k] for k in params}))
+                built.append(
+                    optuna.trial.create_trial(
+                        state=TrialState.COMPLETE,
+                        value=float(row.value),
+                        params=params,
+                        distributions={k: DISTRIBUTIONS[k] for k in params},
+                    )
+                )
                 complete += 1
             else:
                 dropped += int(scored)
@@ -159,8 +176,10 @@ def _why_not(rebuilt: Rebuilt) -> str | None:
     """Why importances cannot be computed for this study, or None if they can."""
     done = rebuilt.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if len(done) < MIN_TRIALS:
-        return (f"{len(done)} completed baseline trial{'' if len(done) == 1 else 's'} with recorded parameters "
-                f"(at least {MIN_TRIALS} needed: from fewer, fANOVA's ranking of the parameters changes with its seed)")
+        return (
+            f"{len(done)} completed baseline trial{'' if len(done) == 1 else 's'} with recorded parameters "
+            f"(at least {MIN_TRIALS} needed: from fewer, fANOVA's ranking of the parameters changes with its seed)"
+        )
     names = set.intersection(*(set(t.params) for t in done))
     if not any(len({t.params[k] for t in done}) > 1 for k in names):
         return "the searched parameters never vary across its completed trials"
@@ -186,18 +205,33 @@ class PendingImportances:
     computed in this process when :meth:`result` is called. (About 0.4 s of CPU per 600-trial
     study here with ``analysis.fanova``; 10 to 30 s in Optuna's pure-Python tree walk.)"""
 
-    def __init__(self, studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = None) -> None:
+    def __init__(
+        self, studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = None
+    ) -> None:
         self._studies, self._seed = dict(studies), seed
-        self._skipped = {task: r for task, rebuilt in self._studies.items() if (r := _why_not(rebuilt)) is not None}
+        self._skipped = {
+            task: r
+            for task, rebuilt in self._studies.items()
+            if (r := _why_not(rebuilt)) is not None
+        }
         todo = [task for task in self._studies if task not in self._skipped]
         n = min(len(todo), workers if workers is not None else len(os.sched_getaffinity(0)))
         self._pool, self._futures = None, {}
         if n > 1:
             try:
-                self._pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
-                self._futures = {task: self._pool.submit(_fanova, self._studies[task].study.get_trials(deepcopy=False),
-                                                         seed) for task in todo}
-            except (OSError, RuntimeError):  # no processes here (a sandbox): the same numbers, in this one
+                self._pool = ProcessPoolExecutor(
+                    max_workers=n, mp_context=multiprocessing.get_context("spawn")
+                )
+                self._futures = {
+                    task: self._pool.submit(
+                        _fanova, self._studies[task].study.get_trials(deepcopy=False), seed
+                    )
+                    for task in todo
+                }
+            except (
+                OSError,
+                RuntimeError,
+            ):  # no processes here (a sandbox): the same numbers, in this one
                 self._close()
                 self._futures = {}
 
@@ -209,16 +243,23 @@ class PendingImportances:
     def result(self) -> tuple[pd.DataFrame, dict[str, str]]:
         """As :func:`param_importances` returns."""
         try:
-            values = {task: (self._futures[task].result() if task in self._futures
-                             else _fanova(rebuilt.study.get_trials(deepcopy=False), self._seed))
-                      for task, rebuilt in self._studies.items() if task not in self._skipped}
+            values = {
+                task: (
+                    self._futures[task].result()
+                    if task in self._futures
+                    else _fanova(rebuilt.study.get_trials(deepcopy=False), self._seed)
+                )
+                for task, rebuilt in self._studies.items()
+                if task not in self._skipped
+            }
         finally:
             self._close()
         return _importance_rows(self._studies, values), dict(self._skipped)
 
 
-def param_importances(studies: Mapping[str, Rebuilt], seed: int = 0,
-                      workers: int | None = 1) -> tuple[pd.DataFrame, dict[str, str]]:
+def param_importances(
+    studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = 1
+) -> tuple[pd.DataFrame, dict[str, str]]:
     """fANOVA importances per task: (DataFrame[task, param, hyperparameter, scale, importance, rank,
     n_trials], {task: why it was skipped}). ``importance`` sums to 1 over a task's searched
     parameters; rank 1 is the most important; ``param`` is the Optuna name (``log2_num_envs``),
@@ -227,15 +268,26 @@ def param_importances(studies: Mapping[str, Rebuilt], seed: int = 0,
     return PendingImportances(studies, seed, workers).result()
 
 
-def _importance_rows(studies: Mapping[str, Rebuilt], importances: Mapping[str, Mapping[str, float]]) -> pd.DataFrame:
+def _importance_rows(
+    studies: Mapping[str, Rebuilt], importances: Mapping[str, Mapping[str, float]]
+) -> pd.DataFrame:
     rows = []
     for task, values in importances.items():
         rebuilt = studies[task]
         ordered = sorted(values.items(), key=lambda kv: (-kv[1], kv[0]))
         for rank, (param, value) in enumerate(ordered, start=1):
             name, scale = hyperparameter_of(param)
-            rows.append({"task": task, "param": param, "hyperparameter": name, "scale": scale,
-                         "importance": float(value), "rank": rank, "n_trials": rebuilt.complete})
+            rows.append(
+                {
+                    "task": task,
+                    "param": param,
+                    "hyperparameter": name,
+                    "scale": scale,
+                    "importance": float(value),
+                    "rank": rank,
+                    "n_trials": rebuilt.complete,
+                }
+            )
     return pd.DataFrame(rows, columns=list(IMPORTANCE_COLUMNS))
 
 
@@ -277,7 +329,9 @@ def freeze_points(trials: pd.DataFrame | None) -> dict[str, int]:
 def freeze_of(study: optuna.Study, freeze_at: int | None) -> Freeze:
     """The freeze of a (rebuilt) baseline study at ``freeze_at`` (None: the default)."""
     n = int(freeze_at) if freeze_at else FREEZE_AT
-    done = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
+    done = sorted(
+        study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number
+    )
     if len(done) < n:
         return Freeze(n, freeze_at is not None, None, None)
     first = done[:n]

@@ -117,16 +117,24 @@ def marl_eval_data(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) 
             of_task = of_suite[of_suite["task"] == task]
             for method in _order(list(of_task["method"].unique()), METHODS):
                 agents: dict[str, dict[str, Any]] = {}
-                for run in of_task[of_task["method"] == method].sort_values(["seed", "id"]).itertuples():
+                for run in (
+                    of_task[of_task["method"] == method].sort_values(["seed", "id"]).itertuples()
+                ):
                     key = f"seed_{int(run.seed)}"
                     if key in agents:
-                        raise ValueError(f"two final agents of {suite}/{task}/{method} have seed {int(run.seed)} "
-                                         f"(runs of studies {sorted(set(of_task['study_name'].dropna()))}); "
-                                         "marl-eval names agents by seed")
+                        raise ValueError(
+                            f"two final agents of {suite}/{task}/{method} have seed {int(run.seed)} "
+                            f"(runs of studies {sorted(set(of_task['study_name'].dropna()))}); "
+                            "marl-eval names agents by seed"
+                        )
                     curve = curves.get(int(run.id), [])
-                    first = 0 if curve and curve[0][0] == 0 else 1  # step_0: an initial evaluation only
-                    agent: dict[str, Any] = {f"step_{i}": {"step_count": step, METRIC: [mean]}
-                                             for i, (step, mean) in enumerate(curve, start=first)}
+                    first = (
+                        0 if curve and curve[0][0] == 0 else 1
+                    )  # step_0: an initial evaluation only
+                    agent: dict[str, Any] = {
+                        f"step_{i}": {"step_count": step, METRIC: [mean]}
+                        for i, (step, mean) in enumerate(curve, start=first)
+                    }
                     agent[ABSOLUTE] = {METRIC: [_value(run.final_return)]}
                     agents[key] = agent
                 data.setdefault(suite, {}).setdefault(task, {})[method] = agents
@@ -135,7 +143,12 @@ def marl_eval_data(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) 
 
 def count_agents(data: MarlEvalData) -> int:
     """The number of agents (``seed_<seed>`` entries) in ``data``."""
-    return sum(len(agents) for tasks in data.values() for methods in tasks.values() for agents in methods.values())
+    return sum(
+        len(agents)
+        for tasks in data.values()
+        for methods in tasks.values()
+        for agents in methods.values()
+    )
 
 
 def notes(data: MarlEvalData) -> list[str]:
@@ -145,20 +158,34 @@ def notes(data: MarlEvalData) -> list[str]:
     and method and the same number of evaluations for every agent.
     """
     out = []
-    missing = [f"{suite}/{task}/{method}"
-               for suite, tasks in data.items() for task, methods in tasks.items()
-               for method, agents in methods.items()
-               if any(v is None for agent in agents.values() for m in agent.values() for v in m[METRIC])]
+    missing = [
+        f"{suite}/{task}/{method}"
+        for suite, tasks in data.items()
+        for task, methods in tasks.items()
+        for method, agents in methods.items()
+        if any(v is None for agent in agents.values() for m in agent.values() for v in m[METRIC])
+    ]
     if missing:
-        out.append(f"null values (an evaluation after divergence or an agent never scored) in {len(missing)} "
-                   f"task/method pairs ({', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}): "
-                   "fill or drop those agents before marl-eval")
+        out.append(
+            f"null values (an evaluation after divergence or an agent never scored) in {len(missing)} "
+            f"task/method pairs ({', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}): "
+            "fill or drop those agents before marl-eval"
+        )
     for suite, tasks in data.items():
         seeds = {tuple(agents) for methods in tasks.values() for agents in methods.values()}
-        steps = {len(agent) - 1 for methods in tasks.values() for agents in methods.values() for agent in agents.values()}
+        steps = {
+            len(agent) - 1
+            for methods in tasks.values()
+            for agents in methods.values()
+            for agent in agents.values()
+        }
         if len(seeds) > 1:
-            out.append(f"{suite}: the tasks and methods do not all have the same seeds, which marl-eval requires")
+            out.append(
+                f"{suite}: the tasks and methods do not all have the same seeds, which marl-eval requires"
+            )
         if len(steps) > 1:
-            out.append(f"{suite}: agents have {', '.join(map(str, sorted(steps)))} evaluations; marl-eval requires "
-                       "the same number for every agent of an environment")
+            out.append(
+                f"{suite}: agents have {', '.join(map(str, sorted(steps)))} evaluations; marl-eval requires "
+                "the same number for every agent of an environment"
+            )
     return out

@@ -10,13 +10,17 @@ from studies import coopt as C
 from studies import methods as M
 from studies import tasks as T
 
-METHODS: tuple[str, ...] = M.PROTOCOL_METHODS  # the protocol's methods: those of the suite aggregates
+METHODS: tuple[str, ...] = (
+    M.PROTOCOL_METHODS
+)  # the protocol's methods: those of the suite aggregates
 # The protocol's outer methods: always in the report's sensitivity plots, tables and probability
 # of improvement (a missing one is named). The opt-in ones (outer-adam, outer-rmsprop, or one
 # registered by an experiment: studies.methods) join those sections, and the suite aggregates,
 # where the storage has their runs (``outer_with_data``).
 OUTER_METHODS: tuple[str, ...] = M.PROTOCOL_OUTER
-ALL_OUTER: tuple[str, ...] = M.OUTER_METHODS  # every registered outer method, the protocol's first as registered
+ALL_OUTER: tuple[str, ...] = (
+    M.OUTER_METHODS
+)  # every registered outer method, the protocol's first as registered
 BASELINE = M.BASELINE
 COOPT_METHODS: tuple[str, ...] = C.names()  # co-optimised variants: beside their method per task
 METHOD_ORDER: tuple[str, ...] = C.order()  # every method, each variant right after its outer method

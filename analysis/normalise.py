@@ -42,9 +42,11 @@ REFERENCE = "reference"
 FINALS = "finals"
 
 
-def bounds_table(runs: pd.DataFrame | None,
-                 reference: Mapping[str, tuple[float, float]] | None = None,
-                 fallback: Mapping[str, tuple[float, float]] | None = None) -> pd.DataFrame:
+def bounds_table(
+    runs: pd.DataFrame | None,
+    reference: Mapping[str, tuple[float, float]] | None = None,
+    fallback: Mapping[str, tuple[float, float]] | None = None,
+) -> pd.DataFrame:
     """Per-task normalisation bounds: DataFrame[task, suite, min, max, source, num_agents].
 
     One row per task present in ``runs`` (any phase). ``source`` is 'observed' (min/max over the
@@ -69,16 +71,30 @@ def bounds_table(runs: pd.DataFrame | None,
             lo = float(pool.min()) if len(pool) else np.nan
             hi = float(pool.max()) if len(pool) else np.nan
             source = OBSERVED
-        rows.append({"task": task, "suite": suite, "min": lo, "max": hi, "source": source,
-                     "num_agents": int(len(pool))})
+        rows.append(
+            {
+                "task": task,
+                "suite": suite,
+                "min": lo,
+                "max": hi,
+                "source": source,
+                "num_agents": int(len(pool)),
+            }
+        )
     table = pd.DataFrame(rows, columns=list(BOUNDS_COLUMNS))
     if len(table):
         order = {s: i for i, s in enumerate(ordered_suites(table["suite"].dropna()))}
-        table = table.assign(_o=table["suite"].map(order)).sort_values(["_o", "task"]).drop(columns="_o")
+        table = (
+            table.assign(_o=table["suite"].map(order))
+            .sort_values(["_o", "task"])
+            .drop(columns="_o")
+        )
     return table.reset_index(drop=True)
 
 
-def finals_bounds_table(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) -> pd.DataFrame:
+def finals_bounds_table(
+    runs: pd.DataFrame | None, evaluations: pd.DataFrame | None
+) -> pd.DataFrame:
     """Per-task bounds as marl-eval computes them from ``sweeper export --format marl-eval``:
     DataFrame[task, suite, min, max, source, num_agents], like ``bounds_table``.
 
@@ -96,9 +112,18 @@ def finals_bounds_table(runs: pd.DataFrame | None, evaluations: pd.DataFrame | N
         return table
     ev = coerce_evaluations(evaluations)
     ev = ev[ev["run_id"].isin(finals["id"])]
-    values = pd.concat([pd.DataFrame({"task": finals["task"], "value": finals["final_return"]}),
-                        pd.DataFrame({"task": ev["run_id"].map(dict(zip(finals["id"], finals["task"]))),
-                                      "value": ev["mean_return"]})], ignore_index=True).dropna()
+    values = pd.concat(
+        [
+            pd.DataFrame({"task": finals["task"], "value": finals["final_return"]}),
+            pd.DataFrame(
+                {
+                    "task": ev["run_id"].map(dict(zip(finals["id"], finals["task"]))),
+                    "value": ev["mean_return"],
+                }
+            ),
+        ],
+        ignore_index=True,
+    ).dropna()
     lo, hi = values.groupby("task")["value"].min(), values.groupby("task")["value"].max()
     agents = finals.groupby("task").size()
     use = table["task"].isin(lo.index)
@@ -126,23 +151,30 @@ def normalise(runs: pd.DataFrame | None, bounds: pd.DataFrame) -> pd.DataFrame:
     runs are NaN, as are tasks missing from ``bounds``.
     """
     df = coerce_runs(runs).copy()
-    df["normalised"] = _scale(df["final_return"], df["task"], bounds) if len(df) else pd.Series(dtype=float)
+    df["normalised"] = (
+        _scale(df["final_return"], df["task"], bounds) if len(df) else pd.Series(dtype=float)
+    )
     df["counted_as_min"] = (df["unscored"] & (df["phase"] == "final")).astype(bool)
     df.loc[df["counted_as_min"], "normalised"] = 0.0
     return df
 
 
-def normalise_evaluations(evaluations: pd.DataFrame | None, runs: pd.DataFrame | None,
-                          bounds: pd.DataFrame) -> pd.DataFrame:
+def normalise_evaluations(
+    evaluations: pd.DataFrame | None, runs: pd.DataFrame | None, bounds: pd.DataFrame
+) -> pd.DataFrame:
     """``evaluations`` joined with the run's task, suite, method and phase, plus 'normalised'.
 
     Intermediate returns use the task's final-return bounds. A non-finite intermediate return
     (the agent diverged) counts as the task minimum, 0, as a diverged final agent does.
     """
     ev = coerce_evaluations(evaluations)
-    meta = coerce_runs(runs)[["id", "task", "suite", "method", "phase"]].rename(columns={"id": "run_id"})
+    meta = coerce_runs(runs)[["id", "task", "suite", "method", "phase"]].rename(
+        columns={"id": "run_id"}
+    )
     ev = ev.merge(meta, on="run_id", how="inner")
-    ev["normalised"] = _scale(ev["mean_return"], ev["task"], bounds) if len(ev) else pd.Series(dtype=float)
+    ev["normalised"] = (
+        _scale(ev["mean_return"], ev["task"], bounds) if len(ev) else pd.Series(dtype=float)
+    )
     known = ev["task"].map(bounds.set_index("task")["min"] if len(bounds) else {}).notna()
     ev.loc[ev["mean_return"].isna() & known, "normalised"] = 0.0
     return ev
@@ -162,11 +194,19 @@ def diverged_finals(normalised_runs: pd.DataFrame) -> pd.DataFrame:
         in_suite = finals[finals["suite"] == suite]
         for method in ordered_methods(in_suite["method"].dropna()):
             group = in_suite[in_suite["method"] == method]
-            rows.append({"suite": suite, "method": method, "agents": int((~group["failed"]).sum()),
-                         "diverged": int((group["diverged"] & ~group["failed"]).sum()),
-                         "unscored": int(group["unscored"].sum()),
-                         "failed": int(group["failed"].sum())})
-    return pd.DataFrame(rows, columns=["suite", "method", "agents", "diverged", "unscored", "failed"])
+            rows.append(
+                {
+                    "suite": suite,
+                    "method": method,
+                    "agents": int((~group["failed"]).sum()),
+                    "diverged": int((group["diverged"] & ~group["failed"]).sum()),
+                    "unscored": int(group["unscored"].sum()),
+                    "failed": int(group["failed"].sum()),
+                }
+            )
+    return pd.DataFrame(
+        rows, columns=["suite", "method", "agents", "diverged", "unscored", "failed"]
+    )
 
 
 def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None = None) -> list[str]:
@@ -174,31 +214,46 @@ def bounds_warnings(bounds: pd.DataFrame, normalised_runs: pd.DataFrame | None =
     out = []
     for row in bounds.itertuples(index=False):
         if not (np.isfinite(row.min) and np.isfinite(row.max)):
-            out.append(f"{row.task}: no sweep or final agent with a finite return, so no "
-                       "normalisation bounds; its scores are unknown (unscored finals count as 0)")
+            out.append(
+                f"{row.task}: no sweep or final agent with a finite return, so no "
+                "normalisation bounds; its scores are unknown (unscored finals count as 0)"
+            )
         elif row.max == row.min:
-            out.append(f"{row.task}: degenerate bounds (min = max = {row.min:g}); every score of "
-                       "this task is set to 0")
-    if normalised_runs is not None and len(bounds) and bounds["source"].isin([REFERENCE, FINALS]).any():
+            out.append(
+                f"{row.task}: degenerate bounds (min = max = {row.min:g}); every score of "
+                "this task is set to 0"
+            )
+    if (
+        normalised_runs is not None
+        and len(bounds)
+        and bounds["source"].isin([REFERENCE, FINALS]).any()
+    ):
         df = normalised_runs
         ref_tasks = set(bounds.loc[bounds["source"].isin([REFERENCE, FINALS]), "task"])
-        scored = df[df["task"].isin(ref_tasks) & df["phase"].isin(BOUND_PHASES) & df["final_return"].notna()]
+        scored = df[
+            df["task"].isin(ref_tasks) & df["phase"].isin(BOUND_PHASES) & df["final_return"].notna()
+        ]
         outside = scored[(scored["normalised"] < 0) | (scored["normalised"] > 1)]
         for task, group in outside.groupby("task"):
             published = (bounds.loc[bounds["task"] == task, "source"] == REFERENCE).all()
             which = "published" if published else "final agents'"
-            out.append(f"{task}: {len(group)} agents score outside the {which} bounds "
-                       f"(normalised {group['normalised'].min():.3f} to {group['normalised'].max():.3f}; not clipped)")
+            out.append(
+                f"{task}: {len(group)} agents score outside the {which} bounds "
+                f"(normalised {group['normalised'].min():.3f} to {group['normalised'].max():.3f}; not clipped)"
+            )
     return out
 
 
-PAPER_TABLE = ("the paper's table \"Minimum and maximum returns used for normalization\" "
-               "(studies/reference.py NORMALISATION_BOUNDS)")
+PAPER_TABLE = (
+    'the paper\'s table "Minimum and maximum returns used for normalization" '
+    "(studies/reference.py NORMALISATION_BOUNDS)"
+)
 """Where the published bounds come from, as the report names them."""
 
 
-def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...] | None = None,
-                        fallback: bool = False) -> str:
+def normalisation_label(
+    bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...] | None = None, fallback: bool = False
+) -> str:
     """How the scores of ``tasks`` (default all) were normalised, for figure titles. ``fallback``:
     the published bounds stand in for a storage without the sweep agents to compute its own."""
     rows = bounds if tasks is None else bounds[bounds["task"].isin(list(tasks))]
@@ -213,7 +268,9 @@ def normalisation_label(bounds: pd.DataFrame, tasks: list[str] | tuple[str, ...]
     if sources == {FINALS}:
         return "normalised to task min/max over the final agents (marl-eval's)"
     if FINALS in sources:
-        return "normalised to task min/max over the final agents (marl-eval's; all agents where none)"
+        return (
+            "normalised to task min/max over the final agents (marl-eval's; all agents where none)"
+        )
     return "normalised to task min/max over all agents"
 
 
@@ -223,30 +280,46 @@ def describe_bounds(bounds: pd.DataFrame, fallback: bool = False) -> str:
     if fallback and (bounds["source"] == REFERENCE).any():
         ref = bounds.loc[bounds["source"] == REFERENCE, "task"].tolist()
         rest = bounds.loc[bounds["source"] != REFERENCE, "task"].tolist()
-        others = (f" The other {len(rest)} ({', '.join(rest)}) use the min/max final return over every sweep and "
-                  "final agent of the task." if rest else "")
-        return (f"{len(ref)} of {len(bounds)} tasks ({', '.join(ref)}) have no sweep agents in this storage to "
-                f"compute their own bounds, so they use the paper's published min/max bounds, from {PAPER_TABLE}."
-                + others)
+        others = (
+            f" The other {len(rest)} ({', '.join(rest)}) use the min/max final return over every sweep and "
+            "final agent of the task."
+            if rest
+            else ""
+        )
+        return (
+            f"{len(ref)} of {len(bounds)} tasks ({', '.join(ref)}) have no sweep agents in this storage to "
+            f"compute their own bounds, so they use the paper's published min/max bounds, from {PAPER_TABLE}."
+            + others
+        )
     if not len(bounds):
         return "No tasks, so no normalisation bounds."
     n_ref = int((bounds["source"] == REFERENCE).sum())
     n_finals = int((bounds["source"] == FINALS).sum())
     if n_finals:
         rest = bounds.loc[bounds["source"] != FINALS, "task"].tolist()
-        others = (f"; the other {len(rest)} ({', '.join(rest)}), without final agents, the min/max final return "
-                  "over every sweep agent of the task" if rest else "")
-        return (f"{n_finals} of {len(bounds)} tasks use the min/max over their final agents' final returns and "
-                "intermediate evaluations (all methods; failed runs excluded), the bounds marl-eval computes from "
-                f"`sweeper export --format marl-eval` (`--bounds finals`){others}.")
+        others = (
+            f"; the other {len(rest)} ({', '.join(rest)}), without final agents, the min/max final return "
+            "over every sweep agent of the task"
+            if rest
+            else ""
+        )
+        return (
+            f"{n_finals} of {len(bounds)} tasks use the min/max over their final agents' final returns and "
+            "intermediate evaluations (all methods; failed runs excluded), the bounds marl-eval computes from "
+            f"`sweeper export --format marl-eval` (`--bounds finals`){others}."
+        )
     suites = ", ".join(suite_label(s) for s in ordered_suites(bounds["suite"].dropna()))
     if n_ref == len(bounds):
         return f"All {n_ref} tasks ({suites}) use the paper's published min/max bounds, from {PAPER_TABLE}."
     if n_ref:
         rest = len(bounds) - n_ref
-        return (f"{n_ref} of {len(bounds)} tasks use the paper's published min/max bounds, from {PAPER_TABLE}; the other "
-                f"{rest} ({', '.join(bounds.loc[bounds['source'] != REFERENCE, 'task'])}) "
-                f"{'use' if rest > 1 else 'uses'} the min/max final return over every sweep and final agent "
-                "of the task.")
-    return ("Every task uses the min/max final return over every sweep and final agent of the task "
-            "(all methods; 'adhoc' runs, diverged agents and failed runs excluded).")
+        return (
+            f"{n_ref} of {len(bounds)} tasks use the paper's published min/max bounds, from {PAPER_TABLE}; the other "
+            f"{rest} ({', '.join(bounds.loc[bounds['source'] != REFERENCE, 'task'])}) "
+            f"{'use' if rest > 1 else 'uses'} the min/max final return over every sweep and final agent "
+            "of the task."
+        )
+    return (
+        "Every task uses the min/max final return over every sweep and final agent of the task "
+        "(all methods; 'adhoc' runs, diverged agents and failed runs excluded)."
+    )

@@ -43,7 +43,7 @@ def frame(df: pd.DataFrame) -> pd.DataFrame:
     """A copy of ``df`` with every text cell and column name made safe (``cell``)."""
     out = df.rename(columns=lambda c: cell(c) if isinstance(c, str) else c)
     for i, dtype in enumerate(out.dtypes):
-        if dtype == object:
+        if dtype == object:  # noqa: E721
             out.isetitem(i, out.iloc[:, i].map(cell))
     return out
 

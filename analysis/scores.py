@@ -56,8 +56,12 @@ class SuiteScores:
         return not self.scores or self.num_runs == 0 or not self.tasks
 
 
-def suite_scores(normalised_runs: pd.DataFrame, suite: str,
-                 methods: Iterable[str] = METHODS, extra: Iterable[str] = ()) -> SuiteScores:
+def suite_scores(
+    normalised_runs: pd.DataFrame,
+    suite: str,
+    methods: Iterable[str] = METHODS,
+    extra: Iterable[str] = (),
+) -> SuiteScores:
     """The score matrices of ``suite`` for ``methods`` (those with finals), from ``normalise`` output.
 
     The tasks and the seeds per task are those that every method of ``methods`` with finals has;
@@ -86,8 +90,10 @@ def suite_scores(normalised_runs: pd.DataFrame, suite: str,
     for t in all_tasks:
         if t not in tasks:
             lacking = ", ".join(method_label(m) for m in present if t not in tasks_of[m])
-            missing.append(f"{label}/{t}: no final agents for {lacking}; task left out of the "
-                           f"{label} aggregates")
+            missing.append(
+                f"{label}/{t}: no final agents for {lacking}; task left out of the "
+                f"{label} aggregates"
+            )
     if not tasks:
         return SuiteScores(suite, (), {}, {}, tuple(missing))
 
@@ -103,15 +109,19 @@ def suite_scores(normalised_runs: pd.DataFrame, suite: str,
             wanted.append(m)
             continue
         short = [t for t in tasks if have[t] < n]
-        missing.append(f"{label}: {method_label(m)} has fewer than {n} final agents on {', '.join(short)} "
-                       f"(of the {len(tasks)} tasks compared); it is not in the {label} aggregates")
+        missing.append(
+            f"{label}: {method_label(m)} has fewer than {n} final agents on {', '.join(short)} "
+            f"(of the {len(tasks)} tasks compared); it is not in the {label} aggregates"
+        )
     finals = finals[finals["method"].isin(present)]
     counts = finals.groupby(["method", "task"]).size()
     notes: list[str] = []
     if counts.max() != n:
         (m_low, t_low) = counts.idxmin()
-        notes.append(f"{label}: final agents per task range from {n} to {int(counts.max())}; every task "
-                     f"is truncated to {n} (lowest seeds kept; fewest: {method_label(m_low)} on {t_low})")
+        notes.append(
+            f"{label}: final agents per task range from {n} to {int(counts.max())}; every task "
+            f"is truncated to {n} (lowest seeds kept; fewest: {method_label(m_low)} on {t_low})"
+        )
     scores: dict[str, np.ndarray] = {}
     ids: dict[str, np.ndarray] = {}
     for m in ordered(present, tuple(wanted)):
@@ -140,16 +150,22 @@ def _without_mixed(finals: pd.DataFrame, label: str, missing: list[str]) -> pd.D
     counts = keys.groupby([finals["task"], finals["method"]]).nunique()
     mixed = counts[counts > 1]
     for (task, method), n in mixed.items():
-        missing.append(f"{label}/{task}: the {method_label(method)} final agents hold {n} configurations; "
-                       "they are left out of the aggregates (train them again in another storage)")
+        missing.append(
+            f"{label}/{task}: the {method_label(method)} final agents hold {n} configurations; "
+            "they are left out of the aggregates (train them again in another storage)"
+        )
     if mixed.empty:
         return finals
     bad = pd.MultiIndex.from_frame(finals[["task", "method"]]).isin(mixed.index)
     return finals[~bad]
 
 
-def all_suite_scores(normalised_runs: pd.DataFrame, suites: Iterable[str] = AGGREGATE_SUITES,
-                     methods: Iterable[str] = METHODS, extra: Iterable[str] = ()) -> dict[str, SuiteScores]:
+def all_suite_scores(
+    normalised_runs: pd.DataFrame,
+    suites: Iterable[str] = AGGREGATE_SUITES,
+    methods: Iterable[str] = METHODS,
+    extra: Iterable[str] = (),
+) -> dict[str, SuiteScores]:
     """``suite_scores`` for each suite (the 'sanity' suite is not aggregated by default)."""
     methods, extra = tuple(methods), tuple(extra)
     return {s: suite_scores(normalised_runs, s, methods, extra) for s in suites}

@@ -19,7 +19,15 @@ import pandas as pd
 from analysis.frames import coerce_evaluations, coerce_runs, coerce_trials
 from analysis.names import BASELINE, GRID_AXES
 
-POINT_STATS: tuple[str, ...] = ("mean", "sem", "n_seeds", "n_diverged", "n_unscored", "mean_return", "sem_return")
+POINT_STATS: tuple[str, ...] = (
+    "mean",
+    "sem",
+    "n_seeds",
+    "n_diverged",
+    "n_unscored",
+    "mean_return",
+    "sem_return",
+)
 
 
 def _axis_value(params: dict, name: str) -> float:
@@ -55,15 +63,17 @@ def grid_points(normalised_runs: pd.DataFrame, method: str) -> pd.DataFrame:
     sweep = sweep.dropna(subset=axes)
     sweep["suite"] = sweep["suite"].fillna("")
     grouped = sweep.groupby(["task", "suite", *axes])
-    out = pd.DataFrame({
-        "mean": grouped["normalised"].apply(_mean),
-        "sem": grouped["normalised"].apply(_sem),
-        "n_seeds": grouped["normalised"].size(),
-        "n_diverged": grouped["diverged"].sum(),
-        "n_unscored": grouped["unscored"].sum(),
-        "mean_return": grouped["final_return"].apply(_mean),
-        "sem_return": grouped["final_return"].apply(_sem),
-    }).reset_index()
+    out = pd.DataFrame(
+        {
+            "mean": grouped["normalised"].apply(_mean),
+            "sem": grouped["normalised"].apply(_sem),
+            "n_seeds": grouped["normalised"].size(),
+            "n_diverged": grouped["diverged"].sum(),
+            "n_unscored": grouped["unscored"].sum(),
+            "mean_return": grouped["final_return"].apply(_mean),
+            "sem_return": grouped["final_return"].apply(_sem),
+        }
+    ).reset_index()
     return out[columns]
 
 
@@ -81,16 +91,22 @@ def suite_grid(points: pd.DataFrame, suite: str, method: str) -> pd.DataFrame:
     if not len(rows):
         return pd.DataFrame(columns=[*axes, "mean", "sem", "n_tasks"])
     tasks = sorted(rows["task"].unique())
-    means = rows.pivot_table(index=axes, columns="task", values="mean", aggfunc="first", dropna=False)
+    means = rows.pivot_table(
+        index=axes, columns="task", values="mean", aggfunc="first", dropna=False
+    )
     means = means.reindex(columns=tasks)
     sems = rows.pivot_table(index=axes, columns="task", values="sem", aggfunc="first", dropna=False)
     sems = sems.reindex(index=means.index, columns=tasks)
     complete = means.notna().all(axis=1)
-    out = pd.DataFrame({
-        "mean": means.mean(axis=1).where(complete),
-        "sem": (np.sqrt((sems ** 2).sum(axis=1, min_count=len(tasks))) / len(tasks)).where(complete),
-        "n_tasks": means.notna().sum(axis=1),
-    })
+    out = pd.DataFrame(
+        {
+            "mean": means.mean(axis=1).where(complete),
+            "sem": (np.sqrt((sems**2).sum(axis=1, min_count=len(tasks))) / len(tasks)).where(
+                complete
+            ),
+            "n_tasks": means.notna().sum(axis=1),
+        }
+    )
     return out.reset_index()
 
 
@@ -100,7 +116,11 @@ def heatmap(grid: pd.DataFrame, method: str) -> pd.DataFrame:
     x, y = GRID_AXES[method]
     if not len(grid):
         return pd.DataFrame()
-    return grid.pivot_table(index=y, columns=x, values="mean", aggfunc="first", dropna=False).sort_index().sort_index(axis=1)
+    return (
+        grid.pivot_table(index=y, columns=x, values="mean", aggfunc="first", dropna=False)
+        .sort_index()
+        .sort_index(axis=1)
+    )
 
 
 def optimum(grid: pd.DataFrame, method: str) -> dict[str, float] | None:
@@ -118,6 +138,7 @@ def _task_suites(runs: pd.DataFrame) -> dict[str, str]:
     mapping = dict(zip(known["task"], known["suite"]))
     try:  # the task registry is declarative (no JAX); use it for tasks without runs
         from studies.tasks import TASKS
+
         for name, spec in TASKS.items():
             mapping.setdefault(name, spec.suite)
     except ImportError:  # pragma: no cover - the registry is part of this repository
@@ -135,10 +156,21 @@ def baseline_sweep(trials: pd.DataFrame | None, runs: pd.DataFrame | None) -> pd
     columns = ["task", "suite", "number", "value", "best_so_far", "source"]
     from_trials = tr[(tr["method"] == BASELINE) & (tr["state"] == "COMPLETE") & tr["value"].notna()]
     from_trials = from_trials[["task", "number", "value"]].assign(source="optuna trials")
-    sweep = df[(df["phase"] == "sweep") & (df["method"] == BASELINE) & df["trial_number"].notna() & ~df["failed"]]
+    sweep = df[
+        (df["phase"] == "sweep")
+        & (df["method"] == BASELINE)
+        & df["trial_number"].notna()
+        & ~df["failed"]
+    ]
     sweep = sweep[~sweep["task"].isin(set(from_trials["task"]))]
-    from_runs = (sweep.groupby(["task", "trial_number"])["final_return"].mean().dropna().reset_index()
-                 .rename(columns={"trial_number": "number", "final_return": "value"}).assign(source="runs"))
+    from_runs = (
+        sweep.groupby(["task", "trial_number"])["final_return"]
+        .mean()
+        .dropna()
+        .reset_index()
+        .rename(columns={"trial_number": "number", "final_return": "value"})
+        .assign(source="runs")
+    )
     parts = [p for p in (from_trials, from_runs) if len(p)]
     if not parts:
         return pd.DataFrame(columns=columns)
@@ -164,10 +196,12 @@ def final_curves(runs: pd.DataFrame | None, evaluations: pd.DataFrame | None) ->
     ev["eval_index"] = ev.groupby("run_id").cumcount() + 1
     ev["suite"] = ev["suite"].fillna("")
     grouped = ev.groupby(["task", "suite", "method", "eval_index"])
-    out = pd.DataFrame({
-        "step": grouped["step"].mean(),
-        "mean": grouped["mean_return"].mean(),
-        "std": grouped["mean_return"].std(ddof=1),
-        "n": grouped["mean_return"].count(),
-    }).reset_index()
+    out = pd.DataFrame(
+        {
+            "step": grouped["step"].mean(),
+            "mean": grouped["mean_return"].mean(),
+            "std": grouped["mean_return"].std(ddof=1),
+            "n": grouped["mean_return"].count(),
+        }
+    ).reset_index()
     return out[columns]

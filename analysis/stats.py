@@ -60,13 +60,19 @@ def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     replication and task, not nx * ny comparisons)."""
     b, nx, ny = x.shape[0], x.shape[1], y.shape[1]
     n = nx + ny
-    both = np.concatenate([x.reshape(b, nx, -1), y.reshape(b, ny, -1)], axis=1).transpose(0, 2, 1).copy()
+    both = (
+        np.concatenate([x.reshape(b, nx, -1), y.reshape(b, ny, -1)], axis=1)
+        .transpose(0, 2, 1)
+        .copy()
+    )
     order = np.argsort(both, axis=2)  # (B x T x n); the order within ties does not matter
     ordered = np.take_along_axis(both, order, axis=2)
     positions = np.arange(n)
     starts = np.ones(ordered.shape, dtype=bool)
     starts[..., 1:] = ordered[..., 1:] != ordered[..., :-1]
-    first = np.maximum.accumulate(np.where(starts, positions, 0), axis=2)  # a tie group's first position
+    first = np.maximum.accumulate(
+        np.where(starts, positions, 0), axis=2
+    )  # a tie group's first position
     ends = np.ones(ordered.shape, dtype=bool)
     ends[..., :-1] = starts[..., 1:]
     last = np.minimum.accumulate(np.where(ends, positions, n)[..., ::-1], axis=2)[..., ::-1]
@@ -82,9 +88,15 @@ def _exceeding(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     once (NaN exceeds none)."""
     flat = scores.reshape(scores.shape[0], -1)
     b, n, m = flat.shape[0], flat.shape[1], len(taus)
-    above = np.where(np.isnan(flat), 0, np.searchsorted(taus, flat, side="left"))  # thresholds below v
-    hist = np.bincount((above + (m + 1) * np.arange(b)[:, None]).ravel(), minlength=b * (m + 1)).reshape(b, m + 1)
-    at_least = np.cumsum(hist[:, ::-1], axis=1)[:, ::-1]  # [:, j]: scores exceeding at least j thresholds
+    above = np.where(
+        np.isnan(flat), 0, np.searchsorted(taus, flat, side="left")
+    )  # thresholds below v
+    hist = np.bincount(
+        (above + (m + 1) * np.arange(b)[:, None]).ravel(), minlength=b * (m + 1)
+    ).reshape(b, m + 1)
+    at_least = np.cumsum(hist[:, ::-1], axis=1)[
+        :, ::-1
+    ]  # [:, j]: scores exceeding at least j thresholds
     return at_least[:, 1:] / n
 
 
@@ -99,8 +111,15 @@ def _all_aggregates(scores: np.ndarray) -> np.ndarray:
     scores, optimality gap (gamma = 1), as rliable's ``metrics`` define them."""
     flat = scores.reshape(scores.shape[0], -1)
     task_means = scores.mean(axis=1)
-    return np.stack([np.median(task_means, axis=1), iqm_along(flat, axis=1), task_means.mean(axis=1),
-                     1.0 - np.minimum(flat, 1.0).mean(axis=1)], axis=1)
+    return np.stack(
+        [
+            np.median(task_means, axis=1),
+            iqm_along(flat, axis=1),
+            task_means.mean(axis=1),
+            1.0 - np.minimum(flat, 1.0).mean(axis=1),
+        ],
+        axis=1,
+    )
 
 
 def aggregates(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0) -> pd.DataFrame:
@@ -113,15 +132,21 @@ def aggregates(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0) -
         if ss.empty:
             continue
         for method, scores in ss.scores.items():
-            est = interval_estimate(scores, _all_aggregates, reps, seed, ss.suite, method, "aggregates")
+            est = interval_estimate(
+                scores, _all_aggregates, reps, seed, ss.suite, method, "aggregates"
+            )
             for i, name in enumerate(METRIC_NAMES):
                 rows.append((ss.suite, method, name, est.point[i], est.lower[i], est.upper[i]))
     return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
 
 
-def probability_of_improvement(suites: Iterable[SuiteScores], reps: int = 2000, seed: int = 0,
-                               baseline: str = BASELINE,
-                               methods: Iterable[str] = OUTER_METHODS) -> pd.DataFrame:
+def probability_of_improvement(
+    suites: Iterable[SuiteScores],
+    reps: int = 2000,
+    seed: int = 0,
+    baseline: str = BASELINE,
+    methods: Iterable[str] = OUTER_METHODS,
+) -> pd.DataFrame:
     """P(method > baseline) per suite and outer method, averaged over tasks (rliable's definition:
     P(X > Y) + 0.5 P(X = Y) per task, from the Mann-Whitney U statistic), with bootstrap CIs
     resampling each method's runs independently within tasks.
@@ -137,22 +162,25 @@ def probability_of_improvement(suites: Iterable[SuiteScores], reps: int = 2000, 
         for method in methods:
             if method not in ss.scores:
                 continue
-            point, lower, upper = improvement_interval(ss.scores[method], ss.scores[baseline], reps, seed,
-                                                       ss.suite, method)
+            point, lower, upper = improvement_interval(
+                ss.scores[method], ss.scores[baseline], reps, seed, ss.suite, method
+            )
             rows.append((ss.suite, method, POI, point, lower, upper))
     return pd.DataFrame(rows, columns=list(ESTIMATE_COLUMNS))
 
 
-def improvement_interval(scores_x: np.ndarray, scores_y: np.ndarray, reps: int, seed: int,
-                         *keys: str) -> tuple[float, float, float]:
+def improvement_interval(
+    scores_x: np.ndarray, scores_y: np.ndarray, reps: int, seed: int, *keys: str
+) -> tuple[float, float, float]:
     """(point, lower, upper) of P(X > Y) for one pair of (num_runs x num_tasks) score matrices, as
     ``probability_of_improvement`` estimates it per suite; ``keys`` seed its bootstrap."""
     est = interval_estimate((scores_x, scores_y), _improvement, reps, seed, *keys, POI)
     return float(est.point[0]), float(est.lower[0]), float(est.upper[0])
 
 
-def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAULT_TAUS,
-                         reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+def performance_profiles(
+    suites: Iterable[SuiteScores], taus: np.ndarray = DEFAULT_TAUS, reps: int = 2000, seed: int = 0
+) -> pd.DataFrame:
     """Score distributions: the fraction of (run, task) scores above each threshold tau.
 
     Same as ``rly.create_performance_profile`` with ``use_score_distribution=True`` (which cannot
@@ -163,7 +191,9 @@ def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAU
     order = np.argsort(taus, kind="stable")
     ascending = taus[order]
 
-    def profile(scores: np.ndarray) -> np.ndarray:  # (B x runs x tasks) -> (B x taus), in the given order
+    def profile(
+        scores: np.ndarray,
+    ) -> np.ndarray:  # (B x runs x tasks) -> (B x taus), in the given order
         out = np.empty((scores.shape[0], len(taus)))
         out[:, order] = _exceeding(scores, ascending)
         return out
@@ -174,15 +204,26 @@ def performance_profiles(suites: Iterable[SuiteScores], taus: np.ndarray = DEFAU
             continue
         for method, scores in ss.scores.items():
             est = interval_estimate(scores, profile, reps, seed, ss.suite, method, "profile")
-            frames.append(pd.DataFrame({"suite": ss.suite, "method": method, "tau": taus,
-                                        "point": est.point, "lower": est.lower, "upper": est.upper}))
+            frames.append(
+                pd.DataFrame(
+                    {
+                        "suite": ss.suite,
+                        "method": method,
+                        "tau": taus,
+                        "point": est.point,
+                        "lower": est.lower,
+                        "upper": est.upper,
+                    }
+                )
+            )
     if not frames:
         return pd.DataFrame(columns=["suite", "method", "tau", "point", "lower", "upper"])
     return pd.concat(frames, ignore_index=True)
 
 
-def evaluation_arrays(ss: SuiteScores, normalised_evaluations: pd.DataFrame
-                      ) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
+def evaluation_arrays(
+    ss: SuiteScores, normalised_evaluations: pd.DataFrame
+) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
     """Per method a (num_runs x num_tasks x num_evals) array of normalised intermediate returns of
     the agents in ``ss``, the mean env step of each evaluation index, and notes.
     ``normalised_evaluations``: ``normalise.normalise_evaluations`` output (run_id, step, task,
@@ -196,7 +237,9 @@ def evaluation_arrays(ss: SuiteScores, normalised_evaluations: pd.DataFrame
     """
     notes: list[str] = []
     ev = normalised_evaluations
-    all_ids = np.concatenate([ids.ravel() for ids in ss.run_ids.values()]) if ss.run_ids else np.array([])
+    all_ids = (
+        np.concatenate([ids.ravel() for ids in ss.run_ids.values()]) if ss.run_ids else np.array([])
+    )
     ev = ev[ev["run_id"].isin(list(all_ids))].sort_values(["run_id", "step"])
     if not len(ev):
         return {}, np.array([]), notes
@@ -206,8 +249,10 @@ def evaluation_arrays(ss: SuiteScores, normalised_evaluations: pd.DataFrame
     per_task = per_run.groupby(task_of).max()
     k = int(per_task.min())
     if per_task.max() != k:
-        notes.append(f"tasks have {k} to {int(per_task.max())} intermediate evaluations; the curve "
-                     f"uses the first {k} of each")
+        notes.append(
+            f"tasks have {k} to {int(per_task.max())} intermediate evaluations; the curve "
+            f"uses the first {k} of each"
+        )
     ev = ev[ev["index"] < k]
     values = ev.pivot(index="run_id", columns="index", values="normalised")
     values = values.reindex(columns=range(k))
@@ -219,13 +264,19 @@ def evaluation_arrays(ss: SuiteScores, normalised_evaluations: pd.DataFrame
         lacking += int(np.isnan(flat).sum())
         arrays[method] = np.nan_to_num(flat, nan=0.0).reshape(ids.shape + (k,))
     if lacking:
-        notes.append(f"{lacking} intermediate evaluations of final agents are missing (or have no "
-                     "normalisation bounds) and count as 0")
+        notes.append(
+            f"{lacking} intermediate evaluations of final agents are missing (or have no "
+            "normalisation bounds) and count as 0"
+        )
     return arrays, steps, notes
 
 
-def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.DataFrame,
-                      reps: int = 2000, seed: int = 0) -> tuple[pd.DataFrame, list[str]]:
+def sample_efficiency(
+    suites: Iterable[SuiteScores],
+    normalised_evaluations: pd.DataFrame,
+    reps: int = 2000,
+    seed: int = 0,
+) -> tuple[pd.DataFrame, list[str]]:
     """IQM of the normalised intermediate evaluation return vs env step, per suite and method.
 
     The agents are those of the score matrices (same tasks, same truncation). Returns
@@ -244,17 +295,37 @@ def sample_efficiency(suites: Iterable[SuiteScores], normalised_evaluations: pd.
         notes += [f"{suite_label(ss.suite)} sample efficiency: {n}" for n in suite_notes]
         for method, arr in arrays.items():
             est = interval_estimate(arr, iqm_per_eval, reps, seed, ss.suite, method, "efficiency")
-            frames.append(pd.DataFrame({"suite": ss.suite, "method": method,
-                                        "eval_index": np.arange(1, len(steps) + 1), "step": steps,
-                                        "point": est.point, "lower": est.lower, "upper": est.upper}))
+            frames.append(
+                pd.DataFrame(
+                    {
+                        "suite": ss.suite,
+                        "method": method,
+                        "eval_index": np.arange(1, len(steps) + 1),
+                        "step": steps,
+                        "point": est.point,
+                        "lower": est.lower,
+                        "upper": est.upper,
+                    }
+                )
+            )
     columns = ["suite", "method", "eval_index", "step", "point", "lower", "upper"]
     if not frames:
         return pd.DataFrame(columns=columns), notes
     return pd.concat(frames, ignore_index=True), notes
 
 
-TASK_FINALS_COLUMNS: tuple[str, ...] = ("suite", "task", "method", "agents", "unscored", "scale", "metric",
-                                        "point", "lower", "upper")
+TASK_FINALS_COLUMNS: tuple[str, ...] = (
+    "suite",
+    "task",
+    "method",
+    "agents",
+    "unscored",
+    "scale",
+    "metric",
+    "point",
+    "lower",
+    "upper",
+)
 TASK_METRICS: tuple[str, ...] = ("iqm", "mean")
 SCALES: tuple[str, ...] = ("raw", "normalised")
 
@@ -265,8 +336,9 @@ def _iqm_and_mean(scores: np.ndarray) -> np.ndarray:
     return np.stack([iqm_along(flat, axis=1), flat.mean(axis=1)], axis=1)
 
 
-def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int = 2000,
-                seed: int = 0) -> pd.DataFrame:
+def task_finals(
+    normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int = 2000, seed: int = 0
+) -> pd.DataFrame:
     """Per task and method, the IQM and mean of its final agents' returns, with 95% stratified-
     bootstrap CIs (rliable's, one (num_agents x 1) score matrix each), raw and normalised.
 
@@ -286,7 +358,9 @@ def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int =
         ('iqm' | 'mean'), point, lower, upper], ordered by suite, task, method, scale, metric.
     """
     df = coerce_runs(normalised_runs)
-    finals = df[(df["phase"] == "final") & ~df["failed"] & df["task"].notna() & df["method"].notna()]
+    finals = df[
+        (df["phase"] == "final") & ~df["failed"] & df["task"].notna() & df["method"].notna()
+    ]
     by_task = bounds.set_index("task") if len(bounds) else pd.DataFrame(columns=["min", "max"])
     rows = []
     suites = finals["suite"].where(finals["suite"].notna(), "unknown")
@@ -302,8 +376,16 @@ def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int =
                 unscored = int(np.isnan(raw).sum())
                 raw = np.where(np.isnan(raw), lo, raw)
                 if np.isfinite(raw).all():
-                    est = interval_estimate(raw.reshape(-1, 1), _iqm_and_mean, reps, seed,
-                                            str(suite), str(task), method, "task-finals")
+                    est = interval_estimate(
+                        raw.reshape(-1, 1),
+                        _iqm_and_mean,
+                        reps,
+                        seed,
+                        str(suite),
+                        str(task),
+                        method,
+                        "task-finals",
+                    )
                     point, lower, upper = est.point, est.lower, est.upper
                 else:  # no bounds to count an unscored agent by: nothing to estimate
                     point = lower = upper = np.full(len(TASK_METRICS), np.nan)
@@ -312,7 +394,25 @@ def task_finals(normalised_runs: pd.DataFrame, bounds: pd.DataFrame, reps: int =
                     for i, metric in enumerate(TASK_METRICS):
                         values = np.array([point[i], lower[i], upper[i]])
                         if scale == "normalised":
-                            values = (values - lo) / span if span > 0 else (
-                                np.zeros(3) if span == 0 and np.isfinite(values).all() else np.full(3, np.nan))
-                        rows.append((suite, task, method, len(group), unscored, scale, metric, *map(float, values)))
+                            values = (
+                                (values - lo) / span
+                                if span > 0
+                                else (
+                                    np.zeros(3)
+                                    if span == 0 and np.isfinite(values).all()
+                                    else np.full(3, np.nan)
+                                )
+                            )
+                        rows.append(
+                            (
+                                suite,
+                                task,
+                                method,
+                                len(group),
+                                unscored,
+                                scale,
+                                metric,
+                                *map(float, values),
+                            )
+                        )
     return pd.DataFrame(rows, columns=list(TASK_FINALS_COLUMNS))

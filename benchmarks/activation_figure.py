@@ -20,10 +20,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from studies.reference import NORMALISATION_BOUNDS  # noqa: E402
+from studies.reference import NORMALISATION_BOUNDS
 
 ROOT = Path(__file__).resolve().parent
 RESULTS = ROOT / "results"
@@ -34,8 +34,11 @@ RUNS: tuple[tuple[str, str], ...] = (
     ("peers/stoix/breakout/ours_relu.json", "relu"),
     ("repro/breakout_baseline_library-defaults.json", "silu"),
     ("repro/breakout_baseline_relu.json", "relu"),
-    *((f"activation/{task}_2M_{a}.json", a) for task in ("asterix", "freeway", "space_invaders")
-      for a in ("relu", "silu")),
+    *(
+        (f"activation/{task}_2M_{a}.json", a)
+        for task in ("asterix", "freeway", "space_invaders")
+        for a in ("relu", "silu")
+    ),
     ("peers/stoix/hopper/ours.json", "silu"),
     ("peers/stoix/hopper/ours_s23.json", "silu"),
     ("peers/stoix/hopper/ours_relu.json", "relu"),
@@ -51,7 +54,9 @@ def _budget(steps: int) -> str:
 
 def load(results: Path) -> dict[tuple[str, str, str], dict]:
     """{(task, budget, activation): {"seeds": [...], "finals": [...], "steps": [E], "returns": [[E]...]}}."""
-    groups: dict[tuple[str, str, str], dict] = defaultdict(lambda: {"seeds": [], "finals": [], "returns": []})
+    groups: dict[tuple[str, str, str], dict] = defaultdict(
+        lambda: {"seeds": [], "finals": [], "returns": []}
+    )
     for name, default in RUNS:
         path = results / name
         if not path.exists():
@@ -67,14 +72,19 @@ def load(results: Path) -> dict[tuple[str, str, str], dict]:
 
 
 def table(groups: dict[tuple[str, str, str], dict]) -> str:
-    lines = ["| task | budget | activation | seeds | final returns | mean | normalised |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| task | budget | activation | seeds | final returns | mean | normalised |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for (task, budget, activation), g in sorted(groups.items()):
         mean = float(np.mean(g["finals"]))
         lo, hi = NORMALISATION_BOUNDS.get(task, (None, None))
         norm = "-" if lo is None else f"{(mean - lo) / (hi - lo):.3f}"
         seeds = ", ".join(str(s) for s in g["seeds"])
         finals = ", ".join(f"{f:.2f}" for f in g["finals"])
-        lines.append(f"| {task} | {budget} | {activation} | {seeds} | {finals} | {mean:.2f} | {norm} |")
+        lines.append(
+            f"| {task} | {budget} | {activation} | {seeds} | {finals} | {mean:.2f} | {norm} |"
+        )
     return "\n".join(lines)
 
 
@@ -92,17 +102,24 @@ def figure(groups: dict[tuple[str, str, str], dict], out: Path) -> None:
             colour = colours.get(activation, "tab:gray")
             for r in returns:
                 ax.plot(steps, r, color=colour, lw=0.6, alpha=0.35)
-            ax.plot(steps, returns.mean(0), color=colour, lw=2,
-                    label=f"{activation} ({len(g['finals'])} seeds, final {np.mean(g['finals']):.1f})")
+            ax.plot(
+                steps,
+                returns.mean(0),
+                color=colour,
+                lw=2,
+                label=f"{activation} ({len(g['finals'])} seeds, final {np.mean(g['finals']):.1f})",
+            )
         ax.set_title(f"{task}, {budget} steps, the paper's row", fontsize=10)
         ax.set_xlabel("environment steps per agent")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    for ax in axes.flat[len(panels):]:
+    for ax in axes.flat[len(panels) :]:
         ax.set_visible(False)
     for ax in axes[:, 0]:
         ax.set_ylabel("evaluation return (sampled actions)")
-    fig.suptitle("ReLU against SiLU at the paper's published rows (`sweeper train --hparams paper`)")
+    fig.suptitle(
+        "ReLU against SiLU at the paper's published rows (`sweeper train --hparams paper`)"
+    )
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -110,7 +127,9 @@ def figure(groups: dict[tuple[str, str, str], dict], out: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--results", type=Path, default=RESULTS)
     parser.add_argument("--figure", type=Path, help="draw the curves to this PNG")
     args = parser.parse_args()

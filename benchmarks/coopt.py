@@ -46,8 +46,13 @@ def sweeper(args: list[str], log: Path) -> float:
     with open(log, "a") as err:
         err.write(f"$ sweeper {' '.join(args)}\n")
         err.flush()
-        out = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=REPO,
-                             env={**os.environ, "SWEEPER_STORAGE": ""})
+        out = subprocess.run(
+            cmd,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            cwd=REPO,
+            env={**os.environ, "SWEEPER_STORAGE": ""},
+        )
     if out.returncode != 0:
         sys.exit(f"sweeper {' '.join(args)} failed ({out.returncode}); see {log}")
     return time.perf_counter() - start
@@ -59,7 +64,10 @@ def history(url: str, name: str) -> list[float]:
     from optuna.trial import TrialState
 
     study = optuna.load_study(study_name=name, storage=url)
-    done = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.datetime_complete)
+    done = sorted(
+        study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)),
+        key=lambda t: t.datetime_complete,
+    )
     best, out = None, []
     for t in done:
         best = t.value if best is None else max(best, t.value)
@@ -74,14 +82,18 @@ def grid_best(url: str, name: str) -> dict:
     study = optuna.load_study(study_name=name, storage=url)
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     best = max(done, key=lambda t: t.value)
-    return {"points": len(done), "best_value": best.value, "best_params": best.params,
-            "values": sorted(t.value for t in done)}
+    return {
+        "points": len(done),
+        "best_value": best.value,
+        "best_params": best.params,
+        "values": sorted(t.value for t in done),
+    }
 
 
 def iqm(values: list[float]) -> float:
     v = sorted(values)
     cut = len(v) // 4
-    return statistics.fmean(v[cut:len(v) - cut] or v)
+    return statistics.fmean(v[cut : len(v) - cut] or v)
 
 
 def finals(url: str, task: str) -> dict[str, dict]:
@@ -92,8 +104,14 @@ def finals(url: str, task: str) -> dict[str, dict]:
     out = {}
     for method, rows in frame.groupby("method"):
         returns = [float(r) for r in rows["final_return"] if r == r]
-        out[method] = {"agents": len(rows), "mean": statistics.fmean(returns), "iqm": iqm(returns),
-                       "min": min(returns), "max": max(returns), "hyperparameters": rows["hyperparameters"].iloc[0]}
+        out[method] = {
+            "agents": len(rows),
+            "mean": statistics.fmean(returns),
+            "iqm": iqm(returns),
+            "min": min(returns),
+            "max": max(returns),
+            "hyperparameters": rows["hyperparameters"].iloc[0],
+        }
     return out
 
 
@@ -105,7 +123,12 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", dest="sets", action="append", default=[])
-    p.add_argument("--work", type=Path, default=Path("/tmp/coopt_bench"), help="folder of the storage and the log")
+    p.add_argument(
+        "--work",
+        type=Path,
+        default=Path("/tmp/coopt_bench"),
+        help="folder of the storage and the log",
+    )
     p.add_argument("--out", type=Path, default=REPO / "benchmarks/results/coopt.json")
     a = p.parse_args()
     a.work.mkdir(parents=True, exist_ok=True)
@@ -113,22 +136,67 @@ def main() -> None:
     common = ["--task", a.task, "--storage", url, "--quiet"]
     sets = [x for s in a.sets for x in ("--set", s)]
     walls = {
-        "baseline": sweeper(["baseline", *common, "--preset", a.preset, "--trials", str(a.trials), "--seed",
-                             str(a.seed), *sets], log),
-        "coopt-outer-lr": sweeper(["coopt", "outer-lr", *common, "--preset", a.preset, "--trials", str(a.trials),
-                                   "--seed", str(a.seed), *sets], log),
+        "baseline": sweeper(
+            [
+                "baseline",
+                *common,
+                "--preset",
+                a.preset,
+                "--trials",
+                str(a.trials),
+                "--seed",
+                str(a.seed),
+                *sets,
+            ],
+            log,
+        ),
+        "coopt-outer-lr": sweeper(
+            [
+                "coopt",
+                "outer-lr",
+                *common,
+                "--preset",
+                a.preset,
+                "--trials",
+                str(a.trials),
+                "--seed",
+                str(a.seed),
+                *sets,
+            ],
+            log,
+        ),
     }
     for method in ("outer-lr", "outer-adam"):
-        walls[f"grid {method}"] = sweeper(["grid", method, *common, "--freeze-at", str(a.trials)], log)
+        walls[f"grid {method}"] = sweeper(
+            ["grid", method, *common, "--freeze-at", str(a.trials)], log
+        )
     for method in ("baseline", "outer-lr", "outer-adam", "coopt-outer-lr"):
-        walls[f"final {method}"] = sweeper(["final", *common, "--method", method, "--seeds", str(a.seeds),
-                                            "--trials", str(a.trials)], log)
+        walls[f"final {method}"] = sweeper(
+            [
+                "final",
+                *common,
+                "--method",
+                method,
+                "--seeds",
+                str(a.seeds),
+                "--trials",
+                str(a.trials),
+            ],
+            log,
+        )
     result = {
-        "task": a.task, "preset": a.preset, "trials": a.trials, "final_seeds": a.seeds, "seed": a.seed,
-        "sets": a.sets, "machine": f"{platform.node()}, {os.cpu_count()} CPU cores",
+        "task": a.task,
+        "preset": a.preset,
+        "trials": a.trials,
+        "final_seeds": a.seeds,
+        "seed": a.seed,
+        "sets": a.sets,
+        "machine": f"{platform.node()}, {os.cpu_count()} CPU cores",
         "command": " ".join(sys.argv),
-        "history": {"baseline": history(url, f"{a.task}/baseline"),
-                    "coopt-outer-lr": history(url, f"{a.task}/coopt-outer-lr")},
+        "history": {
+            "baseline": history(url, f"{a.task}/baseline"),
+            "coopt-outer-lr": history(url, f"{a.task}/coopt-outer-lr"),
+        },
         "grids": {m: grid_best(url, f"{a.task}/{m}") for m in ("outer-lr", "outer-adam")},
         "finals": finals(url, a.task),
         "wall_seconds": walls,
@@ -142,7 +210,9 @@ def main() -> None:
         print(f"grid {m}: {g['points']} points, best {g['best_value']:.2f} at {g['best_params']}")
     print("| method | agents | mean | IQM | min | max |\n|---|---|---|---|---|---|")
     for m, f in result["finals"].items():
-        print(f"| {m} | {f['agents']} | {f['mean']:.2f} | {f['iqm']:.2f} | {f['min']:.2f} | {f['max']:.2f} |")
+        print(
+            f"| {m} | {f['agents']} | {f['mean']:.2f} | {f['iqm']:.2f} | {f['min']:.2f} | {f['max']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -44,7 +44,8 @@ def make_rollout(env, num_envs: int, steps: int):
             es, key = carry
             key, act_key, step_key = jax.random.split(key, 3)
             actions = jax.vmap(lambda k, m: _random_action(env, k, m))(
-                jax.random.split(act_key, num_envs), es.action_mask)
+                jax.random.split(act_key, num_envs), es.action_mask
+            )
             nxt = jax.vmap(env.step)(jax.random.split(step_key, num_envs), es.state, actions)
             return (nxt, key), nxt.reward.sum()
 
@@ -69,8 +70,12 @@ def measure(task_name: str, num_envs: int, steps: int) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", nargs="+", default=list(task_registry.TASKS),
-                        help="task names (default: all tasks of studies.tasks.TASKS)")
+    parser.add_argument(
+        "--tasks",
+        nargs="+",
+        default=list(task_registry.TASKS),
+        help="task names (default: all tasks of studies.tasks.TASKS)",
+    )
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/env_throughput.json"))
@@ -90,8 +95,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print()
-    print(f"Raw env throughput: {args.num_envs} envs x {args.steps} steps, "
-          f"{jax.default_backend()} ({jax.device_count()} device)")
+    print(
+        f"Raw env throughput: {args.num_envs} envs x {args.steps} steps, "
+        f"{jax.default_backend()} ({jax.device_count()} device)"
+    )
     print()
     print("| task | suite | steps/s | compile s |")
     print("|---|---|---:|---:|")

@@ -28,6 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from agents import _xla  # noqa: E402,F401  (one XLA device per core, before any JAX work)
+
+# isort: split
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
@@ -74,13 +76,26 @@ def nominal_peak_gflops(cpuinfo: str = "/proc/cpuinfo") -> float | None:
 
 def timed(task: str, epochs: int, iterations: int, layers: int, eval_episodes: int) -> dict:
     cfg = resolve(task, "baseline", "smoke", {})
-    static = StaticConfig(num_envs=64, rollout_length=128, num_epochs=epochs, num_minibatches=8,
-                          total_timesteps=64 * 128 * iterations, num_evals=1, eval_episodes=eval_episodes,
-                          final_eval_episodes=eval_episodes, num_layers=layers, hidden_size=256)
+    static = StaticConfig(
+        num_envs=64,
+        rollout_length=128,
+        num_epochs=epochs,
+        num_minibatches=8,
+        total_timesteps=64 * 128 * iterations,
+        num_evals=1,
+        eval_episodes=eval_episodes,
+        final_eval_episodes=eval_episodes,
+        num_layers=layers,
+        hidden_size=256,
+    )
     rows = [traced_values(cfg.values)] * 4
     r = train_batch(task, static, rows, [0, 1, 2, 3], env_options(cfg))
-    return {"learn_seconds": r.train_seconds - r.eval_seconds, "eval_seconds": r.eval_seconds,
-            "steps": 4 * r.total_timesteps, "compile_seconds": r.compile_seconds}
+    return {
+        "learn_seconds": r.train_seconds - r.eval_seconds,
+        "eval_seconds": r.eval_seconds,
+        "steps": 4 * r.total_timesteps,
+        "compile_seconds": r.compile_seconds,
+    }
 
 
 def profile(task: str, epochs: int, iterations: int, layers: int, eval_episodes: int) -> dict:
@@ -96,19 +111,30 @@ def profile(task: str, epochs: int, iterations: int, layers: int, eval_episodes:
     flop = 2 * (actor + critic) * (1 + 3 * epochs)
     rate = full["steps"] / full["learn_seconds"]
     return {
-        "task": task, "agents": 4, "epochs": epochs, "steps": full["steps"],
-        "env_steps_per_second": round(rate), "learn_seconds": round(full["learn_seconds"], 2),
-        "rollout_and_gae_seconds": round(rollout, 2), "update_epochs_seconds": round(per_epoch * epochs, 2),
-        "eval_seconds": round(full["eval_seconds"], 2), "eval_episodes_per_agent": eval_episodes,
-        "mflop_per_env_step": round(flop / 1e6, 2), "gflops": round(flop * rate / 1e9, 1),
+        "task": task,
+        "agents": 4,
+        "epochs": epochs,
+        "steps": full["steps"],
+        "env_steps_per_second": round(rate),
+        "learn_seconds": round(full["learn_seconds"], 2),
+        "rollout_and_gae_seconds": round(rollout, 2),
+        "update_epochs_seconds": round(per_epoch * epochs, 2),
+        "eval_seconds": round(full["eval_seconds"], 2),
+        "eval_episodes_per_agent": eval_episodes,
+        "mflop_per_env_step": round(flop / 1e6, 2),
+        "gflops": round(flop * rate / 1e9, 1),
         "compile_seconds": round(full["compile_seconds"], 1),
     }
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--tasks", nargs="+", default=["breakout", "hopper"])
-    p.add_argument("--iterations", type=int, default=8, help="PPO iterations of 64 x 128 steps per agent")
+    p.add_argument(
+        "--iterations", type=int, default=8, help="PPO iterations of 64 x 128 steps per agent"
+    )
     p.add_argument("--epochs", type=int, default=4)
     p.add_argument("--eval-episodes", type=int, default=8)
     p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "profile.json"))
@@ -116,26 +142,38 @@ def main() -> None:
     peak = peak_gflops()
     rows = []
     for task in args.tasks:
-        layers = 4 if task in ("hopper", "walker2d", "ant", "halfcheetah", "humanoid", "humanoidstandup") else 2
+        layers = (
+            4
+            if task in ("hopper", "walker2d", "ant", "halfcheetah", "humanoid", "humanoidstandup")
+            else 2
+        )
         rows.append(profile(task, args.epochs, args.iterations, layers, args.eval_episodes))
         rows[-1]["share_of_peak"] = round(rows[-1]["gflops"] / peak, 2)
         print(json.dumps(rows[-1]), flush=True)
     nominal = nominal_peak_gflops()
-    result = {"devices": [str(d) for d in jax.local_devices()], "cores": len(os.sched_getaffinity(0)),
-              "matmul_peak_gflops": round(peak, 1), "nominal_peak_gflops": nominal and round(nominal, 1),
-              "rows": rows}
+    result = {
+        "devices": [str(d) for d in jax.local_devices()],
+        "cores": len(os.sched_getaffinity(0)),
+        "matmul_peak_gflops": round(peak, 1),
+        "nominal_peak_gflops": nominal and round(nominal, 1),
+        "rows": rows,
+    }
     for r in rows:
         r["share_of_nominal_peak"] = nominal and round(r["gflops"] / nominal, 2)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(f"| task | env steps/s | rollout + GAE | {args.epochs} update epochs | MFLOP/step | GFLOP/s | "
-          f"of the {peak:.0f} GFLOP/s matmul peak |")
+    print(
+        f"| task | env steps/s | rollout + GAE | {args.epochs} update epochs | MFLOP/step | GFLOP/s | "
+        f"of the {peak:.0f} GFLOP/s matmul peak |"
+    )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         total = r["rollout_and_gae_seconds"] + r["update_epochs_seconds"]
-        print(f"| {r['task']} | {r['env_steps_per_second']:,} | {r['rollout_and_gae_seconds']} s "
-              f"({r['rollout_and_gae_seconds'] / total:.0%}) | {r['update_epochs_seconds']} s "
-              f"({r['update_epochs_seconds'] / total:.0%}) | {r['mflop_per_env_step']} | {r['gflops']} | "
-              f"{r['share_of_peak']:.0%} |")
+        print(
+            f"| {r['task']} | {r['env_steps_per_second']:,} | {r['rollout_and_gae_seconds']} s "
+            f"({r['rollout_and_gae_seconds'] / total:.0%}) | {r['update_epochs_seconds']} s "
+            f"({r['update_epochs_seconds'] / total:.0%}) | {r['mflop_per_env_step']} | {r['gflops']} | "
+            f"{r['share_of_peak']:.0%} |"
+        )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,13 @@ from studies.tasks import TASKS  # noqa: E402
 # command, ~3 s of CPU for imports and reading a task's state, and the rehearsal's split of the
 # work into 8 x 14 + 14 commands is its own choice); coordinator_cpu_ms_per_unit, with the
 # starts, and command_startup_cpu_s are reported beside it.
-GOALS = {"coordinator_cpu_ms_per_unit_less_startup": 20.0, "report_s": 120.0, "report_peak_gib": 4.0, "export_s": 60.0,
-         "import_s": 120.0}
+GOALS = {
+    "coordinator_cpu_ms_per_unit_less_startup": 20.0,
+    "report_s": 120.0,
+    "report_peak_gib": 4.0,
+    "export_s": 60.0,
+    "import_s": 120.0,
+}
 
 
 def _children_cpu() -> float:
@@ -66,20 +71,43 @@ def _group_cpu(pgid: int) -> float:
         except OSError:
             continue
         pid = int(stat.parent.name)
-        if int(fields[2]) == pgid and pid != pgid:  # fields after "(comm)": state ppid pgrp ... utime stime
+        if (
+            int(fields[2]) == pgid and pid != pgid
+        ):  # fields after "(comm)": state ppid pgrp ... utime stime
             total += (int(fields[11]) + int(fields[12])) / tick
     return total
 
 
 def _command(task: str, url: str, a: argparse.Namespace) -> list[str]:
-    return [sys.executable, "-m", "tests.sweeper.fake_trainer", "pipeline", "--task", task, "--preset", "paper",
-            "--trials", str(a.trials), "--freeze-at", str(a.freeze_at), "--seeds", str(a.seeds), "--storage", url,
-            "--quiet"]
+    return [
+        sys.executable,
+        "-m",
+        "tests.sweeper.fake_trainer",
+        "pipeline",
+        "--task",
+        task,
+        "--preset",
+        "paper",
+        "--trials",
+        str(a.trials),
+        "--freeze-at",
+        str(a.freeze_at),
+        "--seeds",
+        str(a.seeds),
+        "--storage",
+        url,
+        "--quiet",
+    ]
 
 
 def _env(ask_log: Path) -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "FAKE_ASK_LOG": str(ask_log), "SWEEPER_STORAGE": "",
-            "SWEEPER_DB_OUTAGE_SECONDS": "300"}
+    return {
+        **os.environ,
+        "PYTHONPATH": str(ROOT),
+        "FAKE_ASK_LOG": str(ask_log),
+        "SWEEPER_STORAGE": "",
+        "SWEEPER_DB_OUTAGE_SECONDS": "300",
+    }
 
 
 def _worker_script(tasks: list[str], url: str, a: argparse.Namespace, done: Path) -> list[str]:
@@ -88,7 +116,9 @@ def _worker_script(tasks: list[str], url: str, a: argparse.Namespace, done: Path
     task it was killed in (a Slurm array task requeued does the same: its own task again), so the
     command count, and the CPU of starting commands, does not grow with the kills."""
     finished = set(done.read_text().split()) if done.exists() else set()
-    lines = " && ".join(f"{' '.join(_command(t, url, a))} && echo {t} >> {done}" for t in tasks if t not in finished)
+    lines = " && ".join(
+        f"{' '.join(_command(t, url, a))} && echo {t} >> {done}" for t in tasks if t not in finished
+    )
     return ["bash", "-c", lines or "true"]
 
 
@@ -101,8 +131,15 @@ def rehearse(a: argparse.Namespace) -> dict:
     ask_log = work / "asks.log"
     env = _env(ask_log)
     rng = random.Random(a.seed)
-    out: dict = {"tasks": a.tasks, "trials": a.trials, "freeze_at": a.freeze_at, "seeds": a.seeds,
-                 "workers": a.workers, "kill_every_s": a.kill_every, "restart_at_s": a.restart_at}
+    out: dict = {
+        "tasks": a.tasks,
+        "trials": a.trials,
+        "freeze_at": a.freeze_at,
+        "seeds": a.seeds,
+        "workers": a.workers,
+        "kill_every_s": a.kill_every,
+        "restart_at_s": a.restart_at,
+    }
     try:
         url = server.create_database()
         cpu0, t0 = _children_cpu(), time.monotonic()
@@ -113,9 +150,14 @@ def rehearse(a: argparse.Namespace) -> dict:
             started.append(i)
             k = i % len(a.tasks)
             order = a.tasks[k:] + a.tasks[:k]
-            return subprocess.Popen(_worker_script(order, url, a, work / f"worker{i}.done"), cwd=ROOT, env=env,
-                                    stdout=subprocess.DEVNULL,
-                                    stderr=open(work / f"worker{i}.err", "a"), start_new_session=True)
+            return subprocess.Popen(
+                _worker_script(order, url, a, work / f"worker{i}.done"),
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=open(work / f"worker{i}.err", "a"),
+                start_new_session=True,
+            )
 
         procs = {i: start(i) for i in range(a.workers)}
         kills, restarted, next_kill, killed_cpu = 0, False, a.kill_every or float("inf"), 0.0
@@ -135,21 +177,33 @@ def rehearse(a: argparse.Namespace) -> dict:
                 server.restart(down_seconds=3.0)
                 restarted = True
             if a.progress and int(now) % a.progress == 0:
-                print(f"[{now:7.0f} s] {sum(p.poll() is None for p in procs.values())} commands running, {kills} kills",
-                      flush=True)
+                print(
+                    f"[{now:7.0f} s] {sum(p.poll() is None for p in procs.values())} commands running, {kills} kills",
+                    flush=True,
+                )
             time.sleep(1.0)
         failed = {i: p.returncode for i, p in procs.items() if p.returncode != 0}
         wall = time.monotonic() - t0
         rerun_cpu0 = _children_cpu()
         for task in a.tasks:  # one clean re-run per task
-            done = subprocess.run(_command(task, url, a), cwd=ROOT, env=env, capture_output=True, text=True)
+            done = subprocess.run(
+                _command(task, url, a), cwd=ROOT, env=env, capture_output=True, text=True
+            )
             if done.returncode != 0:
                 failed[f"rerun {task}"] = done.stderr[-500:]
         cpu = _children_cpu() - cpu0 + killed_cpu
-        rerun_cpu = (_children_cpu() - rerun_cpu0) / len(a.tasks)  # a pipeline command with nothing left to do
-        out.update(wall_s=round(wall, 1), commands_failed=failed, kills=kills, restarted=restarted,
-                   killed_commands_cpu_s=round(killed_cpu, 1),
-                   worker_scripts_started=len(started), idle_pipeline_cpu_s=round(rerun_cpu, 2))
+        rerun_cpu = (_children_cpu() - rerun_cpu0) / len(
+            a.tasks
+        )  # a pipeline command with nothing left to do
+        out.update(
+            wall_s=round(wall, 1),
+            commands_failed=failed,
+            kills=kills,
+            restarted=restarted,
+            killed_commands_cpu_s=round(killed_cpu, 1),
+            worker_scripts_started=len(started),
+            idle_pipeline_cpu_s=round(rerun_cpu, 2),
+        )
 
         exact, problems = True, []
         for task in a.tasks:
@@ -161,16 +215,22 @@ def rehearse(a: argparse.Namespace) -> dict:
             except AssertionError as e:
                 exact = False
                 problems.append(f"{task}: {str(e)[:300]}")
-        if failed:  # a command that exited non-zero (not killed: those are replaced) is a finding too
+        if (
+            failed
+        ):  # a command that exited non-zero (not killed: those are replaced) is a finding too
             exact = False
             problems.append(f"commands failed: {', '.join(map(str, failed))}")
         out.update(exact=exact, problems=problems)
 
         grid_points = sum(len(M.GRIDS[m].points()) for m in M.PROTOCOL_OUTER)
         units = len(a.tasks) * (a.trials + grid_points + a.seeds * len(M.PROTOCOL_METHODS))
-        asks = [line.split() for line in ask_log.read_text().splitlines()] if ask_log.exists() else []
+        asks = (
+            [line.split() for line in ask_log.read_text().splitlines()] if ask_log.exists() else []
+        )
         ask_cpu = sum(float(x[3]) for x in asks)
-        per_trial: dict[tuple[str, str, int], float] = {}  # (pid, study, number): ask + suggest wall
+        per_trial: dict[
+            tuple[str, str, int], float
+        ] = {}  # (pid, study, number): ask + suggest wall
         for x in asks:
             if x[1].endswith("/baseline"):
                 key = (x[0], x[1], int(x[2]))
@@ -181,19 +241,31 @@ def rehearse(a: argparse.Namespace) -> dict:
             near = [w for number, w in baseline_asks if abs(number - (n - 1)) <= max(5, n // 50)]
             return round(statistics.median(near) * 1000, 1) if near else None
 
-        out.update(units=units, coordinator_cpu_s=round(cpu, 1), ask_cpu_s=round(ask_cpu, 1), asks=len(per_trial),
-                   coordinator_cpu_ms_per_unit=round((cpu - ask_cpu) / units * 1000, 2),
-                   coordinator_cpu_ms_per_unit_with_ask=round(cpu / units * 1000, 2),
-                   ask_latency_ms={str(n): latency(n) for n in (100, 300, 600) if n <= a.trials})
+        out.update(
+            units=units,
+            coordinator_cpu_s=round(cpu, 1),
+            ask_cpu_s=round(ask_cpu, 1),
+            asks=len(per_trial),
+            coordinator_cpu_ms_per_unit=round((cpu - ask_cpu) / units * 1000, 2),
+            coordinator_cpu_ms_per_unit_with_ask=round(cpu / units * 1000, 2),
+            ask_latency_ms={str(n): latency(n) for n in (100, 300, 600) if n <= a.trials},
+        )
         # each worker runs every task's pipeline command once, a kill adds one (the task again), and
         # the clean re-runs one per task: what starting and resuming commands costs, apart
         commands = a.workers * len(a.tasks) + kills + len(a.tasks)
         startup = commands * rerun_cpu
-        out.update(pipeline_commands=commands, command_startup_cpu_s=round(startup, 1),
-                   coordinator_cpu_ms_per_unit_less_startup=round((cpu - ask_cpu - startup) / units * 1000, 2))
+        out.update(
+            pipeline_commands=commands,
+            command_startup_cpu_s=round(startup, 1),
+            coordinator_cpu_ms_per_unit_less_startup=round(
+                (cpu - ask_cpu - startup) / units * 1000, 2
+            ),
+        )
         out.update(measure(server, url, work, env))
-        out["goals"] = {k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
-                        for k, v in GOALS.items()}
+        out["goals"] = {
+            k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
+            for k, v in GOALS.items()
+        }
         return out
     finally:
         server.stop()
@@ -207,7 +279,10 @@ def measure(server, url: str, work: Path, env: dict[str, str]) -> dict:
     that file into an empty SQLite file): wall seconds, and the report's peak memory."""
     out: dict = {}
     size = server.sql(url, "SELECT pg_database_size(current_database())")[0][0]
-    counts = {t: server.sql(url, f"SELECT count(*) FROM {t}")[0][0] for t in ("runs", "evaluations", "trials")}
+    counts = {
+        t: server.sql(url, f"SELECT count(*) FROM {t}")[0][0]
+        for t in ("runs", "evaluations", "trials")
+    }
     out.update(database_mib=round(size / 2**20, 1), rows=counts)
 
     def timed(*args: str) -> tuple[float, int]:
@@ -219,14 +294,20 @@ def measure(server, url: str, work: Path, env: dict[str, str]) -> dict:
         return time.monotonic() - start_t, int(done.stderr.strip().splitlines()[-1])  # KiB
 
     for old in ("report", "study.db", "imported.db"):
-        shutil.rmtree(work / old, ignore_errors=True) if old == "report" else (work / old).unlink(missing_ok=True)
+        shutil.rmtree(work / old, ignore_errors=True) if old == "report" else (work / old).unlink(
+            missing_ok=True
+        )
     report_s, report_kib = timed("report", "--storage", url, "--out", str(work / "report"))
     shared = work / "study.db"
     export_s, _ = timed("export", str(shared), "--storage", url)
     import_s, _ = timed("import", str(shared), "--storage", f"sqlite:///{work / 'imported.db'}")
-    out.update(report_s=round(report_s, 1), report_peak_gib=round(report_kib / 2**20, 2),
-               export_s=round(export_s, 1), import_s=round(import_s, 1),
-               export_mib=round(shared.stat().st_size / 2**20, 1))
+    out.update(
+        report_s=round(report_s, 1),
+        report_peak_gib=round(report_kib / 2**20, 2),
+        export_s=round(export_s, 1),
+        import_s=round(import_s, 1),
+        export_mib=round(shared.stat().st_size / 2**20, 1),
+    )
     return out
 
 
@@ -241,13 +322,21 @@ def measure_from(path: Path, a: argparse.Namespace) -> dict:
     env = _env(work / "asks.log")
     try:
         url = server.create_database()
-        done = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "import", str(path), "--storage", url],
-                              cwd=ROOT, env=env, capture_output=True, text=True)
+        done = subprocess.run(
+            [sys.executable, "-m", "sweeper.commands.app", "import", str(path), "--storage", url],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
         if done.returncode != 0:
             raise RuntimeError(f"loading {path} failed: {done.stderr[-800:]}")
         out = {"measured_from": str(path), **measure(server, url, work, env)}
-        out["goals"] = {k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
-                        for k, v in GOALS.items() if k in out}
+        out["goals"] = {
+            k: {"goal": v, "measured": out.get(k), "met": out.get(k) is not None and out[k] <= v}
+            for k, v in GOALS.items()
+            if k in out
+        }
         return out
     finally:
         server.stop()
@@ -257,21 +346,36 @@ def measure_from(path: Path, a: argparse.Namespace) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", nargs="+", default=[t for t, s in TASKS.items() if s.suite != "sanity"])
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--tasks", nargs="+", default=[t for t, s in TASKS.items() if s.suite != "sanity"]
+    )
     p.add_argument("--trials", type=int, default=600)
     p.add_argument("--freeze-at", type=int, default=500)
     p.add_argument("--seeds", type=int, default=64)
     p.add_argument("--workers", type=int, default=8, help="pipeline commands at once")
-    p.add_argument("--kill-every", type=float, default=0, help="SIGKILL a random command every S s (0: never)")
-    p.add_argument("--restart-at", type=float, default=-1, help="restart the server once at T s (-1: never)")
+    p.add_argument(
+        "--kill-every", type=float, default=0, help="SIGKILL a random command every S s (0: never)"
+    )
+    p.add_argument(
+        "--restart-at", type=float, default=-1, help="restart the server once at T s (-1: never)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--progress", type=int, default=60, help="a status line every N s (0: none)")
-    p.add_argument("--keep", action="store_true", help="keep the work folder (logs, report, exported file)")
+    p.add_argument(
+        "--keep", action="store_true", help="keep the work folder (logs, report, exported file)"
+    )
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/rehearsal.json")
-    p.add_argument("--measure-from", type=Path, default=None, metavar="FILE",
-                   help="only measure report, export and import on FILE (a kept imported.db, or an export) loaded "
-                        "into a fresh server; writes --out")
+    p.add_argument(
+        "--measure-from",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="only measure report, export and import on FILE (a kept imported.db, or an export) loaded "
+        "into a fresh server; writes --out",
+    )
     a = p.parse_args(argv)
     unknown = [t for t in a.tasks if t not in TASKS]
     if unknown:

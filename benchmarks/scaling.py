@@ -48,21 +48,32 @@ SHAPE = dict(num_envs=64, rollout_length=128, num_epochs=4, num_minibatches=8)
 
 def machine() -> dict:
     return {
-        "platform": platform.platform(), "cpus": os.cpu_count(), "backend": jax.default_backend(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],
         "device_kinds": sorted({getattr(d, "device_kind", "?") for d in jax.devices()}),
-        "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
     }
 
 
 def static_config(args: argparse.Namespace, timesteps: int) -> StaticConfig:
-    return StaticConfig(**SHAPE, total_timesteps=timesteps, num_evals=args.evals, eval_episodes=args.eval_episodes,
-                        final_eval_episodes=args.eval_episodes, num_layers=args.num_layers,
-                        hidden_size=args.hidden_size)
+    return StaticConfig(
+        **SHAPE,
+        total_timesteps=timesteps,
+        num_evals=args.evals,
+        eval_episodes=args.eval_episodes,
+        final_eval_episodes=args.eval_episodes,
+        num_layers=args.num_layers,
+        hidden_size=args.hidden_size,
+    )
 
 
 def measure(task: str, static: StaticConfig, agents: int) -> dict:
-    cfg = resolve(task, "baseline", "smoke")  # the task's default hyperparameters (the preset is not used here)
+    cfg = resolve(
+        task, "baseline", "smoke"
+    )  # the task's default hyperparameters (the preset is not used here)
     rows = [traced_values(cfg.values)] * agents
     wall0 = time.perf_counter()
     r = train_batch(task, static, rows, list(range(agents)), env_options(cfg))
@@ -70,43 +81,79 @@ def measure(task: str, static: StaticConfig, agents: int) -> dict:
     learn_s = max(r.train_seconds - r.eval_seconds, 1e-9)
     finite = [a.final_return for a in r.agents if a.final_return is not None]
     return {
-        "task": task, "agents": agents, "timesteps_per_agent": r.total_timesteps,
-        "iterations": static.evals * static.iters_per_eval, "evals": static.evals,
-        "eval_episodes": static.eval_episodes, "final_eval_episodes": static.final_eval_episodes,
+        "task": task,
+        "agents": agents,
+        "timesteps_per_agent": r.total_timesteps,
+        "iterations": static.evals * static.iters_per_eval,
+        "evals": static.evals,
+        "eval_episodes": static.eval_episodes,
+        "final_eval_episodes": static.final_eval_episodes,
         "compile_seconds": round(r.compile_seconds, 2),
         "train_seconds": round(learn_s, 2),  # learning only (init included), evaluations excluded
         "eval_seconds": round(r.eval_seconds, 2),
         "wall_seconds": round(wall, 2),  # compile + train + evaluations: what the call cost
         "steps_per_second": round(agents * r.total_timesteps / learn_s),
-        "steps_per_second_with_eval": round(agents * r.total_timesteps / max(r.train_seconds, 1e-9)),
+        "steps_per_second_with_eval": round(
+            agents * r.total_timesteps / max(r.train_seconds, 1e-9)
+        ),
         "diverged": sum(a.status != "ok" for a in r.agents),
         "mean_final_return": round(sum(finite) / len(finite), 3) if finite else None,
     }
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| task | agents | steps/agent | compile s | train s | eval s | env steps/s (all agents) |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| task | agents | steps/agent | compile s | train s | eval s | env steps/s (all agents) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['task']} | {r['agents']} | {r['timesteps_per_agent']:,} | {r['compile_seconds']:.1f} | "
-                     f"{r['train_seconds']:.1f} | {r['eval_seconds']:.1f} | {r['steps_per_second']:,} |")
+        lines.append(
+            f"| {r['task']} | {r['agents']} | {r['timesteps_per_agent']:,} | {r['compile_seconds']:.1f} | "
+            f"{r['train_seconds']:.1f} | {r['eval_seconds']:.1f} | {r['steps_per_second']:,} |"
+        )
     return "\n".join(lines)
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="breakout", help="task name (see `sweeper tasks`), e.g. breakout or hopper")
-    p.add_argument("--agents", type=int, nargs="+", default=[4, 160, 400], help="agent counts, one program each")
-    p.add_argument("--timesteps", type=int, default=1_000_000,
-                   help="transitions per agent (rounded down to whole iterations of 64 x 128 = 8,192, at least one)")
-    p.add_argument("--row-seconds", type=float, default=None,
-                   help="bound each later row's training time near this many seconds by lowering its steps per "
-                   "agent from the previous row's throughput (default: every row trains --timesteps)")
-    p.add_argument("--evals", type=int, default=1, help="intermediate evaluations (evaluation intervals)")
-    p.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation, and of the final one")
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--task",
+        default="breakout",
+        help="task name (see `sweeper tasks`), e.g. breakout or hopper",
+    )
+    p.add_argument(
+        "--agents",
+        type=int,
+        nargs="+",
+        default=[4, 160, 400],
+        help="agent counts, one program each",
+    )
+    p.add_argument(
+        "--timesteps",
+        type=int,
+        default=1_000_000,
+        help="transitions per agent (rounded down to whole iterations of 64 x 128 = 8,192, at least one)",
+    )
+    p.add_argument(
+        "--row-seconds",
+        type=float,
+        default=None,
+        help="bound each later row's training time near this many seconds by lowering its steps per "
+        "agent from the previous row's throughput (default: every row trains --timesteps)",
+    )
+    p.add_argument(
+        "--evals", type=int, default=1, help="intermediate evaluations (evaluation intervals)"
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=2, help="episodes per evaluation, and of the final one"
+    )
     p.add_argument("--num-layers", type=int, default=2)
     p.add_argument("--hidden-size", type=int, default=256)
-    p.add_argument("--out", default=None, help="JSON output (default benchmarks/results/scaling_<task>.json)")
+    p.add_argument(
+        "--out", default=None, help="JSON output (default benchmarks/results/scaling_<task>.json)"
+    )
     args = p.parse_args()
     out = Path(args.out or REPO / "benchmarks" / "results" / f"scaling_{args.task}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -114,10 +161,21 @@ def main() -> None:
         sys.exit("--agents, --timesteps, --evals and --eval-episodes must be positive")
 
     batch = SHAPE["num_envs"] * SHAPE["rollout_length"]
-    result = {"machine": machine(), "shape": {**SHAPE, "num_layers": args.num_layers, "hidden_size": args.hidden_size,
-                                              "activation": "silu"},
-              "args": vars(args), "rows": []}
-    print(f"devices: {result['machine']['devices']} (jax {jax.__version__}, jaxlib {jaxlib.__version__})", flush=True)
+    result = {
+        "machine": machine(),
+        "shape": {
+            **SHAPE,
+            "num_layers": args.num_layers,
+            "hidden_size": args.hidden_size,
+            "activation": "silu",
+        },
+        "args": vars(args),
+        "rows": [],
+    }
+    print(
+        f"devices: {result['machine']['devices']} (jax {jax.__version__}, jaxlib {jaxlib.__version__})",
+        flush=True,
+    )
     timesteps, prev = args.timesteps, None
     for agents in args.agents:
         if args.row_seconds is not None and prev is not None:
@@ -125,10 +183,15 @@ def main() -> None:
             timesteps = max(batch, min(args.timesteps, budget // batch * batch))
         row = measure(args.task, static_config(args, timesteps), agents)
         result["rows"].append(row)
-        out.write_text(json.dumps(result, indent=2) + "\n")  # after every row: a stopped run keeps its rows
-        print(f"{args.task}: {agents} agents x {row['timesteps_per_agent']:,} steps: compile {row['compile_seconds']:.1f} s, "
-              f"train {row['train_seconds']:.1f} s, eval {row['eval_seconds']:.1f} s, "
-              f"{row['steps_per_second']:,} env steps/s", flush=True)
+        out.write_text(
+            json.dumps(result, indent=2) + "\n"
+        )  # after every row: a stopped run keeps its rows
+        print(
+            f"{args.task}: {agents} agents x {row['timesteps_per_agent']:,} steps: compile {row['compile_seconds']:.1f} s, "
+            f"train {row['train_seconds']:.1f} s, eval {row['eval_seconds']:.1f} s, "
+            f"{row['steps_per_second']:,} env steps/s",
+            flush=True,
+        )
         prev = row
     print()
     print(table(result["rows"]))

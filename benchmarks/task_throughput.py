@@ -15,12 +15,14 @@ import json
 import os
 
 from studies.tasks import TASKS
-from sweeper.execution import runner
 from sweeper.config import resolve
+from sweeper.execution import runner
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--tasks", nargs="+", default=list(TASKS))
     p.add_argument("--iterations", type=int, default=8)
     p.add_argument("--ceiling", default="benchmarks/results/env_throughput.json")
@@ -33,11 +35,15 @@ def main() -> None:
         steps = args.iterations * probe.values["num_envs"] * probe.values["rollout_length"]
         cfg = resolve(task, "baseline", "smoke", {}, steps)
         res = runner.train([cfg] * 4, [0, 1, 2, 3])
-        results[task] = {"train_steps_per_second": round(res.steps_per_second), "compile_seconds": round(res.compile_seconds, 1),
-                         "raw_env_steps_per_second": round(ceiling[task]) if task in ceiling else None,
-                         "network": f"{cfg.values['num_layers']}x{cfg.values['hidden_size']}",
-                         "num_envs": cfg.values["num_envs"], "rollout_length": cfg.values["rollout_length"],
-                         "num_epochs": cfg.values["num_epochs"]}
+        results[task] = {
+            "train_steps_per_second": round(res.steps_per_second),
+            "compile_seconds": round(res.compile_seconds, 1),
+            "raw_env_steps_per_second": round(ceiling[task]) if task in ceiling else None,
+            "network": f"{cfg.values['num_layers']}x{cfg.values['hidden_size']}",
+            "num_envs": cfg.values["num_envs"],
+            "rollout_length": cfg.values["rollout_length"],
+            "num_epochs": cfg.values["num_epochs"],
+        }
         print(task, results[task], flush=True)
         with open(args.out, "w") as f:
             json.dump(results, f, indent=2)
@@ -45,7 +51,9 @@ def main() -> None:
     print("|---|---|---:|---:|---:|")
     for task, r in results.items():
         raw = f"{r['raw_env_steps_per_second']:,}" if r["raw_env_steps_per_second"] else "-"
-        print(f"| {task} | MLP {r['network']} | {r['train_steps_per_second']:,} | {raw} | {r['compile_seconds']} |")
+        print(
+            f"| {task} | MLP {r['network']} | {r['train_steps_per_second']:,} | {raw} | {r['compile_seconds']} |"
+        )
 
 
 if __name__ == "__main__":

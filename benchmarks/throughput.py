@@ -34,25 +34,46 @@ def measure(task: str, static: StaticConfig, n_configs: int, seeds: int) -> dict
     agent_seeds = list(range(len(rows)))
     result = train_batch(task, static, rows, agent_seeds)
     return {
-        "task": task, "agents": len(rows), "timesteps_per_agent": result.total_timesteps,
-        "evals": static.evals, "steps_per_second": round(result.steps_per_second),
-        "compile_seconds": round(result.compile_seconds, 1), "train_seconds": round(result.train_seconds, 1),
+        "task": task,
+        "agents": len(rows),
+        "timesteps_per_agent": result.total_timesteps,
+        "evals": static.evals,
+        "steps_per_second": round(result.steps_per_second),
+        "compile_seconds": round(result.compile_seconds, 1),
+        "train_seconds": round(result.train_seconds, 1),
     }
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--timesteps", type=int, default=64 * 64 * 8, help="transitions per agent")
     p.add_argument("--out", default="benchmarks/results/throughput.json")
     args = p.parse_args()
     t = tasks.get("breakout")
-    base = dict(num_envs=64, rollout_length=64, num_epochs=4, num_minibatches=8, total_timesteps=args.timesteps,
-                eval_episodes=8, final_eval_episodes=8, num_layers=t.num_layers, hidden_size=t.hidden_size)
+    base = dict(
+        num_envs=64,
+        rollout_length=64,
+        num_epochs=4,
+        num_minibatches=8,
+        total_timesteps=args.timesteps,
+        eval_episodes=8,
+        final_eval_episodes=8,
+        num_layers=t.num_layers,
+        hidden_size=t.hidden_size,
+    )
     results = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "backend": jax.default_backend(),
-                    "devices": [str(d) for d in jax.devices()]},
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "backend": jax.default_backend(),
+            "devices": [str(d) for d in jax.devices()],
+        },
         "4 seeds": measure("breakout", StaticConfig(num_evals=2, **base), 1, 4),
-        "160 agents (40 configs x 4 seeds)": measure("breakout", StaticConfig(num_evals=2, **base), 40, 4),
+        "160 agents (40 configs x 4 seeds)": measure(
+            "breakout", StaticConfig(num_evals=2, **base), 40, 4
+        ),
         "4 seeds, 1 segment": measure("breakout", StaticConfig(num_evals=1, **base), 1, 4),
         "4 seeds, 8 segments": measure("breakout", StaticConfig(num_evals=8, **base), 1, 4),
     }
@@ -63,7 +84,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, r in results.items():
         if name != "machine":
-            print(f"| {name} | {r['agents']} | {r['timesteps_per_agent']:,} | {r['evals']} | {r['steps_per_second']:,} | {r['compile_seconds']} |")
+            print(
+                f"| {name} | {r['agents']} | {r['timesteps_per_agent']:,} | {r['evals']} | {r['steps_per_second']:,} | {r['compile_seconds']} |"
+            )
 
 
 if __name__ == "__main__":

@@ -35,9 +35,22 @@ def run(task: str, trials: int, variant: str, preset: str = "smoke") -> dict:
     workers, _, devices = variant_only.removesuffix("+prefetch").partition("@")
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{tmp}/sweeps.db"
-        cmd = [str(REPO / ".venv" / "bin" / "sweeper"), "baseline", "--task", task, "--preset", preset, "--trials",
-               str(trials), "--workers", workers, "--prefetch" if prefetch else "--no-prefetch", "--storage", url,
-               "--quiet"]
+        cmd = [
+            str(REPO / ".venv" / "bin" / "sweeper"),
+            "baseline",
+            "--task",
+            task,
+            "--preset",
+            preset,
+            "--trials",
+            str(trials),
+            "--workers",
+            workers,
+            "--prefetch" if prefetch else "--no-prefetch",
+            "--storage",
+            url,
+            "--quiet",
+        ]
         env = dict(os.environ, SWEEPER_COMPILE_CACHE="off")
         if devices:
             env["SWEEPER_XLA_CPU_DEVICES"] = devices
@@ -48,17 +61,27 @@ def run(task: str, trials: int, variant: str, preset: str = "smoke") -> dict:
         wall = time.perf_counter() - start
         if out.returncode != 0:
             sys.exit(f"{' '.join(cmd)} failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
-    return {"variant": variant, "workers": int(workers), "prefetch": prefetch, "xla_cpu_devices": devices or "auto",
-            "compile_level": level or os.environ.get("SWEEPER_COMPILE_LEVEL", "auto"),
-            "wall_seconds": round(wall, 1), "command": " ".join(cmd[1:-3] + ["--quiet"])}
+    return {
+        "variant": variant,
+        "workers": int(workers),
+        "prefetch": prefetch,
+        "xla_cpu_devices": devices or "auto",
+        "compile_level": level or os.environ.get("SWEEPER_COMPILE_LEVEL", "auto"),
+        "wall_seconds": round(wall, 1),
+        "command": " ".join(cmd[1:-3] + ["--quiet"]),
+    }
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--task", default="breakout")
     p.add_argument("--trials", type=int, default=8)
     p.add_argument("--preset", default="smoke", help="budget preset of every trial")
-    p.add_argument("--workers", nargs="+", default=["1", "2"], help="variants: K[@D][+prefetch][:LEVEL]")
+    p.add_argument(
+        "--workers", nargs="+", default=["1", "2"], help="variants: K[@D][+prefetch][:LEVEL]"
+    )
     p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "workers.json"))
     args = p.parse_args()
     rows = []
@@ -67,8 +90,13 @@ def main() -> None:
         row["speedup"] = round(rows[0]["wall_seconds"] / row["wall_seconds"], 2) if rows else 1.0
         rows.append(row)
         print(f"--workers {k}: {row['wall_seconds']:.1f} s ({row['speedup']:.2f}x)", flush=True)
-        result = {"task": args.task, "trials": args.trials, "preset": args.preset,
-                  "cpu_cores": len(os.sched_getaffinity(0)), "runs": rows}
+        result = {
+            "task": args.task,
+            "trials": args.trials,
+            "preset": args.preset,
+            "cpu_cores": len(os.sched_getaffinity(0)),
+            "runs": rows,
+        }
         Path(args.out).write_text(json.dumps(result, indent=2) + "\n")  # after every run
 
 

@@ -43,7 +43,9 @@ class server_epoch(FunctionElement[float]):
 
 @compiles(server_epoch, "postgresql")
 def _pg_epoch(element: server_epoch, compiler: Any, **kw: Any) -> str:
-    return "EXTRACT(EPOCH FROM clock_timestamp())"  # the wall clock now, not the transaction's start
+    return (
+        "EXTRACT(EPOCH FROM clock_timestamp())"  # the wall clock now, not the transaction's start
+    )
 
 
 @compiles(server_epoch, "sqlite")
@@ -111,7 +113,13 @@ class LeaseStore:
 
     def now(self) -> float:
         """The database server's clock (seconds since the epoch)."""
-        return float(self._run("read the server clock", lambda s: s.execute(select(server_epoch())).scalar_one(), False))
+        return float(
+            self._run(
+                "read the server clock",
+                lambda s: s.execute(select(server_epoch())).scalar_one(),
+                False,
+            )
+        )
 
     @contextlib.contextmanager
     def study_lock(self, study_name: str) -> Iterator[None]:
@@ -161,7 +169,9 @@ class LeaseStore:
             if conn is not None:
                 with contextlib.suppress(SQLAlchemyError):
                     conn.close()
-            raise StorageError(f"could not lock {what} in {self.label}: {describe_error(exc)}") from None
+            raise StorageError(
+                f"could not lock {what} in {self.label}: {describe_error(exc)}"
+            ) from None
         try:
             yield
         finally:
@@ -178,19 +188,36 @@ class LeaseStore:
 
         def fn(s: Session) -> None:
             now = s.execute(select(server_epoch())).scalar_one()
-            s.execute(insert(Worker).values(id=worker_id, host=host, pid=pid, started=started, command=command[:500],
-                                            created_at=now, heartbeat=now, stopped=False))
+            s.execute(
+                insert(Worker).values(
+                    id=worker_id,
+                    host=host,
+                    pid=pid,
+                    started=started,
+                    command=command[:500],
+                    created_at=now,
+                    heartbeat=now,
+                    stopped=False,
+                )
+            )
 
         self._run("register a worker", fn)
         return worker_id
 
     def heartbeat(self, worker_id: str) -> None:
-        self._run("write a heartbeat", lambda s: s.execute(
-            update(Worker).where(Worker.id == worker_id).values(heartbeat=server_epoch())))
+        self._run(
+            "write a heartbeat",
+            lambda s: s.execute(
+                update(Worker).where(Worker.id == worker_id).values(heartbeat=server_epoch())
+            ),
+        )
 
     def stop(self, worker_id: str) -> None:
         """Mark a worker stopped (its running leases, if any are left, are free to reclaim)."""
-        self._run("stop a worker", lambda s: s.execute(update(Worker).where(Worker.id == worker_id).values(stopped=True)))
+        self._run(
+            "stop a worker",
+            lambda s: s.execute(update(Worker).where(Worker.id == worker_id).values(stopped=True)),
+        )
 
     def workers(self, ids: Iterable[str]) -> dict[str, WorkerRow]:
         wanted = sorted(set(ids))
@@ -199,7 +226,9 @@ class LeaseStore:
             out = {}
             for chunk in chunks(wanted):
                 for r in s.execute(select(Worker).where(Worker.id.in_(chunk))).scalars():
-                    out[r.id] = WorkerRow(r.id, r.host, r.pid, r.started, r.command, r.heartbeat, r.stopped)
+                    out[r.id] = WorkerRow(
+                        r.id, r.host, r.pid, r.started, r.command, r.heartbeat, r.stopped
+                    )
             return out
 
         return self._run("read workers", fn, False)
@@ -210,8 +239,15 @@ class LeaseStore:
         _check_kind(kind)
 
         def fn(s: Session) -> list[LeaseRow]:
-            stmt = select(Lease).where(Lease.study_name == study_name, Lease.kind == kind).order_by(Lease.item)
-            return [LeaseRow(r.study_name, r.kind, r.item, r.owner, r.state, r.trial_number) for r in s.execute(stmt).scalars()]
+            stmt = (
+                select(Lease)
+                .where(Lease.study_name == study_name, Lease.kind == kind)
+                .order_by(Lease.item)
+            )
+            return [
+                LeaseRow(r.study_name, r.kind, r.item, r.owner, r.state, r.trial_number)
+                for r in s.execute(stmt).scalars()
+            ]
 
         return self._run("read leases", fn, False)
 
@@ -219,18 +255,30 @@ class LeaseStore:
         """Who did the finished work: ``(study_name, kind, host, done leases)`` per study, kind and
         host of the owning worker; host is None where the owner is no recorded worker (work adopted
         from an older version or an import)."""
+
         def fn(s: Session) -> list[tuple[str, str, str | None, int]]:
-            stmt = (select(Lease.study_name, Lease.kind, Worker.host, func.count())
-                    .select_from(Lease).outerjoin(Worker, Worker.id == Lease.owner)
-                    .where(Lease.state == "done")
-                    .group_by(Lease.study_name, Lease.kind, Worker.host))
-            return sorted(((r[0], r[1], r[2], int(r[3])) for r in s.execute(stmt)),
-                          key=lambda r: (r[0], r[1], r[2] or ""))
+            stmt = (
+                select(Lease.study_name, Lease.kind, Worker.host, func.count())
+                .select_from(Lease)
+                .outerjoin(Worker, Worker.id == Lease.owner)
+                .where(Lease.state == "done")
+                .group_by(Lease.study_name, Lease.kind, Worker.host)
+            )
+            return sorted(
+                ((r[0], r[1], r[2], int(r[3])) for r in s.execute(stmt)),
+                key=lambda r: (r[0], r[1], r[2] or ""),
+            )
 
         return self._run("read who did the work", fn, False)
 
-    def claim(self, study_name: str, kind: str, items: Sequence[int], owner: str,
-              trial_numbers: Mapping[int, int] | None = None) -> list[int]:
+    def claim(
+        self,
+        study_name: str,
+        kind: str,
+        items: Sequence[int],
+        owner: str,
+        trial_numbers: Mapping[int, int] | None = None,
+    ) -> list[int]:
         """Claim ``items`` for ``owner``; returns those it got (others hold the rest), in order.
         ``trial_numbers``: item -> the trial it is, where known already (else ``set_trial_numbers``).
 
@@ -246,9 +294,17 @@ class LeaseStore:
             for item in items:
                 try:
                     with s.begin_nested():
-                        s.execute(insert(Lease).values(study_name=study_name, kind=kind, item=int(item), owner=owner,
-                                                       state="running", claimed_at=now,
-                                                       trial_number=numbers.get(int(item))))
+                        s.execute(
+                            insert(Lease).values(
+                                study_name=study_name,
+                                kind=kind,
+                                item=int(item),
+                                owner=owner,
+                                state="running",
+                                claimed_at=now,
+                                trial_number=numbers.get(int(item)),
+                            )
+                        )
                     got.append(int(item))
                 except IntegrityError:
                     pass
@@ -256,18 +312,29 @@ class LeaseStore:
 
         return self._run("claim work", fn)
 
-    def set_trial_number(self, study_name: str, kind: str, item: int, owner: str, number: int) -> None:
+    def set_trial_number(
+        self, study_name: str, kind: str, item: int, owner: str, number: int
+    ) -> None:
         self.set_trial_numbers(study_name, kind, {item: number}, owner)
 
-    def set_trial_numbers(self, study_name: str, kind: str, numbers: Mapping[int, int], owner: str) -> None:
+    def set_trial_numbers(
+        self, study_name: str, kind: str, numbers: Mapping[int, int], owner: str
+    ) -> None:
         """Record the trial of each of ``owner``'s leases ``numbers`` (item -> trial number), in one transaction."""
         _check_kind(kind)
 
         def fn(s: Session) -> None:
             for item, number in numbers.items():
-                s.execute(update(Lease).where(Lease.study_name == study_name, Lease.kind == kind,
-                                              Lease.item == int(item), Lease.owner == owner)
-                          .values(trial_number=int(number)))
+                s.execute(
+                    update(Lease)
+                    .where(
+                        Lease.study_name == study_name,
+                        Lease.kind == kind,
+                        Lease.item == int(item),
+                        Lease.owner == owner,
+                    )
+                    .values(trial_number=int(number))
+                )
 
         self._run("record leases' trials", fn)
 
@@ -281,8 +348,17 @@ class LeaseStore:
             for item, number in sorted(items.items()):
                 try:
                     with s.begin_nested():
-                        s.execute(insert(Lease).values(study_name=study_name, kind=kind, item=int(item), owner="adopted",
-                                                       state="done", trial_number=number, claimed_at=now))
+                        s.execute(
+                            insert(Lease).values(
+                                study_name=study_name,
+                                kind=kind,
+                                item=int(item),
+                                owner="adopted",
+                                state="done",
+                                trial_number=number,
+                                claimed_at=now,
+                            )
+                        )
                     added += 1
                 except IntegrityError:
                     pass
@@ -299,8 +375,11 @@ class LeaseStore:
 
         Concurrent reclaimers of the same owner each get the leases they deleted, never the same one.
         """
-        mine = [(r.study_name, r.kind, r.item) for r in self.leases(study_name, kind)
-                if r.owner == owner and r.state == "running"]
+        mine = [
+            (r.study_name, r.kind, r.item)
+            for r in self.leases(study_name, kind)
+            if r.owner == owner and r.state == "running"
+        ]
         return self._delete_running(mine, owner, "reclaim leases")
 
     def transfer(self, keys: Sequence[LeaseKey], old_owner: str, new_owner: str) -> bool:
@@ -308,15 +387,23 @@ class LeaseStore:
         (False) when any is no longer ``old_owner``'s."""
         try:
             with self._write.begin() as s:
-                moved = sum(s.execute(update(Lease).where(_key(k), Lease.owner == old_owner, Lease.state == "running")
-                                      .values(owner=new_owner)).rowcount for k in keys)
+                moved = sum(
+                    s.execute(
+                        update(Lease)
+                        .where(_key(k), Lease.owner == old_owner, Lease.state == "running")
+                        .values(owner=new_owner)
+                    ).rowcount
+                    for k in keys
+                )
                 if moved != len(set(keys)):
                     raise _NotYours()
             return True
         except _NotYours:
             return False
         except SQLAlchemyError as exc:
-            raise StorageError(f"could not take over leases in {self.label}: {describe_error(exc)}") from None
+            raise StorageError(
+                f"could not take over leases in {self.label}: {describe_error(exc)}"
+            ) from None
 
     def _delete_running(self, keys: Sequence[LeaseKey], owner: str, what: str) -> list[LeaseRow]:
         def fn(s: Session) -> list[LeaseRow]:
@@ -325,7 +412,16 @@ class LeaseStore:
                 cond = (_key(k), Lease.owner == owner, Lease.state == "running")
                 row = s.execute(select(Lease).where(*cond).with_for_update()).scalar_one_or_none()
                 if row is not None and s.execute(delete(Lease).where(*cond)).rowcount:
-                    freed.append(LeaseRow(row.study_name, row.kind, row.item, row.owner, row.state, row.trial_number))
+                    freed.append(
+                        LeaseRow(
+                            row.study_name,
+                            row.kind,
+                            row.item,
+                            row.owner,
+                            row.state,
+                            row.trial_number,
+                        )
+                    )
             return freed
 
         return self._run(what, fn)
@@ -338,13 +434,24 @@ class LeaseStore:
         database refuses the write (then nothing is written either).
         """
         wanted = sorted(set(keys))
-        now = dt.datetime.now(dt.timezone.utc)
+        now = dt.datetime.now(dt.UTC)
         try:
             with self._write.begin() as s:
-                changed = sum(s.execute(update(Lease).where(
-                    Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item.in_(part),
-                    Lease.owner == owner, Lease.state == "running").values(state="done")).rowcount
-                    for (study_name, kind), items in _by_study(wanted).items() for part in chunks(items))
+                changed = sum(
+                    s.execute(
+                        update(Lease)
+                        .where(
+                            Lease.study_name == study_name,
+                            Lease.kind == _check_kind(kind),
+                            Lease.item.in_(part),
+                            Lease.owner == owner,
+                            Lease.state == "running",
+                        )
+                        .values(state="done")
+                    ).rowcount
+                    for (study_name, kind), items in _by_study(wanted).items()
+                    for part in chunks(items)
+                )
                 if changed != len(wanted):
                     raise _NotYours()
                 insert_runs(s, [r.row(now) for r in records], [r.evaluations for r in records])
@@ -367,7 +474,9 @@ def _by_study(keys: Sequence[LeaseKey]) -> dict[tuple[str, str], list[int]]:
 
 def _key(key: LeaseKey) -> Any:
     study_name, kind, item = key
-    return and_(Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item == int(item))
+    return and_(
+        Lease.study_name == study_name, Lease.kind == _check_kind(kind), Lease.item == int(item)
+    )
 
 
 class _NotYours(Exception):

@@ -18,10 +18,10 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     CheckConstraint,
     DateTime,
-    BigInteger,
     Dialect,
     Float,
     ForeignKey,
@@ -94,15 +94,17 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
         if value is None:
             return None
         if value.tzinfo is not None:
-            value = value.astimezone(dt.timezone.utc).replace(tzinfo=None)
+            value = value.astimezone(dt.UTC).replace(tzinfo=None)
         return value
 
-    def process_result_value(self, value: dt.datetime | None, dialect: Dialect) -> dt.datetime | None:
+    def process_result_value(
+        self, value: dt.datetime | None, dialect: Dialect
+    ) -> dt.datetime | None:
         if value is None:
             return None
         if value.tzinfo is None:
-            return value.replace(tzinfo=dt.timezone.utc)
-        return value.astimezone(dt.timezone.utc)
+            return value.replace(tzinfo=dt.UTC)
+        return value.astimezone(dt.UTC)
 
 
 class Base(DeclarativeBase):
@@ -121,8 +123,14 @@ class Run(Base):
         Index("ix_runs_study_trial", "study_name", "trial_number"),
         # exactly once: one row per (trial, seed) of a sweep, one per seed of a study's finals
         Index("uq_runs_trial_seed", "study_name", "trial_number", "seed", unique=True),
-        Index("uq_runs_final_seed", "study_name", "seed", unique=True,
-              sqlite_where=text("phase = 'final'"), postgresql_where=text("phase = 'final'")),
+        Index(
+            "uq_runs_final_seed",
+            "study_name",
+            "seed",
+            unique=True,
+            sqlite_where=text("phase = 'final'"),
+            postgresql_where=text("phase = 'final'"),
+        ),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -155,7 +163,10 @@ class Evaluation(Base):
     __tablename__ = EVALUATIONS_TABLE
 
     run_id: Mapped[int] = mapped_column(
-        Integer, ForeignKey(f"{RUNS_TABLE}.id", ondelete="CASCADE"), primary_key=True, autoincrement=False
+        Integer,
+        ForeignKey(f"{RUNS_TABLE}.id", ondelete="CASCADE"),
+        primary_key=True,
+        autoincrement=False,
     )
     step: Mapped[int] = mapped_column(BigInteger, primary_key=True, autoincrement=False)
     mean_return: Mapped[float | None] = mapped_column(Float, nullable=True)
@@ -217,4 +228,10 @@ class Lease(Base):
     claimed_at: Mapped[float] = mapped_column(Float, nullable=False)
 
 
-RESULTS_TABLES: tuple[str, ...] = (RUNS_TABLE, EVALUATIONS_TABLE, SCHEMA_META_TABLE, WORKERS_TABLE, LEASES_TABLE)
+RESULTS_TABLES: tuple[str, ...] = (
+    RUNS_TABLE,
+    EVALUATIONS_TABLE,
+    SCHEMA_META_TABLE,
+    WORKERS_TABLE,
+    LEASES_TABLE,
+)

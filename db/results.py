@@ -84,7 +84,9 @@ def _as_float(name: str, value: Any) -> float:
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     if value not in allowed:
-        raise ValueError(f"RunRecord.{name}={value!r} is not allowed; allowed: {', '.join(allowed)}")
+        raise ValueError(
+            f"RunRecord.{name}={value!r} is not allowed; allowed: {', '.join(allowed)}"
+        )
     return value
 
 
@@ -125,7 +127,9 @@ class RunRecord:
                 raise ValueError(f"RunRecord.{name}={value!r} must be a non-empty string")
         if self.study_name is not None and not isinstance(self.study_name, str):
             raise ValueError(f"RunRecord.study_name={self.study_name!r} must be a string or None")
-        _choice("method", self.method, run_methods())  # the registry's and the co-optimised variants
+        _choice(
+            "method", self.method, run_methods()
+        )  # the registry's and the co-optimised variants
         _choice("phase", self.phase, PHASES)
         _choice("status", self.status, STATUSES)
         if self.trial_number is not None:
@@ -138,7 +142,9 @@ class RunRecord:
             set_(self, "final_return", _as_float("final_return", self.final_return))
         set_(self, "wall_seconds", _as_float("wall_seconds", self.wall_seconds))
         if not isinstance(self.hyperparameters, Mapping):
-            raise ValueError(f"RunRecord.hyperparameters must be a mapping, not {type(self.hyperparameters).__name__}")
+            raise ValueError(
+                f"RunRecord.hyperparameters must be a mapping, not {type(self.hyperparameters).__name__}"
+            )
         bad_keys = [k for k in self.hyperparameters if not isinstance(k, str)]
         if bad_keys:
             raise ValueError(f"RunRecord.hyperparameters keys must be strings, not {bad_keys!r}")
@@ -149,18 +155,24 @@ class RunRecord:
         set_(self, "hyperparameters", hparams)
         if self.created_at is not None:
             if not isinstance(self.created_at, dt.datetime) or self.created_at.tzinfo is None:
-                raise ValueError(f"RunRecord.created_at={self.created_at!r} must be a timezone-aware datetime")
-            set_(self, "created_at", self.created_at.astimezone(dt.timezone.utc))
+                raise ValueError(
+                    f"RunRecord.created_at={self.created_at!r} must be a timezone-aware datetime"
+                )
+            set_(self, "created_at", self.created_at.astimezone(dt.UTC))
         evals = []
         for item in self.evaluations:
             try:
                 step, mean = item
             except (TypeError, ValueError):
-                raise ValueError(f"RunRecord.evaluations item {item!r} is not a (step, mean_return) pair") from None
+                raise ValueError(
+                    f"RunRecord.evaluations item {item!r} is not a (step, mean_return) pair"
+                ) from None
             step = _as_int("evaluations step", step)
             if step < 0:
                 raise ValueError(f"RunRecord.evaluations step {step} is negative")
-            evals.append((step, None if mean is None else _as_float("evaluations mean_return", mean)))
+            evals.append(
+                (step, None if mean is None else _as_float("evaluations mean_return", mean))
+            )
         steps = [s for s, _ in evals]
         if len(set(steps)) != len(steps):
             raise ValueError(f"RunRecord.evaluations has duplicate steps: {steps}")
@@ -197,7 +209,9 @@ def insert_runs(
     """
     if not rows:
         return []
-    result = session.execute(insert(Run).returning(Run.id, sort_by_parameter_order=True), list(rows))
+    result = session.execute(
+        insert(Run).returning(Run.id, sort_by_parameter_order=True), list(rows)
+    )
     ids = list(result.scalars())
     eval_rows = [
         {"run_id": run_id, "step": int(step), "mean_return": finite_or_none(mean)}
@@ -247,12 +261,19 @@ class ResultsDB:
                 columns = run_columns(conn)
         except SQLAlchemyError as exc:
             engine.dispose()
-            raise StorageError(f"cannot read {engine_label(engine)}: {describe_error(exc)}") from None
+            raise StorageError(
+                f"cannot read {engine_label(engine)}: {describe_error(exc)}"
+            ) from None
         except BaseException:
             engine.dispose()
             raise
-        return cls(resolved, engine, sessionmaker(engine, expire_on_commit=False), columns,
-                   sessionmaker(writing(engine), expire_on_commit=False))
+        return cls(
+            resolved,
+            engine,
+            sessionmaker(engine, expire_on_commit=False),
+            columns,
+            sessionmaker(writing(engine), expire_on_commit=False),
+        )
 
     def close(self) -> None:
         self._engine.dispose()
@@ -294,10 +315,12 @@ class ResultsDB:
                 raise TypeError(f"records[{i}] is a {type(rec).__name__}, not a RunRecord")
         if not records:
             return []
-        now = dt.datetime.now(dt.timezone.utc)
+        now = dt.datetime.now(dt.UTC)
         try:
             with self._write_sessions.begin() as session:
-                return insert_runs(session, [r.row(now) for r in records], [r.evaluations for r in records])
+                return insert_runs(
+                    session, [r.row(now) for r in records], [r.evaluations for r in records]
+                )
         except SQLAlchemyError as exc:
             raise StorageError(
                 f"could not write {len(records)} runs to {self.label} (nothing written): {describe_error(exc)}"
@@ -315,18 +338,24 @@ class ResultsDB:
         try:
             with self._write_sessions.begin() as session:
                 for chunk in chunks(numbers):
-                    ids = select(Run.id).where(Run.study_name == study_name, Run.trial_number.in_(chunk))
+                    ids = select(Run.id).where(
+                        Run.study_name == study_name, Run.trial_number.in_(chunk)
+                    )
                     session.execute(
                         delete(Evaluation).where(Evaluation.run_id.in_(ids)),
                         execution_options={"synchronize_session": False},
                     )
                     result = session.execute(
-                        delete(Run).where(Run.study_name == study_name, Run.trial_number.in_(chunk)),
+                        delete(Run).where(
+                            Run.study_name == study_name, Run.trial_number.in_(chunk)
+                        ),
                         execution_options={"synchronize_session": False},
                     )
                     deleted += result.rowcount
         except SQLAlchemyError as exc:
-            raise StorageError(f"could not delete runs from {self.label}: {describe_error(exc)}") from None
+            raise StorageError(
+                f"could not delete runs from {self.label}: {describe_error(exc)}"
+            ) from None
         return deleted
 
     def set_meta(self, key: str, value: str) -> None:
@@ -342,7 +371,9 @@ class ResultsDB:
     def meta(self, key: str) -> str | None:
         from db.models import SchemaMeta
 
-        return self._read(lambda s: s.execute(select(SchemaMeta.value).where(SchemaMeta.key == key[:64])).scalar())
+        return self._read(
+            lambda s: s.execute(select(SchemaMeta.value).where(SchemaMeta.key == key[:64])).scalar()
+        )
 
     # -- reading ---------------------------------------------------------------------------
 
@@ -370,7 +401,9 @@ class ResultsDB:
         rows = self._read(lambda s: [tuple(r) for r in s.execute(stmt)])
         import pandas as pd  # here, not at the top: a training or sweep process never needs it (0.6 s)
 
-        frame = pd.DataFrame(rows, columns=list(self._run_columns)).reindex(columns=list(RUN_COLUMNS))
+        frame = pd.DataFrame(rows, columns=list(self._run_columns)).reindex(
+            columns=list(RUN_COLUMNS)
+        )
         frame = frame.astype(
             {
                 "id": "int64",
@@ -390,7 +423,9 @@ class ResultsDB:
         cols = [Evaluation.__table__.c[name] for name in EVALUATION_COLUMNS]
         order = (Evaluation.run_id, Evaluation.step)
         if run_ids is None:
-            rows = self._read(lambda s: [tuple(r) for r in s.execute(select(*cols).order_by(*order))])
+            rows = self._read(
+                lambda s: [tuple(r) for r in s.execute(select(*cols).order_by(*order))]
+            )
         else:
             ids = sorted({operator.index(i) for i in run_ids})
 
@@ -408,7 +443,10 @@ class ResultsDB:
         return frame.astype({"run_id": "int64", "step": "int64", "mean_return": "float64"})
 
     def count_runs(
-        self, study_name: str | None = None, trial_number: int | None = None, phase: str | None = None
+        self,
+        study_name: str | None = None,
+        trial_number: int | None = None,
+        phase: str | None = None,
     ) -> int:
         """The number of runs matching the filters (None filters nothing)."""
         stmt = select(func.count()).select_from(Run)
@@ -420,15 +458,20 @@ class ResultsDB:
             stmt = stmt.where(Run.phase == phase)
         return int(self._read(lambda s: s.execute(stmt).scalar_one()))
 
-    def trial_finals(self, study_name: str, trial_numbers: Iterable[int]) -> dict[int, list[float | None]]:
+    def trial_finals(
+        self, study_name: str, trial_numbers: Iterable[int]
+    ) -> dict[int, list[float | None]]:
         """Per trial number of ``study_name``: its rows' final returns (None for NULL), by seed."""
         numbers = sorted({operator.index(t) for t in trial_numbers})
 
         def fetch(s: Session) -> dict[int, list[float | None]]:
             out: dict[int, list[float | None]] = {n: [] for n in numbers}
             for chunk in chunks(numbers):
-                stmt = (select(Run.trial_number, Run.final_return)
-                        .where(Run.study_name == study_name, Run.trial_number.in_(chunk)).order_by(Run.seed))
+                stmt = (
+                    select(Run.trial_number, Run.final_return)
+                    .where(Run.study_name == study_name, Run.trial_number.in_(chunk))
+                    .order_by(Run.seed)
+                )
                 for number, final in s.execute(stmt):
                     out[number].append(final)
             return out
@@ -443,8 +486,14 @@ class ResultsDB:
     def final_configurations(self, study_name: str) -> list[dict[str, Any]]:
         """The distinct hyperparameters (as stored) of the final agents of ``study_name``."""
         stmt = select(Run.hyperparameters).where(Run.study_name == study_name, Run.phase == "final")
-        rows = self._read(lambda s: [json.loads(h) if isinstance(h, str) else h for h in s.execute(stmt).scalars()])
-        return list({canonical_json(h): h for h in rows}.values())  # JSON has no equality in PostgreSQL
+        rows = self._read(
+            lambda s: [
+                json.loads(h) if isinstance(h, str) else h for h in s.execute(stmt).scalars()
+            ]
+        )
+        return list(
+            {canonical_json(h): h for h in rows}.values()
+        )  # JSON has no equality in PostgreSQL
 
     def seeds(self, task: str, phase: str | None = None) -> set[int]:
         """Every seed recorded for ``task`` (in ``phase``, if given)."""

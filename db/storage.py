@@ -11,17 +11,16 @@ connection, e.g. Optuna's own engine on the same file.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
 import sqlite3
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote, unquote_plus
-
-import contextlib
-from collections.abc import Iterator
 
 from sqlalchemy import Engine, create_engine, event, func, inspect, select, text, update
 from sqlalchemy.engine import URL, Connection, make_url
@@ -49,8 +48,10 @@ SQLITE_HEADER = b"SQLite format 3\x00"
 SQLITE_TIMEOUT_S = 60.0
 POSTGRES_CONNECT_TIMEOUT_S = 10
 
-_ALLOWED_TEXT = ("sqlite:///PATH, postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or "
-                 "PGPASSWORD), postgresql+psycopg2://... or a file path")
+_ALLOWED_TEXT = (
+    "sqlite:///PATH, postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or "
+    "PGPASSWORD), postgresql+psycopg2://... or a file path"
+)
 
 
 class StorageError(Exception):
@@ -71,18 +72,31 @@ DatabaseError = SQLAlchemyError
 
 # what drivers say when the server went away or is not taking connections yet (psycopg2 / libpq,
 # SQLite's busy file); SQLSTATE classes 08 (connection exception) and 57P0x (operator intervention)
-_LOST_PHRASES = ("server closed the connection", "terminating connection", "connection refused", "could not connect",
-                 "connection already closed", "connection not open", "eof detected",
-                 "the database system is starting up", "the database system is shutting down",
-                 "the database system is in recovery mode", "could not receive data", "could not send data",
-                 "no connection to the server", "database is locked", "connection reset by peer", "broken pipe",
-                 "connection timed out",
-                 # PostgreSQL restarted after a crash, replaying its log (15: "the database system is not
-                 # yet accepting connections", "consistent recovery state has not been yet reached")
-                 "not yet accepting connections",
-                 # SQLAlchemy's refusal to reuse a connection invalidated by a lost server inside a
-                 # transaction; a retry takes a new one (seen in the chaos run, through Optuna's session)
-                 "can't reconnect until invalid transaction is rolled back")
+_LOST_PHRASES = (
+    "server closed the connection",
+    "terminating connection",
+    "connection refused",
+    "could not connect",
+    "connection already closed",
+    "connection not open",
+    "eof detected",
+    "the database system is starting up",
+    "the database system is shutting down",
+    "the database system is in recovery mode",
+    "could not receive data",
+    "could not send data",
+    "no connection to the server",
+    "database is locked",
+    "connection reset by peer",
+    "broken pipe",
+    "connection timed out",
+    # PostgreSQL restarted after a crash, replaying its log (15: "the database system is not
+    # yet accepting connections", "consistent recovery state has not been yet reached")
+    "not yet accepting connections",
+    # SQLAlchemy's refusal to reuse a connection invalidated by a lost server inside a
+    # transaction; a retry takes a new one (seen in the chaos run, through Optuna's session)
+    "can't reconnect until invalid transaction is rolled back",
+)
 _LOST_SQLSTATES = ("57P01", "57P02", "57P03")
 
 
@@ -98,8 +112,13 @@ def connection_lost(error: BaseException) -> bool:
         code = getattr(getattr(e, "orig", e), "pgcode", None)
         if isinstance(code, str) and (code.startswith("08") or code in _LOST_SQLSTATES):
             return True
-        database_error = isinstance(e, (SQLAlchemyError, StorageError)) or type(e).__name__ == "StorageInternalError"
-        if database_error and any(p in str(e).lower() for p in _LOST_PHRASES):  # (Optuna's wraps the driver's)
+        database_error = (
+            isinstance(e, (SQLAlchemyError, StorageError))
+            or type(e).__name__ == "StorageInternalError"
+        )
+        if database_error and any(
+            p in str(e).lower() for p in _LOST_PHRASES
+        ):  # (Optuna's wraps the driver's)
             return True
         e = e.__cause__ or e.__context__
     return False
@@ -166,7 +185,9 @@ def resolve_url(url: str | None) -> str:
 _LIBPQ_KEYWORD = re.compile(
     r"(?:^|\s)(?:host|hostaddr|port|dbname|user|password|passfile|service|sslmode|sslpassword|sslcert|sslkey|"
     r"sslrootcert|connect_timeout|options|application_name|target_session_attrs|channel_binding|gssencmode|"
-    r"require_auth|client_encoding)\s*=", re.IGNORECASE)
+    r"require_auth|client_encoding)\s*=",
+    re.IGNORECASE,
+)
 
 
 def _refuse_keyword_string(url: str) -> None:
@@ -175,20 +196,25 @@ def _refuse_keyword_string(url: str) -> None:
     if _LIBPQ_KEYWORD.search(url):
         raise StorageError(
             f"{mask_password(url)!r} is a libpq keyword string, not a storage; give a URL such as "
-            "postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or PGPASSWORD) or sqlite:///PATH")
+            "postgresql://USER@HOST/DB (the password in ~/.pgpass, $PGPASSFILE or PGPASSWORD) or sqlite:///PATH"
+        )
 
 
 # ``://user:PASSWORD@host``: the password runs to the last ``@`` before the host, so one with an
 # unescaped ``@`` (which URL parsers split at its first ``@``) is masked whole
-_USERINFO_SECRET = re.compile(r"(?P<head>://[^:/@?#\s]*:)(?P<secret>[^/?#\s]*)(?=@[^@/?#\s]*(?:[/?#\s:]|$))")
+_USERINFO_SECRET = re.compile(
+    r"(?P<head>://[^:/@?#\s]*:)(?P<secret>[^/?#\s]*)(?=@[^@/?#\s]*(?:[/?#\s:]|$))"
+)
 # a query parameter (``?key=value``, ``&key=value``): its value is masked where the key, decoded
 # as SQLAlchemy decodes it (``pass%77ord``, spaces around it), is a password key
 _QUERY_PARAM = re.compile(r"(?P<head>[?&](?P<key>[^=&#?]*)=\s*)(?P<secret>[^&#\s]*)")
 _PASSWORD_KEYS = ("password", "sslpassword")
 # libpq's keyword strings: ``password=VALUE`` (or ``sslpassword``, spaces around ``=``) as a word,
 # the value quoted (``'...'``, backslash escapes) or running to the next unescaped space
-_KEYWORD_SECRET = re.compile(r"(?P<head>(?<![^\s'\"])(?:ssl)?password\s*=\s*)(?P<secret>'(?:\\.|[^'\\])*'?|(?:\\.|\S)*)",
-                             re.IGNORECASE)
+_KEYWORD_SECRET = re.compile(
+    r"(?P<head>(?<![^\s'\"])(?:ssl)?password\s*=\s*)(?P<secret>'(?:\\.|[^'\\])*'?|(?:\\.|\S)*)",
+    re.IGNORECASE,
+)
 _ENV_SECRETS = ("PGPASSWORD",)  # libpq's password variable: its value is masked wherever it appears
 
 
@@ -222,11 +248,14 @@ def parse_url(url: str) -> URL:
         parsed = make_url(url)
     except (ArgumentError, ValueError) as exc:
         why = "its port is not a number" if isinstance(exc, ValueError) else "it does not parse"
-        raise StorageError(f"{mask_password(url)!r} is not a database URL ({why}); allowed: {_ALLOWED_TEXT}") from None
+        raise StorageError(
+            f"{mask_password(url)!r} is not a database URL ({why}); allowed: {_ALLOWED_TEXT}"
+        ) from None
     if parsed.host and "@" in parsed.host:
         raise StorageError(
             f"{mask_password(url)!r}: its password holds an unescaped '@' (the host would be read from "
-            "inside it); percent-encode it as %40, or keep the password in a pgpass file (PGPASSFILE, ~/.pgpass)")
+            "inside it); percent-encode it as %40, or keep the password in a pgpass file (PGPASSFILE, ~/.pgpass)"
+        )
     if parsed.drivername not in ALLOWED_SCHEMES:
         raise StorageError(
             f"unsupported storage URL scheme {parsed.drivername!r} in {display_url(parsed)}; "
@@ -279,7 +308,9 @@ def _make_parent(path: Path) -> None:
             "use a path in a writable directory"
         ) from None
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise StorageError(f"directory {parent} is not writable; use a path in a writable directory")
+        raise StorageError(
+            f"directory {parent} is not writable; use a path in a writable directory"
+        )
 
 
 def check_sqlite_file(path: Path, *, create: bool, readonly: bool = False) -> bool:
@@ -305,7 +336,9 @@ def check_sqlite_file(path: Path, *, create: bool, readonly: bool = False) -> bo
             raise StorageError(f"{path} is not writable; give a writable SQLite file or a new path")
         return True
     if not create:
-        raise StorageError(f"{path} does not exist; give an existing results database (or create it)")
+        raise StorageError(
+            f"{path} does not exist; give an existing results database (or create it)"
+        )
     _make_parent(path)
     return False
 
@@ -329,12 +362,16 @@ def _sqlite_transactions(engine: Engine) -> None:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Connection) -> None:
-        conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(IMMEDIATE) else "BEGIN")
+        conn.exec_driver_sql(
+            "BEGIN IMMEDIATE" if conn.get_execution_options().get(IMMEDIATE) else "BEGIN"
+        )
 
 
 def writing(engine: Engine) -> Engine:
     """``engine`` for write transactions: on SQLite they BEGIN IMMEDIATE (nothing elsewhere)."""
-    return engine.execution_options(**{IMMEDIATE: True}) if engine.dialect.name == "sqlite" else engine
+    return (
+        engine.execution_options(**{IMMEDIATE: True}) if engine.dialect.name == "sqlite" else engine
+    )
 
 
 def create_results_engine(url: str, *, create: bool, readonly: bool = False) -> Engine:
@@ -412,7 +449,9 @@ def has_runs_table(engine: Engine) -> bool:
 
 
 def _check_version(conn: Connection, label: str) -> str | None:
-    value = conn.execute(select(SchemaMeta.value).where(SchemaMeta.key == "schema_version")).scalar()
+    value = conn.execute(
+        select(SchemaMeta.value).where(SchemaMeta.key == "schema_version")
+    ).scalar()
     if value is None:
         return None
     try:
@@ -496,7 +535,9 @@ def prepare_schema(engine: Engine, *, create: bool) -> None:
             # Not connecting (unreachable server, unopenable file) is final; a failed CREATE may
             # be a race with another worker creating the same tables: look again.
             if not connected or attempt == attempts - 1:
-                raise StorageError(f"cannot open results database {label}: {describe_error(exc)}") from None
+                raise StorageError(
+                    f"cannot open results database {label}: {describe_error(exc)}"
+                ) from None
             time.sleep(0.2 * (attempt + 1))
 
 
@@ -521,9 +562,15 @@ def _upgrade(conn: Connection, version: str | None, label: str) -> None:
             "remove the duplicate rows or use a new storage"
         ) from None
     if version is None:
-        conn.execute(SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION))
+        conn.execute(
+            SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION)
+        )
     else:
-        conn.execute(update(SchemaMeta).where(SchemaMeta.key == "schema_version").values(value=SCHEMA_VERSION))
+        conn.execute(
+            update(SchemaMeta)
+            .where(SchemaMeta.key == "schema_version")
+            .values(value=SCHEMA_VERSION)
+        )
 
 
 def _prepare(conn: Connection, label: str, *, create: bool) -> None:
@@ -545,4 +592,6 @@ def _prepare(conn: Connection, label: str, *, create: bool) -> None:
     if had_runs and version != SCHEMA_VERSION:
         _upgrade(conn, version, label)
     elif version is None:
-        conn.execute(SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION))
+        conn.execute(
+            SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION)
+        )

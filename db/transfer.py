@@ -27,7 +27,6 @@ from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
 from urllib.parse import quote
 
 from sqlalchemy import ColumnElement, select, text
@@ -36,7 +35,7 @@ from sqlalchemy.orm import Session
 
 from db.models import EVALUATION_COLUMNS, RUN_COLUMNS, Evaluation, Run
 from db.optuna_rows import StudyCopy, copy_studies
-from db.results import ResultsDB, RunRecord, chunks, canonical_json, insert_runs
+from db.results import ResultsDB, RunRecord, canonical_json, chunks, insert_runs
 from db.storage import (
     SQLITE_TIMEOUT_S,
     StorageError,
@@ -92,7 +91,9 @@ def snapshot(path: str | Path, into: str | Path) -> Path:
     src = Path(path).absolute()
     check_sqlite_file(src, create=False, readonly=True)
     try:
-        source = sqlite3.connect(f"file:{quote(str(src))}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S)
+        source = sqlite3.connect(
+            f"file:{quote(str(src))}?mode=ro", uri=True, timeout=SQLITE_TIMEOUT_S
+        )
         try:
             target = sqlite3.connect(str(into))
             try:
@@ -103,7 +104,9 @@ def snapshot(path: str | Path, into: str | Path) -> Path:
             source.close()
     except sqlite3.Error as exc:
         Path(into).unlink(missing_ok=True)
-        raise StorageError(f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`") from None
+        raise StorageError(
+            f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`"
+        ) from None
     return Path(into)
 
 
@@ -132,7 +135,9 @@ def copy_untouched(path: str | Path, into: str | Path) -> Path:
     except OSError as exc:
         raise StorageError(f"cannot read {src}: {exc.strerror or exc}") from None
     except sqlite3.Error as exc:
-        raise StorageError(f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`") from None
+        raise StorageError(
+            f"{src} cannot be read as an SQLite database ({exc}); give a file made by `sweeper export`"
+        ) from None
     return dst
 
 
@@ -142,7 +147,9 @@ def tables_of(path: str | Path) -> set[str]:
         conn = sqlite3.connect(f"file:{quote(str(Path(path).absolute()))}?mode=ro", uri=True)
         try:
             conn.execute("PRAGMA trusted_schema = OFF")
-            return {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            return {
+                r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            }
         finally:
             conn.close()
     except sqlite3.Error as exc:
@@ -159,8 +166,10 @@ class SourceRun:
 
 def _strict_json(text_value: str) -> Any:
     """json.loads that refuses NaN and infinities (PostgreSQL's JSON has neither)."""
+
     def bad(name: str) -> Any:
         raise ValueError(f"{name} is not JSON")
+
     return json.loads(text_value, parse_constant=bad)
 
 
@@ -181,17 +190,29 @@ def _check_bounds(where: str, row: Mapping[str, Any]) -> None:
     for name in ("total_timesteps", "diverged_step"):
         value = row.get(name)
         if _is_int(value) and value > MAX_TIMESTEPS:
-            raise StorageError(f"{where}: {name} {value} is too large; allowed: 0 to {MAX_TIMESTEPS:,} env steps")
+            raise StorageError(
+                f"{where}: {name} {value} is too large; allowed: 0 to {MAX_TIMESTEPS:,} env steps"
+            )
     steps, diverged = row.get("total_timesteps"), row.get("diverged_step")
     if _is_int(steps) and _is_int(diverged) and diverged > steps:
-        raise StorageError(f"{where}: diverged_step {diverged} is after its total_timesteps {steps}; "
-                           "allowed: a diverged_step of at most total_timesteps")
+        raise StorageError(
+            f"{where}: diverged_step {diverged} is after its total_timesteps {steps}; "
+            "allowed: a diverged_step of at most total_timesteps"
+        )
     seconds = row.get("wall_seconds")
-    if isinstance(seconds, (int, float)) and not isinstance(seconds, bool) and not 0 <= seconds <= MAX_WALL_SECONDS:
-        raise StorageError(f"{where}: wall_seconds {seconds} is out of range; allowed: 0 to {MAX_WALL_SECONDS:,.0f} seconds")
+    if (
+        isinstance(seconds, (int, float))
+        and not isinstance(seconds, bool)
+        and not 0 <= seconds <= MAX_WALL_SECONDS
+    ):
+        raise StorageError(
+            f"{where}: wall_seconds {seconds} is out of range; allowed: 0 to {MAX_WALL_SECONDS:,.0f} seconds"
+        )
 
 
-def _check_values(where: str, row: Mapping[str, Any], hp_text: str, evals: Sequence[tuple[Any, Any]]) -> None:
+def _check_values(
+    where: str, row: Mapping[str, Any], hp_text: str, evals: Sequence[tuple[Any, Any]]
+) -> None:
     """What RunRecord admits but no export writes: negative ids, steps and seconds out of bounds
     (``_check_bounds``), infinite returns, NUL characters."""
     for name in ("trial_number", "seed", "total_timesteps", "diverged_step"):
@@ -201,15 +222,23 @@ def _check_values(where: str, row: Mapping[str, Any], hp_text: str, evals: Seque
     _check_bounds(where, row)
     final = row.get("final_return")
     if isinstance(final, float) and not math.isfinite(final):
-        raise StorageError(f"{where}: final_return {final} is not finite; allowed: a finite number or NULL")
+        raise StorageError(
+            f"{where}: final_return {final} is not finite; allowed: a finite number or NULL"
+        )
     for step, mean in evals:
         if isinstance(step, int) and step < 0:
-            raise StorageError(f"{where}: an evaluation at step {step}; allowed: steps of 0 or more")
+            raise StorageError(
+                f"{where}: an evaluation at step {step}; allowed: steps of 0 or more"
+            )
         if isinstance(mean, float) and math.isinf(mean):
-            raise StorageError(f"{where}: an evaluation return {mean}; allowed: a finite number or NULL")
+            raise StorageError(
+                f"{where}: an evaluation return {mean}; allowed: a finite number or NULL"
+            )
     texts = [hp_text] + [v for v in row.values() if isinstance(v, str)]
     if any("\x00" in t or "\\u0000" in t for t in texts):
-        raise StorageError(f"{where}: a NUL character in its text; allowed: text without NUL (PostgreSQL refuses it)")
+        raise StorageError(
+            f"{where}: a NUL character in its text; allowed: text without NUL (PostgreSQL refuses it)"
+        )
 
 
 def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> list[SourceRun]:
@@ -227,10 +256,20 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> list[So
         prepare_schema(engine, create=False)
         with engine.connect() as conn:
             columns = [c for c in run_columns(conn) if c != "hyperparameters"]
-            raw = conn.execute(text(f"SELECT {', '.join(columns)}, CAST(hyperparameters AS TEXT) AS hp FROM runs")).mappings().all()
+            raw = (
+                conn.execute(
+                    text(
+                        f"SELECT {', '.join(columns)}, CAST(hyperparameters AS TEXT) AS hp FROM runs"
+                    )
+                )
+                .mappings()
+                .all()
+            )
             evals = conn.execute(text("SELECT run_id, step, mean_return FROM evaluations")).all()
     except SQLAlchemyError as exc:
-        raise StorageError(f"{path}: its results tables cannot be read ({describe_error(exc)})") from None
+        raise StorageError(
+            f"{path}: its results tables cannot be read ({describe_error(exc)})"
+        ) from None
     finally:
         engine.dispose()
     by_run: dict[Any, list[tuple[Any, Any]]] = defaultdict(list)
@@ -247,47 +286,78 @@ def validate_source(path: str | Path, task_suites: Mapping[str, str]) -> list[So
         except ValueError:
             hp = None
         if not isinstance(hp, dict):
-            raise StorageError(f"{where}: hyperparameters are not a JSON object; allowed: a file made by `sweeper export`")
+            raise StorageError(
+                f"{where}: hyperparameters are not a JSON object; allowed: a file made by `sweeper export`"
+            )
         task, suite = row["task"], row["suite"]
         if task not in task_suites:
-            raise StorageError(f"{where}: unknown task {str(task)[:40]!r}; allowed: {', '.join(task_suites)}")
+            raise StorageError(
+                f"{where}: unknown task {str(task)[:40]!r}; allowed: {', '.join(task_suites)}"
+            )
         if suite != task_suites[task]:
-            raise StorageError(f"{where}: suite {str(suite)[:40]!r} is not task {task}'s; allowed: {task_suites[task]!r}")
+            raise StorageError(
+                f"{where}: suite {str(suite)[:40]!r} is not task {task}'s; allowed: {task_suites[task]!r}"
+            )
         created = row["created_at"]
         if not isinstance(created, (str, dt.datetime)):
             raise StorageError(f"{where}: created_at {created!r} is not a timestamp")
         _check_values(where, row, row["hp"], by_run.get(rid, ()))
         try:
-            stamp = created if isinstance(created, dt.datetime) else dt.datetime.fromisoformat(str(created))
+            stamp = (
+                created
+                if isinstance(created, dt.datetime)
+                else dt.datetime.fromisoformat(str(created))
+            )
             record = RunRecord(
-                study_name=row["study_name"], trial_number=row["trial_number"], task=task, suite=suite,
-                method=row["method"], phase=row["phase"], seed=row["seed"], hyperparameters=hp,
-                total_timesteps=row["total_timesteps"], final_return=row["final_return"], status=row["status"],
-                wall_seconds=row["wall_seconds"], created_at=stamp.replace(tzinfo=stamp.tzinfo or dt.timezone.utc),
-                evaluations=tuple(by_run.get(rid, ())), diverged_step=row.get("diverged_step"),
+                study_name=row["study_name"],
+                trial_number=row["trial_number"],
+                task=task,
+                suite=suite,
+                method=row["method"],
+                phase=row["phase"],
+                seed=row["seed"],
+                hyperparameters=hp,
+                total_timesteps=row["total_timesteps"],
+                final_return=row["final_return"],
+                status=row["status"],
+                wall_seconds=row["wall_seconds"],
+                created_at=stamp.replace(tzinfo=stamp.tzinfo or dt.UTC),
+                evaluations=tuple(by_run.get(rid, ())),
+                diverged_step=row.get("diverged_step"),
             )
         except (ValueError, TypeError) as exc:
             raise StorageError(f"{where}: {one_line(exc, 200)}") from None
         if not isinstance(rid, int):
             raise StorageError(f"{where}: its id is not an integer")
         if record.study_name is not None:
-            slot = (record.study_name, "final", record.seed) if record.phase == "final" else (
-                record.study_name, record.trial_number, record.seed)
+            slot = (
+                (record.study_name, "final", record.seed)
+                if record.phase == "final"
+                else (record.study_name, record.trial_number, record.seed)
+            )
             if slot in seen:
-                raise StorageError(f"{where}: seed {record.seed} of {_slot_label(slot)} is also run {seen[slot]!r}; "
-                                   "allowed: one run per seed")
+                raise StorageError(
+                    f"{where}: seed {record.seed} of {_slot_label(slot)} is also run {seen[slot]!r}; "
+                    "allowed: one run per seed"
+                )
             seen[slot] = rid
         ids.add(rid)
         out.append(SourceRun(rid, record))
     orphans = set(by_run) - ids
     if orphans:
-        raise StorageError(f"{path}: {len(orphans)} evaluations belong to no run (e.g. run {sorted(orphans, key=str)[0]!r})")
+        raise StorageError(
+            f"{path}: {len(orphans)} evaluations belong to no run (e.g. run {sorted(orphans, key=str)[0]!r})"
+        )
     return out
 
 
 def _slot_label(slot: tuple[Any, ...]) -> str:
     study, trial, _ = slot
-    return f"the finals of study {study!r}" if trial == "final" else f"trial {trial} of study {study!r}"
+    return (
+        f"the finals of study {study!r}"
+        if trial == "final"
+        else f"trial {trial} of study {study!r}"
+    )
 
 
 def natural_key(row: Mapping[str, Any]) -> tuple[Any, ...]:
@@ -296,8 +366,8 @@ def natural_key(row: Mapping[str, Any]) -> tuple[Any, ...]:
     created = row["created_at"]
     if isinstance(created, dt.datetime):
         if created.tzinfo is None:
-            created = created.replace(tzinfo=dt.timezone.utc)
-        created = created.astimezone(dt.timezone.utc).isoformat()
+            created = created.replace(tzinfo=dt.UTC)
+        created = created.astimezone(dt.UTC).isoformat()
     return (
         row["study_name"],
         row["trial_number"],
@@ -339,16 +409,24 @@ def _iter_runs(
     run_cols = [Run.__table__.c[name] for name in columns]
     eval_cols = [Evaluation.__table__.c[name] for name in EVALUATION_COLUMNS]
     for chunk in chunks(ids):
-        rows = [dict(r._mapping) for r in read.execute(select(*run_cols).where(Run.id.in_(chunk)).order_by(Run.id))]
+        rows = [
+            dict(r._mapping)
+            for r in read.execute(select(*run_cols).where(Run.id.in_(chunk)).order_by(Run.id))
+        ]
         evals: dict[int, list[tuple[int, float | None]]] = defaultdict(list)
-        stmt = select(*eval_cols).where(Evaluation.run_id.in_(chunk)).order_by(Evaluation.run_id, Evaluation.step)
+        stmt = (
+            select(*eval_cols)
+            .where(Evaluation.run_id.in_(chunk))
+            .order_by(Evaluation.run_id, Evaluation.step)
+        )
         for run_id, step, mean in read.execute(stmt):
             evals[run_id].append((step, mean))
         yield rows, evals
 
 
-def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = None,
-                   studies: Sequence[str] = ()) -> int:
+def export_results(
+    src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = None, studies: Sequence[str] = ()
+) -> int:
     """Copy the runs (and evaluations) of ``tasks`` (None: all) into the SQLite file ``dst_path``,
     and the Optuna ``studies`` named (whole, from the same database as ``src``'s results).
 
@@ -374,7 +452,9 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
             copied = 0
             try:
                 with src._sessions() as read, dst._write_sessions.begin() as write:
-                    copy_studies(read.connection(), write, [StudyCopy(name, True, None) for name in studies])
+                    copy_studies(
+                        read.connection(), write, [StudyCopy(name, True, None) for name in studies]
+                    )
                     for rows, evals in _iter_runs(read, where, src._run_columns):
                         insert_runs(write, rows, [evals[r["id"]] for r in rows])
                         copied += len(rows)
@@ -389,8 +469,12 @@ def export_results(src: ResultsDB, dst_path: str, tasks: Sequence[str] | None = 
         raise
 
 
-def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] = (),
-                   skip_trials: Collection[tuple[str, int]] = ()) -> ImportSummary:
+def import_results(
+    src_path: str,
+    dst: ResultsDB,
+    studies: Sequence[StudyCopy] = (),
+    skip_trials: Collection[tuple[str, int]] = (),
+) -> ImportSummary:
     """Merge the Optuna ``studies`` and the runs of the SQLite file ``src_path`` (an export) into
     ``dst``, all in one transaction: everything is written, or nothing.
 
@@ -447,10 +531,14 @@ def import_results(src_path: str, dst: ResultsDB, studies: Sequence[StudyCopy] =
             raise StorageError(
                 f"could not import {path} into {dst.label} (nothing written): {describe_error(exc)}"
             ) from None
-        except ValueError as exc:  # what the driver refuses before sending it, e.g. psycopg2: a NUL character
+        except (
+            ValueError
+        ) as exc:  # what the driver refuses before sending it, e.g. psycopg2: a NUL character
             raise StorageError(
                 f"could not import {path} into {dst.label} (nothing written): {one_line(exc, 200)}"
             ) from None
-        return ImportSummary(added=added, skipped=skipped, missing_results_tables=False, left_out=left_out)
+        return ImportSummary(
+            added=added, skipped=skipped, missing_results_tables=False, left_out=left_out
+        )
     finally:
         engine.dispose()

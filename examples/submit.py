@@ -26,9 +26,11 @@ import urllib.parse
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-NO_PASSWORD = ("no password may be given in an option or a SWEEPER_* variable; allowed: the URL without it "
-               "(postgresql://USER@HOST/DB) and the password in a pgpass file (~/.pgpass or $PGPASSFILE), a service "
-               "file or PGPASSWORD")
+NO_PASSWORD = (
+    "no password may be given in an option or a SWEEPER_* variable; allowed: the URL without it "
+    "(postgresql://USER@HOST/DB) and the password in a pgpass file (~/.pgpass or $PGPASSFILE), a service "
+    "file or PGPASSWORD"
+)
 
 
 def holds_password(text: str) -> bool:
@@ -46,8 +48,14 @@ def password_holder(task: str, options: list[str]) -> str | None:
             return f"option {i} after --"
     if holds_password(task):
         return "TASK"
-    return next((name for name, value in sorted(os.environ.items())
-                 if name.startswith("SWEEPER_") and holds_password(value)), None)
+    return next(
+        (
+            name
+            for name, value in sorted(os.environ.items())
+            if name.startswith("SWEEPER_") and holds_password(value)
+        ),
+        None,
+    )
 
 
 def pipeline(task: str, options: list[str], stage: str = "pipeline") -> int:
@@ -58,30 +66,42 @@ def pipeline(task: str, options: list[str], stage: str = "pipeline") -> int:
     env = {**os.environ, "SWEEPER_HOSTNAME": f"{node}-{index}"}
     gpus = int(os.environ.get("SLURM_GPUS_ON_NODE", "0") or 0)
     workers = "auto" if gpus > 0 else os.environ.get("SLURM_CPUS_PER_TASK", "1")
-    done = subprocess.run([*command, stage, "--task", task, "--preset", "paper", "--workers", workers, *options],
-                          cwd=REPO, env=env)
+    done = subprocess.run(
+        [*command, stage, "--task", task, "--preset", "paper", "--workers", workers, *options],
+        cwd=REPO,
+        env=env,
+    )
     if done.returncode != 0:
         raise RuntimeError(f"sweeper {stage} --task {task} ended with exit {done.returncode}")
     return done.returncode
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                usage="submit.py TASK [--array N] [--stage pipeline|final] [...] [-- OPTIONS...]")
+    p = argparse.ArgumentParser(
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        usage="submit.py TASK [--array N] [--stage pipeline|final] [...] [-- OPTIONS...]",
+    )
     p.add_argument("task")
-    p.add_argument("--array", type=int, default=1, help="array jobs (each one node's worth of workers)")
+    p.add_argument(
+        "--array", type=int, default=1, help="array jobs (each one node's worth of workers)"
+    )
     p.add_argument("--gpus-per-node", type=int, default=0)
     p.add_argument("--cpus-per-task", type=int, default=1)
     p.add_argument("--time-min", type=int, default=24 * 60, help="time limit per job, minutes")
     p.add_argument("--partition", default=None)
     p.add_argument("--folder", type=Path, default=Path("submitit"))
     p.add_argument("--wait", action="store_true", help="wait for every job; exit 1 if one failed")
-    p.add_argument("--stage", choices=("pipeline", "final"), default="pipeline",
-                   help="the sweeper command each job runs (final: e.g. -- --hparams paper, for a suite or paper)")
+    p.add_argument(
+        "--stage",
+        choices=("pipeline", "final"),
+        default="pipeline",
+        help="the sweeper command each job runs (final: e.g. -- --hparams paper, for a suite or paper)",
+    )
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
-    options = argv[cut + 1:]  # after --: options of `sweeper pipeline`
+    options = argv[cut + 1 :]  # after --: options of `sweeper pipeline`
     holder = password_holder(args.task, options)
     if holder is not None:  # before anything is logged or submitted; the value is never shown
         print(f"error: {holder} holds a password; {NO_PASSWORD}", file=sys.stderr)
@@ -90,31 +110,48 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--array {args.array} is not allowed; allowed: 1 or more jobs")
     storage = os.environ.get("SWEEPER_STORAGE", "")
     if not storage:
-        p.error("set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass)")
+        p.error(
+            "set SWEEPER_STORAGE to the PostgreSQL URL without its password (the password goes in ~/.pgpass)"
+        )
     try:
         import submitit
     except ImportError:
-        p.error("submitit is not installed: make install (it is in the test extra), or pip install submitit")
+        p.error(
+            "submitit is not installed: make install (it is in the test extra), or pip install submitit"
+        )
 
     executor = submitit.AutoExecutor(folder=args.folder / "%j", cluster="slurm")
     extra = {"requeue": True, "signal": "TERM@120"}
     if args.gpus_per_node:
         extra["gpus_per_node"] = args.gpus_per_node
-    executor.update_parameters(name="outer-ppo", nodes=1, tasks_per_node=1, cpus_per_task=args.cpus_per_task,
-                               timeout_min=args.time_min, slurm_array_parallelism=args.array,
-                               slurm_additional_parameters=extra,
-                               **({"slurm_partition": args.partition} if args.partition else {}))
-    jobs = executor.map_array(pipeline, [args.task] * args.array, [options] * args.array, [args.stage] * args.array)
-    print(f"submitted {len(jobs)} job(s): {', '.join(j.job_id for j in jobs)}; logs in {args.folder}/")
+    executor.update_parameters(
+        name="outer-ppo",
+        nodes=1,
+        tasks_per_node=1,
+        cpus_per_task=args.cpus_per_task,
+        timeout_min=args.time_min,
+        slurm_array_parallelism=args.array,
+        slurm_additional_parameters=extra,
+        **({"slurm_partition": args.partition} if args.partition else {}),
+    )
+    jobs = executor.map_array(
+        pipeline, [args.task] * args.array, [options] * args.array, [args.stage] * args.array
+    )
+    print(
+        f"submitted {len(jobs)} job(s): {', '.join(j.job_id for j in jobs)}; logs in {args.folder}/"
+    )
     if not args.wait:
         return 0
     failed = 0
     for job in jobs:
         try:
             job.result()
-        except Exception as e:  # noqa: BLE001 - one line per failed job, then exit 1
+        except Exception as e:
             failed += 1
-            print(f"job {job.job_id} failed: {str(e).strip().splitlines()[-1] if str(e).strip() else e}", file=sys.stderr)
+            print(
+                f"job {job.job_id} failed: {str(e).strip().splitlines()[-1] if str(e).strip() else e}",
+                file=sys.stderr,
+            )
     return 1 if failed else 0
 
 

@@ -36,7 +36,7 @@ def base_of(method: str) -> str | None:
     """The outer method whose co-optimised variant ``method`` is; None for any other name."""
     if not isinstance(method, str) or not method.startswith(PREFIX):
         return None
-    rest = method[len(PREFIX):]
+    rest = method[len(PREFIX) :]
     return rest if rest in M.OUTER_METHODS else None
 
 
@@ -54,7 +54,10 @@ def pipeline_extras() -> tuple[str, ...]:
 def split_extras(extras: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``extras`` (of ``pipeline_extras``) as (the grid methods, the co-optimised variants), each
     in the order given."""
-    return (tuple(m for m in extras if base_of(m) is None), tuple(m for m in extras if base_of(m) is not None))
+    return (
+        tuple(m for m in extras if base_of(m) is None),
+        tuple(m for m in extras if base_of(m) is not None),
+    )
 
 
 def run_methods() -> tuple[str, ...]:
@@ -74,7 +77,7 @@ def order() -> tuple[str, ...]:
 
 def tint(colour: str, amount: float = TINT) -> str:
     """``colour`` (``#RRGGBB``) moved ``amount`` of the way to white."""
-    rgb = [int(colour[i:i + 2], 16) for i in (1, 3, 5)]
+    rgb = [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
     return "#" + "".join(f"{round(c + (255 - c) * amount):02X}" for c in rgb)
 
 
@@ -83,7 +86,14 @@ def variant(method: str) -> M.Method:
     outer hyperparameters, defaults and fixed values: its update rule) with its own name, label and
     colour, and no grid (it is tuned by TPE, not gridded)."""
     m = M.get(check_outer(method))
-    return replace(m, name=name(m.name), label=f"{m.label} (co-opt.)", colour=tint(m.colour), grid=None, derived=())
+    return replace(
+        m,
+        name=name(m.name),
+        label=f"{m.label} (co-opt.)",
+        colour=tint(m.colour),
+        grid=None,
+        derived=(),
+    )
 
 
 def variants() -> tuple[M.Method, ...]:
@@ -112,8 +122,10 @@ def check_outer(method: str) -> str:
         return method
     allowed = ", ".join(M.OUTER_METHODS)
     if method == M.BASELINE:
-        raise ValueError(f"{method!r} has no outer hyperparameters to co-optimise (its own TPE study is "
-                         f"`sweeper baseline`); allowed: {allowed}")
+        raise ValueError(
+            f"{method!r} has no outer hyperparameters to co-optimise (its own TPE study is "
+            f"`sweeper baseline`); allowed: {allowed}"
+        )
     if base_of(method) is not None:
         raise ValueError(f"{method!r} is a co-optimised variant already; allowed: {allowed}")
     raise ValueError(f"unknown outer method {method!r}; allowed: {allowed}")
@@ -128,7 +140,10 @@ def axis_scale(values: Sequence[float]) -> Scale:
         return "uniform"
     ratios = [b / a for a, b in zip(v, v[1:])]
     diffs = [b - a for a, b in zip(v, v[1:])]
-    if max(ratios) / min(ratios) <= LOG_RATIO_SPREAD and max(diffs) / min(diffs) > LINEAR_DIFF_SPREAD:
+    if (
+        max(ratios) / min(ratios) <= LOG_RATIO_SPREAD
+        and max(diffs) / min(diffs) > LINEAR_DIFF_SPREAD
+    ):
         return "log"
     return "uniform"
 
@@ -136,7 +151,9 @@ def axis_scale(values: Sequence[float]) -> Scale:
 def outer_dimensions(method: str) -> tuple[Dimension, ...]:
     """The method's grid axes as searched intervals: [min, max] of each axis' values (``Grid.bounds``)."""
     grid = M.get(check_outer(method)).grid
-    return tuple(Dimension(axis, axis_scale(grid.values(axis)), *grid.bounds(axis)) for axis, _ in grid.axes)
+    return tuple(
+        Dimension(axis, axis_scale(grid.values(axis)), *grid.bounds(axis)) for axis, _ in grid.axes
+    )
 
 
 def space(method: str) -> tuple[Dimension, ...]:

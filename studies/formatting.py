@@ -11,5 +11,7 @@ def duration(seconds: float, short: bool = False) -> str:
     if s < 3600:
         return f"{s // 60}m{s % 60:02d}s" if short else f"{s // 60} min {s % 60} s"
     if s < 48 * 3600:
-        return f"{s // 3600}h{s % 3600 // 60:02d}m" if short else f"{s // 3600} h {s % 3600 // 60} min"
+        return (
+            f"{s // 3600}h{s % 3600 // 60:02d}m" if short else f"{s // 3600} h {s % 3600 // 60} min"
+        )
     return f"{seconds / 86400:.1f}d" if short else f"{seconds / 86400:.1f} days"

@@ -80,23 +80,42 @@ class Method:
         return tuple(name for name, _ in self.grid.axes) if self.grid is not None else ()
 
 
-
 def _grid(name: str, *axes: tuple[str, tuple[float, ...]]) -> Grid:
     return Grid(name, tuple(axes))
 
 
 REGISTRY: tuple[Method, ...] = (
     Method("baseline", "PPO (baseline)", "#4D4D4D"),
-    Method("outer-lr", "Outer-LR", "#0072B2", ("outer_lr",), {"outer_lr": 1.6},
-           _grid("outer-lr", ("outer_lr", decimals(1, 40)))),
-    Method("outer-nesterov", "Outer-Nesterov", "#D55E00", ("outer_lr", "outer_momentum", "outer_reset_every"),
-           {"outer_lr": 0.7, "outer_momentum": 0.5},
-           _grid("outer-nesterov", ("outer_lr", decimals(1, 10)), ("outer_momentum", decimals(1, 9))),
-           # the paper's section 6: the effective learning rate sigma / (1 - mu)
-           (Derived("effective_lr", "σ/(1-μ)", lambda p: p["outer_lr"] / (1.0 - p["outer_momentum"])),)),
-    Method("biased-init", "Biased init.", "#009E73", ("bias_lr", "bias_momentum"),
-           {"bias_lr": 0.1, "bias_momentum": 0.5},
-           _grid("biased-init", ("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9)))),
+    Method(
+        "outer-lr",
+        "Outer-LR",
+        "#0072B2",
+        ("outer_lr",),
+        {"outer_lr": 1.6},
+        _grid("outer-lr", ("outer_lr", decimals(1, 40))),
+    ),
+    Method(
+        "outer-nesterov",
+        "Outer-Nesterov",
+        "#D55E00",
+        ("outer_lr", "outer_momentum", "outer_reset_every"),
+        {"outer_lr": 0.7, "outer_momentum": 0.5},
+        _grid("outer-nesterov", ("outer_lr", decimals(1, 10)), ("outer_momentum", decimals(1, 9))),
+        # the paper's section 6: the effective learning rate sigma / (1 - mu)
+        (
+            Derived(
+                "effective_lr", "σ/(1-μ)", lambda p: p["outer_lr"] / (1.0 - p["outer_momentum"])
+            ),
+        ),
+    ),
+    Method(
+        "biased-init",
+        "Biased init.",
+        "#009E73",
+        ("bias_lr", "bias_momentum"),
+        {"bias_lr": 0.1, "bias_momentum": 0.5},
+        _grid("biased-init", ("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9))),
+    ),
     # --- adaptive outer optimizers (issue 26), opt-in: not in the paper's protocol. ---
     # Adam's step is about lr per coordinate whatever |g| (m_hat / sqrt(v_hat) is sign(g) at the
     # first step, and between ~0.2 (noise, b1 0.9) and 1 (a steady direction) after), so its lr is the
@@ -112,19 +131,34 @@ REGISTRY: tuple[Method, ...] = (
     # shrinks as they anneal: 0.999's window would hold the early, larger g over most of a run and
     # add the shrinking |g| to the lr's own annealing), movable with --set; a 2-D grid is what the
     # report's sensitivity heatmaps draw.
-    Method("outer-adam", "Outer-Adam", "#E69F00", ("adam_lr", "adam_b1", "adam_b2", "outer_reset_every"),
-           {"adam_lr": 5e-3, "adam_b1": 0.9, "adam_b2": 0.99},
-           _grid("outer-adam", ("adam_lr", one_two_five(5, -5, 10)), ("adam_b1", decimals(1, 9))),
-           fixed={"outer_lr": 0.0}, protocol=False),
+    Method(
+        "outer-adam",
+        "Outer-Adam",
+        "#E69F00",
+        ("adam_lr", "adam_b1", "adam_b2", "outer_reset_every"),
+        {"adam_lr": 5e-3, "adam_b1": 0.9, "adam_b2": 0.99},
+        _grid("outer-adam", ("adam_lr", one_two_five(5, -5, 10)), ("adam_b1", decimals(1, 9))),
+        fixed={"outer_lr": 0.0},
+        protocol=False,
+    ),
     # RMSProp (no momentum, no bias correction: nu starts at 0, so its first step is
     # lr / sqrt(1 - decay) per coordinate) is a step of about lr per coordinate too: the same lr
     # ladder. decay from 0 (sign(g) x lr, signSGD) through 0.5..0.9 to 0.95 and 0.99 (the usual
     # values): 7 values, 70 points.
-    Method("outer-rmsprop", "Outer-RMSProp", "#56B4E9", ("rmsprop_lr", "rmsprop_decay", "outer_reset_every"),
-           {"rmsprop_lr": 5e-3, "rmsprop_decay": 0.9},
-           _grid("outer-rmsprop", ("rmsprop_lr", one_two_five(5, -5, 10)),
-                 ("rmsprop_decay", (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99))),
-           fixed={"outer_lr": 0.0}, protocol=False),
+    Method(
+        "outer-rmsprop",
+        "Outer-RMSProp",
+        "#56B4E9",
+        ("rmsprop_lr", "rmsprop_decay", "outer_reset_every"),
+        {"rmsprop_lr": 5e-3, "rmsprop_decay": 0.9},
+        _grid(
+            "outer-rmsprop",
+            ("rmsprop_lr", one_two_five(5, -5, 10)),
+            ("rmsprop_decay", (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99)),
+        ),
+        fixed={"outer_lr": 0.0},
+        protocol=False,
+    ),
 )
 
 BY_NAME: dict[str, Method] = {m.name: m for m in REGISTRY}
@@ -137,7 +171,9 @@ DEFAULT_OUTER: dict[str, dict[str, float]] = {m.name: dict(m.defaults) for m in 
 # The paper's protocol: what `sweeper pipeline`, `final --method all` and `plan` run.
 PROTOCOL_METHODS: tuple[str, ...] = tuple(m.name for m in REGISTRY if m.protocol)
 PROTOCOL_OUTER: tuple[str, ...] = tuple(m.name for m in REGISTRY if m.protocol and m.is_outer)
-PROTOCOL_GRIDS: dict[str, Grid] = {m.name: m.grid for m in REGISTRY if m.protocol and m.grid is not None}
+PROTOCOL_GRIDS: dict[str, Grid] = {
+    m.name: m.grid for m in REGISTRY if m.protocol and m.grid is not None
+}
 
 
 def get(name: str) -> Method:
@@ -159,8 +195,11 @@ def choices(outer_only: bool = False) -> str:
     if not outer_only:
         return " | ".join(m.name for m in REGISTRY)
     outer = [m for m in REGISTRY if m.is_outer]
-    return " | ".join(f"{m.name} ({len(m.grid.points())}{' points' if i == 0 else ''}"
-                      f"{'' if m.protocol else ', opt-in'})" for i, m in enumerate(outer))
+    return " | ".join(
+        f"{m.name} ({len(m.grid.points())}{' points' if i == 0 else ''}"
+        f"{'' if m.protocol else ', opt-in'})"
+        for i, m in enumerate(outer)
+    )
 
 
 def outer_values(method: str, overrides: dict[str, float] | None = None) -> dict[str, float]:
@@ -185,8 +224,10 @@ def outer_values(method: str, overrides: dict[str, float] | None = None) -> dict
             )
         values[name] = value
     if "outer_lr" in m.outer and values["outer_lr"] == 0:
-        raise ValueError(f"outer_lr=0 is no outer step at all for method {method!r} (its step is sigma times "
-                         "the outer gradient); allowed: outer_lr in (0, 100]")
+        raise ValueError(
+            f"outer_lr=0 is no outer step at all for method {method!r} (its step is sigma times "
+            "the outer gradient); allowed: outer_lr in (0, 100]"
+        )
     return values
 
 
@@ -202,11 +243,15 @@ def register(method: Method) -> None:
         raise ValueError(f"method {method.name!r} exists already; registered: {', '.join(METHODS)}")
     unknown = [n for n in (*method.outer, *method.axes, *method.fixed) if n not in OUTER_NAMES]
     if unknown:
-        raise ValueError(f"{method.name}: {', '.join(unknown)} are no outer hyperparameters; allowed: "
-                         f"{', '.join(OUTER_NAMES)}")
+        raise ValueError(
+            f"{method.name}: {', '.join(unknown)} are no outer hyperparameters; allowed: "
+            f"{', '.join(OUTER_NAMES)}"
+        )
     both = set(method.fixed) & set(method.outer)
     if both:
-        raise ValueError(f"{method.name}: {', '.join(sorted(both))} cannot be both fixed and its own to move")
+        raise ValueError(
+            f"{method.name}: {', '.join(sorted(both))} cannot be both fixed and its own to move"
+        )
     REGISTRY = (*REGISTRY, method)
     BY_NAME[method.name] = method
     METHODS = tuple(m.name for m in REGISTRY)

@@ -24,7 +24,9 @@ SHOWN: tuple[str, ...] = ("auto", *KINDS)
 tuned ones, or the paper-row ones where a storage holds only those; ``analysis.finals_kind``)."""
 
 SUFFIX = "@" + PAPER
-METHODS: tuple[str, ...] = reference.METHODS  # the methods with a published row (the paper's protocol)
+METHODS: tuple[str, ...] = (
+    reference.METHODS
+)  # the methods with a published row (the paper's protocol)
 TASKS: tuple[str, ...] = reference.PAPER_TASKS
 SUITES: tuple[str, ...] = tuple(s for s in T.SUITES if any(T.TASKS[t].suite == s for t in TASKS))
 ALL = "paper"
@@ -69,10 +71,18 @@ def tasks_of(target: str) -> tuple[str, ...]:
     if target in TASKS:
         return (target,)
     if target in T.TASKS:
-        why = "a sanity task outside the paper" if T.TASKS[target].suite == "sanity" else "none published"
-        raise ValueError(f"--task {target} is not allowed with --hparams paper: the paper has no row for it ({why}); "
-                         f"allowed: {_targets()}")
-    raise ValueError(f"--task {target!r} is not allowed with --hparams paper; allowed: {_targets()}")
+        why = (
+            "a sanity task outside the paper"
+            if T.TASKS[target].suite == "sanity"
+            else "none published"
+        )
+        raise ValueError(
+            f"--task {target} is not allowed with --hparams paper: the paper has no row for it ({why}); "
+            f"allowed: {_targets()}"
+        )
+    raise ValueError(
+        f"--task {target!r} is not allowed with --hparams paper; allowed: {_targets()}"
+    )
 
 
 def methods_of(method: str) -> tuple[str, ...]:
@@ -82,8 +92,10 @@ def methods_of(method: str) -> tuple[str, ...]:
         return METHODS
     if method in METHODS:
         return (method,)
-    raise ValueError(f"--method {method} is not allowed with --hparams paper: the paper publishes no row for it; "
-                     f"allowed: {' | '.join(METHODS)} | all")
+    raise ValueError(
+        f"--method {method} is not allowed with --hparams paper: the paper publishes no row for it; "
+        f"allowed: {' | '.join(METHODS)} | all"
+    )
 
 
 def is_target(name: str) -> bool:

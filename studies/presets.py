@@ -30,7 +30,9 @@ class Preset:
     final_eval_episodes: int
     grid_stride: int = 1
     description: str = ""
-    pipeline_trials: int | None = None  # `sweeper pipeline` defaults (None: the paper's 600 / 500 / 64)
+    pipeline_trials: int | None = (
+        None  # `sweeper pipeline` defaults (None: the paper's 600 / 500 / 64)
+    )
     pipeline_freeze_at: int | None = None
     pipeline_final_seeds: int | None = None
     task_timesteps: tuple[tuple[str, int], ...] = ()  # per-task overrides of total_timesteps
@@ -45,16 +47,36 @@ PRESETS: dict[str, Preset] = {
     # quick: sized so `make demo` (a whole pipeline on breakout, then the report) fits in 15 minutes
     # on 2 CPU cores: 32k steps per agent, grids at every 5th value (8 / 4 / 4 points), 3 baseline
     # trials, 4 final seeds; cartpole gets enough steps to be solved (return 500) in under a minute.
-    "quick": Preset("quick", 32_768, 8, 16, 64, 5, "CPU demo and manual runs (minutes)",
-                    pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
-                    task_timesteps=(("cartpole", 300_000),)),
+    "quick": Preset(
+        "quick",
+        32_768,
+        8,
+        16,
+        64,
+        5,
+        "CPU demo and manual runs (minutes)",
+        pipeline_trials=3,
+        pipeline_freeze_at=3,
+        pipeline_final_seeds=4,
+        task_timesteps=(("cartpole", 300_000),),
+    ),
     # demo: what `make demo` trains, one task per suite (breakout, maze, hopper) in under 10 minutes
     # from a fresh clone on 2 CPU cores: the quick preset's agents (3 trials, 8 / 4 / 4 grid points,
     # 4 final seeds) with fewer steps (12k; 4k for maze and hopper, whose compile and steps cost more)
     # and evaluation episodes (4 x 4, then 32). Measured: `make demo` from a fresh clone, README.
-    "demo": Preset("demo", 12_288, 4, 4, 32, 5, "make demo: three suites in minutes",
-                   pipeline_trials=3, pipeline_freeze_at=3, pipeline_final_seeds=4,
-                   task_timesteps=(("maze", 4_096), ("hopper", 4_096))),
+    "demo": Preset(
+        "demo",
+        12_288,
+        4,
+        4,
+        32,
+        5,
+        "make demo: three suites in minutes",
+        pipeline_trials=3,
+        pipeline_freeze_at=3,
+        pipeline_final_seeds=4,
+        task_timesteps=(("maze", 4_096), ("hopper", 4_096)),
+    ),
     "smoke": Preset("smoke", 4_096, 2, 4, 8, 1, "tests (seconds)"),
 }
 

@@ -77,7 +77,9 @@ class Grid:
         """Every grid point (first axis slowest); ``stride`` > 1 keeps every stride-th value per axis."""
         pts: list[dict[str, float]] = [{}]
         for name, _ in self.axes:
-            pts = [dict(p, **{name: v}) for p in pts for v in self.values(name, with_zero)[::stride]]
+            pts = [
+                dict(p, **{name: v}) for p in pts for v in self.values(name, with_zero)[::stride]
+            ]
         return pts
 
     def bounds(self, name: str, with_zero: bool = False) -> tuple[float, float]:
@@ -86,7 +88,9 @@ class Grid:
 
 
 TUNING_SEED_RANGE = (0, 10_000)  # inclusive, as the paper
-FINAL_SEED_START = 1_000_000  # final seeds are FINAL_SEED_START + i: disjoint from every tuning seed
+FINAL_SEED_START = (
+    1_000_000  # final seeds are FINAL_SEED_START + i: disjoint from every tuning seed
+)
 SEEDS_PER_TRIAL = 4
 FINAL_SEEDS = 64
 FREEZE_AT = 500

@@ -32,7 +32,9 @@ SUITE_REGISTRY: tuple[SuiteSpec, ...] = (
     SuiteSpec("sanity", "Sanity check (CartPole)", aggregated=False),
 )
 SUITE_BY_NAME: dict[str, SuiteSpec] = {s.name: s for s in SUITE_REGISTRY}
-SUITES: tuple[str, ...] = tuple(s.name for s in SUITE_REGISTRY if s.aggregated)  # the paper's suites
+SUITES: tuple[str, ...] = tuple(
+    s.name for s in SUITE_REGISTRY if s.aggregated
+)  # the paper's suites
 SUITE_ORDER: tuple[str, ...] = tuple(s.name for s in SUITE_REGISTRY)
 
 
@@ -82,9 +84,23 @@ TASKS: dict[str, TaskSpec] = {
     t.name: t
     for t in (
         TaskSpec(
-            "cartpole", "sanity", "gymnax", "CartPole-v1", 500, 2, 64,
-            defaults={"num_envs": 16, "rollout_length": 64, "num_minibatches": 4, "num_epochs": 4,
-                      "actor_lr": 1e-3, "critic_lr": 1e-3, "max_grad_norm": 0.5, "ent_coef": 0.01},
+            "cartpole",
+            "sanity",
+            "gymnax",
+            "CartPole-v1",
+            500,
+            2,
+            64,
+            defaults={
+                "num_envs": 16,
+                "rollout_length": 64,
+                "num_minibatches": 4,
+                "num_epochs": 4,
+                "actor_lr": 1e-3,
+                "critic_lr": 1e-3,
+                "max_grad_norm": 0.5,
+                "ent_coef": 0.01,
+            },
             note="sanity task, outside the suites",
         ),
         _minatar("asterix", "Asterix-MinAtar"),

@@ -27,8 +27,9 @@ from __future__ import annotations
 import contextlib
 import math
 import warnings
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from sweeper import limits
 from sweeper.errors import UsageError
@@ -39,13 +40,38 @@ if TYPE_CHECKING:
 
     from analysis.report import ReportSummary
 
-__all__ = ["ArgumentError", "DeviceWarning", "TrainResult", "baseline", "coopt", "final", "grid", "pipeline", "report",
-           "runs", "studies", "train"]
+__all__ = [
+    "ArgumentError",
+    "DeviceWarning",
+    "TrainResult",
+    "baseline",
+    "coopt",
+    "final",
+    "grid",
+    "pipeline",
+    "report",
+    "runs",
+    "studies",
+    "train",
+]
 
 RUN_FILTERS: tuple[str, ...] = ("task", "method", "phase", "study_name")
 """The filters of :func:`runs` (each an exact match on that column)."""
-STUDY_COLUMNS: tuple[str, ...] = ("name", "task", "method", "preset", "complete", "target", "running", "waiting",
-                                  "failed", "best", "finals", "eta", "eta_s")
+STUDY_COLUMNS: tuple[str, ...] = (
+    "name",
+    "task",
+    "method",
+    "preset",
+    "complete",
+    "target",
+    "running",
+    "waiting",
+    "failed",
+    "best",
+    "finals",
+    "eta",
+    "eta_s",
+)
 """The columns of :func:`studies` (see there)."""
 CURVE_COLUMNS: tuple[str, ...] = ("seed", "step", "mean_return")
 
@@ -93,7 +119,9 @@ def _check_devices() -> int:
             f"per core), so its agents train on {d.count} of {d.wanted} cores; import sweeper.api before any JAX "
             f"work (in a notebook: restart the kernel and import it first), or start Python with "
             f"XLA_FLAGS=--xla_force_host_platform_device_count={d.wanted}",
-            DeviceWarning, stacklevel=3)
+            DeviceWarning,
+            stacklevel=3,
+        )
     return d.count
 
 
@@ -132,8 +160,10 @@ class TrainResult:
 def _overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     """``overrides`` as a dict (checked later as ``--set`` is); UsageError unless a mapping or None."""
     if overrides is not None and not isinstance(overrides, Mapping):
-        raise UsageError(f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
-                         "e.g. {'hidden_size': 8}")
+        raise UsageError(
+            f"overrides={overrides!r} is not allowed; allowed: a mapping name -> value, "
+            "e.g. {'hidden_size': 8}"
+        )
     return dict(overrides or {})
 
 
@@ -146,24 +176,38 @@ def _workers(workers: Any) -> str:
     """``workers`` as ``--workers`` reads it: a positive int or a string ('auto', '2'); a bool or a
     float is refused (``str(True)`` would be read as a name)."""
     if isinstance(workers, bool) or not isinstance(workers, (int, str)):
-        raise UsageError(f"--workers {workers!r} is not allowed; allowed: a positive integer or auto")
+        raise UsageError(
+            f"--workers {workers!r} is not allowed; allowed: a positive integer or auto"
+        )
     return str(workers)
 
 
 def _curves(summary: dict) -> pd.DataFrame:
     import pandas as pd
 
-    rows = [(seed, step, math.nan if r is None else float(r))
-            for seed, returns in zip(summary["seeds"], summary["eval_returns"])
-            for step, r in zip(summary["eval_steps"], returns)]
-    return pd.DataFrame(rows, columns=list(CURVE_COLUMNS)).astype({"seed": "int64", "step": "int64",
-                                                                   "mean_return": "float64"})
+    rows = [
+        (seed, step, math.nan if r is None else float(r))
+        for seed, returns in zip(summary["seeds"], summary["eval_returns"])
+        for step, r in zip(summary["eval_steps"], returns)
+    ]
+    return pd.DataFrame(rows, columns=list(CURVE_COLUMNS)).astype(
+        {"seed": "int64", "step": "int64", "mean_return": "float64"}
+    )
 
 
 def train(
-    task: str, *, method: str = "baseline", preset: str = "quick", seeds: int = 4, seed: int = 0,
-    hparams: str = "default", overrides: Mapping[str, Any] | None = None, timesteps: int | None = None,
-    storage: str | None = None, record: bool = False, progress: bool = False,
+    task: str,
+    *,
+    method: str = "baseline",
+    preset: str = "quick",
+    seeds: int = 4,
+    seed: int = 0,
+    hparams: str = "default",
+    overrides: Mapping[str, Any] | None = None,
+    timesteps: int | None = None,
+    storage: str | None = None,
+    record: bool = False,
+    progress: bool = False,
 ) -> TrainResult:
     """Train ``seeds`` agents of one configuration (seeds ``seed .. seed+seeds-1``) in one
     compiled program, as ``sweeper train`` does.
@@ -182,28 +226,58 @@ def train(
         limits.storage(storage)
         limits.switch(record, "--record")
         limits.switch(progress, "progress")
-        for flag, value in (("--task", task), ("--method", method), ("--preset", preset), ("--hparams", hparams)):
+        for flag, value in (
+            ("--task", task),
+            ("--method", method),
+            ("--preset", preset),
+            ("--hparams", hparams),
+        ):
             limits.text(value, flag)
-        if timesteps is not None and (isinstance(timesteps, bool) or not isinstance(timesteps, int)):
-            raise UsageError(f"--timesteps {timesteps!r} is not allowed; allowed: a positive integer")
+        if timesteps is not None and (
+            isinstance(timesteps, bool) or not isinstance(timesteps, int)
+        ):
+            raise UsageError(
+                f"--timesteps {timesteps!r} is not allowed; allowed: a positive integer"
+            )
         if storage is not None and not record:
-            raise UsageError(f"storage={storage!r} without record=True: the agents would not be recorded; "
-                             "pass record=True to record them there")
-        plan = cmd.plan_train(task, method, preset, timesteps, seeds, seed, _overrides(overrides), hparams,
-                              storage, record)
+            raise UsageError(
+                f"storage={storage!r} without record=True: the agents would not be recorded; "
+                "pass record=True to record them there"
+            )
+        plan = cmd.plan_train(
+            task,
+            method,
+            preset,
+            timesteps,
+            seeds,
+            seed,
+            _overrides(overrides),
+            hparams,
+            storage,
+            record,
+        )
     if plan.note:
         warnings.warn(plan.note, UserWarning, stacklevel=2)
     count = _check_devices()
-    with cmd.training_bar(plan, progress) as on_segment, \
-            runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=2)):
+    with (
+        cmd.training_bar(plan, progress) as on_segment,
+        runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=2)),
+    ):
         trained = cmd.train_agents(plan, on_segment)
     out = trained.summary
     return TrainResult(
-        task=out["task"], method=out["method"], seeds=list(out["seeds"]),
+        task=out["task"],
+        method=out["method"],
+        seeds=list(out["seeds"]),
         final_returns=[math.nan if r is None else float(r) for r in out["final_returns"]],
-        status=list(out["status"]), curves=_curves(out), hyperparameters=dict(out["hyperparameters"]),
-        total_timesteps=int(out["total_timesteps"]), steps_per_second=float(out["steps_per_second"]),
-        compile_seconds=float(out["compile_seconds"]), devices=count, recorded_in=trained.recorded_in,
+        status=list(out["status"]),
+        curves=_curves(out),
+        hyperparameters=dict(out["hyperparameters"]),
+        total_timesteps=int(out["total_timesteps"]),
+        steps_per_second=float(out["steps_per_second"]),
+        compile_seconds=float(out["compile_seconds"]),
+        devices=count,
+        recorded_in=trained.recorded_in,
     )
 
 
@@ -220,14 +294,18 @@ def runs(storage: str | None = None, **filters: str) -> pd.DataFrame:
         limits.storage(storage)
         for name, value in filters.items():
             if name not in RUN_FILTERS:
-                raise UsageError(f"runs() filter {name!r} is not allowed; allowed: {', '.join(RUN_FILTERS)}")
+                raise UsageError(
+                    f"runs() filter {name!r} is not allowed; allowed: {', '.join(RUN_FILTERS)}"
+                )
             limits.text(value, f"runs({name}=...)", "an exact value of that column")
         if "task" in filters:
             get_task(filters["task"])
         if "method" in filters:
             get_method(filters["method"])
         if "phase" in filters and filters["phase"] not in db.PHASES:
-            raise UsageError(f"phase {filters['phase']!r} is not allowed; allowed: {', '.join(db.PHASES)}")
+            raise UsageError(
+                f"phase {filters['phase']!r} is not allowed; allowed: {', '.join(db.PHASES)}"
+            )
         with open_storage(storage, create=False) as st:
             return st.results.runs_frame(**filters)
 
@@ -244,8 +322,13 @@ def studies(storage: str | None = None) -> pd.DataFrame:
 
     with _arguments():
         rows, _ = study_rows(limits.storage(storage))
-    frame = pd.DataFrame([{**r, "name": r["study"], "method": _method_of(r["study"]), "eta_s": r.get("eta_s")}
-                          for r in rows], columns=list(STUDY_COLUMNS))
+    frame = pd.DataFrame(
+        [
+            {**r, "name": r["study"], "method": _method_of(r["study"]), "eta_s": r.get("eta_s")}
+            for r in rows
+        ],
+        columns=list(STUDY_COLUMNS),
+    )
     return frame.astype({"best": "float64", "eta_s": "float64"})
 
 
@@ -257,8 +340,14 @@ def _method_of(study: str) -> str:
     return parsed[1] if parsed is not None else study.partition("/")[2]
 
 
-def report(storage: str | None = None, out: str = "reports", bounds: str = "data", reps: int = 2000,
-           seed: int = 0, finals: str = "auto") -> ReportSummary:
+def report(
+    storage: str | None = None,
+    out: str = "reports",
+    bounds: str = "data",
+    reps: int = 2000,
+    seed: int = 0,
+    finals: str = "auto",
+) -> ReportSummary:
     """Write ``sweeper report``'s figures and tables into ``out`` (``index.html`` shows them all):
     ``bounds`` as ``--bounds`` (``sweeper.commands.report.BOUNDS``: 'data', min / max over every
     agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``,
@@ -287,7 +376,9 @@ def _view(progress: bool) -> Any:
 
 
 @contextlib.contextmanager
-def _sweeping(workers: int | str, preset: str | None, tuning: bool, progress: bool = False) -> Iterator[str]:
+def _sweeping(
+    workers: int | str, preset: str | None, tuning: bool, progress: bool = False
+) -> Iterator[str]:
     """Arguments checked as the CLI's (``ArgumentError``): a tuning sweep (``tuning``) needs a
     ``preset`` (the CLI's default, paper, is priced and asked about first; from Python the budget
     is chosen); ``workers`` and ``progress`` of the types they are; then JAX on this process's
@@ -299,21 +390,35 @@ def _sweeping(workers: int | str, preset: str | None, tuning: bool, progress: bo
 
     with _arguments():
         if tuning and preset is None:
-            raise UsageError(f"preset=None is not allowed; allowed: a budget preset, {' | '.join(PRESETS)} "
-                             "(paper: the paper's budget, days on a GPU)")
+            raise UsageError(
+                f"preset=None is not allowed; allowed: a budget preset, {' | '.join(PRESETS)} "
+                "(paper: the paper's budget, days on a GPU)"
+            )
         limits.switch(progress, "progress")
         workers = _workers(workers)
         k = parse_workers(workers)
     if k == 1:
         _check_devices()
-    with _arguments(), runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=4)):
+    with (
+        _arguments(),
+        runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=4)),
+    ):
         yield str(workers)
 
 
 def baseline(
-    task: str, *, trials: int = 600, preset: str = "quick", storage: str | None = None, seed: int = 0,
-    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
-    workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+    task: str,
+    *,
+    trials: int = 600,
+    preset: str = "quick",
+    storage: str | None = None,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    max_failures: int | None = None,
+    pruner: str = "none",
+    workers: int | str = 1,
+    prefetch: bool | None = None,
+    progress: bool = False,
 ) -> dict:
     """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
     agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
@@ -326,14 +431,37 @@ def baseline(
     from sweeper.commands import sweep as cmd
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.baseline(task, trials, storage, preset, seed, _overrides(overrides), _view(progress), max_failures,
-                            w, prefetch, yes=True, pruner=pruner, show=False)
+        return cmd.baseline(
+            task,
+            trials,
+            storage,
+            preset,
+            seed,
+            _overrides(overrides),
+            _view(progress),
+            max_failures,
+            w,
+            prefetch,
+            yes=True,
+            pruner=pruner,
+            show=False,
+        )
 
 
 def coopt(
-    method: str, task: str, *, trials: int = 600, preset: str = "quick", storage: str | None = None, seed: int = 0,
-    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
-    workers: int | str = 1, prefetch: bool | None = None, progress: bool = False,
+    method: str,
+    task: str,
+    *,
+    trials: int = 600,
+    preset: str = "quick",
+    storage: str | None = None,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    max_failures: int | None = None,
+    pruner: str = "none",
+    workers: int | str = 1,
+    prefetch: bool | None = None,
+    progress: bool = False,
 ) -> dict:
     """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
     searches the base and ``method``'s outer hyperparameters together. Arguments and the returned
@@ -341,13 +469,35 @@ def coopt(
     from sweeper.commands import sweep as cmd
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.coopt(method, task, trials, storage, preset, seed, _overrides(overrides), _view(progress),
-                         max_failures, w, prefetch, yes=True, pruner=pruner, show=False)
+        return cmd.coopt(
+            method,
+            task,
+            trials,
+            storage,
+            preset,
+            seed,
+            _overrides(overrides),
+            _view(progress),
+            max_failures,
+            w,
+            prefetch,
+            yes=True,
+            pruner=pruner,
+            show=False,
+        )
 
 
 def grid(
-    method: str, task: str, *, freeze_at: int = 500, preset: str | None = None, storage: str | None = None,
-    chunk: int | str = "auto", seed: int | None = None, with_zero: bool = False, workers: int | str = 1,
+    method: str,
+    task: str,
+    *,
+    freeze_at: int = 500,
+    preset: str | None = None,
+    storage: str | None = None,
+    chunk: int | str = "auto",
+    seed: int | None = None,
+    with_zero: bool = False,
+    workers: int | str = 1,
     progress: bool = False,
 ) -> dict:
     """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
@@ -359,13 +509,33 @@ def grid(
     from sweeper.commands import sweep as cmd
 
     with _sweeping(workers, preset, tuning=False, progress=progress) as w:
-        return cmd.grid(method, task, freeze_at, storage, preset, chunk, _view(progress), seed, with_zero, w,
-                        yes=True, show=False)
+        return cmd.grid(
+            method,
+            task,
+            freeze_at,
+            storage,
+            preset,
+            chunk,
+            _view(progress),
+            seed,
+            with_zero,
+            w,
+            yes=True,
+            show=False,
+        )
 
 
 def final(
-    task: str, *, method: str = "all", seeds: int = 64, trials: int | None = None, preset: str | None = None,
-    storage: str | None = None, allow_partial: bool = False, workers: int | str = 1, progress: bool = False,
+    task: str,
+    *,
+    method: str = "all",
+    seeds: int = 64,
+    trials: int | None = None,
+    preset: str | None = None,
+    storage: str | None = None,
+    allow_partial: bool = False,
+    workers: int | str = 1,
+    progress: bool = False,
     hparams: str = "tuned",
 ) -> dict:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
@@ -383,15 +553,39 @@ def final(
     from sweeper.commands import sweep as cmd
 
     with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
-        return cmd.final(task, method, seeds, trials, storage, preset, _view(progress), allow_partial, w, yes=True,
-                         show=False, hparams=hparams)
+        return cmd.final(
+            task,
+            method,
+            seeds,
+            trials,
+            storage,
+            preset,
+            _view(progress),
+            allow_partial,
+            w,
+            yes=True,
+            show=False,
+            hparams=hparams,
+        )
 
 
 def pipeline(
-    task: str, *, preset: str = "quick", storage: str | None = None, trials: int | None = None,
-    freeze_at: int | None = None, seeds: int | None = None, chunk: int | str = "auto", seed: int = 0,
-    overrides: Mapping[str, Any] | None = None, max_failures: int | None = None, pruner: str = "none",
-    with_zero: bool = False, also: Sequence[str] = (), workers: int | str = 1, prefetch: bool | None = None,
+    task: str,
+    *,
+    preset: str = "quick",
+    storage: str | None = None,
+    trials: int | None = None,
+    freeze_at: int | None = None,
+    seeds: int | None = None,
+    chunk: int | str = "auto",
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    max_failures: int | None = None,
+    pruner: str = "none",
+    with_zero: bool = False,
+    also: Sequence[str] = (),
+    workers: int | str = 1,
+    prefetch: bool | None = None,
     progress: bool = False,
 ) -> dict:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
@@ -404,6 +598,23 @@ def pipeline(
     from sweeper.commands import sweep as cmd
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.pipeline(task, preset, storage, trials, freeze_at, seeds, chunk, seed, _overrides(overrides),
-                            _view(progress), max_failures, with_zero, w, prefetch, yes=True, pruner=pruner,
-                            show=False, also=_names(also))
+        return cmd.pipeline(
+            task,
+            preset,
+            storage,
+            trials,
+            freeze_at,
+            seeds,
+            chunk,
+            seed,
+            _overrides(overrides),
+            _view(progress),
+            max_failures,
+            with_zero,
+            w,
+            prefetch,
+            yes=True,
+            pruner=pruner,
+            show=False,
+            also=_names(also),
+        )

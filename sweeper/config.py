@@ -7,8 +7,9 @@ hyperparameter table; errors are :class:`UsageError` with a one-line message.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from studies import coopt as C
 from studies import hparams as H
@@ -41,8 +42,10 @@ class RunConfig:
         """Every value used, as recorded in the database and the --json output."""
         out = dict(self.values)
         out.update(
-            total_timesteps=self.total_timesteps, num_evals=self.preset.num_evals,
-            eval_episodes=self.preset.eval_episodes, final_eval_episodes=self.preset.final_eval_episodes,
+            total_timesteps=self.total_timesteps,
+            num_evals=self.preset.num_evals,
+            eval_episodes=self.preset.eval_episodes,
+            final_eval_episodes=self.preset.final_eval_episodes,
             preset=self.preset.name,
         )
         return out
@@ -73,11 +76,15 @@ def get_method(name: str) -> str:
 def _check_name(name: str, task: TaskSpec, allowed: set[str]) -> H.HParamSpec:
     """The spec of an overridden hyperparameter; unknown names and ones that do not apply to ``task`` are errors."""
     if name not in H.BY_NAME:
-        raise UsageError(f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite, task.name))}")
+        raise UsageError(
+            f"unknown hyperparameter {name!r}; allowed: {', '.join(h.name for h in H.applicable(task.suite, task.name))}"
+        )
     if name not in allowed:
         spec = H.BY_NAME[name]
         where = ", ".join(spec.tasks) if spec.tasks else f"{', '.join(spec.suites or ())} tasks"
-        raise UsageError(f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {where}")
+        raise UsageError(
+            f"{name} does not apply to task {task.name} (suite {task.suite}); it applies to {where}"
+        )
     return H.BY_NAME[name]
 
 
@@ -87,7 +94,9 @@ def parse_sets(items: Iterable[str], task: TaskSpec) -> dict[str, Any]:
     allowed = {h.name for h in H.applicable(task.suite, task.name)}
     for item in items:
         if "=" not in item:
-            raise UsageError(f"--set {item!r} is not name=value; names: {', '.join(sorted(allowed))}")
+            raise UsageError(
+                f"--set {item!r} is not name=value; names: {', '.join(sorted(allowed))}"
+            )
         name, text = (s.strip() for s in item.split("=", 1))
         spec = _check_name(name, task, allowed)
         try:
@@ -149,8 +158,14 @@ def resolve(
     if source == "paper" and method != "baseline":
         from studies import reference
 
-        if rule in reference.METHODS:  # a method the paper did not run (outer-adam): its own defaults
-            paper_outer = {k: v for k, v in reference.paper_hparams(task.name, rule).items() if k in H.OUTER_NAMES}
+        if (
+            rule in reference.METHODS
+        ):  # a method the paper did not run (outer-adam): its own defaults
+            paper_outer = {
+                k: v
+                for k, v in reference.paper_hparams(task.name, rule).items()
+                if k in H.OUTER_NAMES
+            }
     try:
         values.update(M.outer_values(rule, {**paper_outer, **outer_overrides}))
     except ValueError as e:

@@ -20,7 +20,8 @@ Bounds:
 from __future__ import annotations
 
 import numbers
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from sweeper.errors import UsageError
 
@@ -39,8 +40,14 @@ def _shown(value: Any) -> str:
 def integer(value: Any, flag: str, low: int, high: int, what: str = "") -> int:
     """``value`` as an int in ``low..high``; UsageError (one line) for anything else, a bool, a
     float and a numeric string included."""
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or not low <= int(value) <= high:
-        raise UsageError(f"{flag} {_shown(value)} is not allowed; allowed: {low:,}..{high:,} (an integer{what})")
+    if (
+        not isinstance(value, numbers.Integral)
+        or isinstance(value, bool)
+        or not low <= int(value) <= high
+    ):
+        raise UsageError(
+            f"{flag} {_shown(value)} is not allowed; allowed: {low:,}..{high:,} (an integer{what})"
+        )
     return int(value)
 
 
@@ -106,8 +113,12 @@ def texts(value: Any, flag: str, allowed: str) -> tuple[str, ...]:
 
 def storage(value: Any) -> str | None:
     """``--storage``: a URL (or an SQLite path) as a string, or None for the default."""
-    return optional_text(value, "--storage", "a storage URL such as sqlite:///PATH or postgresql://USER@HOST/DB, "
-                         "or None for the default")
+    return optional_text(
+        value,
+        "--storage",
+        "a storage URL such as sqlite:///PATH or postgresql://USER@HOST/DB, "
+        "or None for the default",
+    )
 
 
 def choice(value: Any, flag: str, allowed: Sequence[str]) -> str:

@@ -22,12 +22,16 @@ calibration would choose.
 import os
 import tempfile
 
-_FAST_COMPILE = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-                 " --xla_cpu_use_fusion_emitters=false")
+_FAST_COMPILE = (
+    "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+    " --xla_cpu_use_fusion_emitters=false"
+)
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 os.environ.setdefault("SWEEPER_XLA_CPU_DEVICES", "1")
-os.environ.setdefault("SWEEPER_COMPILE_LEVEL", "default")  # not chosen from the user's calibration (sweeper.execution.levels)
+os.environ.setdefault(
+    "SWEEPER_COMPILE_LEVEL", "default"
+)  # not chosen from the user's calibration (sweeper.execution.levels)
 _CACHE_OWNER = "SWEEPER_TEST_CACHE_OWNER"
 if not os.environ.get(_CACHE_OWNER):  # the controlling process: make the session's cache
     os.environ["SWEEPER_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="sweeper-test-xla-")

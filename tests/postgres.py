@@ -26,8 +26,13 @@ from tests.unavailable import unavailable
 def _bin_dir() -> str | None:
     found = shutil.which("pg_ctl")
     if found:
-        return os.path.dirname(os.path.realpath(found))  # Debian's pg_ctl on PATH is a link into the bin dir
-    dirs = sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda d: int(d.split("/")[-2]) if d.split("/")[-2].isdigit() else 0)
+        return os.path.dirname(
+            os.path.realpath(found)
+        )  # Debian's pg_ctl on PATH is a link into the bin dir
+    dirs = sorted(
+        glob.glob("/usr/lib/postgresql/*/bin"),
+        key=lambda d: int(d.split("/")[-2]) if d.split("/")[-2].isdigit() else 0,
+    )
     return next((d for d in reversed(dirs) if os.path.exists(os.path.join(d, "pg_ctl"))), None)
 
 
@@ -51,17 +56,39 @@ class PostgresServer:
         subprocess.run(self._cmd(*args), check=True, capture_output=True, text=True)
 
     def start(self) -> None:
-        self._run(os.path.join(self.bin_dir, "initdb"), "-D", self.data, "-A", "trust", "-U", "postgres", "--no-sync")
+        self._run(
+            os.path.join(self.bin_dir, "initdb"),
+            "-D",
+            self.data,
+            "-A",
+            "trust",
+            "-U",
+            "postgres",
+            "--no-sync",
+        )
         self._serve()
 
     def _serve(self) -> None:
         opts = f"-p {self.port} -k {self.data} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=200"
-        self._run(os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-o", opts, "-l",
-                  os.path.join(self.data, "log"), "-w", "start")
+        self._run(
+            os.path.join(self.bin_dir, "pg_ctl"),
+            "-D",
+            self.data,
+            "-o",
+            opts,
+            "-l",
+            os.path.join(self.data, "log"),
+            "-w",
+            "start",
+        )
 
     def stop(self) -> None:
-        subprocess.run(self._cmd(os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-m", "immediate", "stop"),
-                       capture_output=True)
+        subprocess.run(
+            self._cmd(
+                os.path.join(self.bin_dir, "pg_ctl"), "-D", self.data, "-m", "immediate", "stop"
+            ),
+            capture_output=True,
+        )
 
     def restart(self, down_seconds: float = 0.0) -> None:
         """Stop the server as a crash would (every connection dropped), stay down ``down_seconds``
@@ -77,7 +104,9 @@ class PostgresServer:
         import psycopg2
 
         name = f"t_{uuid.uuid4().hex[:12]}"
-        conn = psycopg2.connect(host="127.0.0.1", port=self.port, user="postgres", dbname="postgres")
+        conn = psycopg2.connect(
+            host="127.0.0.1", port=self.port, user="postgres", dbname="postgres"
+        )
         conn.autocommit = True
         with conn.cursor() as cur:
             cur.execute(f"CREATE DATABASE {name}")
@@ -88,7 +117,9 @@ class PostgresServer:
         """Run one statement as the superuser in the database of ``database_url``; returns its rows."""
         import psycopg2
 
-        conn = psycopg2.connect(host="127.0.0.1", port=self.port, user="postgres", dbname=database_url.rsplit("/", 1)[1])
+        conn = psycopg2.connect(
+            host="127.0.0.1", port=self.port, user="postgres", dbname=database_url.rsplit("/", 1)[1]
+        )
         conn.autocommit = True
         try:
             with conn.cursor() as cur:

@@ -31,7 +31,9 @@ def _free_port() -> int:
 
 
 def _find(name: str) -> str | None:
-    return shutil.which(name) or next((p for p in (f"/usr/sbin/{name}", f"/usr/bin/{name}") if os.path.exists(p)), None)
+    return shutil.which(name) or next(
+        (p for p in (f"/usr/sbin/{name}", f"/usr/bin/{name}") if os.path.exists(p)), None
+    )
 
 
 @dataclass
@@ -44,10 +46,19 @@ class SlurmCluster:
         return {**os.environ, "SLURM_CONF": str(self.conf)}
 
     def run(self, *args: str, check: bool = True, **kw) -> subprocess.CompletedProcess:
-        return subprocess.run(list(args), env=kw.pop("env", self.env), capture_output=True, text=True, check=check, **kw)
+        return subprocess.run(
+            list(args),
+            env=kw.pop("env", self.env),
+            capture_output=True,
+            text=True,
+            check=check,
+            **kw,
+        )
 
     def sbatch(self, *args: str, cwd: str | Path, env: dict[str, str] | None = None) -> int:
-        out = self.run("sbatch", "--parsable", *args, cwd=cwd, env={**self.env, **(env or {})}).stdout
+        out = self.run(
+            "sbatch", "--parsable", *args, cwd=cwd, env={**self.env, **(env or {})}
+        ).stdout
         return int(out.strip().split(";")[0])
 
     def states(self, job: int) -> dict[str, str]:
@@ -56,7 +67,11 @@ class SlurmCluster:
         states = {}
         for line in out.splitlines():
             fields = dict(f.split("=", 1) for f in line.split() if "=" in f)
-            key = f"{fields['ArrayJobId']}_{fields['ArrayTaskId']}" if fields.get("ArrayTaskId") else fields.get("JobId")
+            key = (
+                f"{fields['ArrayJobId']}_{fields['ArrayTaskId']}"
+                if fields.get("ArrayTaskId")
+                else fields.get("JobId")
+            )
             states[key] = fields.get("JobState", "?")
         return states
 
@@ -64,8 +79,10 @@ class SlurmCluster:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             states = self.states(job)
-            if states and all(s in ("COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY")
-                              for s in states.values()):
+            if states and all(
+                s in ("COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY")
+                for s in states.values()
+            ):
                 return states
             time.sleep(1)
         raise AssertionError(f"job {job} not done after {timeout} s: {self.states(job)}")
@@ -82,19 +99,40 @@ class SlurmCluster:
 
 def _config(root: Path) -> str:
     host = socket.gethostname().split(".")[0]
-    return "\n".join([
-        "ClusterName=sweepertest", f"SlurmctldHost={host}", "SlurmUser=root", "SlurmdUser=root", "AuthType=auth/munge",
-        f"StateSaveLocation={root}/state", f"SlurmdSpoolDir={root}/spool",
-        f"SlurmctldPidFile={root}/slurmctld.pid", f"SlurmdPidFile={root}/slurmd.pid",
-        f"SlurmctldLogFile={root}/slurmctld.log", f"SlurmdLogFile={root}/slurmd.log",
-        f"SlurmctldPort={_free_port()}", f"SlurmdPort={_free_port()}",
-        "SelectType=select/cons_tres", "SelectTypeParameters=CR_Core", "ProctrackType=proctrack/linuxproc",
-        "TaskPlugin=task/none", "JobAcctGatherType=jobacct_gather/none", "MpiDefault=none", "ReturnToService=2",
-        "SchedulerType=sched/backfill", "SchedulerParameters=bf_interval=1", "KillWait=10", "MinJobAge=600",
-        "AuthInfo=cred_expire=5",  # a requeued job may start again after 5 s (the default waits 120 s)
-        f"NodeName={host} CPUs={os.cpu_count()} State=UNKNOWN",
-        "PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP OverSubscribe=FORCE:4",
-    ]) + "\n"
+    return (
+        "\n".join(
+            [
+                "ClusterName=sweepertest",
+                f"SlurmctldHost={host}",
+                "SlurmUser=root",
+                "SlurmdUser=root",
+                "AuthType=auth/munge",
+                f"StateSaveLocation={root}/state",
+                f"SlurmdSpoolDir={root}/spool",
+                f"SlurmctldPidFile={root}/slurmctld.pid",
+                f"SlurmdPidFile={root}/slurmd.pid",
+                f"SlurmctldLogFile={root}/slurmctld.log",
+                f"SlurmdLogFile={root}/slurmd.log",
+                f"SlurmctldPort={_free_port()}",
+                f"SlurmdPort={_free_port()}",
+                "SelectType=select/cons_tres",
+                "SelectTypeParameters=CR_Core",
+                "ProctrackType=proctrack/linuxproc",
+                "TaskPlugin=task/none",
+                "JobAcctGatherType=jobacct_gather/none",
+                "MpiDefault=none",
+                "ReturnToService=2",
+                "SchedulerType=sched/backfill",
+                "SchedulerParameters=bf_interval=1",
+                "KillWait=10",
+                "MinJobAge=600",
+                "AuthInfo=cred_expire=5",  # a requeued job may start again after 5 s (the default waits 120 s)
+                f"NodeName={host} CPUs={os.cpu_count()} State=UNKNOWN",
+                "PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP OverSubscribe=FORCE:4",
+            ]
+        )
+        + "\n"
+    )
 
 
 def _start_munge() -> None:
@@ -102,14 +140,20 @@ def _start_munge() -> None:
         return
     os.makedirs("/run/munge", exist_ok=True)
     shutil.chown("/run/munge", "munge", "munge")
-    subprocess.run(["runuser", "-u", "munge", "--", _find("munged")], check=True, capture_output=True)
+    subprocess.run(
+        ["runuser", "-u", "munge", "--", _find("munged")], check=True, capture_output=True
+    )
 
 
 def start_cluster() -> SlurmCluster:
     """Start munge (if not running), slurmctld and slurmd; wait until the node is idle."""
-    missing = [d for d in DAEMONS if _find(d) is None] + [c for c in ("sbatch", "scontrol", "sinfo") if not shutil.which(c)]
+    missing = [d for d in DAEMONS if _find(d) is None] + [
+        c for c in ("sbatch", "scontrol", "sinfo") if not shutil.which(c)
+    ]
     if missing:
-        unavailable(f"Slurm not installed ({', '.join(missing)} missing; apt-get install slurm-wlm; .ci/run installs it)")
+        unavailable(
+            f"Slurm not installed ({', '.join(missing)} missing; apt-get install slurm-wlm; .ci/run installs it)"
+        )
     if os.geteuid() != 0:
         unavailable("the test cluster's daemons run as root (SlurmdUser=root)")
     root = Path(tempfile.mkdtemp(prefix="sweeper-slurm-"))
@@ -127,6 +171,10 @@ def start_cluster() -> SlurmCluster:
         if out and all(s == "idle" for s in out):
             return cluster
         time.sleep(0.5)
-    logs = "".join((root / f).read_text()[-2000:] for f in ("slurmctld.log", "slurmd.log") if (root / f).exists())
+    logs = "".join(
+        (root / f).read_text()[-2000:]
+        for f in ("slurmctld.log", "slurmd.log")
+        if (root / f).exists()
+    )
     cluster.stop()
     raise RuntimeError(f"the test Slurm cluster did not come up: {logs}")

@@ -38,7 +38,8 @@ def module_name(path: Path) -> str:
 def _type_checking(node: ast.If) -> bool:
     test = node.test
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def imports_of(path: Path, name: str) -> set[str]:
@@ -58,7 +59,10 @@ def imports_of(path: Path, name: str) -> set[str]:
             elif isinstance(child, ast.ImportFrom):
                 base = child.module or ""
                 if child.level:
-                    base = ".".join(package.split(".")[: len(package.split(".")) - child.level + 1] + ([base] if base else []))
+                    base = ".".join(
+                        package.split(".")[: len(package.split(".")) - child.level + 1]
+                        + ([base] if base else [])
+                    )
                 # ``from pkg import module`` depends on the module; ``from module import name`` on the module
                 out.update((f"{base}.{a.name}", base) for a in child.names)
             visit(child)
@@ -73,7 +77,9 @@ def project_graph() -> dict[str, set[str]]:
     for name, path in files.items():
         deps = set()
         for m in imports_of(path, name):
-            if isinstance(m, tuple):  # (pkg.name, pkg): the submodule where it is one, else the module
+            if isinstance(
+                m, tuple
+            ):  # (pkg.name, pkg): the submodule where it is one, else the module
                 m = m[0] if m[0] in files else m[1]
             if m in files and m != name:
                 deps.add(m)
@@ -90,7 +96,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = dfs(nxt)
                 if found:
@@ -111,7 +117,10 @@ def _wing(module: str) -> str | None:
     parts = module.split(".")
     if parts[0] != "sweeper":
         return None
-    if module in ("sweeper.cli", "sweeper.api"):  # the old entry point, and the Python API: beside the commands
+    if module in (
+        "sweeper.cli",
+        "sweeper.api",
+    ):  # the old entry point, and the Python API: beside the commands
         return "commands"
     return parts[1] if len(parts) >= 2 and parts[1] in WINGS else "top"
 
@@ -140,23 +149,39 @@ def test_sweeper_wings_import_only_downwards():
 
 
 def test_the_lower_packages_never_import_the_sweeper_or_the_analysis():
-    bad = [f"{m} imports {d}" for m, deps in project_graph().items() for d in deps
-           if m.split(".")[0] in ("agents", "studies", "db") and d.split(".")[0] in ("sweeper", "analysis")]
-    bad += [f"{m} imports {d}" for m, deps in project_graph().items() for d in deps
-            if m.split(".")[0] == "studies" and d.split(".")[0] in ("agents", "db")]
+    bad = [
+        f"{m} imports {d}"
+        for m, deps in project_graph().items()
+        for d in deps
+        if m.split(".")[0] in ("agents", "studies", "db")
+        and d.split(".")[0] in ("sweeper", "analysis")
+    ]
+    bad += [
+        f"{m} imports {d}"
+        for m, deps in project_graph().items()
+        for d in deps
+        if m.split(".")[0] == "studies" and d.split(".")[0] in ("agents", "db")
+    ]
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("library,allowed", [("jax", JAX_OK), ("flax", JAX_OK), ("optax", JAX_OK),
-                                             ("sqlalchemy", ("db.",))])
+@pytest.mark.parametrize(
+    "library,allowed",
+    [("jax", JAX_OK), ("flax", JAX_OK), ("optax", JAX_OK), ("sqlalchemy", ("db.",))],
+)
 def test_jax_only_in_agents_and_sql_only_in_db(library, allowed):
     files = {module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+
     def names(path, name):
         return {m[1] if isinstance(m, tuple) else m for m in imports_of(path, name)}
 
-    bad = [name for name, path in files.items()
-           if any(m == library or m.startswith(library + ".") for m in names(path, name))
-           and not (name + ".").startswith(allowed) and name not in allowed]
+    bad = [
+        name
+        for name, path in files.items()
+        if any(m == library or m.startswith(library + ".") for m in names(path, name))
+        and not (name + ".").startswith(allowed)
+        and name not in allowed
+    ]
     assert not bad, f"{library} imported by {bad}"
 
 
@@ -164,15 +189,28 @@ def test_the_python_api_never_prints():
     """``sweeper.api`` reports through return values and ``warnings``: no print, no console of the commands."""
     path = ROOT / "sweeper" / "api.py"
     tree = ast.parse(path.read_text(), str(path))
-    prints = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
-              and isinstance(n.func, ast.Name) and n.func.id == "print"]
+    prints = [
+        n.lineno
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print"
+    ]
     assert not prints, f"print() in sweeper/api.py at lines {prints}"
-    streams = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Attribute) and n.attr in ("stdout", "stderr")]
+    streams = [
+        n.lineno
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Attribute) and n.attr in ("stdout", "stderr")
+    ]
     assert not streams, f"sys.stdout / sys.stderr in sweeper/api.py at lines {streams}"
-    consoles = sorted(m for m in imports_of(path, "sweeper.api") if not isinstance(m, tuple)
-                      and m.startswith("sweeper.commands.console"))
-    consoles += sorted(m[0] for m in imports_of(path, "sweeper.api") if isinstance(m, tuple)
-                       and m[0].startswith("sweeper.commands.console"))
+    consoles = sorted(
+        m
+        for m in imports_of(path, "sweeper.api")
+        if not isinstance(m, tuple) and m.startswith("sweeper.commands.console")
+    )
+    consoles += sorted(
+        m[0]
+        for m in imports_of(path, "sweeper.api")
+        if isinstance(m, tuple) and m[0].startswith("sweeper.commands.console")
+    )
     assert not consoles, consoles
 
 
@@ -180,5 +218,8 @@ def test_sweeper_keeps_at_most_8_top_level_modules_and_its_wings_say_what_they_i
     top = [p.name for p in (ROOT / "sweeper").glob("*.py")]
     assert len(top) <= 8, top
     for wing in WINGS:
-        doc = ast.get_docstring(ast.parse((ROOT / "sweeper" / wing / "__init__.py").read_text())) or ""
+        doc = (
+            ast.get_docstring(ast.parse((ROOT / "sweeper" / wing / "__init__.py").read_text()))
+            or ""
+        )
         assert "May import:" in doc, wing

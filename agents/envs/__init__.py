@@ -18,7 +18,9 @@ def make_env(task: TaskSpec, options: dict | None = None) -> Env:
     options = dict(options or {})
     truncation = options.setdefault("truncation", task.defaults.get("truncation", "terminate"))
     if truncation not in TRUNCATION_MODES:
-        raise ValueError(f"unknown truncation {truncation!r}; allowed: {', '.join(TRUNCATION_MODES)}")
+        raise ValueError(
+            f"unknown truncation {truncation!r}; allowed: {', '.join(TRUNCATION_MODES)}"
+        )
     if task.source == "gymnax":
         from agents.envs import gymnax_env
 

@@ -49,6 +49,8 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 
@@ -115,5 +117,13 @@ def make(task: TaskSpec, options: dict) -> Env:
             no_mask,
         )
 
-    return Env(task.name, task.env_id, (obs_dim,), Box(act_dim, -1.0, 1.0), time_limit, reset, step,
-               "flatten")
+    return Env(
+        task.name,
+        task.env_id,
+        (obs_dim,),
+        Box(act_dim, -1.0, 1.0),
+        time_limit,
+        reset,
+        step,
+        "flatten",
+    )

@@ -8,6 +8,8 @@ float32 vectors for the MLP (the paper's library default network for discrete ta
 from __future__ import annotations
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 
@@ -31,8 +33,12 @@ def environment_class(env_id: str) -> type:
     try:
         module, name = CLASSES[env_id]
     except KeyError:
-        raise ValueError(f"gymnax environment {env_id!r} is not supported; allowed: {', '.join(CLASSES)}") from None
-    return getattr(import_module(f"gymnax.environments.{module}", ("gymnax", "gymnax.environments")), name)
+        raise ValueError(
+            f"gymnax environment {env_id!r} is not supported; allowed: {', '.join(CLASSES)}"
+        ) from None
+    return getattr(
+        import_module(f"gymnax.environments.{module}", ("gymnax", "gymnax.environments")), name
+    )
 
 
 def make(task: TaskSpec, options: dict) -> Env:

@@ -56,11 +56,14 @@ step) and use jumanji's own.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any, Callable, NamedTuple
+from functools import cache
+from typing import Any, NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import jumanji
@@ -93,10 +96,11 @@ def multidiscrete_table(num_values) -> np.ndarray:
     """[prod(num_values), len(num_values)] int32: row i is flat action i decoded row-major."""
     num_values = [int(v) for v in np.asarray(num_values).reshape(-1)]
     return np.asarray(list(itertools.product(*[range(v) for v in num_values])), np.int32).reshape(
-        -1, len(num_values))
+        -1, len(num_values)
+    )
 
 
-@lru_cache(maxsize=None)
+@cache
 def cube_move_permutations(cube_size: int) -> np.ndarray:
     """[num_moves, 6 * cube_size**2] int32: move m maps a flat cube c to ``c[perms[m]]``.
 
@@ -106,8 +110,12 @@ def cube_move_permutations(cube_size: int) -> np.ndarray:
     n = 6 * cube_size * cube_size
     with jax.ensure_compile_time_eval():  # concrete even when first called under a trace
         labels = jnp.arange(n, dtype=jnp.int32).reshape(6, cube_size, cube_size)
-        perms = np.stack([np.asarray(move(labels)).reshape(-1)
-                          for move in cube_utils.generate_all_moves(cube_size)])
+        perms = np.stack(
+            [
+                np.asarray(move(labels)).reshape(-1)
+                for move in cube_utils.generate_all_moves(cube_size)
+            ]
+        )
     assert all(np.array_equal(np.sort(p), np.arange(n)) for p in perms), "moves must permute"
     return perms.astype(np.int32)
 
@@ -133,11 +141,11 @@ class FastScramblingGenerator(ScramblingGenerator):
         return face.astype(jnp.int8).reshape(6, self.cube_size, self.cube_size)
 
 
-@lru_cache(maxsize=None)
+@cache
 def max_maze_splits(width: int, height: int) -> int:
     """Worst-case number of chamber splits of jumanji's recursive-division maze generator."""
 
-    @lru_cache(maxsize=None)
+    @cache
     def splits(w: int, h: int) -> int:
         if w <= 1 or h <= 1:
             return 0
@@ -162,8 +170,9 @@ def fast_generate_maze(width: int, height: int, key: jax.Array) -> jax.Array:
     maze = jnp.zeros((height, width), jnp.int8)
     # Each split pops one chamber and pushes at most two: depth <= 1 + iters; one spare row
     # takes the unconditional writes of chambers that are not pushed.
-    stack = jnp.zeros((iters + 2, 4), jnp.int32).at[0].set(
-        jnp.array([0, 0, width, height], jnp.int32))
+    stack = (
+        jnp.zeros((iters + 2, 4), jnp.int32).at[0].set(jnp.array([0, 0, width, height], jnp.int32))
+    )
 
     def body(_, carry):
         maze, stack, size, key = carry
@@ -179,8 +188,11 @@ def fast_generate_maze(width: int, height: int, key: jax.Array) -> jax.Array:
         wall = active & jnp.where(vertical_wall, v, hz)
         maze = jnp.where(wall, jnp.int8(maze_generation.WALL), maze)
         first = jnp.where(vertical_wall, jnp.stack([x, y, d, h]), jnp.stack([x, y, w, d]))
-        second = jnp.where(vertical_wall, jnp.stack([x + d + 1, y, w - d - 1, h]),
-                           jnp.stack([x, y + d + 1, w, h - d - 1]))
+        second = jnp.where(
+            vertical_wall,
+            jnp.stack([x + d + 1, y, w - d - 1, h]),
+            jnp.stack([x, y + d + 1, w, h - d - 1]),
+        )
         new_size = top
         for chamber in (first, second):
             stack = stack.at[new_size].set(chamber)
@@ -200,10 +212,15 @@ class FastRandomGenerator(RandomGenerator):
         key, maze_key, agent_key = jax.random.split(key, 3)
         walls = fast_generate_maze(self.num_cols, self.num_rows, maze_key).astype(bool)
         start_and_target = jax.random.choice(
-            agent_key, jnp.arange(self.num_rows * self.num_cols), (2,), replace=False,
-            p=~walls.flatten())
-        (agent_row, target_row), (agent_col, target_col) = jnp.divmod(start_and_target,
-                                                                      self.num_cols)
+            agent_key,
+            jnp.arange(self.num_rows * self.num_cols),
+            (2,),
+            replace=False,
+            p=~walls.flatten(),
+        )
+        (agent_row, target_row), (agent_col, target_col) = jnp.divmod(
+            start_and_target, self.num_cols
+        )
         return MazeState(
             agent_position=Position(row=agent_row, col=agent_col),
             target_position=Position(row=target_row, col=target_col),
@@ -243,17 +260,30 @@ def _game_2048(time_limit: int, step_count: bool, board: str = "one_hot") -> _Sp
     env = jumanji.make("Game2048-v1")
     size = env.board_size
     if board == "exponents":  # as the paper's library: the board's exponents, flattened, as floats
-        return _Spec(env, "board_exponents", size * size, 4,
-                     lambda obs: jnp.asarray(obs.board, jnp.float32).reshape(-1), lambda obs: obs.action_mask,
-                     _identity)
+        return _Spec(
+            env,
+            "board_exponents",
+            size * size,
+            4,
+            lambda obs: jnp.asarray(obs.board, jnp.float32).reshape(-1),
+            lambda obs: obs.action_mask,
+            _identity,
+        )
     if board != "one_hot":
         raise ValueError(f"board_encoding {board!r} is not allowed; allowed: one_hot, exponents")
 
     def encode(obs) -> jax.Array:
         return jax.nn.one_hot(obs.board, GAME_2048_EXPONENTS, dtype=jnp.float32).reshape(-1)
 
-    return _Spec(env, "board_one_hot", size * size * GAME_2048_EXPONENTS, 4, encode,
-                 lambda obs: obs.action_mask, _identity)
+    return _Spec(
+        env,
+        "board_one_hot",
+        size * size * GAME_2048_EXPONENTS,
+        4,
+        encode,
+        lambda obs: obs.action_mask,
+        _identity,
+    )
 
 
 def _snake(time_limit: int, step_count: bool) -> _Spec:
@@ -261,15 +291,20 @@ def _snake(time_limit: int, step_count: bool) -> _Spec:
     grid = int(np.prod(env.observation_spec.grid.shape))
 
     def encode(obs) -> jax.Array:
-        return _with_step_count(jnp.asarray(obs.grid, jnp.float32).reshape(-1), obs, time_limit, step_count)
+        return _with_step_count(
+            jnp.asarray(obs.grid, jnp.float32).reshape(-1), obs, time_limit, step_count
+        )
 
-    return _Spec(env, "grid_flatten", grid + step_count, 4, encode, lambda obs: obs.action_mask, _identity)
+    return _Spec(
+        env, "grid_flatten", grid + step_count, 4, encode, lambda obs: obs.action_mask, _identity
+    )
 
 
 def _rubiks_cube(time_limit: int, step_count: bool) -> _Spec:
     default = jumanji.make("RubiksCube-v0")
-    generator = FastScramblingGenerator(default.generator.cube_size,
-                                        default.generator.num_scrambles_on_reset)
+    generator = FastScramblingGenerator(
+        default.generator.cube_size, default.generator.num_scrambles_on_reset
+    )
     env = jumanji.make("RubiksCube-v0", generator=generator, time_limit=time_limit + 1)
     stickers = int(np.prod(env.observation_spec.cube.shape))
     table = jnp.asarray(multidiscrete_table(env.action_spec.num_values))
@@ -278,8 +313,15 @@ def _rubiks_cube(time_limit: int, step_count: bool) -> _Spec:
         colours = jax.nn.one_hot(obs.cube, 6, dtype=jnp.float32).reshape(-1)
         return _with_step_count(colours, obs, time_limit, step_count)
 
-    return _Spec(env, "sticker_one_hot", stickers * 6 + step_count, int(table.shape[0]), encode, None,
-                 lambda a: table[a])
+    return _Spec(
+        env,
+        "sticker_one_hot",
+        stickers * 6 + step_count,
+        int(table.shape[0]),
+        encode,
+        None,
+        lambda a: table[a],
+    )
 
 
 def _maze(time_limit: int, step_count: bool) -> _Spec:
@@ -296,8 +338,15 @@ def _maze(time_limit: int, step_count: bool) -> _Spec:
         channels = jnp.stack([obs.walls, agent, target], axis=-1).astype(jnp.float32)
         return _with_step_count(channels.reshape(-1), obs, time_limit, step_count)
 
-    return _Spec(env, "maze_channels", rows * cols * 3 + step_count, 4, encode,
-                 lambda obs: obs.action_mask, _identity)
+    return _Spec(
+        env,
+        "maze_channels",
+        rows * cols * 3 + step_count,
+        4,
+        encode,
+        lambda obs: obs.action_mask,
+        _identity,
+    )
 
 
 _BUILDERS: dict[str, Callable[[int, bool], _Spec]] = {
@@ -348,8 +397,9 @@ def make(task: TaskSpec, options: dict) -> Env:
         inner, timestep = env.reset(key)
         o = spec.encode(timestep.observation)
         state = JumanjiState(inner, jnp.zeros((), jnp.int32))
-        return EnvStep(state, o, jnp.zeros((), jnp.float32), false, false, o,
-                       mask_of(timestep.observation))
+        return EnvStep(
+            state, o, jnp.zeros((), jnp.float32), false, false, o, mask_of(timestep.observation)
+        )
 
     def step(key: jax.Array, state: JumanjiState, action: jax.Array) -> EnvStep:
         inner, timestep = env.step(state.inner, spec.env_action(action))
@@ -360,8 +410,9 @@ def make(task: TaskSpec, options: dict) -> Env:
         next_obs = spec.encode(timestep.observation)
         fresh_inner, fresh_timestep = env.reset(key)
         return EnvStep(
-            JumanjiState(_select(done, fresh_inner, inner),
-                         jnp.where(done, 0, t).astype(jnp.int32)),
+            JumanjiState(
+                _select(done, fresh_inner, inner), jnp.where(done, 0, t).astype(jnp.int32)
+            ),
             jnp.where(done, spec.encode(fresh_timestep.observation), next_obs),
             jnp.asarray(timestep.reward, jnp.float32),
             terminated,
@@ -370,5 +421,13 @@ def make(task: TaskSpec, options: dict) -> Env:
             jnp.where(done, mask_of(fresh_timestep.observation), mask_of(timestep.observation)),
         )
 
-    return Env(task.name, task.env_id, (spec.obs_dim,), Discrete(spec.num_actions), time_limit,
-               reset, step, spec.encoder)
+    return Env(
+        task.name,
+        task.env_id,
+        (spec.obs_dim,),
+        Discrete(spec.num_actions),
+        time_limit,
+        reset,
+        step,
+        spec.encoder,
+    )

@@ -27,10 +27,13 @@ time-limit end as ``truncated``, never as ``terminated``; the trainer's GAE then
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 
 

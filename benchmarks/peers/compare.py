@@ -26,10 +26,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from studies.reference import NORMALISATION_BOUNDS  # noqa: E402
+from studies.reference import NORMALISATION_BOUNDS
 
 
 def load(folder: Path) -> dict[str, dict]:
@@ -43,18 +43,29 @@ def load(folder: Path) -> dict[str, dict]:
             peers[variant].append(data)
         elif "eval_returns" in data:
             variant = re.sub(r"_s\d+$", "", path.stem)  # ours_s23 (seeds 23, 24) joins ours
-            c = curves.setdefault(variant, {"steps": np.asarray(data["eval_steps"]), "returns": np.zeros((0, 0)),
-                                            "finals": np.zeros(0), "seeds": []})
+            c = curves.setdefault(
+                variant,
+                {
+                    "steps": np.asarray(data["eval_steps"]),
+                    "returns": np.zeros((0, 0)),
+                    "finals": np.zeros(0),
+                    "seeds": [],
+                },
+            )
             returns = np.asarray(data["eval_returns"], float)
-            c["returns"] = returns if c["returns"].size == 0 else np.concatenate([c["returns"], returns])
+            c["returns"] = (
+                returns if c["returns"].size == 0 else np.concatenate([c["returns"], returns])
+            )
             c["finals"] = np.concatenate([c["finals"], np.asarray(data["final_returns"], float)])
             c["seeds"] = c["seeds"] + list(data["seeds"])
     for variant, runs in peers.items():
         steps = np.asarray([e["step"] for e in runs[0]["evals"]])
-        curves[variant] = {"steps": steps,
-                           "returns": np.asarray([[e["mean_return"] for e in r["evals"]] for r in runs]),
-                           "finals": np.asarray([r.get("absolute", np.nan) for r in runs]),
-                           "seeds": [r["seed"] for r in runs]}
+        curves[variant] = {
+            "steps": steps,
+            "returns": np.asarray([[e["mean_return"] for e in r["evals"]] for r in runs]),
+            "finals": np.asarray([r.get("absolute", np.nan) for r in runs]),
+            "seeds": [r["seed"] for r in runs],
+        }
     return curves
 
 
@@ -64,12 +75,19 @@ def normalised(task: str, value: float) -> float:
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("folder", type=Path)
     p.add_argument("--task", help="task name (default: the folder's name)")
     p.add_argument("--figure", type=Path)
     p.add_argument("--title", default="")
-    p.add_argument("--only", nargs="*", metavar="LABEL", help="these curves, in this order (default: every one)")
+    p.add_argument(
+        "--only",
+        nargs="*",
+        metavar="LABEL",
+        help="these curves, in this order (default: every one)",
+    )
     args = p.parse_args(argv)
     task = args.task or args.folder.name
     curves = load(args.folder)
@@ -82,16 +100,23 @@ def main(argv=None) -> None:
     for label, c in curves.items():
         finals = ", ".join(f"{f:.2f}" for f in c["finals"])
         mean = float(np.nanmean(c["finals"]))
-        print(f"| {label} | {c['seeds']} | {finals} | {mean:.2f} | {normalised(task, mean):.3f} "
-              f"| {c['returns'][:, -1].mean():.2f} |")
+        print(
+            f"| {label} | {c['seeds']} | {finals} | {mean:.2f} | {normalised(task, mean):.3f} "
+            f"| {c['returns'][:, -1].mean():.2f} |"
+        )
     if args.figure:
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         for i, (label, c) in enumerate(curves.items()):
             colour = f"C{i}"
             for r in c["returns"]:
                 ax.plot(c["steps"], r, color=colour, alpha=0.3, lw=0.8)
-            ax.plot(c["steps"], c["returns"].mean(0), color=colour, lw=2,
-                    label=f"{label} ({len(c['returns'])} seeds, final {np.nanmean(c['finals']):.1f})")
+            ax.plot(
+                c["steps"],
+                c["returns"].mean(0),
+                color=colour,
+                lw=2,
+                label=f"{label} ({len(c['returns'])} seeds, final {np.nanmean(c['finals']):.1f})",
+            )
         ax.set_xlabel("environment steps per agent")
         ax.set_ylabel("evaluation return (sampled actions)")
         ax.set_title(args.title or f"{task}: the peer and this project")

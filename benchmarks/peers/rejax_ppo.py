@@ -33,36 +33,74 @@ import time
 import warnings
 
 # gymnax 0.0.9's MinAtar writes ints into bool arrays; jax 0.10 warns on every trace
-warnings.filterwarnings("ignore", message="scatter inputs have incompatible types", category=FutureWarning)
+warnings.filterwarnings(
+    "ignore", message="scatter inputs have incompatible types", category=FutureWarning
+)
 
 TASKS = {
     # rejax env string, env kwargs (rejax.compat.create passes them on to the env's maker)
     "breakout": ("Breakout-MinAtar", {}),  # gymnax MinAtar, obs 10x10x4 float32, 3 actions
-    "hopper": ("brax/hopper", {"backend": "spring"}),  # brax.envs.create("hopper", backend="spring")
+    "hopper": (
+        "brax/hopper",
+        {"backend": "spring"},
+    ),  # brax.envs.create("hopper", backend="spring")
 }
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--task", choices=sorted(TASKS), required=True)
     p.add_argument("--seeds", type=int, default=4)
-    p.add_argument("--timesteps", type=int, default=1_000_000, help="per agent; rounded up to whole iterations")
+    p.add_argument(
+        "--timesteps", type=int, default=1_000_000, help="per agent; rounded up to whole iterations"
+    )
     p.add_argument("--num-envs", type=int, default=64)
     p.add_argument("--num-steps", type=int, default=128)
     p.add_argument("--num-epochs", type=int, default=4)
     p.add_argument("--num-minibatches", type=int, default=8)
-    p.add_argument("--hidden", default="256,256", help="hidden layer sizes of actor and critic, comma-separated")
-    p.add_argument("--activation", default="relu", help="a flax.linen activation name (actor and critic; relu, as this "
-                   "trainer's default since issue 32)")
-    p.add_argument("--eval-freq", type=int, default=0,
-                   help="steps between rejax evaluation callbacks; 0 (default) = the whole budget, i.e. one segment")
-    p.add_argument("--eval", action="store_true",
-                   help="keep rejax's default evaluation callback (128 episodes) instead of a no-op; off for timing")
-    p.add_argument("--repeats", type=int, default=1, help="timed calls of the compiled program; train_seconds is the best")
-    p.add_argument("--seed", type=int, default=0, help="base PRNG seed; agents get jax.random.split(key, seeds)")
+    p.add_argument(
+        "--hidden",
+        default="256,256",
+        help="hidden layer sizes of actor and critic, comma-separated",
+    )
+    p.add_argument(
+        "--activation",
+        default="relu",
+        help="a flax.linen activation name (actor and critic; relu, as this "
+        "trainer's default since issue 32)",
+    )
+    p.add_argument(
+        "--eval-freq",
+        type=int,
+        default=0,
+        help="steps between rejax evaluation callbacks; 0 (default) = the whole budget, i.e. one segment",
+    )
+    p.add_argument(
+        "--eval",
+        action="store_true",
+        help="keep rejax's default evaluation callback (128 episodes) instead of a no-op; off for timing",
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="timed calls of the compiled program; train_seconds is the best",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="base PRNG seed; agents get jax.random.split(key, seeds)",
+    )
     p.add_argument("--threads", choices=["1", "all"], default="1")
     p.add_argument("--cpu-core", type=int, default=None, help="core to pin to with --threads 1")
-    p.add_argument("--smoke", action="store_true", help="tiny budget (2 iterations of a 16x16 batch), for checking")
+    p.add_argument(
+        "--smoke",
+        action="store_true",
+        help="tiny budget (2 iterations of a 16x16 batch), for checking",
+    )
     args = p.parse_args(argv)
     if args.smoke:
         args.num_envs, args.num_steps, args.num_minibatches = 16, 16, 4
@@ -74,7 +112,9 @@ def _cpu_affinity_module():
     """The project's ``agents/cpu_affinity.py`` (pure Python), loaded by path: no project install needed."""
     import importlib.util
 
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "agents", "cpu_affinity.py")
+    path = os.path.join(
+        os.path.dirname(os.path.abspath(__file__)), "..", "..", "agents", "cpu_affinity.py"
+    )
     spec = importlib.util.spec_from_file_location("_sweeper_cpu_affinity", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -87,13 +127,17 @@ def create_cpu_client(args) -> tuple[int, int | None]:
 
     if args.threads == "all" or not hasattr(os, "sched_setaffinity"):
         jax.devices("cpu")
-        return (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()), None
+        return (
+            len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        ), None
     aff = _cpu_affinity_module()
     previous = os.sched_getaffinity(0)
     with aff.machine_lock():  # processes starting together see each other's pinned pool
         if args.cpu_core is not None:
             if args.cpu_core not in previous:
-                raise SystemExit(f"--cpu-core {args.cpu_core} is not allowed; allowed: {sorted(previous)}")
+                raise SystemExit(
+                    f"--cpu-core {args.cpu_core} is not allowed; allowed: {sorted(previous)}"
+                )
             core = args.cpu_core
         else:
             core = aff.choose_core(previous)
@@ -109,9 +153,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     threads, core = create_cpu_client(args)  # before any other JAX work
 
+    from importlib.metadata import version
+
     import jax
     import rejax
-    from importlib.metadata import version
 
     env_id, env_kwargs = TASKS[args.task]
     hidden = tuple(int(h) for h in args.hidden.split(","))
@@ -170,12 +215,22 @@ def main(argv=None) -> None:
     obs_shape = tuple(int(d) for d in algo.obs_space.shape)
     action_space = algo.action_space
     actions = int(action_space.n) if algo.discrete else int(math.prod(action_space.shape))
-    json_config = {k: v for k, v in config.items() if k not in ("env", "env_params", "agent_kwargs")}
-    json_config.update({
-        "env_kwargs": env_kwargs, "hidden_layer_sizes": list(hidden), "activation": args.activation,
-        "separate_actor_critic": True, "lr_schedule": "constant", "optimizer": "clip_by_global_norm+adam(eps=1e-8), one per network",
-        "value_clipping": True, "advantage_normalization": "per minibatch", "eval_callback": "rejax default" if args.eval else "none",
-    })
+    json_config = {
+        k: v for k, v in config.items() if k not in ("env", "env_params", "agent_kwargs")
+    }
+    json_config.update(
+        {
+            "env_kwargs": env_kwargs,
+            "hidden_layer_sizes": list(hidden),
+            "activation": args.activation,
+            "separate_actor_critic": True,
+            "lr_schedule": "constant",
+            "optimizer": "clip_by_global_norm+adam(eps=1e-8), one per network",
+            "value_clipping": True,
+            "advantage_normalization": "per minibatch",
+            "eval_callback": "rejax default" if args.eval else "none",
+        }
+    )
     result = {
         "peer": "rejax",
         "version": version("rejax"),

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Sequence
+from typing import Any
 
 import typer
 
@@ -30,7 +31,13 @@ from studies.formatting import duration
 from sweeper.commands import console as P
 from sweeper.config import get_preset
 from sweeper.cost.calibration import calibration_for
-from sweeper.cost.plan import FINAL_METHODS, SHAPE_NAMES, STARTUP_SECONDS, plan_finals, plan_pipeline
+from sweeper.cost.plan import (
+    FINAL_METHODS,
+    SHAPE_NAMES,
+    STARTUP_SECONDS,
+    plan_finals,
+    plan_pipeline,
+)
 from sweeper.errors import SweepError, UsageError
 from sweeper.execution import levels
 from sweeper.execution.calibrations import Calibration
@@ -41,8 +48,16 @@ from sweeper.state.studies import complete_count, load_study, study_name
 LIMIT_SECONDS = 3600.0
 """Work above this (estimated wall seconds on this machine) is not started without a word."""
 
-SLOW = Calibration(task="", host="slow", device="cpu x1", compile_seconds=120.0, train_rate=1_000.0,
-                   episode_cost=0.02, agents=4, timesteps=4096)
+SLOW = Calibration(
+    task="",
+    host="slow",
+    device="cpu x1",
+    compile_seconds=120.0,
+    train_rate=1_000.0,
+    episode_cost=0.02,
+    agents=4,
+    timesteps=4096,
+)
 """A slow machine, one core: 120 s per compile, 1,000 env steps/s, 20 ms per evaluation episode
 (this 2-core machine's cartpole calibration: 16 s, 125,000 steps/s, 2 ms). Work it prices within
 ``LIMIT_SECONDS`` goes on without measuring this one."""
@@ -83,21 +98,42 @@ class Work:
     workers: int = 1
     with_zero: bool = False
     seeds: int = 1
-    methods: int = 0  # finals alone, of this many methods sharing one program (``final --hparams paper``)
+    methods: int = (
+        0  # finals alone, of this many methods sharing one program (``final --hparams paper``)
+    )
 
 
 def seconds(work: Work, cal: Calibration, cores: int) -> float:
     """Estimated wall seconds of ``work`` on a machine that ``cal`` describes, with ``cores`` cores."""
     if work.methods:  # paper-row finals: no baseline, no grids; ``sets`` only key the calibration
-        plan = plan_finals(work.task, get_preset(work.preset), cal, methods=work.methods,
-                           final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers, cores=cores,
-                           level=levels.setting())
+        plan = plan_finals(
+            work.task,
+            get_preset(work.preset),
+            cal,
+            methods=work.methods,
+            final_seeds=max(work.seeds, 1),
+            chunk=work.chunk,
+            workers=work.workers,
+            cores=cores,
+            level=levels.setting(),
+        )
         total = work.left.finals * plan.stages[0].wall_seconds
         return STARTUP_SECONDS + total if total > 0 else 0.0
-    plan = plan_pipeline(work.task, get_preset(work.preset), work.sets, cal, trials=work.left.trials, freeze_at=1,
-                         final_seeds=max(work.seeds, 1), chunk=work.chunk, workers=work.workers,
-                         with_zero=work.with_zero, cores=cores, level=levels.setting(),
-                         grids=tuple(m for m, _ in work.left.grids) or None)
+    plan = plan_pipeline(
+        work.task,
+        get_preset(work.preset),
+        work.sets,
+        cal,
+        trials=work.left.trials,
+        freeze_at=1,
+        final_seeds=max(work.seeds, 1),
+        chunk=work.chunk,
+        workers=work.workers,
+        with_zero=work.with_zero,
+        cores=cores,
+        level=levels.setting(),
+        grids=tuple(m for m, _ in work.left.grids) or None,
+    )
     by = {s.stage: s.wall_seconds for s in plan.stages}
     total = by["baseline"] if work.left.trials > 0 else 0.0
     total += sum(fraction * by[f"{method} grid"] for method, fraction in work.left.grids)
@@ -123,14 +159,18 @@ def check(work: Work | Sequence[Work] | None) -> None:
         return
 
     def say(task: str) -> None:
-        P.line(f"calibrating {task} on this machine to price `{first.command}` without --preset (one small "
-               "program, once per host; cached)...")
+        P.line(
+            f"calibrating {task} on this machine to price `{first.command}` without --preset (one small "
+            "program, once per host; cached)..."
+        )
 
     where, about = "on this machine (`sweeper plan` shows the stages)", "about"
     try:
         estimate = 0.0
         for i, w in enumerate(works):
-            estimate += seconds(w, calibration_for(w.task, w.sets, on_measure=say), len(os.sched_getaffinity(0)))
+            estimate += seconds(
+                w, calibration_for(w.task, w.sets, on_measure=say), len(os.sched_getaffinity(0))
+            )
             if estimate > LIMIT_SECONDS and i < len(works) - 1:
                 about = f"at least ({i + 1} of {len(works)} tasks priced)"
                 break
@@ -138,8 +178,10 @@ def check(work: Work | Sequence[Work] | None) -> None:
         estimate, where = slow, f"on a slow machine ({e})"
     if estimate <= LIMIT_SECONDS:
         return
-    what = (f"`{first.command}` without --preset trains at preset {first.preset} ({first.source}): {about} "
-            f"{duration(estimate)} {where}")
+    what = (
+        f"`{first.command}` without --preset trains at preset {first.preset} ({first.source}): {about} "
+        f"{duration(estimate)} {where}"
+    )
     if not interactive():
         raise UsageError(f"{what}; pass --yes to start it anyway, or choose a budget with --preset")
     if typer.confirm(f"{what}. Start it?", default=False, err=True):
@@ -149,6 +191,7 @@ def check(work: Work | Sequence[Work] | None) -> None:
 
 
 # -- the work left, read from the storage -------------------------------------------------------
+
 
 def _baseline_preset(st: Storage, task: str) -> tuple[str | None, dict[str, Any]]:
     """The preset and fixed settings the baseline study of ``task`` records (None: no study, or
@@ -176,13 +219,28 @@ def _grid_left(st: Storage, task: str, method: str) -> float:
 
 
 def _finals_left(st: Storage, task: str, methods: Sequence[str], seeds: int) -> float:
-    stored = sum(min(seeds, st.results.count_runs(study_name=study_name(task, m), phase="final")) for m in methods)
+    stored = sum(
+        min(seeds, st.results.count_runs(study_name=study_name(task, m), phase="final"))
+        for m in methods
+    )
     return max(0, len(methods) * seeds - stored) / (FINAL_METHODS * seeds)
 
 
-def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str, Any], trials: int,
-               grids: bool = False, seeds: int = 1, chunk: int | None = None, workers: int = 1,
-               with_zero: bool = False, method: str = "baseline", extra: Sequence[str] = ()) -> Work | None:
+def for_tuning(
+    st: Storage,
+    command: str,
+    task: str,
+    preset: str,
+    sets: dict[str, Any],
+    trials: int,
+    grids: bool = False,
+    seeds: int = 1,
+    chunk: int | None = None,
+    workers: int = 1,
+    with_zero: bool = False,
+    method: str = "baseline",
+    extra: Sequence[str] = (),
+) -> Work | None:
     """``baseline`` (``grids`` False) or ``pipeline`` (True: its grids and finals too, and those
     of ``extra``: ``--with``'s opt-in grids and co-optimisations) at the default ``preset``; None where the
     stored baseline study has another preset (the stage refuses that itself, with its own
@@ -195,32 +253,65 @@ def for_tuning(st: Storage, command: str, task: str, preset: str, sets: dict[str
     # a co-optimisation's trials cost what the baseline's do
     left = Left(trials=sum(_trials_left(st, task, trials, m) for m in (method, *coopts)))
     if grids:
-        left = replace(left, grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra_grids)),
-                       finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds))
+        left = replace(
+            left,
+            grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra_grids)),
+            finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds),
+        )
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 
 
-def for_grid(st: Storage, task: str, method: str, chunk: int | None, workers: int, with_zero: bool) -> Work | None:
+def for_grid(
+    st: Storage, task: str, method: str, chunk: int | None, workers: int, with_zero: bool
+) -> Work | None:
     """``grid METHOD`` at the baseline study's preset; None without one (the stage says so)."""
     preset, sets = _baseline_preset(st, task)
     if preset is None:
         return None
     left = Left(grids=((method, _grid_left(st, task, method)),))
-    return Work(f"grid {method} --task {task}", task, preset, "the baseline study's", sets, left, chunk, workers,
-                with_zero)
+    return Work(
+        f"grid {method} --task {task}",
+        task,
+        preset,
+        "the baseline study's",
+        sets,
+        left,
+        chunk,
+        workers,
+        with_zero,
+    )
 
 
-def for_final(st: Storage, task: str, methods: Sequence[str], seeds: int, workers: int) -> Work | None:
+def for_final(
+    st: Storage, task: str, methods: Sequence[str], seeds: int, workers: int
+) -> Work | None:
     """``final`` at the baseline study's preset; None without one (the stage says so)."""
     preset, sets = _baseline_preset(st, task)
     if preset is None:
         return None
     left = Left(finals=_finals_left(st, task, methods, seeds))
-    return Work(f"final --task {task}", task, preset, "the baseline study's", sets, left, None, workers, seeds=seeds)
+    return Work(
+        f"final --task {task}",
+        task,
+        preset,
+        "the baseline study's",
+        sets,
+        left,
+        None,
+        workers,
+        seeds=seeds,
+    )
 
 
-def for_paper_final(st: Storage, command: str, tasks: Sequence[str], methods: Sequence[str], seeds: int,
-                    preset: str, workers: int) -> list[Work]:
+def for_paper_final(
+    st: Storage,
+    command: str,
+    tasks: Sequence[str],
+    methods: Sequence[str],
+    seeds: int,
+    preset: str,
+    workers: int,
+) -> list[Work]:
     """``final --hparams paper`` at the default ``preset``: per task, its paper-row final agents
     not stored, calibrated at the paper row's shapes (the programs they train)."""
     from studies import paper_finals as PF
@@ -228,10 +319,24 @@ def for_paper_final(st: Storage, command: str, tasks: Sequence[str], methods: Se
 
     works = []
     for task in tasks:
-        stored = sum(min(seeds, st.results.count_runs(study_name=PF.study_name(task, m), phase="final"))
-                     for m in methods)
+        stored = sum(
+            min(seeds, st.results.count_runs(study_name=PF.study_name(task, m), phase="final"))
+            for m in methods
+        )
         left = Left(finals=max(0, len(methods) * seeds - stored) / (len(methods) * seeds))
         shapes = {k: reference.PAPER_BASE[task][k] for k in SHAPE_NAMES}
-        works.append(Work(command, task, preset, "the default", shapes, left, None, workers, seeds=seeds,
-                          methods=len(methods)))
+        works.append(
+            Work(
+                command,
+                task,
+                preset,
+                "the default",
+                shapes,
+                left,
+                None,
+                workers,
+                seeds=seeds,
+                methods=len(methods),
+            )
+        )
     return works

@@ -15,12 +15,20 @@ import os
 import re
 import sys
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, TextIO
+from typing import TextIO
 
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 from sweeper.errors import UsageError
@@ -51,8 +59,13 @@ def table(t: Table) -> None:
     if need <= out.width:
         out.print(t)
         return
-    Console(file=out.file, width=need, highlight=False, force_terminal=out.is_terminal,
-            color_system=out.color_system).print(t)
+    Console(
+        file=out.file,
+        width=need,
+        highlight=False,
+        force_terminal=out.is_terminal,
+        color_system=out.color_system,
+    ).print(t)
 
 
 def document(doc: object) -> None:
@@ -106,8 +119,10 @@ def log_every() -> float:
     except ValueError:
         value = math.nan
     if not (math.isfinite(value) and value > 0):
-        raise UsageError(f"${LOG_EVERY_ENV}={text!r} is not allowed; allowed: a positive number of seconds "
-                         f"(default {HEARTBEAT_SECONDS:g})")
+        raise UsageError(
+            f"${LOG_EVERY_ENV}={text!r} is not allowed; allowed: a positive number of seconds "
+            f"(default {HEARTBEAT_SECONDS:g})"
+        )
     return value
 
 
@@ -129,8 +144,12 @@ class View:
 
     def __post_init__(self) -> None:
         if self.log_format not in LOG_FORMATS:
-            raise UsageError(f"--log-format {self.log_format!r} is not allowed; allowed: {' | '.join(LOG_FORMATS)}")
-        if self.lines:  # it writes a batch log: its line interval is checked before the command starts
+            raise UsageError(
+                f"--log-format {self.log_format!r} is not allowed; allowed: {' | '.join(LOG_FORMATS)}"
+            )
+        if (
+            self.lines
+        ):  # it writes a batch log: its line interval is checked before the command starts
             log_every()
 
     @property
@@ -185,12 +204,16 @@ class UnitLog:
             step = f" step {event['step']:,}" if "step" in event else ""
             what = {"final": "final agents"}.get(event["kind"], event["kind"] + "s")
             if event["kind"] == "training":
-                what = f"{_plain(event['unit'])[len(event['study']):].lstrip(': ')} training, done"
+                what = f"{_plain(event['unit'])[len(event['study']) :].lstrip(': ')} training, done"
             elif event["kind"] == "pruned":
-                what = (f"{_plain(event['unit'])[len(event['study']):].lstrip(': ')} pruned after evaluation "
-                        f"{event['segment']}/{event['segments']}, done")
-            out.write(f"{_plain(event['study'])} {what} {event['done']}/{event['total']}:{step}{value} "
-                      f"elapsed {clock(event['elapsed_s'])} eta {clock(event['eta_s'])}\n")
+                what = (
+                    f"{_plain(event['unit'])[len(event['study']) :].lstrip(': ')} pruned after evaluation "
+                    f"{event['segment']}/{event['segments']}, done"
+                )
+            out.write(
+                f"{_plain(event['study'])} {what} {event['done']}/{event['total']}:{step}{value} "
+                f"elapsed {clock(event['elapsed_s'])} eta {clock(event['eta_s'])}\n"
+            )
         out.flush()
         self._last = self.now()
 
@@ -208,17 +231,37 @@ class UnitLog:
             self._finished += u["weight"]
             done = max(f["done"] - later, 0)
             elapsed, eta = self._times(done, f["total"])
-            self._emit({"study": u["study"], "kind": u["kind"], "done": done, "total": f["total"],
-                        "value": u["value"], "elapsed_s": elapsed, "eta_s": eta})
+            self._emit(
+                {
+                    "study": u["study"],
+                    "kind": u["kind"],
+                    "done": done,
+                    "total": f["total"],
+                    "value": u["value"],
+                    "elapsed_s": elapsed,
+                    "eta_s": eta,
+                }
+            )
 
     def pruned(self, f: dict, done: int | None, total: int | None) -> None:
         """A trial was pruned (a "pruned" event, ``--pruner``): kind 'pruned', with ``unit`` (the
         batch), ``segment`` and ``segments`` (the evaluations it trained, of its budget's)."""
         elapsed, eta = self._times(done or 0, total or 0)
         unit = f.get("label") or self.label
-        self._emit({"study": unit.split(" ")[0].rstrip(":"), "unit": unit, "kind": "pruned", "done": done or 0,
-                    "total": total or 0, "value": None, "segment": f.get("segment", 0),
-                    "segments": f.get("segments", 0), "elapsed_s": elapsed, "eta_s": eta})
+        self._emit(
+            {
+                "study": unit.split(" ")[0].rstrip(":"),
+                "unit": unit,
+                "kind": "pruned",
+                "done": done or 0,
+                "total": total or 0,
+                "value": None,
+                "segment": f.get("segment", 0),
+                "segments": f.get("segments", 0),
+                "elapsed_s": elapsed,
+                "eta_s": eta,
+            }
+        )
 
     def training(self, f: dict, done: int | None, total: int | None) -> None:
         """An evaluation interval ended (a "segment" event): a heartbeat if the log was quiet long enough."""
@@ -227,9 +270,19 @@ class UnitLog:
         finite = [r for r in f.get("returns", ()) if r is not None]
         elapsed, eta = self._times(done or 0, total or 0)
         unit = f.get("label") or self.label
-        self._emit({"study": unit.split(" ")[0].rstrip(":"), "unit": unit, "kind": "training", "done": done or 0, "total": total or 0,
-                    "value": max(finite) if finite else None, "step": f.get("step", 0),
-                    "elapsed_s": elapsed, "eta_s": eta})
+        self._emit(
+            {
+                "study": unit.split(" ")[0].rstrip(":"),
+                "unit": unit,
+                "kind": "training",
+                "done": done or 0,
+                "total": total or 0,
+                "value": max(finite) if finite else None,
+                "step": f.get("step", 0),
+                "elapsed_s": elapsed,
+                "eta_s": eta,
+            }
+        )
 
 
 def _plain(name: object) -> str:
@@ -240,9 +293,15 @@ def _plain(name: object) -> str:
 def bars(enabled: bool = True) -> Iterator[Progress]:
     """A Progress on stderr (disabled when ``enabled`` is False, e.g. not a terminal and quiet)."""
     progress = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-        console=console, disable=not enabled, transient=False,
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=not enabled,
+        transient=False,
     )
     with progress:
         yield progress

@@ -3,26 +3,26 @@
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 from rich.table import Table
 
-from sweeper import limits
-from sweeper.execution import levels
-from sweeper.commands import console as P
-from sweeper.cost.calibration import calibration_for
-from sweeper.config import get_preset, get_task, parse_sets
 from studies import coopt as C
 from studies import methods as M
-from studies.formatting import duration
-from sweeper.execution.chunks import parse_chunk
-from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
-from sweeper.execution.pool import gpu_count, parse_workers
-from sweeper.commands.sweep import HPARAMS, pipeline_targets, with_methods
-from sweeper.errors import UsageError
-from sweeper.stages.paper import paper_targets
 from studies import reference
 from studies import search_space as S
+from studies.formatting import duration
+from sweeper import limits
+from sweeper.commands import console as P
+from sweeper.commands.sweep import HPARAMS, pipeline_targets, with_methods
+from sweeper.config import get_preset, get_task, parse_sets
+from sweeper.cost.calibration import calibration_for
+from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
+from sweeper.errors import UsageError
+from sweeper.execution import levels
+from sweeper.execution.chunks import parse_chunk
+from sweeper.execution.pool import gpu_count, parse_workers
+from sweeper.stages.paper import paper_targets
 
 
 def _count(n: int) -> str:
@@ -35,24 +35,50 @@ def _count(n: int) -> str:
     return f"{n:,}"
 
 
-def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, seeds: int | None, chunk: str | int | None,
-             sets: Sequence[str], with_zero: bool, workers: str, as_json: bool, recalibrate: bool,
-             also: Sequence[str] = (), hparams: str = "tuned", method: str = "all") -> None:
+def run_plan(
+    task: str,
+    preset: str,
+    trials: int | None,
+    freeze_at: int | None,
+    seeds: int | None,
+    chunk: str | int | None,
+    sets: Sequence[str],
+    with_zero: bool,
+    workers: str,
+    as_json: bool,
+    recalibrate: bool,
+    also: Sequence[str] = (),
+    hparams: str = "tuned",
+    method: str = "all",
+) -> None:
     """``hparams`` 'paper': ``run_paper_plan`` (the finals of ``final --task task --method method
     --hparams paper``); else what ``pipeline`` would train (``method`` must be 'all')."""
     if hparams not in HPARAMS:
         raise UsageError(f"--hparams {hparams!r} is not allowed; allowed: {' | '.join(HPARAMS)}")
     if hparams == "paper":
-        given = [name for name, v in (("--trials", trials), ("--freeze-at", freeze_at), ("--set", list(sets)),
-                                      ("--with", list(also)), ("--with-zero", with_zero)) if v]
+        given = [
+            name
+            for name, v in (
+                ("--trials", trials),
+                ("--freeze-at", freeze_at),
+                ("--set", list(sets)),
+                ("--with", list(also)),
+                ("--with-zero", with_zero),
+            )
+            if v
+        ]
         if given:
-            raise UsageError(f"{given[0]} is not allowed with --hparams paper: `final --hparams paper` trains the "
-                             "paper's rows with no baseline or grids; allowed: --seeds, --method, --chunk, --workers")
+            raise UsageError(
+                f"{given[0]} is not allowed with --hparams paper: `final --hparams paper` trains the "
+                "paper's rows with no baseline or grids; allowed: --seeds, --method, --chunk, --workers"
+            )
         run_paper_plan(task, method, preset, seeds, chunk, workers, as_json, recalibrate)
         return
     if method != "all":
-        raise UsageError(f"--method {method} is not allowed without --hparams paper: the pipeline trains every "
-                         "method of the protocol; allowed: --method with --hparams paper")
+        raise UsageError(
+            f"--method {method} is not allowed without --hparams paper: the pipeline trains every "
+            "method of the protocol; allowed: --method with --hparams paper"
+        )
     t = get_task(task)
     p = get_preset(preset)
     fixed = parse_sets(sets, t)
@@ -63,20 +89,38 @@ def run_plan(task: str, preset: str, trials: int | None, freeze_at: int | None, 
     k = parse_workers(workers)
 
     def say(name: str) -> None:  # on stderr, --json or not: stdout gets only the plan
-        P.console.print(f"calibrating {name} on this machine (one small program, once per host; "
-                        "cached)...", highlight=False)
+        P.console.print(
+            f"calibrating {name} on this machine (one small program, once per host; cached)...",
+            highlight=False,
+        )
 
     cal = calibration_for(t.name, fixed, recalibrate, say)
-    plans = {n: plan_pipeline(t.name, p, fixed, cal, trials=trials, freeze_at=freeze_at, final_seeds=seeds,
-                              chunk=chunk, workers=n, with_zero=with_zero,
-                              cores=len(os.sched_getaffinity(0)), level=levels.setting(),
-                              grids=(*M.PROTOCOL_GRIDS, *extra_grids), coopts=coopts,
-                              final_methods=len(M.PROTOCOL_METHODS) + len(also))
-             for n in sorted({1, k, len(os.sched_getaffinity(0))})}
+    plans = {
+        n: plan_pipeline(
+            t.name,
+            p,
+            fixed,
+            cal,
+            trials=trials,
+            freeze_at=freeze_at,
+            final_seeds=seeds,
+            chunk=chunk,
+            workers=n,
+            with_zero=with_zero,
+            cores=len(os.sched_getaffinity(0)),
+            level=levels.setting(),
+            grids=(*M.PROTOCOL_GRIDS, *extra_grids),
+            coopts=coopts,
+            final_methods=len(M.PROTOCOL_METHODS) + len(also),
+        )
+        for n in sorted({1, k, len(os.sched_getaffinity(0))})
+    }
     plan = plans[k]
     if as_json:
         out = plan.as_dict()
-        out["wall_seconds_by_workers"] = {str(n): round(q.wall_seconds, 1) for n, q in plans.items()}
+        out["wall_seconds_by_workers"] = {
+            str(n): round(q.wall_seconds, 1) for n, q in plans.items()
+        }
         P.document(out)
         return
     _print(plan, plans)
@@ -90,32 +134,74 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     """The table and the estimate on stdout (at most 80 columns: one space between columns, short
     durations, the level abbreviated); the calibration and the notes on stderr."""
     cal = plan.calibration
-    table = Table(title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
-                        f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
-                  title_justify="left", box=None, pad_edge=False, padding=(0, 1, 0, 0))
-    for col in ("stage", "jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall"):
-        table.add_column(col, justify="left" if col in ("stage", "level") else "right", no_wrap=True)
+    table = Table(
+        title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
+        f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
+        title_justify="left",
+        box=None,
+        pad_edge=False,
+        padding=(0, 1, 0, 0),
+    )
+    for col in (
+        "stage",
+        "jobs",
+        "progs",
+        "agents",
+        "steps",
+        "level",
+        "compile",
+        "train",
+        "eval",
+        "wall",
+    ):
+        table.add_column(
+            col, justify="left" if col in ("stage", "level") else "right", no_wrap=True
+        )
     for s in plan.stages:
-        table.add_row(s.stage.removesuffix(" grid"), f"{s.jobs:,}", f"{s.programs:,}", f"{s.agents:,}",
-                      _count(s.env_steps), LEVELS.get(s.level, s.level), duration(s.compile_seconds, True),
-                      duration(s.train_seconds, True), duration(s.eval_seconds, True), duration(s.wall_seconds, True))
-    table.add_row("total", f"{sum(s.jobs for s in plan.stages):,}", f"{sum(s.programs for s in plan.stages):,}",
-                  f"{plan.agents:,}", _count(plan.env_steps), "", "", "", "", duration(plan.wall_seconds, True),
-                  style="bold")
+        table.add_row(
+            s.stage.removesuffix(" grid"),
+            f"{s.jobs:,}",
+            f"{s.programs:,}",
+            f"{s.agents:,}",
+            _count(s.env_steps),
+            LEVELS.get(s.level, s.level),
+            duration(s.compile_seconds, True),
+            duration(s.train_seconds, True),
+            duration(s.eval_seconds, True),
+            duration(s.wall_seconds, True),
+        )
+    table.add_row(
+        "total",
+        f"{sum(s.jobs for s in plan.stages):,}",
+        f"{sum(s.programs for s in plan.stages):,}",
+        f"{plan.agents:,}",
+        _count(plan.env_steps),
+        "",
+        "",
+        "",
+        "",
+        duration(plan.wall_seconds, True),
+        style="bold",
+    )
     P.table(table)
     P.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
         f"(steps: env steps trained; level: compile level, - default; compile, train and eval: work summed over "
         f"workers; wall: elapsed; the grids are "
-        f"{', '.join(st.stage.removesuffix(' grid') for st in plan.stages if st.stage.endswith(' grid'))})")
-    others = ", ".join(f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers)
+        f"{', '.join(st.stage.removesuffix(' grid') for st in plan.stages if st.stage.endswith(' grid'))})"
+    )
+    others = ", ".join(
+        f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers
+    )
     if others:
         P.data(f"on this machine, {others}")
     P.console.print(
         f"calibration ({cal.device}, host {cal.host}): compile {cal.compile_seconds:.1f} s per program, "
         f"{cal.train_rate:,.0f} env steps/s training (low compile level: {cal.low_compile_seconds:.1f} s, "
         f"{cal.low_train_rate:,.0f} env steps/s), {cal.episode_cost * 1e3:.1f} ms per evaluation episode "
-        "per agent; the compilation cache makes repeated programs load in seconds", highlight=False)
+        "per agent; the compilation cache makes repeated programs load in seconds",
+        highlight=False,
+    )
     for s in plan.stages:
         if s.note:
             P.console.print(f"{s.stage}: {s.note}", highlight=False)
@@ -125,11 +211,21 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         P.console.print(
             "with a GPU: the agents of one program train side by side, so a job costs about as much as its "
             f"slowest agent and compiling ({sum(s.programs for s in plan.stages):,} programs) is most of a sweep; "
-            "run `sweeper plan` on that machine to measure it there", highlight=False)
+            "run `sweeper plan` on that machine to measure it there",
+            highlight=False,
+        )
 
 
-def run_paper_plan(target: str, method: str, preset: str, seeds: int | None, chunk: str | int | None, workers: str,
-                   as_json: bool, recalibrate: bool) -> None:
+def run_paper_plan(
+    target: str,
+    method: str,
+    preset: str,
+    seeds: int | None,
+    chunk: str | int | None,
+    workers: str,
+    as_json: bool,
+    recalibrate: bool,
+) -> None:
     """What ``final --task target --method method --hparams paper --preset preset --seeds seeds``
     would train, per task (each calibrated at the paper row's shapes, the programs it trains):
     the table on stdout (``as_json``: one JSON document: ``hparams``, ``preset``, ``workers``,
@@ -142,8 +238,11 @@ def run_paper_plan(target: str, method: str, preset: str, seeds: int | None, chu
     k = parse_workers(workers)
 
     def say(name: str) -> None:
-        P.console.print(f"calibrating {name} on this machine at the paper row's shapes (one small program, once "
-                        "per host; cached)...", highlight=False)
+        P.console.print(
+            f"calibrating {name} on this machine at the paper row's shapes (one small program, once "
+            "per host; cached)...",
+            highlight=False,
+        )
 
     cores = len(os.sched_getaffinity(0))
     counts = sorted({1, k, cores})
@@ -152,33 +251,91 @@ def run_paper_plan(target: str, method: str, preset: str, seeds: int | None, chu
         shapes = {name: reference.PAPER_BASE[task][name] for name in SHAPE_NAMES}
         cal = calibration_for(task, shapes, recalibrate, say)
         for n in counts:
-            per[n][task] = plan_finals(task, p, cal, methods=len(methods), final_seeds=seeds, chunk=chunk,
-                                       workers=n, cores=cores, level=levels.setting())
-    wall = {n: STARTUP_SECONDS + sum(q.stages[0].wall_seconds for q in plans.values()) for n, plans in per.items()}
+            per[n][task] = plan_finals(
+                task,
+                p,
+                cal,
+                methods=len(methods),
+                final_seeds=seeds,
+                chunk=chunk,
+                workers=n,
+                cores=cores,
+                level=levels.setting(),
+            )
+    wall = {
+        n: STARTUP_SECONDS + sum(q.stages[0].wall_seconds for q in plans.values())
+        for n, plans in per.items()
+    }
     plans = per[k]
     if as_json:
-        P.document({"hparams": "paper", "preset": preset, "workers": k, "final_seeds": seeds, "methods": list(methods),
-                    "tasks": {t: q.as_dict() for t, q in plans.items()},
-                    "agents": sum(q.agents for q in plans.values()), "env_steps": sum(q.env_steps for q in plans.values()),
-                    "wall_seconds": round(wall[k], 1),
-                    "wall_seconds_by_workers": {str(n): round(w, 1) for n, w in wall.items()}})
+        P.document(
+            {
+                "hparams": "paper",
+                "preset": preset,
+                "workers": k,
+                "final_seeds": seeds,
+                "methods": list(methods),
+                "tasks": {t: q.as_dict() for t, q in plans.items()},
+                "agents": sum(q.agents for q in plans.values()),
+                "env_steps": sum(q.env_steps for q in plans.values()),
+                "wall_seconds": round(wall[k], 1),
+                "wall_seconds_by_workers": {str(n): round(w, 1) for n, w in wall.items()},
+            }
+        )
         return
-    table = Table(title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(methods)} methods x "
-                        f"{seeds} seeds per task", title_justify="left", box=None, pad_edge=False,
-                  padding=(0, 1, 0, 0))
-    for col in ("task", "jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall"):
+    table = Table(
+        title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(methods)} methods x "
+        f"{seeds} seeds per task",
+        title_justify="left",
+        box=None,
+        pad_edge=False,
+        padding=(0, 1, 0, 0),
+    )
+    for col in (
+        "task",
+        "jobs",
+        "progs",
+        "agents",
+        "steps",
+        "level",
+        "compile",
+        "train",
+        "eval",
+        "wall",
+    ):
         table.add_column(col, justify="left" if col in ("task", "level") else "right", no_wrap=True)
     for task, q in plans.items():
         st = q.stages[0]
-        table.add_row(task, f"{st.jobs:,}", f"{st.programs:,}", f"{st.agents:,}", _count(st.env_steps),
-                      LEVELS.get(st.level, st.level), duration(st.compile_seconds, True),
-                      duration(st.train_seconds, True), duration(st.eval_seconds, True), duration(st.wall_seconds, True))
-    table.add_row("total", f"{sum(q.stages[0].jobs for q in plans.values()):,}",
-                  f"{sum(q.stages[0].programs for q in plans.values()):,}", f"{sum(q.agents for q in plans.values()):,}",
-                  _count(sum(q.env_steps for q in plans.values())), "", "", "", "", duration(wall[k], True), style="bold")
+        table.add_row(
+            task,
+            f"{st.jobs:,}",
+            f"{st.programs:,}",
+            f"{st.agents:,}",
+            _count(st.env_steps),
+            LEVELS.get(st.level, st.level),
+            duration(st.compile_seconds, True),
+            duration(st.train_seconds, True),
+            duration(st.eval_seconds, True),
+            duration(st.wall_seconds, True),
+        )
+    table.add_row(
+        "total",
+        f"{sum(q.stages[0].jobs for q in plans.values()):,}",
+        f"{sum(q.stages[0].programs for q in plans.values()):,}",
+        f"{sum(q.agents for q in plans.values()):,}",
+        _count(sum(q.env_steps for q in plans.values())),
+        "",
+        "",
+        "",
+        "",
+        duration(wall[k], True),
+        style="bold",
+    )
     P.table(table)
-    P.data(f"estimated wall time with --workers {k}: {duration(wall[k])} (the paper's rows: no baseline, no grids; "
-           "each task's agents share one program's shapes)")
+    P.data(
+        f"estimated wall time with --workers {k}: {duration(wall[k])} (the paper's rows: no baseline, no grids; "
+        "each task's agents share one program's shapes)"
+    )
     others = ", ".join(f"--workers {n}: {duration(w)}" for n, w in wall.items() if n != k)
     if others:
         P.data(f"on this machine, {others}")

@@ -15,7 +15,6 @@ from sweeper.commands import console as P
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
 
-
 TRIAL_COLUMNS = ["study_name", "task", "method", "number", "value", "state", "params", "freeze_at"]
 FINALS: tuple[str, ...] = PF.SHOWN
 """``--finals``: the kind of final agents the report shows (``analysis.finals_kind``); never both."""
@@ -30,6 +29,7 @@ MAX_REPS = 1_000_000
 def _freeze_at(studies: dict[str, optuna.Study], task: str) -> int | None:
     """The freeze point of ``task``'s baseline: the ``--freeze-at`` its grids recorded (the most
     common), else the one its frozen base was stored under (the largest), else None."""
+
     def number(value) -> int | None:
         try:
             n = int(value)
@@ -37,8 +37,11 @@ def _freeze_at(studies: dict[str, optuna.Study], task: str) -> int | None:
             return None
         return n if n > 0 else None
 
-    grids = [number(s.user_attrs.get("freeze_at")) for name, s in studies.items()
-             if name.partition("/")[0] == task and name.partition("/")[2] != "baseline"]
+    grids = [
+        number(s.user_attrs.get("freeze_at"))
+        for name, s in studies.items()
+        if name.partition("/")[0] == task and name.partition("/")[2] != "baseline"
+    ]
     grids = [n for n in grids if n is not None]
     if grids:
         return max(set(grids), key=lambda n: (grids.count(n), n))
@@ -49,7 +52,10 @@ def _freeze_at(studies: dict[str, optuna.Study], task: str) -> int | None:
 
 
 def load_studies(storage) -> dict[str, optuna.Study]:
-    return {name: optuna.load_study(study_name=name, storage=storage.optuna) for name in study_names(storage)}
+    return {
+        name: optuna.load_study(study_name=name, storage=storage.optuna)
+        for name in study_names(storage)
+    }
 
 
 def trials_frame(storage, studies: dict[str, optuna.Study] | None = None) -> pd.DataFrame:
@@ -57,7 +63,9 @@ def trials_frame(storage, studies: dict[str, optuna.Study] | None = None) -> pd.
     (params: the trial's Optuna parameters; freeze_at: on baseline trials, the task's freeze point,
     see ``_freeze_at``; None elsewhere)."""
     studies = load_studies(storage) if studies is None else studies
-    with storage.optuna.engine.connect() as conn:  # the rows alone: Optuna's get_trials builds every fact
+    with (
+        storage.optuna.engine.connect() as conn
+    ):  # the rows alone: Optuna's get_trials builds every fact
         trials = db.optuna_rows.trial_rows(conn)
     distributions: dict[str, optuna.distributions.BaseDistribution] = {}
 
@@ -66,16 +74,28 @@ def trials_frame(storage, studies: dict[str, optuna.Study] | None = None) -> pd.
             distributions[dist_json] = optuna.distributions.json_to_distribution(dist_json)
         return distributions[dist_json].to_external_repr(value)
 
-    freeze = {name: _freeze_at(studies, name.partition("/")[0]) for name in studies if name.endswith("/baseline")}
+    freeze = {
+        name: _freeze_at(studies, name.partition("/")[0])
+        for name in studies
+        if name.endswith("/baseline")
+    }
     rows = []
     for t in trials:
         if t.study_name not in studies:
             continue
         task, _, method = t.study_name.partition("/")
-        rows.append({"study_name": t.study_name, "task": task, "method": method, "number": t.number,
-                     "value": t.value, "state": t.state,
-                     "params": {k: external(v, d) for k, (v, d) in t.params.items()},
-                     "freeze_at": freeze.get(t.study_name) if method == "baseline" else None})
+        rows.append(
+            {
+                "study_name": t.study_name,
+                "task": task,
+                "method": method,
+                "number": t.number,
+                "value": t.value,
+                "state": t.state,
+                "params": {k: external(v, d) for k, (v, d) in t.params.items()},
+                "freeze_at": freeze.get(t.study_name) if method == "baseline" else None,
+            }
+        )
     return pd.DataFrame(rows, columns=TRIAL_COLUMNS)
 
 
@@ -90,12 +110,21 @@ def provenance(storage, studies: dict[str, optuna.Study]):
         hosts = pd.DataFrame(storage.leases.done_hosts(), columns=list(HOST_COLUMNS))
     except StorageError:
         hosts = None
-    return Provenance(studies={name: dict(s.user_attrs) for name, s in studies.items()}, hosts=hosts,
-                      versions=installed_versions())
+    return Provenance(
+        studies={name: dict(s.user_attrs) for name, s in studies.items()},
+        hosts=hosts,
+        versions=installed_versions(),
+    )
 
 
-def make_report(storage: str | None, out: str, bounds: str = "data", reps: int = 2000, seed: int = 0,
-                finals: str = "auto"):
+def make_report(
+    storage: str | None,
+    out: str,
+    bounds: str = "data",
+    reps: int = 2000,
+    seed: int = 0,
+    finals: str = "auto",
+):
     """Validate the options, load the storage and write the report into ``out`` (made if missing):
     ``(analysis.report.ReportSummary, the storage's label)``. ``finals``: the kind of final agents
     shown (``FINALS``). With ``bounds`` 'data', the tasks without sweep agents to compute their own
@@ -104,8 +133,10 @@ def make_report(storage: str | None, out: str, bounds: str = "data", reps: int =
     if bounds not in BOUNDS:
         raise UsageError(f"--bounds {bounds!r} is not allowed; allowed: {', '.join(BOUNDS)}")
     if finals not in FINALS:
-        raise UsageError(f"--finals {finals!r} is not allowed; allowed: {' | '.join(FINALS)} (auto: the tuned "
-                         "finals, or the paper-row ones where the storage holds only those)")
+        raise UsageError(
+            f"--finals {finals!r} is not allowed; allowed: {' | '.join(FINALS)} (auto: the tuned "
+            "finals, or the paper-row ones where the storage holds only those)"
+        )
     reps = limits.count(reps, "--reps", MAX_REPS)
     seed = limits.seed(seed)
     out = os.path.abspath(limits.text(out, "--out", "a directory"))
@@ -125,9 +156,19 @@ def make_report(storage: str | None, out: str, bounds: str = "data", reps: int =
     reference = dict(NORMALISATION_BOUNDS) if bounds == "paper" else None
     fallback = dict(NORMALISATION_BOUNDS) if bounds == "data" else None
     os.makedirs(out, exist_ok=True)
-    summary = write_report(runs, evaluations, trials, out, reference_bounds=reference, reps=reps, seed=seed,
-                           provenance=prov, finals_bounds=bounds == "finals", finals=finals,
-                           fallback_bounds=fallback)
+    summary = write_report(
+        runs,
+        evaluations,
+        trials,
+        out,
+        reference_bounds=reference,
+        reps=reps,
+        seed=seed,
+        provenance=prov,
+        finals_bounds=bounds == "finals",
+        finals=finals,
+        fallback_bounds=fallback,
+    )
     return summary, label
 
 
@@ -135,24 +176,43 @@ def summary_document(summary, label: str) -> dict:
     """``report --json``: ``storage`` (its label), ``out_dir``, ``index`` (the HTML page),
     ``figures`` and ``tables`` (paths), ``missing`` (what could not be computed, and why) and
     ``notes`` (what the reader should know)."""
-    return {"storage": label, "finals": summary.finals, "out_dir": str(summary.out_dir), "index": str(summary.index),
-            "figures": [str(p) for p in summary.figures], "tables": [str(p) for p in summary.tables],
-            "missing": list(summary.missing), "notes": list(summary.notes)}
+    return {
+        "storage": label,
+        "finals": summary.finals,
+        "out_dir": str(summary.out_dir),
+        "index": str(summary.index),
+        "figures": [str(p) for p in summary.figures],
+        "tables": [str(p) for p in summary.tables],
+        "missing": list(summary.missing),
+        "notes": list(summary.notes),
+    }
 
 
-def run_report(storage: str | None, out: str, bounds: str, reps: int, seed: int, as_json: bool = False,
-               finals: str = "auto") -> None:
+def run_report(
+    storage: str | None,
+    out: str,
+    bounds: str,
+    reps: int,
+    seed: int,
+    as_json: bool = False,
+    finals: str = "auto",
+) -> None:
     """The command: a spinner on stderr, the summary of what was written on stdout (with
     ``as_json`` instead ``summary_document`` as one JSON document)."""
-    with P.data_to_stderr(as_json), P.console.status(f"computing the report ({reps} bootstrap repetitions)"):
+    with (
+        P.data_to_stderr(as_json),
+        P.console.status(f"computing the report ({reps} bootstrap repetitions)"),
+    ):
         summary, label = make_report(storage, out, bounds, reps, seed, finals)
     if as_json:
         P.document(summary_document(summary, label))
         return
     out = os.path.abspath(out)
     kind = "paper-row" if summary.finals == "paper" else "tuned"
-    P.data(f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in "
-           f"{P.shown(out)} ({kind} finals)")
+    P.data(
+        f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in "
+        f"{P.shown(out)} ({kind} finals)"
+    )
     for line in summary.missing:
         P.data(f"  missing: {P.shown(line, limit=400)}")
     P.data(f"open {P.shown(os.path.join(out, 'index.html'))}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import statistics
-from typing import Sequence
+from collections.abc import Sequence
 
 import optuna
 from optuna.trial import TrialState
@@ -15,8 +15,9 @@ from studies.formatting import duration
 from sweeper.commands import console as P
 from sweeper.state.storage import open_storage, study_names
 
-
-MAX_ETA_SECONDS = 100 * 365 * 86400  # beyond a century an ETA means nothing (and timedelta overflows)
+MAX_ETA_SECONDS = (
+    100 * 365 * 86400
+)  # beyond a century an ETA means nothing (and timedelta overflows)
 
 
 def _eta(trials: list[optuna.trial.FrozenTrial], remaining: int) -> str:
@@ -33,12 +34,19 @@ def _eta_seconds(trials: list[optuna.trial.FrozenTrial], remaining: int) -> floa
     remain; None before a first COMPLETE trial)."""
     if remaining <= 0:
         return 0.0
-    durations = [(t.datetime_complete - t.datetime_start).total_seconds() for t in trials
-                 if t.state == TrialState.COMPLETE and t.datetime_complete and t.datetime_start]
+    durations = [
+        (t.datetime_complete - t.datetime_start).total_seconds()
+        for t in trials
+        if t.state == TrialState.COMPLETE and t.datetime_complete and t.datetime_start
+    ]
     if not durations:
         return None
     # trials of one batch finish together: use the completion-time span for throughput when possible
-    done = sorted(t.datetime_complete for t in trials if t.state == TrialState.COMPLETE and t.datetime_complete)
+    done = sorted(
+        t.datetime_complete
+        for t in trials
+        if t.state == TrialState.COMPLETE and t.datetime_complete
+    )
     starts = [t.datetime_start for t in trials if t.datetime_start]
     span = (done[-1] - min(starts)).total_seconds() if done and starts else 0.0
     per_trial = span / len(done) if span > 0 else statistics.fmean(durations)
@@ -67,14 +75,23 @@ def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dic
             best = max((t.value for t in complete), default=None)
             task = study.user_attrs.get("task", name.split("/")[0])
             finals = st.results.count_runs(study_name=name, phase="final")
-            rows.append({
-                "task": task, "study": name, "preset": study.user_attrs.get("preset", "?"),
-                "complete": count[TrialState.COMPLETE], "target": target, "running": count[TrialState.RUNNING],
-                "waiting": count[TrialState.WAITING], "failed": count[TrialState.FAIL],
-                "pruned": count[TrialState.PRUNED], "best": best,
-                "finals": finals, "eta": _eta(trials, target - count[TrialState.COMPLETE]),
-                "eta_s": _eta_seconds(trials, target - count[TrialState.COMPLETE]),
-            })
+            rows.append(
+                {
+                    "task": task,
+                    "study": name,
+                    "preset": study.user_attrs.get("preset", "?"),
+                    "complete": count[TrialState.COMPLETE],
+                    "target": target,
+                    "running": count[TrialState.RUNNING],
+                    "waiting": count[TrialState.WAITING],
+                    "failed": count[TrialState.FAIL],
+                    "pruned": count[TrialState.PRUNED],
+                    "best": best,
+                    "finals": finals,
+                    "eta": _eta(trials, target - count[TrialState.COMPLETE]),
+                    "eta_s": _eta_seconds(trials, target - count[TrialState.COMPLETE]),
+                }
+            )
         label = st.results.label
     return rows, label
 
@@ -88,8 +105,10 @@ def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = F
         P.document(rows)
         return rows
     if not rows:
-        P.console.print(f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
-                        "or `sweeper pipeline --task TASK`")
+        P.console.print(
+            f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
+            "or `sweeper pipeline --task TASK`"
+        )
     else:
         P.data(f"studies in {P.shown(label)}")
         P.table(_table(rows))
@@ -122,8 +141,18 @@ def _short_eta(row: dict) -> str:
 def _table(rows: list[dict]) -> Table:
     table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 1, 0, 0))
     for col in COLUMNS:
-        table.add_column(col, no_wrap=True, justify="left" if col in ("study", "preset") else "right")
+        table.add_column(
+            col, no_wrap=True, justify="left" if col in ("study", "preset") else "right"
+        )
     for r in rows:
-        table.add_row(P.shown(r["study"]), P.shown(r["preset"]), f"{r['complete']}/{r['target']}", str(r["running"]),
-                      str(r["failed"]), _best(r["best"]), str(r["finals"]), _short_eta(r))
+        table.add_row(
+            P.shown(r["study"]),
+            P.shown(r["preset"]),
+            f"{r['complete']}/{r['target']}",
+            str(r["running"]),
+            str(r["failed"]),
+            _best(r["best"]),
+            str(r["finals"]),
+            _short_eta(r),
+        )
     return table

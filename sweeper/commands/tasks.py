@@ -37,9 +37,20 @@ def task_rows() -> list[dict]:
     rows = []
     for t in TASKS.values():
         shape = SHAPES[t.name]
-        rows.append({"task": t.name, "suite": t.suite, "env_id": t.env_id, "obs_shape": list(shape.obs_shape),
-                     "action": shape.action, "encoder": shape.encoder, "num_layers": t.num_layers,
-                     "hidden_size": t.hidden_size, "time_limit": t.time_limit, "notes": _notes(t)})
+        rows.append(
+            {
+                "task": t.name,
+                "suite": t.suite,
+                "env_id": t.env_id,
+                "obs_shape": list(shape.obs_shape),
+                "action": shape.action,
+                "encoder": shape.encoder,
+                "num_layers": t.num_layers,
+                "hidden_size": t.hidden_size,
+                "time_limit": t.time_limit,
+                "notes": _notes(t),
+            }
+        )
     return rows
 
 
@@ -49,10 +60,23 @@ def run_tasks(as_json: bool = False) -> None:
     if as_json:
         progress.document(task_rows())
         return
-    table = Table(title="tasks", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1), collapse_padding=True,
-                  title_justify="left")
-    for col, justify in (("task", "left"), ("env id", "left"), ("obs", "right"), ("action", "left"),
-                         ("net", "left"), ("limit", "right"), ("note", "left")):
+    table = Table(
+        title="tasks",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        padding=(0, 1),
+        collapse_padding=True,
+        title_justify="left",
+    )
+    for col, justify in (
+        ("task", "left"),
+        ("env id", "left"),
+        ("obs", "right"),
+        ("action", "left"),
+        ("net", "left"),
+        ("limit", "right"),
+        ("note", "left"),
+    ):
         table.add_column(col, justify=justify, no_wrap=True)
     footnotes: list[str] = []
     suite = None
@@ -66,8 +90,13 @@ def run_tasks(as_json: bool = False) -> None:
             footnotes.append(f"[{len(footnotes) + 1}] {t.name}: {note}")
             marks.append(str(len(footnotes)))
         table.add_row(
-            t.name, t.env_id, "x".join(map(str, shape.obs_shape)), _action(shape.action),
-            f"{t.num_layers}x{t.hidden_size}", str(t.time_limit), ",".join(marks),
+            t.name,
+            t.env_id,
+            "x".join(map(str, shape.obs_shape)),
+            _action(shape.action),
+            f"{t.num_layers}x{t.hidden_size}",
+            str(t.time_limit),
+            ",".join(marks),
         )
     progress.table(table)
     progress.out.print(

@@ -10,8 +10,9 @@ import json
 import math
 import os
 import statistics
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any
 
 from rich.table import Table
 
@@ -20,12 +21,12 @@ from agents.static import StaticConfig
 from studies import methods as M
 from studies import reference
 from studies.coopt import base_of as coopt_base
-from sweeper.state.storage import open_storage
 from sweeper import limits
 from sweeper.commands import console as progress
-from sweeper.execution import runner
 from sweeper.config import RunConfig, check_sets, get_task, resolve
 from sweeper.errors import UsageError
+from sweeper.execution import runner
+from sweeper.state.storage import open_storage
 
 
 def derive_seeds(seed: int, n: int) -> list[int]:
@@ -62,9 +63,16 @@ class Trained:
 
 
 def plan_train(
-    task: str, method: str = "baseline", preset: str = "quick", timesteps: int | None = None, seeds: int = 1,
-    seed: int = 0, sets: Sequence[str] | Mapping[str, Any] = (), hparams: str = "default",
-    storage: str | None = None, record: bool = True,
+    task: str,
+    method: str = "baseline",
+    preset: str = "quick",
+    timesteps: int | None = None,
+    seeds: int = 1,
+    seed: int = 0,
+    sets: Sequence[str] | Mapping[str, Any] = (),
+    hparams: str = "default",
+    storage: str | None = None,
+    record: bool = True,
 ) -> TrainPlan:
     """Validate a ``train`` (``UsageError``, one line, before anything is trained): ``sets`` is
     ``--set``'s ``name=value`` strings or a mapping name -> value (``config.check_sets``). A
@@ -73,9 +81,11 @@ def plan_train(
     seed = limits.seed(seed)
     rule = coopt_base(method)
     if rule is not None:  # it would train the outer method's defaults under another name
-        raise UsageError(f"--method {method} is not allowed here: it names a co-optimisation study's best trial, "
-                         f"which `sweeper final --task {task} --method {method}` trains; allowed: "
-                         f"{' | '.join(M.METHODS)} (e.g. --method {rule} with --set for a configuration of your own)")
+        raise UsageError(
+            f"--method {method} is not allowed here: it names a co-optimisation study's best trial, "
+            f"which `sweeper final --task {task} --method {method}` trains; allowed: "
+            f"{' | '.join(M.METHODS)} (e.g. --method {rule} with --set for a configuration of your own)"
+        )
     if isinstance(sets, Mapping):
         sets = check_sets(sets, get_task(task))
     cfg = resolve(task, method, preset, sets, timesteps, hparams)
@@ -83,13 +93,17 @@ def plan_train(
     if record:
         with open_storage(storage) as store:  # validated before training: a bad URL costs nothing
             url = store.url
-    note = (reference.degenerate_note(cfg.task.name, cfg.method)
-            if hparams == "paper" and cfg.method in reference.METHODS else None)
+    note = (
+        reference.degenerate_note(cfg.task.name, cfg.method)
+        if hparams == "paper" and cfg.method in reference.METHODS
+        else None
+    )
     return TrainPlan(cfg, derive_seeds(seed, seeds), runner.static_of(cfg), note, url)
 
 
 def train_agents(
-    plan: TrainPlan, on_segment: Callable[[runner.SegmentProgress], None] | None = None,
+    plan: TrainPlan,
+    on_segment: Callable[[runner.SegmentProgress], None] | None = None,
     checkpoint: str | None = None,
 ) -> Trained:
     """Train ``plan``'s agents in one program and record them where it says. Prints nothing (but
@@ -104,7 +118,9 @@ def train_agents(
 
 
 @contextlib.contextmanager
-def training_bar(plan: TrainPlan, enabled: bool = True) -> Iterator[Callable[[runner.SegmentProgress], None]]:
+def training_bar(
+    plan: TrainPlan, enabled: bool = True
+) -> Iterator[Callable[[runner.SegmentProgress], None]]:
     """A progress bar on stderr over ``plan``'s evaluations (``console.bars``; nothing when not
     ``enabled``), as the ``on_segment`` callback of :func:`train_agents`."""
     with progress.bars(enabled) as bars:
@@ -112,16 +128,31 @@ def training_bar(plan: TrainPlan, enabled: bool = True) -> Iterator[Callable[[ru
 
         def on_segment(p: runner.SegmentProgress) -> None:
             finite = [r for r in p.mean_returns if r is not None]
-            info = f"step {p.step:,}  mean eval return {statistics.fmean(finite):.2f}" if finite else f"step {p.step:,}"
+            info = (
+                f"step {p.step:,}  mean eval return {statistics.fmean(finite):.2f}"
+                if finite
+                else f"step {p.step:,}"
+            )
             bars.update(bar, completed=p.segment, description="training", info=info)
 
         yield on_segment
 
 
 def run_train(
-    task: str, method: str, preset: str, timesteps: int | None, seeds: int, seed: int,
-    sets: Sequence[str], hparams: str, json_path: str | None, quiet: bool = False,
-    storage: str | None = None, record: bool = True, checkpoint: str | None = None, as_json: bool = False,
+    task: str,
+    method: str,
+    preset: str,
+    timesteps: int | None,
+    seeds: int,
+    seed: int,
+    sets: Sequence[str],
+    hparams: str,
+    json_path: str | None,
+    quiet: bool = False,
+    storage: str | None = None,
+    record: bool = True,
+    checkpoint: str | None = None,
+    as_json: bool = False,
 ) -> dict:
     """The command: progress on stderr, the results table on stdout (with ``as_json`` instead the
     ``summary_dict`` as one JSON document); ``json_path`` (``--out``) gets the same JSON file."""
@@ -130,7 +161,9 @@ def run_train(
             continue
         parent = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-            raise UsageError(f"{what} {path!r}: directory {parent!r} does not exist or is not writable")
+            raise UsageError(
+                f"{what} {path!r}: directory {parent!r} does not exist or is not writable"
+            )
     plan = plan_train(task, method, preset, timesteps, seeds, seed, sets, hparams, storage, record)
     cfg, static = plan.cfg, plan.static
     if plan.note:
@@ -143,7 +176,9 @@ def run_train(
         trained = train_agents(plan, on_segment, checkpoint)
     out = trained.summary
     if trained.recorded_in is not None:
-        progress.console.print(f"recorded {seeds} agent(s) with phase 'adhoc' in {trained.recorded_in}")
+        progress.console.print(
+            f"recorded {seeds} agent(s) with phase 'adhoc' in {trained.recorded_in}"
+        )
     if json_path is not None:
         with open(json_path, "w") as f:
             json.dump(out, f, indent=2)
@@ -154,12 +189,21 @@ def run_train(
     return out
 
 
-def adhoc_records(cfg: RunConfig, seeds: list[int], result: runner.BatchResult) -> list[db.RunRecord]:
+def adhoc_records(
+    cfg: RunConfig, seeds: list[int], result: runner.BatchResult
+) -> list[db.RunRecord]:
     return [
         db.RunRecord(
-            task=cfg.task.name, suite=cfg.task.suite, method=cfg.method, phase="adhoc", seed=seed,
-            hyperparameters=cfg.hyperparameters(), total_timesteps=result.total_timesteps,
-            final_return=a.final_return, status=a.status, wall_seconds=result.train_seconds,
+            task=cfg.task.name,
+            suite=cfg.task.suite,
+            method=cfg.method,
+            phase="adhoc",
+            seed=seed,
+            hyperparameters=cfg.hyperparameters(),
+            total_timesteps=result.total_timesteps,
+            final_return=a.final_return,
+            status=a.status,
+            wall_seconds=result.train_seconds,
             evaluations=tuple(zip(a.eval_steps, a.eval_returns)),
         )
         for seed, a in zip(seeds, result.agents)

@@ -44,8 +44,8 @@ import db
 from studies.paper_finals import SHOWN
 from studies.tasks import TASKS
 from sweeper.commands import console as P
-from sweeper.state import merge as study_merge
 from sweeper.errors import UsageError
+from sweeper.state import merge as study_merge
 from sweeper.state.leases import process_alive, sqlite_file_lock
 from sweeper.state.storage import open_storage, study_names
 
@@ -61,11 +61,16 @@ def _load_studies(url: str) -> list[optuna.Study]:
     """Every study of the SQLite storage ``url`` (a snapshot), or UsageError if Optuna cannot read it."""
     try:
         storage = optuna.storages.RDBStorage(url)
-        studies = [optuna.load_study(study_name=name, storage=storage) for name in optuna.get_all_study_names(storage)]
-        for study in studies:  # read every trial now, before the storage is opened (the study keeps them)
+        studies = [
+            optuna.load_study(study_name=name, storage=storage)
+            for name in optuna.get_all_study_names(storage)
+        ]
+        for (
+            study
+        ) in studies:  # read every trial now, before the storage is opened (the study keeps them)
             study.get_trials(deepcopy=False)
         return studies
-    except Exception as e:  # noqa: BLE001 - whatever Optuna makes of a broken file is a bad file
+    except Exception as e:
         raise UsageError(f"its Optuna studies cannot be read ({_one_line(e)})") from None
 
 
@@ -74,8 +79,10 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
     document), and returned as a dict."""
     source = Path(path).absolute()
     if not source.is_file():
-        raise UsageError(f"import file {P.shown(source)!r} does not exist; allowed: an SQLite file made by "
-                         "`sweeper export` or an Optuna SQLite storage")
+        raise UsageError(
+            f"import file {P.shown(source)!r} does not exist; allowed: an SQLite file made by "
+            "`sweeper export` or an Optuna SQLite storage"
+        )
     with tempfile.TemporaryDirectory(prefix="sweeper-import-") as tmp:
         snap = Path(tmp) / "snapshot.db"
         try:
@@ -83,16 +90,24 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
             tables = db.transfer.tables_of(snap)
             has_optuna, has_runs = OPTUNA_TABLES <= tables, "runs" in tables
             if not (has_optuna or has_runs):
-                raise UsageError(f"import {source.name}: it has neither Optuna's tables nor the results tables; "
-                                 "allowed: a file made by `sweeper export` or an Optuna SQLite storage")
+                raise UsageError(
+                    f"import {source.name}: it has neither Optuna's tables nor the results tables; "
+                    "allowed: a file made by `sweeper export` or an Optuna SQLite storage"
+                )
             runs = db.transfer.validate_source(snap, TASK_SUITES) if has_runs else []
         except db.StorageError as e:
             raise UsageError(f"import: {e}") from None
         except UsageError as e:
-            raise UsageError(str(e) if str(e).startswith("import") else f"import {source.name}: {e}") from None
+            raise UsageError(
+                str(e) if str(e).startswith("import") else f"import {source.name}: {e}"
+            ) from None
         src_url = f"sqlite:///{snap}"
         studies = _load_studies(src_url) if has_optuna else []
-        with open_storage(storage) as st, sqlite_file_lock(st.url), contextlib.ExitStack() as locked:
+        with (
+            open_storage(storage) as st,
+            sqlite_file_lock(st.url),
+            contextlib.ExitStack() as locked,
+        ):
             try:  # from the plan to the commit: no sweep numbers a trial of these studies meanwhile
                 locked.enter_context(st.leases.study_locks(s.study_name for s in studies))
             except db.StorageError as e:
@@ -102,25 +117,37 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
                 try:
                     plans.append(study_merge.plan(study, st.optuna))
                 except ValueError as e:
-                    raise UsageError(f"import {source.name}: study {P.shown(study.study_name)}: {P.shown(e, 300)}; "
-                                     "nothing was imported") from None
-                except Exception as e:  # noqa: BLE001 - a study the file cannot describe is a bad file
-                    raise UsageError(f"import {source.name}: study {P.shown(study.study_name)} cannot be read "
-                                     f"({_one_line(e)})") from None
+                    raise UsageError(
+                        f"import {source.name}: study {P.shown(study.study_name)}: {P.shown(e, 300)}; "
+                        "nothing was imported"
+                    ) from None
+                except Exception as e:
+                    raise UsageError(
+                        f"import {source.name}: study {P.shown(study.study_name)} cannot be read "
+                        f"({_one_line(e)})"
+                    ) from None
             conflicts = [p for p in plans if p.action == "conflict"]
             if conflicts:
                 raise UsageError(
-                    f"import {source.name}: " + "; ".join(f"study {P.shown(p.name)} in the file is not yours: {p.reason}"
-                                                          for p in conflicts[:3])
-                    + "; nothing was imported (import it into another --storage)")
+                    f"import {source.name}: "
+                    + "; ".join(
+                        f"study {P.shown(p.name)} in the file is not yours: {p.reason}"
+                        for p in conflicts[:3]
+                    )
+                    + "; nothing was imported (import it into another --storage)"
+                )
             try:
                 study_merge.check_runs(studies, plans, runs, has_optuna)
                 study_merge.check_space(plans)
             except ValueError as e:
-                raise UsageError(f"import {source.name}: {P.shown(e, 400)}; nothing was imported") from None
+                raise UsageError(
+                    f"import {source.name}: {P.shown(e, 400)}; nothing was imported"
+                ) from None
             copies = study_merge.copies(plans)
             try:
-                summary = db.import_results(str(snap), st.results, copies, study_merge.left_out(plans))
+                summary = db.import_results(
+                    str(snap), st.results, copies, study_merge.left_out(plans)
+                )
             except db.StorageError as e:
                 raise UsageError(f"import: {e}") from None
     created = sum(p.action == "create" for p in plans)
@@ -128,23 +155,39 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
     same = sum(p.action == "same" for p in plans)
     added_trials = sum(len(c.trial_numbers or ()) for c in copies)
     unfinished = sum(len(c.as_failed) for c in copies)
-    doc = {"file": str(source), "studies": {"new": created, "completed": merged, "present": same},
-           "trials_added": added_trials, "trials_unfinished": unfinished,
-           "results_tables": not summary.missing_results_tables,
-           "runs": {"added": summary.added, "present": summary.skipped, "checked": len(runs),
-                    "left_out": summary.left_out}}
+    doc = {
+        "file": str(source),
+        "studies": {"new": created, "completed": merged, "present": same},
+        "trials_added": added_trials,
+        "trials_unfinished": unfinished,
+        "results_tables": not summary.missing_results_tables,
+        "runs": {
+            "added": summary.added,
+            "present": summary.skipped,
+            "checked": len(runs),
+            "left_out": summary.left_out,
+        },
+    }
     if as_json:
         P.document(doc)
         return doc
-    P.data(f"studies: {created} new, {merged} completed ({added_trials} trials added in all), {same} already present")
+    P.data(
+        f"studies: {created} new, {merged} completed ({added_trials} trials added in all), {same} already present"
+    )
     if unfinished:
-        P.line(f"{unfinished} of the trials added were unfinished in the file (RUNNING or WAITING): imported as FAIL, "
-               f"without their {summary.left_out} runs; they are not work to do here")
+        P.line(
+            f"{unfinished} of the trials added were unfinished in the file (RUNNING or WAITING): imported as FAIL, "
+            f"without their {summary.left_out} runs; they are not work to do here"
+        )
     if summary.missing_results_tables:
-        P.line("this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
-               "normalisation, finals and sensitivity reports for its studies need their runs")
+        P.line(
+            "this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
+            "normalisation, finals and sensitivity reports for its studies need their runs"
+        )
     else:
-        P.data(f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)")
+        P.data(
+            f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)"
+        )
     return doc
 
 
@@ -164,8 +207,9 @@ EXPORT_FORMATS: tuple[str, ...] = ("sqlite", "marl-eval")
 marl-eval (the final agents as marl-eval's JSON, ``analysis.marl_eval``)."""
 
 
-def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path,
-                     finals: str = "auto") -> tuple[int, list[str]]:
+def _write_marl_eval(
+    st, tasks: list[str], partial: Path, target: Path, finals: str = "auto"
+) -> tuple[int, list[str]]:
     """Write the final agents of ``tasks`` (all when empty) of one kind (``finals``: auto, tuned or
     paper, as ``report --finals``: ``analysis.finals_kind``; the two kinds share seeds, which
     marl-eval names agents by) as marl-eval JSON to ``target``, through ``partial`` and
@@ -180,13 +224,17 @@ def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path,
     if runs.empty:
         where = f" of --task {', '.join(map(P.shown, tasks))}" if tasks else ""
         what = "paper-row final runs" if kind == "paper" else "final runs"
-        raise UsageError(f"no {what}{where} to export; allowed: a storage with final agents "
-                         "(`sweeper final --task TASK`, or with --hparams paper) (nothing was written)")
+        raise UsageError(
+            f"no {what}{where} to export; allowed: a storage with final agents "
+            "(`sweeper final --task TASK`, or with --hparams paper) (nothing was written)"
+        )
     evaluations = st.results.evaluations_frame(runs["id"].tolist())
     try:
         data = marl_eval.marl_eval_data(runs, evaluations)
     except ValueError as e:
-        raise UsageError(f"export --format marl-eval: {P.shown(e, 300)} (nothing was written)") from None
+        raise UsageError(
+            f"export --format marl-eval: {P.shown(e, 300)} (nothing was written)"
+        ) from None
     with partial.open("w", encoding="utf-8") as f:
         json.dump(data, f, indent=2, allow_nan=False)
         f.write("\n")
@@ -196,56 +244,100 @@ def _write_marl_eval(st, tasks: list[str], partial: Path, target: Path,
     return marl_eval.count_agents(data), [*kind_notes, *marl_eval.notes(data)]
 
 
-def run_export(out: str, tasks: list[str], storage: str | None, while_running: bool = False,
-               fmt: str = "sqlite", as_json: bool = False, finals: str = "auto") -> dict:
+def run_export(
+    out: str,
+    tasks: list[str],
+    storage: str | None,
+    while_running: bool = False,
+    fmt: str = "sqlite",
+    as_json: bool = False,
+    finals: str = "auto",
+) -> dict:
     """Write the new file ``out``; the summary on stdout (``as_json``: one JSON document), and
     returned as a dict. ``finals``: the kind of final agents of a marl-eval export."""
     if fmt not in EXPORT_FORMATS:
-        raise UsageError(f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}")
+        raise UsageError(
+            f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}"
+        )
     if finals not in SHOWN:
-        raise UsageError(f"--finals {P.shown(finals)!r} is not allowed; allowed: {' | '.join(SHOWN)}")
+        raise UsageError(
+            f"--finals {P.shown(finals)!r} is not allowed; allowed: {' | '.join(SHOWN)}"
+        )
     if finals != "auto" and fmt != "marl-eval":
-        raise UsageError(f"--finals {finals} is not allowed with --format {fmt}, which exports every study and run; "
-                         "allowed: --finals with --format marl-eval")
+        raise UsageError(
+            f"--finals {finals} is not allowed with --format {fmt}, which exports every study and run; "
+            "allowed: --finals with --format marl-eval"
+        )
     target = Path(out).absolute()
     if target.exists():
-        raise UsageError(f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)")
+        raise UsageError(
+            f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)"
+        )
     if not target.parent.is_dir() or not os.access(target.parent, os.W_OK):
-        raise UsageError(f"export file {P.shown(target)!r}: directory {P.shown(target.parent)!r} does not exist or is not writable")
+        raise UsageError(
+            f"export file {P.shown(target)!r}: directory {P.shown(target.parent)!r} does not exist or is not writable"
+        )
     _clean_partials(target)
     partial = target.parent / f".{target.name}.partial-{os.getpid()}"
-    with open_storage(storage, create=False) as live, tempfile.TemporaryDirectory(prefix="sweeper-export-") as tmp:
+    with (
+        open_storage(storage, create=False) as live,
+        tempfile.TemporaryDirectory(prefix="sweeper-export-") as tmp,
+    ):
         if live.is_sqlite:  # a consistent copy, however many workers are writing
-            snap = db.transfer.snapshot(db.storage.sqlite_path(db.storage.parse_url(live.url)), Path(tmp) / "snap.db")
+            snap = db.transfer.snapshot(
+                db.storage.sqlite_path(db.storage.parse_url(live.url)), Path(tmp) / "snap.db"
+            )
             source = open_storage(f"sqlite:///{snap}", create=False)
         else:
-            busy = sum(lease.state == "running" for name in study_names(live)
-                       for kind in ("trial", "grid", "final") for lease in live.leases.leases(name, kind))
+            busy = sum(
+                lease.state == "running"
+                for name in study_names(live)
+                for kind in ("trial", "grid", "final")
+                for lease in live.leases.leases(name, kind)
+            )
             if busy and not while_running:
-                raise UsageError(f"{busy} trials, grid points or final seeds are being trained now, and an export of a "
-                                 "PostgreSQL storage is not a snapshot: stop the workers first, or pass --while-running "
-                                 "to export what is finished (nothing was written)")
+                raise UsageError(
+                    f"{busy} trials, grid points or final seeds are being trained now, and an export of a "
+                    "PostgreSQL storage is not a snapshot: stop the workers first, or pass --while-running "
+                    "to export what is finished (nothing was written)"
+                )
             source = live
         with source as st:
-            known = {n.split("/")[0] for n in study_names(st)} | set(st.results.runs_frame()["task"].unique())
+            known = {n.split("/")[0] for n in study_names(st)} | set(
+                st.results.runs_frame()["task"].unique()
+            )
             unknown = [t for t in tasks if t not in known]
             if unknown:
-                raise UsageError(f"--task {', '.join(map(P.shown, unknown))}: not in this storage; allowed: "
-                                 f"{', '.join(sorted(map(P.shown, known))) or 'none'}")
+                raise UsageError(
+                    f"--task {', '.join(map(P.shown, unknown))}: not in this storage; allowed: "
+                    f"{', '.join(sorted(map(P.shown, known))) or 'none'}"
+                )
             if fmt == "marl-eval":
                 try:
                     n_agents, notes = _write_marl_eval(st, tasks, partial, target, finals)
                 finally:
                     partial.unlink(missing_ok=True)
-                doc = {"file": str(target), "format": fmt, "final_agents": n_agents, "notes": list(notes)}
-                lines = [f"exported {n_agents} final agents to {P.shown(target)} (marl-eval JSON, metric "
-                         "episode_return: one mean per evaluation; marl-eval normalises each task over this file, "
-                         "as `sweeper report --bounds finals` does)", *(f"  note: {P.shown(n, 400)}" for n in notes)]
+                doc = {
+                    "file": str(target),
+                    "format": fmt,
+                    "final_agents": n_agents,
+                    "notes": list(notes),
+                }
+                lines = [
+                    f"exported {n_agents} final agents to {P.shown(target)} (marl-eval JSON, metric "
+                    "episode_return: one mean per evaluation; marl-eval normalises each task over this file, "
+                    "as `sweeper report --bounds finals` does)",
+                    *(f"  note: {P.shown(n, 400)}" for n in notes),
+                ]
             else:
                 names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
                 try:
-                    optuna.storages.RDBStorage(f"sqlite:///{partial}").engine.dispose()  # Optuna's tables, empty
-                    n_runs = db.export_results(st.results, str(partial), tasks or None, studies=names)
+                    optuna.storages.RDBStorage(
+                        f"sqlite:///{partial}"
+                    ).engine.dispose()  # Optuna's tables, empty
+                    n_runs = db.export_results(
+                        st.results, str(partial), tasks or None, studies=names
+                    )
                     os.replace(partial, target)
                 finally:
                     partial.unlink(missing_ok=True)

@@ -16,14 +16,30 @@ from typing import Any
 
 from sweeper.errors import SweepError
 from sweeper.execution.caches import CACHE_ENV_VAR, host_tag
-from sweeper.execution.calibrations import (CALIBRATION_AGENTS, CALIBRATION_ITERATIONS, CALIBRATION_PRESET, FIELDS,
-                                            Calibration, cache_file, key_of, load, save)
+from sweeper.execution.calibrations import (
+    CALIBRATION_AGENTS,
+    CALIBRATION_ITERATIONS,
+    CALIBRATION_PRESET,
+    FIELDS,
+    Calibration,
+    cache_file,
+    key_of,
+    load,
+    save,
+)
+
 
 def _measure(task: str, sets: dict[str, Any]) -> dict:
     payload = json.dumps({"task": task, "sets": sets}, default=str)
-    env = dict(os.environ, **{CACHE_ENV_VAR: "off", "SWEEPER_XLA_CPU_DEVICES": "1"})  # one core (sweeper.cost.plan)
-    out = subprocess.run([sys.executable, "-m", "sweeper.cost.calibration", payload], capture_output=True, text=True,
-                         env=env)
+    env = dict(
+        os.environ, **{CACHE_ENV_VAR: "off", "SWEEPER_XLA_CPU_DEVICES": "1"}
+    )  # one core (sweeper.cost.plan)
+    out = subprocess.run(
+        [sys.executable, "-m", "sweeper.cost.calibration", payload],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     if out.returncode != 0 or not lines:
         tail = (out.stderr.strip().splitlines() or ["no output"])[-1]
@@ -31,14 +47,17 @@ def _measure(task: str, sets: dict[str, Any]) -> dict:
     return json.loads(lines[-1])
 
 
-def calibration_for(task: str, sets: dict[str, Any], recalibrate: bool = False,
-                    on_measure=lambda task: None) -> Calibration:
+def calibration_for(
+    task: str, sets: dict[str, Any], recalibrate: bool = False, on_measure=lambda task: None
+) -> Calibration:
     """The cached calibration of ``task`` with ``sets`` on this host, measured when missing."""
     path = cache_file()
     key = key_of(task, sets)
     data = load(path)
     row = None if recalibrate else data.get(key)
-    if not isinstance(row, dict) or not all(k in row for k in FIELDS):  # absent or damaged: measure again
+    if not isinstance(row, dict) or not all(
+        k in row for k in FIELDS
+    ):  # absent or damaged: measure again
         on_measure(task)
         row = _measure(task, sets)
         data = load(path)  # another plan may have written meanwhile
@@ -51,17 +70,22 @@ def calibration_for(task: str, sets: dict[str, Any], recalibrate: bool = False,
 
 
 def _child(payload: str) -> None:
-    from sweeper.execution import runner
     from sweeper.config import resolve
+    from sweeper.execution import runner
 
     args = json.loads(payload)
     cfg = resolve(args["task"], "baseline", CALIBRATION_PRESET, args["sets"])
     batch = cfg.values["num_envs"] * cfg.values["rollout_length"]
     # enough iterations that per-call overheads do not dominate the measured rate
-    cfg = resolve(args["task"], "baseline", CALIBRATION_PRESET, args["sets"], timesteps=CALIBRATION_ITERATIONS * batch)
+    cfg = resolve(
+        args["task"],
+        "baseline",
+        CALIBRATION_PRESET,
+        args["sets"],
+        timesteps=CALIBRATION_ITERATIONS * batch,
+    )
     print(json.dumps(runner.calibrate(cfg, CALIBRATION_AGENTS)), flush=True)
 
 
 if __name__ == "__main__":
     _child(sys.argv[1])
-

@@ -8,7 +8,7 @@ from __future__ import annotations
 import hashlib
 import os
 import platform
-from typing import Mapping
+from collections.abc import Mapping
 
 CACHE_ENV_VAR = "SWEEPER_COMPILE_CACHE"
 _CACHE_OFF = ("off", "0", "false", "no", "none")
@@ -61,4 +61,3 @@ def job_checkpoint_dir(env: Mapping[str, str] | None = None) -> str | None:
     if not value or value.lower() in _CACHE_OFF:
         return None
     return os.path.abspath(os.path.expanduser(value))
-

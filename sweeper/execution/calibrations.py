@@ -23,21 +23,48 @@ CALIBRATION_AGENTS = 4
 CALIBRATION_ITERATIONS = 16  # PPO iterations (num_envs x rollout_length steps each) per agent
 FORMAT = 3  # the fields a cached row has (2: the bytes per agent and the device budget; 3: the low
 # level without XLA:CPU's fusion emitters, so rows of 2 timed another low level)
-FIELDS = ("device", "compile_seconds", "train_rate", "episode_cost", "agents", "timesteps", "agent_bytes",
-          "budget_bytes", "budget", "low_compile_seconds", "low_train_rate")
+FIELDS = (
+    "device",
+    "compile_seconds",
+    "train_rate",
+    "episode_cost",
+    "agents",
+    "timesteps",
+    "agent_bytes",
+    "budget_bytes",
+    "budget",
+    "low_compile_seconds",
+    "low_train_rate",
+)
 
 
 def cache_file(env: dict[str, str] | None = None) -> Path:
     return Path(cache_root(env)) / "calibration" / f"{host_tag()}.json"
 
 
-VERSIONED = ("jax", "jaxlib", "brax", "jumanji", "gymnax")  # a calibration is kept per their versions
+VERSIONED = (
+    "jax",
+    "jaxlib",
+    "brax",
+    "jumanji",
+    "gymnax",
+)  # a calibration is kept per their versions
 
 
 def key_of(task: str, sets: dict[str, Any]) -> str:
-    return json.dumps({"task": task, "sets": sorted(sets.items()), "preset": CALIBRATION_PRESET,
-                       "agents": CALIBRATION_AGENTS, "iterations": CALIBRATION_ITERATIONS, "versions": signature(VERSIONED),
-                       "format": FORMAT}, sort_keys=True, default=str)
+    return json.dumps(
+        {
+            "task": task,
+            "sets": sorted(sets.items()),
+            "preset": CALIBRATION_PRESET,
+            "agents": CALIBRATION_AGENTS,
+            "iterations": CALIBRATION_ITERATIONS,
+            "versions": signature(VERSIONED),
+            "format": FORMAT,
+        },
+        sort_keys=True,
+        default=str,
+    )
 
 
 def load(path: Path) -> dict[str, dict]:
@@ -80,7 +107,9 @@ class Calibration:
     agent_bytes: int = 0
     budget_bytes: int = 0
     budget: str = ""
-    low_compile_seconds: float = 0.0  # the same at the low compile level (``sweeper.execution.levels``)
+    low_compile_seconds: float = (
+        0.0  # the same at the low compile level (``sweeper.execution.levels``)
+    )
     low_train_rate: float = 0.0
 
 
@@ -94,7 +123,11 @@ def cached(task: str) -> Calibration | None:
             k = json.loads(key)
         except ValueError:
             continue
-        if not isinstance(k, dict) or not isinstance(row, dict) or not all(f in row for f in FIELDS):
+        if (
+            not isinstance(k, dict)
+            or not isinstance(row, dict)
+            or not all(f in row for f in FIELDS)
+        ):
             continue
         if k.get("task") == task and key == key_of(task, dict(k.get("sets") or [])):
             rows.append((len(k.get("sets") or []), key, row))

@@ -14,29 +14,34 @@ import statistics
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import optuna
 
 import db
-from sweeper.state import pending
-from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
+from sweeper.execution import runner
+from sweeper.state import pending
 from sweeper.state.leases import Worker, stale_seconds
 from sweeper.state.outage import out_of_space, outlast, transient
 from sweeper.state.storage import Storage
 
 Progress = Callable[[str, dict], None]  # event name, fields
-CapacityOf = Callable[[RunConfig, int], runner.Capacity]  # (config, agents per unit) -> units per program
+CapacityOf = Callable[
+    [RunConfig, int], runner.Capacity
+]  # (config, agents per unit) -> units per program
 POLL_SECONDS = 2.0
 RECLAIM_SECONDS = 30.0
 WRITE_RETRIES = 6
 NO_FINITE_EVALUATION = "an agent never had a finite evaluation"
 
 
-MAX_LOST_JOBS = 3  # per executor slot: workers that die this often mean something is wrong with the work
+MAX_LOST_JOBS = (
+    3  # per executor slot: workers that die this often mean something is wrong with the work
+)
 
 
 def noop(event: str, fields: dict) -> None:
@@ -92,13 +97,24 @@ class Job:
         for unit in self.units:
             for i in unit.agents:
                 cfg, agent = self.cfgs[i], result.agents[i]
-                out.append(db.RunRecord(
-                    study_name=unit.key[0], trial_number=unit.trial_number, task=cfg.task.name, suite=cfg.task.suite,
-                    method=cfg.method, phase=self.phase, seed=self.seeds[i], hyperparameters=cfg.hyperparameters(),
-                    total_timesteps=result.total_timesteps, final_return=agent.final_return, status=agent.status,
-                    wall_seconds=result.train_seconds, evaluations=tuple(zip(agent.eval_steps, agent.eval_returns)),
-                    diverged_step=agent.diverged_step,
-                ))
+                out.append(
+                    db.RunRecord(
+                        study_name=unit.key[0],
+                        trial_number=unit.trial_number,
+                        task=cfg.task.name,
+                        suite=cfg.task.suite,
+                        method=cfg.method,
+                        phase=self.phase,
+                        seed=self.seeds[i],
+                        hyperparameters=cfg.hyperparameters(),
+                        total_timesteps=result.total_timesteps,
+                        final_return=agent.final_return,
+                        status=agent.status,
+                        wall_seconds=result.train_seconds,
+                        evaluations=tuple(zip(agent.eval_steps, agent.eval_returns)),
+                        diverged_step=agent.diverged_step,
+                    )
+                )
         return out
 
 
@@ -127,19 +143,26 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
             except db.StorageError as e:
                 if transient(e) or out_of_space(e) or attempt == WRITE_RETRIES - 1:
                     raise  # an outage: outlast waits it out; a full storage: the rows go to the pending file
-                print(f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr)
-                time.sleep(min(2.0 ** attempt, 30.0))
+                print(
+                    f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr
+                )
+                time.sleep(min(2.0**attempt, 30.0))
         raise AssertionError("unreachable")
 
     try:
         ok = outlast(f"{job.label}: storing results", commit)
     except (db.StorageError, SweepError) as e:
         path = pending.save(storage.url, worker.id, job.keys, records)
-        raise SweepError(f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({e}); "
-                         f"they are kept in {path}: re-run the command to store them") from None
+        raise SweepError(
+            f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({e}); "
+            f"they are kept in {path}: re-run the command to store them"
+        ) from None
     if not ok:
-        print(f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
-              "for dead); the work is done again by whoever holds it now", file=sys.stderr)
+        print(
+            f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
+            "for dead); the work is done again by whoever holds it now",
+            file=sys.stderr,
+        )
     return ok
 
 
@@ -147,10 +170,16 @@ class Stage(Protocol):
     """One stage of the protocol (baseline, a grid, the finals) as seen by :func:`drive`."""
 
     def reclaim(self) -> None: ...  # free dead owners' work, heal trials whose rows were stored
-    def release_orphans(self) -> int: ...  # with nothing in flight: free this worker's own leftover claims
-    def next_job(self, slots: int) -> Job | None: ...  # claim new work, or None (done, or others hold it)
+    def release_orphans(
+        self,
+    ) -> int: ...  # with nothing in flight: free this worker's own leftover claims
+    def next_job(
+        self, slots: int
+    ) -> Job | None: ...  # claim new work, or None (done, or others hold it)
     def finish(self, job: Job, result: runner.BatchResult) -> None: ...  # store and tell
-    def abort(self, job: Job, reason: str) -> None: ...  # release the job's leases and trials (pruned ones: PRUNED)
+    def abort(
+        self, job: Job, reason: str
+    ) -> None: ...  # release the job's leases and trials (pruned ones: PRUNED)
     def done(self) -> bool: ...
     def report(self) -> dict: ...  # progress fields: done, target
 
@@ -164,7 +193,9 @@ class Executor(Protocol):
     def submit(self, job: Job) -> None: ...
     def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]: ...
     def running(self) -> list[Job]: ...
-    def capacity(self, cfg: RunConfig, agents_per_unit: int) -> runner.Capacity: ...  # on the devices that train
+    def capacity(
+        self, cfg: RunConfig, agents_per_unit: int
+    ) -> runner.Capacity: ...  # on the devices that train
 
 
 class InlineExecutor:
@@ -196,8 +227,9 @@ class InlineExecutor:
             return
         assert self.prefetch and self._next is None
         self._next = job
-        self._compiling = threading.Thread(target=_prepare_quietly, args=(job,), daemon=True,
-                                           name=f"prepare {job.label}")
+        self._compiling = threading.Thread(
+            target=_prepare_quietly, args=(job,), daemon=True, name=f"prepare {job.label}"
+        )
         self._compiling.start()
 
     def running(self) -> list[Job]:
@@ -212,17 +244,33 @@ class InlineExecutor:
             return []
 
         def on_segment(p: runner.SegmentProgress) -> None:
-            self.progress("segment", {"slot": 0, "segment": p.segment, "segments": p.segments, "step": p.step,
-                                       "returns": p.mean_returns})
+            self.progress(
+                "segment",
+                {
+                    "slot": 0,
+                    "segment": p.segment,
+                    "segments": p.segments,
+                    "step": p.step,
+                    "returns": p.mean_returns,
+                },
+            )
             if job.watch is not None and job.watch(p):
                 raise Pruned(job.label, p.segment, p.segments)  # out of the trainer's segment loop
 
-        self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": 0,
-                                 "segments": runner.static_of(job.cfgs[0]).evals})
+        self.progress(
+            "batch",
+            {
+                "agents": len(job.seeds),
+                "label": job.label,
+                "slot": 0,
+                "segments": runner.static_of(job.cfgs[0]).evals,
+            },
+        )
         try:
-            outcome: runner.BatchResult | Exception = runner.train(job.cfgs, job.seeds, on_segment,
-                                                                   program_steps=job.program_steps)
-        except Exception as e:  # noqa: BLE001 - handed to the stage, which releases the job and re-raises
+            outcome: runner.BatchResult | Exception = runner.train(
+                job.cfgs, job.seeds, on_segment, program_steps=job.program_steps
+            )
+        except Exception as e:
             outcome = e
         self._job, self._next = self._next, None
         return [(job, outcome)]
@@ -234,7 +282,11 @@ def curve(result: runner.BatchResult, agents: Sequence[int]) -> dict[int, float]
     out: dict[int, float] = {}
     first = result.agents[agents[0]] if len(agents) else None
     for k, step in enumerate(first.eval_steps if first is not None else ()):
-        values = [result.agents[i].eval_returns[k] for i in agents if k < len(result.agents[i].eval_returns)]
+        values = [
+            result.agents[i].eval_returns[k]
+            for i in agents
+            if k < len(result.agents[i].eval_returns)
+        ]
         finite = [float(v) for v in values if v is not None and math.isfinite(v)]
         if finite:
             out[int(step)] = sum(finite) / len(finite)
@@ -249,7 +301,9 @@ def finished_units(job: Job, result: runner.BatchResult, report: dict) -> dict:
     value (mean final return of its agents with one, None if none) and weight (what the stage's
     ``done`` counts of it: 1, or its agents for finals), with the stage's done and total after it.
     A finals job's seeds of one study are one unit here (a chunk of seeds, one log line)."""
-    groups: list[tuple[str, str, list[int]]] = []  # (study, kind, agents); a finals job's seeds of one study are one
+    groups: list[
+        tuple[str, str, list[int]]
+    ] = []  # (study, kind, agents); a finals job's seeds of one study are one
     for unit in job.units:
         kind = UNIT_KINDS.get(unit.key[1], unit.key[1])
         if kind == "final" and groups and groups[-1][:2] == (unit.key[0], kind):
@@ -260,9 +314,19 @@ def finished_units(job: Job, result: runner.BatchResult, report: dict) -> dict:
     for study, kind, agents in groups:
         finals = [result.agents[i].final_return for i in agents]
         finite = [float(r) for r in finals if r is not None and math.isfinite(r)]
-        units.append({"study": study, "kind": kind, "value": sum(finite) / len(finite) if finite else None,
-                      "weight": len(agents) if kind == "final" else 1})
-    return {"units": units, "done": int(report.get("done", 0)), "total": int(report.get("target", 0))}
+        units.append(
+            {
+                "study": study,
+                "kind": kind,
+                "value": sum(finite) / len(finite) if finite else None,
+                "weight": len(agents) if kind == "final" else 1,
+            }
+        )
+    return {
+        "units": units,
+        "done": int(report.get("done", 0)),
+        "total": int(report.get("target", 0)),
+    }
 
 
 def _prepare_quietly(job: Job) -> None:
@@ -270,13 +334,14 @@ def _prepare_quietly(job: Job) -> None:
     job trains (``runner.train`` compiles what is not compiled yet)."""
     try:
         runner.prepare(job.cfgs, len(job.seeds), job.program_steps)
-    except Exception:  # noqa: BLE001 - see the docstring
+    except Exception:
         pass
 
 
 def _next_job(stage: Stage, slots: int) -> Job | None:
     """``stage.next_job``, retried through an outage (``sweeper.state.outage``) and through other
     database errors a few times (a failed claim undoes itself); a full storage fails at once."""
+
     def claim() -> Job | None:
         for attempt in range(WRITE_RETRIES):
             try:
@@ -284,15 +349,23 @@ def _next_job(stage: Stage, slots: int) -> Job | None:
             except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
                 if attempt == WRITE_RETRIES - 1 or transient(e) or out_of_space(e):
                     raise
-                print(f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
-                time.sleep(min(2.0 ** attempt, 30.0))
+                print(
+                    f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying",
+                    file=sys.stderr,
+                )
+                time.sleep(min(2.0**attempt, 30.0))
         raise AssertionError("unreachable")
 
     return outlast("claiming work", claim)
 
 
-def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seconds: float = POLL_SECONDS,
-          reclaim_seconds: float = RECLAIM_SECONDS) -> None:
+def drive(
+    stage: Stage,
+    executor: Executor,
+    progress: Progress = noop,
+    poll_seconds: float = POLL_SECONDS,
+    reclaim_seconds: float = RECLAIM_SECONDS,
+) -> None:
     """Run ``stage`` until it is done (see module docstring). On any exception, including
     SIGINT/SIGTERM, the running jobs are aborted (their leases released) before it propagates."""
     last_reclaim = -float("inf")
@@ -318,14 +391,21 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                 # leftover (its undo failed in an outage): free it, or this stage would wait for it forever
                 freed = outlast("releasing this command's leftover claims", stage.release_orphans)
                 if freed:
-                    print(f"warning: released {freed} claims of this command that nothing was training (left "
-                          "behind by a database outage); they are trained again", file=sys.stderr)
+                    print(
+                        f"warning: released {freed} claims of this command that nothing was training (left "
+                        "behind by a database outage); they are trained again",
+                        file=sys.stderr,
+                    )
                     continue
-                progress("waiting", outlast("counting the stage's work", stage.report))  # others hold the rest
+                progress(
+                    "waiting", outlast("counting the stage's work", stage.report)
+                )  # others hold the rest
                 time.sleep(poll_seconds)
                 # waiting on others' work: look for dead owners' leases more often, but no more often than
                 # a lease can go stale (a reclaim reads every lease and trial of the study)
-                last_reclaim = min(last_reclaim, time.monotonic() - reclaim_seconds + waiting_reclaim)
+                last_reclaim = min(
+                    last_reclaim, time.monotonic() - reclaim_seconds + waiting_reclaim
+                )
                 continue
             for job, outcome in executor.wait(poll_seconds):
                 if isinstance(outcome, WorkerLost):
@@ -333,23 +413,43 @@ def drive(stage: Stage, executor: Executor, progress: Progress = noop, poll_seco
                     stage.abort(job, "worker process died")
                     lost += 1
                     if lost > MAX_LOST_JOBS * max(1, executor.free() + len(executor.running())):
-                        raise SweepError(f"{lost} worker processes died while training; last: {outcome}")
+                        raise SweepError(
+                            f"{lost} worker processes died while training; last: {outcome}"
+                        )
                     continue
-                if isinstance(outcome, Pruned):  # stopped early on the stage's word: it tells the trial
+                if isinstance(
+                    outcome, Pruned
+                ):  # stopped early on the stage's word: it tells the trial
                     stage.abort(job, "pruned")
-                    progress("pruned", {"label": job.label, "segment": outcome.segment, "segments": outcome.segments})
+                    progress(
+                        "pruned",
+                        {
+                            "label": job.label,
+                            "segment": outcome.segment,
+                            "segments": outcome.segments,
+                        },
+                    )
                     continue
                 if isinstance(outcome, Exception):
                     stage.abort(job, f"training failed: {type(outcome).__name__}")
                     raise outcome
                 stage.finish(job, outcome)
                 progress("told", {"label": job.label})
-                progress("finished", finished_units(job, outcome, outlast("counting the stage's work", stage.report)))
+                progress(
+                    "finished",
+                    finished_units(
+                        job, outcome, outlast("counting the stage's work", stage.report)
+                    ),
+                )
     except BaseException as e:
-        reason = f"interrupted ({e})" if not isinstance(e, Exception) else f"stopped ({type(e).__name__})"
+        reason = (
+            f"interrupted ({e})"
+            if not isinstance(e, Exception)
+            else f"stopped ({type(e).__name__})"
+        )
         for job in executor.running():
             try:
                 stage.abort(job, reason)
-            except Exception as abort_error:  # noqa: BLE001 - the original error matters more
+            except Exception as abort_error:
                 print(f"warning: could not release {job.label}: {abort_error}", file=sys.stderr)
         raise

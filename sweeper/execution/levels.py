@@ -13,7 +13,7 @@ default setting is ``default`` (``DEFAULT_SETTING``: auto lost end to end), and 
 from __future__ import annotations
 
 import os
-from typing import Mapping
+from collections.abc import Mapping
 
 from sweeper.execution.calibrations import cached
 
@@ -34,8 +34,13 @@ def setting(env: Mapping[str, str] | None = None) -> str:
     return value
 
 
-def faster_level(agent_steps: float, compile_default: float, rate_default: float, compile_low: float,
-                 rate_low: float) -> str:
+def faster_level(
+    agent_steps: float,
+    compile_default: float,
+    rate_default: float,
+    compile_low: float,
+    rate_low: float,
+) -> str:
     """``'low'`` when compiling at the low level and then training ``agent_steps`` env steps (all
     agents together) at its rate takes less time than at the default level, else ``'default'``.
     Seconds and env steps per second; a rate of 0 (not measured) gives ``'default'``."""
@@ -54,5 +59,10 @@ def level_for(task: str, agent_steps: float, speedup: float = 1.0) -> str:
     cal = cached(task)
     if cal is None:
         return "default"
-    return faster_level(agent_steps / max(speedup, 1e-9), cal.compile_seconds, cal.train_rate, cal.low_compile_seconds,
-                        cal.low_train_rate)
+    return faster_level(
+        agent_steps / max(speedup, 1e-9),
+        cal.compile_seconds,
+        cal.train_rate,
+        cal.low_compile_seconds,
+        cal.low_train_rate,
+    )

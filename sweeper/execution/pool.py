@@ -22,14 +22,15 @@ import subprocess
 import sys
 import threading
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any, Callable
+from typing import Any
 
 from agents.results import Capacity, DeviceBudget
-from sweeper.execution import runner
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError, UsageError
+from sweeper.execution import runner
 from sweeper.execution.jobs import Job, Progress, Pruned, WorkerLost, noop
 
 MAX_WORKERS = 256
@@ -44,7 +45,9 @@ def gpu_count() -> int:
     if shutil.which("nvidia-smi") is None:
         return 0
     try:
-        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20).stdout
+        out = subprocess.run(
+            ["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20
+        ).stdout
     except (OSError, subprocess.SubprocessError):
         return 0
     return sum(line.startswith("GPU ") for line in out.splitlines())
@@ -73,9 +76,12 @@ def _placement(index: int) -> dict[str, str]:
     return {"SWEEPER_XLA_CPU_CORE": str(cores[index % len(cores)])}
 
 
-def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
-           capacity: Callable[..., runner.Capacity] = runner.capacity,
-           prepare: Callable[..., float] | None = None) -> None:
+def _serve(
+    conn: Connection,
+    train: Callable[..., runner.BatchResult],
+    capacity: Callable[..., runner.Capacity] = runner.capacity,
+    prepare: Callable[..., float] | None = None,
+) -> None:
     """A worker process: train the jobs it is sent, in order, report segments and results, and
     answer capacity questions about its devices, until told to stop. Messages are read as they
     come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
@@ -96,7 +102,9 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
                 stops.add(message[1])
                 continue
             if prepare is not None and message is not None and message[0] == "train":
-                threading.Thread(target=_prepare_quietly, args=(prepare, message), daemon=True).start()
+                threading.Thread(
+                    target=_prepare_quietly, args=(prepare, message), daemon=True
+                ).start()
             inbox.put(message)
             if message is None:
                 return
@@ -110,7 +118,7 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
         if message[0] == "capacity":
             try:
                 conn.send(("capacity", capacity(*message[1:])))
-            except Exception as e:  # noqa: BLE001 - reported to the coordinator, which raises it
+            except Exception as e:
                 conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
             continue
         _, cfgs, seeds, program_steps = message
@@ -125,7 +133,7 @@ def _serve(conn: Connection, train: Callable[..., runner.BatchResult],
             conn.send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
         except Pruned as e:
             conn.send(("pruned", e.segment))
-        except Exception as e:  # noqa: BLE001 - reported to the coordinator, which releases the job
+        except Exception as e:
             conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
 
 
@@ -135,7 +143,7 @@ def _prepare_quietly(prepare: Callable[..., float], message: tuple) -> None:
     _, cfgs, seeds, program_steps = message
     try:
         prepare(cfgs, len(seeds), program_steps)
-    except Exception:  # noqa: BLE001 - see the docstring
+    except Exception:
         pass
 
 
@@ -146,7 +154,9 @@ class _Slot:
     conn: Connection
     job: Job | None = None  # training now
     queued: Job | None = None  # sent, next in line (--prefetch)
-    ended: int = 0  # jobs this process has ended: the order (0-based) in which ``job`` was sent to it
+    ended: int = (
+        0  # jobs this process has ended: the order (0-based) in which ``job`` was sent to it
+    )
     stopping: bool = False  # ``job``'s watch said stop, and the process was told
     segment: int = 0  # ``job``'s last evaluation reported, of ``segments``
     segments: int = 0
@@ -160,10 +170,15 @@ class ProcessExecutor:
     no GPU idles through a new TPE shape's compilation. The waiting job holds its lease, so an
     interrupt or a dead worker releases it with the running one."""
 
-    def __init__(self, workers: int, progress: Progress = noop,
-                 train: Callable[..., runner.BatchResult] | None = None,
-                 capacity: Callable[..., runner.Capacity] | None = None, prefetch: bool = False,
-                 prepare: Callable[..., float] | None = None) -> None:
+    def __init__(
+        self,
+        workers: int,
+        progress: Progress = noop,
+        train: Callable[..., runner.BatchResult] | None = None,
+        capacity: Callable[..., runner.Capacity] | None = None,
+        prefetch: bool = False,
+        prepare: Callable[..., float] | None = None,
+    ) -> None:
         """``train``, ``capacity``, ``prepare``: what the workers call, ``sweeper.execution.runner``'s by
         default (module-level functions: they travel to the workers by name)."""
         self._ctx = mp.get_context("spawn")
@@ -179,8 +194,12 @@ class ProcessExecutor:
         """Start worker ``index``. Its placement is in its environment from its first instruction
         (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
         parent, child = self._ctx.Pipe()
-        process = self._ctx.Process(target=_serve, args=(child, self._train, self._capacity, self._prepare),
-                                    name=f"sweeper-worker-{index}", daemon=True)
+        process = self._ctx.Process(
+            target=_serve,
+            args=(child, self._train, self._capacity, self._prepare),
+            name=f"sweeper-worker-{index}",
+            daemon=True,
+        )
         placement = _placement(index)
         saved = {k: os.environ.get(k) for k in placement}
         os.environ.update(placement)
@@ -197,7 +216,9 @@ class ProcessExecutor:
 
     def free(self) -> int:
         idle = sum(s.job is None for s in self._slots)
-        return idle + (sum(s.job is not None and s.queued is None for s in self._slots) if self.prefetch else 0)
+        return idle + (
+            sum(s.job is not None and s.queued is None for s in self._slots) if self.prefetch else 0
+        )
 
     def running(self) -> list[Job]:
         return [j for s in self._slots for j in (s.job, s.queued) if j is not None]
@@ -225,17 +246,28 @@ class ProcessExecutor:
 
     def _started(self, slot: _Slot) -> None:
         job = slot.job
-        self.progress("batch", {"agents": len(job.seeds), "label": job.label, "slot": slot.index,
-                                 "segments": runner.static_of(job.cfgs[0]).evals})
+        self.progress(
+            "batch",
+            {
+                "agents": len(job.seeds),
+                "label": job.label,
+                "slot": slot.index,
+                "segments": runner.static_of(job.cfgs[0]).evals,
+            },
+        )
 
     def capacity(self, cfg: RunConfig, agents_per_unit: int) -> runner.Capacity:
         """Asked of an idle worker (every worker has the same kind of device): it compiles the
         one-unit program, which stays in its caches for the job that follows."""
         slot = next((s for s in self._slots if s.job is None), None)
         if slot is None:  # (the stages ask when they start, with every worker idle)
-            return Capacity(1, agents_per_unit, 0, DeviceBudget("unknown", 1, 0, "no idle worker to ask"))
+            return Capacity(
+                1, agents_per_unit, 0, DeviceBudget("unknown", 1, 0, "no idle worker to ask")
+            )
         deaths = []
-        for _ in range(CAPACITY_ATTEMPTS):  # a worker that dies (starting, or measuring) is replaced and asked again
+        for _ in range(
+            CAPACITY_ATTEMPTS
+        ):  # a worker that dies (starting, or measuring) is replaced and asked again
             self._send(slot, ("capacity", cfg, agents_per_unit))
             while True:
                 ready = wait([slot.conn, slot.process.sentinel])
@@ -250,13 +282,18 @@ class ProcessExecutor:
                         raise RuntimeError(f"worker {slot.index}: {payload}")
                 if not slot.process.is_alive():
                     deaths.append(slot.process.exitcode)
-                    print(f"warning: worker process {slot.index} died (exit code {deaths[-1]}) while starting or "
-                          "measuring its capacity; starting another", file=sys.stderr)
+                    print(
+                        f"warning: worker process {slot.index} died (exit code {deaths[-1]}) while starting or "
+                        "measuring its capacity; starting another",
+                        file=sys.stderr,
+                    )
                     self._replace(slot)
                     break
-        raise SweepError(f"worker process {slot.index} died {len(deaths)} times while starting or measuring its "
-                         f"capacity (exit codes {', '.join(map(str, deaths))}); nothing was trained. Check that "
-                         "`sweeper train` runs on this machine (memory, a device), then re-run the command")
+        raise SweepError(
+            f"worker process {slot.index} died {len(deaths)} times while starting or measuring its "
+            f"capacity (exit codes {', '.join(map(str, deaths))}); nothing was trained. Check that "
+            "`sweeper train` runs on this machine (memory, a device), then re-run the command"
+        )
 
     def wait(self, timeout: float) -> list[tuple[Job, Any]]:
         busy = [s for s in self._slots if s.job is not None]
@@ -271,25 +308,47 @@ class ProcessExecutor:
                     while slot.conn.poll():
                         kind, payload = slot.conn.recv()
                         if kind == "segment":
-                            self.progress("segment", {"slot": slot.index, "segment": payload.segment,
-                                                       "segments": payload.segments, "step": payload.step,
-                                                       "returns": payload.mean_returns})
+                            self.progress(
+                                "segment",
+                                {
+                                    "slot": slot.index,
+                                    "segment": payload.segment,
+                                    "segments": payload.segments,
+                                    "step": payload.step,
+                                    "returns": payload.mean_returns,
+                                },
+                            )
                             self._watch(slot, payload)
-                        elif kind == "pruned" or (kind == "result" and slot.stopping):  # (a result that beat the stop)
+                        elif kind == "pruned" or (
+                            kind == "result" and slot.stopping
+                        ):  # (a result that beat the stop)
                             outcome = Pruned(slot.job.label, slot.segment, slot.segments)
                             break
                         else:
-                            outcome = payload if kind == "result" else RuntimeError(f"worker {slot.index}: {payload}")
+                            outcome = (
+                                payload
+                                if kind == "result"
+                                else RuntimeError(f"worker {slot.index}: {payload}")
+                            )
                             break
                 except (EOFError, OSError):
                     outcome = None  # the pipe closed: the process died, seen below
             if outcome is None and not slot.process.is_alive():
                 code = slot.process.exitcode
-                outcome = WorkerLost(f"worker process {slot.index} died (exit code {code}) while starting or "
-                                     f"training {slot.job.label}")
+                outcome = WorkerLost(
+                    f"worker process {slot.index} died (exit code {code}) while starting or "
+                    f"training {slot.job.label}"
+                )
                 if slot.queued is not None:
-                    done.append((slot.queued, WorkerLost(f"worker process {slot.index} died (exit code {code}) "
-                                                         f"with {slot.queued.label} waiting")))
+                    done.append(
+                        (
+                            slot.queued,
+                            WorkerLost(
+                                f"worker process {slot.index} died (exit code {code}) "
+                                f"with {slot.queued.label} waiting"
+                            ),
+                        )
+                    )
                     slot.queued = None
                 self._replace(slot)
             if outcome is not None:
@@ -335,7 +394,7 @@ class ProcessExecutor:
                 slot.process.join(timeout=5)
             slot.conn.close()
 
-    def __enter__(self) -> "ProcessExecutor":
+    def __enter__(self) -> ProcessExecutor:
         return self
 
     def __exit__(self, *exc: object) -> None:

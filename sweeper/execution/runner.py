@@ -12,8 +12,8 @@ import hashlib
 import json
 import os
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterator, Sequence
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
@@ -22,11 +22,23 @@ from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir, job_check
 from sweeper.execution.chunks import fitting_units
 from sweeper.execution.levels import level_for
 
-__all__ = ["AgentResult", "BatchResult", "Capacity", "Devices", "SegmentProgress", "capacity", "compile_cache_dir",
-           "configure_devices", "describe_env", "devices", "static_of", "train", "static_key"]
+__all__ = [
+    "AgentResult",
+    "BatchResult",
+    "Capacity",
+    "Devices",
+    "SegmentProgress",
+    "capacity",
+    "compile_cache_dir",
+    "configure_devices",
+    "describe_env",
+    "devices",
+    "static_of",
+    "train",
+    "static_key",
+]
 
 _cache_checked = False
-
 
 
 def _print_warning(text: str) -> None:
@@ -51,6 +63,7 @@ def warnings_to(sink) -> Iterator[None]:
     finally:
         _warning_sink.pop()
 
+
 def _ensure_compile_cache() -> None:
     """Turn the persistent cache on once per process (a warning, not an error, if it cannot be)."""
     global _cache_checked
@@ -71,13 +84,24 @@ def _ensure_compile_cache() -> None:
 def static_of(cfg: RunConfig) -> StaticConfig:
     v = cfg.values
     return StaticConfig(
-        num_envs=v["num_envs"], rollout_length=v["rollout_length"], num_epochs=v["num_epochs"],
-        num_minibatches=v["num_minibatches"], total_timesteps=cfg.total_timesteps,
-        num_evals=cfg.preset.num_evals, eval_episodes=cfg.preset.eval_episodes,
-        final_eval_episodes=cfg.preset.final_eval_episodes, num_layers=v["num_layers"], hidden_size=v["hidden_size"],
-        adv_norm=v["adv_norm"], lr_schedule=v["lr_schedule"], tanh_log_prob=v.get("tanh_log_prob", "exact"),
-        tanh_entropy=v.get("tanh_entropy", "gaussian"), activation=v["activation"], kernel_init=v["kernel_init"],
-        bias_init=v["bias_init"], optimizer=v["optimizer"],
+        num_envs=v["num_envs"],
+        rollout_length=v["rollout_length"],
+        num_epochs=v["num_epochs"],
+        num_minibatches=v["num_minibatches"],
+        total_timesteps=cfg.total_timesteps,
+        num_evals=cfg.preset.num_evals,
+        eval_episodes=cfg.preset.eval_episodes,
+        final_eval_episodes=cfg.preset.final_eval_episodes,
+        num_layers=v["num_layers"],
+        hidden_size=v["hidden_size"],
+        adv_norm=v["adv_norm"],
+        lr_schedule=v["lr_schedule"],
+        tanh_log_prob=v.get("tanh_log_prob", "exact"),
+        tanh_entropy=v.get("tanh_entropy", "gaussian"),
+        activation=v["activation"],
+        kernel_init=v["kernel_init"],
+        bias_init=v["bias_init"],
+        optimizer=v["optimizer"],
     )
 
 
@@ -100,8 +124,10 @@ def warn_unbounded_values(configs: Sequence[RunConfig]) -> None:
         key = (cfg.task.name, truncation)
         if cfg.values.get("gamma") == 1.0 and truncation != "terminate" and key not in _warned:
             _warned.add(key)
-            warn(f"{cfg.task.name}: gamma 1.0 with truncation={truncation}: a policy that never terminates "
-                 "has no finite value (use gamma < 1 or --set truncation=terminate)")
+            warn(
+                f"{cfg.task.name}: gamma 1.0 with truncation={truncation}: a policy that never terminates "
+                "has no finite value (use gamma < 1 or --set truncation=terminate)"
+            )
 
 
 def used_timesteps(cfg: RunConfig) -> int:
@@ -114,8 +140,9 @@ def compile_level(cfg: RunConfig, agents: int, program_steps: int | None = None)
     process: on a CPU its XLA devices (one per core) train side by side, each as fast as the
     one-core calibration."""
 
-
     from agents import _xla  # noqa: F401  (configures the CPU client before JAX starts)
+
+    # isort: split
     import jax
 
     devices = jax.local_devices()
@@ -138,7 +165,9 @@ def train(
     ``SWEEPER_JOB_CHECKPOINTS`` where that is set (``job_checkpoint``), removed once trained."""
     keys = {static_key(c) for c in configs}
     if len(keys) != 1:
-        raise ValueError("train() needs configurations that share one static config; group them first")
+        raise ValueError(
+            "train() needs configurations that share one static config; group them first"
+        )
     cfg = configs[0]
     warn_unbounded_values(configs)
     _ensure_compile_cache()
@@ -147,8 +176,14 @@ def train(
     own = checkpoint_path is None and job_checkpoint_dir() is not None
     path = job_checkpoint(configs, seeds) if own else checkpoint_path
     result = train_batch(
-        cfg.task.name, static_of(cfg), [traced_values(c.values) for c in configs], list(seeds),
-        env_options(cfg), on_segment, path, level or compile_level(cfg, len(seeds), program_steps),
+        cfg.task.name,
+        static_of(cfg),
+        [traced_values(c.values) for c in configs],
+        list(seeds),
+        env_options(cfg),
+        on_segment,
+        path,
+        level or compile_level(cfg, len(seeds), program_steps),
     )
     if own:
         with contextlib.suppress(OSError):
@@ -163,9 +198,16 @@ def job_checkpoint(configs: Sequence[RunConfig], seeds: Sequence[int]) -> str:
     resumes from it."""
     from agents.program_store import fingerprint
 
-    what = json.dumps([fingerprint(), repr(static_key(configs[0])),
-                       [[c.task.name, c.method, c.hyperparameters()] for c in configs], [int(s) for s in seeds]],
-                      sort_keys=True, default=str)
+    what = json.dumps(
+        [
+            fingerprint(),
+            repr(static_key(configs[0])),
+            [[c.task.name, c.method, c.hyperparameters()] for c in configs],
+            [int(s) for s in seeds],
+        ],
+        sort_keys=True,
+        default=str,
+    )
     root = job_checkpoint_dir() or "."
     os.makedirs(root, exist_ok=True)
     return os.path.join(root, hashlib.sha256(what.encode()).hexdigest()[:32] + ".ckpt.npz")
@@ -178,8 +220,13 @@ def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None
     _ensure_compile_cache()
     from agents.run import prepare as prepare_programs
 
-    return prepare_programs(cfg.task.name, static_of(cfg), agents, env_options(cfg),
-                            compile_level(cfg, agents, program_steps))
+    return prepare_programs(
+        cfg.task.name,
+        static_of(cfg),
+        agents,
+        env_options(cfg),
+        compile_level(cfg, agents, program_steps),
+    )
 
 
 def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
@@ -193,12 +240,19 @@ def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     _ensure_compile_cache()
     from agents.run import agent_bytes, device_budget
 
-
-    per_agent = agent_bytes(cfg.task.name, static_of(cfg), agents_per_unit, env_options(cfg),
-                            compile_level(cfg, agents_per_unit))
+    per_agent = agent_bytes(
+        cfg.task.name,
+        static_of(cfg),
+        agents_per_unit,
+        env_options(cfg),
+        compile_level(cfg, agents_per_unit),
+    )
     budget = device_budget()
-    units = 1 if budget.platform == "cpu" else fitting_units(per_agent, agents_per_unit, budget.bytes_per_device,
-                                                             budget.devices)
+    units = (
+        1
+        if budget.platform == "cpu"
+        else fitting_units(per_agent, agents_per_unit, budget.bytes_per_device, budget.devices)
+    )
     return Capacity(units, agents_per_unit, per_agent, budget)
 
 
@@ -225,6 +279,8 @@ def devices() -> Devices:
     """Start JAX (with ``configure_devices``'s setup, unless it started already) and say which
     devices it has."""
     from agents import _xla
+
+    # isort: split
     import jax
 
     local = jax.local_devices()
@@ -247,7 +303,9 @@ def calibrate(cfg: RunConfig, agents: int = 4) -> dict:
     low = train([cfg] * agents, list(range(agents)), level="low")
     import jax
 
-    def train_rate(r: BatchResult) -> float:  # env steps per second of all agents, evaluations excluded
+    def train_rate(
+        r: BatchResult,
+    ) -> float:  # env steps per second of all agents, evaluations excluded
         return agents * r.total_timesteps / max(r.train_seconds - r.eval_seconds, 1e-9)
 
     episodes = cfg.preset.num_evals * cfg.preset.eval_episodes + cfg.preset.final_eval_episodes

@@ -26,14 +26,23 @@ import optuna
 from studies import hparams as H
 from studies import search_space as S
 from sweeper import limits
-from sweeper.state import pruning
-from sweeper.state import studies as O
-from sweeper.execution import runner
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
-from sweeper.execution.jobs import NO_FINITE_EVALUATION, Job, Progress, Unit, curve, noop, store, trial_value
-from sweeper.state.leases import Worker
+from sweeper.execution import runner
+from sweeper.execution.jobs import (
+    NO_FINITE_EVALUATION,
+    Job,
+    Progress,
+    Unit,
+    curve,
+    noop,
+    store,
+    trial_value,
+)
 from sweeper.stages.settle import fail, release_own, settle
+from sweeper.state import pruning
+from sweeper.state import studies as O
+from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
 MAX_TRIALS = limits.MAX_TRIALS
@@ -43,8 +52,12 @@ MAX_TRIALS = limits.MAX_TRIALS
 class SweepOptions:
     preset: str
     seed: int = 0
-    sets: tuple[tuple[str, object], ...] = ()  # fixed values; a fixed searched dimension is not searched
-    max_failures: int | None = None  # FAILed trials (no finite evaluation) before the sweep stops; None: the target
+    sets: tuple[
+        tuple[str, object], ...
+    ] = ()  # fixed values; a fixed searched dimension is not searched
+    max_failures: int | None = (
+        None  # FAILed trials (no finite evaluation) before the sweep stops; None: the target
+    )
     pruner: str = "none"  # ``--pruner``: one of ``sweeper.state.pruning.PRUNERS`` (the paper: none)
 
 
@@ -57,15 +70,21 @@ def tuning_seeds(base_seed: int, study: str, number: int) -> list[int]:
     tuning range, drawn without replacement from (seed, number, study name)."""
     lo, hi = S.TUNING_SEED_RANGE
     rng = np.random.default_rng([base_seed, number] + [ord(c) for c in study])
-    return sorted(int(s) for s in rng.choice(hi - lo + 1, size=S.SEEDS_PER_TRIAL, replace=False) + lo)
+    return sorted(
+        int(s) for s in rng.choice(hi - lo + 1, size=S.SEEDS_PER_TRIAL, replace=False) + lo
+    )
 
 
-def searched(fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> tuple[S.Dimension, ...]:
+def searched(
+    fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE
+) -> tuple[S.Dimension, ...]:
     """The search space less the dimensions fixed with ``--set`` (fixed values are not searched)."""
     return tuple(d for d in space if d.name not in fixed)
 
 
-def suggest_baseline(trial: optuna.Trial, fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> dict:
+def suggest_baseline(
+    trial: optuna.Trial, fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE
+) -> dict:
     """Sample ``space`` (the paper's search space by default; less ``fixed`` dimensions); returns
     hyperparameter values."""
     values = {}
@@ -89,39 +108,77 @@ class BaselineStage:
     the baseline (``method`` 'baseline' over the paper's space) or, with another registered run
     method and its ``space``, a co-optimisation (``sweeper.stages.coopt``)."""
 
-    def __init__(self, storage: Storage, worker: Worker, task: str, target: int, options: SweepOptions,
-                 progress: Progress = noop, method: str = "baseline",
-                 space: tuple[S.Dimension, ...] = S.BASELINE_SPACE) -> None:
+    def __init__(
+        self,
+        storage: Storage,
+        worker: Worker,
+        task: str,
+        target: int,
+        options: SweepOptions,
+        progress: Progress = noop,
+        method: str = "baseline",
+        space: tuple[S.Dimension, ...] = S.BASELINE_SPACE,
+    ) -> None:
         get_task(task)
         get_preset(options.preset)
         self.storage, self.worker, self.task, self.options = storage, worker, task, options
         self.method, self.space = method, tuple(space)
         self.target = check_target(target)
-        self.max_failures = options.max_failures if options.max_failures is not None else self.target
+        self.max_failures = (
+            options.max_failures if options.max_failures is not None else self.target
+        )
         if self.max_failures <= 0:
-            raise UsageError(f"--max-failures {self.max_failures} is not allowed; allowed: a positive integer")
+            raise UsageError(
+                f"--max-failures {self.max_failures} is not allowed; allowed: a positive integer"
+            )
         self.fixed = dict(options.sets)
         pruner = pruning.check_pruner(options.pruner)
         name = O.study_name(task, method)
         existing = O.load_study(storage, name)
-        if (existing is not None and "pruner" not in existing.user_attrs and pruner != "none"
-                and existing.get_trials(deepcopy=False)):  # trained before --pruner existed: unpruned
-            raise UsageError(f"study {name!r} exists with pruner='none' (its trials predate --pruner), not "
-                             f"{pruner!r}; use another --storage or the study's own pruner")
+        if (
+            existing is not None
+            and "pruner" not in existing.user_attrs
+            and pruner != "none"
+            and existing.get_trials(deepcopy=False)
+        ):  # trained before --pruner existed: unpruned
+            raise UsageError(
+                f"study {name!r} exists with pruner='none' (its trials predate --pruner), not "
+                f"{pruner!r}; use another --storage or the study's own pruner"
+            )
         tpe_args = O.recorded_tpe_args(existing)
         self._keep_legacy_trainer(existing)
-        attrs = dict(base_attrs(task, options), method=method,
-                     search_space=S.space_signature(searched(self.fixed, self.space)),
-                     optuna_version=optuna.__version__, seed=options.seed, pruner=pruner,
-                     trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY})
-        self.study = O.open_study(storage, name, O.tpe_sampler(options.seed, tpe_args),
-                                  dict(attrs, sampler=O.sampler_record(options.seed, tpe_args)) if existing is None
-                                  else attrs)
-        self.study.set_user_attr("target", self.target)  # the latest command's: a target can be lowered
+        attrs = dict(
+            base_attrs(task, options),
+            method=method,
+            search_space=S.space_signature(searched(self.fixed, self.space)),
+            optuna_version=optuna.__version__,
+            seed=options.seed,
+            pruner=pruner,
+            trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY},
+        )
+        self.study = O.open_study(
+            storage,
+            name,
+            O.tpe_sampler(options.seed, tpe_args),
+            dict(attrs, sampler=O.sampler_record(options.seed, tpe_args))
+            if existing is None
+            else attrs,
+        )
+        self.study.set_user_attr(
+            "target", self.target
+        )  # the latest command's: a target can be lowered
         self.progress = progress
-        self.pruner = None if pruner == "none" else pruning.TrialPruner(pruner, get_preset(options.preset).num_evals)
-        self._curves: dict[int, dict[int, float]] = {}  # trial number -> {env step: mean evaluation return}
-        self._pruned: set[int] = set()  # trials whose watch said stop (told PRUNED when their job ends)
+        self.pruner = (
+            None
+            if pruner == "none"
+            else pruning.TrialPruner(pruner, get_preset(options.preset).num_evals)
+        )
+        self._curves: dict[
+            int, dict[int, float]
+        ] = {}  # trial number -> {env step: mean evaluation return}
+        self._pruned: set[int] = (
+            set()
+        )  # trials whose watch said stop (told PRUNED when their job ends)
 
     def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
         """A study with trials goes on training its new trials as those were trained: with the
@@ -136,16 +193,22 @@ class BaselineStage:
         if clash:
             k, v = next(iter(clash.items()))
             why = "it predates the setting" if k not in recorded else "its trainer record"
-            raise UsageError(f"study {existing.study_name!r} was trained with {k}={trained[k]} ({why}), not {v}; "
-                             f"use another --storage or leave {k} unset")
+            raise UsageError(
+                f"study {existing.study_name!r} was trained with {k}={trained[k]} ({why}), not {v}; "
+                f"use another --storage or leave {k} unset"
+            )
         for k, v in trained.items():
             self.fixed.setdefault(k, v)
 
     # -- counts -----------------------------------------------------------------------------
     def _counts(self) -> dict[str, int]:
         counts = O.state_counts(self.storage, self.study, NO_FINITE_EVALUATION)
-        return {"done": counts.get("COMPLETE", 0), "running": counts.get("RUNNING", 0),
-                "pruned": counts.get("PRUNED", 0), "diverged": counts["FAIL:" + NO_FINITE_EVALUATION]}
+        return {
+            "done": counts.get("COMPLETE", 0),
+            "running": counts.get("RUNNING", 0),
+            "pruned": counts.get("PRUNED", 0),
+            "diverged": counts["FAIL:" + NO_FINITE_EVALUATION],
+        }
 
     def report(self) -> dict:
         return dict(self._counts(), target=self.target)
@@ -170,25 +233,51 @@ class BaselineStage:
                 raise SweepError(
                     f"{name}: {counts['diverged']} trials failed (an agent never had a finite evaluation), the cap "
                     f"(--max-failures {self.max_failures}); {counts['done']}/{self.target} complete. Check the "
-                    "search space and the --set values, or raise --max-failures")
+                    "search space and the --set values, or raise --max-failures"
+                )
             trial = O.with_retries("asking for a trial", self.study.ask)
             try:
-                self.storage.leases.claim(name, "trial", [trial.number], self.worker.id, {trial.number: trial.number})
+                self.storage.leases.claim(
+                    name, "trial", [trial.number], self.worker.id, {trial.number: trial.number}
+                )
                 values = suggest_baseline(trial, self.fixed, self.space)
                 cfg = resolve(self.task, self.method, self.options.preset, {**self.fixed, **values})
                 seeds = tuning_seeds(self.options.seed, name, trial.number)
-                O.set_trial_attrs(self.storage, self.study, trial.number,
-                                  {"hyperparameters": cfg.hyperparameters(), "seeds": seeds, "owner": self.worker.id})
-            except BaseException as e:  # half made: undo it (what cannot be undone now, ``settle`` does later)
+                O.set_trial_attrs(
+                    self.storage,
+                    self.study,
+                    trial.number,
+                    {
+                        "hyperparameters": cfg.hyperparameters(),
+                        "seeds": seeds,
+                        "owner": self.worker.id,
+                    },
+                )
+            except (
+                BaseException
+            ) as e:  # half made: undo it (what cannot be undone now, ``settle`` does later)
                 with contextlib.suppress(Exception):
                     self.storage.leases.release([(name, "trial", trial.number)], self.worker.id)
                 with contextlib.suppress(Exception):
-                    fail(self.storage, self.study, trial.number, "invalid configuration" if isinstance(e, UsageError)
-                         else f"not started: {type(e).__name__}")
+                    fail(
+                        self.storage,
+                        self.study,
+                        trial.number,
+                        "invalid configuration"
+                        if isinstance(e, UsageError)
+                        else f"not started: {type(e).__name__}",
+                    )
                 raise
         unit = Unit((name, "trial", trial.number), trial.number, range(len(seeds)))
         watch = None if self.pruner is None else functools.partial(self._watch, trial.number)
-        return Job("sweep", [cfg] * len(seeds), seeds, [unit], label=f"{name} trial {trial.number}", watch=watch)
+        return Job(
+            "sweep",
+            [cfg] * len(seeds),
+            seeds,
+            [unit],
+            label=f"{name} trial {trial.number}",
+            watch=watch,
+        )
 
     def _watch(self, number: int, p: runner.SegmentProgress) -> bool:
         """``Job.watch`` of trial ``number`` (``--pruner``): record the evaluation, then ask the
@@ -204,9 +293,12 @@ class BaselineStage:
             return False
         try:
             stop = self.pruner.should_prune(self.storage, self.study, number, curve)
-        except Exception as e:  # noqa: BLE001 - pruning is advice: a failed check never stops the sweep
-            print(f"warning: {self.study.study_name} trial {number}: pruning check failed "
-                  f"({type(e).__name__}: {' '.join(str(e).split())[:160]}); it trains on", file=sys.stderr)
+        except Exception as e:
+            print(
+                f"warning: {self.study.study_name} trial {number}: pruning check failed "
+                f"({type(e).__name__}: {' '.join(str(e).split())[:160]}); it trains on",
+                file=sys.stderr,
+            )
             return False
         if stop:
             self._pruned.add(number)
@@ -215,11 +307,19 @@ class BaselineStage:
     def finish(self, job: Job, result: runner.BatchResult) -> None:
         (unit,) = job.units
         self._curves.pop(unit.trial_number, None)
-        self._pruned.discard(unit.trial_number)  # (an executor ends a pruned job with ``Pruned``, never here)
+        self._pruned.discard(
+            unit.trial_number
+        )  # (an executor ends a pruned job with ``Pruned``, never here)
         if store(self.storage, self.worker, job, result):
             value = trial_value([a.final_return for a in result.agents])
-            O.tell(self.storage, self.study, unit.trial_number, value, None if value is not None else NO_FINITE_EVALUATION,
-                   intermediate=curve(result, unit.agents))
+            O.tell(
+                self.storage,
+                self.study,
+                unit.trial_number,
+                value,
+                None if value is not None else NO_FINITE_EVALUATION,
+                intermediate=curve(result, unit.agents),
+            )
 
     def abort(self, job: Job, reason: str) -> None:
         """Release the job's lease and FAIL its trial; a trial that its watch pruned is told PRUNED

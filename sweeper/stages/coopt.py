@@ -36,14 +36,25 @@ def check_preset(storage: Storage, task: str, preset: str) -> None:
     base = O.load_study(storage, O.study_name(task, "baseline"))
     stored = None if base is None else base.user_attrs.get("preset")
     if stored is not None and stored != preset:
-        raise UsageError(f"--preset {preset!r}: the baseline study of {task!r} used preset {stored!r}; a "
-                         f"co-optimisation is compared with it, so use --preset {stored}")
+        raise UsageError(
+            f"--preset {preset!r}: the baseline study of {task!r} used preset {stored!r}; a "
+            f"co-optimisation is compared with it, so use --preset {stored}"
+        )
 
 
-def coopt_stage(storage: Storage, worker: Worker, task: str, method: str, target: int, options: SweepOptions,
-                progress: Progress = noop) -> BaselineStage:
+def coopt_stage(
+    storage: Storage,
+    worker: Worker,
+    task: str,
+    method: str,
+    target: int,
+    options: SweepOptions,
+    progress: Progress = noop,
+) -> BaselineStage:
     """The stage of ``{task}/coopt-{method}`` toward ``target`` COMPLETE trials."""
     get_task(task)
     name = coopt_method(method)
     check_preset(storage, task, options.preset)
-    return BaselineStage(storage, worker, task, target, options, progress, method=name, space=C.space(method))
+    return BaselineStage(
+        storage, worker, task, target, options, progress, method=name, space=C.space(method)
+    )

@@ -15,24 +15,24 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import optuna
 
 from studies import coopt as C
 from studies import hparams as H
 from studies import search_space as S
-from sweeper.state import studies as O
-from sweeper.execution import runner
 from sweeper.config import RunConfig, get_method, get_task, resolve
 from sweeper.errors import UsageError
-from sweeper.stages.freeze import baseline_study, settled_best
+from sweeper.execution import runner
 from sweeper.execution.chunks import chunk_size
-from sweeper.stages.grids import grid_status, untold_points
 from sweeper.execution.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
-from sweeper.state.leases import Worker
+from sweeper.stages.freeze import baseline_study, settled_best
+from sweeper.stages.grids import grid_status, untold_points
 from sweeper.stages.settle import release_own, settle
+from sweeper.state import studies as O
+from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
 
@@ -64,15 +64,27 @@ def _distinct(rows: list[dict]) -> list[dict]:
 def _decided_elsewhere(plan: Plan, decided: str) -> UsageError:
     return UsageError(
         f"{plan.study}: its final agents are trained with the configuration of {decided}; this command would use "
-        f"{plan.source}. Top them up with the same choice (the same --trials and grid), or use another --storage")
+        f"{plan.source}. Top them up with the same choice (the same --trials and grid), or use another --storage"
+    )
 
 
 class FinalStage:
     """Final agents of ``methods`` on ``task`` (a Stage of ``sweeper.execution.jobs``)."""
 
-    def __init__(self, storage: Storage, worker: Worker, task: str, methods: Sequence[str], seeds: int,
-                 baseline_trials: int, preset: str | None = None, allow_partial: bool = False,
-                 chunk: int | None = None, progress: Progress = noop, capacity: CapacityOf | None = None) -> None:
+    def __init__(
+        self,
+        storage: Storage,
+        worker: Worker,
+        task: str,
+        methods: Sequence[str],
+        seeds: int,
+        baseline_trials: int,
+        preset: str | None = None,
+        allow_partial: bool = False,
+        chunk: int | None = None,
+        progress: Progress = noop,
+        capacity: CapacityOf | None = None,
+    ) -> None:
         """``chunk``: agents per program; None: as many as fit the devices, measured by ``capacity``
         (an executor's) once per group of equal shapes, or without ``capacity`` the whole group."""
         get_task(task)
@@ -83,16 +95,27 @@ class FinalStage:
         base = baseline_study(storage, task)
         base_preset = base.user_attrs["preset"]
         if preset is not None and preset != base_preset:
-            raise UsageError(f"--preset {preset!r}: the baseline study of {task!r} used preset {base_preset!r}; finals inherit it")
+            raise UsageError(
+                f"--preset {preset!r}: the baseline study of {task!r} used preset {base_preset!r}; finals inherit it"
+            )
         self.added = {m: 0 for m in methods}
         for m in methods:
             trial, source, study = self._chosen(m, base, baseline_trials)
-            hp = O.recorded_hyperparameters(study.study_name, trial)  # legacy values for later settings
+            hp = O.recorded_hyperparameters(
+                study.study_name, trial
+            )  # legacy values for later settings
             cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
             self._start(study, Plan(m, study.study_name, cfg, self.wanted, source))
 
-    def _setup(self, storage: Storage, worker: Worker, seeds: int, chunk: int | None, progress: Progress,
-               capacity: CapacityOf | None) -> None:
+    def _setup(
+        self,
+        storage: Storage,
+        worker: Worker,
+        seeds: int,
+        chunk: int | None,
+        progress: Progress,
+        capacity: CapacityOf | None,
+    ) -> None:
         """What every kind of finals shares: the checked seeds and chunk, no plans yet."""
         if seeds <= 0:
             raise UsageError(f"--seeds {seeds} is not allowed; allowed: a positive integer")
@@ -112,19 +135,30 @@ class FinalStage:
         self._adopt(plan)
         self.plans.append(plan)
         have = len(self._done(plan))
-        self.progress("plan", {"method": plan.method, "label": label or plan.method, "source": plan.source,
-                               "have": have, "todo": len(plan.seeds) - have})
+        self.progress(
+            "plan",
+            {
+                "method": plan.method,
+                "label": label or plan.method,
+                "source": plan.source,
+                "have": have,
+                "todo": len(plan.seeds) - have,
+            },
+        )
 
     # -- configurations ---------------------------------------------------------------------
-    def _chosen(self, method: str, base: optuna.Study,
-                baseline_trials: int) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+    def _chosen(
+        self, method: str, base: optuna.Study, baseline_trials: int
+    ) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         if method == "baseline":
             return self._best_of_first(base, baseline_trials, "baseline")
         if C.base_of(method) is not None:
             return self._chosen_coopt(method, base, baseline_trials)
         study = O.load_study(self.storage, O.study_name(self.task, method))
         if study is None:
-            raise UsageError(f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first")
+            raise UsageError(
+                f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first"
+            )
         while True:
             done, held, target = grid_status(self.storage, self.task, method)
             untold = untold_points(self.storage, study)
@@ -133,9 +167,13 @@ class FinalStage:
             if not untold and not held:
                 raise UsageError(
                     f"the {method} grid of {self.task!r} has {done}/{target} points; finish it with "
-                    f"`sweeper grid {method} --task {self.task}`, or pass --allow-partial to use what is there")
-            why = f"{held} grid points still training" if held else \
-                f"{untold} grid points stored, their trials not told yet"
+                    f"`sweeper grid {method} --task {self.task}`, or pass --allow-partial to use what is there"
+                )
+            why = (
+                f"{held} grid points still training"
+                if held
+                else f"{untold} grid points stored, their trials not told yet"
+            )
             self.progress("waiting", {"reason": f"{study.study_name}: {why}"})
             time.sleep(POLL_SECONDS)
             settle(self.storage, self.worker, study, "grid")
@@ -145,27 +183,39 @@ class FinalStage:
         best = max(complete, key=lambda t: t.value)
         return best, f"best of {len(complete)}/{target} grid points: trial {best.number}", study
 
-    def _chosen_coopt(self, method: str, base: optuna.Study,
-                      trials: int) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+    def _chosen_coopt(
+        self, method: str, base: optuna.Study, trials: int
+    ) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         """A co-optimised variant's choice: the best of the first ``trials`` completed trials of
         ``{task}/coopt-{method}``, trained at the baseline study's preset."""
         outer = C.base_of(method)
         study = O.load_study(self.storage, O.study_name(self.task, method))
         if study is None:
-            raise UsageError(f"no {method} study for task {self.task!r}; run `sweeper coopt {outer} --task "
-                             f"{self.task}` first")
+            raise UsageError(
+                f"no {method} study for task {self.task!r}; run `sweeper coopt {outer} --task "
+                f"{self.task}` first"
+            )
         if study.user_attrs.get("preset") != base.user_attrs.get("preset"):
-            raise UsageError(f"{study.study_name} used preset {study.user_attrs.get('preset')!r}, the baseline "
-                             f"study {base.user_attrs.get('preset')!r}; their finals would not be comparable")
+            raise UsageError(
+                f"{study.study_name} used preset {study.user_attrs.get('preset')!r}, the baseline "
+                f"study {base.user_attrs.get('preset')!r}; their finals would not be comparable"
+            )
         return self._best_of_first(study, trials, method)
 
-    def _best_of_first(self, study: optuna.Study, trials: int,
-                       what: str) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
+    def _best_of_first(
+        self, study: optuna.Study, trials: int, what: str
+    ) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         """The best of the first ``trials`` completed trials of TPE study ``study`` (the baseline's
         or a co-optimisation's), with the line that says so."""
-        best = settled_best(self.storage, self.worker, study, trials, strict=False, progress=self.progress)
+        best = settled_best(
+            self.storage, self.worker, study, trials, strict=False, progress=self.progress
+        )
         n = O.complete_count(self.storage, study)
-        return best, f"best of the first {min(trials, n)} completed {what} trials: trial {best.number}", study
+        return (
+            best,
+            f"best of the first {min(trials, n)} completed {what} trials: trial {best.number}",
+            study,
+        )
 
     def _record(self, study: optuna.Study, plan: Plan) -> None:
         """Refuse, before any work, a command whose choice differs from the finals' decided one.
@@ -186,7 +236,8 @@ class FinalStage:
             raise UsageError(
                 f"{plan.study}: its final agents hold {len(rows)} configurations (finals mixed by an earlier version "
                 "or an import); `sweeper report` leaves them out of the aggregates. Train the finals again in "
-                "another --storage")
+                "another --storage"
+            )
         stored = study.user_attrs.get("final_config")
         decided = stored["source"] if stored is not None else "an earlier command's choice"
         if rows and not _same(rows[0], mine):
@@ -209,7 +260,10 @@ class FinalStage:
         with self.storage.leases.study_lock(plan.study):
             study = O.load_study(self.storage, plan.study)
             if self._check_decided(study, plan) is None:
-                study.set_user_attr("final_config", {"hyperparameters": plan.cfg.hyperparameters(), "source": plan.source})
+                study.set_user_attr(
+                    "final_config",
+                    {"hyperparameters": plan.cfg.hyperparameters(), "source": plan.source},
+                )
             return self.storage.leases.claim(plan.study, "final", seeds, self.worker.id)
 
     def _adopt(self, plan: Plan) -> None:
@@ -221,7 +275,9 @@ class FinalStage:
 
     # -- counts -----------------------------------------------------------------------------
     def _leases(self, plan: Plan) -> dict[int, str]:
-        return {lease.item: lease.state for lease in self.storage.leases.leases(plan.study, "final")}
+        return {
+            lease.item: lease.state for lease in self.storage.leases.leases(plan.study, "final")
+        }
 
     def _done(self, plan: Plan) -> set[int]:
         return {s for s, state in self._leases(plan).items() if state == "done"} & set(plan.seeds)
@@ -236,11 +292,15 @@ class FinalStage:
     def reclaim(self) -> None:
         for plan in self.plans:
             leases = self.storage.leases.leases(plan.study, "final")
-            for owner in self.worker.dead({lease.owner for lease in leases if lease.state == "running"}):
+            for owner in self.worker.dead(
+                {lease.owner for lease in leases if lease.state == "running"}
+            ):
                 self.storage.leases.reclaim(plan.study, "final", owner)
 
     def release_orphans(self) -> int:
-        return sum(release_own(self.storage, self.worker, None, plan.study, "final") for plan in self.plans)
+        return sum(
+            release_own(self.storage, self.worker, None, plan.study, "final") for plan in self.plans
+        )
 
     # -- work -------------------------------------------------------------------------------
     def _chunk(self, cfg: RunConfig, free: int) -> int:
@@ -249,7 +309,9 @@ class FinalStage:
             return self.chunk
         if self.capacity is None:
             return free
-        if not self._fits:  # every group at once, at the stage's first job, while every worker is idle
+        if (
+            not self._fits
+        ):  # every group at once, at the stage's first job, while every worker is idle
             for plan in self.plans:
                 key = runner.static_key(plan.cfg)
                 if key in self._fits:
@@ -257,8 +319,15 @@ class FinalStage:
                 # asked in trials' worth of agents: that program is compiled already
                 got = self.capacity(plan.cfg, S.SEEDS_PER_TRIAL)
                 self._fits[key] = got.units * S.SEEDS_PER_TRIAL
-                self.progress("capacity", {"label": f"{plan.cfg.task.name} finals", "units": self._fits[key],
-                                           "unit": "agent", "capacity": got})
+                self.progress(
+                    "capacity",
+                    {
+                        "label": f"{plan.cfg.task.name} finals",
+                        "units": self._fits[key],
+                        "unit": "agent",
+                        "capacity": got,
+                    },
+                )
         return self._fits.get(runner.static_key(cfg), S.SEEDS_PER_TRIAL)
 
     def next_job(self, slots: int) -> Job | None:
@@ -272,20 +341,30 @@ class FinalStage:
                 free += [(plan, s) for s in plan.seeds if s not in leased]
             if not free:
                 continue
-            take = free[:chunk_size(len(free), self._chunk(group[0].cfg, len(free)), slots)]
+            take = free[: chunk_size(len(free), self._chunk(group[0].cfg, len(free)), slots)]
             units, cfgs, seeds = [], [], []
             for plan in group:
                 mine = self._claim(plan, [s for p, s in take if p is plan])
                 for s in mine:
-                    units.append(Unit((plan.study, "final", s), None, range(len(seeds), len(seeds) + 1)))
+                    units.append(
+                        Unit((plan.study, "final", s), None, range(len(seeds), len(seeds) + 1))
+                    )
                     cfgs.append(plan.cfg)
                     seeds.append(s)
             if units:
                 methods = sorted({u.key[0] for u in units})
-                group_agents = sum(len(p.seeds) for p in group)  # the group's seeds share its programs
-                return Job("final", cfgs, seeds, units, label=f"{cfgs[0].task.name} finals ({', '.join(methods)}): "
-                           f"{len(seeds)} agents", extra={"methods": methods},
-                           program_steps=group_agents * runner.used_timesteps(cfgs[0]))
+                group_agents = sum(
+                    len(p.seeds) for p in group
+                )  # the group's seeds share its programs
+                return Job(
+                    "final",
+                    cfgs,
+                    seeds,
+                    units,
+                    label=f"{cfgs[0].task.name} finals ({', '.join(methods)}): {len(seeds)} agents",
+                    extra={"methods": methods},
+                    program_steps=group_agents * runner.used_timesteps(cfgs[0]),
+                )
         return None
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:
@@ -298,4 +377,3 @@ class FinalStage:
 
     def abort(self, job: Job, reason: str) -> None:
         self.storage.leases.release(job.keys, self.worker.id)
-

@@ -14,30 +14,42 @@ import time
 import optuna
 
 from studies import hparams as H
-from sweeper.state import studies as O
 from sweeper.errors import UsageError
 from sweeper.execution.jobs import POLL_SECONDS, RECLAIM_SECONDS, Progress, noop
-from sweeper.state.leases import Worker, stale_seconds
 from sweeper.stages.settle import settle
+from sweeper.state import studies as O
+from sweeper.state.leases import Worker, stale_seconds
 from sweeper.state.storage import Storage
 
 
 def baseline_study(storage: Storage, task: str) -> optuna.Study:
     study = O.load_study(storage, O.study_name(task, "baseline"))
     if study is None:
-        raise UsageError(f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first")
+        raise UsageError(
+            f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first"
+        )
     return study
 
 
-def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, *, strict: bool,
-                 progress: Progress = noop, poll_seconds: float = POLL_SECONDS) -> optuna.trial.FrozenTrial:
+def settled_best(
+    storage: Storage,
+    worker: Worker,
+    study: optuna.Study,
+    n: int,
+    *,
+    strict: bool,
+    progress: Progress = noop,
+    poll_seconds: float = POLL_SECONDS,
+) -> optuna.trial.FrozenTrial:
     """The best of the first ``n`` COMPLETE trials, once that set can no longer change.
 
     ``strict``: fewer than ``n`` COMPLETE (and RUNNING) trials is an error; otherwise the best of
     all trials is taken once none is RUNNING.
     """
     settle_every, settled = min(RECLAIM_SECONDS, stale_seconds() / 4), time.monotonic()
-    while True:  # numbers and values only: building 600 trials of 20 intermediate values each costs ~1 s
+    while (
+        True
+    ):  # numbers and values only: building 600 trials of 20 intermediate values each costs ~1 s
         complete = O.complete_values(storage, study)  # (trial id, number, value) in number order
         running = O.running_numbers(storage, study)
         if len(complete) >= n:
@@ -48,20 +60,29 @@ def settled_best(storage: Storage, worker: Worker, study: optuna.Study, n: int, 
             raise UsageError(
                 f"{n}: study {study.study_name!r} has only {len(complete)} completed trials"
                 f"{f' and {len(running)} running' if running else ''}; allowed: 1..{len(complete)} "
-                "(or run more baseline trials)")
+                "(or run more baseline trials)"
+            )
         elif not strict and not running:
             if not complete:
-                raise UsageError(f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first")
+                raise UsageError(
+                    f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first"
+                )
             return O.best_of(storage, complete)
-        progress("waiting", {"reason": f"{study.study_name}: trials still running below the choice point"})
+        progress(
+            "waiting",
+            {"reason": f"{study.study_name}: trials still running below the choice point"},
+        )
         time.sleep(poll_seconds)
-        if time.monotonic() - settled >= settle_every:  # a dead owner's trial below the point: heal it
+        if (
+            time.monotonic() - settled >= settle_every
+        ):  # a dead owner's trial below the point: heal it
             settle(storage, worker, study, "trial")
             settled = time.monotonic()
 
 
-def frozen_base(storage: Storage, worker: Worker, task: str, freeze_at: int,
-                progress: Progress = noop) -> tuple[optuna.trial.FrozenTrial, optuna.Study]:
+def frozen_base(
+    storage: Storage, worker: Worker, task: str, freeze_at: int, progress: Progress = noop
+) -> tuple[optuna.trial.FrozenTrial, optuna.Study]:
     """The grids' base: the best of the first ``freeze_at`` COMPLETE baseline trials, chosen once."""
     study = baseline_study(storage, task)
     if freeze_at <= 0:

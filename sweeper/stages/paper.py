@@ -13,7 +13,7 @@ asked for (a suite, or all 14), so the workers of one or many commands share all
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import optuna
 
@@ -21,8 +21,8 @@ from studies import paper_finals as PF
 from studies import reference
 from sweeper.config import get_preset, resolve
 from sweeper.errors import UsageError
-from sweeper.execution.jobs import CapacityOf, Job, Progress, noop, store
 from sweeper.execution import runner
+from sweeper.execution.jobs import CapacityOf, Job, Progress, noop, store
 from sweeper.stages.finals import FinalStage, Plan
 from sweeper.state import studies as O
 from sweeper.state.leases import Worker
@@ -49,20 +49,37 @@ def paper_config(task: str, method: str, preset: str):
 def study_attrs(task: str, method: str, preset: str) -> dict:
     """What a paper-row finals study records (``sweeper.state.studies.open_study`` checks them on
     every later command: another preset is refused)."""
-    return {"task": task, "method": method, "preset": preset, "hparams": "paper", "kind": PF.PAPER,
-            "reference": "studies/reference.py (PAPER_BASE, PAPER_OUTER)"}
+    return {
+        "task": task,
+        "method": method,
+        "preset": preset,
+        "hparams": "paper",
+        "kind": PF.PAPER,
+        "reference": "studies/reference.py (PAPER_BASE, PAPER_OUTER)",
+    }
 
 
 class PaperFinalStage(FinalStage):
     """Paper-row final agents of ``methods`` on each of ``tasks`` (a Stage of ``sweeper.execution.jobs``)."""
 
-    def __init__(self, storage: Storage, worker: Worker, tasks: Sequence[str], methods: Sequence[str], seeds: int,
-                 preset: str = "paper", chunk: int | None = None, progress: Progress = noop,
-                 capacity: CapacityOf | None = None) -> None:
+    def __init__(
+        self,
+        storage: Storage,
+        worker: Worker,
+        tasks: Sequence[str],
+        methods: Sequence[str],
+        seeds: int,
+        preset: str = "paper",
+        chunk: int | None = None,
+        progress: Progress = noop,
+        capacity: CapacityOf | None = None,
+    ) -> None:
         for task in tasks:
             if task not in PF.TASKS:
                 paper_targets(task, "all")  # refuses a task without a row
-                raise UsageError(f"{task!r} names several tasks; allowed here: one of {', '.join(PF.TASKS)}")
+                raise UsageError(
+                    f"{task!r} names several tasks; allowed here: one of {', '.join(PF.TASKS)}"
+                )
         for method in methods:
             paper_targets(PF.TASKS[0], method)
         get_preset(preset)
@@ -73,20 +90,29 @@ class PaperFinalStage(FinalStage):
         for task in tasks:
             for method in methods:
                 name = PF.study_name(task, method)
-                study = O.open_study(storage, name, optuna.samplers.RandomSampler(seed=0),
-                                     study_attrs(task, method, preset))
+                study = O.open_study(
+                    storage,
+                    name,
+                    optuna.samplers.RandomSampler(seed=0),
+                    study_attrs(task, method, preset),
+                )
                 note = reference.degenerate_note(task, method)
                 if note is not None:
                     progress("note", {"text": f"{task} {method}: {note}"})
                 self._methods[name] = (task, method)
                 self.added[name] = 0
-                self._start(study, Plan(method, name, paper_config(task, method, preset), self.wanted, SOURCE), name)
+                self._start(
+                    study,
+                    Plan(method, name, paper_config(task, method, preset), self.wanted, SOURCE),
+                    name,
+                )
 
     def _conflict(self, plan: Plan, decided: str) -> UsageError:
         return UsageError(
             f"{plan.study}: its final agents were trained with another configuration than the paper's row resolves "
             f"to now at preset {self.preset} (the trainer's defaults or studies/reference.py changed since); a top-up "
-            "would mix the two: use another --storage")
+            "would mix the two: use another --storage"
+        )
 
     def added_by_task(self) -> dict[str, dict[str, int]]:
         """Agents this stage trained: task -> method -> count."""

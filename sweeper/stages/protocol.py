@@ -23,28 +23,50 @@ Decisions:
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 import optuna
 
-from sweeper.state import studies as O
-from sweeper.state import pending
-from sweeper.stages.baseline import BaselineStage, SweepOptions, searched, suggest_baseline, tuning_seeds
+from studies.methods import PROTOCOL_METHODS
+from sweeper.config import get_method
+from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, noop
+from sweeper.stages.baseline import (
+    BaselineStage,
+    SweepOptions,
+    searched,
+    suggest_baseline,
+    tuning_seeds,
+)
 from sweeper.stages.coopt import coopt_stage
 from sweeper.stages.finals import FinalStage
 from sweeper.stages.freeze import base_overrides, frozen_base
 from sweeper.stages.grids import GridStage
 from sweeper.stages.paper import PaperFinalStage
-from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, noop
+from sweeper.state import pending
+from sweeper.state import studies as O
 from sweeper.state.leases import Worker, sqlite_file_lock
 from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage
-from studies.methods import PROTOCOL_METHODS
-from sweeper.config import get_method
 
 __all__ = [
-    "SweepOptions", "base_overrides", "complete_count", "executor_for", "frozen_base", "load_study", "methods_arg", "overview", "run_baseline",
-    "run_coopt", "run_final", "run_grid", "run_paper_final", "searched", "session", "study_name", "suggest_baseline", "tuning_seeds",
+    "SweepOptions",
+    "base_overrides",
+    "complete_count",
+    "executor_for",
+    "frozen_base",
+    "load_study",
+    "methods_arg",
+    "overview",
+    "run_baseline",
+    "run_coopt",
+    "run_final",
+    "run_grid",
+    "run_paper_final",
+    "searched",
+    "session",
+    "study_name",
+    "suggest_baseline",
+    "tuning_seeds",
 ]
 
 study_name = O.study_name
@@ -54,86 +76,185 @@ overview = O.overview
 
 
 @contextlib.contextmanager
-def session(storage: Storage, command: str, heartbeat_seconds: float | None = None,
-            stale_seconds: float | None = None) -> Iterator[Worker]:
+def session(
+    storage: Storage,
+    command: str,
+    heartbeat_seconds: float | None = None,
+    stale_seconds: float | None = None,
+) -> Iterator[Worker]:
     """One sweep command's hold on the storage: the SQLite file lock where it applies, this
     process registered as a worker with a heartbeat, and results left pending by an earlier
     command stored first."""
-    with sqlite_file_lock(storage.url), Worker(storage.leases, command, heartbeat_seconds, stale_seconds) as worker:
-        outlast("storing results left pending by an earlier command", lambda: pending.replay(storage.url, storage.leases))
+    with (
+        sqlite_file_lock(storage.url),
+        Worker(storage.leases, command, heartbeat_seconds, stale_seconds) as worker,
+    ):
+        outlast(
+            "storing results left pending by an earlier command",
+            lambda: pending.replay(storage.url, storage.leases),
+        )
         yield worker
 
 
-def _worker(storage: Storage, worker: Worker | None, command: str) -> contextlib.AbstractContextManager[Worker]:
+def _worker(
+    storage: Storage, worker: Worker | None, command: str
+) -> contextlib.AbstractContextManager[Worker]:
     return contextlib.nullcontext(worker) if worker is not None else session(storage, command)
 
 
-def run_baseline(storage: Storage, task: str, trials: int, options: SweepOptions, progress: Progress = noop,
-                 worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
+def run_baseline(
+    storage: Storage,
+    task: str,
+    trials: int,
+    options: SweepOptions,
+    progress: Progress = noop,
+    worker: Worker | None = None,
+    executor: Executor | None = None,
+) -> optuna.Study:
     """Run ``{task}/baseline`` until it has exactly ``trials`` COMPLETE trials.
 
     ``executor``: where jobs train (default: in this process, one at a time; ``sweeper.execution.pool``
     for ``--workers K``)."""
     with _worker(storage, worker, f"baseline --task {task}") as w:
-        stage = outlast(f"setting up the {task} baseline",
-                        lambda: BaselineStage(storage, w, task, trials, options, progress))
+        stage = outlast(
+            f"setting up the {task} baseline",
+            lambda: BaselineStage(storage, w, task, trials, options, progress),
+        )
         drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
 
-def run_coopt(storage: Storage, task: str, method: str, trials: int, options: SweepOptions, progress: Progress = noop,
-              worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
+def run_coopt(
+    storage: Storage,
+    task: str,
+    method: str,
+    trials: int,
+    options: SweepOptions,
+    progress: Progress = noop,
+    worker: Worker | None = None,
+    executor: Executor | None = None,
+) -> optuna.Study:
     """Run ``{task}/coopt-{method}`` (base and outer hyperparameters searched together, the
     baseline's stage and protocol) until it has exactly ``trials`` COMPLETE trials."""
     with _worker(storage, worker, f"coopt {method} --task {task}") as w:
-        stage = outlast(f"setting up the {task} {method} co-optimisation",
-                        lambda: coopt_stage(storage, w, task, method, trials, options, progress))
+        stage = outlast(
+            f"setting up the {task} {method} co-optimisation",
+            lambda: coopt_stage(storage, w, task, method, trials, options, progress),
+        )
         drive(stage, executor or InlineExecutor(), progress)
         return stage.study
 
 
-def run_grid(storage: Storage, task: str, method: str, freeze_at: int, preset: str | None, chunk: int | None,
-             seed: int | None = None, with_zero: bool = False, progress: Progress = noop,
-             worker: Worker | None = None, executor: Executor | None = None) -> optuna.Study:
+def run_grid(
+    storage: Storage,
+    task: str,
+    method: str,
+    freeze_at: int,
+    preset: str | None,
+    chunk: int | None,
+    seed: int | None = None,
+    with_zero: bool = False,
+    progress: Progress = noop,
+    worker: Worker | None = None,
+    executor: Executor | None = None,
+) -> optuna.Study:
     """Evaluate every point of the method's grid on the frozen base, ``chunk`` points per program
     (None: as many as fit the executor's devices)."""
     ex = executor or InlineExecutor()
     with _worker(storage, worker, f"grid {method} --task {task}") as w:
-        stage = outlast(f"setting up the {task} {method} grid", lambda: GridStage(
-            storage, w, task, method, freeze_at, preset, chunk, seed, with_zero, progress, ex.capacity))
+        stage = outlast(
+            f"setting up the {task} {method} grid",
+            lambda: GridStage(
+                storage,
+                w,
+                task,
+                method,
+                freeze_at,
+                preset,
+                chunk,
+                seed,
+                with_zero,
+                progress,
+                ex.capacity,
+            ),
+        )
         drive(stage, ex, progress)
         return stage.study
 
 
-def run_final(storage: Storage, task: str, methods: Sequence[str], seeds: int, baseline_trials: int,
-              preset: str | None = None, allow_partial: bool = False, progress: Progress = noop,
-              worker: Worker | None = None, executor: Executor | None = None,
-              chunk: int | None = None) -> dict[str, int]:
+def run_final(
+    storage: Storage,
+    task: str,
+    methods: Sequence[str],
+    seeds: int,
+    baseline_trials: int,
+    preset: str | None = None,
+    allow_partial: bool = False,
+    progress: Progress = noop,
+    worker: Worker | None = None,
+    executor: Executor | None = None,
+    chunk: int | None = None,
+) -> dict[str, int]:
     """Train ``seeds`` fresh agents per method (``chunk``: at most this many agents per compiled
     program; None: as many as fit the executor's devices); returns the agents added per method."""
     ex = executor or InlineExecutor()
     with _worker(storage, worker, f"final --task {task}") as w:
-        stage = outlast(f"setting up the {task} finals", lambda: FinalStage(
-            storage, w, task, methods, seeds, baseline_trials, preset, allow_partial, chunk=chunk,
-            progress=progress, capacity=ex.capacity))
+        stage = outlast(
+            f"setting up the {task} finals",
+            lambda: FinalStage(
+                storage,
+                w,
+                task,
+                methods,
+                seeds,
+                baseline_trials,
+                preset,
+                allow_partial,
+                chunk=chunk,
+                progress=progress,
+                capacity=ex.capacity,
+            ),
+        )
         drive(stage, ex, progress)
         return stage.added
 
 
-def run_paper_final(storage: Storage, tasks: Sequence[str], methods: Sequence[str], seeds: int, preset: str = "paper",
-                    progress: Progress = noop, worker: Worker | None = None, executor: Executor | None = None,
-                    chunk: int | None = None) -> dict[str, dict[str, int]]:
+def run_paper_final(
+    storage: Storage,
+    tasks: Sequence[str],
+    methods: Sequence[str],
+    seeds: int,
+    preset: str = "paper",
+    progress: Progress = noop,
+    worker: Worker | None = None,
+    executor: Executor | None = None,
+    chunk: int | None = None,
+) -> dict[str, dict[str, int]]:
     """Train ``seeds`` fresh agents per task and method at the paper's published rows (one stage
     over every task: ``sweeper.stages.paper``); returns the agents added, task -> method -> count."""
     ex = executor or InlineExecutor()
     with _worker(storage, worker, f"final --task {','.join(tasks)} --hparams paper") as w:
-        stage = outlast("setting up the paper-row finals", lambda: PaperFinalStage(
-            storage, w, tasks, methods, seeds, preset, chunk=chunk, progress=progress, capacity=ex.capacity))
+        stage = outlast(
+            "setting up the paper-row finals",
+            lambda: PaperFinalStage(
+                storage,
+                w,
+                tasks,
+                methods,
+                seeds,
+                preset,
+                chunk=chunk,
+                progress=progress,
+                capacity=ex.capacity,
+            ),
+        )
         drive(stage, ex, progress)
         return stage.added_by_task()
 
 
-def executor_for(workers: int, prefetch: bool | None = None) -> contextlib.AbstractContextManager[Executor]:
+def executor_for(
+    workers: int, prefetch: bool | None = None
+) -> contextlib.AbstractContextManager[Executor]:
     """One training process per worker for ``workers`` > 1 (``sweeper.execution.pool``), else this process;
     each compiles its next job while one trains when ``prefetch`` (None: where there is a GPU)."""
     from sweeper.execution.pool import ProcessExecutor, gpu_count

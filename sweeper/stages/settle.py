@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import optuna
 
-from sweeper.state import studies as O
 from sweeper.execution.jobs import NO_FINITE_EVALUATION, trial_value
+from sweeper.state import studies as O
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -69,25 +69,41 @@ def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> 
                 else:
                     fail(storage, study, trial.number, "stored rows incomplete")
             elif lease is None and kind == "grid" and "grid_id" in trial.user_attrs:
-                storage.leases.adopt_done(name, kind, {int(trial.user_attrs["grid_id"]): trial.number})
+                storage.leases.adopt_done(
+                    name, kind, {int(trial.user_attrs["grid_id"]): trial.number}
+                )
         running_numbers = {t.number for t in running}
         for lease in leases:  # dead owners' claims whose trial never started or is finished already
-            if lease.owner in dead and lease.state == "running" and lease.trial_number not in running_numbers:
+            if (
+                lease.owner in dead
+                and lease.state == "running"
+                and lease.trial_number not in running_numbers
+            ):
                 storage.leases.release([(name, kind, lease.item)], lease.owner)
                 if lease.trial_number is not None:
                     storage.results.delete_runs(name, [lease.trial_number])
     return settled
 
 
-def release_own(storage: Storage, worker: Worker, study: optuna.Study | None, name: str, kind: str) -> int:
+def release_own(
+    storage: Storage, worker: Worker, study: optuna.Study | None, name: str, kind: str
+) -> int:
     """Release ``worker``'s running leases in study ``name`` (of ``kind``) and FAIL their trials
     (``study``: None for finals, which have none); returns how many. Only for a worker with no
     job in flight: then none of its running leases is being trained (``sweeper.execution.jobs.drive``)."""
     with storage.leases.study_lock(name):
-        mine = [lease for lease in storage.leases.leases(name, kind)
-                if lease.owner == worker.id and lease.state == "running"]
+        mine = [
+            lease
+            for lease in storage.leases.leases(name, kind)
+            if lease.owner == worker.id and lease.state == "running"
+        ]
         for lease in mine:
             storage.leases.release([(name, kind, lease.item)], worker.id)
             if study is not None and lease.trial_number is not None:
-                fail(storage, study, lease.trial_number, "claim left behind by a database outage (released)")
+                fail(
+                    storage,
+                    study,
+                    lease.trial_number,
+                    "claim left behind by a database outage (released)",
+                )
     return len(mine)

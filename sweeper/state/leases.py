@@ -22,9 +22,9 @@ import os
 import socket
 import sys
 import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import db
 from sweeper.errors import UsageError
@@ -32,7 +32,11 @@ from sweeper.state.outage import outlast
 
 HEARTBEAT_SECONDS = 15.0
 STALE_SECONDS = 300.0  # 20 missed heartbeats
-HOST_ENV, HEARTBEAT_ENV, STALE_ENV = "SWEEPER_HOSTNAME", "SWEEPER_HEARTBEAT_SECONDS", "SWEEPER_STALE_SECONDS"
+HOST_ENV, HEARTBEAT_ENV, STALE_ENV = (
+    "SWEEPER_HOSTNAME",
+    "SWEEPER_HEARTBEAT_SECONDS",
+    "SWEEPER_STALE_SECONDS",
+)
 
 
 def stale_seconds() -> float:
@@ -47,7 +51,9 @@ def _env_seconds(name: str, default: float) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise UsageError(f"${name}={text!r} is not a number of seconds; allowed: a positive number") from None
+        raise UsageError(
+            f"${name}={text!r} is not a number of seconds; allowed: a positive number"
+        ) from None
     if not value > 0:
         raise UsageError(f"${name}={text!r} is not allowed; allowed: a positive number of seconds")
     return value
@@ -68,7 +74,7 @@ def process_started(pid: int) -> int | None:
     except OSError:
         return None
     try:
-        return int(stat[stat.rindex(")") + 2:].split()[19])  # fields after the command name
+        return int(stat[stat.rindex(")") + 2 :].split()[19])  # fields after the command name
     except (ValueError, IndexError):
         return None
 
@@ -103,7 +109,9 @@ def is_dead(row: db.WorkerRow | None, now: float, stale_seconds: float, me: Iden
     return now - row.heartbeat > stale_seconds
 
 
-def check_timing(heartbeat_seconds: float | None = None, stale_seconds: float | None = None) -> tuple[float, float]:
+def check_timing(
+    heartbeat_seconds: float | None = None, stale_seconds: float | None = None
+) -> tuple[float, float]:
     """(heartbeat, stale) seconds of a worker: the arguments, else $SWEEPER_HEARTBEAT_SECONDS and
     $SWEEPER_STALE_SECONDS, else HEARTBEAT_SECONDS and STALE_SECONDS; a UsageError (one line)
     for a value that is not a positive number or a stale time that would reclaim live workers.
@@ -111,16 +119,23 @@ def check_timing(heartbeat_seconds: float | None = None, stale_seconds: float | 
     heartbeat = heartbeat_seconds or _env_seconds(HEARTBEAT_ENV, HEARTBEAT_SECONDS)
     stale = stale_seconds or _env_seconds(STALE_ENV, STALE_SECONDS)
     if stale <= 2 * heartbeat:
-        raise UsageError(f"stale after {stale:g} s with a heartbeat every {heartbeat:g} s "
-                         "would reclaim live workers; allowed: stale seconds above twice the heartbeat")
+        raise UsageError(
+            f"stale after {stale:g} s with a heartbeat every {heartbeat:g} s "
+            "would reclaim live workers; allowed: stale seconds above twice the heartbeat"
+        )
     return heartbeat, stale
 
 
 class Worker:
     """This command as an owner of leases: registered on enter, heartbeating, stopped on exit."""
 
-    def __init__(self, store: db.LeaseStore, command: str, heartbeat_seconds: float | None = None,
-                 stale_seconds: float | None = None) -> None:
+    def __init__(
+        self,
+        store: db.LeaseStore,
+        command: str,
+        heartbeat_seconds: float | None = None,
+        stale_seconds: float | None = None,
+    ) -> None:
         """``heartbeat_seconds`` / ``stale_seconds`` default to $SWEEPER_HEARTBEAT_SECONDS and
         $SWEEPER_STALE_SECONDS, else HEARTBEAT_SECONDS and STALE_SECONDS."""
         self.store = store
@@ -132,9 +147,13 @@ class Worker:
         self._thread: threading.Thread | None = None
         self._warned = False
 
-    def __enter__(self) -> "Worker":
-        self.id = outlast("registering this command as a worker", lambda: self.store.register(
-            self.identity.host, self.identity.pid, self.identity.started, self.command))
+    def __enter__(self) -> Worker:
+        self.id = outlast(
+            "registering this command as a worker",
+            lambda: self.store.register(
+                self.identity.host, self.identity.pid, self.identity.started, self.command
+            ),
+        )
         self._thread = threading.Thread(target=self._beat, name="sweeper-heartbeat", daemon=True)
         self._thread.start()
         return self

@@ -80,8 +80,10 @@ def plan(src: optuna.Study, dst_storage: optuna.storages.BaseStorage) -> StudyPl
     numbers = [t.number for t in theirs]
     if numbers != list(range(len(theirs))):
         wrong = next(n for i, n in enumerate(numbers) if n != i)
-        raise ValueError(f"its {len(theirs)} trials are not numbered 0..{len(theirs) - 1} (trial {wrong} is out of "
-                         "place); allowed: trials numbered as Optuna numbers them")
+        raise ValueError(
+            f"its {len(theirs)} trials are not numbered 0..{len(theirs) - 1} (trial {wrong} is out of "
+            "place); allowed: trials numbered as Optuna numbers them"
+        )
     try:
         dst = optuna.load_study(study_name=name, storage=dst_storage)
     except KeyError:
@@ -90,14 +92,23 @@ def plan(src: optuna.Study, dst_storage: optuna.storages.BaseStorage) -> StudyPl
         return StudyPlan(name, "conflict", reason="it optimises in another direction")
     a, b = src.user_attrs.get("uuid"), dst.user_attrs.get("uuid")
     if a and b and a != b:
-        return StudyPlan(name, "conflict", reason=f"it is another study (uuid {str(a)[:8]}, yours {str(b)[:8]})")
+        return StudyPlan(
+            name, "conflict", reason=f"it is another study (uuid {str(a)[:8]}, yours {str(b)[:8]})"
+        )
     ours = sorted(dst.get_trials(deepcopy=False), key=lambda t: t.number)
     for t, o in zip(theirs, ours):
         if _params(t) != _params(o):
-            return StudyPlan(name, "conflict", reason=f"its trial {t.number} has other parameters than yours")
-    missing = tuple(theirs[len(ours):])
-    return StudyPlan(name, "merge" if missing else "same", missing, have=len(ours),
-                     attrs={**src.user_attrs, **dst.user_attrs})
+            return StudyPlan(
+                name, "conflict", reason=f"its trial {t.number} has other parameters than yours"
+            )
+    missing = tuple(theirs[len(ours) :])
+    return StudyPlan(
+        name,
+        "merge" if missing else "same",
+        missing,
+        have=len(ours),
+        attrs={**src.user_attrs, **dst.user_attrs},
+    )
 
 
 def unfinished_reason(trial: FrozenTrial) -> str:
@@ -108,19 +119,32 @@ def unfinished_reason(trial: FrozenTrial) -> str:
 def copies(plans: Sequence[StudyPlan]) -> list[db.optuna_rows.StudyCopy]:
     """The row copies (``db.optuna_rows``) that carry out the create and merge plans, by study
     name: a merge checked against the trials it was planned with, unfinished trials FAIL."""
-    return [db.optuna_rows.StudyCopy(p.name, p.action == "create", tuple(t.number for t in p.add),
-                                     expected_trials=None if p.action == "create" else p.have,
-                                     as_failed=tuple((t.number, unfinished_reason(t)) for t in p.unfinished))
-            for p in sorted(plans, key=lambda p: p.name) if p.action in ("create", "merge")]
+    return [
+        db.optuna_rows.StudyCopy(
+            p.name,
+            p.action == "create",
+            tuple(t.number for t in p.add),
+            expected_trials=None if p.action == "create" else p.have,
+            as_failed=tuple((t.number, unfinished_reason(t)) for t in p.unfinished),
+        )
+        for p in sorted(plans, key=lambda p: p.name)
+        if p.action in ("create", "merge")
+    ]
 
 
 def left_out(plans: Sequence[StudyPlan]) -> set[tuple[str, int]]:
     """(study, trial number) of the trials copied FAIL as unfinished: their runs are not imported."""
-    return {(p.name, t.number) for p in plans if p.action in ("create", "merge") for t in p.unfinished}
+    return {
+        (p.name, t.number) for p in plans if p.action in ("create", "merge") for t in p.unfinished
+    }
 
 
-def check_runs(studies: Sequence[optuna.Study], plans: Sequence[StudyPlan], runs: Sequence[db.transfer.SourceRun],
-               has_studies: bool) -> None:
+def check_runs(
+    studies: Sequence[optuna.Study],
+    plans: Sequence[StudyPlan],
+    runs: Sequence[db.transfer.SourceRun],
+    has_studies: bool,
+) -> None:
     """Refuse (ValueError, one line) a file whose runs or trials do not vouch for each other.
 
     * Every run that names a study comes with that study: a run whose study the file lacks (a
@@ -136,53 +160,84 @@ def check_runs(studies: Sequence[optuna.Study], plans: Sequence[StudyPlan], runs
       no stage reads, is imported as it is.)
     """
     by_name = {s.study_name: s for s in studies}
-    trials = {name: {t.number: t for t in s.get_trials(deepcopy=False)} for name, s in by_name.items()}
+    trials = {
+        name: {t.number: t for t in s.get_trials(deepcopy=False)} for name, s in by_name.items()
+    }
     agents: dict[tuple[str, int], list[db.RunRecord]] = {}
     for run in runs:
         r = run.record
         if r.study_name is None:
             continue
         if r.study_name not in by_name:
-            where = "the file has no Optuna studies" if not has_studies else "the file does not carry that study"
-            raise ValueError(f"run {run.id} names study {r.study_name!r}, but {where}; runs are imported only with "
-                             "their study (export with `sweeper export`)")
+            where = (
+                "the file has no Optuna studies"
+                if not has_studies
+                else "the file does not carry that study"
+            )
+            raise ValueError(
+                f"run {run.id} names study {r.study_name!r}, but {where}; runs are imported only with "
+                "their study (export with `sweeper export`)"
+            )
         if r.trial_number is None:
             continue
         trial = trials[r.study_name].get(r.trial_number)
         if trial is None:
-            raise ValueError(f"run {run.id} names trial {r.trial_number} of study {r.study_name!r}, which the file's "
-                             "study does not have")
+            raise ValueError(
+                f"run {run.id} names trial {r.trial_number} of study {r.study_name!r}, which the file's "
+                "study does not have"
+            )
         seeds = trial.user_attrs.get("seeds")
         if seeds is not None and r.seed not in seeds:
-            raise ValueError(f"run {run.id}: seed {r.seed} is not one of trial {r.trial_number}'s seeds in study "
-                             f"{r.study_name!r}")
+            raise ValueError(
+                f"run {run.id}: seed {r.seed} is not one of trial {r.trial_number}'s seeds in study "
+                f"{r.study_name!r}"
+            )
         hp = trial.user_attrs.get("hyperparameters")
-        if hp is not None and db.results.canonical_json(hp) != db.results.canonical_json(r.hyperparameters):
-            raise ValueError(f"run {run.id}: its hyperparameters are not those of trial {r.trial_number} of study "
-                             f"{r.study_name!r}")
+        if hp is not None and db.results.canonical_json(hp) != db.results.canonical_json(
+            r.hyperparameters
+        ):
+            raise ValueError(
+                f"run {run.id}: its hyperparameters are not those of trial {r.trial_number} of study "
+                f"{r.study_name!r}"
+            )
         agents.setdefault((r.study_name, r.trial_number), []).append(r)
     for p in plans:
-        if p.action not in ("create", "merge") or (p.action == "create" and not is_sweeper_name(p.name)
-                                                   and not by_name[p.name].user_attrs.get("uuid")):
+        if p.action not in ("create", "merge") or (
+            p.action == "create"
+            and not is_sweeper_name(p.name)
+            and not by_name[p.name].user_attrs.get("uuid")
+        ):
             continue
         for t in p.add:
             rows = agents.get((p.name, t.number), [])
             seeds = t.user_attrs.get("seeds")
             finals = [r.final_return for r in rows]
             if t.state == TrialState.COMPLETE:
-                if not rows or (seeds is not None and sorted(r.seed for r in rows) != sorted(seeds)) \
-                        or any(f is None for f in finals) or not math.isclose(t.value, statistics.fmean(finals),
-                                                                              rel_tol=1e-9, abs_tol=1e-9):
-                    raise ValueError(f"trial {t.number} of study {p.name!r} is COMPLETE with value {t.value!r}, but "
-                                     f"the file's agents of that trial ({len(rows)}) do not give that value; a trial "
-                                     "is imported only with the agents behind it")
+                if (
+                    not rows
+                    or (seeds is not None and sorted(r.seed for r in rows) != sorted(seeds))
+                    or any(f is None for f in finals)
+                    or not math.isclose(
+                        t.value, statistics.fmean(finals), rel_tol=1e-9, abs_tol=1e-9
+                    )
+                ):
+                    raise ValueError(
+                        f"trial {t.number} of study {p.name!r} is COMPLETE with value {t.value!r}, but "
+                        f"the file's agents of that trial ({len(rows)}) do not give that value; a trial "
+                        "is imported only with the agents behind it"
+                    )
             elif t.state == TrialState.FAIL and t.user_attrs.get("failure") in DONE_FAILURES:
-                if not rows or (seeds is not None and sorted(r.seed for r in rows) != sorted(seeds)) \
-                        or all(f is not None for f in finals):
-                    raise ValueError(f"trial {t.number} of study {p.name!r} is FAIL as done ({t.user_attrs['failure']}), "
-                                     f"but the file's agents of that trial ({len(rows)}) are not its agents with one "
-                                     "that never had a finite evaluation; a trial is imported only with the agents "
-                                     "behind it")
+                if (
+                    not rows
+                    or (seeds is not None and sorted(r.seed for r in rows) != sorted(seeds))
+                    or all(f is not None for f in finals)
+                ):
+                    raise ValueError(
+                        f"trial {t.number} of study {p.name!r} is FAIL as done ({t.user_attrs['failure']}), "
+                        f"but the file's agents of that trial ({len(rows)}) are not its agents with one "
+                        "that never had a finite evaluation; a trial is imported only with the agents "
+                        "behind it"
+                    )
 
 
 # --------------------------------------------------------------------------- search spaces
@@ -204,7 +259,11 @@ class _Param:
         return f"{'an integer' if self.kind != 'float' else 'a number'} in [{self.low:g}, {self.high:g}]"
 
     def holds(self, value: Any) -> bool:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
             return False
         if self.kind != "float":
             return isinstance(value, int) and self.low <= value <= self.high
@@ -215,7 +274,7 @@ class _Param:
 
     def value(self, param: Any) -> Any:
         """The hyperparameter's value that parameter value ``param`` stands for."""
-        return 2 ** param if self.kind == "pow2" else param
+        return 2**param if self.kind == "pow2" else param
 
 
 def _tpe_params(space: Sequence[S.Dimension]) -> dict[str, _Param]:
@@ -240,13 +299,22 @@ def search_space(name: str) -> tuple[str, dict[str, _Param]]:
         return "tpe", _tpe_params(C.space(C.base_of(method)))
     if method in M.GRIDS:
         grid = M.GRIDS[method]
-        return "grid", {axis: _Param(axis, axis, "float", *grid.bounds(axis, True), values=grid.values(axis, True))
-                        for axis, _ in grid.axes}
+        return "grid", {
+            axis: _Param(
+                axis, axis, "float", *grid.bounds(axis, True), values=grid.values(axis, True)
+            )
+            for axis, _ in grid.axes
+        }
     return "none", {}
 
 
 def _same_value(a: Any, b: Any) -> bool:
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) and not isinstance(b, bool):
+    if (
+        isinstance(a, (int, float))
+        and isinstance(b, (int, float))
+        and not isinstance(a, bool)
+        and not isinstance(b, bool)
+    ):
         return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
     return a == b
 
@@ -254,8 +322,12 @@ def _same_value(a: Any, b: Any) -> bool:
 def _sets(attrs: Mapping[str, Any]) -> dict[str, Any]:
     """The study's ``--set`` values (its ``sets`` attribute: [name, value] pairs)."""
     raw = attrs.get("sets") or []
-    if not isinstance(raw, list) or not all(isinstance(s, list) and len(s) == 2 and isinstance(s[0], str) for s in raw):
-        raise ValueError("its 'sets' attribute is not a list of [name, value] pairs; allowed: what sweeper records")
+    if not isinstance(raw, list) or not all(
+        isinstance(s, list) and len(s) == 2 and isinstance(s[0], str) for s in raw
+    ):
+        raise ValueError(
+            "its 'sets' attribute is not a list of [name, value] pairs; allowed: what sweeper records"
+        )
     return {k: v for k, v in raw}
 
 
@@ -274,21 +346,29 @@ def check_space(plans: Sequence[StudyPlan]) -> None:
         for t in p.add:
             where = f"trial {t.number} of study {p.name!r}"
             if kind == "none":
-                raise ValueError(f"{where}: this study holds no trials (final agents only); allowed: none")
+                raise ValueError(
+                    f"{where}: this study holds no trials (final agents only); allowed: none"
+                )
             given = dict(t.params)
             fixed = t.system_attrs.get("fixed_params") if t.state == TrialState.WAITING else None
             if fixed is not None:
                 if not isinstance(fixed, dict):
-                    raise ValueError(f"{where} is WAITING with fixed parameters that are not a mapping")
+                    raise ValueError(
+                        f"{where} is WAITING with fixed parameters that are not a mapping"
+                    )
                 given.update(fixed)
             for name, value in given.items():
                 spec = params.get(name)
                 if spec is None:
-                    raise ValueError(f"{where} has parameter {str(name)[:40]!r}, which is not of the study's search "
-                                     f"space; allowed: {', '.join(params)}")
+                    raise ValueError(
+                        f"{where} has parameter {str(name)[:40]!r}, which is not of the study's search "
+                        f"space; allowed: {', '.join(params)}"
+                    )
                 if not spec.holds(value):
-                    raise ValueError(f"{where}: {name} = {str(value)[:40]} is outside the search space; allowed: "
-                                     f"{spec.allowed()}")
+                    raise ValueError(
+                        f"{where}: {name} = {str(value)[:40]} is outside the search space; allowed: "
+                        f"{spec.allowed()}"
+                    )
             if kind == "grid":
                 _check_grid_id(where, t, p.name)
             if t.state == TrialState.COMPLETE:
@@ -301,14 +381,20 @@ def _check_grid_id(where: str, t: FrozenTrial, name: str) -> None:
         return
     size = len(M.GRIDS[name.partition("/")[2]].points(1, with_zero=True))
     if isinstance(gid, bool) or not isinstance(gid, int) or not 0 <= gid < size:
-        raise ValueError(f"{where}: grid_id {str(gid)[:40]} is not a point of the grid; allowed: 0..{size - 1}")
+        raise ValueError(
+            f"{where}: grid_id {str(gid)[:40]} is not a point of the grid; allowed: 0..{size - 1}"
+        )
 
 
-def _check_trained(where: str, t: FrozenTrial, kind: str, params: Mapping[str, _Param], attrs: Mapping[str, Any]) -> None:
+def _check_trained(
+    where: str, t: FrozenTrial, kind: str, params: Mapping[str, _Param], attrs: Mapping[str, Any]
+) -> None:
     hp = t.user_attrs.get("hyperparameters")
     if not isinstance(hp, dict):
-        raise ValueError(f"{where} is COMPLETE without the hyperparameters it was trained with (its "
-                         "'hyperparameters' attribute); allowed: trials recorded by sweeper")
+        raise ValueError(
+            f"{where} is COMPLETE without the hyperparameters it was trained with (its "
+            "'hyperparameters' attribute); allowed: trials recorded by sweeper"
+        )
     for key, value in hp.items():
         if key in H.BY_NAME:
             try:
@@ -319,8 +405,10 @@ def _check_trained(where: str, t: FrozenTrial, kind: str, params: Mapping[str, _
         try:
             presets.get(hp["preset"])
         except (KeyError, TypeError):
-            raise ValueError(f"{where}: its hyperparameters name preset {str(hp['preset'])[:40]!r}; allowed: "
-                             f"{', '.join(presets.PRESETS)}") from None
+            raise ValueError(
+                f"{where}: its hyperparameters name preset {str(hp['preset'])[:40]!r}; allowed: "
+                f"{', '.join(presets.PRESETS)}"
+            ) from None
     try:
         sets = _sets(attrs) if kind == "tpe" else {}
     except ValueError as e:
@@ -330,10 +418,16 @@ def _check_trained(where: str, t: FrozenTrial, kind: str, params: Mapping[str, _
         if spec.name in t.params:
             want = spec.value(t.params[spec.name])
             if not _same_value(have, want):
-                raise ValueError(f"{where}: it was trained with {spec.dim} = {str(have)[:40]}, not its parameter's "
-                                 f"{want!r}; allowed: the values it searched")
+                raise ValueError(
+                    f"{where}: it was trained with {spec.dim} = {str(have)[:40]}, not its parameter's "
+                    f"{want!r}; allowed: the values it searched"
+                )
         elif kind == "grid":
-            raise ValueError(f"{where} has no value of grid axis {spec.name}; allowed: a point of the grid")
+            raise ValueError(
+                f"{where} has no value of grid axis {spec.name}; allowed: a point of the grid"
+            )
         elif spec.dim not in sets or not _same_value(have, sets[spec.dim]):
-            raise ValueError(f"{where}: {spec.dim} = {str(have)[:40]} is neither searched (parameter {spec.name}, "
-                             f"{spec.allowed()}) nor fixed by the study's --set values; allowed: one or the other")
+            raise ValueError(
+                f"{where}: {spec.dim} = {str(have)[:40]} is neither searched (parameter {spec.name}, "
+                f"{spec.allowed()}) nor fixed by the study's --set values; allowed: one or the other"
+            )

@@ -18,7 +18,8 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Callable, TypeVar
+from collections.abc import Callable
+from typing import TypeVar
 
 import db
 from sweeper.errors import SweepError, UsageError
@@ -27,6 +28,7 @@ T = TypeVar("T")
 ENV_VAR = "SWEEPER_DB_OUTAGE_SECONDS"
 OUTAGE_SECONDS = 600.0
 MAX_WAIT_SECONDS = 30.0
+
 
 def outage_seconds() -> float:
     """``SWEEPER_DB_OUTAGE_SECONDS`` (UsageError naming what is allowed), else the default."""
@@ -38,7 +40,9 @@ def outage_seconds() -> float:
     except ValueError:
         value = -1.0
     if not value > 0:
-        raise UsageError(f"{ENV_VAR}={text!r} is not allowed; allowed: a positive number of seconds")
+        raise UsageError(
+            f"{ENV_VAR}={text!r} is not allowed; allowed: a positive number of seconds"
+        )
     return value
 
 
@@ -62,18 +66,23 @@ def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> 
     while True:
         try:
             return fn()
-        except Exception as e:  # noqa: BLE001 - only transient errors are retried; the rest go on up
+        except Exception as e:
             if not transient(e):
                 raise
             now = time.monotonic()
             started = now if started is None else started
             if now - started >= limit:
-                raise SweepError(f"{what}: the database has been unreachable for {now - started:.0f} s "
-                                 f"({_brief(e)}); gave up after {ENV_VAR}={limit:g} s. Every result stored so "
-                                 "far is kept: re-run the command when the database is back") from None
-            wait = min(2.0 ** attempt, MAX_WAIT_SECONDS, max(0.1, limit - (now - started)))
-            print(f"warning: {what}: the database is unreachable ({_brief(e)}); retrying in {wait:.0f} s",
-                  file=sys.stderr, flush=True)
+                raise SweepError(
+                    f"{what}: the database has been unreachable for {now - started:.0f} s "
+                    f"({_brief(e)}); gave up after {ENV_VAR}={limit:g} s. Every result stored so "
+                    "far is kept: re-run the command when the database is back"
+                ) from None
+            wait = min(2.0**attempt, MAX_WAIT_SECONDS, max(0.1, limit - (now - started)))
+            print(
+                f"warning: {what}: the database is unreachable ({_brief(e)}); retrying in {wait:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
             time.sleep(wait)
             attempt += 1
 

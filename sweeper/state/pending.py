@@ -19,8 +19,9 @@ import os
 import sys
 import tempfile
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import db
 
@@ -28,29 +29,44 @@ ENV_VAR = "SWEEPER_PENDING"
 
 
 def folder(url: str) -> Path:
-    root = os.environ.get(ENV_VAR, "").strip() or os.path.join(os.path.expanduser("~"), ".local", "share", "sweeper",
-                                                                "pending")
+    root = os.environ.get(ENV_VAR, "").strip() or os.path.join(
+        os.path.expanduser("~"), ".local", "share", "sweeper", "pending"
+    )
     tag = hashlib.sha256(db.storage.storage_identity(url).encode()).hexdigest()[:16]
     return Path(root) / tag
 
 
 def _record_dict(r: db.RunRecord) -> dict[str, Any]:
     return {
-        "study_name": r.study_name, "trial_number": r.trial_number, "task": r.task, "suite": r.suite,
-        "method": r.method, "phase": r.phase, "seed": r.seed, "hyperparameters": r.hyperparameters,
-        "total_timesteps": r.total_timesteps, "final_return": db.results.finite_or_none(r.final_return),
-        "status": r.status, "wall_seconds": r.wall_seconds,
-        "created_at": (r.created_at or dt.datetime.now(dt.timezone.utc)).isoformat(),
+        "study_name": r.study_name,
+        "trial_number": r.trial_number,
+        "task": r.task,
+        "suite": r.suite,
+        "method": r.method,
+        "phase": r.phase,
+        "seed": r.seed,
+        "hyperparameters": r.hyperparameters,
+        "total_timesteps": r.total_timesteps,
+        "final_return": db.results.finite_or_none(r.final_return),
+        "status": r.status,
+        "wall_seconds": r.wall_seconds,
+        "created_at": (r.created_at or dt.datetime.now(dt.UTC)).isoformat(),
         "evaluations": [[s, db.results.finite_or_none(m)] for s, m in r.evaluations],
         "diverged_step": r.diverged_step,
     }
 
 
-def save(url: str, owner: str, keys: Sequence[db.leases.LeaseKey], records: Sequence[db.RunRecord]) -> Path:
+def save(
+    url: str, owner: str, keys: Sequence[db.leases.LeaseKey], records: Sequence[db.RunRecord]
+) -> Path:
     """Write one pending job atomically (temporary file, then rename); returns its path."""
     where = folder(url)
     where.mkdir(parents=True, exist_ok=True)
-    body = {"owner": owner, "keys": [list(k) for k in keys], "records": [_record_dict(r) for r in records]}
+    body = {
+        "owner": owner,
+        "keys": [list(k) for k in keys],
+        "records": [_record_dict(r) for r in records],
+    }
     fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(body, f)
@@ -64,8 +80,11 @@ def _load(path: Path) -> tuple[str, list[db.leases.LeaseKey], list[db.RunRecord]
     keys = [(str(s), str(k), int(i)) for s, k, i in body["keys"]]
     records = []
     for r in body["records"]:
-        r = dict(r, created_at=dt.datetime.fromisoformat(r["created_at"]),
-                 evaluations=tuple((int(s), m) for s, m in r["evaluations"]))
+        r = dict(
+            r,
+            created_at=dt.datetime.fromisoformat(r["created_at"]),
+            evaluations=tuple((int(s), m) for s, m in r["evaluations"]),
+        )
         records.append(db.RunRecord(**r))
     return str(body["owner"]), keys, records
 
@@ -80,7 +99,10 @@ def replay(url: str, store: db.LeaseStore) -> list[db.leases.LeaseKey]:
         try:
             owner, keys, records = _load(path)
         except (OSError, ValueError, KeyError, TypeError) as e:
-            print(f"warning: {path} is not a readable pending-results file ({e}); left as it is", file=sys.stderr)
+            print(
+                f"warning: {path} is not a readable pending-results file ({e}); left as it is",
+                file=sys.stderr,
+            )
             continue
         if store.commit(keys, owner, records):
             stored += keys
@@ -90,6 +112,8 @@ def replay(url: str, store: db.LeaseStore) -> list[db.leases.LeaseKey]:
             gone = where / "discarded"
             gone.mkdir(exist_ok=True)
             os.replace(path, gone / path.name)
-            print(f"warning: {path}: its work was reclaimed by another worker meanwhile; moved to {gone}",
-                  file=sys.stderr)
+            print(
+                f"warning: {path}: its work was reclaimed by another worker meanwhile; moved to {gone}",
+                file=sys.stderr,
+            )
     return stored

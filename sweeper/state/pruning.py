@@ -21,7 +21,7 @@ its rungs in the trial's system attributes, as Optuna's does.
 from __future__ import annotations
 
 import copy
-from typing import Mapping
+from collections.abc import Mapping
 
 import optuna
 from optuna.trial import FrozenTrial, TrialState
@@ -58,7 +58,9 @@ class _EvaluationView:
         self.direction = study.direction
         self.study_name = study.study_name
 
-    def get_trials(self, deepcopy: bool = False, states: tuple[TrialState, ...] | None = None) -> list[FrozenTrial]:
+    def get_trials(
+        self, deepcopy: bool = False, states: tuple[TrialState, ...] | None = None
+    ) -> list[FrozenTrial]:
         out = []
         for t in self._study.get_trials(deepcopy=False, states=states):
             view = self._cache.get(t.number) if t.state.is_finished() else None
@@ -73,7 +75,9 @@ class _EvaluationView:
 def renumbered(trial: FrozenTrial, values: Mapping[int, float] | None = None) -> FrozenTrial:
     """A copy of ``trial`` whose intermediate values are ``values`` (default: its own), renumbered."""
     view = copy.copy(trial)
-    view.intermediate_values = by_evaluation(trial.intermediate_values if values is None else values)
+    view.intermediate_values = by_evaluation(
+        trial.intermediate_values if values is None else values
+    )
     return view
 
 
@@ -89,21 +93,28 @@ class TrialPruner:
         self._finished: dict[int, FrozenTrial] = {}
         if self.name == "median":
             self._pruner: optuna.pruners.BasePruner = optuna.pruners.MedianPruner(
-                n_startup_trials=MEDIAN_STARTUP_TRIALS, n_warmup_steps=max(1, evaluations // 4))
+                n_startup_trials=MEDIAN_STARTUP_TRIALS, n_warmup_steps=max(1, evaluations // 4)
+            )
         elif self.name == "hyperband":
-            self._pruner = optuna.pruners.HyperbandPruner(min_resource=1, max_resource=max(2, evaluations),
-                                                          reduction_factor=HYPERBAND_REDUCTION)
+            self._pruner = optuna.pruners.HyperbandPruner(
+                min_resource=1,
+                max_resource=max(2, evaluations),
+                reduction_factor=HYPERBAND_REDUCTION,
+            )
         else:
             raise ValueError("pruner 'none' prunes nothing: make no TrialPruner")
 
-    def should_prune(self, storage: Storage, study: optuna.Study, number: int, curve: Mapping[int, float]) -> bool:
+    def should_prune(
+        self, storage: Storage, study: optuna.Study, number: int, curve: Mapping[int, float]
+    ) -> bool:
         """Record trial ``number``'s ``curve`` so far ({env step: mean evaluation return}) as its
         intermediate values and ask the pruner; False when the trial is finished already (another
         worker reclaimed it) or has no value yet."""
         if not curve:
             return False
         trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(
-            storage.optuna.get_study_id_from_name(study.study_name), number)
+            storage.optuna.get_study_id_from_name(study.study_name), number
+        )
         if not db.optuna_rows.record_intermediate_values(storage.optuna.engine, trial_id, curve):
             return False
         trial = renumbered(storage.optuna.get_trial(trial_id), curve)

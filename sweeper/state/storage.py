@@ -38,14 +38,16 @@ class Storage:
     def close(self) -> None:
         self.results.close()
 
-    def __enter__(self) -> "Storage":
+    def __enter__(self) -> Storage:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
 
-STARTUP_SECONDS = 30.0  # a server that refuses connections this long at start-up counts as unreachable
+STARTUP_SECONDS = (
+    30.0  # a server that refuses connections this long at start-up counts as unreachable
+)
 
 
 def open_storage(url: str | None, create: bool = True) -> Storage:
@@ -55,8 +57,11 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     ``STARTUP_SECONDS``, one line per retry (``sweeper.state.outage``); one still unreachable then, or
     any other failure, is bad input (exit 2)."""
     try:
-        results = outlast("opening the storage", lambda: db.ResultsDB.open(url, create=create),
-                          seconds=STARTUP_SECONDS)
+        results = outlast(
+            "opening the storage",
+            lambda: db.ResultsDB.open(url, create=create),
+            seconds=STARTUP_SECONDS,
+        )
     except db.StorageError as e:
         raise UsageError(f"storage: {e}") from None
     except SweepError as e:
@@ -64,19 +69,31 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     resolved = results.url
     # PostgreSQL: test pooled connections before use, so a connection the server dropped (a restart,
     # pg_terminate_backend) is replaced instead of failing the next heartbeat or tell.
-    kwargs = {"connect_args": {"timeout": 60}} if resolved.startswith("sqlite") else {"pool_pre_ping": True}
+    kwargs = (
+        {"connect_args": {"timeout": 60}}
+        if resolved.startswith("sqlite")
+        else {"pool_pre_ping": True}
+    )
+
     def make_optuna() -> optuna.storages.RDBStorage:
         for attempt in range(CREATE_ATTEMPTS):
             try:
                 # workers starting together on a new database create Optuna's tables one at a time
                 with results.schema_lock():
                     return optuna.storages.RDBStorage(resolved, engine_kwargs=kwargs)
-            except (db.storage.DatabaseError, ValueError, RuntimeError, optuna.exceptions.StorageInternalError) as e:
+            except (
+                db.storage.DatabaseError,
+                ValueError,
+                RuntimeError,
+                optuna.exceptions.StorageInternalError,
+            ) as e:
                 if transient(e):
                     raise  # the server is away: outlast waits for it
                 if attempt == CREATE_ATTEMPTS - 1 or isinstance(e, ValueError):
-                    raise UsageError(f"storage {results.label}: Optuna cannot use it: "
-                                     f"{db.storage.mask_password(' '.join(str(e).split())[:300])}") from None
+                    raise UsageError(
+                        f"storage {results.label}: Optuna cannot use it: "
+                        f"{db.storage.mask_password(' '.join(str(e).split())[:300])}"
+                    ) from None
                 time.sleep(0.3 * (attempt + 1))
         raise AssertionError("unreachable")
 
@@ -84,7 +101,9 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
         storage = outlast("opening Optuna's tables", make_optuna, seconds=STARTUP_SECONDS)
     except (UsageError, SweepError) as e:
         results.close()
-        raise UsageError(str(e) if isinstance(e, UsageError) else f"storage {results.label}: {e}") from None
+        raise UsageError(
+            str(e) if isinstance(e, UsageError) else f"storage {results.label}: {e}"
+        ) from None
     except BaseException:
         results.close()
         raise

@@ -16,8 +16,9 @@ import time
 import uuid
 import warnings
 import weakref
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import optuna
@@ -25,7 +26,6 @@ from optuna.distributions import BaseDistribution
 from optuna.trial import FrozenTrial, TrialState
 
 import db.optuna_rows
-
 from sweeper.errors import UsageError
 from sweeper.state.outage import out_of_space, outlast
 from sweeper.state.storage import Storage
@@ -33,7 +33,9 @@ from sweeper.state.storage import Storage
 # TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
 # with a constant liar for new studies so that parallel workers, which ask while others' trials
 # are RUNNING, do not all propose the same point. Studies record these and keep what they recorded.
-TPE_ARGS: dict[str, Any] = dict(n_startup_trials=10, n_ei_candidates=24, multivariate=False, constant_liar=True)
+TPE_ARGS: dict[str, Any] = dict(
+    n_startup_trials=10, n_ei_candidates=24, multivariate=False, constant_liar=True
+)
 TPE_ARG_NAMES = tuple(TPE_ARGS)
 RETRIES = 6  # tell and result writes: 1 + 2 + 4 + ... seconds, about a minute in all
 
@@ -47,8 +49,26 @@ def study_name(task: str, method: str) -> str:
 # any of these was made elsewhere (a plain Optuna study, or one given an attribute or two) and is
 # never adopted: its trials carry none of the configurations and seeds the stages read.
 RECORDED_BY_KIND: dict[str, tuple[str, ...]] = {
-    "baseline": ("task", "method", "preset", "sets", "seed", "search_space"),  # and a co-optimisation's
-    "grid": ("task", "method", "preset", "sets", "seed", "freeze_at", "base_trial", "base", "grid", "grid_stride"),
+    "baseline": (
+        "task",
+        "method",
+        "preset",
+        "sets",
+        "seed",
+        "search_space",
+    ),  # and a co-optimisation's
+    "grid": (
+        "task",
+        "method",
+        "preset",
+        "sets",
+        "seed",
+        "freeze_at",
+        "base_trial",
+        "base",
+        "grid",
+        "grid_stride",
+    ),
     "paper": ("task", "method", "preset", "hparams", "kind"),
 }
 
@@ -77,7 +97,9 @@ def recorded_attrs(name: str) -> tuple[str, ...]:
     if is_paper_study(name):
         return RECORDED_BY_KIND["paper"]
     method = name.partition("/")[2]
-    return RECORDED_BY_KIND["baseline" if method == "baseline" or C.base_of(method) is not None else "grid"]
+    return RECORDED_BY_KIND[
+        "baseline" if method == "baseline" or C.base_of(method) is not None else "grid"
+    ]
 
 
 def missing_attrs(study: optuna.Study) -> tuple[str, ...]:
@@ -94,9 +116,11 @@ def foreign(study: optuna.Study) -> bool:
 
 def not_made_here(study: optuna.Study) -> str:
     """Why ``study`` (``foreign``) was not made by sweeper, for a one-line refusal."""
-    return (f"it was not made by sweeper ({len(study.get_trials(deepcopy=False))} trials, without "
-            f"{', '.join(missing_attrs(study))} of the attributes sweeper records for it: "
-            f"{', '.join(recorded_attrs(study.study_name))})")
+    return (
+        f"it was not made by sweeper ({len(study.get_trials(deepcopy=False))} trials, without "
+        f"{', '.join(missing_attrs(study))} of the attributes sweeper records for it: "
+        f"{', '.join(recorded_attrs(study.study_name))})"
+    )
 
 
 def recorded_hyperparameters(study_name: str, trial: FrozenTrial) -> dict[str, Any]:
@@ -107,8 +131,10 @@ def recorded_hyperparameters(study_name: str, trial: FrozenTrial) -> dict[str, A
 
     hp = trial.user_attrs.get("hyperparameters")
     if not isinstance(hp, dict) or not isinstance(hp.get("preset"), str):
-        raise UsageError(f"trial {trial.number} of study {study_name!r} records no hyperparameters (sweeper did "
-                         "not train it); nothing was changed; use another --storage, or delete or rename that study")
+        raise UsageError(
+            f"trial {trial.number} of study {study_name!r} records no hyperparameters (sweeper did "
+            "not train it); nothing was changed; use another --storage, or delete or rename that study"
+        )
     return H.with_legacy(hp)
 
 
@@ -138,22 +164,35 @@ class PerTrialSampler(optuna.samplers.BaseSampler):
             self._current = (trial.number, self._make(trial_seed(self._seed, trial.number)))
         return self._current[1]
 
-    def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, BaseDistribution]:
+    def infer_relative_search_space(
+        self, study: optuna.Study, trial: FrozenTrial
+    ) -> dict[str, BaseDistribution]:
         return self._for(trial).infer_relative_search_space(study, trial)
 
-    def sample_relative(self, study: optuna.Study, trial: FrozenTrial,
-                        search_space: dict[str, BaseDistribution]) -> dict[str, Any]:
+    def sample_relative(
+        self, study: optuna.Study, trial: FrozenTrial, search_space: dict[str, BaseDistribution]
+    ) -> dict[str, Any]:
         return self._for(trial).sample_relative(study, trial, search_space)
 
-    def sample_independent(self, study: optuna.Study, trial: FrozenTrial, param_name: str,
-                           param_distribution: BaseDistribution) -> Any:
+    def sample_independent(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        param_name: str,
+        param_distribution: BaseDistribution,
+    ) -> Any:
         return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
 
     def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
         self._for(trial).before_trial(study, trial)
 
-    def after_trial(self, study: optuna.Study, trial: FrozenTrial, state: TrialState,
-                    values: Sequence[float] | None) -> None:
+    def after_trial(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        state: TrialState,
+        values: Sequence[float] | None,
+    ) -> None:
         self._for(trial).after_trial(study, trial, state, values)
 
     def reseed_rng(self) -> None:  # the randomness is a function of the trial number by design
@@ -165,7 +204,9 @@ def tpe_sampler(seed: int, args: dict[str, Any]) -> PerTrialSampler:
     import warnings
 
     def make(s: int) -> optuna.samplers.BaseSampler:
-        with warnings.catch_warnings():  # constant_liar is "experimental": say it once in the docs, not per trial
+        with (
+            warnings.catch_warnings()
+        ):  # constant_liar is "experimental": say it once in the docs, not per trial
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return optuna.samplers.TPESampler(seed=s, **args)
 
@@ -204,18 +245,27 @@ def _check_attrs(study: optuna.Study, expected: dict) -> None:
             )
 
 
-def open_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler, attrs: dict) -> optuna.Study:
+def open_study(
+    storage: Storage, name: str, sampler: optuna.samplers.BaseSampler, attrs: dict
+) -> optuna.Study:
     """Create or load study ``name``; its recorded ``attrs`` must match (else UsageError).
 
     A new study records ``attrs`` and a ``uuid`` (its identity across shared files), under the
     study's lock so that workers starting together agree.
     """
     with storage.leases.study_lock(name):
-        study = optuna.create_study(study_name=name, storage=storage.optuna, sampler=sampler,
-                                    direction="maximize", load_if_exists=True)
+        study = optuna.create_study(
+            study_name=name,
+            storage=storage.optuna,
+            sampler=sampler,
+            direction="maximize",
+            load_if_exists=True,
+        )
         if foreign(study):
-            raise UsageError(f"study {name!r} in this storage: {not_made_here(study)}; nothing was changed; "
-                             "use another --storage, or delete or rename that study")
+            raise UsageError(
+                f"study {name!r} in this storage: {not_made_here(study)}; nothing was changed; "
+                "use another --storage, or delete or rename that study"
+            )
         _check_attrs(study, attrs)
         if study.metric_names is None:  # the objective is named, not "Objective 0"
             with warnings.catch_warnings():
@@ -233,15 +283,23 @@ def grown_records(stored: dict, attrs: dict) -> dict:
     """The dict-valued ``attrs`` that add keys to a stored record of the same name (settings added
     since it was written, with the values its trials were trained with), to be recorded whole."""
     attrs = json.loads(json.dumps(attrs))
-    return {k: {**stored[k], **v} for k, v in attrs.items() if k in GROWING_RECORDS
-            and isinstance(v, dict) and isinstance(stored.get(k), dict) and set(v) - set(stored[k])}
+    return {
+        k: {**stored[k], **v}
+        for k, v in attrs.items()
+        if k in GROWING_RECORDS
+        and isinstance(v, dict)
+        and isinstance(stored.get(k), dict)
+        and set(v) - set(stored[k])
+    }
 
 
 _LOADED: weakref.WeakKeyDictionary[Any, dict[str, optuna.Study]] = weakref.WeakKeyDictionary()
 """Per Optuna storage of this process, the studies loaded from it, by name (see ``load_study``)."""
 
 
-def load_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study | None:
+def load_study(
+    storage: Storage, name: str, sampler: optuna.samplers.BaseSampler | None = None
+) -> optuna.Study | None:
     """Study ``name`` of ``storage`` (None: there is none). Without a ``sampler``, the same Study
     object for the same name within this command: Optuna caches a study's finished trials in the
     object (they never change, and the unfinished and new ones are read again on every call, so
@@ -259,14 +317,18 @@ def load_study(storage: Storage, name: str, sampler: optuna.samplers.BaseSampler
 
 
 def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
-    return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
+    return sorted(
+        study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number
+    )
 
 
 def owned_complete(study: optuna.Study, owner: str) -> int:
     """The study's COMPLETE trials that worker ``owner`` trained (each trial records its worker as
     ``owner`` when it is made): what one command added, whatever other workers completed meanwhile."""
-    return sum(t.user_attrs.get("owner") == owner
-               for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    return sum(
+        t.user_attrs.get("owner") == owner
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    )
 
 
 def complete_count(storage: Storage, study: optuna.Study) -> int:
@@ -299,7 +361,9 @@ def running_numbers(storage: Storage, study: optuna.Study) -> list[int]:
     return db.optuna_rows.trial_numbers(storage.optuna.engine, _study_id(storage, study), "RUNNING")
 
 
-def best_of(storage: Storage, values: Sequence[tuple[int, int, float | None]]) -> FrozenTrial | None:
+def best_of(
+    storage: Storage, values: Sequence[tuple[int, int, float | None]]
+) -> FrozenTrial | None:
     """The trial of the highest value among ``complete_values`` rows (the first in their order
     among equals, as ``max`` over trials in number order), read alone; None without a value."""
     best = None
@@ -311,8 +375,9 @@ def best_of(storage: Storage, values: Sequence[tuple[int, int, float | None]]) -
 
 def trial_by_number(storage: Storage, study: optuna.Study, number: int) -> FrozenTrial:
     """Trial ``number`` of ``study``, read alone (``study.get_trials`` builds them all)."""
-    return storage.optuna.get_trial(storage.optuna.get_trial_id_from_study_id_trial_number(
-        _study_id(storage, study), number))
+    return storage.optuna.get_trial(
+        storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
+    )
 
 
 def running_trials(storage: Storage, study: optuna.Study) -> list[FrozenTrial]:
@@ -323,17 +388,36 @@ def running_trials(storage: Storage, study: optuna.Study) -> list[FrozenTrial]:
     return study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
 
 
-def create_running_trials(storage: Storage, study: optuna.Study, points: Sequence[tuple[dict[str, float], dict[str, Any]]],
-                          distributions: dict[str, BaseDistribution]) -> list[int]:
+def create_running_trials(
+    storage: Storage,
+    study: optuna.Study,
+    points: Sequence[tuple[dict[str, float], dict[str, Any]]],
+    distributions: dict[str, BaseDistribution],
+) -> list[int]:
     """New RUNNING trials with fixed params (grid points), each (params, user attributes), in one
     transaction; returns their numbers. The caller holds the study's lock (``db.optuna_rows``)."""
-    dists = {name: (dist, optuna.distributions.distribution_to_json(dist)) for name, dist in distributions.items()}
-    rows = [({name: (dists[name][0].to_internal_repr(value), dists[name][1]) for name, value in params.items()},
-             dict(user_attrs)) for params, user_attrs in points]
-    return db.optuna_rows.create_running_trials(storage.optuna.engine, _study_id(storage, study), rows)
+    dists = {
+        name: (dist, optuna.distributions.distribution_to_json(dist))
+        for name, dist in distributions.items()
+    }
+    rows = [
+        (
+            {
+                name: (dists[name][0].to_internal_repr(value), dists[name][1])
+                for name, value in params.items()
+            },
+            dict(user_attrs),
+        )
+        for params, user_attrs in points
+    ]
+    return db.optuna_rows.create_running_trials(
+        storage.optuna.engine, _study_id(storage, study), rows
+    )
 
 
-def state_counts(storage: Storage, study: optuna.Study, failure: str | None = None) -> dict[str, int]:
+def state_counts(
+    storage: Storage, study: optuna.Study, failure: str | None = None
+) -> dict[str, int]:
     """The study's trials by state name, and, given a ``failure``, its FAIL trials with it under
     ``'FAIL:' + failure`` (aggregate queries: ``db.optuna_rows.state_counts``)."""
     return db.optuna_rows.state_counts(storage.optuna.engine, _study_id(storage, study), failure)
@@ -361,13 +445,22 @@ def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> An
         except optuna.exceptions.StorageInternalError as e:
             if attempt == retries - 1 or out_of_space(e):
                 raise
-            print(f"warning: {what} failed ({' '.join(str(e).split())[:160]}); retrying", file=sys.stderr)
-            time.sleep(min(2.0 ** attempt, 30.0))
+            print(
+                f"warning: {what} failed ({' '.join(str(e).split())[:160]}); retrying",
+                file=sys.stderr,
+            )
+            time.sleep(min(2.0**attempt, 30.0))
     raise AssertionError("unreachable")
 
 
-def tell(storage: Storage, study: optuna.Study, number: int, value: float | None, failure: str | None = None,
-         intermediate: dict[int, float] | None = None) -> bool:
+def tell(
+    storage: Storage,
+    study: optuna.Study,
+    number: int,
+    value: float | None,
+    failure: str | None = None,
+    intermediate: dict[int, float] | None = None,
+) -> bool:
     """Finish trial ``number``: COMPLETE with ``value``, or FAIL with ``failure`` recorded.
 
     ``intermediate``: the trial's learning curve, {env step: mean evaluation return of its agents},
@@ -378,24 +471,38 @@ def tell(storage: Storage, study: optuna.Study, number: int, value: float | None
     """
     if failure is None and (value is None or math.isnan(value)):
         failure = f"value {value} is no number"  # (Optuna's tell fails such a trial too)
+
     def go() -> bool:
-        return db.optuna_rows.finish_trial(storage.optuna.engine, _study_id(storage, study), number,
-                                           value=None if failure is not None else float(value),
-                                           intermediate=intermediate or {},
-                                           user_attrs=None if failure is None else {"failure": failure})
+        return db.optuna_rows.finish_trial(
+            storage.optuna.engine,
+            _study_id(storage, study),
+            number,
+            value=None if failure is not None else float(value),
+            intermediate=intermediate or {},
+            user_attrs=None if failure is None else {"failure": failure},
+        )
 
     what = f"telling trial {number} of {study.study_name}"
-    return outlast(what, lambda: with_retries(what, go))  # (SQL's lost connections: Optuna's own errors retried)
+    return outlast(
+        what, lambda: with_retries(what, go)
+    )  # (SQL's lost connections: Optuna's own errors retried)
 
 
-def tell_pruned(storage: Storage, study: optuna.Study, number: int, intermediate: dict[int, float]) -> bool:
+def tell_pruned(
+    storage: Storage, study: optuna.Study, number: int, intermediate: dict[int, float]
+) -> bool:
     """Finish trial ``number`` PRUNED, its ``intermediate`` values ({env step: mean evaluation
     return}, what it trained before it stopped) recorded first; Optuna gives a PRUNED trial its last
     intermediate value as its value. False when it was already finished (as ``tell``)."""
+
     def go() -> bool:
         try:
-            trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
-            if not db.optuna_rows.record_intermediate_values(storage.optuna.engine, trial_id, intermediate):
+            trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(
+                _study_id(storage, study), number
+            )
+            if not db.optuna_rows.record_intermediate_values(
+                storage.optuna.engine, trial_id, intermediate
+            ):
                 return False
             study.tell(number, state=TrialState.PRUNED, skip_if_finished=True)
             return True
@@ -405,9 +512,15 @@ def tell_pruned(storage: Storage, study: optuna.Study, number: int, intermediate
     return with_retries(f"telling trial {number} of {study.study_name} pruned", go)
 
 
-def set_trial_attrs(storage: Storage, study: optuna.Study, number: int, attrs: dict[str, Any]) -> None:
+def set_trial_attrs(
+    storage: Storage, study: optuna.Study, number: int, attrs: dict[str, Any]
+) -> None:
     """Set user attributes of running trial ``number``, in one transaction (Optuna commits each);
     Optuna's UpdateFinishedTrialError for a finished one, as Optuna's own call raises."""
-    trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(_study_id(storage, study), number)
+    trial_id = storage.optuna.get_trial_id_from_study_id_trial_number(
+        _study_id(storage, study), number
+    )
     if not db.optuna_rows.set_user_attrs(storage.optuna.engine, trial_id, attrs):
-        raise optuna.exceptions.UpdateFinishedTrialError(f"trial {number} of {study.study_name} is already finished")
+        raise optuna.exceptions.UpdateFinishedTrialError(
+            f"trial {number} of {study.study_name} is already finished"
+        )

@@ -37,8 +37,11 @@ REPO = Path(__file__).resolve().parents[2]
 ONE_MODULE = {"xla_cpu_parallel_codegen_split_count": 1}
 # XLA's default level (agents.run's level 'default', how the platform trains unless a program is
 # short): there the bits hold whatever the module split.
-XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
-               "xla_cpu_use_fusion_emitters": True}
+XLA_DEFAULT = {
+    "xla_backend_optimization_level": 3,
+    "xla_llvm_disable_expensive_passes": False,
+    "xla_cpu_use_fusion_emitters": True,
+}
 
 
 @dataclass(frozen=True)
@@ -70,13 +73,19 @@ def case_rows(kind: str, base: dict) -> list[dict]:
     (0.5, 0.5)."""
     if kind == "legacy":
         return [dict(base), dict(base, actor_lr=3e-3)]
-    return [dict(base), dict(base, outer_lr=1.5), dict(base, outer_lr=0.7, outer_momentum=0.5),
-            dict(base, bias_lr=0.5, bias_momentum=0.5)]
+    return [
+        dict(base),
+        dict(base, outer_lr=1.5),
+        dict(base, outer_lr=0.7, outer_momentum=0.5),
+        dict(base, bias_lr=0.5, bias_momentum=0.5),
+    ]
 
 
 def xla_flags(options: dict) -> str:
     """``options`` as XLA_FLAGS (the old suite's conftest adds its own level unless they name one)."""
-    return " ".join(f"--{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in options.items())
+    return " ".join(
+        f"--{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in options.items()
+    )
 
 
 @dataclass(frozen=True)
@@ -89,8 +98,10 @@ class Reference:
     finals: tuple[float, ...]
 
     @staticmethod
-    def of(d: dict) -> "Reference":
-        return Reference(tuple(d["digests"]), tuple(tuple(e) for e in d["evals"]), tuple(d["finals"]))
+    def of(d: dict) -> Reference:
+        return Reference(
+            tuple(d["digests"]), tuple(tuple(e) for e in d["evals"]), tuple(d["finals"])
+        )
 
 
 _EVALS_OUTER = [[18.25, 29.0, 22.25, 23.25], [19.5, 38.5, 21.0, 31.0], [35.25, 17.25, 22.75, 18.0]]
@@ -98,18 +109,31 @@ _FINALS_OUTER = [24.25, 24.875, 27.5, 26.125]
 RECORDED: dict[str, dict[str, dict]] = {
     # generated 2026-12-22 with `python tests/agents/old_trainer.py` on trees of af453f8 and 7ccd3b6
     "jaxlib 0.10.2 x86_64 AuthenticAMD family 25 model 1 simd b46c64780874": {
-        "legacy-one-module": {"digests": ["31808cd481f73b5200cd73df2b95722513ed4563c14360e1603e405270cb27b9"],
-                              "evals": [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]], "finals": [24.125, 28.75]},
-        "outer-one-module": {"digests": ["9700d152cbf8e6de41ed650e6d4c92ad78d95eafa6c1b88eaf13f11cc7fedd41",
-                                         "dbffd91d36b8ebb9ef62d0169bd790856e17e14a3ee12ad50ad72f8b9328cb4f",
-                                         "f26e3a1a0074283c5393a64bbabac3aace173fcd9f2994deeb6f0c8854538690",
-                                         "73ac8ad4ae1750f837f06e1a0889c98c89d3c9cad46596935977f05e2b5ef8a8"],
-                             "evals": _EVALS_OUTER, "finals": _FINALS_OUTER},
-        "outer-default": {"digests": ["5ea41a580c1d729652f57cbe51d956f5fe88179f0ca7262bb4cbeae6c3867331",
-                                      "8e86ba81852dcd4ffa959aa3892364590daa0dde7aeda9cad279cc18c4c58835",
-                                      "0cad5cc86253d504dbd663362cc4f149e51f8831a0cbc06a9ffd2e94d85e935b",
-                                      "cf4c84b7ba24bd329a793e4d2aec57ba1f590dca8b9775fd1b9163a71d70e8ad"],
-                          "evals": _EVALS_OUTER, "finals": _FINALS_OUTER},
+        "legacy-one-module": {
+            "digests": ["31808cd481f73b5200cd73df2b95722513ed4563c14360e1603e405270cb27b9"],
+            "evals": [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]],
+            "finals": [24.125, 28.75],
+        },
+        "outer-one-module": {
+            "digests": [
+                "9700d152cbf8e6de41ed650e6d4c92ad78d95eafa6c1b88eaf13f11cc7fedd41",
+                "dbffd91d36b8ebb9ef62d0169bd790856e17e14a3ee12ad50ad72f8b9328cb4f",
+                "f26e3a1a0074283c5393a64bbabac3aace173fcd9f2994deeb6f0c8854538690",
+                "73ac8ad4ae1750f837f06e1a0889c98c89d3c9cad46596935977f05e2b5ef8a8",
+            ],
+            "evals": _EVALS_OUTER,
+            "finals": _FINALS_OUTER,
+        },
+        "outer-default": {
+            "digests": [
+                "5ea41a580c1d729652f57cbe51d956f5fe88179f0ca7262bb4cbeae6c3867331",
+                "8e86ba81852dcd4ffa959aa3892364590daa0dde7aeda9cad279cc18c4c58835",
+                "0cad5cc86253d504dbd663362cc4f149e51f8831a0cbc06a9ffd2e94d85e935b",
+                "cf4c84b7ba24bd329a793e4d2aec57ba1f590dca8b9775fd1b9163a71d70e8ad",
+            ],
+            "evals": _EVALS_OUTER,
+            "finals": _FINALS_OUTER,
+        },
     },
 }
 """References seen, per ``machine_key``; others are computed (module docstring)."""
@@ -124,13 +148,21 @@ def machine_key() -> str | None:
         first = Path("/proc/cpuinfo").read_text().split("\n\n")[0]
     except OSError:
         return None
-    fields = {k.strip(): v.strip() for k, _, v in (line.partition(":") for line in first.splitlines())}
+    fields = {
+        k.strip(): v.strip() for k, _, v in (line.partition(":") for line in first.splitlines())
+    }
     if "flags" not in fields:
         return None
-    simd = sorted(f for f in fields["flags"].split() if f.startswith(("avx", "fma", "sse", "ssse", "f16c", "amx")))
-    return (f"jaxlib {jaxlib.__version__} {platform.machine()} {fields.get('vendor_id', '?')} family "
-            f"{fields.get('cpu family', '?')} model {fields.get('model', '?')} simd "
-            f"{hashlib.sha256(' '.join(simd).encode()).hexdigest()[:12]}")
+    simd = sorted(
+        f
+        for f in fields["flags"].split()
+        if f.startswith(("avx", "fma", "sse", "ssse", "f16c", "amx"))
+    )
+    return (
+        f"jaxlib {jaxlib.__version__} {platform.machine()} {fields.get('vendor_id', '?')} family "
+        f"{fields.get('cpu family', '?')} model {fields.get('model', '?')} simd "
+        f"{hashlib.sha256(' '.join(simd).encode()).hexdigest()[:12]}"
+    )
 
 
 def reference(case: str) -> Reference:
@@ -150,17 +182,38 @@ def _computed(case: str) -> Reference:
         return _COMPUTED[case]
     c = CASES[case]
     with tempfile.TemporaryDirectory(prefix=f"old-trainer-{c.commit}-") as tree:
-        archive = subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", c.commit, "agents", "studies",
-                                  "tests/__init__.py", "tests/conftest.py", "tests/agents"],
-                                 capture_output=True)
+        archive = subprocess.run(
+            [
+                "git",
+                "-C",
+                str(REPO),
+                "archive",
+                "--format=tar",
+                c.commit,
+                "agents",
+                "studies",
+                "tests/__init__.py",
+                "tests/conftest.py",
+                "tests/agents",
+            ],
+            capture_output=True,
+        )
         if archive.returncode != 0:
-            raise LookupError(f"no reference recorded for this machine ({machine_key()}) and commit {c.commit} is not "
-                              f"in this clone's history ({archive.stderr.decode(errors='replace').strip()[:200]})")
+            raise LookupError(
+                f"no reference recorded for this machine ({machine_key()}) and commit {c.commit} is not "
+                f"in this clone's history ({archive.stderr.decode(errors='replace').strip()[:200]})"
+            )
         with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
             tar.extractall(tree, filter="data")
         env = dict(os.environ, XLA_FLAGS=xla_flags(c.options))
-        out = subprocess.run([sys.executable, __file__, tree, case], capture_output=True, text=True, env=env,
-                             cwd=tree, timeout=900)
+        out = subprocess.run(
+            [sys.executable, __file__, tree, case],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=tree,
+            timeout=900,
+        )
         if out.returncode != 0:
             raise RuntimeError(f"the {c.commit} trainer failed: {out.stderr[-2000:]}")
     _COMPUTED[case] = Reference.of(json.loads(out.stdout.strip().splitlines()[-1]))
@@ -170,18 +223,28 @@ def _computed(case: str) -> Reference:
 def _run_old(tree: str, case: str) -> dict:
     """Train ``case`` with the old tree's trainer (its own test module's ``run``) under the
     process's XLA_FLAGS; the reference as a dict."""
-    sys.path[:] = [tree] + [p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent]
-    import tests.conftest  # noqa: F401 - the old suite's settings (its flags stay out: XLA_FLAGS names a level)
+    sys.path[:] = [tree] + [
+        p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent
+    ]
     import jax
     import numpy as np
+
     import tests.agents.test_trainer as old
+    import tests.conftest  # noqa: F401 - the old suite's settings (its flags stay out: XLA_FLAGS names a level)
 
     c = CASES[case]
     rows = case_rows(c.rows, old.BASE)
     state, evs, _, finals = old.run(rows, list(c.seeds))
-    trees = [jax.tree.map(lambda x, i=i: x[i], state.params) for i in range(len(rows))] if c.per_agent else [state.params]
-    return {"digests": [params_digest(t) for t in trees],
-            "evals": [np.asarray(e.mean_return).tolist() for e in evs], "finals": np.asarray(finals).tolist()}
+    trees = (
+        [jax.tree.map(lambda x, i=i: x[i], state.params) for i in range(len(rows))]
+        if c.per_agent
+        else [state.params]
+    )
+    return {
+        "digests": [params_digest(t) for t in trees],
+        "evals": [np.asarray(e.mean_return).tolist() for e in evs],
+        "finals": np.asarray(finals).tolist(),
+    }
 
 
 def params_digest(params) -> str:

@@ -79,18 +79,22 @@ def test_machine_lock_is_exclusive(tmp_path):
 def test_only_the_pool_that_runs_programs_stays_pinned():
     """A one-device process pins the XLA pool that runs programs (``tf_`` threads) to its core and
     gives the helper threads, on which XLA compiles, the process's cores back."""
-    code = ("import os, glob\n"
-            "import agents._xla\n"
-            "rows = []\n"
-            "for t in glob.glob(f'/proc/{os.getpid()}/task/*'):\n"
-            "    tid = int(t.rsplit('/', 1)[1])\n"
-            "    try:\n"  # a thread may end between the listing and the read
-            "        rows.append((open(t + '/comm').read().strip(), sorted(os.sched_getaffinity(tid))))\n"
-            "    except OSError:\n"
-            "        pass\n"
-            "print(repr(rows))\n")
+    code = (
+        "import os, glob\n"
+        "import agents._xla\n"
+        "rows = []\n"
+        "for t in glob.glob(f'/proc/{os.getpid()}/task/*'):\n"
+        "    tid = int(t.rsplit('/', 1)[1])\n"
+        "    try:\n"  # a thread may end between the listing and the read
+        "        rows.append((open(t + '/comm').read().strip(), sorted(os.sched_getaffinity(tid))))\n"
+        "    except OSError:\n"
+        "        pass\n"
+        "print(repr(rows))\n"
+    )
     env = dict(os.environ, SWEEPER_XLA_CPU_DEVICES="1", SWEEPER_XLA_CPU_CORE="0")
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     rows = ast.literal_eval(out.stdout.strip().splitlines()[-1])
     everything = sorted(os.sched_getaffinity(0))

@@ -44,7 +44,9 @@ def test_gae_termination_vs_truncation():
     done = jnp.array([[True, True], [False, False]])
     adv, _ = losses.gae(r, v, nv, term, done, 0.9, 1.0)
     assert float(adv[0, 0]) == pytest.approx(1.0)  # no bootstrap, trace cut
-    assert float(adv[0, 1]) == pytest.approx(1.0 + 0.9 * 10.0)  # bootstraps through truncation, trace cut
+    assert float(adv[0, 1]) == pytest.approx(
+        1.0 + 0.9 * 10.0
+    )  # bootstraps through truncation, trace cut
     assert float(adv[1, 0]) == pytest.approx(1.0 + 9.0)
 
 
@@ -68,7 +70,9 @@ def test_gae_matches_naive_loop():
     r, v, nv = (rng.normal(size=(T, B)) for _ in range(3))
     done = rng.random((T, B)) < 0.2
     term = done & (rng.random((T, B)) < 0.5)
-    adv, tgt = losses.gae(jnp.array(r), jnp.array(v), jnp.array(nv), jnp.array(term), jnp.array(done), 0.97, 0.9)
+    adv, tgt = losses.gae(
+        jnp.array(r), jnp.array(v), jnp.array(nv), jnp.array(term), jnp.array(done), 0.97, 0.9
+    )
     expect = naive_gae(r, v, nv, term, done, 0.97, 0.9)
     np.testing.assert_allclose(np.asarray(adv), expect, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(np.asarray(tgt), expect + v, rtol=1e-5, atol=1e-5)

@@ -12,11 +12,12 @@ from agents.envs import make_env
 from agents.orthogonal import orthogonal, q_factor
 from agents.trainer import make_trainer
 from studies import tasks
-
 from tests.agents.test_trainer import TINY
 
 
-@pytest.mark.parametrize("shape", [(400, 256), (256, 256), (256, 3), (3, 256), (8, 1), (1, 8), (4, 2, 6)])
+@pytest.mark.parametrize(
+    "shape", [(400, 256), (256, 256), (256, 3), (3, 256), (8, 1), (1, 8), (4, 2, 6)]
+)
 def test_same_matrices_as_jax_from_the_same_key(shape):
     key = jax.random.PRNGKey(7)
     ours = np.asarray(orthogonal(1.3)(key, shape))
@@ -44,5 +45,9 @@ def test_vmapped_init_has_no_custom_call():
     hp = HParams(*(jnp.zeros(3) for _ in HParams._fields))
     text = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).as_text()
     assert re.findall(r"custom_call @(\w+)", text) == []
-    qr_text = jax.jit(jax.vmap(lambda k: jax.nn.initializers.orthogonal()(k, (4, 4)))).lower(keys).as_text()
+    qr_text = (
+        jax.jit(jax.vmap(lambda k: jax.nn.initializers.orthogonal()(k, (4, 4))))
+        .lower(keys)
+        .as_text()
+    )
     assert "lapack" in qr_text  # the check above would see a LAPACK call if there were one

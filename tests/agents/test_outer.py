@@ -10,7 +10,14 @@ from studies.hparams import BASELINE_OUTER
 
 def hp(sigma=1.0, mu=0.0, alpha=0.0, beta=0.0, **adaptive):
     """OuterHParams at baseline values but for those given (adaptive: adam_lr=..., outer_reset_every=...)."""
-    values = dict(BASELINE_OUTER, outer_lr=sigma, outer_momentum=mu, bias_lr=alpha, bias_momentum=beta, **adaptive)
+    values = dict(
+        BASELINE_OUTER,
+        outer_lr=sigma,
+        outer_momentum=mu,
+        bias_lr=alpha,
+        bias_momentum=beta,
+        **adaptive,
+    )
     return outer.OuterHParams(*(jnp.float32(values[f]) for f in outer.OuterHParams._fields))
 
 
@@ -65,7 +72,9 @@ def test_baseline_values_bit_identical():
     theta = {"w": jnp.array(rng.normal(size=64), jnp.float32)}
     star = {"w": theta["w"] + jnp.array(rng.normal(size=64), jnp.float32)}
     # any bias momentum, Adam and RMSProp decays: at rate 0 they are no step
-    new, _ = outer.update(theta, star, outer.init(theta), hp(beta=0.9, adam_b1=0.3, adam_b2=0.5, rmsprop_decay=0.1))
+    new, _ = outer.update(
+        theta, star, outer.init(theta), hp(beta=0.9, adam_b1=0.3, adam_b2=0.5, rmsprop_decay=0.1)
+    )
     assert np.array_equal(np.asarray(new["w"]), np.asarray(star["w"]))
     start = outer.inner_start(theta, outer.init(theta)._replace(bias=star), hp())
     assert np.array_equal(np.asarray(start["w"]), np.asarray(theta["w"]))
@@ -73,12 +82,15 @@ def test_baseline_values_bit_identical():
 
 # ---------------------------------------------------------------- the rule as optax transformations
 
+
 def old_update(params, params_star, m_prev, sigma, mu):
     """The outer step's closed form as agents/outer.py computed it before issue 26 (git 7ccd3b6):
     the reference that outer-LR and outer-Nesterov must reproduce bit for bit."""
     g = jax.tree.map(lambda s, p: s - p, params_star, params)
     m = jax.tree.map(lambda m_, g_: mu * m_ + g_, m_prev, g)
-    new = jax.tree.map(lambda s, g_, m_: s + (sigma - 1.0) * g_ + sigma * mu * m_, params_star, g, m)
+    new = jax.tree.map(
+        lambda s, g_, m_: s + (sigma - 1.0) * g_ + sigma * mu * m_, params_star, g, m
+    )
     return new, m
 
 
@@ -86,8 +98,14 @@ def random_walk(steps=12, n=257, seed=0):
     """Behaviour parameters and inner solutions of ``steps`` outer steps: theta_0 and g_k drawn at
     random, float32 [n] per leaf, two leaves."""
     rng = np.random.default_rng(seed)
-    theta0 = {"a": jnp.array(rng.normal(size=n), jnp.float32), "b": jnp.array(rng.normal(size=(3, 5)), jnp.float32)}
-    gs = [jax.tree.map(lambda x: jnp.array(rng.normal(size=x.shape) * 1e-2, jnp.float32), theta0) for _ in range(steps)]
+    theta0 = {
+        "a": jnp.array(rng.normal(size=n), jnp.float32),
+        "b": jnp.array(rng.normal(size=(3, 5)), jnp.float32),
+    }
+    gs = [
+        jax.tree.map(lambda x: jnp.array(rng.normal(size=x.shape) * 1e-2, jnp.float32), theta0)
+        for _ in range(steps)
+    ]
     return theta0, gs
 
 
@@ -97,8 +115,11 @@ def random_walk(steps=12, n=257, seed=0):
 # one contract, the bare closed form's does not), so two programs of the same arithmetic round
 # differently; at the default level both contract. (The trainer's tests compare whole programs
 # with the trainer before this rule, at both levels: tests/agents/test_trainer.py.)
-XLA_DEFAULT = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
-               "xla_cpu_use_fusion_emitters": True}
+XLA_DEFAULT = {
+    "xla_backend_optimization_level": 3,
+    "xla_llvm_disable_expensive_passes": False,
+    "xla_cpu_use_fusion_emitters": True,
+}
 
 
 def compiled(f, *args):
@@ -116,7 +137,9 @@ def run_rule(h, theta0, gs, lr_frac=1.0):
     return out, st
 
 
-@pytest.mark.parametrize("sigma,mu", [(1.0, 0.0), (1.6, 0.0), (0.3, 0.0), (0.7, 0.5), (0.5, 0.9), (1.0, 0.3)])
+@pytest.mark.parametrize(
+    "sigma,mu", [(1.0, 0.0), (1.6, 0.0), (0.3, 0.0), (0.7, 0.5), (0.5, 0.9), (1.0, 0.3)]
+)
 def test_outer_lr_and_nesterov_are_the_old_closed_form_bit_for_bit(sigma, mu):
     theta0, gs = random_walk()
     new, _ = run_rule(hp(sigma=sigma, mu=mu), theta0, gs)
@@ -136,10 +159,14 @@ def test_the_sgd_part_is_optax_sgd_with_nesterov_on_the_descent_gradient(sigma, 
     opt = optax.sgd(sigma, momentum=mu, nesterov=True)
     theta, st = theta0, opt.init(theta0)
     for k, g in enumerate(gs):
-        u, st = opt.update(jax.tree.map(jnp.negative, g), st, theta)  # optax descends: the gradient is -g
+        u, st = opt.update(
+            jax.tree.map(jnp.negative, g), st, theta
+        )  # optax descends: the gradient is -g
         theta = optax.apply_updates(theta, u)
         for a, b in zip(jax.tree.leaves(theta), jax.tree.leaves(new[k])):
-            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=2e-6, atol=1e-6)  # a few ulps
+            np.testing.assert_allclose(
+                np.asarray(b), np.asarray(a), rtol=2e-6, atol=1e-6
+            )  # a few ulps
 
 
 def test_outer_adam_is_theta_plus_optax_adam_of_the_outer_gradient():
@@ -168,7 +195,9 @@ def test_outer_rmsprop_is_theta_plus_rmsprop_of_the_outer_gradient():
     for k, g in enumerate(gs):
         for name in theta:
             g_ = np.asarray(g[name], np.float64)
-            nu[name] = decay * nu[name] + (1 - decay) * g_ ** 2  # no bias correction, eps outside the root
+            nu[name] = (
+                decay * nu[name] + (1 - decay) * g_**2
+            )  # no bias correction, eps outside the root
             theta[name] = theta[name] + lr * g_ / (np.sqrt(nu[name]) + outer.RMSPROP_EPS)
         for name in theta:
             np.testing.assert_allclose(np.asarray(new[k][name]), theta[name], rtol=2e-6, atol=1e-6)
@@ -181,8 +210,12 @@ def test_the_adaptive_steps_have_no_identity_point():
     # whatever the rate and decay, a normalised step is not g: theta_{k+1} != theta*_k
     theta0, gs = random_walk(steps=1, seed=4)
     star = jax.tree.map(lambda t, d: t + d, theta0, gs[0])
-    for h in (hp(sigma=0.0, adam_lr=1e-2), hp(sigma=0.0, adam_lr=1e-2, adam_b1=0.0, adam_b2=0.0),
-              hp(sigma=0.0, rmsprop_lr=1e-2), hp(sigma=0.0, rmsprop_lr=1e-2, rmsprop_decay=0.0)):
+    for h in (
+        hp(sigma=0.0, adam_lr=1e-2),
+        hp(sigma=0.0, adam_lr=1e-2, adam_b1=0.0, adam_b2=0.0),
+        hp(sigma=0.0, rmsprop_lr=1e-2),
+        hp(sigma=0.0, rmsprop_lr=1e-2, rmsprop_decay=0.0),
+    ):
         new, _ = outer.update(theta0, star, outer.init(theta0), h)
         assert not np.allclose(np.asarray(new["a"]), np.asarray(star["a"]), atol=1e-4)
 
@@ -194,20 +227,32 @@ def test_reset_every_n_outer_steps_restarts_the_buffers():
     reset, st_reset = run_rule(hp(**h, outer_reset_every=3), theta0, gs)
     # the same first 3 steps; the 3rd step's buffers are then reset, so step 4 starts afresh
     for k in range(3):
-        assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(kept[k]), jax.tree.leaves(reset[k])))
+        assert all(
+            np.array_equal(a, b)
+            for a, b in zip(jax.tree.leaves(kept[k]), jax.tree.leaves(reset[k]))
+        )
     assert not np.allclose(np.asarray(kept[3]["a"]), np.asarray(reset[3]["a"]))
     # after 7 steps with a reset after steps 3 and 6, the states are those of the 7th step alone
     assert int(st_reset.adam[0].count) == 1 and int(st_kept.adam[0].count) == 7
     assert int(st_reset.steps) == int(st_kept.steps) == 7
     g7 = np.asarray(gs[6]["a"])  # the 7th outer gradient, up to the rounding of (theta + g) - theta
     np.testing.assert_allclose(np.asarray(outer.momentum(st_reset)["a"]), g7, rtol=0, atol=3e-7)
-    np.testing.assert_allclose(np.asarray(st_reset.rmsprop[0].nu["a"]), (1 - 0.9) * g7 ** 2, rtol=1e-3, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(st_reset.rmsprop[0].nu["a"]), (1 - 0.9) * g7**2, rtol=1e-3, atol=1e-12
+    )
     assert not np.allclose(np.asarray(outer.momentum(st_kept)["a"]), g7)
     # the reset leaves the bias buffer alone: one step from buffers b0, m0 with a reset after it
     theta = {"w": jnp.array([1.0, 2.0])}
-    st = outer.init(theta)._replace(bias={"w": jnp.array([0.5, -0.5])},
-                                    nesterov=(optax.TraceState(trace={"w": jnp.array([3.0, 3.0])}), optax.EmptyState()))
-    _, st = outer.update(theta, {"w": jnp.array([2.0, 2.0])}, st, hp(sigma=0.7, mu=0.5, beta=0.5, outer_reset_every=1))
+    st = outer.init(theta)._replace(
+        bias={"w": jnp.array([0.5, -0.5])},
+        nesterov=(optax.TraceState(trace={"w": jnp.array([3.0, 3.0])}), optax.EmptyState()),
+    )
+    _, st = outer.update(
+        theta,
+        {"w": jnp.array([2.0, 2.0])},
+        st,
+        hp(sigma=0.7, mu=0.5, beta=0.5, outer_reset_every=1),
+    )
     assert np.asarray(st.bias["w"]).tolist() == [0.5 * 0.5 + 0.5 * 1.0, 0.5 * -0.5 + 0.5 * 0.0]
     assert np.asarray(outer.momentum(st)["w"]).tolist() == [0.0, 0.0]
 
@@ -219,5 +264,9 @@ def test_reset_at_baseline_values_is_still_ppo():
     theta = theta0
     for k, g in enumerate(gs):
         theta = jax.tree.map(lambda t, d: t + d, theta, g)
-        for a, b, c in zip(jax.tree.leaves(theta), jax.tree.leaves(ppo[k]), jax.tree.leaves(reset[k])):
-            assert np.array_equal(np.asarray(a), np.asarray(b)) and np.array_equal(np.asarray(a), np.asarray(c))
+        for a, b, c in zip(
+            jax.tree.leaves(theta), jax.tree.leaves(ppo[k]), jax.tree.leaves(reset[k])
+        ):
+            assert np.array_equal(np.asarray(a), np.asarray(b)) and np.array_equal(
+                np.asarray(a), np.asarray(c)
+            )

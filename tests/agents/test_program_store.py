@@ -25,14 +25,27 @@ def store(tmp_path, monkeypatch):
 
 
 def _compiled(scale: float):
-    return jax.jit(lambda x: x * scale + 1.0).lower(jax.ShapeDtypeStruct((3,), jnp.float32)).compile()
+    return (
+        jax.jit(lambda x: x * scale + 1.0).lower(jax.ShapeDtypeStruct((3,), jnp.float32)).compile()
+    )
 
 
 def test_keys_differ_by_every_part_and_by_the_xla_flags(monkeypatch):
     assert program_store.key("cartpole", 4) == program_store.key("cartpole", 4)
-    assert len({program_store.key("cartpole", 4), program_store.key("cartpole", 8), program_store.key("hopper", 4)}) == 3
+    assert (
+        len(
+            {
+                program_store.key("cartpole", 4),
+                program_store.key("cartpole", 8),
+                program_store.key("hopper", 4),
+            }
+        )
+        == 3
+    )
     before = program_store.fingerprint.__wrapped__()
-    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=true")
+    monkeypatch.setenv(
+        "XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=true"
+    )
     assert program_store.fingerprint.__wrapped__() != before
 
 
@@ -83,11 +96,21 @@ def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_
     emptied: JAX's cache again, and nothing stored from it. JAX writes every program to its cache
     here (a minimum compile time of 0 s: at its default, 1 s, a tiny trainer that compiles faster on
     a quiet machine was never written, and the test failed)."""
-    env = {**os.environ, "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla"), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    env = {
+        **os.environ,
+        "SWEEPER_COMPILE_CACHE": str(tmp_path / "xla"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    }
 
     def run() -> dict:
-        out = subprocess.run([sys.executable, "-c", _TRAIN], cwd=REPO, env=env, capture_output=True, text=True,
-                             timeout=600)
+        out = subprocess.run(
+            [sys.executable, "-c", _TRAIN],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert out.returncode == 0, out.stderr[-2000:]
         return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -95,11 +118,16 @@ def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_
         return sum(e.endswith(suffix) for e in r["events"])
 
     first = run()
-    assert count(first, "cache_misses") > 0 and count(first, "cache_hits") == 0  # written to JAX's cache
+    assert (
+        count(first, "cache_misses") > 0 and count(first, "cache_hits") == 0
+    )  # written to JAX's cache
     assert len(os.listdir(tmp_path / "xla" / "programs")) == 1
     second = run()
     # the 5 programs: not compiled, nor looked up in JAX's cache
-    assert count(second, "compile_requests_use_cache") <= count(first, "compile_requests_use_cache") - 5
+    assert (
+        count(second, "compile_requests_use_cache")
+        <= count(first, "compile_requests_use_cache") - 5
+    )
     assert count(second, "backend_compile_duration") <= count(first, "backend_compile_duration") - 5
     assert second["returns"] == first["returns"]
     for entry in (tmp_path / "xla" / "programs").iterdir():
@@ -136,7 +164,14 @@ def test_the_size_limit_reads_megabytes():
 
 def test_a_bad_size_limit_is_a_one_line_usage_error():
     env = dict(os.environ, SWEEPER_PROGRAM_STORE_MB="lots")
-    out = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "tasks"], cwd=REPO, capture_output=True, text=True,
-                         env=env, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "sweeper.commands.app", "tasks"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
-        "error: SWEEPER_PROGRAM_STORE_MB='lots' is not allowed; allowed: a number of megabytes >= 0"]
+        "error: SWEEPER_PROGRAM_STORE_MB='lots' is not allowed; allowed: a number of megabytes >= 0"
+    ]

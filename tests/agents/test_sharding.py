@@ -31,15 +31,29 @@ print(json.dumps({"devices": jax.local_device_count(), "sharded": sharding is no
 
 def _run(devices: int) -> dict:
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}").strip()
-    out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    env["XLA_FLAGS"] = (
+        env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}"
+    ).strip()
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def test_two_devices_give_the_results_of_one():
     one, two = _run(1), _run(2)
-    assert (one["devices"], one["sharded"]) == (1, False) and (two["devices"], two["sharded"]) == (2, True)
+    assert (one["devices"], one["sharded"]) == (1, False) and (two["devices"], two["sharded"]) == (
+        2,
+        True,
+    )
     assert len(two["finals"]) == 3
     np.testing.assert_allclose(two["finals"], one["finals"], rtol=1e-5)
-    np.testing.assert_allclose(np.array(two["evals"], float), np.array(one["evals"], float), rtol=1e-5)
+    np.testing.assert_allclose(
+        np.array(two["evals"], float), np.array(one["evals"], float), rtol=1e-5
+    )

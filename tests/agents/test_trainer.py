@@ -19,17 +19,39 @@ from tests.agents.old_trainer import case_rows, params_digest
 from tests.unavailable import unavailable
 
 TINY = StaticConfig(
-    num_envs=4, rollout_length=8, num_epochs=2, num_minibatches=2, total_timesteps=4 * 8 * 6,
-    num_evals=3, eval_episodes=4, final_eval_episodes=8, num_layers=1, hidden_size=8,
+    num_envs=4,
+    rollout_length=8,
+    num_epochs=2,
+    num_minibatches=2,
+    total_timesteps=4 * 8 * 6,
+    num_evals=3,
+    eval_episodes=4,
+    final_eval_episodes=8,
+    num_layers=1,
+    hidden_size=8,
 )
-BASE = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, max_grad_norm=0.5,
-            reward_scale=1.0, ent_coef=0.001, vf_coef=1.0, **BASELINE_OUTER)  # outer_lr 1, every other outer value 0 or inert
+BASE = dict(
+    actor_lr=1e-3,
+    critic_lr=1e-3,
+    gamma=0.99,
+    gae_lambda=0.95,
+    clip_eps=0.2,
+    max_grad_norm=0.5,
+    reward_scale=1.0,
+    ent_coef=0.001,
+    vf_coef=1.0,
+    **BASELINE_OUTER,
+)  # outer_lr 1, every other outer value 0 or inert
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def tiny_trainer(static=TINY):
     trainer = make_trainer(make_env(tasks.get("cartpole")), static)
-    return jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.advance)), jax.jit(jax.vmap(trainer.final))
+    return (
+        jax.jit(jax.vmap(trainer.init)),
+        jax.jit(jax.vmap(trainer.advance)),
+        jax.jit(jax.vmap(trainer.final)),
+    )
 
 
 def _compiled_with(f, options):
@@ -38,12 +60,15 @@ def _compiled_with(f, options):
 
     def call(*args):
         if "f" not in compiled:
-            compiled["f"] = jax.jit(jax.vmap(f)).lower(*args).compile(compiler_options=dict(options))
+            compiled["f"] = (
+                jax.jit(jax.vmap(f)).lower(*args).compile(compiler_options=dict(options))
+            )
         return compiled["f"](*args)
+
     return call
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def trainer_with(static, options):
     trainer = make_trainer(make_env(tasks.get("cartpole")), static)
     return tuple(_compiled_with(f, options) for f in (trainer.init, trainer.advance, trainer.final))
@@ -51,7 +76,9 @@ def trainer_with(static, options):
 
 def run(rows, seeds, static=TINY, options=None):
     """Train ``rows`` x ``seeds`` in one program; ``options``: XLA options of its compile (None: the suite's)."""
-    init, advance, final = trainer_with(static, tuple(sorted(options.items()))) if options else tiny_trainer(static)
+    init, advance, final = (
+        trainer_with(static, tuple(sorted(options.items()))) if options else tiny_trainer(static)
+    )
     state = init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]), HParams.stack(rows))
     evs, actors = [], []
     for _ in range(static.evals):
@@ -72,8 +99,9 @@ def leaves(tree, i):
 # depend on the CPU and jaxlib: tests/agents/old_trainer.py records or recomputes them).
 # The network and optimizer as they were before issue 32 (SiLU, orthogonal, zero biases, an Adam per
 # network): the old trainers below ran them; today's default activation is ReLU.
-BEFORE_32 = dataclasses.replace(TINY, activation="silu", kernel_init="orthogonal", bias_init="zeros",
-                                optimizer="separate")
+BEFORE_32 = dataclasses.replace(
+    TINY, activation="silu", kernel_init="orthogonal", bias_init="zeros", optimizer="separate"
+)
 LEGACY = dataclasses.replace(BEFORE_32, adv_norm="minibatch", lr_schedule="update")
 
 
@@ -89,7 +117,9 @@ def test_legacy_options_are_the_old_trainer_bit_for_bit():
     assert tuple(np.asarray(finals).tolist()) == ref.finals
 
 
-@pytest.mark.parametrize("change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")])
+@pytest.mark.parametrize(
+    "change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")]
+)
 def test_each_trainer_option_changes_the_result(change):
     state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(LEGACY, **change))
     legacy, _, _, _ = run(old_rows(), [3, 4], LEGACY)
@@ -98,9 +128,18 @@ def test_each_trainer_option_changes_the_result(change):
 
 # issue 32's options: each moves the result away from the trainer as it was (vf_coef under 'separate'
 # too: TINY's gradients exceed max_grad_norm 0.5, so the critic's clipping binds)
-@pytest.mark.parametrize("change", [dict(activation="relu"), dict(activation="tanh"), dict(kernel_init="lecun_normal"),
-                                    dict(bias_init="uniform"), dict(optimizer="joint"), dict(lr_schedule="constant")],
-                         ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
+@pytest.mark.parametrize(
+    "change",
+    [
+        dict(activation="relu"),
+        dict(activation="tanh"),
+        dict(kernel_init="lecun_normal"),
+        dict(bias_init="uniform"),
+        dict(optimizer="joint"),
+        dict(lr_schedule="constant"),
+    ],
+    ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()),
+)
 def test_each_network_and_optimizer_option_changes_the_result(change):
     state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(BEFORE_32, **change))
     kept, _, _, _ = run(old_rows(), [3, 4], BEFORE_32)
@@ -114,7 +153,9 @@ def test_the_value_coefficient_changes_the_result(optimizer, max_grad_norm):
     static = dataclasses.replace(TINY, optimizer=optimizer)
     base = dict(BASE, max_grad_norm=max_grad_norm)
     state, _, _, _ = run([base, dict(base, vf_coef=0.3)], [3, 3], static)
-    assert not all(np.array_equal(a, b) for a, b in zip(leaves(state.params, 0), leaves(state.params, 1)))
+    assert not all(
+        np.array_equal(a, b) for a, b in zip(leaves(state.params, 0), leaves(state.params, 1))
+    )
 
 
 def test_the_joint_optimizer_is_one_clipped_adam_over_both_networks():
@@ -127,15 +168,19 @@ def test_the_joint_optimizer_is_one_clipped_adam_over_both_networks():
     both = {"actor": actor, "critic": critic}
     state, a_opt, c_opt = one.init(both), one.init(actor), one.init(critic)
     for step in range(3):  # the Adam moments and count carry over the steps
-        grads = jax.tree.map(lambda x: (step + 1.0) * jnp.sin(x + step), both)
+        grads = jax.tree.map(lambda x: (step + 1.0) * jnp.sin(x + step), both)  # noqa: B023
         upd, state = one.update(grads, state)
-        a_upd, c_upd, a_opt, c_opt = _joint_updates(grads["actor"], grads["critic"], a_opt, c_opt, jnp.float32(0.5))
+        a_upd, c_upd, a_opt, c_opt = _joint_updates(
+            grads["actor"], grads["critic"], a_opt, c_opt, jnp.float32(0.5)
+        )
         for ours, ref in ((a_upd, upd["actor"]), (c_upd, upd["critic"])):
             for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(ref)):
                 np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-7)
     # clipping by the norm over both networks, not each network's own: the separate ones differ
     sep, _ = one.update(grads["actor"], one.init(actor))
-    joint, _, _, _ = _joint_updates(grads["actor"], grads["critic"], one.init(actor), one.init(critic), jnp.float32(0.5))
+    joint, _, _, _ = _joint_updates(
+        grads["actor"], grads["critic"], one.init(actor), one.init(critic), jnp.float32(0.5)
+    )
     assert not np.allclose(np.asarray(sep["w"]), np.asarray(joint["w"]))
 
 
@@ -143,8 +188,12 @@ def test_defaults_are_the_libraries_batch_standardisation_and_per_iteration_anne
     assert (TINY.adv_norm, TINY.lr_schedule) == ("batch", "iteration")
     # and the paper's library's network and optimizer but for the activation, which the evidence chose
     # (issue 32: benchmarks/README.md, "Breakout against gymnax-blines")
-    assert (TINY.activation, TINY.kernel_init, TINY.bias_init, TINY.optimizer) == ("relu", "orthogonal", "zeros",
-                                                                                  "separate")
+    assert (TINY.activation, TINY.kernel_init, TINY.bias_init, TINY.optimizer) == (
+        "relu",
+        "orthogonal",
+        "zeros",
+        "separate",
+    )
     with pytest.raises(ValueError, match="allowed: batch, minibatch, off"):
         dataclasses.replace(TINY, adv_norm="episode")
 
@@ -164,7 +213,11 @@ def test_budget_rounding():
     assert TINY.iterations == 6 and TINY.evals == 3 and TINY.iters_per_eval == 2
     assert TINY.used_timesteps == 6 * 32
     odd = StaticConfig(64, 64, 1, 3, 10_000_000, 20, 128, 1280, 2, 8)
-    assert odd.iterations == 2441 and odd.iters_per_eval == 122 and odd.used_timesteps == 20 * 122 * 4096
+    assert (
+        odd.iterations == 2441
+        and odd.iters_per_eval == 122
+        and odd.used_timesteps == 20 * 122 * 4096
+    )
     assert odd.minibatch_size == 4096 // 3
     tiny = StaticConfig(64, 64, 1, 64, 100, 20, 4, 8, 1, 8)
     assert tiny.iterations == 1 and tiny.evals == 1
@@ -173,10 +226,14 @@ def test_budget_rounding():
 def test_all_methods_bit_identical_at_baseline_values_in_one_program():
     # baseline, outer-LR at sigma=1, Nesterov at (1, 0), biased init at alpha=0 (any bias momentum);
     # the adaptive rates at 0 with other decays; the outer optimizer's reset every step
-    rows = [dict(BASE), dict(BASE, outer_lr=1.0), dict(BASE, outer_lr=1.0, outer_momentum=0.0),
-            dict(BASE, bias_lr=0.0, bias_momentum=0.7),
-            dict(BASE, adam_lr=0.0, adam_b1=0.3, adam_b2=0.5, rmsprop_lr=0.0, rmsprop_decay=0.2),
-            dict(BASE, outer_reset_every=1)]
+    rows = [
+        dict(BASE),
+        dict(BASE, outer_lr=1.0),
+        dict(BASE, outer_lr=1.0, outer_momentum=0.0),
+        dict(BASE, bias_lr=0.0, bias_momentum=0.7),
+        dict(BASE, adam_lr=0.0, adam_b1=0.3, adam_b2=0.5, rmsprop_lr=0.0, rmsprop_decay=0.2),
+        dict(BASE, outer_reset_every=1),
+    ]
     state, evs, _, finals = run(rows, [3] * len(rows))
     ref = leaves(state.params, 0)
     for i in range(1, len(rows)):
@@ -192,12 +249,19 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
 # finals, as that commit gives them on this machine (tests/agents/old_trainer.py), under the test
 # suite's flags as one module (ONE_MODULE) and at XLA's default level (agents.run's level 'default',
 # how the platform trains unless a program is short), where the bits hold whatever the module split.
-@pytest.mark.parametrize("case", ["outer-one-module", "outer-default"], ids=["level-0-one-module", "default-level"])
+@pytest.mark.parametrize(
+    "case", ["outer-one-module", "outer-default"], ids=["level-0-one-module", "default-level"]
+)
 def test_the_paper_methods_are_the_trainer_before_the_adaptive_optimizers_bit_for_bit(case):
     ref = old_reference(case)
     c = old_trainer.CASES[case]
-    state, evs, _, finals = run(case_rows(c.rows, BASE), list(c.seeds), BEFORE_32, options=c.options)
-    assert tuple(params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4)) == ref.digests
+    state, evs, _, finals = run(
+        case_rows(c.rows, BASE), list(c.seeds), BEFORE_32, options=c.options
+    )
+    assert (
+        tuple(params_digest(jax.tree.map(lambda x: x[i], state.params)) for i in range(4))  # noqa: B023
+        == ref.digests
+    )
     assert tuple(tuple(np.asarray(e.mean_return).tolist()) for e in evs) == ref.evals
     assert tuple(np.asarray(finals).tolist()) == ref.finals
 
@@ -212,8 +276,14 @@ def old_reference(case: str) -> old_trainer.Reference:
 
 
 @pytest.mark.parametrize(
-    "outer", [dict(outer_lr=1.5), dict(outer_lr=0.7, outer_momentum=0.5), dict(bias_lr=0.5, bias_momentum=0.5),
-              dict(outer_lr=0.0, adam_lr=1e-3), dict(outer_lr=0.0, rmsprop_lr=1e-3)]
+    "outer",
+    [
+        dict(outer_lr=1.5),
+        dict(outer_lr=0.7, outer_momentum=0.5),
+        dict(bias_lr=0.5, bias_momentum=0.5),
+        dict(outer_lr=0.0, adam_lr=1e-3),
+        dict(outer_lr=0.0, rmsprop_lr=1e-3),
+    ],
 )
 def test_non_baseline_values_change_the_result(outer):
     state, _, _, _ = run([dict(BASE), dict(BASE, **outer)], [5, 5])
@@ -222,11 +292,17 @@ def test_non_baseline_values_change_the_result(outer):
 
 
 def test_the_outer_reset_changes_the_methods_with_buffers():
-    nesterov, adam = dict(BASE, outer_lr=0.7, outer_momentum=0.5), dict(BASE, outer_lr=0.0, adam_lr=1e-3)
+    nesterov, adam = (
+        dict(BASE, outer_lr=0.7, outer_momentum=0.5),
+        dict(BASE, outer_lr=0.0, adam_lr=1e-3),
+    )
     rows = [nesterov, dict(nesterov, outer_reset_every=2), adam, dict(adam, outer_reset_every=2)]
     state, _, _, _ = run(rows, [5] * 4)
     for kept, reset in ((0, 1), (2, 3)):
-        assert not all(np.array_equal(x, y) for x, y in zip(leaves(state.params, kept), leaves(state.params, reset)))
+        assert not all(
+            np.array_equal(x, y)
+            for x, y in zip(leaves(state.params, kept), leaves(state.params, reset))
+        )
     # TINY trains 6 iterations: reset after the 2nd, 4th and 6th, so the buffers are fresh again
     assert np.asarray(state.outer.adam[0].count).tolist() == [6, 0, 6, 0]
     assert int(np.asarray(state.outer.steps)[1]) == 6
@@ -253,7 +329,9 @@ def test_agent_that_never_had_a_finite_evaluation_has_no_score():
         state, ev = advance(state)
     finals = np.asarray(final(state))
     assert not bool(state.diverged[0]) and bool(state.diverged[1])
-    assert int(state.diverged_step[0]) == -1 and int(state.diverged_step[1]) == TINY.batch_size  # after iteration 1
+    assert (
+        int(state.diverged_step[0]) == -1 and int(state.diverged_step[1]) == TINY.batch_size
+    )  # after iteration 1
     assert np.isfinite(finals[0]) and np.isnan(finals[1])
     assert np.isfinite(np.asarray(ev.mean_return)[0]) and np.isnan(np.asarray(ev.mean_return)[1])
 
@@ -272,12 +350,16 @@ def test_late_divergence_keeps_the_best_earlier_parameters_and_their_score():
     state, ev = advance(state)
     finals = np.asarray(final(state))
     assert bool(state.diverged[1]) and not bool(state.diverged[0])
-    iteration_done = (TINY.evals - 1) * TINY.iters_per_eval + 1  # the first iteration of the last segment
+    iteration_done = (
+        TINY.evals - 1
+    ) * TINY.iters_per_eval + 1  # the first iteration of the last segment
     assert int(state.diverged_step[1]) == iteration_done * TINY.batch_size
     assert np.isnan(np.asarray(ev.mean_return)[1])
     assert float(state.best_return[1]) == pytest.approx(max(r[1] for r in returns))
     kept = jax.tree.map(lambda x: np.asarray(x[1]), state.best_actor)
-    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(best_before)))
+    assert all(
+        np.array_equal(a, b) for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(best_before))
+    )
     assert np.all(np.isfinite(finals))  # the final score is that of the best earlier parameters
 
 
@@ -289,11 +371,25 @@ def test_train_batch_results_and_checkpoint_resume(tmp_path):
     assert list(full.agents[0].eval_steps) == [64, 128, 192]
     path = str(tmp_path / "ckpt.npz")
     seen = []
-    train_batch("cartpole", TINY, rows, [7, 8], checkpoint_path=path, on_segment=lambda p: seen.append(p.segment))
+    train_batch(
+        "cartpole",
+        TINY,
+        rows,
+        [7, 8],
+        checkpoint_path=path,
+        on_segment=lambda p: seen.append(p.segment),
+    )
     assert seen == [1, 2, 3]
     # a second call finds the finished checkpoint and only runs the final evaluation
     seen.clear()
-    resumed = train_batch("cartpole", TINY, rows, [7, 8], checkpoint_path=path, on_segment=lambda p: seen.append(p.segment))
+    resumed = train_batch(
+        "cartpole",
+        TINY,
+        rows,
+        [7, 8],
+        checkpoint_path=path,
+        on_segment=lambda p: seen.append(p.segment),
+    )
     assert seen == []
     assert [a.final_return for a in resumed.agents] == [a.final_return for a in full.agents]
     assert [a.eval_returns for a in resumed.agents] == [a.eval_returns for a in full.agents]
@@ -316,8 +412,12 @@ def test_the_adaptive_outer_optimizers_learn_cartpole_at_the_quick_preset():
     from sweeper.config import resolve
     from sweeper.execution import runner
 
-    configs = [resolve("cartpole", m, "quick") for m in ("outer-adam", "outer-rmsprop") for _ in range(2)]
-    assert [c.values["outer_lr"] for c in configs] == [0.0] * 4  # no SGD step: the normalised step alone
+    configs = [
+        resolve("cartpole", m, "quick") for m in ("outer-adam", "outer-rmsprop") for _ in range(2)
+    ]
+    assert [c.values["outer_lr"] for c in configs] == [
+        0.0
+    ] * 4  # no SGD step: the normalised step alone
     result = runner.train(configs, [0, 1, 0, 1])
     finals = np.array([a.final_return for a in result.agents], dtype=float).reshape(2, 2)
     assert np.all(finals.mean(axis=1) >= 400.0), finals

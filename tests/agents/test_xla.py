@@ -22,7 +22,10 @@ def test_auto_is_one_device_per_core_unless_placed_on_a_core():
 
 
 def test_an_explicit_xla_flag_wins():
-    env = {"XLA_FLAGS": "--foo --xla_force_host_platform_device_count=5", "SWEEPER_XLA_CPU_DEVICES": "2"}
+    env = {
+        "XLA_FLAGS": "--foo --xla_force_host_platform_device_count=5",
+        "SWEEPER_XLA_CPU_DEVICES": "2",
+    }
     assert cpu_devices(env, cores=8) == 5
 
 
@@ -33,11 +36,19 @@ def test_bad_values_name_what_is_allowed(bad):
 
 
 def _probe(env_updates: dict[str, str]) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("SWEEPER_XLA_CPU_DEVICES", "SWEEPER_XLA_CPU_CORE")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("SWEEPER_XLA_CPU_DEVICES", "SWEEPER_XLA_CPU_CORE")
+    }
     env.update(env_updates, PYTHONPATH=str(REPO))
-    code = ("import json, os, agents.run, jax; "
-            "print(json.dumps({'devices': jax.local_device_count(), 'cores': len(os.sched_getaffinity(0))}))")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    code = (
+        "import json, os, agents.run, jax; "
+        "print(json.dumps({'devices': jax.local_device_count(), 'cores': len(os.sched_getaffinity(0))}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 

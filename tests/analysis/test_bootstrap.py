@@ -13,12 +13,18 @@ REPS = 300
 
 def _rliable(scores, statistic, reps, seed, *keys):
     """rliable's estimate of a batched statistic, called one replication at a time."""
+
     def one(*arrays):
         return np.asarray(statistic(*(a[None] for a in arrays)))[0]
 
     with bootstrap.seeded(seed, *keys):
-        points, intervals = rly.get_interval_estimates({"x": scores}, one, reps=reps, method="percentile",
-                                                       confidence_interval_size=bootstrap.CONFIDENCE)
+        points, intervals = rly.get_interval_estimates(
+            {"x": scores},
+            one,
+            reps=reps,
+            method="percentile",
+            confidence_interval_size=bootstrap.CONFIDENCE,
+        )
     ci = np.asarray(intervals["x"], dtype=float)
     return np.atleast_1d(points["x"]), ci[0], ci[1]
 
@@ -77,9 +83,15 @@ def test_the_keys_and_the_seed_choose_the_draws_and_the_global_rng_is_restored()
     np.random.seed(11)
     a = bootstrap.interval_estimate(scores, _column_means, REPS, 0, "a")
     assert np.random.random() == expected_next
-    assert np.array_equal(a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 0, "a").lower)
-    assert not np.array_equal(a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 0, "b").lower)
-    assert not np.array_equal(a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 1, "a").lower)
+    assert np.array_equal(
+        a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 0, "a").lower
+    )
+    assert not np.array_equal(
+        a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 0, "b").lower
+    )
+    assert not np.array_equal(
+        a.lower, bootstrap.interval_estimate(scores, _column_means, REPS, 1, "a").lower
+    )
 
 
 def test_batched_aggregates_equal_rliable_metrics_on_matrices_with_ties():
@@ -88,8 +100,12 @@ def test_batched_aggregates_equal_rliable_metrics_on_matrices_with_ties():
         block = rng.integers(0, 5, size=(4,) + shape) / 4.0  # 4 matrices at once
         got = stats._all_aggregates(block)
         for b, scores in enumerate(block):
-            expected = [metrics.aggregate_median(scores), metrics.aggregate_iqm(scores),
-                        metrics.aggregate_mean(scores), metrics.aggregate_optimality_gap(scores, gamma=1.0)]
+            expected = [
+                metrics.aggregate_median(scores),
+                metrics.aggregate_iqm(scores),
+                metrics.aggregate_mean(scores),
+                metrics.aggregate_optimality_gap(scores, gamma=1.0),
+            ]
             np.testing.assert_allclose(got[b], expected, rtol=0, atol=1e-12)
 
 
@@ -101,7 +117,9 @@ def test_batched_improvement_equals_rliable_and_profile_equals_pairwise_comparis
         y = rng.integers(0, 5, size=(3, ny, tasks)) / 4.0
         got = stats._improvement(x, y)[:, 0]
         for b in range(3):
-            assert got[b] == pytest.approx(metrics.probability_of_improvement(x[b], y[b]), abs=1e-12)
+            assert got[b] == pytest.approx(
+                metrics.probability_of_improvement(x[b], y[b]), abs=1e-12
+            )
         x[0, 0, 0] = np.nan
         expected = (x.reshape(3, -1, 1) > taus).mean(axis=1)
         np.testing.assert_array_equal(stats._exceeding(x, taus), expected)

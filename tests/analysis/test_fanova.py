@@ -24,15 +24,20 @@ def _study(distributions, n, value, seed=0):
                 params[name] = float(np.exp(rng.uniform(np.log(d.low), np.log(d.high))))
             else:
                 params[name] = float(rng.uniform(d.low, d.high))
-        study.add_trial(optuna.trial.create_trial(params=params, distributions=distributions,
-                                                  value=value(params, rng)))
+        study.add_trial(
+            optuna.trial.create_trial(
+                params=params, distributions=distributions, value=value(params, rng)
+            )
+        )
     return study
 
 
 def _both(study, seed):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    return (get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed)),
-            get_param_importances(study, evaluator=FanovaEvaluator(seed=seed)))
+    return (
+        get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed)),
+        get_param_importances(study, evaluator=FanovaEvaluator(seed=seed)),
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 7])
@@ -51,8 +56,12 @@ def test_the_platform_search_space_gives_optunas_importances(seed):
 
 
 def test_a_categorical_parameter_and_a_single_value_one_are_optunas_too():
-    dists = {"x": FloatDistribution(0.0, 1.0), "n": IntDistribution(1, 8, step=1),
-             "c": CategoricalDistribution(["a", "b", "c"]), "fixed": FloatDistribution(0.5, 0.5)}
+    dists = {
+        "x": FloatDistribution(0.0, 1.0),
+        "n": IntDistribution(1, 8, step=1),
+        "c": CategoricalDistribution(["a", "b", "c"]),
+        "fixed": FloatDistribution(0.5, 0.5),
+    }
 
     def value(params, rng):
         return params["x"] + (params["c"] == "b") + 0.1 * rng.normal()
@@ -78,7 +87,9 @@ def test_the_leaf_boxes_do_the_work_not_optunas_walk():
     numbers would stay right and the speed would silently go; this says so instead."""
     dists = {"x": FloatDistribution(0.0, 1.0), "y": FloatDistribution(1e-3, 1.0, log=True)}
     evaluator = FanovaEvaluator(seed=0)
-    get_param_importances(_study(dists, 30, lambda p, rng: p["x"] + rng.normal()), evaluator=evaluator)
+    get_param_importances(
+        _study(dists, 30, lambda p, rng: p["x"] + rng.normal()), evaluator=evaluator
+    )
     assert len(evaluator._evaluator._trees) == 64
 
 

@@ -12,11 +12,21 @@ def _runs(paper: bool = True, tuned: bool = True) -> pd.DataFrame:
     for i, method in enumerate(("baseline", "outer-lr")):
         for seed in (1_000_000, 1_000_001):  # both kinds use the same final seeds
             if tuned:
-                rows.append({**final_run("hopper", "brax", method, seed, 20.0 + i), "study_name": f"hopper/{method}",
-                             "id": len(rows) + 1})
+                rows.append(
+                    {
+                        **final_run("hopper", "brax", method, seed, 20.0 + i),
+                        "study_name": f"hopper/{method}",
+                        "id": len(rows) + 1,
+                    }
+                )
             if paper:
-                rows.append({**final_run("hopper", "brax", method, seed, 30.0 + i),
-                             "study_name": f"hopper/{method}@paper", "id": len(rows) + 1})
+                rows.append(
+                    {
+                        **final_run("hopper", "brax", method, seed, 30.0 + i),
+                        "study_name": f"hopper/{method}@paper",
+                        "id": len(rows) + 1,
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -36,13 +46,20 @@ def test_paper_rows_alone_are_shown_by_auto_and_either_kind_by_name():
     assert kind == "paper" and "tuned finals (4 agents of hopper)" in notes[0]
     finals = K.only(_runs(), "paper").query("phase == 'final'")
     assert set(finals["final_return"]) == {30.0, 31.0}
-    assert K.choose(_runs(paper=False), "paper") == ("paper", ["this storage also holds tuned finals (4 agents of "
-                                                               "hopper); they are left out of this report, which never "
-                                                               "mixes the two kinds: `sweeper report --finals tuned` "
-                                                               "shows them"])
+    assert K.choose(_runs(paper=False), "paper") == (
+        "paper",
+        [
+            "this storage also holds tuned finals (4 agents of "
+            "hopper); they are left out of this report, which never "
+            "mixes the two kinds: `sweeper report --finals tuned` "
+            "shows them"
+        ],
+    )
     assert "paper-row finals" in K.describe("paper") and "tuned finals" in K.describe("tuned")
 
 
 def test_an_unknown_kind_is_refused_naming_the_allowed():
-    with pytest.raises(ValueError, match=r"--finals 'both' is not allowed; allowed: auto \| tuned \| paper"):
+    with pytest.raises(
+        ValueError, match=r"--finals 'both' is not allowed; allowed: auto \| tuned \| paper"
+    ):
         K.choose(_runs(), "both")

@@ -66,8 +66,18 @@ def _chromium() -> str:
 
 def _chrome(tmp: Path, *args: str) -> subprocess.CompletedProcess:
     chromium = _chromium()
-    cmd = [chromium, "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage", "--no-first-run",
-           "--hide-scrollbars", "--mute-audio", f"--user-data-dir={tmp / 'chromium-profile'}", *args]
+    cmd = [
+        chromium,
+        "--headless",
+        "--disable-gpu",
+        "--no-sandbox",
+        "--disable-dev-shm-usage",
+        "--no-first-run",
+        "--hide-scrollbars",
+        "--mute-audio",
+        f"--user-data-dir={tmp / 'chromium-profile'}",
+        *args,
+    ]
     env = dict(os.environ, HOME=str(tmp))  # its profile and caches stay in the temporary folder
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
 
@@ -77,11 +87,20 @@ def _probe(tmp: Path, index: Path) -> dict:
     wrapper = tmp / "probe.html"
     src = index.relative_to(tmp).as_posix()
     wrapper.write_text(PROBE % {"src": src, "w": WINDOW[0], "h": WINDOW[1]}, encoding="utf-8")
-    done = _chrome(tmp, "--allow-file-access-from-files", "--virtual-time-budget=15000", "--dump-dom",
-                   wrapper.as_uri())
+    done = _chrome(
+        tmp,
+        "--allow-file-access-from-files",
+        "--virtual-time-budget=15000",
+        "--dump-dom",
+        wrapper.as_uri(),
+    )
     found = re.search(r"RESULT (\{.*?\})</pre>", done.stdout, re.S)
-    assert found, f"no result from chromium (exit {done.returncode}): {done.stdout[-500:]} {done.stderr[-1500:]}"
-    result = json.loads(found.group(1).replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&"))
+    assert found, (
+        f"no result from chromium (exit {done.returncode}): {done.stdout[-500:]} {done.stderr[-1500:]}"
+    )
+    result = json.loads(
+        found.group(1).replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&")
+    )
     assert "error" not in result, result
     return result
 
@@ -89,15 +108,30 @@ def _probe(tmp: Path, index: Path) -> dict:
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     _chromium()  # skip (or fail under CI) before building anything
-    spec = Spec(suites={"brax": ("hopper",), "minatar": ("breakout", "freeway")}, baseline_trials=6, final_seeds=4,
-                sigmas=(0.5, 1.0, 1.5, 2.0), nesterov_sigmas=(0.4, 0.8), nesterov_mus=(0.1, 0.5),
-                bias_alphas=(0.1, 0.7), bias_mus=(0.0, 0.6))
+    spec = Spec(
+        suites={"brax": ("hopper",), "minatar": ("breakout", "freeway")},
+        baseline_trials=6,
+        final_seeds=4,
+        sigmas=(0.5, 1.0, 1.5, 2.0),
+        nesterov_sigmas=(0.4, 0.8),
+        nesterov_mus=(0.1, 0.5),
+        bias_alphas=(0.1, 0.7),
+        bias_mus=(0.0, 0.6),
+    )
     runs, evaluations, trials = make_dataset(spec)
     runs = as_stored(runs)
     tmp = tmp_path_factory.mktemp("browser")
-    summary = write_report(runs, evaluations, trials, tmp / "report", reps=50,
-                           provenance=provenance(runs, trials, spec))
-    assert summary.figures and not [m for m in summary.missing if m.startswith("error")], summary.missing
+    summary = write_report(
+        runs,
+        evaluations,
+        trials,
+        tmp / "report",
+        reps=50,
+        provenance=provenance(runs, trials, spec),
+    )
+    assert summary.figures and not [m for m in summary.missing if m.startswith("error")], (
+        summary.missing
+    )
     return summary, tmp
 
 
@@ -105,15 +139,23 @@ def test_every_image_of_the_report_loads_and_figures_come_first(report):
     summary, tmp = report
     seen = _probe(tmp, summary.index)
     assert seen["title"] == "Outer-PPO report"
-    assert sorted(i["src"] for i in seen["images"]) == sorted(f"figures/{p.name}" for p in summary.figures)
-    broken = [i["src"] for i in seen["images"] if not (i["complete"] and i["width"] > 0 and i["shown"] > 0)]
+    assert sorted(i["src"] for i in seen["images"]) == sorted(
+        f"figures/{p.name}" for p in summary.figures
+    )
+    broken = [
+        i["src"]
+        for i in seen["images"]
+        if not (i["complete"] and i["width"] > 0 and i["shown"] > 0)
+    ]
     assert not broken, broken
     ids = [s["id"] for s in seen["sections"]]
     assert ids[:2] == ["aggregate-performance", "reproducibility-card"]
     for s in seen["sections"]:
         if s["lastFigure"] is not None and s["firstTable"] is not None:
             assert s["lastFigure"] < s["firstTable"], s
-    assert len(seen["openTables"]) == 1 and seen["openTables"][0] > 100  # the card's checklist, unfolded
+    assert (
+        len(seen["openTables"]) == 1 and seen["openTables"][0] > 100
+    )  # the card's checklist, unfolded
 
 
 def test_the_probe_notices_a_missing_image(report, tmp_path):
@@ -133,7 +175,12 @@ def test_a_screenshot_of_the_report_is_a_full_non_blank_page(report, tmp_path):
 
     summary, _ = report
     shot = tmp_path / "report.png"
-    done = _chrome(tmp_path, f"--window-size={WINDOW[0]},{WINDOW[1]}", f"--screenshot={shot}", summary.index.as_uri())
+    done = _chrome(
+        tmp_path,
+        f"--window-size={WINDOW[0]},{WINDOW[1]}",
+        f"--screenshot={shot}",
+        summary.index.as_uri(),
+    )
     assert shot.is_file() and shot.stat().st_size > 10_000, done.stderr[-1500:]
     assert shot.read_bytes().startswith(PNG)
     with Image.open(shot) as im:

@@ -57,7 +57,9 @@ def test_probability_of_improvement_tiny_paired_example():
     expected = (0.875 + 0.25) / 2
     assert stats.improvement_probability(x, y) == pytest.approx(expected)
     assert metrics.probability_of_improvement(x, y) == pytest.approx(expected)
-    df = stats.probability_of_improvement([_suite(**{"baseline": y, "outer-lr": x})], reps=REPS, seed=0)
+    df = stats.probability_of_improvement(
+        [_suite(**{"baseline": y, "outer-lr": x})], reps=REPS, seed=0
+    )
     assert list(df["method"]) == ["outer-lr"]
     assert list(df["metric"]) == ["probability_of_improvement"]
     assert df["point"].iloc[0] == pytest.approx(expected)
@@ -71,7 +73,8 @@ def test_vectorised_metrics_match_rliable_with_ties():
         other = rng.integers(0, 5, size=(shape[0] + 2, shape[1])) / 4.0
         assert stats.iqm(scores) == pytest.approx(metrics.aggregate_iqm(scores))
         assert stats.improvement_probability(scores, other) == pytest.approx(
-            metrics.probability_of_improvement(scores, other))
+            metrics.probability_of_improvement(scores, other)
+        )
         assert stats.improvement_probability(scores, scores) == pytest.approx(0.5)
 
 
@@ -117,8 +120,12 @@ def test_sample_efficiency_uses_evaluation_index_and_mean_step():
     assert curves["point"].iloc[0] == pytest.approx(0.15)
     # the NaN evaluation counts as 0 and is reported; so does an evaluation that is absent
     assert len(notes) == 1 and "1 intermediate evaluations" in notes[0]
-    arrays, steps, notes = stats.evaluation_arrays(suite, ev[~((ev["run_id"] == 7) & (ev["step"] == 360))])
+    arrays, steps, notes = stats.evaluation_arrays(
+        suite, ev[~((ev["run_id"] == 7) & (ev["step"] == 360))]
+    )
     assert arrays["baseline"].shape == (4, 2, 3)
     assert arrays["baseline"][3, 1, 2] == 0.0 and arrays["baseline"][2, 1, 2] == 0.0
-    assert arrays["baseline"][0, 0, 2] == pytest.approx(0.3)  # run 1, third evaluation: (1 + 2) / 10
+    assert arrays["baseline"][0, 0, 2] == pytest.approx(
+        0.3
+    )  # run 1, third evaluation: (1 + 2) / 10
     assert len(notes) == 1 and "2 intermediate evaluations" in notes[0]

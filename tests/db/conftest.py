@@ -40,12 +40,17 @@ def make_record() -> RecordFactory:
             "method": "baseline",
             "phase": "sweep",
             "seed": seed,
-            "hyperparameters": {"actor_lr": 3e-4, "gamma": 0.99, "num_envs": 64, "action_masks": True},
+            "hyperparameters": {
+                "actor_lr": 3e-4,
+                "gamma": 0.99,
+                "num_envs": 64,
+                "action_masks": True,
+            },
             "total_timesteps": 20_000,
             "final_return": 100.0 + seed,
             "status": "ok",
             "wall_seconds": 1.25,
-            "created_at": dt.datetime(2025, 1, 2, 3, 4, 5, 678901, tzinfo=dt.timezone.utc),
+            "created_at": dt.datetime(2025, 1, 2, 3, 4, 5, 678901, tzinfo=dt.UTC),
             "evaluations": ((1000, 10.0 + seed), (2000, 20.5 + seed)),
         }
         fields.update(overrides)

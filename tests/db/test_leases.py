@@ -37,7 +37,9 @@ def test_claims_are_exclusive_and_commit_checks_ownership(store, make_record):
     a, b = (leases.register("h", i, None, "x") for i in (1, 2))
     assert leases.claim("s/baseline", "final", [1, 2, 3], a) == [1, 2, 3]
     assert leases.claim("s/baseline", "final", [2, 3, 4], b) == [4]
-    rec = lambda seed: make_record(study_name="s/baseline", trial_number=None, phase="final", seed=seed)  # noqa: E731
+    rec = lambda seed: make_record(  # noqa: E731
+        study_name="s/baseline", trial_number=None, phase="final", seed=seed
+    )
     key = lambda *items: [("s/baseline", "final", i) for i in items]  # noqa: E731
     # b cannot store a's items; nothing is written
     assert not leases.commit(key(1, 4), b, [rec(1), rec(4)])
@@ -69,7 +71,9 @@ def test_concurrent_claims_give_every_item_to_exactly_one_worker(store):
         barrier.wait()
         mine = []
         for start in range(0, 40, 5):
-            mine += LeaseStore(store.engine).claim("s/outer-lr", "grid", list(range(start, start + 5)), owner)
+            mine += LeaseStore(store.engine).claim(
+                "s/outer-lr", "grid", list(range(start, start + 5)), owner
+            )
         got[owner] = mine
 
     threads = [threading.Thread(target=worker, args=(o,)) for o in owners]
@@ -101,14 +105,24 @@ def test_done_hosts_counts_the_finished_work_of_each_host(store, make_record):
     a, b = leases.register("node-a", 1, None, "x"), leases.register("node-b", 2, None, "x")
     assert leases.claim("s/baseline", "trial", [0, 1, 2], a) == [0, 1, 2]
     assert leases.claim("s/baseline", "final", [7, 8], b) == [7, 8]
-    rec = lambda phase, seed, trial: make_record(study_name="s/baseline", trial_number=trial, phase=phase,  # noqa: E731
-                                                 seed=seed)
-    assert leases.commit([("s/baseline", "trial", 0), ("s/baseline", "trial", 1)], a,
-                         [rec("sweep", 0, 0), rec("sweep", 1, 1)])
+    rec = lambda phase, seed, trial: make_record(  # noqa: E731
+        study_name="s/baseline",
+        trial_number=trial,
+        phase=phase,
+        seed=seed,
+    )
+    assert leases.commit(
+        [("s/baseline", "trial", 0), ("s/baseline", "trial", 1)],
+        a,
+        [rec("sweep", 0, 0), rec("sweep", 1, 1)],
+    )
     assert leases.commit([("s/baseline", "final", 7)], b, [rec("final", 7, None)])
     leases.adopt_done("s/outer-lr", "grid", {0: 3, 1: 4})
-    assert leases.done_hosts() == [("s/baseline", "final", "node-b", 1), ("s/baseline", "trial", "node-a", 2),
-                                   ("s/outer-lr", "grid", None, 2)]
+    assert leases.done_hosts() == [
+        ("s/baseline", "final", "node-b", 1),
+        ("s/baseline", "trial", "node-a", 2),
+        ("s/outer-lr", "grid", None, 2),
+    ]
 
 
 def test_study_lock_serialises_sections(store):

@@ -16,22 +16,37 @@ optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
-def test_intermediate_values_in_one_write_read_back_by_optuna(backend: str, tmp_path, request) -> None:
-    url = resolve_url(f"sqlite:///{tmp_path / 's.db'}" if backend == "sqlite"
-                      else request.getfixturevalue("postgres").create_database())
+def test_intermediate_values_in_one_write_read_back_by_optuna(
+    backend: str, tmp_path, request
+) -> None:
+    url = resolve_url(
+        f"sqlite:///{tmp_path / 's.db'}"
+        if backend == "sqlite"
+        else request.getfixturevalue("postgres").create_database()
+    )
     storage = optuna.storages.RDBStorage(url)
     study = optuna.create_study(storage=storage, study_name="t/baseline", direction="maximize")
     trial = study.ask()
     trial.report(-1.0, 0)
-    assert record_intermediate_values(storage.engine, trial._trial_id,
-                                      {0: 1.5, 10: float("nan"), 20: float("inf"), 30: float("-inf")})
-    assert record_intermediate_values(storage.engine, trial._trial_id, {30: 4.0})  # a step again: replaced
+    assert record_intermediate_values(
+        storage.engine,
+        trial._trial_id,
+        {0: 1.5, 10: float("nan"), 20: float("inf"), 30: float("-inf")},
+    )
+    assert record_intermediate_values(
+        storage.engine, trial._trial_id, {30: 4.0}
+    )  # a step again: replaced
     study.tell(trial, 2.0)
     got = optuna.load_study(study_name="t/baseline", storage=url).trials[0].intermediate_values
     assert sorted(got) == [0, 10, 20, 30]
     assert got[0] == 1.5 and math.isnan(got[10]) and got[20] == math.inf and got[30] == 4.0
-    assert not record_intermediate_values(storage.engine, trial._trial_id, {40: 1.0})  # finished: nothing
-    assert 40 not in optuna.load_study(study_name="t/baseline", storage=url).trials[0].intermediate_values
+    assert not record_intermediate_values(
+        storage.engine, trial._trial_id, {40: 1.0}
+    )  # finished: nothing
+    assert (
+        40
+        not in optuna.load_study(study_name="t/baseline", storage=url).trials[0].intermediate_values
+    )
     assert not record_intermediate_values(storage.engine, 10_000, {0: 1.0})  # no such trial
 
 
@@ -39,31 +54,49 @@ def test_intermediate_values_in_one_write_read_back_by_optuna(backend: str, tmp_
 def test_user_attrs_in_one_write_read_back_by_optuna(backend: str, tmp_path, request) -> None:
     from db.optuna_rows import set_user_attrs
 
-    url = resolve_url(f"sqlite:///{tmp_path / 's.db'}" if backend == "sqlite"
-                      else request.getfixturevalue("postgres").create_database())
+    url = resolve_url(
+        f"sqlite:///{tmp_path / 's.db'}"
+        if backend == "sqlite"
+        else request.getfixturevalue("postgres").create_database()
+    )
     storage = optuna.storages.RDBStorage(url)
     study = optuna.create_study(storage=storage, study_name="t/baseline", direction="maximize")
     trial = study.ask()
     trial.set_user_attr("owner", "old")
-    assert set_user_attrs(storage.engine, trial._trial_id, {"hyperparameters": {"gamma": 0.99, "n": [1, 2]},
-                                                            "seeds": [3, 4], "owner": "w1"})
+    assert set_user_attrs(
+        storage.engine,
+        trial._trial_id,
+        {"hyperparameters": {"gamma": 0.99, "n": [1, 2]}, "seeds": [3, 4], "owner": "w1"},
+    )
     study.tell(trial, 1.0)
     got = optuna.load_study(study_name="t/baseline", storage=url).trials[0].user_attrs
     assert got == {"hyperparameters": {"gamma": 0.99, "n": [1, 2]}, "seeds": [3, 4], "owner": "w1"}
     assert not set_user_attrs(storage.engine, trial._trial_id, {"owner": "w2"})  # finished: nothing
-    assert optuna.load_study(study_name="t/baseline", storage=url).trials[0].user_attrs["owner"] == "w1"
+    assert (
+        optuna.load_study(study_name="t/baseline", storage=url).trials[0].user_attrs["owner"]
+        == "w1"
+    )
 
 
 def _fresh(backend: str, tmp_path, request) -> tuple[str, optuna.storages.RDBStorage, optuna.Study]:
-    url = resolve_url(f"sqlite:///{tmp_path / 's.db'}" if backend == "sqlite"
-                      else request.getfixturevalue("postgres").create_database())
+    url = resolve_url(
+        f"sqlite:///{tmp_path / 's.db'}"
+        if backend == "sqlite"
+        else request.getfixturevalue("postgres").create_database()
+    )
     storage = optuna.storages.RDBStorage(url)
-    return url, storage, optuna.create_study(storage=storage, study_name="t/baseline", direction="maximize")
+    return (
+        url,
+        storage,
+        optuna.create_study(storage=storage, study_name="t/baseline", direction="maximize"),
+    )
 
 
 def _as_optuna_tells(study: optuna.Study) -> list[tuple]:
-    return [(t.number, t.state, t.values, t.intermediate_values, t.user_attrs)
-            for t in optuna.load_study(study_name=study.study_name, storage=study._storage).trials]
+    return [
+        (t.number, t.state, t.values, t.intermediate_values, t.user_attrs)
+        for t in optuna.load_study(study_name=study.study_name, storage=study._storage).trials
+    ]
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
@@ -74,13 +107,23 @@ def test_finish_trial_reads_back_as_optunas_tell(backend: str, tmp_path, request
 
     _, ours_storage, ours = _fresh(backend, tmp_path, request)
     theirs = optuna.create_study(storage=ours_storage, study_name="t/theirs", direction="maximize")
-    cases = [(1.5, {0: 1.0, 10: 1.5}, None), (math.inf, {}, None), (None, {0: 2.0}, "no finite evaluation")]
+    cases = [
+        (1.5, {0: 1.0, 10: 1.5}, None),
+        (math.inf, {}, None),
+        (None, {0: 2.0}, "no finite evaluation"),
+    ]
     sid = study_id(ours_storage.engine, "t/baseline")
     assert sid is not None and study_id(ours_storage.engine, "t/none") is None
     for value, curve, failure in cases:
         mine, ref = ours.ask(), theirs.ask()
-        assert finish_trial(ours_storage.engine, sid, mine.number, value=value, intermediate=curve,
-                            user_attrs=None if failure is None else {"failure": failure})
+        assert finish_trial(
+            ours_storage.engine,
+            sid,
+            mine.number,
+            value=value,
+            intermediate=curve,
+            user_attrs=None if failure is None else {"failure": failure},
+        )
         for step, v in curve.items():
             ref.report(v, step)
         if failure is None:
@@ -99,7 +142,9 @@ def test_finish_trial_reads_back_as_optunas_tell(backend: str, tmp_path, request
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
-def test_running_trials_created_together_read_back_as_optunas(backend: str, tmp_path, request) -> None:
+def test_running_trials_created_together_read_back_as_optunas(
+    backend: str, tmp_path, request
+) -> None:
     """Grid points' trials, a chunk in one transaction: numbered after the study's trials as
     Optuna numbers them, their fixed params and attributes read back by Optuna."""
     from db.optuna_rows import create_running_trials, state_counts, study_id
@@ -108,13 +153,17 @@ def test_running_trials_created_together_read_back_as_optunas(backend: str, tmp_
     study.ask()  # trial 0 exists
     dist = optuna.distributions.FloatDistribution(0.1, 4.0)
     dj = optuna.distributions.distribution_to_json(dist)
-    numbers = create_running_trials(storage.engine, study_id(storage.engine, "t/baseline"),
-                                    [({"outer_lr": (0.5, dj)}, {"grid_id": 0}), ({"outer_lr": (2.0, dj)}, {"grid_id": 1})])
+    numbers = create_running_trials(
+        storage.engine,
+        study_id(storage.engine, "t/baseline"),
+        [({"outer_lr": (0.5, dj)}, {"grid_id": 0}), ({"outer_lr": (2.0, dj)}, {"grid_id": 1})],
+    )
     assert numbers == [1, 2]
     trials = optuna.load_study(study_name="t/baseline", storage=storage).trials
     assert [(t.number, t.state, t.params, t.distributions, t.user_attrs) for t in trials[1:]] == [
         (1, optuna.trial.TrialState.RUNNING, {"outer_lr": 0.5}, {"outer_lr": dist}, {"grid_id": 0}),
-        (2, optuna.trial.TrialState.RUNNING, {"outer_lr": 2.0}, {"outer_lr": dist}, {"grid_id": 1})]
+        (2, optuna.trial.TrialState.RUNNING, {"outer_lr": 2.0}, {"outer_lr": dist}, {"grid_id": 1}),
+    ]
     study.tell(1, 3.0)
     storage.set_trial_user_attr(trials[2]._trial_id, "failure", "x")
     study.tell(2, state=optuna.trial.TrialState.FAIL)

@@ -27,7 +27,14 @@ RUNS_COLUMNS = {
     "created_at",
     "diverged_step",
 }
-OPTUNA_TABLES = {"studies", "trials", "trial_values", "trial_params", "version_info", "alembic_version"}
+OPTUNA_TABLES = {
+    "studies",
+    "trials",
+    "trial_values",
+    "trial_params",
+    "version_info",
+    "alembic_version",
+}
 
 
 def _engine(path: Path) -> sa.Engine:
@@ -42,10 +49,19 @@ def test_tables_have_exactly_the_public_columns(results_db: ResultsDB, db_path: 
     assert {c["name"] for c in insp.get_columns("runs")} == RUNS_COLUMNS
     assert [c["name"] for c in insp.get_columns("evaluations")] == ["run_id", "step", "mean_return"]
     nullable = {c["name"]: c["nullable"] for c in insp.get_columns("runs")}
-    assert {name for name, ok in nullable.items() if ok} == {"study_name", "trial_number", "final_return", "diverged_step"}
+    assert {name for name, ok in nullable.items() if ok} == {
+        "study_name",
+        "trial_number",
+        "final_return",
+        "diverged_step",
+    }
     assert insp.get_pk_constraint("evaluations")["constrained_columns"] == ["run_id", "step"]
     (fk,) = insp.get_foreign_keys("evaluations")
-    assert (fk["referred_table"], fk["referred_columns"], fk["options"].get("ondelete")) == ("runs", ["id"], "CASCADE")
+    assert (fk["referred_table"], fk["referred_columns"], fk["options"].get("ondelete")) == (
+        "runs",
+        ["id"],
+        "CASCADE",
+    )
     indexes = {tuple(ix["column_names"]) for ix in insp.get_indexes("runs")}
     assert {("task", "phase"), ("phase",), ("study_name", "trial_number")} <= indexes
     unique = {tuple(ix["column_names"]) for ix in insp.get_indexes("runs") if ix["unique"]}
@@ -53,12 +69,21 @@ def test_tables_have_exactly_the_public_columns(results_db: ResultsDB, db_path: 
     assert {"workers", "leases"} <= tables
 
 
-def test_unique_keys_one_row_per_trial_seed_and_per_final_seed(results_db: ResultsDB, make_record) -> None:
-    results_db.add_runs([make_record(seed=1), make_record(seed=2), make_record(seed=1, trial_number=1)])
+def test_unique_keys_one_row_per_trial_seed_and_per_final_seed(
+    results_db: ResultsDB, make_record
+) -> None:
+    results_db.add_runs(
+        [make_record(seed=1), make_record(seed=2), make_record(seed=1, trial_number=1)]
+    )
     with pytest.raises(StorageError, match="UNIQUE"):
         results_db.add_runs([make_record(seed=1)])
     final = dict(phase="final", trial_number=None)
-    results_db.add_runs([make_record(seed=5, **final), make_record(seed=5, study_name="hopper/outer-lr", method="outer-lr", **final)])
+    results_db.add_runs(
+        [
+            make_record(seed=5, **final),
+            make_record(seed=5, study_name="hopper/outer-lr", method="outer-lr", **final),
+        ]
+    )
     with pytest.raises(StorageError, match="UNIQUE"):
         results_db.add_runs([make_record(seed=5, **final)])
     adhoc = dict(phase="adhoc", trial_number=None, study_name=None)  # ad-hoc runs have no key
@@ -83,7 +108,8 @@ def _version_1(path: Path, rows: list[tuple]) -> None:
             "INSERT INTO runs (study_name, trial_number, task, suite, method, phase, seed, hyperparameters, "
             "total_timesteps, final_return, status, wall_seconds, created_at) "
             "VALUES (?, ?, 'hopper', 'brax', 'baseline', ?, ?, '{}', 10, 1.5, 'ok', 1.0, '2025-01-01 00:00:00.000000')",
-            rows)
+            rows,
+        )
 
 
 def test_version_1_is_read_as_is_and_upgraded_for_writing(db_path: Path, make_record) -> None:
@@ -119,13 +145,20 @@ def test_schema_version_recorded_once(db_path: Path) -> None:
     assert rows == [("schema_version", SCHEMA_VERSION)]
 
 
-@pytest.mark.parametrize(
-    ("column", "value"), [("phase", "bogus"), ("status", "exploded")]
-)
-def test_check_constraints_reject_other_writers(results_db: ResultsDB, db_path: Path, column: str, value: str) -> None:
+@pytest.mark.parametrize(("column", "value"), [("phase", "bogus"), ("status", "exploded")])
+def test_check_constraints_reject_other_writers(
+    results_db: ResultsDB, db_path: Path, column: str, value: str
+) -> None:
     row = {
-        "task": "hopper", "suite": "brax", "method": "baseline", "phase": "sweep", "seed": 1,
-        "hyperparameters": "{}", "total_timesteps": 1, "status": "ok", "wall_seconds": 0.0,
+        "task": "hopper",
+        "suite": "brax",
+        "method": "baseline",
+        "phase": "sweep",
+        "seed": 1,
+        "hyperparameters": "{}",
+        "total_timesteps": 1,
+        "status": "ok",
+        "wall_seconds": 0.0,
         "created_at": "2025-01-01 00:00:00.000000",
     }
     row[column] = value
@@ -141,7 +174,9 @@ def test_newer_schema_version_refused_without_touching_the_file(db_path: Path) -
     with sqlite3.connect(db_path) as conn:
         conn.execute("UPDATE schema_meta SET value = '3' WHERE key = 'schema_version'")
     before = db_path.read_bytes()
-    with pytest.raises(StorageError, match=r"schema_version 3, newer than this code supports \(2\)") as info:
+    with pytest.raises(
+        StorageError, match=r"schema_version 3, newer than this code supports \(2\)"
+    ) as info:
         ResultsDB.open(str(db_path))
     assert "\n" not in str(info.value)
     assert db_path.read_bytes() == before

@@ -22,7 +22,9 @@ def _open_fails(url: str, match: str, **kwargs: object) -> StorageError:
     return info.value
 
 
-def test_resolve_url_default_is_data_sweeps_db_under_cwd(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_resolve_url_default_is_data_sweeps_db_under_cwd(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.delenv("SWEEPER_STORAGE", raising=False)
     monkeypatch.chdir(tmp_path)
     assert resolve_url(None) == f"sqlite:///{tmp_path}/data/sweeps.db"
@@ -31,7 +33,9 @@ def test_resolve_url_default_is_data_sweeps_db_under_cwd(tmp_path: Path, monkeyp
 
 def test_resolve_url_env_var_and_paths(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("SWEEPER_STORAGE", "postgresql://u@host/db")
-    assert resolve_url(None) == "postgresql+psycopg2://u@host/db"  # SQLAlchemy 2.1 would pick psycopg 3
+    assert (
+        resolve_url(None) == "postgresql+psycopg2://u@host/db"
+    )  # SQLAlchemy 2.1 would pick psycopg 3
     assert resolve_url("postgresql+psycopg2://u@h/d") == "postgresql+psycopg2://u@h/d"
     monkeypatch.setenv("SWEEPER_STORAGE", "")
     monkeypatch.chdir(tmp_path)
@@ -108,16 +112,24 @@ def test_unreachable_postgresql_server() -> None:
     assert "secret" not in str(err)
 
 
-
-@pytest.mark.parametrize("message, lost", [
-    # PostgreSQL 15 replaying its log after an immediate stop (the chaos run, 2026-12-20)
-    ('connection to server at "127.0.0.1", port 5432 failed: FATAL:  the database system is not yet accepting '
-     'connections\nDETAIL:  Consistent recovery state has not been yet reached.', True),
-    ("Can't reconnect until invalid transaction is rolled back.  Please rollback() fully before proceeding", True),
-    ("server closed the connection unexpectedly", True),
-    ('duplicate key value violates unique constraint "leases_pkey"', False),
-    ("no such table: runs", False),
-])
+@pytest.mark.parametrize(
+    "message, lost",
+    [
+        # PostgreSQL 15 replaying its log after an immediate stop (the chaos run, 2026-12-20)
+        (
+            'connection to server at "127.0.0.1", port 5432 failed: FATAL:  the database system is not yet accepting '
+            "connections\nDETAIL:  Consistent recovery state has not been yet reached.",
+            True,
+        ),
+        (
+            "Can't reconnect until invalid transaction is rolled back.  Please rollback() fully before proceeding",
+            True,
+        ),
+        ("server closed the connection unexpectedly", True),
+        ('duplicate key value violates unique constraint "leases_pkey"', False),
+        ("no such table: runs", False),
+    ],
+)
 def test_connection_lost_tells_an_outage_from_bad_data(message: str, lost: bool) -> None:
     """What outlast waits out (a lost or refused connection) and what it lets through (an error of
     the data or the schema), from the driver's words wrapped as SQLAlchemy and Optuna wrap them."""
@@ -132,18 +144,26 @@ def test_connection_lost_tells_an_outage_from_bad_data(message: str, lost: bool)
         try:
             raise PendingRollbackError(message)
         except PendingRollbackError as e:
-            raise optuna.exceptions.StorageInternalError("An exception is raised during the commit.") from e
+            raise optuna.exceptions.StorageInternalError(
+                "An exception is raised during the commit."
+            ) from e
     except optuna.exceptions.StorageInternalError as e:
         assert connection_lost(e) is lost
 
 
-@pytest.mark.parametrize("error, full", [
-    (sqlite3.OperationalError("database or disk is full"), True),  # SQLite's SQLITE_FULL
-    (OSError(errno.ENOSPC, "No space left on device"), True),
-    (Exception('could not extend file "base/16384/2619": No space left on device'), True),  # PostgreSQL
-    (sqlite3.OperationalError("database is locked"), False),
-    (Exception("server closed the connection unexpectedly"), False),
-])
+@pytest.mark.parametrize(
+    "error, full",
+    [
+        (sqlite3.OperationalError("database or disk is full"), True),  # SQLite's SQLITE_FULL
+        (OSError(errno.ENOSPC, "No space left on device"), True),
+        (
+            Exception('could not extend file "base/16384/2619": No space left on device'),
+            True,
+        ),  # PostgreSQL
+        (sqlite3.OperationalError("database is locked"), False),
+        (Exception("server closed the connection unexpectedly"), False),
+    ],
+)
 def test_storage_full_is_told_from_other_errors(error: Exception, full: bool) -> None:
     """A full storage (not retried by claims and stores: sweeper.execution.jobs) from the driver's
     error as SQLAlchemy wraps it and as Optuna wraps that."""
@@ -158,6 +178,8 @@ def test_storage_full_is_told_from_other_errors(error: Exception, full: bool) ->
         try:
             raise wrapped
         except OperationalError as e:
-            raise optuna.exceptions.StorageInternalError("An exception is raised during the commit.") from e
+            raise optuna.exceptions.StorageInternalError(
+                "An exception is raised during the commit."
+            ) from e
     except optuna.exceptions.StorageInternalError as e:
         assert storage_full(e) is full

@@ -17,17 +17,40 @@ optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 def _fill(rdb: ResultsDB, make_record: RecordFactory) -> None:
     rdb.add_runs([make_record(trial_number=t, seed=s) for t in (0, 1) for s in (1, 2)])
-    rdb.add_runs([make_record(task="ant", study_name="ant/outer-lr", method="outer-lr", seed=9,
-                              hyperparameters={"outer_lr": 1.6, "gamma": 0.99})])
-    rdb.add_runs([make_record(phase="final", study_name=None, trial_number=None, seed=20001,
-                              final_return=float("nan"), status="diverged", evaluations=((1000, None),))])
+    rdb.add_runs(
+        [
+            make_record(
+                task="ant",
+                study_name="ant/outer-lr",
+                method="outer-lr",
+                seed=9,
+                hyperparameters={"outer_lr": 1.6, "gamma": 0.99},
+            )
+        ]
+    )
+    rdb.add_runs(
+        [
+            make_record(
+                phase="final",
+                study_name=None,
+                trial_number=None,
+                seed=20001,
+                final_return=float("nan"),
+                status="diverged",
+                evaluations=((1000, None),),
+            )
+        ]
+    )
 
 
 def _runs_and_evals(rdb: ResultsDB) -> tuple[pd.DataFrame, list[tuple]]:
     """Runs without ids, and evaluations keyed by the run's position instead of its id."""
     runs = rdb.runs_frame()
     position = {run_id: i for i, run_id in enumerate(runs["id"])}
-    evals = [(position[r], s, m) for r, s, m in rdb.evaluations_frame().itertuples(index=False, name=None)]
+    evals = [
+        (position[r], s, m)
+        for r, s, m in rdb.evaluations_frame().itertuples(index=False, name=None)
+    ]
     return runs.drop(columns="id"), evals
 
 
@@ -56,7 +79,9 @@ def test_export_then_import_gives_identical_runs_and_evaluations(
     assert _equal_evals(src_evals, dst_evals) and len(src_evals) == 11
 
 
-def test_export_keeps_ids_and_filters_tasks(results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path) -> None:
+def test_export_keeps_ids_and_filters_tasks(
+    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
+) -> None:
     _fill(results_db, make_record)
     exported = tmp_path / "ant.db"
     assert export_results(results_db, str(exported), tasks=["ant"]) == 1
@@ -69,7 +94,9 @@ def test_export_keeps_ids_and_filters_tasks(results_db: ResultsDB, make_record: 
         export_results(results_db, str(tmp_path / "x.db"), tasks="ant")  # type: ignore[arg-type]
 
 
-def test_importing_twice_adds_nothing(results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path) -> None:
+def test_importing_twice_adds_nothing(
+    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
+) -> None:
     _fill(results_db, make_record)
     exported = tmp_path / "export.db"
     export_results(results_db, str(exported), tasks=None)
@@ -88,19 +115,33 @@ def test_importing_twice_adds_nothing(results_db: ResultsDB, make_record: Record
 def test_import_distinguishes_runs_by_hyperparameters_and_created_at(
     results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
 ) -> None:
-    adhoc = dict(study_name=None, trial_number=None, phase="adhoc")  # no unique key: only the natural key decides
+    adhoc = dict(
+        study_name=None, trial_number=None, phase="adhoc"
+    )  # no unique key: only the natural key decides
     results_db.add_runs([make_record(seed=1, **adhoc)])
     exported = tmp_path / "export.db"
     export_results(results_db, str(exported))
     with ResultsDB.open(str(tmp_path / "dst.db")) as dst:
         base = make_record(seed=1, **adhoc)
-        dst.add_runs([
-            make_record(seed=1, hyperparameters={**base.hyperparameters, "gamma": 0.98}, **adhoc),
-            make_record(seed=1, created_at=base.created_at.replace(microsecond=0), **adhoc),
-        ])
+        dst.add_runs(
+            [
+                make_record(
+                    seed=1, hyperparameters={**base.hyperparameters, "gamma": 0.98}, **adhoc
+                ),
+                make_record(seed=1, created_at=base.created_at.replace(microsecond=0), **adhoc),
+            ]
+        )
         assert import_results(str(exported), dst).added == 1
         # the same hyperparameters in another key order are the same run
-        dst.add_runs([make_record(seed=2, hyperparameters=dict(reversed(list(base.hyperparameters.items()))), **adhoc)])
+        dst.add_runs(
+            [
+                make_record(
+                    seed=2,
+                    hyperparameters=dict(reversed(list(base.hyperparameters.items()))),
+                    **adhoc,
+                )
+            ]
+        )
         results_db.add_runs([make_record(seed=2, **adhoc)])
         again = tmp_path / "again.db"
         export_results(results_db, str(again))
@@ -114,17 +155,23 @@ def test_import_of_another_run_on_a_stored_trial_seed_writes_nothing(
     exported = tmp_path / "export.db"
     export_results(results_db, str(exported))
     with ResultsDB.open(str(tmp_path / "dst.db")) as dst:
-        dst.add_runs([make_record(seed=1, hyperparameters={"gamma": 0.5})])  # the same trial and seed, other content
+        dst.add_runs(
+            [make_record(seed=1, hyperparameters={"gamma": 0.5})]
+        )  # the same trial and seed, other content
         with pytest.raises(StorageError, match="nothing written"):
             import_results(str(exported), dst)
         assert dst.count_runs() == 1
 
 
-def test_import_of_a_plain_optuna_storage_reports_missing_tables(results_db: ResultsDB, tmp_path: Path) -> None:
+def test_import_of_a_plain_optuna_storage_reports_missing_tables(
+    results_db: ResultsDB, tmp_path: Path
+) -> None:
     plain = tmp_path / "optuna_only.db"
     _optuna_study(plain)
     before = plain.read_bytes()
-    assert import_results(str(plain), results_db) == ImportSummary(0, 0, missing_results_tables=True)
+    assert import_results(str(plain), results_db) == ImportSummary(
+        0, 0, missing_results_tables=True
+    )
     assert plain.read_bytes() == before
     assert results_db.count_runs() == 0
 
@@ -163,7 +210,8 @@ def test_results_and_optuna_share_one_file(make_record: RecordFactory, tmp_path:
     study = optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{path}")
     assert len(study.trials) == 2
     assert {s.study_name for s in optuna.get_all_study_summaries(f"sqlite:///{path}")} == {
-        "hopper/baseline", "ant/baseline"
+        "hopper/baseline",
+        "ant/baseline",
     }
     with sqlite3.connect(path) as conn:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
@@ -178,10 +226,16 @@ def test_export_next_to_copied_optuna_studies(
     _optuna_study(src_optuna)
     _fill(results_db, make_record)
     shared = tmp_path / "shared.db"
-    optuna.copy_study(from_study_name="hopper/baseline", from_storage=f"sqlite:///{src_optuna}",
-                      to_storage=f"sqlite:///{shared}")
+    optuna.copy_study(
+        from_study_name="hopper/baseline",
+        from_storage=f"sqlite:///{src_optuna}",
+        to_storage=f"sqlite:///{shared}",
+    )
     assert export_results(results_db, str(shared), tasks=["hopper"]) == 5
-    assert len(optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{shared}").trials) == 2
+    assert (
+        len(optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{shared}").trials)
+        == 2
+    )
     with ResultsDB.open(str(tmp_path / "elsewhere.db")) as elsewhere:
         assert import_results(str(shared), elsewhere).added == 5
         assert set(elsewhere.runs_frame()["task"]) == {"hopper"}
@@ -196,7 +250,10 @@ def test_failed_export_leaves_no_new_file(results_db: ResultsDB, tmp_path: Path)
 
 
 def test_export_failing_midway_writes_nothing(
-    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    results_db: ResultsDB,
+    make_record: RecordFactory,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import sqlalchemy.exc
 
@@ -224,11 +281,21 @@ def test_export_failing_midway_writes_nothing(
     monkeypatch.undo()
     with ResultsDB.open(str(with_studies), create=False) as rdb:
         assert rdb.count_runs() == 0 and len(rdb.evaluations_frame()) == 0
-    assert len(optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{with_studies}").trials) == 2
+    assert (
+        len(
+            optuna.load_study(
+                study_name="hopper/baseline", storage=f"sqlite:///{with_studies}"
+            ).trials
+        )
+        == 2
+    )
 
 
 def test_import_failing_midway_writes_nothing(
-    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    results_db: ResultsDB,
+    make_record: RecordFactory,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import sqlalchemy.exc
 
@@ -251,7 +318,9 @@ def test_import_failing_midway_writes_nothing(
         assert dst.count_runs() == 1 and len(dst.evaluations_frame()) == 2
 
 
-def test_import_refuses_a_newer_schema(results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path) -> None:
+def test_import_refuses_a_newer_schema(
+    results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
+) -> None:
     results_db.add_runs([make_record()])
     exported = tmp_path / "export.db"
     export_results(results_db, str(exported))
@@ -265,8 +334,12 @@ def test_import_refuses_a_newer_schema(results_db: ResultsDB, make_record: Recor
 def _rich_study(url: str, name: str, n: int) -> None:
     """A study with every kind of trial fact: params, values, user and system attributes,
     intermediate values, and a FAILed and a RUNNING trial among COMPLETE ones."""
-    study = optuna.create_study(storage=url, study_name=name, direction="maximize",
-                                sampler=optuna.samplers.RandomSampler(seed=1))
+    study = optuna.create_study(
+        storage=url,
+        study_name=name,
+        direction="maximize",
+        sampler=optuna.samplers.RandomSampler(seed=1),
+    )
     study.set_user_attr("uuid", "u-" + name)
     for i in range(n):
         trial = study.ask()
@@ -283,7 +356,9 @@ def _rich_study(url: str, name: str, n: int) -> None:
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
-def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, request, monkeypatch) -> None:
+def test_export_copies_whole_studies_row_for_row(
+    backend: str, tmp_path: Path, request, monkeypatch
+) -> None:
     """Studies exported with the runs come out trial for trial as Optuna reads them in the source,
     across more trials than one round of statements (db.optuna_rows.TRIAL_CHUNK, made small here)
     copies."""
@@ -291,8 +366,11 @@ def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, r
     from db.storage import resolve_url
 
     monkeypatch.setattr(db.optuna_rows, "TRIAL_CHUNK", 8)
-    url = resolve_url(f"sqlite:///{tmp_path / 'src.db'}" if backend == "sqlite"
-                      else request.getfixturevalue("postgres").create_database())
+    url = resolve_url(
+        f"sqlite:///{tmp_path / 'src.db'}"
+        if backend == "sqlite"
+        else request.getfixturevalue("postgres").create_database()
+    )
     n = 3 * 8 + 5
     _rich_study(url, "hopper/baseline", n)
     _rich_study(url, "ant/baseline", 3)
@@ -304,12 +382,34 @@ def test_export_copies_whole_studies_row_for_row(backend: str, tmp_path: Path, r
     assert names == ["hopper/baseline"]
     a = optuna.load_study(study_name="hopper/baseline", storage=url)
     b = optuna.load_study(study_name="hopper/baseline", storage=f"sqlite:///{out}")
-    assert b.user_attrs == a.user_attrs == {"uuid": "u-hopper/baseline"} and b.directions == a.directions
+    assert (
+        b.user_attrs == a.user_attrs == {"uuid": "u-hopper/baseline"}
+        and b.directions == a.directions
+    )
     ta, tb = a.get_trials(), b.get_trials()
     assert len(tb) == n
     for x, y in zip(ta, tb):
-        assert (y.number, y.state, y.params, y.distributions, y.values, y.user_attrs, y.system_attrs,
-                y.intermediate_values, y.datetime_start, y.datetime_complete) == \
-               (x.number, x.state, x.params, x.distributions, x.values, x.user_attrs, x.system_attrs,
-                x.intermediate_values, x.datetime_start, x.datetime_complete)
+        assert (
+            y.number,
+            y.state,
+            y.params,
+            y.distributions,
+            y.values,
+            y.user_attrs,
+            y.system_attrs,
+            y.intermediate_values,
+            y.datetime_start,
+            y.datetime_complete,
+        ) == (
+            x.number,
+            x.state,
+            x.params,
+            x.distributions,
+            x.values,
+            x.user_attrs,
+            x.system_attrs,
+            x.intermediate_values,
+            x.datetime_start,
+            x.datetime_complete,
+        )
     assert sum(t.state == optuna.trial.TrialState.FAIL for t in tb) == len(range(5, n, 11))

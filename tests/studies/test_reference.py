@@ -7,14 +7,31 @@ import pytest
 
 from studies import hparams, reference, tasks
 from studies.reference import (
-    DEGENERATE, METHODS, NORMALISATION_BOUNDS, PAPER_BASE, PAPER_OUTER, PAPER_TASKS,
-    degenerate_note, paper_hparams,
+    DEGENERATE,
+    METHODS,
+    NORMALISATION_BOUNDS,
+    PAPER_BASE,
+    PAPER_OUTER,
+    PAPER_TASKS,
+    degenerate_note,
+    paper_hparams,
 )
 
 PAPER_14 = {
-    "ant", "halfcheetah", "hopper", "humanoid", "humanoidstandup", "walker2d",
-    "game_2048", "snake", "rubiks_cube", "maze",
-    "asterix", "breakout", "freeway", "space_invaders",
+    "ant",
+    "halfcheetah",
+    "hopper",
+    "humanoid",
+    "humanoidstandup",
+    "walker2d",
+    "game_2048",
+    "snake",
+    "rubiks_cube",
+    "maze",
+    "asterix",
+    "breakout",
+    "freeway",
+    "space_invaders",
 }
 INT_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
 
@@ -28,6 +45,7 @@ def test_task_sets():
 
 
 # --- spot values read directly from the paper's tables ---------------------------------------
+
 
 def test_hopper_base_row():
     row = PAPER_BASE["hopper"]
@@ -63,9 +81,13 @@ def test_other_base_spot_values():
 def test_outer_spot_values():
     assert PAPER_OUTER["breakout"]["outer-lr"] == {"outer_lr": pytest.approx(1.1)}
     assert PAPER_OUTER["humanoid"]["outer-nesterov"] == {
-        "outer_lr": pytest.approx(0.5), "outer_momentum": pytest.approx(0.7)}
+        "outer_lr": pytest.approx(0.5),
+        "outer_momentum": pytest.approx(0.7),
+    }
     assert PAPER_OUTER["space_invaders"]["biased-init"] == {
-        "bias_lr": pytest.approx(0.1), "bias_momentum": pytest.approx(0.9)}
+        "bias_lr": pytest.approx(0.1),
+        "bias_momentum": pytest.approx(0.9),
+    }
     assert PAPER_OUTER["snake"]["outer-lr"]["outer_lr"] == pytest.approx(2.3)
     assert PAPER_OUTER["snake"]["outer-nesterov"]["outer_lr"] == pytest.approx(1.0)
     assert PAPER_OUTER["walker2d"]["biased-init"]["bias_momentum"] == 0.0
@@ -79,6 +101,7 @@ def test_bounds_spot_values():
 
 
 # --- structure -------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("task", sorted(PAPER_14))
 def test_base_row_complete_and_valid(task):
@@ -118,11 +141,15 @@ def _off_grid(task: str) -> set[str]:
     off = set()
     if not _on_grid(o["outer-lr"]["outer_lr"], 0.1, 4.0):
         off.add("outer-lr")
-    if not (_on_grid(o["outer-nesterov"]["outer_lr"], 0.1, 1.0)
-            and _on_grid(o["outer-nesterov"]["outer_momentum"], 0.1, 0.9)):
+    if not (
+        _on_grid(o["outer-nesterov"]["outer_lr"], 0.1, 1.0)
+        and _on_grid(o["outer-nesterov"]["outer_momentum"], 0.1, 0.9)
+    ):
         off.add("outer-nesterov")
-    if not (_on_grid(o["biased-init"]["bias_lr"], 0.1, 1.0)
-            and _on_grid(o["biased-init"]["bias_momentum"], 0.0, 0.9)):
+    if not (
+        _on_grid(o["biased-init"]["bias_lr"], 0.1, 1.0)
+        and _on_grid(o["biased-init"]["bias_momentum"], 0.0, 0.9)
+    ):
         off.add("biased-init")
     return off
 
@@ -157,14 +184,23 @@ def test_degenerate_notes():
 
 # --- paper_hparams ---------------------------------------------------------------------------
 
+
 def test_paper_hparams_baseline():
     hp = paper_hparams("hopper", "baseline")
     assert set(hp) == set(hparams.BASE_NAMES) | set(hparams.OUTER_NAMES)
     assert {k: hp[k] for k in hparams.BASE_NAMES} == PAPER_BASE["hopper"]
     assert {k: hp[k] for k in hparams.OUTER_NAMES} == hparams.BASELINE_OUTER
     assert {k: hp[k] for k in ("outer_lr", "outer_momentum", "bias_lr", "bias_momentum")} == {
-        "outer_lr": 1.0, "outer_momentum": 0.0, "bias_lr": 0.0, "bias_momentum": 0.0}
-    assert (hp["adam_lr"], hp["rmsprop_lr"], hp["outer_reset_every"]) == (0.0, 0.0, 0)  # no adaptive step
+        "outer_lr": 1.0,
+        "outer_momentum": 0.0,
+        "bias_lr": 0.0,
+        "bias_momentum": 0.0,
+    }
+    assert (hp["adam_lr"], hp["rmsprop_lr"], hp["outer_reset_every"]) == (
+        0.0,
+        0.0,
+        0,
+    )  # no adaptive step
 
 
 def test_paper_hparams_methods_merge():

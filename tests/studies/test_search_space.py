@@ -28,7 +28,18 @@ def test_space_matches_paper_table():
 def test_one_two_five_is_the_decimal_ladder():
     from studies.search_space import one_two_five
 
-    assert one_two_five(5, -5, 10) == (5e-05, 0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
+    assert one_two_five(5, -5, 10) == (
+        5e-05,
+        0.0001,
+        0.0002,
+        0.0005,
+        0.001,
+        0.002,
+        0.005,
+        0.01,
+        0.02,
+        0.05,
+    )
     assert one_two_five(1, 0, 4) == (1.0, 2.0, 5.0, 10.0)
     ladder = one_two_five(1, -3, 7)
     assert [round(b / a, 6) for a, b in zip(ladder, ladder[1:])] == [2.0, 2.5, 2.0, 2.0, 2.5, 2.0]

@@ -16,7 +16,11 @@ def test_shape_table_matches_the_built_environment(name):
 
     info = runner.describe_env(name)
     shape = SHAPES[name]
-    assert (tuple(info["obs_shape"]), info["action"], info["encoder"]) == (shape.obs_shape, shape.action, shape.encoder)
+    assert (tuple(info["obs_shape"]), info["action"], info["encoder"]) == (
+        shape.obs_shape,
+        shape.action,
+        shape.encoder,
+    )
     assert (info["env_id"], info["time_limit"]) == (TASKS[name].env_id, TASKS[name].time_limit)
 
 

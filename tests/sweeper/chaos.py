@@ -30,13 +30,43 @@ METHODS = ["baseline", *M.PROTOCOL_GRIDS]  # what the pipeline runs
 
 
 def pipeline_args(task: str, url: str, trials: int, freeze_at: int, seeds: int) -> list[str]:
-    return ["pipeline", "--task", task, "--preset", "smoke", "--quiet", "--trials", str(trials), "--freeze-at",
-            str(freeze_at), "--seeds", str(seeds), "--chunk", "20", "--storage", url]
+    return [
+        "pipeline",
+        "--task",
+        task,
+        "--preset",
+        "smoke",
+        "--quiet",
+        "--trials",
+        str(trials),
+        "--freeze-at",
+        str(freeze_at),
+        "--seeds",
+        str(seeds),
+        "--chunk",
+        "20",
+        "--storage",
+        url,
+    ]
 
 
-def chaos(server, url: str, tasks: list[str], commands: int, duration: float, kill_every: float, restart_at: float,
-          down: float, trials: int = 6, freeze_at: int = 4, seeds: int = 8, train_seconds: float = 0.3,
-          seed: int = 0, log=print, finish_seconds: float = 300.0) -> dict:
+def chaos(
+    server,
+    url: str,
+    tasks: list[str],
+    commands: int,
+    duration: float,
+    kill_every: float,
+    restart_at: float,
+    down: float,
+    trials: int = 6,
+    freeze_at: int = 4,
+    seeds: int = 8,
+    train_seconds: float = 0.3,
+    seed: int = 0,
+    log=print,
+    finish_seconds: float = 300.0,
+) -> dict:
     """Run the scenario (module docstring) on ``server`` (a ``tests.postgres.PostgresServer``) and
     database ``url``; returns counts of what happened. Raises AssertionError if not exact."""
     rng = random.Random(seed)
@@ -75,16 +105,22 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         time.sleep(0.5)
     hung = [(t, p) for t, p in procs if p.poll() is None]
     for task, p in hung:
-        log(f"a {task} pipeline (pid {p.pid}) still runs after {finish_seconds:g} s:\n{_stacks(p.pid)}")
+        log(
+            f"a {task} pipeline (pid {p.pid}) still runs after {finish_seconds:g} s:\n{_stacks(p.pid)}"
+        )
         p.kill()
     for task, p in procs:
         finished.append((task, p.wait(), p.communicate()[0]))
     if hung:
-        tails = "; ".join(out.strip().splitlines()[-1] for t, c, out in finished[-len(procs):] if out.strip())
+        tails = "; ".join(
+            out.strip().splitlines()[-1] for t, c, out in finished[-len(procs) :] if out.strip()
+        )
         raise AssertionError(f"{len(hung)} commands hung after the faults ({tails[:2000]})")
     crashed = [(t, c, o) for t, c, o in finished if c not in (0, -signal.SIGKILL)]
-    crashes = [f"a {task} pipeline exited {code}: " + " | ".join(out.strip().splitlines()[-8:])
-               for task, code, out in crashed]
+    crashes = [
+        f"a {task} pipeline exited {code}: " + " | ".join(out.strip().splitlines()[-8:])
+        for task, code, out in crashed
+    ]
     for line in crashes:
         log(line)
     for task in tasks:
@@ -96,10 +132,17 @@ def chaos(server, url: str, tasks: list[str], commands: int, duration: float, ki
         for method in M.PROTOCOL_GRIDS:
             check_grid(url, method, task)
         check_finals(url, METHODS, seeds, task)
-    log(f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.PROTOCOL_GRIDS)}), finals "
-        f"({seeds} seeds x {len(METHODS)} methods)")
-    return {"kills": kills, "restarted": restarted, "finished": len(finished), "crashed": len(crashed),
-            "crashes": crashes}
+    log(
+        f"exact: {len(tasks)} tasks' baselines ({trials} trials), grids ({', '.join(M.PROTOCOL_GRIDS)}), finals "
+        f"({seeds} seeds x {len(METHODS)} methods)"
+    )
+    return {
+        "kills": kills,
+        "restarted": restarted,
+        "finished": len(finished),
+        "crashed": len(crashed),
+        "crashes": crashes,
+    }
 
 
 def _stacks(pid: int) -> str:
@@ -109,11 +152,15 @@ def _stacks(pid: int) -> str:
 
     if shutil.which("py-spy") is None:
         return "(install py-spy to see where it waits)"
-    return subprocess.run(["py-spy", "dump", "--pid", str(pid)], capture_output=True, text=True).stdout
+    return subprocess.run(
+        ["py-spy", "dump", "--pid", str(pid)], capture_output=True, text=True
+    ).stdout
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--tasks", nargs="+", default=["cartpole", "breakout", "hopper"])
     p.add_argument("--commands", type=int, default=6)
     p.add_argument("--duration", type=float, default=180.0)
@@ -128,8 +175,17 @@ def main(argv=None) -> None:
     try:
         url = server.create_database()
         t0 = time.monotonic()
-        out = chaos(server, url, args.tasks, args.commands, args.duration, args.kill_every, args.restart_at,
-                    args.down, seed=args.seed)
+        out = chaos(
+            server,
+            url,
+            args.tasks,
+            args.commands,
+            args.duration,
+            args.kill_every,
+            args.restart_at,
+            args.down,
+            seed=args.seed,
+        )
         print(f"done in {time.monotonic() - t0:.0f} s: {out}")
     except AssertionError as e:
         print(f"NOT EXACT: {e}", file=sys.stderr)

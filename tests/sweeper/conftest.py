@@ -4,7 +4,14 @@ from typer.testing import CliRunner
 from sweeper.commands.app import app
 
 # Tiny shapes and network: these tests are about plumbing, not learning.
-TINY_SETS = ["num_envs=4", "rollout_length=8", "num_epochs=1", "num_minibatches=2", "num_layers=1", "hidden_size=8"]
+TINY_SETS = [
+    "num_envs=4",
+    "rollout_length=8",
+    "num_epochs=1",
+    "num_minibatches=2",
+    "num_layers=1",
+    "hidden_size=8",
+]
 
 
 def invoke(*args):

@@ -42,7 +42,9 @@ def _score(values: dict, seed: int) -> float:
     return int.from_bytes(digest[:4], "little") / 2**32 * 100.0
 
 
-def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None, program_steps=None) -> BatchResult:
+def fake_train(
+    configs, seeds, on_segment=None, checkpoint_path=None, level=None, program_steps=None
+) -> BatchResult:
     from sweeper.execution import runner
 
     static = runner.static_of(configs[0])
@@ -59,15 +61,26 @@ def fake_train(configs, seeds, on_segment=None, checkpoint_path=None, level=None
         returns = [None if unscored else final * (i + 1) / len(steps) for i in range(len(steps))]
         if diverged and not unscored:
             returns = [final] + [None] * (len(steps) - 1)
-        agents.append(AgentResult(
-            seed=int(seed), final_return=final, status="diverged" if diverged else "ok", eval_steps=tuple(steps),
-            eval_returns=tuple(returns), diverged_step=(steps[0] + 1 if not unscored else steps[0]) if diverged else None))
+        agents.append(
+            AgentResult(
+                seed=int(seed),
+                final_return=final,
+                status="diverged" if diverged else "ok",
+                eval_steps=tuple(steps),
+                eval_returns=tuple(returns),
+                diverged_step=(steps[0] + 1 if not unscored else steps[0]) if diverged else None,
+            )
+        )
     _log("train-start")
     for i, step in enumerate(steps):  # each evaluation reports the agents' returns of their curves
         time.sleep(delay / static.evals)
         _log_segment(seeds, i + 1, static.evals)
         if on_segment is not None:
-            on_segment(runner.SegmentProgress(i + 1, static.evals, step, tuple(a.eval_returns[i] for a in agents)))
+            on_segment(
+                runner.SegmentProgress(
+                    i + 1, static.evals, step, tuple(a.eval_returns[i] for a in agents)
+                )
+            )
     used = static.used_timesteps
     _log("train-end")
     return BatchResult(tuple(agents), used, 1e6, 0.0, delay)
@@ -87,7 +100,12 @@ def fake_capacity(cfg, agents_per_unit: int) -> Capacity:
     ``FAKE_CAPACITY_SECONDS`` makes it take as long as a real measurement (which compiles)."""
     time.sleep(float(os.environ.get("FAKE_CAPACITY_SECONDS", "0") or 0))
     units = int(os.environ.get("FAKE_CAPACITY", "40") or 40)
-    return Capacity(units, agents_per_unit, 1 << 20, DeviceBudget("cpu", 1, units * agents_per_unit << 20, "fake"))
+    return Capacity(
+        units,
+        agents_per_unit,
+        1 << 20,
+        DeviceBudget("cpu", 1, units * agents_per_unit << 20, "fake"),
+    )
 
 
 def _log(event: str) -> None:
@@ -126,8 +144,10 @@ def _time_asks(path: str) -> None:
 
     def log(study: str, number: int, cpu: float, wall: float, what: str) -> None:
         with open(path, "a") as f:
-            f.write(f"{os.getpid()} {study} {number} {time.process_time() - cpu:.6f} "
-                    f"{time.perf_counter() - wall:.6f} {what}\n")
+            f.write(
+                f"{os.getpid()} {study} {number} {time.process_time() - cpu:.6f} "
+                f"{time.perf_counter() - wall:.6f} {what}\n"
+            )
 
     ask, suggest = optuna.study.Study.ask, baseline.suggest_baseline
 

@@ -31,20 +31,28 @@ def main(path: str) -> dict:
         processed = data_process_pipeline(raw_data=copy.deepcopy(raw), metrics_to_normalize=METRICS)
         if "extra" not in processed:  # marl-eval printed why and handed back the raw data
             raise SystemExit(f"marl-eval could not process {path}")
-        scores, curves = create_matrices_for_rliable(data_dictionary=processed, environment_name=env,
-                                                     metrics_to_normalize=METRICS)
+        scores, curves = create_matrices_for_rliable(
+            data_dictionary=processed, environment_name=env, metrics_to_normalize=METRICS
+        )
         methods = {}
         for method, matrix in scores["mean_norm_episode_return"].items():
             curve = curves["mean_norm_episode_return"][method]
             rawm = scores["mean_episode_return"][method]
             methods[method] = {
                 "shape": list(matrix.shape),
-                "iqm": float(metrics.aggregate_iqm(matrix)), "mean": float(metrics.aggregate_mean(matrix)),
-                "raw_iqm": float(metrics.aggregate_iqm(rawm)), "raw_mean": float(metrics.aggregate_mean(rawm)),
-                "curve_iqm": [float(metrics.aggregate_iqm(curve[..., k])) for k in range(curve.shape[-1])],
+                "iqm": float(metrics.aggregate_iqm(matrix)),
+                "mean": float(metrics.aggregate_mean(matrix)),
+                "raw_iqm": float(metrics.aggregate_iqm(rawm)),
+                "raw_mean": float(metrics.aggregate_mean(rawm)),
+                "curve_iqm": [
+                    float(metrics.aggregate_iqm(curve[..., k])) for k in range(curve.shape[-1])
+                ],
             }
-        out[env] = {"evaluation_interval": float(curves["extra"]["evaluation_interval"]),
-                    "matrices": sorted(k for k in scores), "methods": methods}
+        out[env] = {
+            "evaluation_interval": float(curves["extra"]["evaluation_interval"]),
+            "matrices": sorted(k for k in scores),
+            "methods": methods,
+        }
     return out
 
 

@@ -24,18 +24,38 @@ FIELDS = {"study", "kind", "done", "total", "value", "elapsed_s", "eta_s"}
 def _sweep(tmp_path: Path, *args: str, env: dict | None = None) -> tuple[subprocess.Popen, Path]:
     """A sweep command with the instant trainer, its stderr to a file (as under Slurm or nohup)."""
     log = tmp_path / "job.err"
-    cmd = [sys.executable, "-m", "tests.sweeper.fake_trainer", *with_sets(*args),
-           "--storage", f"sqlite:///{tmp_path / 'logs.db'}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tests.sweeper.fake_trainer",
+        *with_sets(*args),
+        "--storage",
+        f"sqlite:///{tmp_path / 'logs.db'}",
+    ]
     with open(log, "w") as err:
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err,
-                                env={**os.environ, "SWEEPER_STORAGE": "", **(env or {})})
+        proc = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env={**os.environ, "SWEEPER_STORAGE": "", **(env or {})},
+        )
     return proc, log
 
 
 def test_a_redirected_baseline_logs_every_trial_while_it_runs(tmp_path):
     # each batch takes 1.5 s, so a line written per trial shows before the command ends
-    proc, log = _sweep(tmp_path, "baseline", "--task", "cartpole", "--trials", "4", "--preset", "smoke",
-                       env={"FAKE_TRAIN_SECONDS": "1.5"})
+    proc, log = _sweep(
+        tmp_path,
+        "baseline",
+        "--task",
+        "cartpole",
+        "--trials",
+        "4",
+        "--preset",
+        "smoke",
+        env={"FAKE_TRAIN_SECONDS": "1.5"},
+    )
     deadline = time.monotonic() + 120
     while "cartpole/baseline trials 1/4" not in log.read_text() and time.monotonic() < deadline:
         assert proc.poll() is None or "trials 1/4" in log.read_text(), log.read_text()
@@ -43,7 +63,9 @@ def test_a_redirected_baseline_logs_every_trial_while_it_runs(tmp_path):
     assert proc.poll() is None, "the first trial's line came only when the command ended"
     assert proc.wait(timeout=120) == 0, log.read_text()
     lines = [line for line in log.read_text().splitlines() if "cartpole/baseline trials" in line]
-    assert [line.split(":")[0] for line in lines] == [f"cartpole/baseline trials {k}/4" for k in range(1, 5)]
+    assert [line.split(":")[0] for line in lines] == [
+        f"cartpole/baseline trials {k}/4" for k in range(1, 5)
+    ]
     for line in lines:
         assert " value " in line and " elapsed " in line and " eta " in line, line
         assert "…" not in line  # never cut
@@ -52,24 +74,47 @@ def test_a_redirected_baseline_logs_every_trial_while_it_runs(tmp_path):
 
 
 def test_json_lines_parse_with_the_documented_fields_for_every_stage(tmp_path):
-    proc, log = _sweep(tmp_path, "pipeline", "--task", "cartpole", "--preset", "smoke", "--trials", "3",
-                       "--freeze-at", "2", "--seeds", "4", "--log-format", "json")
+    proc, log = _sweep(
+        tmp_path,
+        "pipeline",
+        "--task",
+        "cartpole",
+        "--preset",
+        "smoke",
+        "--trials",
+        "3",
+        "--freeze-at",
+        "2",
+        "--seeds",
+        "4",
+        "--log-format",
+        "json",
+    )
     assert proc.wait(timeout=300) == 0, log.read_text()
     events = [json.loads(line) for line in log.read_text().splitlines() if line.startswith("{")]
     by_kind: dict[str, list[dict]] = {}
     for e in events:
         assert FIELDS <= set(e), e
         by_kind.setdefault(e["kind"], []).append(e)
-    assert [e["done"] for e in by_kind["trial"]] == [1, 2, 3] and {e["total"] for e in by_kind["trial"]} == {3}
+    assert [e["done"] for e in by_kind["trial"]] == [1, 2, 3] and {
+        e["total"] for e in by_kind["trial"]
+    } == {3}
     grids = {}
     for e in by_kind["point"]:
         grids.setdefault(e["study"], []).append(e["done"])
     # every point of every grid, counted up to the grid's size
     assert {s: (min(d), max(d), len(d)) for s, d in grids.items()} == {
-        "cartpole/outer-lr": (1, 40, 40), "cartpole/outer-nesterov": (1, 90, 90), "cartpole/biased-init": (1, 100, 100)}
+        "cartpole/outer-lr": (1, 40, 40),
+        "cartpole/outer-nesterov": (1, 90, 90),
+        "cartpole/biased-init": (1, 100, 100),
+    }
     finals = by_kind["final"]
     assert finals[-1]["done"] == finals[-1]["total"] == 16 and {e["study"] for e in finals} == {
-        "cartpole/baseline", "cartpole/outer-lr", "cartpole/outer-nesterov", "cartpole/biased-init"}
+        "cartpole/baseline",
+        "cartpole/outer-lr",
+        "cartpole/outer-nesterov",
+        "cartpole/biased-init",
+    }
     assert all(isinstance(e["value"], float) for e in events if e["kind"] != "training")
 
 
@@ -78,16 +123,36 @@ def test_unit_log_counts_chunks_and_beats_while_a_unit_trains():
     out = io.StringIO()
     log = UnitLog("cartpole finals", "text", out=out, heartbeat_s=60, now=lambda: now[0])
     now[0] = 10.0
-    log.training({"label": "cartpole finals (baseline): 8 seeds", "step": 4096, "returns": (1.0, None, 3.0)}, 0, 16)
+    log.training(
+        {"label": "cartpole finals (baseline): 8 seeds", "step": 4096, "returns": (1.0, None, 3.0)},
+        0,
+        16,
+    )
     assert out.getvalue() == ""  # quiet for less than a minute
     now[0] = 70.0
-    log.training({"label": "cartpole finals (baseline): 8 seeds", "step": 8192, "returns": (1.0, None, 3.0)}, 0, 16)
+    log.training(
+        {"label": "cartpole finals (baseline): 8 seeds", "step": 8192, "returns": (1.0, None, 3.0)},
+        0,
+        16,
+    )
     beat = out.getvalue().splitlines()[-1]
-    assert "training" in beat and "step 8,192" in beat and "best eval 3" in beat and "eta -:--:--" in beat
+    assert (
+        "training" in beat
+        and "step 8,192" in beat
+        and "best eval 3" in beat
+        and "eta -:--:--" in beat
+    )
     now[0] = 80.0
-    log.finished({"units": [{"study": "cartpole/baseline", "kind": "final", "value": 12.5, "weight": 8},
-                            {"study": "cartpole/outer-lr", "kind": "final", "value": None, "weight": 4}],
-                  "done": 12, "total": 16})
+    log.finished(
+        {
+            "units": [
+                {"study": "cartpole/baseline", "kind": "final", "value": 12.5, "weight": 8},
+                {"study": "cartpole/outer-lr", "kind": "final", "value": None, "weight": 4},
+            ],
+            "done": 12,
+            "total": 16,
+        }
+    )
     first, second = out.getvalue().splitlines()[-2:]
     assert first == "cartpole/baseline final agents 8/16: value 12.5 elapsed 0:01:20 eta 0:01:20"
     assert second == "cartpole/outer-lr final agents 12/16: elapsed 0:01:20 eta 0:00:27"

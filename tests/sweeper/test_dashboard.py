@@ -37,8 +37,8 @@ pytestmark = pytest.mark.xdist_group("dashboard")
 
 def sweeper(*args: str) -> None:
     """Run one ``sweeper`` command in this process with the fake trainer; it must succeed."""
-    from sweeper.execution import runner
     from sweeper.commands.app import app
+    from sweeper.execution import runner
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
     with pytest.MonkeyPatch.context() as mp:
@@ -49,8 +49,20 @@ def sweeper(*args: str) -> None:
 
 
 def baseline(url: str, trials: int) -> None:
-    sweeper(*with_sets("baseline", "--task", "cartpole", "--trials", str(trials), "--preset", "smoke",
-                       "--storage", url, "--quiet"))
+    sweeper(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            str(trials),
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +72,9 @@ def sweep(tmp_path_factory) -> Path:
     path.parent.mkdir()
     url = f"sqlite:///{path}"
     baseline(url, 3)
-    sweeper("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+    sweeper(
+        "grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet"
+    )
     return path
 
 
@@ -96,7 +110,9 @@ def serve(storage: str):
 
 def call(base: str, path: str, method: str = "GET", body: dict | None = None) -> tuple[int, dict]:
     data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(base + path, data=data, method=method, headers={"Content-Type": "application/json"})
+    req = urllib.request.Request(
+        base + path, data=data, method=method, headers={"Content-Type": "application/json"}
+    )
     try:
         with urllib.request.urlopen(req, timeout=20) as r:
             raw = r.read()
@@ -113,21 +129,35 @@ def dashboard_view(base: str) -> dict[str, dict[str, int]]:
     for s in listing["study_summaries"]:
         code, detail = call(base, f"/api/studies/{s['study_id']}")
         assert code == 200 and detail["name"] == s["study_name"]
-        out[s["study_name"]] = dict(collections.Counter(t["state"].upper() for t in detail["trials"]))
+        out[s["study_name"]] = dict(
+            collections.Counter(t["state"].upper() for t in detail["trials"])
+        )
     return out
 
 
 def study_ids(base: str) -> dict[str, int]:
-    return {s["study_name"]: s["study_id"] for s in call(base, "/api/studies")[1]["study_summaries"]}
+    return {
+        s["study_name"]: s["study_id"] for s in call(base, "/api/studies")[1]["study_summaries"]
+    }
 
 
 def storage_view(url: str) -> dict[str, dict[str, int]]:
     """The same, read with Optuna directly."""
-    storage = optuna.storages.RDBStorage(url, skip_table_creation=True, skip_compatibility_check=True)
+    storage = optuna.storages.RDBStorage(
+        url, skip_table_creation=True, skip_compatibility_check=True
+    )
     try:
-        return {name: dict(collections.Counter(
-                    t.state.name for t in optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)))
-                for name in optuna.get_all_study_names(storage)}
+        return {
+            name: dict(
+                collections.Counter(
+                    t.state.name
+                    for t in optuna.load_study(study_name=name, storage=storage).get_trials(
+                        deepcopy=False
+                    )
+                )
+            )
+            for name in optuna.get_all_study_names(storage)
+        }
     finally:
         storage.remove_session()
         storage.engine.dispose()
@@ -135,14 +165,18 @@ def storage_view(url: str) -> dict[str, dict[str, int]]:
 
 def storage_errors(caplog) -> int:
     """How many requests the dashboard logged as failed in the storage (Optuna's commit error)."""
-    return sum(r.name.startswith("optuna_dashboard") and "raised during the commit" in r.getMessage()
-               for r in caplog.records)
+    return sum(
+        r.name.startswith("optuna_dashboard") and "raised during the commit" in r.getMessage()
+        for r in caplog.records
+    )
 
 
 def write_refusal(url: str) -> str:
     """Why a write through a storage opened as the dashboard opens it (``RDBStorage(url,
     skip_compatibility_check=True, skip_table_creation=True)``) fails: the database's own message."""
-    storage = optuna.storages.RDBStorage(url, skip_table_creation=True, skip_compatibility_check=True)
+    storage = optuna.storages.RDBStorage(
+        url, skip_table_creation=True, skip_compatibility_check=True
+    )
     try:
         storage.delete_study(storage.get_study_id_from_name("cartpole/baseline"))
     except optuna.exceptions.StorageInternalError as e:
@@ -156,15 +190,20 @@ def write_refusal(url: str) -> str:
 def refused_writes(base: str, study_id: int) -> list[int]:
     """The status codes of three writes through the dashboard: delete the study, save a note on it,
     create a study."""
-    return [call(base, f"/api/studies/{study_id}", "DELETE")[0],
-            call(base, f"/api/studies/{study_id}/note", "PUT", {"version": 1, "body": "hello"})[0],
-            call(base, "/api/studies", "POST", {"study_name": "new", "directions": ["maximize"]})[0]]
+    return [
+        call(base, f"/api/studies/{study_id}", "DELETE")[0],
+        call(base, f"/api/studies/{study_id}/note", "PUT", {"version": 1, "body": "hello"})[0],
+        call(base, "/api/studies", "POST", {"study_name": "new", "directions": ["maximize"]})[0],
+    ]
 
 
 def test_sqlite_read_only_uri_serves_the_live_storage_and_refuses_every_write(sweep, caplog):
     expected = storage_view(f"sqlite:///{sweep}")
     assert set(expected) == {"cartpole/baseline", "cartpole/outer-lr"}
-    assert expected["cartpole/outer-lr"] == {"COMPLETE": 40} and expected["cartpole/baseline"]["COMPLETE"] >= 3
+    assert (
+        expected["cartpole/outer-lr"] == {"COMPLETE": 40}
+        and expected["cartpole/baseline"]["COMPLETE"] >= 3
+    )
     before = sha256(sweep)
     with serve(f"sqlite:///file:{sweep}?mode=ro&uri=true") as base:
         assert dashboard_view(base) == expected
@@ -172,7 +211,9 @@ def test_sqlite_read_only_uri_serves_the_live_storage_and_refuses_every_write(sw
         assert all(c >= 500 for c in codes), codes
         assert storage_errors(caplog) == len(codes)
         assert dashboard_view(base) == expected
-    assert "attempt to write a readonly database" in write_refusal(f"sqlite:///file:{sweep}?mode=ro&uri=true")
+    assert "attempt to write a readonly database" in write_refusal(
+        f"sqlite:///file:{sweep}?mode=ro&uri=true"
+    )
     assert sha256(sweep) == before
 
 
@@ -184,7 +225,9 @@ def test_snapshot_from_sweeper_export_is_what_the_dashboard_may_change(sweep, tm
     with serve(f"sqlite:///{snapshot}") as base:
         assert dashboard_view(base) == expected
         # the snapshot is an ordinary, writable copy: the dashboard's writes land there, never in the sweep
-        assert call(base, f"/api/studies/{study_ids(base)['cartpole/outer-lr']}", "DELETE")[0] == 204
+        assert (
+            call(base, f"/api/studies/{study_ids(base)['cartpole/outer-lr']}", "DELETE")[0] == 204
+        )
         assert set(dashboard_view(base)) == {"cartpole/baseline"}
     assert sha256(sweep) == before and storage_view(f"sqlite:///{sweep}") == expected
 
@@ -198,8 +241,20 @@ def test_the_documented_command_shows_a_running_sweep_live(sweep):
     base = f"http://127.0.0.1:{port}"
     log = root / "dashboard.log"
     with open(log, "wb") as out:  # a file, not a pipe: a full pipe would stall the server
-        proc = subprocess.Popen([str(DASHBOARD), "--host", "127.0.0.1", "--port", str(port), "--quiet",
-                                 "sqlite:///file:data/sweeps.db?mode=ro&uri=true"], cwd=root, stdout=out, stderr=out)
+        proc = subprocess.Popen(
+            [
+                str(DASHBOARD),
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--quiet",
+                "sqlite:///file:data/sweeps.db?mode=ro&uri=true",
+            ],
+            cwd=root,
+            stdout=out,
+            stderr=out,
+        )
     try:
         deadline = time.monotonic() + 15
         while True:
@@ -213,7 +268,9 @@ def test_the_documented_command_shows_a_running_sweep_live(sweep):
         target = before["cartpole/baseline"]["COMPLETE"] + 3
         stop, polls = threading.Event(), []
 
-        def poll() -> None:  # the browser: the study page is refreshed over and over while the sweep writes
+        def poll() -> (
+            None
+        ):  # the browser: the study page is refreshed over and over while the sweep writes
             sid = study_ids(base)["cartpole/baseline"]
             while not stop.is_set():
                 polls.append(call(base, f"/api/studies/{sid}")[0])
@@ -228,7 +285,10 @@ def test_the_documented_command_shows_a_running_sweep_live(sweep):
         assert polls and set(polls) == {200}, (collections.Counter(polls), log.read_text()[-2000:])
         # the dashboard caches a study's trials for 2 s (10 s past 500 trials): the new ones show up then
         deadline = time.monotonic() + 12
-        while dashboard_view(base)["cartpole/baseline"] != {"COMPLETE": target} and time.monotonic() < deadline:
+        while (
+            dashboard_view(base)["cartpole/baseline"] != {"COMPLETE": target}
+            and time.monotonic() < deadline
+        ):
             time.sleep(0.5)
         assert dashboard_view(base)["cartpole/baseline"] == {"COMPLETE": target}
         assert dashboard_view(base) == storage_view(url)
@@ -242,8 +302,11 @@ def test_postgresql_read_only_role(postgres, caplog):
     url = postgres.create_database().replace("postgresql://", "postgresql+psycopg2://")
     baseline(url, 3)
     role = f"viewer_{uuid.uuid4().hex[:8]}"
-    for statement in (f"CREATE ROLE {role} LOGIN", f"GRANT pg_read_all_data TO {role}",
-                      f"ALTER ROLE {role} SET default_transaction_read_only = on"):
+    for statement in (
+        f"CREATE ROLE {role} LOGIN",
+        f"GRANT pg_read_all_data TO {role}",
+        f"ALTER ROLE {role} SET default_transaction_read_only = on",
+    ):
         postgres.sql(url, statement)
     expected = storage_view(url)
     assert expected == {"cartpole/baseline": {"COMPLETE": 3}}
@@ -269,7 +332,15 @@ def test_report_trials_frame_carries_the_parameters_and_the_freeze(sweep):
         frame = trials_frame(st)
     base = frame[frame["study_name"] == "cartpole/baseline"]
     grid = frame[frame["study_name"] == "cartpole/outer-lr"]
-    searched = {"actor_lr", "critic_lr", "gamma", "gae_lambda", "clip_eps", "max_grad_norm", "reward_scale"}
+    searched = {
+        "actor_lr",
+        "critic_lr",
+        "gamma",
+        "gae_lambda",
+        "clip_eps",
+        "max_grad_norm",
+        "reward_scale",
+    }
     assert all(set(p) == searched for p in base["params"])  # the shape settings are fixed by --set
     assert set(base["freeze_at"]) == {3} and grid["freeze_at"].isna().all()
     assert all(set(p) == {"outer_lr"} for p in grid["params"])
@@ -282,15 +353,23 @@ def test_the_dashboard_draws_each_trials_learning_curve(sweep):
     mean over its agents at each evaluation, keyed by env step), so the dashboard's API hands its
     learning-curve chart a curve per trial, the same as Optuna reads, and names the objective."""
     url = f"sqlite:///{sweep}"
-    storage = optuna.storages.RDBStorage(url, skip_table_creation=True, skip_compatibility_check=True)
+    storage = optuna.storages.RDBStorage(
+        url, skip_table_creation=True, skip_compatibility_check=True
+    )
     try:
-        mine = {t.number: t.intermediate_values
-                for t in optuna.load_study(study_name="cartpole/baseline", storage=storage).get_trials()}
+        mine = {
+            t.number: t.intermediate_values
+            for t in optuna.load_study(study_name="cartpole/baseline", storage=storage).get_trials()
+        }
     finally:
         storage.engine.dispose()
     with serve(f"sqlite:///file:{sweep}?mode=ro&uri=true") as base:
         code, detail = call(base, f"/api/studies/{study_ids(base)['cartpole/baseline']}")
-    assert code == 200 and detail["objective_names"] == ["final_return"] and detail["has_intermediate_values"]
+    assert (
+        code == 200
+        and detail["objective_names"] == ["final_return"]
+        and detail["has_intermediate_values"]
+    )
     complete = [t for t in detail["trials"] if t["state"].upper() == "COMPLETE"]
     assert complete and len(complete) == len(mine)
     for t in complete:

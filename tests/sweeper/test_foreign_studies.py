@@ -12,11 +12,16 @@ from tests.sweeper.conftest import invoke, with_sets
 
 def _plain_study(url: str, trials: int = 3) -> None:
     study = optuna.create_study(study_name="cartpole/baseline", storage=url, direction="maximize")
-    study.optimize(lambda t: t.suggest_float("actor_lr", 1e-5, 1e-2, log=True) * 1000, n_trials=trials)
+    study.optimize(
+        lambda t: t.suggest_float("actor_lr", 1e-5, 1e-2, log=True) * 1000, n_trials=trials
+    )
 
 
 def _summary(url: str) -> list[tuple]:
-    return [(s.study_name, s.n_trials, sorted(s.user_attrs)) for s in optuna.get_all_study_summaries(url)]
+    return [
+        (s.study_name, s.n_trials, sorted(s.user_attrs))
+        for s in optuna.get_all_study_summaries(url)
+    ]
 
 
 def test_import_refuses_a_plain_optuna_study_under_a_sweeper_name(tmp_path):
@@ -35,8 +40,20 @@ def test_baseline_refuses_to_adopt_a_plain_optuna_study(tmp_path):
     url = f"sqlite:///{tmp_path / 'adopted.db'}"
     _plain_study(url)
     before = _summary(url)
-    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "4", "--preset", "smoke",
-                                  "--storage", url, "--quiet"))
+    code, out = invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "4",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 2 and "not made by sweeper" in out and "nothing was changed" in out, out
     assert "Traceback" not in out
     assert _summary(url) == before  # no trial added, no attribute recorded
@@ -44,8 +61,20 @@ def test_baseline_refuses_to_adopt_a_plain_optuna_study(tmp_path):
 
 def test_trials_carry_their_learning_curves_and_a_named_objective(tmp_path):
     url = f"sqlite:///{tmp_path / 'curves.db'}"
-    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
-                                  "--storage", url, "--quiet"))
+    code, out = invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "2",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 0, out
     study = optuna.load_study(study_name="cartpole/baseline", storage=url)
     assert study.metric_names == ["final_return"]
@@ -59,7 +88,10 @@ def test_trials_carry_their_learning_curves_and_a_named_objective(tmp_path):
         ids = runs[runs.trial_number == t.number].id
         mine = evals[evals.run_id.isin(ids)].groupby("step").mean_return.mean()
         assert sorted(t.intermediate_values) == sorted(int(s) for s in mine.index)
-        for step, value in t.intermediate_values.items():  # the mean over the trial's agents at that step
+        for (
+            step,
+            value,
+        ) in t.intermediate_values.items():  # the mean over the trial's agents at that step
             assert abs(value - mine.loc[step]) < 1e-6
 
 
@@ -71,10 +103,23 @@ def test_a_study_with_only_some_of_the_recorded_attributes_is_never_adopted(tmp_
     url = f"sqlite:///{path}"
     _plain_study(url)
     optuna.load_study(study_name="cartpole/baseline", storage=url).set_user_attr(
-        recorded, {"task": "cartpole", "method": "baseline"}[recorded])
+        recorded, {"task": "cartpole", "method": "baseline"}[recorded]
+    )
     before = _summary(url)
-    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "4", "--preset", "smoke",
-                                  "--storage", url, "--quiet"))
+    code, out = invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "4",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 2 and "not made by sweeper" in out and "nothing was changed" in out, out
     assert len(out.strip().splitlines()) == 1 and "Traceback" not in out
     assert _summary(url) == before
@@ -92,9 +137,23 @@ def test_final_refuses_a_trial_without_recorded_hyperparameters(tmp_path):
     _plain_study(url)
     study = optuna.load_study(study_name="cartpole/baseline", storage=url)
     for key in recorded_attrs("cartpole/baseline"):
-        study.set_user_attr(key, {"task": "cartpole", "method": "baseline", "preset": "smoke"}.get(key, []))
+        study.set_user_attr(
+            key, {"task": "cartpole", "method": "baseline", "preset": "smoke"}.get(key, [])
+        )
     invoke("status", "--storage", url)  # the results tables
-    code, out = invoke("final", "--task", "cartpole", "--method", "baseline", "--trials", "3", "--seeds", "2",
-                       "--storage", url, "--quiet")
+    code, out = invoke(
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "baseline",
+        "--trials",
+        "3",
+        "--seeds",
+        "2",
+        "--storage",
+        url,
+        "--quiet",
+    )
     assert code == 2 and "records no hyperparameters" in out and "nothing was changed" in out, out
     assert len(out.strip().splitlines()) == 1 and "Traceback" not in out

@@ -23,14 +23,19 @@ def _study(path, name: str) -> optuna.Study:
 
 
 @pytest.mark.parametrize("method", ["coopt-outer-lr", "outer-adam"])
-def test_a_study_of_a_platform_name_without_a_uuid_brings_no_trial_without_its_agents(tmp_path, method):
+def test_a_study_of_a_platform_name_without_a_uuid_brings_no_trial_without_its_agents(
+    tmp_path, method
+):
     """Another group's study under one of this platform's names and no ``uuid``: its COMPLETE
     trial at 1e9 with no agents is refused, and nothing is written."""
     ours, shared = group(tmp_path, "ours", 0)
-    forged = optuna.create_study(study_name=f"cartpole/{method}", storage=f"sqlite:///{shared}",
-                                 direction="maximize")
+    forged = optuna.create_study(
+        study_name=f"cartpole/{method}", storage=f"sqlite:///{shared}", direction="maximize"
+    )
     for key in recorded_attrs(forged.study_name):  # every recorded attribute, but no uuid
-        forged.set_user_attr(key, {"task": "cartpole", "method": method, "preset": "smoke"}.get(key, []))
+        forged.set_user_attr(
+            key, {"task": "cartpole", "method": method, "preset": "smoke"}.get(key, [])
+        )
     forged.add_trial(optuna.trial.create_trial(value=1e9, user_attrs={"seeds": [0, 1, 2, 3]}))
     before = content(ours)
     code, out = run("import", str(shared), "--storage", ours)
@@ -56,7 +61,9 @@ def test_a_queued_trial_of_an_unknown_parameter_is_refused(tmp_path):
     ours, shared = group(tmp_path, "ours", 0)
     _study(shared, BASELINE).enqueue_trial({"log2_num_envs": 14, "outer_lr": 2.0})
     code, out = run("import", str(shared), "--storage", ours)
-    assert code == 2 and ("not of the study's search space" in out or "outside the search space" in out), out
+    assert code == 2 and (
+        "not of the study's search space" in out or "outside the search space" in out
+    ), out
     assert "nothing was imported" in out, out
 
 
@@ -67,31 +74,58 @@ def test_unfinished_trials_of_a_file_are_imported_failed_and_never_trained(tmp_p
     study = _study(shared, BASELINE)
     template = study.get_trials()[0]
     study.enqueue_trial(dict(template.params))
-    study.add_trial(optuna.trial.create_trial(state=TrialState.RUNNING, params=template.params,
-                                              distributions=template.distributions))
+    study.add_trial(
+        optuna.trial.create_trial(
+            state=TrialState.RUNNING, params=template.params, distributions=template.distributions
+        )
+    )
     fresh = f"sqlite:///{tmp_path / 'fresh.db'}"
     code, out = run("import", str(shared), "--storage", fresh)
     assert code == 0 and "imported as FAIL" in out, out
     imported = optuna.load_study(study_name=BASELINE, storage=db.resolve_url(fresh)).get_trials()
     states = [t.state for t in imported]
-    assert states.count(TrialState.FAIL) == 2 and TrialState.WAITING not in states and TrialState.RUNNING not in states
-    assert all("unfinished in the imported file" in t.user_attrs["failure"]
-               for t in imported if t.state == TrialState.FAIL)
+    assert (
+        states.count(TrialState.FAIL) == 2
+        and TrialState.WAITING not in states
+        and TrialState.RUNNING not in states
+    )
+    assert all(
+        "unfinished in the imported file" in t.user_attrs["failure"]
+        for t in imported
+        if t.state == TrialState.FAIL
+    )
     code, out = run("baseline", *SMOKE, "--trials", "4", "--storage", fresh)
     assert code == 0, out
     after = optuna.load_study(study_name=BASELINE, storage=db.resolve_url(fresh)).get_trials()
     assert sum(t.state == TrialState.COMPLETE for t in after) == 4
-    assert [t.state for t in after[:len(imported)]] == states  # the FAIL ones stayed FAIL
+    assert [t.state for t in after[: len(imported)]] == states  # the FAIL ones stayed FAIL
 
 
-@pytest.mark.parametrize("column,value,expected", [
-    ("total_timesteps", 2**63 - 1, "total_timesteps 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000"),
-    ("diverged_step", 2**63 - 1, "diverged_step 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000"),
-    ("diverged_step", "total_timesteps + 1", "is after its total_timesteps"),
-    ("wall_seconds", 1e308, "wall_seconds 1e+308 is out of range; allowed: 0 to 100,000,000 seconds"),
-    ("wall_seconds", -1.0, "wall_seconds -1.0 is out of range"),
-])
-def test_steps_and_seconds_beyond_what_a_run_can_take_are_refused(tmp_path, column, value, expected):
+@pytest.mark.parametrize(
+    "column,value,expected",
+    [
+        (
+            "total_timesteps",
+            2**63 - 1,
+            "total_timesteps 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000",
+        ),
+        (
+            "diverged_step",
+            2**63 - 1,
+            "diverged_step 9223372036854775807 is too large; allowed: 0 to 1,000,000,000,000",
+        ),
+        ("diverged_step", "total_timesteps + 1", "is after its total_timesteps"),
+        (
+            "wall_seconds",
+            1e308,
+            "wall_seconds 1e+308 is out of range; allowed: 0 to 100,000,000 seconds",
+        ),
+        ("wall_seconds", -1.0, "wall_seconds -1.0 is out of range"),
+    ],
+)
+def test_steps_and_seconds_beyond_what_a_run_can_take_are_refused(
+    tmp_path, column, value, expected
+):
     """``total_timesteps`` and ``diverged_step`` up to 1e12 (a run diverges within its steps),
     ``wall_seconds`` 0 to 1e8: anything else is refused in one line naming the column, the value
     and what is allowed, and nothing is written."""

@@ -37,8 +37,12 @@ def files(tmp_path_factory):
     url = f"sqlite:///{where / 'theirs.db'}"
     real, runner.train = runner.train, fake_trainer.fake_train
     try:
-        for args in (["baseline", *SMOKE, "--trials", "3"], ["export", str(where / "three.db")],
-                     ["baseline", *SMOKE, "--trials", "6"], ["export", str(where / "six.db")]):
+        for args in (
+            ["baseline", *SMOKE, "--trials", "3"],
+            ["export", str(where / "three.db")],
+            ["baseline", *SMOKE, "--trials", "6"],
+            ["export", str(where / "six.db")],
+        ):
             code, out = invoke(*args, "--storage", url)
             assert code == 0, out
     finally:
@@ -52,17 +56,31 @@ def _file_runs(path) -> Counter:
     return Counter(zip(df.study_name, df.trial_number, df.seed, df.final_return))
 
 
-def _held_import(monkeypatch, postgres, url: str, procs: list, pending, window_s: float = 60.0) -> None:
+def _held_import(
+    monkeypatch, postgres, url: str, procs: list, pending, window_s: float = 60.0
+) -> None:
     """Hold the import between its plan and its write until a baseline started now has asked for a
     trial: it waits on an advisory lock (the study's), or a 4th trial of the study exists."""
     real = db.import_results
 
     def held(*args, **kwargs):
-        procs.append(spawn("baseline", *SMOKE, "--trials", "7", "--storage", url, FAKE_TRAIN_SECONDS=0.5,
-                           SWEEPER_PENDING=pending))
+        procs.append(
+            spawn(
+                "baseline",
+                *SMOKE,
+                "--trials",
+                "7",
+                "--storage",
+                url,
+                FAKE_TRAIN_SECONDS=0.5,
+                SWEEPER_PENDING=pending,
+            )
+        )
         end = time.monotonic() + window_s
         while time.monotonic() < end and procs[-1].poll() is None:
-            waiting = postgres.sql(url, "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted")
+            waiting = postgres.sql(
+                url, "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted"
+            )
             stored = postgres.sql(url, "SELECT count(*) FROM trials")
             if waiting[0][0] or stored[0][0] > 3:
                 break
@@ -74,28 +92,38 @@ def _held_import(monkeypatch, postgres, url: str, procs: list, pending, window_s
     monkeypatch.setattr(db, "import_results", held)
 
 
-def test_an_import_and_a_sweep_of_one_study_never_give_two_trials_one_number(postgres, files, monkeypatch, tmp_path):
+def test_an_import_and_a_sweep_of_one_study_never_give_two_trials_one_number(
+    postgres, files, monkeypatch, tmp_path
+):
     three, six = files
     theirs = _file_runs(six)
     outcomes = Counter()
     for i in range(ROUNDS):
         url = postgres.create_database()
-        code, out = invoke("import", str(three), "--storage", url)  # the same study, its first 3 trials
+        code, out = invoke(
+            "import", str(three), "--storage", url
+        )  # the same study, its first 3 trials
         assert code == 0, out
         procs: list = []
         with monkeypatch.context() as m:
             _held_import(m, postgres, url, procs, tmp_path / "pending")
             code, out = invoke("import", str(six), "--storage", url)
-        (rc, text), = finish(procs)
+        ((rc, text),) = finish(procs)
         assert code in (0, 2) and rc == 0, (i, code, out, rc, text)
         if code == 2:  # refused: one line, nothing of it written
             assert len(out.strip().splitlines()) == 1 and "nothing" in out, (i, out)
         outcomes[code] += 1
         ts = trials(url, BASELINE)
         numbers = [t.number for t in ts]
-        assert sorted(numbers) == list(range(len(ts))), (i, Counter(numbers))  # one trial per number
+        assert sorted(numbers) == list(range(len(ts))), (
+            i,
+            Counter(numbers),
+        )  # one trial per number
         complete = [t for t in ts if t.state == TrialState.COMPLETE]
-        assert len(complete) == len(ts) == 7, (i, Counter(t.state.name for t in ts))  # nothing RUNNING or FAIL
+        assert len(complete) == len(ts) == 7, (
+            i,
+            Counter(t.state.name for t in ts),
+        )  # nothing RUNNING or FAIL
         df = rows(url, study_name=BASELINE)
         for t in complete:  # every trial with its 4 agents, whose mean is its value
             mine = df[df.trial_number == t.number]

@@ -25,15 +25,22 @@ def test_off_by_default_and_named_by_the_agents(tmp_path, monkeypatch):
     assert runner.job_checkpoint_dir() is None
     monkeypatch.setenv("SWEEPER_JOB_CHECKPOINTS", str(tmp_path / "ckpt"))
     a = runner.job_checkpoint(configs(), [1, 2])
-    assert os.path.dirname(a) == str(tmp_path / "ckpt") and a == runner.job_checkpoint(configs(), [1, 2])
+    assert os.path.dirname(a) == str(tmp_path / "ckpt") and a == runner.job_checkpoint(
+        configs(), [1, 2]
+    )
     # another seed, order, configuration or method is another job
-    others = {runner.job_checkpoint(configs(), [1, 3]), runner.job_checkpoint(configs(), [2, 1]),
-              runner.job_checkpoint(configs(sets=["gamma=0.9"]), [1, 2]),
-              runner.job_checkpoint(configs(method="outer-lr"), [1, 2])}
+    others = {
+        runner.job_checkpoint(configs(), [1, 3]),
+        runner.job_checkpoint(configs(), [2, 1]),
+        runner.job_checkpoint(configs(sets=["gamma=0.9"]), [1, 2]),
+        runner.job_checkpoint(configs(method="outer-lr"), [1, 2]),
+    }
     assert a not in others and len(others) == 4
 
 
-def test_a_stopped_job_resumes_from_its_last_evaluation_and_ends_as_if_never_stopped(tmp_path, monkeypatch):
+def test_a_stopped_job_resumes_from_its_last_evaluation_and_ends_as_if_never_stopped(
+    tmp_path, monkeypatch
+):
     monkeypatch.setenv("SWEEPER_JOB_CHECKPOINTS", str(tmp_path))
     cfgs, seeds = configs(), [5, 6]
     assert runner.static_of(cfgs[0]).evals == 2

@@ -19,9 +19,21 @@ SEEDS = (1_000_000, 1_000_001)
 
 
 def _record(task, suite, method, seed, final, evals, phase="final", status="ok"):
-    return db.RunRecord(study_name=f"{task}/{method}", trial_number=None if phase == "final" else 0, task=task,
-                        suite=suite, method=method, phase=phase, seed=seed, hyperparameters={"actor_lr": 3e-4},
-                        total_timesteps=3072, final_return=final, status=status, wall_seconds=1.0, evaluations=evals)
+    return db.RunRecord(
+        study_name=f"{task}/{method}",
+        trial_number=None if phase == "final" else 0,
+        task=task,
+        suite=suite,
+        method=method,
+        phase=phase,
+        seed=seed,
+        hyperparameters={"actor_lr": 3e-4},
+        total_timesteps=3072,
+        final_return=final,
+        status=status,
+        wall_seconds=1.0,
+        evaluations=evals,
+    )
 
 
 @pytest.fixture
@@ -31,13 +43,33 @@ def store(tmp_path):
     records = []
     for offset, method in ((0.0, "baseline"), (100.0, "outer-lr")):
         for i, seed in enumerate(SEEDS):
-            records.append(_record("hopper", "brax", method, seed, 30.0 + offset + i,
-                                   ((1024, 10.0 + offset + i), (2048, 20.0 + offset + i))))
+            records.append(
+                _record(
+                    "hopper",
+                    "brax",
+                    method,
+                    seed,
+                    30.0 + offset + i,
+                    ((1024, 10.0 + offset + i), (2048, 20.0 + offset + i)),
+                )
+            )
     records += [
-        _record("breakout", "minatar", "baseline", SEEDS[0], 3.5, ((512, 3.5), (1024, math.nan)), status="diverged"),
-        _record("breakout", "minatar", "baseline", SEEDS[1], None, ((512, 1.0),), status="failed"),  # not an agent
+        _record(
+            "breakout",
+            "minatar",
+            "baseline",
+            SEEDS[0],
+            3.5,
+            ((512, 3.5), (1024, math.nan)),
+            status="diverged",
+        ),
+        _record(
+            "breakout", "minatar", "baseline", SEEDS[1], None, ((512, 1.0),), status="failed"
+        ),  # not an agent
         _record("hopper", "brax", "baseline", 5, 999.0, ((1024, 999.0),), phase="sweep"),
-        _record("freeway", "minatar", "baseline", 6, 1.0, ((1024, 1.0),), phase="sweep"),  # no finals at all
+        _record(
+            "freeway", "minatar", "baseline", 6, 1.0, ((1024, 1.0),), phase="sweep"
+        ),  # no finals at all
     ]
     with db.ResultsDB.open(url) as r:
         r.add_runs(records)
@@ -57,20 +89,31 @@ def test_export_writes_the_final_agents_in_marl_evals_layout(cli, store, tmp_pat
     out = out_dir / "finals.json"
     code, msg = cli("export", str(out), "--format", "marl-eval", "--storage", store)
     assert code == 0, msg
-    assert "exported 5 final agents" in msg and "null values" in msg  # the diverged breakout evaluation
+    assert (
+        "exported 5 final agents" in msg and "null values" in msg
+    )  # the diverged breakout evaluation
     assert "metric episode_return" in msg and "report --bounds finals" in msg
     assert [p.name for p in out_dir.iterdir()] == ["finals.json"]  # no partial file left beside it
     data = _read(out)
 
     assert list(data) == ["brax", "minatar"]
-    assert list(data["brax"]) == ["hopper"] and list(data["minatar"]) == ["breakout"]  # freeway has no finals
+    assert list(data["brax"]) == ["hopper"] and list(data["minatar"]) == [
+        "breakout"
+    ]  # freeway has no finals
     hopper = data["brax"]["hopper"]
     assert list(hopper) == ["baseline", "outer-lr"]
     for method, offset in (("baseline", 0.0), ("outer-lr", 100.0)):
-        assert list(hopper[method]) == ["seed_1000000", "seed_1000001"]  # not the sweep agent of seed 5
+        assert list(hopper[method]) == [
+            "seed_1000000",
+            "seed_1000001",
+        ]  # not the sweep agent of seed 5
         for i, seed in enumerate(SEEDS):
             agent = hopper[method][f"seed_{seed}"]
-            assert list(agent) == ["step_1", "step_2", "absolute_metrics"]  # no initial evaluation: no step_0
+            assert list(agent) == [
+                "step_1",
+                "step_2",
+                "absolute_metrics",
+            ]  # no initial evaluation: no step_0
             assert agent == {
                 "step_1": {"step_count": 1024, "episode_return": [10.0 + offset + i]},
                 "step_2": {"step_count": 2048, "episode_return": [20.0 + offset + i]},
@@ -87,7 +130,9 @@ def test_export_writes_the_final_agents_in_marl_evals_layout(cli, store, tmp_pat
 
 def test_the_task_filter_is_honoured(cli, store, tmp_path):
     out = tmp_path / "hopper.json"
-    code, msg = cli("export", str(out), "--format", "marl-eval", "--task", "hopper", "--storage", store)
+    code, msg = cli(
+        "export", str(out), "--format", "marl-eval", "--task", "hopper", "--storage", store
+    )
     assert code == 0, msg
     data = _read(out)
     assert list(data) == ["brax"] and list(data["brax"]) == ["hopper"]
@@ -97,7 +142,9 @@ def test_the_task_filter_is_honoured(cli, store, tmp_path):
 
 def test_no_final_runs_is_refused_and_writes_nothing(cli, store, tmp_path):
     out = tmp_path / "freeway.json"
-    code, msg = cli("export", str(out), "--format", "marl-eval", "--task", "freeway", "--storage", store)
+    code, msg = cli(
+        "export", str(out), "--format", "marl-eval", "--task", "freeway", "--storage", store
+    )
     assert code == 2 and "no final runs of --task freeway" in msg and "\n" not in msg.strip()
     only_sweeps = f"sqlite:///{tmp_path / 'sweeps-only.db'}"
     with db.ResultsDB.open(only_sweeps) as r:
@@ -107,10 +154,14 @@ def test_no_final_runs_is_refused_and_writes_nothing(cli, store, tmp_path):
     assert not out.exists() and not list(tmp_path.glob(".freeway.json.partial-*"))
 
 
-def test_a_bad_format_exits_2_with_one_line_naming_the_formats(store, tmp_path, capsys, monkeypatch):
+def test_a_bad_format_exits_2_with_one_line_naming_the_formats(
+    store, tmp_path, capsys, monkeypatch
+):
     from sweeper.commands import app as cli_module
 
-    monkeypatch.setattr(cli_module, "install_signal_handlers", lambda: None)  # leave pytest's SIGINT alone
+    monkeypatch.setattr(
+        cli_module, "install_signal_handlers", lambda: None
+    )  # leave pytest's SIGINT alone
     out = tmp_path / "finals.csv"
     with pytest.raises(SystemExit) as exit_:
         cli_module.main(["export", str(out), "--format", "csv", "--storage", store])

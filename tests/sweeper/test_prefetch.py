@@ -10,14 +10,15 @@ import pytest
 from optuna.trial import TrialState
 
 from sweeper.execution import runner
-from sweeper.stages import protocol as sweeps
 from sweeper.execution.jobs import InlineExecutor
+from sweeper.stages import protocol as sweeps
 from sweeper.state.storage import open_storage
 from tests.sweeper.conftest import TINY_SETS
 from tests.sweeper.fake_trainer import fake_train
 
-OPTIONS = sweeps.SweepOptions(preset="smoke", sets=tuple(sorted(
-    (k, int(v)) for k, v in (s.split("=") for s in TINY_SETS))))
+OPTIONS = sweeps.SweepOptions(
+    preset="smoke", sets=tuple(sorted((k, int(v)) for k, v in (s.split("=") for s in TINY_SETS)))
+)
 
 
 @pytest.fixture
@@ -32,7 +33,9 @@ def events(monkeypatch):
         return out
 
     def prepare(cfgs, agents, program_steps=None):
-        log.append(("prepare", threading.current_thread() is threading.main_thread(), time.monotonic()))
+        log.append(
+            ("prepare", threading.current_thread() is threading.main_thread(), time.monotonic())
+        )
         return 0.0
 
     monkeypatch.setattr(runner, "train", train)
@@ -49,13 +52,21 @@ def test_the_next_trial_compiles_on_a_thread_while_one_trains(tmp_path, events):
     with open_storage(url) as st:
         sweeps.run_baseline(st, "cartpole", 4, OPTIONS, executor=InlineExecutor(prefetch=True))
     trials = _trials(url)
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4  # exactly the target, none left RUNNING
+    assert [t.state for t in trials] == [
+        TrialState.COMPLETE
+    ] * 4  # exactly the target, none left RUNNING
     prepares = [e for e in events if e[0] == "prepare"]
-    assert len(prepares) == 3 and not any(on_main for _, on_main, _ in prepares)  # trials 1-3, off the main thread
+    assert len(prepares) == 3 and not any(
+        on_main for _, on_main, _ in prepares
+    )  # trials 1-3, off the main thread
     ends = [t for name, _, t in events if name == "train end"]
-    for k, (_, _, t) in enumerate(prepares):  # trial k+1 was being compiled before trial k had trained
+    for k, (_, _, t) in enumerate(
+        prepares
+    ):  # trial k+1 was being compiled before trial k had trained
         assert t < ends[k]
-        assert k == 0 or t > ends[k - 1]  # and only once trial k-1 was done: one job waits at a time
+        assert (
+            k == 0 or t > ends[k - 1]
+        )  # and only once trial k-1 was done: one job waits at a time
 
 
 def test_without_prefetch_nothing_is_prepared(tmp_path, events):
@@ -102,14 +113,24 @@ def test_each_worker_process_compiles_its_next_trial_while_one_trains(tmp_path, 
     monkeypatch.setenv("FAKE_EVENTS_LOG", str(log))
     monkeypatch.setenv("FAKE_TRAIN_SECONDS", "1.0")
     url = f"sqlite:///{tmp_path / 's.db'}"
-    with open_storage(url) as st, ProcessExecutor(2, train=fake_train, capacity=fake_capacity, prefetch=True,
-                                                  prepare=fake_prepare) as ex:
+    with (
+        open_storage(url) as st,
+        ProcessExecutor(
+            2, train=fake_train, capacity=fake_capacity, prefetch=True, prepare=fake_prepare
+        ) as ex,
+    ):
         sweeps.run_baseline(st, "cartpole", 6, OPTIONS, executor=ex)
-    assert [t.state for t in _trials(url)] == [TrialState.COMPLETE] * 6  # exactly the target, none left RUNNING
+    assert [t.state for t in _trials(url)] == [
+        TrialState.COMPLETE
+    ] * 6  # exactly the target, none left RUNNING
     events = _events(log)
-    assert len({pid for _, pid, _, _ in events}) == 2 and os.getpid() not in {pid for _, pid, _, _ in events}
+    assert len({pid for _, pid, _, _ in events}) == 2 and os.getpid() not in {
+        pid for _, pid, _, _ in events
+    }
     prepares = [e for e in events if e[0] == "prepare"]
-    assert len(prepares) == 6 and all(thread == "thread" for _, _, thread, _ in prepares)  # off the main thread
+    assert len(prepares) == 6 and all(
+        thread == "thread" for _, _, thread, _ in prepares
+    )  # off the main thread
     # some trial's program was prepared while its worker was still training the one before
     spans = {pid: [] for _, pid, _, _ in events}
     starts = {}
@@ -132,14 +153,22 @@ def test_a_dead_worker_gives_back_its_waiting_trial_too(tmp_path, monkeypatch):
     killed = []
 
     def kill_once(event: str, fields: dict) -> None:
-        if event == "segment" and not killed and len(ex.running()) == 2:  # one training, one waiting
+        if (
+            event == "segment" and not killed and len(ex.running()) == 2
+        ):  # one training, one waiting
             killed.append(ex._slots[0].process.pid)
             os.kill(killed[0], signal.SIGKILL)
 
-    with open_storage(url) as st, ProcessExecutor(1, train=fake_train, capacity=fake_capacity, prefetch=True,
-                                                  prepare=fake_prepare) as ex:
+    with (
+        open_storage(url) as st,
+        ProcessExecutor(
+            1, train=fake_train, capacity=fake_capacity, prefetch=True, prepare=fake_prepare
+        ) as ex,
+    ):
         sweeps.run_baseline(st, "cartpole", 3, OPTIONS, progress=kill_once, executor=ex)
     trials = _trials(url)
     assert killed and sum(t.state == TrialState.COMPLETE for t in trials) == 3
     failed = [t for t in trials if t.state == TrialState.FAIL]
-    assert len(failed) == 2 and all(t.user_attrs["failure"] == "worker process died" for t in failed)
+    assert len(failed) == 2 and all(
+        t.user_attrs["failure"] == "worker process died" for t in failed
+    )

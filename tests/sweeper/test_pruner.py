@@ -53,13 +53,27 @@ def _seeds_key(trial) -> str:
 
 def _run_rows(url: str) -> list[tuple]:
     with sqlite3.connect(url.removeprefix("sqlite:///")) as c:
-        return c.execute("SELECT trial_number, seed, final_return, status FROM runs "
-                         "ORDER BY trial_number, seed").fetchall()
+        return c.execute(
+            "SELECT trial_number, seed, final_return, status FROM runs ORDER BY trial_number, seed"
+        ).fetchall()
 
 
 def _baseline(url: str, trials: int, *extra: str, preset: str = "quick") -> tuple[int, str]:
-    return invoke(*with_sets("baseline", "--task", "cartpole", "--trials", str(trials), "--preset", preset,
-                             "--storage", url, "--quiet", *extra))
+    return invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            str(trials),
+            "--preset",
+            preset,
+            "--storage",
+            url,
+            "--quiet",
+            *extra,
+        )
+    )
 
 
 def test_median_prunes_bad_trials_early_and_the_target_counts_complete_ones(fake, tmp_path):
@@ -72,28 +86,48 @@ def test_median_prunes_bad_trials_early_and_the_target_counts_complete_ones(fake
     assert states[TrialState.COMPLETE] == 12 and states[TrialState.PRUNED] >= 3, states
     assert set(states) == {TrialState.COMPLETE, TrialState.PRUNED}  # none left RUNNING, none FAILed
     assert study.user_attrs["pruner"] == "median"
-    assert all(t.state == TrialState.COMPLETE for t in trials[:pruning.MEDIAN_STARTUP_TRIALS])  # the warm-up
+    assert all(
+        t.state == TrialState.COMPLETE for t in trials[: pruning.MEDIAN_STARTUP_TRIALS]
+    )  # the warm-up
     trained = _segments(fake)
     warmup = QUICK_EVALS // 4
     for t in trials:
         if t.state == TrialState.COMPLETE:
-            assert trained[_seeds_key(t)] == QUICK_EVALS and len(t.intermediate_values) == QUICK_EVALS
+            assert (
+                trained[_seeds_key(t)] == QUICK_EVALS and len(t.intermediate_values) == QUICK_EVALS
+            )
             continue
         k = len(t.intermediate_values)
-        assert warmup <= k < QUICK_EVALS, t.intermediate_values  # stopped at an evaluation after the warm-up
-        assert trained[_seeds_key(t)] == k  # in this process it stops exactly where the pruner said so
-        assert t.value == t.intermediate_values[max(t.intermediate_values)]  # Optuna's value of a PRUNED trial
+        assert warmup <= k < QUICK_EVALS, (
+            t.intermediate_values
+        )  # stopped at an evaluation after the warm-up
+        assert (
+            trained[_seeds_key(t)] == k
+        )  # in this process it stops exactly where the pruner said so
+        assert (
+            t.value == t.intermediate_values[max(t.intermediate_values)]
+        )  # Optuna's value of a PRUNED trial
         # Optuna's median rule at the k-th evaluation over the trials COMPLETE before it (one at a time here)
         earlier = [c for c in trials if c.state == TrialState.COMPLETE and c.number < t.number]
-        at_k = statistics.median(c.intermediate_values[sorted(c.intermediate_values)[k - 1]] for c in earlier)
+        at_k = statistics.median(
+            c.intermediate_values[sorted(c.intermediate_values)[k - 1]] for c in earlier
+        )
         assert max(t.intermediate_values.values()) < at_k
     rows = _run_rows(url)  # only the trained agents: 4 per COMPLETE trial, none of the pruned ones
     complete = {t.number for t in trials if t.state == TrialState.COMPLETE}
     assert {r[0] for r in rows} == complete and len(rows) == 4 * len(complete)
-    assert sum(trained.values()) < QUICK_EVALS * len(trials)  # fewer env steps than training every trial
-    code, out = invoke("status", "--storage", url, "--json")  # status counts them apart from the failed
+    assert sum(trained.values()) < QUICK_EVALS * len(
+        trials
+    )  # fewer env steps than training every trial
+    code, out = invoke(
+        "status", "--storage", url, "--json"
+    )  # status counts them apart from the failed
     (row,) = json.loads(out)
-    assert code == 0 and (row["pruned"], row["failed"], row["complete"]) == (states[TrialState.PRUNED], 0, 12), row
+    assert code == 0 and (row["pruned"], row["failed"], row["complete"]) == (
+        states[TrialState.PRUNED],
+        0,
+        12,
+    ), row
 
 
 def test_hyperband_prunes_at_its_rungs(fake, tmp_path):
@@ -105,7 +139,9 @@ def test_hyperband_prunes_at_its_rungs(fake, tmp_path):
     assert states[TrialState.COMPLETE] == 6 and states[TrialState.PRUNED] >= 1, states
     trained = _segments(fake)
     for t in trials:
-        assert any(k.startswith("completed_rung_") for k in t.system_attrs), t.system_attrs  # Optuna's record
+        assert any(k.startswith("completed_rung_") for k in t.system_attrs), (
+            t.system_attrs
+        )  # Optuna's record
         if t.state == TrialState.PRUNED:
             assert trained[_seeds_key(t)] == len(t.intermediate_values) < QUICK_EVALS
 
@@ -120,9 +156,15 @@ def test_worker_processes_stop_a_pruned_trial_early(fake, tmp_path, monkeypatch)
 
     monkeypatch.setenv("FAKE_TRAIN_SECONDS", "1.6")  # 0.2 s per evaluation: a stop arrives in time
     url = f"sqlite:///{tmp_path / 's.db'}"
-    options = sweeps.SweepOptions(preset="quick", pruner="median", sets=tuple(sorted(
-        (k, int(v)) for k, v in (s.split("=") for s in TINY_SETS))))
-    with open_storage(url) as st, ProcessExecutor(2, train=fake_train, capacity=fake_capacity) as ex:
+    options = sweeps.SweepOptions(
+        preset="quick",
+        pruner="median",
+        sets=tuple(sorted((k, int(v)) for k, v in (s.split("=") for s in TINY_SETS))),
+    )
+    with (
+        open_storage(url) as st,
+        ProcessExecutor(2, train=fake_train, capacity=fake_capacity) as ex,
+    ):
         sweeps.run_baseline(st, "cartpole", 10, options, executor=ex)
     trials = _study(url).get_trials(deepcopy=False)
     states = Counter(t.state for t in trials)
@@ -132,8 +174,12 @@ def test_worker_processes_stop_a_pruned_trial_early(fake, tmp_path, monkeypatch)
     pruned = [t for t in trials if t.state == TrialState.PRUNED]
     for t in pruned:
         assert trained[_seeds_key(t)] == len(t.intermediate_values)
-    assert any(trained[_seeds_key(t)] < QUICK_EVALS for t in pruned), {t.number: trained[_seeds_key(t)] for t in pruned}
-    assert {r[0] for r in _run_rows(url)} == {t.number for t in trials if t.state == TrialState.COMPLETE}
+    assert any(trained[_seeds_key(t)] < QUICK_EVALS for t in pruned), {
+        t.number: trained[_seeds_key(t)] for t in pruned
+    }
+    assert {r[0] for r in _run_rows(url)} == {
+        t.number for t in trials if t.state == TrialState.COMPLETE
+    }
 
 
 def test_none_is_the_default_records_none_and_changes_nothing(fake, tmp_path, monkeypatch):
@@ -147,22 +193,39 @@ def test_none_is_the_default_records_none_and_changes_nothing(fake, tmp_path, mo
 
     def facts(url):
         study = _study(url)
-        return ([(t.number, t.state, t.params, t.value, t.intermediate_values, t.user_attrs["seeds"])
-                 for t in sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)], _run_rows(url))
+        return (
+            [
+                (t.number, t.state, t.params, t.value, t.intermediate_values, t.user_attrs["seeds"])
+                for t in sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
+            ],
+            _run_rows(url),
+        )
 
     assert facts(default) == facts(explicit)
     trials, rows = facts(default)
     assert [t[1] for t in trials] == [TrialState.COMPLETE] * 8 and len(rows) == 32
     assert _study(default).user_attrs["pruner"] == "none" == _study(explicit).user_attrs["pruner"]
-    trained = _segments(fake)  # both runs trained the same 8 trials (the same seeds), every evaluation
+    trained = _segments(
+        fake
+    )  # both runs trained the same 8 trials (the same seeds), every evaluation
     assert len(trained) == 8 and set(trained.values()) == {2 * QUICK_EVALS}, trained
 
 
 def test_a_bad_pruner_exits_2_naming_the_allowed_ones(fake, tmp_path):
     db = tmp_path / "s.db"
     for command in (["baseline", "--trials", "2"], ["pipeline"]):
-        code, out = invoke(*command, "--task", "cartpole", "--preset", "smoke", "--storage", f"sqlite:///{db}",
-                           "--pruner", "asha", "--quiet")
+        code, out = invoke(
+            *command,
+            "--task",
+            "cartpole",
+            "--preset",
+            "smoke",
+            "--storage",
+            f"sqlite:///{db}",
+            "--pruner",
+            "asha",
+            "--quiet",
+        )
         assert code == 2 and "--pruner 'asha'" in out and "none | median | hyperband" in out, out
         assert len(out.strip().splitlines()) == 1 and "Traceback" not in out
     assert not db.exists()  # refused before the storage was opened
@@ -175,7 +238,9 @@ def test_another_pruner_on_a_rerun_is_refused(fake, tmp_path):
     code, out = _baseline(url, 4, "--pruner", "median", preset="smoke")
     assert code == 2 and "pruner='none', not 'median'" in out, out
     assert len(_study(url).trials) == before and _study(url).user_attrs["pruner"] == "none"
-    assert _baseline(url, 3, "--pruner", "none", preset="smoke")[0] == 0  # the study's own pruner resumes it
+    assert (
+        _baseline(url, 3, "--pruner", "none", preset="smoke")[0] == 0
+    )  # the study's own pruner resumes it
 
 
 def test_pipeline_passes_the_pruner_to_its_baseline(fake, tmp_path, monkeypatch):
@@ -184,13 +249,26 @@ def test_pipeline_passes_the_pruner_to_its_baseline(fake, tmp_path, monkeypatch)
 
     seen = []
 
-    def baseline_only(storage, task, trials, options, *args, **kwargs):  # the pipeline's first stage, then stop
+    def baseline_only(
+        storage, task, trials, options, *args, **kwargs
+    ):  # the pipeline's first stage, then stop
         seen.append(options)
         raise UsageError("stop here")
 
     monkeypatch.setattr(protocol, "run_baseline", baseline_only)
     for extra, expected in (([], "none"), (["--pruner", "hyperband"], "hyperband")):
-        code, out = invoke(*with_sets("pipeline", "--task", "cartpole", "--preset", "smoke", "--storage",
-                                      f"sqlite:///{tmp_path / 's.db'}", "--quiet", *extra))
+        code, out = invoke(
+            *with_sets(
+                "pipeline",
+                "--task",
+                "cartpole",
+                "--preset",
+                "smoke",
+                "--storage",
+                f"sqlite:///{tmp_path / 's.db'}",
+                "--quiet",
+                *extra,
+            )
+        )
         assert code == 2 and "stop here" in out, out
         assert seen[-1].pruner == expected

@@ -16,9 +16,19 @@ import db
 from studies import search_space as S
 from sweeper.state import studies as O
 from tests.sweeper import fake_trainer
-from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, finish, rows, run, running, spawn, training,
-                                   trials, wait_for)
-
+from tests.sweeper.workers import (
+    SMOKE,
+    check_baseline,
+    check_finals,
+    finish,
+    rows,
+    run,
+    running,
+    spawn,
+    training,
+    trials,
+    wait_for,
+)
 
 
 @pytest.fixture
@@ -36,7 +46,9 @@ def _optuna_url(url: str) -> str:
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_worker_is_healed_at_once_by_the_next_command(storage_url, sig):
-    proc = spawn("baseline", *SMOKE, "--trials", "4", "--storage", storage_url, FAKE_TRAIN_SECONDS=30)
+    proc = spawn(
+        "baseline", *SMOKE, "--trials", "4", "--storage", storage_url, FAKE_TRAIN_SECONDS=30
+    )
     wait_for(lambda: training(storage_url, "cartpole/baseline"), timeout=120)
     proc.send_signal(sig)
     code, out = finish([proc])[0]
@@ -49,7 +61,9 @@ def test_killed_worker_is_healed_at_once_by_the_next_command(storage_url, sig):
     start = time.monotonic()
     code, out = run("baseline", *SMOKE, "--trials", "4", "--storage", storage_url)
     assert code == 0, out
-    assert time.monotonic() - start < 60  # healed at once: a dead local process, no heartbeat timeout
+    assert (
+        time.monotonic() - start < 60
+    )  # healed at once: a dead local process, no heartbeat timeout
     check_baseline(storage_url, 4)
     (failed,) = [t for t in trials(storage_url, "cartpole/baseline") if t.state == TrialState.FAIL]
     reason = "interrupted (SIGTERM)" if sig == signal.SIGTERM else "worker stopped (reclaimed)"
@@ -59,26 +73,62 @@ def test_killed_worker_is_healed_at_once_by_the_next_command(storage_url, sig):
 def test_slow_live_worker_on_another_host_is_never_reclaimed(postgres):
     url = postgres.create_database()
     beat = dict(SWEEPER_HEARTBEAT_SECONDS=0.3, SWEEPER_STALE_SECONDS=2)
-    slow = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=6, SWEEPER_HOSTNAME="a", **beat)
+    slow = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        FAKE_TRAIN_SECONDS=6,
+        SWEEPER_HOSTNAME="a",
+        **beat,
+    )
     wait_for(lambda: training(url, "cartpole/baseline"), timeout=120)
-    fast = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=0.2, SWEEPER_HOSTNAME="b", **beat)
+    fast = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        FAKE_TRAIN_SECONDS=0.2,
+        SWEEPER_HOSTNAME="b",
+        **beat,
+    )
     results = finish([slow, fast])
     assert all(code == 0 for code, _ in results), results
     check_baseline(url, 3)
     ts = trials(url, "cartpole/baseline")
-    assert not [t for t in ts if t.state == TrialState.FAIL]  # nothing of the slow worker's was taken from it
+    assert not [
+        t for t in ts if t.state == TrialState.FAIL
+    ]  # nothing of the slow worker's was taken from it
 
 
-def test_frozen_worker_is_reclaimed_after_its_heartbeat_goes_stale_and_its_late_rows_are_dropped(postgres):
+def test_frozen_worker_is_reclaimed_after_its_heartbeat_goes_stale_and_its_late_rows_are_dropped(
+    postgres,
+):
     url = postgres.create_database()
     beat = dict(SWEEPER_HEARTBEAT_SECONDS=0.3, SWEEPER_STALE_SECONDS=2)
-    frozen = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=4, SWEEPER_HOSTNAME="a", **beat)
+    frozen = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        FAKE_TRAIN_SECONDS=4,
+        SWEEPER_HOSTNAME="a",
+        **beat,
+    )
     # stop it while it trains (its trial fully made), not inside the study lock
     wait_for(lambda: training(url, "cartpole/baseline"), timeout=120)
     time.sleep(0.5)
     frozen.send_signal(signal.SIGSTOP)  # its heartbeat thread stops too
     try:
-        code, out = run("baseline", *SMOKE, "--trials", "3", "--storage", url, SWEEPER_HOSTNAME="b", **beat)
+        code, out = run(
+            "baseline", *SMOKE, "--trials", "3", "--storage", url, SWEEPER_HOSTNAME="b", **beat
+        )
         assert code == 0, out
     finally:
         frozen.send_signal(signal.SIGCONT)
@@ -90,20 +140,33 @@ def test_frozen_worker_is_reclaimed_after_its_heartbeat_goes_stale_and_its_late_
 
 def test_a_database_blip_does_not_kill_the_worker(postgres):
     url = postgres.create_database()
-    proc = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=3, SWEEPER_HEARTBEAT_SECONDS=0.2,
-                 SWEEPER_STALE_SECONDS=60)
+    proc = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        FAKE_TRAIN_SECONDS=3,
+        SWEEPER_HEARTBEAT_SECONDS=0.2,
+        SWEEPER_STALE_SECONDS=60,
+    )
     wait_for(lambda: training(url, "cartpole/baseline"), timeout=120)
     dbname = url.rsplit("/", 1)[1]
-    killed = postgres.sql(url, f"SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '{dbname}' "
-                               "AND pid <> pg_backend_pid()")
+    killed = postgres.sql(
+        url,
+        f"SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = '{dbname}' "
+        "AND pid <> pg_backend_pid()",
+    )
     assert killed  # the worker's pooled connections were cut
     code, out = finish([proc])[0]
     assert code == 0, out
     check_baseline(url, 3)
 
 
-def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(cli, fake, storage_url, tmp_path,
-                                                                                monkeypatch):
+def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(
+    cli, fake, storage_url, tmp_path, monkeypatch
+):
     from sweeper.execution import jobs
 
     monkeypatch.setenv("SWEEPER_PENDING", str(tmp_path / "pending"))
@@ -127,12 +190,16 @@ def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(
     assert not list((tmp_path / "pending").rglob("*.json"))
     check_baseline(storage_url, 2)
     first = min(trials(storage_url, "cartpole/baseline"), key=lambda t: t.number)
-    assert first.state == TrialState.COMPLETE  # the kept rows were stored, the trial healed from them
+    assert (
+        first.state == TrialState.COMPLETE
+    )  # the kept rows were stored, the trial healed from them
 
 
-def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(cli, fake, storage_url, monkeypatch):
-    from sweeper.stages import baseline
+def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(
+    cli, fake, storage_url, monkeypatch
+):
     from sweeper.errors import Interrupted
+    from sweeper.stages import baseline
 
     real = baseline.O.tell
 
@@ -143,21 +210,27 @@ def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(cli, fake, 
     with pytest.raises(Interrupted):
         cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)
     (trial,) = trials(storage_url, "cartpole/baseline")
-    assert trial.state == TrialState.RUNNING and len(rows(storage_url)) == 4  # rows stored, never told
+    assert (
+        trial.state == TrialState.RUNNING and len(rows(storage_url)) == 4
+    )  # rows stored, never told
     monkeypatch.setattr(baseline.O, "tell", real)
     code, msg = cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)
     assert code == 0, msg
     check_baseline(storage_url, 2)
     healed = min(trials(storage_url, "cartpole/baseline"), key=lambda t: t.number)
     stored = rows(storage_url, study_name="cartpole/baseline")
-    assert healed.value == pytest.approx(stored[stored.trial_number == healed.number].final_return.mean())
+    assert healed.value == pytest.approx(
+        stored[stored.trial_number == healed.number].final_return.mean()
+    )
 
 
 def test_an_orphan_running_trial_of_an_older_version_is_healed_or_failed(cli, fake, storage_url):
     code, msg = cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)
     assert code == 0, msg
     study = optuna.load_study(study_name="cartpole/baseline", storage=_optuna_url(storage_url))
-    orphan = study.ask()  # RUNNING, no lease, no rows: as a worker killed between ask and lease leaves it
+    orphan = (
+        study.ask()
+    )  # RUNNING, no lease, no rows: as a worker killed between ask and lease leaves it
     code, msg = cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)
     assert code == 0, msg
     assert study.get_trials()[orphan.number].state == TrialState.FAIL
@@ -165,11 +238,30 @@ def test_an_orphan_running_trial_of_an_older_version_is_healed_or_failed(cli, fa
 
 
 def test_targets_are_capped_and_lowerable_and_grids_inherit_the_seed(cli, fake, storage_url):
-    code, msg = cli("baseline", *SMOKE, "--trials", "99999999999999999999", "--storage", storage_url)
+    code, msg = cli(
+        "baseline", *SMOKE, "--trials", "99999999999999999999", "--storage", storage_url
+    )
     assert code == 2 and "allowed: 1..1,000,000" in msg
-    assert cli("pipeline", *SMOKE, "--trials", "3", "--freeze-at", "2", "--seeds", "2", "--seed", "5",
-               "--storage", storage_url)[0] == 0
-    code, msg = cli("baseline", *SMOKE, "--seed", "5", "--trials", "2", "--storage", storage_url)  # lowered
+    assert (
+        cli(
+            "pipeline",
+            *SMOKE,
+            "--trials",
+            "3",
+            "--freeze-at",
+            "2",
+            "--seeds",
+            "2",
+            "--seed",
+            "5",
+            "--storage",
+            storage_url,
+        )[0]
+        == 0
+    )
+    code, msg = cli(
+        "baseline", *SMOKE, "--seed", "5", "--trials", "2", "--storage", storage_url
+    )  # lowered
     assert code == 0, msg
     study = optuna.load_study(study_name="cartpole/baseline", storage=_optuna_url(storage_url))
     assert study.user_attrs["target"] == 2
@@ -178,20 +270,30 @@ def test_targets_are_capped_and_lowerable_and_grids_inherit_the_seed(cli, fake, 
     assert {r["study"]: r["target"] for r in run_status(storage_url)}["cartpole/baseline"] == 2
     # the grid made by `pipeline --seed 5` resumes without --seed, and refuses another one
     assert cli("grid", "outer-lr", *SMOKE, "--freeze-at", "2", "--storage", storage_url)[0] == 0
-    code, msg = cli("grid", "outer-lr", *SMOKE, "--freeze-at", "2", "--seed", "6", "--storage", storage_url)
+    code, msg = cli(
+        "grid", "outer-lr", *SMOKE, "--freeze-at", "2", "--seed", "6", "--storage", storage_url
+    )
     assert code == 2 and "seed=5" in msg
 
 
-def test_a_sweep_where_every_trial_fails_stops_at_the_failure_cap(cli, fake, storage_url, monkeypatch):
+def test_a_sweep_where_every_trial_fails_stops_at_the_failure_cap(
+    cli, fake, storage_url, monkeypatch
+):
     monkeypatch.setenv("FAKE_NO_SCORE", "1")
-    code, msg = cli("baseline", *SMOKE, "--trials", "5", "--max-failures", "3", "--storage", storage_url)
+    code, msg = cli(
+        "baseline", *SMOKE, "--trials", "5", "--max-failures", "3", "--storage", storage_url
+    )
     assert code == 1 and "--max-failures 3" in msg, msg
     ts = trials(storage_url, "cartpole/baseline")
     assert [t.state for t in ts] == [TrialState.FAIL] * 3
-    assert len(rows(storage_url)) == 12  # their agents are kept: real agents, they count for normalisation
+    assert (
+        len(rows(storage_url)) == 12
+    )  # their agents are kept: real agents, they count for normalisation
 
 
-def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_config(cli, fake, storage_url):
+def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_config(
+    cli, fake, storage_url
+):
     assert cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)[0] == 0
     assert cli("grid", "outer-lr", *SMOKE, "--freeze-at", "2", "--storage", storage_url)[0] == 0
     with db.ResultsDB.open(storage_url) as r:  # make the grid partial: forget three points
@@ -202,10 +304,24 @@ def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_c
 
             from db.models import Lease
 
-            s.execute(delete(Lease).where(Lease.study_name == "cartpole/outer-lr", Lease.item >= 37))
+            s.execute(
+                delete(Lease).where(Lease.study_name == "cartpole/outer-lr", Lease.item >= 37)
+            )
     assert len(held) == 3
-    final = ["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "3", "--trials", "2", "--storage",
-             storage_url, "--quiet"]
+    final = [
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "outer-lr",
+        "--seeds",
+        "3",
+        "--trials",
+        "2",
+        "--storage",
+        storage_url,
+        "--quiet",
+    ]
     code, msg = cli(*final)
     assert code == 2 and "37/40 points" in msg and "--allow-partial" in msg, msg
     code, msg = cli(*final, "--allow-partial")
@@ -214,7 +330,9 @@ def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_c
     study = optuna.load_study(study_name="cartpole/outer-lr", storage=_optuna_url(storage_url))
     record = dict(study.user_attrs["final_config"])
     record["hyperparameters"] = dict(record["hyperparameters"], outer_lr=9.5)
-    study.set_user_attr("final_config", record)  # as if another choice had trained the stored finals
+    study.set_user_attr(
+        "final_config", record
+    )  # as if another choice had trained the stored finals
     code, msg = cli(*final, "--allow-partial", "--seeds", "5")
     assert code == 2 and "Top them up with the same choice" in msg, msg
     check_finals(storage_url, ["outer-lr"], 3)
@@ -225,7 +343,9 @@ def test_the_frozen_base_waits_for_lower_trials_and_never_moves(storage_url):
     from sweeper.state.storage import open_storage
 
     with open_storage(storage_url) as st, sweeps.session(st, "test") as worker:
-        study = optuna.create_study(study_name="cartpole/baseline", storage=st.optuna, direction="maximize")
+        study = optuna.create_study(
+            study_name="cartpole/baseline", storage=st.optuna, direction="maximize"
+        )
         study.set_user_attr("preset", "smoke")
         values = {0: 1.0, 2: 5.0, 3: 2.0}
         held = None
@@ -236,14 +356,18 @@ def test_the_frozen_base_waits_for_lower_trials_and_never_moves(storage_url):
             else:
                 held = trial  # trial 1, RUNNING under a live lease of this worker
                 st.leases.claim(study.study_name, "trial", [trial.number], worker.id)
-                st.leases.set_trial_number(study.study_name, "trial", trial.number, worker.id, trial.number)
+                st.leases.set_trial_number(
+                    study.study_name, "trial", trial.number, worker.id, trial.number
+                )
         # the first 3 complete are {0, 2, 3} now, but trial 1 would take trial 3's place: wait for it
         threading.Timer(1.0, lambda: study.tell(held, 10.0)).start()
         start = time.monotonic()
         best, _ = sweeps.frozen_base(st, worker, "cartpole", 3)
         assert time.monotonic() - start >= 0.9 and best.number == 1
         study.tell(study.ask(), 99.0)
-        assert sweeps.frozen_base(st, worker, "cartpole", 3)[0].number == 1  # stored: read back, never moves
+        assert (
+            sweeps.frozen_base(st, worker, "cartpole", 3)[0].number == 1
+        )  # stored: read back, never moves
         assert study.user_attrs["frozen_base"] == {"3": 1}
 
 
@@ -257,8 +381,9 @@ def test_seeds_of_a_trial_are_distinct():
 
 def test_per_trial_sampler_draws_depend_only_on_seed_and_trial_number(tmp_path):
     def draws(url, asks):
-        study = optuna.create_study(storage=url, sampler=O.tpe_sampler(7, O.TPE_ARGS), direction="maximize",
-                                    study_name="s")
+        study = optuna.create_study(
+            storage=url, sampler=O.tpe_sampler(7, O.TPE_ARGS), direction="maximize", study_name="s"
+        )
         out = []
         for _ in range(asks):
             t = study.ask()
@@ -276,7 +401,9 @@ def test_late_divergence_scores_the_point_and_records_the_step(cli, fake, storag
     assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
     assert cli("grid", "outer-lr", *SMOKE, "--freeze-at", "1", "--storage", storage_url)[0] == 0
     ts = trials(storage_url, "cartpole/outer-lr")
-    assert all(t.state == TrialState.COMPLETE for t in ts) and len(ts) == 40  # diverged late: still scored
+    assert (
+        all(t.state == TrialState.COMPLETE for t in ts) and len(ts) == 40
+    )  # diverged late: still scored
     df = rows(storage_url, study_name="cartpole/outer-lr")
     late = df[[hp["outer_lr"] > 3.5 for hp in df.hyperparameters]]
     assert len(late) == 20 and set(late.status) == {"diverged"} and late.final_return.notna().all()
@@ -286,9 +413,13 @@ def test_late_divergence_scores_the_point_and_records_the_step(cli, fake, storag
 def test_with_zero_grids_start_the_momentum_and_bias_axes_at_zero(cli, fake, storage_url):
     assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
     for method, size in (("outer-nesterov", 100), ("biased-init", 110)):
-        code, msg = cli("grid", method, *SMOKE, "--freeze-at", "1", "--with-zero", "--storage", storage_url)
+        code, msg = cli(
+            "grid", method, *SMOKE, "--freeze-at", "1", "--with-zero", "--storage", storage_url
+        )
         assert code == 0, msg
-        ts = [t for t in trials(storage_url, f"cartpole/{method}") if t.state == TrialState.COMPLETE]
+        ts = [
+            t for t in trials(storage_url, f"cartpole/{method}") if t.state == TrialState.COMPLETE
+        ]
         assert len(ts) == size
         axis = "outer_momentum" if method == "outer-nesterov" else "bias_lr"
         assert min(t.params[axis] for t in ts) == 0.0

@@ -6,9 +6,8 @@ the finding is about concurrent commands or the server.
 
 from __future__ import annotations
 
-import time
-
 import pathlib
+import time
 
 import optuna
 import pytest
@@ -28,8 +27,11 @@ def pg(postgres):
 
 
 def best_of(url: str, n: int) -> int:
-    done = [t for t in optuna.load_study(study_name=BASELINE, storage=db.resolve_url(url)).get_trials()
-            if t.value is not None]
+    done = [
+        t
+        for t in optuna.load_study(study_name=BASELINE, storage=db.resolve_url(url)).get_trials()
+        if t.value is not None
+    ]
     first = sorted(done, key=lambda t: t.number)[:n]
     return max(first, key=lambda t: t.value).number
 
@@ -47,7 +49,18 @@ def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
     # trainer's values hash the configuration: which trial is best moves with every default)
     few = best_of(pg, 20)
     assert few >= 1 and best_of(pg, few) != best_of(pg, 20)
-    final = ["final", "--task", "cartpole", "--method", "baseline", "--seeds", "8", "--storage", pg, "--quiet"]
+    final = [
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "baseline",
+        "--seeds",
+        "8",
+        "--storage",
+        pg,
+        "--quiet",
+    ]
     first = spawn(*final, "--trials", str(few), FAKE_CAPACITY_SECONDS=5, FAKE_TRAIN_SECONDS=0.5)
     time.sleep(2)
     second = spawn(*final, "--trials", "20", FAKE_CAPACITY_SECONDS=5, FAKE_TRAIN_SECONDS=0.5)
@@ -79,13 +92,28 @@ def test_h1_finals_already_holding_two_configurations_are_refused_and_named(tmp_
     path = tmp_path / "mixed.db"
     url = f"sqlite:///{path}"
     assert run("baseline", *SMOKE, "--trials", "3", "--storage", url)[0] == 0
-    final = ["final", "--task", "cartpole", "--method", "baseline", "--trials", "3", "--storage", url, "--quiet"]
+    final = [
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "baseline",
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        "--quiet",
+    ]
     assert run(*final, "--seeds", "4")[0] == 0
     con = sqlite3.connect(path)
     with con:
-        rid, hp = con.execute("SELECT id, hyperparameters FROM runs WHERE phase = 'final' LIMIT 1").fetchone()
-        con.execute("UPDATE runs SET hyperparameters = ? WHERE id = ?",
-                    (json.dumps(dict(json.loads(hp), actor_lr=0.5)), rid))
+        rid, hp = con.execute(
+            "SELECT id, hyperparameters FROM runs WHERE phase = 'final' LIMIT 1"
+        ).fetchone()
+        con.execute(
+            "UPDATE runs SET hyperparameters = ? WHERE id = ?",
+            (json.dumps(dict(json.loads(hp), actor_lr=0.5)), rid),
+        )
     con.close()
     code, out = run(*final, "--seeds", "8")
     assert code == 2 and "hold 2 configurations" in out, out
@@ -95,9 +123,21 @@ def test_h1_finals_already_holding_two_configurations_are_refused_and_named(tmp_
 # ----------------------------------------------------------------------------- H-2, M-1, M-4, lows: import
 
 
-OPTUNA_TABLES = ("trial_heartbeats", "trial_intermediate_values", "trial_values", "trial_params",
-                 "trial_system_attributes", "trial_user_attributes", "trials", "study_system_attributes",
-                 "study_user_attributes", "study_directions", "studies", "version_info", "alembic_version")
+OPTUNA_TABLES = (
+    "trial_heartbeats",
+    "trial_intermediate_values",
+    "trial_values",
+    "trial_params",
+    "trial_system_attributes",
+    "trial_user_attributes",
+    "trials",
+    "study_system_attributes",
+    "study_user_attributes",
+    "study_directions",
+    "studies",
+    "version_info",
+    "alembic_version",
+)
 
 
 def group(tmp_path, name: str, seed: int, url: str | None = None) -> tuple[str, pathlib.Path]:
@@ -128,9 +168,16 @@ def edit(path, *statements: str | tuple) -> None:
 def content(url: str) -> tuple:
     """Every study's trials and every run of a storage, to compare before and after."""
     storage = db.resolve_url(url)
-    studies = sorted(s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False))
-    trials = {n: [(t.number, t.value) for t in optuna.load_study(study_name=n, storage=storage).get_trials()]
-              for n in studies}
+    studies = sorted(
+        s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
+    )
+    trials = {
+        n: [
+            (t.number, t.value)
+            for t in optuna.load_study(study_name=n, storage=storage).get_trials()
+        ]
+        for n in studies
+    }
     try:
         runs = rows(url)
     except db.StorageError:  # no results tables: nothing was ever imported
@@ -144,7 +191,9 @@ def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_pat
     edit(theirs, *(f"DROP TABLE {t}" for t in OPTUNA_TABLES))
     before = content(ours)
     code, out = run("import", str(theirs), "--storage", ours)
-    assert code == 2 and "names study 'cartpole/baseline', but the file has no Optuna studies" in out, out
+    assert (
+        code == 2 and "names study 'cartpole/baseline', but the file has no Optuna studies" in out
+    ), out
     assert content(ours) == before
 
 
@@ -164,9 +213,12 @@ def test_h2_runs_must_match_their_trial(tmp_path):
     edit(theirs, "UPDATE runs SET seed = seed + 1 WHERE id = (SELECT min(id) FROM runs)")
     code, out = run("import", str(theirs), "--storage", fresh)
     assert code == 2 and "is not one of trial" in out, out
-    edit(theirs, "UPDATE runs SET seed = seed - 1 WHERE id = (SELECT min(id) FROM runs)",
-         "UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": 1.5') "
-         "WHERE id = (SELECT min(id) FROM runs)")
+    edit(
+        theirs,
+        "UPDATE runs SET seed = seed - 1 WHERE id = (SELECT min(id) FROM runs)",
+        "UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": 1.5') "
+        "WHERE id = (SELECT min(id) FROM runs)",
+    )
     code, out = run("import", str(theirs), "--storage", fresh)
     assert code == 2 and "are not those of trial" in out, out
     assert content(fresh) == ({}, [])
@@ -177,28 +229,61 @@ def test_m4_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
     study = optuna.load_study(study_name=BASELINE, storage=f"sqlite:///{shared}")
     template = study.get_trials()[0]
     for _ in range(3):
-        study.add_trial(optuna.trial.create_trial(params=template.params, distributions=template.distributions,
-                                                  value=1e9, user_attrs={"seeds": [1, 2, 3, 4]}))
+        study.add_trial(
+            optuna.trial.create_trial(
+                params=template.params,
+                distributions=template.distributions,
+                value=1e9,
+                user_attrs={"seeds": [1, 2, 3, 4]},
+            )
+        )
     before = content(ours)
     code, out = run("import", str(shared), "--storage", ours)
-    assert code == 2 and "is COMPLETE with value 1000000000.0" in out and "agents behind it" in out, out
+    assert (
+        code == 2 and "is COMPLETE with value 1000000000.0" in out and "agents behind it" in out
+    ), out
     assert content(ours) == before
     # the same file without the forged trials merges as before (nothing new)
-    assert run("import", str(group(tmp_path, "again", 0)[1]), "--storage", f"sqlite:///{tmp_path / 'fresh.db'}")[0] == 0
+    assert (
+        run(
+            "import",
+            str(group(tmp_path, "again", 0)[1]),
+            "--storage",
+            f"sqlite:///{tmp_path / 'fresh.db'}",
+        )[0]
+        == 0
+    )
 
 
-@pytest.mark.parametrize("attack,expected", [
-    ("UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": NaN') "
-     "WHERE id = (SELECT min(id) FROM runs)", "hyperparameters are not a JSON object"),
-    ("UPDATE runs SET final_return = 9e999 WHERE id = (SELECT min(id) FROM runs)", "is not finite"),
-    ("UPDATE runs SET trial_number = -1 WHERE id = (SELECT min(id) FROM runs)", "trial_number -1 is negative"),
-    ("UPDATE runs SET seed = -5 WHERE id = (SELECT min(id) FROM runs)", "seed -5 is negative"),
-    ("DROP INDEX uq_runs_trial_seed; INSERT INTO runs (study_name, trial_number, task, suite, method, phase, seed, hyperparameters, total_timesteps,"
-     " final_return, status, wall_seconds, created_at) SELECT study_name, trial_number, task, suite, method, phase,"
-     " seed, hyperparameters, total_timesteps, final_return + 1, status, wall_seconds, '2030-01-01 00:00:00'"
-     " FROM runs WHERE id = (SELECT min(id) FROM runs)", "allowed: one run per seed"),
-])
-def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(tmp_path, pg, attack, expected):
+@pytest.mark.parametrize(
+    "attack,expected",
+    [
+        (
+            "UPDATE runs SET hyperparameters = replace(hyperparameters, '\"outer_lr\": 1.0', '\"outer_lr\": NaN') "
+            "WHERE id = (SELECT min(id) FROM runs)",
+            "hyperparameters are not a JSON object",
+        ),
+        (
+            "UPDATE runs SET final_return = 9e999 WHERE id = (SELECT min(id) FROM runs)",
+            "is not finite",
+        ),
+        (
+            "UPDATE runs SET trial_number = -1 WHERE id = (SELECT min(id) FROM runs)",
+            "trial_number -1 is negative",
+        ),
+        ("UPDATE runs SET seed = -5 WHERE id = (SELECT min(id) FROM runs)", "seed -5 is negative"),
+        (
+            "DROP INDEX uq_runs_trial_seed; INSERT INTO runs (study_name, trial_number, task, suite, method, phase, seed, hyperparameters, total_timesteps,"
+            " final_return, status, wall_seconds, created_at) SELECT study_name, trial_number, task, suite, method, phase,"
+            " seed, hyperparameters, total_timesteps, final_return + 1, status, wall_seconds, '2030-01-01 00:00:00'"
+            " FROM runs WHERE id = (SELECT min(id) FROM runs)",
+            "allowed: one run per seed",
+        ),
+    ],
+)
+def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(
+    tmp_path, pg, attack, expected
+):
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, attack)
     code, out = run("import", str(theirs), "--storage", pg)
@@ -209,7 +294,13 @@ def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(tmp_path,
 def test_m1_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, pg):
     _, theirs = group(tmp_path, "theirs", 1)
     # a raw NUL in Optuna's own tables, which SQLite holds and PostgreSQL's driver refuses
-    edit(theirs, ("INSERT INTO study_user_attributes (study_id, key, value_json) VALUES (1, ?, '1')", ("no\x00te",)))
+    edit(
+        theirs,
+        (
+            "INSERT INTO study_user_attributes (study_id, key, value_json) VALUES (1, ?, '1')",
+            ("no\x00te",),
+        ),
+    )
     code, out = run("import", str(theirs), "--storage", pg)
     assert code == 2 and "nothing written" in out and "Traceback" not in out, out
     assert len(out.strip().splitlines()[-1]) < 600
@@ -234,16 +325,21 @@ def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
     from sweeper.state.storage import open_storage
 
     host = pg.split("@", 1)[1]  # 127.0.0.1:PORT/DB
-    forms = {"Pw0rd-Alpha": f"postgresql://postgres:Pw0rd-Alpha@{host}",
-             "Pw0rd-Beta": f"postgresql://postgres@{host}?password=Pw0rd-Beta",
-             "Pw0rd%Gamma": f"postgresql://postgres:Pw0rd%25Gamma@{host}"}
+    forms = {
+        "Pw0rd-Alpha": f"postgresql://postgres:Pw0rd-Alpha@{host}",
+        "Pw0rd-Beta": f"postgresql://postgres@{host}?password=Pw0rd-Beta",
+        "Pw0rd%Gamma": f"postgresql://postgres:Pw0rd%25Gamma@{host}",
+    }
     outputs = []
     for url in forms.values():
         code, out = run("baseline", *SMOKE, "--trials", "1", "--storage", url)
         assert code == 0 and "storage:" in out and "***" in out, out
         outputs.append(out)
-        for args in (["status"], ["report", "--out", str(tmp_path / "r"), "--reps", "10"],
-                     ["baseline", "--task", "no-such-task", "--trials", "1"]):
+        for args in (
+            ["status"],
+            ["report", "--out", str(tmp_path / "r"), "--reps", "10"],
+            ["baseline", "--task", "no-such-task", "--trials", "1"],
+        ):
             outputs.append(run(*args, "--storage", url)[1])
         with open_storage(url) as st:
             outputs += [repr(st), repr(st.results), st.results.label]
@@ -254,11 +350,20 @@ def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
     assert code == 2 and "unescaped '@'" in out, out
     outputs.append(out)
     # libpq's PGPASSWORD: its value is never printed, even where the input echoes it
-    code, out = run("baseline", "--task", "Pw0rd-Env", "--trials", "1", "--storage", pg, PGPASSWORD="Pw0rd-Env")
+    code, out = run(
+        "baseline", "--task", "Pw0rd-Env", "--trials", "1", "--storage", pg, PGPASSWORD="Pw0rd-Env"
+    )
     assert code == 2, out
     outputs.append(out)
     text = "\n".join(outputs) + exported.read_bytes().decode("latin-1")
-    for secret in ("Pw0rd-Alpha", "Pw0rd-Beta", "Pw0rd%Gamma", "Pw0rd%25Gamma", "ss-Delta", "Pw0rd-Env"):
+    for secret in (
+        "Pw0rd-Alpha",
+        "Pw0rd-Beta",
+        "Pw0rd%Gamma",
+        "Pw0rd%25Gamma",
+        "ss-Delta",
+        "Pw0rd-Env",
+    ):
         assert secret not in text, secret
 
 
@@ -272,12 +377,25 @@ def test_m2_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postg
 
     assert run("baseline", *SMOKE, "--trials", "3", "--storage", pg)[0] == 0
     baseline = spawn("baseline", *SMOKE, "--trials", "5", "--storage", pg, FAKE_TRAIN_SECONDS=3)
-    wait_for(lambda: training(pg, BASELINE), timeout=120)  # trial 3: the last below the freeze point
-    grid = spawn("grid", "outer-lr", *SMOKE[:2], "--freeze-at", "4", "--storage", pg, "--quiet",
-                 FAKE_TRAIN_SECONDS=0.2)
+    wait_for(
+        lambda: training(pg, BASELINE), timeout=120
+    )  # trial 3: the last below the freeze point
+    grid = spawn(
+        "grid",
+        "outer-lr",
+        *SMOKE[:2],
+        "--freeze-at",
+        "4",
+        "--storage",
+        pg,
+        "--quiet",
+        FAKE_TRAIN_SECONDS=0.2,
+    )
     time.sleep(3)  # the grid is waiting for trials below its freeze point
     postgres.stop()
-    late = spawn("baseline", *SMOKE, "--trials", "5", "--storage", pg, FAKE_TRAIN_SECONDS=2)  # starts while down
+    late = spawn(
+        "baseline", *SMOKE, "--trials", "5", "--storage", pg, FAKE_TRAIN_SECONDS=2
+    )  # starts while down
     time.sleep(6)
     postgres.restart()
     results = finish([baseline, grid, late], timeout=300)
@@ -288,12 +406,22 @@ def test_m2_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postg
     check_grid(pg, "outer-lr")
 
 
-def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_stored(pg, postgres):
+def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_stored(
+    pg, postgres
+):
     from tests.sweeper.workers import check_baseline, training, wait_for
 
     assert run("baseline", *SMOKE, "--trials", "2", "--storage", pg)[0] == 0
-    proc = spawn("baseline", *SMOKE, "--trials", "4", "--storage", pg, FAKE_TRAIN_SECONDS=1,
-                 SWEEPER_DB_OUTAGE_SECONDS=5)
+    proc = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "4",
+        "--storage",
+        pg,
+        FAKE_TRAIN_SECONDS=1,
+        SWEEPER_DB_OUTAGE_SECONDS=5,
+    )
     wait_for(lambda: training(pg, BASELINE), timeout=120)
     postgres.stop()
     try:
@@ -302,7 +430,9 @@ def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_
         postgres.restart()
     assert code == 1 and "unreachable for" in out and "SWEEPER_DB_OUTAGE_SECONDS=5" in out, out
     assert "re-run the command" in out and "Traceback" not in out, out
-    code, out = run("baseline", *SMOKE, "--trials", "4", "--storage", pg)  # a re-run finishes it exactly
+    code, out = run(
+        "baseline", *SMOKE, "--trials", "4", "--storage", pg
+    )  # a re-run finishes it exactly
     assert code == 0, out
     check_baseline(pg, 4)
 
@@ -361,7 +491,9 @@ def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path
     (a / "data" / "sweeps.db").touch()
     (a / "link.db").symlink_to(a / "data" / "sweeps.db")
     assert pending.folder(f"sqlite:///{a / 'link.db'}") == here  # one file however it is named
-    assert pending.folder("postgresql+psycopg2://u:one@h:5432/d") == pending.folder("postgresql://u:two@h:5432/d")
+    assert pending.folder("postgresql+psycopg2://u:one@h:5432/d") == pending.folder(
+        "postgresql://u:two@h:5432/d"
+    )
 
 
 @pytest.fixture
@@ -372,7 +504,9 @@ def tiny_disk(tmp_path):
 
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
+    if subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True
+    ).returncode:
         message = "cannot mount a tmpfs here (needs root)"
         unavailable(message)
     yield mnt
@@ -390,15 +524,31 @@ def test_low_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
     free = os.statvfs(tiny_disk).f_bavail * os.statvfs(tiny_disk).f_frsize
     with open(tiny_disk / "filler", "wb") as f:
         f.write(b"\0" * max(0, free - room))
-    code, out = run("baseline", *SMOKE, "--trials", "8", "--storage", url, SWEEPER_PENDING=str(tiny_disk / "pending"))
+    code, out = run(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "8",
+        "--storage",
+        url,
+        SWEEPER_PENDING=str(tiny_disk / "pending"),
+    )
     assert code in (0, 1) and "Traceback" not in out, out
     if code == 1:
         assert "disk is full" in out or "No space left" in out, out
     con = sqlite3.connect(path)
     assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     con.close()
-    assert len([t for t in optuna.load_study(study_name=BASELINE, storage=url).get_trials()
-                if t.state == optuna.trial.TrialState.COMPLETE]) >= 2
+    assert (
+        len(
+            [
+                t
+                for t in optuna.load_study(study_name=BASELINE, storage=url).get_trials()
+                if t.state == optuna.trial.TrialState.COMPLETE
+            ]
+        )
+        >= 2
+    )
 
 
 def _spawned_children(pid: int) -> list[int]:
@@ -428,7 +578,17 @@ def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path)
     from tests.sweeper.workers import check_baseline, wait_for
 
     url = f"sqlite:///{tmp_path / 'w.db'}"
-    proc = spawn("baseline", *SMOKE, "--trials", "4", "--workers", "2", "--storage", url, FAKE_TRAIN_SECONDS=1)
+    proc = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "4",
+        "--workers",
+        "2",
+        "--storage",
+        url,
+        FAKE_TRAIN_SECONDS=1,
+    )
     victim = wait_for(lambda: _spawned_children(proc.pid), timeout=120, every=0.01)[0]
     os.kill(victim, signal.SIGKILL)  # before it has imported anything
     code, out = finish([proc])[0]
@@ -439,8 +599,22 @@ def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path)
 def test_low_status_off_a_terminal_is_never_cut(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     for task in ("cartpole", "humanoidstandup"):
-        code, out = run("baseline", "--task", task, "--preset", "smoke", "--quiet", "--trials", "1",
-                        "--storage", url, "--set", "num_envs=4", "--set", "rollout_length=8")
+        code, out = run(
+            "baseline",
+            "--task",
+            task,
+            "--preset",
+            "smoke",
+            "--quiet",
+            "--trials",
+            "1",
+            "--storage",
+            url,
+            "--set",
+            "num_envs=4",
+            "--set",
+            "rollout_length=8",
+        )
         assert code == 0, out
     code, out = run("status", "--storage", url)  # stdout and stderr are pipes: no terminal
     assert code == 0, out
@@ -456,20 +630,32 @@ def test_chaos_kills_and_a_restart_then_one_clean_rerun_is_exact(postgres):
     from tests.sweeper.chaos import chaos
 
     url = postgres.create_database()
-    out = chaos(postgres, url, ["cartpole", "breakout"], commands=4, duration=40, kill_every=8, restart_at=20,
-                down=2, seed=1, log=lambda line: None)
+    out = chaos(
+        postgres,
+        url,
+        ["cartpole", "breakout"],
+        commands=4,
+        duration=40,
+        kill_every=8,
+        restart_at=20,
+        down=2,
+        seed=1,
+        log=lambda line: None,
+    )
     assert out["kills"] >= 4 and out["restarted"] and out["crashed"] == 0, out
 
 
-def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(cli, tmp_path, monkeypatch):
+def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(
+    cli, tmp_path, monkeypatch
+):
     """Found by the chaos run: a grid claim that fails half-way in an outage, and whose release
     fails too, left points leased to a live worker that trained none of them; it (and every other
     worker) then waited for them forever."""
     import threading
 
     import db as db_pkg
-    from sweeper.state import studies as O
     from sweeper.execution import runner
+    from sweeper.state import studies as O
     from tests.sweeper.conftest import with_sets
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
     from tests.sweeper.workers import check_grid
@@ -477,8 +663,20 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
     monkeypatch.setattr(runner, "train", fake_train)
     monkeypatch.setattr(runner, "capacity", fake_capacity)
     url = f"sqlite:///{tmp_path / 'o.db'}"
-    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
-                               "--storage", url, "--quiet"))
+    code, out = cli(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "3",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 0, out
     lost = "server closed the connection unexpectedly"
     create, release = O.create_running_trials, db_pkg.LeaseStore.release
@@ -499,9 +697,24 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
     monkeypatch.setattr(O, "create_running_trials", failing_create)
     monkeypatch.setattr(db_pkg.LeaseStore, "release", failing_release)
     result = {}
-    thread = threading.Thread(target=lambda: result.update(r=cli("grid", "outer-lr", "--task", "cartpole",
-                                                                 "--freeze-at", "3", "--chunk", "5", "--storage",
-                                                                 url, "--quiet")), daemon=True)
+    thread = threading.Thread(
+        target=lambda: result.update(
+            r=cli(
+                "grid",
+                "outer-lr",
+                "--task",
+                "cartpole",
+                "--freeze-at",
+                "3",
+                "--chunk",
+                "5",
+                "--storage",
+                url,
+                "--quiet",
+            )
+        ),
+        daemon=True,
+    )
     thread.start()
     thread.join(timeout=300)
     assert not thread.is_alive(), "the grid waited for its own leftover claims"
@@ -524,29 +737,61 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "train", fake_train)
     monkeypatch.setattr(runner, "capacity", fake_capacity)
     url = f"sqlite:///{tmp_path / 's.db'}"
-    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "3", "--preset", "smoke",
-                                  "--storage", url, "--quiet"))
+    code, out = invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "3",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 0, out
     tell, skipped = grids.O.tell, []
 
-    def tell_but_the_first(storage, study, number, *args, **kwargs):  # the command dies between store and tell
+    def tell_but_the_first(
+        storage, study, number, *args, **kwargs
+    ):  # the command dies between store and tell
         if not skipped:
             skipped.append(number)
             return True
         return tell(storage, study, number, *args, **kwargs)
 
     monkeypatch.setattr(grids.O, "tell", tell_but_the_first)
-    code, out = invoke("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+    code, out = invoke(
+        "grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet"
+    )
     assert code == 0, out
     monkeypatch.setattr(grids.O, "tell", tell)
     study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
     target = int(study.user_attrs["target"])
-    assert [t.number for t in study.get_trials(states=(optuna.trial.TrialState.RUNNING,))] == skipped
-    code, out = invoke("final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "1", "--trials", "3",
-                       "--storage", url, "--quiet")
+    assert [
+        t.number for t in study.get_trials(states=(optuna.trial.TrialState.RUNNING,))
+    ] == skipped
+    code, out = invoke(
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "outer-lr",
+        "--seeds",
+        "1",
+        "--trials",
+        "3",
+        "--storage",
+        url,
+        "--quiet",
+    )
     assert code == 0, out
     study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
-    assert not study.get_trials(states=(optuna.trial.TrialState.RUNNING,))  # healed from its stored rows
+    assert not study.get_trials(
+        states=(optuna.trial.TrialState.RUNNING,)
+    )  # healed from its stored rows
     source = study.user_attrs["final_config"]["source"]
     assert source.startswith(f"best of {target}/{target} grid points"), source
 
@@ -563,7 +808,8 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
     monkeypatch.setattr(runner, "train", fake_train)
     monkeypatch.setattr(runner, "capacity", fake_capacity)
     lost = optuna.exceptions.StorageInternalError(
-        "(psycopg2.OperationalError) server closed the connection unexpectedly")
+        "(psycopg2.OperationalError) server closed the connection unexpectedly"
+    )
     failed: list[str] = []
 
     def once(name, real):
@@ -572,13 +818,26 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
                 failed.append(name)
                 raise lost
             return real(*a, **k)
+
         return read
 
     monkeypatch.setattr(glue, "_study_summary", once("summary", glue._study_summary))
     monkeypatch.setattr(glue.sweeps, "load_study", once("count", glue.sweeps.load_study))
     url = f"sqlite:///{tmp_path / 's.db'}"
-    code, out = invoke(*with_sets("baseline", "--task", "cartpole", "--trials", "2", "--preset", "smoke",
-                                  "--storage", url, "--quiet"))
+    code, out = invoke(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "2",
+            "--preset",
+            "smoke",
+            "--storage",
+            url,
+            "--quiet",
+        )
+    )
     assert code == 0, out
     assert failed == ["count", "summary"] and out.count("the database is unreachable") == 2, out
     assert "cartpole/baseline: 2/2 complete trials, 2 new" in out, out

@@ -24,7 +24,9 @@ pytestmark = pytest.mark.xdist_group("slurm")
 ROOT = Path(__file__).resolve().parents[2]
 PASSWORD = "Sl-urm-S3cret-7f3a"
 TRIALS, FREEZE, SEEDS = 6, 4, 8
-OPTIONS = with_sets("--preset", "smoke", "--trials", str(TRIALS), "--freeze-at", str(FREEZE), "--seeds", str(SEEDS))
+OPTIONS = with_sets(
+    "--preset", "smoke", "--trials", str(TRIALS), "--freeze-at", str(FREEZE), "--seeds", str(SEEDS)
+)
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +43,11 @@ def _password_storage(postgres, tmp_path: Path) -> tuple[str, str, dict[str, str
     pgpass file that holds it: (URL without the password, superuser URL, environment)."""
     admin = postgres.create_database()
     name = admin.rsplit("/", 1)[1]
-    postgres.sql(admin, "DO $$ BEGIN IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'sweeper') THEN "
-                        f"CREATE ROLE sweeper LOGIN PASSWORD '{PASSWORD}'; END IF; END $$")
+    postgres.sql(
+        admin,
+        "DO $$ BEGIN IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'sweeper') THEN "
+        f"CREATE ROLE sweeper LOGIN PASSWORD '{PASSWORD}'; END IF; END $$",
+    )
     postgres.sql(admin, f"ALTER DATABASE {name} OWNER TO sweeper")
     hba = Path(postgres.data) / "pg_hba.conf"
     line = "host all sweeper 127.0.0.1/32 scram-sha-256\n"
@@ -55,8 +60,13 @@ def _password_storage(postgres, tmp_path: Path) -> tuple[str, str, dict[str, str
     pgpass = tmp_path / "pgpass"
     pgpass.write_text(f"127.0.0.1:{postgres.port}:{name}:sweeper:{PASSWORD}\n")
     pgpass.chmod(0o600)
-    env = {"SWEEPER_STORAGE": url, "PGPASSFILE": str(pgpass), "FAKE_TRAIN_SECONDS": "1",
-           "SWEEPER_COMMAND": f"{sys.executable} -m tests.sweeper.fake_trainer", "PYTHONPATH": str(ROOT)}
+    env = {
+        "SWEEPER_STORAGE": url,
+        "PGPASSFILE": str(pgpass),
+        "FAKE_TRAIN_SECONDS": "1",
+        "SWEEPER_COMMAND": f"{sys.executable} -m tests.sweeper.fake_trainer",
+        "PYTHONPATH": str(ROOT),
+    }
     return url, admin, env
 
 
@@ -67,7 +77,9 @@ def _check_exact(admin: str) -> None:
     check_finals(admin, list(M.PROTOCOL_METHODS), SEEDS)
     finals = rows(admin, phase="final")
     for study, group in finals.groupby("study_name"):  # one configuration per method's finals
-        assert group.hyperparameters.map(lambda h: json.dumps(h, sort_keys=True)).nunique() == 1, study
+        assert group.hyperparameters.map(lambda h: json.dumps(h, sort_keys=True)).nunique() == 1, (
+            study
+        )
     for method in M.PROTOCOL_METHODS:
         assert not [t for t in trials(admin, f"cartpole/{method}") if t.state.name == "RUNNING"]
 
@@ -79,8 +91,15 @@ def _no_password(paths) -> None:
 
 def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, postgres, tmp_path):
     url, admin, env = _password_storage(postgres, tmp_path)
-    job = slurm.sbatch("--array=0-2", f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole",
-                       *OPTIONS, cwd=ROOT, env=env)
+    job = slurm.sbatch(
+        "--array=0-2",
+        f"--chdir={tmp_path}",
+        str(ROOT / "examples/slurm_sweep.sbatch"),
+        "cartpole",
+        *OPTIONS,
+        cwd=ROOT,
+        env=env,
+    )
     log = tmp_path / f"outer-ppo-{job}_1.out"  # the default output path: no folder needed
     deadline = time.monotonic() + 180
     while not (log.exists() and "cartpole/baseline trials" in log.read_text()):
@@ -95,7 +114,9 @@ def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, po
     states = slurm.wait_done(job, timeout=420)
     assert set(states.values()) == {"COMPLETED"}, states
     text = log.read_text()
-    assert "restart 0" in text and "restart 1" in text, text[-3000:]  # it ran twice, appending to one log
+    assert "restart 0" in text and "restart 1" in text, text[
+        -3000:
+    ]  # it ran twice, appending to one log
     _check_exact(admin)
     logs = sorted(tmp_path.glob("outer-ppo-*.out"))
     assert len(logs) == 3
@@ -104,10 +125,18 @@ def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, po
     _no_password([*logs, slurm.root / "slurmctld.log", slurm.root / "slurmd.log"])
 
 
-def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_password_in_the_url(slurm, tmp_path):
+def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_password_in_the_url(
+    slurm, tmp_path
+):
     # no GPUs on this node: a recipe that asked for them would be refused by sbatch itself
     env = {"SWEEPER_STORAGE": f"postgresql://sweeper:{PASSWORD}@127.0.0.1:1/x"}
-    job = slurm.sbatch(f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole", cwd=ROOT, env=env)
+    job = slurm.sbatch(
+        f"--chdir={tmp_path}",
+        str(ROOT / "examples/slurm_sweep.sbatch"),
+        "cartpole",
+        cwd=ROOT,
+        env=env,
+    )
     states = slurm.wait_done(job, timeout=120)
     assert set(states.values()) == {"FAILED"}
     (log,) = tmp_path.glob("outer-ppo-*.out")
@@ -116,12 +145,18 @@ def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_pas
 
 
 # every spelling of a password that libpq or SQLAlchemy reads, in an option or a variable
-SPELLINGS = [f"postgresql://sweeper:{PASSWORD}@127.0.0.1/x", f" postgresql://sweeper:{PASSWORD}@127.0.0.1/x ",
-             f"postgresql://sweeper@127.0.0.1/x?password={PASSWORD}",
-             f"postgresql://sweeper@127.0.0.1/x?sslmode=require&password={PASSWORD}",
-             f"postgresql://sweeper@127.0.0.1/x?pass%77ord={PASSWORD}", f"postgresql://sweeper@h/x?%50ASS%57ORD={PASSWORD}",
-             f"postgresql://sweeper@127.0.0.1/x?sslpassword={PASSWORD}", f"host=127.0.0.1 dbname=x password={PASSWORD}",
-             f"host=127.0.0.1 PASSWORD = '{PASSWORD}'", f"postgresql://sweeper:{PASSWORD}%40@127.0.0.1/x"]
+SPELLINGS = [
+    f"postgresql://sweeper:{PASSWORD}@127.0.0.1/x",
+    f" postgresql://sweeper:{PASSWORD}@127.0.0.1/x ",
+    f"postgresql://sweeper@127.0.0.1/x?password={PASSWORD}",
+    f"postgresql://sweeper@127.0.0.1/x?sslmode=require&password={PASSWORD}",
+    f"postgresql://sweeper@127.0.0.1/x?pass%77ord={PASSWORD}",
+    f"postgresql://sweeper@h/x?%50ASS%57ORD={PASSWORD}",
+    f"postgresql://sweeper@127.0.0.1/x?sslpassword={PASSWORD}",
+    f"host=127.0.0.1 dbname=x password={PASSWORD}",
+    f"host=127.0.0.1 PASSWORD = '{PASSWORD}'",
+    f"postgresql://sweeper:{PASSWORD}%40@127.0.0.1/x",
+]
 
 
 def _recipe(args: list[str], env: dict[str, str], tmp_path: Path):
@@ -132,25 +167,45 @@ def _recipe(args: list[str], env: dict[str, str], tmp_path: Path):
     bin_dir.mkdir(exist_ok=True)
     (bin_dir / "srun").write_text("#!/bin/sh\nexit 0\n")
     (bin_dir / "srun").chmod(0o755)
-    env = {"PATH": f"{bin_dir}:{os.environ['PATH']}", "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x",
-           "SWEEPER_COMMAND": "true", **env}
-    done = subprocess.run(["bash", str(ROOT / "examples/slurm_sweep.sbatch"), *args], env=env, cwd=tmp_path,
-                          capture_output=True, text=True, timeout=60)
+    env = {
+        "PATH": f"{bin_dir}:{os.environ['PATH']}",
+        "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x",
+        "SWEEPER_COMMAND": "true",
+        **env,
+    }
+    done = subprocess.run(
+        ["bash", str(ROOT / "examples/slurm_sweep.sbatch"), *args],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     return done.returncode, done.stdout + done.stderr
 
 
 @pytest.mark.parametrize("spelling", SPELLINGS)
-def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
-    for args, env, where in ((["cartpole", "--preset", "smoke", "--storage", spelling], {}, "argument 5"),
-                             (["cartpole", f"--storage={spelling}"], {}, "argument 2"),
-                             (["cartpole"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
-                             (["cartpole"], {"SWEEPER_STAGE": spelling}, "SWEEPER_STAGE")):
+def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling(
+    spelling, tmp_path
+):
+    for args, env, where in (
+        (["cartpole", "--preset", "smoke", "--storage", spelling], {}, "argument 5"),
+        (["cartpole", f"--storage={spelling}"], {}, "argument 2"),
+        (["cartpole"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
+        (["cartpole"], {"SWEEPER_STAGE": spelling}, "SWEEPER_STAGE"),
+    ):
         code, out = _recipe(args, env, tmp_path)
         assert code == 2 and len(out.strip().splitlines()) == 1, out
         assert f"{where} holds a password" in out and "PGPASSWORD" in out and "pgpass" in out, out
         assert PASSWORD not in out and "%40" not in out, out
-    assert _recipe(["cartpole", "--storage", "postgresql://sweeper@127.0.0.1:5432/x?sslmode=require"], {},
-                   tmp_path)[0] == 0  # a URL without a password runs
+    assert (
+        _recipe(
+            ["cartpole", "--storage", "postgresql://sweeper@127.0.0.1:5432/x?sslmode=require"],
+            {},
+            tmp_path,
+        )[0]
+        == 0
+    )  # a URL without a password runs
 
 
 @pytest.mark.parametrize("spelling", SPELLINGS)
@@ -158,24 +213,44 @@ def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(s
     import subprocess
 
     base = {**os.environ, "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x"}
-    for args, env, where in ((["--", "--preset", "smoke", "--storage", spelling], {}, "option 4 after --"),
-                             (["--"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE")):
-        done = subprocess.run([sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
-                              env={**base, **env}, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    for args, env, where in (
+        (["--", "--preset", "smoke", "--storage", spelling], {}, "option 4 after --"),
+        (["--"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
+    ):
+        done = subprocess.run(
+            [sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
+            env={**base, **env},
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         out = done.stdout + done.stderr
         assert done.returncode == 2 and len(out.strip().splitlines()) == 1, out
         assert f"{where} holds a password" in out and PASSWORD not in out, out
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
 
 
-def test_a_password_among_the_pipeline_options_stops_the_job_before_its_log_shows_it(slurm, tmp_path):
+def test_a_password_among_the_pipeline_options_stops_the_job_before_its_log_shows_it(
+    slurm, tmp_path
+):
     env = {"SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1:1/x"}
-    job = slurm.sbatch(f"--chdir={tmp_path}", str(ROOT / "examples/slurm_sweep.sbatch"), "cartpole", "--storage",
-                       f" postgresql://sweeper@127.0.0.1:1/x?password={PASSWORD}", cwd=ROOT, env=env)
+    job = slurm.sbatch(
+        f"--chdir={tmp_path}",
+        str(ROOT / "examples/slurm_sweep.sbatch"),
+        "cartpole",
+        "--storage",
+        f" postgresql://sweeper@127.0.0.1:1/x?password={PASSWORD}",
+        cwd=ROOT,
+        env=env,
+    )
     assert set(slurm.wait_done(job, timeout=120).values()) == {"FAILED"}
     assert "ExitCode=2:0" in slurm.run("scontrol", "-o", "show", "job", str(job)).stdout
     (log,) = tmp_path.glob("outer-ppo-*.out")
-    assert log.read_text().splitlines() == [log.read_text().strip()] and "argument 3 holds a password" in log.read_text()
+    assert (
+        log.read_text().splitlines() == [log.read_text().strip()]
+        and "argument 3 holds a password" in log.read_text()
+    )
     _no_password([log])
 
 
@@ -187,10 +262,32 @@ def test_submitit_submits_the_same_array(slurm, postgres, tmp_path):
     url, admin, env = _password_storage(postgres, tmp_path)
     import subprocess
 
-    done = subprocess.run([sys.executable, str(ROOT / "examples/submit.py"), "cartpole", "--array", "3", "--wait",
-                           "--folder", str(tmp_path / "submitit"), "--time-min", "30", "--", *OPTIONS],
-                          cwd=ROOT, env={**slurm.env, **env}, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples/submit.py"),
+            "cartpole",
+            "--array",
+            "3",
+            "--wait",
+            "--folder",
+            str(tmp_path / "submitit"),
+            "--time-min",
+            "30",
+            "--",
+            *OPTIONS,
+        ],
+        cwd=ROOT,
+        env={**slurm.env, **env},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     assert "submitted 3 job(s)" in done.stdout
     _check_exact(admin)
-    _no_password(p for p in (tmp_path / "submitit").rglob("*") if p.is_file() and p.suffix in (".out", ".err"))
+    _no_password(
+        p
+        for p in (tmp_path / "submitit").rglob("*")
+        if p.is_file() and p.suffix in (".out", ".err")
+    )

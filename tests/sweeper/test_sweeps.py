@@ -32,18 +32,43 @@ def protocol(tmp_path_factory):
     assert code == 0, out
     for method in M.PROTOCOL_OUTER:
         with pytest.MonkeyPatch.context() as mp:
-            if method != "outer-lr":  # the 40-point grid trains for real; the larger ones test the plumbing
+            if (
+                method != "outer-lr"
+            ):  # the 40-point grid trains for real; the larger ones test the plumbing
                 mp.setattr(runner, "train", fake_train)
                 mp.setattr(runner, "capacity", fake_capacity)
-            code, out = invoke("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet")
+            code, out = invoke(
+                "grid",
+                method,
+                "--task",
+                "cartpole",
+                "--freeze-at",
+                "3",
+                "--storage",
+                url,
+                "--quiet",
+            )
             assert code == 0, out
-    code, out = invoke("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", url, "--quiet")
+    code, out = invoke(
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "all",
+        "--trials",
+        "4",
+        "--storage",
+        url,
+        "--quiet",
+    )
     assert code == 0, out
     return url
 
 
 def trials_of(url, name, state=TrialState.COMPLETE):
-    return [t for t in optuna.load_study(study_name=name, storage=url).get_trials() if t.state == state]
+    return [
+        t for t in optuna.load_study(study_name=name, storage=url).get_trials() if t.state == state
+    ]
 
 
 def runs(url, **kw):
@@ -60,7 +85,10 @@ def test_baseline_counts_resume_and_extend(cli, tmp_path):
     assert len(df) == 12 and set(df.phase) == {"sweep"} and set(df.method) == {"baseline"}
     assert df.seed.between(0, 10_000).all()
     study = optuna.load_study(study_name="cartpole/baseline", storage=store)
-    assert study.user_attrs["sampler"]["name"] == "TPESampler" and study.user_attrs["optuna_version"] == optuna.__version__
+    assert (
+        study.user_attrs["sampler"]["name"] == "TPESampler"
+        and study.user_attrs["optuna_version"] == optuna.__version__
+    )
     # re-running adds nothing
     code, _ = cli(*with_sets(*BASELINE, "--trials", "3", "--storage", store))
     assert code == 0 and len(runs(store)) == 12
@@ -68,9 +96,23 @@ def test_baseline_counts_resume_and_extend(cli, tmp_path):
     code, _ = cli(*with_sets(*BASELINE, "--trials", "4", "--storage", store))
     assert code == 0 and len(trials_of(store, "cartpole/baseline")) == 4 and len(runs(store)) == 16
     # a different preset or search space is refused
-    code, out = cli(*with_sets("baseline", "--task", "cartpole", "--trials", "5", "--preset", "quick", "--storage", store))
+    code, out = cli(
+        *with_sets(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "5",
+            "--preset",
+            "quick",
+            "--storage",
+            store,
+        )
+    )
     assert code == 2 and "preset" in out
-    code, out = cli("baseline", "--task", "cartpole", "--trials", "5", "--preset", "smoke", "--storage", store)
+    code, out = cli(
+        "baseline", "--task", "cartpole", "--trials", "5", "--preset", "smoke", "--storage", store
+    )
     assert code == 2
     assert len(runs(store)) == 16
 
@@ -89,13 +131,19 @@ def test_grids_exact_points_on_frozen_base(cli, protocol, method, monkeypatch):
     df = runs(store, study_name=f"cartpole/{method}", phase="sweep")
     assert len(df) == 4 * size
     for hp in df.hyperparameters:
-        assert {k: v for k, v in hp.items() if k not in OUTER_NAMES} == {k: v for k, v in base.items() if k not in OUTER_NAMES}
+        assert {k: v for k, v in hp.items() if k not in OUTER_NAMES} == {
+            k: v for k, v in base.items() if k not in OUTER_NAMES
+        }
         for name in OUTER_NAMES:
             if name not in axes:
                 assert hp[name] == BASELINE_OUTER[name]
     # re-running evaluates nothing again
-    code, _ = cli("grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet")
-    assert code == 0 and len(runs(store, study_name=f"cartpole/{method}", phase="sweep")) == 4 * size
+    code, _ = cli(
+        "grid", method, "--task", "cartpole", "--freeze-at", "3", "--storage", store, "--quiet"
+    )
+    assert (
+        code == 0 and len(runs(store, study_name=f"cartpole/{method}", phase="sweep")) == 4 * size
+    )
 
 
 def test_final_64_seeds_disjoint(cli, protocol):
@@ -104,7 +152,18 @@ def test_final_64_seeds_disjoint(cli, protocol):
     finals = df[df.phase == "final"]
     assert finals.groupby("method").size().to_dict() == {m: 64 for m in M.PROTOCOL_METHODS}
     assert not set(finals.seed) & set(df[df.phase == "sweep"].seed)
-    code, _ = cli("final", "--task", "cartpole", "--method", "all", "--trials", "4", "--storage", store, "--quiet")
+    code, _ = cli(
+        "final",
+        "--task",
+        "cartpole",
+        "--method",
+        "all",
+        "--trials",
+        "4",
+        "--storage",
+        store,
+        "--quiet",
+    )
     assert code == 0 and len(runs(store, phase="final")) == 64 * len(M.PROTOCOL_METHODS)
 
 
@@ -116,22 +175,47 @@ def test_export_import_roundtrip(cli, protocol, tmp_path):
     empty = f"sqlite:///{tmp_path / 'other.db'}"
     code, msg = cli("import", str(out), "--storage", empty)
     assert code == 0, msg
-    cols = ["study_name", "trial_number", "task", "method", "phase", "seed", "final_return", "status", "total_timesteps"]
-    a = runs(store).sort_values(["study_name", "trial_number", "seed", "phase", "method"])[cols].reset_index(drop=True)
-    b = runs(empty).sort_values(["study_name", "trial_number", "seed", "phase", "method"])[cols].reset_index(drop=True)
+    cols = [
+        "study_name",
+        "trial_number",
+        "task",
+        "method",
+        "phase",
+        "seed",
+        "final_return",
+        "status",
+        "total_timesteps",
+    ]
+    a = (
+        runs(store)
+        .sort_values(["study_name", "trial_number", "seed", "phase", "method"])[cols]
+        .reset_index(drop=True)
+    )
+    b = (
+        runs(empty)
+        .sort_values(["study_name", "trial_number", "seed", "phase", "method"])[cols]
+        .reset_index(drop=True)
+    )
     assert a.equals(b)
     with db.ResultsDB.open(store, create=False) as r1, db.ResultsDB.open(empty, create=False) as r2:
         assert len(r1.evaluations_frame()) == len(r2.evaluations_frame())
-        assert sorted(r1.evaluations_frame().mean_return.fillna(-1)) == sorted(r2.evaluations_frame().mean_return.fillna(-1))
+        assert sorted(r1.evaluations_frame().mean_return.fillna(-1)) == sorted(
+            r2.evaluations_frame().mean_return.fillna(-1)
+        )
     for name in ("cartpole/baseline", "cartpole/outer-lr"):
-        assert sorted(t.value for t in trials_of(store, name)) == sorted(t.value for t in trials_of(empty, name))
+        assert sorted(t.value for t in trials_of(store, name)) == sorted(
+            t.value for t in trials_of(empty, name)
+        )
     # importing twice adds nothing
     code, _ = cli("import", str(out), "--storage", empty)
     assert code == 0 and len(runs(empty)) == len(runs(store))
     from sweeper.commands.status import run_status
 
     rows = {r["study"]: r for r in run_status(empty)}
-    assert rows["cartpole/baseline"]["complete"] == 4 and rows["cartpole/outer-nesterov"]["complete"] == 90
+    assert (
+        rows["cartpole/baseline"]["complete"] == 4
+        and rows["cartpole/outer-nesterov"]["complete"] == 90
+    )
     assert rows["cartpole/outer-lr"]["finals"] == 64
 
 
@@ -146,9 +230,33 @@ def test_invalid_inputs_exit_2_and_write_nothing(cli, protocol, tmp_path):
         ("grid", "outer-sgd", "--task", "cartpole", "--storage", store),
         ("final", "--task", "cartpole", "--method", "adam", "--storage", store),
         ("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "500", "--storage", store),
-        ("baseline", "--task", "cartpole", "--trials", "2", "--storage", f"sqlite:///{tmp_path}/afile/x.db"),
-        ("pipeline", "--task", "cartpole", "--trials", "0", "--storage", url),  # 0 is refused, not "the default"
-        ("pipeline", "--task", "cartpole", "--seeds", "0", "--storage", url),  # refused before the baseline runs
+        (
+            "baseline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "2",
+            "--storage",
+            f"sqlite:///{tmp_path}/afile/x.db",
+        ),
+        (
+            "pipeline",
+            "--task",
+            "cartpole",
+            "--trials",
+            "0",
+            "--storage",
+            url,
+        ),  # 0 is refused, not "the default"
+        (
+            "pipeline",
+            "--task",
+            "cartpole",
+            "--seeds",
+            "0",
+            "--storage",
+            url,
+        ),  # refused before the baseline runs
         ("pipeline", "--task", "cartpole", "--chunk", "0", "--storage", url),
         ("pipeline", "--task", "cartpole", "--freeze-at", "0", "--storage", url),
     ]
@@ -159,7 +267,9 @@ def test_invalid_inputs_exit_2_and_write_nothing(cli, protocol, tmp_path):
     assert not fresh.exists()
     notdb = tmp_path / "notes.db"
     notdb.write_text("hello")
-    code, msg = cli("baseline", "--task", "cartpole", "--trials", "1", "--storage", f"sqlite:///{notdb}")
+    code, msg = cli(
+        "baseline", "--task", "cartpole", "--trials", "1", "--storage", f"sqlite:///{notdb}"
+    )
     assert code == 2 and notdb.read_text() == "hello"
     code, msg = cli("import", str(notdb), "--storage", store)
     assert code == 2

@@ -9,7 +9,6 @@ import pytest
 from studies.tasks import TASKS
 from tests.sweeper.conftest import TINY_SETS
 
-
 # Five Brax tasks differ from hopper only in their physics, which tests/agents/envs/test_brax_env.py
 # steps; training each through the CLI cost 2-4 minutes of compilation on 2 cores (40% of the
 # suite's CPU time) for the same trainer path.
@@ -19,8 +18,21 @@ PHYSICS_ONLY = ("ant", "halfcheetah", "humanoid", "humanoidstandup", "walker2d")
 @pytest.mark.parametrize("task", sorted(set(TASKS) - set(PHYSICS_ONLY)))
 def test_task_trains_through_cli(cli, tmp_path, task):
     out = tmp_path / f"{task}.json"
-    args = ["train", "--task", task, "--preset", "smoke", "--timesteps", "2048", "--seeds", "2", "--quiet",
-            "--no-record", "--out", str(out)]
+    args = [
+        "train",
+        "--task",
+        task,
+        "--preset",
+        "smoke",
+        "--timesteps",
+        "2048",
+        "--seeds",
+        "2",
+        "--quiet",
+        "--no-record",
+        "--out",
+        str(out),
+    ]
     for s in TINY_SETS:
         args += ["--set", s]
     code, msg = cli(*args)
@@ -35,4 +47,6 @@ def test_task_trains_through_cli(cli, tmp_path, task):
         assert d["hyperparameters"]["backend"] == "spring"
     if TASKS[task].suite == "jumanji":
         assert d["hyperparameters"]["action_masks"] is False
-    assert d["hyperparameters"]["truncation"] == ("drop" if TASKS[task].suite == "brax" else "terminate")
+    assert d["hyperparameters"]["truncation"] == (
+        "drop" if TASKS[task].suite == "brax" else "terminate"
+    )

@@ -9,14 +9,49 @@ from tests.sweeper.conftest import with_sets
 def test_train_json_and_adhoc_record(cli, tmp_path):
     out = tmp_path / "out.json"
     url = f"sqlite:///{tmp_path / 's.db'}"
-    code, msg = cli(*with_sets("train", "--task", "cartpole", "--preset", "smoke", "--seeds", "2", "--seed", "5",
-                               "--out", str(out), "--storage", url, "--quiet", "--method", "outer-lr", "--set", "outer_lr=1.3"))
+    code, msg = cli(
+        *with_sets(
+            "train",
+            "--task",
+            "cartpole",
+            "--preset",
+            "smoke",
+            "--seeds",
+            "2",
+            "--seed",
+            "5",
+            "--out",
+            str(out),
+            "--storage",
+            url,
+            "--quiet",
+            "--method",
+            "outer-lr",
+            "--set",
+            "outer_lr=1.3",
+        )
+    )
     assert code == 0, msg
     d = json.loads(out.read_text())
-    for key in ("task", "method", "hyperparameters", "seeds", "final_returns", "status", "eval_steps", "eval_returns",
-                "total_timesteps", "steps_per_second", "compile_seconds"):
+    for key in (
+        "task",
+        "method",
+        "hyperparameters",
+        "seeds",
+        "final_returns",
+        "status",
+        "eval_steps",
+        "eval_returns",
+        "total_timesteps",
+        "steps_per_second",
+        "compile_seconds",
+    ):
         assert key in d
-    assert d["seeds"] == [5, 6] and d["method"] == "outer-lr" and d["hyperparameters"]["outer_lr"] == 1.3
+    assert (
+        d["seeds"] == [5, 6]
+        and d["method"] == "outer-lr"
+        and d["hyperparameters"]["outer_lr"] == 1.3
+    )
     assert d["hyperparameters"]["hidden_size"] == 8 and len(d["eval_returns"]) == 2
     assert len(d["eval_steps"]) == d["hyperparameters"]["num_evals"]
     assert all(s in ("ok", "diverged") for s in d["status"])
@@ -50,7 +85,11 @@ def test_entry_point_prints_one_line_and_exits_2(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "sweeper.commands.app", "train", "--task", "nope"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sweeper.commands.app", "train", "--task", "nope"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("error: unknown task 'nope'; allowed: cartpole")
     assert "Traceback" not in proc.stderr

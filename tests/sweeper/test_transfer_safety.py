@@ -33,16 +33,28 @@ def export(tmp_path_factory):
     """A real export: a baseline of 2 trials and its 2 final seeds (fake trainer)."""
     from typer.testing import CliRunner
 
-    from sweeper.execution import runner
     from sweeper.commands.app import app
+    from sweeper.execution import runner
 
     real, runner.train = runner.train, fake_trainer.fake_train
     try:
         where = tmp_path_factory.mktemp("export")
         url = f"sqlite:///{where / 'src.db'}"
-        for args in (["baseline", *SMOKE, "--trials", "2"],
-                     ["final", "--task", "cartpole", "--method", "baseline", "--seeds", "2", "--trials", "2"],
-                     ["export", str(where / "shared.db")]):
+        for args in (
+            ["baseline", *SMOKE, "--trials", "2"],
+            [
+                "final",
+                "--task",
+                "cartpole",
+                "--method",
+                "baseline",
+                "--seeds",
+                "2",
+                "--trials",
+                "2",
+            ],
+            ["export", str(where / "shared.db")],
+        ):
             result = CliRunner().invoke(app, [*args, "--storage", url], catch_exceptions=False)
             assert result.exit_code == 0, result.output
     finally:
@@ -54,14 +66,26 @@ def _content(url: str) -> tuple:
     """What a storage holds, logically: trials per study (number, state, params) and runs."""
     try:
         storage = optuna.storages.RDBStorage(db.resolve_url(url))
-        studies = sorted(s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False))
-        trials = {n: [(t.number, t.state.name, json.dumps(t.params, sort_keys=True))
-                      for t in optuna.load_study(study_name=n, storage=storage).get_trials()] for n in studies}
-    except Exception:  # noqa: BLE001 - an empty destination has no Optuna tables yet
+        studies = sorted(
+            s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
+        )
+        trials = {
+            n: [
+                (t.number, t.state.name, json.dumps(t.params, sort_keys=True))
+                for t in optuna.load_study(study_name=n, storage=storage).get_trials()
+            ]
+            for n in studies
+        }
+    except Exception:
         trials = {}
     try:
         with db.ResultsDB.open(url, create=False) as r:
-            runs = r.runs_frame().drop(columns=["id"]).sort_values(["study_name", "trial_number", "seed"]).to_json()
+            runs = (
+                r.runs_frame()
+                .drop(columns=["id"])
+                .sort_values(["study_name", "trial_number", "seed"])
+                .to_json()
+            )
     except db.StorageError:
         runs = None
     return json.dumps(trials, sort_keys=True), runs
@@ -76,8 +100,14 @@ def _hostile(export: Path, tmp_path: Path, sql: str, name: str = "hostile.db") -
 
 
 # --------------------------------------------------------------------------- 1. paths
-def test_a_suite_with_a_path_is_refused_at_import_and_never_escapes_the_report(cli, export, tmp_path):
-    evil = _hostile(export, tmp_path, "UPDATE runs SET suite = 'gymnax/../../../../elsewhere/pwned' WHERE id = 1;")
+def test_a_suite_with_a_path_is_refused_at_import_and_never_escapes_the_report(
+    cli, export, tmp_path
+):
+    evil = _hostile(
+        export,
+        tmp_path,
+        "UPDATE runs SET suite = 'gymnax/../../../../elsewhere/pwned' WHERE id = 1;",
+    )
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
     code, msg = cli("import", str(evil), "--storage", dst)
     assert code == 2 and "suite" in msg and "is not task cartpole's" in msg, msg
@@ -88,7 +118,11 @@ def test_a_suite_with_a_path_is_refused_at_import_and_never_escapes_the_report(c
     runs["suite"] = "gymnax/../../../../elsewhere/pwned"
     out = tmp_path / "deep" / "rep"
     write_report(runs, None, None, out, reps=10)
-    written = [p for p in tmp_path.rglob("*") if p.is_file() and p.suffix in (".png", ".csv", ".md", ".html")]
+    written = [
+        p
+        for p in tmp_path.rglob("*")
+        if p.is_file() and p.suffix in (".png", ".csv", ".md", ".html")
+    ]
     assert written and all(out in p.parents for p in written), written
     assert not (tmp_path / "elsewhere").exists()
 
@@ -115,10 +149,19 @@ def test_import_never_writes_into_its_source(cli, export, tmp_path, kind):
 
 # --------------------------------------------------------------------------- 3. atomic
 HOSTILE = {
-    "future schema": ("UPDATE schema_meta SET value = '9' WHERE key = 'schema_version';", "newer than this code"),
+    "future schema": (
+        "UPDATE schema_meta SET value = '9' WHERE key = 'schema_version';",
+        "newer than this code",
+    ),
     "missing column": ("ALTER TABLE runs DROP COLUMN wall_seconds;", "missing columns"),
-    "bad phase": ("PRAGMA ignore_check_constraints = ON; UPDATE runs SET phase = 'bogus' WHERE id = 3;", "phase"),
-    "bad json": ("UPDATE runs SET hyperparameters = '{not json' WHERE id = 2;", "not a JSON object"),
+    "bad phase": (
+        "PRAGMA ignore_check_constraints = ON; UPDATE runs SET phase = 'bogus' WHERE id = 3;",
+        "phase",
+    ),
+    "bad json": (
+        "UPDATE runs SET hyperparameters = '{not json' WHERE id = 2;",
+        "not a JSON object",
+    ),
     "bad seed": ("UPDATE runs SET seed = 'seven' WHERE id = 2;", "seed"),
     "orphan evaluation": ("INSERT INTO evaluations VALUES (999999, 5, 1.0);", "belong to no run"),
 }
@@ -127,7 +170,21 @@ HOSTILE = {
 @pytest.mark.parametrize("case", sorted(HOSTILE))
 def test_a_bad_file_exits_2_and_leaves_the_destination_untouched(cli, fake, export, tmp_path, case):
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
-    assert cli("baseline", "--task", "breakout", "--preset", "smoke", "--quiet", "--trials", "1", "--storage", dst)[0] == 0
+    assert (
+        cli(
+            "baseline",
+            "--task",
+            "breakout",
+            "--preset",
+            "smoke",
+            "--quiet",
+            "--trials",
+            "1",
+            "--storage",
+            dst,
+        )[0]
+        == 0
+    )
     before = _content(dst)
     sql, expected = HOSTILE[case]
     code, msg = cli("import", str(_hostile(export, tmp_path, sql)), "--storage", dst)
@@ -143,11 +200,16 @@ def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_
     big = tmp_path / "big.db"
     study = optuna.create_study(storage=f"sqlite:///{big}", study_name=BIG, direction="maximize")
     dist = {"x": optuna.distributions.FloatDistribution(0, 1)}
-    study.add_trials([optuna.trial.create_trial(params={"x": i / n}, distributions=dist, value=float(i))
-                      for i in range(n)])
+    study.add_trials(
+        [
+            optuna.trial.create_trial(params={"x": i / n}, distributions=dist, value=float(i))
+            for i in range(n)
+        ]
+    )
     small = tmp_path / "small.db"
     optuna.create_study(storage=f"sqlite:///{small}", study_name="cartpole/other").add_trials(
-        [optuna.trial.create_trial(params={"x": 0.5}, distributions=dist, value=1.0)])
+        [optuna.trial.create_trial(params={"x": 0.5}, distributions=dist, value=1.0)]
+    )
     dst_path = tmp_path / "dst.db"
     dst = f"sqlite:///{dst_path}"
     assert finish([spawn("import", str(small), "--storage", dst)])[0][0] == 0  # every table made
@@ -162,8 +224,12 @@ def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_
     code, out = finish([spawn("import", str(big), "--storage", dst)])[0]
     assert code == 0, out
     ts = _trials(dst, BIG)
-    assert [t.number for t in ts] == list(range(n)) and [t.value for t in ts] == [float(i) for i in range(n)]
-    code, out = finish([spawn("import", str(big), "--storage", dst)])[0]  # a second time adds nothing
+    assert [t.number for t in ts] == list(range(n)) and [t.value for t in ts] == [
+        float(i) for i in range(n)
+    ]
+    code, out = finish([spawn("import", str(big), "--storage", dst)])[
+        0
+    ]  # a second time adds nothing
     assert code == 0 and len(_trials(dst, BIG)) == n and "0 trials added" in out
 
 
@@ -182,16 +248,22 @@ def _trial_rows(path: Path) -> int:
 def _trials(url: str, name: str = "cartpole/baseline") -> list:
     try:
         return optuna.load_study(study_name=name, storage=db.resolve_url(url)).get_trials()
-    except (KeyError, Exception):  # noqa: BLE001 - the study may not exist yet
+    except (KeyError, Exception):
         return []
 
 
 def test_another_groups_study_of_the_same_name_is_refused(cli, fake, export, tmp_path):
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
-    assert cli("baseline", *SMOKE, "--trials", "2", "--storage", dst)[0] == 0  # your own cartpole/baseline
+    assert (
+        cli("baseline", *SMOKE, "--trials", "2", "--storage", dst)[0] == 0
+    )  # your own cartpole/baseline
     before = _content(dst)
     code, msg = cli("import", str(export), "--storage", dst)
-    assert code == 2 and "study cartpole/baseline in the file is not yours" in msg and "nothing was imported" in msg, msg
+    assert (
+        code == 2
+        and "study cartpole/baseline in the file is not yours" in msg
+        and "nothing was imported" in msg
+    ), msg
     assert _content(dst) == before
     # the same study (same uuid) merges: a copy of the export, imported over the export
     other = f"sqlite:///{tmp_path / 'mine.db'}"
@@ -214,8 +286,12 @@ def test_names_with_markup_or_escape_sequences_are_shown_safely(tmp_path, capsys
     rows = run_status(url)
     out = capsys.readouterr()
     text = out.out + out.err
-    assert sorted(r["study"] for r in rows) == sorted(["evil[/bold]/baseline", "esc\x1b[31mred/baseline"])
-    assert "[/bold]" in text and "\x1b" not in text  # markup shown, not interpreted; escape sequences removed
+    assert sorted(r["study"] for r in rows) == sorted(
+        ["evil[/bold]/baseline", "esc\x1b[31mred/baseline"]
+    )
+    assert (
+        "[/bold]" in text and "\x1b" not in text
+    )  # markup shown, not interpreted; escape sequences removed
 
 
 # --------------------------------------------------------------------------- 5. passwords
@@ -234,20 +310,34 @@ def test_passwords_are_never_echoed(cli, tmp_path):
 
 def test_a_percent_encoded_password_key_and_a_keyword_string_password_are_masked(cli):
     # ?pass%77ord= is ?password= to SQLAlchemy: masked also where the URL does not parse
-    code, msg = cli("status", "--storage", "postgresql://u@h:notaport/db?pass%77ord=hunter2&sslmode=require")
+    code, msg = cli(
+        "status", "--storage", "postgresql://u@h:notaport/db?pass%77ord=hunter2&sslmode=require"
+    )
     assert code == 2 and "hunter2" not in msg and "***" in msg and "sslmode=require" in msg, msg
     mask = db.storage.mask_password
-    assert mask("postgresql://u@h/db? %50ASSWORD =hunter2") == "postgresql://u@h/db? %50ASSWORD =***"
-    for text in ("host=h password=hunter2 dbname=d", "host=h sslpassword = hunter2", "password='hun ter2' host=h"):
-        assert "hunter2" not in mask(text) and "ter2" not in mask(text) and "***" in mask(text), mask(text)
+    assert (
+        mask("postgresql://u@h/db? %50ASSWORD =hunter2") == "postgresql://u@h/db? %50ASSWORD =***"
+    )
+    for text in (
+        "host=h password=hunter2 dbname=d",
+        "host=h sslpassword = hunter2",
+        "password='hun ter2' host=h",
+    ):
+        assert "hunter2" not in mask(text) and "ter2" not in mask(text) and "***" in mask(text), (
+            mask(text)
+        )
 
 
-def test_a_libpq_keyword_string_as_storage_is_refused_and_creates_nothing(cli, fake, tmp_path, monkeypatch):
+def test_a_libpq_keyword_string_as_storage_is_refused_and_creates_nothing(
+    cli, fake, tmp_path, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     for storage in ("host=db.example.org dbname=sweeps password=hunter2", " dbname=sweeps user=me"):
         code, msg = cli("baseline", *SMOKE, "--trials", "1", "--storage", storage)
         assert code == 2 and len(msg.strip().splitlines()) == 1, msg
-        assert "hunter2" not in msg and "postgresql://USER@HOST/DB" in msg and "sqlite:///PATH" in msg, msg
+        assert (
+            "hunter2" not in msg and "postgresql://USER@HOST/DB" in msg and "sqlite:///PATH" in msg
+        ), msg
         assert list(tmp_path.iterdir()) == []
 
 
@@ -259,7 +349,9 @@ def test_export_while_a_worker_runs_is_a_consistent_snapshot(cli, tmp_path):
     code, msg = cli("export", str(tmp_path / "snap.db"), "--storage", url)
     assert code == 0, msg
     assert finish([proc])[0][0] == 0
-    code, msg = cli("import", str(tmp_path / "snap.db"), "--storage", f"sqlite:///{tmp_path / 'copy.db'}")
+    code, msg = cli(
+        "import", str(tmp_path / "snap.db"), "--storage", f"sqlite:///{tmp_path / 'copy.db'}"
+    )
     assert code == 0, msg
 
 
@@ -281,7 +373,9 @@ def test_postgresql_export_refuses_to_run_beside_busy_workers(cli, postgres, tmp
     with db.ResultsDB.open(url) as r:
         leases = db.LeaseStore(r.engine)
         w = leases.register("h", 1, None, "x")
-        optuna.create_study(storage=db.resolve_url(url), study_name="cartpole/baseline", direction="maximize")
+        optuna.create_study(
+            storage=db.resolve_url(url), study_name="cartpole/baseline", direction="maximize"
+        )
         leases.claim("cartpole/baseline", "trial", [0], w)
     code, msg = cli("export", str(tmp_path / "o.db"), "--storage", url)
     assert code == 2 and "--while-running" in msg and not (tmp_path / "o.db").exists()
@@ -290,7 +384,9 @@ def test_postgresql_export_refuses_to_run_beside_busy_workers(cli, postgres, tmp
 
 
 # --------------------------------------------------------------------------- fuzz
-def test_fifty_corrupted_copies_exit_0_or_2_and_leave_the_destination_unchanged_or_complete(cli, export, tmp_path):
+def test_fifty_corrupted_copies_exit_0_or_2_and_leave_the_destination_unchanged_or_complete(
+    cli, export, tmp_path
+):
     clean = f"sqlite:///{tmp_path / 'clean.db'}"
     assert cli("import", str(export), "--storage", clean)[0] == 0
     complete = _content(clean)
@@ -307,10 +403,12 @@ def test_fifty_corrupted_copies_exit_0_or_2_and_leave_the_destination_unchanged_
                 pos = page * 4096 + rng.randrange(4096)
                 bad[pos] = rng.randrange(256)
         elif kind == 1:  # truncate
-            del bad[rng.randrange(100, len(bad)):]
+            del bad[rng.randrange(100, len(bad)) :]
         else:  # overwrite a run of bytes anywhere
             start = rng.randrange(len(bad) - 64)
-            bad[start:start + rng.randint(1, 64)] = bytes(rng.randrange(256) for _ in range(64))[:len(bad[start:start + 64])]
+            bad[start : start + rng.randint(1, 64)] = bytes(rng.randrange(256) for _ in range(64))[
+                : len(bad[start : start + 64])
+            ]
         path = tmp_path / f"bad{i}.db"
         path.write_bytes(bytes(bad))
         dst_path = tmp_path / f"dst{i}.db"
@@ -321,7 +419,9 @@ def test_fifty_corrupted_copies_exit_0_or_2_and_leave_the_destination_unchanged_
         if code == 2:  # unchanged: the destination (new here) holds nothing
             assert not dst_path.exists() or _content(dst) == empty, (i, msg)
             continue
-        copy = tmp_path / f"read{i}.db"  # complete: everything the (corrupted but readable) file holds
+        copy = (
+            tmp_path / f"read{i}.db"
+        )  # complete: everything the (corrupted but readable) file holds
         shutil.copyfile(path, copy)
         assert _content(dst) == _content(f"sqlite:///{copy}"), (i, msg)
     assert outcomes[2] > 0 and complete[1] is not None

@@ -13,10 +13,22 @@ import signal
 import pytest
 
 from tests.sweeper.conftest import TINY_SETS
-from tests.sweeper.workers import (SMOKE, check_baseline, check_finals, check_grid, finish, rows, spawn, trials,
-                                   wait_for)
+from tests.sweeper.workers import (
+    SMOKE,
+    check_baseline,
+    check_finals,
+    check_grid,
+    finish,
+    rows,
+    spawn,
+    trials,
+    wait_for,
+)
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("real-workers")]  # in order: the first fills the cache
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.xdist_group("real-workers"),
+]  # in order: the first fills the cache
 
 N = 3
 SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE varies the 7 floats
@@ -30,10 +42,24 @@ def _protocol(url: str, commands: list[list[str]], finals: bool = True) -> None:
         ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N)],
     ]
     if finals:
-        stages.append(["final", "--task", "cartpole", "--method", "outer-lr", "--seeds", "4", "--trials", str(N),
-                       "--quiet"])
+        stages.append(
+            [
+                "final",
+                "--task",
+                "cartpole",
+                "--method",
+                "outer-lr",
+                "--seeds",
+                "4",
+                "--trials",
+                str(N),
+                "--quiet",
+            ]
+        )
     for stage in stages:
-        procs = [spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands]
+        procs = [
+            spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands
+        ]
         results = finish(procs, timeout=600)
         assert all(code == 0 for code, _ in results), results
     check_baseline(url, N)
@@ -64,16 +90,35 @@ def test_two_commands_with_two_workers_each_on_postgresql(postgres):
 @pytest.mark.parametrize("storage", ["sqlite"])
 def test_a_worker_process_that_dies_is_replaced_and_its_trial_redone(tmp_path, storage):
     url = f"sqlite:///{tmp_path / 'sweeps.db'}"
-    proc = spawn("baseline", *SMOKE, "--trials", "4", "--storage", url, "--workers", "2", FAKE_TRAIN_SECONDS=4)
+    proc = spawn(
+        "baseline",
+        *SMOKE,
+        "--trials",
+        "4",
+        "--storage",
+        url,
+        "--workers",
+        "2",
+        FAKE_TRAIN_SECONDS=4,
+    )
     # the training processes are the coordinator's children: kill one while it trains
-    children = wait_for(lambda: _children(proc.pid) if len(_children(proc.pid)) >= 2 and
-                        [t for t in trials(url, "cartpole/baseline") if "owner" in t.user_attrs] else None, timeout=120)
+    children = wait_for(
+        lambda: (
+            _children(proc.pid)
+            if len(_children(proc.pid)) >= 2
+            and [t for t in trials(url, "cartpole/baseline") if "owner" in t.user_attrs]
+            else None
+        ),
+        timeout=120,
+    )
     os.kill(children[0], signal.SIGKILL)
     code, out = finish([proc])[0]
     assert code == 0 and "died" in out, out
     check_baseline(url, 4)
     failed = [t for t in trials(url, "cartpole/baseline") if t.state.name == "FAIL"]
-    assert len(failed) <= 1 and all(t.user_attrs["failure"] == "worker process died" for t in failed)
+    assert len(failed) <= 1 and all(
+        t.user_attrs["failure"] == "worker process died" for t in failed
+    )
 
 
 def _children(pid: int) -> list[int]:
@@ -97,5 +142,7 @@ def _children(pid: int) -> list[int]:
 
 def test_workers_argument_is_checked(cli):
     for bad in ("0", "-2", "many", "100000"):
-        code, msg = cli("baseline", *SMOKE, "--trials", "2", "--workers", bad, "--storage", "sqlite:///:memory:")
+        code, msg = cli(
+            "baseline", *SMOKE, "--trials", "2", "--workers", bad, "--storage", "sqlite:///:memory:"
+        )
         assert code == 2 and "--workers" in msg and "auto" in msg, (bad, msg)

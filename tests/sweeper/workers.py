@@ -24,15 +24,23 @@ SMOKE = ["--task", "cartpole", "--preset", "smoke", "--quiet"]
 
 
 def env(**extra: object) -> dict[str, str]:
-    out = dict(os.environ, PYTHONPATH=str(REPO))  # the session's compilation cache too (tests/conftest.py)
+    out = dict(
+        os.environ, PYTHONPATH=str(REPO)
+    )  # the session's compilation cache too (tests/conftest.py)
     out.update({k: str(v) for k, v in extra.items()})
     return out
 
 
 def spawn(*args: str, **extra: object) -> subprocess.Popen:
     """A ``sweeper`` process with the fake trainer; ``extra`` become environment variables."""
-    return subprocess.Popen([sys.executable, "-m", "tests.sweeper.fake_trainer", *args], cwd=REPO, env=env(**extra),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "tests.sweeper.fake_trainer", *args],
+        cwd=REPO,
+        env=env(**extra),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def finish(procs: list[subprocess.Popen], timeout: float = 240) -> list[tuple[int, str]]:
@@ -73,13 +81,15 @@ def training(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
     return [t for t in running(url, name) if "owner" in t.user_attrs]
 
 
-def rows(url: str, **kw) -> "object":
+def rows(url: str, **kw) -> object:
     with db.ResultsDB.open(url, create=False) as r:
         return r.runs_frame(**kw)
 
 
 def _done(t: optuna.trial.FrozenTrial) -> bool:
-    return t.state == TrialState.COMPLETE or (t.state == TrialState.FAIL and t.user_attrs.get("failure") == NO_FINITE_EVALUATION)
+    return t.state == TrialState.COMPLETE or (
+        t.state == TrialState.FAIL and t.user_attrs.get("failure") == NO_FINITE_EVALUATION
+    )
 
 
 def check_baseline(url: str, n: int, task: str = "cartpole") -> None:
@@ -99,7 +109,10 @@ def _check_rows(url: str, name: str, ts: list[optuna.trial.FrozenTrial]) -> None
     df = rows(url, study_name=name)
     done = {t.number: t for t in ts if _done(t)}
     per_trial = df.groupby("trial_number").size().to_dict()
-    assert set(per_trial) == set(done), (sorted(per_trial), sorted(done))  # no orphan rows, none missing
+    assert set(per_trial) == set(done), (
+        sorted(per_trial),
+        sorted(done),
+    )  # no orphan rows, none missing
     assert all(count == S.SEEDS_PER_TRIAL for count in per_trial.values()), per_trial
     for number, group in df.groupby("trial_number"):
         assert sorted(group.seed) == sorted(done[number].user_attrs["seeds"])

@@ -30,16 +30,41 @@ ROOT = HERE.parents[2]
 
 # gymnax-blines' config.yaml (MLGym data/rlBreakoutMinAtar/src) in this project's names
 HYPERPARAMETERS = {
-    "num_envs": 64, "rollout_length": 128, "num_epochs": 4, "num_minibatches": 8, "actor_lr": 5e-4,
-    "critic_lr": 5e-4, "gamma": 0.999, "gae_lambda": 0.95, "clip_eps": 0.2, "max_grad_norm": 0.5,
-    "ent_coef": 0.01, "reward_scale": 1, "num_layers": 2, "hidden_size": 256,
+    "num_envs": 64,
+    "rollout_length": 128,
+    "num_epochs": 4,
+    "num_minibatches": 8,
+    "actor_lr": 5e-4,
+    "critic_lr": 5e-4,
+    "gamma": 0.999,
+    "gae_lambda": 0.95,
+    "clip_eps": 0.2,
+    "max_grad_norm": 0.5,
+    "ent_coef": 0.01,
+    "reward_scale": 1,
+    "num_layers": 2,
+    "hidden_size": 256,
 }
 # this trainer as it was before issue 32, whatever today's defaults are
-OURS = {"activation": "silu", "kernel_init": "orthogonal", "bias_init": "zeros", "optimizer": "separate",
-        "vf_coef": 1.0, "lr_schedule": "iteration", "adv_norm": "batch"}
+OURS = {
+    "activation": "silu",
+    "kernel_init": "orthogonal",
+    "bias_init": "zeros",
+    "optimizer": "separate",
+    "vf_coef": 1.0,
+    "lr_schedule": "iteration",
+    "adv_norm": "batch",
+}
 # gymnax-blines' PPO as trainer options (its networks.py and policy.py)
-BLINES = {"activation": "relu", "kernel_init": "lecun_normal", "bias_init": "uniform", "optimizer": "joint",
-          "vf_coef": 0.5, "lr_schedule": "constant", "adv_norm": "minibatch"}
+BLINES = {
+    "activation": "relu",
+    "kernel_init": "lecun_normal",
+    "bias_init": "uniform",
+    "optimizer": "joint",
+    "vf_coef": 0.5,
+    "lr_schedule": "constant",
+    "adv_norm": "minibatch",
+}
 # the pieces, each one or more options that only make sense together
 PIECES = {
     "relu": ("activation",),
@@ -92,13 +117,17 @@ def table(folder: Path) -> None:
     import numpy as np
 
     curves = _compare_module().load(folder)
-    print("| arm | seeds | last evaluation per seed | mean | mean over the run | final returns (mean) |")
+    print(
+        "| arm | seeds | last evaluation per seed | mean | mean over the run | final returns (mean) |"
+    )
     print("|---|---|---|---|---|---|")
     for label, c in sorted(curves.items(), key=lambda kv: -kv[1]["returns"][:, -1].mean()):
         last = c["returns"][:, -1]
         finals = ", ".join(f"{f:.1f}" for f in c["finals"])
-        print(f"| {label} | {len(last)} | {', '.join(f'{x:.1f}' for x in last)} | {last.mean():.1f} "
-              f"| {c['returns'].mean():.1f} | {finals} ({np.nanmean(c['finals']):.1f}) |")
+        print(
+            f"| {label} | {len(last)} | {', '.join(f'{x:.1f}' for x in last)} | {last.mean():.1f} "
+            f"| {c['returns'].mean():.1f} | {finals} ({np.nanmean(c['finals']):.1f}) |"
+        )
 
 
 def figure(folder: Path, path: Path) -> None:
@@ -113,22 +142,37 @@ def figure(folder: Path, path: Path) -> None:
 
     curves = _compare_module().load(folder)
     order = tuple(PIECES)
-    panels = (("this trainer + gymnax-blines' pieces, one at a time",
-               ["ours"] + ["+".join(order[:i]) for i in range(1, len(order))] + ["match", "ours+relu+init",
-                                                                                 "ours+relu+joint"]),
-              ("gymnax-blines' pieces less one", ["match"] + [f"match-no-{p}" for p in order]))
+    panels = (
+        (
+            "this trainer + gymnax-blines' pieces, one at a time",
+            ["ours"]
+            + ["+".join(order[:i]) for i in range(1, len(order))]
+            + ["match", "ours+relu+init", "ours+relu+joint"],
+        ),
+        ("gymnax-blines' pieces less one", ["match"] + [f"match-no-{p}" for p in order]),
+    )
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
     for ax, (title, names) in zip(axes, panels):
         if "blines" in curves:
             c = curves["blines"]
             for r in c["returns"]:
                 ax.plot(c["steps"], r, color="black", alpha=0.25, lw=0.7)
-            ax.plot(c["steps"], c["returns"].mean(0), color="black", lw=2.5,
-                    label=f"gymnax-blines ({len(c['returns'])} seeds, last eval {c['returns'][:, -1].mean():.1f})")
+            ax.plot(
+                c["steps"],
+                c["returns"].mean(0),
+                color="black",
+                lw=2.5,
+                label=f"gymnax-blines ({len(c['returns'])} seeds, last eval {c['returns'][:, -1].mean():.1f})",
+            )
         for i, name in enumerate(n for n in names if f"ours_{n}" in curves):
             c = curves[f"ours_{name}"]
-            ax.plot(c["steps"], c["returns"].mean(0), color=f"C{i}", lw=1.6,
-                    label=f"{name} ({len(c['returns'])} seeds, final {np.nanmean(c['finals']):.1f})")
+            ax.plot(
+                c["steps"],
+                c["returns"].mean(0),
+                color=f"C{i}",
+                lw=1.6,
+                label=f"{name} ({len(c['returns'])} seeds, final {np.nanmean(c['finals']):.1f})",
+            )
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("environment steps per agent")
         ax.grid(alpha=0.3)
@@ -143,16 +187,33 @@ def figure(folder: Path, path: Path) -> None:
 
 def main(argv=None) -> None:
     all_arms = arms()
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--arms", nargs="*", default=list(all_arms), help=f"default: all ({', '.join(all_arms)})")
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--arms", nargs="*", default=list(all_arms), help=f"default: all ({', '.join(all_arms)})"
+    )
     p.add_argument("--timesteps", type=int, default=1_000_000)
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--seed", type=int, default=21, help="first seed (seeds FIRST..FIRST+N-1)")
-    p.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/peers/gymnax_blines/breakout")
+    p.add_argument(
+        "--out", type=Path, default=ROOT / "benchmarks/results/peers/gymnax_blines/breakout"
+    )
     p.add_argument("--list", action="store_true", help="print each arm's trainer options and stop")
-    p.add_argument("--figure", type=Path, metavar="PNG", help="draw every arm found in --out beside the peer and stop")
-    p.add_argument("--table", action="store_true", help="print every curve found in --out as a table and stop")
-    p.add_argument("--args", metavar="ARM", help="print ARM's --set flags, one per line (matching.args), and stop")
+    p.add_argument(
+        "--figure",
+        type=Path,
+        metavar="PNG",
+        help="draw every arm found in --out beside the peer and stop",
+    )
+    p.add_argument(
+        "--table", action="store_true", help="print every curve found in --out as a table and stop"
+    )
+    p.add_argument(
+        "--args",
+        metavar="ARM",
+        help="print ARM's --set flags, one per line (matching.args), and stop",
+    )
     args = p.parse_args(argv)
     unknown = [a for a in args.arms if a not in all_arms]
     if unknown:
@@ -180,13 +241,35 @@ def main(argv=None) -> None:
         if out.exists():
             print(f"{name}: done already ({out.relative_to(ROOT)})", flush=True)
             continue
-        cmd = [str(sweeper), "train", "--task", "breakout", "--method", "baseline", "--preset", "paper",
-               "--timesteps", str(args.timesteps), "--seeds", str(args.seeds), "--seed", str(args.seed),
-               *flags(all_arms[name]), "--no-record", "--quiet", "--checkpoint", str(out) + ".ckpt.npz",
-               "--out", str(out)]
+        cmd = [
+            str(sweeper),
+            "train",
+            "--task",
+            "breakout",
+            "--method",
+            "baseline",
+            "--preset",
+            "paper",
+            "--timesteps",
+            str(args.timesteps),
+            "--seeds",
+            str(args.seeds),
+            "--seed",
+            str(args.seed),
+            *flags(all_arms[name]),
+            "--no-record",
+            "--quiet",
+            "--checkpoint",
+            str(out) + ".ckpt.npz",
+            "--out",
+            str(out),
+        ]
         start = time.time()
-        print(f"{name}: {args.seeds} seeds from {args.seed}, {args.timesteps} steps, start "
-              f"{time.strftime('%H:%M:%S')}", flush=True)
+        print(
+            f"{name}: {args.seeds} seeds from {args.seed}, {args.timesteps} steps, start "
+            f"{time.strftime('%H:%M:%S')}",
+            flush=True,
+        )
         done = subprocess.run(cmd, env=os.environ.copy())
         if done.returncode != 0:
             sys.exit(f"{name}: sweeper train exited {done.returncode}")

@@ -46,17 +46,26 @@ LOOP_ENVS = 64  # the package's num_train_envs: env steps per step of its Python
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--seed", type=int, default=21)
-    p.add_argument("--timesteps", type=int, default=1_000_000, help="env steps (the package's num_train_steps)")
+    p.add_argument(
+        "--timesteps", type=int, default=1_000_000, help="env steps (the package's num_train_steps)"
+    )
     p.add_argument("--evals", type=int, default=10, help="evaluations spread evenly over the run")
     p.add_argument("--eval-episodes", type=int, default=164, help="the package's num_test_rollouts")
-    p.add_argument("--src", default=os.environ.get("BLINES_SRC"),
-                   help="MLGym's data/rlBreakoutMinAtar/src (default $BLINES_SRC)")
+    p.add_argument(
+        "--src",
+        default=os.environ.get("BLINES_SRC"),
+        help="MLGym's data/rlBreakoutMinAtar/src (default $BLINES_SRC)",
+    )
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     if not args.src or not (Path(args.src) / "policy.py").is_file():
-        p.error(f"--src (or $BLINES_SRC) must name MLGym's data/rlBreakoutMinAtar/src holding policy.py; got {args.src!r}")
+        p.error(
+            f"--src (or $BLINES_SRC) must name MLGym's data/rlBreakoutMinAtar/src holding policy.py; got {args.src!r}"
+        )
     if args.timesteps < LOOP_ENVS or args.evals < 1:
         p.error("--timesteps must be at least 64 and --evals at least 1")
     return args
@@ -66,10 +75,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     src = Path(args.src).resolve()
     sys.path.insert(0, str(src))
-    import jax  # noqa: E402  (the peer venv's)
-    from helpers import load_config  # noqa: E402  (the package's own modules, unchanged)
-    from networks import get_model_ready  # noqa: E402
-    from policy import train_ppo  # noqa: E402
+    import jax
+    from helpers import load_config
+    from networks import get_model_ready
+    from policy import train_ppo
 
     config = load_config(str(src / "config.yaml"), args.seed).train_config
     loop_steps = args.timesteps // config.num_train_envs + 1  # what train_ppo iterates over
@@ -83,16 +92,30 @@ def main(argv=None) -> None:
     steps, returns, _ = train_ppo(rng, config, model, params, None)
     wall = time.time() - start
     evals = [{"step": int(s), "mean_return": float(r)} for s, r in zip(steps, returns)]
-    versions = {k: metadata.version(k) for k in ("jax", "jaxlib", "flax", "optax", "gymnax", "tensorflow-probability")}
-    out = {"peer": "gymnax-blines", "task": "breakout", "seed": args.seed, "evals": evals,
-           "absolute": evals[-1]["mean_return"] if evals else None, "config": config.toDict(),
-           "wall_seconds": wall, "versions": versions, "source": str(src)}
+    versions = {
+        k: metadata.version(k)
+        for k in ("jax", "jaxlib", "flax", "optax", "gymnax", "tensorflow-probability")
+    }
+    out = {
+        "peer": "gymnax-blines",
+        "task": "breakout",
+        "seed": args.seed,
+        "evals": evals,
+        "absolute": evals[-1]["mean_return"] if evals else None,
+        "config": config.toDict(),
+        "wall_seconds": wall,
+        "versions": versions,
+        "source": str(src),
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(args.out).with_suffix(".tmp")
     tmp.write_text(json.dumps(out, indent=1))
     tmp.replace(args.out)
-    print(f"[gymnax-blines seed {args.seed}] last evaluation {out['absolute']} at {evals[-1]['step'] if evals else 0} "
-          f"steps, {wall:.0f} s -> {args.out}", flush=True)
+    print(
+        f"[gymnax-blines seed {args.seed}] last evaluation {out['absolute']} at {evals[-1]['step'] if evals else 0} "
+        f"steps, {wall:.0f} s -> {args.out}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -50,7 +50,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
 # gymnax 0.0.8's MinAtar writes ints into bool arrays; jax warns on every trace
-warnings.filterwarnings("ignore", message="scatter inputs have incompatible types", category=FutureWarning)
+warnings.filterwarnings(
+    "ignore", message="scatter inputs have incompatible types", category=FutureWarning
+)
 STUBBED = ("jaxmarl", "pgx", "popjym", "xminigrid", "neptune", "wandb", "marl_eval")
 
 # Stoix defaults file -> its system module (stoix/systems/ppo/)
@@ -65,7 +67,11 @@ TASKS = {
     "game_2048": ("default_ff_ppo", "jumanji/2048", []),
     # Stoix of 2024 ships Brax configs for ant, halfcheetah and humanoid; hopper is the same file
     # with the scenario renamed (brax.envs.create("hopper", backend="spring"))
-    "hopper": ("default_ff_ppo_continuous", "brax/ant", ["env.scenario.name=hopper", "env.scenario.task_name=hopper"]),
+    "hopper": (
+        "default_ff_ppo_continuous",
+        "brax/ant",
+        ["env.scenario.name=hopper", "env.scenario.task_name=hopper"],
+    ),
 }
 
 
@@ -127,10 +133,13 @@ def paper_row(task: str) -> dict:
     return dict(PAPER_BASE[task])
 
 
-def overrides(task: str, row: dict, seed: int, timesteps: int, evals: int, episodes: int) -> list[str]:
+def overrides(
+    task: str, row: dict, seed: int, timesteps: int, evals: int, episodes: int
+) -> list[str]:
     _, env_group, scenario = TASKS[task]
     return [
-        f"env={env_group}", *scenario,
+        f"env={env_group}",
+        *scenario,
         f"arch.seed={seed}",
         f"arch.total_timesteps={timesteps}",
         f"arch.total_num_envs={row['num_envs']}",
@@ -154,39 +163,59 @@ def overrides(task: str, row: dict, seed: int, timesteps: int, evals: int, episo
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--task", choices=sorted(TASKS), required=True)
     p.add_argument("--seed", type=int, default=21)
     p.add_argument("--timesteps", type=int, default=2_000_000)
     p.add_argument("--evals", type=int, default=20)
     p.add_argument("--eval-episodes", type=int, default=128)
-    p.add_argument("--obs", choices=("flat", "image"), default="flat",
-                   help="flat: the task config's FlattenObservationWrapper (Stoix's MinAtar default, for "
-                        "its MLP); image: no flattening, observations cast to float32 [H, W, C] (for "
-                        "--set network=cnn)")
-    p.add_argument("--time-limit", type=int, default=None,
-                   help="end Jumanji episodes after this many steps, discount 0 (default: game_2048 4000, "
-                        "else none; 0: none)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra Hydra override, e.g. system.standardize_advantages=False (repeatable)")
-    p.add_argument("--stoix-src", default=os.environ.get("STOIX_SRC"),
-                   help="a checkout of EdanToledo/Stoix (the directory holding stoix/); default $STOIX_SRC")
+    p.add_argument(
+        "--obs",
+        choices=("flat", "image"),
+        default="flat",
+        help="flat: the task config's FlattenObservationWrapper (Stoix's MinAtar default, for "
+        "its MLP); image: no flattening, observations cast to float32 [H, W, C] (for "
+        "--set network=cnn)",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=int,
+        default=None,
+        help="end Jumanji episodes after this many steps, discount 0 (default: game_2048 4000, "
+        "else none; 0: none)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra Hydra override, e.g. system.standardize_advantages=False (repeatable)",
+    )
+    p.add_argument(
+        "--stoix-src",
+        default=os.environ.get("STOIX_SRC"),
+        help="a checkout of EdanToledo/Stoix (the directory holding stoix/); default $STOIX_SRC",
+    )
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     src = Path(args.stoix_src or "")
     if not args.stoix_src or not (src / "stoix" / "systems" / "ppo").is_dir():
-        sys.exit(f"error: --stoix-src (or $STOIX_SRC) must name a Stoix checkout holding stoix/systems/ppo; got {args.stoix_src!r}")
+        sys.exit(
+            f"error: --stoix-src (or $STOIX_SRC) must name a Stoix checkout holding stoix/systems/ppo; got {args.stoix_src!r}"
+        )
 
     stubbed = install_stubs()
     sys.path.insert(0, str(src))
+    import importlib
+
     import jax
     import jax.numpy as jnp
     import numpy as np
     from hydra import compose, initialize_config_dir
     from jumanji.wrappers import Wrapper
     from omegaconf import OmegaConf
-
-    import importlib
 
     ff_ppo = importlib.import_module(f"stoix.systems.ppo.{SYSTEMS[TASKS[args.task][0]]}")
     from stoix.utils import make_env
@@ -197,8 +226,13 @@ def main(argv=None) -> None:
     if args.obs == "image":
         args.set = ["~env.wrapper", *args.set]
     with initialize_config_dir(config_dir=str(src / "stoix" / "configs"), version_base="1.2"):
-        cfg = compose(defaults, overrides=overrides(args.task, row, args.seed, args.timesteps, args.evals,
-                                                    args.eval_episodes) + args.set)
+        cfg = compose(
+            defaults,
+            overrides=overrides(
+                args.task, row, args.seed, args.timesteps, args.evals, args.eval_episodes
+            )
+            + args.set,
+        )
     OmegaConf.set_struct(cfg, False)
 
     class RewardScale(Wrapper):
@@ -213,7 +247,9 @@ def main(argv=None) -> None:
 
         def _cast(self, ts):
             obs = ts.observation
-            return ts.replace(observation=obs._replace(agent_view=obs.agent_view.astype(jnp.float32)))
+            return ts.replace(
+                observation=obs._replace(agent_view=obs.agent_view.astype(jnp.float32))
+            )
 
         def reset(self, key):
             state, ts = self._env.reset(key)
@@ -226,6 +262,7 @@ def main(argv=None) -> None:
         def observation_spec(self):
             spec = self._env.observation_spec()
             from jumanji.specs import Array
+
             return spec.replace(agent_view=Array(shape=spec.agent_view.shape, dtype=jnp.float32))
 
     limit = TIME_LIMITS.get(args.task, 0) if args.time_limit is None else args.time_limit
@@ -238,11 +275,15 @@ def main(argv=None) -> None:
             def step(self, state, action):
                 state, ts = self._env.step(state, action)
                 cut = (state.step_count >= limit) & ~ts.last()
-                return state, ts.replace(step_type=jnp.where(cut, StepType.LAST, ts.step_type),
-                                         discount=jnp.where(cut, 0.0, ts.discount).astype(ts.discount.dtype))
+                return state, ts.replace(
+                    step_type=jnp.where(cut, StepType.LAST, ts.step_type),
+                    discount=jnp.where(cut, 0.0, ts.discount).astype(ts.discount.dtype),
+                )
 
         jumanji_make = make_env.jumanji.make
-        make_env.jumanji = types.SimpleNamespace(make=lambda *a, **k: StepLimit(jumanji_make(*a, **k)))
+        make_env.jumanji = types.SimpleNamespace(
+            make=lambda *a, **k: StepLimit(jumanji_make(*a, **k))
+        )
 
     made = make_env.make
 
@@ -266,15 +307,25 @@ def main(argv=None) -> None:
         def log(self, metrics, t, t_eval, event):
             if event == LogEvent.EVAL:
                 ret = float(np.mean(metrics["episode_return"]))
-                record["evals"].append({"step": int(t), "mean_return": ret,
-                                        "episodes": int(np.size(metrics["episode_return"]))})
-                print(f"[stoix {args.task} seed {args.seed}] step {t}: eval {ret:.3f} "
-                      f"({time.time() - started:.0f} s)", flush=True)
+                record["evals"].append(
+                    {
+                        "step": int(t),
+                        "mean_return": ret,
+                        "episodes": int(np.size(metrics["episode_return"])),
+                    }
+                )
+                print(
+                    f"[stoix {args.task} seed {args.seed}] step {t}: eval {ret:.3f} "
+                    f"({time.time() - started:.0f} s)",
+                    flush=True,
+                )
             elif event == LogEvent.ABSOLUTE:
                 record["absolute"] = float(np.mean(metrics["episode_return"]))
                 record["absolute_episodes"] = int(np.size(metrics["episode_return"]))
             elif event == LogEvent.TRAIN:
-                record["train"].append({"step": int(t), **{k: float(np.mean(v)) for k, v in metrics.items()}})
+                record["train"].append(
+                    {"step": int(t), **{k: float(np.mean(v)) for k, v in metrics.items()}}
+                )
 
         def stop(self):
             pass
@@ -289,19 +340,37 @@ def main(argv=None) -> None:
         "task": args.task,
         "seed": args.seed,
         "paper_row": row,
-        "overrides": overrides(args.task, row, args.seed, args.timesteps, args.evals, args.eval_episodes) + args.set,
+        "overrides": overrides(
+            args.task, row, args.seed, args.timesteps, args.evals, args.eval_episodes
+        )
+        + args.set,
         "obs": args.obs,
         "time_limit": limit or None,
         "stubbed_modules": stubbed,
-        "versions": {m: metadata.version(m) for m in ("jax", "jaxlib", "flax", "optax", "distrax", "gymnax", "jumanji",
-                                                      "brax", "tensorflow-probability")},
+        "versions": {
+            m: metadata.version(m)
+            for m in (
+                "jax",
+                "jaxlib",
+                "flax",
+                "optax",
+                "distrax",
+                "gymnax",
+                "jumanji",
+                "brax",
+                "tensorflow-probability",
+            )
+        },
         "devices": [str(d) for d in jax.devices()],
         "wall_seconds": time.time() - t0,
         **record,
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
-    print(f"[stoix {args.task} seed {args.seed}] absolute {out.get('absolute')} -> {args.out}", flush=True)
+    print(
+        f"[stoix {args.task} seed {args.seed}] absolute {out.get('absolute')} -> {args.out}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 Run: taskset -c 0,1 python repro.py [--pure]   (README.md here: what it prints and why)
 """
+
 import os
 import sys
 
@@ -28,8 +29,11 @@ def init(key: jax.Array) -> tuple:  # an actor and a critic, independent: XLA ru
     return MLP().init(k1, jnp.zeros(400)), MLP().init(k2, jnp.zeros(400))
 
 
-print(f"jax {jax.__version__}, {jax.devices()[0].platform}, cores {sorted(os.sched_getaffinity(0))}",
-      "pure" if "--pure" in sys.argv else "lapack", flush=True)
+print(
+    f"jax {jax.__version__}, {jax.devices()[0].platform}, cores {sorted(os.sched_getaffinity(0))}",
+    "pure" if "--pure" in sys.argv else "lapack",
+    flush=True,
+)
 f = jax.jit(jax.vmap(init))  # 4 agents: each QR is one batched LAPACK call
 for i in range(20):
     jax.block_until_ready(f(jax.random.split(jax.random.PRNGKey(i), 4)))

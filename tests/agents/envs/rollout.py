@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
@@ -25,8 +26,15 @@ def env_for(name: str, time_limit: int | None = None, options: dict | None = Non
     return make_env(task, options or {})
 
 
-def random_rollout(env: Env, num_envs: int, steps: int, policy: Policy, record: Record,
-                   first_view: Callable[[EnvStep], Any] = lambda es: es, seed: int = 0):
+def random_rollout(
+    env: Env,
+    num_envs: int,
+    steps: int,
+    policy: Policy,
+    record: Record,
+    first_view: Callable[[EnvStep], Any] = lambda es: es,
+    seed: int = 0,
+):
     """Run ``policy`` for ``steps`` steps of ``num_envs`` environments under jit + vmap + scan.
 
     Returns (first_view(first EnvStep), traj) on the host, traj = ``record``'s pytree stacked
@@ -63,8 +71,9 @@ def episode_lengths(terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray
     return lengths
 
 
-def check_step_arrays(first: EnvStep, nxt: EnvStep, steps: int, num_envs: int, obs_dim: int,
-                      mask_dim: int) -> None:
+def check_step_arrays(
+    first: EnvStep, nxt: EnvStep, steps: int, num_envs: int, obs_dim: int, mask_dim: int
+) -> None:
     """Shapes and dtypes every adapter shares: the reset EnvStep ``first`` (batched [num_envs])
     and the stacked step outputs ``nxt`` ([steps, num_envs, ...]); finite observations."""
     for o in (first.obs, first.next_obs):

@@ -24,7 +24,9 @@ def _package(root, name: str) -> None:
     (pkg / "light.py").write_text(f"from {name} import base\nLIGHT = base.BASE + 1\n")
 
 
-def test_a_module_imports_without_its_package_init_and_the_init_runs_on_first_use(tmp_path, monkeypatch):
+def test_a_module_imports_without_its_package_init_and_the_init_runs_on_first_use(
+    tmp_path, monkeypatch
+):
     _package(tmp_path, "bare_pkg_a")
     monkeypatch.syspath_prepend(str(tmp_path))
     try:
@@ -33,11 +35,13 @@ def test_a_module_imports_without_its_package_init_and_the_init_runs_on_first_us
         assert "bare_pkg_a.heavy" not in sys.modules  # the __init__ did not run
         import bare_pkg_a
 
-        assert bare_pkg_a.base.BASE == 1 and "bare_pkg_a.heavy" not in sys.modules  # a submodule: only it
+        assert (
+            bare_pkg_a.base.BASE == 1 and "bare_pkg_a.heavy" not in sys.modules
+        )  # a submodule: only it
         assert bare_pkg_a.VALUE == 42  # a name of the __init__: it runs now, once
         assert sys.modules["bare_pkg_a.heavy"].LOADED
         with pytest.raises(AttributeError, match="no attribute 'missing'"):
-            bare_pkg_a.missing
+            bare_pkg_a.missing  # noqa: B018
     finally:
         for name in [m for m in sys.modules if m.startswith("bare_pkg_a")]:
             del sys.modules[name]
@@ -74,7 +78,9 @@ def test_gymnax_tasks_build_without_its_rendering_imports_and_gymnax_still_works
         assert gymnax.environments.Catch.__name__ == "Catch"
         print("ok")
     """)
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
 
 

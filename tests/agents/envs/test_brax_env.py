@@ -6,7 +6,7 @@ tests share it.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +22,7 @@ HOPPER_LIMIT = 60
 HOPPER_GROUP = pytest.mark.xdist_group("brax-hopper-rollout")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):
     """Uniform random actions in [-1, 1].
 
@@ -33,11 +33,19 @@ def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None
     env = env_for(name, time_limit)
     dim = env.action_space.dim
     first, traj = random_rollout(
-        env, num_envs, steps,
+        env,
+        num_envs,
+        steps,
         policy=lambda k, es: jax.random.uniform(k, (num_envs, dim), jnp.float32, -1.0, 1.0),
-        record=lambda es, a, keys, nxt: {"keys": keys, "obs": es.obs, "state": es.state,
-                                         "action": a, "nxt": nxt._replace(state=nxt.state.t)},
-        first_view=lambda es: es._replace(state=es.state.t))
+        record=lambda es, a, keys, nxt: {
+            "keys": keys,
+            "obs": es.obs,
+            "state": es.state,
+            "action": a,
+            "nxt": nxt._replace(state=nxt.state.t),
+        },
+        first_view=lambda es: es._replace(state=es.state.t),
+    )
     return env, first, traj
 
 
@@ -72,7 +80,9 @@ def test_other_brax_tasks_step_with_their_shapes(name):
     is hopper's; what differs is the physics, stepped here."""
     env, first, traj = _rollout(name, 2, 3)
     shape = SHAPES[name]
-    _check_shapes(env, first, traj, shape.obs_shape[0], int(shape.action.split("(")[1].split(",")[0]), 3, 2)
+    _check_shapes(
+        env, first, traj, shape.obs_shape[0], int(shape.action.split("(")[1].split(",")[0]), 3, 2
+    )
     assert env.time_limit == 1000
 
 
@@ -84,12 +94,17 @@ def test_hopper_truncates_at_time_limit_and_terminates_when_unhealthy():
     lengths = check_time_limit(term, trunc, HOPPER_LIMIT)
     assert trunc.sum() >= 8 and term.any()  # both kinds of episode end happen
     np.testing.assert_array_equal(nxt.state, np.where(term | trunc, 0, lengths))
+
     # Hopper terminates when unhealthy: in the terminal observation (next_obs) the torso height
     # obs[0] <= 0.7, or the angle |obs[1]| >= 0.2, or a joint angle (obs[2:5]) or velocity
     # (obs[5:], clipped to +-10 in the observation) is out of range.
     def unhealthy(o):
-        return ((o[:, 0] <= 0.7) | (np.abs(o[:, 1]) >= 0.2) | (np.abs(o[:, 2:5]) >= 100).any(-1)
-                | (np.abs(o[:, 5:]) >= 10).any(-1))
+        return (
+            (o[:, 0] <= 0.7)
+            | (np.abs(o[:, 1]) >= 0.2)
+            | (np.abs(o[:, 2:5]) >= 100).any(-1)
+            | (np.abs(o[:, 5:]) >= 10).any(-1)
+        )
 
     assert unhealthy(nxt.next_obs[term]).all()
     assert not unhealthy(nxt.next_obs[~term]).any()

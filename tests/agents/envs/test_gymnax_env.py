@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import jax
 import numpy as np
@@ -12,20 +12,24 @@ from agents.envs import Discrete
 from tests.agents.envs.rollout import check_step_arrays, env_for, episode_lengths, random_rollout
 
 
-@lru_cache(maxsize=None)
+@cache
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):
     """Uniform random actions; traj stacked [steps, num_envs, ...]: obs acted on, EnvStep returned."""
     env = env_for(name, time_limit)
     first, traj = random_rollout(
-        env, num_envs, steps,
+        env,
+        num_envs,
+        steps,
         policy=lambda k, es: jax.random.randint(k, (num_envs,), 0, env.num_actions),
         record=lambda es, a, keys, nxt: {"obs": es.obs, "nxt": nxt._replace(state=())},
-        first_view=lambda es: es._replace(state=()))
+        first_view=lambda es: es._replace(state=()),
+    )
     return env, first, traj
 
 
-@pytest.mark.parametrize("name,obs_dim,n,limit", [("cartpole", 4, 2, 500),
-                                                  ("breakout", 400, 3, 1000)])
+@pytest.mark.parametrize(
+    "name,obs_dim,n,limit", [("cartpole", 4, 2, 500), ("breakout", 400, 3, 1000)]
+)
 def test_spaces_shapes_and_dtypes(name, obs_dim, n, limit):
     env, first, traj = _rollout(name, 4, 30)
     assert env.obs_shape == (obs_dim,)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from functools import lru_cache
+from functools import cache
 
 import jax
 import jax.numpy as jnp
@@ -31,15 +31,23 @@ EXPECTED = {  # obs size (with the step-count feature of truncation 'bootstrap')
 }
 
 
-@lru_cache(maxsize=None)
-def _env(name: str, time_limit: int | None = None, masks: bool = True, truncation: str = "bootstrap"):
+@cache
+def _env(
+    name: str, time_limit: int | None = None, masks: bool = True, truncation: str = "bootstrap"
+):
     """Most tests use truncation 'bootstrap', whose observations carry the step-count feature."""
     return env_for(name, time_limit, {"action_masks": masks, "truncation": truncation})
 
 
-@lru_cache(maxsize=None)
-def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None,
-             masks: bool = True, seed: int = 0):
+@cache
+def _rollout(
+    name: str,
+    num_envs: int,
+    steps: int,
+    time_limit: int | None = None,
+    masks: bool = True,
+    seed: int = 0,
+):
     """Random masked-categorical rollout (as the trainer samples).
 
     Returns (env, first EnvStep, traj) with traj fields stacked [steps, num_envs, ...]: the
@@ -55,10 +63,19 @@ def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None
         return action
 
     first, traj = random_rollout(
-        env, num_envs, steps, policy,
-        record=lambda es, a, keys, nxt: {"obs": es.obs, "mask": es.action_mask, "action": a,
-                                         "inner_before": es.state.inner, "nxt": nxt},
-        seed=seed)
+        env,
+        num_envs,
+        steps,
+        policy,
+        record=lambda es, a, keys, nxt: {
+            "obs": es.obs,
+            "mask": es.action_mask,
+            "action": a,
+            "inner_before": es.state.inner,
+            "nxt": nxt,
+        },
+        seed=seed,
+    )
     return env, first, traj
 
 
@@ -94,8 +111,10 @@ def test_encoder_matches_state(name):
     if name == "snake":
         grid = obs[..., :-1].reshape(20, 4, 12, 12, 5)
         np.testing.assert_array_equal(grid[..., 0], inner.body)
-        np.testing.assert_array_equal(grid[..., 1].reshape(20, 4, -1).argmax(-1),
-                                      inner.head_position.row * 12 + inner.head_position.col)
+        np.testing.assert_array_equal(
+            grid[..., 1].reshape(20, 4, -1).argmax(-1),
+            inner.head_position.row * 12 + inner.head_position.col,
+        )
     elif name == "rubiks_cube":
         onehot = obs[..., :-1].reshape(20, 4, 6, 3, 3, 6)
         np.testing.assert_array_equal(onehot.sum(-1), 1.0)
@@ -105,8 +124,9 @@ def test_encoder_matches_state(name):
         np.testing.assert_array_equal(ch[..., 0], inner.walls)
         for c, pos in ((1, inner.agent_position), (2, inner.target_position)):
             np.testing.assert_array_equal(ch[..., c].sum((-1, -2)), 1.0)
-            np.testing.assert_array_equal(ch[..., c].reshape(20, 4, -1).argmax(-1),
-                                          pos.row * 10 + pos.col)
+            np.testing.assert_array_equal(
+                ch[..., c].reshape(20, 4, -1).argmax(-1), pos.row * 10 + pos.col
+            )
 
 
 @pytest.mark.parametrize("name", JUMANJI)
@@ -125,7 +145,9 @@ def test_terminate_mode_has_no_step_count_feature(name):
 def test_masks_are_off_by_default():
     keys = jax.random.split(jax.random.PRNGKey(0), 16)
     default = jax.jit(jax.vmap(make_env(TASKS["maze"]).reset))(keys).action_mask
-    masked = jax.jit(jax.vmap(make_env(TASKS["maze"], {"action_masks": True}).reset))(keys).action_mask
+    masked = jax.jit(jax.vmap(make_env(TASKS["maze"], {"action_masks": True}).reset))(
+        keys
+    ).action_mask
     assert bool(default.all()) and not bool(masked.all())
 
 
@@ -181,13 +203,15 @@ def test_maze_termination_on_the_last_step_is_not_a_truncation():
     target = (int(inner.target_position.row), int(inner.target_position.col))
     walls = np.asarray(inner.walls)
     moves = [(-1, 0), (0, 1), (1, 0), (0, -1)]  # up, right, down, left
-    for m, (dr, dc) in enumerate(moves):  # a free cell next to the target
+    for m, (dr, dc) in enumerate(moves):  # a free cell next to the target  # noqa: B007
         r, c = target[0] + dr, target[1] + dc
         if 0 <= r < 10 and 0 <= c < 10 and not walls[r, c]:
             break
     inner = inner.replace(
         agent_position=type(inner.agent_position)(row=jnp.int32(r), col=jnp.int32(c)),
-        action_mask=jnp.ones(4, bool), step_count=jnp.int32(99))
+        action_mask=jnp.ones(4, bool),
+        step_count=jnp.int32(99),
+    )
     state = es.state._replace(inner=inner, t=jnp.int32(99))
     out = jax.jit(env.step)(jax.random.PRNGKey(6), state, jnp.int32((m + 2) % 4))  # step back
     assert bool(out.terminated) and not bool(out.truncated)
@@ -250,8 +274,9 @@ def test_action_masks_option_parsing():
 def test_rubiks_cube_action_decoding_covers_all_18_once():
     table = je.multidiscrete_table([6, 1, 3])
     assert table.shape == (18, 3)
-    assert sorted(map(tuple, table.tolist())) == list(itertools.product(range(6), range(1),
-                                                                        range(3)))
+    assert sorted(map(tuple, table.tolist())) == list(
+        itertools.product(range(6), range(1), range(3))
+    )
     for i, row in enumerate(table):  # our index is jumanji's flattened action
         assert int(flatten_action(jnp.asarray(row), cube_size=3)) == i
     env = _env("rubiks_cube")
@@ -263,8 +288,9 @@ def test_rubiks_cube_step_applies_the_decoded_move():
     env = _env("rubiks_cube")
     es = jax.jit(env.reset)(jax.random.PRNGKey(3))
     actions = jnp.arange(18, dtype=jnp.int32)
-    ours = jax.jit(jax.vmap(env.step, in_axes=(None, None, 0)))(jax.random.PRNGKey(0), es.state,
-                                                                 actions)
+    ours = jax.jit(jax.vmap(env.step, in_axes=(None, None, 0)))(
+        jax.random.PRNGKey(0), es.state, actions
+    )
     expected = jax.jit(jax.vmap(rotate_cube, in_axes=(None, 0)))(es.state.inner.cube, actions)
     np.testing.assert_array_equal(ours.state.inner.cube, expected)
     assert len({np.asarray(c).tobytes() for c in expected}) == 18  # 18 different moves
@@ -289,8 +315,10 @@ def test_fast_maze_generator_matches_jumanji():
     ref = jax.jit(jax.vmap(RandomGenerator(10, 10)))(keys)
     new = jax.jit(jax.vmap(je.FastRandomGenerator(10, 10)))(keys)
     np.testing.assert_array_equal(ref.walls, new.walls)
-    for a, b in ((ref.agent_position, new.agent_position),
-                 (ref.target_position, new.target_position)):
+    for a, b in (
+        (ref.agent_position, new.agent_position),
+        (ref.target_position, new.target_position),
+    ):
         np.testing.assert_array_equal(a.row, b.row)
         np.testing.assert_array_equal(a.col, b.col)
     np.testing.assert_array_equal(ref.key, new.key)
