@@ -46,9 +46,40 @@ def pytest_unconfigure(config):
         shutil.rmtree(os.environ.get("SWEEPER_COMPILE_CACHE", ""), ignore_errors=True)
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--fast",
+        action="store_true",
+        help="the fast tier (make test-fast): unit tests only, no slow or integration test; "
+        "a selected test that starts a process fails",
+    )
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "integration: starts processes (sweeper commands, PostgreSQL, Slurm, a browser); "
+        "not in the fast tier",
+    )
+
+
+def _integration(item) -> bool:
+    """Whether ``item`` is outside the fast tier: marked slow or integration, or on PostgreSQL."""
+    if item.get_closest_marker("slow") or item.get_closest_marker("integration"):
+        return True
+    callspec = getattr(item, "callspec", None)
+    on_postgres = callspec is not None and callspec.params.get("storage_url") == "postgresql"
+    return on_postgres or "postgres" in getattr(item, "fixturenames", ())
+
+
 def pytest_collection_modifyitems(config, items):
-    """Start the slowest tests (Brax smoke runs, which compile physics) first, so the two xdist
-    workers finish together instead of one of them ending on a long tail."""
+    """In the fast tier, keep only unit tests. Then start the slowest tests (Brax smoke runs, which
+    compile physics) first, so the xdist workers finish together instead of one of them ending on
+    a long tail."""
+    if config.getoption("--fast"):
+        keep = [item for item in items if not _integration(item)]
+        config.hook.pytest_deselected(items=[item for item in items if _integration(item)])
+        items[:] = keep
     slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
     long_modules = ("test_workers.py", "test_sharding.py")  # real training in several processes
 
@@ -82,3 +113,24 @@ def storage_url(request, tmp_path):
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'sweeps.db'}"
     return request.getfixturevalue("postgres").create_database()
+
+
+class _StartedAProcess(RuntimeError):
+    pass
+
+
+@pytest.fixture(autouse=True)
+def _fast_tier_starts_no_process(request, monkeypatch):
+    """In the fast tier a test that starts a process fails, naming the marker it needs."""
+    if not request.config.getoption("--fast"):
+        return
+    import multiprocessing.process
+    import subprocess
+
+    def refuse(*args, **kwargs):
+        raise _StartedAProcess(
+            f"{request.node.nodeid} starts a process: mark it @pytest.mark.integration"
+        )
+
+    monkeypatch.setattr(subprocess.Popen, "_execute_child", refuse)
+    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", refuse)
