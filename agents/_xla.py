@@ -1,25 +1,16 @@
 """How this process's XLA:CPU client uses the cores, decided before any JAX work.
 
 By default a process uses every core it may run on, as one XLA host device per core
-(``--xla_force_host_platform_device_count``): ``agents.run`` shards the agents axis over the local
-devices, so the devices train their agents side by side (breakout, 4 agents, 64 x 128 batch here:
-2.0-2.5x the rate of one core on 2 cores; one device with a two-thread pool was 1.1x). A process
-that is one of several sweep workers, or a test worker, takes one core instead: its CPU client is
-created pinned to that core (its pool threads inherit the affinity) and the affinity of the
-importing thread, and of the client's helper threads on which XLA compiles, is restored at once
-(``agents.cpu_affinity.release_helper_threads``): programs run on the pinned pool, and a program
-compiled on a background thread meanwhile (``--prefetch``) uses another core. The core is
-``SWEEPER_XLA_CPU_CORE`` where set (``sweeper --workers`` sets it), else the one fewest threads on
-the machine are already pinned to (``agents.cpu_affinity``), so that processes starting together
-spread over the cores.
+(``--xla_force_host_platform_device_count``), and ``agents.run`` shards the agents axis over them.
+A sweep worker or test worker takes one core instead: its CPU client is created pinned to that
+core, and the importing thread and XLA's compile helpers are unpinned again at once
+(``agents.cpu_affinity.release_helper_threads``), so a background compile uses another core. The
+core is ``SWEEPER_XLA_CPU_CORE`` where set, else the one the fewest threads are pinned to.
 
 ``SWEEPER_XLA_CPU_DEVICES``: ``auto`` (the default: one device per usable core, or 1 where
 ``SWEEPER_XLA_CPU_CORE`` is set) or a positive integer; 1 is the pinned one-core mode. An
-``XLA_FLAGS`` that already sets the host device count wins. On a GPU or TPU machine the
-accelerator does the work and none of this matters.
-
-Until jaxlib 0.10.2's LAPACK deadlock was found (``agents/orthogonal.py``), every process ran the
-pinned one-thread mode, the only one that never hung.
+``XLA_FLAGS`` that already sets the host device count wins. On a GPU or TPU none of this matters.
+docs/decisions/agents.md, "agents/_xla.py", has the measurements and the history.
 """
 
 import os as _os

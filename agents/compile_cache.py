@@ -1,9 +1,9 @@
 """Persistent XLA compilation cache: a program compiled once is loaded from disk next time.
 
-Compilation dominates short runs on CPU (breakout about 20-40 s, Brax 40-110 s per static
-configuration), and a sweep starts many processes that compile the same programs: every TPE
-trial that revisits a shape, a resumed or re-run command, every final seed batch. With the cache,
-a breakout smoke program that took 18 s to compile loads in about 2 s (same results).
+Compilation dominates short runs on CPU (tens of seconds per static configuration), and a sweep
+starts many processes that compile the same programs: every TPE trial that revisits a shape, a
+resumed or re-run command, every final seed batch. With the cache such a program loads in a
+fraction of its compile time, with the same results (benchmarks/README.md has the figures).
 
 JAX keys entries on the program, the compile options, the XLA flags and the backend; the
 directory passed here should also separate hosts whose CPUs differ (see

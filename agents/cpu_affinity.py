@@ -116,8 +116,7 @@ def release_helper_threads(
     ``tf_XLAEigen``) and helper threads (unnamed: they take the creator's name) on which XLA
     compiles. Created while the process is pinned, the helpers stay on the training core, so a
     program compiled on a background thread (``--prefetch``) took that core from the training one
-    instead of using a spare core: measured, a breakout compile beside training left the other core
-    6% busy, and 85% busy once the helpers were released (wall time 39.6 s against 23.2 s).
+    instead of using a spare core (benchmarks/README.md, "Why the overlap stayed partial, and the fix").
     """
     pid = os.getpid() if pid is None else pid
     released = []

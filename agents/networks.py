@@ -1,20 +1,14 @@
 """Separate actor and critic MLPs, with the activation and initialisation as recorded options.
 
-``activation`` (``StaticConfig.activation``): the hidden layers' nonlinearity, 'relu' (the default:
-gymnax-blines', rejax's best on breakout, the paper's library's before 2024-04 and since 2025-07),
-'silu' (the paper's library from 2024-04 to 2025-04; this trainer before 2026-12) or 'tanh'
-(PureJaxRL's default).
+``activation`` (``StaticConfig.activation``): the hidden layers' nonlinearity, 'relu' (the default,
+as gymnax-blines and the paper's library outside one period), 'silu' (the library in that period;
+this trainer's earlier default) or 'tanh' (PureJaxRL's default).
 
-``kernel_init`` and ``bias_init`` (``StaticConfig``):
-
-* kernel 'orthogonal': the common PPO practice of the paper's library (Stoix's MLP torso and
-  heads) and PureJaxRL: orthogonal weights with gain sqrt(2) in the torso, 0.01 for the policy
-  output and 1.0 for the value output. The matrices are jax's, computed without LAPACK
-  (``agents.orthogonal`` says why).
-* kernel 'lecun_normal': flax's ``nn.Dense`` default, a truncated normal of variance 1 / fan_in on
-  every layer, outputs included (no gains): gymnax-blines' PPO.
-* bias 'zeros': flax's default. Bias 'uniform': uniform in [0, 0.05), flax's
-  ``nn.initializers.uniform(0.05)`` on every layer, as gymnax-blines' PPO.
+``kernel_init`` and ``bias_init`` (``StaticConfig``): kernel 'orthogonal' (the paper's library and
+PureJaxRL: gain sqrt(2) in the torso, 0.01 for the policy output, 1.0 for the value output; the
+matrices are jax's, computed without LAPACK, ``agents.orthogonal``) or 'lecun_normal' (flax's
+``nn.Dense`` default on every layer, no gains: gymnax-blines' PPO); bias 'zeros' (flax's default)
+or 'uniform' (in [0, 0.05) on every layer, as gymnax-blines). Why ReLU: docs/decisions/agents.md.
 """
 
 from __future__ import annotations

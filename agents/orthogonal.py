@@ -1,14 +1,9 @@
 """Orthogonal weight initialisation without LAPACK: the same matrices as ``jax.nn.initializers.orthogonal``.
 
-Why not jax's own: it takes the Q factor of a Gaussian matrix with ``jnp.linalg.qr``, which XLA:CPU
-runs as LAPACK custom calls (``lapack_sgeqrf_ffi``, ``lapack_sorgqr_ffi``). In jaxlib 0.10.2 a
-batched LAPACK call (every agent's matrix: the init is vmapped over agents) splits its batch into
-tasks on XLA's intra-op thread pool and blocks its own pool thread until they finish
-(``jax::ParallelBatchMap``). When as many such calls run at once as the pool has threads (the
-actor's and critic's layers are independent, so the thunk executor starts them together), every
-thread waits for tasks that no thread is left to run: the process hangs for ever. This was the
-XLA:CPU deadlock that kept every process of this package on one thread; the native stacks and a
-ten-line reproduction are in ``benchmarks/repro/xla_cpu_deadlock/``.
+Why not jax's own: its ``jnp.linalg.qr`` runs on XLA:CPU as batched LAPACK custom calls that block
+their own intra-op pool thread until the batch's tasks finish; with as many such calls at once as
+the pool has threads, the process hangs for ever (docs/decisions/agents.md, "agents/orthogonal.py";
+a reproduction in ``benchmarks/repro/xla_cpu_deadlock/``).
 
 Here the Q factor comes from Householder reflections in plain ``jax.lax`` (no custom call), with
 the signs fixed so that R has a positive diagonal. That factorisation is unique, so the result is

@@ -1,66 +1,17 @@
 """The outer optimizer: one update rule for baseline, outer-LR, outer-Nesterov, biased init,
 outer-Adam and outer-RMSProp, as optax transformations of the outer gradient.
 
-theta is the concatenation of actor and critic parameters (any pytree). With the outer gradient
-g_k = theta*_k - theta_k (from the behaviour parameters theta_k; an ascent direction, it points to
-the inner solution), the outer step is a sum of terms, each an optax ``GradientTransformation`` of
-g (``transforms``), added to theta*_k one after another in this order:
-
-  (sigma - 1) g_k                      ``star``      optax.scale(sigma - 1)
-  sigma mu m_k,  m_k = mu m_{k-1} + g_k  ``nesterov``  optax.trace(mu), then optax.scale(sigma mu)   (m_0 = 0)
-  f_k lr_a adam_k(g)                   ``adam``      optax.scale_by_adam(b1, b2, ADAM_EPS), then optax.scale(lr_a f_k)
-  f_k lr_r rms_k(g)                    ``rmsprop``   optax.scale_by_rms(decay, RMSPROP_EPS, eps_in_sqrt=False),
-                                                     then optax.scale(lr_r f_k)
+With g_k = theta*_k - theta_k (theta any pytree), each term an optax transform of g (``transforms``):
 
   theta_{k+1} = theta*_k + (sigma - 1) g_k + sigma mu m_k + f_k lr_a adam_k + f_k lr_r rms_k
-              = theta_k + sigma (g_k + mu m_k) + f_k lr_a adam_k + f_k lr_r rms_k
+  m_k = mu m_{k-1} + g_k;  b_k = beta b_{k-1} + (1 - beta) g_k;  inner start theta_k + alpha b_{k-1}
 
-  bias buffer       b_k = beta * b_{k-1} + (1 - beta) g_k        (b_0 = 0, a damped average)
-  inner start       theta_k + alpha * b_{k-1}
-
-sigma = outer_lr, mu = outer_momentum, alpha = bias_lr, beta = bias_momentum, lr_a = adam_lr,
-(b1, b2) = (adam_b1, adam_b2), lr_r = rmsprop_lr, decay = rmsprop_decay; f_k is the inner learning
-rates' annealed share at iteration k (``agents.trainer.lr_fraction``, 1 -> 1/iterations): the
-adaptive steps are about lr per coordinate whatever |g| (Adam and RMSProp normalise g), so they
-would not shrink as PPO's own steps (and with them g, and outer-LR's step) anneal to 0; they anneal
-with the same schedule instead. The first two terms are ``optax.sgd(sigma, momentum=mu,
-nesterov=True)`` applied to the descent gradient -g from theta_k (tests/agents/test_outer.py checks
-it to float tolerance): theta_k + sigma (g + mu m) is that step; it is computed from theta*_k as
-this rule always was, so outer-LR and outer-Nesterov give the same bits as before.
-
-Baseline values: sigma 1, mu 0, alpha 0, lr_a 0, lr_r 0 (any beta, b1, b2, decay) give
-theta_{k+1} = theta*_k and start the inner loop at theta_k: PPO, bit for bit. A term whose
-coefficient is 0 (lr_a or lr_r) is not added (a select, so not even -0.0 becomes +0.0, nor a NaN of
-a diverging moment leaks in), and sigma = 0 (no SGD step: outer-Adam and outer-RMSProp fix it) starts
-the sum at theta_k itself rather than at theta*_k - g_k (which rounds). Outer-Adam (sigma 0, lr_a >
-0) is theta_k + f_k lr_a adam_k(g), outer-RMSProp likewise with rms_k: neither has an identity
-point, since a normalised step is never g.
-
-Adam is Kingma and Ba's, with bias correction (``m_hat / (sqrt(v_hat) + eps)``), eps ``ADAM_EPS``;
-RMSProp is Tieleman and Hinton's (as PyTorch's ``RMSprop``: no bias correction, eps outside the
-square root, nu_0 = 0), ``g / (sqrt(nu) + eps)`` with eps ``RMSPROP_EPS``; both eps are fixed
-constants, far below a per-coordinate |g| (about 1e-4 to 1e-2 here).
-
-Reset (Asadi et al. 2023, "Resetting the optimizer in deep RL: an empirical study"): with
-``outer_reset_every`` N > 0, the Nesterov, Adam and RMSProp states (moments and Adam's step count,
-so its bias correction restarts) are set back to their initial values after every N-th outer step;
-the bias buffer is not (it is biased init's start, not an outer-step moment). 0: never (default).
-
-Nesterov form: the paper's Algorithm 4 writes ``m_k + mu g_k`` but its Figure 2a writes
-``g_k + mu m_k``. We use the figure's, standard form (as optax's ``trace(nesterov=True)``). The
-paper's section 6 quotes effective learning rates sigma / (1 - mu) of 0.7 to 2.3 for the table's
-optima; sigma / (1 - mu) is the steady-state step of the Figure 2a form under a constant outer
-gradient g (m -> g / (1 - mu), step -> sigma (g + mu m) = sigma g / (1 - mu)), so the authors'
-formula is that form's steady state. The numbers are not a test of which form the experiments
-ran: they are computed from the table's (sigma, mu), whatever the code did (Algorithm 4's form has
-steady state sigma (1 / (1 - mu) + mu) g instead).
-
-Biased init (Algorithm 5): the rollout and advantages use theta_k, the inner loop starts at
-theta_k + alpha b_{k-1}, g_k is measured from theta_k, and theta_{k+1} = theta*_k (sigma = 1).
-
-Every hyperparameter is a traced float32 [] (``OuterHParams``), so all methods train in one
-compiled program; every agent carries every state (three extra parameter-sized buffers: Adam's two
-moments and RMSProp's one, beside the Nesterov and bias buffers).
+sigma outer_lr, mu outer_momentum, alpha bias_lr, beta bias_momentum, lr_a adam_lr, lr_r rmsprop_lr;
+f_k is the inner rates' annealed share (``agents.trainer.lr_fraction``). Baseline values (sigma 1,
+mu 0, alpha 0, lr_a 0, lr_r 0) give PPO bit for bit; a zero-coefficient term is not added (a
+select). ``outer_reset_every`` N > 0 zeroes the Nesterov, Adam and RMSProp states every N steps.
+All are traced float32 [] (``OuterHParams``), so all methods share one program. The derivation,
+Nesterov's form, the eps: docs/decisions/agents.md, "agents/outer.py".
 """
 
 from __future__ import annotations

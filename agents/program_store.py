@@ -1,25 +1,17 @@
-"""Whole compiled trainer programs on disk, so that a process meeting one compiled before starts
-training at once.
+"""Whole compiled trainer programs on disk: a process meeting one compiled before trains at once.
 
-JAX's persistent compilation cache (``agents.compile_cache``) saves XLA's compile, but it keys its
-entries on the lowered program: a process must still build the environment, trace and lower every
-program to look one up. For a tiny cartpole trainer that is about 4 s of each process's start, for
-hopper about 15 s (Brax's import and system build, then tracing its physics), paid again by every
-``--workers`` process, resumed command and final-seed batch. This store keeps the serialized
-executables of one trainer (``jax.experimental.serialize_executable``) under a key of everything
-that decides them: the trainer's static config, agents, compile level and options (the caller's
-``parts``), and this process's :func:`fingerprint`: the source of ``agents`` and ``studies``, the
-versions of JAX and the environment libraries, ``XLA_FLAGS``, the JAX settings that change
-programs, and the devices. Any change to those is a new key; a stale entry is never loaded.
+JAX's persistent compilation cache (``agents.compile_cache``) saves XLA's compile, but a process
+must still build the environment, trace and lower every program to look an entry up. This store
+keeps one trainer's serialized executables (``jax.experimental.serialize_executable``) under a key
+of everything that decides them: the caller's ``parts`` (static config, agents, compile level,
+options) and this process's :func:`fingerprint` (the ``agents`` and ``studies`` source, library
+versions, ``XLA_FLAGS``, JAX settings, devices); a stale entry is never loaded.
 
-It lives in ``programs/`` inside the compilation cache's directory and is on exactly when that
-cache is, holding at most ``SWEEPER_PROGRAM_STORE_MB`` (default 2 GiB; the least recently used
-entries go first). An unreadable entry is a miss (and is removed); a failed write is skipped.
-Entries are executables for this host, written by this user: as with JAX's cache, do not load another's
-(``deserialize_and_load`` is not safe on untrusted input).
-
-Importing it imports no JAX (the command line checks ``max_bytes`` before any work); its
-functions do.
+It lives in ``programs/`` inside the compilation cache's directory, is on exactly when that cache
+is, and holds at most ``SWEEPER_PROGRAM_STORE_MB`` (least recently used first out). An unreadable
+entry is a miss (and removed); a failed write is skipped. Entries are this host's and this user's:
+never load another's (``deserialize_and_load`` is unsafe on untrusted input). Importing it imports
+no JAX (the CLI checks ``max_bytes`` first); its functions do.
 """
 
 from __future__ import annotations

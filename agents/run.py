@@ -74,11 +74,11 @@ def padded_agents(n_agents: int) -> int:
 
 
 COMPILE_LEVELS = ("default", "low")
-# XLA's backend optimisation off and LLVM's expensive passes skipped: about 0.6x the compile time,
-# 0.4-0.6x the training speed on a CPU (benchmarks/README.md); a win only for short programs. And
-# XLA:CPU's MLIR fusion emitters off: breakout quick, 4 agents, 10.0 -> 6.5 s to compile, 3,782 ->
-# 3,286 env steps/s, the same returns (at the default level they cost 14% of the speed for 9% of
-# the compile, so the default level keeps them)
+# XLA's backend optimisation off and LLVM's expensive passes skipped: a faster compile and slower
+# training on a CPU, a win only for short programs. And XLA:CPU's MLIR fusion emitters off: a
+# faster compile again for a little speed, the same returns (at the default level they cost more
+# speed than compile, so the default level keeps them). Figures: benchmarks/README.md, "Where an
+# iteration's time goes" and "Process start and the test suite's CPU".
 LOW_LEVEL_OPTIONS = {
     "xla_backend_optimization_level": 0,
     "xla_llvm_disable_expensive_passes": True,

@@ -3,16 +3,13 @@
 ``make_trainer(env, static)`` returns a :class:`Trainer` of three pure per-agent functions:
 
   init(key, hp) -> TrainState
-  advance(state) -> (state, Evaluation)       one evaluation interval: iters_per_eval PPO
-                                              iterations, then an absolute evaluation
-  final(state) -> final return []             the best finite evaluated parameters on
-                                              final_eval_episodes, even after a later
-                                              divergence (NaN only if no evaluation was finite)
+  advance(state) -> (state, Evaluation)  one evaluation interval: iters_per_eval PPO iterations,
+                                         then an absolute evaluation
+  final(state) -> final return []        the best finite evaluated parameters on final_eval_episodes,
+                                         even after a later divergence (NaN: none was finite)
 
-``advance`` and ``final`` are compositions of smaller pieces (segment, evaluate_interval,
-record, final_keys, evaluate_final_chunk) that ``agents.run`` compiles separately, so the
-evaluation loop is compiled once for the intermediate and the final evaluations.
-
+``advance`` and ``final`` are compositions of smaller pieces that ``agents.run`` compiles
+separately, so the evaluation loop is compiled once for the intermediate and final evaluations.
 All float hyperparameters are in ``TrainState.hp`` (traced), so one compiled program trains any
 batch of (configuration, seed) pairs; the methods differ only in the outer values.
 """

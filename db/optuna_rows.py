@@ -1,25 +1,16 @@
 """Optuna's studies and trials copied row by row from one database into another, inside the
 caller's transaction.
 
-``sweeper import`` adds a shared file's studies, trials and runs in one transaction, so that an
-import writes everything or nothing; Optuna's own API commits every write on its own. Optuna's
-tables are its on-disk format, versioned in ``version_info.schema_version``: they are reflected
-from the databases (never modelled here), and a copy between databases of different schema
-versions is refused.
+``sweeper import`` writes a shared file's studies, trials and runs in one transaction (all or
+nothing); Optuna's own API commits every write on its own. Optuna's tables are reflected from the
+databases (never modelled here), and a copy between different schema versions is refused.
 
-What a copy writes, per study (ids are the destination's own; trial numbers are kept):
-* a study that the destination lacks: its ``studies`` row, its directions, its user attributes;
-* a study it has: the user attributes it lacks (existing ones are never changed);
-* the given trials of the study: each ``trials`` row with its parameters, values, user and system
-  attributes and intermediate values (heartbeats are not copied: a copied trial has no live worker);
-  those named ``as_failed`` are written FAIL, with the reason as their ``failure`` attribute and no
-  value (an unfinished trial of a file is no work to do in the destination).
-
-Trial numbers are kept, so a study that gained trials since the caller planned the copy would get
-two trials of one number: the copy locks the study's row (``FOR UPDATE``, as Optuna's own trial
-creation does) and refuses, writing nothing, a study whose trials are not ``expected_trials`` any
-more. (The caller holds the studies' locks, ``db.leases.LeaseStore.study_locks``, so that sweeps
-wait rather than race; this is the check that no writer slipped past them.)
+Per study (ids are the destination's, trial numbers kept): a missing study gets its row, directions
+and user attributes; an existing one only the user attributes it lacks; each given trial is copied
+with its parameters, values, attributes and intermediate values (no heartbeats), those in
+``as_failed`` written FAIL with the reason. The copy locks the study's row (``FOR UPDATE``) and
+refuses, writing nothing, a study whose trials are not ``expected_trials`` any more, the check that
+no writer slipped past the caller's study locks. The full rules: docs/decisions/db.md.
 """
 
 from __future__ import annotations

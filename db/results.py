@@ -399,7 +399,7 @@ class ResultsDB:
         if method is not None:
             stmt = stmt.where(Run.method == method)
         rows = self._read(lambda s: [tuple(r) for r in s.execute(stmt)])
-        import pandas as pd  # here, not at the top: a training or sweep process never needs it (0.6 s)
+        import pandas as pd  # here, not at the top: a training or sweep process never needs it
 
         frame = pd.DataFrame(rows, columns=list(self._run_columns)).reindex(
             columns=list(RUN_COLUMNS)

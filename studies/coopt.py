@@ -1,5 +1,5 @@
-"""Co-optimisation of the base and outer hyperparameters (issue 26; the paper's "most immediate
-direction for future work"): data only, derived from the registry of methods.
+"""Co-optimisation of the base and outer hyperparameters (the paper's "most immediate direction
+for future work"): data only, derived from the registry of methods.
 
 A co-optimisation study ``{task}/coopt-{method}`` searches the baseline's 11 dimensions
 (``search_space.BASELINE_SPACE``) and the outer method's grid axes together, each axis as the
@@ -8,8 +8,9 @@ log-spaced, uniform otherwise (``axis_scale``). Its agents, and its finals, carr
 ``coopt-{method}``: a variant of the outer method derived here (same outer hyperparameters and
 update rule, its own label and colour), never an entry of ``methods.REGISTRY`` (whose
 ``METHODS`` are the methods with a grid of their own or the baseline, and whose
-``PROTOCOL_METHODS`` the pipeline's), while every run of a co-optimisation still names its method. Everything is computed from the registry when
-asked, so a method added with ``methods.register`` has its variant too.
+``PROTOCOL_METHODS`` the pipeline's), while every run of a co-optimisation still names its
+method. Everything is computed from the registry when asked, so a method added with
+``methods.register`` has its variant too.
 """
 
 from __future__ import annotations

@@ -172,7 +172,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
         1.0,
         "entropy bonus coefficient (not swept; the paper's library default 0.001)",
     ),
-    # The paper's library (Stoix ff_ppo, 2024: ``vf_coef: 1.0``) weights the value loss by 1 under its two
+    # The paper's library (Stoix ff_ppo: ``vf_coef: 1.0``) weights the value loss by 1 under its two
     # optimizers, where the weight moves only the critic's clipping; gymnax-blines' one optimizer uses 0.5.
     _float(
         "vf_coef",
@@ -206,7 +206,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
         "biased-initialization momentum (damped average)",
         high_open=True,
     ),
-    # --- adaptive outer optimizers (issue 26): traced floats, baseline values 0 for the rates (no
+    # --- adaptive outer optimizers: traced floats, baseline values 0 for the rates (no
     # step; the decays are then unused, and take outer-adam's and outer-rmsprop's defaults). The eps
     # are fixed constants (agents.outer.ADAM_EPS, RMSPROP_EPS: 1e-8). The rates anneal as the inner
     # ones do.
@@ -307,7 +307,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
         suites=("jumanji",),
         tasks=("game_2048",),
     ),
-    # Time limits as the paper's library (Stoix, 2024) handled them; see agents/envs/types.py for
+    # Time limits as the paper's library (Stoix) handled them; see agents/envs/types.py for
     # the three modes and the Stoix code each default follows. Brax tasks override it with 'drop'.
     HParamSpec(
         "truncation",
@@ -341,10 +341,10 @@ HPARAMS: tuple[HParamSpec, ...] = (
         choices=("gaussian", "sampled"),
         suites=("brax",),
     ),
-    # Advantage standardisation: the paper's library (Stoix, from 2024-04-02: ``standardize_advantages``
-    # in ``batch_truncated_generalized_advantage_estimation``) standardises once per rollout batch,
-    # (A - mean) / sqrt(var + 1e-5) over all T x N advantages; this trainer standardised each minibatch,
-    # (A - mean) / (std + 1e-8), until 2026-12 (as PureJaxRL and rejax do). benchmarks/README.md, "Stoix".
+    # Advantage standardisation: the paper's library (Stoix: ``standardize_advantages`` in
+    # ``batch_truncated_generalized_advantage_estimation``) standardises once per rollout batch,
+    # (A - mean) / sqrt(var + 1e-5) over all T x N advantages; this trainer first standardised each
+    # minibatch, (A - mean) / (std + 1e-8), as PureJaxRL and rejax do. benchmarks/README.md, "Stoix".
     HParamSpec(
         "adv_norm",
         "choice",
@@ -355,8 +355,8 @@ HPARAMS: tuple[HParamSpec, ...] = (
         choices=("batch", "minibatch", "off"),
     ),
     # Learning-rate annealing: the paper's library (``make_learning_rate_schedule``) and PureJaxRL lower the
-    # rate once per iteration, lr * (1 - k / iterations) through iteration k's updates; this trainer lowered
-    # it at every minibatch update, lr * (1 - u / updates), until 2026-12 (at most 1/iterations lower).
+    # rate once per iteration, lr * (1 - k / iterations) through iteration k's updates; this trainer first
+    # lowered it at every minibatch update, lr * (1 - u / updates) (at most 1/iterations lower).
     HParamSpec(
         "lr_schedule",
         "choice",
@@ -367,11 +367,11 @@ HPARAMS: tuple[HParamSpec, ...] = (
         "annealing, as gymnax-blines and rejax)",
         choices=("iteration", "update", "constant"),
     ),
-    # The network and the optimizer (issue 32: gymnax-blines' PPO learns breakout where this trainer, at
-    # its hyperparameters, plateaued; benchmarks/README.md, "Breakout against gymnax-blines"). agents/networks.py
-    # and agents/static.py say what each value does.
-    # Which one the paper's fork used is not known (its library had silu from 2024-04 to 2025-04, relu
-    # before and after); the evidence decides: relu (benchmarks/README.md, "Breakout against gymnax-blines").
+    # The network and the optimizer (gymnax-blines' PPO learns breakout where this trainer, at its
+    # hyperparameters, plateaued; benchmarks/README.md, "Breakout against gymnax-blines").
+    # agents/networks.py and agents/static.py say what each value does. Which activation the paper's
+    # fork used is not known (its library had silu for one period, relu before and after); the
+    # evidence decides: relu (benchmarks/README.md, "Breakout against gymnax-blines").
     HParamSpec(
         "activation",
         "choice",

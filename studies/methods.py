@@ -3,27 +3,15 @@
 Every other package reads it (the analysis' labels, colours and tables, the database's validation,
 the CLI's choices, ``plan`` and the stages' grids); no method name is written out elsewhere. A new
 method is an entry here plus its update rule (``agents/outer.py``), docs/DESIGN.md, "Adding a
-method".
+method". Each method names the outer hyperparameters it may move from their baseline values
+(``outer``) and those it holds at a value of its own (``fixed``: outer-Adam and outer-RMSProp fix
+sigma = 0), so the method recorded with a run always describes what ran.
 
-The methods are values of the outer hyperparameters (docs/DESIGN.md, "One update rule"). Each
-method names the outer hyperparameters it may move away from their baseline values (``outer``),
-and those it holds at another value of its own (``fixed``: outer-Adam and outer-RMSProp fix
-sigma = 0, no SGD step); a run labelled with a method never uses other outer values, so the method
-recorded in the database always describes what ran.
-
-The paper's protocol (``sweeper pipeline``, ``sweeper final --method all``, ``plan``) runs the
-methods with ``protocol`` set: the baseline and the paper's three outer methods (and any method
-``register()``-ed, unless it says otherwise). Outer-Adam and outer-RMSProp (issue 26) are opt-in:
-``sweeper grid outer-adam --task T``, then ``sweeper final --task T --method outer-adam``.
-
-Default outer values for ``sweeper train --method M`` (when not set with ``--set``) are the
-paper's suite-level sensitivity peaks (section 5.2): outer-LR sigma 1.6 (Brax and Jumanji),
-outer-Nesterov (sigma, mu) = (0.7, 0.5) (Brax and Jumanji), biased init alpha 0.1 (Brax, MinAtar)
-with bias momentum 0.5 (the paper finds little sensitivity to it). Outer-Adam's and
-outer-RMSProp's (no paper numbers): lr 5e-3, about PPO's own per-coordinate step at cartpole's
-defaults, where both learn cartpole at the quick preset (final returns 450-500 over seeds 0-2;
-at 2e-3 260-435, at 1e-3 190-340; tests/agents/test_trainer.py), with optax's b1 0.9, decay 0.9,
-and b2 0.99 (see outer-adam's grid).
+The paper's protocol (``sweeper pipeline``, ``final --method all``, ``plan``) runs the methods with
+``protocol`` set; outer-Adam and outer-RMSProp are opt-in (``sweeper grid outer-adam --task T``).
+Defaults for ``sweeper train --method M`` are the paper's suite-level sensitivity peaks (section
+5.2); outer-Adam's and outer-RMSProp's, which the paper lacks, are lr 5e-3 with optax's b1, decay
+0.9 and b2 0.99. Why these values and grids: docs/decisions/studies.md, "studies/methods.py".
 """
 
 from __future__ import annotations
@@ -116,21 +104,13 @@ REGISTRY: tuple[Method, ...] = (
         {"bias_lr": 0.1, "bias_momentum": 0.5},
         _grid("biased-init", ("bias_lr", decimals(1, 10)), ("bias_momentum", decimals(0, 9))),
     ),
-    # --- adaptive outer optimizers (issue 26), opt-in: not in the paper's protocol. ---
-    # Adam's step is about lr per coordinate whatever |g| (m_hat / sqrt(v_hat) is sign(g) at the
-    # first step, and between ~0.2 (noise, b1 0.9) and 1 (a steady direction) after), so its lr is the
-    # per-coordinate change it makes per outer step, and it is log-spaced around PPO's own: the RMS
-    # per coordinate of g = theta* - theta is about actor_lr x sqrt(epochs x minibatches) (measured on
-    # cartpole at its defaults: 3.8e-3 in the first eighth of training, for 1e-3 x sqrt(16) = 4e-3),
-    # which is 1.7e-4 to 1.4e-2 over the paper's 14 tuned bases (studies.reference.PAPER_BASE), and
-    # shrinks to 0 as the inner rates anneal. The grid spans 5e-5..5e-2 (a 1-2-5 ladder, 10 values:
-    # from a third of the smallest base's |g| to about 4x the largest's). b1 is the outer gradient's
-    # momentum, the counterpart of Nesterov's mu:
-    # the paper's mu axis, 0.1..0.9 (9 values): 90 points, as outer-Nesterov's grid. b2 is fixed at
-    # 0.99 (a normaliser window of ~100 outer steps; the runs have 600 to 10k outer steps and g
-    # shrinks as they anneal: 0.999's window would hold the early, larger g over most of a run and
-    # add the shrinking |g| to the lr's own annealing), movable with --set; a 2-D grid is what the
-    # report's sensitivity heatmaps draw.
+    # --- adaptive outer optimizers, opt-in: not in the paper's protocol. ---
+    # Adam's step is about lr per coordinate whatever |g|, so its lr axis is log-spaced around
+    # PPO's own per-coordinate step, about actor_lr x sqrt(epochs x minibatches) over the paper's
+    # tuned bases: 5e-5..5e-2, a 1-2-5 ladder of 10 values. b1, the outer gradient's momentum,
+    # takes the paper's mu axis 0.1..0.9 (90 points, as outer-Nesterov's); b2 is fixed at 0.99
+    # (a normaliser window shorter than a run's annealing), movable with --set.
+    # The derivation: docs/decisions/studies.md, "studies/methods.py".
     Method(
         "outer-adam",
         "Outer-Adam",

@@ -63,7 +63,7 @@ PRESETS: dict[str, Preset] = {
     # demo: what `make demo` trains, one task per suite (breakout, maze, hopper) in under 10 minutes
     # from a fresh clone on 2 CPU cores: the quick preset's agents (3 trials, 8 / 4 / 4 grid points,
     # 4 final seeds) with fewer steps (12k; 4k for maze and hopper, whose compile and steps cost more)
-    # and evaluation episodes (4 x 4, then 32). Measured: `make demo` from a fresh clone, README.
+    # and evaluation episodes (4 x 4, then 32). Its timing from a fresh clone: benchmarks/README.md.
     "demo": Preset(
         "demo",
         12_288,

@@ -1,32 +1,17 @@
 """The paper's published numbers, transcribed from the appendix tables of
-"Beyond the Boundaries of Proximal Policy Optimization" (outer-PPO).
+"Beyond the Boundaries of Proximal Policy Optimization" (outer-PPO). Declarative data only.
 
-Declarative data only (no JAX). Three tables are transcribed exactly as printed:
+* ``NORMALISATION_BOUNDS``: table "Minimum and maximum returns used for normalization".
+* ``PAPER_BASE``: table "Optimal values from baseline sweep up to trial 500", the 11 base PPO
+  hyperparameters per task: the frozen *base* of the outer grids, NOT the final baseline (best of
+  all 600 trials, unpublished).
+* ``PAPER_OUTER``: table "Optimal hyperparameters per task for each outer-PPO method".
 
-* ``NORMALISATION_BOUNDS``: table "Minimum and maximum returns used for normalization"
-  (min, max) per task.
-* ``PAPER_BASE``: table "Optimal values from baseline sweep up to trial 500"
-  (``tab:sweep_results``), the 11 base PPO hyperparameters per task under our names.
-  This row is the best configuration of the first 500 trials of the baseline sweep, i.e. the
-  frozen *base* hyperparameters on which the outer-PPO methods were grid searched. It is NOT the
-  final baseline (the best of all 600 baseline trials), which the paper does not publish; running
-  ``paper_hparams(task, "baseline")`` therefore reproduces the outer methods' base, not the
-  paper's final baseline agent.
-* ``PAPER_OUTER``: table "Optimal hyperparameters per task for each outer-PPO method"
-  (outer-LR sigma; outer-Nesterov sigma, mu; biased initialization alpha, mu).
-
-Values are rounded as printed in the paper (two decimals, or two significant figures for the
-learning rates): e.g. a discount printed ``1.00`` is stored as ``1.0`` although the sweep's
-continuous value (range 0.9..1.0) may have been e.g. 0.996, and ``3.0e-04`` is stored as ``3.0e-4``.
-Runs with these values are therefore close to, not identical with, the paper's configurations.
-
-Paper row names are mapped to our task names (``studies.tasks``): "2048" -> ``game_2048``,
-"Rubik's Cube"/"Rubiks Cube" -> ``rubiks_cube``, "Space Invaders" -> ``space_invaders``,
-"HalfCheetah"/"Halfcheetah" -> ``halfcheetah``, "HumanoidStandup"/"Humanoidstandup" ->
-``humanoidstandup``; the others are lower-cased.
-
-Two published outer optima lie off the paper's stated grids and are degenerate (``DEGENERATE``):
-maze outer-Nesterov (sigma 0.9, mu 0.0) and breakout biased initialization (alpha 0.0, mu 0.5).
+Values are rounded as printed (two decimals, or two significant figures for learning rates), so
+runs with them are close to, not identical with, the paper's. Paper row names map to our task
+names (``studies.tasks``). Two published optima lie off the paper's grids and are degenerate
+(``DEGENERATE``): maze outer-Nesterov (sigma 0.9, mu 0.0) and breakout biased init (alpha 0.0,
+mu 0.5). Full notes: docs/decisions/studies.md, "studies/reference.py".
 """
 
 from __future__ import annotations

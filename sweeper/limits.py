@@ -4,17 +4,11 @@ trained, so that a refused command leaves the storage as it found it.
 
 Each check returns the value as the stages use it (an ``int``, a ``bool``, a ``str``) or raises
 :class:`~sweeper.errors.UsageError` with one line naming the option (the CLI's name, also for the
-API's keyword), the value and what is allowed. A ``bool`` is never a count (``trials=True`` is
-refused, not taken as 1); an integral NumPy value is an integer.
-
-Bounds:
-
-* ``MAX_TRIALS``: a tuning study's target, ``--trials`` and ``--freeze-at`` (and
-  ``--max-failures``), 1..1,000,000 (a study's trials are read whole by TPE at every ask).
-* ``MAX_SEEDS``: agents per method (``final --seeds``, ``pipeline --seeds``, ``train --seeds``),
-  1..100,000: each final seed is a lease row, an agent row and its 1,280-episode evaluation, and
-  ``train`` holds all its agents in one program; 64 is the paper's.
-* ``MAX_SEED``: a seed (``--seed``), 0..2^32 - 1: what NumPy's and Optuna's seeded samplers take.
+API's keyword), the value and what is allowed. A ``bool`` is never a count; an integral NumPy
+value is an integer. Bounds: ``MAX_TRIALS`` (``--trials``, ``--freeze-at``, ``--max-failures``),
+1..1,000,000, as TPE reads a study's trials whole at every ask; ``MAX_SEEDS`` (agents per method),
+1..100,000, each final seed being a lease row, an agent row and its final evaluation; ``MAX_SEED``
+(``--seed``), 0..2^32 - 1, what NumPy's and Optuna's seeded samplers take.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ def import_library(task: TaskSpec) -> None:
     """Import the environment classes of ``task`` without building it: what a stored program
     (``agents.program_store``) needs to unpickle its state's types. For gymnax, only the task's
     class's module (``gymnax_env.environment_class``): a plain import would run gymnax's package
-    ``__init__`` (2 s); Brax's and Jumanji's modules import as usual."""
+    ``__init__`` (seconds of CPU); Brax's and Jumanji's modules import as usual."""
     if task.source == "gymnax":
         from agents.envs import gymnax_env
 

@@ -1,7 +1,7 @@
 """Import one module of a library without running the ``__init__`` of the packages above it.
 
 gymnax's package ``__init__`` imports every environment it has, and two of them (bsuite's Catch,
-misc's Pong) import matplotlib, seaborn, scipy.stats and pandas to render: about 2 s of CPU at the
+misc's Pong) import matplotlib, seaborn, scipy.stats and pandas to render: seconds of CPU at the
 start of every training process (``python -X importtime -c "import gymnax"``), for five classes
 that need none of it. :func:`import_module` puts *bare* packages in ``sys.modules`` instead: module
 objects with the real ``__path__``, so that their submodules import as usual, whose real

@@ -1,47 +1,17 @@
 """Brax adapter: the six continuous-control tasks (ant, halfcheetah, hopper, humanoid,
 humanoidstandup, walker2d).
 
-Built with ``brax.envs.get_environment(task.env_id, backend=...)`` (brax 0.14.2; only the envs,
-``brax.training`` does not work with jax 0.10.2). The paper's library used the ``spring`` backend,
-the default here; ``options['backend']`` may also be ``generalized``, ``positional`` or ``mjx``.
-
-Semantics
-- Actions: ``Box(env.action_size, -1, 1)``, float32, passed to brax unchanged (the trainer's
-  tanh head already maps them into [-1, 1]).
+Built with ``brax.envs.get_environment(task.env_id, backend=...)`` (only the envs: ``brax.training``
+does not work with this JAX). ``spring``, the paper's library's backend, is the default;
+``options['backend']`` may also be ``generalized``, ``positional`` or ``mjx``.
+- Actions: ``Box(env.action_size, -1, 1)``, float32, passed unchanged (the tanh head bounds them).
 - Observations: brax's flat float32 vector ``[env.observation_size]`` (encoder ``flatten``).
-- ``terminated`` is brax's ``done`` (e.g. hopper / walker2d / ant / humanoid becoming
-  unhealthy); halfcheetah and humanoidstandup never terminate.
-- ``truncated``: the adapter counts steps itself (``BraxState.t``; the raw brax env has no time
-  limit) and truncates at ``task.time_limit`` (1000) unless that step also terminated.
-- Non-finite physics is left as is: the trainer detects divergence.
-
-Auto-reset (design choice, with measurements)
-When an episode ends, the next episode starts from ``env.reset(key)`` with the fresh per-step key
-the trainer passes to ``step``, so every episode gets its own random initial state.
-Under ``vmap`` an episode end cannot skip work (``lax.cond`` with a batched predicate becomes a
-select evaluating both branches), so ``step`` runs one ``env.reset`` per environment per step
-and selects it with a ``jnp.where`` tree map where the episode ended.
-
-The cheaper alternative is brax's own ``AutoResetWrapper``: keep the first reset state of each
-environment and restore it on done, so every episode of an environment restarts from the same
-initial state (64 initial states for the whole run). Raw throughput measured on this machine
-(2 shared CPU cores, spring, 64 envs, 200 steps under jit+vmap+scan, random actions, best of 5):
-
-    =========  ========  =========================  ==========================
-    task       no reset  (a) reset every step +     (b) reuse first state
-                         select (chosen)            (brax AutoResetWrapper)
-    =========  ========  =========================  ==========================
-    hopper     60.3k/s   44.5k/s                    60.6k/s
-    ant        15.4k/s   14.7k/s                    16.0k/s
-    =========  ========  =========================  ==========================
-
-With the package's single-threaded XLA:CPU setting (``agents/__init__``) hopper gave 58.1k /
-39.9k / 56.8k (the machine was shared, so numbers move by about 10% between runs).
-
-(a) costs about 26-30% of raw env throughput on hopper (whose physics step is cheap relative to
-its ``pipeline_init``) and under 10% on ant (noise level); in training, network and update time
-dilute it further. We take (a): correct, seed-dependent initial states for every episode at a modest
-cost, over (b)'s fixed per-environment starts.
+- ``terminated`` is brax's ``done``; halfcheetah and humanoidstandup never terminate.
+- ``truncated``: the adapter counts steps (``BraxState.t``) and truncates at ``task.time_limit``
+  (1000) unless that step also terminated. Non-finite physics is left for the trainer to detect.
+- Auto-reset: an ended episode restarts from ``env.reset(key)`` with the step's key, so every
+  episode has its own initial state; under ``vmap`` the reset runs every step and is selected with
+  ``jnp.where``. Why not brax's ``AutoResetWrapper``: docs/decisions/agents.md, "agents/envs/brax_env.py".
 """
 
 from __future__ import annotations

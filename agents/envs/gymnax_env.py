@@ -18,7 +18,7 @@ from agents.envs.types import Discrete, Env, EnvStep
 from studies.tasks import TaskSpec
 
 # gymnax's environment classes of the tasks (what ``gymnax.make`` maps their ids to), imported
-# without gymnax's package __init__, which imports matplotlib, seaborn and pandas (2 s per process)
+# without gymnax's package __init__, which imports matplotlib, seaborn and pandas (seconds per process)
 CLASSES = {
     "CartPole-v1": ("classic_control.cartpole", "CartPole"),
     "Asterix-MinAtar": ("minatar.asterix", "MinAsterix"),

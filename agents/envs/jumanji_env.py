@@ -1,56 +1,17 @@
 """Jumanji adapter: game_2048 (``Game2048-v1``), snake (``Snake-v1``), rubiks_cube
-(``RubiksCube-v0``) and maze (``Maze-v0``), jumanji 1.1.2.
+(``RubiksCube-v0``) and maze (``Maze-v0``).
 
-Time limits
-Jumanji signals its own time limits as *terminations*: Snake (``step_count >= time_limit``),
-RubiksCube and Maze end the episode with a LAST timestep and discount 0, exactly like a true
-terminal state, and Game2048 has no time limit at all. The adapter therefore builds Snake,
-RubiksCube and Maze with an internal ``time_limit = task.time_limit + 1`` (never reached), so a
-LAST timestep from jumanji means a true terminal state only (snake death or completion, cube
-solved, maze target reached or no move left, 2048 board stuck), counts steps itself
-(``JumanjiState.t``) and reports ``truncated`` at ``task.time_limit`` steps (Snake 4000,
-RubiksCube 200, Maze 100, and 4000 imposed on Game2048) unless that step also terminated.
-
-Observation encoders (``Env.encoder``), all flat float32 vectors for the MLP. With truncation
-``drop`` or ``bootstrap`` (time-limit ends are not terminal, so a state's value depends on the time
-left), jumanji's ``step_count`` is appended divided by the time limit, where the observation has
-one; with ``terminate`` (the default, as the paper's library, whose networks read only the board or
-grid) it is not. Sizes below without / with the step count:
-- game_2048 ``board_one_hot``: the 4x4 board of tile exponents (0 = empty) one-hot over 0..17
-  (2**17 is the largest tile a 4x4 board can hold), 4*4*18 = 288. No step count (jumanji's
-  observation has none). With ``options['board_encoding'] = 'exponents'``, ``board_exponents``:
-  the 16 exponents as floats, as the paper's library fed them.
-- snake ``grid_flatten``: jumanji's 12x12x5 feature grid (body, head, tail, fruit, normalised body
-  order) flattened: 720 / 721.
-- rubiks_cube ``sticker_one_hot``: the 6x3x3 sticker colours one-hot over the 6 colours: 324 / 325.
-- maze ``maze_channels``: 10x10x3 channels (walls, agent one-hot, target one-hot) flattened:
-  300 / 301.
-
-Actions and masks
-Game2048, Snake and Maze take one of 4 moves and expose ``action_mask`` in the observation; it is
-returned as ``EnvStep.action_mask`` when ``options['action_masks']`` is true, and all-True
-otherwise: the default, as the paper's library, which did not apply masks (illegal moves are then
-no-ops in 2048 and Maze and kill the snake). RubiksCube's MultiDiscrete action (face 6, depth 1, amount 3)
-is flattened into one categorical of 18 actions, decoded row-major (index = face*3*depth_n +
-depth*3 + amount, jumanji's own ``flatten_action`` order); it has no mask (all True).
-
-Auto-reset and fast generators
-``step`` resets with the step's key wherever the episode ended. Under ``vmap`` a reset cannot be
-skipped for environments that are not done (a batched ``lax.cond`` becomes a select), so a reset
-runs for every environment at every step, and its cost matters. Two jumanji generators are slow
-under ``vmap`` and are replaced by exact re-implementations (same key gives the same instance,
-checked by the tests):
-- RubiksCube's ``ScramblingGenerator`` applies 100 scramble moves, each a ``lax.switch`` over 18
-  moves, which ``vmap`` turns into computing all 18: ``FastScramblingGenerator`` draws the same
-  moves and applies them as precomputed sticker permutations (one gather each).
-- Maze's ``RandomGenerator`` builds the maze with a while loop over chambers whose body holds two
-  more while loops and a cond: ``FastRandomGenerator`` runs the same recursive division as a
-  fixed-length loop (the worst-case number of splits, computed exactly) drawing walls with masks.
-Raw adapter throughput (``benchmarks/env_throughput.py``, 2 shared CPU cores, 64 envs, 100
-steps, random legal actions): RubiksCube 4.6k steps/s with jumanji's generator vs 80k with the
-fast one (a batch of 64 scrambles: 12 ms vs 0.5 ms); Maze 30k vs 68k steps/s (64 mazes: 1.5 ms
-vs 0.5 ms). Snake and Game2048 resets are cheap (a per-step reset costs about 2x and 1.5x the raw
-step) and use jumanji's own.
+- Time limits: jumanji ends them as terminations, so Snake, RubiksCube and Maze are built with a
+  limit never reached (``task.time_limit + 1``), and the adapter counts steps (``JumanjiState.t``)
+  and reports ``truncated`` at ``task.time_limit`` (4000 imposed on Game2048 too).
+- Observations: flat float32 vectors (``Env.encoder``); under truncation ``drop`` or ``bootstrap``
+  the step count over the time limit is appended where jumanji has one. game_2048's board is one-hot
+  exponents (288; ``board_encoding='exponents'``: the library's 16 floats).
+- Actions: ``action_mask`` is applied only with ``options['action_masks']`` (off, as the paper's
+  library); RubiksCube's (face, depth, amount) is flattened to 18 actions in jumanji's order.
+- Auto-reset runs every step under ``vmap``, so the slow RubiksCube and Maze generators are replaced
+  by exact re-implementations (same key, same instance; tested).
+Encoder sizes, generator details and throughput: docs/decisions/agents.md, "agents/envs/jumanji_env.py".
 """
 
 from __future__ import annotations

@@ -1,28 +1,16 @@
 """The environment interface every adapter implements (pure JAX, single environment).
 
 An adapter turns a library environment (gymnax, Brax, Jumanji) into two pure functions over one
-unbatched environment; the trainer vmaps them over parallel environments. Adapters auto-reset:
-after a step that ends an episode (terminated or truncated), the returned ``obs``/``state`` are
-those of a fresh episode, while ``next_obs`` is the observation the action led to, so GAE can
-bootstrap through truncations with V(next_obs).
+unbatched environment; the trainer vmaps them. Adapters auto-reset: after a step that ends an
+episode, ``obs``/``state`` are a fresh episode's, while ``next_obs`` is the observation the action
+led to, so GAE can bootstrap through truncations with V(next_obs).
 
-Time limits (``Env.truncation``, the static option ``truncation``). Adapters always report a
-time-limit end as ``truncated``, never as ``terminated``; the trainer's GAE then treats it by mode:
-
-- ``terminate``: as a terminal state (no bootstrap, the trace stops). The paper's library did this
-  on MinAtar and Jumanji: Stoix's gymnax wrapper sets ``discount = 1 - done`` with gymnax's
-  ``done`` including the time limit, and Jumanji ends Snake's and Maze's time limits with
-  ``termination`` (discount 0); ff_ppo's ``_env_step`` takes ``done = timestep.discount == 0``
-  (stoix/systems/ppo/ff_ppo.py, after PR #57 of April 2024). No step-count feature is added to
-  observations in this mode (Stoix's networks read ``agent_view`` only).
-- ``drop``: the truncated step gets advantage 0 and value target V(obs) (no learning signal, no
-  bootstrap), the trace stops there, and earlier steps bootstrap normally from the last state.
-  The paper's library did this on Brax: its wrapper keeps discount 1 at a time limit and sets
-  ``truncated``, and ff_ppo passes ``truncation_flags`` to
-  ``batch_truncated_generalized_advantage_estimation`` (stoix/utils/multistep.py), which
-  multiplies both the TD error and the advantage by the truncation mask.
-- ``bootstrap``: GAE bootstraps with V(next_obs) at the truncated step (the textbook treatment;
-  our own correction, recorded as an option). Jumanji observations then carry the step count.
+Time limits are always reported as ``truncated``; the trainer's GAE treats them by
+``Env.truncation``: ``terminate`` as a terminal state (the paper's library on MinAtar and Jumanji;
+no step-count feature is then added to observations), ``drop`` with advantage 0 and no bootstrap
+at the truncated step (the library on Brax), ``bootstrap`` with V(next_obs) (the textbook
+treatment, our own option; Jumanji observations then carry the step count). Where in the
+library's code each comes from: docs/decisions/agents.md, "agents/envs/types.py".
 """
 
 from __future__ import annotations

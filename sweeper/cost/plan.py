@@ -2,24 +2,16 @@
 
 Pure planning (no JAX, no storage): ``plan_pipeline`` counts the agents, env steps and compiled
 programs of each stage from the same rules the stages use (``studies.search_space``, the presets,
-``sweeper.stages.grids.chunk_size``), and prices them with a ``Calibration`` of this machine.
-
-The cost model of one job (one compiled program training ``a`` agents of ``T`` steps each, with
-``E`` evaluation episodes per agent) on one worker is::
+``sweeper.stages.grids.chunk_size``), and prices them with a ``Calibration`` of this machine. One
+job (a program training ``a`` agents of ``T`` steps, ``E`` evaluation episodes each) costs::
 
     compile (once per distinct program per worker) + a * T / train_rate + a * E * episode_cost
 
-where ``train_rate`` (agent env steps per second, evaluations excluded) and ``episode_cost``
-(seconds per agent-episode of evaluation) come from the calibration. A stage's wall time with K
-workers is its distinct compiles plus its jobs spread over the K workers, each job whole.
-
-The calibration measures one CPU core (``SWEEPER_XLA_CPU_DEVICES=1``). On a CPU machine a single
-worker uses every core, one XLA device per core (``agents._xla``), so its training and evaluation
-are priced ``cores`` times faster, a linear model (measured: 2.0-2.5x on 2 cores for breakout);
-with several workers each has one core. Compilation does not speed up.
-
-Evaluations are priced at the calibration policy's episode lengths (an untrained policy, whose
-episodes are short): trained agents that survive to the time limit make them cost more.
+A stage's wall time with K workers is its distinct compiles plus its jobs spread over the K
+workers, each job whole. The calibration measures one core; a single worker on a CPU machine uses
+every core (``agents._xla``), so it is priced ``cores`` times faster (a linear model), several
+workers one core each; compilation does not speed up. Evaluations are priced at an untrained
+policy's episode lengths, so agents that survive to the time limit cost more than planned.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """The compile level of a job's program: XLA's default, or the low level where compiling faster
 and training slower costs less in total for the job's budget.
 
-At the low level (``agents.run.LOW_LEVEL_OPTIONS``) breakout compiles in 10.4 s instead of 17.1 s
-and trains at 0.64x, hopper in 51.9 s instead of 74.8 s at 0.41x (``benchmarks/README.md``): it
-wins for programs that train for less than about 12 s and 16 s, the smoke and demo budgets and
-short TPE trials on a CPU, never at the paper's 1e7 steps. Which side a job is on comes from this
-host's calibration of the task (``sweeper.execution.calibrations``, measured by ``sweeper plan``), which times
-both levels; without one, the default level. That choice is ``SWEEPER_COMPILE_LEVEL=auto``; the
-default setting is ``default`` (``DEFAULT_SETTING``: auto lost end to end), and ``low`` fixes the low level.
+The low level (``agents.run.LOW_LEVEL_OPTIONS``) compiles in about half the time and trains
+markedly slower (``benchmarks/README.md``, "Where an iteration's time goes"), so it wins only for
+programs that train for seconds: the smoke and demo budgets and short TPE trials on a CPU, never
+at the paper's 1e7 steps. Which side a job is on comes from this host's calibration of the task
+(``sweeper.execution.calibrations``, measured by ``sweeper plan``), which times both levels;
+without one, the default level. That choice is ``SWEEPER_COMPILE_LEVEL=auto``; the default setting
+is ``default`` (``DEFAULT_SETTING``: auto lost end to end), and ``low`` fixes the low level.
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ from sweeper.execution.calibrations import cached
 
 ENV_VAR = "SWEEPER_COMPILE_LEVEL"
 SETTINGS = ("auto", "default", "low")
-# not ``auto``: measured end to end (benchmarks/workers.py, breakout, 6 TPE trials at the smoke
-# budget, one core, 2026-12-16), auto, which chose the low level for every trial, took 245.9 s
-# against 229.5 s at the default level (0.93x), although the calibration predicted 24% less time
+# not ``auto``: measured end to end on breakout's TPE trials it lost to the default level, though
+# the calibration predicted it would win (benchmarks/README.md, "The compile level end to end")
 DEFAULT_SETTING = "default"
 
 

@@ -1,24 +1,16 @@
 """Merging an Optuna study from a shared file into a storage, by its identity.
 
-Every study made by this platform records a ``uuid``. A study of the same name in the destination
-is the same study when the uuids match, or, where one of them has none (an older file, or an
-import killed before it copied the attributes), when its trials are a prefix of the other's
-(number by number: the same parameters). Then the trials the destination lacks are appended in
-order, so trial numbers, which the results rows refer to, stay the same. Another study of the
-same name (another uuid, or different trials under the same numbers) is a conflict: the import is
-refused before anything is written, since its runs would land on the destination's trial numbers.
-So is a study under one of this platform's names (``task/method``, or ``task/method@paper`` of
-paper-row finals) that was not made by it (trials, but not every attribute it records for such a
-study: a plain Optuna study, or one given an attribute or two), whose trials the stages cannot read.
+A study of the same name is the same study when the uuids (recorded by every study this platform
+makes) match, or, where one has none, when its trials are a prefix of the other's; then the
+trials the destination lacks are appended in order, keeping the trial numbers the results rows
+refer to. Another study of the same name, or one under this platform's names (``task/method``,
+``task/method@paper``) that it did not make, is refused before anything is written.
 ``check_runs`` holds the file's runs and trials to each other, ``check_space`` every added trial
-of a study under this platform's names to the destination's search space (the name's: whatever
-the file's study records), and ``copies`` turns the plans into the row copies that
-``db.import_results`` writes in the same transaction as the runs. A trial the file holds unfinished
-(RUNNING or WAITING) is never work to do here: it is copied FAIL (``unfinished_reason``), without
-its runs (``left_out``), so no stage trains its parameters or adopts it.
-
-The caller plans and writes under the studies' locks (``db.leases.LeaseStore.study_locks``), the
-ones sweeps ask trials under, so that no trial is numbered between the plan and the write.
+to the destination's search space, and ``copies`` turns the plans into the row copies that
+``db.import_results`` writes with the runs in one transaction. An unfinished trial is copied FAIL
+without its runs, never work to do here. The caller plans and writes under the studies' locks
+(``db.leases.LeaseStore.study_locks``), so no trial is numbered between the plan and the write.
+The whole rule set: docs/decisions/sweeper.md, "sweeper/state/merge.py".
 """
 
 from __future__ import annotations

@@ -1,21 +1,15 @@
 """``baseline --pruner``: Optuna's pruners deciding, at each evaluation of a trial, whether to stop it.
 
-The paper prunes nothing (``none``, the default). ``median`` is Optuna's ``MedianPruner`` (after 5
-COMPLETE trials and a warm-up of a quarter of the evaluations, a trial whose best evaluation so far
-is below the median of the COMPLETE trials' at the same evaluation stops); ``hyperband`` is
-Optuna's ``HyperbandPruner`` (successive halving in brackets, reduction factor 3, from the first
-evaluation to the last).
+The paper prunes nothing (``none``, the default). ``median`` is Optuna's ``MedianPruner`` (5
+COMPLETE trials and a quarter of the evaluations as warm-up); ``hyperband`` is Optuna's
+``HyperbandPruner`` (reduction factor 3, from the first evaluation to the last).
 
-Steps: a trial's intermediate values are stored by env step (per agent), but the batch size, which
-TPE searches, moves the env step of the k-th evaluation from trial to trial, and a median "at the
-same step" would then almost never find another trial to compare with. The pruners therefore see
-each trial's evaluations numbered 1, 2, ... (the k-th evaluation with a finite mean over the
-trial's agents; a fraction k / evaluations of its budget): the same point of every trial's
-training. What the storage holds stays keyed by env step.
-
-A decision reads the storage (the study's trials) and writes the trial's curve so far as its
-intermediate values (so a running trial's curve is visible in the dashboard); Hyperband also records
-its rungs in the trial's system attributes, as Optuna's does.
+The pruners see each trial's evaluations numbered 1, 2, ... (the k-th with a finite mean over the
+trial's agents), not by env step: the searched batch size moves the env step of the k-th evaluation
+from trial to trial, so a median "at the same step" would rarely find a trial to compare with.
+The storage keeps the intermediate values by env step. A decision reads the study's trials and
+writes the trial's curve so far as its intermediate values (visible in the dashboard); Hyperband
+also records its rungs in the trial's system attributes, as Optuna's does.
 """
 
 from __future__ import annotations
