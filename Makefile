@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # extras to install: `make install EXTRAS=test,gpu` on an NVIDIA GPU machine (after `make clean`)
 EXTRAS ?= test
 
-.PHONY: install lint test demo plan-demo report bench clean
+.PHONY: install lint test test-fast demo plan-demo report bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found; Python 3.11 is required (set PY=...)"; exit 2; }
@@ -28,6 +28,10 @@ lint: $(STAMP)
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15
+
+# the unit tests alone (tests/conftest.py, --fast): no slow or integration test, no process started
+test-fast: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest --fast -n $$(nproc) --durations=10
 
 # The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the demo
 # budget on one task of each suite (MinAtar breakout, Jumanji maze, Brax hopper) in the default

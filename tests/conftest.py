@@ -68,7 +68,8 @@ def _integration(item) -> bool:
     if item.get_closest_marker("slow") or item.get_closest_marker("integration"):
         return True
     callspec = getattr(item, "callspec", None)
-    on_postgres = callspec is not None and callspec.params.get("storage_url") == "postgresql"
+    params = callspec.params.values() if callspec is not None else ()
+    on_postgres = any(isinstance(value, str) and value == "postgresql" for value in params)
     return on_postgres or "postgres" in getattr(item, "fixturenames", ())
 
 

@@ -3,6 +3,8 @@ from the paper's appendix tables (hard-coded here: the .tex is not available in 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from studies import hparams, reference, tasks
@@ -34,6 +36,8 @@ PAPER_14 = {
     "space_invaders",
 }
 INT_NAMES = ("num_envs", "rollout_length", "num_epochs", "num_minibatches")
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_task_sets():
@@ -250,4 +254,5 @@ def test_paper_hparams_errors():
 def test_gamma_note_is_one_line():
     note = reference.PAPER_GAMMA_NOTE
     assert "\n" not in note and "500" in note and "1.00" in note
-    assert "500" in reference.__doc__ and "1.00" in reference.__doc__
+    notes = (REPO / "docs" / "decisions" / "studies.md").read_text()  # where the module points
+    assert "docs/decisions/studies.md" in reference.__doc__ and "1.00" in notes
