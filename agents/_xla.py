@@ -23,11 +23,12 @@ pinned one-thread mode, the only one that never hung.
 """
 
 import os as _os
+from collections.abc import Mapping as _Mapping
 
 _COUNT_FLAG = "--xla_force_host_platform_device_count"
 
 
-def cpu_devices(env: dict[str, str] | None = None, cores: int | None = None) -> int:
+def cpu_devices(env: _Mapping[str, str] | None = None, cores: int | None = None) -> int:
     """The number of XLA host devices this process should have (see the module docstring);
     ``ValueError`` names what ``SWEEPER_XLA_CPU_DEVICES`` allows."""
     env = _os.environ if env is None else env

@@ -25,7 +25,7 @@ def save(
     tmp = f"{path}.tmp.npz"
     np.savez(
         tmp,
-        **arrays,
+        **arrays,  # type: ignore[arg-type]  # mypy matches it to allow_pickle too: no key is that
         __treedef__=np.array(str(treedef)),
         __segments__=np.array(segments_done),
         __steps__=np.array(steps, dtype=np.int64),

@@ -32,4 +32,5 @@ def enable(path: str) -> None:
 
 def enabled_path() -> str | None:
     """The directory in use, or None when the cache is off."""
-    return jax.config.jax_compilation_cache_dir
+    # jax declares its options as attributes at run time; its stubs do not list them
+    return jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]

@@ -17,7 +17,7 @@ import contextlib
 import glob
 import os
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 
 LOCK_PATH = os.path.join(tempfile.gettempdir(), "sweeper-xla-cpu-core.lock")
 
@@ -47,7 +47,7 @@ def least_claimed(counts: dict[int, int]) -> int:
     return min(counts, key=lambda c: (counts[c], c))
 
 
-def choose_core(allowed: set[int], env: dict[str, str] | None = None) -> int:
+def choose_core(allowed: set[int], env: Mapping[str, str] | None = None) -> int:
     """The core to pin XLA's pool to, among ``allowed`` (this process's affinity).
 
     ``SWEEPER_XLA_CPU_CORE`` (in ``env``, default ``os.environ``) overrides; it must be one of

@@ -62,12 +62,12 @@ def device_budget() -> DeviceBudget:
         return DeviceBudget(
             device.platform, len(devices), 0, f"no memory statistics for {device.device_kind}"
         )
-    free = available_memory()
-    if free is None:
+    available = available_memory()
+    if available is None:
         return DeviceBudget("cpu", len(devices), 0, "available memory unknown")
     return DeviceBudget(
         "cpu",
         len(devices),
-        int(free * MARGIN) // len(devices),
-        f"{MARGIN:.0%} of {free >> 20} MiB available, over {len(devices)} device(s)",
+        int(available * MARGIN) // len(devices),
+        f"{MARGIN:.0%} of {available >> 20} MiB available, over {len(devices)} device(s)",
     )

@@ -19,8 +19,8 @@ gymnax-blines', rejax's best on breakout, the paper's library's before 2024-04 a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 
@@ -42,7 +42,7 @@ BIAS_INITS = ("zeros", "uniform")
 UNIFORM_BIAS_SCALE = 0.05  # gymnax-blines' ``default_mlp_init(scale=0.05)``
 
 
-def _kernel_init(kind: str, gain: float):
+def _kernel_init(kind: str, gain: float | jax.Array):
     if kind == "orthogonal":
         return orthogonal(gain)
     if kind == "lecun_normal":
@@ -86,8 +86,8 @@ class MLP(nn.Module):
 class ActorCritic(NamedTuple):
     """The parameters theta = (actor, critic); the outer optimizer treats them as one vector."""
 
-    actor: dict
-    critic: dict
+    actor: Mapping[str, Any]  # flax variables: {"params": ...}
+    critic: Mapping[str, Any]
 
 
 def make_networks(
@@ -106,5 +106,15 @@ def make_networks(
         _kernel_init(kernel_init, 1.0),
         _bias_init(bias_init),
     )  # refuse unknown names here, not at trace time
-    options = dict(activation=activation, kernel_init=kernel_init, bias_init=bias_init)
-    return MLP(tuple(hidden), out_size, 0.01, **options), MLP(tuple(hidden), 1, 1.0, **options)
+
+    def mlp(size: int, gain: float) -> MLP:
+        return MLP(
+            tuple(hidden),
+            size,
+            gain,
+            activation=activation,
+            kernel_init=kernel_init,
+            bias_init=bias_init,
+        )
+
+    return mlp(out_size, 0.01), mlp(1, 1.0)

@@ -59,7 +59,7 @@ def q_factor(a: jax.Array) -> jax.Array:
     return q * signs[None, :]
 
 
-def orthogonal(scale: float = 1.0) -> Callable:
+def orthogonal(scale: float | jax.Array = 1.0) -> Callable:
     """A flax kernel initializer: ``scale`` times a uniformly random (semi-)orthogonal matrix of
     the requested 2-D-or-more shape, columns on the last axis, drawn exactly as
     ``jax.nn.initializers.orthogonal(scale)`` draws it from the same key."""

@@ -131,7 +131,8 @@ def transforms(hp: OuterHParams, lr_frac: Any = 1.0) -> OuterTransforms:
 
 
 # the transformations' init ignores their hyperparameters: any values build the initial state
-_INIT = transforms(OuterHParams(*(1.0,) * len(OuterHParams._fields)))
+# (Python floats stand in for the arrays, so that importing this module creates none)
+_INIT = transforms(OuterHParams._make([1.0] * len(OuterHParams._fields)))
 
 
 def init(params: Any) -> OuterState:

@@ -32,8 +32,12 @@ import tempfile
 import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from studies.versions import version
+
+if TYPE_CHECKING:
+    from jax.stages import Compiled
 
 FORMAT = 1
 # the store's size on disk at most (oldest-used entries go first): a TPE sweep meets a new shape per
@@ -110,7 +114,7 @@ def directory() -> Path | None:
     return None if not root else Path(root) / "programs"
 
 
-def load(k: str) -> list | None:
+def load(k: str) -> list[Compiled] | None:
     """The compiled programs stored under ``k`` (``jax.stages.Compiled``, in the order saved), or
     None: no store, no entry, or an entry that cannot be loaded (then removed)."""
     folder = directory()

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -46,12 +47,12 @@ def _env(task: str, options: tuple) -> Env:
 class _Programs:
     """The AOT-compiled, vmapped pieces of a trainer for one static config and agent count."""
 
-    init: Callable
-    segment: Callable
-    evaluate: Callable
-    record: Callable
-    final_keys: Callable
-    evaluate_final: Callable
+    init: jax.stages.Compiled
+    segment: jax.stages.Compiled
+    evaluate: jax.stages.Compiled
+    record: jax.stages.Compiled
+    final_keys: jax.stages.Compiled
+    evaluate_final: jax.stages.Compiled
     compile_seconds: float
 
 
@@ -105,7 +106,16 @@ def _compiled(
     import_library(task_registry.get(task))
     stored = program_store.load(stored_key)
     if stored is not None:  # built, traced and compiled before: no environment, tracing or compile
-        return _Programs(*stored, time.perf_counter() - t0)
+        init, segment, evaluate, record, final_keys, evaluate_final = stored
+        return _Programs(
+            init,
+            segment,
+            evaluate,
+            record,
+            final_keys,
+            evaluate_final,
+            time.perf_counter() - t0,
+        )
     cache_hits = program_store.cache_hits_here()
     tr = make_trainer(_env(task, options), static)
 
@@ -113,13 +123,16 @@ def _compiled(
         LOW_LEVEL_OPTIONS if level == "low" else None
     )  # per program: the process's flags stay
 
-    def build(f: Callable, *args: object, **kw: object) -> Callable:
+    def build(f: Callable, *args: object, **kw: Any) -> jax.stages.Compiled:
         if sharding is not None:
             kw.update(in_shardings=sharding, out_shardings=sharding)
-        return jax.jit(jax.vmap(f), **kw).lower(*args).compile(compiler_options=compiler_options)
+        lowered = jax.jit(jax.vmap(f), **kw).lower(*args)
+        # jax types the options' values as str | bool; XLA takes integers too
+        return lowered.compile(compiler_options=compiler_options)  # type: ignore[arg-type]
 
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)
-    hp = HParams(*(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields))
+    # shapes and dtypes standing in for the arrays, to lower with
+    hp = HParams._make(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields)
     v = jax.vmap
     init = build(tr.init, keys, hp)
     state = jax.eval_shape(v(tr.init), keys, hp)
@@ -233,7 +246,9 @@ def train_batch(
     if sharding is not None:
         keys, hp = jax.device_put((keys, hp), sharding)
     state: TrainState = prog.init(keys, hp)
-    done_segments, steps, returns = 0, [], []
+    done_segments = 0
+    steps: list[int] = []
+    returns: list[np.ndarray] = []
     if checkpoint_path is not None:
         restored = ckpt.load(checkpoint_path, state)
         if restored is not None:
@@ -243,8 +258,8 @@ def train_batch(
         state, k_eval, metrics = prog.segment(state)
         jax.block_until_ready(k_eval)  # so that the evaluation's time below is its own
         t_eval = time.perf_counter()
-        state, ev = prog.record(state, prog.evaluate(state.params.actor, k_eval), metrics)
-        ev: Evaluation = jax.device_get(ev)
+        state, ev_on_device = prog.record(state, prog.evaluate(state.params.actor, k_eval), metrics)
+        ev: Evaluation = jax.device_get(ev_on_device)
         eval_s += time.perf_counter() - t_eval
         steps.append(int(np.asarray(ev.step)[0]))
         returns.append(np.asarray(ev.mean_return, dtype=np.float64))

@@ -43,14 +43,14 @@ def _bare(name: str) -> types.ModuleType:
                 spec.loader.exec_module(module)  # type: ignore[union-attr]
             finally:
                 loading = False
-            module.__bare__ = False
+            module.__dict__["__bare__"] = False
         try:
             return module.__dict__[attr]
         except KeyError:
             raise AttributeError(f"module {name!r} has no attribute {attr!r}") from None
 
     module.__getattr__ = __getattr__  # type: ignore[method-assign]
-    module.__bare__ = True
+    module.__dict__["__bare__"] = True
     return module
 
 

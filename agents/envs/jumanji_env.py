@@ -59,7 +59,7 @@ import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
 
@@ -77,6 +77,9 @@ from jumanji.environments.routing.maze.types import State as MazeState
 
 from agents.envs.types import Discrete, Env, EnvStep
 from studies.tasks import TaskSpec
+
+if TYPE_CHECKING:
+    from jumanji.environments import Game2048, Maze, RubiksCube
 
 ENV_IDS: tuple[str, ...] = ("Game2048-v1", "Snake-v1", "RubiksCube-v0", "Maze-v0")
 GAME_2048_EXPONENTS = 18  # one-hot classes 0..17: 2**17 is the largest tile on a 4x4 board
@@ -257,7 +260,9 @@ def _with_step_count(features: jax.Array, obs, time_limit: int, on: bool) -> jax
 
 
 def _game_2048(time_limit: int, step_count: bool, board: str = "one_hot") -> _Spec:
-    env = jumanji.make("Game2048-v1")
+    env = cast(
+        "Game2048", jumanji.make("Game2048-v1")
+    )  # the registry types its envs as Environment
     size = env.board_size
     if board == "exponents":  # as the paper's library: the board's exponents, flattened, as floats
         return _Spec(
@@ -288,7 +293,8 @@ def _game_2048(time_limit: int, step_count: bool, board: str = "one_hot") -> _Sp
 
 def _snake(time_limit: int, step_count: bool) -> _Spec:
     env = jumanji.make("Snake-v1", time_limit=time_limit + 1)
-    grid = int(np.prod(env.observation_spec.grid.shape))
+    # jumanji's Spec sets its children as attributes at run time; its types do not declare them
+    grid = int(np.prod(env.observation_spec.grid.shape))  # type: ignore[attr-defined]
 
     def encode(obs) -> jax.Array:
         return _with_step_count(
@@ -301,12 +307,12 @@ def _snake(time_limit: int, step_count: bool) -> _Spec:
 
 
 def _rubiks_cube(time_limit: int, step_count: bool) -> _Spec:
-    default = jumanji.make("RubiksCube-v0")
-    generator = FastScramblingGenerator(
-        default.generator.cube_size, default.generator.num_scrambles_on_reset
-    )
+    default = cast("RubiksCube", jumanji.make("RubiksCube-v0"))
+    scrambling = default.generator
+    assert isinstance(scrambling, ScramblingGenerator)  # RubiksCube-v0's default generator
+    generator = FastScramblingGenerator(scrambling.cube_size, scrambling.num_scrambles_on_reset)
     env = jumanji.make("RubiksCube-v0", generator=generator, time_limit=time_limit + 1)
-    stickers = int(np.prod(env.observation_spec.cube.shape))
+    stickers = int(np.prod(env.observation_spec.cube.shape))  # type: ignore[attr-defined]
     table = jnp.asarray(multidiscrete_table(env.action_spec.num_values))
 
     def encode(obs) -> jax.Array:
@@ -325,9 +331,9 @@ def _rubiks_cube(time_limit: int, step_count: bool) -> _Spec:
 
 
 def _maze(time_limit: int, step_count: bool) -> _Spec:
-    default = jumanji.make("Maze-v0")
+    default = cast("Maze", jumanji.make("Maze-v0"))
     generator = FastRandomGenerator(default.num_rows, default.num_cols)
-    env = jumanji.make("Maze-v0", generator=generator, time_limit=time_limit + 1)
+    env = cast("Maze", jumanji.make("Maze-v0", generator=generator, time_limit=time_limit + 1))
     rows, cols = env.num_rows, env.num_cols
     r = jnp.arange(rows)[:, None]
     c = jnp.arange(cols)[None, :]
