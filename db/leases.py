@@ -30,7 +30,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.sql.functions import FunctionElement
 
 from db.models import LEASE_KINDS, Lease, Worker
-from db.results import RunRecord, chunks, insert_runs
+from db.results import RunRecord, chunks, insert_runs, rowcount
 from db.storage import StorageError, describe_error, engine_label, writing
 
 
@@ -388,11 +388,13 @@ class LeaseStore:
         try:
             with self._write.begin() as s:
                 moved = sum(
-                    s.execute(
-                        update(Lease)
-                        .where(_key(k), Lease.owner == old_owner, Lease.state == "running")
-                        .values(owner=new_owner)
-                    ).rowcount
+                    rowcount(
+                        s.execute(
+                            update(Lease)
+                            .where(_key(k), Lease.owner == old_owner, Lease.state == "running")
+                            .values(owner=new_owner)
+                        )
+                    )
                     for k in keys
                 )
                 if moved != len(set(keys)):
@@ -411,7 +413,7 @@ class LeaseStore:
             for k in sorted(set(keys)):
                 cond = (_key(k), Lease.owner == owner, Lease.state == "running")
                 row = s.execute(select(Lease).where(*cond).with_for_update()).scalar_one_or_none()
-                if row is not None and s.execute(delete(Lease).where(*cond)).rowcount:
+                if row is not None and rowcount(s.execute(delete(Lease).where(*cond))):
                     freed.append(
                         LeaseRow(
                             row.study_name,
@@ -438,17 +440,19 @@ class LeaseStore:
         try:
             with self._write.begin() as s:
                 changed = sum(
-                    s.execute(
-                        update(Lease)
-                        .where(
-                            Lease.study_name == study_name,
-                            Lease.kind == _check_kind(kind),
-                            Lease.item.in_(part),
-                            Lease.owner == owner,
-                            Lease.state == "running",
+                    rowcount(
+                        s.execute(
+                            update(Lease)
+                            .where(
+                                Lease.study_name == study_name,
+                                Lease.kind == _check_kind(kind),
+                                Lease.item.in_(part),
+                                Lease.owner == owner,
+                                Lease.state == "running",
+                            )
+                            .values(state="done")
                         )
-                        .values(state="done")
-                    ).rowcount
+                    )
                     for (study_name, kind), items in _by_study(wanted).items()
                     for part in chunks(items)
                 )

@@ -32,10 +32,21 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import Connection, Engine, MetaData, Table, delete, func, insert, select, update
+from sqlalchemy import (
+    Connection,
+    Engine,
+    MetaData,
+    RowMapping,
+    Table,
+    delete,
+    func,
+    insert,
+    select,
+    update,
+)
 from sqlalchemy.orm import Session
 
-from db.results import chunks
+from db.results import chunks, inserted_id
 from db.storage import StorageError
 
 TRIAL_CHUNK = 400
@@ -114,9 +125,9 @@ def copy_studies(source: Connection, write: Session, copies: Sequence[StudyCopy]
                 raise StorageError(
                     f"study {copy.name!r} appeared in the storage during the import; import again"
                 )
-            dst_study = write.execute(
-                insert(dst["studies"]).values(study_name=copy.name)
-            ).inserted_primary_key[0]
+            dst_study = inserted_id(
+                write.execute(insert(dst["studies"]).values(study_name=copy.name))
+            )
             _copy_rows(
                 source,
                 write,
@@ -220,9 +231,7 @@ def _copy_trials(
                     state="FAIL",
                     datetime_complete=row.get("datetime_complete") or dt.datetime.now(),
                 )
-            new_id[src_trial] = write.execute(
-                insert(dst["trials"]).values(**row)
-            ).inserted_primary_key[0]
+            new_id[src_trial] = inserted_id(write.execute(insert(dst["trials"]).values(**row)))
         for name in TRIAL_TABLES:
             pk = next(c.name for c in src[name].primary_key.columns)
             facts = source.execute(
@@ -245,7 +254,7 @@ def _copy_trials(
     return len(numbers)
 
 
-def _replaced_by_failure(table: str, row: Mapping[str, Any]) -> bool:
+def _replaced_by_failure(table: str, row: RowMapping) -> bool:
     """A fact of a trial copied as FAIL that the copy leaves out: its values, its own ``failure``."""
     return table == "trial_values" or (table == "trial_user_attributes" and row["key"] == "failure")
 
@@ -445,11 +454,13 @@ def create_running_trials(
         now = dt.datetime.now()
         for offset, (params, user_attrs) in enumerate(trials):
             number = int(count) + offset
-            trial_id = conn.execute(
-                insert(table).values(
-                    study_id=study, number=number, state="RUNNING", datetime_start=now
+            trial_id = inserted_id(
+                conn.execute(
+                    insert(table).values(
+                        study_id=study, number=number, state="RUNNING", datetime_start=now
+                    )
                 )
-            ).inserted_primary_key[0]
+            )
             if params:
                 conn.execute(
                     insert(t["trial_params"]),

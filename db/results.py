@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Engine, delete, func, insert, select
+from sqlalchemy import CursorResult, Engine, Result, delete, func, insert, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -228,6 +228,22 @@ def chunks(values: Sequence[Any], size: int = CHUNK) -> Iterable[Sequence[Any]]:
         yield values[start : start + size]
 
 
+def rowcount(result: Result[Any]) -> int:
+    """The rows an UPDATE or DELETE matched. ``Session.execute`` returns a ``CursorResult`` for
+    such a statement but is typed to return any ``Result``."""
+    assert isinstance(result, CursorResult)
+    return result.rowcount
+
+
+def inserted_id(result: Result[Any]) -> Any:
+    """The primary key of the one row an INSERT added (from ``Session.execute`` or
+    ``Connection.execute``)."""
+    assert isinstance(result, CursorResult)
+    key = result.inserted_primary_key
+    assert key is not None  # a single-row INSERT
+    return key[0]
+
+
 @dataclass(frozen=True)
 class ResultsDB:
     """The per-agent results database (Optuna's studies may share the same database).
@@ -351,7 +367,7 @@ class ResultsDB:
                         ),
                         execution_options={"synchronize_session": False},
                     )
-                    deleted += result.rowcount
+                    deleted += rowcount(result)
         except SQLAlchemyError as exc:
             raise StorageError(
                 f"could not delete runs from {self.label}: {describe_error(exc)}"
@@ -473,6 +489,7 @@ class ResultsDB:
                     .order_by(Run.seed)
                 )
                 for number, final in s.execute(stmt):
+                    assert number is not None  # the query matches trial numbers
                     out[number].append(final)
             return out
 

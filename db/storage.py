@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote, unquote_plus
 
-from sqlalchemy import Engine, create_engine, event, func, inspect, select, text, update
+from sqlalchemy import Engine, create_engine, event, func, insert, inspect, select, text, update
 from sqlalchemy.engine import URL, Connection, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError, SQLAlchemyError
 from sqlalchemy.pool import NullPool, StaticPool
@@ -37,7 +37,6 @@ from db.models import (
     SCHEMA_VERSION,
     V1_RUN_COLUMNS,
     Base,
-    Run,
     SchemaMeta,
 )
 
@@ -267,10 +266,11 @@ def parse_url(url: str) -> URL:
 def display_url(url: URL | str) -> str:
     """The URL with any password masked, for messages and reprs."""
     if isinstance(url, str):
+        text_url = url
         try:
-            url = make_url(url)
+            url = make_url(text_url)
         except (ArgumentError, ValueError):
-            return mask_password(url)
+            return mask_password(text_url)
     return mask_password(url.render_as_string(hide_password=False))
 
 
@@ -552,7 +552,7 @@ def _upgrade(conn: Connection, version: str | None, label: str) -> None:
         conn.execute(text(f"ALTER TABLE {RUNS_TABLE} ADD COLUMN diverged_step BIGINT"))
     try:
         with conn.begin_nested():
-            for index in Run.__table__.indexes:
+            for index in Base.metadata.tables[RUNS_TABLE].indexes:
                 if index.unique:
                     index.create(conn, checkfirst=True)
     except SQLAlchemyError as exc:
@@ -562,9 +562,7 @@ def _upgrade(conn: Connection, version: str | None, label: str) -> None:
             "remove the duplicate rows or use a new storage"
         ) from None
     if version is None:
-        conn.execute(
-            SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION)
-        )
+        conn.execute(insert(SchemaMeta).values(key="schema_version", value=SCHEMA_VERSION))
     else:
         conn.execute(
             update(SchemaMeta)
@@ -592,6 +590,4 @@ def _prepare(conn: Connection, label: str, *, create: bool) -> None:
     if had_runs and version != SCHEMA_VERSION:
         _upgrade(conn, version, label)
     elif version is None:
-        conn.execute(
-            SchemaMeta.__table__.insert().values(key="schema_version", value=SCHEMA_VERSION)
-        )
+        conn.execute(insert(SchemaMeta).values(key="schema_version", value=SCHEMA_VERSION))

@@ -26,10 +26,10 @@ from collections import Counter, defaultdict
 from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 from urllib.parse import quote
 
-from sqlalchemy import ColumnElement, select, text
+from sqlalchemy import ColumnElement, RowMapping, select, text
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
@@ -63,6 +63,9 @@ NATURAL_KEY_COLUMNS: tuple[str, ...] = (
     "hyperparameters",
 )
 """The columns that identify a run across databases (ids differ between databases)."""
+
+RowValues = Mapping[str, Any] | RowMapping
+"""A run's row by column name: a dict, or SQLAlchemy's RowMapping (keyed by its columns too)."""
 
 
 @dataclass(frozen=True)
@@ -180,11 +183,11 @@ MAX_WALL_SECONDS = 1e8
 """The most wall-clock seconds a run may record (about three years)."""
 
 
-def _is_int(value: Any) -> bool:
+def _is_int(value: Any) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _check_bounds(where: str, row: Mapping[str, Any]) -> None:
+def _check_bounds(where: str, row: RowValues) -> None:
     """Steps and seconds a run could have taken: ``total_timesteps`` and ``diverged_step`` up to
     ``MAX_TIMESTEPS`` (a run diverges within its steps), ``wall_seconds`` 0 to ``MAX_WALL_SECONDS``."""
     for name in ("total_timesteps", "diverged_step"):
@@ -211,7 +214,7 @@ def _check_bounds(where: str, row: Mapping[str, Any]) -> None:
 
 
 def _check_values(
-    where: str, row: Mapping[str, Any], hp_text: str, evals: Sequence[tuple[Any, Any]]
+    where: str, row: RowValues, hp_text: str, evals: Sequence[tuple[Any, Any]]
 ) -> None:
     """What RunRecord admits but no export writes: negative ids, steps and seconds out of bounds
     (``_check_bounds``), infinite returns, NUL characters."""
@@ -360,7 +363,7 @@ def _slot_label(slot: tuple[Any, ...]) -> str:
     )
 
 
-def natural_key(row: Mapping[str, Any]) -> tuple[Any, ...]:
+def natural_key(row: RowValues) -> tuple[Any, ...]:
     """A run's identity across databases: its key columns, ``created_at`` as a UTC ISO string
     and the hyperparameters as key-sorted JSON."""
     created = row["created_at"]
