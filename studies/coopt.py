@@ -150,7 +150,7 @@ def axis_scale(values: Sequence[float]) -> Scale:
 
 def outer_dimensions(method: str) -> tuple[Dimension, ...]:
     """The method's grid axes as searched intervals: [min, max] of each axis' values (``Grid.bounds``)."""
-    grid = M.get(check_outer(method)).grid
+    grid = M.GRIDS[check_outer(method)]
     return tuple(
         Dimension(axis, axis_scale(grid.values(axis)), *grid.bounds(axis)) for axis, _ in grid.axes
     )

@@ -196,7 +196,7 @@ def choices(outer_only: bool = False) -> str:
         return " | ".join(m.name for m in REGISTRY)
     outer = [m for m in REGISTRY if m.is_outer]
     return " | ".join(
-        f"{m.name} ({len(m.grid.points())}{' points' if i == 0 else ''}"
+        f"{m.name} ({len(GRIDS[m.name].points())}{' points' if i == 0 else ''}"
         f"{'' if m.protocol else ', opt-in'})"
         for i, m in enumerate(outer)
     )

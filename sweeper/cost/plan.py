@@ -313,7 +313,7 @@ def plan_pipeline(
                 level,
             )
         )
-    notes = (
+    notes: tuple[str, ...] = (
         "evaluations are priced at an untrained policy's episode lengths; trained agents that reach the "
         f"time limit cost more (up to {preset.final_eval_episodes} final episodes per agent)",
     )

@@ -212,13 +212,15 @@ def check_runs(
             rows = agents.get((p.name, t.number), [])
             seeds = t.user_attrs.get("seeds")
             finals = [r.final_return for r in rows]
+            scored = [f for f in finals if f is not None]
             if t.state == TrialState.COMPLETE:
                 if (
                     not rows
                     or (seeds is not None and sorted(r.seed for r in rows) != sorted(seeds))
-                    or any(f is None for f in finals)
+                    or len(scored) < len(finals)
+                    or t.value is None
                     or not math.isclose(
-                        t.value, statistics.fmean(finals), rel_tol=1e-9, abs_tol=1e-9
+                        t.value, statistics.fmean(scored), rel_tol=1e-9, abs_tol=1e-9
                     )
                 ):
                     raise ValueError(
@@ -295,8 +297,9 @@ def search_space(name: str) -> tuple[str, dict[str, _Param]]:
     _, _, method = name.partition("/")
     if method == M.BASELINE:
         return "tpe", _tpe_params(S.BASELINE_SPACE)
-    if C.base_of(method) is not None:
-        return "tpe", _tpe_params(C.space(C.base_of(method)))
+    base = C.base_of(method)
+    if base is not None:
+        return "tpe", _tpe_params(C.space(base))
     if method in M.GRIDS:
         grid = M.GRIDS[method]
         return "grid", {

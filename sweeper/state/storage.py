@@ -25,7 +25,7 @@ CREATE_ATTEMPTS = 6
 class Storage:
     url: str
     results: db.ResultsDB = field(repr=False)
-    optuna: optuna.storages.BaseStorage = field(repr=False)
+    optuna: optuna.storages.RDBStorage = field(repr=False)
     leases: db.LeaseStore = field(repr=False)
 
     def __repr__(self) -> str:
