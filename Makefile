@@ -21,10 +21,11 @@ install: $(STAMP)
 # one xdist worker more than cores: the multi-process sweep tests wait on their subprocesses
 TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 
-# ruff (lint and format, configured in pyproject.toml); .ci/run runs it before the tests
+# ruff (lint and format) and mypy (types), configured in pyproject.toml; .ci/run runs it before the tests
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15
