@@ -1,22 +1,13 @@
 """Stratified-bootstrap confidence intervals, evaluated on blocks of replications at once.
 
-rliable's ``library.get_interval_estimates`` (arch's bootstrap under it) resamples and calls the
-statistic once per replication, in Python: with 2,000 replications it costs ~0.3 ms a replication
-for a small score matrix, i.e. ~0.5 s an estimate and about a minute for a full report's hundred
-estimates. This module draws the very indices rliable draws and takes the same percentiles, but
-evaluates a *batched* statistic on a block of replications in one NumPy call.
-
-The draws, as rliable 1.2.0 makes them (``StratifiedBootstrap.update_indices``,
-``StratifiedIndependentBootstrap.update_indices``): for each replication, for each score array in
-turn, ``np.random.choice(num_runs, array.shape)`` from NumPy's *global* RNG: every entry of a
-(num_runs x num_tasks [x ...]) array gets its own run index, taken within its task (and
-evaluation) column. NumPy's legacy generator gives the same stream whether a block of
-replications is drawn in one call or one by one, so blocks draw at once where the arrays agree
-in shape (tests/analysis/test_bootstrap.py checks the equality against rliable).
-
-The interval is arch's ``percentile`` method: the (1 - size) / 2 and (1 + size) / 2 percentiles,
-by ``np.percentile``'s linear interpolation, of each output of the statistic over the
-replications; the point estimate is the statistic on the data as given.
+rliable's ``library.get_interval_estimates`` resamples and calls the statistic once per
+replication, in Python. This module draws the very indices rliable draws (one
+``np.random.choice(num_runs, array.shape)`` per replication and score array, from NumPy's global
+RNG, each entry within its task column) and takes the same percentiles, but evaluates a
+*batched* statistic on a block of replications in one NumPy call; NumPy's legacy generator gives
+the same stream drawn in one call or one by one (tests/analysis/test_bootstrap.py checks the
+equality against rliable). The interval is arch's ``percentile`` method; the point estimate is
+the statistic on the data as given.
 
 Shapes: a statistic takes one array per score array, each with a leading replication axis,
 (B x num_runs_i x num_tasks [x ...]), and returns (B x k).
@@ -76,7 +67,7 @@ def draw_indices(shapes: Sequence[tuple[int, ...]], count: int) -> list[np.ndarr
 
 def resample(values: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """(B x *values.shape): entry [b, i, j, ...] is values[indices[b, i, j, ...], j, ...] (one
-    gather from the flat array: several times faster than ``np.take_along_axis`` here)."""
+    gather from the flat array, cheaper than ``np.take_along_axis``)."""
     rest = values.shape[1:]
     offsets = np.arange(math.prod(rest)).reshape(rest)
     return values.reshape(-1)[indices * offsets.size + offsets]

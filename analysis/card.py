@@ -3,16 +3,14 @@
 the HPO method and its arguments, the budgets, the tuning and the test seeds (disjoint), the
 selected configurations, the hardware, the software and the run time.
 
-``reproducibility_card`` is a pure function of what the storage holds: the ``runs`` and ``trials``
-frames, and a ``Provenance`` (each study's recorded ``user_attrs``, which hosts did the leased work)
-that ``sweeper report`` gathers, plus the software versions installed when the report is made
-(labelled as such: the storage records only Optuna's). Whatever the storage does not record is
-said to be "not recorded", never filled in from this code's defaults.
+``reproducibility_card`` is a pure function of the ``runs`` and ``trials`` frames and a
+``Provenance`` (the studies' recorded ``user_attrs``, the hosts of the leased work, the software
+versions installed here, labelled as such). What the storage does not record is said to be "not
+recorded", never filled in from this code's defaults.
 
-Output frames, both with columns ``item, scope, value, source``:
-  overview: one row per checklist item over every task (scope 'all')
-  per_task: the same items per task (scope: the task, or 'task / method')
-and ``wall``: ``task, phase, agents, agent_seconds, batches, batch_seconds``.
+Output frames, with columns ``item, scope, value, source``: ``overview`` (one row per item over
+every task, scope 'all') and ``per_task`` (per task, or 'task / method'); and ``wall``: ``task,
+phase, agents, agent_seconds, batches, batch_seconds``.
 """
 
 from __future__ import annotations
@@ -328,7 +326,7 @@ def _space_rows(task: str, base: dict | None, grids: dict[str, dict]) -> list[di
     rows = []
     space = (base or {}).get("search_space")
     if isinstance(space, list) and space:
-        fixed = _sets(base.get("sets"))
+        fixed = _sets((base or {}).get("sets"))
         full = space_signature(BASELINE_SPACE)
         if space == full:
             origin = "the paper's space, as studies/search_space.py has it"
@@ -442,7 +440,7 @@ def _budget_row(task: str, runs: pd.DataFrame, base: dict | None) -> dict[str, s
                 f" ({_g(used)} used)" if used is not None and int(steps) != used else ""
             )
         preset = preset or (
-            f"{base['preset']} (recorded by the study)"
+            f"{(base or {})['preset']} (recorded by the study)"
             if (base or {}).get("preset")
             else NOT_RECORDED
         )

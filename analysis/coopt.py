@@ -1,4 +1,4 @@
-"""The co-optimisation section's data (issue 26, ``sweeper coopt``): per task the best trial value
+"""The co-optimisation section's data (``sweeper coopt``): per task the best trial value
 so far of the baseline study and of each co-optimisation study ``{task}/coopt-{method}``, and the
 probability that a co-optimised method's final agent beats a final agent of the same method on
 the frozen base.
@@ -87,6 +87,8 @@ def improvement(
         suite = of_task["suite"].dropna().iloc[0] if of_task["suite"].notna().any() else "unknown"
         for method in ordered_methods(of_task.loc[of_task["method"].isin(COOPT_METHODS), "method"]):
             against = C.base_of(method)
+            if against is None:  # never: ``method`` is one of COOPT_METHODS
+                continue
             if not (of_task["method"] == against).any():
                 missing.append(
                     f"{task}: no {method_label(against)} final agents on the frozen base, so no probability "

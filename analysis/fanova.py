@@ -1,21 +1,11 @@
 """Optuna's fANOVA importances with the forest's marginal variances computed in NumPy.
 
-``optuna.importance.FanovaImportanceEvaluator`` fits scikit-learn's random forest (64 trees) and
-then, for each tree and parameter, walks the tree in Python once per split midpoint of that
-parameter: 10 to 30 s of CPU for one 600-trial study with 11 parameters here, and the report
-has one such study per task. ``FanovaEvaluator`` is that evaluator - the same trials, the same
-search-space transform, the same forest with the same seed, the same normalisation - with the
-walk replaced by arithmetic on the trees' leaves:
-
-For a tree, each leaf l is a box of the (transformed) search space with a value y_l and a volume
-V_l. Optuna's marginal prediction of parameter f at a point v is the average of y_l over the
-leaves whose box contains v along f, weighted by V_l / w_l (w_l: the box's width along f), and
-the point's weight is that sum of weights times the width of v's interval between consecutive
-split values of f; the marginal variance is the weighted variance of those predictions over the
-midpoints v, and the importance of f is its mean over the trees of marginal variance / tree
-variance (the weighted variance of y_l by V_l). Optuna's walk gets there through the subtrees'
-weighted averages: the same sums in another order, so the importances agree to rounding
-(tests/analysis/test_fanova.py checks them against Optuna's own evaluator).
+``FanovaEvaluator`` is ``optuna.importance.FanovaImportanceEvaluator`` - the same trials, the same
+search-space transform, the same forest with the same seed, the same normalisation - with
+Optuna's pure-Python walk of each tree once per split midpoint replaced by arithmetic on the
+trees' leaves (each leaf a box of the transformed space with a value and a volume): the same sums
+in another order, so the importances agree to rounding (tests/analysis/test_fanova.py checks them
+against Optuna's own evaluator). docs/decisions/analysis.md derives the arithmetic.
 
 It uses one private attribute of Optuna 4.9 (pinned in pyproject.toml): the evaluator's
 ``_evaluator``, the object fitted on the transformed trials (``fit(X, y, search_spaces,
@@ -25,9 +15,14 @@ in several columns (a categorical one) is left to Optuna's own computation.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from optuna.importance import FanovaImportanceEvaluator
 from sklearn.ensemble import RandomForestRegressor
+
+if TYPE_CHECKING:
+    from optuna.importance._fanova._fanova import _Fanova
 
 N_TREES = 64
 MAX_DEPTH = 64
@@ -102,7 +97,7 @@ class _ForestMarginals:
         self._trees: list[_LeafBoxes] = []
         self._columns: list[np.ndarray] = []
         self._fit_args: tuple = ()
-        self._optuna = (
+        self._optuna: _Fanova | None = (
             None  # Optuna's own, for a parameter of several columns, fitted when first asked
         )
 
@@ -157,4 +152,5 @@ class FanovaEvaluator(FanovaImportanceEvaluator):
 
     def __init__(self, *, seed: int | None = None) -> None:
         super().__init__(n_trees=N_TREES, max_depth=MAX_DEPTH, seed=seed)
-        self._evaluator = _ForestMarginals(seed)
+        # Optuna's private fitted object, replaced by one with the same two methods
+        self._evaluator = _ForestMarginals(seed)  # type: ignore[assignment]

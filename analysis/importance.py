@@ -1,24 +1,17 @@
 """Hyperparameter importances and the optimisation history of the baseline sweeps, by Optuna's own code.
 
-The report works from DataFrames, not from live studies: each task's baseline study is rebuilt in
-memory (``optuna.create_study`` on Optuna's in-memory storage, ``optuna.trial.create_trial`` per
-row) from the ``trials`` frame: trial numbers, states, values and each trial's Optuna parameters
-(``params``), with the distributions of the search space (``studies.search_space.BASELINE_SPACE``;
-a power of two is searched as its integer exponent ``log2_{name}``, as ``sweeper.stages.baseline`` asks
-for it). Trials that are not COMPLETE (and gaps in the numbering) become FAIL placeholders, so
-every trial keeps its number. The rebuilt studies maximise, as every baseline study does.
+Each task's baseline study is rebuilt in memory (Optuna's in-memory storage, one
+``create_trial`` per row) from the ``trials`` frame, with the distributions of the search space
+(``studies.search_space.BASELINE_SPACE``; a power of two searched as its exponent ``log2_{name}``).
+Trials that are not COMPLETE (and gaps in the numbering) become FAIL placeholders, so every trial
+keeps its number; the rebuilt studies maximise.
 
-Importances are fANOVA's (``optuna.importance.FanovaImportanceEvaluator(seed=...)``: a random
-forest on the COMPLETE trials; its numbers, computed by ``analysis.fanova.FanovaEvaluator``, ~40x
-faster), normalised to sum to 1 over the searched parameters. They need at
-least ``MIN_TRIALS`` (20) COMPLETE trials whose parameters and values vary: from a handful of
-trials (a quick pipeline's 3) the forest's ranking of 11 parameters changes with its seed, so a
-chart of it would show noise as a finding. A task with fewer is skipped and the reason returned.
-
-The freeze: the grids' base is the best of the first ``freeze_at`` COMPLETE baseline trials in
-trial-number order (``--freeze-at``, default ``studies.search_space.FREEZE_AT``). The trials
-frame carries the freeze point a task's grids recorded (column ``freeze_at``); without one the
-default is assumed.
+Importances are fANOVA's (``FanovaImportanceEvaluator(seed=...)``, computed by
+``analysis.fanova``), normalised to sum to 1; they need at least ``MIN_TRIALS`` COMPLETE trials
+whose parameters and values vary (from fewer, the forest's ranking changes with its seed), else
+the task is skipped and the reason returned. The freeze: the grids' base is the best of the
+first ``freeze_at`` COMPLETE baseline trials in number order (the recorded ``freeze_at`` column,
+else ``studies.search_space.FREEZE_AT``).
 """
 
 from __future__ import annotations
@@ -30,10 +23,11 @@ import os
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any, cast
 
 import optuna
 import pandas as pd
-from optuna.distributions import BaseDistribution, FloatDistribution, IntDistribution
+from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.importance import BaseImportanceEvaluator, get_param_importances
 from optuna.trial import FrozenTrial, TrialState
 
@@ -56,8 +50,8 @@ IMPORTANCE_COLUMNS: tuple[str, ...] = (
 )
 
 
-def _search_distributions() -> dict[str, BaseDistribution]:
-    out: dict[str, BaseDistribution] = {}
+def _search_distributions() -> dict[str, IntDistribution | FloatDistribution]:
+    out: dict[str, IntDistribution | FloatDistribution] = {}
     for d in BASELINE_SPACE:
         if d.scale == "pow2":
             out[POW2_PREFIX + d.name] = IntDistribution(int(d.low), int(d.high))
@@ -68,7 +62,7 @@ def _search_distributions() -> dict[str, BaseDistribution]:
     return out
 
 
-DISTRIBUTIONS: dict[str, BaseDistribution] = _search_distributions()
+DISTRIBUTIONS: dict[str, IntDistribution | FloatDistribution] = _search_distributions()
 """Optuna parameter name -> distribution, for every dimension of the baseline search space."""
 _SCALES: dict[str, tuple[str, str]] = {
     (POW2_PREFIX + d.name if d.scale == "pow2" else d.name): (d.name, d.scale)
@@ -150,7 +144,7 @@ def rebuild_baseline_studies(trials: pd.DataFrame | None) -> dict[str, Rebuilt]:
         complete = dropped = 0
         built: list[FrozenTrial] = []
         for n in range(int(numbers.max()) + 1):
-            row = by_number.get(n)
+            row: Any = by_number.get(n)
             scored = row is not None and row.state == "COMPLETE" and math.isfinite(row.value)
             params = _fitting(row.params) if scored and row.params else None
             if params:
@@ -202,8 +196,7 @@ class PendingImportances:
     """:func:`param_importances` under way: the forests of several tasks fit in background
     processes (one per core, at most one per task), so that the report draws its other sections
     meanwhile; :meth:`result` waits for them. One task, one core, or a pool that cannot start:
-    computed in this process when :meth:`result` is called. (About 0.4 s of CPU per 600-trial
-    study here with ``analysis.fanova``; 10 to 30 s in Optuna's pure-Python tree walk.)"""
+    computed in this process when :meth:`result` is called."""
 
     def __init__(
         self, studies: Mapping[str, Rebuilt], seed: int = 0, workers: int | None = None
@@ -335,5 +328,7 @@ def freeze_of(study: optuna.Study, freeze_at: int | None) -> Freeze:
     if len(done) < n:
         return Freeze(n, freeze_at is not None, None, None)
     first = done[:n]
-    best = max(first, key=lambda t: t.value)  # ties: the first, as max keeps the earliest
+    best = max(
+        first, key=lambda t: cast(float, t.value)
+    )  # ties: the first, as max keeps the earliest
     return Freeze(n, freeze_at is not None, first[-1].number, best)

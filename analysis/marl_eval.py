@@ -1,47 +1,16 @@
-"""The final agents in marl-eval's JSON layout, the input of InstaDeep's marl-eval (rliable).
+"""The final agents in marl-eval's JSON layout, the input of InstaDeep's marl-eval (rliable)::
 
-marl-eval's README ("Data Structure for Raw Experiment data") fixes the layout, and the paper's
-library (Stoix) writes it through marl-eval's ``JsonLogger``; this module builds the same::
+    {suite: {task: {method: {"seed_<seed>": {
+        "step_1": {"step_count": <env steps>, "episode_return": [<mean return>]}, ...,
+        "absolute_metrics": {"episode_return": [<final return>]}}, ...}}}}
 
-    {suite: {task: {method: {
-        "seed_<seed>": {
-            "step_1":  {"step_count": <env steps>, "episode_return": [<mean return>]},
-            ...
-            "step_<k>": {...},
-            "absolute_metrics": {"episode_return": [<final return>]},
-        }, ...}}}}
-
-How the results tables map onto it:
-
-* environment name: the run's ``suite`` (``studies.tasks.SUITE_REGISTRY``); task name: ``task``;
-  algorithm name: ``method`` (``studies.methods.METHODS``).
-* one ``seed_<seed>`` per agent, named by its seed as Stoix names its runs. Only phase 'final'
-  agents are written; runs with status 'failed' (an infrastructure failure, not an agent) are left
-  out everywhere, as in the report.
-* ``step_<i>``: the agent's evaluation after ``i`` evaluation intervals, in order of env steps;
-  ``step_count`` is ``evaluations.step`` (env steps so far). ``step_0`` is an initial evaluation (at
-  env step 0, before any training) and is written only where the storage holds one; the trainer
-  evaluates after each interval, so its first evaluation is ``step_1``. (Stoix's logger numbers
-  its evaluations from ``step_0`` although its first comes after one interval too.) marl-eval
-  reads the entries in order, not by name, and draws the ``k``-th (from 0) at ``k`` times the
-  mean step interval; the README's "marl-eval" section says how to draw them at their steps.
-* ``absolute_metrics`` is each run's last key (marl-eval reads a run's last key as its absolute
-  metrics), holding ``runs.final_return``: the final evaluation of the agent's best finite
-  evaluated parameters.
-* the metric is ``episode_return`` (marl-eval computes ``mean_episode_return`` and, normalised,
-  ``mean_norm_episode_return`` from it). The storage keeps only means (``evaluations.mean_return``,
-  ``runs.final_return``), never per-episode returns, so **every list holds one element, the mean**:
-  the form marl-eval documents for a metric computed over many episodes. Give marl-eval
-  ``metrics_to_normalize=["episode_return"]``: it then normalises each task by the min and max of
-  every value in the file for that task (evaluations and absolute metrics, all methods), which is
-  what ``sweeper report --bounds finals`` does (``analysis.normalise.finals_bounds_table``); the
-  report's default bounds are over every sweep and final agent instead.
-* a value that is not finite or missing (an evaluation after the agent diverged, a final agent
-  that never had a finite evaluation) is written as ``null``: the file is strict JSON, and
-  nothing is made up. marl-eval needs finite numbers, so fill or drop such agents first
-  (:func:`notes` says how many there are).
-* no ``elapsed_time``: Stoix records the wall time at each evaluation; the storage holds only the
-  wall time of a whole training batch.
+One ``seed_<seed>`` per phase 'final' agent (failed runs left out); ``step_<i>``: its evaluation
+after ``i`` intervals (``step_0`` only where the storage holds an initial one);
+``absolute_metrics`` last, holding ``runs.final_return``. The storage keeps only means, so every
+list holds one element, the mean. A value that is not finite or missing is written as ``null``
+(strict JSON; :func:`notes` says how many). Normalise with marl-eval's
+``metrics_to_normalize=["episode_return"]``, as ``sweeper report --bounds finals`` does. How the
+tables map onto the layout is detailed in docs/decisions/analysis.md.
 
 Pure pandas, no SQL: the tables come in as DataFrames (``analysis.frames`` conventions).
 """

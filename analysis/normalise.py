@@ -1,28 +1,16 @@
 """Min/max normalisation of returns per task (the paper's section 4 procedure).
 
-Bounds: for each task, the minimum and maximum ``final_return`` over every agent of that task in
-phases 'sweep' and 'final', of all methods (baseline and grid sweeps included), ignoring unscored
-agents (no finite evaluation ever) and failed runs; an agent that diverged after its best
-evaluation is scored by it and counts like any other. 'adhoc' runs never enter the bounds. Alternatively the
-paper's published bounds (``reference``: task -> (min, max)) replace the observed ones for the
-tasks they cover; other tasks keep their observed bounds (``source`` says which). Or, to match
-marl-eval (``finals_bounds_table``, ``sweeper report --bounds finals``), the min and max over what
-``sweeper export --format marl-eval`` writes: the final agents' final returns and intermediate
-evaluations, of all methods (source 'finals'; tasks without final agents keep their observed bounds).
+Bounds: per task, the min and max ``final_return`` over every agent in phases 'sweep' and
+'final', of all methods, ignoring unscored agents and failed runs ('adhoc' runs never enter).
+Alternatively the paper's published bounds (``reference``) replace the observed ones for the
+tasks they cover, or (``finals_bounds_table``, ``--bounds finals``) the min and max over what
+``sweeper export --format marl-eval`` writes; ``source`` says which.
 
-Normalised score: ``(final_return - min) / (max - min)``, not clipped (with published bounds a
-score may fall outside [0, 1]; the optimality gap clips at 1 as rliable does).
-
-Edge cases, chosen and reported:
-* An unscored FINAL agent (no finite evaluation ever) counts as the task's minimum: normalised 0
-  (``counted_as_min``). The report counts them per suite and method (``diverged_finals``).
-* An unscored SWEEP agent is NaN, and so is its grid point (its trial FAILed): white in the
-  sensitivity plots, as in the paper's.
-* Degenerate bounds (max == min: every agent scored the same, or one agent only): every finite
-  score of the task is 0 (like the minimum, so that "nothing to tell apart" never looks like a
-  success), and ``degenerate_warnings`` says so in the report.
-* A task without any finite return (and no published bound) has NaN bounds; its unscored finals
-  are still 0, anything else is NaN.
+Normalised score: ``(final_return - min) / (max - min)``, not clipped. Edge cases, chosen and
+reported: an unscored FINAL agent counts as the task's minimum (0); an unscored SWEEP agent is
+NaN, and so is its grid point; degenerate bounds (max == min) score every finite return 0 with
+a warning; a task without any finite return has NaN bounds. docs/decisions/analysis.md has the
+reasons.
 """
 
 from __future__ import annotations

@@ -1,24 +1,14 @@
 """Figures: one function per figure, each drawing tidy DataFrames from ``analysis.stats`` /
 ``analysis.sensitivity`` and saving one PNG.
 
-Matplotlib is used through ``matplotlib.figure.Figure`` (no pyplot, no global backend or state),
-so the functions work headless and never leak open figures. The exceptions draw with a library's
-own pyplot-based function: Optuna's matplotlib visualisation module
-(``optuna.visualization.matplotlib``, with its ggplot style) and rliable's
-``plot_utils.plot_interval_estimates`` (which makes its own figure): they run inside
-``matplotlib.rc_context`` (so no style leaks into the other figures) and close the figure they
-drew. Every method has one colour (``METHOD_COLOURS``) in every figure; suites carry their
-human-readable names.
-
-rliable's ``plot_utils`` conventions: the performance profiles and the sample-efficiency curves are
-drawn by rliable's own ``plot_performance_profiles`` and ``plot_sample_efficiency_curve`` (on our
-axes), the per-task finals by ``plot_interval_estimates``. The aggregates figure stacks one row of
-``plot_interval_estimates``' layout per suite, which that function cannot draw into (it makes its
-own figure), so it is drawn here with the same geometry: a bar per method over its 95% interval
-(height 0.6, alpha 0.75), a black tick at the point estimate, one panel per metric with at most 4
-x ticks, no top, right or left spines, an x grid. The probability-of-improvement panels keep their
-own drawing too: rliable's ``plot_probability_of_improvement`` names X and Y on twin axes, where
-ours writes each method's point and interval beside it against the one baseline, with 0.5 marked.
+Matplotlib is used through ``matplotlib.figure.Figure`` (no pyplot, no global state), so the
+functions work headless and never leak open figures; the exceptions, Optuna's matplotlib
+visualisations and rliable's ``plot_interval_estimates`` (pyplot-based), run inside
+``matplotlib.rc_context`` and close what they drew. Every method has one colour
+(``METHOD_COLOURS``) in every figure; suites carry their human-readable names. rliable's
+``plot_utils`` draw the profiles, the sample-efficiency curves and the per-task finals; the
+aggregates and the probability of improvement are drawn here in rliable's geometry
+(docs/decisions/analysis.md says why).
 """
 
 from __future__ import annotations
@@ -28,10 +18,13 @@ import math
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 import numpy as np
 import pandas as pd
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -62,7 +55,9 @@ METRIC_TITLES: dict[str, str] = {
     "optimality_gap": "Optimality gap (lower is better)",
 }
 STAR_COLOUR = "#FF1F5B"  # stands out on viridis and next to every method colour
-STAR = dict(marker="*", s=280, c=STAR_COLOUR, edgecolors="white", linewidths=1.2, zorder=5)
+STAR: dict[str, Any] = dict(
+    marker="*", s=280, c=STAR_COLOUR, edgecolors="white", linewidths=1.2, zorder=5
+)
 DPI = 120
 
 
@@ -94,6 +89,7 @@ def _grid(
 def _method_legend(
     fig: Figure, methods: Sequence[str], extra: Sequence = (), kind: str = "line"
 ) -> None:
+    handles: list[Artist]
     if kind == "patch":
         handles = [
             Patch(facecolor=method_colour(m), alpha=0.8, label=method_label(m)) for m in methods
@@ -608,7 +604,7 @@ def plot_final_curves(
 
 
 @contextlib.contextmanager
-def _optuna_figure(path: str | Path, draw: Callable[[], object]) -> Iterator[object]:
+def _optuna_figure(path: str | Path, draw: Callable[[], Axes]) -> Iterator[Axes]:
     """Run one of Optuna's matplotlib plot functions (``draw`` returns its Axes), let the caller add
     to the Axes, save it to ``path`` and close it; rcParams (Optuna sets the ggplot style) are
     restored afterwards and Optuna's experimental-feature warning is silenced."""
@@ -620,9 +616,9 @@ def _optuna_figure(path: str | Path, draw: Callable[[], object]) -> Iterator[obj
         ax = draw()
         try:
             yield ax
-            _save(ax.figure, path)
+            _save(cast(Figure, ax.figure), path)  # pyplot's: a Figure, never a SubFigure
         finally:
-            plt.close(ax.figure)
+            plt.close(cast(Figure, ax.figure))
 
 
 def plot_param_importances(

@@ -13,6 +13,8 @@ standard error combines the per-task ones, sqrt(sum se_t^2) / T.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -31,7 +33,7 @@ POINT_STATS: tuple[str, ...] = (
 
 
 def _axis_value(params: dict, name: str) -> float:
-    value = params.get(name)
+    value: Any = params.get(name)
     try:
         return round(float(value), 6)
     except (TypeError, ValueError):

@@ -2,22 +2,14 @@
 profiles and sample-efficiency curves, each with 95% stratified-bootstrap confidence intervals.
 
 Shapes follow rliable: a score matrix is (num_runs x num_tasks); a sample-efficiency array is
-(num_runs x num_tasks x num_evals).
+(num_runs x num_tasks x num_evals). The intervals are ``bootstrap.interval_estimate``'s, so every
+statistic is written for a leading replication axis, (B x num_runs x num_tasks [x ...]) -> (B x
+k), as rliable's ``metrics`` define it (the IQM as scipy's trim_mean, the probability of
+improvement as one Mann-Whitney U statistic per task); the tests check them against rliable's.
 
-Speed: the intervals are ``bootstrap.interval_estimate``'s, which draws rliable's indices and
-evaluates each statistic on blocks of replications at once (rliable's ``get_interval_estimates``
-calls it once per replication: about a minute per report). So every statistic here is written
-for a leading replication axis, (B x num_runs x num_tasks [x ...]) -> (B x k): the median, mean
-and optimality gap as rliable's ``metrics`` define them, the IQM as scipy's trim_mean (which
-``metrics.aggregate_iqm`` calls), the probability of improvement as one Mann-Whitney U statistic
-per task (``metrics.probability_of_improvement``); the tests check them, and the intervals,
-against rliable's on random matrices with ties.
-
-Reproducibility: rliable 1.2.0 draws its bootstrap indices from NumPy's *global* RNG
-(``np.random.choice`` in ``StratifiedBootstrap.update_indices``), and so does
-``bootstrap.interval_estimate``, under ``bootstrap.seeded``: the global RNG seeded from (seed,
-suite, method, purpose) and its previous state restored afterwards, so results do not depend on
-which other suites or methods are present, nor on anything run before.
+Reproducibility: ``bootstrap.seeded`` seeds NumPy's global RNG (which rliable draws from) from
+(seed, suite, method, purpose) and restores its state afterwards, so results depend neither on
+which other suites or methods are present nor on anything run before.
 """
 
 from __future__ import annotations

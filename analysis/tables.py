@@ -289,6 +289,12 @@ def _interval(point: float, lower: float, upper: float, fmt: str) -> str:
     return f"{fmt.format(point)} [{fmt.format(lower)}, {fmt.format(upper)}]"
 
 
+def _interval_cell(r: pd.DataFrame, scale: str, metric: str, fmt: str) -> str:
+    """'point [lower, upper]' of one (scale, metric) row of a task's and method's intervals."""
+    point, lower, upper = (float(r.at[(scale, metric), c]) for c in ("point", "lower", "upper"))
+    return _interval(point, lower, upper, fmt)
+
+
 TASK_FINALS_HEADERS: tuple[str, ...] = (
     "Suite",
     "Task",
@@ -309,13 +315,6 @@ def task_finals_wide(table: pd.DataFrame) -> pd.DataFrame:
     keys = ["suite", "task", "method"]
     for (suite, task, method), group in table.groupby(keys, sort=False):
         r = group.set_index(["scale", "metric"])
-        cell = lambda scale, metric, fmt: _interval(  # noqa: E731
-            *(
-                float(r.at[(scale, metric), c])  # noqa: B023
-                for c in ("point", "lower", "upper")
-            ),
-            fmt,
-        )
         agents = int(group["agents"].iloc[0])
         unscored = int(group["unscored"].iloc[0])
         rows.append(
@@ -324,10 +323,10 @@ def task_finals_wide(table: pd.DataFrame) -> pd.DataFrame:
                 task,
                 method_label(method),
                 f"{agents}" + (f" ({unscored} unscored)" if unscored else ""),
-                cell("raw", "iqm", "{:.4g}"),
-                cell("raw", "mean", "{:.4g}"),
-                cell("normalised", "iqm", "{:.3f}"),
-                cell("normalised", "mean", "{:.3f}"),
+                _interval_cell(r, "raw", "iqm", "{:.4g}"),
+                _interval_cell(r, "raw", "mean", "{:.4g}"),
+                _interval_cell(r, "normalised", "iqm", "{:.3f}"),
+                _interval_cell(r, "normalised", "mean", "{:.3f}"),
             ]
         )
     return pd.DataFrame(rows, columns=list(TASK_FINALS_HEADERS))
