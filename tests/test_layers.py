@@ -125,6 +125,7 @@ def _wing(module: str) -> str | None:
     return parts[1] if len(parts) >= 2 and parts[1] in WINGS else "top"
 
 
+@pytest.mark.integration
 def test_no_import_cycles_between_the_projects_files():
     cycle = find_cycle(project_graph())
     assert cycle is None, " -> ".join(cycle)
@@ -148,6 +149,7 @@ def test_sweeper_wings_import_only_downwards():
     assert not bad, "\n".join(sorted(bad))
 
 
+@pytest.mark.integration
 def test_the_lower_packages_never_import_the_sweeper_or_the_analysis():
     bad = [
         f"{m} imports {d}"
@@ -165,6 +167,7 @@ def test_the_lower_packages_never_import_the_sweeper_or_the_analysis():
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "library,allowed",
     [("jax", JAX_OK), ("flax", JAX_OK), ("optax", JAX_OK), ("sqlalchemy", ("db.",))],

@@ -75,6 +75,7 @@ def test_machine_lock_is_exclusive(tmp_path):
         os.close(fd)
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 def test_only_the_pool_that_runs_programs_stays_pinned():
     """A one-device process pins the XLA pool that runs programs (``tf_`` threads) to its core and

@@ -53,6 +53,7 @@ def per_dim(head, fn, loc, scale, x):
     )
 
 
+@pytest.mark.slow
 def test_clipped_log_prob_is_the_librarys():
     head = TanhGaussianHead(1, log_prob_mode="clipped")
     got = per_dim(head, lambda h, o, u: h.log_prob(o, u, None), LOC, SCALE, U)

@@ -34,6 +34,7 @@ def test_the_option_names_are_the_static_configs():
     assert networks.KERNEL_INITS == static.KERNEL_INITS and networks.BIAS_INITS == static.BIAS_INITS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "activation, f",
     [
@@ -52,6 +53,7 @@ def test_the_hidden_layers_apply_the_activation(activation, f):
     np.testing.assert_allclose(np.asarray(actor.apply(params, x)), expected, rtol=2e-5, atol=2e-6)
 
 
+@pytest.mark.slow
 def test_orthogonal_kernels_have_the_gains_and_zero_biases():
     _, actor, _, critic = _init(hidden=(64, 64))
     for params, out_gain in ((actor, 0.01), (critic, 1.0)):
@@ -67,6 +69,7 @@ def test_orthogonal_kernels_have_the_gains_and_zero_biases():
             assert not b.any()
 
 
+@pytest.mark.slow
 def test_lecun_normal_kernels_are_flax_defaults_on_every_layer():
     _, actor, _, critic = _init(hidden=(256, 256), kernel_init="lecun_normal")
     for params in (actor, critic):
@@ -80,6 +83,7 @@ def test_lecun_normal_kernels_are_flax_defaults_on_every_layer():
     assert np.std(_layers(actor)[-1][0]) > 0.03
 
 
+@pytest.mark.slow
 def test_uniform_biases_lie_in_zero_to_five_hundredths():
     _, actor, _, critic = _init(hidden=(256, 256), bias_init="uniform")
     for params in (actor, critic):
@@ -89,6 +93,7 @@ def test_uniform_biases_lie_in_zero_to_five_hundredths():
                 assert b.mean() == pytest.approx(networks.UNIFORM_BIAS_SCALE / 2, rel=0.2)
 
 
+@pytest.mark.slow
 def test_the_initialisations_are_the_options_named():
     base = _layers(_init()[1])
     assert all(

@@ -1,9 +1,12 @@
 """The old trainer's reference (tests/agents/old_trainer.py): recomputed from the commit's tree on a
 machine it has no record of, and equal to the record where it has one."""
 
+import pytest
+
 from tests.agents import old_trainer
 
 
+@pytest.mark.integration
 def test_an_unrecorded_machine_recomputes_the_reference_from_the_old_commit(monkeypatch):
     here = old_trainer.RECORDED.get(old_trainer.machine_key() or "", {}).get("legacy-one-module")
     monkeypatch.setattr(old_trainer, "machine_key", lambda: "a machine never seen")

@@ -15,6 +15,7 @@ from studies import tasks
 from tests.agents.test_trainer import TINY
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "shape", [(400, 256), (256, 256), (256, 3), (3, 256), (8, 1), (1, 8), (4, 2, 6)]
 )

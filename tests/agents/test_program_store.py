@@ -90,6 +90,7 @@ print(json.dumps({"events": events, "returns": [a.final_return for a in res.agen
 """
 
 
+@pytest.mark.integration
 def test_a_second_process_trains_from_the_stored_programs_without_compiling(tmp_path):
     """First: compiles (and fills both caches). Second: the trainer's programs are neither compiled
     nor asked of JAX's cache (only small ops around them are), the same returns. With the store
@@ -162,6 +163,7 @@ def test_the_size_limit_reads_megabytes():
             program_store.max_bytes({"SWEEPER_PROGRAM_STORE_MB": bad})
 
 
+@pytest.mark.integration
 def test_a_bad_size_limit_is_a_one_line_usage_error():
     env = dict(os.environ, SWEEPER_PROGRAM_STORE_MB="lots")
     out = subprocess.run(

@@ -41,6 +41,7 @@ def static(hidden: int = 8) -> StaticConfig:
     )
 
 
+@pytest.mark.slow
 def test_an_agent_takes_the_same_bytes_in_any_batch_and_more_with_a_wider_network():
     two, four = R.agent_bytes("cartpole", static(), 2), R.agent_bytes("cartpole", static(), 4)
     assert abs(four - two) <= 0.1 * two  # linear in the agents: no fixed part to speak of
@@ -49,6 +50,7 @@ def test_an_agent_takes_the_same_bytes_in_any_batch_and_more_with_a_wider_networ
     assert wide - two >= 3 * 4 * 2 * (4 * 248 + 248)
 
 
+@pytest.mark.slow
 def test_the_low_compile_level_is_its_own_program_with_the_same_results():
     rows, seeds = [dict(BASE), dict(BASE, outer_lr=1.5)], [3, 4]
     default = R.train_batch("cartpole", static(), rows, seeds)

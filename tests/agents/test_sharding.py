@@ -9,6 +9,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = """

@@ -109,6 +109,7 @@ def old_rows():
     return case_rows("legacy", BASE)
 
 
+@pytest.mark.integration
 def test_legacy_options_are_the_old_trainer_bit_for_bit():
     ref = old_reference("legacy-one-module")
     state, evs, _, finals = run(old_rows(), [3, 4], LEGACY, options=old_trainer.ONE_MODULE)
@@ -117,6 +118,7 @@ def test_legacy_options_are_the_old_trainer_bit_for_bit():
     assert tuple(np.asarray(finals).tolist()) == ref.finals
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")]
 )
@@ -128,6 +130,7 @@ def test_each_trainer_option_changes_the_result(change):
 
 # issue 32's options: each moves the result away from the trainer as it was (vf_coef under 'separate'
 # too: TINY's gradients exceed max_grad_norm 0.5, so the critic's clipping binds)
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change",
     [
@@ -146,6 +149,7 @@ def test_each_network_and_optimizer_option_changes_the_result(change):
     assert params_digest(state.params) != params_digest(kept.params)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("optimizer, max_grad_norm", [("joint", 0.5), ("separate", 1000.0)])
 def test_the_value_coefficient_changes_the_result(optimizer, max_grad_norm):
     # under 'joint' through the clip over both networks; under 'separate' (where Adam is invariant to
@@ -158,6 +162,7 @@ def test_the_value_coefficient_changes_the_result(optimizer, max_grad_norm):
     )
 
 
+@pytest.mark.slow
 def test_the_joint_optimizer_is_one_clipped_adam_over_both_networks():
     from agents.trainer import _joint_updates, _tx
 
@@ -223,6 +228,7 @@ def test_budget_rounding():
     assert tiny.iterations == 1 and tiny.evals == 1
 
 
+@pytest.mark.slow
 def test_all_methods_bit_identical_at_baseline_values_in_one_program():
     # baseline, outer-LR at sigma=1, Nesterov at (1, 0), biased init at alpha=0 (any bias momentum);
     # the adaptive rates at 0 with other decays; the outer optimizer's reset every step
@@ -249,6 +255,7 @@ def test_all_methods_bit_identical_at_baseline_values_in_one_program():
 # finals, as that commit gives them on this machine (tests/agents/old_trainer.py), under the test
 # suite's flags as one module (ONE_MODULE) and at XLA's default level (agents.run's level 'default',
 # how the platform trains unless a program is short), where the bits hold whatever the module split.
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "case", ["outer-one-module", "outer-default"], ids=["level-0-one-module", "default-level"]
 )
@@ -275,6 +282,7 @@ def old_reference(case: str) -> old_trainer.Reference:
         unavailable(str(e))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "outer",
     [
@@ -291,6 +299,7 @@ def test_non_baseline_values_change_the_result(outer):
     assert not all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
+@pytest.mark.slow
 def test_the_outer_reset_changes_the_methods_with_buffers():
     nesterov, adam = (
         dict(BASE, outer_lr=0.7, outer_momentum=0.5),
@@ -308,6 +317,7 @@ def test_the_outer_reset_changes_the_methods_with_buffers():
     assert int(np.asarray(state.outer.steps)[1]) == 6
 
 
+@pytest.mark.slow
 def test_best_parameters_are_the_evaluated_ones():
     state, evs, actors, finals = run([dict(BASE, actor_lr=3e-3)] * 3, [0, 1, 2])
     returns = np.stack([np.asarray(e.mean_return) for e in evs])  # [evals, agents]
@@ -319,6 +329,7 @@ def test_best_parameters_are_the_evaluated_ones():
     assert np.all(np.isfinite(np.asarray(finals)))
 
 
+@pytest.mark.slow
 def test_agent_that_never_had_a_finite_evaluation_has_no_score():
     init, advance, final = tiny_trainer()
     state = init(jnp.stack([jax.random.PRNGKey(0)] * 2), HParams.stack([dict(BASE)] * 2))
@@ -363,6 +374,7 @@ def test_late_divergence_keeps_the_best_earlier_parameters_and_their_score():
     assert np.all(np.isfinite(finals))  # the final score is that of the best earlier parameters
 
 
+@pytest.mark.slow
 def test_train_batch_results_and_checkpoint_resume(tmp_path):
     rows = [dict(BASE)] * 2
     full = train_batch("cartpole", TINY, rows, [7, 8])

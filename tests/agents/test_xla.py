@@ -53,6 +53,7 @@ def _probe(env_updates: dict[str, str]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.integration
 def test_a_process_gets_a_device_per_core_and_a_pinned_one_on_request():
     auto = _probe({})
     assert auto["devices"] == auto["cores"] == len(os.sched_getaffinity(0))

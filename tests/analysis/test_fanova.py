@@ -40,6 +40,7 @@ def _both(study, seed):
     )
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("seed", [0, 7])
 def test_the_platform_search_space_gives_optunas_importances(seed):
     dists = _search_distributions()
@@ -55,6 +56,7 @@ def test_the_platform_search_space_gives_optunas_importances(seed):
     assert max(got.values()) > 2 * min(got.values())  # a ranking, not a tie
 
 
+@pytest.mark.integration
 def test_a_categorical_parameter_and_a_single_value_one_are_optunas_too():
     dists = {
         "x": FloatDistribution(0.0, 1.0),
@@ -93,6 +95,7 @@ def test_the_leaf_boxes_do_the_work_not_optunas_walk():
     assert len(evaluator._evaluator._trees) == 64
 
 
+@pytest.mark.integration
 def test_one_evaluator_on_two_studies_gives_each_its_own_importances():
     """A categorical parameter goes to Optuna's walk, fitted on the study asked about, not the last one."""
     dists = {"x": FloatDistribution(0.0, 1.0), "c": CategoricalDistribution(["a", "b", "c"])}

@@ -60,6 +60,7 @@ def test_the_parameter_that_alone_drives_the_value_is_the_most_important(driver)
     assert set(table["n_trials"]) == {60}
 
 
+@pytest.mark.integration
 def test_importances_are_per_task_and_reproducible():
     trials = pd.concat(
         [
@@ -107,6 +108,7 @@ def test_importances_need_20_completed_trials():
     assert set(table["task"]) == {"hopper"} and set(table["n_trials"]) == {20}
 
 
+@pytest.mark.integration
 def test_importances_fitted_in_background_processes_are_the_ones_fitted_here():
     """The report fits the tasks' forests in other processes (PendingImportances, one per core):
     the same numbers, to the last bit, as one process, for every task; a skipped task stays skipped."""
@@ -145,6 +147,7 @@ def test_freeze_is_the_best_of_the_first_completed_trials():
     assert default.freeze_at == 500 and not default.recorded and default.cutoff is None
 
 
+@pytest.mark.integration
 def test_report_writes_importance_table_history_and_importance_figures(tmp_path):
     runs, evaluations, _ = make_dataset(
         Spec(

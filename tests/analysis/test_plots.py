@@ -1,5 +1,6 @@
 import numpy as np
 import pandas as pd
+import pytest
 
 from analysis import plots
 
@@ -15,6 +16,7 @@ def test_heatmap_renders_a_png_with_nan_cells(tmp_path):
     assert path == tmp_path / "h.png" and data.startswith(PNG) and len(data) > 5000
 
 
+@pytest.mark.integration
 def test_aggregates_figure_renders(tmp_path):
     rows = [
         ("brax", m, metric, 0.5, 0.4, 0.6)

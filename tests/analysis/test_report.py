@@ -226,6 +226,7 @@ def test_the_card_of_the_report_comes_from_the_tables(full):
     assert wall["agent_seconds"].sum() == pytest.approx(runs["wall_seconds"].sum())
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "case", ["empty", "baseline_sweep_only", "baseline_finals_only", "single_task_suite"]
 )
@@ -367,6 +368,7 @@ def test_the_per_task_table_covers_every_task_with_raw_and_normalised_intervals(
     assert "8 (1 unscored)" in md
 
 
+@pytest.mark.integration
 def test_a_sanity_only_storage_reports_its_finals_and_nothing_missing_of_absent_suites(tmp_path):
     runs, evaluations, trials = make_dataset(
         Spec(suites={"sanity": ("cartpole",)}, baseline_trials=20, final_seeds=4)
@@ -389,6 +391,7 @@ def test_a_sanity_only_storage_reports_its_finals_and_nothing_missing_of_absent_
     assert "No run of an aggregated suite" in (tmp_path / "index.html").read_text()
 
 
+@pytest.mark.integration
 def test_finals_bounds_normalise_over_the_final_agents_only(tmp_path):
     runs, evaluations, trials = make_dataset(
         Spec(suites={"minatar": ("breakout", "freeway")}, baseline_trials=3, final_seeds=4)
@@ -420,6 +423,7 @@ def test_finals_bounds_normalise_over_the_final_agents_only(tmp_path):
     assert "marl-eval" in (tmp_path / "finals" / "index.html").read_text() and default.figures
 
 
+@pytest.mark.integration
 def test_opt_in_methods_with_runs_join_the_comparisons(tmp_path):
     """Outer-Adam's grid and finals (every task) join the aggregates, the probability of improvement,
     the sensitivity figures and the optimal-point table; Outer-RMSProp's finals on one task only are
@@ -512,6 +516,7 @@ def test_opt_in_methods_with_runs_join_the_comparisons(tmp_path):
     assert "no Outer-RMSProp grid runs yet: no Outer-RMSProp sensitivity plots" in summary.missing
 
 
+@pytest.mark.integration
 def test_text_from_the_storage_is_written_safely_into_every_report_file(tmp_path):
     """A ``<script>`` and terminal escape sequences in a task, a method and a hyperparameter value
     (a storage written by hand, or an older import): no report file holds the tag or a raw control

@@ -23,6 +23,8 @@ from analysis.report import write_report
 from tests.analysis.synthetic import Spec, as_stored, make_dataset, provenance
 from tests.unavailable import unavailable
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 PNG = b"\x89PNG\r\n\x1a\n"
 WINDOW = (1280, 2000)
 PROBE = """<!DOCTYPE html>

@@ -12,6 +12,8 @@ import pytest
 from db.optuna_rows import record_intermediate_values
 from db.storage import resolve_url
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 

@@ -200,6 +200,7 @@ def test_export_refuses_a_file_that_already_holds_runs(
         assert rdb.count_runs() == 6
 
 
+@pytest.mark.integration
 def test_results_and_optuna_share_one_file(make_record: RecordFactory, tmp_path: Path) -> None:
     path = tmp_path / "shared.db"
     _optuna_study(path)  # Optuna first ...
@@ -218,6 +219,7 @@ def test_results_and_optuna_share_one_file(make_record: RecordFactory, tmp_path:
     assert {"runs", "evaluations", "schema_meta", "studies", "trials"} <= tables
 
 
+@pytest.mark.integration
 def test_export_next_to_copied_optuna_studies(
     results_db: ResultsDB, make_record: RecordFactory, tmp_path: Path
 ) -> None:
@@ -249,6 +251,7 @@ def test_failed_export_leaves_no_new_file(results_db: ResultsDB, tmp_path: Path)
     assert target.read_text() == "x"
 
 
+@pytest.mark.integration
 def test_export_failing_midway_writes_nothing(
     results_db: ResultsDB,
     make_record: RecordFactory,
@@ -291,6 +294,7 @@ def test_export_failing_midway_writes_nothing(
     )
 
 
+@pytest.mark.integration
 def test_import_failing_midway_writes_nothing(
     results_db: ResultsDB,
     make_record: RecordFactory,
@@ -355,6 +359,7 @@ def _rich_study(url: str, name: str, n: int) -> None:
             study.tell(trial, x)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
 def test_export_copies_whole_studies_row_for_row(
     backend: str, tmp_path: Path, request, monkeypatch

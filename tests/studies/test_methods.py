@@ -110,6 +110,7 @@ def sweeper(*args):
     return out.returncode, out.stdout + out.stderr
 
 
+@pytest.mark.integration
 def test_a_registry_entry_alone_flows_through_a_sweep_the_report_and_the_exports(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = sweeper(

@@ -10,6 +10,7 @@ import pytest
 from studies.tasks import SHAPES, TASKS
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("name", list(TASKS))
 def test_shape_table_matches_the_built_environment(name):
     from sweeper.execution import runner
@@ -28,6 +29,7 @@ def test_every_task_has_a_shape_row():
     assert set(SHAPES) == set(TASKS)
 
 
+@pytest.mark.integration
 def test_tasks_command_builds_nothing_and_fits_80_columns():
     code = (
         "import sys\n"

@@ -9,6 +9,8 @@ from studies import methods as M
 from studies.hparams import BASELINE_OUTER
 from tests.sweeper.conftest import with_sets
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 
 @pytest.fixture
 def fake(monkeypatch):

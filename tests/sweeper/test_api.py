@@ -48,6 +48,7 @@ def fake(monkeypatch):
     return calls
 
 
+@pytest.mark.integration
 def test_train_in_a_fresh_process_returns_returns_and_curves_and_prints_nothing(tmp_path):
     out = tmp_path / "out.json"
     code = (
@@ -86,6 +87,7 @@ def test_train_in_a_fresh_process_returns_returns_and_curves_and_prints_nothing(
     assert d["devices"] == d["jax"] == 1  # the tests' one pinned core (SWEEPER_XLA_CPU_DEVICES=1)
 
 
+@pytest.mark.integration
 def test_progress_is_a_bar_on_stderr_only_when_asked():
     code = (
         "from tests.sweeper import fake_trainer\n"
@@ -237,6 +239,7 @@ def test_runs_of_a_pipeline_filter_like_the_results_table(pipeline):
             sw.runs(pipeline, **filters)
 
 
+@pytest.mark.integration
 def test_studies_of_a_pipeline_are_what_status_counts(pipeline):
     frame = sw.studies(pipeline)
     assert list(frame.columns) == list(sw.STUDY_COLUMNS)
@@ -285,6 +288,7 @@ def test_studies_and_runs_of_a_missing_storage_raise(tmp_path):
     assert not (tmp_path / "none.db").exists()
 
 
+@pytest.mark.integration
 def test_report_of_a_pipeline(pipeline, tmp_path, capsys):
     summary = sw.report(pipeline, out=str(tmp_path / "report"), reps=20)
     assert summary.index == tmp_path / "report" / "index.html" and summary.index.exists()
@@ -316,6 +320,7 @@ print(json.dumps({"warnings": [(w.category.__name__, str(w.message)) for w in ca
 """
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("order", ["jax-first", "api-first"])
 def test_jax_started_before_the_api_warns_once_and_trains_on_what_it_has(order):
     env = {k: v for k, v in os.environ.items() if k != "SWEEPER_XLA_CPU_CORE"}
@@ -385,6 +390,7 @@ def _json_of(output: str) -> dict:
     return json.loads("\n".join(lines[lines.index("{") :]))
 
 
+@pytest.mark.integration
 def test_a_pipeline_from_python_is_the_clis_document_resumes_and_prints_nothing(
     fake_sweeps, tmp_path, capsys
 ):
@@ -443,6 +449,7 @@ def test_a_pipeline_from_python_is_the_clis_document_resumes_and_prints_nothing(
     assert capsys.readouterr() == ("", "")
 
 
+@pytest.mark.integration
 def test_each_sweep_stage_from_python_resumes_toward_its_target(fake_sweeps, tmp_path, capsys):
     url = f"sqlite:///{tmp_path / 's.db'}"
     first = sw.baseline("cartpole", trials=2, preset="smoke", overrides=TINY, storage=url)
@@ -474,6 +481,7 @@ def test_each_sweep_stage_from_python_resumes_toward_its_target(fake_sweeps, tmp
     assert counts["cartpole/coopt-outer-lr"] == 2 * 4
 
 
+@pytest.mark.integration
 def test_progress_of_a_sweep_goes_to_stderr_only_when_asked(fake_sweeps, tmp_path, capsys):
     url = f"sqlite:///{tmp_path / 's.db'}"
     sw.baseline("cartpole", trials=2, preset="smoke", overrides=TINY, storage=url, progress=True)
@@ -573,6 +581,7 @@ def test_a_sweep_without_a_preset_is_refused_naming_the_presets(fake_sweeps, tmp
     assert not (tmp_path / "never.db").exists()
 
 
+@pytest.mark.integration
 def test_each_sweep_commands_json_is_what_the_api_returns(fake_sweeps, tmp_path):
     here, there = (f"sqlite:///{tmp_path / name}" for name in ("api.db", "cli.db"))
     steps = [
@@ -614,6 +623,7 @@ def test_each_sweep_commands_json_is_what_the_api_returns(fake_sweeps, tmp_path)
         assert _json_of(out) == json.loads(json.dumps(ours)), args[0]  # the same summary, as JSON
 
 
+@pytest.mark.integration
 def test_a_pipeline_with_an_opt_in_method_runs_its_grid_and_finals_too(fake_sweeps, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     args = dict(preset="smoke", trials=3, freeze_at=2, seeds=2, overrides=TINY, storage=url)
@@ -640,6 +650,7 @@ def test_a_pipeline_with_an_opt_in_method_runs_its_grid_and_finals_too(fake_swee
     )
 
 
+@pytest.mark.integration
 def test_a_pipeline_with_a_co_optimisation_runs_its_study_and_finals_too(fake_sweeps, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     doc = sw.pipeline(

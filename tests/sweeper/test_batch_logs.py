@@ -43,6 +43,7 @@ def _sweep(tmp_path: Path, *args: str, env: dict | None = None) -> tuple[subproc
     return proc, log
 
 
+@pytest.mark.integration
 def test_a_redirected_baseline_logs_every_trial_while_it_runs(tmp_path):
     # each batch takes 1.5 s, so a line written per trial shows before the command ends
     proc, log = _sweep(
@@ -73,6 +74,7 @@ def test_a_redirected_baseline_logs_every_trial_while_it_runs(tmp_path):
     assert "\x1b[" not in log.read_text()  # no terminal codes in a log file
 
 
+@pytest.mark.integration
 def test_json_lines_parse_with_the_documented_fields_for_every_stage(tmp_path):
     proc, log = _sweep(
         tmp_path,

@@ -39,6 +39,7 @@ def test_parse_chunk():
             parse_chunk(bad)
 
 
+@pytest.mark.integration
 def test_an_auto_grid_asks_once_and_trains_chunks_that_fit(cli, tmp_path, monkeypatch):
     url = f"sqlite:///{tmp_path / 's.db'}"
     sizes, asked, shares = [], [], []
@@ -124,6 +125,7 @@ def test_an_auto_grid_asks_once_and_trains_chunks_that_fit(cli, tmp_path, monkey
     assert code == 0 and asked == []
 
 
+@pytest.mark.integration
 def test_a_worker_process_answers_for_its_own_devices():
     cfg = resolve("cartpole", "outer-lr", "smoke", {})
     with ProcessExecutor(1, train=fake_train, capacity=_capacity_here) as ex:

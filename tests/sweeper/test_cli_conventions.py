@@ -10,6 +10,8 @@ import subprocess
 import sys
 from importlib import metadata
 
+import pytest
+
 from tests.sweeper.conftest import invoke
 
 
@@ -22,6 +24,7 @@ def test_version_names_the_package_and_its_engines():
     )
 
 
+@pytest.mark.integration
 def test_shell_completion_script_is_offered():
     import os
 
@@ -39,6 +42,7 @@ def test_shell_completion_script_is_offered():
     )
 
 
+@pytest.mark.integration
 def test_status_by_task_and_as_json_on_stdout(tmp_path):
     import json
 
@@ -228,6 +232,7 @@ def test_pipeline_ends_with_a_readable_summary_on_stdout(pipeline_run):
     assert "storage: " in err and "pipeline complete" not in err
 
 
+@pytest.mark.integration
 def test_pipeline_json_says_what_each_stage_did(pipeline_run, fake):
     url, _, _ = pipeline_run
     code, out, err = _run(
@@ -274,6 +279,7 @@ def test_pipeline_json_says_what_each_stage_did(pipeline_run, fake):
     assert doc["preset"] == "quick" and doc["task"] == "cartpole"
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "args",
     [
@@ -311,6 +317,7 @@ def test_each_sweep_command_ends_with_one_json_document_on_stdout(
         assert doc["complete"] == doc["target"]
 
 
+@pytest.mark.integration
 def test_status_table_on_stdout(pipeline_run):
     url, _, _ = pipeline_run
     code, out, err = _run("status", "--storage", url)
@@ -320,6 +327,7 @@ def test_status_table_on_stdout(pipeline_run):
     assert code == 0 and {r["study"]: r["eta_s"] for r in json.loads(out)}["cartpole/outer-lr"] == 0
 
 
+@pytest.mark.integration
 def test_report_summary_on_stdout_and_as_json(pipeline_run, tmp_path):
     url, _, _ = pipeline_run
     code, out, err = _run(
@@ -342,6 +350,7 @@ def test_report_summary_on_stdout_and_as_json(pipeline_run, tmp_path):
     assert out.rstrip().endswith("index.html")
 
 
+@pytest.mark.integration
 def test_export_and_import_summaries_on_stdout_and_as_json(pipeline_run, tmp_path):
     from db import ResultsDB
 
@@ -408,6 +417,7 @@ def _fits(out: str, keys) -> None:
         assert any(key in line.split() for line in lines), (key, out)
 
 
+@pytest.mark.integration
 def test_status_at_80_columns_shows_the_longest_study_names_whole(tmp_path):
     import optuna
     from optuna.distributions import FloatDistribution
@@ -517,6 +527,7 @@ def _trials(url, name="cartpole/baseline"):
     return sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.get_trials())
 
 
+@pytest.mark.integration
 def test_without_preset_a_long_run_is_refused_off_a_terminal(fake, monkeypatch, tmp_path):
     # 1e7 steps at 1,000 steps/s on 2 cores: 20,000 s per 4-agent trial
     _seed_calibration(monkeypatch, tmp_path, "cartpole")
@@ -542,6 +553,7 @@ def test_without_preset_a_long_run_is_refused_off_a_terminal(fake, monkeypatch, 
     )
 
 
+@pytest.mark.integration
 def test_yes_starts_it_and_an_explicit_preset_never_asks(fake, monkeypatch, tmp_path):
     from sweeper.commands import budget
 
@@ -589,6 +601,7 @@ def test_yes_starts_it_and_an_explicit_preset_never_asks(fake, monkeypatch, tmp_
     assert code == 0 and _trials(url, "cartpole/outer-lr") == 40, err
 
 
+@pytest.mark.integration
 def test_grid_and_final_without_preset_price_the_inherited_one(fake, monkeypatch, tmp_path):
     _seed_calibration(monkeypatch, tmp_path, "cartpole")
     url = f"sqlite:///{tmp_path / 's.db'}"
@@ -649,6 +662,7 @@ def test_grid_and_final_without_preset_price_the_inherited_one(fake, monkeypatch
     assert code == 0 and "baseline  2 added, 2 stored" in out, err
 
 
+@pytest.mark.integration
 def test_a_small_study_goes_on_without_measuring_anything(fake, monkeypatch, tmp_path):
     """The existing tests' case: grids and finals on a smoke baseline, no --preset. A slow machine
     (``budget.SLOW``) prices them under an hour, so no calibration is read or measured."""
@@ -692,6 +706,7 @@ def test_a_small_study_goes_on_without_measuring_anything(fake, monkeypatch, tmp
     assert code == 0 and "baseline  64 added" in out, err  # 64 seeds
 
 
+@pytest.mark.integration
 def test_what_the_slow_machine_cannot_clear_this_one_may(fake, monkeypatch, tmp_path):
     # a quick-preset grid: 8 points x 4 agents x 300k steps, hours on budget.SLOW, seconds here
     from sweeper.commands import budget
@@ -727,6 +742,7 @@ def test_what_the_slow_machine_cannot_clear_this_one_may(fake, monkeypatch, tmp_
     ]  # the cached calibration priced it (the slow machine could not clear it)
 
 
+@pytest.mark.integration
 def test_on_a_terminal_it_asks(fake, monkeypatch, tmp_path):
     from sweeper.commands import budget
 

@@ -156,6 +156,7 @@ def test_distinct_tpe_configurations_across_workers_and_resumes(pg, tmp_path):
     ] == configs
 
 
+@pytest.mark.integration
 def test_two_commands_on_one_sqlite_file_the_second_is_refused(tmp_path):
     url = f"sqlite:///{tmp_path / 'one.db'}"
     first = spawn("baseline", *SMOKE, "--trials", "3", "--storage", url, FAKE_TRAIN_SECONDS=3)

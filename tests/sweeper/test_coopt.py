@@ -142,6 +142,7 @@ def storage(tmp_path_factory):
     return url
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "method", [m for m in M.OUTER_METHODS if m != "outer-lr"]
 )  # outer-lr: ``storage``
@@ -249,6 +250,7 @@ def test_finals_train_the_best_trial_with_fresh_seeds_beside_the_frozen_base_one
     assert code == 0 and "0 added, 64 stored" in out, out
 
 
+@pytest.mark.integration
 def test_the_report_compares_the_co_optimisation_with_the_baseline_and_the_frozen_base(
     storage, tmp_path
 ):
@@ -272,6 +274,7 @@ def test_the_report_compares_the_co_optimisation_with_the_baseline_and_the_froze
     assert set(finals["method"]) == {"outer-lr", "coopt-outer-lr"}  # beside each other per task
 
 
+@pytest.mark.integration
 def test_the_report_has_no_co_optimisation_section_without_a_study(fake, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = invoke(
@@ -316,6 +319,7 @@ def test_a_co_optimisation_at_another_preset_than_the_baseline_is_refused(fake, 
     assert code == 2 and "used preset 'smoke'" in out and "--preset smoke" in out
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "args, says",
     [
@@ -373,6 +377,7 @@ def test_finals_of_a_co_optimisation_that_was_never_run_are_refused(storage):
     assert code == 2 and "unknown method 'coopt-sgd'" in out
 
 
+@pytest.mark.integration
 def test_workers_share_the_trials_and_stop_at_exactly_the_target(tmp_path):
     from tests.sweeper.workers import rows, run, trials
 

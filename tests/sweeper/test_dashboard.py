@@ -197,6 +197,7 @@ def refused_writes(base: str, study_id: int) -> list[int]:
     ]
 
 
+@pytest.mark.integration
 def test_sqlite_read_only_uri_serves_the_live_storage_and_refuses_every_write(sweep, caplog):
     expected = storage_view(f"sqlite:///{sweep}")
     assert set(expected) == {"cartpole/baseline", "cartpole/outer-lr"}
@@ -217,6 +218,7 @@ def test_sqlite_read_only_uri_serves_the_live_storage_and_refuses_every_write(sw
     assert sha256(sweep) == before
 
 
+@pytest.mark.integration
 def test_snapshot_from_sweeper_export_is_what_the_dashboard_may_change(sweep, tmp_path):
     snapshot = tmp_path / "view.db"
     sweeper("export", str(snapshot), "--storage", f"sqlite:///{sweep}")
@@ -232,6 +234,7 @@ def test_snapshot_from_sweeper_export_is_what_the_dashboard_may_change(sweep, tm
     assert sha256(sweep) == before and storage_view(f"sqlite:///{sweep}") == expected
 
 
+@pytest.mark.integration
 def test_the_documented_command_shows_a_running_sweep_live(sweep):
     """`optuna-dashboard --host 127.0.0.1 --port PORT 'sqlite:///file:data/sweeps.db?mode=ro&uri=true'`,
     run from the sweep's directory, while a sweep command extends the baseline: the sweep is not

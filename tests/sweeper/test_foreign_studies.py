@@ -9,6 +9,8 @@ import pytest
 from sweeper.state.studies import recorded_attrs
 from tests.sweeper.conftest import invoke, with_sets
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 
 def _plain_study(url: str, trials: int = 3) -> None:
     study = optuna.create_study(study_name="cartpole/baseline", storage=url, direction="maximize")

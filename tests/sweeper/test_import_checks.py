@@ -17,6 +17,8 @@ from sweeper.state.studies import recorded_attrs
 from tests.sweeper.test_red_team import BASELINE, content, edit, group
 from tests.sweeper.workers import SMOKE, run
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 
 def _study(path, name: str) -> optuna.Study:
     return optuna.load_study(study_name=name, storage=f"sqlite:///{path}")

@@ -186,6 +186,7 @@ def test_a_refused_command_changes_no_row_of_an_existing_storage(
     assert sorted(os.listdir(tmp_path)) == ["sweeps.db"]
 
 
+@pytest.mark.integration
 def test_after_a_refused_seed_or_set_the_study_takes_correct_commands(fake, tmp_path):
     """The refused commands left no study behind whose seed or sets would refuse the right ones."""
     url = f"sqlite:///{tmp_path / 's.db'}"
@@ -208,6 +209,7 @@ def test_after_a_refused_seed_or_set_the_study_takes_correct_commands(fake, tmp_
     ]  # no FAIL, nothing RUNNING
 
 
+@pytest.mark.integration
 def test_the_largest_seed_and_seed_counts_are_still_allowed(fake, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = invoke(
@@ -447,6 +449,7 @@ def test_help_version_and_no_arguments_are_as_they_were(monkeypatch, capsys):
 # -- $SWEEPER_LOG_EVERY ---------------------------------------------------------------------------
 
 
+@pytest.mark.integration
 def test_a_bad_log_interval_does_not_break_commands_that_do_not_log():
     done = subprocess.run(
         [sys.executable, "-m", "sweeper.commands.app", "tasks", "--json"],
@@ -478,6 +481,7 @@ def test_a_bad_log_interval_is_refused_in_one_line_where_a_batch_log_is_written(
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.integration
 def test_a_log_interval_is_read_where_it_is_used(monkeypatch, fake, tmp_path):
     from sweeper.commands import console as P
 
@@ -516,6 +520,7 @@ def test_worker_timing_from_the_environment_is_checked_before_the_storage_is_ope
 # -- new: this call's own trials ---------------------------------------------------------------------
 
 
+@pytest.mark.integration
 def test_new_counts_the_trials_this_call_trained_not_other_workers(monkeypatch, tmp_path):
     """While this call trains its first trial another worker completes one in the same study: the
     study reaches its target with it, and ``new`` says 2 (this call's), not 3."""

@@ -38,6 +38,7 @@ def test_off_by_default_and_named_by_the_agents(tmp_path, monkeypatch):
     assert a not in others and len(others) == 4
 
 
+@pytest.mark.integration
 def test_a_stopped_job_resumes_from_its_last_evaluation_and_ends_as_if_never_stopped(
     tmp_path, monkeypatch
 ):

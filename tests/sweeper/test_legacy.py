@@ -12,6 +12,8 @@ from studies import hparams as H
 from tests.sweeper.conftest import with_sets
 from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 
 @pytest.fixture
 def fake(monkeypatch):

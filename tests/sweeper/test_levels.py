@@ -72,6 +72,7 @@ def test_auto_uses_the_calibration_of_the_task_and_default_without_one(monkeypat
     assert levels.level_for("breakout", 4 * 4096) == "default"
 
 
+@pytest.mark.integration
 def test_a_bad_setting_is_a_one_line_usage_error(monkeypatch):
     import subprocess
     import sys

@@ -140,6 +140,7 @@ def test_the_task_filter_is_honoured(cli, store, tmp_path):
     assert "exported 4 final agents" in msg and "note:" not in msg
 
 
+@pytest.mark.integration
 def test_no_final_runs_is_refused_and_writes_nothing(cli, store, tmp_path):
     out = tmp_path / "freeway.json"
     code, msg = cli(
@@ -171,6 +172,7 @@ def test_a_bad_format_exits_2_with_one_line_naming_the_formats(
     assert not out.exists()
 
 
+@pytest.mark.integration
 def test_sqlite_stays_the_default_and_an_existing_file_is_kept(cli, store, tmp_path):
     out = tmp_path / "shared.db"
     code, msg = cli("export", str(out), "--storage", store)

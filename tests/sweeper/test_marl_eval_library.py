@@ -24,6 +24,8 @@ import db
 from tests.sweeper.workers import REPO
 from tests.unavailable import unavailable
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 PEER = REPO / ".venv-marl-eval" / "bin" / "python"
 SETUP = "bash benchmarks/peers/marl_eval/setup.sh"
 SCRIPT = REPO / "tests" / "sweeper" / "marl_eval_peer.py"

@@ -136,6 +136,7 @@ def test_seeds_studies_and_configuration_are_the_paper_rows(paper):
     }
 
 
+@pytest.mark.integration
 def test_a_second_command_adds_nothing_and_more_seeds_only_the_difference(paper, tmp_path, fake):
     url = f"sqlite:///{tmp_path / 's.db'}"
     assert final(url, "--task", "maze", "--method", "outer-lr", "--seeds", "2", *SMOKE)[0] == 0
@@ -169,6 +170,7 @@ def test_a_second_command_adds_nothing_and_more_seeds_only_the_difference(paper,
     assert code == 2 and "preset" in msg and "\n" not in msg.strip() and len(runs(url)) == 5
 
 
+@pytest.mark.integration
 def test_a_suite_trains_every_task_in_one_command_and_the_api_does_the_same(tmp_path, fake):
     import sweeper.api as sw
 
@@ -265,6 +267,7 @@ def test_paper_finals_never_mix_with_the_tuned_ones(mixed, fake):
     assert code == 0 and doc_of(out)["methods"]["baseline"]["stored"] == 3
 
 
+@pytest.mark.integration
 def test_the_report_shows_one_kind_and_says_which(mixed, tmp_path):
     code, out = invoke(
         "report", "--storage", mixed, "--out", str(tmp_path / "auto"), "--reps", "20", "--json"
@@ -310,6 +313,7 @@ def test_the_report_shows_one_kind_and_says_which(mixed, tmp_path):
     assert code == 2 and "auto | tuned | paper" in msg and len(msg.strip().splitlines()) == 1
 
 
+@pytest.mark.integration
 def test_a_storage_of_paper_rows_alone_is_normalised_by_the_paper_bounds_and_says_so(
     paper, tmp_path
 ):
@@ -345,6 +349,7 @@ def test_a_storage_of_paper_rows_alone_is_normalised_by_the_paper_bounds_and_say
     assert mean == pytest.approx(((got - lo) / (hi - lo)).mean())
 
 
+@pytest.mark.integration
 def test_export_and_import_keep_the_paper_studies_and_marl_eval_exports_one_kind(mixed, tmp_path):
     out = tmp_path / "shared.db"
     assert invoke("export", str(out), "--storage", mixed)[0] == 0
@@ -378,6 +383,7 @@ def test_export_and_import_keep_the_paper_studies_and_marl_eval_exports_one_kind
     assert code == 2 and "--format marl-eval" in msg
 
 
+@pytest.mark.integration
 def test_a_plain_optuna_study_under_a_paper_name_is_refused_on_import(tmp_path):
     from sweeper.state import merge
 

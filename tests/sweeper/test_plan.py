@@ -275,6 +275,7 @@ def test_plan_json_from_the_cached_calibration(cli, monkeypatch, tmp_path):
     ]  # 2 x 2 points at stride 5; 5 methods x 4
 
 
+@pytest.mark.integration
 def test_calibration_measures_once_and_is_cached(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     sets = parse_sets(TINY_SETS, get_task("cartpole"))

@@ -16,6 +16,8 @@ from sweeper.state.storage import open_storage
 from tests.sweeper.conftest import TINY_SETS
 from tests.sweeper.fake_trainer import fake_train
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 OPTIONS = sweeps.SweepOptions(
     preset="smoke", sets=tuple(sorted((k, int(v)) for k, v in (s.split("=") for s in TINY_SETS)))
 )

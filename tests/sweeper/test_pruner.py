@@ -76,6 +76,7 @@ def _baseline(url: str, trials: int, *extra: str, preset: str = "quick") -> tupl
     )
 
 
+@pytest.mark.integration
 def test_median_prunes_bad_trials_early_and_the_target_counts_complete_ones(fake, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = _baseline(url, 12, "--pruner", "median")
@@ -130,6 +131,7 @@ def test_median_prunes_bad_trials_early_and_the_target_counts_complete_ones(fake
     ), row
 
 
+@pytest.mark.integration
 def test_hyperband_prunes_at_its_rungs(fake, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = _baseline(url, 6, "--pruner", "hyperband")
@@ -146,6 +148,7 @@ def test_hyperband_prunes_at_its_rungs(fake, tmp_path):
             assert trained[_seeds_key(t)] == len(t.intermediate_values) < QUICK_EVALS
 
 
+@pytest.mark.integration
 def test_worker_processes_stop_a_pruned_trial_early(fake, tmp_path, monkeypatch):
     """``--workers K``: the coordinator decides, the worker stops at its next evaluation boundary;
     every evaluation it trained is in the trial's intermediate values."""
@@ -182,6 +185,7 @@ def test_worker_processes_stop_a_pruned_trial_early(fake, tmp_path, monkeypatch)
     }
 
 
+@pytest.mark.integration
 def test_none_is_the_default_records_none_and_changes_nothing(fake, tmp_path, monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("--pruner none made a pruner")
@@ -231,6 +235,7 @@ def test_a_bad_pruner_exits_2_naming_the_allowed_ones(fake, tmp_path):
     assert not db.exists()  # refused before the storage was opened
 
 
+@pytest.mark.integration
 def test_another_pruner_on_a_rerun_is_refused(fake, tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     assert _baseline(url, 2, preset="smoke")[0] == 0

@@ -44,6 +44,7 @@ def _optuna_url(url: str) -> str:
     return db.resolve_url(url)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_worker_is_healed_at_once_by_the_next_command(storage_url, sig):
     proc = spawn(
@@ -164,6 +165,7 @@ def test_a_database_blip_does_not_kill_the_worker(postgres):
     check_baseline(url, 3)
 
 
+@pytest.mark.integration
 def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(
     cli, fake, storage_url, tmp_path, monkeypatch
 ):
@@ -195,6 +197,7 @@ def test_results_that_cannot_be_written_are_kept_and_stored_by_the_next_command(
     )  # the kept rows were stored, the trial healed from them
 
 
+@pytest.mark.integration
 def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(
     cli, fake, storage_url, monkeypatch
 ):
@@ -224,6 +227,7 @@ def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(
     )
 
 
+@pytest.mark.integration
 def test_an_orphan_running_trial_of_an_older_version_is_healed_or_failed(cli, fake, storage_url):
     code, msg = cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)
     assert code == 0, msg
@@ -237,6 +241,7 @@ def test_an_orphan_running_trial_of_an_older_version_is_healed_or_failed(cli, fa
     check_baseline(storage_url, 2)
 
 
+@pytest.mark.integration
 def test_targets_are_capped_and_lowerable_and_grids_inherit_the_seed(cli, fake, storage_url):
     code, msg = cli(
         "baseline", *SMOKE, "--trials", "99999999999999999999", "--storage", storage_url
@@ -276,6 +281,7 @@ def test_targets_are_capped_and_lowerable_and_grids_inherit_the_seed(cli, fake, 
     assert code == 2 and "seed=5" in msg
 
 
+@pytest.mark.integration
 def test_a_sweep_where_every_trial_fails_stops_at_the_failure_cap(
     cli, fake, storage_url, monkeypatch
 ):
@@ -291,6 +297,7 @@ def test_a_sweep_where_every_trial_fails_stops_at_the_failure_cap(
     )  # their agents are kept: real agents, they count for normalisation
 
 
+@pytest.mark.integration
 def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_config(
     cli, fake, storage_url
 ):
@@ -338,6 +345,7 @@ def test_final_refuses_a_partial_grid_unless_allowed_and_a_top_up_with_another_c
     check_finals(storage_url, ["outer-lr"], 3)
 
 
+@pytest.mark.integration
 def test_the_frozen_base_waits_for_lower_trials_and_never_moves(storage_url):
     from sweeper.stages import protocol as sweeps
     from sweeper.state.storage import open_storage
@@ -379,6 +387,7 @@ def test_seeds_of_a_trial_are_distinct():
         assert len(set(seeds)) == S.SEEDS_PER_TRIAL and all(0 <= s <= 10_000 for s in seeds)
 
 
+@pytest.mark.integration
 def test_per_trial_sampler_draws_depend_only_on_seed_and_trial_number(tmp_path):
     def draws(url, asks):
         study = optuna.create_study(
@@ -396,6 +405,7 @@ def test_per_trial_sampler_draws_depend_only_on_seed_and_trial_number(tmp_path):
     assert a == b and len(set(a)) == 12
 
 
+@pytest.mark.integration
 def test_late_divergence_scores_the_point_and_records_the_step(cli, fake, storage_url, monkeypatch):
     monkeypatch.setenv("FAKE_DIVERGE_LATE_ABOVE", "3.5")
     assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
@@ -410,6 +420,7 @@ def test_late_divergence_scores_the_point_and_records_the_step(cli, fake, storag
     assert late.diverged_step.notna().all() and df[df.status == "ok"].diverged_step.isna().all()
 
 
+@pytest.mark.integration
 def test_with_zero_grids_start_the_momentum_and_bias_axes_at_zero(cli, fake, storage_url):
     assert cli("baseline", *SMOKE, "--trials", "1", "--storage", storage_url)[0] == 0
     for method, size in (("outer-nesterov", 100), ("biased-init", 110)):

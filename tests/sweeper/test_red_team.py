@@ -84,6 +84,7 @@ def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
     assert len(rows(pg, phase="final")) == 8
 
 
+@pytest.mark.integration
 def test_h1_finals_already_holding_two_configurations_are_refused_and_named(tmp_path):
     """Finals mixed by an older version or an import: ``final`` refuses to top them up, and says so."""
     import json
@@ -185,6 +186,7 @@ def content(url: str) -> tuple:
     return trials, sorted(zip(runs.study_name.fillna(""), runs.trial_number.fillna(-1), runs.seed))
 
 
+@pytest.mark.integration
 def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_path):
     ours, _ = group(tmp_path, "ours", 0)
     _, theirs = group(tmp_path, "theirs", 1)
@@ -197,6 +199,7 @@ def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_pat
     assert content(ours) == before
 
 
+@pytest.mark.integration
 def test_h2_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
     ours, _ = group(tmp_path, "ours", 0)
     _, theirs = group(tmp_path, "theirs", 1)
@@ -207,6 +210,7 @@ def test_h2_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
     assert content(ours) == before
 
 
+@pytest.mark.integration
 def test_h2_runs_must_match_their_trial(tmp_path):
     _, theirs = group(tmp_path, "theirs", 1)
     fresh = f"sqlite:///{tmp_path / 'fresh.db'}"
@@ -224,6 +228,7 @@ def test_h2_runs_must_match_their_trial(tmp_path):
     assert content(fresh) == ({}, [])
 
 
+@pytest.mark.integration
 def test_m4_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
     ours, shared = group(tmp_path, "ours", 0)
     study = optuna.load_study(study_name=BASELINE, storage=f"sqlite:///{shared}")
@@ -307,6 +312,7 @@ def test_m1_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, p
     assert content(pg) == ({}, [])
 
 
+@pytest.mark.integration
 def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, "PRAGMA journal_mode = WAL")
@@ -440,6 +446,7 @@ def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_
 # ----------------------------------------------------------------------------- lows
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("link", ["symlink", "hardlink"])
 def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
     import os
@@ -459,6 +466,7 @@ def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
     assert finish([first])[0][0] == 0
 
 
+@pytest.mark.integration
 def test_low_report_replaces_files_inside_out_and_never_writes_through_links(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     assert run("baseline", *SMOKE, "--trials", "2", "--storage", url)[0] == 0
@@ -513,6 +521,7 @@ def tiny_disk(tmp_path):
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("room", [4096, 16384, 65536])
 def test_low_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
     import os
@@ -571,6 +580,7 @@ def _spawned_children(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.integration
 def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path):
     import os
     import signal
@@ -596,6 +606,7 @@ def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path)
     check_baseline(url, 4)
 
 
+@pytest.mark.integration
 def test_low_status_off_a_terminal_is_never_cut(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     for task in ("cartpole", "humanoidstandup"):
@@ -645,6 +656,7 @@ def test_chaos_kills_and_a_restart_then_one_clean_rerun_is_exact(postgres):
     assert out["kills"] >= 4 and out["restarted"] and out["crashed"] == 0, out
 
 
+@pytest.mark.integration
 def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(
     cli, tmp_path, monkeypatch
 ):
@@ -723,6 +735,7 @@ def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker
     check_grid(url, "outer-lr")
 
 
+@pytest.mark.integration
 def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
     """Found by the full-size rehearsal: a grid point's rows are stored (its lease done) a moment
     before its trial is told COMPLETE, and a worker killed in that moment leaves it RUNNING until
@@ -796,6 +809,7 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
     assert source.startswith(f"best of {target}/{target} grid points"), source
 
 
+@pytest.mark.integration
 def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch):
     """Found by the chaos test in CI: the server went away while a pipeline read back its stages'
     summaries (after every unit was stored), and the command exited 1 with 'the storage refused the

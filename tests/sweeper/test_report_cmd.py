@@ -9,6 +9,8 @@ import pytest
 
 from tests.sweeper.conftest import with_sets
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 
 def test_the_card_is_read_from_the_storage(cli, tmp_path, monkeypatch):
     from sweeper.execution import runner

@@ -125,6 +125,7 @@ def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, po
     _no_password([*logs, slurm.root / "slurmctld.log", slurm.root / "slurmd.log"])
 
 
+@pytest.mark.integration
 def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_password_in_the_url(
     slurm, tmp_path
 ):
@@ -184,6 +185,7 @@ def _recipe(args: list[str], env: dict[str, str], tmp_path: Path):
     return done.returncode, done.stdout + done.stderr
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("spelling", SPELLINGS)
 def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling(
     spelling, tmp_path
@@ -208,6 +210,7 @@ def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling
     )  # a URL without a password runs
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("spelling", SPELLINGS)
 def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
     import subprocess
@@ -231,6 +234,7 @@ def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(s
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
 
 
+@pytest.mark.integration
 def test_a_password_among_the_pipeline_options_stops_the_job_before_its_log_shows_it(
     slurm, tmp_path
 ):

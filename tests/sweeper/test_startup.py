@@ -6,7 +6,11 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from tests.sweeper.workers import REPO
+
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
 
 
 def test_the_sweep_commands_import_neither_jax_nor_pandas():

@@ -76,6 +76,7 @@ def runs(url, **kw):
         return r.runs_frame(**kw)
 
 
+@pytest.mark.integration
 def test_baseline_counts_resume_and_extend(cli, tmp_path):
     store = f"sqlite:///{tmp_path / 'baseline.db'}"
     code, out = cli(*with_sets(*BASELINE, "--trials", "3", "--storage", store))
@@ -117,6 +118,7 @@ def test_baseline_counts_resume_and_extend(cli, tmp_path):
     assert len(runs(store)) == 16
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("method", M.PROTOCOL_OUTER)
 def test_grids_exact_points_on_frozen_base(cli, protocol, method, monkeypatch):
     store = protocol
@@ -167,6 +169,7 @@ def test_final_64_seeds_disjoint(cli, protocol):
     assert code == 0 and len(runs(store, phase="final")) == 64 * len(M.PROTOCOL_METHODS)
 
 
+@pytest.mark.integration
 def test_export_import_roundtrip(cli, protocol, tmp_path):
     store = protocol
     out = tmp_path / "shared.db"

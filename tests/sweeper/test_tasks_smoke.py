@@ -9,6 +9,8 @@ import pytest
 from studies.tasks import TASKS
 from tests.sweeper.conftest import TINY_SETS
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 # Five Brax tasks differ from hopper only in their physics, which tests/agents/envs/test_brax_env.py
 # steps; training each through the CLI cost 2-4 minutes of compilation on 2 cores (40% of the
 # suite's CPU time) for the same trainer path.

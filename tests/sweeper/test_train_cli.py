@@ -2,10 +2,13 @@
 
 import json
 
+import pytest
+
 import db
 from tests.sweeper.conftest import with_sets
 
 
+@pytest.mark.integration
 def test_train_json_and_adhoc_record(cli, tmp_path):
     out = tmp_path / "out.json"
     url = f"sqlite:///{tmp_path / 's.db'}"
@@ -81,6 +84,7 @@ def test_train_bad_input_exit_2_one_line(cli, tmp_path):
     assert not (tmp_path / "never.db").exists()
 
 
+@pytest.mark.integration
 def test_entry_point_prints_one_line_and_exits_2(tmp_path):
     import subprocess
     import sys

@@ -167,6 +167,7 @@ HOSTILE = {
 }
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("case", sorted(HOSTILE))
 def test_a_bad_file_exits_2_and_leaves_the_destination_untouched(cli, fake, export, tmp_path, case):
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
@@ -195,6 +196,7 @@ def test_a_bad_file_exits_2_and_leaves_the_destination_untouched(cli, fake, expo
 BIG = "shared/big"  # a plain Optuna study (under a sweeper name it would be refused: test_foreign_studies.py)
 
 
+@pytest.mark.integration
 def test_an_import_killed_half_way_writes_nothing_and_importing_again_writes_it_all(tmp_path):
     n = 600
     big = tmp_path / "big.db"
@@ -252,6 +254,7 @@ def _trials(url: str, name: str = "cartpole/baseline") -> list:
         return []
 
 
+@pytest.mark.integration
 def test_another_groups_study_of_the_same_name_is_refused(cli, fake, export, tmp_path):
     dst = f"sqlite:///{tmp_path / 'dst.db'}"
     assert (
@@ -342,6 +345,7 @@ def test_a_libpq_keyword_string_as_storage_is_refused_and_creates_nothing(
 
 
 # --------------------------------------------------------------------------- 6. export while workers run
+@pytest.mark.integration
 def test_export_while_a_worker_runs_is_a_consistent_snapshot(cli, tmp_path):
     url = f"sqlite:///{tmp_path / 'live.db'}"
     proc = spawn("baseline", *SMOKE, "--trials", "6", "--storage", url, FAKE_TRAIN_SECONDS=1)
@@ -384,6 +388,7 @@ def test_postgresql_export_refuses_to_run_beside_busy_workers(cli, postgres, tmp
 
 
 # --------------------------------------------------------------------------- fuzz
+@pytest.mark.integration
 def test_fifty_corrupted_copies_exit_0_or_2_and_leave_the_destination_unchanged_or_complete(
     cli, export, tmp_path
 ):

@@ -60,6 +60,7 @@ def test_an_imported_package_is_left_as_it_is(tmp_path, monkeypatch):
             del sys.modules[name]
 
 
+@pytest.mark.integration
 def test_gymnax_tasks_build_without_its_rendering_imports_and_gymnax_still_works_after():
     """In a fresh process: every gymnax task's environment is built without matplotlib, seaborn or
     pandas, and then ``gymnax.make`` still gives the same classes (the adapter's map is gymnax's)."""

@@ -17,6 +17,8 @@ from agents.envs import Box, make_env
 from studies.tasks import SHAPES, TASKS
 from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
+pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
+
 HOPPER_LIMIT = 60
 # the hopper tests share one compiled rollout (``_hopper``): on one xdist worker, compiled once
 HOPPER_GROUP = pytest.mark.xdist_group("brax-hopper-rollout")

@@ -27,6 +27,7 @@ def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None
     return env, first, traj
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name,obs_dim,n,limit", [("cartpole", 4, 2, 500), ("breakout", 400, 3, 1000)]
 )
@@ -40,6 +41,7 @@ def test_spaces_shapes_and_dtypes(name, obs_dim, n, limit):
     assert nxt.action_mask.all()
 
 
+@pytest.mark.slow
 def test_cartpole_truncates_at_step_5():
     _, _, traj = _rollout("cartpole", 8, 12, time_limit=5)
     nxt = traj["nxt"]

@@ -82,6 +82,7 @@ def _rollout(
 # --------------------------------------------------------------------------- shapes, encoders
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", JUMANJI)
 def test_spaces_shapes_and_dtypes(name):
     obs_size, encoder, n, limit = EXPECTED[name]
@@ -129,6 +130,7 @@ def test_encoder_matches_state(name):
             )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", JUMANJI)
 def test_terminate_mode_has_no_step_count_feature(name):
     # The default, as the paper's library: the network sees the board / grid only.
@@ -142,6 +144,7 @@ def test_terminate_mode_has_no_step_count_feature(name):
     np.testing.assert_array_equal(a.obs, b.obs[: default.obs_shape[0]])
 
 
+@pytest.mark.slow
 def test_masks_are_off_by_default():
     keys = jax.random.split(jax.random.PRNGKey(0), 16)
     default = jax.jit(jax.vmap(make_env(TASKS["maze"]).reset))(keys).action_mask
@@ -154,6 +157,7 @@ def test_masks_are_off_by_default():
 # --------------------------------------------------------------------------- auto-reset
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", JUMANJI)
 def test_truncation_at_time_limit_and_auto_reset(name):
     limit = 7
@@ -175,6 +179,7 @@ def test_truncation_at_time_limit_and_auto_reset(name):
     np.testing.assert_array_equal(traj["obs"][1:], nxt.obs[:-1])
 
 
+@pytest.mark.slow
 def test_rubiks_cube_own_time_limit_is_a_truncation():
     """Jumanji ends a RubiksCube episode at 200 steps with a termination; we truncate."""
     _, _, traj = _rollout("rubiks_cube", 4, 201)
@@ -184,6 +189,7 @@ def test_rubiks_cube_own_time_limit_is_a_truncation():
     assert not nxt.truncated[200].any()
 
 
+@pytest.mark.slow
 def test_maze_truncates_at_100_and_terminates_at_target():
     _, _, traj = _rollout("maze", 16, 100)
     nxt = traj["nxt"]
@@ -195,6 +201,7 @@ def test_maze_truncates_at_100_and_terminates_at_target():
     np.testing.assert_array_equal(ch[..., 1], ch[..., 2])
 
 
+@pytest.mark.slow
 def test_maze_termination_on_the_last_step_is_not_a_truncation():
     """Reaching the target on step time_limit is a termination, not a truncation."""
     env = _env("maze")
@@ -223,6 +230,7 @@ def test_maze_termination_on_the_last_step_is_not_a_truncation():
 # --------------------------------------------------------------------------- action masks
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MASKED)
 def test_masked_actions_are_never_taken(name):
     env, _, traj = _rollout(name, 8, 300)
@@ -246,6 +254,7 @@ def test_masked_actions_are_never_taken(name):
         assert (nxt.terminated <= trapped).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MASKED)
 def test_action_masks_false_gives_all_true_masks(name):
     env, first, traj = _rollout(name, 8, 100, masks=False)
@@ -283,6 +292,7 @@ def test_rubiks_cube_action_decoding_covers_all_18_once():
     assert env.action_space == Discrete(18)
 
 
+@pytest.mark.slow
 def test_rubiks_cube_step_applies_the_decoded_move():
     """Stepping with index i applies jumanji's flat move i (compared on a scrambled cube)."""
     env = _env("rubiks_cube")
@@ -299,6 +309,7 @@ def test_rubiks_cube_step_applies_the_decoded_move():
 # --------------------------------------------------------------------------- fast generators
 
 
+@pytest.mark.slow
 def test_fast_scrambling_generator_matches_jumanji():
     keys = jax.random.split(jax.random.PRNGKey(1), 64)
     ref = jax.jit(jax.vmap(ScramblingGenerator(3, 100)))(keys)
@@ -310,6 +321,7 @@ def test_fast_scrambling_generator_matches_jumanji():
     assert len({np.asarray(c).tobytes() for c in new.cube}) == 64  # distinct scrambles
 
 
+@pytest.mark.slow
 def test_fast_maze_generator_matches_jumanji():
     keys = jax.random.split(jax.random.PRNGKey(2), 256)
     ref = jax.jit(jax.vmap(RandomGenerator(10, 10)))(keys)
@@ -325,6 +337,7 @@ def test_fast_maze_generator_matches_jumanji():
     assert len({np.asarray(w).tobytes() for w in new.walls}) > 200  # mazes differ
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("width,height", [(10, 10), (7, 9), (12, 5), (2, 2)])
 def test_fast_generate_maze_matches_jumanji_for_other_sizes(width, height):
     keys = jax.random.split(jax.random.PRNGKey(width * 100 + height), 64)
