@@ -369,10 +369,54 @@ def report(
 # in the same way, returning the summary the command prints.
 
 
-def _view(progress: bool) -> Any:
-    from sweeper.commands import sweep as cmd
+class SweepResult(dict):
+    """A sweep's summary as the command's ``--json`` document (a dict, equal to it), with the
+    run's diagnostics in ``warnings`` (lines such as a retry through a storage outage, or pending
+    results stored), which the command line prints and the API returns instead."""
 
-    return cmd.api_view(progress)
+    warnings: tuple[str, ...] = ()
+
+
+class _Hooks:
+    """The API's view of a run (``sweeper.stages.protocol.Hooks``): no pricing and no storage
+    line; each stage's ``note`` events kept as warnings, and with ``progress`` the command's bars
+    or log lines on stderr (``sweeper.commands.display``)."""
+
+    def __init__(self, progress: bool, notes: list[str]) -> None:
+        from sweeper.commands.display import api_view
+
+        self.view, self.notes = (api_view() if progress else None), notes
+
+    def opened(self, storage: Any, workers: int) -> None:
+        pass
+
+    @contextlib.contextmanager
+    def stage(self, label: str) -> Iterator[Any]:
+        if self.view is not None:
+            from sweeper.commands.display import display
+
+            with display(label, self.view) as shown:
+                yield shown
+            return
+
+        def on(event: str, fields: dict) -> None:
+            if event == "note":
+                self.notes.append(f"warning: {fields['text']}")
+
+        yield on
+
+
+def _swept(run: Any, request: Any, progress: bool) -> SweepResult:
+    """``run(request, hooks)`` (a ``sweeper.stages.protocol`` service) with its diagnostics
+    collected (``sweeper.diagnostics``): the summary's document, its warnings attached."""
+    from sweeper import diagnostics
+
+    notes: list[str] = []
+    with diagnostics.collecting() as lines:
+        summary = run(request, _Hooks(progress, notes))
+    result = SweepResult(summary.document())
+    result.warnings = (*lines, *notes)
+    return result
 
 
 @contextlib.contextmanager
@@ -419,7 +463,7 @@ def baseline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
-) -> dict:
+) -> SweepResult:
     """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
     agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
     it holds. overrides: settings fixed for every trial (``--set``; a fixed searched dimension is
@@ -428,24 +472,23 @@ def baseline(
 
     Returns the study's summary: ``study``, ``complete`` / ``target``, ``new`` (completed by this
     call), ``failed``, ``pruned``, ``best_value``, ``best_trial``, ``best_params``."""
-    from sweeper.commands import sweep as cmd
+    from sweeper.stages import protocol
+    from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.baseline(
-            task,
-            trials,
-            storage,
-            preset,
-            seed,
-            _overrides(overrides),
-            _view(progress),
-            max_failures,
-            w,
-            prefetch,
-            yes=True,
+        request = TuningRequest(
+            task=task,
+            trials=trials,
+            storage=storage,
+            preset=preset,
+            seed=seed,
+            sets=_overrides(overrides),
+            max_failures=max_failures,
+            workers=w,
+            prefetch=prefetch,
             pruner=pruner,
-            show=False,
         )
+        return _swept(protocol.baseline, request, progress)
 
 
 def coopt(
@@ -462,29 +505,28 @@ def coopt(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
-) -> dict:
+) -> SweepResult:
     """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
     searches the base and ``method``'s outer hyperparameters together. Arguments and the returned
     summary as :func:`baseline`'s; its finals: ``final(task, method=f"coopt-{method}")``."""
-    from sweeper.commands import sweep as cmd
+    from sweeper.stages import protocol
+    from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.coopt(
-            method,
-            task,
-            trials,
-            storage,
-            preset,
-            seed,
-            _overrides(overrides),
-            _view(progress),
-            max_failures,
-            w,
-            prefetch,
-            yes=True,
+        request = TuningRequest(
+            task=task,
+            outer=method,
+            trials=trials,
+            storage=storage,
+            preset=preset,
+            seed=seed,
+            sets=_overrides(overrides),
+            max_failures=max_failures,
+            workers=w,
+            prefetch=prefetch,
             pruner=pruner,
-            show=False,
         )
+        return _swept(protocol.baseline, request, progress)
 
 
 def grid(
@@ -499,30 +541,29 @@ def grid(
     with_zero: bool = False,
     workers: int | str = 1,
     progress: bool = False,
-) -> dict:
+) -> SweepResult:
     """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
     frozen at the best of the first ``freeze_at`` completed baseline trials (waiting for them
     where other workers still train them). preset: None inherits the baseline study's (a
     different one is refused). chunk: points per compiled program (``--chunk``). seed: the points'
     agent seeds (None: the baseline study's). Returns the summary as :func:`baseline` does, counted
     in points."""
-    from sweeper.commands import sweep as cmd
+    from sweeper.stages import protocol
+    from sweeper.stages.requests import GridRequest
 
     with _sweeping(workers, preset, tuning=False, progress=progress) as w:
-        return cmd.grid(
-            method,
-            task,
-            freeze_at,
-            storage,
-            preset,
-            chunk,
-            _view(progress),
-            seed,
-            with_zero,
-            w,
-            yes=True,
-            show=False,
+        request = GridRequest(
+            task=task,
+            method=method,
+            freeze_at=freeze_at,
+            storage=storage,
+            preset=preset,
+            chunk=chunk,
+            seed=seed,
+            with_zero=with_zero,
+            workers=w,
         )
+        return _swept(protocol.grid, request, progress)
 
 
 def final(
@@ -537,7 +578,7 @@ def final(
     workers: int | str = 1,
     progress: bool = False,
     hparams: str = "tuned",
-) -> dict:
+) -> SweepResult:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
     'final'). method: a method, 'all' (the protocol's) or 'coopt-METHOD'. trials: the baseline's
     (and a co-optimised study's) final is the best of its first ``trials`` completed trials (None:
@@ -550,23 +591,22 @@ def final(
     ``allow_partial`` are refused. Returns ``hparams``, ``preset``, ``seeds`` and ``tasks`` (per
     task and method ``study``, ``added``, ``stored``, ``mean_final_return``; for one task also
     ``methods``)."""
-    from sweeper.commands import sweep as cmd
+    from sweeper.stages import protocol
+    from sweeper.stages.requests import FinalRequest
 
     with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
-        return cmd.final(
-            task,
-            method,
-            seeds,
-            trials,
-            storage,
-            preset,
-            _view(progress),
-            allow_partial,
-            w,
-            yes=True,
-            show=False,
+        request = FinalRequest(
+            task=task,
+            method=method,
+            seeds=seeds,
+            trials=trials,
+            storage=storage,
+            preset=preset,
+            allow_partial=allow_partial,
+            workers=w,
             hparams=hparams,
         )
+        return _swept(protocol.final, request, progress)
 
 
 def pipeline(
@@ -587,7 +627,7 @@ def pipeline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
-) -> dict:
+) -> SweepResult:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
     resuming from what ``storage`` holds; ``also`` (``--with``): opt-in outer methods whose grids
     run after the protocol's, and co-optimisations after those, whose finals run with theirs, e.g.
@@ -595,26 +635,25 @@ def pipeline(
     and demo: 3 / 3 / 4; paper and smoke: the paper's 600 / 500 / 64). Returns ``pipeline --json``'s
     document: ``task``, ``preset``, ``storage`` (its label), ``trials``, ``freeze_at`` and
     ``stages`` (``baseline`` and each grid as :func:`baseline` returns, ``finals`` as :func:`final`)."""
-    from sweeper.commands import sweep as cmd
+    from sweeper.stages import protocol
+    from sweeper.stages.requests import PipelineRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        return cmd.pipeline(
-            task,
-            preset,
-            storage,
-            trials,
-            freeze_at,
-            seeds,
-            chunk,
-            seed,
-            _overrides(overrides),
-            _view(progress),
-            max_failures,
-            with_zero,
-            w,
-            prefetch,
-            yes=True,
+        request = PipelineRequest(
+            task=task,
+            preset=preset,
+            storage=storage,
+            trials=trials,
+            freeze_at=freeze_at,
+            seeds=seeds,
+            chunk=chunk,
+            seed=seed,
+            sets=_overrides(overrides),
+            max_failures=max_failures,
             pruner=pruner,
-            show=False,
+            with_zero=with_zero,
             also=_names(also),
+            workers=w,
+            prefetch=prefetch,
         )
+        return _swept(protocol.pipeline, request, progress)

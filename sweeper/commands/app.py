@@ -10,8 +10,8 @@ import typer
 
 from db.storage import StorageError, describe_error, mask_password
 from studies import coopt as C
-from studies import methods as M
-from sweeper.commands import console as P
+from studies import methods
+from sweeper.commands import console
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
 app = typer.Typer(
@@ -51,7 +51,7 @@ STORAGE_HELP = (
     "(its password in ~/.pgpass or $PGPASSWORD, never in the URL)"
 )
 TASK_HELP = "task name (see `sweeper tasks`)"
-METHOD_HELP = M.choices()
+METHOD_HELP = methods.choices()
 PREFETCH_HELP = (
     "each training process (this one with --workers 1) compiles its next job's program on a background "
     "thread while one trains (hides TPE's per-trial compiles; default: on where there is a GPU, off on "
@@ -208,28 +208,28 @@ def baseline(
     Run the same command on several machines against one PostgreSQL --storage to share the work;
     together they stop at exactly --trials COMPLETE trials."""
     from sweeper.commands import sweep as sweep_cmds
+    from sweeper.stages.requests import TuningRequest
 
-    sweep_cmds.baseline(
-        task,
-        trials,
-        storage,
-        preset,
-        seed,
-        set_,
-        P.View(quiet, log_format),
-        max_failures,
-        workers,
-        prefetch,
-        yes=yes,
+    request = TuningRequest(
+        task=task,
+        trials=trials,
+        storage=storage,
+        preset=preset,
+        seed=seed,
+        sets=tuple(set_),
+        max_failures=max_failures,
+        workers=workers,
+        prefetch=prefetch,
         pruner=pruner,
-        as_json=as_json,
     )
+    sweep_cmds.baseline(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
 @app.command()
 def coopt(
     method: str = typer.Argument(
-        ..., help="the outer method co-optimised with the base: " + " | ".join(M.OUTER_METHODS)
+        ...,
+        help="the outer method co-optimised with the base: " + " | ".join(methods.OUTER_METHODS),
     ),
     task: str = typer.Option(..., "--task", help=TASK_HELP),
     trials: int = typer.Option(
@@ -276,28 +276,27 @@ def coopt(
     coopt-METHOD` (the best of the first --trials completed trials, 64 fresh seeds); `sweeper
     report` then adds a Co-optimisation section."""
     from sweeper.commands import sweep as sweep_cmds
+    from sweeper.stages.requests import TuningRequest
 
-    sweep_cmds.coopt(
-        method,
-        task,
-        trials,
-        storage,
-        preset,
-        seed,
-        set_,
-        P.View(quiet, log_format),
-        max_failures,
-        workers,
-        prefetch,
-        yes=yes,
+    request = TuningRequest(
+        task=task,
+        outer=method,
+        trials=trials,
+        storage=storage,
+        preset=preset,
+        seed=seed,
+        sets=tuple(set_),
+        max_failures=max_failures,
+        workers=workers,
+        prefetch=prefetch,
         pruner=pruner,
-        as_json=as_json,
     )
+    sweep_cmds.baseline(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
 @app.command()
 def grid(
-    method: str = typer.Argument(..., help=M.choices(outer_only=True)),
+    method: str = typer.Argument(..., help=methods.choices(outer_only=True)),
     task: str = typer.Option(..., "--task", help=TASK_HELP),
     freeze_at: int = typer.Option(
         500, "--freeze-at", help="base = best of the first N completed baseline trials"
@@ -327,21 +326,20 @@ def grid(
     Every point is evaluated exactly once, however many workers share the storage; the command
     returns when the whole grid is done."""
     from sweeper.commands import sweep as sweep_cmds
+    from sweeper.stages.requests import GridRequest
 
-    sweep_cmds.grid(
-        method,
-        task,
-        freeze_at,
-        storage,
-        preset,
-        chunk,
-        P.View(quiet, log_format),
-        seed,
-        with_zero,
-        workers,
-        yes=yes,
-        as_json=as_json,
+    request = GridRequest(
+        task=task,
+        method=method,
+        freeze_at=freeze_at,
+        storage=storage,
+        preset=preset,
+        chunk=chunk,
+        seed=seed,
+        with_zero=with_zero,
+        workers=workers,
     )
+    sweep_cmds.grid(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
 @app.command()
@@ -398,21 +396,20 @@ def final(
     with the study, and topping finals up with another one is refused. --hparams paper trains the
     paper's published rows instead, for a task, a suite or all 14 in one command."""
     from sweeper.commands import sweep as sweep_cmds
+    from sweeper.stages.requests import FinalRequest
 
-    sweep_cmds.final(
-        task,
-        method,
-        seeds,
-        trials,
-        storage,
-        preset,
-        P.View(quiet, log_format),
-        allow_partial,
-        workers,
-        yes=yes,
-        as_json=as_json,
+    request = FinalRequest(
+        task=task,
+        method=method,
+        seeds=seeds,
+        trials=trials,
+        storage=storage,
+        preset=preset,
+        allow_partial=allow_partial,
+        workers=workers,
         hparams=hparams,
     )
+    sweep_cmds.final(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
 @app.command()
@@ -461,27 +458,26 @@ def pipeline(
 ) -> None:
     """Baseline sweep, the three outer grids, then the finals; resumable at every stage."""
     from sweeper.commands import sweep as sweep_cmds
+    from sweeper.stages.requests import PipelineRequest
 
-    sweep_cmds.pipeline(
-        task,
-        preset,
-        storage,
-        trials,
-        freeze_at,
-        seeds,
-        chunk,
-        seed,
-        set_,
-        P.View(quiet, log_format),
-        max_failures,
-        with_zero,
-        workers,
-        prefetch,
-        yes=yes,
-        as_json=as_json,
+    request = PipelineRequest(
+        task=task,
+        preset=preset,
+        storage=storage,
+        trials=trials,
+        freeze_at=freeze_at,
+        seeds=seeds,
+        chunk=chunk,
+        seed=seed,
+        sets=tuple(set_),
+        max_failures=max_failures,
         pruner=pruner,
-        also=with_,
+        with_zero=with_zero,
+        also=tuple(with_),
+        workers=workers,
+        prefetch=prefetch,
     )
+    sweep_cmds.pipeline(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
 @app.command()

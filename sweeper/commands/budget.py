@@ -25,10 +25,10 @@ from typing import Any
 
 import typer
 
-from studies import coopt as C
+from studies import coopt
 from studies import methods as M
 from studies.formatting import duration
-from sweeper.commands import console as P
+from sweeper.commands import console
 from sweeper.config import get_preset
 from sweeper.cost.calibration import calibration_for
 from sweeper.cost.plan import (
@@ -159,7 +159,7 @@ def check(work: Work | Sequence[Work] | None) -> None:
         return
 
     def say(task: str) -> None:
-        P.line(
+        console.line(
             f"calibrating {task} on this machine to price `{first.command}` without --preset (one small "
             "program, once per host; cached)..."
         )
@@ -186,7 +186,9 @@ def check(work: Work | Sequence[Work] | None) -> None:
         raise UsageError(f"{what}; pass --yes to start it anyway, or choose a budget with --preset")
     if typer.confirm(f"{what}. Start it?", default=False, err=True):
         return
-    P.line("not started; choose a budget with --preset (quick, smoke: minutes), or pass --yes")
+    console.line(
+        "not started; choose a budget with --preset (quick, smoke: minutes), or pass --yes"
+    )
     raise typer.Exit(1)
 
 
@@ -249,7 +251,7 @@ def for_tuning(
     stored, _ = _baseline_preset(st, task)
     if stored is not None and stored != preset:
         return None
-    extra_grids, coopts = C.split_extras(extra)
+    extra_grids, coopts = coopt.split_extras(extra)
     # a co-optimisation's trials cost what the baseline's do
     left = Left(trials=sum(_trials_left(st, task, trials, m) for m in (method, *coopts)))
     if grids:
@@ -314,13 +316,15 @@ def for_paper_final(
 ) -> list[Work]:
     """``final --hparams paper`` at the default ``preset``: per task, its paper-row final agents
     not stored, calibrated at the paper row's shapes (the programs they train)."""
-    from studies import paper_finals as PF
-    from studies import reference
+    from studies import paper_finals, reference
 
     works = []
     for task in tasks:
         stored = sum(
-            min(seeds, st.results.count_runs(study_name=PF.study_name(task, m), phase="final"))
+            min(
+                seeds,
+                st.results.count_runs(study_name=paper_finals.study_name(task, m), phase="final"),
+            )
             for m in methods
         )
         left = Left(finals=max(0, len(methods) * seeds - stored) / (len(methods) * seeds))

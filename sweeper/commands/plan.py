@@ -7,14 +7,11 @@ from collections.abc import Sequence
 
 from rich.table import Table
 
-from studies import coopt as C
+from studies import coopt, reference, search_space
 from studies import methods as M
-from studies import reference
-from studies import search_space as S
 from studies.formatting import duration
 from sweeper import limits
 from sweeper.commands import console as P
-from sweeper.commands.sweep import HPARAMS, pipeline_targets, with_methods
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.cost.calibration import calibration_for
 from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
@@ -23,6 +20,7 @@ from sweeper.execution import levels
 from sweeper.execution.chunks import parse_chunk
 from sweeper.execution.pool import gpu_count, parse_workers
 from sweeper.stages.paper import paper_targets
+from sweeper.stages.requests import HPARAMS, pipeline_targets, with_methods
 
 
 def _count(n: int) -> str:
@@ -84,7 +82,7 @@ def run_plan(
     fixed = parse_sets(sets, t)
     trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
     also = with_methods(also)
-    extra_grids, coopts = C.split_extras(also)
+    extra_grids, coopts = coopt.split_extras(also)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
@@ -233,7 +231,7 @@ def run_paper_plan(
     ``env_steps``, ``wall_seconds``, ``wall_seconds_by_workers``)."""
     tasks, methods = paper_targets(target, method)
     p = get_preset(preset)
-    seeds = limits.seeds(S.FINAL_SEEDS if seeds is None else seeds)
+    seeds = limits.seeds(search_space.FINAL_SEEDS if seeds is None else seeds)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 

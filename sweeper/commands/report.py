@@ -9,14 +9,14 @@ import optuna
 import pandas as pd
 
 import db.optuna_rows
-from studies import paper_finals as PF
+from studies import paper_finals
 from sweeper import limits
 from sweeper.commands import console as P
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
 
 TRIAL_COLUMNS = ["study_name", "task", "method", "number", "value", "state", "params", "freeze_at"]
-FINALS: tuple[str, ...] = PF.SHOWN
+FINALS: tuple[str, ...] = paper_finals.SHOWN
 """``--finals``: the kind of final agents the report shows (``analysis.finals_kind``); never both."""
 BOUNDS: tuple[str, ...] = ("data", "paper", "finals")
 """``--bounds``: per task min/max over every sweep and final agent (the paper's procedure) | the paper's

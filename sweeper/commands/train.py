@@ -18,8 +18,7 @@ from rich.table import Table
 
 import db
 from agents.static import StaticConfig
-from studies import methods as M
-from studies import reference
+from studies import methods, reference
 from studies.coopt import base_of as coopt_base
 from sweeper import limits
 from sweeper.commands import console as progress
@@ -84,7 +83,7 @@ def plan_train(
         raise UsageError(
             f"--method {method} is not allowed here: it names a co-optimisation study's best trial, "
             f"which `sweeper final --task {task} --method {method}` trains; allowed: "
-            f"{' | '.join(M.METHODS)} (e.g. --method {rule} with --set for a configuration of your own)"
+            f"{' | '.join(methods.METHODS)} (e.g. --method {rule} with --set for a configuration of your own)"
         )
     if isinstance(sets, Mapping):
         sets = check_sets(sets, get_task(task))

@@ -43,7 +43,7 @@ import optuna
 import db
 from studies.paper_finals import SHOWN
 from studies.tasks import TASKS
-from sweeper.commands import console as P
+from sweeper.commands import console
 from sweeper.errors import UsageError
 from sweeper.state import merge as study_merge
 from sweeper.state.leases import process_alive, sqlite_file_lock
@@ -80,7 +80,7 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
     source = Path(path).absolute()
     if not source.is_file():
         raise UsageError(
-            f"import file {P.shown(source)!r} does not exist; allowed: an SQLite file made by "
+            f"import file {console.shown(source)!r} does not exist; allowed: an SQLite file made by "
             "`sweeper export` or an Optuna SQLite storage"
         )
     with tempfile.TemporaryDirectory(prefix="sweeper-import-") as tmp:
@@ -118,12 +118,12 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
                     plans.append(study_merge.plan(study, st.optuna))
                 except ValueError as e:
                     raise UsageError(
-                        f"import {source.name}: study {P.shown(study.study_name)}: {P.shown(e, 300)}; "
+                        f"import {source.name}: study {console.shown(study.study_name)}: {console.shown(e, 300)}; "
                         "nothing was imported"
                     ) from None
                 except Exception as e:
                     raise UsageError(
-                        f"import {source.name}: study {P.shown(study.study_name)} cannot be read "
+                        f"import {source.name}: study {console.shown(study.study_name)} cannot be read "
                         f"({_one_line(e)})"
                     ) from None
             conflicts = [p for p in plans if p.action == "conflict"]
@@ -131,7 +131,7 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
                 raise UsageError(
                     f"import {source.name}: "
                     + "; ".join(
-                        f"study {P.shown(p.name)} in the file is not yours: {p.reason}"
+                        f"study {console.shown(p.name)} in the file is not yours: {p.reason}"
                         for p in conflicts[:3]
                     )
                     + "; nothing was imported (import it into another --storage)"
@@ -141,7 +141,7 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
                 study_merge.check_space(plans)
             except ValueError as e:
                 raise UsageError(
-                    f"import {source.name}: {P.shown(e, 400)}; nothing was imported"
+                    f"import {source.name}: {console.shown(e, 400)}; nothing was imported"
                 ) from None
             copies = study_merge.copies(plans)
             try:
@@ -169,23 +169,23 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
         },
     }
     if as_json:
-        P.document(doc)
+        console.document(doc)
         return doc
-    P.data(
+    console.data(
         f"studies: {created} new, {merged} completed ({added_trials} trials added in all), {same} already present"
     )
     if unfinished:
-        P.line(
+        console.line(
             f"{unfinished} of the trials added were unfinished in the file (RUNNING or WAITING): imported as FAIL, "
             f"without their {summary.left_out} runs; they are not work to do here"
         )
     if summary.missing_results_tables:
-        P.line(
+        console.line(
             "this file has no results tables (a plain Optuna storage): per-agent rows are missing, so "
             "normalisation, finals and sensitivity reports for its studies need their runs"
         )
     else:
-        P.data(
+        console.data(
             f"runs added: {summary.added}; already present: {summary.skipped} (of {len(runs)} checked)"
         )
     return doc
@@ -222,7 +222,7 @@ def _write_marl_eval(
     kind, kind_notes = finals_kind.choose(runs, finals)
     runs = marl_eval.final_runs(finals_kind.only(runs, kind))
     if runs.empty:
-        where = f" of --task {', '.join(map(P.shown, tasks))}" if tasks else ""
+        where = f" of --task {', '.join(map(console.shown, tasks))}" if tasks else ""
         what = "paper-row final runs" if kind == "paper" else "final runs"
         raise UsageError(
             f"no {what}{where} to export; allowed: a storage with final agents "
@@ -233,7 +233,7 @@ def _write_marl_eval(
         data = marl_eval.marl_eval_data(runs, evaluations)
     except ValueError as e:
         raise UsageError(
-            f"export --format marl-eval: {P.shown(e, 300)} (nothing was written)"
+            f"export --format marl-eval: {console.shown(e, 300)} (nothing was written)"
         ) from None
     with partial.open("w", encoding="utf-8") as f:
         json.dump(data, f, indent=2, allow_nan=False)
@@ -257,11 +257,11 @@ def run_export(
     returned as a dict. ``finals``: the kind of final agents of a marl-eval export."""
     if fmt not in EXPORT_FORMATS:
         raise UsageError(
-            f"--format {P.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}"
+            f"--format {console.shown(fmt)!r} is not allowed; allowed: {', '.join(EXPORT_FORMATS)}"
         )
     if finals not in SHOWN:
         raise UsageError(
-            f"--finals {P.shown(finals)!r} is not allowed; allowed: {' | '.join(SHOWN)}"
+            f"--finals {console.shown(finals)!r} is not allowed; allowed: {' | '.join(SHOWN)}"
         )
     if finals != "auto" and fmt != "marl-eval":
         raise UsageError(
@@ -271,11 +271,11 @@ def run_export(
     target = Path(out).absolute()
     if target.exists():
         raise UsageError(
-            f"export file {P.shown(target)!r} already exists; allowed: a new file path (nothing was written)"
+            f"export file {console.shown(target)!r} already exists; allowed: a new file path (nothing was written)"
         )
     if not target.parent.is_dir() or not os.access(target.parent, os.W_OK):
         raise UsageError(
-            f"export file {P.shown(target)!r}: directory {P.shown(target.parent)!r} does not exist or is not writable"
+            f"export file {console.shown(target)!r}: directory {console.shown(target.parent)!r} does not exist or is not writable"
         )
     _clean_partials(target)
     partial = target.parent / f".{target.name}.partial-{os.getpid()}"
@@ -309,8 +309,8 @@ def run_export(
             unknown = [t for t in tasks if t not in known]
             if unknown:
                 raise UsageError(
-                    f"--task {', '.join(map(P.shown, unknown))}: not in this storage; allowed: "
-                    f"{', '.join(sorted(map(P.shown, known))) or 'none'}"
+                    f"--task {', '.join(map(console.shown, unknown))}: not in this storage; allowed: "
+                    f"{', '.join(sorted(map(console.shown, known))) or 'none'}"
                 )
             if fmt == "marl-eval":
                 try:
@@ -324,10 +324,10 @@ def run_export(
                     "notes": list(notes),
                 }
                 lines = [
-                    f"exported {n_agents} final agents to {P.shown(target)} (marl-eval JSON, metric "
+                    f"exported {n_agents} final agents to {console.shown(target)} (marl-eval JSON, metric "
                     "episode_return: one mean per evaluation; marl-eval normalises each task over this file, "
                     "as `sweeper report --bounds finals` does)",
-                    *(f"  note: {P.shown(n, 400)}" for n in notes),
+                    *(f"  note: {console.shown(n, 400)}" for n in notes),
                 ]
             else:
                 names = [n for n in study_names(st) if not tasks or n.split("/")[0] in tasks]
@@ -342,10 +342,12 @@ def run_export(
                 finally:
                     partial.unlink(missing_ok=True)
                 doc = {"file": str(target), "format": fmt, "studies": names, "runs": n_runs}
-                lines = [f"exported {len(names)} studies and {n_runs} runs to {P.shown(target)}"]
+                lines = [
+                    f"exported {len(names)} studies and {n_runs} runs to {console.shown(target)}"
+                ]
     if as_json:
-        P.document(doc)
+        console.document(doc)
         return doc
     for line in lines:
-        P.data(line)
+        console.data(line)
     return doc

@@ -84,7 +84,8 @@ def _child(payload: str) -> None:
         args["sets"],
         timesteps=CALIBRATION_ITERATIONS * batch,
     )
-    print(json.dumps(runner.calibrate(cfg, CALIBRATION_AGENTS)), flush=True)
+    sys.stdout.write(json.dumps(runner.calibrate(cfg, CALIBRATION_AGENTS)) + "\n")
+    sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -21,10 +20,11 @@ from typing import Protocol
 import optuna
 
 import db
+from sweeper import diagnostics
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
 from sweeper.execution import runner
-from sweeper.state import pending
+from sweeper.state import pending, retry
 from sweeper.state.leases import Worker, stale_seconds
 from sweeper.state.outage import out_of_space, outlast, transient
 from sweeper.state.storage import Storage
@@ -35,7 +35,7 @@ CapacityOf = Callable[
 ]  # (config, agents per unit) -> units per program
 POLL_SECONDS = 2.0
 RECLAIM_SECONDS = 30.0
-WRITE_RETRIES = 6
+WRITE_RETRIES = retry.BLIP_RETRIES
 NO_FINITE_EVALUATION = "an agent never had a finite evaluation"
 
 
@@ -137,17 +137,13 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
     records = job.records(result)
 
     def commit() -> bool:
-        for attempt in range(WRITE_RETRIES):
-            try:
-                return storage.leases.commit(job.keys, worker.id, records)
-            except db.StorageError as e:
-                if transient(e) or out_of_space(e) or attempt == WRITE_RETRIES - 1:
-                    raise  # an outage: outlast waits it out; a full storage: the rows go to the pending file
-                print(
-                    f"warning: {job.label}: storing results failed ({e}); retrying", file=sys.stderr
-                )
-                time.sleep(min(2.0**attempt, 30.0))
-        raise AssertionError("unreachable")
+        return retry.blips(
+            lambda: storage.leases.commit(job.keys, worker.id, records),
+            errors=(db.StorageError,),
+            said=lambda e: f"{job.label}: storing results failed ({e}); retrying",
+            passes=lambda e: transient(e) or out_of_space(e),  # outlast / the pending file
+            tries=WRITE_RETRIES,
+        )
 
     try:
         ok = outlast(f"{job.label}: storing results", commit)
@@ -158,10 +154,9 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
             f"they are kept in {path}: re-run the command to store them"
         ) from None
     if not ok:
-        print(
-            f"warning: {job.label}: results not stored, its lease was reclaimed (this worker was taken "
-            "for dead); the work is done again by whoever holds it now",
-            file=sys.stderr,
+        diagnostics.warn(
+            f"{job.label}: results not stored, its lease was reclaimed (this worker was taken "
+            "for dead); the work is done again by whoever holds it now"
         )
     return ok
 
@@ -343,18 +338,13 @@ def _next_job(stage: Stage, slots: int) -> Job | None:
     database errors a few times (a failed claim undoes itself); a full storage fails at once."""
 
     def claim() -> Job | None:
-        for attempt in range(WRITE_RETRIES):
-            try:
-                return stage.next_job(slots)
-            except (db.StorageError, optuna.exceptions.StorageInternalError) as e:
-                if attempt == WRITE_RETRIES - 1 or transient(e) or out_of_space(e):
-                    raise
-                print(
-                    f"warning: claiming work failed ({' '.join(str(e).split())[:160]}); retrying",
-                    file=sys.stderr,
-                )
-                time.sleep(min(2.0**attempt, 30.0))
-        raise AssertionError("unreachable")
+        return retry.blips(
+            lambda: stage.next_job(slots),
+            errors=(db.StorageError, optuna.exceptions.StorageInternalError),
+            said=lambda e: f"claiming work failed ({retry.brief(e)}); retrying",
+            passes=lambda e: transient(e) or out_of_space(e),
+            tries=WRITE_RETRIES,
+        )
 
     return outlast("claiming work", claim)
 
@@ -391,10 +381,9 @@ def drive(
                 # leftover (its undo failed in an outage): free it, or this stage would wait for it forever
                 freed = outlast("releasing this command's leftover claims", stage.release_orphans)
                 if freed:
-                    print(
-                        f"warning: released {freed} claims of this command that nothing was training (left "
-                        "behind by a database outage); they are trained again",
-                        file=sys.stderr,
+                    diagnostics.warn(
+                        f"released {freed} claims of this command that nothing was training (left "
+                        "behind by a database outage); they are trained again"
                     )
                     continue
                 progress(
@@ -409,7 +398,7 @@ def drive(
                 continue
             for job, outcome in executor.wait(poll_seconds):
                 if isinstance(outcome, WorkerLost):
-                    print(f"warning: {outcome}; its work goes back to the queue", file=sys.stderr)
+                    diagnostics.warn(f"{outcome}; its work goes back to the queue")
                     stage.abort(job, "worker process died")
                     lost += 1
                     if lost > MAX_LOST_JOBS * max(1, executor.free() + len(executor.running())):
@@ -451,5 +440,5 @@ def drive(
             try:
                 stage.abort(job, reason)
             except Exception as abort_error:
-                print(f"warning: could not release {job.label}: {abort_error}", file=sys.stderr)
+                diagnostics.warn(f"could not release {job.label}: {abort_error}")
         raise

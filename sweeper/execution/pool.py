@@ -19,7 +19,6 @@ import queue
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 import traceback
 from collections.abc import Callable
@@ -28,6 +27,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from agents.results import Capacity, DeviceBudget
+from sweeper import diagnostics
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError, UsageError
 from sweeper.execution import runner
@@ -282,10 +282,9 @@ class ProcessExecutor:
                         raise RuntimeError(f"worker {slot.index}: {payload}")
                 if not slot.process.is_alive():
                     deaths.append(slot.process.exitcode)
-                    print(
-                        f"warning: worker process {slot.index} died (exit code {deaths[-1]}) while starting or "
-                        "measuring its capacity; starting another",
-                        file=sys.stderr,
+                    diagnostics.warn(
+                        f"worker process {slot.index} died (exit code {deaths[-1]}) while starting or "
+                        "measuring its capacity; starting another"
                     )
                     self._replace(slot)
                     break

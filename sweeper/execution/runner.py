@@ -11,12 +11,12 @@ import contextlib
 import hashlib
 import json
 import os
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
+from sweeper import diagnostics
 from sweeper.config import RunConfig, env_options, traced_values
 from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir, job_checkpoint_dir
 from sweeper.execution.chunks import fitting_units
@@ -41,16 +41,12 @@ __all__ = [
 _cache_checked = False
 
 
-def _print_warning(text: str) -> None:
-    print(f"warning: {text}", file=sys.stderr)
-
-
-_warning_sink: list = [_print_warning]
+_warning_sink: list = [diagnostics.warn]
 
 
 def warn(text: str) -> None:
-    """A warning of the training setup: a ``warning:`` line on stderr (the CLI), or whatever
-    :func:`warnings_to` installed (the Python API: ``warnings.warn``, never a print)."""
+    """A warning of the training setup: a ``warning:`` line on the diagnostics channel
+    (``sweeper.diagnostics``: stderr for the CLI), or whatever :func:`warnings_to` installed (the Python API: ``warnings.warn``, never a print)."""
     _warning_sink[-1](text)
 
 

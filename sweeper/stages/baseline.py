@@ -17,15 +17,14 @@ import contextlib
 import functools
 import math
 import statistics
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 import optuna
 
-from studies import hparams as H
+from studies import hparams
 from studies import search_space as S
-from sweeper import limits
+from sweeper import diagnostics, limits
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
 from sweeper.execution import runner
@@ -40,8 +39,7 @@ from sweeper.execution.jobs import (
     trial_value,
 )
 from sweeper.stages.settle import fail, release_own, settle
-from sweeper.state import pruning
-from sweeper.state import studies as O
+from sweeper.state import pruning, studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -133,8 +131,8 @@ class BaselineStage:
             )
         self.fixed = dict(options.sets)
         pruner = pruning.check_pruner(options.pruner)
-        name = O.study_name(task, method)
-        existing = O.load_study(storage, name)
+        name = studies.study_name(task, method)
+        existing = studies.load_study(storage, name)
         if (
             existing is not None
             and "pruner" not in existing.user_attrs
@@ -145,7 +143,7 @@ class BaselineStage:
                 f"study {name!r} exists with pruner='none' (its trials predate --pruner), not "
                 f"{pruner!r}; use another --storage or the study's own pruner"
             )
-        tpe_args = O.recorded_tpe_args(existing)
+        tpe_args = studies.recorded_tpe_args(existing)
         self._keep_legacy_trainer(existing)
         attrs = dict(
             base_attrs(task, options),
@@ -154,13 +152,13 @@ class BaselineStage:
             optuna_version=optuna.__version__,
             seed=options.seed,
             pruner=pruner,
-            trainer={k: self.fixed.get(k, H.spec(k).default) for k in H.LEGACY},
+            trainer={k: self.fixed.get(k, hparams.spec(k).default) for k in hparams.LEGACY},
         )
-        self.study = O.open_study(
+        self.study = studies.open_study(
             storage,
             name,
-            O.tpe_sampler(options.seed, tpe_args),
-            dict(attrs, sampler=O.sampler_record(options.seed, tpe_args))
+            studies.tpe_sampler(options.seed, tpe_args),
+            dict(attrs, sampler=studies.sampler_record(options.seed, tpe_args))
             if existing is None
             else attrs,
         )
@@ -183,12 +181,12 @@ class BaselineStage:
     def _keep_legacy_trainer(self, existing: optuna.Study | None) -> None:
         """A study with trials goes on training its new trials as those were trained: with the
         trainer options its ``trainer`` record holds (the defaults of its time, whatever today's
-        are), and with the ``H.LEGACY`` value of each option the record predates (no record at all:
+        are), and with the ``hparams.LEGACY`` value of each option the record predates (no record at all:
         every one). A ``--set`` of another value is refused."""
         if existing is None or not existing.get_trials(deepcopy=False):
             return
         recorded = existing.user_attrs.get("trainer", {})
-        trained = {**{k: v for k, v in H.LEGACY.items() if k not in recorded}, **recorded}
+        trained = {**{k: v for k, v in hparams.LEGACY.items() if k not in recorded}, **recorded}
         clash = {k: v for k, v in self.fixed.items() if k in trained and v != trained[k]}
         if clash:
             k, v = next(iter(clash.items()))
@@ -202,7 +200,7 @@ class BaselineStage:
 
     # -- counts -----------------------------------------------------------------------------
     def _counts(self) -> dict[str, int]:
-        counts = O.state_counts(self.storage, self.study, NO_FINITE_EVALUATION)
+        counts = studies.state_counts(self.storage, self.study, NO_FINITE_EVALUATION)
         return {
             "done": counts.get("COMPLETE", 0),
             "running": counts.get("RUNNING", 0),
@@ -235,7 +233,7 @@ class BaselineStage:
                     f"(--max-failures {self.max_failures}); {counts['done']}/{self.target} complete. Check the "
                     "search space and the --set values, or raise --max-failures"
                 )
-            trial = O.with_retries("asking for a trial", self.study.ask)
+            trial = studies.with_retries("asking for a trial", self.study.ask)
             try:
                 self.storage.leases.claim(
                     name, "trial", [trial.number], self.worker.id, {trial.number: trial.number}
@@ -243,7 +241,7 @@ class BaselineStage:
                 values = suggest_baseline(trial, self.fixed, self.space)
                 cfg = resolve(self.task, self.method, self.options.preset, {**self.fixed, **values})
                 seeds = tuning_seeds(self.options.seed, name, trial.number)
-                O.set_trial_attrs(
+                studies.set_trial_attrs(
                     self.storage,
                     self.study,
                     trial.number,
@@ -294,10 +292,9 @@ class BaselineStage:
         try:
             stop = self.pruner.should_prune(self.storage, self.study, number, curve)
         except Exception as e:
-            print(
-                f"warning: {self.study.study_name} trial {number}: pruning check failed "
-                f"({type(e).__name__}: {' '.join(str(e).split())[:160]}); it trains on",
-                file=sys.stderr,
+            diagnostics.warn(
+                f"{self.study.study_name} trial {number}: pruning check failed "
+                f"({type(e).__name__}: {' '.join(str(e).split())[:160]}); it trains on"
             )
             return False
         if stop:
@@ -312,7 +309,7 @@ class BaselineStage:
         )  # (an executor ends a pruned job with ``Pruned``, never here)
         if store(self.storage, self.worker, job, result):
             value = trial_value([a.final_return for a in result.agents])
-            O.tell(
+            studies.tell(
                 self.storage,
                 self.study,
                 unit.trial_number,
@@ -330,7 +327,7 @@ class BaselineStage:
             trained = self._curves.pop(unit.trial_number, None) or {}
             if unit.trial_number in self._pruned:
                 self._pruned.discard(unit.trial_number)
-                O.tell_pruned(self.storage, self.study, unit.trial_number, trained)
+                studies.tell_pruned(self.storage, self.study, unit.trial_number, trained)
                 self.storage.leases.release([unit.key], self.worker.id)
             elif self.storage.leases.release([unit.key], self.worker.id):
                 fail(self.storage, self.study, unit.trial_number, reason)

@@ -11,12 +11,12 @@ best of the first ``--trials`` completed trials, 64 fresh seeds).
 
 from __future__ import annotations
 
-from studies import coopt as C
+from studies import coopt
 from sweeper.config import get_task
 from sweeper.errors import UsageError
 from sweeper.execution.jobs import Progress, noop
 from sweeper.stages.baseline import BaselineStage, SweepOptions
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -25,7 +25,7 @@ def coopt_method(method: str) -> str:
     """The run method of co-optimising outer method ``method`` (``coopt-{method}``); a UsageError
     naming the outer methods for anything else (the baseline, a variant, an unknown name)."""
     try:
-        return C.name(C.check_outer(method))
+        return coopt.name(coopt.check_outer(method))
     except ValueError as e:
         raise UsageError(str(e)) from None
 
@@ -33,7 +33,7 @@ def coopt_method(method: str) -> str:
 def check_preset(storage: Storage, task: str, preset: str) -> None:
     """A co-optimisation is compared with the task's baseline: it must train at the baseline
     study's preset, where one exists."""
-    base = O.load_study(storage, O.study_name(task, "baseline"))
+    base = studies.load_study(storage, studies.study_name(task, "baseline"))
     stored = None if base is None else base.user_attrs.get("preset")
     if stored is not None and stored != preset:
         raise UsageError(
@@ -56,5 +56,5 @@ def coopt_stage(
     name = coopt_method(method)
     check_preset(storage, task, options.preset)
     return BaselineStage(
-        storage, worker, task, target, options, progress, method=name, space=C.space(method)
+        storage, worker, task, target, options, progress, method=name, space=coopt.space(method)
     )

@@ -20,9 +20,7 @@ from dataclasses import dataclass
 
 import optuna
 
-from studies import coopt as C
-from studies import hparams as H
-from studies import search_space as S
+from studies import coopt, hparams, search_space
 from sweeper.config import RunConfig, get_method, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.execution import runner
@@ -31,7 +29,7 @@ from sweeper.execution.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit
 from sweeper.stages.freeze import baseline_study, settled_best
 from sweeper.stages.grids import grid_status, untold_points
 from sweeper.stages.settle import release_own, settle
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -47,7 +45,7 @@ class Plan:
 
 def _canon(x: dict) -> str:
     """A configuration as comparable text (a record that predates a setting means its legacy value)."""
-    return json.dumps(H.with_legacy(json.loads(json.dumps(x))), sort_keys=True)
+    return json.dumps(hparams.with_legacy(json.loads(json.dumps(x))), sort_keys=True)
 
 
 def _same(a: dict, b: dict) -> bool:
@@ -101,10 +99,12 @@ class FinalStage:
         self.added = {m: 0 for m in methods}
         for m in methods:
             trial, source, study = self._chosen(m, base, baseline_trials)
-            hp = O.recorded_hyperparameters(
+            hp = studies.recorded_hyperparameters(
                 study.study_name, trial
             )  # legacy values for later settings
-            cfg = resolve(task, m, hp["preset"], {k: v for k, v in hp.items() if k in H.BY_NAME})
+            cfg = resolve(
+                task, m, hp["preset"], {k: v for k, v in hp.items() if k in hparams.BY_NAME}
+            )
             self._start(study, Plan(m, study.study_name, cfg, self.wanted, source))
 
     def _setup(
@@ -124,7 +124,7 @@ class FinalStage:
         self.storage, self.worker, self.chunk = storage, worker, chunk
         self.progress, self.capacity = progress, capacity
         self._fits: dict[tuple, int] = {}  # static key -> agents per program (chunk None)
-        self.wanted = [S.FINAL_SEED_START + i for i in range(seeds)]
+        self.wanted = [search_space.FINAL_SEED_START + i for i in range(seeds)]
         self.plans: list[Plan] = []
 
     def _start(self, study: optuna.Study, plan: Plan, label: str | None = None) -> None:
@@ -152,9 +152,9 @@ class FinalStage:
     ) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         if method == "baseline":
             return self._best_of_first(base, baseline_trials, "baseline")
-        if C.base_of(method) is not None:
+        if coopt.base_of(method) is not None:
             return self._chosen_coopt(method, base, baseline_trials)
-        study = O.load_study(self.storage, O.study_name(self.task, method))
+        study = studies.load_study(self.storage, studies.study_name(self.task, method))
         if study is None:
             raise UsageError(
                 f"no {method} grid for task {self.task!r}; run `sweeper grid {method} --task {self.task}` first"
@@ -177,7 +177,7 @@ class FinalStage:
             self.progress("waiting", {"reason": f"{study.study_name}: {why}"})
             time.sleep(POLL_SECONDS)
             settle(self.storage, self.worker, study, "grid")
-        complete = [t for t in O.complete_trials(study) if "grid_id" in t.user_attrs]
+        complete = [t for t in studies.complete_trials(study) if "grid_id" in t.user_attrs]
         if not complete:
             raise UsageError(f"the {method} grid of {self.task!r} has no completed point")
         best = max(complete, key=lambda t: t.value)
@@ -188,8 +188,8 @@ class FinalStage:
     ) -> tuple[optuna.trial.FrozenTrial, str, optuna.Study]:
         """A co-optimised variant's choice: the best of the first ``trials`` completed trials of
         ``{task}/coopt-{method}``, trained at the baseline study's preset."""
-        outer = C.base_of(method)
-        study = O.load_study(self.storage, O.study_name(self.task, method))
+        outer = coopt.base_of(method)
+        study = studies.load_study(self.storage, studies.study_name(self.task, method))
         if study is None:
             raise UsageError(
                 f"no {method} study for task {self.task!r}; run `sweeper coopt {outer} --task "
@@ -210,7 +210,7 @@ class FinalStage:
         best = settled_best(
             self.storage, self.worker, study, trials, strict=False, progress=self.progress
         )
-        n = O.complete_count(self.storage, study)
+        n = studies.complete_count(self.storage, study)
         return (
             best,
             f"best of the first {min(trials, n)} completed {what} trials: trial {best.number}",
@@ -225,7 +225,7 @@ class FinalStage:
         one beside it; this early check only spares a doomed command its set-up.
         """
         with self.storage.leases.study_lock(study.study_name):
-            self._check_decided(O.load_study(self.storage, study.study_name), plan)
+            self._check_decided(studies.load_study(self.storage, study.study_name), plan)
 
     def _check_decided(self, study: optuna.Study, plan: Plan) -> dict | None:
         """The stored record if it is this plan's choice or not yet decided (no final work exists
@@ -258,7 +258,7 @@ class FinalStage:
         if not seeds:
             return []
         with self.storage.leases.study_lock(plan.study):
-            study = O.load_study(self.storage, plan.study)
+            study = studies.load_study(self.storage, plan.study)
             if self._check_decided(study, plan) is None:
                 study.set_user_attr(
                     "final_config",
@@ -317,8 +317,8 @@ class FinalStage:
                 if key in self._fits:
                     continue
                 # asked in trials' worth of agents: that program is compiled already
-                got = self.capacity(plan.cfg, S.SEEDS_PER_TRIAL)
-                self._fits[key] = got.units * S.SEEDS_PER_TRIAL
+                got = self.capacity(plan.cfg, search_space.SEEDS_PER_TRIAL)
+                self._fits[key] = got.units * search_space.SEEDS_PER_TRIAL
                 self.progress(
                     "capacity",
                     {
@@ -328,7 +328,7 @@ class FinalStage:
                         "capacity": got,
                     },
                 )
-        return self._fits.get(runner.static_key(cfg), S.SEEDS_PER_TRIAL)
+        return self._fits.get(runner.static_key(cfg), search_space.SEEDS_PER_TRIAL)
 
     def next_job(self, slots: int) -> Job | None:
         groups: dict[tuple, list[Plan]] = {}

@@ -13,17 +13,17 @@ import time
 
 import optuna
 
-from studies import hparams as H
+from studies import hparams
 from sweeper.errors import UsageError
 from sweeper.execution.jobs import POLL_SECONDS, RECLAIM_SECONDS, Progress, noop
 from sweeper.stages.settle import settle
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker, stale_seconds
 from sweeper.state.storage import Storage
 
 
 def baseline_study(storage: Storage, task: str) -> optuna.Study:
-    study = O.load_study(storage, O.study_name(task, "baseline"))
+    study = studies.load_study(storage, studies.study_name(task, "baseline"))
     if study is None:
         raise UsageError(
             f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first"
@@ -50,12 +50,14 @@ def settled_best(
     while (
         True
     ):  # numbers and values only: building 600 trials of 20 intermediate values each costs ~1 s
-        complete = O.complete_values(storage, study)  # (trial id, number, value) in number order
-        running = O.running_numbers(storage, study)
+        complete = studies.complete_values(
+            storage, study
+        )  # (trial id, number, value) in number order
+        running = studies.running_numbers(storage, study)
         if len(complete) >= n:
             cutoff = complete[n - 1][1]
             if not any(number < cutoff for number in running):
-                return O.best_of(storage, complete[:n])
+                return studies.best_of(storage, complete[:n])
         elif strict and len(complete) + len(running) < n:
             raise UsageError(
                 f"{n}: study {study.study_name!r} has only {len(complete)} completed trials"
@@ -67,7 +69,7 @@ def settled_best(
                 raise UsageError(
                     f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first"
                 )
-            return O.best_of(storage, complete)
+            return studies.best_of(storage, complete)
         progress(
             "waiting",
             {"reason": f"{study.study_name}: trials still running below the choice point"},
@@ -95,12 +97,12 @@ def frozen_base(
             frozen = dict(study.user_attrs.get("frozen_base") or {})
             stored = frozen.setdefault(key, best.number)
             study.set_user_attr("frozen_base", frozen)
-    return O.trial_by_number(storage, study, int(stored)), study
+    return studies.trial_by_number(storage, study, int(stored)), study
 
 
 def base_overrides(trial: optuna.trial.FrozenTrial, study: str = "the baseline") -> dict:
     """The base values of a baseline trial of ``study`` (every non-outer, non-budget hyperparameter
     it used); UsageError for a trial that records none (``recorded_hyperparameters``)."""
-    hp = O.recorded_hyperparameters(study, trial)  # legacy values for settings it predates
-    names = {h.name for h in H.HPARAMS} - set(H.OUTER_NAMES)
+    hp = studies.recorded_hyperparameters(study, trial)  # legacy values for settings it predates
+    names = {h.name for h in hparams.HPARAMS} - set(hparams.OUTER_NAMES)
     return {k: v for k, v in hp.items() if k in names}

@@ -15,8 +15,7 @@ import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
-from studies import methods as M
-from studies import search_space as S
+from studies import methods, search_space
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.execution import runner
@@ -34,8 +33,9 @@ from sweeper.execution.jobs import (
 )
 from sweeper.stages.baseline import tuning_seeds
 from sweeper.stages.freeze import base_overrides, frozen_base
+from sweeper.stages.requests import GridSpec
 from sweeper.stages.settle import fail, release_own, settle
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -45,10 +45,10 @@ LEGACY_DONE_FAILURES = (
 )  # "diverged": how version 1 marked such points
 
 
-def grid_of(method: str) -> S.Grid:
-    if method not in M.GRIDS:
-        raise UsageError(f"unknown grid method {method!r}; allowed: {', '.join(M.GRIDS)}")
-    return M.GRIDS[method]
+def grid_of(method: str) -> search_space.Grid:
+    if method not in methods.GRIDS:
+        raise UsageError(f"unknown grid method {method!r}; allowed: {', '.join(methods.GRIDS)}")
+    return methods.GRIDS[method]
 
 
 class GridStage:
@@ -58,18 +58,20 @@ class GridStage:
         self,
         storage: Storage,
         worker: Worker,
-        task: str,
-        method: str,
-        freeze_at: int,
-        preset: str | None,
-        chunk: int | None,
-        seed: int | None = None,
-        with_zero: bool = False,
+        spec: GridSpec,
         progress: Progress = noop,
         capacity: CapacityOf | None = None,
     ) -> None:
-        """``chunk``: points per program; None: as many as fit the devices, measured by ``capacity``
-        (an executor's, so a worker's devices answer) when the first job is claimed."""
+        """``spec.chunk``: points per program; None: as many as fit the devices, measured by
+        ``capacity`` (an executor's, so a worker's devices answer) when the first job is claimed."""
+        task, method, freeze_at, preset, chunk = (
+            spec.task,
+            spec.method,
+            spec.freeze_at,
+            spec.preset,
+            spec.chunk,
+        )
+        seed, with_zero = spec.seed, spec.with_zero
         get_task(task)
         self.grid = grid_of(method)
         if chunk is not None and chunk <= 0:
@@ -107,9 +109,9 @@ class GridStage:
             "sets": base_study.user_attrs.get("sets", []),
             "seed": self.seed,
         }
-        self.study = O.open_study(
+        self.study = studies.open_study(
             storage,
-            O.study_name(task, method),
+            studies.study_name(task, method),
             optuna.samplers.RandomSampler(seed=self.seed),
             attrs,
         )
@@ -140,7 +142,7 @@ class GridStage:
                 if gid is not None and gid not in leased and finished:
                     done.setdefault(int(gid), t.number)
                 if t.state == TrialState.WAITING:
-                    O.tell(
+                    studies.tell(
                         self.storage,
                         self.study,
                         t.number,
@@ -176,7 +178,7 @@ class GridStage:
         """Points per program: ``--chunk``, or (auto) as many as the devices hold, asked once."""
         if self.chunk is None:
             cfg = resolve(self.task, self.method, self.preset, {**self.base, **self.points[0]})
-            got = self.capacity(cfg, S.SEEDS_PER_TRIAL)
+            got = self.capacity(cfg, search_space.SEEDS_PER_TRIAL)
             self.chunk = min(got.units, len(self.points))
             self.progress(
                 "capacity",
@@ -213,7 +215,7 @@ class GridStage:
                             tuning_seeds(self.seed, name, gid),
                         )
                     )
-                numbers = O.create_running_trials(
+                numbers = studies.create_running_trials(
                     self.storage,
                     self.study,
                     [
@@ -251,7 +253,7 @@ class GridStage:
         if not units:
             return None
         program_steps = (
-            len(self.points) * S.SEEDS_PER_TRIAL * runner.used_timesteps(cfgs[0])
+            len(self.points) * search_space.SEEDS_PER_TRIAL * runner.used_timesteps(cfgs[0])
         )  # all chunks' program
         return Job(
             "sweep",
@@ -266,7 +268,7 @@ class GridStage:
         if store(self.storage, self.worker, job, result):
             for unit in job.units:
                 value = trial_value([result.agents[i].final_return for i in unit.agents])
-                O.tell(
+                studies.tell(
                     self.storage,
                     self.study,
                     unit.trial_number,
@@ -283,7 +285,7 @@ class GridStage:
 
 def grid_status(storage: Storage, task: str, method: str) -> tuple[int, int, int]:
     """(points done, points held by workers, points in the grid) of a stored grid study."""
-    study = O.load_study(storage, O.study_name(task, method))
+    study = studies.load_study(storage, studies.study_name(task, method))
     if study is None:
         return 0, 0, 0
     leases = storage.leases.leases(study.study_name, "grid")

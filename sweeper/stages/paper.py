@@ -17,14 +17,13 @@ from collections.abc import Sequence
 
 import optuna
 
-from studies import paper_finals as PF
-from studies import reference
+from studies import paper_finals, reference
 from sweeper.config import get_preset, resolve
 from sweeper.errors import UsageError
 from sweeper.execution import runner
 from sweeper.execution.jobs import CapacityOf, Job, Progress, noop, store
 from sweeper.stages.finals import FinalStage, Plan
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -35,7 +34,7 @@ def paper_targets(task: str, method: str) -> tuple[tuple[str, ...], tuple[str, .
     """The tasks and methods of ``final --task task --method method --hparams paper``; UsageError
     (one line, naming the allowed) for what the paper has no row for."""
     try:
-        return PF.tasks_of(task), PF.methods_of(method)
+        return paper_finals.tasks_of(task), paper_finals.methods_of(method)
     except ValueError as e:
         raise UsageError(str(e)) from None
 
@@ -54,7 +53,7 @@ def study_attrs(task: str, method: str, preset: str) -> dict:
         "method": method,
         "preset": preset,
         "hparams": "paper",
-        "kind": PF.PAPER,
+        "kind": paper_finals.PAPER,
         "reference": "studies/reference.py (PAPER_BASE, PAPER_OUTER)",
     }
 
@@ -75,13 +74,13 @@ class PaperFinalStage(FinalStage):
         capacity: CapacityOf | None = None,
     ) -> None:
         for task in tasks:
-            if task not in PF.TASKS:
+            if task not in paper_finals.TASKS:
                 paper_targets(task, "all")  # refuses a task without a row
                 raise UsageError(
-                    f"{task!r} names several tasks; allowed here: one of {', '.join(PF.TASKS)}"
+                    f"{task!r} names several tasks; allowed here: one of {', '.join(paper_finals.TASKS)}"
                 )
         for method in methods:
-            paper_targets(PF.TASKS[0], method)
+            paper_targets(paper_finals.TASKS[0], method)
         get_preset(preset)
         self._setup(storage, worker, seeds, chunk, progress, capacity)
         self.tasks, self.preset = tuple(tasks), preset
@@ -89,8 +88,8 @@ class PaperFinalStage(FinalStage):
         self._methods: dict[str, tuple[str, str]] = {}  # study -> (task, method)
         for task in tasks:
             for method in methods:
-                name = PF.study_name(task, method)
-                study = O.open_study(
+                name = paper_finals.study_name(task, method)
+                study = studies.open_study(
                     storage,
                     name,
                     optuna.samplers.RandomSampler(seed=0),

@@ -20,7 +20,7 @@ from __future__ import annotations
 import optuna
 
 from sweeper.execution.jobs import NO_FINITE_EVALUATION, trial_value
-from sweeper.state import studies as O
+from sweeper.state import studies
 from sweeper.state.leases import Worker
 from sweeper.state.storage import Storage
 
@@ -32,13 +32,15 @@ def heal(storage: Storage, study: optuna.Study, trial: optuna.trial.FrozenTrial)
     if not seeds or len(finals) != len(seeds):
         return False
     value = trial_value(finals)
-    O.tell(storage, study, trial.number, value, None if value is not None else NO_FINITE_EVALUATION)
+    studies.tell(
+        storage, study, trial.number, value, None if value is not None else NO_FINITE_EVALUATION
+    )
     return True
 
 
 def fail(storage: Storage, study: optuna.Study, number: int, reason: str) -> None:
     """FAIL trial ``number`` (tolerating a trial already finished) and delete its rows."""
-    O.tell(storage, study, number, None, reason)
+    studies.tell(storage, study, number, None, reason)
     storage.results.delete_runs(study.study_name, [number])
 
 
@@ -52,7 +54,7 @@ def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> 
     settled = 0
     with storage.leases.study_lock(name):
         leases = storage.leases.leases(name, kind)
-        running = O.running_trials(storage, study)
+        running = studies.running_trials(storage, study)
         dead = worker.dead({lease.owner for lease in leases if lease.owner != "adopted"})
         by_trial = {lease.trial_number: lease for lease in leases if lease.trial_number is not None}
         for trial in running:

@@ -20,13 +20,13 @@ import contextlib
 import fcntl
 import os
 import socket
-import sys
 import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import db
+from sweeper import diagnostics
 from sweeper.errors import UsageError
 from sweeper.state.outage import outlast
 
@@ -165,7 +165,7 @@ class Worker:
                 self._warned = False
             except db.StorageError as e:  # a blip: try again next beat, say so once
                 if not self._warned:
-                    print(f"warning: heartbeat not written ({e}); retrying", file=sys.stderr)
+                    diagnostics.warn(f"heartbeat not written ({e}); retrying")
                     self._warned = True
 
     def __exit__(self, *exc: object) -> None:

@@ -9,25 +9,25 @@ anything else (bad data, a refused login, a database that does not exist) is rai
 
 Every phase of a command goes through it (start-up, stage set-up, waiting for the freeze or a
 grid, claims, reclaims, progress counts), as training and storing results already did, so a
-restart costs a command a wait, never its life. Storing results keeps its own bounded retries and
-keeps rows it cannot store in a pending file (``sweeper.execution.jobs.store``).
+restart costs a command a wait, never its life. The backoff is the one policy of
+``sweeper.state.retry``; rows that cannot be stored go to a pending file (``jobs.store``).
 """
 
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Callable
 from typing import TypeVar
 
 import db
+from sweeper import diagnostics
 from sweeper.errors import SweepError, UsageError
+from sweeper.state import retry
 
 T = TypeVar("T")
 ENV_VAR = "SWEEPER_DB_OUTAGE_SECONDS"
 OUTAGE_SECONDS = 600.0
-MAX_WAIT_SECONDS = 30.0
 
 
 def outage_seconds() -> float:
@@ -77,11 +77,9 @@ def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> 
                     f"({_brief(e)}); gave up after {ENV_VAR}={limit:g} s. Every result stored so "
                     "far is kept: re-run the command when the database is back"
                 ) from None
-            wait = min(2.0**attempt, MAX_WAIT_SECONDS, max(0.1, limit - (now - started)))
-            print(
-                f"warning: {what}: the database is unreachable ({_brief(e)}); retrying in {wait:.0f} s",
-                file=sys.stderr,
-                flush=True,
+            wait = retry.backoff(attempt, limit - (now - started))
+            diagnostics.warn(
+                f"{what}: the database is unreachable ({_brief(e)}); retrying in {wait:.0f} s"
             )
             time.sleep(wait)
             attempt += 1

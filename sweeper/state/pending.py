@@ -16,7 +16,6 @@ import datetime as dt
 import hashlib
 import json
 import os
-import sys
 import tempfile
 import uuid
 from collections.abc import Sequence
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import db
+from sweeper import diagnostics
 
 ENV_VAR = "SWEEPER_PENDING"
 
@@ -99,21 +99,17 @@ def replay(url: str, store: db.LeaseStore) -> list[db.leases.LeaseKey]:
         try:
             owner, keys, records = _load(path)
         except (OSError, ValueError, KeyError, TypeError) as e:
-            print(
-                f"warning: {path} is not a readable pending-results file ({e}); left as it is",
-                file=sys.stderr,
-            )
+            diagnostics.warn(f"{path} is not a readable pending-results file ({e}); left as it is")
             continue
         if store.commit(keys, owner, records):
             stored += keys
             path.unlink()
-            print(f"stored {len(records)} pending agents from {path}", file=sys.stderr)
+            diagnostics.emit(f"stored {len(records)} pending agents from {path}")
         else:
             gone = where / "discarded"
             gone.mkdir(exist_ok=True)
             os.replace(path, gone / path.name)
-            print(
-                f"warning: {path}: its work was reclaimed by another worker meanwhile; moved to {gone}",
-                file=sys.stderr,
+            diagnostics.warn(
+                f"{path}: its work was reclaimed by another worker meanwhile; moved to {gone}"
             )
     return stored

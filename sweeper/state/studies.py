@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import time
 import uuid
 import warnings
 import weakref
@@ -27,7 +25,8 @@ from optuna.trial import FrozenTrial, TrialState
 
 import db.optuna_rows
 from sweeper.errors import UsageError
-from sweeper.state.outage import out_of_space, outlast
+from sweeper.state import retry
+from sweeper.state.outage import out_of_space, outlast, transient
 from sweeper.state.storage import Storage
 
 # TPE as the paper ran it (Optuna 4's defaults: independent sampling, 10 random start-up trials),
@@ -37,7 +36,7 @@ TPE_ARGS: dict[str, Any] = dict(
     n_startup_trials=10, n_ei_candidates=24, multivariate=False, constant_liar=True
 )
 TPE_ARG_NAMES = tuple(TPE_ARGS)
-RETRIES = 6  # tell and result writes: 1 + 2 + 4 + ... seconds, about a minute in all
+RETRIES = retry.BLIP_RETRIES
 
 
 def study_name(task: str, method: str) -> str:
@@ -80,25 +79,25 @@ METRIC = "final_return"
 def is_sweeper_name(name: str) -> bool:
     """``task/method`` with a known task and method (a co-optimised variant's too), or a paper-row
     finals study ``task/method@paper`` (``studies.paper_finals``): a name this platform's studies use."""
-    from studies import coopt as C
+    from studies import coopt
     from studies.paper_finals import is_paper_study
     from studies.tasks import TASKS
 
     task, _, method = name.partition("/")
-    return (task in TASKS and method in C.run_methods()) or is_paper_study(name)
+    return (task in TASKS and method in coopt.run_methods()) or is_paper_study(name)
 
 
 def recorded_attrs(name: str) -> tuple[str, ...]:
     """The attributes every study of this platform under ``name`` records (``RECORDED_BY_KIND``): a
     paper-row finals study's, a TPE study's (the baseline, a co-optimisation) or a grid's."""
-    from studies import coopt as C
+    from studies import coopt
     from studies.paper_finals import is_paper_study
 
     if is_paper_study(name):
         return RECORDED_BY_KIND["paper"]
     method = name.partition("/")[2]
     return RECORDED_BY_KIND[
-        "baseline" if method == "baseline" or C.base_of(method) is not None else "grid"
+        "baseline" if method == "baseline" or coopt.base_of(method) is not None else "grid"
     ]
 
 
@@ -127,7 +126,7 @@ def recorded_hyperparameters(study_name: str, trial: FrozenTrial) -> dict[str, A
     """The hyperparameters trial ``trial`` of ``study_name`` was trained with, completed with the
     legacy values of settings it predates; UsageError (one line) for a trial that records none (one
     sweeper did not train)."""
-    from studies import hparams as H
+    from studies import hparams
 
     hp = trial.user_attrs.get("hyperparameters")
     if not isinstance(hp, dict) or not isinstance(hp.get("preset"), str):
@@ -135,7 +134,7 @@ def recorded_hyperparameters(study_name: str, trial: FrozenTrial) -> dict[str, A
             f"trial {trial.number} of study {study_name!r} records no hyperparameters (sweeper did "
             "not train it); nothing was changed; use another --storage, or delete or rename that study"
         )
-    return H.with_legacy(hp)
+    return hparams.with_legacy(hp)
 
 
 def trial_seed(seed: int, number: int) -> int:
@@ -437,20 +436,19 @@ def _study_id(storage: Storage, study: optuna.Study) -> int:
 
 
 def with_retries(what: str, fn: Callable[[], Any], retries: int = RETRIES) -> Any:
-    """Call ``fn``, retrying a database blip (Optuna's StorageInternalError) with backoff; a storage
-    out of space is raised at once."""
-    for attempt in range(retries):
-        try:
-            return fn()
-        except optuna.exceptions.StorageInternalError as e:
-            if attempt == retries - 1 or out_of_space(e):
-                raise
-            print(
-                f"warning: {what} failed ({' '.join(str(e).split())[:160]}); retrying",
-                file=sys.stderr,
-            )
-            time.sleep(min(2.0**attempt, 30.0))
-    raise AssertionError("unreachable")
+    """Call ``fn``, retrying a database blip (Optuna's StorageInternalError) with the policy's
+    backoff (``sweeper.state.retry``) and an outage with ``outlast``; a storage out of space is
+    raised at once."""
+    return outlast(
+        what,
+        lambda: retry.blips(
+            fn,
+            errors=(optuna.exceptions.StorageInternalError,),
+            said=lambda e: f"{what} failed ({retry.brief(e)}); retrying",
+            passes=lambda e: transient(e) or out_of_space(e),
+            tries=retries,
+        ),
+    )
 
 
 def tell(
@@ -482,10 +480,7 @@ def tell(
             user_attrs=None if failure is None else {"failure": failure},
         )
 
-    what = f"telling trial {number} of {study.study_name}"
-    return outlast(
-        what, lambda: with_retries(what, go)
-    )  # (SQL's lost connections: Optuna's own errors retried)
+    return with_retries(f"telling trial {number} of {study.study_name}", go)
 
 
 def tell_pruned(

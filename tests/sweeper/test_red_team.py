@@ -800,8 +800,8 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
     """Found by the chaos test in CI: the server went away while a pipeline read back its stages'
     summaries (after every unit was stored), and the command exited 1 with 'the storage refused the
     command'. The summaries' and counts' reads now wait out an outage like every other phase."""
-    from sweeper.commands import sweep as glue
     from sweeper.execution import runner
+    from sweeper.stages import protocol
     from tests.sweeper.conftest import invoke, with_sets
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
@@ -821,8 +821,8 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
 
         return read
 
-    monkeypatch.setattr(glue, "_study_summary", once("summary", glue._study_summary))
-    monkeypatch.setattr(glue.sweeps, "load_study", once("count", glue.sweeps.load_study))
+    monkeypatch.setattr(protocol, "_study_summary", once("summary", protocol._study_summary))
+    monkeypatch.setattr(protocol, "load_study", once("count", protocol.load_study))
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = invoke(
         *with_sets(

@@ -1,0 +1,91 @@
+"""A sweep's progress as a person sees it: on a terminal, bars (trials done against the target,
+and each worker's current batch); otherwise (a batch job's log) or with ``--log-format json``,
+one line or JSON object per finished unit and a heartbeat while a long one trains. Used by the
+command line, and by the Python API when asked for ``progress``."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+from sweeper.commands import console
+from sweeper.execution.jobs import Progress
+
+
+@contextlib.contextmanager
+def display(label: str, view: console.View) -> Iterator[Progress]:
+    """On a terminal, bars: trials done against the target, and each worker's current batch (its
+    segments). Otherwise (a batch job's log) or with ``--log-format json``: one line or JSON
+    object per finished unit, and a heartbeat while a long one trains (``console.UnitLog``)."""
+    log = console.UnitLog(label, view.log_format) if view.lines else None
+    count: dict = {}
+    labels: dict[int, str] = {}
+    with console.bars(view.bars) as bars:
+        outer = bars.add_task(label, total=None, info="")
+        slots: dict[int, int] = {}
+
+        def slot_bar(slot: int) -> int:
+            if slot not in slots:
+                slots[slot] = bars.add_task(
+                    f"  worker {slot}" if slot else "  batch", total=None, info="", visible=False
+                )
+            return slots[slot]
+
+        def on(event: str, f: dict) -> None:
+            if log is not None:
+                if event == "finished":
+                    log.finished(f)
+                elif event == "trials":
+                    count.update(f)
+                elif event == "batch":
+                    labels[f.get("slot", 0)] = f["label"]
+                elif event == "segment":
+                    log.training(
+                        {**f, "label": labels.get(f.get("slot", 0))},
+                        count.get("done"),
+                        count.get("target"),
+                    )
+                elif event == "pruned":
+                    log.pruned(f, count.get("done"), count.get("target"))
+            if event == "trials":
+                running = f" ({f['running']} running)" if f.get("running") else ""
+                bars.update(outer, total=f["target"], completed=f["done"], info=running)
+            elif event == "waiting":
+                bars.update(outer, info=f.get("reason") or "waiting for other workers' trials")
+            elif event == "batch":
+                bars.reset(
+                    slot_bar(f.get("slot", 0)),
+                    total=f["segments"],
+                    visible=True,
+                    info=f"{f['label']}: {f['agents']} agents (compiling)",
+                )
+            elif event == "segment":
+                finite = [r for r in f["returns"] if r is not None]
+                best = f"  best eval {max(finite):.2f}" if finite else ""
+                bars.update(
+                    slot_bar(f.get("slot", 0)),
+                    completed=f["segment"],
+                    info=f"step {f['step']:,}{best}",
+                )
+            elif event == "capacity" and view.notes:
+                c = f["capacity"]
+                console.line(
+                    f"{console.shown(f['label'])}: {f['units']} {f['unit']}(s) per program "
+                    f"({c.agent_bytes / 2**20:.1f} MiB per agent on a device; {c.budget.platform} "
+                    f"x{c.budget.devices}, budget {c.budget.source})"
+                )
+            elif event == "plan" and view.notes:
+                console.line(
+                    f"{f.get('label', f['method'])}: {f['source']}; {f['have']} final agents stored, "
+                    f"{f['todo']} to train"
+                )
+            elif event == "note" and view.notes:
+                console.line(f"warning: {f['text']}")
+
+        yield on
+
+
+def api_view() -> console.View:
+    """How the Python API shows a sweep asked for ``progress``: the command's bars on a terminal,
+    else its log lines, and its notes, on stderr (checked at once: ``SWEEPER_LOG_EVERY``)."""
+    return console.View(quiet=False, notes=True)

@@ -1,0 +1,216 @@
+"""What a sweep command asks for, as one frozen value per command, checked before anything opens.
+
+The command line parses its options into these, the Python API builds them from its keyword
+arguments, and ``sweeper.stages.protocol`` runs them: an option is a field here, passed down as
+part of its request, not as a positional parameter through every layer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from studies import coopt, search_space
+from sweeper import limits
+from sweeper.config import check_sets, get_preset, get_task, parse_sets, resolve
+from sweeper.errors import UsageError
+from sweeper.execution.chunks import parse_chunk
+from sweeper.stages.baseline import SweepOptions, check_target
+from sweeper.state.leases import check_timing
+from sweeper.state.pruning import check_pruner
+
+Sets = Sequence[str] | Mapping[str, Any]
+"""``--set``'s ``name=value`` strings, or a mapping name -> value (``sweeper.api``)."""
+
+HPARAMS: tuple[str, ...] = ("tuned", "paper")
+"""``final --hparams``: tuned (the storage's own baseline study and grids choose each method's
+configuration) | paper (the paper's published rows, ``sweeper.stages.paper``)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Where:
+    """Where a sweep runs: ``storage`` (a URL; None: the default), ``workers`` (``--workers``: a
+    number or 'auto'), ``prefetch`` (None: where there is a GPU)."""
+
+    storage: str | None = None
+    workers: str = "1"
+    prefetch: bool | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class TuningRequest(Where):
+    """``baseline`` (``outer`` None) or ``coopt METHOD`` (``outer`` that outer method): TPE
+    toward ``trials`` COMPLETE trials. ``preset`` None: the default, paper."""
+
+    task: str
+    outer: str | None = None
+    trials: int = search_space.BASELINE_TRIALS
+    preset: str | None = None
+    seed: int = 0
+    sets: Sets = ()
+    max_failures: int | None = None
+    pruner: str = "none"
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridRequest(Where):
+    """``grid METHOD``: every point of ``method``'s grid on the base frozen at ``freeze_at``.
+    ``preset`` None: the baseline study's; ``seed`` None: the baseline study's."""
+
+    task: str
+    method: str
+    freeze_at: int = search_space.FREEZE_AT
+    preset: str | None = None
+    chunk: str | int | None = "auto"
+    seed: int | None = None
+    with_zero: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class FinalRequest(Where):
+    """``final``: ``seeds`` fresh agents per method; ``trials`` None: the protocol's 600;
+    ``hparams`` 'paper': the paper's published rows (``sweeper.stages.paper``)."""
+
+    task: str
+    method: str = "all"
+    seeds: int = search_space.FINAL_SEEDS
+    trials: int | None = None
+    preset: str | None = None
+    allow_partial: bool = False
+    hparams: str = "tuned"
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineRequest(Where):
+    """``pipeline``: the baseline, the protocol's grids, then the finals. ``trials``,
+    ``freeze_at``, ``seeds``: the preset's where None; ``also`` (``--with``): opt-in grids and
+    co-optimisations run after the protocol's, their finals with theirs."""
+
+    task: str
+    preset: str | None = None
+    trials: int | None = None
+    freeze_at: int | None = None
+    seeds: int | None = None
+    chunk: str | int | None = "auto"
+    seed: int = 0
+    sets: Sets = ()
+    max_failures: int | None = None
+    pruner: str = "none"
+    with_zero: bool = False
+    also: Sequence[str] = ()
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """A grid stage's checked settings (``sweeper.stages.grids.GridStage``): ``chunk`` points per
+    program (None: as many as fit the devices), ``seed`` None: the baseline study's."""
+
+    task: str
+    method: str
+    freeze_at: int
+    preset: str | None
+    chunk: int | None
+    seed: int | None = None
+    with_zero: bool = False
+
+
+@dataclass(frozen=True)
+class PipelineTargets:
+    """A pipeline's checked targets: baseline ``trials``, ``freeze_at``, final ``seeds`` per
+    method, ``chunk`` (grid points per program; None: auto), the opt-in ``extra_grids`` and
+    ``coopts`` (``coopt-METHOD`` names), in the order asked for."""
+
+    trials: int
+    freeze_at: int
+    seeds: int
+    chunk: int | None
+    extra_grids: tuple[str, ...] = ()
+    coopts: tuple[str, ...] = ()
+    also: tuple[str, ...] = ()
+
+
+def sweep_options(
+    task: str,
+    preset: str,
+    seed: int,
+    sets: Sets,
+    max_failures: int | None = None,
+    pruner: str = "none",
+    methods: Sequence[str] = ("baseline",),
+) -> SweepOptions:
+    """A tuning sweep's options, every one checked before anything is opened or written (what a
+    trial would only find when it is made: a seed out of range, a ``--set`` of a hyperparameter
+    that a method of ``methods`` does not own)."""
+    t = get_task(limits.text(task, "--task", "a task name (see `sweeper tasks`)"))
+    get_preset(limits.text(preset, "--preset", "a budget preset"))
+    seed = limits.seed(seed)
+    if max_failures is not None:
+        max_failures = limits.count(max_failures, "--max-failures", limits.MAX_TRIALS)
+    fixed = check_sets(sets, t) if isinstance(sets, Mapping) else parse_sets(sets, t)
+    for method in methods:  # the values every trial starts from, as a trial resolves them
+        resolve(task, method, preset, fixed)
+    return SweepOptions(
+        preset=preset,
+        seed=seed,
+        sets=tuple(sorted(fixed.items())),
+        max_failures=max_failures,
+        pruner=check_pruner(limits.text(pruner, "--pruner", "none | median | hyperband")),
+    )
+
+
+def check_run(storage: str | None, prefetch: bool | None = None, **switches: Any) -> None:
+    """The options every sweep command shares, checked before the storage is opened: ``storage``
+    (a string or None), ``prefetch`` (True, False or None), ``switches`` (``--flag`` name with
+    underscores -> True or False), and the environment's timing settings (``check_timing``)."""
+    limits.storage(storage)
+    limits.optional_switch(prefetch, "--prefetch")
+    for name, value in switches.items():
+        limits.switch(value, "--" + name.replace("_", "-"))
+    check_timing()
+
+
+def with_methods(names: Sequence[str]) -> tuple[str, ...]:
+    """``pipeline --with``: what the pipeline runs beside the protocol, each once, in the order
+    given: opt-in outer methods (their grids after the protocol's) and co-optimised variants
+    ``coopt-METHOD`` (their TPE studies after the grids, toward the baseline's target); the
+    finals of all of them with the protocol's. UsageError naming the allowed ones."""
+    allowed = coopt.pipeline_extras()
+    out: list[str] = []
+    for name in names:
+        if name not in allowed:
+            raise UsageError(
+                f"--with {name!r} is not allowed; allowed: {' | '.join(allowed)} (an opt-in method's "
+                "grid, or a co-optimisation, and its finals; the protocol's run anyway)"
+            )
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
+def pipeline_targets(
+    preset: str,
+    trials: int | None,
+    freeze_at: int | None,
+    seeds: int | None,
+    chunk: str | int | None,
+) -> tuple[int, int, int]:
+    """(trials, freeze_at, seeds) of ``pipeline`` (and ``plan``): the preset's defaults where not
+    given, every value checked before anything runs (not when its stage is reached)."""
+    p = get_preset(preset)
+    trials = check_target(
+        trials if trials is not None else p.pipeline_trials or search_space.BASELINE_TRIALS
+    )
+    freeze_at = limits.trials(
+        freeze_at if freeze_at is not None else p.pipeline_freeze_at or search_space.FREEZE_AT,
+        "--freeze-at",
+    )
+    seeds = limits.seeds(
+        seeds if seeds is not None else p.pipeline_final_seeds or search_space.FINAL_SEEDS
+    )
+    if freeze_at > trials:
+        raise UsageError(
+            f"--freeze-at {freeze_at} is not allowed; allowed: 1..{trials} (the baseline trials)"
+        )
+    parse_chunk(chunk)
+    return trials, freeze_at, seeds
