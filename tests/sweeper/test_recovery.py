@@ -201,19 +201,19 @@ def test_a_crash_between_storing_and_telling_is_healed_from_the_rows(
     from sweeper.errors import Interrupted
     from sweeper.stages import baseline
 
-    real = baseline.O.tell
+    real = baseline.studies.tell
 
     def crash(*a, **kw):
         raise Interrupted(signal.SIGTERM)
 
-    monkeypatch.setattr(baseline.O, "tell", crash)
+    monkeypatch.setattr(baseline.studies, "tell", crash)
     with pytest.raises(Interrupted):
         cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)
     (trial,) = trials(storage_url, "cartpole/baseline")
     assert (
         trial.state == TrialState.RUNNING and len(rows(storage_url)) == 4
     )  # rows stored, never told
-    monkeypatch.setattr(baseline.O, "tell", real)
+    monkeypatch.setattr(baseline.studies, "tell", real)
     code, msg = cli("baseline", *SMOKE, "--trials", "2", "--storage", storage_url)
     assert code == 0, msg
     check_baseline(storage_url, 2)

@@ -752,7 +752,7 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
         )
     )
     assert code == 0, out
-    tell, skipped = grids.O.tell, []
+    tell, skipped = grids.studies.tell, []
 
     def tell_but_the_first(
         storage, study, number, *args, **kwargs
@@ -762,12 +762,12 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
             return True
         return tell(storage, study, number, *args, **kwargs)
 
-    monkeypatch.setattr(grids.O, "tell", tell_but_the_first)
+    monkeypatch.setattr(grids.studies, "tell", tell_but_the_first)
     code, out = invoke(
         "grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet"
     )
     assert code == 0, out
-    monkeypatch.setattr(grids.O, "tell", tell)
+    monkeypatch.setattr(grids.studies, "tell", tell)
     study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
     target = int(study.user_attrs["target"])
     assert [
