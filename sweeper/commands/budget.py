@@ -141,12 +141,16 @@ def seconds(work: Work, cal: Calibration, cores: int) -> float:
     return STARTUP_SECONDS + total if total > 0 else 0.0
 
 
+Priced = Work | Sequence[Work] | None
+"""What a command prices before it starts (``check``): one piece of work, several, or nothing."""
+
+
 def interactive() -> bool:
     """Whether a person can answer: stdin and stderr are terminals."""
     return sys.stdin.isatty() and sys.stderr.isatty()
 
 
-def check(work: Work | Sequence[Work] | None) -> None:
+def check(work: Priced) -> None:
     """Go on, ask or refuse (see the module's docstring); ``work`` None or empty: nothing to price.
     Several works (one per task: ``final --task SUITE --hparams paper``) are one command's: their
     sum is priced, each task calibrated in turn only until the sum passes the limit ("at least")."""

@@ -58,7 +58,7 @@ class _Hooks:
     storage is open (``budget.check``: it may ask, or refuse) where ``work`` is given, the storage
     named on stderr, and each stage's bars or log lines (``_display``)."""
 
-    def __init__(self, view: console.View, work: Callable[[Storage, int], budget.Work] | None):
+    def __init__(self, view: console.View, work: Callable[[Storage, int], budget.Priced] | None):
         self.view, self.work = view, work
 
     def opened(self, storage: Storage, workers: int) -> None:
@@ -83,7 +83,7 @@ def baseline(
     c = protocol.check_tuning(request)
     r = c.request
 
-    def work(st: Storage, workers: int) -> budget.Work:
+    def work(st: Storage, workers: int) -> budget.Priced:
         return budget.for_tuning(
             st,
             c.command,
@@ -92,7 +92,7 @@ def baseline(
             dict(c.options.sets),
             r.trials,
             workers=workers,
-            **({} if c.outer is None else {"method": c.name}),
+            method=c.name,
         )
 
     with console.data_to_stderr(as_json):
@@ -109,7 +109,7 @@ def grid(
     c = protocol.check_grid(request)
     spec = c.spec
 
-    def work(st: Storage, workers: int) -> budget.Work:
+    def work(st: Storage, workers: int) -> budget.Priced:
         return budget.for_grid(st, spec.task, spec.method, spec.chunk, workers, spec.with_zero)
 
     with console.data_to_stderr(as_json):
@@ -125,11 +125,11 @@ def final(
     first unless ``yes`` (``budget``). Shows the finals' summary (``as_json``: one JSON document)."""
     c = protocol.check_final(request)
     r = c.request
-    work: Callable[[Storage, int], budget.Work] | None
+    work: Callable[[Storage, int], budget.Priced] | None
     if isinstance(c, protocol.CheckedPaperFinal):
         paper = c
 
-        def work(st: Storage, workers: int) -> budget.Work:
+        def work(st: Storage, workers: int) -> budget.Priced:
             return budget.for_paper_final(
                 st, paper.command, paper.tasks, paper.methods, paper.seeds, paper.preset, workers
             )
@@ -138,7 +138,7 @@ def final(
     else:
         tuned = c
 
-        def work(st: Storage, workers: int) -> budget.Work:
+        def work(st: Storage, workers: int) -> budget.Priced:
             return budget.for_final(st, r.task, list(tuned.methods), tuned.seeds, workers)
 
         lines = lambda d: _finals_lines(r.task, d)  # noqa: E731
@@ -156,7 +156,7 @@ def pipeline(
     c = protocol.check_pipeline(request)
     r, t = c.request, c.targets
 
-    def work(st: Storage, workers: int) -> budget.Work:
+    def work(st: Storage, workers: int) -> budget.Priced:
         return budget.for_tuning(
             st,
             c.command,

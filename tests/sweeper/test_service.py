@@ -80,12 +80,10 @@ def test_an_api_pipeline_through_an_outage_and_a_pending_replay_prints_nothing(
     assert "the database is unreachable" in said, result.warnings
 
 
-def test_the_command_line_prints_the_same_diagnostics_on_stderr(
-    fake, tmp_path, monkeypatch, capfd
-):
-    from sweeper.commands.app import app
+def test_the_command_line_prints_the_same_diagnostics_on_stderr(fake, tmp_path, monkeypatch, capfd):
     from typer.testing import CliRunner
 
+    from sweeper.commands.app import app
     from sweeper.execution import jobs
 
     monkeypatch.setenv("SWEEPER_PENDING", str(tmp_path / "pending"))
