@@ -765,7 +765,7 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
         )
     )
     assert code == 0, out
-    tell, skipped = grids.O.tell, []
+    tell, skipped = grids.studies.tell, []
 
     def tell_but_the_first(
         storage, study, number, *args, **kwargs
@@ -775,12 +775,12 @@ def test_finals_wait_for_grid_points_stored_but_not_told(tmp_path, monkeypatch):
             return True
         return tell(storage, study, number, *args, **kwargs)
 
-    monkeypatch.setattr(grids.O, "tell", tell_but_the_first)
+    monkeypatch.setattr(grids.studies, "tell", tell_but_the_first)
     code, out = invoke(
         "grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url, "--quiet"
     )
     assert code == 0, out
-    monkeypatch.setattr(grids.O, "tell", tell)
+    monkeypatch.setattr(grids.studies, "tell", tell)
     study = optuna.load_study(study_name="cartpole/outer-lr", storage=url)
     target = int(study.user_attrs["target"])
     assert [
@@ -814,8 +814,8 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
     """Found by the chaos test in CI: the server went away while a pipeline read back its stages'
     summaries (after every unit was stored), and the command exited 1 with 'the storage refused the
     command'. The summaries' and counts' reads now wait out an outage like every other phase."""
-    from sweeper.commands import sweep as glue
     from sweeper.execution import runner
+    from sweeper.stages import protocol
     from tests.sweeper.conftest import invoke, with_sets
     from tests.sweeper.fake_trainer import fake_capacity, fake_train
 
@@ -835,8 +835,8 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
 
         return read
 
-    monkeypatch.setattr(glue, "_study_summary", once("summary", glue._study_summary))
-    monkeypatch.setattr(glue.sweeps, "load_study", once("count", glue.sweeps.load_study))
+    monkeypatch.setattr(protocol, "_study_summary", once("summary", protocol._study_summary))
+    monkeypatch.setattr(protocol, "load_study", once("count", protocol.load_study))
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, out = invoke(
         *with_sets(
