@@ -11,7 +11,7 @@ The persistent compilation cache of the session is a temporary directory that ev
 shares (the xdist workers and the sweeper processes the tests start inherit it) and that is removed
 at the end: a program that several tests compile (the tiny cartpole configurations, above all) is
 compiled once per session, and nothing is left in the user's cache.
-``tests/sweeper/test_compile_cache.py`` checks the cache itself, with a directory of its own.
+``tests/sweeper/execution/test_caches.py`` checks the cache itself, with a directory of its own.
 
 Each test process (and every sweeper process a test starts) runs XLA:CPU on one pinned core
 (``SWEEPER_XLA_CPU_DEVICES=1``): the xdist workers already take one core each. Programs compile at
@@ -58,15 +58,19 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     config.addinivalue_line(
         "markers",
-        "integration: starts processes (sweeper commands, PostgreSQL, Slurm, a browser); "
-        "not in the fast tier",
+        "integration: starts processes (sweeper commands, PostgreSQL, Slurm, a browser) or runs "
+        "whole commands; not in the fast tier",
     )
 
 
 def _integration(item) -> bool:
-    """Whether ``item`` is outside the fast tier: marked slow or integration, or on PostgreSQL."""
+    """Whether ``item`` is outside the fast tier: marked slow or integration, on PostgreSQL, or
+    using one of its module's ``WHOLE_RUN_FIXTURES``."""
     if item.get_closest_marker("slow") or item.get_closest_marker("integration"):
         return True
+    whole_runs = set(getattr(getattr(item, "module", None), "WHOLE_RUN_FIXTURES", ()))
+    if whole_runs & set(getattr(item, "fixturenames", ())):
+        return True  # a module fixture that runs a whole pipeline or report first
     callspec = getattr(item, "callspec", None)
     params = callspec.params.values() if callspec is not None else ()
     on_postgres = any(isinstance(value, str) and value == "postgresql" for value in params)
@@ -82,10 +86,13 @@ def pytest_collection_modifyitems(config, items):
         config.hook.pytest_deselected(items=[item for item in items if _integration(item)])
         items[:] = keep
     slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
-    long_modules = ("test_workers.py", "test_sharding.py")  # real training in several processes
+    long_modules = (
+        "execution/test_pool.py",
+        "test_sharding.py",
+    )  # real training in several processes
 
     def first(item) -> int:
-        if item.nodeid.endswith(slow) and "test_tasks_smoke" in item.nodeid:
+        if item.nodeid.endswith(slow) and "test_every_task_trains" in item.nodeid:
             return 0
         return 1 if item.nodeid.split("::")[0].endswith(long_modules) else 2
 

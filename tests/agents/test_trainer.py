@@ -347,6 +347,7 @@ def test_agent_that_never_had_a_finite_evaluation_has_no_score():
     assert np.isfinite(np.asarray(ev.mean_return)[0]) and np.isnan(np.asarray(ev.mean_return)[1])
 
 
+@pytest.mark.slow
 def test_late_divergence_keeps_the_best_earlier_parameters_and_their_score():
     init, advance, final = tiny_trainer()
     state = init(jnp.stack([jax.random.PRNGKey(4)] * 2), HParams.stack([dict(BASE)] * 2))

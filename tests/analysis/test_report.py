@@ -7,6 +7,9 @@ import pytest
 from analysis.report import write_report
 from tests.analysis.synthetic import Spec, make_dataset
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"full"}
+
 REPS = 200
 PNG = b"\x89PNG\r\n\x1a\n"
 SUITE_FIGURES = [

@@ -17,6 +17,9 @@ import sweeper.api as sw
 from tests.sweeper.conftest import TINY_SETS, invoke, with_sets
 from tests.sweeper.workers import REPO
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"pipeline"}
+
 TINY = {s.split("=")[0]: int(s.split("=")[1]) for s in TINY_SETS}
 
 

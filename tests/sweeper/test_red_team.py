@@ -39,7 +39,7 @@ def best_of(url: str, n: int) -> int:
 # ----------------------------------------------------------------------------- H-1
 
 
-def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
+def test_two_finals_with_different_choices_never_mix_configurations(pg):
     """Two ``final`` commands whose --trials choose different baseline trials, the second started
     inside the first's capacity measurement: one trains, the other is refused, and every final
     agent has the configuration the record names. A top-up with the other choice is refused."""
@@ -85,7 +85,7 @@ def test_h1_two_finals_with_different_choices_never_mix_configurations(pg):
 
 
 @pytest.mark.integration
-def test_h1_finals_already_holding_two_configurations_are_refused_and_named(tmp_path):
+def test_finals_already_holding_two_configurations_are_refused_and_named(tmp_path):
     """Finals mixed by an older version or an import: ``final`` refuses to top them up, and says so."""
     import json
     import sqlite3
@@ -187,7 +187,7 @@ def content(url: str) -> tuple:
 
 
 @pytest.mark.integration
-def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_path):
+def test_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_path):
     ours, _ = group(tmp_path, "ours", 0)
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, *(f"DROP TABLE {t}" for t in OPTUNA_TABLES))
@@ -200,7 +200,7 @@ def test_h2_a_file_of_results_tables_only_cannot_put_runs_on_your_trials(tmp_pat
 
 
 @pytest.mark.integration
-def test_h2_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
+def test_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
     ours, _ = group(tmp_path, "ours", 0)
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, "UPDATE studies SET study_name = 'cartpole/baseline-theirs'")
@@ -211,7 +211,7 @@ def test_h2_a_renamed_study_cannot_bring_runs_that_name_yours(tmp_path):
 
 
 @pytest.mark.integration
-def test_h2_runs_must_match_their_trial(tmp_path):
+def test_runs_must_match_their_trial(tmp_path):
     _, theirs = group(tmp_path, "theirs", 1)
     fresh = f"sqlite:///{tmp_path / 'fresh.db'}"
     edit(theirs, "UPDATE runs SET seed = seed + 1 WHERE id = (SELECT min(id) FROM runs)")
@@ -229,7 +229,7 @@ def test_h2_runs_must_match_their_trial(tmp_path):
 
 
 @pytest.mark.integration
-def test_m4_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
+def test_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
     ours, shared = group(tmp_path, "ours", 0)
     study = optuna.load_study(study_name=BASELINE, storage=f"sqlite:///{shared}")
     template = study.get_trials()[0]
@@ -286,9 +286,7 @@ def test_m4_a_file_with_your_uuid_cannot_append_trials_without_agents(tmp_path):
         ),
     ],
 )
-def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(
-    tmp_path, pg, attack, expected
-):
+def test_bad_values_are_refused_before_anything_is_written(tmp_path, pg, attack, expected):
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, attack)
     code, out = run("import", str(theirs), "--storage", pg)
@@ -296,7 +294,7 @@ def test_m1_and_lows_bad_values_are_refused_before_anything_is_written(
     assert content(pg) == ({}, [])  # no study, no run: nothing at all
 
 
-def test_m1_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, pg):
+def test_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, pg):
     _, theirs = group(tmp_path, "theirs", 1)
     # a raw NUL in Optuna's own tables, which SQLite holds and PostgreSQL's driver refuses
     edit(
@@ -313,7 +311,7 @@ def test_m1_a_nul_character_postgresql_refuses_leaves_nothing_behind(tmp_path, p
 
 
 @pytest.mark.integration
-def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
+def test_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
     _, theirs = group(tmp_path, "theirs", 1)
     edit(theirs, "PRAGMA journal_mode = WAL")
     before = sorted(p.name for p in tmp_path.iterdir())
@@ -327,7 +325,7 @@ def test_low_importing_a_wal_mode_file_creates_nothing_next_to_it(tmp_path):
 # ----------------------------------------------------------------------------- M-3
 
 
-def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
+def test_passwords_are_masked_in_every_form(tmp_path, pg):
     from sweeper.state.storage import open_storage
 
     host = pg.split("@", 1)[1]  # 127.0.0.1:PORT/DB
@@ -376,7 +374,7 @@ def test_m3_passwords_are_masked_in_every_form(tmp_path, pg):
 # ----------------------------------------------------------------------------- M-2
 
 
-def test_m2_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postgres):
+def test_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postgres):
     """A grid waiting for its freeze point, a baseline training, and a command that starts while
     the server is down all ride out a restart, and the end state is exact."""
     from tests.sweeper.workers import check_baseline, check_grid, training, wait_for
@@ -412,9 +410,7 @@ def test_m2_commands_waiting_setting_up_and_starting_outlast_a_restart(pg, postg
     check_grid(pg, "outer-lr")
 
 
-def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_stored(
-    pg, postgres
-):
+def test_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_stored(pg, postgres):
     from tests.sweeper.workers import check_baseline, training, wait_for
 
     assert run("baseline", *SMOKE, "--trials", "2", "--storage", pg)[0] == 0
@@ -448,7 +444,7 @@ def test_m2_an_outage_longer_than_the_bound_ends_with_exit_1_and_keeps_what_was_
 
 @pytest.mark.integration
 @pytest.mark.parametrize("link", ["symlink", "hardlink"])
-def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
+def test_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
     import os
 
     from tests.sweeper.workers import running, wait_for
@@ -467,7 +463,7 @@ def test_low_the_sqlite_lock_holds_through_links_to_the_file(tmp_path, link):
 
 
 @pytest.mark.integration
-def test_low_report_replaces_files_inside_out_and_never_writes_through_links(tmp_path):
+def test_report_replaces_files_inside_out_and_never_writes_through_links(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     assert run("baseline", *SMOKE, "--trials", "2", "--storage", url)[0] == 0
     out = tmp_path / "report"
@@ -483,7 +479,7 @@ def test_low_report_replaces_files_inside_out_and_never_writes_through_links(tmp
     assert not (out / "wall_time.csv").is_symlink()
 
 
-def test_low_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path, monkeypatch):
+def test_pending_results_are_kept_per_real_storage_not_per_url_text(tmp_path, monkeypatch):
     from sweeper.state import pending
 
     a, b = tmp_path / "a", tmp_path / "b"
@@ -523,7 +519,7 @@ def tiny_disk(tmp_path):
 
 @pytest.mark.integration
 @pytest.mark.parametrize("room", [4096, 16384, 65536])
-def test_low_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
+def test_a_full_disk_is_one_line_at_every_write(tiny_disk, room):
     import os
     import sqlite3
 
@@ -581,7 +577,7 @@ def _spawned_children(pid: int) -> list[int]:
 
 
 @pytest.mark.integration
-def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path):
+def test_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path):
     import os
     import signal
 
@@ -607,7 +603,7 @@ def test_low_a_worker_killed_while_it_starts_is_explained_and_replaced(tmp_path)
 
 
 @pytest.mark.integration
-def test_low_status_off_a_terminal_is_never_cut(tmp_path):
+def test_status_off_a_terminal_is_never_cut(tmp_path):
     url = f"sqlite:///{tmp_path / 's.db'}"
     for task in ("cartpole", "humanoidstandup"):
         code, out = run(
@@ -657,7 +653,7 @@ def test_chaos_kills_and_a_restart_then_one_clean_rerun_is_exact(postgres):
 
 
 @pytest.mark.integration
-def test_m2_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(
+def test_a_claim_whose_undo_failed_in_an_outage_is_released_by_its_own_worker(
     cli, tmp_path, monkeypatch
 ):
     """Found by the chaos run: a grid claim that fails half-way in an outage, and whose release

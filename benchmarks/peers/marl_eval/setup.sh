@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Peer environment for the marl-eval round trip (tests/sweeper/test_marl_eval_library.py): InstaDeep's
+# Peer environment for the marl-eval round trip (tests/sweeper/commands/test_marl_eval_library.py): InstaDeep's
 # marl-eval in its own virtual environment, .venv-marl-eval/ at the repo root, outside the
 # project's dependencies.
 #

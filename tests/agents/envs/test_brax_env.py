@@ -78,7 +78,7 @@ def test_hopper_shapes_and_dtypes():
 # shapes are checked in tests/studies/test_tasks.py.
 @pytest.mark.parametrize("name", ["ant", "halfcheetah", "humanoidstandup", "walker2d"])
 def test_other_brax_tasks_step_with_their_shapes(name):
-    """The Brax tasks that ``tests/sweeper/test_tasks_smoke.py`` does not train: the trainer's path
+    """The Brax tasks that ``tests/sweeper/commands/test_every_task_trains.py`` does not train: the trainer's path
     is hopper's; what differs is the physics, stepped here."""
     env, first, traj = _rollout(name, 2, 3)
     shape = SHAPES[name]

@@ -56,6 +56,7 @@ def test_cartpole_truncates_at_step_5():
     np.testing.assert_array_equal(traj["obs"][1:], nxt.obs[:-1])
 
 
+@pytest.mark.slow
 def test_cartpole_terminates_when_the_pole_falls():
     _, _, traj = _rollout("cartpole", 8, 100)
     nxt = traj["nxt"]

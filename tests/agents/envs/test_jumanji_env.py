@@ -97,6 +97,7 @@ def test_spaces_shapes_and_dtypes(name):
     assert nxt.action_mask.dtype == np.bool_
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", JUMANJI)
 def test_encoder_matches_state(name):
     env, _, traj = _rollout(name, 4, 20)

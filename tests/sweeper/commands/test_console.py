@@ -17,7 +17,7 @@ from sweeper.commands.console import UnitLog, View, clock
 from sweeper.errors import UsageError
 from tests.sweeper.conftest import with_sets
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FIELDS = {"study", "kind", "done", "total", "value", "elapsed_s", "eta_s"}
 
 

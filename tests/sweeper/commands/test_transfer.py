@@ -19,6 +19,9 @@ from analysis.report import write_report
 from tests.sweeper import fake_trainer
 from tests.sweeper.workers import SMOKE, finish, spawn, wait_for
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"export"}
+
 
 @pytest.fixture
 def fake(monkeypatch):

@@ -14,6 +14,9 @@ from studies import methods as M
 from studies.hparams import BASELINE_OUTER, OUTER_NAMES
 from tests.sweeper.conftest import invoke, with_sets
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"protocol"}
+
 pytestmark = pytest.mark.xdist_group("sweep-protocol")
 
 BASELINE = ("baseline", "--task", "cartpole", "--preset", "smoke", "--quiet")

@@ -55,6 +55,7 @@ def _lose_first_summary(monkeypatch) -> None:
     monkeypatch.setattr(protocol, "_study_summary", read)
 
 
+@pytest.mark.integration
 def test_an_api_pipeline_through_an_outage_and_a_pending_replay_prints_nothing(
     fake, tmp_path, monkeypatch, capfd
 ):

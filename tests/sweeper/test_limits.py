@@ -27,6 +27,9 @@ from sweeper import limits
 from tests.sweeper.conftest import TINY_SETS, invoke, with_sets
 from tests.sweeper.workers import REPO, env
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"swept"}
+
 TINY = {s.split("=")[0]: int(s.split("=")[1]) for s in TINY_SETS}
 SMOKE = ("--preset", "smoke", "--quiet")
 

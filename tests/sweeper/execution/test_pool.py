@@ -77,7 +77,7 @@ def test_one_command_with_three_workers_on_sqlite(tmp_path):
 
 
 # Finals by several commands on PostgreSQL are checked with the fake trainer
-# (test_concurrency.py: concurrent grids and finals, three concurrent pipelines); the real ones here
+# (state/test_leases.py: concurrent grids and finals, three concurrent pipelines); the real ones here
 # are the SQLite scenario's.
 def test_three_separate_commands_on_postgresql(postgres):
     _protocol(postgres.create_database(), [[], [], []], finals=False)

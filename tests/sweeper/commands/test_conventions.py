@@ -114,6 +114,9 @@ from typer.testing import CliRunner  # noqa: E402
 from sweeper.commands.app import app  # noqa: E402
 from tests.sweeper.conftest import with_sets  # noqa: E402
 
+# tests that use these module fixtures are left out of the fast tier (tests/conftest.py)
+WHOLE_RUN_FIXTURES = {"pipeline_run"}
+
 
 def _run(*args, input=None, columns=80):
     """The CLI in this process with stdout and stderr apart: (exit code, stdout, stderr); a

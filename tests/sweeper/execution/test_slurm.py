@@ -21,7 +21,7 @@ from tests.unavailable import unavailable
 
 pytestmark = pytest.mark.xdist_group("slurm")
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PASSWORD = "Sl-urm-S3cret-7f3a"
 TRIALS, FREEZE, SEEDS = 6, 4, 8
 OPTIONS = with_sets(

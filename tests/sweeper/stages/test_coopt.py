@@ -200,6 +200,7 @@ def test_trials_search_base_and_outer_together_and_resume_toward_a_larger_target
     assert optuna.load_study(study_name=name, storage=url).user_attrs["target"] == 5
 
 
+@pytest.mark.integration
 def test_seeds_are_drawn_as_the_baseline_draws_them(storage):
     from sweeper.stages.baseline import tuning_seeds
 
