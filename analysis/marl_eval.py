@@ -5,14 +5,10 @@
         "absolute_metrics": {"episode_return": [<final return>]}}, ...}}}}
 
 One ``seed_<seed>`` per phase 'final' agent (failed runs left out); ``step_<i>``: its evaluation
-after ``i`` intervals (``step_0`` only where the storage holds an initial one);
-``absolute_metrics`` last, holding ``runs.final_return``. The storage keeps only means, so every
-list holds one element, the mean. A value that is not finite or missing is written as ``null``
-(strict JSON; :func:`notes` says how many). Normalise with marl-eval's
-``metrics_to_normalize=["episode_return"]``, as ``sweeper report --bounds finals`` does. How the
-tables map onto the layout is detailed in docs/decisions/analysis.md.
-
-Pure pandas, no SQL: the tables come in as DataFrames (``analysis.frames`` conventions).
+after ``i`` intervals; ``absolute_metrics`` last, holding ``runs.final_return``. Every list holds
+one element, the mean (the storage keeps only means); a missing or non-finite value is ``null``.
+Normalise with ``metrics_to_normalize=["episode_return"]``, as ``sweeper report --bounds finals``
+does. Pure pandas, no SQL. How the tables map onto the layout: docs/decisions/analysis.md.
 """
 
 from __future__ import annotations

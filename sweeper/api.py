@@ -3,23 +3,13 @@ script or a notebook, with what the CLI does and without printing.
 
     import sweeper.api as sw            # before any JAX work: it sets up one XLA:CPU device per core
     result = sw.train("cartpole", preset="smoke", seeds=2)
-    result.final_returns                # [float, float]
-    result.curves                       # DataFrame: seed, step, mean_return (one row per evaluation per agent)
-    sw.runs(task="cartpole", phase="final")   # the results table
-    sw.studies()                        # one row per Optuna study
-    sw.report(out="reports")            # analysis.report.ReportSummary
+    sw.runs(task="cartpole", phase="final")   # the results table; sw.studies(): one row per study
     sw.pipeline("cartpole", preset="quick")   # baseline, the three grids, finals: pipeline --json's document
-    sw.baseline("cartpole", trials=20, preset="quick"), sw.grid("outer-lr", "cartpole", freeze_at=20)
+    sw.report(out="reports")            # analysis.report.ReportSummary
 
-Each function is its command's work (``sweeper.commands``: ``train``, ``baseline``, ``coopt``,
-``grid``, ``final``, ``pipeline``, ``status``, ``report``) without the printing. Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the
-command's one-line message; nothing is printed unless asked (``progress=True``: a bar on stderr).
-Warnings (a paper row's caveat, JAX started with fewer devices than cores) are ``warnings.warn``.
-
-Devices: on a CPU the agents of one program train side by side on one XLA device per core, which
-must be set up before JAX starts: importing this module does it. Where the caller started JAX
-before (a notebook that ran ``jax.numpy`` first), training runs on the devices JAX has, and the
-first ``train`` warns once (:class:`DeviceWarning`) with how to get the rest.
+Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the command's one-line message;
+nothing is printed unless asked (``progress=True``), and diagnostics come back as ``warnings``.
+Importing this module sets up the CPU devices before JAX starts (docs/decisions/sweeper.md).
 """
 
 from __future__ import annotations

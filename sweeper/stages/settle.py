@@ -1,18 +1,12 @@
 """Crash recovery of trial-backed work (baseline trials, grid points), run under the study lock.
 
-A RUNNING Optuna trial is settled when its owner is dead (``sweeper.state.leases``):
-
-* its lease is 'done': the rows were stored but the owner died before telling Optuna, so the trial
-  is *healed*: told COMPLETE (or FAIL) with the value its stored rows give;
-* its lease is 'running': the work is lost; the lease is deleted (a grid point becomes free
-  again), the trial is told FAIL, and any rows of it are deleted;
-* it has no lease at all (its creator died between creating it and leasing it, or an older
-  version of this code left it): healed if its rows are all there, else failed.
-
-Leases and trials change together only under the study lock, so a live worker's half-made claim
-is never taken for an orphan. A live worker's own claims that nothing trains (a claim whose undo
-failed in a database outage) are released by that worker itself (``release_own``), when it has
-no work in flight and waits: else it, and every worker after it, would wait for them forever.
+A RUNNING Optuna trial whose owner is dead (``sweeper.state.leases``) is settled by its lease:
+'done' (rows stored, Optuna never told): *healed*, told COMPLETE or FAIL with the value its rows
+give; 'running': the work is lost, the lease deleted, the trial told FAIL and its rows deleted; no
+lease at all: healed if its rows are all there, else failed. Leases and trials change together
+only under the study lock, so a live worker's half-made claim is never taken for an orphan; a live
+worker releases its own claims that nothing trains (``release_own``). Details:
+docs/decisions/sweeper.md.
 """
 
 from __future__ import annotations
