@@ -15,17 +15,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from agents import _xla  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from agents import (
-    _xla,  # noqa: F401  (the pinned XLA:CPU client, before any JAX work)
-    memory,
-    program_store,
-)
 from agents import checkpoint as ckpt
+from agents import memory, program_store
 from agents.config import HParams, StaticConfig
 from agents.envs import Env, import_library, make_env
 from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress

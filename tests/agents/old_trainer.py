@@ -226,11 +226,13 @@ def _run_old(tree: str, case: str) -> dict:
     sys.path[:] = [tree] + [
         p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent
     ]
+    import tests.conftest  # noqa: F401 - the old suite's settings (its flags stay out: XLA_FLAGS names a level)
+
+    # isort: split
     import jax
     import numpy as np
 
     import tests.agents.test_trainer as old
-    import tests.conftest  # noqa: F401 - the old suite's settings (its flags stay out: XLA_FLAGS names a level)
 
     c = CASES[case]
     rows = case_rows(c.rows, old.BASE)
