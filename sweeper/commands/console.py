@@ -64,7 +64,8 @@ def table(t: Table) -> None:
         width=need,
         highlight=False,
         force_terminal=out.is_terminal,
-        color_system=out.color_system,
+        # rich annotates Console.color_system as str, but it is one of the names Console accepts
+        color_system=out.color_system,  # type: ignore[arg-type]
     ).print(t)
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
+from rich.progress import TaskID
+
 from sweeper.commands import console
 from sweeper.execution.jobs import Progress
 
@@ -22,9 +24,9 @@ def display(label: str, view: console.View) -> Iterator[Progress]:
     labels: dict[int, str] = {}
     with console.bars(view.bars) as bars:
         outer = bars.add_task(label, total=None, info="")
-        slots: dict[int, int] = {}
+        slots: dict[int, TaskID] = {}
 
-        def slot_bar(slot: int) -> int:
+        def slot_bar(slot: int) -> TaskID:
             if slot not in slots:
                 slots[slot] = bars.add_task(
                     f"  worker {slot}" if slot else "  batch", total=None, info="", visible=False

@@ -72,7 +72,7 @@ def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dic
             except (TypeError, ValueError):
                 target = count[TrialState.COMPLETE]
             complete = [t for t in trials if t.state == TrialState.COMPLETE]
-            best = max((t.value for t in complete), default=None)
+            best = max((t.value for t in complete if t.value is not None), default=None)
             task = study.user_attrs.get("task", name.split("/")[0])
             finals = st.results.count_runs(study_name=name, phase="final")
             rows.append(

@@ -7,6 +7,7 @@ the adapters build. Long notes go below the table, numbered, instead of into a w
 from __future__ import annotations
 
 from rich import box
+from rich.console import JustifyMethod
 from rich.table import Table
 
 from studies import reference
@@ -68,7 +69,7 @@ def run_tasks(as_json: bool = False) -> None:
         collapse_padding=True,
         title_justify="left",
     )
-    for col, justify in (
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
         ("task", "left"),
         ("env id", "left"),
         ("obs", "right"),
@@ -76,7 +77,8 @@ def run_tasks(as_json: bool = False) -> None:
         ("net", "left"),
         ("limit", "right"),
         ("note", "left"),
-    ):
+    )
+    for col, justify in columns:
         table.add_column(col, justify=justify, no_wrap=True)
     footnotes: list[str] = []
     suite = None

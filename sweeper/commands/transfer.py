@@ -284,9 +284,9 @@ def run_export(
         tempfile.TemporaryDirectory(prefix="sweeper-export-") as tmp,
     ):
         if live.is_sqlite:  # a consistent copy, however many workers are writing
-            snap = db.transfer.snapshot(
-                db.storage.sqlite_path(db.storage.parse_url(live.url)), Path(tmp) / "snap.db"
-            )
+            live_path = db.storage.sqlite_path(db.storage.parse_url(live.url))
+            assert live_path is not None, "open_storage(create=False) refuses in-memory SQLite"
+            snap = db.transfer.snapshot(live_path, Path(tmp) / "snap.db")
             source = open_storage(f"sqlite:///{snap}", create=False)
         else:
             busy = sum(
