@@ -70,6 +70,13 @@ class Unit:
     trial_number: int | None  # the Optuna trial (baseline, grid), None for finals
     agents: range
 
+    @property
+    def trial(self) -> int:
+        """The Optuna trial number of a baseline or grid unit (a finals unit has none)."""
+        if self.trial_number is None:
+            raise ValueError(f"unit {self.key}: a finals unit has no trial")
+        return self.trial_number
+
 
 @dataclass
 class Job:
@@ -121,9 +128,10 @@ class Job:
 def trial_value(finals: Sequence[float | None]) -> float | None:
     """A trial's value: the mean of its agents' final returns; None (the trial FAILs) when an agent
     never had a finite evaluation (its final return is None)."""
-    if not finals or any(f is None for f in finals):
+    known = [f for f in finals if f is not None]
+    if not finals or len(known) < len(finals):
         return None
-    return statistics.fmean(finals)
+    return statistics.fmean(known)
 
 
 def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult) -> bool:

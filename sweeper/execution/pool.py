@@ -231,21 +231,22 @@ class ProcessExecutor:
             slot.queued = job
         else:
             slot.job = job
-            self._started(slot)
+            self._started(slot, job)
         self._send(slot, ("train", job.cfgs, job.seeds, job.program_steps))
 
-    def _send(self, slot: _Slot, message: tuple) -> bool:
-        """Send to a worker; False when it is dead already (its pipe broken: ``wait`` then sees
-        the dead process and hands its job back). A broken pipe must not escape: click would end
-        the command with exit code 1 and no message, taking it for a closed stdout."""
+    def _send(self, slot: _Slot, message: tuple | None) -> bool:
+        """Send to a worker (``None``: end its process); False when it is dead already (its pipe
+        broken: ``wait`` then sees the dead process and hands its job back). A broken pipe must not
+        escape: click would end the command with exit code 1 and no message, taking it for a
+        closed stdout."""
         try:
             slot.conn.send(message)
             return True
         except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
             return False
 
-    def _started(self, slot: _Slot) -> None:
-        job = slot.job
+    def _started(self, slot: _Slot, job: Job) -> None:
+        """Report that ``slot`` began training ``job`` (its ``job`` now)."""
         self.progress(
             "batch",
             {
@@ -294,14 +295,16 @@ class ProcessExecutor:
             "`sweeper train` runs on this machine (memory, a device), then re-run the command"
         )
 
-    def wait(self, timeout: float) -> list[tuple[Job, Any]]:
+    def wait(self, timeout: float) -> list[tuple[Job, runner.BatchResult | Exception]]:
         busy = [s for s in self._slots if s.job is not None]
         if not busy:
             return []
         ready = wait([s.conn for s in busy] + [s.process.sentinel for s in busy], timeout)
-        done: list[tuple[Job, Any]] = []
+        done: list[tuple[Job, runner.BatchResult | Exception]] = []
         for slot in busy:
-            outcome = None
+            job = slot.job
+            assert job is not None  # (busy: every slot here holds a job)
+            outcome: runner.BatchResult | Exception | None = None
             if slot.conn in ready:
                 try:
                     while slot.conn.poll():
@@ -321,7 +324,7 @@ class ProcessExecutor:
                         elif kind == "pruned" or (
                             kind == "result" and slot.stopping
                         ):  # (a result that beat the stop)
-                            outcome = Pruned(slot.job.label, slot.segment, slot.segments)
+                            outcome = Pruned(job.label, slot.segment, slot.segments)
                             break
                         else:
                             outcome = (
@@ -336,7 +339,7 @@ class ProcessExecutor:
                 code = slot.process.exitcode
                 outcome = WorkerLost(
                     f"worker process {slot.index} died (exit code {code}) while starting or "
-                    f"training {slot.job.label}"
+                    f"training {job.label}"
                 )
                 if slot.queued is not None:
                     done.append(
@@ -351,12 +354,12 @@ class ProcessExecutor:
                     slot.queued = None
                 self._replace(slot)
             if outcome is not None:
-                done.append((slot.job, outcome))
+                done.append((job, outcome))
                 slot.job, slot.queued = slot.queued, None  # the worker goes on with the waiting job
                 if not isinstance(outcome, WorkerLost):  # (a replaced process has ended none)
                     slot.ended, slot.stopping = slot.ended + 1, False
                 if slot.job is not None:
-                    self._started(slot)
+                    self._started(slot, slot.job)
         return done
 
     def _watch(self, slot: _Slot, p: runner.SegmentProgress) -> None:

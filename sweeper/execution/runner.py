@@ -169,8 +169,10 @@ def train(
     _ensure_compile_cache()
     from agents.run import train_batch
 
-    own = checkpoint_path is None and job_checkpoint_dir() is not None
-    path = job_checkpoint(configs, seeds) if own else checkpoint_path
+    own: str | None = None  # the checkpoint this call names, and so removes once trained
+    if checkpoint_path is None and job_checkpoint_dir() is not None:
+        own = job_checkpoint(configs, seeds)
+    path = checkpoint_path if own is None else own
     result = train_batch(
         cfg.task.name,
         static_of(cfg),
@@ -181,9 +183,9 @@ def train(
         path,
         level or compile_level(cfg, len(seeds), program_steps),
     )
-    if own:
+    if own is not None:
         with contextlib.suppress(OSError):
-            os.remove(path)
+            os.remove(own)
     return result
 
 
