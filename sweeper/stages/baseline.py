@@ -289,6 +289,7 @@ class BaselineStage:
             return True
         if p.segment >= p.segments or not finite:
             return False
+        assert self.pruner is not None  # (``next_job`` gives a job a watch only with a pruner)
         try:
             stop = self.pruner.should_prune(self.storage, self.study, number, curve)
         except Exception as e:
@@ -303,16 +304,16 @@ class BaselineStage:
 
     def finish(self, job: Job, result: runner.BatchResult) -> None:
         (unit,) = job.units
-        self._curves.pop(unit.trial_number, None)
+        self._curves.pop(unit.trial, None)
         self._pruned.discard(
-            unit.trial_number
+            unit.trial
         )  # (an executor ends a pruned job with ``Pruned``, never here)
         if store(self.storage, self.worker, job, result):
             value = trial_value([a.final_return for a in result.agents])
             studies.tell(
                 self.storage,
                 self.study,
-                unit.trial_number,
+                unit.trial,
                 value,
                 None if value is not None else NO_FINITE_EVALUATION,
                 intermediate=curve(result, unit.agents),
@@ -324,10 +325,10 @@ class BaselineStage:
         evaluation, and the report's agents are the trained ones), before its lease goes, so that
         no reclaim takes the leaseless RUNNING trial for an orphan meanwhile."""
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
-            trained = self._curves.pop(unit.trial_number, None) or {}
-            if unit.trial_number in self._pruned:
-                self._pruned.discard(unit.trial_number)
-                studies.tell_pruned(self.storage, self.study, unit.trial_number, trained)
+            trained = self._curves.pop(unit.trial, None) or {}
+            if unit.trial in self._pruned:
+                self._pruned.discard(unit.trial)
+                studies.tell_pruned(self.storage, self.study, unit.trial, trained)
                 self.storage.leases.release([unit.key], self.worker.id)
             elif self.storage.leases.release([unit.key], self.worker.id):
-                fail(self.storage, self.study, unit.trial_number, reason)
+                fail(self.storage, self.study, unit.trial, reason)

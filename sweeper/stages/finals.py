@@ -22,7 +22,7 @@ import optuna
 
 from studies import coopt, hparams, search_space
 from sweeper.config import RunConfig, get_method, get_task, resolve
-from sweeper.errors import UsageError
+from sweeper.errors import SweepError, UsageError
 from sweeper.execution import runner
 from sweeper.execution.chunks import chunk_size
 from sweeper.execution.jobs import POLL_SECONDS, CapacityOf, Job, Progress, Unit, noop, store
@@ -180,7 +180,7 @@ class FinalStage:
         complete = [t for t in studies.complete_trials(study) if "grid_id" in t.user_attrs]
         if not complete:
             raise UsageError(f"the {method} grid of {self.task!r} has no completed point")
-        best = max(complete, key=lambda t: t.value)
+        best = max(complete, key=studies.complete_value)
         return best, f"best of {len(complete)}/{target} grid points: trial {best.number}", study
 
     def _chosen_coopt(
@@ -225,7 +225,15 @@ class FinalStage:
         one beside it; this early check only spares a doomed command its set-up.
         """
         with self.storage.leases.study_lock(study.study_name):
-            self._check_decided(studies.load_study(self.storage, study.study_name), plan)
+            self._check_decided(self._reloaded(study.study_name), plan)
+
+    def _reloaded(self, name: str) -> optuna.Study:
+        """Study ``name``, read again under its lock: one the finals were chosen from (no command
+        deletes a study)."""
+        study = studies.load_study(self.storage, name)
+        if study is None:
+            raise SweepError(f"study {name!r} is no longer in the storage; re-run the command")
+        return study
 
     def _check_decided(self, study: optuna.Study, plan: Plan) -> dict | None:
         """The stored record if it is this plan's choice or not yet decided (no final work exists
@@ -258,7 +266,7 @@ class FinalStage:
         if not seeds:
             return []
         with self.storage.leases.study_lock(plan.study):
-            study = studies.load_study(self.storage, plan.study)
+            study = self._reloaded(plan.study)
             if self._check_decided(study, plan) is None:
                 study.set_user_attr(
                     "final_config",
@@ -342,7 +350,9 @@ class FinalStage:
             if not free:
                 continue
             take = free[: chunk_size(len(free), self._chunk(group[0].cfg, len(free)), slots)]
-            units, cfgs, seeds = [], [], []
+            units: list[Unit] = []
+            cfgs: list[RunConfig] = []
+            seeds: list[int] = []
             for plan in group:
                 mine = self._claim(plan, [s for p, s in take if p is plan])
                 for s in mine:

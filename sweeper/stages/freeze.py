@@ -14,7 +14,7 @@ import time
 import optuna
 
 from studies import hparams
-from sweeper.errors import UsageError
+from sweeper.errors import SweepError, UsageError
 from sweeper.execution.jobs import POLL_SECONDS, RECLAIM_SECONDS, Progress, noop
 from sweeper.stages.settle import settle
 from sweeper.state import studies
@@ -29,6 +29,17 @@ def baseline_study(storage: Storage, task: str) -> optuna.Study:
             f"no baseline study for task {task!r} in this storage; run `sweeper baseline --task {task}` first"
         )
     return study
+
+
+def _best(
+    storage: Storage, study: optuna.Study, complete: list[tuple[int, int, float | None]]
+) -> optuna.trial.FrozenTrial:
+    """The best of some of the study's COMPLETE trials (``studies.best_of``), which Optuna has
+    each given a value."""
+    best = studies.best_of(storage, complete)
+    if best is None:
+        raise SweepError(f"study {study.study_name!r}: its completed trials have no value")
+    return best
 
 
 def settled_best(
@@ -57,7 +68,7 @@ def settled_best(
         if len(complete) >= n:
             cutoff = complete[n - 1][1]
             if not any(number < cutoff for number in running):
-                return studies.best_of(storage, complete[:n])
+                return _best(storage, study, complete[:n])
         elif strict and len(complete) + len(running) < n:
             raise UsageError(
                 f"{n}: study {study.study_name!r} has only {len(complete)} completed trials"
@@ -69,7 +80,7 @@ def settled_best(
                 raise UsageError(
                     f"study {study.study_name!r} has no completed trials; run `sweeper baseline` first"
                 )
-            return studies.best_of(storage, complete)
+            return _best(storage, study, complete)
         progress(
             "waiting",
             {"reason": f"{study.study_name}: trials still running below the choice point"},

@@ -16,7 +16,7 @@ from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
 from studies import methods, search_space
-from sweeper.config import get_preset, get_task, resolve
+from sweeper.config import RunConfig, get_preset, get_task, resolve
 from sweeper.errors import UsageError
 from sweeper.execution import runner
 from sweeper.execution.chunks import chunk_size
@@ -132,7 +132,7 @@ class GridStage:
         name = self.study.study_name
         with self.storage.leases.study_lock(name):
             leased = {lease.item for lease in self.storage.leases.leases(name, "grid")}
-            done = {}
+            done: dict[int, int | None] = {}  # grid id -> its trial number
             for t in self.study.get_trials(deepcopy=False):
                 gid = t.user_attrs.get("grid_id")
                 finished = t.state == TrialState.COMPLETE or (
@@ -177,6 +177,7 @@ class GridStage:
     def _chunk(self) -> int:
         """Points per program: ``--chunk``, or (auto) as many as the devices hold, asked once."""
         if self.chunk is None:
+            assert self.capacity is not None  # (the constructor requires one for chunk=None)
             cfg = resolve(self.task, self.method, self.preset, {**self.base, **self.points[0]})
             got = self.capacity(cfg, search_space.SEEDS_PER_TRIAL)
             self.chunk = min(got.units, len(self.points))
@@ -193,7 +194,9 @@ class GridStage:
 
     def next_job(self, slots: int) -> Job | None:
         name = self.study.study_name
-        units, cfgs, seeds = [], [], []
+        units: list[Unit] = []
+        cfgs: list[RunConfig] = []
+        seeds: list[int] = []
         if self.chunk is None and not self.done():
             self._chunk()  # outside the study lock: it may compile
         with self.storage.leases.study_lock(name):
@@ -201,6 +204,8 @@ class GridStage:
             free = [gid for gid in range(len(self.points)) if gid not in leased]
             if not free:
                 return None
+            # (measured above: a done lease is never deleted, so a free point means not done())
+            assert self.chunk is not None
             got = self.storage.leases.claim(
                 name, "grid", free[: chunk_size(len(free), self.chunk, slots)], self.worker.id
             )
@@ -248,7 +253,7 @@ class GridStage:
             except BaseException:
                 self.storage.leases.release([(name, "grid", gid) for gid in got], self.worker.id)
                 for unit in units:
-                    fail(self.storage, self.study, unit.trial_number, "invalid configuration")
+                    fail(self.storage, self.study, unit.trial, "invalid configuration")
                 raise
         if not units:
             return None
@@ -271,7 +276,7 @@ class GridStage:
                 studies.tell(
                     self.storage,
                     self.study,
-                    unit.trial_number,
+                    unit.trial,
                     value,
                     None if value is not None else NO_FINITE_EVALUATION,
                     intermediate=curve(result, unit.agents),
@@ -280,7 +285,7 @@ class GridStage:
     def abort(self, job: Job, reason: str) -> None:
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
             if self.storage.leases.release([unit.key], self.worker.id):
-                fail(self.storage, self.study, unit.trial_number, reason)
+                fail(self.storage, self.study, unit.trial, reason)
 
 
 def grid_status(storage: Storage, task: str, method: str) -> tuple[int, int, int]:

@@ -14,7 +14,7 @@ import math
 import uuid
 import warnings
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -321,6 +321,13 @@ def complete_trials(study: optuna.Study) -> list[FrozenTrial]:
     )
 
 
+def complete_value(trial: FrozenTrial) -> float:
+    """The value of a COMPLETE trial (Optuna gives every one a value; other states may lack it)."""
+    if trial.value is None:
+        raise ValueError(f"trial {trial.number} ({trial.state.name}) has no value")
+    return trial.value
+
+
 def owned_complete(study: optuna.Study, owner: str) -> int:
     """The study's COMPLETE trials that worker ``owner`` trained (each trial records its worker as
     ``owner`` when it is made): what one command added, whatever other workers completed meanwhile."""
@@ -391,7 +398,7 @@ def create_running_trials(
     storage: Storage,
     study: optuna.Study,
     points: Sequence[tuple[dict[str, float], dict[str, Any]]],
-    distributions: dict[str, BaseDistribution],
+    distributions: Mapping[str, BaseDistribution],
 ) -> list[int]:
     """New RUNNING trials with fixed params (grid points), each (params, user attributes), in one
     transaction; returns their numbers. The caller holds the study's lock (``db.optuna_rows``)."""
@@ -475,7 +482,7 @@ def tell(
             storage.optuna.engine,
             _study_id(storage, study),
             number,
-            value=None if failure is not None else float(value),
+            value=None if failure is not None or value is None else float(value),
             intermediate=intermediate or {},
             user_attrs=None if failure is None else {"failure": failure},
         )
