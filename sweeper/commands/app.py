@@ -9,8 +9,7 @@ import sys
 import typer
 
 from db.storage import StorageError, describe_error, mask_password
-from studies import coopt as C
-from studies import methods
+from studies import coopt, methods
 from sweeper.commands import console
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
 
@@ -89,7 +88,7 @@ SUMMARY_JSON_HELP = (
 WITH_HELP = (
     "also an opt-in outer method's grid (after the protocol's) or a co-optimisation (then, toward the "
     "baseline's --trials), and its finals with theirs; repeatable: "
-    + " | ".join(C.pipeline_extras())
+    + " | ".join(coopt.pipeline_extras())
 )
 YES_HELP = (
     "start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
@@ -225,8 +224,8 @@ def baseline(
     sweep_cmds.baseline(request, console.View(quiet, log_format), yes=yes, as_json=as_json)
 
 
-@app.command()
-def coopt(
+@app.command("coopt")
+def coopt_(
     method: str = typer.Argument(
         ...,
         help="the outer method co-optimised with the base: " + " | ".join(methods.OUTER_METHODS),

@@ -25,8 +25,7 @@ from typing import Any
 
 import typer
 
-from studies import coopt
-from studies import methods as M
+from studies import coopt, methods
 from studies.formatting import duration
 from sweeper.commands import console
 from sweeper.config import get_preset
@@ -224,12 +223,12 @@ def _grid_left(st: Storage, task: str, method: str) -> float:
     return 1.0 if target <= 0 else max(0, target - done) / target
 
 
-def _finals_left(st: Storage, task: str, methods: Sequence[str], seeds: int) -> float:
+def _finals_left(st: Storage, task: str, method_names: Sequence[str], seeds: int) -> float:
     stored = sum(
         min(seeds, st.results.count_runs(study_name=study_name(task, m), phase="final"))
-        for m in methods
+        for m in method_names
     )
-    return max(0, len(methods) * seeds - stored) / (FINAL_METHODS * seeds)
+    return max(0, len(method_names) * seeds - stored) / (FINAL_METHODS * seeds)
 
 
 def for_tuning(
@@ -261,8 +260,10 @@ def for_tuning(
     if grids:
         left = replace(
             left,
-            grids=tuple((m, _grid_left(st, task, m)) for m in (*M.PROTOCOL_GRIDS, *extra_grids)),
-            finals=_finals_left(st, task, [*M.PROTOCOL_METHODS, *extra], seeds),
+            grids=tuple(
+                (m, _grid_left(st, task, m)) for m in (*methods.PROTOCOL_GRIDS, *extra_grids)
+            ),
+            finals=_finals_left(st, task, [*methods.PROTOCOL_METHODS, *extra], seeds),
         )
     return Work(command, task, preset, "the default", sets, left, chunk, workers, with_zero, seeds)
 
@@ -289,13 +290,13 @@ def for_grid(
 
 
 def for_final(
-    st: Storage, task: str, methods: Sequence[str], seeds: int, workers: int
+    st: Storage, task: str, method_names: Sequence[str], seeds: int, workers: int
 ) -> Work | None:
     """``final`` at the baseline study's preset; None without one (the stage says so)."""
     preset, sets = _baseline_preset(st, task)
     if preset is None:
         return None
-    left = Left(finals=_finals_left(st, task, methods, seeds))
+    left = Left(finals=_finals_left(st, task, method_names, seeds))
     return Work(
         f"final --task {task}",
         task,
@@ -313,7 +314,7 @@ def for_paper_final(
     st: Storage,
     command: str,
     tasks: Sequence[str],
-    methods: Sequence[str],
+    method_names: Sequence[str],
     seeds: int,
     preset: str,
     workers: int,
@@ -329,9 +330,9 @@ def for_paper_final(
                 seeds,
                 st.results.count_runs(study_name=paper_finals.study_name(task, m), phase="final"),
             )
-            for m in methods
+            for m in method_names
         )
-        left = Left(finals=max(0, len(methods) * seeds - stored) / (len(methods) * seeds))
+        left = Left(finals=max(0, len(method_names) * seeds - stored) / (len(method_names) * seeds))
         shapes = {k: reference.PAPER_BASE[task][k] for k in SHAPE_NAMES}
         works.append(
             Work(
@@ -344,7 +345,7 @@ def for_paper_final(
                 None,
                 workers,
                 seeds=seeds,
-                methods=len(methods),
+                methods=len(method_names),
             )
         )
     return works

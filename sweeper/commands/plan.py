@@ -7,11 +7,10 @@ from collections.abc import Sequence
 
 from rich.table import Table
 
-from studies import coopt, reference, search_space
-from studies import methods as M
+from studies import coopt, methods, reference, search_space
 from studies.formatting import duration
 from sweeper import limits
-from sweeper.commands import console as P
+from sweeper.commands import console
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.cost.calibration import calibration_for
 from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
@@ -87,7 +86,7 @@ def run_plan(
     k = parse_workers(workers)
 
     def say(name: str) -> None:  # on stderr, --json or not: stdout gets only the plan
-        P.console.print(
+        console.console.print(
             f"calibrating {name} on this machine (one small program, once per host; cached)...",
             highlight=False,
         )
@@ -107,9 +106,9 @@ def run_plan(
             with_zero=with_zero,
             cores=len(os.sched_getaffinity(0)),
             level=levels.setting(),
-            grids=(*M.PROTOCOL_GRIDS, *extra_grids),
+            grids=(*methods.PROTOCOL_GRIDS, *extra_grids),
             coopts=coopts,
-            final_methods=len(M.PROTOCOL_METHODS) + len(also),
+            final_methods=len(methods.PROTOCOL_METHODS) + len(also),
         )
         for n in sorted({1, k, len(os.sched_getaffinity(0))})
     }
@@ -119,7 +118,7 @@ def run_plan(
         out["wall_seconds_by_workers"] = {
             str(n): round(q.wall_seconds, 1) for n, q in plans.items()
         }
-        P.document(out)
+        console.document(out)
         return
     _print(plan, plans)
 
@@ -181,8 +180,8 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         duration(plan.wall_seconds, True),
         style="bold",
     )
-    P.table(table)
-    P.data(
+    console.table(table)
+    console.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
         f"(steps: env steps trained; level: compile level, - default; compile, train and eval: work summed over "
         f"workers; wall: elapsed; the grids are "
@@ -192,8 +191,8 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         f"--workers {n}: {duration(q.wall_seconds)}" for n, q in plans.items() if n != plan.workers
     )
     if others:
-        P.data(f"on this machine, {others}")
-    P.console.print(
+        console.data(f"on this machine, {others}")
+    console.console.print(
         f"calibration ({cal.device}, host {cal.host}): compile {cal.compile_seconds:.1f} s per program, "
         f"{cal.train_rate:,.0f} env steps/s training (low compile level: {cal.low_compile_seconds:.1f} s, "
         f"{cal.low_train_rate:,.0f} env steps/s), {cal.episode_cost * 1e3:.1f} ms per evaluation episode "
@@ -202,11 +201,11 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
     )
     for s in plan.stages:
         if s.note:
-            P.console.print(f"{s.stage}: {s.note}", highlight=False)
+            console.console.print(f"{s.stage}: {s.note}", highlight=False)
     for note in plan.notes:
-        P.console.print(f"note: {note}", highlight=False)
+        console.console.print(f"note: {note}", highlight=False)
     if not gpu_count():
-        P.console.print(
+        console.console.print(
             "with a GPU: the agents of one program train side by side, so a job costs about as much as its "
             f"slowest agent and compiling ({sum(s.programs for s in plan.stages):,} programs) is most of a sweep; "
             "run `sweeper plan` on that machine to measure it there",
@@ -229,14 +228,14 @@ def run_paper_plan(
     the table on stdout (``as_json``: one JSON document: ``hparams``, ``preset``, ``workers``,
     ``final_seeds``, ``methods``, ``tasks`` (each task's plan, as ``plan --json``), ``agents``,
     ``env_steps``, ``wall_seconds``, ``wall_seconds_by_workers``)."""
-    tasks, methods = paper_targets(target, method)
+    tasks, paper_methods = paper_targets(target, method)
     p = get_preset(preset)
     seeds = limits.seeds(search_space.FINAL_SEEDS if seeds is None else seeds)
     chunk = parse_chunk(chunk)
     k = parse_workers(workers)
 
     def say(name: str) -> None:
-        P.console.print(
+        console.console.print(
             f"calibrating {name} on this machine at the paper row's shapes (one small program, once "
             "per host; cached)...",
             highlight=False,
@@ -253,7 +252,7 @@ def run_paper_plan(
                 task,
                 p,
                 cal,
-                methods=len(methods),
+                methods=len(paper_methods),
                 final_seeds=seeds,
                 chunk=chunk,
                 workers=n,
@@ -266,13 +265,13 @@ def run_paper_plan(
     }
     plans = per[k]
     if as_json:
-        P.document(
+        console.document(
             {
                 "hparams": "paper",
                 "preset": preset,
                 "workers": k,
                 "final_seeds": seeds,
-                "methods": list(methods),
+                "methods": list(paper_methods),
                 "tasks": {t: q.as_dict() for t, q in plans.items()},
                 "agents": sum(q.agents for q in plans.values()),
                 "env_steps": sum(q.env_steps for q in plans.values()),
@@ -282,7 +281,7 @@ def run_paper_plan(
         )
         return
     table = Table(
-        title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(methods)} methods x "
+        title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(paper_methods)} methods x "
         f"{seeds} seeds per task",
         title_justify="left",
         box=None,
@@ -329,13 +328,13 @@ def run_paper_plan(
         duration(wall[k], True),
         style="bold",
     )
-    P.table(table)
-    P.data(
+    console.table(table)
+    console.data(
         f"estimated wall time with --workers {k}: {duration(wall[k])} (the paper's rows: no baseline, no grids; "
         "each task's agents share one program's shapes)"
     )
     others = ", ".join(f"--workers {n}: {duration(w)}" for n, w in wall.items() if n != k)
     if others:
-        P.data(f"on this machine, {others}")
+        console.data(f"on this machine, {others}")
     for note in next(iter(plans.values())).notes:
-        P.console.print(f"note: {note}", highlight=False)
+        console.console.print(f"note: {note}", highlight=False)

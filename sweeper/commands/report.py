@@ -11,7 +11,7 @@ import pandas as pd
 import db.optuna_rows
 from studies import paper_finals
 from sweeper import limits
-from sweeper.commands import console as P
+from sweeper.commands import console
 from sweeper.errors import UsageError
 from sweeper.state.storage import open_storage, study_names
 
@@ -200,19 +200,19 @@ def run_report(
     """The command: a spinner on stderr, the summary of what was written on stdout (with
     ``as_json`` instead ``summary_document`` as one JSON document)."""
     with (
-        P.data_to_stderr(as_json),
-        P.console.status(f"computing the report ({reps} bootstrap repetitions)"),
+        console.data_to_stderr(as_json),
+        console.console.status(f"computing the report ({reps} bootstrap repetitions)"),
     ):
         summary, label = make_report(storage, out, bounds, reps, seed, finals)
     if as_json:
-        P.document(summary_document(summary, label))
+        console.document(summary_document(summary, label))
         return
     out = os.path.abspath(out)
     kind = "paper-row" if summary.finals == "paper" else "tuned"
-    P.data(
-        f"report of {P.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in "
-        f"{P.shown(out)} ({kind} finals)"
+    console.data(
+        f"report of {console.shown(label)}: {len(summary.figures)} figures, {len(summary.tables)} tables in "
+        f"{console.shown(out)} ({kind} finals)"
     )
     for line in summary.missing:
-        P.data(f"  missing: {P.shown(line, limit=400)}")
-    P.data(f"open {P.shown(os.path.join(out, 'index.html'))}")
+        console.data(f"  missing: {console.shown(line, limit=400)}")
+    console.data(f"open {console.shown(os.path.join(out, 'index.html'))}")

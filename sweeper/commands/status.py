@@ -12,7 +12,7 @@ from rich import box
 from rich.table import Table
 
 from studies.formatting import duration
-from sweeper.commands import console as P
+from sweeper.commands import console
 from sweeper.state.storage import open_storage, study_names
 
 MAX_ETA_SECONDS = (
@@ -102,17 +102,17 @@ def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = F
     ``as_json`` as one JSON list on stdout; nothing else goes to stdout."""
     rows, label = study_rows(storage, tasks)
     if as_json:
-        P.document(rows)
+        console.document(rows)
         return rows
     if not rows:
-        P.console.print(
-            f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {P.shown(label)}; start one with `sweeper baseline --task TASK` "
+        console.console.print(
+            f"no studies{' of ' + ', '.join(tasks) if tasks else ''} in {console.shown(label)}; start one with `sweeper baseline --task TASK` "
             "or `sweeper pipeline --task TASK`"
         )
     else:
-        P.data(f"studies in {P.shown(label)}")
-        P.table(_table(rows))
-        P.data(LEGEND)
+        console.data(f"studies in {console.shown(label)}")
+        console.table(_table(rows))
+        console.data(LEGEND)
     return rows
 
 
@@ -146,8 +146,8 @@ def _table(rows: list[dict]) -> Table:
         )
     for r in rows:
         table.add_row(
-            P.shown(r["study"]),
-            P.shown(r["preset"]),
+            console.shown(r["study"]),
+            console.shown(r["preset"]),
             f"{r['complete']}/{r['target']}",
             str(r["running"]),
             str(r["failed"]),

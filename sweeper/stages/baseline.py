@@ -22,8 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import optuna
 
-from studies import hparams
-from studies import search_space as S
+from studies import hparams, search_space
 from sweeper import diagnostics, limits
 from sweeper.config import get_preset, get_task, resolve
 from sweeper.errors import SweepError, UsageError
@@ -66,22 +65,25 @@ def base_attrs(task: str, options: SweepOptions) -> dict:
 def tuning_seeds(base_seed: int, study: str, number: int) -> list[int]:
     """The agent seeds of trial (or grid point) ``number``: SEEDS_PER_TRIAL distinct seeds from the
     tuning range, drawn without replacement from (seed, number, study name)."""
-    lo, hi = S.TUNING_SEED_RANGE
+    lo, hi = search_space.TUNING_SEED_RANGE
     rng = np.random.default_rng([base_seed, number] + [ord(c) for c in study])
     return sorted(
-        int(s) for s in rng.choice(hi - lo + 1, size=S.SEEDS_PER_TRIAL, replace=False) + lo
+        int(s)
+        for s in rng.choice(hi - lo + 1, size=search_space.SEEDS_PER_TRIAL, replace=False) + lo
     )
 
 
 def searched(
-    fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE
-) -> tuple[S.Dimension, ...]:
+    fixed: dict, space: tuple[search_space.Dimension, ...] = search_space.BASELINE_SPACE
+) -> tuple[search_space.Dimension, ...]:
     """The search space less the dimensions fixed with ``--set`` (fixed values are not searched)."""
     return tuple(d for d in space if d.name not in fixed)
 
 
 def suggest_baseline(
-    trial: optuna.Trial, fixed: dict, space: tuple[S.Dimension, ...] = S.BASELINE_SPACE
+    trial: optuna.Trial,
+    fixed: dict,
+    space: tuple[search_space.Dimension, ...] = search_space.BASELINE_SPACE,
 ) -> dict:
     """Sample ``space`` (the paper's search space by default; less ``fixed`` dimensions); returns
     hyperparameter values."""
@@ -115,7 +117,7 @@ class BaselineStage:
         options: SweepOptions,
         progress: Progress = noop,
         method: str = "baseline",
-        space: tuple[S.Dimension, ...] = S.BASELINE_SPACE,
+        space: tuple[search_space.Dimension, ...] = search_space.BASELINE_SPACE,
     ) -> None:
         get_task(task)
         get_preset(options.preset)
@@ -148,7 +150,7 @@ class BaselineStage:
         attrs = dict(
             base_attrs(task, options),
             method=method,
-            search_space=S.space_signature(searched(self.fixed, self.space)),
+            search_space=search_space.space_signature(searched(self.fixed, self.space)),
             optuna_version=optuna.__version__,
             seed=options.seed,
             pruner=pruner,
