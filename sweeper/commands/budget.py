@@ -1,18 +1,13 @@
 """No silent weeks: a sweep command run without ``--preset`` prices what it would still train.
 
 ``pipeline``, ``baseline`` and ``coopt`` default to the paper's budget, ``grid`` and ``final``
-inherit the baseline study's; run so, without ``--yes``, a command first estimates its remaining work on this
-machine (``sweeper.cost.plan``, the same model as ``sweeper plan``): over ``LIMIT_SECONDS`` it
-asks on a terminal and refuses off one (exit 2, one line naming the estimate and ``--yes``). An
-explicit ``--preset`` is a choice made: nothing is priced.
-
-The work is what the storage does not hold yet: the baseline trials short of the target, the
-fraction of each grid's points not done, the final agents not stored (``final --hparams paper``:
-per task, its paper-row finals not stored, ``for_paper_final``). It is priced twice at most:
-first on ``SLOW``, a deliberately slow machine, which needs no measurement (a smoke-budget grid
-fits an hour even there, so it goes on at once); only work that does not is priced with this
-machine's calibration (``sweeper.cost.calibration``: cached per host, measured once, in about a
-minute, where missing).
+inherit the baseline study's; run so, without ``--yes``, a command first estimates its remaining
+work here (``sweeper.cost.plan``, as ``sweeper plan`` does): over ``LIMIT_SECONDS`` it asks on a
+terminal and refuses off one (exit 2, one line naming the estimate and ``--yes``). An explicit
+``--preset`` is a choice made: nothing is priced. The work is what the storage does not hold yet;
+it is priced first on ``SLOW``, a deliberately slow machine that needs no measurement, and only
+work that does not fit there is priced with this machine's calibration
+(``sweeper.cost.calibration``). Details: docs/decisions/sweeper.md.
 """
 
 from __future__ import annotations

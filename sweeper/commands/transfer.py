@@ -1,32 +1,15 @@
 """``sweeper export`` / ``sweeper import``: one SQLite file with the Optuna studies and results.
 
 ``sweeper export --format marl-eval out.json`` writes the final agents instead, as the JSON that
-InstaDeep's marl-eval (and the paper's library, Stoix) reads for rliable (``analysis.marl_eval``);
-it is not importable. Either format is written to a temporary file and moved into place.
+marl-eval (and Stoix) reads for rliable (``analysis.marl_eval``); it is not importable. Either
+format is written to a temporary file and moved into place.
 
-A shared file is untrusted input, and an import is all-or-nothing in what it decides:
-
-1. The file is copied (``db.transfer.copy_untouched``: byte for byte, nothing created next to it) and everything is read
-   from the copy: Optuna's studies and trials, and every run and evaluation, each run checked with
-   the rules of ``RunRecord`` (known task and its suite, phase, status, JSON hyperparameters).
-   A file with neither Optuna's tables nor the results tables is refused.
-2. The file's studies are locked in the destination (``db.leases.LeaseStore.study_locks``: the
-   per-study locks sweeps ask trials under, a PostgreSQL advisory lock each) from the plan to the
-   commit, so that no sweep numbers a trial in between; the write also locks each study's row and
-   refuses, writing nothing, a study whose trials changed since the plan.
-3. Each study is matched with the destination's by identity (``sweeper.state.merge``): a study of
-   another group under the same name is a conflict, and the import is refused.
-4. The file's runs and trials must vouch for each other (``study_merge.check_runs``): a run comes
-   with its study, a sweep run with its trial (its seed, its hyperparameters), and a COMPLETE trial
-   added to a study of this platform's names (with or without a uuid) with the agents whose mean
-   is its value; every trial added to such a study is of the destination's search space
-   (``study_merge.check_space``). Trials the file holds unfinished (RUNNING, WAITING) are copied
-   FAIL without their runs: never work to do here.
-5. Only then is anything written, in one transaction: the studies are created or completed and the
-   runs added (``db.import_results``), so an import that fails or is killed writes nothing, and
-   importing twice adds nothing.
-
-Bad files exit with code 2 and a one-line message; the destination is left as it was.
+A shared file is untrusted input, and an import is all-or-nothing: the file is copied and read from
+the copy (every run checked as a ``RunRecord``); its studies are locked in the destination from the
+plan to the commit; each study is matched with the destination's by identity
+(``sweeper.state.merge``); runs and trials must vouch for each other; only then is anything
+written, in one transaction. Bad files exit with code 2 and a one-line message; the destination is
+left as it was. The steps in full: docs/decisions/sweeper.md and docs/guide/import-checks.md.
 """
 
 from __future__ import annotations
