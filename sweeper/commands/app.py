@@ -653,6 +653,7 @@ def report(
 def _check_environment() -> None:
     """Settings read from the environment, checked before any work (a UsageError names the allowed)."""
     from agents import program_store
+    from sweeper import trackers
     from sweeper.execution import levels
 
     try:
@@ -660,6 +661,7 @@ def _check_environment() -> None:
         program_store.max_bytes()
     except ValueError as e:
         raise UsageError(str(e)) from None
+    trackers.directory()
 
 
 def main(argv: list[str] | None = None) -> None:

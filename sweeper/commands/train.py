@@ -20,7 +20,7 @@ import db
 from agents.static import StaticConfig
 from studies import methods, reference
 from studies.coopt import base_of as coopt_base
-from sweeper import limits
+from sweeper import limits, trackers
 from sweeper.commands import console as progress
 from sweeper.config import RunConfig, check_sets, get_task, resolve
 from sweeper.errors import UsageError
@@ -88,6 +88,7 @@ def plan_train(
     if isinstance(sets, Mapping):
         sets = check_sets(sets, get_task(task))
     cfg = resolve(task, method, preset, sets, timesteps, hparams)
+    trackers.directory()  # $SWEEPER_TENSORBOARD checked before training
     url = None
     if record:
         with open_storage(storage) as store:  # validated before training: a bad URL costs nothing
@@ -109,10 +110,12 @@ def train_agents(
     the runner's own warnings on stderr); ``on_segment`` is called after each evaluation interval."""
     result = runner.train([plan.cfg] * len(plan.seeds), plan.seeds, on_segment, checkpoint)
     label = None
+    records = adhoc_records(plan.cfg, plan.seeds, result)
     if plan.storage is not None:
         with open_storage(plan.storage) as store:
-            store.results.add_runs(adhoc_records(plan.cfg, plan.seeds, result))
+            store.results.add_runs(records)
             label = store.results.label
+    trackers.track(records, trackers.adhoc_group(plan.cfg.task.name, plan.cfg.method))
     return Trained(plan, result, summary_dict(plan.cfg, plan.seeds, result), label)
 
 

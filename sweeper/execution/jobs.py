@@ -20,7 +20,7 @@ from typing import Protocol
 import optuna
 
 import db
-from sweeper import diagnostics
+from sweeper import diagnostics, trackers
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError
 from sweeper.execution import runner
@@ -161,7 +161,9 @@ def store(storage: Storage, worker: Worker, job: Job, result: runner.BatchResult
             f"{job.label}: could not store {len(records)} agents in {storage.results.label} ({e}); "
             f"they are kept in {path}: re-run the command to store them"
         ) from None
-    if not ok:
+    if ok:
+        trackers.track(records)
+    else:
         diagnostics.warn(
             f"{job.label}: results not stored, its lease was reclaimed (this worker was taken "
             "for dead); the work is done again by whoever holds it now"

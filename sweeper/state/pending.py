@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import db
-from sweeper import diagnostics
+from sweeper import diagnostics, trackers
 
 ENV_VAR = "SWEEPER_PENDING"
 
@@ -104,6 +104,7 @@ def replay(url: str, store: db.LeaseStore) -> list[db.leases.LeaseKey]:
         if store.commit(keys, owner, records):
             stored += keys
             path.unlink()
+            trackers.track(records)
             diagnostics.emit(f"stored {len(records)} pending agents from {path}")
         else:
             gone = where / "discarded"
