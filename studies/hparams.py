@@ -351,7 +351,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
         True,
         "batch",
         "advantage standardisation: batch (once per rollout, as the paper's library) | minibatch (per "
-        "minibatch, as PureJaxRL; this trainer before 2026-12) | off",
+        "minibatch, as PureJaxRL; the legacy value older studies resume with) | off",
         choices=("batch", "minibatch", "off"),
     ),
     # Learning-rate annealing: the paper's library (``make_learning_rate_schedule``) and PureJaxRL lower the
@@ -363,7 +363,7 @@ HPARAMS: tuple[HParamSpec, ...] = (
         True,
         "iteration",
         "learning rates: iteration (linear annealing to 0 in steps of one iteration, as the paper's "
-        "library) | update (in steps of one update, this trainer before 2026-12) | constant (no "
+        "library) | update (in steps of one update; the legacy value) | constant (no "
         "annealing, as gymnax-blines and rejax)",
         choices=("iteration", "update", "constant"),
     ),
@@ -377,8 +377,8 @@ HPARAMS: tuple[HParamSpec, ...] = (
         "choice",
         True,
         "relu",
-        "hidden-layer nonlinearity of actor and critic: relu (default) | silu (the paper's library, "
-        "2024-04 to 2025-04; this trainer before 2026-12) | tanh",
+        "hidden-layer nonlinearity of actor and critic: relu (default) | silu (the paper's library "
+        "for a while; the legacy value older studies resume with) | tanh",
         choices=("relu", "silu", "tanh"),
     ),
     HParamSpec(
