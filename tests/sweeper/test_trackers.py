@@ -180,13 +180,14 @@ def test_train_writes_its_agents_and_a_bad_directory_is_refused(fake, cli, tmp_p
 def test_every_command_refuses_a_directory_it_cannot_make_before_any_work(
     tmp_path, monkeypatch, capsys
 ):
-    from sweeper.commands.app import main
+    from sweeper.commands import app
 
+    monkeypatch.setattr(app, "install_signal_handlers", lambda: None)  # this process is pytest's
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     monkeypatch.setenv(trackers.TENSORBOARD_ENV, str(blocker / "tb"))
     with pytest.raises(SystemExit) as exit_:
-        main(["status", "--storage", f"sqlite:///{tmp_path / 'never.db'}"])
+        app.main(["status", "--storage", f"sqlite:///{tmp_path / 'never.db'}"])
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "allowed: a directory" in err, err
