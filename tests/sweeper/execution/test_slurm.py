@@ -125,6 +125,67 @@ def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, po
     _no_password([*logs, slurm.root / "slurmctld.log", slurm.root / "slurmd.log"])
 
 
+def test_the_one_node_recipe_preempted_and_requeued_comes_out_exact_on_sqlite(slurm, tmp_path):
+    url = f"sqlite:///{tmp_path / 'sweeps.db'}"
+    env = {
+        "SWEEPER_STORAGE": url,
+        "FAKE_TRAIN_SECONDS": "1",
+        "SWEEPER_COMMAND": f"{sys.executable} -m tests.sweeper.fake_trainer",
+        "PYTHONPATH": str(ROOT),
+    }
+    job = slurm.sbatch(
+        "--cpus-per-task=2",
+        f"--chdir={tmp_path}",
+        str(ROOT / "examples/slurm_one_node.sbatch"),
+        "cartpole",
+        *OPTIONS,
+        cwd=ROOT,
+        env=env,
+    )
+    log = tmp_path / f"outer-ppo-node-{job}.out"
+    deadline = time.monotonic() + 180
+    while not (log.exists() and "cartpole/baseline trials" in log.read_text()):
+        assert time.monotonic() < deadline, slurm.states(job)
+        time.sleep(0.2)
+    slurm.run("scancel", "--signal=TERM", str(job))
+    deadline = time.monotonic() + 120
+    while slurm.states(job).get(str(job)) in ("RUNNING", "COMPLETING", "PENDING"):
+        assert time.monotonic() < deadline, slurm.states(job)
+        time.sleep(0.5)
+    slurm.run("scontrol", "requeue", str(job))
+    states = slurm.wait_done(job, timeout=420)
+    assert set(states.values()) == {"COMPLETED"}, (states, log.read_text()[-3000:])
+    text = log.read_text()
+    assert "restart 0" in text and "restart 1" in text and "--workers 2" in text, text[-3000:]
+    assert "interrupted by SIGTERM" in text, text[-3000:]
+    _check_exact(url)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize(
+    "args, env, refused",
+    [
+        (["cartpole", "--storage", "sqlite:///x.db"], {}, "--storage is not allowed here"),
+        (["cartpole"], {"SWEEPER_STORAGE": "postgresql://u@h/db"}, "not an SQLite URL"),
+        (["cartpole"], {"SLURM_ARRAY_TASK_COUNT": "3"}, "an array of 3 jobs is not allowed"),
+        (["cartpole"], {"SWEEPER_STAGE": "grid"}, "SWEEPER_STAGE=grid is not allowed"),
+    ],
+)
+def test_the_one_node_recipe_refuses_what_one_sqlite_file_cannot_take(args, env, refused, tmp_path):
+    import subprocess
+
+    done = subprocess.run(
+        ["bash", str(ROOT / "examples/slurm_one_node.sbatch"), *args],
+        env={**os.environ, "SWEEPER_COMMAND": "true", **env},
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    out = done.stdout + done.stderr
+    assert done.returncode == 2 and refused in out and len(out.strip().splitlines()) == 1, out
+
+
 @pytest.mark.integration
 def test_the_cpu_only_recipe_asks_for_nothing_a_cpu_node_lacks_and_refuses_a_password_in_the_url(
     slurm, tmp_path
