@@ -282,14 +282,17 @@ class BaselineStage:
     def _watch(self, number: int, p: runner.SegmentProgress) -> bool:
         """``Job.watch`` of trial ``number`` (``--pruner``): record the evaluation, then ask the
         pruner; True (stop) from the first time it says so on. A trial's last evaluation is never
-        pruned (nothing is left to save), and a check that fails (the storage) lets it train on."""
+        pruned (nothing is left to save: a trial that trained it is COMPLETE with its agents, even
+        when a stop came too late), and a check that fails (the storage) lets it train on."""
         finite = [float(r) for r in p.mean_returns if r is not None and math.isfinite(r)]
         curve = self._curves.setdefault(number, {})
         if finite:
             curve[int(p.step)] = statistics.fmean(finite)
+        if p.segment >= p.segments:
+            return False
         if number in self._pruned:
             return True
-        if p.segment >= p.segments or not finite:
+        if not finite:
             return False
         assert self.pruner is not None  # (``next_job`` gives a job a watch only with a pruner)
         try:
@@ -307,9 +310,8 @@ class BaselineStage:
     def finish(self, job: Job, result: runner.BatchResult) -> None:
         (unit,) = job.units
         self._curves.pop(unit.trial, None)
-        self._pruned.discard(
-            unit.trial
-        )  # (an executor ends a pruned job with ``Pruned``, never here)
+        # a job whose stop came after its last evaluation (``--workers K``) ends here, trained in full
+        self._pruned.discard(unit.trial)
         if store(self.storage, self.worker, job, result):
             value = trial_value([a.final_return for a in result.agents])
             studies.tell(
@@ -325,12 +327,14 @@ class BaselineStage:
         """Release the job's lease and FAIL its trial; a trial that its watch pruned is told PRUNED
         with the evaluations it trained instead (no rows are stored: its agents have no final
         evaluation, and the report's agents are the trained ones), before its lease goes, so that
-        no reclaim takes the leaseless RUNNING trial for an orphan meanwhile."""
+        no reclaim takes the leaseless RUNNING trial for an orphan meanwhile. Every storage call
+        here waits out an outage (``sweeper.state.outage``), as the rest of the command does."""
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
             trained = self._curves.pop(unit.trial, None) or {}
+            what = f"{job.label}: releasing its lease"
             if unit.trial in self._pruned:
                 self._pruned.discard(unit.trial)
                 studies.tell_pruned(self.storage, self.study, unit.trial, trained)
-                self.storage.leases.release([unit.key], self.worker.id)
-            elif self.storage.leases.release([unit.key], self.worker.id):
+                self.worker.release([unit.key], what)
+            elif self.worker.release([unit.key], what):
                 fail(self.storage, self.study, unit.trial, reason)

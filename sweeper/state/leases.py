@@ -21,7 +21,7 @@ import fcntl
 import os
 import socket
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -174,6 +174,12 @@ class Worker:
             self._thread.join(timeout=5)
         with contextlib.suppress(db.StorageError):
             self.store.stop(self.id)
+
+    def release(self, keys: Sequence[db.leases.LeaseKey], what: str) -> list[db.LeaseRow]:
+        """Release this worker's running leases ``keys`` (``db.LeaseStore.release``: the rows
+        released), through a database outage (``outlast``): a job that ends in an outage (a pruned
+        trial, say) must not end the command and leave its lease behind."""
+        return outlast(what, lambda: self.store.release(keys, self.id))
 
     def dead(self, owners: Iterable[str]) -> set[str]:
         """The owners among ``owners`` that are dead (never this worker)."""

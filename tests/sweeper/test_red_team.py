@@ -851,3 +851,80 @@ def test_a_restart_while_a_pipeline_sums_up_is_waited_out(tmp_path, monkeypatch)
     assert code == 0, out
     assert failed == ["count", "summary"] and out.count("the database is unreachable") == 2, out
     assert "cartpole/baseline: 2/2 complete trials, 2 new" in out, out
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("begins", ["at the decision", "after the PRUNED tell"])
+def test_an_outage_when_a_pruner_stops_a_trial_is_waited_out(tmp_path, monkeypatch, begins):
+    """Every storage statement is refused ('server closed the connection') from the moment the
+    median pruner stops a trial, for longer than a blip's retries last (about 31 s): the release of
+    the pruned trial's lease, outside the retry policy, ended the command (a trial left with its
+    lease); now the command waits it out like every other phase and ends 0, nothing RUNNING."""
+    from collections import Counter
+
+    import sqlalchemy
+    from optuna.trial import TrialState
+
+    from sweeper.execution import runner
+    from sweeper.state import pruning, studies
+    from tests.sweeper.conftest import invoke, with_sets
+    from tests.sweeper.fake_trainer import fake_capacity, fake_prepare, fake_train
+    from tests.sweeper.workers import trials
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+    monkeypatch.setattr(runner, "prepare", fake_prepare)
+    outage = {"on": False, "over": False, "slept": 0.0, "refused": 0}
+    sleep = time.sleep
+
+    def waited(seconds):  # the retries' waits pass on a clock of their own, the outage's
+        if outage["on"]:
+            outage["slept"] += seconds
+            outage["on"] = outage["slept"] < 45.0
+            outage["over"] = not outage["on"]
+            return
+        sleep(min(seconds, 0.01))
+
+    def refuse(conn, cursor, statement, parameters, context, executemany):
+        if outage["on"]:
+            outage["refused"] += 1
+            raise sqlalchemy.exc.OperationalError(
+                statement, parameters, Exception("server closed the connection unexpectedly")
+            )
+
+    def begin() -> None:
+        if not outage["over"]:
+            outage["on"] = True
+
+    decide, told = pruning.TrialPruner.should_prune, studies.tell_pruned
+
+    def deciding(self, *args, **kwargs):
+        stop = decide(self, *args, **kwargs)
+        if stop and begins == "at the decision":
+            begin()
+        return stop
+
+    def telling(*args, **kwargs):
+        done = told(*args, **kwargs)
+        if begins == "after the PRUNED tell":
+            begin()
+        return done
+
+    monkeypatch.setattr(time, "sleep", waited)
+    monkeypatch.setattr(pruning.TrialPruner, "should_prune", deciding)
+    monkeypatch.setattr(studies, "tell_pruned", telling)
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    args = ["baseline", "--task", "cartpole", "--trials", "12", "--preset", "quick"]
+    sqlalchemy.event.listen(sqlalchemy.engine.Engine, "before_cursor_execute", refuse)
+    try:
+        code, out = invoke(*with_sets(*args, "--storage", url, "--quiet", "--pruner", "median"))
+    finally:
+        sqlalchemy.event.remove(sqlalchemy.engine.Engine, "before_cursor_execute", refuse)
+    assert outage["over"] and outage["refused"] >= 1, outage
+    assert code == 0 and "the database is unreachable" in out, out
+    states = Counter(t.state for t in trials(url, BASELINE))
+    assert states[TrialState.COMPLETE] == 12 and states[TrialState.PRUNED] >= 1, states
+    assert set(states) == {TrialState.COMPLETE, TrialState.PRUNED}, states
+    with db.ResultsDB.open(url, create=False) as results:
+        leases = db.LeaseStore(results.engine).leases(BASELINE, "trial")
+    assert all(lease.state == "done" for lease in leases), leases
