@@ -87,7 +87,8 @@ def _serve(
     come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
     program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once).
     ``("stop", n)`` stops the n-th job it was sent (0-based) at its next evaluation boundary: it
-    answers ``("pruned", segment)`` instead of a result (``Job.watch``)."""
+    answers ``("pruned", segment)`` instead of a result (``Job.watch``), unless that boundary is
+    its last evaluation: a job that trained them all answers its result."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
     inbox: queue.Queue = queue.Queue()
     stops: set[int] = set()  # jobs (by the order they were sent) to stop
@@ -126,7 +127,7 @@ def _serve(
 
         def on_segment(p: runner.SegmentProgress, job: int = sent) -> None:
             conn.send(("segment", p))
-            if job in stops:
+            if job in stops and p.segment < p.segments:  # (a trial's last evaluation is kept)
                 raise Pruned("job", p.segment, p.segments)  # out of the trainer's segment loop
 
         try:
@@ -321,9 +322,7 @@ class ProcessExecutor:
                                 },
                             )
                             self._watch(slot, payload)
-                        elif kind == "pruned" or (
-                            kind == "result" and slot.stopping
-                        ):  # (a result that beat the stop)
+                        elif kind == "pruned":  # (a result that beat the stop is a result)
                             outcome = Pruned(job.label, slot.segment, slot.segments)
                             break
                         else:

@@ -277,3 +277,56 @@ def test_pipeline_passes_the_pruner_to_its_baseline(fake, tmp_path, monkeypatch)
         )
         assert code == 2 and "stop here" in out, out
         assert seen[-1].pruner == expected
+
+
+@pytest.mark.integration
+def test_a_trial_that_trained_every_evaluation_is_complete_with_its_agents_at_two_workers(
+    fake, tmp_path, monkeypatch
+):
+    """``--pruner median --workers 2`` with the instant fake trainer: a worker process trains every
+    evaluation of a trial before the coordinator's stop reaches it. Such a trial was told PRUNED and
+    its agents thrown away; it is COMPLETE with its 4 agents now, and a PRUNED trial is one that
+    stopped before its last evaluation (no rows, what it trained as its intermediate values)."""
+    from sweeper.commands import sweep  # noqa: F401  (the CLI's modules, as a command loads them)
+    from sweeper.execution.pool import ProcessExecutor
+    from sweeper.stages import protocol as sweeps
+    from sweeper.state.storage import open_storage
+
+    monkeypatch.setenv("FAKE_TRAIN_SECONDS", "0")
+    stopped: list[int] = []
+    decide = pruning.TrialPruner.should_prune
+
+    def noted(self, storage, study, number, curve):
+        stop = decide(self, storage, study, number, curve)
+        if stop:
+            stopped.append(number)
+        return stop
+
+    monkeypatch.setattr(pruning.TrialPruner, "should_prune", noted)
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    options = sweeps.SweepOptions(
+        preset="quick",
+        pruner="median",
+        sets=tuple(sorted((k, int(v)) for k, v in (s.split("=") for s in TINY_SETS))),
+    )
+    with (
+        open_storage(url) as st,
+        ProcessExecutor(2, train=fake_train, capacity=fake_capacity) as ex,
+    ):
+        sweeps.run_baseline(st, "cartpole", 12, options, executor=ex)
+    assert stopped, "the pruner never said stop: nothing was checked"
+    trials = _study(url).get_trials(deepcopy=False)
+    states = Counter(t.state for t in trials)
+    assert states[TrialState.COMPLETE] == 12, states
+    assert set(states) <= {TrialState.COMPLETE, TrialState.PRUNED}, states
+    trained = _segments(fake)
+    for t in trials:
+        if trained[_seeds_key(t)] == QUICK_EVALS:
+            assert t.state == TrialState.COMPLETE, (t.number, t.state)
+            assert len(t.intermediate_values) == QUICK_EVALS
+        else:
+            assert t.state == TrialState.PRUNED, (t.number, t.state, trained[_seeds_key(t)])
+            assert len(t.intermediate_values) == trained[_seeds_key(t)] < QUICK_EVALS
+    rows = _run_rows(url)
+    complete = {t.number for t in trials if t.state == TrialState.COMPLETE}
+    assert {r[0] for r in rows} == complete and len(rows) == 4 * len(complete)
