@@ -1,9 +1,11 @@
 """Text from the storage (task, method and study names, hyperparameter values), made safe for the
 report's files: control characters (terminal escape sequences, NUL, line breaks inside a cell)
 removed everywhere, and HTML tags stripped from the CSV and markdown files, so that neither a
-terminal showing a file nor a markdown viewer rendering one runs what a row holds. ``index.html``
-escapes its text itself (``html.escape``, pandas' ``to_html``) and is cleaned of control
-characters whole (``page``).
+terminal showing a file nor a markdown viewer rendering one runs what a row holds. The markdown
+files hold no link at all (the report writes none; a ``[x](javascript:...)`` from a row is shown
+as text), and a CSV text cell that a spreadsheet would take for a formula gets a leading ``'``
+(``spreadsheet``; numbers stay numbers). ``index.html`` escapes its text itself (``html.escape``,
+pandas' ``to_html``, which makes no links) and is cleaned of control characters whole (``page``).
 """
 
 from __future__ import annotations
@@ -48,9 +50,37 @@ def frame(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+LINK = re.compile(r"\](?=[(:])")
+"""The ``]`` of an inline link (``](``) or of a reference definition (``]:``)."""
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+"""What a spreadsheet reads as the start of a formula (OWASP's CSV injection list)."""
+NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
 def markdown(text: str) -> str:
-    """A markdown file's text without control characters (line feeds kept) or HTML tags."""
-    return strip_tags(FILE_CONTROL.sub("", text))
+    """A markdown file's text without control characters (line feeds kept), HTML tags (autolinks
+    ``<javascript:...>`` too) or links: the ``(`` or ``:`` after a ``]`` is escaped, so that
+    ``[x](javascript:...)`` and ``[x]: data:...`` render as the text they are."""
+    return LINK.sub(r"]\\", strip_tags(FILE_CONTROL.sub("", text)))
+
+
+def spreadsheet_cell(value: object) -> object:
+    """A CSV cell a spreadsheet will not run: text starting with ``=``, ``+``, ``-``, ``@``, a tab
+    or a carriage return gets a leading ``'`` unless it is a plain number (``-1.5`` stays one);
+    numbers and missing values are left as they are."""
+    if isinstance(value, str) and value.startswith(FORMULA_START) and not NUMBER.fullmatch(value):
+        return "'" + value
+    return value
+
+
+def spreadsheet(df: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``df`` whose text cells and column names are ``spreadsheet_cell``s: what the
+    report's CSV files hold."""
+    out = df.rename(columns=lambda c: spreadsheet_cell(c) if isinstance(c, str) else c)
+    for i, dtype in enumerate(out.dtypes):
+        if dtype == object:  # noqa: E721
+            out.isetitem(i, out.iloc[:, i].map(spreadsheet_cell))
+    return out
 
 
 def page(text: str) -> str:

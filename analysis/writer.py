@@ -140,7 +140,8 @@ class Writer:
         frame, show = safe_text.frame(frame), None if show is None else safe_text.frame(show)
         md_text = None if markdown is None else safe_text.markdown(markdown)
         csv = replace_file(
-            inside(self.out_dir, f"{stem}.csv"), lambda p: frame.to_csv(p, index=False)
+            inside(self.out_dir, f"{stem}.csv"),
+            lambda p: safe_text.spreadsheet(frame).to_csv(p, index=False),
         )
         self.tables.append(csv)
         links = [csv]

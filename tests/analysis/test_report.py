@@ -544,3 +544,54 @@ def test_text_from_the_storage_is_written_safely_into_every_report_file(tmp_path
         text = path.read_text()
         assert not re.search(r"[\x00-\x09\x0b-\x1f\x7f-\x9f]", text), path.name
         assert "<script" not in text.lower(), path.name
+
+
+DANGEROUS_LINKS = ("javascript:alert(1)", "data:text/html,<b>x</b>", "VBScript:msgbox(1)")
+FORMULAS = ('=HYPERLINK("http://x.test","y")', "+cmd|'/c calc'!A0", "@SUM(1+1)", "-2+3")
+
+
+@pytest.mark.integration
+def test_links_and_formulas_from_the_storage_are_dead_in_every_report_file(tmp_path):
+    """A task, a method and a hyperparameter value holding a markdown link to a ``javascript:``,
+    ``data:`` or ``vbscript:`` address, and spreadsheet formulas: no markdown file holds a link,
+    no href or src of index.html has such a scheme, and every CSV text cell that a spreadsheet
+    would run starts with ``'`` (numbers stay numbers)."""
+    import csv
+
+    runs, evaluations, trials = make_dataset(
+        Spec(suites={"sanity": ("cartpole",)}, baseline_trials=20, final_seeds=4)
+    )
+    links = " ".join(
+        f"[x{i}]({url}) <{url}>\n[r{i}]: {url}" for i, url in enumerate(DANGEROUS_LINKS)
+    )
+    hps = list(runs["hyperparameters"])
+    runs["hyperparameters"] = [
+        {**hp, "adv_norm": (FORMULAS[i % len(FORMULAS)] if i % 2 else links)}
+        for i, hp in enumerate(hps)
+    ]
+    first = runs.index[runs["phase"] == "final"][0]
+    runs.loc[first, ["task", "method"]] = [FORMULAS[0], links]
+    write_report(runs, evaluations, trials, tmp_path, reps=50)
+    files = [p for p in tmp_path.iterdir() if p.suffix in (".csv", ".md", ".html")]
+    scheme = re.compile(r"^\s*(javascript|data|vbscript):", re.IGNORECASE)
+    formulas = shown = 0
+    for path in files:
+        text = path.read_text()
+        if path.suffix == ".md":
+            assert not re.search(r"\]\s*[(:]", text), (path.name, text)
+            shown += "]\\(javascript:alert(1))" in text  # as text
+        elif path.suffix == ".html":
+            targets = re.findall(r"""(?:href|src)\s*=\s*['"]([^'"]*)['"]""", text, re.IGNORECASE)
+            assert not [t for t in targets if scheme.match(t)], path.name
+        else:
+            for row in csv.reader(path.open(newline="")):
+                for value in row:
+                    if value.startswith(("=", "+", "@", "\t", "\r")):
+                        raise AssertionError(f"{path.name}: a formula cell {value!r}")
+                    if value.startswith("-"):
+                        float(value)  # a number, as it was
+                    formulas += value.startswith("'") and value[1:] in FORMULAS
+    assert (
+        shown >= 1 and formulas >= 1
+    )  # the links and formulas reached the files, each made harmless
+    assert "'=HYPERLINK(" in (tmp_path / "reproducibility_tasks.csv").read_text()  # the task
