@@ -26,6 +26,8 @@ import urllib.parse
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # (``db``: the password detection the storage masks with)
+    sys.path.insert(0, str(REPO))
 NO_PASSWORD = (
     "no password may be given in an option or a SWEEPER_* variable; allowed: the URL without it "
     "(postgresql://USER@HOST/DB) and the password in a pgpass file (~/.pgpass or $PGPASSFILE), a service "
@@ -33,21 +35,41 @@ NO_PASSWORD = (
 )
 
 
+def _masked(text: str) -> str:
+    """``text`` as ``db.storage.mask_password`` masks its secrets, less the value of PGPASSWORD
+    (an allowed place for the password, whose value may well equal a user name in a URL)."""
+    import db.storage
+
+    saved = os.environ.pop("PGPASSWORD", None)
+    try:
+        return db.storage.mask_password(text)
+    finally:
+        if saved is not None:
+            os.environ["PGPASSWORD"] = saved
+
+
 def holds_password(text: str) -> bool:
-    """Whether ``text`` holds a password in a spelling libpq or SQLAlchemy reads, as the sbatch
-    recipe's ``holds_password``: USER:PASSWORD@ after ``://``, or a ``password=`` /
-    ``sslpassword=`` key (URL query or libpq keyword string), any case, percent-encoded."""
-    decoded = urllib.parse.unquote(text).lower()
-    return bool(re.search(r"password\s*=", decoded) or re.search(r"://[^:/@]*:[^@]*@", decoded))
+    """Whether ``text`` holds a password in a spelling libpq or SQLAlchemy reads: what
+    ``db.storage.mask_password`` masks (USER:PASSWORD@ after ``://``, a ``password=`` /
+    ``sslpassword=`` query key however it is encoded, a libpq keyword string's ``password=``), or,
+    as the sbatch recipe's ``holds_password``, a ``password=`` key or ``:PASSWORD@`` anywhere once
+    percent-decoded, in any case."""
+    decoded = urllib.parse.unquote(text)
+    lowered = decoded.lower()
+    return (
+        _masked(text) != text
+        or _masked(decoded) != decoded
+        or bool(re.search(r"password\s*=", lowered) or re.search(r"://[^:/@]*:[^@]*@", lowered))
+    )
 
 
-def password_holder(task: str, options: list[str]) -> str | None:
-    """Where a password is given (an option, the task or a SWEEPER_* variable), or None."""
-    for i, option in enumerate(options, 1):
-        if holds_password(option):
-            return f"option {i} after --"
-    if holds_password(task):
-        return "TASK"
+def password_holder(argv: list[str]) -> str | None:
+    """Where a password is given, or None: an argument of ``argv`` (every one, before ``--`` as
+    after it, before argparse could echo one in an error) or a SWEEPER_* variable."""
+    cut = argv.index("--") if "--" in argv else len(argv)
+    for i, arg in enumerate(argv):
+        if holds_password(arg):
+            return f"option {i - cut} after --" if i > cut else f"argument {i + 1}"
     return next(
         (
             name
@@ -99,13 +121,13 @@ def main(argv: list[str] | None = None) -> int:
         help="the sweeper command each job runs (final: e.g. -- --hparams paper, for a suite or paper)",
     )
     argv = list(sys.argv[1:] if argv is None else argv)
+    holder = password_holder(argv)
+    if holder is not None:  # before anything is parsed, logged or submitted; never shown
+        print(f"error: {holder} holds a password; {NO_PASSWORD}", file=sys.stderr)
+        return 2
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
     options = argv[cut + 1 :]  # after --: options of `sweeper pipeline`
-    holder = password_holder(args.task, options)
-    if holder is not None:  # before anything is logged or submitted; the value is never shown
-        print(f"error: {holder} holds a password; {NO_PASSWORD}", file=sys.stderr)
-        return 2
     if args.array < 1:
         p.error(f"--array {args.array} is not allowed; allowed: 1 or more jobs")
     storage = os.environ.get("SWEEPER_STORAGE", "")

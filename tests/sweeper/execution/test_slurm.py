@@ -295,3 +295,47 @@ def test_submitit_submits_the_same_array(slurm, postgres, tmp_path):
         for p in (tmp_path / "submitit").rglob("*")
         if p.is_file() and p.suffix in (".out", ".err")
     )
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("spelling", SPELLINGS)
+def test_submitit_refuses_a_password_in_any_argument_before_argparse_sees_it(spelling, tmp_path):
+    """``examples/submit.py`` checked only the options after ``--``: a password in one of its own
+    options, in options given without ``--`` (which argparse echoed in its error) or after a
+    separator with a leading space reached stderr or the jobs. Every argument and SWEEPER_*
+    variable is checked first now: one line, exit 2, the password never shown, nothing made."""
+    import subprocess
+
+    base = {**os.environ, "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x"}
+    for args, env, where in (
+        (["--partition", spelling, "--", "--preset", "smoke"], {}, "argument 3"),
+        ([f"--folder={spelling}"], {}, "argument 2"),
+        (["--array", "2", "--storage", spelling], {}, "argument 5"),
+        ([" --", "--storage", spelling], {}, "argument 4"),
+        (
+            ["--", "--preset", "smoke"],
+            {"SWEEPER_COMMAND": f"sweeper --storage {spelling}"},
+            "SWEEPER_COMMAND",
+        ),
+    ):
+        done = subprocess.run(
+            [sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
+            env={**base, **env},
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        out = done.stdout + done.stderr
+        assert done.returncode == 2 and len(out.strip().splitlines()) == 1, (args, out)
+        assert f"{where} holds a password" in out and PASSWORD not in out, (args, out)
+    assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
+    done = subprocess.run(  # PGPASSWORD is an allowed place, whatever user name equals it
+        [sys.executable, str(ROOT / "examples/submit.py"), "cartpole", "--array", "0"],
+        env={**base, "PGPASSWORD": "sweeper"},
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2 and "--array 0 is not allowed" in done.stderr, done.stderr
