@@ -57,10 +57,14 @@ def out_of_space(error: BaseException) -> bool:
     return db.storage.storage_full(error)
 
 
-def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> T:
+def outlast(
+    what: str, fn: Callable[[], T], *, seconds: float | None = None, bound: str | None = None
+) -> T:
     """``fn()``, retried through a database outage of up to ``seconds`` (default
-    ``outage_seconds()``); see the module docstring."""
+    ``outage_seconds()``); ``bound`` names that limit in the final message (default the
+    setting's name); see the module docstring."""
     limit = outage_seconds() if seconds is None else seconds
+    named = bound or (f"{ENV_VAR}={limit:g} s" if seconds is None else f"{limit:g} s")
     started: float | None = None
     attempt = 0
     while True:
@@ -74,7 +78,7 @@ def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> 
             if now - started >= limit:
                 raise SweepError(
                     f"{what}: the database has been unreachable for {now - started:.0f} s "
-                    f"({_brief(e)}); gave up after {ENV_VAR}={limit:g} s. Every result stored so "
+                    f"({_brief(e)}); gave up after {named}. Every result stored so "
                     "far is kept: re-run the command when the database is back"
                 ) from None
             wait = retry.backoff(attempt, limit - (now - started))
@@ -86,4 +90,4 @@ def outlast(what: str, fn: Callable[[], T], *, seconds: float | None = None) -> 
 
 
 def _brief(e: BaseException) -> str:
-    return db.storage.mask_password(" ".join(str(e).split()))[:160]
+    return db.storage.mask_password(db.storage.one_line(e))  # the driver's whole reason

@@ -48,6 +48,7 @@ class Storage:
 STARTUP_SECONDS = (
     30.0  # a server that refuses connections this long at start-up counts as unreachable
 )
+STARTUP_BOUND = f"{STARTUP_SECONDS:g} s, the wait for a server at a command's start"
 
 
 def open_storage(url: str | None, create: bool = True) -> Storage:
@@ -61,6 +62,7 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
             "opening the storage",
             lambda: db.ResultsDB.open(url, create=create),
             seconds=STARTUP_SECONDS,
+            bound=STARTUP_BOUND,
         )
     except db.StorageError as e:
         raise UsageError(f"storage: {e}") from None
@@ -98,7 +100,9 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
         raise AssertionError("unreachable")
 
     try:
-        storage = outlast("opening Optuna's tables", make_optuna, seconds=STARTUP_SECONDS)
+        storage = outlast(
+            "opening Optuna's tables", make_optuna, seconds=STARTUP_SECONDS, bound=STARTUP_BOUND
+        )
     except (UsageError, SweepError) as e:
         results.close()
         raise UsageError(
