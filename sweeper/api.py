@@ -210,7 +210,8 @@ def train(
       'adhoc') in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``); a ``storage``
       without ``record=True`` is refused. progress: a progress bar on stderr.
     """
-    from sweeper.commands import train as cmd
+    from sweeper.show.display import training_bar
+    from sweeper.stages import training
 
     with _arguments():
         limits.storage(storage)
@@ -234,7 +235,7 @@ def train(
                 f"storage={storage!r} without record=True: the agents would not be recorded; "
                 "pass record=True to record them there"
             )
-        plan = cmd.plan_train(
+        plan = training.plan_train(
             task,
             method,
             preset,
@@ -250,10 +251,10 @@ def train(
         warnings.warn(plan.note, UserWarning, stacklevel=2)
     count = _check_devices()
     with (
-        cmd.training_bar(plan, progress) as on_segment,
+        training_bar(plan.static.evals, progress) as on_segment,
         runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=2)),
     ):
-        trained = cmd.train_agents(plan, on_segment)
+        trained = training.train_agents(plan, on_segment)
     out = trained.summary
     return TrainResult(
         task=out["task"],
@@ -308,7 +309,7 @@ def studies(storage: str | None = None) -> pd.DataFrame:
     before a first COMPLETE trial, '1:02:03') and ``eta_s`` (the same in seconds; NaN unknown)."""
     import pandas as pd
 
-    from sweeper.commands.status import study_rows
+    from sweeper.stages.status import study_rows
 
     with _arguments():
         rows, _ = study_rows(limits.storage(storage))
@@ -339,12 +340,12 @@ def report(
     finals: str = "auto",
 ) -> ReportSummary:
     """Write ``sweeper report``'s figures and tables into ``out`` (``index.html`` shows them all):
-    ``bounds`` as ``--bounds`` (``sweeper.commands.report.BOUNDS``: 'data', min / max over every
+    ``bounds`` as ``--bounds`` (``sweeper.stages.reporting.BOUNDS``: 'data', min / max over every
     agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``,
     ``finals`` as ``--finals`` (the kind of final agents shown: 'auto', 'tuned' or 'paper'). Returns
     ``analysis.report.ReportSummary``: ``figures`` and ``tables`` (paths), ``missing`` (what could
     not be computed, and why), ``notes``, ``index``, ``finals`` (the kind shown)."""
-    from sweeper.commands.report import make_report
+    from sweeper.stages.reporting import make_report
 
     with _arguments():
         limits.storage(storage)
@@ -370,10 +371,10 @@ class SweepResult(dict):
 class _Hooks:
     """The API's view of a run (``sweeper.stages.protocol.Hooks``): no pricing and no storage
     line; each stage's ``note`` events kept as warnings, and with ``progress`` the command's bars
-    or log lines on stderr (``sweeper.commands.display``)."""
+    or log lines on stderr (``sweeper.show.display``)."""
 
     def __init__(self, progress: bool, notes: list[str]) -> None:
-        from sweeper.commands.display import api_view
+        from sweeper.show.display import api_view
 
         self.view, self.notes = (api_view() if progress else None), notes
 
@@ -383,7 +384,7 @@ class _Hooks:
     @contextlib.contextmanager
     def stage(self, label: str) -> Iterator[Any]:
         if self.view is not None:
-            from sweeper.commands.display import display
+            from sweeper.show.display import display
 
             with display(label, self.view) as shown:
                 yield shown

@@ -17,9 +17,10 @@ PACKAGES = ("agents", "analysis", "db", "studies", "sweeper")
 
 # sweeper's wings, highest first: a wing imports only wings below it (and its own modules);
 # the top-level modules (errors, config, the cli shim, the Python API) sit where the table says
-WINGS = ("commands", "stages", "cost", "execution", "state")
+WINGS = ("commands", "show", "stages", "cost", "execution", "state")
 MAY_IMPORT = {
-    "commands": {"commands", "stages", "cost", "execution", "state", "top"},
+    "commands": {"commands", "show", "stages", "cost", "execution", "state", "top"},
+    "show": {"show", "execution", "state", "top"},
     "stages": {"stages", "execution", "state", "top"},
     "cost": {"cost", "execution", "state", "top"},
     "execution": {"execution", "state", "top"},
@@ -207,14 +208,37 @@ def test_the_python_api_never_prints():
     consoles = sorted(
         m
         for m in imports_of(path, "sweeper.api")
-        if not isinstance(m, tuple) and m.startswith("sweeper.commands.console")
+        if not isinstance(m, tuple) and m.startswith("sweeper.show.console")
     )
     consoles += sorted(
         m[0]
         for m in imports_of(path, "sweeper.api")
-        if isinstance(m, tuple) and m[0].startswith("sweeper.commands.console")
+        if isinstance(m, tuple) and m[0].startswith("sweeper.show.console")
     )
     assert not consoles, consoles
+
+
+def test_the_python_api_imports_nothing_of_the_commands():
+    """``sweeper.api`` and everything it imports, lazily inside functions too, stay off
+    ``sweeper.commands``: the work both call lives below the commands, which only parse and print."""
+    graph = project_graph()
+    seen, todo = set(), ["sweeper.api"]
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        todo.extend(graph.get(module, ()))
+    reached = sorted(
+        m for m in seen if m == "sweeper.commands" or m.startswith("sweeper.commands.")
+    )
+    assert not reached, f"sweeper.api reaches {reached}"
+
+
+def test_the_import_walk_sees_lazy_imports(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("def f():\n    from sweeper.commands import sweep\n")
+    assert ("sweeper.commands.sweep", "sweeper.commands") in imports_of(path, "m")
 
 
 def test_sweeper_keeps_at_most_8_top_level_modules_and_its_wings_say_what_they_import():

@@ -10,8 +10,8 @@ import typer
 
 from db.storage import StorageError, describe_error, mask_password
 from studies import coopt, methods
-from sweeper.commands import console
 from sweeper.errors import Interrupted, SweepError, UsageError, install_signal_handlers
+from sweeper.show import console
 
 app = typer.Typer(
     add_completion=True,  # --install-completion / --show-completion (typer's, for bash, zsh, fish)

@@ -22,7 +22,6 @@ import typer
 
 from studies import coopt, methods
 from studies.formatting import duration
-from sweeper.commands import console
 from sweeper.config import get_preset
 from sweeper.cost.calibration import calibration_for
 from sweeper.cost.plan import (
@@ -35,6 +34,7 @@ from sweeper.cost.plan import (
 from sweeper.errors import SweepError, UsageError
 from sweeper.execution import levels
 from sweeper.execution.calibrations import Calibration
+from sweeper.show import console
 from sweeper.stages.grids import grid_status
 from sweeper.state.storage import Storage
 from sweeper.state.studies import complete_count, load_study, study_name

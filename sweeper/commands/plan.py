@@ -10,7 +10,6 @@ from rich.table import Table
 from studies import coopt, methods, reference, search_space
 from studies.formatting import duration
 from sweeper import limits
-from sweeper.commands import console
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.cost.calibration import calibration_for
 from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
@@ -18,6 +17,7 @@ from sweeper.errors import UsageError
 from sweeper.execution import levels
 from sweeper.execution.chunks import parse_chunk
 from sweeper.execution.pool import gpu_count, parse_workers
+from sweeper.show import console
 from sweeper.stages.paper import paper_targets
 from sweeper.stages.requests import HPARAMS, pipeline_targets, with_methods
 

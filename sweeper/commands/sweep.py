@@ -9,9 +9,10 @@ import contextlib
 from collections.abc import Callable, Iterable, Iterator
 
 from studies import methods
-from sweeper.commands import budget, console
-from sweeper.commands.display import display as _display
+from sweeper.commands import budget
 from sweeper.execution.jobs import Progress
+from sweeper.show import console
+from sweeper.show.display import display as _display
 from sweeper.stages import protocol, requests
 from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage

@@ -13,7 +13,7 @@ from rich.table import Table
 from studies import reference
 from studies.methods import OUTER_METHODS
 from studies.tasks import SHAPES, TASKS, TaskSpec
-from sweeper.commands import console as progress
+from sweeper.show import console as progress
 
 
 def _notes(t: TaskSpec) -> list[str]:

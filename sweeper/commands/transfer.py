@@ -26,8 +26,8 @@ import optuna
 import db
 from studies.paper_finals import SHOWN
 from studies.tasks import TASKS
-from sweeper.commands import console
 from sweeper.errors import UsageError
+from sweeper.show import console
 from sweeper.state import merge as study_merge
 from sweeper.state.leases import process_alive, sqlite_file_lock
 from sweeper.state.storage import open_storage, study_names

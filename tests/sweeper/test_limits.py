@@ -486,7 +486,7 @@ def test_a_bad_log_interval_is_refused_in_one_line_where_a_batch_log_is_written(
 
 @pytest.mark.integration
 def test_a_log_interval_is_read_where_it_is_used(monkeypatch, fake, tmp_path):
-    from sweeper.commands import console as P
+    from sweeper.show import console as P
 
     monkeypatch.setenv(
         "SWEEPER_LOG_EVERY", "abc"

@@ -1,5 +1,5 @@
 """Batch-job logs: off a terminal a sweep prints one whole line per finished unit as it goes, and
-``--log-format json`` the same events as JSON objects (sweeper/commands/console.py, UnitLog)."""
+``--log-format json`` the same events as JSON objects (sweeper/show/console.py, UnitLog)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from sweeper.commands.console import UnitLog, View, clock
 from sweeper.errors import UsageError
+from sweeper.show.console import UnitLog, View, clock
 from tests.sweeper.conftest import with_sets
 
 ROOT = Path(__file__).resolve().parents[3]

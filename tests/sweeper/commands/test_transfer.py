@@ -280,7 +280,7 @@ def test_another_groups_study_of_the_same_name_is_refused(cli, fake, export, tmp
 
 # --------------------------------------------------------------------------- 4. names shown
 def test_names_with_markup_or_escape_sequences_are_shown_safely(tmp_path, capsys, monkeypatch):
-    from sweeper.commands import console as progress
+    from sweeper.show import console as progress
 
     monkeypatch.setattr(progress.console, "width", 250)  # no wrapping of the cells
     url = f"sqlite:///{tmp_path / 's.db'}"

@@ -1,17 +1,19 @@
 """A sweep's progress as a person sees it: on a terminal, bars (trials done against the target,
 and each worker's current batch); otherwise (a batch job's log) or with ``--log-format json``,
 one line or JSON object per finished unit and a heartbeat while a long one trains. Used by the
-command line, and by the Python API when asked for ``progress``."""
+command line, and by the Python API when asked for ``progress``; a ``train``'s bar too."""
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import statistics
+from collections.abc import Callable, Iterator
 
 from rich.progress import TaskID
 
-from sweeper.commands import console
+from sweeper.execution import runner
 from sweeper.execution.jobs import Progress
+from sweeper.show import console
 
 
 @contextlib.contextmanager
@@ -91,3 +93,24 @@ def api_view() -> console.View:
     """How the Python API shows a sweep asked for ``progress``: the command's bars on a terminal,
     else its log lines, and its notes, on stderr (checked at once: ``SWEEPER_LOG_EVERY``)."""
     return console.View(quiet=False, notes=True)
+
+
+@contextlib.contextmanager
+def training_bar(
+    evals: int, enabled: bool = True
+) -> Iterator[Callable[[runner.SegmentProgress], None]]:
+    """A progress bar on stderr over a ``train``'s ``evals`` evaluations (``console.bars``; nothing
+    when not ``enabled``), as the ``on_segment`` callback of ``stages.training.train_agents``."""
+    with console.bars(enabled) as bars:
+        bar = bars.add_task("compiling", total=evals, info="")
+
+        def on_segment(p: runner.SegmentProgress) -> None:
+            finite = [r for r in p.mean_returns if r is not None]
+            info = (
+                f"step {p.step:,}  mean eval return {statistics.fmean(finite):.2f}"
+                if finite
+                else f"step {p.step:,}"
+            )
+            bars.update(bar, completed=p.segment, description="training", info=info)
+
+        yield on_segment
