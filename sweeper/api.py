@@ -357,7 +357,9 @@ def report(
 #
 # Each is its command (``sweeper baseline`` ... ``sweeper pipeline``) with ``--yes`` and without its
 # printing: the same stages, resumable and shared with any other command or machine on the storage
-# in the same way, returning the summary the command prints.
+# in the same way, returning the summary the command prints. ``**run``: the run options every sweep
+# takes (``sweeper.stages.requests.RUN_FIELDS``, the command's options of those names without their
+# dashes); another keyword is an ArgumentError.
 
 
 class SweepResult(dict):
@@ -454,6 +456,7 @@ def baseline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
     agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
@@ -467,18 +470,7 @@ def baseline(
     from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = TuningRequest(
-            task=task,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            workers=w,
-            prefetch=prefetch,
-            pruner=pruner,
-        )
+        request = TuningRequest.of({**locals(), "sets": _overrides(overrides), "workers": w}, run)
         return _swept(protocol.baseline, request, progress)
 
 
@@ -496,6 +488,7 @@ def coopt(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
     searches the base and ``method``'s outer hyperparameters together. Arguments and the returned
@@ -504,18 +497,8 @@ def coopt(
     from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = TuningRequest(
-            task=task,
-            outer=method,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            workers=w,
-            prefetch=prefetch,
-            pruner=pruner,
+        request = TuningRequest.of(
+            {**locals(), "outer": method, "sets": _overrides(overrides), "workers": w}, run
         )
         return _swept(protocol.baseline, request, progress)
 
@@ -532,6 +515,7 @@ def grid(
     with_zero: bool = False,
     workers: int | str = 1,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
     frozen at the best of the first ``freeze_at`` completed baseline trials (waiting for them
@@ -543,17 +527,7 @@ def grid(
     from sweeper.stages.requests import GridRequest
 
     with _sweeping(workers, preset, tuning=False, progress=progress) as w:
-        request = GridRequest(
-            task=task,
-            method=method,
-            freeze_at=freeze_at,
-            storage=storage,
-            preset=preset,
-            chunk=chunk,
-            seed=seed,
-            with_zero=with_zero,
-            workers=w,
-        )
+        request = GridRequest.of({**locals(), "workers": w}, run)
         return _swept(protocol.grid, request, progress)
 
 
@@ -569,6 +543,7 @@ def final(
     workers: int | str = 1,
     progress: bool = False,
     hparams: str = "tuned",
+    **run: Any,
 ) -> SweepResult:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
     'final'). method: a method, 'all' (the protocol's) or 'coopt-METHOD'. trials: the baseline's
@@ -586,17 +561,7 @@ def final(
     from sweeper.stages.requests import FinalRequest
 
     with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
-        request = FinalRequest(
-            task=task,
-            method=method,
-            seeds=seeds,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            allow_partial=allow_partial,
-            workers=w,
-            hparams=hparams,
-        )
+        request = FinalRequest.of({**locals(), "workers": w}, run)
         return _swept(protocol.final, request, progress)
 
 
@@ -618,6 +583,7 @@ def pipeline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
     resuming from what ``storage`` holds; ``also`` (``--with``): opt-in outer methods whose grids
@@ -630,21 +596,7 @@ def pipeline(
     from sweeper.stages.requests import PipelineRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = PipelineRequest(
-            task=task,
-            preset=preset,
-            storage=storage,
-            trials=trials,
-            freeze_at=freeze_at,
-            seeds=seeds,
-            chunk=chunk,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            pruner=pruner,
-            with_zero=with_zero,
-            also=_names(also),
-            workers=w,
-            prefetch=prefetch,
+        request = PipelineRequest.of(
+            {**locals(), "sets": _overrides(overrides), "also": _names(also), "workers": w}, run
         )
         return _swept(protocol.pipeline, request, progress)

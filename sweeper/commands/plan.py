@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 
 from rich.table import Table
 
@@ -12,14 +11,21 @@ from studies.formatting import duration
 from sweeper import limits
 from sweeper.config import get_preset, get_task, parse_sets
 from sweeper.cost.calibration import calibration_for
-from sweeper.cost.plan import SHAPE_NAMES, STARTUP_SECONDS, PipelinePlan, plan_finals, plan_pipeline
+from sweeper.cost.plan import (
+    SHAPE_NAMES,
+    STARTUP_SECONDS,
+    PipelinePlan,
+    StagePlan,
+    plan_finals,
+    plan_pipeline,
+)
 from sweeper.errors import UsageError
 from sweeper.execution import levels
 from sweeper.execution.chunks import parse_chunk
 from sweeper.execution.pool import gpu_count, parse_workers
 from sweeper.show import console
 from sweeper.stages.paper import paper_targets
-from sweeper.stages.requests import HPARAMS, pipeline_targets, with_methods
+from sweeper.stages.requests import HPARAMS, PipelineRequest, pipeline_targets, with_methods
 
 
 def _count(n: int) -> str:
@@ -33,34 +39,27 @@ def _count(n: int) -> str:
 
 
 def run_plan(
-    task: str,
-    preset: str,
-    trials: int | None,
-    freeze_at: int | None,
-    seeds: int | None,
-    chunk: str | int | None,
-    sets: Sequence[str],
-    with_zero: bool,
-    workers: str,
-    as_json: bool,
-    recalibrate: bool,
-    also: Sequence[str] = (),
+    request: PipelineRequest,
     hparams: str = "tuned",
     method: str = "all",
+    as_json: bool = False,
+    recalibrate: bool = False,
 ) -> None:
-    """``hparams`` 'paper': ``run_paper_plan`` (the finals of ``final --task task --method method
-    --hparams paper``); else what ``pipeline`` would train (``method`` must be 'all')."""
+    """What ``pipeline`` with ``request`` would train (``method`` must be 'all'); ``hparams``
+    'paper': ``run_paper_plan`` (the finals of ``final --task task --method method --hparams
+    paper``). ``request.preset`` None: paper."""
+    r = request
     if hparams not in HPARAMS:
         raise UsageError(f"--hparams {hparams!r} is not allowed; allowed: {' | '.join(HPARAMS)}")
     if hparams == "paper":
         given = [
             name
             for name, v in (
-                ("--trials", trials),
-                ("--freeze-at", freeze_at),
-                ("--set", list(sets)),
-                ("--with", list(also)),
-                ("--with-zero", with_zero),
+                ("--trials", r.trials),
+                ("--freeze-at", r.freeze_at),
+                ("--set", list(r.sets)),
+                ("--with", list(r.also)),
+                ("--with-zero", r.with_zero),
             )
             if v
         ]
@@ -69,21 +68,22 @@ def run_plan(
                 f"{given[0]} is not allowed with --hparams paper: `final --hparams paper` trains the "
                 "paper's rows with no baseline or grids; allowed: --seeds, --method, --chunk, --workers"
             )
-        run_paper_plan(task, method, preset, seeds, chunk, workers, as_json, recalibrate)
+        run_paper_plan(r, method, as_json, recalibrate)
         return
     if method != "all":
         raise UsageError(
             f"--method {method} is not allowed without --hparams paper: the pipeline trains every "
             "method of the protocol; allowed: --method with --hparams paper"
         )
+    task, preset = r.task, r.preset or "paper"
     t = get_task(task)
     p = get_preset(preset)
-    fixed = parse_sets(sets, t)
-    trials, freeze_at, seeds = pipeline_targets(preset, trials, freeze_at, seeds, chunk)
-    also = with_methods(also)
+    fixed = parse_sets(list(r.sets), t)
+    trials, freeze_at, seeds = pipeline_targets(preset, r.trials, r.freeze_at, r.seeds, r.chunk)
+    also = with_methods(r.also)
     extra_grids, coopts = coopt.split_extras(also)
-    chunk = parse_chunk(chunk)
-    k = parse_workers(workers)
+    chunk = parse_chunk(r.chunk)
+    k = parse_workers(r.workers)
 
     def say(name: str) -> None:  # on stderr, --json or not: stdout gets only the plan
         console.console.print(
@@ -103,7 +103,7 @@ def run_plan(
             final_seeds=seeds,
             chunk=chunk,
             workers=n,
-            with_zero=with_zero,
+            with_zero=r.with_zero,
             cores=len(os.sched_getaffinity(0)),
             level=levels.setting(),
             grids=(*methods.PROTOCOL_GRIDS, *extra_grids),
@@ -113,50 +113,42 @@ def run_plan(
         for n in sorted({1, k, len(os.sched_getaffinity(0))})
     }
     plan = plans[k]
+    notes = r.plan_notes([(st.stage, st.wall_seconds) for st in plan.stages])
     if as_json:
         out = plan.as_dict()
         out["wall_seconds_by_workers"] = {
             str(n): round(q.wall_seconds, 1) for n, q in plans.items()
         }
-        console.document(out)
+        console.document({**out, **{said.key: said.value for said in notes}})
         return
     _print(plan, plans)
+    for said in notes:
+        console.data(said.text)
 
 
 LEVELS = {"default": "-", "low": "low"}
 """The compile level column, short (``sweeper.execution.levels``): '-' the default, 'low' the low one."""
+COLUMNS = ("jobs", "progs", "agents", "steps", "level", "compile", "train", "eval", "wall")
+"""The plan table's columns after the first (a stage, or a task of ``--hparams paper``)."""
 
 
-def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
-    """The table and the estimate on stdout (at most 80 columns: one space between columns, short
-    durations, the level abbreviated); the calibration and the notes on stderr."""
-    cal = plan.calibration
-    table = Table(
-        title=f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
-        f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent",
-        title_justify="left",
-        box=None,
-        pad_edge=False,
-        padding=(0, 1, 0, 0),
-    )
-    for col in (
-        "stage",
-        "jobs",
-        "progs",
-        "agents",
-        "steps",
-        "level",
-        "compile",
-        "train",
-        "eval",
-        "wall",
-    ):
-        table.add_column(
-            col, justify="left" if col in ("stage", "level") else "right", no_wrap=True
-        )
-    for s in plan.stages:
+def _table(
+    title: str,
+    first: str,
+    rows: list[tuple[str, StagePlan]],
+    agents: int,
+    env_steps: int,
+    wall_seconds: float,
+) -> Table:
+    """One row per stage (or task), then the total row: the programs, agents and steps summed
+    and ``wall_seconds`` elapsed (at most 80 columns: one space between columns, short durations,
+    the level abbreviated)."""
+    table = Table(title=title, title_justify="left", box=None, pad_edge=False, padding=(0, 1, 0, 0))
+    for col in (first, *COLUMNS):
+        table.add_column(col, justify="left" if col in (first, "level") else "right", no_wrap=True)
+    for name, s in rows:
         table.add_row(
-            s.stage.removesuffix(" grid"),
+            name,
             f"{s.jobs:,}",
             f"{s.programs:,}",
             f"{s.agents:,}",
@@ -169,17 +161,30 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         )
     table.add_row(
         "total",
-        f"{sum(s.jobs for s in plan.stages):,}",
-        f"{sum(s.programs for s in plan.stages):,}",
-        f"{plan.agents:,}",
-        _count(plan.env_steps),
+        f"{sum(s.jobs for _, s in rows):,}",
+        f"{sum(s.programs for _, s in rows):,}",
+        f"{agents:,}",
+        _count(env_steps),
         "",
         "",
         "",
         "",
-        duration(plan.wall_seconds, True),
+        duration(wall_seconds, True),
         style="bold",
     )
+    return table
+
+
+def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
+    """The table and the estimate on stdout (at most 80 columns: one space between columns, short
+    durations, the level abbreviated); the calibration and the notes on stderr."""
+    cal = plan.calibration
+    title = (
+        f"sweeper pipeline --task {plan.task} --preset {plan.preset}: {plan.trials} trials, "
+        f"freeze at {plan.freeze_at}, {plan.final_seeds} final seeds, {plan.timesteps:,} steps per agent"
+    )
+    rows = [(s.stage.removesuffix(" grid"), s) for s in plan.stages]
+    table = _table(title, "stage", rows, plan.agents, plan.env_steps, plan.wall_seconds)
     console.table(table)
     console.data(
         f"estimated wall time with --workers {plan.workers}: {duration(plan.wall_seconds)} "
@@ -213,26 +218,19 @@ def _print(plan: PipelinePlan, plans: dict[int, PipelinePlan]) -> None:
         )
 
 
-def run_paper_plan(
-    target: str,
-    method: str,
-    preset: str,
-    seeds: int | None,
-    chunk: str | int | None,
-    workers: str,
-    as_json: bool,
-    recalibrate: bool,
-) -> None:
+def run_paper_plan(request: PipelineRequest, method: str, as_json: bool, recalibrate: bool) -> None:
     """What ``final --task target --method method --hparams paper --preset preset --seeds seeds``
-    would train, per task (each calibrated at the paper row's shapes, the programs it trains):
-    the table on stdout (``as_json``: one JSON document: ``hparams``, ``preset``, ``workers``,
-    ``final_seeds``, ``methods``, ``tasks`` (each task's plan, as ``plan --json``), ``agents``,
-    ``env_steps``, ``wall_seconds``, ``wall_seconds_by_workers``)."""
+    would train (``request``'s task, preset, seeds, chunk, workers), per task (each calibrated at
+    the paper row's shapes, the programs it trains): the table on stdout (``as_json``: one JSON
+    document: ``hparams``, ``preset``, ``workers``, ``final_seeds``, ``methods``, ``tasks`` (each
+    task's plan, as ``plan --json``), ``agents``, ``env_steps``, ``wall_seconds``,
+    ``wall_seconds_by_workers``)."""
+    target, preset, seeds = request.task, request.preset or "paper", request.seeds
     tasks, paper_methods = paper_targets(target, method)
     p = get_preset(preset)
     seeds = limits.seeds(search_space.FINAL_SEEDS if seeds is None else seeds)
-    chunk = parse_chunk(chunk)
-    k = parse_workers(workers)
+    chunk = parse_chunk(request.chunk)
+    k = parse_workers(request.workers)
 
     def say(name: str) -> None:
         console.console.print(
@@ -264,6 +262,7 @@ def run_paper_plan(
         for n, plans in per.items()
     }
     plans = per[k]
+    notes = request.plan_notes([(t, q.stages[0].wall_seconds) for t, q in plans.items()])
     if as_json:
         console.document(
             {
@@ -277,57 +276,17 @@ def run_paper_plan(
                 "env_steps": sum(q.env_steps for q in plans.values()),
                 "wall_seconds": round(wall[k], 1),
                 "wall_seconds_by_workers": {str(n): round(w, 1) for n, w in wall.items()},
+                **{said.key: said.value for said in notes},
             }
         )
         return
-    table = Table(
-        title=f"sweeper final --task {target} --hparams paper --preset {preset}: {len(paper_methods)} methods x "
-        f"{seeds} seeds per task",
-        title_justify="left",
-        box=None,
-        pad_edge=False,
-        padding=(0, 1, 0, 0),
+    title = (
+        f"sweeper final --task {target} --hparams paper --preset {preset}: {len(paper_methods)} methods x "
+        f"{seeds} seeds per task"
     )
-    for col in (
-        "task",
-        "jobs",
-        "progs",
-        "agents",
-        "steps",
-        "level",
-        "compile",
-        "train",
-        "eval",
-        "wall",
-    ):
-        table.add_column(col, justify="left" if col in ("task", "level") else "right", no_wrap=True)
-    for task, q in plans.items():
-        st = q.stages[0]
-        table.add_row(
-            task,
-            f"{st.jobs:,}",
-            f"{st.programs:,}",
-            f"{st.agents:,}",
-            _count(st.env_steps),
-            LEVELS.get(st.level, st.level),
-            duration(st.compile_seconds, True),
-            duration(st.train_seconds, True),
-            duration(st.eval_seconds, True),
-            duration(st.wall_seconds, True),
-        )
-    table.add_row(
-        "total",
-        f"{sum(q.stages[0].jobs for q in plans.values()):,}",
-        f"{sum(q.stages[0].programs for q in plans.values()):,}",
-        f"{sum(q.agents for q in plans.values()):,}",
-        _count(sum(q.env_steps for q in plans.values())),
-        "",
-        "",
-        "",
-        "",
-        duration(wall[k], True),
-        style="bold",
-    )
+    rows = [(task, q.stages[0]) for task, q in plans.items()]
+    agents = sum(q.agents for q in plans.values())
+    table = _table(title, "task", rows, agents, sum(q.env_steps for q in plans.values()), wall[k])
     console.table(table)
     console.data(
         f"estimated wall time with --workers {k}: {duration(wall[k])} (the paper's rows: no baseline, no grids; "
@@ -336,5 +295,7 @@ def run_paper_plan(
     others = ", ".join(f"--workers {n}: {duration(w)}" for n, w in wall.items() if n != k)
     if others:
         console.data(f"on this machine, {others}")
+    for said in notes:
+        console.data(said.text)
     for note in next(iter(plans.values())).notes:
         console.console.print(f"note: {note}", highlight=False)

@@ -190,9 +190,11 @@ def paper_finals_lines(doc: dict) -> list[str]:
 
 
 def pipeline_lines(doc: dict) -> Iterator[str]:
-    """The readable summary: one line per tuning study, then the finals per method."""
+    """The readable summary: one line per tuning study, then the finals per method (a pipeline
+    stopped early says so, and why, in its first line)."""
+    ended = "complete" if doc.get("stopped") is None else f"stopped {doc['stopped']}"
     yield (
-        f"{doc['task']}: pipeline complete (preset {doc['preset']}, freeze at {doc['freeze_at']}); "
+        f"{doc['task']}: pipeline {ended} (preset {doc['preset']}, freeze at {doc['freeze_at']}); "
         f"storage {console.shown(doc['storage'])}"
     )
     for method, s in doc["stages"].items():

@@ -1,15 +1,16 @@
 """What a sweep command asks for, as one frozen value per command, checked before anything opens.
 
 The command line parses its options into these, the Python API builds them from its keyword
-arguments, and ``sweeper.stages.protocol`` runs them: an option is a field here, passed down as
-part of its request, not as a positional parameter through every layer.
+arguments, both with :meth:`Where.of` (each field from the value of its name), and
+``sweeper.stages.protocol`` runs them: an option is a field here, passed down as part of its
+request, not as a positional parameter through every layer.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, fields
+from typing import Any, Self
 
 from studies import coopt, search_space
 from sweeper import limits
@@ -22,6 +23,11 @@ from sweeper.state.pruning import check_pruner
 
 Sets = Sequence[str] | Mapping[str, Any]
 """``--set``'s ``name=value`` strings, or a mapping name -> value (``sweeper.api``)."""
+
+RUN_FIELDS: tuple[str, ...] = ()
+"""The run options of every sweep (fields of :class:`Where` beyond ``storage``, ``workers`` and
+``prefetch``): the command line adds them to each sweep command and ``plan``
+(``sweeper.commands.options.RUN_OPTIONS``), the Python API takes them as keyword arguments."""
 
 HPARAMS: tuple[str, ...] = ("tuned", "paper")
 """``final --hparams``: tuned (the storage's own baseline study and grids choose each method's
@@ -36,6 +42,39 @@ class Where:
     storage: str | None = None
     workers: str = "1"
     prefetch: bool | None = None
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any], run: Mapping[str, Any] | None = None) -> Self:
+        """The request of a command's parsed options or an API call's arguments (``locals()``)
+        and its run options (``run``, names of ``RUN_FIELDS``; another is refused): each field
+        from the value of its name, the other names left out; ``sets`` and ``also`` as tuples
+        where they are lists (a mapping of settings kept). Checked later (``protocol``)."""
+        for name in run or {}:
+            if name not in RUN_FIELDS:
+                allowed = ", ".join(RUN_FIELDS) or "none"
+                raise UsageError(f"{name}= is not allowed; allowed run options: {allowed}")
+        values = {**values, **(run or {})}
+        given = {f.name: values[f.name] for f in fields(cls) if f.name in values}
+        for name in ("sets", "also"):
+            if isinstance(given.get(name), list):
+                given[name] = tuple(given[name])
+        return cls(**given)
+
+    def plan_notes(self, stages: Sequence[tuple[str, float]]) -> tuple[PlanNote, ...]:
+        """What the run options say of a plan of this request (``sweeper plan``), given its
+        stages (a name and the estimated wall seconds each, in the order they run): none when no
+        run option bounds the run."""
+        return ()
+
+
+@dataclass(frozen=True)
+class PlanNote:
+    """A run option's word on a plan: ``key`` and ``value`` for ``plan --json``, ``text`` the
+    line the table's reader gets."""
+
+    key: str
+    value: Any
+    text: str
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -103,7 +103,10 @@ class PaperFinalsSummary:
 @dataclass(frozen=True)
 class PipelineSummary:
     """``pipeline``: ``task``, ``preset``, ``storage`` (its label), ``trials`` (the baseline
-    target), ``freeze_at``, one ``StudySummary`` per tuning stage in order, then the finals."""
+    target), ``freeze_at``, one ``StudySummary`` per tuning stage in order, then the finals.
+    ``stopped``: why it ended before its targets, as a phrase after "stopped" (a run option's
+    limit: the stages it did not reach left out, the finals as stored), None where it ran to the
+    end."""
 
     task: str
     preset: str
@@ -113,11 +116,12 @@ class PipelineSummary:
     studies: Mapping[str, StudySummary]
     finals: FinalsSummary
     warnings: tuple[str, ...] = ()
+    stopped: str | None = None
 
     def document(self) -> dict:
         stages: dict[str, dict] = {name: s.document() for name, s in self.studies.items()}
         stages["finals"] = self.finals.document()
-        return {
+        doc = {
             "task": self.task,
             "preset": self.preset,
             "storage": self.storage,
@@ -125,6 +129,9 @@ class PipelineSummary:
             "freeze_at": self.freeze_at,
             "stages": stages,
         }
+        if self.stopped is not None:
+            doc["stopped"] = self.stopped
+        return doc
 
 
 Summary = StudySummary | FinalsSummary | PaperFinalsSummary | PipelineSummary
