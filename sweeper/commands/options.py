@@ -342,7 +342,17 @@ GridMethod = Annotated[str, typer.Argument(help=methods.choices(outer_only=True)
 
 
 # -------------------------------------------------------------------------- every sweep's run options
-RUN_OPTIONS: dict[str, tuple[Any, Any]] = {}
+STOP_AFTER_HELP = (
+    "stop claiming new trials, grid points and final seeds once this much wall time has passed since "
+    "the command started: 90m, 3h, 1h30m, or seconds; the ones in flight finish and are stored, and "
+    "running the same command again resumes (to end before a batch job's time limit); plan: how much "
+    "of the planned work fits in it"
+)
+StopAfter = Annotated[
+    str | None, typer.Option("--stop-after", metavar="TIME", help=STOP_AFTER_HELP)
+]
+
+RUN_OPTIONS: dict[str, tuple[Any, Any]] = {"stop_after": (StopAfter, None)}
 """The options every sweep command takes, and ``plan``, which prices the same run: by parameter
 name (the field of ``sweeper.stages.requests.Where`` it fills, one of ``RUN_FIELDS``), its type
 (one of this module's) and its default. Each follows the command's own options."""

@@ -12,9 +12,11 @@ searched exponents) are in docs/decisions/sweeper-stages.md.
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import optuna
 
@@ -23,11 +25,11 @@ from studies import methods as method_names
 from studies import paper_finals, search_space
 from studies import tasks as task_names
 from studies.methods import PROTOCOL_METHODS
-from sweeper import limits
+from sweeper import diagnostics, limits
 from sweeper.config import get_method, get_preset, get_task
 from sweeper.errors import UsageError
 from sweeper.execution.chunks import parse_chunk
-from sweeper.execution.jobs import Executor, InlineExecutor, Progress, drive, noop
+from sweeper.execution.jobs import Executor, InlineExecutor, Job, Progress, Stage, drive, noop
 from sweeper.execution.pool import parse_workers
 from sweeper.stages import requests
 from sweeper.stages.baseline import (
@@ -128,7 +130,7 @@ def run_baseline(
             f"setting up the {task} baseline",
             lambda: BaselineStage(storage, w, task, trials, options, progress),
         )
-        drive(stage, executor or InlineExecutor(), progress)
+        drive(_bounded(stage), executor or InlineExecutor(), progress)
         return stage.study
 
 
@@ -149,7 +151,7 @@ def run_coopt(
             f"setting up the {task} {method} co-optimisation",
             lambda: coopt_stage(storage, w, task, method, trials, options, progress),
         )
-        drive(stage, executor or InlineExecutor(), progress)
+        drive(_bounded(stage), executor or InlineExecutor(), progress)
         return stage.study
 
 
@@ -168,7 +170,7 @@ def run_grid(
             f"setting up the {spec.task} {spec.method} grid",
             lambda: GridStage(storage, w, spec, progress, ex.capacity),
         )
-        drive(stage, ex, progress)
+        drive(_bounded(stage), ex, progress)
         return stage.study
 
 
@@ -205,7 +207,7 @@ def run_final(
                 capacity=ex.capacity,
             ),
         )
-        drive(stage, ex, progress)
+        drive(_bounded(stage), ex, progress)
         return stage.added
 
 
@@ -238,8 +240,59 @@ def run_paper_final(
                 capacity=ex.capacity,
             ),
         )
-        drive(stage, ex, progress)
+        drive(_bounded(stage), ex, progress)
         return stage.added_by_task()
+
+
+@dataclass
+class TimeLimit:
+    """A run's ``--stop-after``: its ``deadline`` (``time.monotonic``), as given (``said``), and
+    whether a stage was ``cut`` short by it (it claimed nothing more with work left)."""
+
+    deadline: float
+    said: str
+    cut: bool = False
+
+    def passed(self) -> bool:
+        return time.monotonic() >= self.deadline
+
+
+_limit: contextvars.ContextVar[TimeLimit | None] = contextvars.ContextVar("limit", default=None)
+"""The time limit of the command running in this context (``_opened`` sets it)."""
+
+
+class _Until:
+    """``stage`` claiming nothing new once its command's time limit has passed, and done then,
+    so ``drive`` returns as soon as the jobs in flight are stored."""
+
+    def __init__(self, stage: Stage, limit: TimeLimit) -> None:
+        self.stage, self.limit = stage, limit
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stage, name)
+
+    def next_job(self, slots: int) -> Job | None:
+        return None if self.limit.passed() else self.stage.next_job(slots)
+
+    def done(self) -> bool:
+        if self.stage.done():
+            return True
+        if self.limit.passed():
+            self.limit.cut = True
+            return True
+        return False
+
+
+def _bounded(stage: Stage) -> Stage:
+    """``stage`` under the running command's time limit, if it has one."""
+    limit = _limit.get()
+    return stage if limit is None else _Until(stage, limit)
+
+
+def _cut() -> bool:
+    """Whether the running command's time limit has cut a stage short."""
+    limit = _limit.get()
+    return limit is not None and limit.cut
 
 
 def executor_for(
@@ -449,14 +502,28 @@ def _opened(
     where: requests.Where, command: str, hooks: Hooks
 ) -> Iterator[tuple[Storage, Worker, Executor]]:
     """Open the storage, tell ``hooks`` (which may price the work left, and refuse), hold it for
-    this command (``session``), and start its training processes."""
+    this command (``session``), and start its training processes; with ``stop_after``, the time
+    limit of its stages from now on, and one line at the end where it cut one short."""
     from sweeper.state.storage import open_storage
 
-    k = parse_workers(where.workers)
-    with open_storage(where.storage) as st:
-        hooks.opened(st, k)
-        with session(st, command) as worker, executor_for(k, where.prefetch) as executor:
-            yield st, worker, executor
+    seconds = requests.stop_after_seconds(where.stop_after)
+    limit = (
+        None if seconds is None else TimeLimit(time.monotonic() + seconds, str(where.stop_after))
+    )
+    token = _limit.set(limit)
+    try:
+        k = parse_workers(where.workers)
+        with open_storage(where.storage) as st:
+            hooks.opened(st, k)
+            with session(st, command) as worker, executor_for(k, where.prefetch) as executor:
+                yield st, worker, executor
+        if limit is not None and limit.cut:
+            diagnostics.emit(
+                f"stopped at its time limit (--stop-after {limit.said}): nothing new claimed after it, "
+                "the work in flight stored; run the same command again to resume"
+            )
+    finally:
+        _limit.reset(token)
 
 
 def study_summary(st: Storage, study: optuna.Study, new: int | None = None) -> StudySummary:
@@ -621,11 +688,15 @@ def run_pipeline(c: CheckedPipeline, hooks: Hooks = SILENT) -> PipelineSummary:
         )
         summaries["baseline"] = tuning_stage(st, baseline, hooks, worker, ex, t.trials)
         for method in (*method_names.PROTOCOL_GRIDS, *t.extra_grids):
+            if _cut():
+                break
             spec = GridSpec(
                 r.task, method, t.freeze_at, c.preset, t.chunk, c.options.seed, r.with_zero
             )
             summaries[method] = grid_stage(st, spec, hooks, worker, ex)
         for name in t.coopts:
+            if _cut():
+                break
             tuning = CheckedTuning(
                 requests.TuningRequest(task=r.task),
                 name,
@@ -635,22 +706,33 @@ def run_pipeline(c: CheckedPipeline, hooks: Hooks = SILENT) -> PipelineSummary:
             )
             summaries[name] = tuning_stage(st, tuning, hooks, worker, ex, t.trials)
         methods = [*methods_arg("all"), *t.extra_grids, *t.coopts]
-        with hooks.stage(f"{r.task} finals") as on:
-            added = run_final(
-                st,
-                r.task,
-                methods,
-                t.seeds,
-                t.trials,
-                c.preset,
-                progress=on,
-                worker=worker,
-                executor=ex,
-                chunk=None if t.chunk is None else t.chunk * search_space.SEEDS_PER_TRIAL,
-            )
-            finals = finals_summary(st, r.task, methods, t.seeds, added)
+        if _cut():  # the finals need every stage before them: those stored are summarised
+            finals = finals_summary(st, r.task, methods, t.seeds, {})
+        else:
+            with hooks.stage(f"{r.task} finals") as on:
+                added = run_final(
+                    st,
+                    r.task,
+                    methods,
+                    t.seeds,
+                    t.trials,
+                    c.preset,
+                    progress=on,
+                    worker=worker,
+                    executor=ex,
+                    chunk=None if t.chunk is None else t.chunk * search_space.SEEDS_PER_TRIAL,
+                )
+                finals = finals_summary(st, r.task, methods, t.seeds, added)
+        stopped = f"at its time limit (--stop-after {r.stop_after})" if _cut() else None
         return PipelineSummary(
-            r.task, c.preset, st.results.label, t.trials, t.freeze_at, summaries, finals
+            r.task,
+            c.preset,
+            st.results.label,
+            t.trials,
+            t.freeze_at,
+            summaries,
+            finals,
+            stopped=stopped,
         )
 
 

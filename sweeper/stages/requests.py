@@ -8,11 +8,14 @@ request, not as a positional parameter through every layer.
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Self
 
 from studies import coopt, search_space
+from studies.formatting import duration
 from sweeper import limits
 from sweeper.config import check_sets, get_preset, get_task, parse_sets, resolve
 from sweeper.errors import UsageError
@@ -24,7 +27,7 @@ from sweeper.state.pruning import check_pruner
 Sets = Sequence[str] | Mapping[str, Any]
 """``--set``'s ``name=value`` strings, or a mapping name -> value (``sweeper.api``)."""
 
-RUN_FIELDS: tuple[str, ...] = ()
+RUN_FIELDS: tuple[str, ...] = ("stop_after",)
 """The run options of every sweep (fields of :class:`Where` beyond ``storage``, ``workers`` and
 ``prefetch``): the command line adds them to each sweep command and ``plan``
 (``sweeper.commands.options.RUN_OPTIONS``), the Python API takes them as keyword arguments."""
@@ -37,11 +40,17 @@ configuration) | paper (the paper's published rows, ``sweeper.stages.paper``).""
 @dataclass(frozen=True, kw_only=True)
 class Where:
     """Where a sweep runs: ``storage`` (a URL; None: the default), ``workers`` (``--workers``: a
-    number or 'auto'), ``prefetch`` (None: where there is a GPU)."""
+    number or 'auto'), ``prefetch`` (None: where there is a GPU); and for how long:
+    ``stop_after`` (``--stop-after``: a duration, or seconds; None: until the targets), checked
+    when the request is made."""
 
     storage: str | None = None
     workers: str = "1"
     prefetch: bool | None = None
+    stop_after: str | float | None = None
+
+    def __post_init__(self) -> None:
+        stop_after_seconds(self.stop_after)
 
     @classmethod
     def of(cls, values: Mapping[str, Any], run: Mapping[str, Any] | None = None) -> Self:
@@ -63,8 +72,27 @@ class Where:
     def plan_notes(self, stages: Sequence[tuple[str, float]]) -> tuple[PlanNote, ...]:
         """What the run options say of a plan of this request (``sweeper plan``), given its
         stages (a name and the estimated wall seconds each, in the order they run): none when no
-        run option bounds the run."""
-        return ()
+        run option bounds the run. ``--stop-after``: the stages that fit whole, the share of the
+        estimated work, and how many runs of that length finish it (each resumes the last)."""
+        limit = stop_after_seconds(self.stop_after)
+        if limit is None:
+            return ()
+        total, elapsed, fit = sum(w for _, w in stages), 0.0, []
+        for name, wall in stages:
+            if elapsed + wall > limit:
+                break
+            elapsed += wall
+            fit.append(name)
+        share = min(1.0, limit / total) if total > 0 else 1.0
+        runs = max(1, math.ceil(total / limit))
+        value = {"seconds": limit, "fit": fit, "share": round(share, 4), "runs": runs}
+        text = (
+            f"with --stop-after {self.stop_after}: {len(fit)} of {len(stages)} rows fit whole"
+            f"{' (' + ', '.join(fit) + ')' if fit else ''}, about {share:.0%} of the estimated "
+            f"{duration(total)}; {runs} run(s) of it finish the plan, each resuming where the last "
+            "stopped"
+        )
+        return (PlanNote("stop_after", value, text),)
 
 
 @dataclass(frozen=True)
@@ -167,6 +195,38 @@ class PipelineTargets:
     extra_grids: tuple[str, ...] = ()
     coopts: tuple[str, ...] = ()
     also: tuple[str, ...] = ()
+
+
+DURATION_PART = re.compile(r"(\d+(?:\.\d+)?)([smhd]?)")
+"""One part of a ``--stop-after`` duration: a number and its unit (none: seconds)."""
+UNIT_SECONDS = {"": 1.0, "s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+MAX_STOP_AFTER = 366 * 86400.0
+"""The longest ``--stop-after``: a year (a longer one is a typo, not a limit)."""
+
+
+def stop_after_seconds(value: object) -> float | None:
+    """``--stop-after`` in seconds (None: no limit): a positive number of seconds, or a duration
+    of parts with units s, m, h, d (``90m``, ``3h``, ``1h30m``); a UsageError for anything else."""
+    if value is None:
+        return None
+    refused = UsageError(
+        f"--stop-after {value!r} is not allowed; allowed: a positive duration, in seconds (5400) "
+        "or with units s, m, h, d (90m, 3h, 1h30m), at most 366d"
+    )
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise refused
+    if isinstance(value, str):
+        text = value.strip().lower()
+        parts = DURATION_PART.findall(text)
+        whole = "".join(number + unit for number, unit in parts) == text
+        if not text or not whole or (len(parts) > 1 and any(not unit for _, unit in parts)):
+            raise refused
+        seconds = sum(float(number) * UNIT_SECONDS[unit] for number, unit in parts)
+    else:
+        seconds = float(value)
+    if not (math.isfinite(seconds) and 0 < seconds <= MAX_STOP_AFTER):
+        raise refused
+    return seconds
 
 
 def sweep_options(
