@@ -19,6 +19,7 @@ import queue
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import traceback
 from collections.abc import Callable
@@ -87,8 +88,33 @@ def _serve(
     come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
     program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once).
     ``("stop", n)`` stops the n-th job it was sent (0-based) at its next evaluation boundary: it
-    answers ``("pruned", segment)`` instead of a result (``Job.watch``)."""
+    answers ``("pruned", segment)`` instead of a result (``Job.watch``). Its diagnostics go to
+    the coordinator as ``("diagnostic", line)``, which hands them to its own sink."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
+    sending = threading.Lock()  # the prefetch thread's diagnostics and this one's results
+
+    def send(message: tuple) -> None:
+        with sending:
+            conn.send(message)
+
+    def said(text: str) -> None:
+        try:
+            send(("diagnostic", text))
+        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
+            sys.stderr.write(text + "\n")  # the coordinator is gone: this process's own stderr
+
+    with diagnostics.to(said):
+        _jobs(conn, send, train, capacity, prepare)
+
+
+def _jobs(
+    conn: Connection,
+    send: Callable[[tuple], None],
+    train: Callable[..., runner.BatchResult],
+    capacity: Callable[..., runner.Capacity],
+    prepare: Callable[..., float] | None,
+) -> None:
+    """``_serve``'s loop: messages in from ``conn``, answers out through ``send``."""
     inbox: queue.Queue = queue.Queue()
     stops: set[int] = set()  # jobs (by the order they were sent) to stop
 
@@ -117,24 +143,24 @@ def _serve(
             return
         if message[0] == "capacity":
             try:
-                conn.send(("capacity", capacity(*message[1:])))
+                send(("capacity", capacity(*message[1:])))
             except Exception as e:
-                conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
+                send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
             continue
         _, cfgs, seeds, program_steps = message
         sent += 1
 
         def on_segment(p: runner.SegmentProgress, job: int = sent) -> None:
-            conn.send(("segment", p))
+            send(("segment", p))
             if job in stops:
                 raise Pruned("job", p.segment, p.segments)  # out of the trainer's segment loop
 
         try:
-            conn.send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
+            send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
         except Pruned as e:
-            conn.send(("pruned", e.segment))
+            send(("pruned", e.segment))
         except Exception as e:
-            conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
+            send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
 
 
 def _prepare_quietly(prepare: Callable[..., float], message: tuple) -> None:
@@ -277,6 +303,9 @@ class ProcessExecutor:
                         kind, payload = slot.conn.recv()
                     except (EOFError, OSError):
                         kind, payload = None, None
+                    if kind == "diagnostic":
+                        diagnostics.emit(payload)
+                        continue
                     if kind == "capacity":
                         return payload
                     if kind == "error":
@@ -309,7 +338,9 @@ class ProcessExecutor:
                 try:
                     while slot.conn.poll():
                         kind, payload = slot.conn.recv()
-                        if kind == "segment":
+                        if kind == "diagnostic":
+                            diagnostics.emit(payload)
+                        elif kind == "segment":
                             self.progress(
                                 "segment",
                                 {
