@@ -22,15 +22,22 @@ ROOT = Path(__file__).resolve().parents[3]
 def test_the_commands_declare_no_option_of_their_own():
     """app.py's commands name options.py's types; none builds a ``typer.Option`` inline."""
     tree = ast.parse((ROOT / "sweeper" / "commands" / "app.py").read_text())
+    commands = [
+        f
+        for f in tree.body
+        if isinstance(f, ast.FunctionDef)
+        and any("command" in ast.unparse(d) for d in f.decorator_list)
+    ]
+    assert len(commands) == 12
     inline = [
-        n.lineno
-        for n in ast.walk(tree)
+        f"{f.name}:{n.lineno}"
+        for f in commands
+        for n in ast.walk(f)
         if isinstance(n, ast.Call)
         and isinstance(n.func, ast.Attribute)
         and n.func.attr in ("Option", "Argument")
-        and n.lineno > 40  # the root callback's --version is the app's, not a command's
     ]
-    assert not inline, f"typer.Option / Argument in sweeper/commands/app.py at lines {inline}"
+    assert not inline, f"typer.Option / Argument in sweeper/commands/app.py: {inline}"
 
 
 def test_a_request_takes_each_field_by_name_and_leaves_the_rest():
