@@ -210,7 +210,8 @@ def train(
       'adhoc') in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``); a ``storage``
       without ``record=True`` is refused. progress: a progress bar on stderr.
     """
-    from sweeper.commands import train as cmd
+    from sweeper.show.display import training_bar
+    from sweeper.stages import training
 
     with _arguments():
         limits.storage(storage)
@@ -234,7 +235,7 @@ def train(
                 f"storage={storage!r} without record=True: the agents would not be recorded; "
                 "pass record=True to record them there"
             )
-        plan = cmd.plan_train(
+        plan = training.plan_train(
             task,
             method,
             preset,
@@ -250,10 +251,10 @@ def train(
         warnings.warn(plan.note, UserWarning, stacklevel=2)
     count = _check_devices()
     with (
-        cmd.training_bar(plan, progress) as on_segment,
+        training_bar(plan.static.evals, progress) as on_segment,
         runner.warnings_to(lambda text: warnings.warn(text, RuntimeWarning, stacklevel=2)),
     ):
-        trained = cmd.train_agents(plan, on_segment)
+        trained = training.train_agents(plan, on_segment)
     out = trained.summary
     return TrainResult(
         task=out["task"],
@@ -308,7 +309,7 @@ def studies(storage: str | None = None) -> pd.DataFrame:
     before a first COMPLETE trial, '1:02:03') and ``eta_s`` (the same in seconds; NaN unknown)."""
     import pandas as pd
 
-    from sweeper.commands.status import study_rows
+    from sweeper.stages.status import study_rows
 
     with _arguments():
         rows, _ = study_rows(limits.storage(storage))
@@ -339,12 +340,12 @@ def report(
     finals: str = "auto",
 ) -> ReportSummary:
     """Write ``sweeper report``'s figures and tables into ``out`` (``index.html`` shows them all):
-    ``bounds`` as ``--bounds`` (``sweeper.commands.report.BOUNDS``: 'data', min / max over every
+    ``bounds`` as ``--bounds`` (``sweeper.stages.reporting.BOUNDS``: 'data', min / max over every
     agent of a task; 'paper', the paper's bounds; ...), ``reps`` bootstrap repetitions with ``seed``,
     ``finals`` as ``--finals`` (the kind of final agents shown: 'auto', 'tuned' or 'paper'). Returns
     ``analysis.report.ReportSummary``: ``figures`` and ``tables`` (paths), ``missing`` (what could
     not be computed, and why), ``notes``, ``index``, ``finals`` (the kind shown)."""
-    from sweeper.commands.report import make_report
+    from sweeper.stages.reporting import make_report
 
     with _arguments():
         limits.storage(storage)
@@ -356,7 +357,9 @@ def report(
 #
 # Each is its command (``sweeper baseline`` ... ``sweeper pipeline``) with ``--yes`` and without its
 # printing: the same stages, resumable and shared with any other command or machine on the storage
-# in the same way, returning the summary the command prints.
+# in the same way, returning the summary the command prints. ``**run``: the run options every sweep
+# takes (``sweeper.stages.requests.RUN_FIELDS``, the command's options of those names without their
+# dashes); another keyword is an ArgumentError.
 
 
 class SweepResult(dict):
@@ -370,10 +373,10 @@ class SweepResult(dict):
 class _Hooks:
     """The API's view of a run (``sweeper.stages.protocol.Hooks``): no pricing and no storage
     line; each stage's ``note`` events kept as warnings, and with ``progress`` the command's bars
-    or log lines on stderr (``sweeper.commands.display``)."""
+    or log lines on stderr (``sweeper.show.display``)."""
 
     def __init__(self, progress: bool, notes: list[str]) -> None:
-        from sweeper.commands.display import api_view
+        from sweeper.show.display import api_view
 
         self.view, self.notes = (api_view() if progress else None), notes
 
@@ -383,7 +386,7 @@ class _Hooks:
     @contextlib.contextmanager
     def stage(self, label: str) -> Iterator[Any]:
         if self.view is not None:
-            from sweeper.commands.display import display
+            from sweeper.show.display import display
 
             with display(label, self.view) as shown:
                 yield shown
@@ -453,6 +456,7 @@ def baseline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
     agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
@@ -466,18 +470,7 @@ def baseline(
     from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = TuningRequest(
-            task=task,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            workers=w,
-            prefetch=prefetch,
-            pruner=pruner,
-        )
+        request = TuningRequest.of({**locals(), "sets": _overrides(overrides), "workers": w}, run)
         return _swept(protocol.baseline, request, progress)
 
 
@@ -495,6 +488,7 @@ def coopt(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
     searches the base and ``method``'s outer hyperparameters together. Arguments and the returned
@@ -503,18 +497,8 @@ def coopt(
     from sweeper.stages.requests import TuningRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = TuningRequest(
-            task=task,
-            outer=method,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            workers=w,
-            prefetch=prefetch,
-            pruner=pruner,
+        request = TuningRequest.of(
+            {**locals(), "outer": method, "sets": _overrides(overrides), "workers": w}, run
         )
         return _swept(protocol.baseline, request, progress)
 
@@ -531,6 +515,7 @@ def grid(
     with_zero: bool = False,
     workers: int | str = 1,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
     frozen at the best of the first ``freeze_at`` completed baseline trials (waiting for them
@@ -542,17 +527,7 @@ def grid(
     from sweeper.stages.requests import GridRequest
 
     with _sweeping(workers, preset, tuning=False, progress=progress) as w:
-        request = GridRequest(
-            task=task,
-            method=method,
-            freeze_at=freeze_at,
-            storage=storage,
-            preset=preset,
-            chunk=chunk,
-            seed=seed,
-            with_zero=with_zero,
-            workers=w,
-        )
+        request = GridRequest.of({**locals(), "workers": w}, run)
         return _swept(protocol.grid, request, progress)
 
 
@@ -568,6 +543,7 @@ def final(
     workers: int | str = 1,
     progress: bool = False,
     hparams: str = "tuned",
+    **run: Any,
 ) -> SweepResult:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
     'final'). method: a method, 'all' (the protocol's) or 'coopt-METHOD'. trials: the baseline's
@@ -585,17 +561,7 @@ def final(
     from sweeper.stages.requests import FinalRequest
 
     with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
-        request = FinalRequest(
-            task=task,
-            method=method,
-            seeds=seeds,
-            trials=trials,
-            storage=storage,
-            preset=preset,
-            allow_partial=allow_partial,
-            workers=w,
-            hparams=hparams,
-        )
+        request = FinalRequest.of({**locals(), "workers": w}, run)
         return _swept(protocol.final, request, progress)
 
 
@@ -617,6 +583,7 @@ def pipeline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    **run: Any,
 ) -> SweepResult:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
     resuming from what ``storage`` holds; ``also`` (``--with``): opt-in outer methods whose grids
@@ -629,21 +596,7 @@ def pipeline(
     from sweeper.stages.requests import PipelineRequest
 
     with _sweeping(workers, preset, tuning=True, progress=progress) as w:
-        request = PipelineRequest(
-            task=task,
-            preset=preset,
-            storage=storage,
-            trials=trials,
-            freeze_at=freeze_at,
-            seeds=seeds,
-            chunk=chunk,
-            seed=seed,
-            sets=_overrides(overrides),
-            max_failures=max_failures,
-            pruner=pruner,
-            with_zero=with_zero,
-            also=_names(also),
-            workers=w,
-            prefetch=prefetch,
+        request = PipelineRequest.of(
+            {**locals(), "sets": _overrides(overrides), "also": _names(also), "workers": w}, run
         )
         return _swept(protocol.pipeline, request, progress)
