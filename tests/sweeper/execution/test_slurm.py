@@ -125,6 +125,7 @@ def test_an_array_with_one_task_preempted_and_requeued_comes_out_exact(slurm, po
     _no_password([*logs, slurm.root / "slurmctld.log", slurm.root / "slurmd.log"])
 
 
+@pytest.mark.integration
 def test_the_one_node_recipe_preempted_and_requeued_comes_out_exact_on_sqlite(slurm, tmp_path):
     url = f"sqlite:///{tmp_path / 'sweeps.db'}"
     env = {
