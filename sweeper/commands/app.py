@@ -61,6 +61,7 @@ def train(
     storage: options.TrainStorage = None,
     record: options.Record = True,
     checkpoint: options.Checkpoint = None,
+    log_format: options.TrainLogFormat = "text",
 ) -> None:
     """Train N agents of one configuration and print their final absolute returns."""
     from sweeper.commands.train import run_train
@@ -80,6 +81,7 @@ def train(
         record,
         checkpoint,
         as_json=as_json,
+        log_format=log_format,
     )
 
 
@@ -356,6 +358,14 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: one line and an exit code, no traceback, for user errors (2), sweeps that cannot
     go on (1) and SIGINT / SIGTERM (128 + the signal, after releasing running work)."""
     install_signal_handlers()
+    as_json = console.wants_json_log(sys.argv[1:] if argv is None else argv)
+
+    def say(text: str) -> None:  # the exit's one line (a JSON object with --log-format json)
+        if as_json:
+            console.json_event({"kind": "exit", "text": text})
+        else:
+            typer.echo(text, err=True)
+
     try:
         _check_environment()
         code = app(args=argv, standalone_mode=False)
@@ -363,10 +373,10 @@ def main(argv: list[str] | None = None) -> None:
         typer.TyperException
     ) as e:  # the parser's refusals (a non-integer --trials ...): one line too
         if type(e).__name__ != "NoArgsIsHelpError":  # `sweeper` alone: its help is printed already
-            typer.echo(f"error: {mask_password(option_error(e))}", err=True)
+            say(f"error: {mask_password(option_error(e))}")
         sys.exit(getattr(e, "exit_code", 2))
     except typer.Abort:  # a question (``--yes``'s) answered with Ctrl-D
-        typer.echo("error: aborted; nothing was started", err=True)
+        say("error: aborted; nothing was started")
         sys.exit(1)
     except BrokenPipeError:  # `sweeper status | head`: the reader left; as click's standalone mode
         os.dup2(
@@ -374,25 +384,22 @@ def main(argv: list[str] | None = None) -> None:
         )  # no second error at exit's flush
         sys.exit(1)
     except UsageError as e:
-        typer.echo(f"error: {mask_password(str(e))}", err=True)
+        say(f"error: {mask_password(str(e))}")
         sys.exit(2)
     except SweepError as e:
-        typer.echo(f"error: {mask_password(str(e))}", err=True)
+        say(f"error: {mask_password(str(e))}")
         sys.exit(1)
     except Exception as e:
         line = _refusal(e)
         if line is None:
             raise
-        typer.echo(
+        say(
             f"error: {mask_password(line)}; everything stored before is kept (free space or fix the "
-            "storage, then re-run the command)",
-            err=True,
+            "storage, then re-run the command)"
         )
         sys.exit(1)
     except Interrupted as e:
-        typer.echo(
-            f"interrupted by {e}: running work released; re-run the command to continue", err=True
-        )
+        say(f"interrupted by {e}: running work released; re-run the command to continue")
         sys.exit(128 + e.signum)
     if isinstance(code, int) and not isinstance(code, bool) and code:  # ``typer.Exit(code)``
         sys.exit(code)

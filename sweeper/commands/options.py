@@ -40,7 +40,8 @@ CHUNK_HELP = (
 )
 LOG_FORMAT_HELP = (
     "text: bars on a terminal, otherwise (a batch job's log) one line per finished trial, point or "
-    "chunk of finals | json: one JSON object per event (study, kind, done, total, value, elapsed_s, eta_s)"
+    "chunk of finals | json: one JSON object per event (study, kind, done, total, value, elapsed_s, "
+    "eta_s), and every other line as one (kind line or diagnostic, text)"
 )
 PRESET_HELP = (
     "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
@@ -257,7 +258,16 @@ TrainJson = Annotated[
     bool,
     typer.Option("--json", help="print the results as one JSON document on stdout (no table)"),
 ]
-TrainQuiet = Annotated[bool, typer.Option("--quiet", help="no progress bar")]
+TrainQuiet = Annotated[bool, typer.Option("--quiet", help="no progress bar or log lines")]
+TrainLogFormat = Annotated[
+    str,
+    typer.Option(
+        "--log-format",
+        help="text: a bar on a terminal, otherwise (a batch job's log) one line per evaluation | "
+        "json: one JSON object per evaluation (kind, task, method, done, total, step, value, "
+        "returns, elapsed_s, eta_s) and every other line as JSON",
+    ),
+]
 TrainStorage = Annotated[
     str | None,
     typer.Option(

@@ -96,7 +96,7 @@ def baseline(
             method=c.name,
         )
 
-    with console.data_to_stderr(as_json):
+    with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
         hooks = _Hooks(view, None if r.preset is not None or yes else work)
         s = protocol.run_tuning(c, hooks).document()
     _shown(s, as_json, lambda d: [_study_line(d)])
@@ -113,7 +113,7 @@ def grid(
     def work(st: Storage, workers: int) -> budget.Priced:
         return budget.for_grid(st, spec.task, spec.method, spec.chunk, workers, spec.with_zero)
 
-    with console.data_to_stderr(as_json):
+    with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
         hooks = _Hooks(view, None if request.preset is not None or yes else work)
         s = protocol.run_grid_request(c, hooks).document()
     _shown(s, as_json, lambda d: [_study_line(d, "points")])
@@ -143,7 +143,7 @@ def final(
             return budget.for_final(st, r.task, list(tuned.methods), tuned.seeds, workers)
 
         lines = lambda d: _finals_lines(r.task, d)  # noqa: E731
-    with console.data_to_stderr(as_json):
+    with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
         hooks = _Hooks(view, None if r.preset is not None or yes else work)
         s = protocol.run_finals(c, hooks).document()
     _shown(s, as_json, lines)
@@ -173,7 +173,7 @@ def pipeline(
             extra=t.also,
         )
 
-    with console.data_to_stderr(as_json):
+    with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
         hooks = _Hooks(view, None if r.preset is not None or yes else work)
         doc = protocol.run_pipeline(c, hooks).document()
     _shown(doc, as_json, pipeline_lines)

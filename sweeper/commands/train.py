@@ -15,7 +15,7 @@ from rich.table import Table
 
 from sweeper.errors import UsageError
 from sweeper.show import console as progress
-from sweeper.show.display import training_bar
+from sweeper.show.display import training_bar, training_log
 from sweeper.stages.training import plan_train, train_agents
 
 
@@ -34,9 +34,12 @@ def run_train(
     record: bool = True,
     checkpoint: str | None = None,
     as_json: bool = False,
+    log_format: str = "text",
 ) -> dict:
-    """The command: progress on stderr, the results table on stdout (with ``as_json`` instead the
-    ``summary_dict`` as one JSON document); ``json_path`` (``--out``) gets the same JSON file."""
+    """The command: progress on stderr (a bar on a terminal, else a line or, with ``log_format``
+    'json', a JSON object per evaluation), the results table on stdout (with ``as_json`` instead
+    the ``summary_dict`` as one JSON document); ``json_path`` (``--out``) gets the same JSON file."""
+    view = progress.View(quiet, log_format)
     for path, what in ((json_path, "--out"), (checkpoint, "--checkpoint")):
         if path is None:
             continue
@@ -47,19 +50,23 @@ def run_train(
             )
     plan = plan_train(task, method, preset, timesteps, seeds, seed, sets, hparams, storage, record)
     cfg, static = plan.cfg, plan.static
-    if plan.note:
-        progress.console.print(f"[yellow]warning:[/yellow] {plan.note}")
-    progress.console.print(
-        f"training {seeds} agent(s) on [bold]{cfg.task.name}[/bold] ({cfg.method}, preset {cfg.preset.name}): "
-        f"{static.used_timesteps:,} steps each, {static.evals} evaluations"
-    )
-    with progress.data_to_stderr(as_json), training_bar(static.evals, not quiet) as on_segment:
-        trained = train_agents(plan, on_segment, checkpoint)
-    out = trained.summary
-    if trained.recorded_in is not None:
-        progress.console.print(
-            f"recorded {seeds} agent(s) with phase 'adhoc' in {trained.recorded_in}"
+    with progress.json_lines(log_format == "json"):
+        if plan.note:
+            progress.line(f"[yellow]warning:[/yellow] {plan.note}")
+        progress.line(
+            f"training {seeds} agent(s) on [bold]{cfg.task.name}[/bold] ({cfg.method}, preset "
+            f"{cfg.preset.name}): {static.used_timesteps:,} steps each, {static.evals} evaluations"
         )
+        shown = (
+            training_bar(static.evals, view.bars)
+            if not view.lines
+            else training_log(cfg.task.name, cfg.method, log_format)
+        )
+        with progress.data_to_stderr(as_json), shown as on_segment:
+            trained = train_agents(plan, on_segment, checkpoint)
+        if trained.recorded_in is not None:
+            progress.line(f"recorded {seeds} agent(s) with phase 'adhoc' in {trained.recorded_in}")
+    out = trained.summary
     if json_path is not None:
         with open(json_path, "w") as f:
             json.dump(out, f, indent=2)

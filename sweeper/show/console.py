@@ -30,6 +30,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 from rich.table import Table
+from rich.text import Text
 
 from sweeper.errors import UsageError
 
@@ -41,8 +42,51 @@ out = Console()
 
 def line(text: str) -> None:
     """One line of a command's progress on stderr; off a terminal printed whole (no wrapping at 80
-    columns, no cut), since a batch log is read later and searched line by line."""
+    columns, no cut), since a batch log is read later and searched line by line. Within
+    :func:`json_lines`, a JSON object ``{"kind": "line", "text"}`` (the text without markup)."""
+    if _JSON_LINES:
+        json_event({"kind": "line", "text": Text.from_markup(text).plain})
+        return
     console.print(text, highlight=False, soft_wrap=not is_tty())
+
+
+_JSON_LINES: list[bool] = []  # non-empty within json_lines
+
+
+def json_event(event: dict) -> None:
+    """One JSON object on one line of stderr (``--log-format json``)."""
+    sys.stderr.write(json.dumps(_strict(event), allow_nan=False) + "\n")
+    sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def json_lines(enabled: bool = True) -> Iterator[None]:
+    """Within the block (a command run with ``--log-format json``), everything the command writes
+    on stderr is a JSON object per line: its progress events, its lines (``line``: kind 'line')
+    and the diagnostics channel's warnings and notes (kind 'diagnostic'). What native libraries
+    print themselves (XLA's C++ logging) is beyond it."""
+    if not enabled:
+        yield
+        return
+    from sweeper import diagnostics
+
+    _JSON_LINES.append(True)
+    try:
+        with diagnostics.to(lambda text: json_event({"kind": "diagnostic", "text": text})):
+            yield
+    finally:
+        _JSON_LINES.pop()
+
+
+def wants_json_log(argv: list[str]) -> bool:
+    """Whether a command line asks for ``--log-format json`` (read before typer parses it, so
+    that the exit line of a failing command is JSON too)."""
+    for i, arg in enumerate(argv):
+        if arg == "--log-format" and i + 1 < len(argv) and argv[i + 1] == "json":
+            return True
+        if arg == "--log-format=json":
+            return True
+    return False
 
 
 def data(text: str) -> None:

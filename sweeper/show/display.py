@@ -6,7 +6,9 @@ command line, and by the Python API when asked for ``progress``; a ``train``'s b
 from __future__ import annotations
 
 import contextlib
+import math
 import statistics
+import time
 from collections.abc import Callable, Iterator
 
 from rich.progress import TaskID
@@ -114,3 +116,42 @@ def training_bar(
             bars.update(bar, completed=p.segment, description="training", info=info)
 
         yield on_segment
+
+
+@contextlib.contextmanager
+def training_log(
+    task: str, method: str, log_format: str = "text"
+) -> Iterator[Callable[[runner.SegmentProgress], None]]:
+    """A ``train``'s batch log: after each evaluation one line (``log_format`` 'json': one JSON
+    object, kind 'evaluation') with the evaluations done of all, the env steps per agent, the mean
+    evaluation return over the agents (and, in JSON, each agent's), elapsed time and ETA."""
+    start = time.monotonic()
+
+    def on_segment(p: runner.SegmentProgress) -> None:
+        finite = [r for r in p.mean_returns if r is not None and math.isfinite(r)]
+        mean = statistics.fmean(finite) if finite else None
+        elapsed = time.monotonic() - start
+        eta = elapsed / p.segment * (p.segments - p.segment) if p.segment else None
+        if log_format == "json":
+            console.json_event(
+                {
+                    "kind": "evaluation",
+                    "task": task,
+                    "method": method,
+                    "done": p.segment,
+                    "total": p.segments,
+                    "step": p.step,
+                    "value": mean,
+                    "returns": list(p.mean_returns),
+                    "elapsed_s": round(elapsed, 3),
+                    "eta_s": None if eta is None else round(eta, 3),
+                }
+            )
+            return
+        value = "" if mean is None else f" mean eval return {mean:.4g}"
+        console.line(
+            f"{task}/{method} train: evaluation {p.segment}/{p.segments} step {p.step:,}{value} "
+            f"elapsed {console.clock(elapsed)} eta {console.clock(eta)}"
+        )
+
+    yield on_segment

@@ -93,11 +93,15 @@ def test_json_lines_parse_with_the_documented_fields_for_every_stage(tmp_path):
         "json",
     )
     assert proc.wait(timeout=300) == 0, log.read_text()
-    events = [json.loads(line) for line in log.read_text().splitlines() if line.startswith("{")]
+    events = [json.loads(line) for line in log.read_text().splitlines()]  # JSON lines only
     by_kind: dict[str, list[dict]] = {}
     for e in events:
-        assert FIELDS <= set(e), e
+        if e["kind"] in ("line", "diagnostic"):  # the storage line, the stages' notes, warnings
+            assert set(e) == {"kind", "text"} and e["text"], e
+        else:
+            assert FIELDS <= set(e), e
         by_kind.setdefault(e["kind"], []).append(e)
+    assert by_kind["line"][0]["text"].startswith("storage: "), by_kind["line"]
     assert [e["done"] for e in by_kind["trial"]] == [1, 2, 3] and {
         e["total"] for e in by_kind["trial"]
     } == {3}
@@ -117,7 +121,8 @@ def test_json_lines_parse_with_the_documented_fields_for_every_stage(tmp_path):
         "cartpole/outer-nesterov",
         "cartpole/biased-init",
     }
-    assert all(isinstance(e["value"], float) for e in events if e["kind"] != "training")
+    units = [e for e in events if e["kind"] not in ("training", "line", "diagnostic")]
+    assert all(isinstance(e["value"], float) for e in units)
 
 
 def test_unit_log_counts_chunks_and_beats_while_a_unit_trains():
