@@ -386,4 +386,4 @@ class FinalStage:
         return next(p.method for p in self.plans if p.study == study)
 
     def abort(self, job: Job, reason: str) -> None:
-        self.storage.leases.release(job.keys, self.worker.id)
+        self.worker.release(job.keys, f"{job.label}: releasing its seeds")

@@ -284,7 +284,7 @@ class GridStage:
 
     def abort(self, job: Job, reason: str) -> None:
         for unit in job.units:  # a lease already done (rows stored) is left for ``settle`` to heal
-            if self.storage.leases.release([unit.key], self.worker.id):
+            if self.worker.release([unit.key], f"{job.label}: releasing its point"):
                 fail(self.storage, self.study, unit.trial, reason)
 
 

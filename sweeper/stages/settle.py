@@ -16,6 +16,7 @@ import optuna
 from sweeper.execution.jobs import NO_FINITE_EVALUATION, trial_value
 from sweeper.state import studies
 from sweeper.state.leases import Worker
+from sweeper.state.outage import outlast
 from sweeper.state.storage import Storage
 
 
@@ -35,7 +36,10 @@ def heal(storage: Storage, study: optuna.Study, trial: optuna.trial.FrozenTrial)
 def fail(storage: Storage, study: optuna.Study, number: int, reason: str) -> None:
     """FAIL trial ``number`` (tolerating a trial already finished) and delete its rows."""
     studies.tell(storage, study, number, None, reason)
-    storage.results.delete_runs(study.study_name, [number])
+    outlast(
+        f"{study.study_name}: deleting trial {number}'s rows",
+        lambda: storage.results.delete_runs(study.study_name, [number]),
+    )
 
 
 def settle(storage: Storage, worker: Worker, study: optuna.Study, kind: str) -> int:
