@@ -11,8 +11,11 @@ request's field (``sets`` for ``--set``, ``also`` for ``--with``). The run optio
 
 from __future__ import annotations
 
+import functools
 import inspect
+import tomllib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
@@ -371,17 +374,74 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def run_options(command: F) -> F:
-    """``command`` (its last parameter ``**run``) taking :data:`RUN_OPTIONS` too: the signature
-    typer reads gains them after the command's own options, and ``run`` receives their values."""
+    """``command`` (its last parameter ``**run``) taking :data:`RUN_OPTIONS` too, and ``--config``
+    (:func:`read_config`): the signature typer reads gains them after the command's own options,
+    ``run`` receives the run options' values (``--config`` has done its work when it is parsed)."""
     signature = inspect.signature(command, eval_str=True)
     own = [p for p in signature.parameters.values() if p.kind is not p.VAR_KEYWORD]
+    kinds = {name: kind for name, (kind, _) in RUN_OPTIONS.items()} | {"config": ConfigFile}
     added = [
         inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=kind)
-        for name, (kind, default) in RUN_OPTIONS.items()
+        for name, (kind, default) in [*RUN_OPTIONS.items(), ("config", (ConfigFile, None))]
     ]
-    command.__signature__ = signature.replace(parameters=[*own, *added])  # type: ignore[attr-defined]
-    command.__annotations__ = {
-        **command.__annotations__,
-        **{name: kind for name, (kind, _) in RUN_OPTIONS.items()},
-    }
-    return command
+
+    @functools.wraps(command)
+    def with_config(*args: Any, **kwargs: Any) -> Any:
+        kwargs.pop("config", None)
+        return command(*args, **kwargs)
+
+    with_config.__signature__ = signature.replace(parameters=[*own, *added])  # type: ignore[attr-defined]
+    with_config.__annotations__ = {**command.__annotations__, **kinds}
+    return with_config  # type: ignore[return-value]
+
+
+def _flag_names(command: Any) -> tuple[dict[str, str], list[str]]:
+    """The names a study file may give ``command``'s options: their flags without the dashes
+    (``freeze-at``, ``set``, ``with``, ``json``; what a refusal lists), also with underscores, and
+    their parameter names (``freeze_at``, ``sets``), each to its parameter name."""
+    names: dict[str, str] = {}
+    flags: list[str] = []
+    for param in command.params:
+        if param.name is None or param.name in ("config", "help"):
+            continue
+        names[param.name] = param.name
+        for flag in getattr(param, "opts", ()):
+            if flag.startswith("--"):
+                flags.append(flag[2:])
+                names[flag[2:]] = names[flag[2:].replace("-", "_")] = param.name
+    return names, sorted(flags)
+
+
+def read_config(ctx: typer.Context, param: Any, value: Path | None) -> Path | None:
+    """``--config FILE``: the TOML file's keys become the command's defaults (``ctx.default_map``),
+    so flags on the command line override them; a key that is not one of the command's options is
+    refused, naming the allowed ones (exit 2, one line, before anything is opened)."""
+    if value is None or ctx.resilient_parsing:
+        return value
+    try:
+        table = tomllib.loads(value.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise typer.BadParameter(f"{value}: cannot be read ({e})", ctx, param) from None
+    except tomllib.TOMLDecodeError as e:
+        raise typer.BadParameter(f"{value} is not TOML ({e})", ctx, param) from None
+    names, flags = _flag_names(ctx.command)
+    unknown = sorted(k for k in table if k not in names)
+    if unknown:
+        raise typer.BadParameter(
+            f"{value}: {', '.join(unknown)} is not an option of `sweeper {ctx.info_name}`; "
+            f"allowed: {', '.join(flags)}",
+            ctx,
+            param,
+        )
+    ctx.default_map = {**(ctx.default_map or {}), **{names[k]: v for k, v in table.items()}}
+    return value
+
+
+CONFIG_HELP = (
+    'a study file (TOML): any of this command\'s options as keys (e.g. task = "hopper", trials = '
+    '600, set = ["num_envs=64"]); options on the command line override it; an unknown key is refused'
+)
+ConfigFile = Annotated[
+    Path | None,
+    typer.Option("--config", metavar="FILE", help=CONFIG_HELP, is_eager=True, callback=read_config),
+]
