@@ -185,7 +185,8 @@ def check(work: Priced) -> None:
     if typer.confirm(f"{what}. Start it?", default=False, err=True):
         return
     console.line(
-        "not started; choose a budget with --preset (quick, smoke: minutes), or pass --yes"
+        "not started; choose a smaller budget (--preset quick with fewer --trials and --seeds: "
+        "`sweeper plan` prices it), or pass --yes"
     )
     raise typer.Exit(1)
 

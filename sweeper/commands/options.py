@@ -47,7 +47,8 @@ LOG_FORMAT_HELP = (
     "eta_s), and every other line as one (kind line or diagnostic, text)"
 )
 PRESET_HELP = (
-    "budget preset: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick | smoke"
+    "budget per agent: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick (a CPU "
+    "try) | demo (make demo) | smoke (tests); the counts (--trials, --seeds) are the command's own"
 )
 DEFAULT_PRESET_HELP = (
     PRESET_HELP
