@@ -27,8 +27,9 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# longest work units first (tests/schedule.py), in that order: xdist would reorder them by test count
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder --durations=15
 
 # the unit tests alone (tests/conftest.py, --fast): no slow or integration test, no process started
 test-fast: $(STAMP)

@@ -53,9 +53,18 @@ def pytest_addoption(parser):
         help="the fast tier (make test-fast): unit tests only, no slow or integration test; "
         "a selected test that starts a process fails",
     )
+    parser.addoption(
+        "--record-durations",
+        action="store_true",
+        help="write the run's test durations into tests/durations.txt (the order of make test)",
+    )
 
 
 def pytest_configure(config):
+    if config.getoption("--record-durations"):
+        from tests import schedule
+
+        config.pluginmanager.register(schedule.Recorder(), "record-durations")
     config.addinivalue_line(
         "markers",
         "integration: starts processes (sweeper commands, PostgreSQL, Slurm, a browser) or runs "
@@ -78,25 +87,17 @@ def _integration(item) -> bool:
 
 
 def pytest_collection_modifyitems(config, items):
-    """In the fast tier, keep only unit tests. Then start the slowest tests (Brax smoke runs, which
-    compile physics) first, so the xdist workers finish together instead of one of them ending on
-    a long tail."""
+    """In the fast tier, keep only unit tests. Then group the tests of shared module fixtures and
+    start the longest work units first (``tests/schedule.py``), so that the xdist workers finish
+    together instead of one of them ending on a long tail."""
+    from tests import schedule
+
     if config.getoption("--fast"):
         keep = [item for item in items if not _integration(item)]
         config.hook.pytest_deselected(items=[item for item in items if _integration(item)])
         items[:] = keep
-    slow = ("[humanoidstandup]", "[halfcheetah]", "[humanoid]", "[hopper]", "[ant]", "[walker2d]")
-    long_modules = (
-        "execution/test_pool.py",
-        "test_sharding.py",
-    )  # real training in several processes
-
-    def first(item) -> int:
-        if item.nodeid.endswith(slow) and "test_every_task_trains" in item.nodeid:
-            return 0
-        return 1 if item.nodeid.split("::")[0].endswith(long_modules) else 2
-
-    items.sort(key=first)
+    schedule.group_shared(items)
+    schedule.order(items, schedule.Durations.read())
 
 
 import shutil  # noqa: E402

@@ -1,0 +1,93 @@
+"""The order and grouping of ``make test``'s xdist work units, so that two cores finish together.
+
+xdist (``--dist loadgroup``) hands each worker one unit at a time: a test, or every test of an
+``xdist_group``. Units start longest first (``order``), as estimated from ``tests/durations.txt``
+(a test it does not name counts as ``UNKNOWN_SECONDS``), so that no long unit is left for the end.
+The Makefile passes ``--no-loadscope-reorder``: xdist would otherwise start the groups with the
+most tests first, whatever their length. Tests that use a module's ``WHOLE_RUN_FIXTURES`` (a
+module fixture that runs a whole pipeline or report) are grouped per module (``group_shared``), so
+that fixture runs once instead of once per worker. ``pytest --record-durations`` (any -n) rewrites
+the durations file from the run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+DURATIONS = Path(__file__).with_name("durations.txt")
+UNKNOWN_SECONDS = 1.0
+RECORD_AT_LEAST = 2.0  # seconds: shorter tests are left out of the file (they count as unknown)
+
+
+@dataclass(frozen=True)
+class Durations:
+    """Seconds per test node id (setup, call and teardown together), from a previous run."""
+
+    seconds: dict[str, float]
+
+    @staticmethod
+    def read(path: Path = DURATIONS) -> Durations:
+        if not path.exists():
+            return Durations({})
+        rows = (line.split("\t") for line in path.read_text().splitlines() if line.strip())
+        return Durations({nodeid: float(s) for s, nodeid in rows})
+
+    def of(self, nodeid: str) -> float:
+        return self.seconds.get(nodeid, UNKNOWN_SECONDS)
+
+
+def group_of(item: pytest.Item) -> str | None:
+    """The item's xdist group name, as xdist joins several of them."""
+    names = {
+        str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+        for m in item.iter_markers("xdist_group")
+    }
+    return "_".join(sorted(names)) if names else None
+
+
+def group_shared(items: list[pytest.Item]) -> None:
+    """Put every test that uses one of its module's ``WHOLE_RUN_FIXTURES`` and has no group of
+    its own into one group per module: the module fixture is built by one worker, once."""
+    for item in items:
+        module = getattr(item, "module", None)
+        shared = set(getattr(module, "WHOLE_RUN_FIXTURES", ()))
+        if shared & set(getattr(item, "fixturenames", ())) and group_of(item) is None:
+            item.add_marker(pytest.mark.xdist_group(f"shared-fixtures:{module.__name__}"))
+
+
+def order(items: list[pytest.Item], durations: Durations) -> None:
+    """Sort ``items`` so that work units come longest first, each unit's tests together and in
+    their collection order."""
+    unit_of = [group_of(item) or item.nodeid for item in items]
+    total: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for i, (item, unit) in enumerate(zip(items, unit_of)):
+        total[unit] = total.get(unit, 0.0) + durations.of(item.nodeid)
+        first.setdefault(unit, i)
+    keyed = sorted(range(len(items)), key=lambda i: (-total[unit_of[i]], first[unit_of[i]], i))
+    items[:] = [items[i] for i in keyed]
+
+
+class Recorder:
+    """Sums each test's reported durations; writes those of at least ``RECORD_AT_LEAST`` seconds
+    into the durations file, in place of what it said of the tests that ran."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
+        self.seconds[report.nodeid] = self.seconds.get(report.nodeid, 0.0) + report.duration
+
+    def pytest_sessionfinish(self, session: pytest.Session) -> None:
+        if hasattr(session.config, "workerinput"):
+            return  # an xdist worker: the controlling process writes the file
+        # the tests this run did not run keep their previous figures
+        seconds = {k: v for k, v in Durations.read().seconds.items() if k not in self.seconds}
+        seconds.update(self.seconds)
+        rows = sorted(seconds.items(), key=lambda kv: (-kv[1], kv[0]))
+        DURATIONS.write_text(
+            "".join(f"{s:.1f}\t{nodeid}\n" for nodeid, s in rows if s >= RECORD_AT_LEAST)
+        )
