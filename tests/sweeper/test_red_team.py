@@ -6,7 +6,11 @@ the finding is about concurrent commands or the server.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import pathlib
+import shutil
+import tempfile
 import time
 
 import optuna
@@ -142,14 +146,43 @@ OPTUNA_TABLES = (
 
 
 def group(tmp_path, name: str, seed: int, url: str | None = None) -> tuple[str, pathlib.Path]:
-    """A group's storage with a 3-trial baseline (TPE seed ``seed``), and its export file."""
-    url = url or f"sqlite:///{tmp_path / f'{name}.db'}"
+    """A group's storage with a 3-trial baseline (TPE seed ``seed``), and its export file. Without
+    ``url``, SQLite files made once per process for each (name, seed) and copied into
+    ``tmp_path``: the same files, without two sweeper processes per test."""
+    if url is not None:
+        return _new_group(tmp_path, name, seed, url)
+    if (name, seed) not in _GROUPS:
+        made = pathlib.Path(tempfile.mkdtemp(prefix="red-team-group-"))
+        atexit.register(shutil.rmtree, made, ignore_errors=True)
+        _GROUPS[name, seed] = _new_group(made, name, seed, f"sqlite:///{made / f'{name}.db'}")
+    storage, shared = tmp_path / f"{name}.db", tmp_path / f"{name}-export.db"
+    made_url, made_shared = _GROUPS[name, seed]
+    _copy_sqlite(pathlib.Path(made_url.removeprefix("sqlite:///")), storage)
+    _copy_sqlite(made_shared, shared)
+    return f"sqlite:///{storage}", shared
+
+
+_GROUPS: dict[tuple[str, int], tuple[str, pathlib.Path]] = {}
+
+
+def _new_group(tmp_path, name: str, seed: int, url: str) -> tuple[str, pathlib.Path]:
     code, out = run("baseline", *SMOKE, "--trials", "3", "--seed", str(seed), "--storage", url)
     assert code == 0, out
     shared = tmp_path / f"{name}-export.db"
     code, out = run("export", str(shared), "--storage", url)
     assert code == 0, out
     return url, shared
+
+
+def _copy_sqlite(src: pathlib.Path, dst: pathlib.Path) -> None:
+    """A consistent copy of the SQLite file ``src`` (SQLite's online backup)."""
+    import sqlite3
+
+    with (
+        contextlib.closing(sqlite3.connect(src)) as a,
+        contextlib.closing(sqlite3.connect(dst)) as b,
+    ):
+        a.backup(b)
 
 
 def edit(path, *statements: str | tuple) -> None:
