@@ -135,6 +135,34 @@ RECORDED: dict[str, dict[str, dict]] = {
             "finals": _FINALS_OUTER,
         },
     },
+    # the same commits' output on the test machine of `make test`'s time budget, generated the same way
+    "jaxlib 0.10.2 x86_64 AuthenticAMD family 26 model 2 simd 603f8adfd7f0": {
+        "legacy-one-module": {
+            "digests": ["976c0086a271ae2a2421677d74c07a8906044c192742585511aa3b58e623a49d"],
+            "evals": [[16.25, 26.5], [20.25, 23.0], [17.5, 24.5]],
+            "finals": [24.125, 28.75],
+        },
+        "outer-one-module": {
+            "digests": [
+                "9d4c727b864c28103b1c8312d6149ab04ab3f001a1011a4b8e46d351e252323d",
+                "9f6497f764d72e06bc5006078309f3d63963ed3f3036d2342f62a5f6c903c49f",
+                "e08e9c5c1e0a01f776c8a7bbc886dd3cda5fd3c97ab18eb4a843fa80044ec36d",
+                "d8593baac0565d05295edc44a14221ac53e02e932f51433abc0f734ed98098f4",
+            ],
+            "evals": _EVALS_OUTER,
+            "finals": _FINALS_OUTER,
+        },
+        "outer-default": {
+            "digests": [
+                "14c255cc7c9f0169b345fe8c867451d1cc612b4af0d40d14d6d579dcc40c992a",
+                "66db4f31872e211f4b818f54a74da5d2c12c836344ca10497e764ca5e90ec9a1",
+                "47e3661c8fa454549a6d5de461381f5f55d5960e228acf7d69d1710875108ca6",
+                "80236a24d2341ec95dc4a49e5c6765bd3f1380be385aae394968ad3fb7d729c8",
+            ],
+            "evals": _EVALS_OUTER,
+            "finals": _FINALS_OUTER,
+        },
+    },
 }
 """References seen, per ``machine_key``; others are computed (module docstring)."""
 
