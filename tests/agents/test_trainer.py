@@ -88,6 +88,12 @@ def run(rows, seeds, static=TINY, options=None):
     return state, evs, actors, final(state)
 
 
+# Tests that train the same program run on one xdist worker (--dist loadgroup), where the caches
+# above compile it once: TINY's (BEFORE_32 with ReLU is TINY) and BEFORE_32's, or LEGACY's.
+TINY_PROGRAM = pytest.mark.xdist_group("trainer-tiny")
+LEGACY_PROGRAM = pytest.mark.xdist_group("trainer-legacy")
+
+
 def leaves(tree, i):
     return [np.asarray(x[i]) for x in jax.tree.leaves(tree)]
 
@@ -109,6 +115,14 @@ def old_rows():
     return case_rows("legacy", BASE)
 
 
+@functools.cache
+def old_rows_digest(static: StaticConfig) -> str:
+    """The parameters' digest of ``old_rows()`` x seeds 3 and 4 trained with ``static``: each
+    option test's reference arm is trained once per process."""
+    state, _, _, _ = run(old_rows(), [3, 4], static)
+    return params_digest(state.params)
+
+
 @pytest.mark.integration
 def test_legacy_options_are_the_old_trainer_bit_for_bit():
     ref = old_reference("legacy-one-module")
@@ -119,13 +133,12 @@ def test_legacy_options_are_the_old_trainer_bit_for_bit():
 
 
 @pytest.mark.slow
+@LEGACY_PROGRAM
 @pytest.mark.parametrize(
     "change", [dict(adv_norm="batch"), dict(lr_schedule="iteration"), dict(adv_norm="off")]
 )
 def test_each_trainer_option_changes_the_result(change):
-    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(LEGACY, **change))
-    legacy, _, _, _ = run(old_rows(), [3, 4], LEGACY)
-    assert params_digest(state.params) != params_digest(legacy.params)
+    assert old_rows_digest(dataclasses.replace(LEGACY, **change)) != old_rows_digest(LEGACY)
 
 
 # issue 32's options: each moves the result away from the trainer as it was (vf_coef under 'separate'
@@ -143,13 +156,13 @@ def test_each_trainer_option_changes_the_result(change):
     ],
     ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()),
 )
+@TINY_PROGRAM
 def test_each_network_and_optimizer_option_changes_the_result(change):
-    state, _, _, _ = run(old_rows(), [3, 4], dataclasses.replace(BEFORE_32, **change))
-    kept, _, _, _ = run(old_rows(), [3, 4], BEFORE_32)
-    assert params_digest(state.params) != params_digest(kept.params)
+    assert old_rows_digest(dataclasses.replace(BEFORE_32, **change)) != old_rows_digest(BEFORE_32)
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 @pytest.mark.parametrize("optimizer, max_grad_norm", [("joint", 0.5), ("separate", 1000.0)])
 def test_the_value_coefficient_changes_the_result(optimizer, max_grad_norm):
     # under 'joint' through the clip over both networks; under 'separate' (where Adam is invariant to
@@ -229,6 +242,7 @@ def test_budget_rounding():
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 def test_all_methods_bit_identical_at_baseline_values_in_one_program():
     # baseline, outer-LR at sigma=1, Nesterov at (1, 0), biased init at alpha=0 (any bias momentum);
     # the adaptive rates at 0 with other decays; the outer optimizer's reset every step
@@ -283,6 +297,7 @@ def old_reference(case: str) -> old_trainer.Reference:
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 @pytest.mark.parametrize(
     "outer",
     [
@@ -300,6 +315,7 @@ def test_non_baseline_values_change_the_result(outer):
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 def test_the_outer_reset_changes_the_methods_with_buffers():
     nesterov, adam = (
         dict(BASE, outer_lr=0.7, outer_momentum=0.5),
@@ -318,6 +334,7 @@ def test_the_outer_reset_changes_the_methods_with_buffers():
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 def test_best_parameters_are_the_evaluated_ones():
     state, evs, actors, finals = run([dict(BASE, actor_lr=3e-3)] * 3, [0, 1, 2])
     returns = np.stack([np.asarray(e.mean_return) for e in evs])  # [evals, agents]
@@ -330,8 +347,9 @@ def test_best_parameters_are_the_evaluated_ones():
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 def test_agent_that_never_had_a_finite_evaluation_has_no_score():
-    init, advance, final = tiny_trainer()
+    init, advance, final = tiny_trainer(TINY)
     state = init(jnp.stack([jax.random.PRNGKey(0)] * 2), HParams.stack([dict(BASE)] * 2))
     # poison agent 1's critic: NaN losses and parameters from the first iteration, before any evaluation
     critic = jax.tree.map(lambda x: x.at[1].set(jnp.nan), state.params.critic)
@@ -348,8 +366,9 @@ def test_agent_that_never_had_a_finite_evaluation_has_no_score():
 
 
 @pytest.mark.slow
+@TINY_PROGRAM
 def test_late_divergence_keeps_the_best_earlier_parameters_and_their_score():
-    init, advance, final = tiny_trainer()
+    init, advance, final = tiny_trainer(TINY)
     state = init(jnp.stack([jax.random.PRNGKey(4)] * 2), HParams.stack([dict(BASE)] * 2))
     returns = []
     for _ in range(TINY.evals - 1):
