@@ -11,6 +11,9 @@ import pytest
 from agents.envs import Discrete
 from tests.agents.envs.rollout import check_step_arrays, env_for, episode_lengths, random_rollout
 
+# on one xdist worker (--dist loadgroup), where the rollouts cached below are compiled once
+pytestmark = pytest.mark.xdist_group("gymnax-rollouts")
+
 
 @cache
 def _rollout(name: str, num_envs: int, steps: int, time_limit: int | None = None):

@@ -21,6 +21,9 @@ from agents.envs import jumanji_env as je
 from studies.tasks import TASKS
 from tests.agents.envs.rollout import check_step_arrays, check_time_limit, env_for, random_rollout
 
+# on one xdist worker (--dist loadgroup), where the rollouts cached below are compiled once
+pytestmark = pytest.mark.xdist_group("jumanji-rollouts")
+
 JUMANJI = ("game_2048", "snake", "rubiks_cube", "maze")
 MASKED = ("game_2048", "snake", "maze")
 EXPECTED = {  # obs size (with the step-count feature of truncation 'bootstrap'), encoder, actions, time limit
@@ -79,6 +82,15 @@ def _rollout(
     return env, first, traj
 
 
+# The rollout the shape and encoder tests read: the one another test of the task needs anyway
+# (masked actions; rubiks_cube's own time limit), so each compiles once.
+SHAPE_ROLLOUT = {
+    "game_2048": (8, 300),
+    "snake": (8, 300),
+    "rubiks_cube": (4, 201),
+    "maze": (8, 300),
+}
+
 # --------------------------------------------------------------------------- shapes, encoders
 
 
@@ -86,13 +98,14 @@ def _rollout(
 @pytest.mark.parametrize("name", JUMANJI)
 def test_spaces_shapes_and_dtypes(name):
     obs_size, encoder, n, limit = EXPECTED[name]
-    env, first, traj = _rollout(name, 4, 20)
+    num_envs, steps = SHAPE_ROLLOUT[name]
+    env, first, traj = _rollout(name, num_envs, steps)
     assert env.obs_shape == (obs_size,)
     assert env.encoder == encoder
     assert env.action_space == Discrete(n)
     assert env.time_limit == limit
     nxt = traj["nxt"]
-    check_step_arrays(first, nxt, 20, 4, obs_size, n)
+    check_step_arrays(first, nxt, steps, num_envs, obs_size, n)
     assert np.isfinite(nxt.reward).all()
     assert nxt.action_mask.dtype == np.bool_
 
@@ -100,34 +113,35 @@ def test_spaces_shapes_and_dtypes(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", JUMANJI)
 def test_encoder_matches_state(name):
-    env, _, traj = _rollout(name, 4, 20)
+    env, _, traj = _rollout(name, *SHAPE_ROLLOUT[name])
     inner, obs = traj["nxt"].state.inner, traj["nxt"].obs
+    lead = obs.shape[:2]  # steps, envs
     limit = env.time_limit
     if name == "game_2048":
-        onehot = obs.reshape(20, 4, 4, 4, 18)
+        onehot = obs.reshape(*lead, 4, 4, 18)
         np.testing.assert_array_equal(onehot.sum(-1), 1.0)
         np.testing.assert_array_equal(onehot.argmax(-1), inner.board)
         return
     np.testing.assert_allclose(obs[..., -1], inner.step_count / limit, rtol=1e-6)
     np.testing.assert_allclose(obs[..., -1] * limit, traj["nxt"].state.t, rtol=1e-6)
     if name == "snake":
-        grid = obs[..., :-1].reshape(20, 4, 12, 12, 5)
+        grid = obs[..., :-1].reshape(*lead, 12, 12, 5)
         np.testing.assert_array_equal(grid[..., 0], inner.body)
         np.testing.assert_array_equal(
-            grid[..., 1].reshape(20, 4, -1).argmax(-1),
+            grid[..., 1].reshape(*lead, -1).argmax(-1),
             inner.head_position.row * 12 + inner.head_position.col,
         )
     elif name == "rubiks_cube":
-        onehot = obs[..., :-1].reshape(20, 4, 6, 3, 3, 6)
+        onehot = obs[..., :-1].reshape(*lead, 6, 3, 3, 6)
         np.testing.assert_array_equal(onehot.sum(-1), 1.0)
         np.testing.assert_array_equal(onehot.argmax(-1), inner.cube)
     else:
-        ch = obs[..., :-1].reshape(20, 4, 10, 10, 3)
+        ch = obs[..., :-1].reshape(*lead, 10, 10, 3)
         np.testing.assert_array_equal(ch[..., 0], inner.walls)
         for c, pos in ((1, inner.agent_position), (2, inner.target_position)):
             np.testing.assert_array_equal(ch[..., c].sum((-1, -2)), 1.0)
             np.testing.assert_array_equal(
-                ch[..., c].reshape(20, 4, -1).argmax(-1), pos.row * 10 + pos.col
+                ch[..., c].reshape(*lead, -1).argmax(-1), pos.row * 10 + pos.col
             )
 
 
@@ -265,7 +279,7 @@ def test_action_masks_false_gives_all_true_masks(name):
 
 
 def test_rubiks_cube_has_no_mask():
-    _, first, traj = _rollout("rubiks_cube", 4, 20)
+    _, first, traj = _rollout("rubiks_cube", *SHAPE_ROLLOUT["rubiks_cube"])
     assert first.action_mask.shape == (4, 18) and first.action_mask.all()
     assert traj["nxt"].action_mask.all()
 
