@@ -6,7 +6,7 @@
 #
 #   sbatch [--array=0-N] [--gpus-per-node=G] [--cpus-per-task=C] examples/slurm_sweep.sbatch TASK [pipeline options...]
 #
-#   sbatch --array=0-2 examples/slurm_sweep.sbatch cartpole --preset smoke --trials 8 --seeds 4   # try it small, CPU only
+#   sbatch --array=0-2 examples/slurm_sweep.sbatch cartpole --preset smoke --trials 8 --freeze-at 6 --seeds 4   # try it small, CPU only
 #   sbatch --array=0-7 --gpus-per-node=8 --cpus-per-task=16 examples/slurm_sweep.sbatch hopper
 #
 # The options after TASK go to `sweeper pipeline` (default `--preset paper`; a later --preset or

@@ -1,6 +1,6 @@
 """The Slurm array of ``examples/slurm_sweep.sbatch``, submitted from Python with submitit.
 
-    .venv/bin/python examples/submit.py cartpole --array 3 -- --preset smoke --trials 8 --seeds 4   # CPU only
+    .venv/bin/python examples/submit.py cartpole --array 3 -- --preset smoke --trials 8 --freeze-at 6 --seeds 4   # CPU only
     .venv/bin/python examples/submit.py hopper --array 8 --gpus-per-node 8 --cpus-per-task 16
 
 Each of the ``--array`` jobs runs ``sweeper pipeline --task TASK --preset paper OPTIONS...`` (the
