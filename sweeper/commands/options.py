@@ -307,7 +307,9 @@ StatusTasks = Annotated[
 StatusJson = Annotated[bool, typer.Option("--json", help="one JSON list of the studies on stdout")]
 ExportOut = Annotated[
     str,
-    typer.Argument(help="new file to write (SQLite, or JSON with --format marl-eval)"),
+    typer.Argument(
+        metavar="OUT", help="new file to write (SQLite, or JSON with --format marl-eval)"
+    ),
 ]
 ExportTasks = Annotated[
     list[str], typer.Option("--task", help="only these tasks (repeatable; default all)")
@@ -329,7 +331,9 @@ TransferJson = Annotated[
 ]
 ImportPath = Annotated[
     str,
-    typer.Argument(help="a file made by `sweeper export`, or a plain Optuna SQLite storage"),
+    typer.Argument(
+        metavar="PATH", help="a file made by `sweeper export`, or a plain Optuna SQLite storage"
+    ),
 ]
 ReportOut = Annotated[str, typer.Option("--out", help="output directory")]
 Bounds = Annotated[str, typer.Option("--bounds", help=BOUNDS_HELP)]
@@ -349,10 +353,11 @@ ReportJson = Annotated[
 CooptMethod = Annotated[
     str,
     typer.Argument(
-        help="the outer method co-optimised with the base: " + " | ".join(methods.OUTER_METHODS)
+        metavar="METHOD",
+        help="the outer method co-optimised with the base: " + " | ".join(methods.OUTER_METHODS),
     ),
 ]
-GridMethod = Annotated[str, typer.Argument(help=methods.choices(outer_only=True))]
+GridMethod = Annotated[str, typer.Argument(metavar="METHOD", help=methods.choices(outer_only=True))]
 
 
 # -------------------------------------------------------------------------- every sweep's run options

@@ -80,3 +80,15 @@ def test_run_options_are_added_to_a_command_after_its_own(monkeypatch):
     assert seen == {"task": "t", "flag": "x"}
     CliRunner().invoke(app, ["command", "--task", "t"])
     assert seen["flag"] is None
+
+
+@pytest.mark.parametrize(
+    "command, usage",
+    [("export", "{OUT}"), ("import", "{PATH}"), ("coopt", "{METHOD}"), ("grid", "{METHOD}")],
+)
+def test_an_argument_is_named_in_capitals_in_the_usage_line(command, usage):
+    from sweeper.commands.app import app as sweeper_app
+
+    result = CliRunner().invoke(sweeper_app, [command, "--help"], env={"COLUMNS": "100"})
+    first = next(x for x in result.output.splitlines() if "Usage:" in x)
+    assert first.split()[-1] == usage, first
