@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import textwrap
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -443,7 +444,16 @@ def _heatmap_panel(
         )
     cbar = fig.colorbar(image, ax=ax, shrink=0.9)
     cbar.set_label(value_label)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(_wrapped(title, PANEL_TITLE_CHARS), fontsize=10)
+
+
+PANEL_TITLE_CHARS = 52
+"""A heatmap panel's title lines wrap at this many characters (a 4.8-inch panel at 10 pt)."""
+
+
+def _wrapped(title: str, width: int) -> str:
+    """``title`` with each of its lines wrapped at ``width`` characters, so it is never cut."""
+    return "\n".join(textwrap.fill(line, width) for line in title.split("\n"))
 
 
 def plot_heatmaps(
@@ -482,6 +492,7 @@ def plot_baseline_sweep(
         ax.step(d["number"], d["best_so_far"], where="post", color="#CC79A7", lw=2, zorder=2)
         ax.scatter(d["number"], d["value"], s=12, color=colour, alpha=0.6, lw=0, zorder=3)
         ax.set_xlabel("Trial number")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole
         ax.set_ylabel("Trial value (mean return)")
         ax.grid(alpha=0.3)
         ax.set_title(f"{task} ({len(d)} trials, best {d['value'].max():.4g})", fontsize=10)
@@ -678,6 +689,7 @@ def plot_optimization_history(
             ax.scatter([base_number], [base_value], label="frozen base", **STAR)
         ax.legend(bbox_to_anchor=(1.02, 1.0), loc="upper left", fontsize=8)
         ax.set_xlabel("Trial number")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole
         ax.set_title("", loc="left")  # Optuna's own title, replaced by ``title``
         ax.set_title(title, fontsize=10)
     return Path(path)
