@@ -66,9 +66,7 @@ def test_the_example_study_files_parse_for_the_pipeline(example):
 def test_a_study_file_runs_a_baseline_with_its_options(fake, cli, tmp_path):
     study = tmp_path / "study.toml"
     sets = ", ".join(f'"{s}"' for s in TINY_SETS)
-    study.write_text(
-        f'task = "cartpole"\npreset = "smoke"\ntrials = 2\nset = [{sets}]\n'
-    )
+    study.write_text(f'task = "cartpole"\npreset = "smoke"\ntrials = 2\nset = [{sets}]\n')
     url = f"sqlite:///{tmp_path / 'p.db'}"
     code, out = cli(
         "baseline", "--config", str(study), "--storage", url, "--quiet", "--trials", "3"
