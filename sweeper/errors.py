@@ -72,9 +72,9 @@ def _watch(fd: int) -> None:
         name = signal.Signals(got[0]).name
         os.write(
             2,
-            f"interrupted by {name}: not ended {EXIT_GRACE_SECONDS:g} s after it (busy inside XLA), "
-            "exiting now; the leases of work still running lapse and are reclaimed; re-run the "
-            "command to continue\n".encode(),
+            f"interrupted by {name}: not ended {EXIT_GRACE_SECONDS:g} s after it (inside XLA, or "
+            "a clean-up that waits), exiting now; the leases of work still running lapse and are "
+            "reclaimed; re-run the command to continue\n".encode(),
         )
         os._exit(128 + got[0])
 
