@@ -30,6 +30,16 @@ def invoke(*args):
 
 
 @pytest.fixture
+def fake(monkeypatch):
+    """The instant stand-in trainer (``tests/sweeper/fake_trainer.py``) in this process."""
+    from sweeper.execution import runner
+    from tests.sweeper.fake_trainer import fake_capacity, fake_train
+
+    monkeypatch.setattr(runner, "train", fake_train)
+    monkeypatch.setattr(runner, "capacity", fake_capacity)
+
+
+@pytest.fixture
 def cli():
     return invoke
 

@@ -16,15 +16,6 @@ TINY = {s.split("=")[0]: int(s.split("=")[1]) for s in TINY_SETS}
 LOST = "(psycopg2.OperationalError) server closed the connection unexpectedly"
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 def _refuse_first_commits(monkeypatch, times: int) -> None:
     """The storage refuses the first ``times`` result writes (not an outage: kept pending)."""
     real = db.LeaseStore.commit

@@ -47,15 +47,6 @@ def refusing(monkeypatch):
     monkeypatch.setattr(runner, "capacity", _never_trains)
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
     """An SQLite storage with a whole smoke pipeline on cartpole (3 baseline trials, the three grids

@@ -13,15 +13,6 @@ from sweeper.stages.requests import PipelineRequest, stop_after_seconds
 from tests.sweeper.conftest import with_sets
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 def _pipeline(url: str, *more: str) -> list[str]:
     return with_sets(
         "pipeline",

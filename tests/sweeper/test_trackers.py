@@ -46,15 +46,6 @@ def runs_under(root: Path) -> list[Path]:
     return sorted({p.parent for p in root.rglob("events.out.tfevents.*")})
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 def test_an_agent_is_one_run_with_its_curve_final_return_and_names(tmp_path):
     _accumulator()
     record = db.RunRecord(

@@ -25,15 +25,6 @@ def parsed(command: str, *args: str) -> dict:
     return sub.make_context(command, list(args), parent=ctx).params
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 @pytest.mark.parametrize("command", SWEEPS)
 def test_every_sweep_command_takes_a_study_file_and_flags_override_it(command, tmp_path):
     study = tmp_path / "study.toml"

@@ -12,15 +12,6 @@ from tests.sweeper.conftest import with_sets
 pytestmark = pytest.mark.integration  # starts processes or servers, or runs whole commands
 
 
-@pytest.fixture
-def fake(monkeypatch):
-    from sweeper.execution import runner
-    from tests.sweeper.fake_trainer import fake_capacity, fake_train
-
-    monkeypatch.setattr(runner, "train", fake_train)
-    monkeypatch.setattr(runner, "capacity", fake_capacity)
-
-
 def runs(url, **kw):
     with db.ResultsDB.open(url, create=False) as r:
         return r.runs_frame(**kw)
