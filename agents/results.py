@@ -31,6 +31,7 @@ class BatchResult:
     compile_seconds: float
     train_seconds: float  # from the first segment to the final scores, evaluations included
     eval_seconds: float = 0.0  # of train_seconds: the intermediate and final evaluations
+    final_eval_seconds: float = 0.0  # of eval_seconds: the final evaluation of the best parameters
 
 
 @dataclass(frozen=True)

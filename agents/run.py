@@ -279,7 +279,8 @@ def train_batch(
         prog.evaluate_final(state.best_actor, chunk_keys[:, i]) for i in range(chunk_keys.shape[1])
     ]
     finals = np.asarray(jax.device_get(jnp.stack(chunks, axis=1)), dtype=np.float64).mean(axis=1)
-    eval_s += time.perf_counter() - t_eval
+    final_s = time.perf_counter() - t_eval
+    eval_s += final_s
     scored = np.isfinite(np.asarray(jax.device_get(state.best_return)))
     diverged = np.asarray(jax.device_get(state.diverged))
     diverged_at = np.asarray(jax.device_get(state.diverged_step))
@@ -306,6 +307,7 @@ def train_batch(
         prog.compile_seconds,
         train_s,
         eval_s,
+        final_s,
     )
 
 

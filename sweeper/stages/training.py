@@ -144,4 +144,8 @@ def summary_dict(cfg: RunConfig, seeds: list[int], result: runner.BatchResult) -
         "total_timesteps": result.total_timesteps,
         "steps_per_second": result.steps_per_second,
         "compile_seconds": result.compile_seconds,
+        # wall seconds of the program's run: training, the evaluations and the final one within it
+        "program_seconds": result.train_seconds,
+        "eval_seconds": result.eval_seconds - result.final_eval_seconds,
+        "final_eval_seconds": result.final_eval_seconds,
     }

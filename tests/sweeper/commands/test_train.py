@@ -48,8 +48,14 @@ def test_train_json_and_adhoc_record(cli, tmp_path):
         "total_timesteps",
         "steps_per_second",
         "compile_seconds",
+        "program_seconds",
+        "eval_seconds",
+        "final_eval_seconds",
     ):
         assert key in d
+    # the evaluations and the final one are parts of the program's run
+    assert 0 < d["final_eval_seconds"] and 0 < d["eval_seconds"]
+    assert d["eval_seconds"] + d["final_eval_seconds"] < d["program_seconds"]
     assert (
         d["seeds"] == [5, 6]
         and d["method"] == "outer-lr"
