@@ -65,6 +65,7 @@ def pytest_configure(config):
         from tests import schedule
 
         config.pluginmanager.register(schedule.Recorder(), "record-durations")
+        config.pluginmanager.register(schedule.CpuMeter(), "cpu-meter")
     config.addinivalue_line(
         "markers",
         "integration: starts processes (sweeper commands, PostgreSQL, Slurm, a browser) or runs "

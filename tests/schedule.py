@@ -7,11 +7,13 @@ The Makefile passes ``--no-loadscope-reorder``: xdist would otherwise start the 
 most tests first, whatever their length. Tests that use a module's ``WHOLE_RUN_FIXTURES`` (a
 module fixture that runs a whole pipeline or report) are grouped per module (``group_shared``), so
 that fixture runs once instead of once per worker. ``pytest --record-durations`` (any -n) rewrites
-the durations file from the run.
+the durations file from the run, in CPU seconds per test (its own and its waited-for children's),
+which unlike wall seconds do not depend on how many workers shared the cores.
 """
 
 from __future__ import annotations
 
+import resource
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +26,7 @@ RECORD_AT_LEAST = 2.0  # seconds: shorter tests are left out of the file (they c
 
 @dataclass(frozen=True)
 class Durations:
-    """Seconds per test node id (setup, call and teardown together), from a previous run."""
+    """CPU seconds per test node id (setup, call and teardown together), from a previous run."""
 
     seconds: dict[str, float]
 
@@ -71,15 +73,52 @@ def order(items: list[pytest.Item], durations: Durations) -> None:
     items[:] = [items[i] for i in keyed]
 
 
+CPU_SECONDS = "cpu_seconds"
+"""The user property a test's CPU seconds travel in, from the worker to the controlling process."""
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process (all threads) and of its children that were waited for."""
+    own, children = (
+        resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+    )
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+class CpuMeter:
+    """In the process that runs the tests: each test's CPU seconds (setup to teardown, the
+    processes it started and waited for included) into its teardown report. CPU time, unlike
+    wall time, does not grow when the xdist workers share the cores."""
+
+    def __init__(self) -> None:
+        self.start: dict[str, float] = {}
+
+    def pytest_runtest_setup(self, item: pytest.Item) -> None:
+        self.start[item.nodeid] = cpu_seconds()
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_teardown(self, item: pytest.Item):
+        yield
+        spent = cpu_seconds() - self.start.pop(item.nodeid, cpu_seconds())
+        item.user_properties.append((CPU_SECONDS, spent))
+
+
 class Recorder:
-    """Sums each test's reported durations; writes those of at least ``RECORD_AT_LEAST`` seconds
-    into the durations file, in place of what it said of the tests that ran."""
+    """Sums each test's CPU seconds (``CpuMeter``; wall seconds where a report has none); writes
+    those of at least ``RECORD_AT_LEAST`` into the durations file, in place of what it said of the
+    tests that ran."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
+        self.wall: dict[str, float] = {}
 
     def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
-        self.seconds[report.nodeid] = self.seconds.get(report.nodeid, 0.0) + report.duration
+        self.wall[report.nodeid] = self.wall.get(report.nodeid, 0.0) + report.duration
+        cpu = [v for k, v in report.user_properties if k == CPU_SECONDS]
+        if cpu:
+            self.seconds[report.nodeid] = float(cpu[-1])
+        else:
+            self.seconds.setdefault(report.nodeid, self.wall[report.nodeid])
 
     def pytest_sessionfinish(self, session: pytest.Session) -> None:
         if hasattr(session.config, "workerinput"):
