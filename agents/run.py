@@ -26,7 +26,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from agents import checkpoint as ckpt
 from agents import memory, program_store
 from agents.config import HParams, StaticConfig
-from agents.envs import Env, import_library, make_env
+from agents.envs import Env, import_library, make_env, source_identity
 from agents.results import AgentResult, BatchResult, DeviceBudget, SegmentProgress
 from agents.trainer import Evaluation, TrainState, make_trainer
 from studies import tasks as task_registry
@@ -101,8 +101,11 @@ def _compiled(
         )
     t0 = time.perf_counter()
     sharding = agent_sharding()
-    stored_key = program_store.key(task, options, static, n_agents, level, sharding)
-    import_library(task_registry.get(task))
+    spec = task_registry.get(task)
+    stored_key = program_store.key(
+        task, options, static, n_agents, level, sharding, *source_identity(spec)
+    )
+    import_library(spec)
     stored = program_store.load(stored_key)
     if stored is not None:  # built, traced and compiled before: no environment, tracing or compile
         init, segment, evaluate, record, final_keys, evaluate_final = stored

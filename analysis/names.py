@@ -66,7 +66,12 @@ def outer_with_data(present: Iterable[object]) -> tuple[str, ...]:
 
 
 def suite_label(suite: str) -> str:
-    return SUITE_LABELS.get(suite, str(suite))
+    """A suite's label; a registered task's suite (``studies.custom_tasks``) is known only where its
+    module was loaded, else its name stands."""
+    if suite in SUITE_LABELS:
+        return SUITE_LABELS[suite]
+    registered = T.SUITE_BY_NAME.get(suite)
+    return registered.label if registered is not None else str(suite)
 
 
 def method_label(method: str) -> str:

@@ -3,7 +3,8 @@
 Declarative only (no JAX): which environment backs each task, its suite, its default network and
 its time limit, and the suites themselves (their labels, which are aggregated). ``agents.envs``
 turns a TaskSpec into a runnable environment. A new task of an existing source is an entry here
-(and in ``SHAPES``); docs/DESIGN.md, "Adding a task".
+(and in ``SHAPES``); a task of the researcher's own environment is registered from outside the
+repository (``studies.custom_tasks``) into ``TASKS``. docs/DESIGN.md, "Adding a task".
 """
 
 from __future__ import annotations
@@ -43,16 +44,19 @@ class TaskSpec:
     """One task.
 
     name: the task name used everywhere (CLI, database, reports).
-    suite: 'brax' | 'jumanji' | 'minatar', or 'sanity' for cartpole (outside the suites).
-    source: which adapter builds it: 'gymnax' | 'brax' | 'jumanji'.
-    env_id: the id in that library.
+    suite: 'brax' | 'jumanji' | 'minatar', 'sanity' for cartpole (outside the suites), or a
+      registered task's own suite (``studies.custom_tasks``).
+    source: which adapter builds it: 'gymnax' | 'brax' | 'jumanji' (a factory's env: its style).
+    env_id: the id in that library (a registered task: its factory).
     time_limit: episode length in steps at which episodes are truncated (not terminated).
     num_layers, hidden_size: default MLP for actor and critic (ReLU; ``activation`` in studies.hparams).
     defaults: task-specific overrides of the library hyperparameter defaults.
+    factory: '' (the library's env of ``env_id``), or 'module:attr', a callable of no arguments
+      returning an env object of ``source``'s style (a registered task).
     """
 
     name: str
-    suite: Suite
+    suite: Suite | str
     source: Literal["gymnax", "brax", "jumanji"]
     env_id: str
     time_limit: int
@@ -60,6 +64,7 @@ class TaskSpec:
     hidden_size: int
     defaults: dict[str, Any] = field(default_factory=dict)
     note: str = ""
+    factory: str = ""
 
     @property
     def continuous(self) -> bool:
@@ -121,8 +126,20 @@ TASKS: dict[str, TaskSpec] = {
 }
 
 
+BUILT_IN: frozenset[str] = frozenset(TASKS)  # the names a registered task may not take
+
+
 def get(name: str) -> TaskSpec:
-    """The task called ``name``; raises KeyError naming the allowed tasks."""
+    """The task called ``name``; raises KeyError naming the allowed tasks. An unknown name first
+    loads the task modules this process's environment names (``studies.custom_tasks``), so that
+    a worker process knows the tasks its coordinator was given."""
+    if name not in TASKS:
+        from studies import custom_tasks
+
+        try:
+            custom_tasks.load_environment()
+        except custom_tasks.TaskError as e:
+            raise KeyError(str(e)) from None
     try:
         return TASKS[name]
     except KeyError:

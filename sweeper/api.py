@@ -6,6 +6,7 @@ script or a notebook, with what the CLI does and without printing.
     sw.runs(task="cartpole", phase="final")   # the results table; sw.studies(): one row per study
     sw.pipeline("cartpole", preset="quick")   # baseline, the three grids, finals: pipeline --json's document
     sw.report(out="reports")            # analysis.report.ReportSummary
+    sw.register_task("mine", "mypkg.envs:make", "gymnax", 200)   # your own environment's task
 
 Bad arguments raise :class:`ArgumentError` (a ``ValueError``) with the command's one-line message;
 nothing is printed unless asked (``progress=True``), and diagnostics come back as ``warnings``.
@@ -17,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +40,7 @@ __all__ = [
     "final",
     "grid",
     "pipeline",
+    "register_task",
     "report",
     "runs",
     "studies",
@@ -183,6 +185,46 @@ def _curves(summary: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(CURVE_COLUMNS)).astype(
         {"seed": "int64", "step": "int64", "mean_return": "float64"}
     )
+
+
+def register_task(
+    name: str,
+    factory: str | Callable[[], Any],
+    style: str,
+    time_limit: int,
+    *,
+    suite: str = "custom",
+    suite_label: str | None = None,
+    num_layers: int = 2,
+    hidden_size: int = 64,
+    defaults: Mapping[str, Any] | None = None,
+    note: str = "",
+) -> None:
+    """Add task ``name`` of your own environment, for every function here and every command:
+    ``factory`` ('module:attr', or a module-level callable) returns a gymnax-, Brax- or
+    Jumanji-style env (``style``), whose episodes are truncated at ``time_limit`` steps; ``suite``
+    and ``suite_label`` group it in the report, ``num_layers`` x ``hidden_size`` is its default
+    network, ``defaults`` its hyperparameter defaults (``--set`` names). Worker processes
+    (``workers=``) import the factory by name. Call it in a module to have the CLI load it too
+    (``sweeper --tasks-from MODULE``; ``studies.custom_tasks``). ArgumentError: a name that is
+    taken or not allowed, a factory that cannot be imported, a bad value."""
+    from studies import custom_tasks
+
+    try:
+        custom_tasks.register_task(
+            name,
+            factory,
+            style,
+            time_limit,
+            suite=suite,
+            suite_label=suite_label,
+            num_layers=num_layers,
+            hidden_size=hidden_size,
+            defaults=defaults,
+            note=note,
+        )
+    except custom_tasks.TaskError as e:
+        raise ArgumentError(str(e)) from None
 
 
 def train(

@@ -1,5 +1,7 @@
 """Brax adapter: the six continuous-control tasks (ant, halfcheetah, hopper, humanoid,
-humanoidstandup, walker2d).
+humanoidstandup, walker2d), and registered Brax-style envs (``make``'s ``own``: any object with
+``reset(key)``, ``step(state, action)`` returning states with ``obs``, ``reward``, ``done``, and
+``observation_size`` / ``action_size``; actions in [-1, 1]).
 
 Built with ``brax.envs.get_environment(task.env_id, backend=...)`` (only the envs: ``brax.training``
 does not work with this JAX). ``spring``, the paper's library's backend, is the default;
@@ -47,12 +49,25 @@ def _select(done: jax.Array, fresh, old):
     return jax.tree.map(lambda f, o: jnp.where(done, f, o).astype(f.dtype), fresh, old)
 
 
-def make(task: TaskSpec, options: dict) -> Env:
-    backend = options.get("backend", "spring")
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
-    with _quiet.native_output():
-        env = brax_envs.get_environment(task.env_id, backend=backend)
+REQUIRED = ("reset", "step", "observation_size", "action_size")
+
+
+def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
+    """The brax env of ``task.env_id`` on ``options['backend']``, or ``own`` (a registered task's)."""
+    if own is not None:
+        missing = [a for a in REQUIRED if not hasattr(own, a)]
+        if missing:
+            raise ValueError(
+                f"task {task.name}: its factory's env is not Brax-style (no {', '.join(missing)}); "
+                f"a Brax-style env has {', '.join(REQUIRED)}"
+            )
+        env: Any = own
+    else:
+        backend = options.get("backend", "spring")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+        with _quiet.native_output():
+            env = brax_envs.get_environment(task.env_id, backend=backend)
     obs_dim = int(env.observation_size)
     act_dim = int(env.action_size)
     time_limit = int(task.time_limit)

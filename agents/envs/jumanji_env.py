@@ -1,5 +1,5 @@
 """Jumanji adapter: game_2048 (``Game2048-v1``), snake (``Snake-v1``), rubiks_cube
-(``RubiksCube-v0``) and maze (``Maze-v0``).
+(``RubiksCube-v0``) and maze (``Maze-v0``), and registered Jumanji-style envs (``make``'s ``own``).
 
 - Time limits: jumanji ends them as terminations, so Snake, RubiksCube and Maze are built with a
   limit never reached (``task.time_limit + 1``), and the adapter counts steps (``JumanjiState.t``)
@@ -9,6 +9,9 @@
   exponents (288; ``board_encoding='exponents'``: the library's 16 floats).
 - Actions: ``action_mask`` is applied only with ``options['action_masks']`` (off, as the paper's
   library); RubiksCube's (face, depth, amount) is flattened to 18 actions in jumanji's order.
+- A registered env's observation is its leaves (an array or a pytree; ``action_mask`` aside) flattened
+  and concatenated; its action spec is discrete or multi-discrete (flattened); its own time limit
+  should lie beyond the task's.
 - Auto-reset runs every step under ``vmap``, so the slow RubiksCube and Maze generators are replaced
   by exact re-implementations (same key, same instance; tested).
 Encoder sizes, generator details and throughput: docs/decisions/agents.md, "agents/envs/jumanji_env.py".
@@ -316,6 +319,51 @@ def _maze(time_limit: int, step_count: bool) -> _Spec:
     )
 
 
+def _own(env: Any, name: str) -> _Spec:
+    """A registered Jumanji-style env: observations flattened (``_own_encoder``), the action spec's
+    values flattened to one discrete action, the observation's ``action_mask`` where it has one."""
+    missing = [
+        a for a in ("reset", "step", "observation_spec", "action_spec") if not hasattr(env, a)
+    ]
+    if missing:
+        raise ValueError(
+            f"task {name}: its factory's env is not Jumanji-style (no {', '.join(missing)}); a "
+            "Jumanji-style env has reset, step, observation_spec, action_spec"
+        )
+    num_values = getattr(env.action_spec, "num_values", None)
+    if num_values is None:
+        raise ValueError(
+            f"task {name}: action spec {env.action_spec!r} is not supported; allowed: a discrete "
+            "or multi-discrete spec (num_values)"
+        )
+    table = jnp.asarray(multidiscrete_table(num_values))
+    discrete = np.asarray(num_values).ndim == 0
+    _, timestep = jax.eval_shape(env.reset, jax.random.key(0))
+    size = sum(int(np.prod(leaf.shape)) for leaf in _features(timestep.observation))
+    has_mask = getattr(timestep.observation, "action_mask", None) is not None
+
+    def encode(obs) -> jax.Array:
+        flat = [jnp.asarray(x, jnp.float32).reshape(-1) for x in _features(obs)]
+        return jnp.concatenate(flat)
+
+    return _Spec(
+        env,
+        "flatten",
+        size,
+        int(table.shape[0]),
+        encode,
+        (lambda obs: jnp.asarray(obs.action_mask).reshape(-1)) if has_mask else None,
+        _identity if discrete else (lambda a: table[a]),
+    )
+
+
+def _features(obs) -> list:
+    """The leaves of an observation that the network sees: all but its ``action_mask``."""
+    if hasattr(obs, "_replace") and hasattr(obs, "action_mask"):
+        obs = obs._replace(action_mask=None)
+    return jax.tree.leaves(obs)
+
+
 _BUILDERS: dict[str, Callable[[int, bool], _Spec]] = {
     "Game2048-v1": _game_2048,
     "Snake-v1": _snake,
@@ -339,14 +387,17 @@ def _select(done: jax.Array, fresh, old):
     return jax.tree.map(lambda f, o: jnp.where(done, f, o).astype(f.dtype), fresh, old)
 
 
-def make(task: TaskSpec, options: dict) -> Env:
-    if task.env_id not in _BUILDERS:
+def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
+    """The jumanji env of ``task.env_id``, or ``own`` (a registered task's env object)."""
+    if own is None and task.env_id not in _BUILDERS:
         raise ValueError(f"unsupported jumanji env {task.env_id!r}; allowed: {', '.join(ENV_IDS)}")
     time_limit = int(task.time_limit)
     if time_limit < 1:
         raise ValueError(f"time_limit must be positive, got {time_limit}")
     step_count = options.get("truncation", "terminate") != "terminate"
-    if task.env_id == "Game2048-v1":
+    if own is not None:
+        spec = _own(own, task.name)
+    elif task.env_id == "Game2048-v1":
         spec = _game_2048(time_limit, step_count, options.get("board_encoding", "one_hot"))
     else:
         spec = _BUILDERS[task.env_id](time_limit, step_count)

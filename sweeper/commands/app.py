@@ -41,8 +41,16 @@ def _root(
         is_eager=True,
         help="print the version (and jax's, optuna's, python's) and exit",
     ),
+    tasks_from: options.TasksFrom = [],  # noqa: B006 (typer copies it)
 ) -> None:
     """Hyperparameter sweeps and benchmarks of PPO and outer-PPO agents (JAX)."""
+    if tasks_from:
+        from studies import custom_tasks
+
+        try:
+            custom_tasks.use_modules(tasks_from)
+        except custom_tasks.TaskError as e:
+            raise UsageError(f"--tasks-from: {e}") from None
 
 
 @app.command()
@@ -343,6 +351,7 @@ def report(
 def _check_environment() -> None:
     """Settings read from the environment, checked before any work (a UsageError names the allowed)."""
     from agents import program_store
+    from studies import custom_tasks
     from sweeper import trackers
     from sweeper.execution import levels
 
@@ -352,6 +361,10 @@ def _check_environment() -> None:
     except ValueError as e:
         raise UsageError(str(e)) from None
     trackers.directory()
+    try:
+        custom_tasks.load_environment()  # $SWEEPER_TASK_MODULES and the sweeper.tasks entry points
+    except custom_tasks.TaskError as e:
+        raise UsageError(f"{custom_tasks.ENV_VAR}: {e}") from None
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -143,6 +143,16 @@ REPORT_FINALS_HELP = (
 
 # -------------------------------------------------------------------------- where and how a run goes
 Task = Annotated[str, typer.Option("--task", help=TASK_HELP)]
+TasksFrom = Annotated[
+    list[str],
+    typer.Option(
+        "--tasks-from",
+        metavar="MODULE",
+        help="import this module first: its register_task calls add your own environments' tasks "
+        "(repeatable; before the command: `sweeper --tasks-from mypkg.tasks pipeline ...`; also "
+        "$SWEEPER_TASK_MODULES, comma-separated, and the sweeper.tasks entry points)",
+    ),
+]
 Storage = Annotated[str | None, typer.Option("--storage", help=STORAGE_HELP)]
 Workers = Annotated[str, typer.Option("--workers", help=WORKERS_HELP)]
 Prefetch = Annotated[bool | None, typer.Option("--prefetch/--no-prefetch", help=PREFETCH_HELP)]

@@ -1,7 +1,7 @@
 """``sweeper tasks``: the task registry as a table that fits 80 columns (on stdout), or JSON.
 
-Builds no environment: shapes come from ``studies.tasks.SHAPES``, which a test keeps equal to what
-the adapters build. Long notes go below the table, numbered, instead of into a wrapping column.
+Builds no environment for a built-in task: shapes come from ``studies.tasks.SHAPES``, which a test
+keeps equal to what the adapters build; a registered task's are read from its built env. Long notes go below the table, numbered, instead of into a wrapping column.
 """
 
 from __future__ import annotations
@@ -12,13 +12,23 @@ from rich.table import Table
 
 from studies import reference
 from studies.methods import OUTER_METHODS
-from studies.tasks import SHAPES, TASKS, TaskSpec
+from studies.tasks import SHAPES, TASKS, EnvShape, TaskSpec
 from sweeper.show import console as progress
+
+
+def _shape(t: TaskSpec) -> EnvShape:
+    """A built-in task's shape from ``SHAPES``; a registered task's from its env (JAX)."""
+    if t.name in SHAPES:
+        return SHAPES[t.name]
+    from sweeper.execution import runner
+
+    built = runner.describe_env(t.name)
+    return EnvShape(tuple(built["obs_shape"]), built["action"], built["encoder"])
 
 
 def _notes(t: TaskSpec) -> list[str]:
     notes = [t.note] if t.note else []
-    encoder = SHAPES[t.name].encoder
+    encoder = _shape(t).encoder
     if encoder != "flatten":
         notes.append(f"observation encoded by {encoder}")
     for m in (m for m in OUTER_METHODS if m in reference.METHODS):  # the paper ran these
@@ -37,7 +47,7 @@ def task_rows() -> list[dict]:
     hidden_size, time_limit, notes`` (what the table shows, unabbreviated)."""
     rows = []
     for t in TASKS.values():
-        shape = SHAPES[t.name]
+        shape = _shape(t)
         rows.append(
             {
                 "task": t.name,
@@ -86,7 +96,7 @@ def run_tasks(as_json: bool = False) -> None:
         if t.suite != suite:
             suite = t.suite
             table.add_row(f"[bold]{suite}[/bold]", end_section=False)
-        shape = SHAPES[t.name]
+        shape = _shape(t)
         marks = []
         for note in _notes(t):
             footnotes.append(f"[{len(footnotes) + 1}] {t.name}: {note}")

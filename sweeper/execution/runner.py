@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from agents.results import AgentResult, BatchResult, Capacity, SegmentProgress
 from agents.static import StaticConfig
+from studies.custom_tasks import adopt  # a job's registered task, known in a worker process
 from sweeper import diagnostics
 from sweeper.config import RunConfig, env_options, traced_values
 from sweeper.execution.caches import CACHE_ENV_VAR, compile_cache_dir, job_checkpoint_dir
@@ -165,6 +166,7 @@ def train(
             "train() needs configurations that share one static config; group them first"
         )
     cfg = configs[0]
+    adopt(cfg.task)
     warn_unbounded_values(configs)
     _ensure_compile_cache()
     from agents.run import train_batch
@@ -215,6 +217,7 @@ def prepare(configs: Sequence[RunConfig], agents: int, program_steps: int | None
     """Compile the program that ``train(configs, seeds, program_steps=...)`` with ``agents`` seeds
     will run, without training (``agents.run.prepare``): the compile seconds."""
     cfg = configs[0]
+    adopt(cfg.task)
     _ensure_compile_cache()
     from agents.run import prepare as prepare_programs
 
@@ -235,6 +238,7 @@ def capacity(cfg: RunConfig, agents_per_unit: int) -> Capacity:
     (``benchmarks/README.md``, "Grids": chunks of 1 to 40 points within noise of each other), and
     one unit of a grid or of finals is a baseline trial's agents, whose program is compiled already.
     Compiles (or loads) the one-unit program, whose memory analysis gives the bytes per agent."""
+    adopt(cfg.task)
     _ensure_compile_cache()
     from agents.run import agent_bytes, device_budget
 
