@@ -82,8 +82,8 @@ def _why(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}".splitlines()[0]
 
 
-def _suite(suite: str, label: str | None) -> None:
-    """Add a registered task's suite (per task in the report: not aggregated) if it is new."""
+def _suite(suite: str, label: str | None) -> T.SuiteSpec:
+    """A registered task's suite, checked: a new one is per task in the report (not aggregated)."""
     if not NAME.match(suite):
         raise TaskError(f"suite {suite!r} is not allowed; allowed: {_NAME_RULE}")
     known = T.SUITE_BY_NAME.get(suite)
@@ -94,8 +94,7 @@ def _suite(suite: str, label: str | None) -> None:
         )
     if known is not None and label is not None and known.label != label:
         raise TaskError(f"suite {suite!r} is registered with label {known.label!r}, not {label!r}")
-    if known is None:
-        T.SUITE_BY_NAME[suite] = T.SuiteSpec(suite, label or suite, aggregated=False)
+    return known or T.SuiteSpec(suite, label or suite, aggregated=False)
 
 
 def _defaults(name: str, suite: str, defaults: Mapping[str, Any]) -> dict[str, Any]:
@@ -157,7 +156,7 @@ def register_task(
             H.BY_NAME[key].validate(values[key])
         except ValueError as e:
             raise TaskError(f"task {name!r}: {e}") from None
-    _suite(suite, suite_label)
+    suite_spec = _suite(suite, suite_label)
     spec = T.TaskSpec(
         name,
         suite,
@@ -175,6 +174,7 @@ def register_task(
         raise TaskError(
             f"task {name!r} is registered already, as {known}; a task is registered once"
         )
+    T.SUITE_BY_NAME.setdefault(suite, suite_spec)
     T.TASKS[name] = spec
     return spec
 
