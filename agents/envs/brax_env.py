@@ -27,10 +27,6 @@ import jax
 import jax.numpy as jnp
 
 from agents import _quiet
-
-with _quiet.python_stdout():
-    from brax import envs as brax_envs
-
 from agents.envs.types import Box, Env, EnvStep
 from studies.tasks import TaskSpec
 
@@ -66,6 +62,8 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
         backend = options.get("backend", "spring")
         if backend not in BACKENDS:
             raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+        with _quiet.python_stdout():  # (imported here: a registered env needs none of brax)
+            from brax import envs as brax_envs
         with _quiet.native_output():
             env = brax_envs.get_environment(task.env_id, backend=backend)
     obs_dim = int(env.observation_size)
