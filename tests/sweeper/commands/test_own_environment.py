@@ -119,3 +119,16 @@ def test_a_pipeline_on_one_s_own_environment_trains_in_workers_and_is_reported(t
     assert f"{TASK},tests," in bounds and "observed" in bounds
     html = (out / "index.html").read_text()
     assert TASK in html and "The tests&#x27; own environments" in html
+
+
+def test_a_task_registered_from_python_trains_like_a_built_in_one(fake):
+    import sweeper.api as sw
+
+    with pytest.raises(sw.ArgumentError, match="task 'cartpole' is a built-in task; allowed: "):
+        sw.register_task("cartpole", f"{MODULE}:make", "gymnax", 8)
+    with pytest.raises(sw.ArgumentError, match="module 'nope_module_x' cannot be imported"):
+        sw.register_task("lab_gone", "nope_module_x:make", "gymnax", 8)
+    sw.register_task("lab_corridor", f"{MODULE}:make", "gymnax", 8, suite="tests", hidden_size=8)
+    result = sw.train("lab_corridor", preset="smoke", seeds=2)
+    assert result.task == "lab_corridor" and len(result.final_returns) == 2
+    assert result.hyperparameters["hidden_size"] == 8
