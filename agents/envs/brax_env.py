@@ -1,8 +1,5 @@
 """Brax adapter: the six continuous-control tasks (ant, halfcheetah, hopper, humanoid,
-humanoidstandup, walker2d), and registered Brax-style envs (``make``'s ``own``: any object with
-``reset(key)``, ``step(state, action)`` returning states with ``obs``, ``reward``, ``done``, and
-``observation_size`` / ``action_size``; actions in [-1, 1]).
-
+humanoidstandup, walker2d), and a registered task's Brax-style env (``make``'s ``own``: ``REQUIRED``).
 Built with ``brax.envs.get_environment(task.env_id, backend=...)`` (only the envs: ``brax.training``
 does not work with this JAX). ``spring``, the paper's library's backend, is the default;
 ``options['backend']`` may also be ``generalized``, ``positional`` or ``mjx``.

@@ -1,6 +1,5 @@
 """Jumanji adapter: game_2048 (``Game2048-v1``), snake (``Snake-v1``), rubiks_cube
 (``RubiksCube-v0``) and maze (``Maze-v0``), and registered Jumanji-style envs (``make``'s ``own``).
-
 - Time limits: jumanji ends them as terminations, so Snake, RubiksCube and Maze are built with a
   limit never reached (``task.time_limit + 1``), and the adapter counts steps (``JumanjiState.t``)
   and reports ``truncated`` at ``task.time_limit`` (4000 imposed on Game2048 too).
@@ -9,9 +8,8 @@
   exponents (288; ``board_encoding='exponents'``: the library's 16 floats).
 - Actions: ``action_mask`` is applied only with ``options['action_masks']`` (off, as the paper's
   library); RubiksCube's (face, depth, amount) is flattened to 18 actions in jumanji's order.
-- A registered env's observation is its leaves (an array or a pytree; ``action_mask`` aside) flattened
-  and concatenated; its action spec is discrete or multi-discrete (flattened); its own time limit
-  should lie beyond the task's.
+- A registered env's observation leaves (``action_mask`` aside) are flattened and concatenated, its
+  action spec flattened to one discrete action; its own time limit should lie beyond the task's.
 - Auto-reset runs every step under ``vmap``, so the slow RubiksCube and Maze generators are replaced
   by exact re-implementations (same key, same instance; tested).
 Encoder sizes, generator details and throughput: docs/decisions/agents.md, "agents/envs/jumanji_env.py".

@@ -27,7 +27,7 @@ def registry(monkeypatch):
     monkeypatch.setattr(T, "TASKS", {n: t for n, t in T.TASKS.items() if n in T.BUILT_IN})
     monkeypatch.setattr(T, "SUITE_BY_NAME", {s.name: s for s in T.SUITE_REGISTRY})
     monkeypatch.setattr(C, "_loaded", set())
-    monkeypatch.delenv(C.ENV_VAR, raising=False)
+    monkeypatch.setenv(C.ENV_VAR, "")  # (restored after the test, as it was)
 
 
 def _register(name="mine", **kw):
