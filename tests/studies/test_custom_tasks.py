@@ -11,6 +11,7 @@ import pytest
 
 from studies import custom_tasks as C
 from studies import tasks as T
+from tests.studies.registry import built_in_only
 
 
 def factory():
@@ -22,12 +23,10 @@ NOT_CALLABLE = 3
 
 
 @pytest.fixture(autouse=True)
-def registry(monkeypatch):
+def registry():
     """Every test starts from the built-in registry and leaves it as it found it."""
-    monkeypatch.setattr(T, "TASKS", {n: t for n, t in T.TASKS.items() if n in T.BUILT_IN})
-    monkeypatch.setattr(T, "SUITE_BY_NAME", {s.name: s for s in T.SUITE_REGISTRY})
-    monkeypatch.setattr(C, "_loaded", set())
-    monkeypatch.setenv(C.ENV_VAR, "")  # (restored after the test, as it was)
+    with built_in_only():
+        yield
 
 
 def _register(name="mine", **kw):

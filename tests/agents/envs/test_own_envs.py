@@ -4,6 +4,7 @@ shapes read from the env, stepped eagerly (no compile), truncated at the task's 
 
 from __future__ import annotations
 
+import sys
 from typing import NamedTuple
 
 import jax
@@ -13,6 +14,7 @@ import pytest
 
 from agents.envs import Box, Discrete, make_env, source_identity
 from studies import tasks as T
+from tests.studies.registry import built_in_only
 
 
 class SlideState(NamedTuple):
@@ -131,12 +133,13 @@ def test_a_registered_task_s_programs_are_keyed_by_its_module_s_source():
     assert factory == f"{__name__}:slide" and len(digest) == 64
 
 
-def test_the_readme_s_example_registers_a_gymnax_style_task(monkeypatch):
-    monkeypatch.setattr(T, "TASKS", dict(T.TASKS))
-    monkeypatch.setattr(T, "SUITE_BY_NAME", dict(T.SUITE_BY_NAME))
-    import examples.own_env.tasks  # noqa: F401  (registers "beacon")
+def test_the_readme_s_example_registers_a_gymnax_style_task():
+    with built_in_only():
+        sys.modules.pop("examples.own_env.tasks", None)
+        import examples.own_env.tasks  # noqa: F401  (registers "beacon")
 
-    env = make_env(T.get("beacon"))
+        spec = T.get("beacon")
+    env = make_env(spec)
     assert (env.obs_shape, env.action_space, env.time_limit) == ((16,), Discrete(3), 50)
     steps = _steps(env, [jnp.int32(1)] * 50)  # staying put never reaches the beacon
     assert [bool(s.truncated) for s in steps].index(True) == 50

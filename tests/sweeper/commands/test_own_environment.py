@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from studies import custom_tasks as C
-from studies import tasks as T
+from tests.studies.registry import built_in_only
 from tests.sweeper.conftest import TINY_SETS
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -21,14 +21,11 @@ TASK = "tests_corridor"
 
 
 @pytest.fixture(autouse=True)
-def registry(monkeypatch):
+def registry():
     """The built-in registry before and after each test (the module registers again when loaded)."""
-    monkeypatch.setattr(T, "TASKS", {n: t for n, t in T.TASKS.items() if n in T.BUILT_IN})
-    monkeypatch.setattr(T, "SUITE_BY_NAME", {s.name: s for s in T.SUITE_REGISTRY})
-    monkeypatch.setattr(C, "_loaded", set())
-    monkeypatch.setenv(C.ENV_VAR, "")  # (restored after the test, as it was)
     sys.modules.pop(MODULE, None)
-    yield
+    with built_in_only():
+        yield
     sys.modules.pop(MODULE, None)
 
 
