@@ -172,7 +172,8 @@ def register_task(
     known = T.TASKS.get(name)
     if known is not None and known != spec:
         raise TaskError(
-            f"task {name!r} is registered already, as {known}; a task is registered once"
+            f"task {name!r} is registered already (factory {known.factory}, style {known.source}, "
+            "other settings); allowed: the same registration again, or another name"
         )
     T.SUITE_BY_NAME.setdefault(suite, suite_spec)
     T.TASKS[name] = spec

@@ -50,7 +50,7 @@ def test_a_registered_task_is_a_task_like_the_built_in_ones():
     assert T.SUITE_BY_NAME["lab"] == T.SuiteSpec("lab", "Lab tasks", aggregated=False)
     assert "lab" not in T.SUITES  # per task in the report, never in the paper's aggregates
     assert _register(suite="lab", hidden_size=32, defaults={"gamma": 0.9}) == spec  # again: no-op
-    with pytest.raises(C.TaskError, match="'mine' is registered already"):
+    with pytest.raises(C.TaskError, match="task 'mine' is registered already \\(factory "):
         _register(time_limit=60)
     with pytest.raises(KeyError, match="unknown task 'other'; allowed: cartpole, .*, maze, mine"):
         T.get("other")
