@@ -68,7 +68,8 @@ def _sweeper(*args: str, env: dict | None = None) -> subprocess.CompletedProcess
 @pytest.mark.integration
 def test_a_pipeline_on_one_s_own_environment_trains_in_workers_and_is_reported(tmp_path):
     """The real trainer, two worker processes (which load the task module themselves), the
-    smallest pipeline the CLI allows, then the report, which normalises by the observed bounds."""
+    smallest pipeline the CLI allows, then the report, which normalises by the observed bounds.
+    At XLA's low compile level (SWEEPER_COMPILE_LEVEL), where these tiny programs compile faster."""
     url = f"sqlite:///{tmp_path / 'sweeps.db'}"
     sets = [a for s in TINY_SETS for a in ("--set", s)]  # one static config: few compiles
     run = _sweeper(
@@ -92,6 +93,7 @@ def test_a_pipeline_on_one_s_own_environment_trains_in_workers_and_is_reported(t
         url,
         "--quiet",
         "--json",
+        env={"SWEEPER_COMPILE_LEVEL": "low"},
     )
     assert run.returncode == 0, run.stderr[-3000:]
     doc = json.loads(run.stdout[run.stdout.index("{") :])
