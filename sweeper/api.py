@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from studies import custom_tasks
 from sweeper import limits
 from sweeper.errors import UsageError
 from sweeper.execution import runner
@@ -71,6 +72,10 @@ CURVE_COLUMNS: tuple[str, ...] = ("seed", "step", "mean_return")
 class ArgumentError(UsageError, ValueError):
     """A bad argument: the message is the CLI's one line (it names CLI options, ``--seeds`` for
     ``seeds=``), naming what is wrong and what is allowed. Nothing was trained or written."""
+
+
+class _TaskArgumentError(ArgumentError, custom_tasks.TaskError):
+    """``register_task``'s refusal: an ArgumentError that a task module's loader reports as its own."""
 
 
 class DeviceWarning(RuntimeWarning):
@@ -208,8 +213,6 @@ def register_task(
     (``workers=``) import the factory by name. Call it in a module to have the CLI load it too
     (``sweeper --tasks-from MODULE``; ``studies.custom_tasks``). ArgumentError: a name that is
     taken or not allowed, a factory that cannot be imported, a bad value."""
-    from studies import custom_tasks
-
     try:
         custom_tasks.register_task(
             name,
@@ -224,7 +227,7 @@ def register_task(
             note=note,
         )
     except custom_tasks.TaskError as e:
-        raise ArgumentError(str(e)) from None
+        raise _TaskArgumentError(str(e)) from None
 
 
 def train(

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from studies import custom_tasks as C
+from studies import tasks as T
 from tests.studies.registry import built_in_only
 from tests.sweeper.conftest import TINY_SETS
 
@@ -38,6 +39,22 @@ def test_a_broken_task_module_or_an_unknown_task_is_exit_2_with_one_line(cli):
     code, out = cli("--tasks-from", MODULE, "train", "--task", "corridor", "--no-record")
     assert code == 2 and out.startswith("unknown task 'corridor'; allowed: cartpole, ")
     assert out.endswith(f", maze, {TASK}")
+
+
+def test_a_module_whose_factory_is_broken_is_exit_2_naming_it(cli, tmp_path, monkeypatch):
+    (tmp_path / "lab_bad_x.py").write_text(
+        "from sweeper.api import register_task\n"
+        "register_task('lab_x', 'lab_bad_x:nope', 'gymnax', 10)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, out = cli("--tasks-from", "lab_bad_x", "tasks")
+    sys.modules.pop("lab_bad_x", None)
+    assert code == 2 and "\n" not in out
+    assert out.startswith(
+        "--tasks-from: task module 'lab_bad_x': factory 'lab_bad_x:nope': module 'lab_bad_x' has "
+        "no attribute 'nope'"
+    )
+    assert "lab_x" not in T.TASKS
 
 
 def test_the_task_list_reads_a_registered_task_s_shapes_from_its_env(cli):
