@@ -1,6 +1,5 @@
 """Brax adapter: the six continuous-control tasks (ant, halfcheetah, hopper, humanoid,
-humanoidstandup, walker2d).
-
+humanoidstandup, walker2d), and a registered task's Brax-style env (``make``'s ``own``: ``REQUIRED``).
 Built with ``brax.envs.get_environment(task.env_id, backend=...)`` (only the envs: ``brax.training``
 does not work with this JAX). ``spring``, the paper's library's backend, is the default;
 ``options['backend']`` may also be ``generalized``, ``positional`` or ``mjx``.
@@ -25,10 +24,6 @@ import jax
 import jax.numpy as jnp
 
 from agents import _quiet
-
-with _quiet.python_stdout():
-    from brax import envs as brax_envs
-
 from agents.envs.types import Box, Env, EnvStep
 from studies.tasks import TaskSpec
 
@@ -47,12 +42,27 @@ def _select(done: jax.Array, fresh, old):
     return jax.tree.map(lambda f, o: jnp.where(done, f, o).astype(f.dtype), fresh, old)
 
 
-def make(task: TaskSpec, options: dict) -> Env:
-    backend = options.get("backend", "spring")
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
-    with _quiet.native_output():
-        env = brax_envs.get_environment(task.env_id, backend=backend)
+REQUIRED = ("reset", "step", "observation_size", "action_size")
+
+
+def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
+    """The brax env of ``task.env_id`` on ``options['backend']``, or ``own`` (a registered task's)."""
+    if own is not None:
+        missing = [a for a in REQUIRED if not hasattr(own, a)]
+        if missing:
+            raise ValueError(
+                f"task {task.name}: its factory's env is not Brax-style (no {', '.join(missing)}); "
+                f"a Brax-style env has {', '.join(REQUIRED)}"
+            )
+        env: Any = own
+    else:
+        backend = options.get("backend", "spring")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+        with _quiet.python_stdout():  # (imported here: a registered env needs none of brax)
+            from brax import envs as brax_envs
+        with _quiet.native_output():
+            env = brax_envs.get_environment(task.env_id, backend=backend)
     obs_dim = int(env.observation_size)
     act_dim = int(env.action_size)
     time_limit = int(task.time_limit)
