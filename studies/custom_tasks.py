@@ -15,29 +15,21 @@ docs/DESIGN.md, "Adding a task".
 
 from __future__ import annotations
 
-import functools
 import importlib
 import importlib.metadata
-import os
 import re
-import sys
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, cast
 
 from studies import hparams as H
+from studies import task_modules
 from studies import tasks as T
 
 STYLES: tuple[str, ...] = ("gymnax", "brax", "jumanji")
-ENV_VAR = "SWEEPER_TASK_MODULES"  # modules that register tasks, comma-separated
-ENTRY_POINTS = "sweeper.tasks"  # entry points: a module, or a callable of no arguments, to load
 NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
 _NAME_RULE = "lowercase letters, digits, '_', '.', '-' (at most 64, no '/')"
 
-_loaded: set[str] = set()  # modules and entry points this process has loaded
-
-
-class TaskError(ValueError):
-    """A task that cannot be registered or loaded: one line naming what is wrong and what is allowed."""
+TaskError = task_modules.TaskError
 
 
 def factory_path(factory: str | Callable[[], Any]) -> str:
@@ -78,8 +70,7 @@ def resolve(path: str) -> Callable[[], Any]:
     return target
 
 
-def _why(e: BaseException) -> str:
-    return f"{type(e).__name__}: {e}".splitlines()[0]
+_why = task_modules.why
 
 
 def _suite(suite: str, label: str | None) -> T.SuiteSpec:
@@ -177,6 +168,7 @@ def register_task(
         )
     T.SUITE_BY_NAME.setdefault(suite, suite_spec)
     T.TASKS[name] = spec
+    task_modules.note_registration()
     return spec
 
 
@@ -187,49 +179,9 @@ def adopt(spec: T.TaskSpec) -> None:
         T.TASKS.setdefault(spec.name, spec)
 
 
-def _load(what: str, load: Callable[[], Any]) -> None:
-    """Run ``load`` once per process (an import, whose registrations happen as it runs; an entry
-    point that names a callable is called); a failure is one TaskError line naming ``what``."""
-    if what in _loaded:
-        return
-    try:
-        loaded = load()
-        if callable(loaded) and not isinstance(loaded, type(sys)):
-            loaded()
-    except TaskError as e:
-        raise TaskError(f"{what}: {e}") from None
-    except Exception as e:
-        raise TaskError(f"{what} cannot be loaded ({_why(e)})") from None
-    _loaded.add(what)
-
-
-def load_modules(modules: Iterable[str]) -> None:
-    """Import each module (each registers its tasks as it is imported)."""
-    for module in modules:
-        if not re.match(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$", module):
-            raise TaskError(f"task module {module!r} is not a module path (e.g. mypkg.tasks)")
-        fresh, before = module not in sys.modules, set(T.TASKS)
-        _load(f"task module {module!r}", functools.partial(importlib.import_module, module))
-        if fresh and set(T.TASKS) == before:
-            raise TaskError(f"task module {module!r} registered no task (call register_task in it)")
-
-
-def environment_modules(environ: Mapping[str, str] | None = None) -> list[str]:
-    """The modules ``SWEEPER_TASK_MODULES`` names."""
-    text = (os.environ if environ is None else environ).get(ENV_VAR, "")
-    return [m.strip() for m in text.split(",") if m.strip()]
-
-
-def load_environment() -> None:
-    """Load the modules of ``SWEEPER_TASK_MODULES`` and the ``sweeper.tasks`` entry points."""
-    load_modules(environment_modules())
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINTS):
-        _load(f"entry point {ep.name!r} ({ep.value})", ep.load)
-
-
-def use_modules(modules: Iterable[str]) -> None:
-    """Load ``modules`` and name them in ``SWEEPER_TASK_MODULES``, for the processes started next."""
-    modules = list(modules)
-    load_modules(modules)
-    named = environment_modules()
-    os.environ[ENV_VAR] = ",".join(named + [m for m in modules if m not in named])
+# the loading of task modules, where the callers of this module expect it
+use_modules = task_modules.use_modules
+load_modules = task_modules.load_modules
+load_environment = task_modules.load_environment
+environment_modules = task_modules.environment_modules
+ENV_VAR = task_modules.ENV_VAR

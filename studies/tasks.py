@@ -131,14 +131,14 @@ BUILT_IN: frozenset[str] = frozenset(TASKS)  # the names a registered task may n
 
 def get(name: str) -> TaskSpec:
     """The task called ``name``; raises KeyError naming the allowed tasks. An unknown name first
-    loads the task modules this process's environment names (``studies.custom_tasks``), so that
+    loads the task modules this process's environment names (``studies.task_modules``), so that
     a worker process knows the tasks its coordinator was given."""
     if name not in TASKS:
-        from studies import custom_tasks
+        from studies import task_modules
 
         try:
-            custom_tasks.load_environment()
-        except custom_tasks.TaskError as e:
+            task_modules.load_environment()
+        except task_modules.TaskError as e:
             raise KeyError(str(e)) from None
     try:
         return TASKS[name]

@@ -11,19 +11,24 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-from studies import custom_tasks as C
+from studies import task_modules
 from studies import tasks as T
 
 
 @contextlib.contextmanager
 def built_in_only() -> Iterator[None]:
-    saved = (dict(T.TASKS), dict(T.SUITE_BY_NAME), set(C._loaded), os.environ.get(C.ENV_VAR))
+    saved = (
+        dict(T.TASKS),
+        dict(T.SUITE_BY_NAME),
+        set(task_modules._loaded),
+        os.environ.get(task_modules.ENV_VAR),
+    )
     for name in [n for n in T.TASKS if n not in T.BUILT_IN]:
         del T.TASKS[name]
     for name in [n for n in T.SUITE_BY_NAME if n not in T.SUITE_ORDER]:
         del T.SUITE_BY_NAME[name]
-    C._loaded.clear()
-    os.environ.pop(C.ENV_VAR, None)
+    task_modules._loaded.clear()
+    os.environ.pop(task_modules.ENV_VAR, None)
     try:
         yield
     finally:
@@ -32,9 +37,9 @@ def built_in_only() -> Iterator[None]:
         T.TASKS.update(tasks)
         T.SUITE_BY_NAME.clear()
         T.SUITE_BY_NAME.update(suites)
-        C._loaded.clear()
-        C._loaded.update(loaded)
+        task_modules._loaded.clear()
+        task_modules._loaded.update(loaded)
         if modules is None:
-            os.environ.pop(C.ENV_VAR, None)
+            os.environ.pop(task_modules.ENV_VAR, None)
         else:
-            os.environ[C.ENV_VAR] = modules
+            os.environ[task_modules.ENV_VAR] = modules
