@@ -1,11 +1,12 @@
 """The per-task finals, in the aggregate section: each method's final agents per task (the sanity
-suite's too), IQM and mean of their returns with 95% CIs, raw and normalised."""
+suite's too), IQM and mean of their returns with 95% CIs, raw and normalised, and each outer
+method's probability of improvement over the baseline on the task."""
 
 from __future__ import annotations
 
 from functools import partial
 
-from analysis import plots, stats, tables
+from analysis import plots, stats, tables, task_improvement
 from analysis.context import ReportContext, present_suites
 from analysis.names import ordered_suites, suite_label
 from analysis.sections import aggregate
@@ -55,3 +56,19 @@ def build(ctx: ReportContext, w: Writer) -> None:
         title="Final agents per task and method",
         unfolded=not present_suites(rn),
     )
+    improvements = task_improvement.task_improvements(rn, ctx.bounds, reps=ctx.reps, seed=ctx.seed)
+    if len(improvements):
+        w.table(
+            sec,
+            "task_improvement",
+            improvements,
+            "Per task, each method's probability of improvement over the baseline on that task's "
+            "final agents alone: P(X > Y) + 0.5 P(X = Y) of a method's final return X against the "
+            "baseline's Y, with a 95% bootstrap CI (the aggregates' estimator on one task; an unscored "
+            "agent counts as the task's minimum). The CSV: suite, task, method, agents, "
+            "baseline_agents, point, lower, upper.",
+            markdown=task_improvement.markdown(improvements),
+            show=task_improvement.wide(improvements),
+            title="Probability of improvement per task",
+            unfolded=not present_suites(rn),
+        )

@@ -385,6 +385,11 @@ def test_a_sanity_only_storage_reports_its_finals_and_nothing_missing_of_absent_
     assert not (tmp_path / "figures" / "aggregates.png").exists()
     table = pd.read_csv(tmp_path / "task_finals.csv")
     assert set(table["task"]) == {"cartpole"} and table["method"].nunique() == 4
+    # a one-task report has the probability of improvement too: per task, each outer method
+    poi = pd.read_csv(tmp_path / "task_improvement.csv")
+    assert set(poi["task"]) == {"cartpole"} and len(poi) == 3
+    assert poi["point"].between(0, 1).all() and (poi["lower"] <= poi["upper"]).all()
+    assert "Probability of improvement per task" in (tmp_path / "index.html").read_text()
     page = _Page()
     page.feed((tmp_path / "index.html").read_text())
     page.close()
