@@ -10,10 +10,12 @@
 #   sbatch --gpus-per-node=4 --cpus-per-task=16 examples/slurm_one_node.sbatch hopper
 #
 # The options after TASK go to `sweeper pipeline` (default `--preset paper`; a later --preset or
-# --workers wins); SWEEPER_STAGE=final runs `sweeper final` with them instead. The storage is
-# SWEEPER_STORAGE, an sqlite:/// URL (default sqlite:///data/sweeps.db under the repository): one
-# command writes it, its training processes report to that command, and the file's lock refuses a
-# second command meanwhile. Put it where file locks work (a node-local disk, or a shared file system
+# --workers wins), with --yes: a batch job cannot answer the question a run priced over an hour
+# asks, at any preset, so price it before submitting (`sweeper plan --task TASK [options]`);
+# SWEEPER_STAGE=final runs `sweeper final` with them instead. The storage is SWEEPER_STORAGE, an
+# sqlite:/// URL (default sqlite:///data/sweeps.db under the repository): one command writes it,
+# its training processes report to that command, and the file's lock refuses a second command
+# meanwhile. Put it where file locks work (a node-local disk, or a shared file system
 # with POSIX locks); `sweeper export` / `import` move it elsewhere afterwards. So this recipe refuses
 # an array of more than one job and a --storage option: for many nodes, use slurm_sweep.sbatch.
 #
@@ -59,4 +61,4 @@ read -r -a SWEEPER <<< "${SWEEPER_COMMAND:-.venv/bin/sweeper}"
 if [ "${SLURM_GPUS_ON_NODE:-0}" -gt 0 ]; then workers=auto; else workers=${SLURM_CPUS_PER_TASK:-1}; fi
 echo "$(date -u +%FT%TZ) job ${SLURM_JOB_ID:-?} (restart ${SLURM_RESTART_COUNT:-0}) on ${SLURMD_NODENAME:-$(hostname)}: $STAGE --task $TASK --workers $workers $* ($STORAGE)" >&2
 # `srun` forwards Slurm's signals to sweeper
-srun --kill-on-bad-exit=1 "${SWEEPER[@]}" "$STAGE" --task "$TASK" --preset paper --workers "$workers" --storage "$STORAGE" "$@"
+srun --kill-on-bad-exit=1 "${SWEEPER[@]}" "$STAGE" --task "$TASK" --preset paper --yes --workers "$workers" --storage "$STORAGE" "$@"

@@ -10,9 +10,11 @@
 #   sbatch --array=0-7 --gpus-per-node=8 --cpus-per-task=16 examples/slurm_sweep.sbatch hopper
 #
 # The options after TASK go to `sweeper pipeline` (default `--preset paper`; a later --preset or
-# --workers wins). This file asks for nothing a CPU-only node lacks: GPUs and cores are asked for
-# on the command line. Training processes: one per allocated GPU (`--workers auto`), else one per
-# allocated core (--cpus-per-task, default 1).
+# --workers wins), with --yes: a batch job cannot answer the question a run priced over an hour
+# asks, at any preset, so price it before submitting (`sweeper plan --task TASK [options]`). This
+# file asks for nothing a CPU-only node lacks: GPUs and cores are asked for on the command line.
+# Training processes: one per allocated GPU (`--workers auto`), else one per allocated core
+# (--cpus-per-task, default 1).
 #
 # SWEEPER_STAGE=final runs `sweeper final` instead of `pipeline`, with the same options: the paper's
 # published rows for a task, a suite or all 14 tasks in one array, no tuning (every array task runs
@@ -90,4 +92,4 @@ case "$STAGE" in
 esac
 echo "$(date -u +%FT%TZ) job ${SLURM_JOB_ID:-?} (array task ${SLURM_ARRAY_TASK_ID:-none}, restart ${SLURM_RESTART_COUNT:-0}) on ${SLURMD_NODENAME:-$(hostname)}: $STAGE --task $TASK $*" >&2
 # `srun` forwards Slurm's signals to sweeper
-srun --kill-on-bad-exit=1 "${SWEEPER[@]}" "$STAGE" --task "$TASK" --preset paper --workers "$workers" "$@"
+srun --kill-on-bad-exit=1 "${SWEEPER[@]}" "$STAGE" --task "$TASK" --preset paper --yes --workers "$workers" "$@"

@@ -3,9 +3,10 @@
     .venv/bin/python examples/submit.py cartpole --array 3 -- --preset smoke --trials 8 --freeze-at 6 --seeds 4   # CPU only
     .venv/bin/python examples/submit.py hopper --array 8 --gpus-per-node 8 --cpus-per-task 16
 
-Each of the ``--array`` jobs runs ``sweeper pipeline --task TASK --preset paper OPTIONS...`` (the
-options after ``--``; a later ``--preset`` wins; ``--stage final`` runs ``sweeper final`` instead,
-e.g. the paper's rows for all 14 tasks: ``submit.py paper --stage final --array 8 -- --hparams paper``) against the storage in ``SWEEPER_STORAGE`` (the
+Each of the ``--array`` jobs runs ``sweeper pipeline --task TASK --preset paper --yes OPTIONS...``
+(the options after ``--``; a later ``--preset`` wins; ``--yes`` because a job cannot answer the
+question a run priced over an hour asks, at any preset: price it first with ``sweeper plan``;
+``--stage final`` runs ``sweeper final`` instead, e.g. the paper's rows for all 14 tasks: ``submit.py paper --stage final --array 8 -- --hparams paper``) against the storage in ``SWEEPER_STORAGE`` (the
 URL without its password; the password goes in ``~/.pgpass`` or ``$PGPASSFILE``). The storage's
 leases split the work, as for the sbatch recipe. Jobs ask for ``--requeue``, and SIGTERM 120 s
 before the time limit, which sweeper answers by releasing what it trains. Logs and submitit's
@@ -89,7 +90,18 @@ def pipeline(task: str, options: list[str], stage: str = "pipeline") -> int:
     gpus = int(os.environ.get("SLURM_GPUS_ON_NODE", "0") or 0)
     workers = "auto" if gpus > 0 else os.environ.get("SLURM_CPUS_PER_TASK", "1")
     done = subprocess.run(
-        [*command, stage, "--task", task, "--preset", "paper", "--workers", workers, *options],
+        [
+            *command,
+            stage,
+            "--task",
+            task,
+            "--preset",
+            "paper",
+            "--yes",
+            "--workers",
+            workers,
+            *options,
+        ],
         cwd=REPO,
         env=env,
     )

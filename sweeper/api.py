@@ -355,10 +355,12 @@ def report(
 
 # ----------------------------------------------------------------------------- sweeps
 #
-# Each is its command (``sweeper baseline`` ... ``sweeper pipeline``) with ``--yes`` and without its
-# printing: the same stages, resumable and shared with any other command or machine on the storage
-# in the same way, returning the summary the command prints. ``**run``: the run options every sweep
-# takes (``sweeper.stages.requests.RUN_FIELDS``, the command's options of those names without their
+# Each is its command (``sweeper baseline`` ... ``sweeper pipeline``) without its printing, priced
+# first as the command is: work estimated over an hour is refused (ArgumentError naming the
+# estimate) unless ``yes=True``, whatever the preset (``sweeper.cost.budget``). The same stages,
+# resumable and shared with any other command or machine on the storage in the same way, returning
+# the summary the command prints. ``**run``: the run options every sweep takes
+# (``sweeper.stages.requests.RUN_FIELDS``, the command's options of those names without their
 # dashes); another keyword is an ArgumentError.
 
 
@@ -371,17 +373,23 @@ class SweepResult(dict):
 
 
 class _Hooks:
-    """The API's view of a run (``sweeper.stages.protocol.Hooks``): no pricing and no storage
-    line; each stage's ``note`` events kept as warnings, and with ``progress`` the command's bars
-    or log lines on stderr (``sweeper.show.display``)."""
+    """The API's view of a run (``sweeper.stages.protocol.Hooks``): the work left refused where
+    ``work`` is given and priced over the limit (``sweeper.cost.budget.refuse``, silent), no storage line; each
+    stage's ``note`` events kept as warnings, and with ``progress`` the command's bars or log lines
+    on stderr (``sweeper.show.display``)."""
 
-    def __init__(self, progress: bool, notes: list[str]) -> None:
+    def __init__(self, progress: bool, notes: list[str], work: Any = None) -> None:
         from sweeper.show.display import api_view
 
-        self.view, self.notes = (api_view() if progress else None), notes
+        self.view, self.notes, self.work = (api_view() if progress else None), notes, work
 
     def opened(self, storage: Any, workers: int) -> None:
-        pass
+        if self.work is not None:
+            from sweeper.cost import budget
+            from sweeper.state.outage import outlast
+
+            work = self.work
+            budget.refuse(outlast("pricing the work left", lambda: work(storage, workers)))
 
     @contextlib.contextmanager
     def stage(self, label: str) -> Iterator[Any]:
@@ -399,14 +407,18 @@ class _Hooks:
         yield on
 
 
-def _swept(run: Any, request: Any, progress: bool) -> SweepResult:
-    """``run(request, hooks)`` (a ``sweeper.stages.protocol`` service) with its diagnostics
-    collected (``sweeper.diagnostics``): the summary's document, its warnings attached."""
+def _swept(check: Any, run: Any, request: Any, progress: bool, yes: bool) -> SweepResult:
+    """``run(check(request), hooks)`` (``sweeper.stages.protocol``'s check and run of a
+    command), priced first unless ``yes``, with its diagnostics collected
+    (``sweeper.diagnostics``): the summary's document, its warnings attached."""
     from sweeper import diagnostics
+    from sweeper.cost import budget
 
     notes: list[str] = []
     with diagnostics.collecting() as lines:
-        summary = run(request, _Hooks(progress, notes))
+        checked = check(request)
+        hooks = _Hooks(progress, notes, None if yes else budget.work_for(checked))
+        summary = run(checked, hooks)
     result = SweepResult(summary.document())
     result.warnings = (*lines, *notes)
     return result
@@ -414,7 +426,7 @@ def _swept(run: Any, request: Any, progress: bool) -> SweepResult:
 
 @contextlib.contextmanager
 def _sweeping(
-    workers: int | str, preset: str | None, tuning: bool, progress: bool = False
+    workers: int | str, preset: str | None, tuning: bool, progress: bool = False, yes: bool = False
 ) -> Iterator[str]:
     """Arguments checked as the CLI's (``ArgumentError``): a tuning sweep (``tuning``) needs a
     ``preset`` (the CLI's default, paper, is priced and asked about first; from Python the budget
@@ -432,6 +444,7 @@ def _sweeping(
                 "(paper: the paper's budget, days on a GPU)"
             )
         limits.switch(progress, "progress")
+        limits.switch(yes, "yes")
         workers = _workers(workers)
         k = parse_workers(workers)
     if k == 1:
@@ -456,22 +469,24 @@ def baseline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    yes: bool = False,
     **run: Any,
 ) -> SweepResult:
     """``sweeper baseline``: TPE on study ``{task}/baseline`` toward ``trials`` COMPLETE trials of 4
     agents each, in ``storage`` (default ``data/sweeps.db`` or ``$SWEEPER_STORAGE``), resuming what
     it holds. overrides: settings fixed for every trial (``--set``; a fixed searched dimension is
     not searched). workers: training processes (``--workers``: a number or 'auto'). progress: bars
-    on a terminal, else one line per finished trial, on stderr.
+    on a terminal, else one line per finished trial, on stderr. yes: start it even where its work
+    is estimated over an hour (``--yes``; else such a call is an ArgumentError naming the estimate).
 
     Returns the study's summary: ``study``, ``complete`` / ``target``, ``new`` (completed by this
     call), ``failed``, ``pruned``, ``best_value``, ``best_trial``, ``best_params``."""
     from sweeper.stages import protocol
     from sweeper.stages.requests import TuningRequest
 
-    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress, yes=yes) as w:
         request = TuningRequest.of({**locals(), "sets": _overrides(overrides), "workers": w}, run)
-        return _swept(protocol.baseline, request, progress)
+        return _swept(protocol.check_tuning, protocol.run_tuning, request, progress, yes)
 
 
 def coopt(
@@ -488,6 +503,7 @@ def coopt(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    yes: bool = False,
     **run: Any,
 ) -> SweepResult:
     """``sweeper coopt METHOD``: the baseline's protocol on study ``{task}/coopt-{method}``, which
@@ -496,11 +512,11 @@ def coopt(
     from sweeper.stages import protocol
     from sweeper.stages.requests import TuningRequest
 
-    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress, yes=yes) as w:
         request = TuningRequest.of(
             {**locals(), "outer": method, "sets": _overrides(overrides), "workers": w}, run
         )
-        return _swept(protocol.baseline, request, progress)
+        return _swept(protocol.check_tuning, protocol.run_tuning, request, progress, yes)
 
 
 def grid(
@@ -515,6 +531,7 @@ def grid(
     with_zero: bool = False,
     workers: int | str = 1,
     progress: bool = False,
+    yes: bool = False,
     **run: Any,
 ) -> SweepResult:
     """``sweeper grid METHOD``: every point of ``method``'s grid once, 4 agents each, on the base
@@ -526,9 +543,9 @@ def grid(
     from sweeper.stages import protocol
     from sweeper.stages.requests import GridRequest
 
-    with _sweeping(workers, preset, tuning=False, progress=progress) as w:
+    with _sweeping(workers, preset, tuning=False, progress=progress, yes=yes) as w:
         request = GridRequest.of({**locals(), "workers": w}, run)
-        return _swept(protocol.grid, request, progress)
+        return _swept(protocol.check_grid, protocol.run_grid_request, request, progress, yes)
 
 
 def final(
@@ -543,6 +560,7 @@ def final(
     workers: int | str = 1,
     progress: bool = False,
     hparams: str = "tuned",
+    yes: bool = False,
     **run: Any,
 ) -> SweepResult:
     """``sweeper final``: ``seeds`` fresh agents of each method's best configuration (phase
@@ -560,9 +578,9 @@ def final(
     from sweeper.stages import protocol
     from sweeper.stages.requests import FinalRequest
 
-    with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress) as w:
+    with _sweeping(workers, preset, tuning=hparams == "paper", progress=progress, yes=yes) as w:
         request = FinalRequest.of({**locals(), "workers": w}, run)
-        return _swept(protocol.final, request, progress)
+        return _swept(protocol.check_final, protocol.run_finals, request, progress, yes)
 
 
 def pipeline(
@@ -583,6 +601,7 @@ def pipeline(
     workers: int | str = 1,
     prefetch: bool | None = None,
     progress: bool = False,
+    yes: bool = False,
     **run: Any,
 ) -> SweepResult:
     """``sweeper pipeline``: the baseline, the paper's three grids, then the finals, each stage
@@ -595,8 +614,8 @@ def pipeline(
     from sweeper.stages import protocol
     from sweeper.stages.requests import PipelineRequest
 
-    with _sweeping(workers, preset, tuning=True, progress=progress) as w:
+    with _sweeping(workers, preset, tuning=True, progress=progress, yes=yes) as w:
         request = PipelineRequest.of(
             {**locals(), "sets": _overrides(overrides), "also": _names(also), "workers": w}, run
         )
-        return _swept(protocol.pipeline, request, progress)
+        return _swept(protocol.check_pipeline, protocol.run_pipeline, request, progress, yes)

@@ -48,11 +48,12 @@ LOG_FORMAT_HELP = (
 )
 PRESET_HELP = (
     "budget per agent: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick (a CPU "
-    "try) | demo (make demo) | smoke (tests); the counts (--trials, --seeds) are the command's own"
+    "try) | demo (make demo) | smoke (tests' tiny agents); the counts (--trials, --seeds) are the "
+    "command's own, so a run's length is the preset's and theirs (`sweeper plan` prices it)"
 )
 DEFAULT_PRESET_HELP = (
     PRESET_HELP
-    + " (default paper; not given, a run over an hour on this machine asks first, see --yes)"
+    + " (default paper; at any preset, a run over an hour on this machine asks first, see --yes)"
 )
 PRUNER_HELP = (
     "stop bad trials early at an evaluation (Optuna's MedianPruner or HyperbandPruner; they end "
@@ -70,8 +71,8 @@ WITH_HELP = (
     + " | ".join(coopt.pipeline_extras())
 )
 YES_HELP = (
-    "start without asking when --preset is not given and the estimated wall time exceeds an hour (off a "
-    "terminal such a run is refused without --yes)"
+    "start without asking where the estimated wall time (as `sweeper plan` prices it) exceeds an hour, "
+    "whatever the preset (off a terminal such a run is refused without --yes)"
 )
 MAX_FAILURES_HELP = "stop after this many FAILed trials (an agent never had a finite evaluation); default: the target"
 TUNING_SET_HELP = "fix a non-searched setting for every trial, e.g. hidden_size=64"
@@ -95,7 +96,7 @@ FINAL_METHOD_HELP = (
 )
 FINAL_PRESET_HELP = (
     "must equal the baseline study's preset (inherited); with --hparams paper the budget (default "
-    "paper, priced first, see --yes)"
+    "paper); priced first at any preset, see --yes"
 )
 FINAL_HPARAMS_HELP = (
     "tuned: each method's configuration as this storage's baseline study and grids chose it | paper: the "

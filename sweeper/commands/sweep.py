@@ -1,7 +1,7 @@
 """The sweep commands' printing: a request (``sweeper.stages.requests``) goes to the protocol
 (``sweeper.stages.protocol``); progress goes to stderr, each command ends with its summary on
-stdout (``--json``: one JSON document, the summary's ``document()``). Run without ``--preset``
-and without ``--yes``, a command first prices its remaining work (``sweeper.commands.budget``)."""
+stdout (``--json``: one JSON document, the summary's ``document()``). Run without ``--yes``, a
+command first prices its remaining work, whatever its preset (``sweeper.commands.budget``)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from collections.abc import Callable, Iterable, Iterator
 
 from studies import methods
 from sweeper.commands import budget
+from sweeper.cost import budget as pricing
 from sweeper.execution.jobs import Progress
 from sweeper.show import console
 from sweeper.show.display import display as _display
@@ -59,7 +60,7 @@ class _Hooks:
     storage is open (``budget.check``: it may ask, or refuse) where ``work`` is given, the storage
     named on stderr, and each stage's bars or log lines (``_display``)."""
 
-    def __init__(self, view: console.View, work: Callable[[Storage, int], budget.Priced] | None):
+    def __init__(self, view: console.View, work: Callable[[Storage, int], pricing.Priced] | None):
         self.view, self.work = view, work
 
     def opened(self, storage: Storage, workers: int) -> None:
@@ -79,25 +80,11 @@ def baseline(
     request: requests.TuningRequest, view: console.View, yes: bool = False, as_json: bool = False
 ) -> None:
     """``baseline`` or ``coopt METHOD`` (``request.outer``). ``preset`` None: the default,
-    paper, priced first unless ``yes`` (``budget``). Ends with the study's line on stdout, or
-    with ``as_json`` one JSON document (and nothing else on stdout)."""
+    paper; whatever the preset, priced first unless ``yes`` (``budget``). Ends with the study's
+    line on stdout, or with ``as_json`` one JSON document (and nothing else on stdout)."""
     c = protocol.check_tuning(request)
-    r = c.request
-
-    def work(st: Storage, workers: int) -> budget.Priced:
-        return budget.for_tuning(
-            st,
-            c.command,
-            r.task,
-            c.options.preset,
-            dict(c.options.sets),
-            r.trials,
-            workers=workers,
-            method=c.name,
-        )
-
     with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
-        hooks = _Hooks(view, None if r.preset is not None or yes else work)
+        hooks = _Hooks(view, None if yes else pricing.work_for(c))
         s = protocol.run_tuning(c, hooks).document()
     _shown(s, as_json, lambda d: [_study_line(d)])
 
@@ -105,16 +92,11 @@ def baseline(
 def grid(
     request: requests.GridRequest, view: console.View, yes: bool = False, as_json: bool = False
 ) -> None:
-    """``preset`` None: the baseline study's, priced first unless ``yes`` (``budget``). Shows the
+    """``preset`` None: the baseline study's; priced first unless ``yes`` (``budget``). Shows the
     grid study's summary as ``baseline`` does (``complete`` / ``target``: points)."""
     c = protocol.check_grid(request)
-    spec = c.spec
-
-    def work(st: Storage, workers: int) -> budget.Priced:
-        return budget.for_grid(st, spec.task, spec.method, spec.chunk, workers, spec.with_zero)
-
     with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
-        hooks = _Hooks(view, None if request.preset is not None or yes else work)
+        hooks = _Hooks(view, None if yes else pricing.work_for(c))
         s = protocol.run_grid_request(c, hooks).document()
     _shown(s, as_json, lambda d: [_study_line(d, "points")])
 
@@ -122,29 +104,17 @@ def grid(
 def final(
     request: requests.FinalRequest, view: console.View, yes: bool = False, as_json: bool = False
 ) -> None:
-    """``preset`` None: the baseline study's (``--hparams paper``: the default, paper), priced
+    """``preset`` None: the baseline study's (``--hparams paper``: the default, paper); priced
     first unless ``yes`` (``budget``). Shows the finals' summary (``as_json``: one JSON document)."""
     c = protocol.check_final(request)
     r = c.request
-    work: Callable[[Storage, int], budget.Priced] | None
-    if isinstance(c, protocol.CheckedPaperFinal):
-        paper = c
-
-        def work(st: Storage, workers: int) -> budget.Priced:
-            return budget.for_paper_final(
-                st, paper.command, paper.tasks, paper.methods, paper.seeds, paper.preset, workers
-            )
-
-        lines: Callable[[dict], Iterable[str]] = paper_finals_lines
-    else:
-        tuned = c
-
-        def work(st: Storage, workers: int) -> budget.Priced:
-            return budget.for_final(st, r.task, list(tuned.methods), tuned.seeds, workers)
-
-        lines = lambda d: _finals_lines(r.task, d)  # noqa: E731
+    lines: Callable[[dict], Iterable[str]] = (
+        paper_finals_lines
+        if isinstance(c, protocol.CheckedPaperFinal)
+        else lambda d: _finals_lines(r.task, d)
+    )
     with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
-        hooks = _Hooks(view, None if r.preset is not None or yes else work)
+        hooks = _Hooks(view, None if yes else pricing.work_for(c))
         s = protocol.run_finals(c, hooks).document()
     _shown(s, as_json, lines)
 
@@ -152,29 +122,12 @@ def final(
 def pipeline(
     request: requests.PipelineRequest, view: console.View, yes: bool = False, as_json: bool = False
 ) -> None:
-    """``protocol.run_pipeline``. ``preset`` None: the default, paper, priced first unless
-    ``yes`` (``budget``). Ends with a summary on stdout (``as_json``: the pipeline's document)."""
+    """``protocol.run_pipeline``. ``preset`` None: the default, paper; whatever the preset,
+    priced first unless ``yes`` (``budget``). Ends with a summary on stdout (``as_json``: the
+    pipeline's document)."""
     c = protocol.check_pipeline(request)
-    r, t = c.request, c.targets
-
-    def work(st: Storage, workers: int) -> budget.Priced:
-        return budget.for_tuning(
-            st,
-            c.command,
-            r.task,
-            c.preset,
-            dict(c.options.sets),
-            t.trials,
-            grids=True,
-            seeds=t.seeds,
-            chunk=t.chunk,
-            workers=workers,
-            with_zero=r.with_zero,
-            extra=t.also,
-        )
-
     with console.data_to_stderr(as_json), console.json_lines(view.log_format == "json"):
-        hooks = _Hooks(view, None if r.preset is not None or yes else work)
+        hooks = _Hooks(view, None if yes else pricing.work_for(c))
         doc = protocol.run_pipeline(c, hooks).document()
     _shown(doc, as_json, pipeline_lines)
 

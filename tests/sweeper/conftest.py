@@ -39,6 +39,30 @@ def fake(monkeypatch):
     monkeypatch.setattr(runner, "capacity", fake_capacity)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _priced_as_it_trains():
+    """Where a test has put a stand-in for the trainer (the fake, or one that counts or fails), the
+    sweep commands' pricing (``sweeper.commands.budget``, the API's ``sweeper.cost.budget``) measures no calibration either: the
+    stand-in's instant one prices the run (``fake_trainer.fake_calibration_for``).
+    Session-wide, so that module-scoped fixtures that run sweeps are priced so too."""
+    from sweeper.commands import budget
+    from sweeper.cost import budget as pricing
+    from sweeper.cost.calibration import calibration_for as real
+    from tests.sweeper.fake_trainer import fake_calibration_for
+
+    def calibration_for(task, sets, *args, **kwargs):
+        from sweeper.execution import runner
+
+        if getattr(runner.train, "__module__", "") == "sweeper.execution.runner":
+            return real(task, sets, *args, **kwargs)
+        return fake_calibration_for(task, sets, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(budget, "calibration_for", calibration_for)  # the command line's pricing
+        mp.setattr(pricing, "calibration_for", calibration_for)  # the Python API's
+        yield
+
+
 @pytest.fixture
 def cli():
     return invoke

@@ -124,12 +124,34 @@ def fake_prepare(configs, agents: int, program_steps=None) -> float:
     return 0.0
 
 
+def fake_calibration_for(task, sets, recalibrate=False, on_measure=lambda task: None):
+    """A stand-in for the budget's ``calibration_for`` where the fake trains: the fake's own,
+    instant machine, so a sweep is priced without measuring anything (a real calibration starts a
+    process and compiles) and whatever this host has cached (a test that prices with a calibration
+    seeds one and puts the real ``calibration_for`` back)."""
+    from sweeper.execution.calibrations import Calibration
+
+    return Calibration(
+        task=task,
+        host="fake",
+        device="cpu x1",
+        compile_seconds=0.0,
+        train_rate=1e12,
+        episode_cost=0.0,
+        agents=4,
+        timesteps=4096,
+    )
+
+
 def install() -> None:
+    from sweeper.commands import budget
+    from sweeper.cost import budget as pricing
     from sweeper.execution import runner
 
     runner.train = fake_train
     runner.capacity = fake_capacity
     runner.prepare = fake_prepare
+    budget.calibration_for = pricing.calibration_for = fake_calibration_for
     if os.environ.get("FAKE_ASK_LOG"):
         _time_asks(os.environ["FAKE_ASK_LOG"])
 

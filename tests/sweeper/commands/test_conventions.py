@@ -493,9 +493,12 @@ def test_tasks_fit_80_columns():
 
 def _seed_calibration(monkeypatch, tmp_path, task, train_rate=1_000.0):
     """A cached calibration of ``task`` (``train_rate`` env steps/s, 20 s per compile) in a private
-    cache, on 2 cores whatever this machine has; measuring one fails the test."""
+    cache, on 2 cores whatever this machine has, that the sweep commands price with (not the fake
+    trainer's instant one, tests/sweeper/conftest.py); measuring one fails the test."""
     import os
 
+    from sweeper.commands import budget
+    from sweeper.cost import budget as pricing
     from sweeper.cost import calibration as C
     from sweeper.execution import calibrations as store
 
@@ -518,6 +521,8 @@ def _seed_calibration(monkeypatch, tmp_path, task, train_rate=1_000.0):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({store.key_of(task, {}): row}))
     monkeypatch.setattr(C, "_measure", lambda task, sets: pytest.fail("a calibration was measured"))
+    monkeypatch.setattr(budget, "calibration_for", C.calibration_for)
+    monkeypatch.setattr(pricing, "calibration_for", C.calibration_for)
 
 
 def _trials(url, name="cartpole/baseline"):
@@ -542,10 +547,7 @@ def test_without_preset_a_long_run_is_refused_off_a_terminal(fake, monkeypatch, 
         code, out, err = _run(*args, "--storage", url, "--quiet")
         assert code == 2, err
         assert len(err.strip().splitlines()) == 1 and out == ""
-        assert (
-            f"`{args[0]} --task cartpole` without --preset trains at preset paper (the default): about "
-            in err
-        )
+        assert f"`{args[0]} --task cartpole` trains at preset paper (the default): about " in err
         assert estimate in err and "pass --yes to start it anyway" in err
     assert _trials(url) == 0  # nothing trained
     # 8 agents x 1e7 steps / (1,000 steps/s x 2 cores) + 8 x 3,840 evaluation episodes x 10 ms / 2
@@ -557,9 +559,7 @@ def test_without_preset_a_long_run_is_refused_off_a_terminal(fake, monkeypatch, 
 
 
 @pytest.mark.integration
-def test_yes_starts_it_and_an_explicit_preset_never_asks(fake, monkeypatch, tmp_path):
-    from sweeper.commands import budget
-
+def test_yes_starts_it_and_an_explicit_preset_is_priced_too(fake, monkeypatch, tmp_path):
     _seed_calibration(monkeypatch, tmp_path, "cartpole")
     url = f"sqlite:///{tmp_path / 's.db'}"
     code, _, err = _run(
@@ -570,37 +570,23 @@ def test_yes_starts_it_and_an_explicit_preset_never_asks(fake, monkeypatch, tmp_
         "baseline", "--task", "cartpole", "--trials", "2", "--storage", url, "--quiet"
     )
     assert code == 0, err  # nothing is left to train: nothing to ask about
+    args = ("baseline", "--task", "cartpole", "--trials", "3", "--storage", url, "--quiet")
+    assert _run(*args)[0] == 2  # one is
+    code, _, err = _run(*args, "--preset", "paper")  # named, the budget is priced all the same
+    assert code == 2 and _trials(url) == 2
     assert (
-        _run("baseline", "--task", "cartpole", "--trials", "3", "--storage", url, "--quiet")[0] == 2
-    )  # one is
-    monkeypatch.setattr(budget, "seconds", lambda *a, **k: pytest.fail("the run was priced"))
-    code, _, err = _run(
-        "baseline",
-        "--task",
-        "cartpole",
-        "--trials",
-        "3",
-        "--storage",
-        url,
-        "--quiet",
-        "--preset",
-        "paper",
+        "`baseline --task cartpole` trains at --preset paper: about 5 h 35 min on this machine, "
+        "as `sweeper plan` prices it; pass --yes to start it anyway, or try it small: --trials 3"
+        in err
     )
+    code, _, err = _run(*args, "--preset", "paper", "--yes")
     assert code == 0 and _trials(url) == 3, err
-    # a grid inherits the baseline study's preset: named with --preset, it is not priced either
-    code, _, err = _run(
-        "grid",
-        "outer-lr",
-        "--task",
-        "cartpole",
-        "--freeze-at",
-        "3",
-        "--storage",
-        url,
-        "--quiet",
-        "--preset",
-        "paper",
-    )
+    # a grid inherits the baseline study's preset: named with --preset, it is priced as well
+    grid = ("grid", "outer-lr", "--task", "cartpole", "--freeze-at", "3", "--storage", url)
+    code, _, err = _run(*grid, "--quiet", "--preset", "paper")
+    assert code == 2 and "`grid outer-lr --task cartpole` trains at --preset paper: " in err
+    assert "a storage whose baseline runs at preset quick or demo" in err
+    code, _, err = _run(*grid, "--quiet", "--preset", "paper", "--yes")
     assert code == 0 and _trials(url, "cartpole/outer-lr") == 40, err
 
 
@@ -620,6 +606,7 @@ def test_grid_and_final_without_preset_price_the_inherited_one(fake, monkeypatch
             "--quiet",
             "--preset",
             "paper",
+            "--yes",
         )[0]
         == 0
     )
@@ -628,8 +615,7 @@ def test_grid_and_final_without_preset_price_the_inherited_one(fake, monkeypatch
     )
     assert (
         code == 2
-        and "`grid outer-lr --task cartpole` without --preset trains at preset paper (the baseline "
-        "study's): about "
+        and "`grid outer-lr --task cartpole` trains at preset paper (the baseline study's): about "
         in err
         and "--yes" in err
     )
@@ -646,7 +632,7 @@ def test_grid_and_final_without_preset_price_the_inherited_one(fake, monkeypatch
         url,
         "--quiet",
     )
-    assert code == 2 and "`final --task cartpole` without --preset" in err and "--yes" in err
+    assert code == 2 and "`final --task cartpole` trains at preset paper" in err and "--yes" in err
     code, out, err = _run(
         "final",
         "--task",
@@ -766,7 +752,7 @@ def test_on_a_terminal_it_asks(fake, monkeypatch, tmp_path):
 
 
 def test_a_pipeline_with_an_opt_in_method_prices_its_grid_and_finals_too(tmp_path):
-    from sweeper.commands import budget
+    from sweeper.cost import budget
     from sweeper.state.storage import open_storage
 
     with open_storage(f"sqlite:///{tmp_path / 's.db'}") as st:
