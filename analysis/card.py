@@ -22,6 +22,7 @@ from typing import Any
 
 import pandas as pd
 
+from analysis import safe_text
 from analysis.frames import coerce_runs, coerce_trials
 from analysis.names import (
     ALL_OUTER,
@@ -59,6 +60,7 @@ VERSION_PACKAGES: tuple[str, ...] = (
 )
 ITEMS: tuple[str, ...] = (
     "tasks",
+    "study file",
     "HPO method",
     "search space",
     "budget per agent",
@@ -220,6 +222,7 @@ def _task_rows(
     base = studies.get(f"{task}/baseline")
     grids = {m: studies[f"{task}/{m}"] for m in ALL_OUTER if f"{task}/{m}" in studies}
     rows = [
+        *_study_file_rows(task, studies),
         *_sampler_rows(task, base, grids),
         *_space_rows(task, base, grids),
         *_coopt_rows(task, studies),
@@ -230,6 +233,29 @@ def _task_rows(
         *_final_rows(task, runs, studies),
         _hosts_row(task, hosts),
     ]
+    return rows
+
+
+def _study_file_rows(task: str, studies: dict[str, dict]) -> list[dict[str, str]]:
+    """Per study of ``task`` started with ``--config``: the latest file it recorded, its path,
+    digest and keys (the text stays in the storage: ``sweeper status --json``), and how many
+    earlier files a resume replaced. None for a study without one."""
+    rows = []
+    for name in sorted(n for n in studies if n.partition("/")[0] == task):
+        files = [f for f in studies[name].get("study_files") or [] if isinstance(f, Mapping)]
+        if not files:
+            continue
+        last = files[-1]
+        stored = last.get("keys")
+        keys = stored if isinstance(stored, list) else []
+        text = (
+            f"{last.get('path', '?')} (sha256 {str(last.get('sha256', '?'))[:12]}; keys: "
+            f"{', '.join(map(str, keys)) or 'none'})"
+        )
+        if len(files) > 1:
+            text += f"; resumed with it after {_count(len(files) - 1, 'other file')}"
+        scope = f"{task} / {name.partition('/')[2]}"
+        rows.append(_row("study file", scope, str(safe_text.cell(text)), "study_files"))
     return rows
 
 

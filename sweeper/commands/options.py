@@ -21,6 +21,8 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from studies import coopt, methods
+from sweeper.errors import UsageError
+from sweeper.state import study_files
 
 STORAGE_HELP = (
     "storage URL: sqlite:///PATH (default data/sweeps.db, or $SWEEPER_STORAGE) or postgresql://USER@HOST/DB "
@@ -48,7 +50,7 @@ LOG_FORMAT_HELP = (
 )
 PRESET_HELP = (
     "budget per agent: paper (1e7 steps, 20 x 128-episode evals, 1280 final episodes) | quick (a CPU "
-    "try) | demo (make demo) | smoke (tests' tiny agents); the counts (--trials, --seeds) are the "
+    "try) | demo (make demo) | smoke (4096 steps, for tests); the counts (--trials, --seeds) are the "
     "command's own, so a run's length is the preset's and theirs (`sweeper plan` prices it)"
 )
 DEFAULT_PRESET_HELP = (
@@ -383,7 +385,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 def run_options(command: F) -> F:
     """``command`` (its last parameter ``**run``) taking :data:`RUN_OPTIONS` too, and ``--config``
     (:func:`read_config`): the signature typer reads gains them after the command's own options,
-    ``run`` receives the run options' values (``--config`` has done its work when it is parsed)."""
+    ``run`` receives the run options' values (``--config`` has done its work when it is parsed,
+    but for the studies the command opens, which record the file: ``sweeper.state.study_files``)."""
     signature = inspect.signature(command, eval_str=True)
     own = [p for p in signature.parameters.values() if p.kind is not p.VAR_KEYWORD]
     kinds = {name: kind for name, (kind, _) in RUN_OPTIONS.items()} | {"config": ConfigFile}
@@ -394,8 +397,9 @@ def run_options(command: F) -> F:
 
     @functools.wraps(command)
     def with_config(*args: Any, **kwargs: Any) -> Any:
-        kwargs.pop("config", None)
-        return command(*args, **kwargs)
+        path = kwargs.pop("config", None)
+        with study_files.recording(None if path is None else _study_file(path)):
+            return command(*args, **kwargs)  # the studies it opens record the file
 
     with_config.__signature__ = signature.replace(parameters=[*own, *added])  # type: ignore[attr-defined]
     with_config.__annotations__ = {**command.__annotations__, **kinds}
@@ -422,15 +426,24 @@ def _flag_names(command: Any) -> tuple[dict[str, str], list[str]]:
 def read_config(ctx: typer.Context, param: Any, value: Path | None) -> Path | None:
     """``--config FILE``: the TOML file's keys become the command's defaults (``ctx.default_map``),
     so flags on the command line override them; a key that is not one of the command's options is
-    refused, naming the allowed ones (exit 2, one line, before anything is opened)."""
+    refused, naming the allowed ones, and so is a file over ``study_files.MAX_BYTES`` (exit 2, one
+    line, before anything is opened)."""
     if value is None or ctx.resilient_parsing:
         return value
     try:
-        table = tomllib.loads(value.read_text())
+        text = value.read_text()
+        table = tomllib.loads(text)
     except (OSError, UnicodeDecodeError) as e:
         raise typer.BadParameter(f"{value}: cannot be read ({e})", ctx, param) from None
     except tomllib.TOMLDecodeError as e:
         raise typer.BadParameter(f"{value} is not TOML ({e})", ctx, param) from None
+    if len(text.encode()) > study_files.MAX_BYTES:
+        raise typer.BadParameter(
+            f"{value} is {len(text.encode()):,} bytes, which the studies would record whole; "
+            f"allowed: a study file of at most {study_files.MAX_BYTES:,} bytes",
+            ctx,
+            param,
+        )
     names, flags = _flag_names(ctx.command)
     unknown = sorted(k for k in table if k not in names)
     if unknown:
@@ -442,6 +455,16 @@ def read_config(ctx: typer.Context, param: Any, value: Path | None) -> Path | No
         )
     ctx.default_map = {**(ctx.default_map or {}), **{names[k]: v for k, v in table.items()}}
     return value
+
+
+def _study_file(path: Path) -> study_files.StudyFile:
+    """The study file :func:`read_config` applied, as the studies record it (read again once the
+    options are parsed: a file gone or broken meanwhile is refused)."""
+    try:
+        text = path.read_text()
+        return study_files.StudyFile.of(path, text)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise UsageError(f"--config {path}: cannot be read again ({e})") from None
 
 
 CONFIG_HELP = (

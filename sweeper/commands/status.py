@@ -1,5 +1,5 @@
-"""``sweeper status``: per task and study, trials against the target, best value, ETA
-(``sweeper.stages.status`` reads them)."""
+"""``sweeper status``: per task and study, trials against the target, best value, ETA, and the
+``--config`` study files the studies were started with (``sweeper.stages.status`` reads them)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ from sweeper.stages.status import MAX_ETA_SECONDS, study_rows
 
 def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = False) -> list[dict]:
     """Per study of the storage (of ``tasks`` only, if given): counts, best value, finals, ETA
-    (``study_rows``). Printed as a table on stdout (80 columns hold every study name whole), or with
-    ``as_json`` as one JSON list on stdout; nothing else goes to stdout."""
+    (``study_rows``). Printed as a table on stdout (80 columns hold every study name whole), then
+    the study files (``file_lines``), or with ``as_json`` as one JSON list on stdout (each study's
+    ``study_files`` whole, their text too); nothing else goes to stdout."""
     rows, label = study_rows(storage, tasks)
     if as_json:
         console.document(rows)
@@ -30,7 +31,46 @@ def run_status(storage: str | None, tasks: Sequence[str] = (), as_json: bool = F
         console.data(f"studies in {console.shown(label)}")
         console.table(_table(rows))
         console.data(LEGEND)
+        for line in file_lines(rows):
+            console.data(line)
     return rows
+
+
+def file_lines(rows: list[dict]) -> list[str]:
+    """The study files of ``rows``: per file (the latest each study recorded), its path, digest and
+    keys, then the studies started or last resumed with it; a study that recorded several says how
+    many (``--json`` holds every file's text). None where no study was started with ``--config``."""
+    by_file: dict[tuple[str, str], list[str]] = {}
+    earlier: dict[str, int] = {}
+    for r in rows:
+        files = r.get("study_files") or []
+        if not files:
+            continue
+        f = files[-1]
+        keys = ", ".join(f["keys"]) or "none"
+        by_file.setdefault((f["path"], f"sha256 {f['sha256'][:12]}; keys: {keys}"), []).append(
+            r["study"]
+        )
+        if len(files) > 1:
+            earlier[r["study"]] = len(files) - 1
+    if not by_file:
+        return []
+    lines = ["study files (--config; `sweeper status --json` has their text):"]
+    for (path, about), names in by_file.items():
+        lines.append(f"  {console.shown(path, 200)} ({console.shown(about, 400)})")
+        lines.append(
+            "    "
+            + ", ".join(
+                console.shown(n)
+                + (
+                    f" ({earlier[n]} earlier file{'s' if earlier[n] > 1 else ''})"
+                    if n in earlier
+                    else ""
+                )
+                for n in names
+            )
+        )
+    return lines
 
 
 COLUMNS = ("study", "preset", "trials", "run", "fail", "best", "finals", "ETA")

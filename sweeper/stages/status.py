@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import optuna
 from optuna.trial import TrialState
 
+from sweeper.state import study_files
 from sweeper.state.storage import open_storage, study_names
 
 MAX_ETA_SECONDS = (
@@ -56,7 +57,10 @@ def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dic
     complete, target, running, waiting, failed, pruned, best, finals, eta`` (the trial counts by
     state, ``pruned`` those a ``--pruner`` stopped;
     ``best``: the highest COMPLETE value, None before one; ``finals``: final agents stored; ``eta``:
-    of the target, as text; ``eta_s``: the same in seconds, None when unknown), and the storage's label. Prints nothing (``sweeper.api.studies``)."""
+    of the target, as text; ``eta_s``: the same in seconds, None when unknown; ``study_files``: the
+    ``--config`` files it was started and resumed with, oldest first, each ``path, sha256, keys,
+    text``: ``sweeper.state.study_files``), and the storage's label. Prints nothing
+    (``sweeper.api.studies``)."""
     rows = []
     with open_storage(storage, create=False) as st:
         for name in study_names(st):
@@ -88,6 +92,7 @@ def study_rows(storage: str | None, tasks: Sequence[str] = ()) -> tuple[list[dic
                     "finals": finals,
                     "eta": _eta(trials, target - count[TrialState.COMPLETE]),
                     "eta_s": _eta_seconds(trials, target - count[TrialState.COMPLETE]),
+                    "study_files": [f.record() for f in study_files.recorded(study.user_attrs)],
                 }
             )
         label = st.results.label

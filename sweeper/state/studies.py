@@ -25,7 +25,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 import db.optuna_rows
 from sweeper.errors import UsageError
-from sweeper.state import retry
+from sweeper.state import retry, study_files
 from sweeper.state.outage import out_of_space, outlast, transient
 from sweeper.state.storage import Storage
 
@@ -250,7 +250,8 @@ def open_study(
     """Create or load study ``name``; its recorded ``attrs`` must match (else UsageError).
 
     A new study records ``attrs`` and a ``uuid`` (its identity across shared files), under the
-    study's lock so that workers starting together agree.
+    study's lock so that workers starting together agree; any study opened records the command's
+    ``--config`` file (``study_files``).
     """
     with storage.leases.study_lock(name):
         study = optuna.create_study(
@@ -275,6 +276,7 @@ def open_study(
                 study.set_user_attr(key, uuid.uuid4().hex if key == "uuid" else value)
         for key, value in grown_records(study.user_attrs, attrs).items():
             study.set_user_attr(key, value)
+        study_files.record(study)
     return study
 
 

@@ -89,3 +89,159 @@ def test_an_unknown_key_or_a_broken_file_is_refused_before_anything_is_opened(
     if "not an option" in said:
         assert "allowed: chunk, freeze-at" in err, err
     assert not (tmp_path / "never.db").exists()
+
+
+# -- the study file recorded with the study -----------------------------------------------------
+
+
+def _study_file(tmp_path, name: str, trials: int, extra: str = "") -> Path:
+    study = tmp_path / name
+    sets = ", ".join(f'"{s}"' for s in TINY_SETS)
+    study.write_text(
+        f'task = "cartpole"\npreset = "smoke"\ntrials = {trials}\nset = [{sets}]\n{extra}'
+    )
+    return study
+
+
+def _recorded(url: str, name: str = "cartpole/baseline") -> list[dict]:
+    import optuna
+
+    return optuna.load_study(study_name=name, storage=url).user_attrs.get("study_files", [])
+
+
+def test_a_study_records_its_file_and_a_resume_with_another_records_it_beside(fake, cli, tmp_path):
+    import hashlib
+
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    first = _study_file(tmp_path, "study.toml", 2)
+    assert cli("baseline", "--config", str(first), "--storage", url, "--quiet")[0] == 0
+    (record,) = _recorded(url)
+    text = first.read_text()
+    assert record == {
+        "path": str(first.resolve()),
+        "sha256": hashlib.sha256(text.encode()).hexdigest(),
+        "keys": ["preset", "set", "task", "trials"],
+        "text": text,
+    }
+    # the same content again (a copy elsewhere too): nothing more is recorded
+    copy = tmp_path / "copy.toml"
+    copy.write_text(text)
+    for f in (first, copy):
+        assert cli("baseline", "--config", str(f), "--storage", url, "--quiet")[0] == 0
+    assert len(_recorded(url)) == 1
+    # an edited target resumes the study (its own options are checked as ever), recorded beside
+    more = _study_file(tmp_path, "more.toml", 3)
+    code, out = cli("baseline", "--config", str(more), "--storage", url, "--quiet")
+    assert code == 0 and "3/3 complete trials" in out, out
+    assert [r["path"] for r in _recorded(url)] == [str(first.resolve()), str(more.resolve())]
+    # a file that changes what the study is refuses as the flags would, recording nothing
+    other = _study_file(tmp_path, "other.toml", 3, 'pruner = "median"\n')
+    code, out = cli("baseline", "--config", str(other), "--storage", url, "--quiet")
+    assert code == 2 and "exists with pruner=" in out, out
+    assert len(_recorded(url)) == 2
+    # a study run without --config records nothing more
+    assert (
+        cli(
+            "baseline",
+            "--task",
+            "cartpole",
+            "--preset",
+            "smoke",
+            "--trials",
+            "3",
+            *sum((["--set", s] for s in TINY_SETS), []),
+            "--storage",
+            url,
+            "--quiet",
+        )[0]
+        == 0
+    )
+    assert len(_recorded(url)) == 2
+
+
+def test_a_pipeline_records_its_file_in_every_study_it_opens(fake, cli, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    study = _study_file(tmp_path, "study.toml", 2, "freeze-at = 2\nseeds = 2\n")
+    code, out = cli("pipeline", "--config", str(study), "--storage", url, "--quiet")
+    assert code == 0, out
+    for name in ("baseline", "outer-lr", "outer-nesterov", "biased-init"):
+        assert [r["path"] for r in _recorded(url, f"cartpole/{name}")] == [str(study.resolve())]
+
+
+def test_status_shows_the_study_files_and_json_holds_their_text(fake, cli, tmp_path):
+    import json
+
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    first, more = _study_file(tmp_path, "a.toml", 2), _study_file(tmp_path, "b.toml", 3)
+    for f in (first, more):
+        assert cli("baseline", "--config", str(f), "--storage", url, "--quiet")[0] == 0
+    code, out = cli("status", "--storage", url)
+    assert code == 0, out
+    lines = out.splitlines()
+    at = lines.index("study files (--config; `sweeper status --json` has their text):")
+    digest = _recorded(url)[-1]["sha256"][:12]
+    assert lines[at + 1] == f"  {more.resolve()} (sha256 {digest}; keys: preset, set, task, trials)"
+    assert lines[at + 2] == "    cartpole/baseline (1 earlier file)"
+    code, out = cli("status", "--storage", url, "--json")
+    (row,) = json.loads(out)
+    assert [f["text"] for f in row["study_files"]] == [first.read_text(), more.read_text()]
+
+
+def test_status_without_a_study_file_says_nothing_of_one(fake, cli, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    args = ["--task", "cartpole", "--preset", "smoke", "--trials", "1"]
+    assert (
+        cli(
+            "baseline",
+            *args,
+            *sum((["--set", s] for s in TINY_SETS), []),
+            "--storage",
+            url,
+            "--quiet",
+        )[0]
+        == 0
+    )
+    code, out = cli("status", "--storage", url)
+    assert code == 0 and "study files" not in out, out
+
+
+def test_a_study_file_too_large_to_record_is_refused(tmp_path, capsys, monkeypatch):
+    from sweeper.commands import app as app_module
+
+    monkeypatch.setattr(app_module, "install_signal_handlers", lambda: None)
+    study = tmp_path / "big.toml"
+    study.write_text('task = "cartpole"\n' + "# padding\n" * 8000)
+    url = f"sqlite:///{tmp_path / 'never.db'}"
+    with pytest.raises(SystemExit) as exit_:
+        app_module.main(["baseline", "--config", str(study), "--storage", url])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and len(err.splitlines()) == 1, err
+    assert (
+        "bytes, which the studies would record whole; allowed: a study file of at most 65,536"
+        in err
+    )
+    assert not (tmp_path / "never.db").exists()
+
+
+def test_the_report_card_shows_each_studys_file_escaped():
+    from analysis import card
+
+    attrs = {
+        "study_files": [
+            {"path": "/a.toml", "sha256": "0" * 64, "keys": ["task"], "text": "x"},
+            {
+                "path": "/b\x1b[31m<b>.toml",
+                "sha256": "f" * 64,
+                "keys": ["task", "trials"],
+                "text": "y",
+            },
+        ]
+    }
+    c = card.reproducibility_card(
+        None, None, card.Provenance(studies={"cartpole/baseline": attrs, "cartpole/outer-lr": {}})
+    )
+    rows = c.per_task[c.per_task["item"] == "study file"]
+    assert list(rows["scope"]) == ["cartpole / baseline"]  # a study without a file has no row
+    assert list(rows["value"]) == [
+        "/b[31m.toml (sha256 ffffffffffff; keys: task, trials); resumed with it after 1 other file"
+    ]
