@@ -158,9 +158,10 @@ class Price:
         return f"{self.text}; pass {yes} to start it anyway, or try it small: {self.small(api)}"
 
     def small(self, api: bool = False) -> str:
+        """How to try it small: its counts as flags (``api``: as keywords), or a smaller preset."""
         if not self.smaller:
             return (
-                "grids and finals inherit the baseline study's preset, so a storage whose baseline "
+                "a grid runs at its baseline study's preset, so run it on a storage whose baseline "
                 "runs at preset quick or demo (grids at every 5th value)"
             )
         if api:
@@ -228,7 +229,8 @@ def work_for(
     | protocol.CheckedPipeline,
 ) -> Callable[[Storage, int], Priced]:
     """What a checked request would still train, read once its storage is open (``storage``,
-    ``workers``): the work :func:`check` or :func:`refuse` prices, whatever its preset."""
+    ``workers``): the work that :func:`price` prices for the command line
+    (``sweeper.commands.budget.check``) and :func:`refuse` for the API, whatever its preset."""
     c: Any = checked  # told apart by their fields: this wing imports no stage
     if hasattr(c, "outer"):  # CheckedTuning
         tuning = c
