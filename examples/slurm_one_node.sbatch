@@ -6,7 +6,7 @@
 #
 #   sbatch [--gpus-per-node=G] [--cpus-per-task=C] examples/slurm_one_node.sbatch TASK [pipeline options...]
 #
-#   sbatch --cpus-per-task=2 examples/slurm_one_node.sbatch cartpole --preset smoke --trials 8   # try it small
+#   sbatch --cpus-per-task=2 examples/slurm_one_node.sbatch cartpole --preset smoke --trials 8 --freeze-at 6 --seeds 4   # try it small
 #   sbatch --gpus-per-node=4 --cpus-per-task=16 examples/slurm_one_node.sbatch hopper
 #
 # The options after TASK go to `sweeper pipeline` (default `--preset paper`; a later --preset or
