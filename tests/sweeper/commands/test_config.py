@@ -245,3 +245,20 @@ def test_the_report_card_shows_each_studys_file_escaped():
     assert list(rows["value"]) == [
         "/b[31m.toml (sha256 ffffffffffff; keys: task, trials); resumed with it after 1 other file"
     ]
+
+
+@pytest.mark.integration
+def test_the_report_of_a_study_file_pipeline_names_the_file(fake, cli, tmp_path):
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    study = _study_file(tmp_path, "study.toml", 3, "freeze-at = 3\nseeds = 2\n")
+    assert cli("pipeline", "--config", str(study), "--storage", url, "--quiet")[0] == 0
+    out = tmp_path / "report"
+    code, said = cli("report", "--storage", url, "--out", str(out), "--reps", "10")
+    assert code == 0, said
+    card = (out / "reproducibility_tasks.csv").read_text()
+    digest = _recorded(url)[-1]["sha256"][:12]
+    assert (
+        f'study file,cartpole / baseline,"{study.resolve()} (sha256 {digest}; keys: freeze-at, '
+        'preset, seeds, set, task, trials)",study_files'
+    ) in card
+    assert "study file" in (out / "index.html").read_text()
