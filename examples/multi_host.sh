@@ -17,5 +17,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${TASK:?set TASK, e.g. TASK=hopper}"
 export SWEEPER_STORAGE=${SWEEPER_STORAGE:-postgresql://sweeper@db.example.org:5432/sweeps}
-# --workers auto: one training process per GPU, or per CPU core without GPUs
-exec .venv/bin/sweeper pipeline --task "$TASK" --preset paper --workers auto
+# --workers auto: one training process per GPU, or per CPU core without GPUs. The paper's budget
+# is days of a machine: price it first (`sweeper plan --task "$TASK" --preset paper --workers auto`);
+# --yes because a script run under nohup or ssh cannot answer the question.
+exec .venv/bin/sweeper pipeline --task "$TASK" --preset paper --workers auto --yes

@@ -88,7 +88,7 @@ def run_import(path: str, storage: str | None, as_json: bool = False) -> dict:
         studies = _load_studies(src_url) if has_optuna else []
         with (
             open_storage(storage) as st,
-            sqlite_file_lock(st.url),
+            sqlite_file_lock(st.url, st.inode),
             contextlib.ExitStack() as locked,
         ):
             try:  # from the plan to the commit: no sweep numbers a trial of these studies meanwhile

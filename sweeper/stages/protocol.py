@@ -96,7 +96,7 @@ def session(
     process registered as a worker with a heartbeat, and results left pending by an earlier
     command stored first."""
     with (
-        sqlite_file_lock(storage.url),
+        sqlite_file_lock(storage.url, storage.inode),
         Worker(storage.leases, command, heartbeat_seconds, stale_seconds) as worker,
     ):
         outlast(
@@ -504,17 +504,23 @@ def _opened(
     """Open the storage, tell ``hooks`` (which may price the work left, and refuse), hold it for
     this command (``session``), and start its training processes; with ``stop_after``, the time
     limit of its stages from now on, and one line at the end where it cut one short."""
-    from sweeper.state.storage import open_storage
+    from sweeper.state.storage import discard_unused, new_sqlite_file, open_storage
 
     seconds = requests.stop_after_seconds(where.stop_after)
     limit = (
         None if seconds is None else TimeLimit(time.monotonic() + seconds, str(where.stop_after))
     )
     token = _limit.set(limit)
+    made = new_sqlite_file(where.storage)  # a refusal leaves no file where there was none
+    refused = False
     try:
         k = parse_workers(where.workers)
         with open_storage(where.storage) as st:
-            hooks.opened(st, k)
+            try:
+                hooks.opened(st, k)
+            except (UsageError, KeyboardInterrupt):
+                refused = True
+                raise
             with session(st, command) as worker, executor_for(k, where.prefetch) as executor:
                 yield st, worker, executor
         if limit is not None and limit.cut:
@@ -524,6 +530,8 @@ def _opened(
             )
     finally:
         _limit.reset(token)
+        if refused and made is not None:
+            discard_unused(made)
 
 
 def study_summary(st: Storage, study: optuna.Study, new: int | None = None) -> StudySummary:

@@ -192,10 +192,11 @@ class Worker:
 
 
 @contextlib.contextmanager
-def sqlite_file_lock(url: str) -> Iterator[None]:
+def sqlite_file_lock(url: str, inode: int | None = None) -> Iterator[None]:
     """Hold ``<database>.lock`` exclusively for a sweep command on an SQLite storage.
 
-    Raises UsageError, naming the holder's pid, when another command holds it. Nothing for other
+    Raises UsageError, naming the holder's pid, when another command holds it, and when the file
+    is no longer the one the command opened (``inode``, ``Storage.inode``). Nothing for other
     storages (PostgreSQL coordinates many writers itself).
     """
     path = _sqlite_path(url)
@@ -220,6 +221,12 @@ def sqlite_file_lock(url: str) -> Iterator[None]:
                 f"{path} is in use by another sweeper command (pid {holder}); an SQLite storage takes one "
                 "command at a time: run one command with --workers K, or use a PostgreSQL --storage for several"
             ) from None
+        if inode is not None and os.fstat(fd).st_ino != inode:
+            # removed by a command refused on this new storage (``storage.discard_unused``)
+            raise UsageError(
+                f"{path} was removed while this command started (another command refused on a new "
+                "storage removes the file it made); run this command again"
+            )
         with contextlib.suppress(OSError):
             note.write_text(str(os.getpid()))
         yield

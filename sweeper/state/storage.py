@@ -7,8 +7,12 @@ path, a file that is not a database or an unreachable server is a :class:`UsageE
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import optuna
 
@@ -27,6 +31,7 @@ class Storage:
     results: db.ResultsDB = field(repr=False)
     optuna: optuna.storages.RDBStorage = field(repr=False)
     leases: db.LeaseStore = field(repr=False)
+    inode: int | None = None  # an SQLite file's, as opened (``leases.sqlite_file_lock`` checks it)
 
     def __repr__(self) -> str:
         return f"Storage({db.storage.display_url(self.url)!r})"
@@ -111,8 +116,66 @@ def open_storage(url: str | None, create: bool = True) -> Storage:
     except BaseException:
         results.close()
         raise
-    return Storage(resolved, results, storage, db.LeaseStore(results.engine))
+    return Storage(resolved, results, storage, db.LeaseStore(results.engine), _inode(resolved))
+
+
+def _inode(url: str) -> int | None:
+    """The inode of an SQLite storage's file now (-1 when it is gone), None for other storages."""
+    try:
+        path = db.storage.sqlite_path(db.storage.parse_url(url))
+    except db.StorageError:
+        return None
+    if path is None:
+        return None
+    try:
+        return os.stat(path).st_ino
+    except OSError:
+        return -1
 
 
 def study_names(storage: Storage) -> list[str]:
     return sorted(optuna.get_all_study_names(storage.optuna))
+
+
+def new_sqlite_file(url: str | None) -> Path | None:
+    """The file an SQLite storage ``url`` would be made in, when it does not exist yet (None when
+    it exists, or for other and in-memory storages, or a URL that opening will refuse)."""
+    try:
+        path = db.storage.sqlite_path(db.storage.parse_url(db.storage.resolve_url(url)))
+    except db.StorageError:
+        return None
+    return path if path is not None and not path.exists() else None
+
+
+def discard_unused(path: Path) -> bool:
+    """Remove ``path``, an SQLite file a refused command made, with the files beside it, when no
+    other command holds it (``leases.sqlite_file_lock``) and it holds no study. True if removed.
+
+    A command that opened the file meanwhile finds another file, or none, when it takes the lock
+    (``Storage.inode``), and stops."""
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False  # another command holds it: it is that command's now
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            names = optuna.get_all_study_names(f"sqlite:///{path}") if same else ["?"]
+        except Exception:
+            return False
+        if names:
+            return False
+        for leftover in (path, *(path.with_name(path.name + s) for s in SQLITE_SIDE_FILES)):
+            with contextlib.suppress(FileNotFoundError):
+                leftover.unlink()
+        return True
+    finally:
+        os.close(fd)
+
+
+SQLITE_SIDE_FILES: tuple[str, ...] = (".lock", "-journal", "-wal", "-shm")
+"""What a command leaves beside an SQLite file: its lock note and SQLite's own files."""

@@ -41,7 +41,9 @@ def test_a_default_count_pipeline_is_priced_at_every_preset(fake, monkeypatch, t
         "this machine, as `sweeper plan` prices it; pass --yes to start it anyway, or try it "
         "small: --trials 3 --freeze-at 3 --seeds 4 (`sweeper plan` prices them)"
     ), err
-    assert _trials(url) == 0  # refused before anything trained
+    # refused before anything trained, and the new storage's file is not left behind
+    assert sorted(p.name for p in tmp_path.glob("s.db*")) == []
+    assert _trials(url) == 0
 
 
 @pytest.mark.integration
@@ -70,6 +72,7 @@ def test_the_api_refuses_without_yes_and_names_the_price(fake, monkeypatch, tmp_
         "trials=3, freeze_at=3, seeds=4"
     )
     assert capsys.readouterr() == ("", "")  # refused without a word printed
+    assert not (tmp_path / "s.db").exists()  # nor a file made
     assert _trials(url) == 0
     with pytest.raises(sw.ArgumentError, match="about 5 h 35 min on this machine"):
         sw.baseline("cartpole", preset="paper", trials=1, storage=url)
