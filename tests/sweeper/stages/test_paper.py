@@ -435,7 +435,7 @@ def test_final_without_preset_prices_the_paper_rows_first(monkeypatch, tmp_path,
     assert (
         len(seen) == 1 and "at least (1 of 6 tasks priced)" in msg
     )  # the first task passes the hour alone
-    assert runs(url).empty
+    assert not (tmp_path / "s.db").exists()  # refused: nothing stored, no file made
 
 
 def test_plan_prices_the_paper_rows_per_task(cli, monkeypatch, tmp_path):
