@@ -8,7 +8,9 @@ most tests first, whatever their length. Tests that use a module's ``WHOLE_RUN_F
 module fixture that runs a whole pipeline or report) are grouped per module (``group_shared``), so
 that fixture runs once instead of once per worker. ``pytest --record-durations`` (any -n) rewrites
 the durations file from the run, in CPU seconds per test (its own and its waited-for children's),
-which unlike wall seconds do not depend on how many workers shared the cores.
+which unlike wall seconds do not depend on how many workers shared the cores. The file on record
+keeps an older wall-time order: ordered by CPU seconds a fresh-clone run was slower (tests that
+wait more than they compute started late; benchmarks/README.md).
 """
 
 from __future__ import annotations
