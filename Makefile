@@ -27,12 +27,18 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# Bytecode of the project's sources, written once: every process a test starts reads it instead of
+# compiling them again (a machine with PYTHONDONTWRITEBYTECODE set would compile them in each).
+PYC := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m compileall -q agents sweeper db studies analysis tests >/dev/null
+
 # longest work units first (tests/schedule.py), in that order: xdist would reorder them by test count
 test: $(STAMP)
+	@$(PYC)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder --durations=15
 
 # the unit tests alone (tests/conftest.py, --fast): no slow or integration test, no process started
 test-fast: $(STAMP)
+	@$(PYC)
 	MPLBACKEND=Agg $(BIN)/python -m pytest --fast -n $$(nproc) --durations=10
 
 # The demo: the whole protocol (baseline TPE -> frozen base -> 3 outer grids -> finals) at the demo

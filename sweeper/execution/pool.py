@@ -15,13 +15,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import queue
 import shutil
-import signal
 import subprocess
-import sys
-import threading
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -31,7 +26,7 @@ from agents.results import Capacity, DeviceBudget
 from sweeper import diagnostics
 from sweeper.config import RunConfig
 from sweeper.errors import SweepError, UsageError
-from sweeper.execution import runner
+from sweeper.execution import runner, worker
 from sweeper.execution.jobs import Job, Progress, Pruned, WorkerLost, noop
 
 MAX_WORKERS = 256
@@ -75,103 +70,6 @@ def _placement(index: int) -> dict[str, str]:
         return {"CUDA_VISIBLE_DEVICES": ids[index % len(ids)]}
     cores = sorted(os.sched_getaffinity(0))
     return {"SWEEPER_XLA_CPU_CORE": str(cores[index % len(cores)])}
-
-
-def _serve(
-    conn: Connection,
-    train: Callable[..., runner.BatchResult],
-    capacity: Callable[..., runner.Capacity] = runner.capacity,
-    prepare: Callable[..., float] | None = None,
-) -> None:
-    """A worker process: train the jobs it is sent, in order, report segments and results, and
-    answer capacity questions about its devices, until told to stop. Messages are read as they
-    come (a thread), so with ``prepare`` (``--prefetch``) a job sent while another trains has its
-    program compiled meanwhile, on that thread's helper (``agents.run`` compiles a program once).
-    ``("stop", n)`` stops the n-th job it was sent (0-based) at its next evaluation boundary: it
-    answers ``("pruned", segment)`` instead of a result (``Job.watch``), unless that boundary is
-    its last evaluation: a job that trained them all answers its result. Its diagnostics go to
-    the coordinator as ``("diagnostic", line)``, which hands them to its own sink."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the coordinator decides when to stop
-    sending = threading.Lock()  # the prefetch thread's diagnostics and this one's results
-
-    def send(message: tuple) -> None:
-        with sending:
-            conn.send(message)
-
-    def said(text: str) -> None:
-        try:
-            send(("diagnostic", text))
-        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
-            sys.stderr.write(text + "\n")  # the coordinator is gone: this process's own stderr
-
-    with diagnostics.to(said):
-        _jobs(conn, send, train, capacity, prepare)
-
-
-def _jobs(
-    conn: Connection,
-    send: Callable[[tuple], None],
-    train: Callable[..., runner.BatchResult],
-    capacity: Callable[..., runner.Capacity],
-    prepare: Callable[..., float] | None,
-) -> None:
-    """``_serve``'s loop: messages in from ``conn``, answers out through ``send``."""
-    inbox: queue.Queue = queue.Queue()
-    stops: set[int] = set()  # jobs (by the order they were sent) to stop
-
-    def read() -> None:
-        while True:
-            try:
-                message = conn.recv()
-            except (EOFError, OSError):
-                message = None
-            if message is not None and message[0] == "stop":
-                stops.add(message[1])
-                continue
-            if prepare is not None and message is not None and message[0] == "train":
-                threading.Thread(
-                    target=_prepare_quietly, args=(prepare, message), daemon=True
-                ).start()
-            inbox.put(message)
-            if message is None:
-                return
-
-    threading.Thread(target=read, daemon=True, name="inbox").start()
-    sent = -1  # the job training now, by the order the jobs were sent
-    while True:
-        message = inbox.get()
-        if message is None:
-            return
-        if message[0] == "capacity":
-            try:
-                send(("capacity", capacity(*message[1:])))
-            except Exception as e:
-                send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
-            continue
-        _, cfgs, seeds, program_steps = message
-        sent += 1
-
-        def on_segment(p: runner.SegmentProgress, job: int = sent) -> None:
-            send(("segment", p))
-            if job in stops and p.segment < p.segments:  # (a trial's last evaluation is kept)
-                raise Pruned("job", p.segment, p.segments)  # out of the trainer's segment loop
-
-        try:
-            send(("result", train(cfgs, seeds, on_segment, program_steps=program_steps)))
-        except Pruned as e:
-            send(("pruned", e.segment))
-        except Exception as e:
-            send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
-
-
-def _prepare_quietly(prepare: Callable[..., float], message: tuple) -> None:
-    """Compile a sent job's program ahead of its turn; an error is raised again, where it belongs,
-    when the job trains."""
-    _, cfgs, seeds, program_steps = message
-    try:
-        prepare(cfgs, len(seeds), program_steps)
-    except Exception:
-        pass
 
 
 @dataclass
@@ -222,7 +120,7 @@ class ProcessExecutor:
         (a spawned process copies ours at start), before it imports JAX and pins its XLA pool."""
         parent, child = self._ctx.Pipe()
         process = self._ctx.Process(
-            target=_serve,
+            target=worker.serve,
             args=(child, self._train, self._capacity, self._prepare),
             name=f"sweeper-worker-{index}",
             daemon=True,

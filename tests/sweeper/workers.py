@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -18,6 +17,7 @@ import db
 from studies import methods as M
 from studies import search_space as S
 from sweeper.execution.jobs import NO_FINITE_EVALUATION
+from tests.sweeper import warm
 
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = ["--task", "cartpole", "--preset", "smoke", "--quiet"]
@@ -32,15 +32,10 @@ def env(**extra: object) -> dict[str, str]:
 
 
 def spawn(*args: str, **extra: object) -> subprocess.Popen:
-    """A ``sweeper`` process with the fake trainer; ``extra`` become environment variables."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "tests.sweeper.fake_trainer", *args],
-        cwd=REPO,
-        env=env(**extra),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    """A ``sweeper`` process with the fake trainer; ``extra`` become environment variables.
+    Forked from the warm server (``tests/sweeper/warm.py``): its output, stdout and stderr
+    together, comes from ``communicate``."""
+    return warm.start("tests.sweeper.fake_trainer", list(args), env(**extra), str(REPO))
 
 
 def finish(procs: list[subprocess.Popen], timeout: float = 240) -> list[tuple[int, str]]:

@@ -1,9 +1,10 @@
-"""``--workers K`` and several commands, with real training at the smoke budget (cartpole, tiny
-network): on SQLite one command with 3 training processes, on PostgreSQL 3 separate commands,
-and a mix of 2 commands with 2 workers each. Each gives a baseline of exactly N trials with N
-distinct configurations, a 40-point outer-lr grid with 160 rows, and nothing left RUNNING; the
-SQLite one also finals of exactly the requested seeds. Also: a worker process that dies is replaced and its work done
-again (fake trainer)."""
+"""``--workers K`` and several commands: on SQLite one command with 3 training processes, with real
+training at the smoke budget (cartpole, tiny network); on PostgreSQL 3 separate commands, and a mix
+of 2 commands with 2 workers each (the instant fake trainer: the storage's side of several
+processes). Each gives a baseline of exactly N trials with N distinct configurations, a 40-point
+outer-lr grid with 160 rows, and nothing left RUNNING; the SQLite one also finals of exactly the
+requested seeds. Also: a worker process that dies is replaced and its work done again (fake
+trainer)."""
 
 from __future__ import annotations
 
@@ -34,9 +35,10 @@ N = 3
 SETS = [a for s in TINY_SETS for a in ("--set", s)]  # one compiled shape: TPE varies the 7 floats
 
 
-def _protocol(url: str, commands: list[list[str]], finals: bool = True) -> None:
+def _protocol(url: str, commands: list[list[str]], finals: bool = True, real: bool = True) -> None:
     """Baseline, the outer-lr grid and (``finals``) the finals, each stage by ``commands`` (extra args
-    per command); the processes share the session's compilation cache, as they would a machine's."""
+    per command), with the real trainer (``real``) or the fake; the processes share the session's
+    compilation cache, as they would a machine's."""
     stages = [  # the grid at its default --chunk auto: one point per job on a CPU, the baseline's program
         ["baseline", *SMOKE, "--trials", str(N), *SETS],
         ["grid", "outer-lr", *SMOKE, "--freeze-at", str(N)],
@@ -58,7 +60,8 @@ def _protocol(url: str, commands: list[list[str]], finals: bool = True) -> None:
         )
     for stage in stages:
         procs = [
-            spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=1) for extra in commands
+            spawn(*stage, "--storage", url, *extra, SWEEPER_REAL_TRAINER=int(real))
+            for extra in commands
         ]
         results = finish(procs, timeout=600)
         assert all(code == 0 for code, _ in results), results
@@ -80,11 +83,16 @@ def test_one_command_with_three_workers_on_sqlite(tmp_path):
 # (state/test_leases.py: concurrent grids and finals, three concurrent pipelines); the real ones here
 # are the SQLite scenario's.
 def test_three_separate_commands_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [[], [], []], finals=False)
+    _protocol(postgres.create_database(), [[], [], []], finals=False, real=False)
 
 
 def test_two_commands_with_two_workers_each_on_postgresql(postgres):
-    _protocol(postgres.create_database(), [["--workers", "2"], ["--workers", "2"]], finals=False)
+    _protocol(
+        postgres.create_database(),
+        [["--workers", "2"], ["--workers", "2"]],
+        finals=False,
+        real=False,
+    )
 
 
 @pytest.mark.parametrize("storage", ["sqlite"])

@@ -15,6 +15,7 @@ import psycopg2
 import pytest
 
 from studies import methods as M
+from tests.sweeper import warm
 from tests.sweeper.conftest import with_sets
 from tests.sweeper.workers import check_baseline, check_finals, check_grid, rows, trials
 from tests.unavailable import unavailable
@@ -275,23 +276,20 @@ def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling
 @pytest.mark.integration
 @pytest.mark.parametrize("spelling", SPELLINGS)
 def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
-    import subprocess
 
     base = {**os.environ, "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x"}
     for args, env, where in (
         (["--", "--preset", "smoke", "--storage", spelling], {}, "option 4 after --"),
         (["--"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
     ):
-        done = subprocess.run(
-            [sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
-            env={**base, **env},
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=60,
+        code, out = warm.run(
+            str(ROOT / "examples/submit.py"),
+            ["cartpole", *args],
+            {**base, **env},
+            str(tmp_path),
+            60,
         )
-        out = done.stdout + done.stderr
-        assert done.returncode == 2 and len(out.strip().splitlines()) == 1, out
+        assert code == 2 and len(out.strip().splitlines()) == 1, out
         assert f"{where} holds a password" in out and PASSWORD not in out, out
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
 
@@ -380,16 +378,14 @@ def test_submitit_refuses_a_password_in_any_argument_before_argparse_sees_it(spe
             "SWEEPER_COMMAND",
         ),
     ):
-        done = subprocess.run(
-            [sys.executable, str(ROOT / "examples/submit.py"), "cartpole", *args],
-            env={**base, **env},
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=60,
+        code, out = warm.run(
+            str(ROOT / "examples/submit.py"),
+            ["cartpole", *args],
+            {**base, **env},
+            str(tmp_path),
+            60,
         )
-        out = done.stdout + done.stderr
-        assert done.returncode == 2 and len(out.strip().splitlines()) == 1, (args, out)
+        assert code == 2 and len(out.strip().splitlines()) == 1, (args, out)
         assert f"{where} holds a password" in out and PASSWORD not in out, (args, out)
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
     done = subprocess.run(  # PGPASSWORD is an allowed place, whatever user name equals it
