@@ -80,11 +80,20 @@ CPU_SECONDS = "cpu_seconds"
 
 
 def cpu_seconds() -> float:
-    """CPU seconds of this process (all threads) and of its children that were waited for."""
+    """CPU seconds of this process (all threads) and of its children that were waited for, those
+    forked from the warm server (``tests/sweeper/warm.py``) included."""
+    from tests.sweeper import warm
+
     own, children = (
         resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
     )
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    return (
+        own.ru_utime
+        + own.ru_stime
+        + children.ru_utime
+        + children.ru_stime
+        + warm.children_cpu_seconds()
+    )
 
 
 class CpuMeter:

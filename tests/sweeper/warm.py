@@ -26,6 +26,20 @@ SERVER = "tests.sweeper.warm_server"
 def _run(module: str, args: list[str], env: dict[str, str], cwd: str, out: str) -> None:
     """In the forked child: become ``python -m module args`` (``python module args`` for a path
     ending in ``.py``) in ``env`` and ``cwd``, its output to ``out``."""
+    try:
+        _become(module, args, env, cwd, out)
+    finally:  # this process's CPU seconds and its children's, for ``children_cpu_seconds``
+        import resource
+
+        spent = sum(
+            u.ru_utime + u.ru_stime
+            for u in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+        )
+        with open(out + ".cpu", "w") as f:
+            f.write(repr(spent))
+
+
+def _become(module: str, args: list[str], env: dict[str, str], cwd: str, out: str) -> None:
     import runpy
 
     os.chdir(cwd)
@@ -63,13 +77,25 @@ class WarmProcess:
         return self._process.exitcode
 
     def poll(self) -> int | None:
+        if self._process.exitcode is not None:
+            self._count_cpu()
         return self._process.exitcode
 
     def wait(self, timeout: float | None = None) -> int:
         self._process.join(timeout)
         if self._process.exitcode is None:
             raise subprocess.TimeoutExpired(self.args, timeout or 0)
+        self._count_cpu()
         return self._process.exitcode
+
+    def _count_cpu(self) -> None:
+        global _children_cpu
+        try:
+            with open(self._out + ".cpu") as f:
+                _children_cpu += float(f.read())
+            os.unlink(self._out + ".cpu")
+        except (OSError, ValueError):
+            pass  # counted already, or ended by a signal
 
     def communicate(self, timeout: float | None = None) -> tuple[str, None]:
         self.wait(timeout)
@@ -93,6 +119,13 @@ class WarmProcess:
 
 
 _context: multiprocessing.context.BaseContext | None = None
+_children_cpu = 0.0
+
+
+def children_cpu_seconds() -> float:
+    """CPU seconds of the forked children waited for so far (theirs and their own children's),
+    which ``resource.RUSAGE_CHILDREN`` of this process never sees (the server reaps them)."""
+    return _children_cpu
 
 
 def start(module: str, args: list[str], env: dict[str, str], cwd: str):
