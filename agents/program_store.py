@@ -9,20 +9,24 @@ versions, ``XLA_FLAGS``, JAX settings, devices); a stale entry is never loaded.
 
 It lives in ``programs/`` inside the compilation cache's directory, is on exactly when that cache
 is, and holds at most ``SWEEPER_PROGRAM_STORE_MB`` (least recently used first out). An unreadable
-entry is a miss (and removed); a failed write is skipped. Entries are this host's and this user's:
+entry is a miss (and removed); a failed write is skipped. Processes that meet a program together
+build it once (``building``): the others wait for it, then load it. Entries are this host's and this user's:
 never load another's (``deserialize_and_load`` is unsafe on untrusted input). Importing it imports
 no JAX (the CLI checks ``max_bytes`` first); its functions do.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import hashlib
 import os
 import pickle
 import tempfile
 import threading
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -36,6 +40,8 @@ FORMAT = 1
 # trial, and each entry holds a trainer's executables (a few MB; tens for Brax)
 MAX_BYTES_ENV_VAR = "SWEEPER_PROGRAM_STORE_MB"
 DEFAULT_MAX_BYTES = 2 * 1024**3
+# how long a process waits for another one building the same programs before it builds them too
+WAIT_SECONDS = 900.0
 # the packages whose code or version decides a trainer's programs
 _SOURCE_PACKAGES = ("agents", "studies")
 _LIBRARIES = ("jax", "jaxlib", "flax", "optax", "gymnax", "brax", "jumanji", "mujoco", "numpy")
@@ -104,6 +110,41 @@ def directory() -> Path | None:
 
     root = compile_cache.enabled_path()
     return None if not root else Path(root) / "programs"
+
+
+@contextlib.contextmanager
+def building(k: str, wait_seconds: float = WAIT_SECONDS) -> Iterator[None]:
+    """Hold ``k``'s build lock (a ``flock`` on ``program-locks/<k>`` beside ``programs/``) while
+    looking ``k`` up and building it: processes of one machine that meet a program together (a
+    command's workers at their first job) build it once, the others wait and then load it. Held
+    by a process that has not finished after ``wait_seconds``, or with no store, it is not held:
+    the caller builds."""
+    folder = directory()
+    if folder is None:
+        yield
+        return
+    locks = folder.parent / "program-locks"
+    try:
+        locks.mkdir(parents=True, exist_ok=True)
+        fd = os.open(locks / k, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        yield
+        return
+    try:
+        deadline = time.monotonic() + wait_seconds
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    break  # built elsewhere for too long: build here too
+                time.sleep(0.1)
+            except OSError:
+                break  # a file system without locks: build here
+        yield
+    finally:
+        os.close(fd)  # (the lock goes with it)
 
 
 def load(k: str) -> list[Compiled] | None:

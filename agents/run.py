@@ -106,6 +106,21 @@ def _compiled(
         task, options, static, n_agents, level, sharding, *source_identity(spec)
     )
     import_library(spec)
+    with program_store.building(stored_key):  # one build per machine: the others wait, then load
+        return _build(task, options, static, n_agents, level, stored_key, sharding, t0)
+
+
+def _build(
+    task: str,
+    options: tuple,
+    static: StaticConfig,
+    n_agents: int,
+    level: str,
+    stored_key: str,
+    sharding: Any,
+    t0: float,
+) -> _Programs:
+    """``_compiled``'s work under its build lock: the stored programs, else built and stored."""
     stored = program_store.load(stored_key)
     if stored is not None:  # built, traced and compiled before: no environment, tracing or compile
         init, segment, evaluate, record, final_keys, evaluate_final = stored

@@ -177,3 +177,38 @@ def test_a_bad_size_limit_is_a_one_line_usage_error():
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         "error: SWEEPER_PROGRAM_STORE_MB='lots' is not allowed; allowed: a number of megabytes >= 0"
     ]
+
+
+def test_one_builder_at_a_time_per_key_and_the_others_wait_then_find_it(store):
+    """``building``: a second holder of the same key enters only when the first has left (its
+    programs stored by then), another key's does not wait, and one that waits longer than its
+    bound builds anyway."""
+    import threading
+
+    events: list[str] = []
+    entered = threading.Event()
+    release = threading.Event()
+
+    def first() -> None:
+        with program_store.building("k"):
+            events.append("first in")
+            entered.set()
+            release.wait(10)
+            assert program_store.save("k", [_compiled(2.0)])
+            events.append("first out")
+
+    thread = threading.Thread(target=first)
+    thread.start()
+    entered.wait(10)
+    with program_store.building("other"):  # another key: no wait
+        events.append("other in")
+    with program_store.building("k", wait_seconds=0.2):  # held: waits its bound, then goes on
+        events.append("impatient in")
+    threading.Timer(0.3, release.set).start()
+    with program_store.building("k"):
+        events.append("second in")
+        assert program_store.load("k") is not None  # the first one's, to load instead of building
+    thread.join()
+    assert events == ["first in", "other in", "impatient in", "first out", "second in"]
+    assert [p.name for p in store.iterdir()] == ["k.pkl"]
+    assert sorted(p.name for p in (store.parent / "program-locks").iterdir()) == ["k", "other"]
