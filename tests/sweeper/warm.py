@@ -128,12 +128,12 @@ def children_cpu_seconds() -> float:
     return _children_cpu
 
 
-def start(module: str, args: list[str], env: dict[str, str], cwd: str):
+def start(module: str, args: list[str], env: dict[str, str], cwd: str, cold: bool = COLD):
     """``python -m module args`` (``python module args`` for a path ending in ``.py``) with ``env``
     in ``cwd``: a ``WarmProcess`` forked from the warm server (a ``subprocess.Popen`` with
-    ``SWEEPER_TEST_COLD=1``)."""
+    ``SWEEPER_TEST_COLD=1`` or ``cold``)."""
     global _context
-    if COLD:
+    if cold:
         command = [module] if module.endswith(".py") else ["-m", module]
         return subprocess.Popen(
             [sys.executable, *command, *args],

@@ -31,11 +31,11 @@ def env(**extra: object) -> dict[str, str]:
     return out
 
 
-def spawn(*args: str, **extra: object) -> subprocess.Popen:
+def spawn(*args: str, cold: bool = warm.COLD, **extra: object):
     """A ``sweeper`` process with the fake trainer; ``extra`` become environment variables.
-    Forked from the warm server (``tests/sweeper/warm.py``): its output, stdout and stderr
-    together, comes from ``communicate``."""
-    return warm.start("tests.sweeper.fake_trainer", list(args), env(**extra), str(REPO))
+    Forked from the warm server (``tests/sweeper/warm.py``), or started cold (``cold``): its
+    output, stdout and stderr together, comes from ``communicate``."""
+    return warm.start("tests.sweeper.fake_trainer", list(args), env(**extra), str(REPO), cold)
 
 
 def finish(procs: list[subprocess.Popen], timeout: float = 240) -> list[tuple[int, str]]:
@@ -46,8 +46,10 @@ def finish(procs: list[subprocess.Popen], timeout: float = 240) -> list[tuple[in
     return out
 
 
-def run(*args: str, timeout: float = 240, **extra: object) -> tuple[int, str]:
-    return finish([spawn(*args, **extra)], timeout)[0]
+def run(
+    *args: str, timeout: float = 240, cold: bool = warm.COLD, **extra: object
+) -> tuple[int, str]:
+    return finish([spawn(*args, cold=cold, **extra)], timeout)[0]
 
 
 def wait_for(predicate, timeout: float = 60, every: float = 0.1):
@@ -61,9 +63,14 @@ def wait_for(predicate, timeout: float = 60, every: float = 0.1):
 
 
 def trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
+    """The study's trials; none while it does not exist yet. Opening a storage that a command is
+    creating at that moment can collide with it (both write Optuna's schema version: a unique
+    key): none then too, as the next poll will see it made."""
+    import sqlalchemy.exc
+
     try:
         return optuna.load_study(study_name=name, storage=db.resolve_url(url)).get_trials()
-    except KeyError:
+    except (KeyError, sqlalchemy.exc.IntegrityError):
         return []
 
 
