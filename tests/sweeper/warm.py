@@ -40,6 +40,7 @@ def _run(module: str, args: list[str], env: dict[str, str], cwd: str, out: str) 
 
 
 def _become(module: str, args: list[str], env: dict[str, str], cwd: str, out: str) -> None:
+    import importlib.util
     import runpy
 
     os.chdir(cwd)
@@ -58,7 +59,7 @@ def _become(module: str, args: list[str], env: dict[str, str], cwd: str, out: st
         sys.path.insert(0, os.path.dirname(os.path.abspath(module)))
         runpy.run_path(module, run_name="__main__")
         return
-    spec = __import__("importlib.util").util.find_spec(module)
+    spec = importlib.util.find_spec(module)
     sys.argv = [spec.origin if spec is not None else module, *args]
     sys.modules.pop(module, None)  # run as __main__ only, as ``python -m`` does
     runpy.run_module(module, run_name="__main__", alter_sys=True)

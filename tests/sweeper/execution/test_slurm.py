@@ -273,22 +273,20 @@ def test_the_recipe_refuses_a_password_in_any_option_or_variable_in_any_spelling
     )  # a URL without a password runs
 
 
+def _submit(args: list[str], env: dict[str, str], cwd: Path) -> tuple[int, str]:
+    """``examples/submit.py cartpole ARGS`` in ``env`` and ``cwd``: (exit code, output)."""
+    return warm.run(str(ROOT / "examples/submit.py"), ["cartpole", *args], env, str(cwd), 60)
+
+
 @pytest.mark.integration
 @pytest.mark.parametrize("spelling", SPELLINGS)
 def test_submitit_refuses_a_password_in_any_option_or_variable_in_any_spelling(spelling, tmp_path):
-
     base = {**os.environ, "SWEEPER_STORAGE": "postgresql://sweeper@127.0.0.1/x"}
     for args, env, where in (
         (["--", "--preset", "smoke", "--storage", spelling], {}, "option 4 after --"),
         (["--"], {"SWEEPER_STORAGE": spelling}, "SWEEPER_STORAGE"),
     ):
-        code, out = warm.run(
-            str(ROOT / "examples/submit.py"),
-            ["cartpole", *args],
-            {**base, **env},
-            str(tmp_path),
-            60,
-        )
+        code, out = _submit(args, {**base, **env}, tmp_path)
         assert code == 2 and len(out.strip().splitlines()) == 1, out
         assert f"{where} holds a password" in out and PASSWORD not in out, out
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
@@ -378,13 +376,7 @@ def test_submitit_refuses_a_password_in_any_argument_before_argparse_sees_it(spe
             "SWEEPER_COMMAND",
         ),
     ):
-        code, out = warm.run(
-            str(ROOT / "examples/submit.py"),
-            ["cartpole", *args],
-            {**base, **env},
-            str(tmp_path),
-            60,
-        )
+        code, out = _submit(args, {**base, **env}, tmp_path)
         assert code == 2 and len(out.strip().splitlines()) == 1, (args, out)
         assert f"{where} holds a password" in out and PASSWORD not in out, (args, out)
     assert not list(tmp_path.iterdir())  # nothing submitted, no folder made
