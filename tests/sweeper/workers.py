@@ -64,14 +64,19 @@ def wait_for(predicate, timeout: float = 60, every: float = 0.1):
 
 def trials(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
     """The study's trials; none while it does not exist yet. Opening a storage that a command is
-    creating at that moment can collide with it (both write Optuna's schema version: a unique
-    key): none then too, as the next poll will see it made."""
+    creating at that moment can collide with it (both create Optuna's tables and write its schema
+    version, without the file lock the commands hold on SQLite): none then too, as the next poll
+    sees it made. Only those two collisions count as none; any other error is raised."""
     import sqlalchemy.exc
 
     try:
         return optuna.load_study(study_name=name, storage=db.resolve_url(url)).get_trials()
     except (KeyError, sqlalchemy.exc.IntegrityError):
         return []
+    except sqlalchemy.exc.OperationalError as e:
+        if "already exists" in str(e):
+            return []
+        raise
 
 
 def running(url: str, name: str) -> list[optuna.trial.FrozenTrial]:
