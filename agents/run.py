@@ -110,6 +110,17 @@ def _compiled(
         return _build(task, options, static, n_agents, level, stored_key, sharding, t0)
 
 
+def _shapes(traced: jax.stages.Traced) -> Any:
+    """What ``jax.eval_shape`` would give for the traced function, without tracing it again: its
+    outputs' shapes and dtypes, weak types included (they decide the dtypes of a program that
+    takes them)."""
+    avals = [
+        jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type)
+        for a in traced.jaxpr.out_avals
+    ]
+    return jax.tree.unflatten(traced.out_tree, avals)
+
+
 def _build(
     task: str,
     options: tuple,
@@ -140,29 +151,27 @@ def _build(
         LOW_LEVEL_OPTIONS if level == "low" else None
     )  # per program: the process's flags stay
 
-    def build(f: Callable, *args: object, **kw: Any) -> jax.stages.Compiled:
+    def build(f: Callable, *args: object, **kw: Any) -> tuple[jax.stages.Compiled, Any]:
+        """The compiled program and the shapes and dtypes of its outputs (from the one trace)."""
         if sharding is not None:
             kw.update(in_shardings=sharding, out_shardings=sharding)
-        lowered = jax.jit(jax.vmap(f), **kw).lower(*args)
+        traced = jax.jit(jax.vmap(f), **kw).trace(*args)
         # jax types the options' values as str | bool; XLA takes integers too
-        return lowered.compile(compiler_options=compiler_options)  # type: ignore[arg-type]
+        compiled = traced.lower().compile(compiler_options=compiler_options)  # type: ignore[arg-type]
+        return compiled, _shapes(traced)
 
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)
     # shapes and dtypes standing in for the arrays, to lower with
     hp = HParams._make(jax.ShapeDtypeStruct((n_agents,), jnp.float32) for _ in HParams._fields)
-    v = jax.vmap
-    init = build(tr.init, keys, hp)
-    state = jax.eval_shape(v(tr.init), keys, hp)
-    segment = build(tr.segment, state, donate_argnums=0)
-    _, k_eval, metrics = jax.eval_shape(v(tr.segment), state)
-    evaluate = build(tr.evaluate_interval, state.params.actor, k_eval)
-    ret = jax.eval_shape(v(tr.evaluate_interval), state.params.actor, k_eval)
-    record = build(tr.record, state, ret, metrics, donate_argnums=0)
-    final_keys = build(tr.final_keys, state)
+    init, state = build(tr.init, keys, hp)
+    segment, (_, k_eval, metrics) = build(tr.segment, state, donate_argnums=0)
+    evaluate, ret = build(tr.evaluate_interval, state.params.actor, k_eval)
+    record, _ = build(tr.record, state, ret, metrics, donate_argnums=0)
+    final_keys, _ = build(tr.final_keys, state)
     if static.final_eval_episodes % static.eval_episodes == 0:
         evaluate_final = evaluate  # the same loop: compiled once
     else:
-        evaluate_final = build(tr.evaluate_final_chunk, state.params.actor, k_eval)
+        evaluate_final, _ = build(tr.evaluate_final_chunk, state.params.actor, k_eval)
     programs = (init, segment, evaluate, record, final_keys, evaluate_final)
     if program_store.cache_hits_here() == cache_hits:  # compiled here, none loaded from JAX's cache
         program_store.save(stored_key, programs)
