@@ -156,8 +156,7 @@ def _build(
         if sharding is not None:
             kw.update(in_shardings=sharding, out_shardings=sharding)
         traced = jax.jit(jax.vmap(f), **kw).trace(*args)
-        # jax types the options' values as str | bool; XLA takes integers too
-        compiled = traced.lower().compile(compiler_options=compiler_options)  # type: ignore[arg-type]
+        compiled = traced.lower().compile(compiler_options=compiler_options)
         return compiled, _shapes(traced)
 
     keys = jax.ShapeDtypeStruct((n_agents, 2), jnp.uint32)

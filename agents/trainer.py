@@ -167,6 +167,9 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         return critic_net.apply(critic_params, obs)[..., 0]
 
     # ----------------------------------------------------------------- evaluation
+    # an episode's return stops counting at its end, so its auto-reset is never needed here
+    episode_step = env.episode_step or env.step
+
     def evaluate(actor_params, key, episodes: int) -> jax.Array:
         """Mean undiscounted return of ``episodes`` episodes with sampled actions."""
         key, k_reset = jax.random.split(key)
@@ -185,7 +188,7 @@ def make_trainer(env: Env, static: StaticConfig) -> Trainer:
         def body(c: Carry):
             key, k_act, k_env = jax.random.split(c.key, 3)
             raw, _ = head.sample(k_act, policy(actor_params, c.env.obs), c.env.action_mask)
-            nxt = jax.vmap(env.step)(
+            nxt = jax.vmap(episode_step)(
                 jax.random.split(k_env, episodes), c.env.state, head.env_action(raw)
             )
             ret = c.ret + jnp.where(c.done, 0.0, nxt.reward)

@@ -79,13 +79,18 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
         return EnvStep(state, o, jnp.zeros((), jnp.float32), false, false, o, no_mask)
 
     def step(key: jax.Array, state: BraxState, action: jax.Array) -> EnvStep:
+        return _step(key, state, action, True)
+
+    def episode_step(key: jax.Array, state: BraxState, action: jax.Array) -> EnvStep:
+        return _step(key, state, action, False)
+
+    def _step(key: jax.Array, state: BraxState, action: jax.Array, auto_reset: bool) -> EnvStep:
         nxt = env.step(state.inner, jnp.asarray(action, jnp.float32))
         t = state.t + 1
         terminated = jnp.asarray(nxt.done, jnp.float32) > 0.5
         truncated = (t >= time_limit) & ~terminated
         done = terminated | truncated
-        fresh = env.reset(key)
-        inner = _select(done, fresh, nxt)
+        inner = _select(done, env.reset(key), nxt) if auto_reset else nxt
         next_obs = encode(nxt.obs)
         return EnvStep(
             BraxState(inner, jnp.where(done, 0, t).astype(jnp.int32)),
@@ -106,4 +111,5 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
         reset,
         step,
         "flatten",
+        episode_step=episode_step,
     )

@@ -116,4 +116,31 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
             all_legal,
         )
 
-    return Env(task.name, task.env_id, flat, action, task.time_limit, reset, step, "flatten")
+    def episode_step(key: jax.Array, state, action: jax.Array) -> EnvStep:
+        key_step, _ = jax.random.split(key)  # gymnax's step: the same key for the transition
+        obs, state, reward, terminated, _ = env.step_env(key_step, state, action, params)
+        terminated = jnp.asarray(terminated, bool)
+        truncated = jnp.asarray(env.is_truncated(state, params), bool) & ~terminated
+        o = encode(obs)
+        return EnvStep(
+            state, o, jnp.asarray(reward, jnp.float32), terminated, truncated, o, all_legal
+        )
+
+    return Env(
+        task.name,
+        task.env_id,
+        flat,
+        action,
+        task.time_limit,
+        reset,
+        step,
+        "flatten",
+        episode_step=episode_step if _steps_as_gymnax(env) else None,
+    )
+
+
+def _steps_as_gymnax(env: object) -> bool:
+    """Whether ``env.step`` is gymnax's own (``step_env``, ``is_truncated``, then the auto-reset), so
+    that ``step_env`` and ``is_truncated`` are its step without the reset."""
+    base = import_module("gymnax.environments.environment", ("gymnax", "gymnax.environments"))
+    return getattr(type(env), "step", None) is base.Environment.step

@@ -417,11 +417,28 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
             state, o, jnp.zeros((), jnp.float32), false, false, o, mask_of(timestep.observation)
         )
 
-    def step(key: jax.Array, state: JumanjiState, action: jax.Array) -> EnvStep:
+    def transition(state: JumanjiState, action: jax.Array):
         inner, timestep = env.step(state.inner, spec.env_action(action))
         t = state.t + 1
         terminated = jnp.asarray(timestep.last(), bool)
         truncated = (t >= time_limit) & ~terminated
+        return inner, timestep, t, terminated, truncated
+
+    def episode_step(key: jax.Array, state: JumanjiState, action: jax.Array) -> EnvStep:
+        inner, timestep, t, terminated, truncated = transition(state, action)
+        next_obs = spec.encode(timestep.observation)
+        return EnvStep(
+            JumanjiState(inner, jnp.where(terminated | truncated, 0, t).astype(jnp.int32)),
+            next_obs,
+            jnp.asarray(timestep.reward, jnp.float32),
+            terminated,
+            truncated,
+            next_obs,
+            mask_of(timestep.observation),
+        )
+
+    def step(key: jax.Array, state: JumanjiState, action: jax.Array) -> EnvStep:
+        inner, timestep, t, terminated, truncated = transition(state, action)
         done = terminated | truncated
         next_obs = spec.encode(timestep.observation)
         fresh_inner, fresh_timestep = env.reset(key)
@@ -446,4 +463,5 @@ def make(task: TaskSpec, options: dict, own: object | None = None) -> Env:
         reset,
         step,
         spec.encoder,
+        episode_step=episode_step,
     )

@@ -3,7 +3,9 @@
 An adapter turns a library environment (gymnax, Brax, Jumanji) into two pure functions over one
 unbatched environment; the trainer vmaps them. Adapters auto-reset: after a step that ends an
 episode, ``obs``/``state`` are a fresh episode's, while ``next_obs`` is the observation the action
-led to, so GAE can bootstrap through truncations with V(next_obs).
+led to, so GAE can bootstrap through truncations with V(next_obs). ``Env.episode_step`` is the same
+step without the auto-reset, for the evaluation, which stops counting an episode at its end (under
+``vmap`` the reset would run at every step of every episode).
 
 Time limits are always reported as ``truncated``; the trainer's GAE treats them by
 ``Env.truncation``: ``terminate`` as a terminal state (the paper's library on MinAtar and Jumanji;
@@ -85,6 +87,9 @@ class Env:
     step: Callable[[jax.Array, Any, jax.Array], EnvStep]
     encoder: str = "flatten"
     truncation: str = "terminate"  # 'terminate' | 'drop' | 'bootstrap' (module docstring)
+    # ``step`` without its auto-reset, for loops that stop counting an episode where it ends (the
+    # evaluation): the same EnvStep until the episode's end, after it anything. None: ``step``.
+    episode_step: Callable[[jax.Array, Any, jax.Array], EnvStep] | None = None
 
     @property
     def num_actions(self) -> int:

@@ -453,3 +453,28 @@ def test_the_adaptive_outer_optimizers_learn_cartpole_at_the_quick_preset():
     result = runner.train(configs, [0, 1, 0, 1])
     finals = np.array([a.final_return for a in result.agents], dtype=float).reshape(2, 2)
     assert np.all(finals.mean(axis=1) >= 400.0), finals
+
+
+# The evaluation steps its episodes with the adapters' ``episode_step`` (no auto-reset: an episode's
+# return stops counting at its end). A gymnax and a Jumanji adapter, at a short time limit that some
+# episodes reach and others end before: the returns of the auto-resetting ``step``, bit for bit.
+# Brax's episode_step is checked against its step in tests/agents/envs/test_brax_env.py.
+@pytest.mark.slow
+@pytest.mark.parametrize("task, time_limit", [("cartpole", 40), ("maze", 30)])
+def test_the_evaluation_returns_are_those_of_the_auto_resetting_step(task, time_limit):
+    from tests.agents.envs.rollout import env_for
+
+    env = env_for(task, time_limit)
+    assert env.episode_step is not None
+    static = dataclasses.replace(TINY, eval_episodes=16)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in (3, 4)])
+    hp = HParams.stack([BASE, BASE])
+
+    def returns(e):
+        tr = make_trainer(e, static)
+        actor = jax.jit(jax.vmap(tr.init))(keys, hp).params.actor
+        return np.asarray(jax.jit(jax.vmap(tr.evaluate_interval))(actor, keys))
+
+    with_reset = returns(dataclasses.replace(env, episode_step=None))
+    assert np.all(np.isfinite(with_reset)) and np.all(with_reset != 0)
+    np.testing.assert_array_equal(returns(env).view(np.uint32), with_reset.view(np.uint32))

@@ -144,6 +144,27 @@ def test_termination_on_the_time_limit_step_is_not_a_truncation():
     assert int(out.state.t) == 0
 
 
+@HOPPER_GROUP
+def test_the_episode_step_is_the_step_without_its_auto_reset():
+    """``episode_step`` (the evaluation's) replayed on the rollout's keys, states and actions: the
+    step's reward, flags and reached observation everywhere, its state where the episode goes on
+    (to float rounding: one step compiled alone is not the scan's step bit for bit)."""
+    env, _, traj = _hopper()
+    flat = jax.tree.map(lambda x: jnp.asarray(x).reshape((-1, *x.shape[2:])), traj)
+    out = jax.device_get(
+        jax.jit(jax.vmap(env.episode_step))(flat["keys"], flat["state"], flat["action"])
+    )
+    nxt = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), traj["nxt"])
+    np.testing.assert_array_equal(out.terminated, nxt.terminated)
+    np.testing.assert_array_equal(out.truncated, nxt.truncated)
+    np.testing.assert_allclose(out.reward, nxt.reward, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(out.next_obs, nxt.next_obs, rtol=1e-5, atol=1e-5)
+    going_on = ~(nxt.terminated | nxt.truncated)
+    assert going_on.any() and (~going_on).any()
+    np.testing.assert_allclose(out.obs[going_on], nxt.obs[going_on], rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(out.state.t, nxt.state)  # the step counter
+
+
 def test_unknown_backend_raises_naming_the_allowed_ones():
     with pytest.raises(ValueError, match="spring, generalized, positional, mjx"):
         make_env(TASKS["hopper"], {"backend": "bullet"})
