@@ -88,6 +88,15 @@ def _check_kind(kind: str) -> str:
 
 _local_locks: dict[tuple[str, str], threading.RLock] = {}
 _local_guard = threading.Lock()
+_held = threading.local()  # .depth: the PostgreSQL study locks this thread holds
+
+
+def holding_server_lock() -> bool:
+    """Whether this thread holds a PostgreSQL study lock. Such a lock lives on its connection: a
+    restart or a dropped session ends it without a word, so a section under it must not wait an
+    outage out and go on (another worker may hold the lock by then); it must fail, and be run
+    again from the top, under the lock taken anew (``sweeper.state.outage.outlast``)."""
+    return getattr(_held, "depth", 0) > 0
 
 
 class LeaseStore:
@@ -172,9 +181,11 @@ class LeaseStore:
             raise StorageError(
                 f"could not lock {what} in {self.label}: {describe_error(exc)}"
             ) from None
+        _held.depth = getattr(_held, "depth", 0) + 1
         try:
             yield
         finally:
+            _held.depth -= 1
             with contextlib.suppress(SQLAlchemyError):
                 trans.rollback()
             with contextlib.suppress(SQLAlchemyError):

@@ -6,6 +6,8 @@ backoff (1, 2, 4, ... 30 s between tries), one line per retry on stderr, for at 
 (exit 1) says what was going on. Only a lost or refused connection counts (``transient``):
 anything else (bad data, a refused login, a database that does not exist) is raised at once.
 ``fn`` must be safe to call again: a read, or work whose failed transaction undid itself.
+Inside a PostgreSQL study lock nothing is waited out: the outage ended the lock with its
+connection, so the error goes up to the ``outlast`` around the locked section.
 
 Every phase of a command goes through it (start-up, stage set-up, waiting for the freeze or a
 grid, claims, reclaims, progress counts), as training and storing results already did, so a
@@ -71,8 +73,8 @@ def outlast(
         try:
             return fn()
         except Exception as e:
-            if not transient(e):
-                raise
+            if not transient(e) or db.leases.holding_server_lock():
+                raise  # under a study lock the outage took the lock: the caller's outlast retries
             now = time.monotonic()
             started = now if started is None else started
             if now - started >= limit:

@@ -46,3 +46,39 @@ def test_the_default_bound_names_its_setting(monkeypatch):
     monkeypatch.setattr(outage.time, "sleep", lambda s: None)
     with pytest.raises(SweepError, match=f"gave up after {outage.ENV_VAR}=0.001 s"):
         outage.outlast("claiming", _refused)
+
+
+@pytest.mark.integration
+def test_an_outage_inside_a_study_lock_is_raised_not_waited_out(postgres, monkeypatch):
+    """A PostgreSQL study lock lives on its connection: when that connection is lost, another
+    worker takes the lock at once, so the section must not wait the outage out and go on."""
+    from sqlalchemy import text
+
+    monkeypatch.setattr(outage.time, "sleep", lambda s: None)
+    calls: list[int] = []
+
+    def refused_once():
+        calls.append(1)
+        if len(calls) == 1:
+            _refused()
+        return "done"
+
+    assert outage.outlast("claiming", refused_once) == "done" and len(calls) == 2  # waited out
+
+    url = postgres.create_database()
+    with db.ResultsDB.open(url) as mine, db.ResultsDB.open(url) as theirs:
+        calls.clear()
+        with db.LeaseStore(mine.engine).study_lock("task/baseline"):
+            assert db.leases.holding_server_lock()
+            with theirs.engine.connect() as conn:  # the lock's session ends (a restart would too)
+                conn.execute(
+                    text(
+                        "SELECT pg_terminate_backend(pid) FROM pg_locks "
+                        "WHERE locktype = 'advisory' AND pid <> pg_backend_pid()"
+                    )
+                )
+            with db.LeaseStore(theirs.engine).study_lock("task/baseline"):
+                pass  # taken at once: the first holder no longer holds it
+            with pytest.raises(db.StorageError):
+                outage.outlast("claiming", refused_once)
+        assert calls == [1] and not db.leases.holding_server_lock()
