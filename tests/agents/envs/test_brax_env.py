@@ -150,11 +150,11 @@ def test_the_episode_step_is_the_step_without_its_auto_reset():
     step's reward, flags and reached observation everywhere, its state where the episode goes on
     (to float rounding: one step compiled alone is not the scan's step bit for bit)."""
     env, _, traj = _hopper()
-    flat = jax.tree.map(lambda x: jnp.asarray(x).reshape((-1, *x.shape[2:])), traj)
+    flat = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), traj)  # [steps * envs, ...]
     out = jax.device_get(
         jax.jit(jax.vmap(env.episode_step))(flat["keys"], flat["state"], flat["action"])
     )
-    nxt = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), traj["nxt"])
+    nxt = flat["nxt"]
     np.testing.assert_array_equal(out.terminated, nxt.terminated)
     np.testing.assert_array_equal(out.truncated, nxt.truncated)
     np.testing.assert_allclose(out.reward, nxt.reward, rtol=1e-5, atol=1e-5)
